@@ -1,0 +1,73 @@
+cmake_minimum_required(VERSION 3.18)
+project(titanrl VERSION 0.1.0 LANGUAGES CXX)
+
+option(TITANRL_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(TITANRL_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+find_package(SUNDIALS REQUIRED)
+find_package(CLI11 CONFIG QUIET)
+find_package(spdlog REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_package(NLopt REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
+
+function(titanrl_library name)
+  add_library(${name} STATIC ${ARGN})
+  target_compile_features(${name} PUBLIC cxx_std_17)
+  target_include_directories(${name} PUBLIC ${PROJECT_SOURCE_DIR}/src)
+  target_compile_options(${name} PRIVATE -Wall -Wextra -Wno-unused-parameter)
+endfunction()
+
+# util: errors and files, depends on nothing
+titanrl_library(titanrl_util src/util/files.cpp src/util/plot.cpp)
+
+# sim: atmosphere, flight model, integrator
+titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp)
+target_compile_definitions(titanrl_sim PRIVATE TITANRL_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes)
+
+# control: level-flight trim (and later optimal control)
+titanrl_library(titanrl_control src/control/trim.cpp)
+target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt)
+
+# app: config files, commands, CLI
+titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp)
+target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
+target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim spdlog::spdlog
+                      nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
+
+add_executable(titanrl src/app/main.cpp)
+target_link_libraries(titanrl PRIVATE titanrl_app)
+
+if(TITANRL_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  function(titanrl_test name source)
+    add_executable(${name} ${source})
+    target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main)
+    target_compile_definitions(${name} PRIVATE
+      TITANRL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TITANRL_BINARY="$<TARGET_FILE:titanrl>")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  endfunction()
+  titanrl_test(atmosphere_test tests/sim/atmosphere_test.cpp titanrl_sim)
+  titanrl_test(flight_model_test tests/sim/flight_model_test.cpp titanrl_sim)
+  titanrl_test(simulator_test tests/sim/simulator_test.cpp titanrl_sim)
+  titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
+  titanrl_test(config_test tests/app/config_test.cpp titanrl_app)
+  titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
+  add_dependencies(cli_test titanrl)
+endif()
+
+if(TITANRL_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(titanrl_bench tests/benchmarks/sim_bench.cpp)
+  target_link_libraries(titanrl_bench PRIVATE titanrl_sim benchmark::benchmark benchmark::benchmark_main)
+endif()

@@ -1,0 +1,244 @@
+#include "app/config.h"
+
+#include <cmath>
+#include <set>
+#include <sstream>
+#include <toml++/toml.h>
+
+#include "util/error.h"
+#include "util/files.h"
+
+namespace titanrl {
+
+namespace {
+
+// Reads the keys of one TOML table, remembering which were used, so that leftovers
+// (unknown keys, typos) can be reported.
+class Section {
+ public:
+  Section(const toml::table* table, std::string prefix)
+      : table_(table), prefix_(std::move(prefix)) {}
+
+  std::string Key(const std::string& key) const {
+    return prefix_.empty() ? key : prefix_ + "." + key;
+  }
+
+  void Read(const std::string& key, double& out) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    if (auto v = node->value<double>(); v && (node->is_floating_point() || node->is_integer())) {
+      out = *v;
+      return;
+    }
+    throw InputError(FieldMessage(Key(key), Render(*node), "must be a number"));
+  }
+  void Read(const std::string& key, long& out) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    if (node->is_integer()) {
+      out = static_cast<long>(*node->value<int64_t>());
+      return;
+    }
+    throw InputError(FieldMessage(Key(key), Render(*node), "must be an integer"));
+  }
+  void Read(const std::string& key, bool& out) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    if (node->is_boolean()) {
+      out = *node->value<bool>();
+      return;
+    }
+    throw InputError(FieldMessage(Key(key), Render(*node), "must be true or false"));
+  }
+  void Read(const std::string& key, std::string& out) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    if (node->is_string()) {
+      out = *node->value<std::string>();
+      return;
+    }
+    throw InputError(FieldMessage(Key(key), Render(*node), "must be a string"));
+  }
+  template <typename Enum, typename Parser>
+  void ReadEnum(const std::string& key, Enum& out, Parser parse) {
+    std::string text;
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    Read(key, text);
+    out = parse(text, Key(key));
+  }
+
+  /// A sub-table (may be absent: then every key keeps its default).
+  Section Sub(const std::string& key) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return Section(nullptr, Key(key));
+    if (!node->is_table()) throw InputError(FieldMessage(Key(key), Render(*node), "must be a table"));
+    return Section(node->as_table(), Key(key));
+  }
+
+  /// Throws on the first key that no reader asked for.
+  void Finish(const std::set<std::string>& also_known = {}) const {
+    if (table_ == nullptr) return;
+    for (const auto& [k, node] : *table_) {
+      const std::string key(k.str());
+      if (used_.count(key) == 0 && also_known.count(key) == 0) {
+        throw InputError(FieldMessage(Key(key), Render(node), "unknown key"));
+      }
+    }
+  }
+
+ private:
+  const toml::node* Find(const std::string& key) {
+    used_.insert(key);
+    return table_ == nullptr ? nullptr : table_->get(key);
+  }
+  static std::string Render(const toml::node& node) {
+    std::ostringstream out;
+    node.visit([&](auto&& v) { out << v; });
+    return out.str();
+  }
+  const toml::table* table_;
+  std::string prefix_;
+  std::set<std::string> used_;
+};
+
+void ReadModel(Section& root, Config& c) {
+  Section planet = root.Sub("planet");
+  planet.Read("mu_km3_s2", c.planet.mu_km3_s2);
+  planet.Read("radius_km", c.planet.radius_km);
+  planet.Finish();
+
+  Section atm = root.Sub("atmosphere");
+  atm.Read("table", c.atmosphere.table);
+  atm.ReadEnum("density_interpolation", c.atmosphere.density_interpolation,
+               ParseDensityInterpolation);
+  atm.Read("density_scale", c.atmosphere.density_scale);
+  atm.Finish();
+
+  Section veh = root.Sub("vehicle");
+  VehicleParams& v = c.vehicle;
+  veh.Read("mass_kg", v.mass_kg);
+  veh.Read("wetted_area_m2", v.wetted_area_m2);
+  veh.Read("cd0", v.cd0);
+  veh.Read("aspect_ratio", v.aspect_ratio);
+  veh.Read("oswald_efficiency", v.oswald_efficiency);
+  veh.Read("cl_alpha_per_rad", v.cl_alpha_per_rad);
+  veh.ReadEnum("thrust_direction", v.thrust_direction, ParseThrustDirection);
+  Section hyp = veh.Sub("hypersonic");
+  hyp.Read("enabled", v.hypersonic.enabled);
+  hyp.Read("blend_mach", v.hypersonic.blend_mach);
+  hyp.Read("blend_width_mach", v.hypersonic.blend_width_mach);
+  hyp.Read("cd_pi", v.hypersonic.cd_pi);
+  hyp.Read("reference_length_m", v.hypersonic.reference_length_m);
+  hyp.Finish();
+  veh.Finish();
+
+  Section integ = root.Sub("integrator");
+  IntegratorOptions& o = c.integrator;
+  integ.ReadEnum("method", o.method, ParseIntegratorMethod);
+  integ.Read("rtol", o.rtol);
+  integ.Read("atol_altitude_km", o.atol_altitude_km);
+  integ.Read("atol_speed_kms", o.atol_speed_kms);
+  integ.Read("max_steps", o.max_steps);
+  integ.Read("max_step_s", o.max_step_s);
+  integ.Finish();
+
+  Section sim = root.Sub("simulation");
+  SimulationOptions& s = c.simulation;
+  sim.Read("initial_altitude_km", s.initial_altitude_km);
+  sim.Read("alpha_deg", s.alpha_deg);
+  sim.Read("thrust_n", s.thrust_n);
+  sim.Read("t_end_s", s.t_end_s);
+  sim.Read("sample_interval_s", s.sample_interval_s);
+  sim.Finish();
+}
+
+}  // namespace
+
+void Validate(const SimulationOptions& s) {
+  Require(std::isfinite(s.initial_altitude_km) && s.initial_altitude_km >= 0.0,
+          "simulation.initial_altitude_km", s.initial_altitude_km, "must be finite and >= 0");
+  Require(std::isfinite(s.alpha_deg) && s.alpha_deg >= -90.0 && s.alpha_deg <= 90.0,
+          "simulation.alpha_deg", s.alpha_deg, "must be in [-90, 90] deg");
+  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0, "simulation.thrust_n", s.thrust_n,
+          "must be finite and >= 0");
+  Require(std::isfinite(s.t_end_s) && s.t_end_s > 0.0, "simulation.t_end_s", s.t_end_s,
+          "must be finite and > 0");
+  Require(std::isfinite(s.sample_interval_s) && s.sample_interval_s >= 0.0,
+          "simulation.sample_interval_s", s.sample_interval_s,
+          "must be finite and >= 0 (0 = endpoints only)");
+}
+
+void Validate(const Config& c) {
+  Validate(c.planet);
+  Validate(c.vehicle);
+  Validate(c.integrator);
+  Validate(c.simulation);
+  Require(std::isfinite(c.atmosphere.density_scale) && c.atmosphere.density_scale > 0.0,
+          "atmosphere.density_scale", c.atmosphere.density_scale, "must be finite and > 0");
+  Require(!c.atmosphere.table.empty(), "atmosphere.table", "\"\"", "must name a table");
+}
+
+Config ParseConfig(const std::string& text, const std::string& source) {
+  toml::table root_table;
+  try {
+    root_table = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    const auto& where = e.source().begin;
+    throw InputError(source + ":" + std::to_string(where.line) + ":" +
+                     std::to_string(where.column) + ": TOML syntax error: " +
+                     std::string(e.description()));
+  }
+  Config c;
+  c.source = source;
+  Section root(&root_table, "");
+  ReadModel(root, c);
+  root.Finish();
+  Validate(c);
+  return c;
+}
+
+Config LoadConfig(const std::string& path) {
+  return ParseConfig(ReadTextFile(path, "--config"), path);
+}
+
+std::string ToToml(const Config& c) {
+  std::ostringstream out;
+  out.precision(17);
+  auto str = [](const std::string& s) { return "\"" + s + "\""; };
+  out << "# effective configuration (source: " << c.source << ")\n";
+  out << "[planet]\nmu_km3_s2 = " << c.planet.mu_km3_s2 << "\nradius_km = " << c.planet.radius_km
+      << "\n\n";
+  out << "[atmosphere]\ntable = " << str(c.atmosphere.table)
+      << "\ndensity_interpolation = " << str(ToString(c.atmosphere.density_interpolation))
+      << "\ndensity_scale = " << c.atmosphere.density_scale << "\n\n";
+  const VehicleParams& v = c.vehicle;
+  out << "[vehicle]\nmass_kg = " << v.mass_kg << "\nwetted_area_m2 = " << v.wetted_area_m2
+      << "\ncd0 = " << v.cd0 << "\naspect_ratio = " << v.aspect_ratio
+      << "\noswald_efficiency = " << v.oswald_efficiency
+      << "\ncl_alpha_per_rad = " << v.cl_alpha_per_rad
+      << "\nthrust_direction = " << str(ToString(v.thrust_direction)) << "\n\n";
+  out << "[vehicle.hypersonic]\nenabled = " << (v.hypersonic.enabled ? "true" : "false")
+      << "\nblend_mach = " << v.hypersonic.blend_mach
+      << "\nblend_width_mach = " << v.hypersonic.blend_width_mach
+      << "\ncd_pi = " << v.hypersonic.cd_pi
+      << "\nreference_length_m = " << v.hypersonic.reference_length_m << "\n\n";
+  const IntegratorOptions& o = c.integrator;
+  out << "[integrator]\nmethod = " << str(ToString(o.method)) << "\nrtol = " << o.rtol
+      << "\natol_altitude_km = " << o.atol_altitude_km << "\natol_speed_kms = " << o.atol_speed_kms
+      << "\nmax_steps = " << o.max_steps << "\nmax_step_s = " << o.max_step_s << "\n\n";
+  const SimulationOptions& s = c.simulation;
+  out << "[simulation]\ninitial_altitude_km = " << s.initial_altitude_km
+      << "\nalpha_deg = " << s.alpha_deg << "\nthrust_n = " << s.thrust_n
+      << "\nt_end_s = " << s.t_end_s << "\nsample_interval_s = " << s.sample_interval_s << "\n";
+  return out.str();
+}
+
+std::shared_ptr<const FlightModel> BuildFlightModel(const Config& c) {
+  auto table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(c.atmosphere.table));
+  auto atmosphere = std::make_shared<const Atmosphere>(table, c.atmosphere.density_interpolation,
+                                                       c.atmosphere.density_scale);
+  return std::make_shared<const FlightModel>(c.planet, atmosphere, c.vehicle);
+}
+
+}  // namespace titanrl

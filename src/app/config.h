@@ -1,0 +1,57 @@
+#pragma once
+// The configuration file (TOML): one section per component, mapped onto the components'
+// option structs. Every key has a default equal to MODEL.md; unknown keys and invalid values
+// are InputErrors naming the key, the value and the rule. configs/default.toml spells out the
+// defaults; configs/book.toml reproduces the book's released code.
+
+#include <memory>
+#include <string>
+
+#include "sim/atmosphere.h"
+#include "sim/flight_model.h"
+#include "sim/simulator.h"
+
+namespace titanrl {
+
+/// The atmosphere section.
+struct AtmosphereOptions {
+  std::string table = "justus_braun_2007";  ///< built-in table name or CSV path
+  DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
+  double density_scale = 1.0;  ///< multiplies the table's density (dispersions)
+};
+
+/// The [simulation] section: the default flight of `titanrl simulate`.
+struct SimulationOptions {
+  double initial_altitude_km = 300.0;  ///< circular orbit altitude at t = 0
+  double alpha_deg = 15.0;             ///< constant angle of attack
+  double thrust_n = 0.0;               ///< constant thrust
+  double t_end_s = 120000.0;           ///< flight time limit
+  double sample_interval_s = 10.0;     ///< trajectory.csv spacing (the touchdown point is added)
+};
+void Validate(const SimulationOptions& options);
+
+/// Everything a flight needs.
+struct Config {
+  std::string source = "(built-in defaults)";  ///< file the config came from
+  Planet planet;
+  AtmosphereOptions atmosphere;
+  VehicleParams vehicle;
+  IntegratorOptions integrator;
+  SimulationOptions simulation;
+};
+
+/// Parses a TOML config file; throws InputError on any problem.
+Config LoadConfig(const std::string& path);
+/// Parses TOML text (`source` names it in messages).
+Config ParseConfig(const std::string& text, const std::string& source);
+/// Validates every section.
+void Validate(const Config& config);
+/// Renders the config back as TOML (written next to outputs so runs are self-describing).
+std::string ToToml(const Config& config);
+
+/// Builds the shared, immutable flight model of a config.
+std::shared_ptr<const FlightModel> BuildFlightModel(const Config& config);
+
+inline constexpr double kDegPerRad = 57.29577951308232;
+
+}  // namespace titanrl

@@ -1,0 +1,90 @@
+#include "app/outputs.h"
+
+#include <cmath>
+#include <iomanip>
+
+#include "app/config.h"
+#include "util/files.h"
+#include "util/plot.h"
+
+namespace titanrl {
+
+void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySample>& samples) {
+  WriteFileAtomic(path, [&](std::ostream& out) {
+    out << kTrajectoryCsvHeader << "\n" << std::setprecision(12);
+    for (const TrajectorySample& s : samples) {
+      const FlightPoint& p = s.point;
+      out << s.t_s << "," << s.x[0] << "," << s.x[1] << "," << s.x[2] << "," << p.speed_ms << ","
+          << p.mach << "," << p.dynamic_pressure_pa << "," << p.heating_rate << ","
+          << p.stagnation_temperature_k << "," << s.u.alpha_rad << "," << s.u.thrust_n << "\n";
+    }
+  });
+}
+
+nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_altitude_km) {
+  const double flight_s = r.t_s - t0_s;
+  auto mean = [&](double integral) { return flight_s > 0.0 ? integral / flight_s : 0.0; };
+  nlohmann::json j;
+  j["status"] = ToString(r.status);
+  j["message"] = r.message;
+  j["initial_altitude_km"] = initial_altitude_km;
+  j["touchdown"] = r.status == SimStatus::kTouchdown;
+  j["touchdown_time_s"] = r.status == SimStatus::kTouchdown ? nlohmann::json(r.t_s) : nullptr;
+  j["final_time_s"] = r.t_s;
+  j["flight_time_s"] = flight_s;
+  j["final_altitude_km"] = r.x[0];
+  j["vertical_speed_ms"] = r.vertical_speed_ms();
+  j["horizontal_speed_ms"] = r.horizontal_speed_ms();
+  j["speed_ms"] = r.speed_ms();
+  j["heat_load"] = r.integrals.heat_load;
+  j["mean_heating_rate"] = mean(r.integrals.heat_load);
+  j["mean_dynamic_pressure_pa"] = mean(r.integrals.dynamic_pressure_pa_s);
+  j["mean_stagnation_temperature_k"] = mean(r.integrals.stagnation_temperature_k_s);
+  j["peak_heating_rate"] = r.peaks.heating_rate;
+  j["peak_dynamic_pressure_pa"] = r.peaks.dynamic_pressure_pa;
+  j["peak_stagnation_temperature_k"] = r.peaks.stagnation_temperature_k;
+  j["rhs_evaluations"] = r.rhs_evaluations;
+  j["integrator_steps"] = r.steps;
+  j["control_intervals"] = r.control_changes;
+  j["wall_time_s"] = r.wall_time_s;
+  j["units"] = {{"heating_rate", "sqrt(kg/m^3) (m/s)^3, the indicator sqrt(rho) v^3"},
+                {"heat_load", "heating_rate integrated over time (x s)"},
+                {"speeds", "m/s; vertical positive down"}};
+  return j;
+}
+
+void WriteJson(const std::string& path, const nlohmann::json& json) {
+  WriteTextAtomic(path, json.dump(2) + "\n");
+}
+
+void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
+                         const std::string& title) {
+  std::vector<double> t, h, vdown, valong, alpha, thrust, heat, q;
+  for (const TrajectorySample& s : samples) {
+    t.push_back(s.t_s);
+    h.push_back(s.x[0]);
+    vdown.push_back(-1000.0 * s.x[1]);
+    valong.push_back(1000.0 * s.x[2]);
+    alpha.push_back(s.u.alpha_rad * kDegPerRad);
+    thrust.push_back(s.u.thrust_n);
+    heat.push_back(s.point.heating_rate);
+    q.push_back(s.point.dynamic_pressure_pa);
+  }
+  Figure fig;
+  fig.title = title;
+  fig.columns = 2;
+  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false,
+                     {{"altitude", t, h}}};
+  PlotPanel speeds{"Speeds", "time (s)", "speed (m/s)", "", false, false, false,
+                   {{"vertical (down)", t, vdown}, {"horizontal", t, valong}}};
+  PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false,
+                     {{"alpha", t, alpha, false, "steps lw 2"},
+                      {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
+  PlotPanel heating{"Heating and dynamic pressure", "time (s)", "sqrt(rho) v^3",
+                    "dynamic pressure (Pa)", false, false, false,
+                    {{"heating rate", t, heat}, {"dynamic pressure", t, q, true, "lines dt 2"}}};
+  fig.panels = {altitude, speeds, controls, heating};
+  WriteFigure(path, fig);
+}
+
+}  // namespace titanrl

@@ -1,0 +1,30 @@
+#pragma once
+// Files every flight command writes: trajectory.csv, summary.json and the time-history plot.
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "sim/simulator.h"
+
+namespace titanrl {
+
+/// Columns of trajectory.csv (shared by simulate, land, optimize, evaluate).
+inline constexpr const char* kTrajectoryCsvHeader =
+    "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
+    "stagnation_temperature_k,alpha_rad,thrust_n";
+
+/// Writes samples to `path` atomically.
+void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySample>& samples);
+
+/// The summary of one flight (fields documented in README.md).
+nlohmann::json FlightSummary(const RunResult& result, double t0_s, double initial_altitude_km);
+
+/// Writes JSON atomically, pretty-printed.
+void WriteJson(const std::string& path, const nlohmann::json& json);
+
+/// Time histories (altitude, speeds, controls, heating and dynamic pressure) as a 2x2 figure.
+void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
+                         const std::string& title);
+
+}  // namespace titanrl

@@ -1,0 +1,155 @@
+#include "sim/flight_model.h"
+
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kMinSpeedKms = 1e-9;  // below this aerodynamic forces vanish (MODEL.md)
+
+// Sutherland's law for nitrogen: dynamic viscosity in Pa s.
+double NitrogenViscosityPas(double temperature_k) {
+  constexpr double mu0 = 1.663e-5, t0 = 273.15, s = 106.7;
+  return mu0 * std::pow(temperature_k / t0, 1.5) * (t0 + s) / (temperature_k + s);
+}
+}  // namespace
+
+ThrustDirection ParseThrustDirection(const std::string& text, const std::string& field) {
+  if (text == "body_axis") return ThrustDirection::kBodyAxis;
+  if (text == "book_code") return ThrustDirection::kBookCode;
+  throw InputError(
+      FieldMessage(field, "\"" + text + "\"", "must be \"body_axis\" or \"book_code\""));
+}
+
+std::string ToString(ThrustDirection direction) {
+  return direction == ThrustDirection::kBodyAxis ? "body_axis" : "book_code";
+}
+
+void Validate(const Planet& planet) {
+  Require(std::isfinite(planet.mu_km3_s2) && planet.mu_km3_s2 > 0.0, "planet.mu_km3_s2",
+          planet.mu_km3_s2, "must be finite and > 0");
+  Require(std::isfinite(planet.radius_km) && planet.radius_km > 0.0, "planet.radius_km",
+          planet.radius_km, "must be finite and > 0");
+}
+
+void Validate(const VehicleParams& v) {
+  auto positive = [](double x, const char* field) {
+    Require(std::isfinite(x) && x > 0.0, field, x, "must be finite and > 0");
+  };
+  positive(v.mass_kg, "vehicle.mass_kg");
+  positive(v.wetted_area_m2, "vehicle.wetted_area_m2");
+  Require(std::isfinite(v.cd0) && v.cd0 >= 0.0, "vehicle.cd0", v.cd0, "must be finite and >= 0");
+  positive(v.aspect_ratio, "vehicle.aspect_ratio");
+  Require(std::isfinite(v.oswald_efficiency) && v.oswald_efficiency > 0.0 &&
+              v.oswald_efficiency <= 1.0,
+          "vehicle.oswald_efficiency", v.oswald_efficiency, "must be in (0, 1]");
+  positive(v.cl_alpha_per_rad, "vehicle.cl_alpha_per_rad");
+  const HypersonicOptions& h = v.hypersonic;
+  positive(h.blend_mach, "vehicle.hypersonic.blend_mach");
+  positive(h.blend_width_mach, "vehicle.hypersonic.blend_width_mach");
+  Require(std::isfinite(h.cd_pi) && h.cd_pi >= 0.0, "vehicle.hypersonic.cd_pi", h.cd_pi,
+          "must be finite and >= 0");
+  Require(std::isfinite(h.reference_length_m) && h.reference_length_m >= 0.0,
+          "vehicle.hypersonic.reference_length_m", h.reference_length_m,
+          "must be finite and >= 0 (0 = mean chord)");
+}
+
+FlightModel::FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere,
+                         VehicleParams vehicle)
+    : planet_(planet), atmosphere_(std::move(atmosphere)), vehicle_(vehicle) {
+  Validate(planet_);
+  Validate(vehicle_);
+  if (!atmosphere_) throw InputError("atmosphere: a flight model needs an atmosphere");
+  k0_ = 1.0 / (kPi * vehicle_.oswald_efficiency * vehicle_.aspect_ratio);
+  reference_length_m_ = vehicle_.hypersonic.reference_length_m > 0.0
+                            ? vehicle_.hypersonic.reference_length_m
+                            : std::sqrt(vehicle_.wetted_area_m2 / vehicle_.aspect_ratio);
+}
+
+double FlightModel::InducedDragFactor(double mach) const {
+  if (mach < 1.0) return k0_;
+  return 0.25 * std::sqrt(mach * mach + 16.0 * k0_ * k0_ * mach - 1.0);
+}
+
+double FlightModel::CircularSpeedKms(double altitude_km) const {
+  return std::sqrt(planet_.mu_km3_s2 / (planet_.radius_km + altitude_km));
+}
+
+FlightPoint FlightModel::Point(const double* x, std::size_t* hint) const {
+  FlightPoint p;
+  const AtmosphereSample air = atmosphere_->At(x[0], hint);
+  p.density_kgm3 = air.density_kgm3;
+  p.temperature_k = air.temperature_k;
+  p.speed_of_sound_ms = air.speed_of_sound_ms;
+  const double v_kms = std::sqrt(x[1] * x[1] + x[2] * x[2]);
+  p.speed_ms = 1000.0 * v_kms;
+  p.mach = p.speed_ms / air.speed_of_sound_ms;
+  p.dynamic_pressure_pa = 0.5 * air.density_kgm3 * p.speed_ms * p.speed_ms;
+  p.heating_rate = std::sqrt(air.density_kgm3) * p.speed_ms * p.speed_ms * p.speed_ms;
+  p.stagnation_temperature_k =
+      air.temperature_k * (1.0 + 0.5 * kRecoveryFactor * (kGamma - 1.0) * p.mach * p.mach);
+  return p;
+}
+
+void FlightModel::Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
+                         std::size_t* hint) const {
+  const FlightPoint p = Point(x, hint);
+  if (point != nullptr) *point = p;
+  const double v_kms = p.speed_ms / 1000.0;
+  const double ca = std::cos(u.alpha_rad), sa = std::sin(u.alpha_rad);
+  double fr = 0.0, ft = 0.0;
+  double ur_hat = 0.0, ut_hat = 1.0;  // at rest: b = (sin a, cos a)
+  if (v_kms >= kMinSpeedKms) {
+    ur_hat = x[1] / v_kms;
+    ut_hat = x[2] / v_kms;
+    const double s = vehicle_.wetted_area_m2;
+    const double cl = vehicle_.cl_alpha_per_rad * u.alpha_rad;
+    const double cd = vehicle_.cd0 + InducedDragFactor(p.mach) * cl * cl;
+    double lift_n = p.dynamic_pressure_pa * cl * s;
+    double drag_n = p.dynamic_pressure_pa * cd * s;
+    const HypersonicOptions& hyp = vehicle_.hypersonic;
+    if (hyp.enabled) {
+      // Newtonian impact theory (equation 15.9), weighted in smoothly around blend_mach
+      const double w = 0.5 * (1.0 + std::tanh((p.mach - hyp.blend_mach) / hyp.blend_width_mach));
+      if (w > 0.0) {
+        const double rho_v2_s = p.density_kgm3 * p.speed_ms * p.speed_ms * s;
+        const double reynolds = p.density_kgm3 * p.speed_ms * reference_length_m_ /
+                                NitrogenViscosityPas(p.temperature_k);
+        const double friction = 0.075 / (std::pow(reynolds, 0.2) * std::sqrt(p.mach));
+        const double lift_newton = rho_v2_s * sa * std::fabs(sa) * ca;
+        const double drag_newton = rho_v2_s * (std::fabs(sa * sa * sa) + friction + hyp.cd_pi);
+        lift_n = (1.0 - w) * lift_n + w * lift_newton;
+        drag_n = (1.0 - w) * drag_n + w * drag_newton;
+      }
+    }
+    // drag along -u_hat, lift along (u_hat_t, -u_hat_r)
+    fr = -drag_n * ur_hat + lift_n * ut_hat;
+    ft = -drag_n * ut_hat - lift_n * ur_hat;
+  }
+  double br, bt;
+  if (vehicle_.thrust_direction == ThrustDirection::kBodyAxis) {
+    br = ur_hat * ca + ut_hat * sa;
+    bt = ut_hat * ca - ur_hat * sa;
+  } else {
+    br = ur_hat * ca - ut_hat * sa;
+    bt = ut_hat * ca + ur_hat * sa;
+  }
+  force_n[0] = fr + u.thrust_n * br;
+  force_n[1] = ft + u.thrust_n * bt;
+}
+
+void FlightModel::Derivatives(const double* x, const Controls& u, double* dx, FlightPoint* point,
+                              std::size_t* hint) const {
+  double force_n[2];
+  Forces(x, u, force_n, point, hint);
+  const double r = planet_.radius_km + x[0];
+  const double to_kms2 = 1.0 / (1000.0 * vehicle_.mass_kg);
+  dx[0] = x[1];
+  dx[1] = x[2] * x[2] / r - planet_.mu_km3_s2 / (r * r) + force_n[0] * to_kms2;
+  dx[2] = -x[1] * x[2] / r + force_n[1] * to_kms2;
+}
+
+}  // namespace titanrl

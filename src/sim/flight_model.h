@@ -1,0 +1,114 @@
+#pragma once
+// The point-mass flight model of chapter 15.2 in polar coordinates (equations 15.1-15.18),
+// as specified by MODEL.md: lift and drag from a drag polar with Mach-dependent induced drag,
+// thrust on the body axis, inverse-square gravity. The optional Newtonian hypersonic model of
+// equation 15.9 is blended in around Mach 4. The model is immutable and shared; all mutable
+// state (integrator memory, table hints) lives with the caller.
+
+#include <cstddef>
+#include <memory>
+#include <string>
+
+#include "sim/atmosphere.h"
+
+namespace titanrl {
+
+/// Central body.
+struct Planet {
+  double mu_km3_s2 = 8978.14;  ///< gravitational parameter GM (Jacobson et al. 2006)
+  double radius_km = 2575.0;   ///< reference radius; altitude h = r - radius_km
+};
+
+/// Direction of the thrust vector.
+enum class ThrustDirection {
+  kBodyAxis,  ///< velocity direction rotated nose-up by alpha (MODEL.md, equation 15.18 level)
+  kBookCode,  ///< the book's released code: rotated the other way (tilts down in level flight)
+};
+ThrustDirection ParseThrustDirection(const std::string& text, const std::string& field);
+std::string ToString(ThrustDirection direction);
+
+/// Newtonian impact-theory aerodynamics (equation 15.9), blended with the drag polar.
+struct HypersonicOptions {
+  bool enabled = false;             ///< off by default, as in the chapter
+  double blend_mach = 4.0;          ///< centre of the blend
+  double blend_width_mach = 0.5;    ///< weight = 0.5 (1 + tanh((M - blend_mach) / width))
+  double cd_pi = 0.001;             ///< C_D_pi of equation 15.9
+  double reference_length_m = 0.0;  ///< Reynolds-number length; 0 = mean chord sqrt(s / AR)
+};
+
+/// Vehicle parameters (MODEL.md defaults).
+struct VehicleParams {
+  double mass_kg = 2000.0;
+  double wetted_area_m2 = 10.0;
+  double cd0 = 0.006;
+  double aspect_ratio = 1.7;
+  double oswald_efficiency = 0.8;
+  double cl_alpha_per_rad = 6.283185307179586;  ///< 2 pi, flat plate
+  ThrustDirection thrust_direction = ThrustDirection::kBodyAxis;
+  HypersonicOptions hypersonic;
+};
+
+/// Validates vehicle parameters; throws InputError naming the field.
+void Validate(const VehicleParams& vehicle);
+void Validate(const Planet& planet);
+
+/// Control inputs, held constant over an interval.
+struct Controls {
+  double alpha_rad = 0.0;  ///< angle of attack
+  double thrust_n = 0.0;   ///< thrust magnitude
+};
+
+/// Derived quantities at one state (the figures of merit of MODEL.md).
+struct FlightPoint {
+  double density_kgm3 = 0.0;
+  double temperature_k = 0.0;
+  double speed_of_sound_ms = 0.0;
+  double speed_ms = 0.0;
+  double mach = 0.0;
+  double dynamic_pressure_pa = 0.0;
+  double heating_rate = 0.0;  ///< sqrt(rho) v^3, rho kg/m^3, v m/s (equation 15.22)
+  double stagnation_temperature_k = 0.0;
+};
+
+/// Recovery factor and ratio of specific heats of the stagnation temperature (equation 15.21).
+inline constexpr double kRecoveryFactor = 0.88;
+inline constexpr double kGamma = 1.4;
+
+/// Everything the right-hand side needs, immutable once built.
+class FlightModel {
+ public:
+  FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere, VehicleParams vehicle);
+
+  /// State derivative of x = [h km, ur km/s, ut km/s] (altitude rather than radius, so that the
+  /// integrator's tolerances hold millimetres near the ground). Writes dx[3]; optionally the
+  /// flight point. `hint` caches the atmosphere interval (may be null).
+  void Derivatives(const double* x, const Controls& u, double* dx, FlightPoint* point,
+                   std::size_t* hint) const;
+
+  /// Aerodynamic and thrust force in N, radial and tangential components, at state x.
+  void Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
+              std::size_t* hint) const;
+
+  /// Figures of merit at state x (no forces).
+  FlightPoint Point(const double* x, std::size_t* hint = nullptr) const;
+
+  /// Induced-drag factor k(M) (MODEL.md).
+  double InducedDragFactor(double mach) const;
+
+  /// Circular-orbit speed at altitude (km/s).
+  double CircularSpeedKms(double altitude_km) const;
+
+  const Planet& planet() const { return planet_; }
+  const Atmosphere& atmosphere() const { return *atmosphere_; }
+  std::shared_ptr<const Atmosphere> atmosphere_ptr() const { return atmosphere_; }
+  const VehicleParams& vehicle() const { return vehicle_; }
+
+ private:
+  Planet planet_;
+  std::shared_ptr<const Atmosphere> atmosphere_;
+  VehicleParams vehicle_;
+  double k0_;                   // 1 / (pi e AR)
+  double reference_length_m_;   // for the hypersonic Reynolds number
+};
+
+}  // namespace titanrl

@@ -1,0 +1,390 @@
+#include "sim/simulator.h"
+
+#include <cvodes/cvodes.h>
+#include <nvector/nvector_serial.h>
+#include <sundials/sundials_context.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
+#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+
+IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field) {
+  if (text == "adams") return IntegratorMethod::kAdams;
+  if (text == "bdf") return IntegratorMethod::kBdf;
+  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"adams\" or \"bdf\""));
+}
+
+std::string ToString(IntegratorMethod method) {
+  return method == IntegratorMethod::kAdams ? "adams" : "bdf";
+}
+
+void Validate(const IntegratorOptions& o) {
+  Require(std::isfinite(o.rtol) && o.rtol > 0.0 && o.rtol < 1.0, "integrator.rtol", o.rtol,
+          "must be in (0, 1)");
+  Require(std::isfinite(o.atol_altitude_km) && o.atol_altitude_km > 0.0,
+          "integrator.atol_altitude_km", o.atol_altitude_km, "must be finite and > 0");
+  Require(std::isfinite(o.atol_speed_kms) && o.atol_speed_kms > 0.0, "integrator.atol_speed_kms",
+          o.atol_speed_kms, "must be finite and > 0");
+  Require(o.max_steps > 0, "integrator.max_steps", o.max_steps, "must be > 0");
+  Require(std::isfinite(o.max_step_s) && o.max_step_s >= 0.0, "integrator.max_step_s",
+          o.max_step_s, "must be finite and >= 0 (0 = unlimited)");
+}
+
+State CircularOrbit(const FlightModel& model, double altitude_km) {
+  Require(std::isfinite(altitude_km) && altitude_km >= 0.0, "initial altitude_km", altitude_km,
+          "must be finite and >= 0");
+  return {altitude_km, 0.0, model.CircularSpeedKms(altitude_km)};
+}
+
+std::string ToString(SimStatus status) {
+  switch (status) {
+    case SimStatus::kRunning: return "running";
+    case SimStatus::kTouchdown: return "touchdown";
+    case SimStatus::kTimeLimit: return "time_limit";
+    case SimStatus::kStepLimit: return "step_limit";
+    case SimStatus::kNonFinite: return "non_finite_state";
+    case SimStatus::kIntegratorFailure: return "integrator_failure";
+  }
+  return "unknown";
+}
+
+double TrajectoryRecorder::NextSampleTime() const {
+  if (interval_s_ <= 0.0) return std::numeric_limits<double>::infinity();
+  return static_cast<double>(next_index_) * interval_s_;
+}
+
+void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
+                                const FlightPoint& point, bool final) {
+  // avoid a duplicate when the final point coincides with the last sample
+  if (final && !samples_.empty() && samples_.back().t_s == t_s) samples_.pop_back();
+  samples_.push_back({t_s, x, u, point});
+  if (interval_s_ > 0.0) {
+    while (static_cast<double>(next_index_) * interval_s_ <= t_s) ++next_index_;
+  }
+}
+
+// SUNDIALS objects owned by one simulator, created once.
+struct Simulator::Sundials {
+  SUNContext ctx = nullptr;
+  void* cvode = nullptr;
+  N_Vector y = nullptr, yq = nullptr, atol = nullptr, scratch = nullptr, scratch_q = nullptr;
+  SUNNonlinearSolver nls = nullptr;
+  SUNMatrix matrix = nullptr;
+  SUNLinearSolver ls = nullptr;
+  ~Sundials() {
+    if (cvode != nullptr) CVodeFree(&cvode);
+    if (nls != nullptr) SUNNonlinSolFree(nls);
+    if (ls != nullptr) SUNLinSolFree(ls);
+    if (matrix != nullptr) SUNMatDestroy(matrix);
+    for (N_Vector v : {y, yq, atol, scratch, scratch_q}) {
+      if (v != nullptr) N_VDestroy(v);
+    }
+    if (ctx != nullptr) SUNContext_Free(&ctx);
+  }
+};
+
+struct SimulatorCallbacks {
+  static int Rhs(realtype, N_Vector y, N_Vector ydot, void* user_data) {
+    auto* sim = static_cast<Simulator*>(user_data);
+    ++sim->rhs_evaluations_;
+    sim->model_->Derivatives(N_VGetArrayPointer(y), sim->u_, N_VGetArrayPointer(ydot), nullptr,
+                             &sim->hint_);
+    return 0;
+  }
+  static int QuadRhs(realtype, N_Vector y, N_Vector yq, void* user_data) {
+    auto* sim = static_cast<Simulator*>(user_data);
+    const FlightPoint p = sim->model_->Point(N_VGetArrayPointer(y), &sim->hint_);
+    double* q = N_VGetArrayPointer(yq);
+    q[0] = p.heating_rate;
+    q[1] = p.dynamic_pressure_pa;
+    q[2] = p.stagnation_temperature_k;
+    return 0;
+  }
+  // g[0] = h (falling through zero is contact); g[1] = ur (rising through zero is a minimum)
+  static int Roots(realtype, N_Vector y, realtype* g, void*) {
+    const double* x = N_VGetArrayPointer(y);
+    g[0] = x[0];
+    g[1] = x[1];
+    return 0;
+  }
+  static void ErrorHandler(int, const char* module, const char* function, char* msg,
+                           void* user_data) {
+    auto* sim = static_cast<Simulator*>(user_data);
+    sim->cvode_error_ = std::string(module) + " " + function + ": " + msg;
+  }
+};
+
+namespace {
+void Check(int flag, const char* what) {
+  if (flag < 0) throw std::runtime_error(std::string("SUNDIALS setup failed in ") + what);
+}
+}  // namespace
+
+Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions options)
+    : model_(std::move(model)), options_(options), sun_(std::make_unique<Sundials>()) {
+  Validate(options_);
+  Sundials& s = *sun_;
+  Check(SUNContext_Create(nullptr, &s.ctx), "SUNContext_Create");
+  s.y = N_VNew_Serial(3, s.ctx);
+  s.yq = N_VNew_Serial(3, s.ctx);
+  s.atol = N_VNew_Serial(3, s.ctx);
+  s.scratch = N_VNew_Serial(3, s.ctx);
+  s.scratch_q = N_VNew_Serial(3, s.ctx);
+  N_VConst(0.0, s.y);
+  N_VConst(0.0, s.yq);
+  double* atol = N_VGetArrayPointer(s.atol);
+  atol[0] = options_.atol_altitude_km;
+  atol[1] = atol[2] = options_.atol_speed_kms;
+
+  const bool adams = options_.method == IntegratorMethod::kAdams;
+  s.cvode = CVodeCreate(adams ? CV_ADAMS : CV_BDF, s.ctx);
+  if (s.cvode == nullptr) throw std::runtime_error("CVodeCreate failed");
+  Check(CVodeInit(s.cvode, SimulatorCallbacks::Rhs, 0.0, s.y), "CVodeInit");
+  Check(CVodeSetUserData(s.cvode, this), "CVodeSetUserData");
+  Check(CVodeSetErrHandlerFn(s.cvode, SimulatorCallbacks::ErrorHandler, this), "ErrHandler");
+  Check(CVodeSVtolerances(s.cvode, options_.rtol, s.atol), "CVodeSVtolerances");
+  if (adams) {
+    s.nls = SUNNonlinSol_FixedPoint(s.y, 0, s.ctx);
+    Check(CVodeSetNonlinearSolver(s.cvode, s.nls), "CVodeSetNonlinearSolver");
+  } else {
+    s.matrix = SUNDenseMatrix(3, 3, s.ctx);
+    s.ls = SUNLinSol_Dense(s.y, s.matrix, s.ctx);
+    Check(CVodeSetLinearSolver(s.cvode, s.ls, s.matrix), "CVodeSetLinearSolver");
+  }
+  Check(CVodeQuadInit(s.cvode, SimulatorCallbacks::QuadRhs, s.yq), "CVodeQuadInit");
+  Check(CVodeRootInit(s.cvode, 2, SimulatorCallbacks::Roots), "CVodeRootInit");
+  int directions[2] = {-1, +1};
+  Check(CVodeSetRootDirection(s.cvode, directions), "CVodeSetRootDirection");
+  Check(CVodeSetNoInactiveRootWarn(s.cvode), "CVodeSetNoInactiveRootWarn");
+  Check(CVodeSetMaxNumSteps(s.cvode, -1), "CVodeSetMaxNumSteps");
+  if (options_.max_step_s > 0.0) Check(CVodeSetMaxStep(s.cvode, options_.max_step_s), "MaxStep");
+}
+
+Simulator::~Simulator() = default;
+
+void Simulator::Reset(double t_s, const State& x) {
+  t_s_ = t_s;
+  x_ = x;
+  integrals_ = {};
+  peaks_ = {};
+  steps_ = 0;
+  rhs_evaluations_ = 0;
+  needs_reinit_ = true;
+  fresh_ = true;
+  message_.clear();
+  UpdatePeaks();
+}
+
+void Simulator::UpdatePeaks() {
+  const FlightPoint p = model_->Point(x_.data(), &hint_);
+  peaks_.heating_rate = std::max(peaks_.heating_rate, p.heating_rate);
+  peaks_.dynamic_pressure_pa = std::max(peaks_.dynamic_pressure_pa, p.dynamic_pressure_pa);
+  peaks_.stagnation_temperature_k =
+      std::max(peaks_.stagnation_temperature_k, p.stagnation_temperature_k);
+}
+
+SimStatus Simulator::Fail(SimStatus status, const std::string& message) {
+  message_ = message;
+  needs_reinit_ = true;
+  return status;
+}
+
+void Simulator::Emit(TrajectoryObserver* observer, double t_from, double t_to) {
+  if (observer == nullptr) return;
+  Sundials& s = *sun_;
+  for (double t = observer->NextSampleTime(); t <= t_to; t = observer->NextSampleTime()) {
+    if (t < t_from) t = t_from;
+    State x;
+    if (CVodeGetDky(s.cvode, t, 0, s.scratch) != CV_SUCCESS) break;
+    const double* y = N_VGetArrayPointer(s.scratch);
+    x = {y[0], y[1], y[2]};
+    observer->Sample(t, x, u_, model_->Point(x.data()), false);
+  }
+}
+
+bool Simulator::FindGrazingContact(double* t_contact) {
+  // the altitude minimum lies below ground: bisect h(t) = 0 on the last step's interpolant
+  // between its start (h > 0, else the h root would have fired) and the minimum
+  Sundials& s = *sun_;
+  double t_now = 0.0, h_last = 0.0;
+  CVodeGetCurrentTime(s.cvode, &t_now);
+  CVodeGetLastStep(s.cvode, &h_last);
+  double lo = std::max(t_now - h_last, t_s_), hi = *t_contact;
+  auto altitude = [&](double t) {
+    CVodeGetDky(s.cvode, t, 0, s.scratch);
+    return N_VGetArrayPointer(s.scratch)[0];
+  };
+  if (altitude(lo) < 0.0) return false;
+  for (int i = 0; i < 200 && hi - lo > 1e-12 * std::max(1.0, std::fabs(hi)); ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (altitude(mid) > 0.0 ? lo : hi) = mid;
+  }
+  *t_contact = hi;
+  return true;
+}
+
+SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObserver* observer) {
+  Sundials& s = *sun_;
+  if (!(t_stop_s > t_s_)) return SimStatus::kRunning;
+  if (!std::isfinite(u.alpha_rad) || !std::isfinite(u.thrust_n)) {
+    return Fail(SimStatus::kNonFinite, "controls are not finite");
+  }
+  // a control switch is a discontinuity of the right-hand side: restart the integrator there
+  if (u.alpha_rad != u_.alpha_rad || u.thrust_n != u_.thrust_n) needs_reinit_ = true;
+  u_ = u;
+  double* y = N_VGetArrayPointer(s.y);
+  if (needs_reinit_) {
+    y[0] = x_[0];
+    y[1] = x_[1];
+    y[2] = x_[2];
+    double* q = N_VGetArrayPointer(s.yq);
+    q[0] = integrals_.heat_load;
+    q[1] = integrals_.dynamic_pressure_pa_s;
+    q[2] = integrals_.stagnation_temperature_k_s;
+    CVodeReInit(s.cvode, t_s_, s.y);
+    CVodeQuadReInit(s.cvode, s.yq);
+    needs_reinit_ = false;
+  }
+  if (fresh_ && observer != nullptr) {
+    observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), false);
+  }
+  fresh_ = false;
+  CVodeSetStopTime(s.cvode, t_stop_s);
+  SimStatus status = SimStatus::kRunning;
+  while (true) {
+    if (steps_ >= options_.max_steps) {
+      return Fail(SimStatus::kStepLimit,
+                  "integrator step limit " + std::to_string(options_.max_steps) + " reached");
+    }
+    double t_ret = t_s_;
+    cvode_error_.clear();
+    const int flag = CVode(s.cvode, t_stop_s, s.y, &t_ret, CV_ONE_STEP);
+    if (flag < 0) {
+      return Fail(SimStatus::kIntegratorFailure,
+                  "CVODES flag " + std::to_string(flag) + (cvode_error_.empty() ? "" : ": ") +
+                      cvode_error_);
+    }
+    ++steps_;
+    if (!std::isfinite(y[0]) || !std::isfinite(y[1]) || !std::isfinite(y[2])) {
+      return Fail(SimStatus::kNonFinite, "state became non-finite at t = " + std::to_string(t_ret));
+    }
+    bool contact = false;
+    if (flag == CV_ROOT_RETURN) {
+      int roots[2] = {0, 0};
+      CVodeGetRootInfo(s.cvode, roots);
+      if (roots[0] != 0) {
+        contact = true;
+      } else if (roots[1] != 0 && y[0] < 0.0) {
+        contact = FindGrazingContact(&t_ret);
+        if (contact) CVodeGetDky(s.cvode, t_ret, 0, s.y);
+      }
+    }
+    Emit(observer, t_s_, contact ? std::nextafter(t_ret, -1.0) : t_ret);
+    t_s_ = t_ret;
+    x_ = {y[0], y[1], y[2]};
+    {
+      double t_q = t_ret;
+      if (contact) {
+        CVodeGetQuadDky(s.cvode, t_ret, 0, s.yq);
+      } else {
+        CVodeGetQuad(s.cvode, &t_q, s.yq);
+      }
+      const double* q = N_VGetArrayPointer(s.yq);
+      integrals_ = {q[0], q[1], q[2]};
+    }
+    UpdatePeaks();
+    if (contact) {
+      status = SimStatus::kTouchdown;
+      needs_reinit_ = true;
+      break;
+    }
+    if (flag == CV_TSTOP_RETURN || t_ret >= t_stop_s) break;
+  }
+  if (observer != nullptr && status == SimStatus::kTouchdown) {
+    observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), true);
+  }
+  return status;
+}
+
+void ControlSchedule::Validate(const std::string& what) const {
+  Require(!start_s.empty(), what, "(empty)", "needs at least one control segment");
+  Require(start_s.size() == controls.size(), what, start_s.size(),
+          "needs one control per start time");
+  for (std::size_t k = 0; k < start_s.size(); ++k) {
+    const std::string row = what + " row " + std::to_string(k + 1);
+    Require(std::isfinite(start_s[k]), row + " t_s", start_s[k], "must be finite");
+    if (k > 0) {
+      Require(start_s[k] > start_s[k - 1], row + " t_s", start_s[k], "times must increase");
+    }
+    Require(std::isfinite(controls[k].alpha_rad), row + " alpha_rad", controls[k].alpha_rad,
+            "must be finite");
+    Require(std::isfinite(controls[k].thrust_n) && controls[k].thrust_n >= 0.0, row + " thrust_n",
+            controls[k].thrust_n, "must be finite and >= 0");
+  }
+}
+
+ControlSegment ControlSchedule::At(double t_s) const {
+  const auto it = std::upper_bound(start_s.begin(), start_s.end(), t_s);
+  std::size_t k = it == start_s.begin() ? 0 : static_cast<std::size_t>(it - start_s.begin()) - 1;
+  ControlSegment seg;
+  seg.controls = controls[k];
+  seg.until_s = k + 1 < start_s.size() ? start_s[k + 1] : std::numeric_limits<double>::infinity();
+  return seg;
+}
+
+ControlLaw MakeScheduleLaw(ControlSchedule schedule) {
+  return [schedule = std::move(schedule)](double t_s, const State&) { return schedule.At(t_s); };
+}
+
+ControlLaw MakeConstantLaw(Controls controls) {
+  return [controls](double, const State&) { return ControlSegment{controls}; };
+}
+
+RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& law, double t_end_s,
+              TrajectoryObserver* observer) {
+  const auto start = std::chrono::steady_clock::now();
+  sim.Reset(t0_s, x0);
+  RunResult result;
+  SimStatus status = SimStatus::kRunning;
+  while (status == SimStatus::kRunning) {
+    if (sim.time_s() >= t_end_s) {
+      status = SimStatus::kTimeLimit;
+      if (observer != nullptr) {
+        observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
+      }
+      break;
+    }
+    const ControlSegment seg = law(sim.time_s(), sim.state());
+    const double stop = std::min(seg.until_s, t_end_s);
+    ++result.control_changes;
+    if (!(stop > sim.time_s())) {
+      status = SimStatus::kIntegratorFailure;
+      result.message = "control law returned a switch time that does not advance time";
+      break;
+    }
+    status = sim.Advance(seg.controls, stop, observer);
+  }
+  if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
+    observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
+  }
+  result.status = status;
+  if (result.message.empty()) result.message = sim.message();
+  result.t_s = sim.time_s();
+  result.x = sim.state();
+  result.integrals = sim.integrals();
+  result.peaks = sim.peaks();
+  result.steps = sim.steps();
+  result.rhs_evaluations = sim.rhs_evaluations();
+  result.wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace titanrl

@@ -1,0 +1,201 @@
+#pragma once
+// Integrates the flight model with SUNDIALS CVODES (variable-order Adams with fixed-point
+// iteration by default, the analogue of the book's ode113; BDF with Newton selectable).
+// Controls are held constant between stop times (no stepping across a switch). Ground
+// contact is exact: CVODES root finding on the altitude, plus roots of ur (altitude minima)
+// so that a grazing dip below the ground inside one step is caught at its first crossing.
+// The heating, dynamic-pressure and stagnation-temperature time integrals are quadratures.
+// One Simulator is reused for any number of trajectories without reallocation.
+
+#include <array>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "sim/flight_model.h"
+
+namespace titanrl {
+
+enum class IntegratorMethod { kAdams, kBdf };
+IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field);
+std::string ToString(IntegratorMethod method);
+
+/// Integrator settings.
+struct IntegratorOptions {
+  IntegratorMethod method = IntegratorMethod::kAdams;  ///< adams (fixed point) or bdf (Newton)
+  double rtol = 1e-8;                                  ///< relative tolerance
+  double atol_altitude_km = 1e-9;                      ///< absolute tolerance on h (1 micrometre)
+  double atol_speed_kms = 1e-10;                       ///< absolute tolerance on ur, ut
+  long max_steps = 2000000;                            ///< integrator steps per trajectory
+  double max_step_s = 0.0;                             ///< largest step; 0 = unlimited
+};
+void Validate(const IntegratorOptions& options);
+
+/// State x = [altitude km, ur km/s, ut km/s].
+using State = std::array<double, 3>;
+
+/// Circular orbit at altitude_km: ur = 0, ut = sqrt(mu / r).
+State CircularOrbit(const FlightModel& model, double altitude_km);
+
+/// How an integration ended.
+enum class SimStatus {
+  kRunning,            ///< reached the requested stop time; can continue
+  kTouchdown,          ///< ground contact (h = 0)
+  kTimeLimit,          ///< reached the trajectory's end time in the air
+  kStepLimit,          ///< more than IntegratorOptions::max_steps steps
+  kNonFinite,          ///< the state became NaN or infinite
+  kIntegratorFailure,  ///< CVODES returned an error
+};
+std::string ToString(SimStatus status);
+
+/// Time integrals along the trajectory (quadratures).
+struct Integrals {
+  double heat_load = 0.0;                   ///< integral of sqrt(rho) v^3 dt
+  double dynamic_pressure_pa_s = 0.0;       ///< integral of q dt
+  double stagnation_temperature_k_s = 0.0;  ///< integral of T0 dt
+};
+
+/// Largest values seen at the integrator's step points.
+struct Peaks {
+  double heating_rate = 0.0;
+  double dynamic_pressure_pa = 0.0;
+  double stagnation_temperature_k = 0.0;
+};
+
+/// Receives samples along a trajectory.
+class TrajectoryObserver {
+ public:
+  virtual ~TrajectoryObserver() = default;
+  /// Next time at which a sample is wanted (+inf for none).
+  virtual double NextSampleTime() const = 0;
+  /// A sample at time t_s; `final` marks the trajectory's last point.
+  virtual void Sample(double t_s, const State& x, const Controls& u, const FlightPoint& point,
+                      bool final) = 0;
+};
+
+/// One sampled point.
+struct TrajectorySample {
+  double t_s;
+  State x;
+  Controls u;
+  FlightPoint point;
+};
+
+/// Records samples every interval_s (0 = every call of Sample with a final point only).
+class TrajectoryRecorder : public TrajectoryObserver {
+ public:
+  explicit TrajectoryRecorder(double interval_s) : interval_s_(interval_s) {}
+  double NextSampleTime() const override;
+  void Sample(double t_s, const State& x, const Controls& u, const FlightPoint& point,
+              bool final) override;
+  const std::vector<TrajectorySample>& samples() const { return samples_; }
+  void Clear() { samples_.clear(); next_index_ = 0; }
+
+ private:
+  double interval_s_;
+  long next_index_ = 0;
+  std::vector<TrajectorySample> samples_;
+};
+
+/// The reusable integrator.
+class Simulator {
+ public:
+  Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions options);
+  ~Simulator();
+  Simulator(const Simulator&) = delete;
+  Simulator& operator=(const Simulator&) = delete;
+
+  /// Starts a new trajectory at (t_s, x): integrals, peaks and counters are zeroed.
+  void Reset(double t_s, const State& x);
+
+  /// Integrates with constant controls until t_stop_s or ground contact. Returns kRunning at
+  /// t_stop_s, kTouchdown at contact (time and state exactly there), or a failure status.
+  SimStatus Advance(const Controls& u, double t_stop_s, TrajectoryObserver* observer = nullptr);
+
+  double time_s() const { return t_s_; }
+  const State& state() const { return x_; }
+  const Integrals& integrals() const { return integrals_; }
+  const Peaks& peaks() const { return peaks_; }
+  const Controls& controls() const { return u_; }
+  long steps() const { return steps_; }
+  long rhs_evaluations() const { return rhs_evaluations_; }
+  const std::string& message() const { return message_; }
+  const FlightModel& model() const { return *model_; }
+  const IntegratorOptions& options() const { return options_; }
+
+  /// Figures of merit at the current state.
+  FlightPoint PointNow() const { return model_->Point(x_.data()); }
+
+ private:
+  friend struct SimulatorCallbacks;
+  void Emit(TrajectoryObserver* observer, double t_from, double t_to);
+  bool FindGrazingContact(double* t_contact);
+  void UpdatePeaks();
+  SimStatus Fail(SimStatus status, const std::string& message);
+
+  std::shared_ptr<const FlightModel> model_;
+  IntegratorOptions options_;
+  struct Sundials;
+  std::unique_ptr<Sundials> sun_;
+
+  double t_s_ = 0.0;
+  State x_{};
+  Controls u_{};
+  Integrals integrals_{};
+  Peaks peaks_{};
+  long steps_ = 0;
+  long rhs_evaluations_ = 0;
+  bool needs_reinit_ = true;
+  bool fresh_ = true;
+  std::size_t hint_ = 0;
+  std::string message_;
+  std::string cvode_error_;
+};
+
+/// A control value held from start time until the next switch.
+struct ControlSegment {
+  Controls controls;
+  double until_s = std::numeric_limits<double>::infinity();  ///< next switch time
+};
+
+/// Chooses the controls at time t_s from the state (schedules and policies).
+using ControlLaw = std::function<ControlSegment(double t_s, const State& x)>;
+
+/// Piecewise-constant controls: controls[k] holds on [start_s[k], start_s[k+1]).
+struct ControlSchedule {
+  std::vector<double> start_s;
+  std::vector<Controls> controls;
+  /// Throws InputError if empty, unsorted, or non-finite.
+  void Validate(const std::string& what) const;
+  ControlSegment At(double t_s) const;
+};
+ControlLaw MakeScheduleLaw(ControlSchedule schedule);
+ControlLaw MakeConstantLaw(Controls controls);
+
+/// Everything reported about one trajectory.
+struct RunResult {
+  SimStatus status = SimStatus::kRunning;
+  std::string message;
+  double t_s = 0.0;  ///< final time (touchdown time at contact)
+  State x{};         ///< final state
+  Integrals integrals;
+  Peaks peaks;
+  long steps = 0;
+  long rhs_evaluations = 0;
+  long control_changes = 0;
+  double wall_time_s = 0.0;
+
+  double vertical_speed_ms() const { return -1000.0 * x[1]; }
+  double horizontal_speed_ms() const { return 1000.0 * x[2]; }
+  double speed_ms() const { return 1000.0 * std::sqrt(x[1] * x[1] + x[2] * x[2]); }
+  double flight_time_s(double t0_s) const { return t_s - t0_s; }
+};
+
+/// Flies from (t0_s, x0) under `law` until touchdown, t_end_s or failure.
+RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& law, double t_end_s,
+              TrajectoryObserver* observer = nullptr);
+
+}  // namespace titanrl

@@ -1,0 +1,41 @@
+#pragma once
+// Headless plots through gnuplot (gnuplot-nox): panels of line series laid out in a grid,
+// written to PNG (pngcairo) or SVG by the output file's extension. Data travel inline as
+// gnuplot datablocks; the image is written to a temporary file and renamed into place.
+
+#include <string>
+#include <vector>
+
+namespace titanrl {
+
+/// One curve.
+struct PlotSeries {
+  std::string title;
+  std::vector<double> x, y;
+  bool right_axis = false;      ///< plot against the y2 axis
+  std::string style = "lines";  ///< gnuplot "with" clause, e.g. "lines lw 2", "points pt 7"
+};
+
+/// One panel (subplot).
+struct PlotPanel {
+  std::string title, x_label, y_label, y2_label;
+  bool log_x = false, log_y = false, log_y2 = false;
+  std::vector<PlotSeries> series;
+};
+
+/// A figure: panels in `columns` columns.
+struct Figure {
+  std::string title;
+  int columns = 1;
+  int width_px = 1200, height_px = 900;
+  std::vector<PlotPanel> panels;
+};
+
+/// Renders the figure to `path` (.png or .svg). Throws InputError for another extension and
+/// std::runtime_error when gnuplot fails or is missing.
+void WriteFigure(const std::string& path, const Figure& figure);
+
+/// True when a gnuplot executable is on PATH.
+bool GnuplotAvailable();
+
+}  // namespace titanrl
