@@ -192,6 +192,7 @@ int RunAtmosphere(const AtmosphereFlags& f) {
   Require(std::isfinite(f.max_altitude_km) && f.max_altitude_km > 0.0, "--max-altitude-km",
           f.max_altitude_km, "must be > 0");
   for (double h : f.altitudes_km) Require(std::isfinite(h), "--altitude-km", h, "must be finite");
+  if (!f.plot.empty()) ValidatePlotPath(f.plot, "--plot");
   std::vector<std::string> names =
       f.table == "all" ? BuiltinAtmosphereTables() : std::vector<std::string>{f.table};
   std::vector<Atmosphere> atmospheres;
@@ -312,9 +313,9 @@ int RunTrim(const TrimFlags& f) {
               << " m/s, thrust " << Fixed(trim.thrust_n, 4) << " N, residual " << std::scientific
               << std::setprecision(3) << trim.residual_ms2 << " m/s^2" << std::defaultfloat
               << (trim.converged ? "" : " (NOT converged: " + trim.message + ")") << "\n";
-    std::cout << "  " << f.duration_s << " s from the trim: " << ToString(run.status)
-              << ", altitude drift " << Fixed(final_drift_m, 6) << " m at the end, "
-              << Fixed(max_drift_m, 6) << " m at most\n";
+    std::cout << "  " << Fixed(f.duration_s, 0) << " s from the trim: " << ToString(run.status)
+              << ", altitude drift " << std::scientific << std::setprecision(3) << final_drift_m
+              << " m at the end, " << max_drift_m << " m at most" << std::defaultfloat << "\n";
     all.push_back({{"altitude_km", h},
                    {"method", ToString(method)},
                    {"alpha_rad", trim.alpha_rad},
@@ -408,6 +409,19 @@ int RunCli(int argc, char** argv) {
       ->check(CLI::IsMember({"png", "svg", "none"}))
       ->capture_default_str();
 
+  if (argc > 1 && argv[1][0] != '-') {
+    bool known = false;
+    std::string names;
+    for (const CLI::App* sub : app.get_subcommands({})) {
+      known |= sub->get_name() == argv[1];
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!known) {
+      std::cerr << "titanrl: error: subcommand = " << argv[1] << ": must be one of " << names
+                << "\n";
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

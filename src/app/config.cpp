@@ -93,6 +93,7 @@ class Section {
     return table_ == nullptr ? nullptr : table_->get(key);
   }
   static std::string Render(const toml::node& node) {
+    if (node.is_string()) return "\"" + *node.value<std::string>() + "\"";
     std::ostringstream out;
     node.visit([&](auto&& v) { out << v; });
     return out.str();

@@ -29,6 +29,7 @@ nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_alt
   j["message"] = r.message;
   j["initial_altitude_km"] = initial_altitude_km;
   j["touchdown"] = r.status == SimStatus::kTouchdown;
+  j["grazing_contact"] = r.grazing_contact;
   j["touchdown_time_s"] = r.status == SimStatus::kTouchdown ? nlohmann::json(r.t_s) : nullptr;
   j["final_time_s"] = r.t_s;
   j["flight_time_s"] = flight_s;

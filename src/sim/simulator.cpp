@@ -13,6 +13,8 @@
 
 #include "util/error.h"
 
+#include <algorithm>
+
 namespace titanrl {
 
 IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field) {
@@ -74,7 +76,8 @@ void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
 struct Simulator::Sundials {
   SUNContext ctx = nullptr;
   void* cvode = nullptr;
-  N_Vector y = nullptr, yq = nullptr, atol = nullptr, scratch = nullptr, scratch_q = nullptr;
+  // y = [h, ur, ut, heat integral, q integral, T0 integral]
+  N_Vector y = nullptr, scratch = nullptr;
   SUNNonlinearSolver nls = nullptr;
   SUNMatrix matrix = nullptr;
   SUNLinearSolver ls = nullptr;
@@ -83,7 +86,7 @@ struct Simulator::Sundials {
     if (nls != nullptr) SUNNonlinSolFree(nls);
     if (ls != nullptr) SUNLinSolFree(ls);
     if (matrix != nullptr) SUNMatDestroy(matrix);
-    for (N_Vector v : {y, yq, atol, scratch, scratch_q}) {
+    for (N_Vector v : {y, scratch}) {
       if (v != nullptr) N_VDestroy(v);
     }
     if (ctx != nullptr) SUNContext_Free(&ctx);
@@ -91,20 +94,41 @@ struct Simulator::Sundials {
 };
 
 struct SimulatorCallbacks {
+  // the flight model plus the integrands of the three time integrals, from one evaluation
   static int Rhs(realtype, N_Vector y, N_Vector ydot, void* user_data) {
     auto* sim = static_cast<Simulator*>(user_data);
     ++sim->rhs_evaluations_;
-    sim->model_->Derivatives(N_VGetArrayPointer(y), sim->u_, N_VGetArrayPointer(ydot), nullptr,
-                             &sim->hint_);
+    double* dx = N_VGetArrayPointer(ydot);
+    FlightPoint p;
+    sim->model_->Derivatives(N_VGetArrayPointer(y), sim->u_, dx, &p, &sim->hint_);
+    dx[3] = p.heating_rate;
+    dx[4] = p.dynamic_pressure_pa;
+    dx[5] = p.stagnation_temperature_k;
+    // peaks over every evaluation point on or above the ground (these lie on the computed
+    // trajectory to within the local error tolerance)
+    if (N_VGetArrayPointer(y)[0] >= 0.0) {
+      Peaks& peaks = sim->peaks_;
+      peaks.heating_rate = std::max(peaks.heating_rate, p.heating_rate);
+      peaks.dynamic_pressure_pa = std::max(peaks.dynamic_pressure_pa, p.dynamic_pressure_pa);
+      peaks.stagnation_temperature_k =
+          std::max(peaks.stagnation_temperature_k, p.stagnation_temperature_k);
+    }
     return 0;
   }
-  static int QuadRhs(realtype, N_Vector y, N_Vector yq, void* user_data) {
+  // Error weights of the flight states as CVODES's scalar-rtol / vector-atol rule would give
+  // for a 3-vector (the sqrt(2) undoes the WRMS norm's division by 6 instead of 3); the
+  // integrals get weight 0: they follow the states without steering the step size, exactly
+  // as CVODES quadratures without error control, at half the vector-operation overhead.
+  static int ErrorWeights(N_Vector y, N_Vector ewt, void* user_data) {
     auto* sim = static_cast<Simulator*>(user_data);
-    const FlightPoint p = sim->model_->Point(N_VGetArrayPointer(y), &sim->hint_);
-    double* q = N_VGetArrayPointer(yq);
-    q[0] = p.heating_rate;
-    q[1] = p.dynamic_pressure_pa;
-    q[2] = p.stagnation_temperature_k;
+    const double* x = N_VGetArrayPointer(y);
+    double* w = N_VGetArrayPointer(ewt);
+    const IntegratorOptions& o = sim->options_;
+    constexpr double kSqrt2 = 1.4142135623730951;
+    w[0] = kSqrt2 / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
+    w[1] = kSqrt2 / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
+    w[2] = kSqrt2 / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
+    w[3] = w[4] = w[5] = 0.0;
     return 0;
   }
   // g[0] = h (falling through zero is contact); g[1] = ur (rising through zero is a minimum)
@@ -132,33 +156,24 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
   Validate(options_);
   Sundials& s = *sun_;
   Check(SUNContext_Create(nullptr, &s.ctx), "SUNContext_Create");
-  s.y = N_VNew_Serial(3, s.ctx);
-  s.yq = N_VNew_Serial(3, s.ctx);
-  s.atol = N_VNew_Serial(3, s.ctx);
-  s.scratch = N_VNew_Serial(3, s.ctx);
-  s.scratch_q = N_VNew_Serial(3, s.ctx);
+  s.y = N_VNew_Serial(6, s.ctx);
+  s.scratch = N_VNew_Serial(6, s.ctx);
   N_VConst(0.0, s.y);
-  N_VConst(0.0, s.yq);
-  double* atol = N_VGetArrayPointer(s.atol);
-  atol[0] = options_.atol_altitude_km;
-  atol[1] = atol[2] = options_.atol_speed_kms;
-
   const bool adams = options_.method == IntegratorMethod::kAdams;
   s.cvode = CVodeCreate(adams ? CV_ADAMS : CV_BDF, s.ctx);
   if (s.cvode == nullptr) throw std::runtime_error("CVodeCreate failed");
   Check(CVodeInit(s.cvode, SimulatorCallbacks::Rhs, 0.0, s.y), "CVodeInit");
   Check(CVodeSetUserData(s.cvode, this), "CVodeSetUserData");
   Check(CVodeSetErrHandlerFn(s.cvode, SimulatorCallbacks::ErrorHandler, this), "ErrHandler");
-  Check(CVodeSVtolerances(s.cvode, options_.rtol, s.atol), "CVodeSVtolerances");
+  Check(CVodeWFtolerances(s.cvode, SimulatorCallbacks::ErrorWeights), "CVodeWFtolerances");
   if (adams) {
     s.nls = SUNNonlinSol_FixedPoint(s.y, 0, s.ctx);
     Check(CVodeSetNonlinearSolver(s.cvode, s.nls), "CVodeSetNonlinearSolver");
   } else {
-    s.matrix = SUNDenseMatrix(3, 3, s.ctx);
+    s.matrix = SUNDenseMatrix(6, 6, s.ctx);
     s.ls = SUNLinSol_Dense(s.y, s.matrix, s.ctx);
     Check(CVodeSetLinearSolver(s.cvode, s.ls, s.matrix), "CVodeSetLinearSolver");
   }
-  Check(CVodeQuadInit(s.cvode, SimulatorCallbacks::QuadRhs, s.yq), "CVodeQuadInit");
   Check(CVodeRootInit(s.cvode, 2, SimulatorCallbacks::Roots), "CVodeRootInit");
   int directions[2] = {-1, +1};
   Check(CVodeSetRootDirection(s.cvode, directions), "CVodeSetRootDirection");
@@ -178,6 +193,7 @@ void Simulator::Reset(double t_s, const State& x) {
   rhs_evaluations_ = 0;
   needs_reinit_ = true;
   fresh_ = true;
+  grazing_contact_ = false;
   message_.clear();
   UpdatePeaks();
 }
@@ -194,19 +210,6 @@ SimStatus Simulator::Fail(SimStatus status, const std::string& message) {
   message_ = message;
   needs_reinit_ = true;
   return status;
-}
-
-void Simulator::Emit(TrajectoryObserver* observer, double t_from, double t_to) {
-  if (observer == nullptr) return;
-  Sundials& s = *sun_;
-  for (double t = observer->NextSampleTime(); t <= t_to; t = observer->NextSampleTime()) {
-    if (t < t_from) t = t_from;
-    State x;
-    if (CVodeGetDky(s.cvode, t, 0, s.scratch) != CV_SUCCESS) break;
-    const double* y = N_VGetArrayPointer(s.scratch);
-    x = {y[0], y[1], y[2]};
-    observer->Sample(t, x, u_, model_->Point(x.data()), false);
-  }
 }
 
 bool Simulator::FindGrazingContact(double* t_contact) {
@@ -244,12 +247,11 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     y[0] = x_[0];
     y[1] = x_[1];
     y[2] = x_[2];
-    double* q = N_VGetArrayPointer(s.yq);
-    q[0] = integrals_.heat_load;
-    q[1] = integrals_.dynamic_pressure_pa_s;
-    q[2] = integrals_.stagnation_temperature_k_s;
+    y[3] = integrals_.heat_load;
+    y[4] = integrals_.dynamic_pressure_pa_s;
+    y[5] = integrals_.stagnation_temperature_k_s;
     CVodeReInit(s.cvode, t_s_, s.y);
-    CVodeQuadReInit(s.cvode, s.yq);
+    steps_at_reinit_ = steps_;
     needs_reinit_ = false;
   }
   if (fresh_ && observer != nullptr) {
@@ -259,19 +261,25 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   CVodeSetStopTime(s.cvode, t_stop_s);
   SimStatus status = SimStatus::kRunning;
   while (true) {
-    if (steps_ >= options_.max_steps) {
+    // integrate to the next sample time or the stop time; CVODES interpolates to it
+    const double next_sample = observer != nullptr ? observer->NextSampleTime() : t_stop_s;
+    const double t_out = next_sample > t_s_ ? std::min(next_sample, t_stop_s) : t_stop_s;
+    CVodeSetMaxNumSteps(s.cvode, std::max(1L, options_.max_steps - steps_));
+    double t_ret = t_s_;
+    cvode_error_.clear();
+    const int flag = CVode(s.cvode, t_out, s.y, &t_ret, CV_NORMAL);
+    long nst = 0;
+    CVodeGetNumSteps(s.cvode, &nst);
+    steps_ = steps_at_reinit_ + nst;
+    if (flag == CV_TOO_MUCH_WORK) {
       return Fail(SimStatus::kStepLimit,
                   "integrator step limit " + std::to_string(options_.max_steps) + " reached");
     }
-    double t_ret = t_s_;
-    cvode_error_.clear();
-    const int flag = CVode(s.cvode, t_stop_s, s.y, &t_ret, CV_ONE_STEP);
     if (flag < 0) {
       return Fail(SimStatus::kIntegratorFailure,
                   "CVODES flag " + std::to_string(flag) + (cvode_error_.empty() ? "" : ": ") +
                       cvode_error_);
     }
-    ++steps_;
     if (!std::isfinite(y[0]) || !std::isfinite(y[1]) || !std::isfinite(y[2])) {
       return Fail(SimStatus::kNonFinite, "state became non-finite at t = " + std::to_string(t_ret));
     }
@@ -282,31 +290,34 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
       if (roots[0] != 0) {
         contact = true;
       } else if (roots[1] != 0 && y[0] < 0.0) {
+        // CVODES's root search over a step with an ur sign change also watches h, so this
+        // is only a fallback for a crossing its search could not bracket
         contact = FindGrazingContact(&t_ret);
         if (contact) CVodeGetDky(s.cvode, t_ret, 0, s.y);
       }
+      if (contact) {
+        // grazing: the step that holds the contact ends above ground again, so only the
+        // altitude-minimum root (ur = 0) made the root search look inside it
+        double t_end = t_ret;
+        CVodeGetCurrentTime(s.cvode, &t_end);
+        CVodeGetDky(s.cvode, t_end, 0, s.scratch);
+        grazing_contact_ = N_VGetArrayPointer(s.scratch)[0] > 0.0;
+      }
     }
-    Emit(observer, t_s_, contact ? std::nextafter(t_ret, -1.0) : t_ret);
     t_s_ = t_ret;
     x_ = {y[0], y[1], y[2]};
-    {
-      double t_q = t_ret;
-      if (contact) {
-        CVodeGetQuadDky(s.cvode, t_ret, 0, s.yq);
-      } else {
-        CVodeGetQuad(s.cvode, &t_q, s.yq);
-      }
-      const double* q = N_VGetArrayPointer(s.yq);
-      integrals_ = {q[0], q[1], q[2]};
-    }
-    UpdatePeaks();
     if (contact) {
       status = SimStatus::kTouchdown;
       needs_reinit_ = true;
       break;
     }
-    if (flag == CV_TSTOP_RETURN || t_ret >= t_stop_s) break;
+    if (flag == CV_ROOT_RETURN) continue;  // an altitude minimum in the air
+    if (observer != nullptr && t_ret == next_sample) {
+      observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), false);
+    }
+    if (t_ret >= t_stop_s) break;
   }
+  integrals_ = {y[3], y[4], y[5]};
   if (observer != nullptr && status == SimStatus::kTouchdown) {
     observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), true);
   }
@@ -381,6 +392,7 @@ RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& la
   result.integrals = sim.integrals();
   result.peaks = sim.peaks();
   result.steps = sim.steps();
+  result.grazing_contact = sim.grazing_contact();
   result.rhs_evaluations = sim.rhs_evaluations();
   result.wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

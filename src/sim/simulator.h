@@ -28,7 +28,7 @@ struct IntegratorOptions {
   IntegratorMethod method = IntegratorMethod::kAdams;  ///< adams (fixed point) or bdf (Newton)
   double rtol = 1e-8;                                  ///< relative tolerance
   double atol_altitude_km = 1e-9;                      ///< absolute tolerance on h (1 micrometre)
-  double atol_speed_kms = 1e-10;                       ///< absolute tolerance on ur, ut
+  double atol_speed_kms = 1e-8;                        ///< absolute tolerance on ur, ut (1e-5 m/s)
   long max_steps = 2000000;                            ///< integrator steps per trajectory
   double max_step_s = 0.0;                             ///< largest step; 0 = unlimited
 };
@@ -58,7 +58,7 @@ struct Integrals {
   double stagnation_temperature_k_s = 0.0;  ///< integral of T0 dt
 };
 
-/// Largest values seen at the integrator's step points.
+/// Largest values at the integrator's evaluation points on or above ground.
 struct Peaks {
   double heating_rate = 0.0;
   double dynamic_pressure_pa = 0.0;
@@ -120,6 +120,9 @@ class Simulator {
   const Integrals& integrals() const { return integrals_; }
   const Peaks& peaks() const { return peaks_; }
   const Controls& controls() const { return u_; }
+  /// True when the last touchdown was a grazing contact: the integrator step that holds it
+  /// starts and ends above ground, so only the altitude-minimum root (ur = 0) revealed it.
+  bool grazing_contact() const { return grazing_contact_; }
   long steps() const { return steps_; }
   long rhs_evaluations() const { return rhs_evaluations_; }
   const std::string& message() const { return message_; }
@@ -131,7 +134,6 @@ class Simulator {
 
  private:
   friend struct SimulatorCallbacks;
-  void Emit(TrajectoryObserver* observer, double t_from, double t_to);
   bool FindGrazingContact(double* t_contact);
   void UpdatePeaks();
   SimStatus Fail(SimStatus status, const std::string& message);
@@ -147,10 +149,12 @@ class Simulator {
   Integrals integrals_{};
   Peaks peaks_{};
   long steps_ = 0;
+  long steps_at_reinit_ = 0;
   long rhs_evaluations_ = 0;
   bool needs_reinit_ = true;
   bool fresh_ = true;
   std::size_t hint_ = 0;
+  bool grazing_contact_ = false;
   std::string message_;
   std::string cvode_error_;
 };
@@ -186,6 +190,7 @@ struct RunResult {
   long steps = 0;
   long rhs_evaluations = 0;
   long control_changes = 0;
+  bool grazing_contact = false;  ///< touchdown found at an altitude minimum inside a step
   double wall_time_s = 0.0;
 
   double vertical_speed_ms() const { return -1000.0 * x[1]; }

@@ -32,6 +32,11 @@ std::string Extension(const std::string& path) {
 
 }  // namespace
 
+void ValidatePlotPath(const std::string& path, const std::string& field) {
+  const std::string ext = Extension(path);
+  Require(ext == ".png" || ext == ".svg", field, path, "extension must be .png or .svg");
+}
+
 bool GnuplotAvailable() { return std::system("command -v gnuplot >/dev/null 2>&1") == 0; }
 
 void WriteFigure(const std::string& path, const Figure& fig) {
@@ -45,7 +50,7 @@ void WriteFigure(const std::string& path, const Figure& fig) {
     gp << "set terminal svg noenhanced size " << fig.width_px << "," << fig.height_px
        << " font 'Sans,10' background rgb 'white'\n";
   } else {
-    throw InputError(FieldMessage("plot file", path, "extension must be .png or .svg"));
+    ValidatePlotPath(path, "plot file");
   }
   const std::string tmp = TemporarySibling(path) + ext;
   gp << "set output " << Quote(tmp) << "\n";

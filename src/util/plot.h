@@ -35,6 +35,9 @@ struct Figure {
 /// std::runtime_error when gnuplot fails or is missing.
 void WriteFigure(const std::string& path, const Figure& figure);
 
+/// Throws InputError naming `field` unless path ends in .png or .svg.
+void ValidatePlotPath(const std::string& path, const std::string& field);
+
 /// True when a gnuplot executable is on PATH.
 bool GnuplotAvailable();
 

@@ -1,0 +1,126 @@
+// End-to-end tests of the titanrl executable: exit codes, one-line errors, outputs.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "../test_util.h"
+
+namespace titanrl {
+namespace {
+
+struct Output {
+  int exit_code;
+  std::string text;  // stdout and stderr
+};
+
+Output RunTitanrl(const std::string& args) {
+  const std::string command = std::string(TITANRL_BINARY) + " " + args + " 2>&1";
+  FILE* pipe = ::popen(command.c_str(), "r");
+  std::string text;
+  std::array<char, 4096> buffer{};
+  while (pipe != nullptr && std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) {
+    text += buffer.data();
+  }
+  const int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
+}
+
+// A bad input: exit code 2 and exactly one line of error naming the problem.
+void ExpectBadInput(const std::string& args, const std::string& fragment) {
+  const Output out = RunTitanrl(args);
+  EXPECT_EQ(out.exit_code, 2) << args << "\n" << out.text;
+  EXPECT_NE(out.text.find(fragment), std::string::npos) << args << "\n" << out.text;
+  EXPECT_EQ(std::count(out.text.begin(), out.text.end(), '\n'), 1) << out.text;
+}
+
+TEST(CliTest, HelpExplainsEverySubcommand) {
+  const Output out = RunTitanrl("--help");
+  EXPECT_EQ(out.exit_code, 0);
+  for (const char* sub : {"atmosphere", "simulate", "land", "trim"}) {
+    EXPECT_NE(out.text.find(sub), std::string::npos) << sub;
+  }
+  const Output sim = RunTitanrl("simulate --help");
+  EXPECT_EQ(sim.exit_code, 0);
+  EXPECT_NE(sim.text.find("--altitude-km"), std::string::npos);
+  EXPECT_NE(sim.text.find("deg"), std::string::npos);
+}
+
+TEST(CliTest, BadInputsGiveOneLineAndExitCode2) {
+  testing::TempDir dir;
+  const std::string out = " --out " + dir.path() + "/o";
+  ExpectBadInput("simulate --config /nonexistent.toml" + out,
+                 "--config = /nonexistent.toml: file does not exist");
+  ExpectBadInput("simulate --config " + dir.Write("u.toml", "[vehicle]\nwingspan_m = 3\n") + out,
+                 "vehicle.wingspan_m = 3: unknown key");
+  ExpectBadInput("simulate --config " + dir.Write("m.toml", "[vehicle]\nmass_kg = -5\n") + out,
+                 "vehicle.mass_kg = -5: must be finite and > 0");
+  const std::string header = "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n";
+  ExpectBadInput("simulate --table " + dir.Write("nan.csv", header + "0,5,90,190\n10,nan,80,180\n") + out,
+                 "density_kgm3 = nan: must be finite and > 0");
+  ExpectBadInput("simulate --table " + dir.Write("uns.csv", header + "0,5,90,190\n20,3,80,180\n10,4,80,180\n") + out,
+                 "strictly increasing");
+  ExpectBadInput("simulate --alpha-deg 95" + out, "--alpha-deg = 95: must be in [-90, 90] deg");
+  ExpectBadInput("simulate --t-end-s 0" + out, "--t-end-s = 0: must be finite and > 0");
+  ExpectBadInput("simulate --t-end-s -3" + out, "--t-end-s = -3: must be finite and > 0");
+  ExpectBadInput("simulate --altitude-km abc" + out, "--altitude-km");
+  ExpectBadInput("simulate --method rk4" + out, "--method = \"rk4\": must be \"adams\" or \"bdf\"");
+  ExpectBadInput("simulate --controls " + dir.Write("c.csv", "t,a,f\n0,0,0\n") + out,
+                 "must be exactly t_s,alpha_rad,thrust_n");
+  ExpectBadInput("atmosphere --table jupiter", "atmosphere.table = \"jupiter\"");
+  ExpectBadInput("atmosphere --plot " + dir.path() + "/a.pdf", "extension must be .png or .svg");
+  ExpectBadInput("trim --wetted-area-m2 -1", "--wetted-area-m2 = -1: must be finite and > 0");
+  ExpectBadInput("frobnicate", "frobnicate");
+  // nothing was written for the failed runs
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/o/summary.json"));
+}
+
+TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("land --out " + dir.path() + " --plot-format svg");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  std::ifstream in(dir.path() + "/summary.json");
+  const nlohmann::json s = nlohmann::json::parse(in);
+  EXPECT_EQ(s["status"], "touchdown");
+  EXPECT_GT(s["touchdown_time_s"].get<double>(), 900.0);
+  EXPECT_LT(s["touchdown_time_s"].get<double>(), 1000.0);
+  for (const char* key : {"vertical_speed_ms", "horizontal_speed_ms", "speed_ms", "mean_heating_rate",
+                          "mean_dynamic_pressure_pa", "mean_stagnation_temperature_k",
+                          "peak_heating_rate", "peak_dynamic_pressure_pa", "rhs_evaluations",
+                          "wall_time_s", "heat_load"}) {
+    EXPECT_TRUE(s.contains(key)) << key;
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/trajectory.svg"));
+  std::ifstream csv(dir.path() + "/trajectory.csv");
+  std::string line, last;
+  std::getline(csv, line);
+  EXPECT_EQ(line, "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
+                  "stagnation_temperature_k,alpha_rad,thrust_n");
+  while (std::getline(csv, line)) last = line;
+  std::istringstream fields(last);
+  double t = 0.0, h = 1.0;
+  char comma = 0;
+  fields >> t >> comma >> h;
+  EXPECT_NEAR(t, s["touchdown_time_s"].get<double>(), 1e-6);
+  EXPECT_NEAR(h, 0.0, 1e-9);
+}
+
+TEST(CliTest, ControlsCsvReplaysASchedule) {
+  testing::TempDir dir;
+  const std::string csv = dir.Write("c.csv", "t_s,alpha_rad,thrust_n\n0,0,0\n200,0.2,100\n");
+  const Output out =
+      RunTitanrl("simulate --altitude-km 100 --controls " + csv + " --out " + dir.path() + "/r --plot-format none");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  std::ifstream in(dir.path() + "/r/summary.json");
+  const nlohmann::json s = nlohmann::json::parse(in);
+  EXPECT_EQ(s["status"], "touchdown");
+  EXPECT_EQ(s["control_intervals"], 2);
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -1,0 +1,86 @@
+#include "app/config.h"
+
+#include <gtest/gtest.h>
+
+#include "../test_util.h"
+#include "util/error.h"
+
+namespace titanrl {
+namespace {
+
+std::string ErrorOf(const std::string& toml) {
+  try {
+    ParseConfig(toml, "test.toml");
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(ConfigTest, DefaultsValidateAndEqualDefaultToml) {
+  Config defaults;
+  EXPECT_NO_THROW(Validate(defaults));
+  Config file = LoadConfig(testing::SourcePath("configs/default.toml"));
+  file.source = defaults.source;
+  EXPECT_EQ(ToToml(file), ToToml(defaults));
+}
+
+TEST(ConfigTest, BookConfigReproducesTheReleasedCode) {
+  const Config book = LoadConfig(testing::SourcePath("configs/book.toml"));
+  EXPECT_DOUBLE_EQ(book.planet.mu_km3_s2, 9142.117);
+  EXPECT_EQ(book.atmosphere.density_interpolation, DensityInterpolation::kLinear);
+  EXPECT_EQ(book.vehicle.thrust_direction, ThrustDirection::kBookCode);
+  EXPECT_NO_THROW(BuildFlightModel(book));
+}
+
+TEST(ConfigTest, BookLandingMatchesTheReleasedCodesRun) {
+  // BOOK_FACTS.md: the released Landing script touches down after about 906 s at about
+  // 99 m/s down and 11 m/s along
+  const Config book = LoadConfig(testing::SourcePath("configs/book.toml"));
+  const auto model = BuildFlightModel(book);
+  Simulator sim(model, book.integrator);
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(*model, 100.0), MakeConstantLaw({}), 1e5);
+  ASSERT_EQ(r.status, SimStatus::kTouchdown);
+  EXPECT_NEAR(r.t_s, 906.0, 1.0);
+  EXPECT_NEAR(r.vertical_speed_ms(), 99.0, 1.0);
+  EXPECT_NEAR(r.horizontal_speed_ms(), 11.0, 0.5);
+}
+
+TEST(ConfigTest, RoundTripThroughToml) {
+  Config c;
+  c.vehicle.mass_kg = 1234.5;
+  c.integrator.method = IntegratorMethod::kBdf;
+  const Config back = ParseConfig(ToToml(c), "roundtrip");
+  EXPECT_EQ(back.vehicle.mass_kg, 1234.5);
+  EXPECT_EQ(back.integrator.method, IntegratorMethod::kBdf);
+}
+
+TEST(ConfigTest, ErrorsNameKeyValueAndRule) {
+  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = -5.0\n"), "vehicle.mass_kg = -5: must be finite and > 0");
+  EXPECT_EQ(ErrorOf("[vehicle]\nmas_kg = 5.0\n"), "vehicle.mas_kg = 5.0: unknown key");
+  EXPECT_EQ(ErrorOf("[vehicel]\nmass_kg = 5.0\n").rfind("vehicel = ", 0), 0u);
+  EXPECT_NE(ErrorOf("[simulation]\nalpha_deg = 95.0\n").find("simulation.alpha_deg = 95: must be in [-90, 90] deg"),
+            std::string::npos);
+  EXPECT_EQ(ErrorOf("[simulation]\nt_end_s = 0\n"), "simulation.t_end_s = 0: must be finite and > 0");
+  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = \"heavy\"\n"), "vehicle.mass_kg = \"heavy\": must be a number");
+  EXPECT_EQ(ErrorOf("[atmosphere]\ndensity_interpolation = \"cubic\"\n"),
+            "atmosphere.density_interpolation = \"cubic\": must be \"log\" or \"linear\"");
+  EXPECT_EQ(ErrorOf("[integrator]\nrtol = 2.0\n"), "integrator.rtol = 2: must be in (0, 1)");
+  EXPECT_EQ(ErrorOf("[integrator]\nmax_steps = 1.5\n"), "integrator.max_steps = 1.5: must be an integer");
+  EXPECT_NE(ErrorOf("[vehicle\nmass = 1").find("TOML syntax error"), std::string::npos);
+  EXPECT_NE(ErrorOf("[vehicle.hypersonic]\nenabled = 1\n").find("must be true or false"),
+            std::string::npos);
+}
+
+TEST(ConfigTest, MissingFile) {
+  try {
+    LoadConfig("/nonexistent/config.toml");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "--config = /nonexistent/config.toml: file does not exist or is not a regular file");
+  }
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -1,0 +1,138 @@
+// Google Benchmark of the simulation core. The baseline is a plain CVODES loop in the same
+// process (Adams, fixed point, same tolerances, no quadratures, no root finding, restarts at
+// every control change with CVodeReInit), so results read as ratios on the same machine.
+#include <benchmark/benchmark.h>
+#include <cvodes/cvodes.h>
+#include <nvector/nvector_serial.h>
+#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
+
+#include <cmath>
+
+#include "sim/simulator.h"
+
+namespace titanrl {
+namespace {
+
+constexpr double kAlphaRad = 15.0 * 3.14159265358979323846 / 180.0;
+constexpr double kGlideEndS = 16550.23;  // touchdown time of the 15-degree glide from 300 km
+
+std::shared_ptr<const FlightModel> Model() {
+  static auto model = [] {
+    auto atm = std::make_shared<const Atmosphere>(
+        std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+        DensityInterpolation::kLogLinear);
+    return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+  }();
+  return model;
+}
+
+// 10 s control intervals with a tiny alternation, so that every switch is a real change
+ControlSegment TenSecondLaw(double t_s, const State&) {
+  const long k = static_cast<long>(std::floor(t_s / 10.0 + 1e-9));
+  ControlSegment seg;
+  seg.controls = {kAlphaRad + (k % 2 ? 1e-6 : 0.0), 0.0};
+  seg.until_s = 10.0 * static_cast<double>(k + 1);
+  return seg;
+}
+
+void BM_RightHandSide(benchmark::State& state) {
+  const auto model = Model();
+  double x[3] = {50.0, -0.01, 0.3}, dx[3];
+  std::size_t hint = 0;
+  for (auto _ : state) {
+    model->Derivatives(x, Controls{kAlphaRad, 100.0}, dx, nullptr, &hint);
+    benchmark::DoNotOptimize(dx);
+    x[0] = x[0] > 10.0 ? x[0] - 1e-3 : 50.0;
+  }
+}
+BENCHMARK(BM_RightHandSide);
+
+void BM_GlideToTouchdown(benchmark::State& state) {
+  Simulator sim(Model(), IntegratorOptions{});
+  const State x0 = CircularOrbit(*Model(), 300.0);
+  const ControlLaw law = MakeConstantLaw({kAlphaRad, 0.0});
+  long rhs = 0;
+  for (auto _ : state) {
+    const RunResult r = Fly(sim, 0.0, x0, law, 1.2e5);
+    if (r.status != SimStatus::kTouchdown) state.SkipWithError("no touchdown");
+    rhs = r.rhs_evaluations;
+  }
+  state.counters["rhs_evals"] = static_cast<double>(rhs);
+}
+BENCHMARK(BM_GlideToTouchdown)->Unit(benchmark::kMillisecond);
+
+void BM_GlideWith10sControlChanges(benchmark::State& state) {
+  Simulator sim(Model(), IntegratorOptions{});
+  const State x0 = CircularOrbit(*Model(), 300.0);
+  const ControlLaw law = TenSecondLaw;
+  long rhs = 0;
+  for (auto _ : state) {
+    const RunResult r = Fly(sim, 0.0, x0, law, 1.2e5);
+    if (r.status != SimStatus::kTouchdown) state.SkipWithError("no touchdown");
+    rhs = r.rhs_evaluations;
+  }
+  state.counters["rhs_evals"] = static_cast<double>(rhs);
+}
+BENCHMARK(BM_GlideWith10sControlChanges)->Unit(benchmark::kMillisecond);
+
+// --- the baseline: a plain CVODES loop -----------------------------------------------------
+struct PlainData {
+  const FlightModel* model;
+  Controls u;
+};
+
+int PlainRhs(realtype, N_Vector y, N_Vector ydot, void* data) {
+  auto* d = static_cast<PlainData*>(data);
+  d->model->Derivatives(N_VGetArrayPointer(y), d->u, N_VGetArrayPointer(ydot), nullptr, nullptr);
+  return 0;
+}
+
+void PlainCvode(benchmark::State& state, double interval_s) {
+  SUNContext ctx;
+  SUNContext_Create(nullptr, &ctx);
+  N_Vector y = N_VNew_Serial(3, ctx), atol = N_VNew_Serial(3, ctx);
+  double* a = N_VGetArrayPointer(atol);
+  a[0] = 1e-9;
+  a[1] = a[2] = 1e-8;
+  void* mem = CVodeCreate(CV_ADAMS, ctx);
+  SUNNonlinearSolver nls = SUNNonlinSol_FixedPoint(y, 0, ctx);
+  PlainData data{Model().get(), {kAlphaRad, 0.0}};
+  const State x0 = CircularOrbit(*Model(), 300.0);
+  N_VConst(0.0, y);
+  CVodeInit(mem, PlainRhs, 0.0, y);
+  CVodeSVtolerances(mem, 1e-8, atol);
+  CVodeSetNonlinearSolver(mem, nls);
+  CVodeSetUserData(mem, &data);
+  CVodeSetMaxNumSteps(mem, -1);
+  for (auto _ : state) {
+    double* v = N_VGetArrayPointer(y);
+    v[0] = x0[0];
+    v[1] = x0[1];
+    v[2] = x0[2];
+    double t = 0.0;
+    long k = 0;
+    while (t < kGlideEndS) {
+      const double stop = std::min(kGlideEndS, interval_s * static_cast<double>(k + 1));
+      data.u.alpha_rad = kAlphaRad + (k % 2 ? 1e-6 : 0.0);
+      CVodeReInit(mem, t, y);
+      CVodeSetStopTime(mem, stop);
+      CVode(mem, stop, y, &t, CV_NORMAL);
+      ++k;
+    }
+    benchmark::DoNotOptimize(v[0]);
+  }
+  CVodeFree(&mem);
+  SUNNonlinSolFree(nls);
+  N_VDestroy(y);
+  N_VDestroy(atol);
+  SUNContext_Free(&ctx);
+}
+
+void BM_BaselinePlainCvodeGlide(benchmark::State& state) { PlainCvode(state, 1e9); }
+BENCHMARK(BM_BaselinePlainCvodeGlide)->Unit(benchmark::kMillisecond);
+
+void BM_BaselinePlainCvodeGlide10s(benchmark::State& state) { PlainCvode(state, 10.0); }
+BENCHMARK(BM_BaselinePlainCvodeGlide10s)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace titanrl

@@ -1,0 +1,135 @@
+#include "sim/flight_model.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::shared_ptr<const Atmosphere> BookAtmosphere(double density_scale = 1.0) {
+  return std::make_shared<const Atmosphere>(
+      std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+      DensityInterpolation::kLogLinear, density_scale);
+}
+
+FlightModel Model(VehicleParams vehicle = {}, double density_scale = 1.0) {
+  return FlightModel(Planet{}, BookAtmosphere(density_scale), vehicle);
+}
+
+TEST(FlightModelTest, InducedDragFactorIsContinuousAtMachOne) {
+  const FlightModel m = Model();
+  const double k0 = 1.0 / (kPi * 0.8 * 1.7);
+  EXPECT_DOUBLE_EQ(m.InducedDragFactor(0.5), k0);
+  EXPECT_NEAR(m.InducedDragFactor(1.0), k0, 1e-15);
+  EXPECT_NEAR(m.InducedDragFactor(1.0 + 1e-12), k0, 1e-11);
+  EXPECT_NEAR(m.InducedDragFactor(3.0), 0.25 * std::sqrt(9.0 + 16.0 * k0 * k0 * 3.0 - 1.0), 1e-15);
+}
+
+TEST(FlightModelTest, VacuumFreeFallIsInverseSquareGravity) {
+  const FlightModel m = Model({}, 1e-300);
+  const double x[3] = {500.0, 0.0, 0.0};
+  double dx[3];
+  m.Derivatives(x, Controls{}, dx, nullptr, nullptr);
+  const double r = 2575.0 + 500.0;
+  EXPECT_EQ(dx[0], 0.0);
+  EXPECT_NEAR(dx[1], -8978.14 / (r * r), 1e-18);
+  EXPECT_EQ(dx[2], 0.0);
+}
+
+TEST(FlightModelTest, LevelFlightLiftIsUpAndDragIsBack) {
+  const FlightModel m = Model();
+  const double alpha = 0.1;
+  const double x[3] = {10.0, 0.0, 0.1};  // 100 m/s horizontal
+  double f[2];
+  FlightPoint p;
+  m.Forces(x, Controls{alpha, 0.0}, f, &p, nullptr);
+  const VehicleParams v;
+  const double q = 0.5 * p.density_kgm3 * 100.0 * 100.0;
+  const double cl = v.cl_alpha_per_rad * alpha;
+  const double cd = v.cd0 + m.InducedDragFactor(p.mach) * cl * cl;
+  EXPECT_NEAR(f[0], q * cl * v.wetted_area_m2, 1e-9 * std::fabs(f[0]));
+  EXPECT_NEAR(f[1], -q * cd * v.wetted_area_m2, 1e-9 * std::fabs(f[1]));
+  EXPECT_NEAR(p.dynamic_pressure_pa, q, 1e-12 * q);
+  EXPECT_NEAR(p.heating_rate, std::sqrt(p.density_kgm3) * 1e6, 1e-9 * p.heating_rate);
+  const double mach = 100.0 / p.speed_of_sound_ms;
+  EXPECT_NEAR(p.stagnation_temperature_k, p.temperature_k * (1.0 + 0.5 * 0.88 * 0.4 * mach * mach),
+              1e-9);
+}
+
+TEST(FlightModelTest, ThrustIsOnTheBodyAxis) {
+  const FlightModel m = Model({}, 1e-300);  // no aerodynamics
+  const double alpha = 0.3, thrust = 100.0;
+  // level flight: b = (sin a, cos a), equation 15.18
+  const double level[3] = {10.0, 0.0, 0.2};
+  double f[2];
+  m.Forces(level, Controls{alpha, thrust}, f, nullptr, nullptr);
+  EXPECT_NEAR(f[0], thrust * std::sin(alpha), 1e-12);
+  EXPECT_NEAR(f[1], thrust * std::cos(alpha), 1e-12);
+  // descending flight: thrust makes angle alpha with the velocity, rotated nose-up
+  const double ur = -0.05, ut = 0.12, v = std::hypot(ur, ut);
+  const double diving[3] = {10.0, ur, ut};
+  m.Forces(diving, Controls{alpha, thrust}, f, nullptr, nullptr);
+  EXPECT_NEAR((f[0] * ur + f[1] * ut) / (thrust * v), std::cos(alpha), 1e-12);
+  const double cross = (ut * f[0] - ur * f[1]) / (thrust * v);  // positive = towards "up"
+  EXPECT_NEAR(cross, std::sin(alpha), 1e-12);
+  // the book's released code rotates the other way: thrust tilts down in level flight
+  VehicleParams book;
+  book.thrust_direction = ThrustDirection::kBookCode;
+  const FlightModel mb = Model(book, 1e-300);
+  mb.Forces(level, Controls{alpha, thrust}, f, nullptr, nullptr);
+  EXPECT_NEAR(f[0], -thrust * std::sin(alpha), 1e-12);
+  EXPECT_NEAR(f[1], thrust * std::cos(alpha), 1e-12);
+}
+
+TEST(FlightModelTest, AtRestThereIsNoAerodynamicForce) {
+  const FlightModel m = Model();
+  const double rest[3] = {0.0, 0.0, 0.0};
+  double f[2];
+  m.Forces(rest, Controls{0.2, 50.0}, f, nullptr, nullptr);
+  EXPECT_NEAR(f[0], 50.0 * std::sin(0.2), 1e-12);
+  EXPECT_NEAR(f[1], 50.0 * std::cos(0.2), 1e-12);
+}
+
+TEST(FlightModelTest, HypersonicBlendIsNewtonianAtHighMachAndPolarAtLow) {
+  VehicleParams hyp;
+  hyp.hypersonic.enabled = true;
+  const FlightModel on = Model(hyp), off = Model();
+  const double alpha = 0.2;
+  // subsonic: weight 0.5 (1 + tanh((0.5 - 4) / 0.5)) ~ 1e-6, the polar model holds
+  const double slow[3] = {50.0, 0.0, 0.1};
+  double f_on[2], f_off[2];
+  on.Forces(slow, Controls{alpha, 0.0}, f_on, nullptr, nullptr);
+  off.Forces(slow, Controls{alpha, 0.0}, f_off, nullptr, nullptr);
+  EXPECT_NEAR(f_on[0] / f_off[0], 1.0, 1e-4);
+  // Mach ~ 10: Newtonian lift rho S V^2 sin^2 a cos a (equation 15.9)
+  FlightPoint p;
+  const double fast[3] = {300.0, 0.0, 2.6};
+  on.Forces(fast, Controls{alpha, 0.0}, f_on, &p, nullptr);
+  ASSERT_GT(p.mach, 8.0);
+  const double lift = p.density_kgm3 * 10.0 * p.speed_ms * p.speed_ms * std::pow(std::sin(alpha), 2) *
+                      std::cos(alpha);
+  EXPECT_NEAR(f_on[0] / lift, 1.0, 1e-6);
+  EXPECT_LT(f_on[1], 0.0);
+}
+
+TEST(FlightModelTest, ValidationNamesTheField) {
+  VehicleParams v;
+  v.mass_kg = -5.0;
+  try {
+    Validate(v);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "vehicle.mass_kg = -5: must be finite and > 0");
+  }
+  VehicleParams defaults;
+  EXPECT_NO_THROW(Validate(defaults));
+  EXPECT_NO_THROW(Validate(Planet{}));
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -1,0 +1,234 @@
+#include "sim/simulator.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace titanrl {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kMu = 8978.14, kRadius = 2575.0;
+
+std::shared_ptr<const FlightModel> Model(double density_scale = 1.0) {
+  auto atm = std::make_shared<const Atmosphere>(
+      std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+      DensityInterpolation::kLogLinear, density_scale);
+  return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+}
+
+// a vacuum: density scaled to nothing
+std::shared_ptr<const FlightModel> Vacuum() { return Model(1e-300); }
+
+double Energy(const State& x) {
+  const double r = kRadius + x[0];
+  return 0.5 * (x[1] * x[1] + x[2] * x[2]) - kMu / r;
+}
+
+TEST(SimulatorTest, VacuumCircularOrbitKeepsRadiusAndEnergy) {
+  Simulator sim(Vacuum(), IntegratorOptions{});
+  const State x0 = CircularOrbit(sim.model(), 300.0);
+  const double r0 = kRadius + 300.0;
+  const double period_s = 2.0 * kPi * std::sqrt(r0 * r0 * r0 / kMu);
+  sim.Reset(0.0, x0);
+  TrajectoryRecorder rec(period_s / 50.0);
+  ASSERT_EQ(sim.Advance(Controls{}, 10.0 * period_s, &rec), SimStatus::kRunning);
+  for (const auto& s : rec.samples()) {
+    EXPECT_NEAR((kRadius + s.x[0]) / r0, 1.0, 1e-9) << s.t_s;
+    EXPECT_NEAR(Energy(s.x) / Energy(x0), 1.0, 1e-9) << s.t_s;
+  }
+  EXPECT_NEAR((kRadius + sim.state()[0]) / r0, 1.0, 1e-9);
+}
+
+TEST(SimulatorTest, EccentricOrbitPeriodMatchesKepler) {
+  // start at periapsis 300 km with 5 % above circular speed; after one Kepler period the
+  // state must return to the start (tight tolerances: this checks the model, not rtol)
+  IntegratorOptions tight;
+  tight.rtol = 1e-12;
+  tight.atol_altitude_km = 1e-12;
+  tight.atol_speed_kms = 1e-14;
+  Simulator sim(Vacuum(), tight);
+  State x0 = CircularOrbit(sim.model(), 300.0);
+  x0[2] *= 1.05;
+  const double a = -kMu / (2.0 * Energy(x0));
+  const double period_s = 2.0 * kPi * std::sqrt(a * a * a / kMu);
+  sim.Reset(0.0, x0);
+  ASSERT_EQ(sim.Advance(Controls{}, period_s), SimStatus::kRunning);
+  EXPECT_NEAR(sim.state()[0], x0[0], 1e-6);  // 1 mm after ~3 h
+  EXPECT_NEAR(sim.state()[1], 0.0, 1e-9);
+  EXPECT_NEAR(sim.state()[2], x0[2], 1e-9);
+  // energy over ten periods
+  ASSERT_EQ(sim.Advance(Controls{}, 10.0 * period_s), SimStatus::kRunning);
+  EXPECT_NEAR(Energy(sim.state()) / Energy(x0), 1.0, 1e-9);
+}
+
+TEST(SimulatorTest, BallisticLandingFrom100km) {
+  Simulator sim(Model(), IntegratorOptions{});
+  const RunResult r =
+      Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5);
+  ASSERT_EQ(r.status, SimStatus::kTouchdown);
+  EXPECT_GT(r.t_s, 900.0);
+  EXPECT_LT(r.t_s, 1000.0);
+  EXPECT_NEAR(r.x[0], 0.0, 1e-9);
+  EXPECT_GT(r.vertical_speed_ms(), 50.0);
+}
+
+TEST(SimulatorTest, FifteenDegreeGlideFrom300kmLandsUnder10ms) {
+  Simulator sim(Model(), IntegratorOptions{});
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0),
+                          MakeConstantLaw({15.0 * kPi / 180.0, 0.0}), 1.2e5);
+  ASSERT_EQ(r.status, SimStatus::kTouchdown);
+  EXPECT_NEAR(r.x[0], 0.0, 1e-9);
+  EXPECT_LT(r.speed_ms(), 10.0);
+  EXPECT_GT(r.t_s, 15000.0);
+  EXPECT_LT(r.t_s, 18000.0);
+}
+
+TEST(SimulatorTest, TouchdownTimeAgreesWithBisectionOnSeparateRuns) {
+  // bisect on the flight time limit: below the touchdown time the run ends in the air.
+  // Each run has its own step sequence, so tolerances are tight enough that the runs'
+  // global errors (millimetres at rtol 1e-8 after 100 km of descent) do not hide the root
+  IntegratorOptions tight;
+  tight.rtol = 1e-12;
+  tight.atol_altitude_km = 1e-12;
+  tight.atol_speed_kms = 1e-14;
+  Simulator sim(Model(), tight);
+  const State x0 = CircularOrbit(sim.model(), 100.0);
+  const RunResult contact = Fly(sim, 0.0, x0, MakeConstantLaw({}), 1e5);
+  ASSERT_EQ(contact.status, SimStatus::kTouchdown);
+  double lo = contact.t_s - 5.0, hi = contact.t_s + 5.0;
+  for (int i = 0; i < 40; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    const RunResult r = Fly(sim, 0.0, x0, MakeConstantLaw({}), mid);
+    (r.status == SimStatus::kTimeLimit ? lo : hi) = mid;
+  }
+  EXPECT_NEAR(contact.t_s, 0.5 * (lo + hi), 1e-6);
+  // the altitude just before contact is a few millimetres at most, never negative
+  const RunResult before = Fly(sim, 0.0, x0, MakeConstantLaw({}), lo);
+  EXPECT_GT(before.x[0], 0.0);
+  EXPECT_LT(before.x[0], 1e-7);  // 0.1 mm, the time tolerance above times the speed
+}
+
+TEST(SimulatorTest, GrazingDipBelowTheGroundInsideOneStepIsCaught) {
+  // vacuum Kepler ellipses from 10 km apoapsis whose periapsis lies millimetres below the
+  // ground: they dip under and come back within a few seconds, usually inside one step
+  int grazing = 0;
+  for (double dip_mm : {1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0}) {
+    const double dip_km = dip_mm * 1e-6;
+    const double ra = kRadius + 10.0, rp = kRadius - dip_km;
+    const double a = 0.5 * (ra + rp), e = (ra - rp) / (ra + rp);
+    const double va = std::sqrt(kMu * rp / (a * ra));
+    IntegratorOptions options;
+    options.rtol = 1e-11;
+    Simulator sim(Vacuum(), options);
+    const RunResult r = Fly(sim, 0.0, State{10.0, 0.0, va}, MakeConstantLaw({}), 1e5);
+    ASSERT_EQ(r.status, SimStatus::kTouchdown) << dip_mm << " mm: " << r.message;
+    EXPECT_NEAR(r.x[0], 0.0, 1e-9) << dip_mm;
+    EXPECT_LT(r.x[1], 0.0) << dip_mm;  // the first crossing, still descending
+    grazing += r.grazing_contact ? 1 : 0;
+    // analytic crossing time from Kepler's equation, E measured from periapsis; the crossing
+    // is shallow (mm/s down), so allow 0.1 mm of altitude error along the track
+    const double n = std::sqrt(kMu / (a * a * a));
+    const double big_e = 2.0 * kPi - std::acos((1.0 - kRadius / a) / e);
+    const double t_cross = (big_e - e * std::sin(big_e) - kPi) / n;
+    EXPECT_NEAR(r.t_s, t_cross, 1e-7 / std::fabs(r.x[1])) << dip_mm;
+  }
+  // most dips are shorter than a step: without the minimum check they would be missed
+  EXPECT_GE(grazing, 4);
+}
+
+TEST(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
+  const auto model = Model();
+  const State x0 = CircularOrbit(*model, 100.0);
+  ControlSchedule schedule;
+  schedule.start_s = {0.0, 120.0, 300.0, 450.5};
+  schedule.controls = {{0.0, 0.0}, {0.1, 100.0}, {0.25, 0.0}, {0.05, 150.0}};
+  Simulator sim(model, IntegratorOptions{});
+  const RunResult whole = Fly(sim, 0.0, x0, MakeScheduleLaw(schedule), 1e5);
+  ASSERT_EQ(whole.status, SimStatus::kTouchdown);
+  EXPECT_EQ(whole.control_changes, 4);
+  // by hand: a fresh integrator per segment, started from the previous end state
+  State x = x0;
+  double t = 0.0, heat = 0.0;
+  SimStatus status = SimStatus::kRunning;
+  for (std::size_t k = 0; k < schedule.start_s.size() && status == SimStatus::kRunning; ++k) {
+    Simulator piece(model, IntegratorOptions{});
+    piece.Reset(t, x);
+    const double stop = k + 1 < schedule.start_s.size() ? schedule.start_s[k + 1] : 1e5;
+    status = piece.Advance(schedule.controls[k], stop);
+    t = piece.time_s();
+    x = piece.state();
+    heat += piece.integrals().heat_load;
+  }
+  ASSERT_EQ(status, SimStatus::kTouchdown);
+  EXPECT_NEAR(t, whole.t_s, 1e-6 * whole.t_s);
+  EXPECT_NEAR(x[1], whole.x[1], 1e-9);
+  EXPECT_NEAR(x[2], whole.x[2], 1e-9);
+  EXPECT_NEAR(heat / whole.integrals.heat_load, 1.0, 1e-7);
+}
+
+TEST(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
+  Simulator sim(Model(), IntegratorOptions{});
+  TrajectoryRecorder rec(0.01);
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5, &rec);
+  ASSERT_EQ(r.status, SimStatus::kTouchdown);
+  double heat = 0.0, q = 0.0;
+  const auto& s = rec.samples();
+  for (std::size_t i = 1; i < s.size(); ++i) {
+    const double dt = s[i].t_s - s[i - 1].t_s;
+    heat += 0.5 * dt * (s[i].point.heating_rate + s[i - 1].point.heating_rate);
+    q += 0.5 * dt * (s[i].point.dynamic_pressure_pa + s[i - 1].point.dynamic_pressure_pa);
+  }
+  EXPECT_NEAR(heat / r.integrals.heat_load, 1.0, 1e-5);
+  EXPECT_NEAR(q / r.integrals.dynamic_pressure_pa_s, 1.0, 1e-5);
+  EXPECT_EQ(s.back().t_s, r.t_s);  // the exact touchdown point is the last sample
+  double peak = 0.0;
+  for (const auto& p : s) peak = std::max(peak, p.point.heating_rate);
+  EXPECT_NEAR(r.peaks.heating_rate / peak, 1.0, 1e-3);
+}
+
+TEST(SimulatorTest, ReusedSimulatorRepeatsExactly) {
+  Simulator sim(Model(), IntegratorOptions{});
+  const State x0 = CircularOrbit(sim.model(), 100.0);
+  const RunResult a = Fly(sim, 0.0, x0, MakeConstantLaw({0.1, 50.0}), 1e5);
+  Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeConstantLaw({0.2, 0.0}), 500.0);
+  const RunResult b = Fly(sim, 0.0, x0, MakeConstantLaw({0.1, 50.0}), 1e5);
+  EXPECT_EQ(a.t_s, b.t_s);
+  EXPECT_EQ(a.x, b.x);
+  EXPECT_EQ(a.integrals.heat_load, b.integrals.heat_load);
+  EXPECT_EQ(a.rhs_evaluations, b.rhs_evaluations);
+}
+
+TEST(SimulatorTest, FailuresComeBackAsStatus) {
+  IntegratorOptions few;
+  few.max_steps = 10;
+  Simulator sim(Model(), few);
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5);
+  EXPECT_EQ(r.status, SimStatus::kStepLimit);
+  EXPECT_FALSE(r.message.empty());
+  Simulator ok(Model(), IntegratorOptions{});
+  ok.Reset(0.0, CircularOrbit(ok.model(), 100.0));
+  EXPECT_EQ(ok.Advance(Controls{std::nan(""), 0.0}, 10.0), SimStatus::kNonFinite);
+  const RunResult normal = Fly(ok, 0.0, CircularOrbit(ok.model(), 100.0), MakeConstantLaw({}), 1e5);
+  EXPECT_EQ(normal.status, SimStatus::kTouchdown);
+  EXPECT_FALSE(normal.grazing_contact);
+  const RunResult limited =
+      Fly(ok, 0.0, CircularOrbit(ok.model(), 100.0), MakeConstantLaw({}), 100.0);
+  EXPECT_EQ(limited.status, SimStatus::kTimeLimit);
+  EXPECT_DOUBLE_EQ(limited.t_s, 100.0);
+}
+
+TEST(SimulatorTest, BdfAgreesWithAdams) {
+  IntegratorOptions bdf;
+  bdf.method = IntegratorMethod::kBdf;
+  Simulator a(Model(), IntegratorOptions{}), b(Model(), bdf);
+  const State x0 = CircularOrbit(a.model(), 100.0);
+  const RunResult ra = Fly(a, 0.0, x0, MakeConstantLaw({}), 1e5);
+  const RunResult rb = Fly(b, 0.0, x0, MakeConstantLaw({}), 1e5);
+  ASSERT_EQ(rb.status, SimStatus::kTouchdown);
+  EXPECT_NEAR(ra.t_s, rb.t_s, 1e-4);
+  EXPECT_NEAR(ra.vertical_speed_ms(), rb.vertical_speed_ms(), 1e-3);
+}
+
+}  // namespace
+}  // namespace titanrl
