@@ -34,8 +34,10 @@ target_compile_definitions(titanrl_sim PRIVATE TITANRL_SOURCE_DATA_DIR="${PROJEC
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes)
 
 # control: level-flight trim (and later optimal control)
-titanrl_library(titanrl_control src/control/trim.cpp)
-target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt)
+titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensitivity.cpp
+                src/control/optimal_control.cpp)
+target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
+                      SUNDIALS::cvodes)
 
 # app: config files, commands, CLI
 titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp)
@@ -61,6 +63,9 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(flight_model_test tests/sim/flight_model_test.cpp titanrl_sim)
   titanrl_test(simulator_test tests/sim/simulator_test.cpp titanrl_sim)
   titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
+  titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
+  titanrl_test(optimize_cli_test tests/app/optimize_cli_test.cpp titanrl_app)
+  add_dependencies(optimize_cli_test titanrl)
   titanrl_test(config_test tests/app/config_test.cpp titanrl_app)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
   add_dependencies(cli_test titanrl)

@@ -29,6 +29,7 @@ struct FlightFlags {
   std::optional<double> altitude_km, alpha_deg, thrust_n, t_end_s, sample_interval_s, rtol;
   std::optional<std::string> method, table;
   std::string controls_csv;
+  std::string controls_from;
   std::string out_dir;
   std::string plot_format = "png";
 };
@@ -68,6 +69,9 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_no
   cmd->add_option("--controls", f.controls_csv,
                   "CSV of piecewise-constant controls with header t_s,alpha_rad,thrust_n "
                   "(replaces --alpha-deg/--thrust-n)");
+  cmd->add_option("--controls-from", f.controls_from,
+                  "replay the controls of an optimize solution.json (its start altitude and, "
+                  "unless --config is given, its configuration)");
   cmd->add_option("--t-end-s", f.t_end_s, "flight time limit, s (config simulation.t_end_s)");
   cmd->add_option("--sample-interval-s", f.sample_interval_s,
                   "trajectory.csv sample spacing, s (config simulation.sample_interval_s)");
@@ -112,6 +116,43 @@ ControlSchedule ReadControlsCsv(const std::string& path) {
   return schedule;
 }
 
+nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
+  const std::string text = ReadTextFile(path, flag);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const std::exception& e) {
+    throw InputError(FieldMessage(flag, path, std::string("is not valid JSON (") + e.what() + ")"));
+  }
+  Require(j.is_object() && j.contains("segments") && j["segments"].is_array() &&
+              !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),
+          flag, path, "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
+  return j;
+}
+
+std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std::string& flag) {
+  std::vector<SolutionSegment> segments;
+  for (const auto& s : j["segments"]) {
+    Require(s.contains("start_s") && s.contains("alpha_rad") && s.contains("thrust_n") &&
+                s["start_s"].is_number() && s["alpha_rad"].is_number() && s["thrust_n"].is_number(),
+            flag + " segment", s.dump(), "needs numeric start_s, alpha_rad, thrust_n");
+    SolutionSegment seg;
+    seg.start_s = s["start_s"].get<double>();
+    seg.duration_s = s.value("duration_s", 0.0);
+    seg.controls = {s["alpha_rad"].get<double>(), s["thrust_n"].get<double>()};
+    seg.ends = s.value("ends", "time");
+    segments.push_back(seg);
+  }
+  return segments;
+}
+
+ControlSchedule ReadSolutionSchedule(const std::string& path) {
+  const nlohmann::json j = ReadSolutionJson(path, "--controls-from");
+  ControlSchedule schedule = ScheduleOf(SolutionSegments(j, "--controls-from"));
+  schedule.Validate("--controls-from " + path);
+  return schedule;
+}
+
 std::string Fixed(double v, int digits) {
   std::ostringstream out;
   out << std::fixed << std::setprecision(digits) << v;
@@ -146,7 +187,9 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   ApplyFlags(flags, config);
   const auto model = BuildFlightModel(config);
   ControlLaw law;
-  if (!flags.controls_csv.empty()) {
+  if (!flags.controls_from.empty()) {
+    law = MakeScheduleLaw(ReadSolutionSchedule(flags.controls_from));
+  } else if (!flags.controls_csv.empty()) {
     law = MakeScheduleLaw(ReadControlsCsv(flags.controls_csv));
   } else {
     law = MakeConstantLaw({config.simulation.alpha_deg / kDegPerRad, config.simulation.thrust_n});
@@ -354,6 +397,195 @@ int RunTrim(const TrimFlags& f) {
   return all_ok ? 0 : 1;
 }
 
+// --- optimize -----------------------------------------------------------------------------
+struct OptimizeFlags {
+  std::string config_path = "configs/optimal_landing.toml";
+  std::string out_dir = "runs/optimize";
+  std::optional<std::string> solver, gradients, transcription, warm_start;
+  std::optional<int> segments, max_iterations;
+  std::string plot_format = "png";
+};
+
+nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& s : segments) {
+    a.push_back({{"start_s", s.start_s}, {"duration_s", s.duration_s},
+                 {"alpha_rad", s.controls.alpha_rad}, {"alpha_deg", s.controls.alpha_rad * kDegPerRad},
+                 {"thrust_n", s.controls.thrust_n}, {"ends", s.ends}});
+  }
+  return a;
+}
+
+void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
+                      const std::vector<TrajectorySample>& guess, const std::string& title) {
+  auto series = [](const std::vector<TrajectorySample>& v, const std::string& name, int what,
+                   const std::string& style) {
+    PlotSeries s{name, {}, {}, false, style};
+    for (const auto& p : v) {
+      s.x.push_back(p.t_s);
+      switch (what) {
+        case 0: s.y.push_back(p.x[0]); break;
+        case 1: s.y.push_back(-1000.0 * p.x[1]); break;
+        case 2: s.y.push_back(1000.0 * p.x[2]); break;
+        case 3: s.y.push_back(p.u.alpha_rad * kDegPerRad); break;
+        case 4: s.y.push_back(p.u.thrust_n); break;
+        case 5: s.y.push_back(p.point.heating_rate); break;
+      }
+    }
+    return s;
+  };
+  // the last minutes: altitude in metres against time to touchdown
+  auto final_approach = [](const std::vector<TrajectorySample>& v, const std::string& name,
+                           const std::string& style) {
+    PlotSeries s{name, {}, {}, false, style};
+    if (v.empty()) return s;
+    const double t_end = v.back().t_s;
+    for (const auto& p : v) {
+      if (t_end - p.t_s <= 120.0) {
+        s.x.push_back(p.t_s - t_end);
+        s.y.push_back(1000.0 * p.x[0]);
+      }
+    }
+    return s;
+  };
+  Figure fig;
+  fig.title = title;
+  fig.columns = 2;
+  fig.height_px = 1100;
+  const std::string opt = "lines lw 2", ini = "lines dt 2";
+  fig.panels = {
+      {"Altitude", "time (s)", "altitude (km)", "", false, false, false,
+       {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)}},
+      {"Final two minutes", "time to touchdown (s)", "altitude (m)", "", false, false, false,
+       {final_approach(best, "optimum", opt), final_approach(guess, "initial guess", ini)}},
+      {"Vertical speed (down)", "time (s)", "m/s", "", false, false, false,
+       {series(best, "optimum", 1, opt), series(guess, "initial guess", 1, ini)}},
+      {"Horizontal speed", "time (s)", "m/s", "", false, false, false,
+       {series(best, "optimum", 2, opt), series(guess, "initial guess", 2, ini)}},
+      {"Angle of attack", "time (s)", "alpha (deg)", "", false, false, false,
+       {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")}},
+      {"Thrust", "time (s)", "thrust (N)", "", false, false, false,
+       {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")}},
+  };
+  WriteFigure(path, fig);
+}
+
+// replays segments with the ordinary simulator, sampled every interval_s
+RunResult Replay(const std::shared_ptr<const FlightModel>& model, const IntegratorOptions& integrator,
+                 double altitude_km, const std::vector<SolutionSegment>& segments,
+                 TrajectoryRecorder* recorder) {
+  Simulator sim(model, integrator);
+  double t_end = 0.0;
+  for (const auto& s : segments) t_end = std::max(t_end, s.start_s + s.duration_s);
+  return Fly(sim, 0.0, CircularOrbit(*model, altitude_km), MakeScheduleLaw(ScheduleOf(segments)),
+             std::max(2.0 * t_end, t_end + 3600.0), recorder);
+}
+
+int RunOptimize(const OptimizeFlags& f) {
+  Config config = LoadConfig(f.config_path);
+  OptimalControlOptions& o = config.optimal_control;
+  if (f.solver) o.solver = ParseNlpSolver(*f.solver, "--solver");
+  if (f.gradients) o.gradients = ParseGradientMethod(*f.gradients, "--gradients");
+  if (f.transcription) o.transcription = ParseTranscription(*f.transcription, "--transcription");
+  if (f.segments) o.segments = *f.segments;
+  if (f.max_iterations) o.max_iterations = *f.max_iterations;
+  if (f.warm_start) o.warm_start = *f.warm_start;
+  Validate(config);
+  if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
+  const auto model = BuildFlightModel(config);
+  OptimalLandingProblem problem(model, config.integrator, o);
+  if (!o.warm_start.empty()) {
+    const nlohmann::json j = ReadSolutionJson(o.warm_start, "optimal_control.warm_start");
+    std::vector<Controls> controls;
+    for (const auto& s : SolutionSegments(j, "optimal_control.warm_start")) controls.push_back(s.controls);
+    problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
+  }
+  EnsureDirectory(f.out_dir, "--out");
+  spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
+               problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
+               ToString(o.solver), ToString(o.gradients), ToString(o.cost));
+  spdlog::info("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step");
+  const OptimalControlResult r = SolveOptimalLanding(problem, [](const IterationRecord& it) {
+    spdlog::info("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective, it.violation,
+                 it.step);
+  });
+  // replay the optimum and the guess with the ordinary simulator (what evaluate will do)
+  TrajectoryRecorder best(10.0), guess(10.0);
+  const RunResult replay =
+      Replay(model, config.integrator, o.initial_altitude_km, r.segments, &best);
+  Replay(model, config.integrator, o.initial_altitude_km, r.initial_segments, &guess);
+
+  nlohmann::json j;
+  j["status"] = r.status;
+  j["success"] = r.success;
+  j["message"] = r.message;
+  j["solver"] = ToString(o.solver);
+  j["gradients"] = ToString(o.gradients);
+  j["transcription"] = ToString(o.transcription);
+  j["terminal"] = ToString(o.terminal);
+  j["cost_name"] = ToString(o.cost);
+  j["cost"] = r.cost;
+  j["initial_cost"] = r.initial_cost;
+  j["objective"] = r.objective;
+  j["max_violation"] = r.max_violation;
+  j["iterations"] = r.iterations;
+  j["cost_evaluations"] = r.cost_evaluations;
+  j["constraint_evaluations"] = r.constraint_evaluations;
+  j["gradient_evaluations"] = r.gradient_evaluations;
+  j["trajectory_simulations"] = r.simulations;
+  j["wall_time_s"] = r.wall_time_s;
+  j["initial_altitude_km"] = o.initial_altitude_km;
+  j["horizon_scale"] = r.horizon_scale;
+  j["flare_altitude_m"] = r.flare_altitude_m;
+  j["touchdown"] = {{"reached", r.touchdown}, {"time_s", r.touchdown_time_s},
+                    {"vertical_speed_ms", r.vertical_speed_ms},
+                    {"horizontal_speed_ms", r.horizontal_speed_ms}};
+  j["replay"] = FlightSummary(replay, 0.0, o.initial_altitude_km);
+  j["segments"] = SegmentsJson(r.segments);
+  j["initial_segments"] = SegmentsJson(r.initial_segments);
+  nlohmann::json constraints = nlohmann::json::array();
+  for (std::size_t i = 0; i < r.constraint_names.size() && i < r.constraint_values.size(); ++i) {
+    auto bound = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    constraints.push_back({{"name", r.constraint_names[i]}, {"value", r.constraint_values[i]},
+                           {"lower", bound(problem.constraint_lower()[i])},
+                           {"upper", bound(problem.constraint_upper()[i])}});
+  }
+  j["constraints"] = constraints;
+  nlohmann::json log = nlohmann::json::array();
+  for (const auto& it : r.iterations_log) {
+    log.push_back({{"iteration", it.iteration}, {"objective", it.objective},
+                   {"violation", it.violation}, {"step", it.step}});
+  }
+  j["iteration_log"] = log;
+  j["config_source"] = config.source;
+  j["config_toml"] = ToToml(config);
+  WriteTrajectoryCsv(f.out_dir + "/trajectory.csv", best.samples());
+  if (f.plot_format != "none") {
+    WriteOptimumPlot(f.out_dir + "/optimum." + f.plot_format, best.samples(), guess.samples(),
+                     "Optimal landing (" + ToString(o.cost) + ", " + r.status + ")");
+  }
+  WriteJson(f.out_dir + "/solution.json", j);
+  std::cout << "optimize: " << r.status << " (" << r.message << ") after " << r.iterations
+            << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
+  std::cout << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
+            << r.initial_cost << "), max constraint violation " << std::scientific
+            << std::setprecision(2) << r.max_violation << std::defaultfloat << "\n";
+  if (o.terminal == TerminalCondition::kTouchdown) {
+    std::cout << "  touchdown " << (r.touchdown ? "at " : "NOT reached, end at ")
+              << Fixed(r.touchdown_time_s, 2) << " s: " << Fixed(r.vertical_speed_ms, 4)
+              << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
+              << Fixed(r.flare_altitude_m, 3) << " m\n";
+  } else {
+    std::cout << "  end of horizon: altitude " << Fixed(r.constraint_values[r.constraint_values.size() - 3], 3)
+              << " m, radial speed " << Fixed(r.constraint_values[r.constraint_values.size() - 2], 4)
+              << " m/s, tangential speed " << Fixed(r.constraint_values.back(), 4) << " m/s\n";
+  }
+  std::cout << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
+            << " gradient evaluations\n  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
+            << (f.plot_format != "none" ? ",optimum." + f.plot_format : "") << "}\n";
+  return r.success ? 0 : 1;  // the solution files are written either way
+}
+
 }  // namespace
 
 int RunCli(int argc, char** argv) {
@@ -409,6 +641,23 @@ int RunCli(int argc, char** argv) {
       ->check(CLI::IsMember({"png", "svg", "none"}))
       ->capture_default_str();
 
+  OptimizeFlags opt;
+  CLI::App* opt_cmd = app.add_subcommand(
+      "optimize", "Optimal landing trajectory (chapter 15.6): direct shooting with IPOPT");
+  opt_cmd->add_option("--config", opt.config_path, "problem config ([optimal_control] section)")
+      ->capture_default_str();
+  opt_cmd->add_option("--out", opt.out_dir, "output directory")->capture_default_str();
+  opt_cmd->add_option("--solver", opt.solver, "ipopt or slsqp (NLopt cross-check)");
+  opt_cmd->add_option("--gradients", opt.gradients,
+                      "exact (CVODES sensitivities) or finite-difference (forward differences)");
+  opt_cmd->add_option("--transcription", opt.transcription, "single_shooting or multiple_shooting");
+  opt_cmd->add_option("--segments", opt.segments, "override optimal_control.segments");
+  opt_cmd->add_option("--max-iterations", opt.max_iterations, "override optimal_control.max_iterations");
+  opt_cmd->add_option("--warm-start", opt.warm_start, "start from this solution.json");
+  opt_cmd->add_option("--plot-format", opt.plot_format, "png, svg or none")
+      ->check(CLI::IsMember({"png", "svg", "none"}))
+      ->capture_default_str();
+
   if (argc > 1 && argv[1][0] != '-') {
     bool known = false;
     std::string names;
@@ -442,7 +691,20 @@ int RunCli(int argc, char** argv) {
 
   try {
     if (atm_cmd->parsed()) return RunAtmosphere(atm);
-    if (sim_cmd->parsed()) return RunFlight(sim, "simulate", LoadConfigOrDefaults(sim.config_path));
+    if (sim_cmd->parsed()) {
+      if (!sim.controls_from.empty()) {
+        Require(sim.controls_csv.empty(), "--controls-from", sim.controls_from,
+                "cannot be combined with --controls");
+        const nlohmann::json j = ReadSolutionJson(sim.controls_from, "--controls-from");
+        Config config = sim.config_path.empty()
+                            ? ParseConfig(j["config_toml"].get<std::string>(), sim.controls_from)
+                            : LoadConfig(sim.config_path);
+        config.simulation.initial_altitude_km = j["initial_altitude_km"].get<double>();
+        return RunFlight(sim, "replay", config);
+      }
+      return RunFlight(sim, "simulate", LoadConfigOrDefaults(sim.config_path));
+    }
+    if (opt_cmd->parsed()) return RunOptimize(opt);
     if (land_cmd->parsed()) {
       Config config = LoadConfigOrDefaults(land.config_path);
       config.simulation.initial_altitude_km = 100.0;

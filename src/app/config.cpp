@@ -1,5 +1,6 @@
 #include "app/config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <sstream>
@@ -16,6 +17,7 @@ namespace {
 // (unknown keys, typos) can be reported.
 class Section {
  public:
+  const toml::table* table() const { return table_; }
   Section(const toml::table* table, std::string prefix)
       : table_(table), prefix_(std::move(prefix)) {}
 
@@ -103,6 +105,14 @@ class Section {
   std::set<std::string> used_;
 };
 
+// the [optimal_control.ipopt] sub-table, read as free-form options
+const toml::node* root_table_for_ipopt(const Section& root, const std::string& section) {
+  if (root.table() == nullptr) return nullptr;
+  const toml::node* oc = root.table()->get(section);
+  if (oc == nullptr || !oc->is_table()) return nullptr;
+  return oc->as_table()->get("ipopt");
+}
+
 void ReadModel(Section& root, Config& c) {
   Section planet = root.Sub("planet");
   planet.Read("mu_km3_s2", c.planet.mu_km3_s2);
@@ -152,6 +162,79 @@ void ReadModel(Section& root, Config& c) {
   sim.Read("t_end_s", s.t_end_s);
   sim.Read("sample_interval_s", s.sample_interval_s);
   sim.Finish();
+
+  Section oc = root.Sub("optimal_control");
+  OptimalControlOptions& q = c.optimal_control;
+  oc.Read("initial_altitude_km", q.initial_altitude_km);
+  long segments = q.segments;
+  oc.Read("segments", segments);
+  q.segments = static_cast<int>(std::clamp(segments, -1L, 100000L));
+  oc.ReadEnum("controls", q.controls, ParseControlSet);
+  oc.Read("alpha_min_deg", q.alpha_min_deg);
+  oc.Read("alpha_max_deg", q.alpha_max_deg);
+  oc.Read("thrust_min_n", q.thrust_min_n);
+  oc.Read("thrust_max_n", q.thrust_max_n);
+  oc.Read("fixed_thrust_n", q.fixed_thrust_n);
+  oc.ReadEnum("grid", q.grid, ParseTimeGrid);
+  oc.Read("grid_factor", q.grid_factor);
+  oc.Read("horizon_s", q.horizon_s);
+  oc.Read("free_horizon", q.free_horizon);
+  oc.Read("horizon_scale_min", q.horizon_scale_min);
+  oc.Read("horizon_scale_max", q.horizon_scale_max);
+  oc.ReadEnum("cost", q.cost, ParseCostKind);
+  oc.Read("touchdown_speed_weight", q.touchdown_speed_weight);
+  oc.ReadEnum("terminal", q.terminal, ParseTerminalCondition);
+  oc.Read("max_vertical_speed_ms", q.max_vertical_speed_ms);
+  oc.Read("max_horizontal_speed_ms", q.max_horizontal_speed_ms);
+  oc.Read("clearance_m", q.clearance_m);
+  oc.Read("flare", q.flare);
+  oc.Read("flare_altitude_min_m", q.flare_altitude_min_m);
+  oc.Read("flare_altitude_max_m", q.flare_altitude_max_m);
+  oc.Read("flare_altitude_guess_m", q.flare_altitude_guess_m);
+  oc.Read("guess_alpha_deg", q.guess_alpha_deg);
+  oc.Read("guess_thrust_n", q.guess_thrust_n);
+  oc.Read("guess_approach_alpha_deg", q.guess_approach_alpha_deg);
+  oc.Read("guess_flare_alpha_deg", q.guess_flare_alpha_deg);
+  oc.Read("warm_start", q.warm_start);
+  oc.ReadEnum("transcription", q.transcription, ParseTranscription);
+  oc.ReadEnum("solver", q.solver, ParseNlpSolver);
+  oc.ReadEnum("gradients", q.gradients, ParseGradientMethod);
+  oc.Read("tolerance", q.tolerance);
+  oc.Read("constraint_tolerance", q.constraint_tolerance);
+  oc.Read("constraint_margin", q.constraint_margin);
+  long iterations = q.max_iterations;
+  oc.Read("max_iterations", iterations);
+  q.max_iterations = static_cast<int>(std::clamp(iterations, -1L, 1000000L));
+  oc.Read("lbfgs_initial_hessian", q.lbfgs_initial_hessian);
+  oc.Read("sensitivity_error_control", q.sensitivity_error_control);
+  oc.Read("max_approach_s", q.max_approach_s);
+  oc.Read("max_flare_s", q.max_flare_s);
+  oc.Read("finite_difference_step", q.finite_difference_step);
+  oc.Finish({"ipopt"});
+  if (const toml::node* node = root_table_for_ipopt(root, "optimal_control")) {
+    const toml::table* ipopt = node->as_table();
+    Require(ipopt != nullptr, "optimal_control.ipopt", "(not a table)", "must be a table of IPOPT options");
+    for (const auto& [key, value] : *ipopt) {
+      OptimalControlOptions::SolverOption opt;
+      opt.name = std::string(key.str());
+      const std::string field = "optimal_control.ipopt." + opt.name;
+      if (value.is_integer()) {
+        opt.type = OptimalControlOptions::SolverOption::Type::kInteger;
+        opt.number = static_cast<double>(*value.value<int64_t>());
+        opt.text = std::to_string(*value.value<int64_t>());
+      } else if (value.is_floating_point()) {
+        opt.type = OptimalControlOptions::SolverOption::Type::kNumber;
+        opt.number = *value.value<double>();
+        opt.text = std::to_string(opt.number);
+      } else if (value.is_string()) {
+        opt.type = OptimalControlOptions::SolverOption::Type::kString;
+        opt.text = *value.value<std::string>();
+      } else {
+        throw InputError(FieldMessage(field, "(value)", "must be an integer, a number or a string"));
+      }
+      q.ipopt_options.push_back(opt);
+    }
+  }
 }
 
 }  // namespace
@@ -175,6 +258,7 @@ void Validate(const Config& c) {
   Validate(c.vehicle);
   Validate(c.integrator);
   Validate(c.simulation);
+  Validate(c.optimal_control);
   Require(std::isfinite(c.atmosphere.density_scale) && c.atmosphere.density_scale > 0.0,
           "atmosphere.density_scale", c.atmosphere.density_scale, "must be finite and > 0");
   Require(!c.atmosphere.table.empty(), "atmosphere.table", "\"\"", "must name a table");
@@ -231,7 +315,46 @@ std::string ToToml(const Config& c) {
   const SimulationOptions& s = c.simulation;
   out << "[simulation]\ninitial_altitude_km = " << s.initial_altitude_km
       << "\nalpha_deg = " << s.alpha_deg << "\nthrust_n = " << s.thrust_n
-      << "\nt_end_s = " << s.t_end_s << "\nsample_interval_s = " << s.sample_interval_s << "\n";
+      << "\nt_end_s = " << s.t_end_s << "\nsample_interval_s = " << s.sample_interval_s << "\n\n";
+  const OptimalControlOptions& q = c.optimal_control;
+  auto b = [](bool v) { return v ? "true" : "false"; };
+  out << "[optimal_control]\ninitial_altitude_km = " << q.initial_altitude_km
+      << "\nsegments = " << q.segments << "\ncontrols = " << str(ToString(q.controls))
+      << "\nalpha_min_deg = " << q.alpha_min_deg << "\nalpha_max_deg = " << q.alpha_max_deg
+      << "\nthrust_min_n = " << q.thrust_min_n << "\nthrust_max_n = " << q.thrust_max_n
+      << "\nfixed_thrust_n = " << q.fixed_thrust_n << "\ngrid = " << str(ToString(q.grid))
+      << "\ngrid_factor = " << q.grid_factor << "\nhorizon_s = " << q.horizon_s
+      << "\nfree_horizon = " << b(q.free_horizon) << "\nhorizon_scale_min = " << q.horizon_scale_min
+      << "\nhorizon_scale_max = " << q.horizon_scale_max << "\ncost = " << str(ToString(q.cost))
+      << "\ntouchdown_speed_weight = " << q.touchdown_speed_weight
+      << "\nterminal = " << str(ToString(q.terminal))
+      << "\nmax_vertical_speed_ms = " << q.max_vertical_speed_ms
+      << "\nmax_horizontal_speed_ms = " << q.max_horizontal_speed_ms
+      << "\nclearance_m = " << q.clearance_m << "\nflare = " << b(q.flare)
+      << "\nflare_altitude_min_m = " << q.flare_altitude_min_m
+      << "\nflare_altitude_max_m = " << q.flare_altitude_max_m
+      << "\nflare_altitude_guess_m = " << q.flare_altitude_guess_m
+      << "\nguess_alpha_deg = " << q.guess_alpha_deg << "\nguess_thrust_n = " << q.guess_thrust_n
+      << "\nguess_approach_alpha_deg = " << q.guess_approach_alpha_deg
+      << "\nguess_flare_alpha_deg = " << q.guess_flare_alpha_deg
+      << "\nwarm_start = " << str(q.warm_start)
+      << "\ntranscription = " << str(ToString(q.transcription))
+      << "\nsolver = " << str(ToString(q.solver)) << "\ngradients = " << str(ToString(q.gradients))
+      << "\ntolerance = " << q.tolerance << "\nconstraint_tolerance = " << q.constraint_tolerance
+      << "\nconstraint_margin = " << q.constraint_margin
+      << "\nmax_iterations = " << q.max_iterations
+      << "\nlbfgs_initial_hessian = " << q.lbfgs_initial_hessian
+      << "\nsensitivity_error_control = " << b(q.sensitivity_error_control)
+      << "\nmax_approach_s = " << q.max_approach_s << "\nmax_flare_s = " << q.max_flare_s
+      << "\nfinite_difference_step = " << q.finite_difference_step << "\n";
+  if (!q.ipopt_options.empty()) {
+    out << "\n[optimal_control.ipopt]\n";
+    for (const auto& opt : q.ipopt_options) {
+      out << opt.name << " = "
+          << (opt.type == OptimalControlOptions::SolverOption::Type::kString ? str(opt.text) : opt.text)
+          << "\n";
+    }
+  }
   return out.str();
 }
 

@@ -7,6 +7,7 @@
 #include <memory>
 #include <string>
 
+#include "control/optimal_control.h"
 #include "sim/atmosphere.h"
 #include "sim/flight_model.h"
 #include "sim/simulator.h"
@@ -38,6 +39,7 @@ struct Config {
   VehicleParams vehicle;
   IntegratorOptions integrator;
   SimulationOptions simulation;
+  OptimalControlOptions optimal_control;
 };
 
 /// Parses a TOML config file; throws InputError on any problem.

@@ -236,6 +236,11 @@ bool Simulator::FindGrazingContact(double* t_contact) {
 SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObserver* observer) {
   Sundials& s = *sun_;
   if (!(t_stop_s > t_s_)) return SimStatus::kRunning;
+  // an interval at the rounding level of t (a switch time computed two ways) is no interval
+  if (t_stop_s - t_s_ <= 64.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(t_s_))) {
+    t_s_ = t_stop_s;
+    return SimStatus::kRunning;
+  }
   if (!std::isfinite(u.alpha_rad) || !std::isfinite(u.thrust_n)) {
     return Fail(SimStatus::kNonFinite, "controls are not finite");
   }

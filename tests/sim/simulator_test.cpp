@@ -218,6 +218,15 @@ TEST(SimulatorTest, FailuresComeBackAsStatus) {
   EXPECT_DOUBLE_EQ(limited.t_s, 100.0);
 }
 
+TEST(SimulatorTest, SwitchTimesAtRoundingDistanceAreNotIntervals) {
+  Simulator sim(Model(), IntegratorOptions{});
+  ControlSchedule s;
+  s.start_s = {0.0, 16999.999999999993, 17000.0};
+  s.controls = {{0.2, 0.0}, {0.3, 0.0}, {0.25, 0.0}};
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeScheduleLaw(s), 1e5);
+  EXPECT_EQ(r.status, SimStatus::kTouchdown) << r.message;
+}
+
 TEST(SimulatorTest, BdfAgreesWithAdams) {
   IntegratorOptions bdf;
   bdf.method = IntegratorMethod::kBdf;

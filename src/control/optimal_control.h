@@ -1,0 +1,250 @@
+#pragma once
+// Optimal landing trajectories (chapter 15.6) by direct shooting: piecewise-constant controls
+// on a time grid, solved with IPOPT (or NLopt SLSQP as a cross-check) using exact first
+// derivatives from per-segment CVODES sensitivities chained through the segment maps.
+//
+// Two terminal formulations:
+//  - touchdown (default): the flight ends at ground contact, with inequality limits on the
+//    touchdown speeds; optionally the last two segments are an approach that ends when the
+//    altitude falls to a decision variable (the flare altitude) and a flare held to contact,
+//    which tames the sensitivity of a metre-scale flare after hours of flight;
+//  - book: the end of a fixed horizon must be the ground at zero speed (three equalities), as
+//    the chapter poses it; with bounded alpha and thrust below the weight it is infeasible and
+//    the solver must say so.
+// Two transcriptions share the segment code: single shooting (controls only) and multiple
+// shooting (node states as decisions, continuity as equality constraints).
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "control/segment_sensitivity.h"
+#include "sim/simulator.h"
+
+namespace titanrl {
+
+enum class ControlSet { kAlpha, kAlphaThrust };
+enum class TimeGrid { kUniform, kLinear, kExponential };
+enum class CostKind {
+  kHeatLoad,
+  kMeanHeatingRate,
+  kMeanDynamicPressure,
+  kMeanStagnationTemperature,
+  kPeakHeatingRate,
+};
+enum class TerminalCondition { kTouchdown, kBook };
+enum class Transcription { kSingleShooting, kMultipleShooting };
+enum class NlpSolver { kIpopt, kSlsqp };
+enum class GradientMethod { kExact, kFiniteDifference };
+
+ControlSet ParseControlSet(const std::string& text, const std::string& field);
+TimeGrid ParseTimeGrid(const std::string& text, const std::string& field);
+CostKind ParseCostKind(const std::string& text, const std::string& field);
+TerminalCondition ParseTerminalCondition(const std::string& text, const std::string& field);
+Transcription ParseTranscription(const std::string& text, const std::string& field);
+NlpSolver ParseNlpSolver(const std::string& text, const std::string& field);
+GradientMethod ParseGradientMethod(const std::string& text, const std::string& field);
+std::string ToString(ControlSet v);
+std::string ToString(TimeGrid v);
+std::string ToString(CostKind v);
+std::string ToString(TerminalCondition v);
+std::string ToString(Transcription v);
+std::string ToString(NlpSolver v);
+std::string ToString(GradientMethod v);
+
+/// The [optimal_control] section.
+struct OptimalControlOptions {
+  double initial_altitude_km = 300.0;  ///< circular orbit at the start
+  int segments = 20;                   ///< control segments N
+  ControlSet controls = ControlSet::kAlphaThrust;
+  double alpha_min_deg = 0.0;
+  double alpha_max_deg = 45.0;
+  double thrust_min_n = 0.0;
+  double thrust_max_n = 400.0;
+  double fixed_thrust_n = 0.0;  ///< thrust when controls = "alpha"
+  TimeGrid grid = TimeGrid::kExponential;
+  double grid_factor = 4.0;      ///< exponential grid: dt_k ~ exp(-f k / (n - 1))
+  double horizon_s = 17000.0;    ///< length of the time grid
+  bool free_horizon = false;     ///< a scale factor on the grid is a decision variable
+  double horizon_scale_min = 0.5;
+  double horizon_scale_max = 1.5;
+  CostKind cost = CostKind::kHeatLoad;
+  double touchdown_speed_weight = 0.0;  ///< adds w ((vz/vz_max)^2 + (vx/vx_max)^2)
+  TerminalCondition terminal = TerminalCondition::kTouchdown;
+  double max_vertical_speed_ms = 1.5;
+  double max_horizontal_speed_ms = 3.0;
+  double clearance_m = 0.1;  ///< every altitude minimum before touchdown at least this high
+  bool flare = true;         ///< last two segments: approach to a flare altitude, then flare
+  double flare_altitude_min_m = 0.2;
+  double flare_altitude_max_m = 10.0;
+  double flare_altitude_guess_m = 3.0;
+  double guess_alpha_deg = 45.0;  ///< initial guess: constant controls
+  double guess_thrust_n = 400.0;
+  double guess_approach_alpha_deg = 20.0;  ///< guess for the approach segment (flare only)
+  double guess_flare_alpha_deg = 45.0;     ///< guess for the flare segment (flare only)
+  std::string warm_start;  ///< solution.json of an earlier run (replaces the constant guess)
+  Transcription transcription = Transcription::kSingleShooting;
+  NlpSolver solver = NlpSolver::kIpopt;
+  GradientMethod gradients = GradientMethod::kExact;
+  double tolerance = 1e-6;             ///< IPOPT tol (scaled optimality)
+  /// The solver sees inequality limits tightened by this much (m, m/s): IPOPT judges
+  /// feasibility on gradient-scaled constraints, and the touchdown speeds, with gradients
+  /// near 1e4, could otherwise end 1e-5 m/s outside the user's limits.
+  double constraint_margin = 0.0;
+  double constraint_tolerance = 1e-6;  ///< IPOPT constr_viol_tol (constraint units below)
+  int max_iterations = 500;
+  double lbfgs_initial_hessian = 1000.0;  ///< IPOPT limited_memory_init_val
+  /// Further IPOPT options ([optimal_control.ipopt] table): name -> value as text; integers,
+  /// reals and strings are passed as such. Unknown names are rejected by IPOPT at start.
+  struct SolverOption {
+    std::string name;
+    enum class Type { kInteger, kNumber, kString } type;
+    std::string text;
+    double number;
+  };
+  std::vector<SolverOption> ipopt_options;
+  bool sensitivity_error_control = false; ///< include sensitivities in CVODES's error test
+  double max_approach_s = 100000.0;  ///< cap on the approach (or the final segment without flare)
+  double max_flare_s = 100000.0;     ///< cap on the flare
+  double finite_difference_step = 1e-7;  ///< relative forward-difference step
+};
+void Validate(const OptimalControlOptions& options);
+
+/// One iteration of the solver's table.
+struct IterationRecord {
+  int iteration = 0;
+  double objective = 0.0;
+  double violation = 0.0;
+  double step = 0.0;
+};
+
+/// A realized control segment of a solution.
+struct SolutionSegment {
+  double start_s = 0.0;
+  double duration_s = 0.0;
+  Controls controls;
+  std::string ends;  ///< "time", "flare_altitude", "ground"
+};
+
+struct OptimalControlResult {
+  std::string status;   ///< "success", "acceptable", "infeasible", "max_iterations", ...
+  std::string message;  ///< the solver's own words
+  bool success = false;
+  int iterations = 0;
+  long cost_evaluations = 0;
+  long constraint_evaluations = 0;
+  long gradient_evaluations = 0;
+  long simulations = 0;  ///< trajectory integrations, sensitivities or not
+  double cost = 0.0;          ///< physical cost (see cost_name) at the solution
+  double initial_cost = 0.0;  ///< the same at the initial guess
+  double objective = 0.0;     ///< scaled objective the solver minimised
+  double max_violation = 0.0; ///< largest constraint violation, constraint units
+  double wall_time_s = 0.0;
+  double horizon_scale = 1.0;
+  double flare_altitude_m = 0.0;
+  std::vector<SolutionSegment> segments;
+  std::vector<SolutionSegment> initial_segments;
+  double touchdown_time_s = 0.0;
+  double vertical_speed_ms = 0.0;
+  double horizontal_speed_ms = 0.0;
+  bool touchdown = false;
+  std::vector<IterationRecord> iterations_log;
+  std::vector<std::string> constraint_names;
+  std::vector<double> constraint_values;
+};
+
+/// The transcribed problem: decision vector, bounds, cost and constraints with gradients.
+class OptimalLandingProblem {
+ public:
+  OptimalLandingProblem(std::shared_ptr<const FlightModel> model, IntegratorOptions integrator,
+                        OptimalControlOptions options);
+
+  int num_variables() const { return n_; }
+  int num_constraints() const { return m_; }
+  const std::vector<double>& lower() const { return x_lower_; }
+  const std::vector<double>& upper() const { return x_upper_; }
+  const std::vector<double>& constraint_lower() const { return g_lower_; }
+  const std::vector<double>& constraint_upper() const { return g_upper_; }
+  /// The bounds the solver sees: inequalities tightened by constraint_margin.
+  double solver_lower(int i) const;
+  double solver_upper(int i) const;
+  const std::vector<std::string>& constraint_names() const { return g_names_; }
+  /// A typical change of each variable (for difference steps): 1 rad, 400 N, 1 % of the
+  /// horizon, 1 m of flare altitude, 10 m and 1 m/s of node states.
+  const std::vector<double>& typical_step() const { return typical_; }
+  /// Index of the horizon variable (percent change of the grid), or -1.
+  int horizon_index() const { return index_scale_; }
+  const OptimalControlOptions& options() const { return options_; }
+
+  /// The initial guess (constant controls or the warm start; nodes from its simulation).
+  std::vector<double> InitialPoint();
+
+  /// Starts from an earlier solution instead of constant controls (one control per segment).
+  void SetWarmStart(const std::vector<Controls>& controls, double horizon_scale,
+                    double flare_altitude_m);
+
+  struct Evaluation {
+    bool ok = false;
+    std::string message;
+    double objective = 0.0;  ///< scaled
+    double cost = 0.0;       ///< physical
+    std::vector<double> g;
+    std::vector<double> gradient;  ///< n
+    std::vector<double> jacobian;  ///< m x n, row-major
+    std::vector<SolutionSegment> segments;
+    bool touchdown = false;
+    double touchdown_time_s = 0.0, vertical_speed_ms = 0.0, horizontal_speed_ms = 0.0;
+  };
+  /// Values (and, with derivatives, gradient and Jacobian: exact or by forward differences
+  /// as configured). Cached on x.
+  const Evaluation& Evaluate(const std::vector<double>& x, bool derivatives);
+
+  /// Largest violation of the bounds of g (constraint units).
+  double MaxViolation(const std::vector<double>& g) const;
+
+  long simulations() const { return simulations_; }
+  long gradient_evaluations() const { return gradient_evaluations_; }
+  long value_evaluations() const { return value_evaluations_; }
+
+  /// Physical controls and grid of a decision vector.
+  double HorizonScale(const std::vector<double>& x) const;
+  double FlareAltitudeM(const std::vector<double>& x) const;
+
+ private:
+  enum class Kind { kGridded, kApproach, kLast };
+  void EvaluateExact(const std::vector<double>& x, bool derivatives, Evaluation* e);
+  Controls SegmentControls(const std::vector<double>& x, int k) const;
+
+  std::shared_ptr<const FlightModel> model_;
+  OptimalControlOptions options_;
+  SegmentIntegrator integrator_;
+  int n_ = 0, m_ = 0, n_controls_ = 0;
+  int index_scale_ = -1, index_flare_ = -1, index_peak_ = -1, index_nodes_ = -1;
+  std::vector<Kind> kinds_;
+  std::vector<double> grid_s_;  ///< unscaled durations of the gridded segments
+  std::vector<double> x_lower_, x_upper_, g_lower_, g_upper_, typical_;
+  std::vector<std::string> g_names_;
+  double thrust_scale_n_ = 1.0;
+  double cost_reference_ = 1.0, peak_reference_ = 1.0;
+  State x0_{};
+  std::vector<Controls> warm_controls_;
+  double warm_scale_ = 1.0, warm_flare_m_ = 0.0;
+  std::vector<double> cached_x_;
+  bool cached_derivatives_ = false;
+  bool initial_pass_ = false;  // single-shooting pass of InitialPoint (no continuity rows)
+  Evaluation cached_;
+  long simulations_ = 0, gradient_evaluations_ = 0, value_evaluations_ = 0;
+};
+
+/// Solves the problem; `log` receives one line per iteration (may be empty).
+OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
+                                         const std::function<void(const IterationRecord&)>& log);
+
+/// The time grid weights (sum 1) of `count` segments.
+std::vector<double> GridWeights(TimeGrid grid, int count, double factor);
+
+/// A schedule that replays solution segments in time.
+ControlSchedule ScheduleOf(const std::vector<SolutionSegment>& segments);
+
+}  // namespace titanrl

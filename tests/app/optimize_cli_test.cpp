@@ -1,0 +1,96 @@
+// The optimize command end to end: the default problem converges and matches its golden
+// file, its solution replays through `simulate --controls-from`, the book formulation ends
+// infeasible and says so, and bad problem configs are rejected.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "../test_util.h"
+
+namespace titanrl {
+namespace {
+
+struct Output {
+  int exit_code;
+  std::string text;
+};
+
+Output RunTitanrl(const std::string& args) {
+  const std::string command = "cd " + std::string(TITANRL_SOURCE_DIR) + " && " +
+                              std::string(TITANRL_BINARY) + " " + args + " 2>&1";
+  FILE* pipe = ::popen(command.c_str(), "r");
+  std::string text;
+  std::array<char, 4096> buffer{};
+  while (pipe != nullptr && std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) text += buffer.data();
+  const int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
+}
+
+nlohmann::json ReadJson(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("optimize --out " + dir.path() + " --plot-format none");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json s = ReadJson(dir.path() + "/solution.json");
+  EXPECT_EQ(s["status"], "success");
+  EXPECT_LE(s["max_violation"].get<double>(), 1e-6);
+  EXPECT_LT(s["cost"].get<double>(), s["initial_cost"].get<double>());
+  EXPECT_TRUE(s["touchdown"]["reached"].get<bool>());
+  EXPECT_LE(s["touchdown"]["vertical_speed_ms"].get<double>(), 1.5 + 1e-6);
+  EXPECT_LE(s["touchdown"]["horizontal_speed_ms"].get<double>(), 3.0 + 1e-6);
+  // golden file (tools/regenerate_golden): same machine class, same build, same answer
+  const nlohmann::json golden = ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"));
+  EXPECT_NEAR(s["cost"].get<double>() / golden["cost"].get<double>(), 1.0, 1e-4);
+  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), golden["touchdown_time_s"].get<double>(), 1.0);
+  EXPECT_NEAR(s["touchdown"]["vertical_speed_ms"].get<double>(),
+              golden["vertical_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(s["touchdown"]["horizontal_speed_ms"].get<double>(),
+              golden["horizontal_speed_ms"].get<double>(), 1e-3);
+  // the replay by the ordinary simulator lands where the optimizer said
+  const Output replay = RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " +
+                                   dir.path() + "/replay --plot-format none");
+  ASSERT_EQ(replay.exit_code, 0) << replay.text;
+  const nlohmann::json r = ReadJson(dir.path() + "/replay/summary.json");
+  EXPECT_EQ(r["status"], "touchdown");
+  EXPECT_NEAR(r["touchdown_time_s"].get<double>(), s["touchdown"]["time_s"].get<double>(), 1e-2);
+  EXPECT_NEAR(r["vertical_speed_ms"].get<double>(), s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(), s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
+}
+
+TEST(OptimizeCliTest, BookFormulationEndsInfeasibleAndSaysSo) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("optimize --config configs/optimal_landing_book.toml --out " +
+                                dir.path() + " --plot-format none");
+  EXPECT_EQ(out.exit_code, 1) << out.text;  // files written, but not a solution
+  const nlohmann::json s = ReadJson(dir.path() + "/solution.json");
+  EXPECT_FALSE(s["success"].get<bool>());
+  EXPECT_NE(s["status"], "success");
+  EXPECT_GT(s["max_violation"].get<double>(), 1e-3);
+  EXPECT_NE(out.text.find("max constraint violation"), std::string::npos);
+}
+
+TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
+  testing::TempDir dir;
+  auto expect = [&](const std::string& body, const std::string& fragment) {
+    const std::string path = dir.Write("bad.toml", "[optimal_control]\n" + body + "\n");
+    const Output out = RunTitanrl("optimize --config " + path + " --out " + dir.path() + "/o");
+    EXPECT_EQ(out.exit_code, 2) << body << "\n" << out.text;
+    EXPECT_NE(out.text.find(fragment), std::string::npos) << out.text;
+  };
+  expect("segments = 0", "optimal_control.segments = 0");
+  expect("alpha_min_deg = 20.0\nalpha_max_deg = 10.0", "optimal_control.alpha_min_deg = 20");
+  expect("cost = \"fuel\"", "optimal_control.cost = \"fuel\": must be one of");
+  expect("horizon_s = -100.0", "optimal_control.horizon_s = -100: must be finite and > 0");
+  expect("segmnets = 10", "optimal_control.segmnets = 10: unknown key");
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -1,0 +1,188 @@
+#include "control/optimal_control.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+namespace {
+
+std::shared_ptr<const FlightModel> Model() {
+  auto atm = std::make_shared<const Atmosphere>(
+      std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+      DensityInterpolation::kLogLinear);
+  return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+}
+
+// Every gradient and Jacobian entry of the exact derivatives against central differences.
+// The sensitivities run at rtol 1e-9 with sensitivity error control (difference-quotient
+// sensitivity right-hand sides cannot go much tighter); the differences run at rtol 1e-13 so
+// that integration noise stays far below the difference step.
+void CheckGradients(OptimalControlOptions options) {
+  IntegratorOptions sens;
+  sens.rtol = 1e-9;
+  sens.atol_altitude_km = 1e-10;
+  sens.atol_speed_kms = 1e-10;
+  IntegratorOptions fine;
+  fine.rtol = 1e-13;
+  fine.atol_altitude_km = 1e-14;
+  fine.atol_speed_kms = 1e-14;
+  options.sensitivity_error_control = true;
+  OptimalLandingProblem exact(Model(), sens, options), diff(Model(), fine, options);
+  const std::vector<double> x = exact.InitialPoint();
+  diff.InitialPoint();
+  const auto e = exact.Evaluate(x, true);
+  ASSERT_TRUE(e.ok) << e.message;
+  const int n = exact.num_variables(), m = exact.num_constraints();
+  std::vector<double> fd_grad(n);
+  std::vector<double> fd_jac(static_cast<std::size_t>(m) * n);
+  // central differences with Richardson extrapolation, steps 1e-5 of a typical change: small,
+  // since the table nodes and Mach 1 are kinks of the right-hand side (the flow is still
+  // differentiable, but a larger step straddles the kinks)
+  auto values = [&](const std::vector<double>& xv, std::vector<double>* g) {
+    const auto ev = diff.Evaluate(xv, false);
+    EXPECT_TRUE(ev.ok) << ev.message;
+    *g = ev.g;
+    return ev.objective;
+  };
+  const int first_node = options.transcription == Transcription::kMultipleShooting
+                             ? n - 3 * (options.segments - 1)
+                             : n;
+  for (int j = 0; j < n; ++j) {
+    // node states (multiple shooting) and the horizon scale move whole segments smoothly:
+    // larger steps, above the integration noise
+    const bool smooth = j >= first_node || j == exact.horizon_index();
+    const double h = (smooth ? 1e-2 : 1e-5) * exact.typical_step()[j];
+    std::vector<double> d_obj(2), gp, gm;
+    std::vector<std::vector<double>> d_g(2, std::vector<double>(m));
+    for (int level = 0; level < 2; ++level) {
+      const double step = level == 0 ? h : 0.5 * h;
+      std::vector<double> xp = x, xm = x;
+      xp[j] += step;
+      xm[j] -= step;
+      const double fp = values(xp, &gp), fm = values(xm, &gm);
+      d_obj[level] = (fp - fm) / (2.0 * step);
+      for (int i = 0; i < m; ++i) d_g[level][i] = (gp[i] - gm[i]) / (2.0 * step);
+    }
+    fd_grad[j] = (4.0 * d_obj[1] - d_obj[0]) / 3.0;
+    for (int i = 0; i < m; ++i) fd_jac[i * n + j] = (4.0 * d_g[1][i] - d_g[0][i]) / 3.0;
+  }
+  // an entry counts as significant above 1e-2 of its row's largest entry (and above 1e-6
+  // constraint units per unit of the variable): there the relative error must stay below
+  // 1e-5. Smaller ("tiny") entries must agree to 1e-5 of the row's largest entry, plus the
+  // finite differences' own noise floor of 1e-6 (a micrometre: the root tolerance of contact).
+  auto check_row = [&](const std::string& name, const double* exact_row, const double* fd_row) {
+    double row_max = 0.0;
+    for (int j = 0; j < n; ++j) row_max = std::max(row_max, std::fabs(fd_row[j]));
+    for (int j = 0; j < n; ++j) {
+      const double err = std::fabs(exact_row[j] - fd_row[j]);
+      if (std::fabs(fd_row[j]) > std::max(1e-2 * row_max, 1e-6)) {
+        EXPECT_LT(err / std::fabs(fd_row[j]), 1e-5)
+            << name << " / x[" << j << "]: exact " << exact_row[j] << " fd " << fd_row[j];
+      } else {
+        EXPECT_LT(err, 1e-5 * row_max + 1e-6)
+            << name << " / x[" << j << "] (tiny): exact " << exact_row[j] << " fd " << fd_row[j];
+      }
+    }
+  };
+  check_row("objective", e.gradient.data(), fd_grad.data());
+  for (int i = 0; i < m; ++i) {
+    check_row(exact.constraint_names()[i], e.jacobian.data() + i * n, fd_jac.data() + i * n);
+  }
+}
+
+OptimalControlOptions Small() {
+  OptimalControlOptions o;
+  o.segments = 6;
+  return o;
+}
+
+TEST(OptimalControlTest, GradientsSingleShootingAlphaThrust) { CheckGradients(Small()); }
+
+TEST(OptimalControlTest, GradientsSingleShootingAlphaOnly) {
+  OptimalControlOptions o = Small();
+  o.controls = ControlSet::kAlpha;
+  o.fixed_thrust_n = 0.0;
+  o.horizon_s = 14000.0;  // an unpowered 45-degree glide lands after about 15,200 s
+  CheckGradients(o);
+}
+
+TEST(OptimalControlTest, GradientsMultipleShootingAlphaThrust) {
+  OptimalControlOptions o = Small();
+  o.transcription = Transcription::kMultipleShooting;
+  CheckGradients(o);
+}
+
+TEST(OptimalControlTest, GradientsMultipleShootingAlphaOnly) {
+  OptimalControlOptions o = Small();
+  o.transcription = Transcription::kMultipleShooting;
+  o.controls = ControlSet::kAlpha;
+  o.fixed_thrust_n = 0.0;
+  o.horizon_s = 14000.0;
+  CheckGradients(o);
+}
+
+TEST(OptimalControlTest, GradientsFreeHorizonAndMeanCost) {
+  OptimalControlOptions o = Small();
+  o.free_horizon = true;
+  o.cost = CostKind::kMeanDynamicPressure;
+  o.touchdown_speed_weight = 0.5;
+  CheckGradients(o);
+}
+
+TEST(OptimalControlTest, GradientsBookFormulation) {
+  OptimalControlOptions o;
+  o.segments = 8;
+  o.terminal = TerminalCondition::kBook;
+  o.controls = ControlSet::kAlpha;
+  o.alpha_max_deg = 15.0;
+  o.horizon_s = 3000.0;  // the end stays in the air (below ground the model is not smooth)
+  o.cost = CostKind::kMeanHeatingRate;
+  o.guess_alpha_deg = 5.0;
+  CheckGradients(o);
+}
+
+TEST(OptimalControlTest, ExponentialGridMatchesTheBook) {
+  const std::vector<double> w = GridWeights(TimeGrid::kExponential, 5, 4.0);
+  double sum = 0.0;
+  for (double v : w) sum += v;
+  EXPECT_NEAR(sum, 1.0, 1e-15);
+  EXPECT_NEAR(w[4] / w[0], std::exp(-4.0), 1e-14);
+  EXPECT_NEAR(w[1] / w[0], std::exp(-1.0), 1e-14);
+}
+
+TEST(OptimalControlTest, BadOptionsNameTheField) {
+  auto error = [](OptimalControlOptions o) {
+    try {
+      Validate(o);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  OptimalControlOptions o;
+  o.segments = 0;
+  EXPECT_EQ(error(o).rfind("optimal_control.segments = 0: must be in [3, 500]", 0), 0u) << error(o);
+  o = {};
+  o.alpha_min_deg = 30.0;
+  o.alpha_max_deg = 10.0;
+  EXPECT_NE(error(o).find("optimal_control.alpha_min_deg = 30: must be <= alpha_max_deg"), std::string::npos);
+  o = {};
+  o.horizon_s = -5.0;
+  EXPECT_EQ(error(o), "optimal_control.horizon_s = -5: must be finite and > 0");
+  o = {};
+  o.thrust_min_n = 500.0;
+  EXPECT_NE(error(o).find("optimal_control.thrust_min_n = 500: must be <= thrust_max_n"), std::string::npos);
+  EXPECT_THROW(ParseCostKind("fuel", "optimal_control.cost"), InputError);
+  try {
+    ParseCostKind("fuel", "optimal_control.cost");
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("optimal_control.cost = \"fuel\": must be one of"), std::string::npos);
+  }
+  EXPECT_NO_THROW(Validate(OptimalControlOptions{}));
+}
+
+}  // namespace
+}  // namespace titanrl
