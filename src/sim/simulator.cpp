@@ -237,7 +237,10 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   Sundials& s = *sun_;
   if (!(t_stop_s > t_s_)) return SimStatus::kRunning;
   // an interval at the rounding level of t (a switch time computed two ways) is no interval
-  if (t_stop_s - t_s_ <= 64.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(t_s_))) {
+  auto negligible = [this](double dt) {
+    return dt <= 64.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(t_s_));
+  };
+  if (negligible(t_stop_s - t_s_)) {
     t_s_ = t_stop_s;
     return SimStatus::kRunning;
   }
@@ -268,6 +271,10 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   while (true) {
     // integrate to the next sample time or the stop time; CVODES interpolates to it
     const double next_sample = observer != nullptr ? observer->NextSampleTime() : t_stop_s;
+    if (observer != nullptr && next_sample < t_stop_s && negligible(next_sample - t_s_)) {
+      observer->Sample(next_sample, x_, u_, model_->Point(x_.data()), false);  // here already
+      continue;
+    }
     const double t_out = next_sample > t_s_ ? std::min(next_sample, t_stop_s) : t_stop_s;
     CVodeSetMaxNumSteps(s.cvode, std::max(1L, options_.max_steps - steps_));
     double t_ret = t_s_;

@@ -223,7 +223,8 @@ TEST(SimulatorTest, SwitchTimesAtRoundingDistanceAreNotIntervals) {
   ControlSchedule s;
   s.start_s = {0.0, 16999.999999999993, 17000.0};
   s.controls = {{0.2, 0.0}, {0.3, 0.0}, {0.25, 0.0}};
-  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeScheduleLaw(s), 1e5);
+  TrajectoryRecorder rec(10.0);  // a sample falls at 17000 s, a rounding error after a switch
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeScheduleLaw(s), 1e5, &rec);
   EXPECT_EQ(r.status, SimStatus::kTouchdown) << r.message;
 }
 
