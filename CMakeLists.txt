@@ -39,6 +39,10 @@ titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensiti
 target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
                       SUNDIALS::cvodes)
 
+# rl: the landing environment (the trainer, with libtorch, builds on it)
+titanrl_library(titanrl_rl src/rl/lander_env.cpp)
+target_link_libraries(titanrl_rl PUBLIC titanrl_sim)
+
 # app: config files, commands, CLI
 titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
@@ -66,6 +70,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
   titanrl_test(optimize_cli_test tests/app/optimize_cli_test.cpp titanrl_app)
   add_dependencies(optimize_cli_test titanrl)
+  titanrl_test(lander_env_test tests/rl/lander_env_test.cpp titanrl_rl)
   titanrl_test(config_test tests/app/config_test.cpp titanrl_app)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
   add_dependencies(cli_test titanrl)

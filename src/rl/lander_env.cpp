@@ -1,0 +1,167 @@
+#include "rl/lander_env.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+
+namespace {
+constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+}
+
+ActionSet ParseActionSet(const std::string& text, const std::string& field) {
+  if (text == "alpha") return ActionSet::kAlpha;
+  if (text == "alpha_thrust") return ActionSet::kAlphaThrust;
+  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"alpha\" or \"alpha_thrust\""));
+}
+
+std::string ToString(ActionSet set) { return set == ActionSet::kAlpha ? "alpha" : "alpha_thrust"; }
+
+std::string ToString(EpisodeEnd end) {
+  switch (end) {
+    case EpisodeEnd::kNone: return "running";
+    case EpisodeEnd::kTouchdown: return "touchdown";
+    case EpisodeEnd::kStepLimit: return "step_limit";
+    case EpisodeEnd::kOutOfBounds: return "out_of_bounds";
+    case EpisodeEnd::kIntegratorFailure: return "integrator_failure";
+  }
+  return "unknown";
+}
+
+void Validate(const LanderEnvOptions& o) {
+  const std::string p = "environment.";
+  auto nonneg = [&](double v, const char* name) {
+    Require(std::isfinite(v) && v >= 0.0, p + name, v, "must be finite and >= 0");
+  };
+  auto positive = [&](double v, const char* name) {
+    Require(std::isfinite(v) && v > 0.0, p + name, v, "must be finite and > 0");
+  };
+  positive(o.initial_altitude_km, "initial_altitude_km");
+  nonneg(o.initial_altitude_spread_km, "initial_altitude_spread_km");
+  Require(o.initial_altitude_spread_km < o.initial_altitude_km, p + "initial_altitude_spread_km",
+          o.initial_altitude_spread_km, "must be below initial_altitude_km");
+  Require(std::isfinite(o.along_track_speed_spread) && o.along_track_speed_spread >= 0.0 &&
+              o.along_track_speed_spread < 0.5,
+          p + "along_track_speed_spread", o.along_track_speed_spread, "must be in [0, 0.5)");
+  for (auto [v, name] : {std::pair{o.alpha_min_deg, "alpha_min_deg"}, {o.alpha_max_deg, "alpha_max_deg"}}) {
+    Require(std::isfinite(v) && std::fabs(v) <= 90.0, p + name, v, "must be in [-90, 90] deg");
+  }
+  Require(o.alpha_min_deg < o.alpha_max_deg, p + "alpha_min_deg", o.alpha_min_deg,
+          "must be < alpha_max_deg");
+  nonneg(o.thrust_min_n, "thrust_min_n");
+  Require(std::isfinite(o.thrust_max_n) && o.thrust_max_n > o.thrust_min_n, p + "thrust_max_n",
+          o.thrust_max_n, "must be finite and > thrust_min_n");
+  nonneg(o.fixed_thrust_n, "fixed_thrust_n");
+  positive(o.interval_s, "interval_s");
+  nonneg(o.shrink_below_km, "shrink_below_km");
+  positive(o.min_interval_s, "min_interval_s");
+  Require(o.min_interval_s <= o.interval_s, p + "min_interval_s", o.min_interval_s,
+          "must be <= interval_s");
+  Require(o.max_steps > 0, p + "max_steps", o.max_steps, "must be > 0");
+  Require(std::isfinite(o.max_altitude_km) && o.max_altitude_km > o.initial_altitude_km + o.initial_altitude_spread_km,
+          p + "max_altitude_km", o.max_altitude_km, "must be above the highest start");
+  nonneg(o.heat_weight, "heat_weight");
+  positive(o.heat_reference, "heat_reference");
+  nonneg(o.heat_rate_weight, "heat_rate_weight");
+  nonneg(o.touchdown_exp_weight, "touchdown_exp_weight");
+  nonneg(o.touchdown_exp_rate, "touchdown_exp_rate");
+  nonneg(o.soft_landing_bonus, "soft_landing_bonus");
+  nonneg(o.touchdown_speed_penalty, "touchdown_speed_penalty");
+  positive(o.max_vertical_speed_ms, "max_vertical_speed_ms");
+  positive(o.max_horizontal_speed_ms, "max_horizontal_speed_ms");
+  nonneg(o.failure_penalty, "failure_penalty");
+}
+
+LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions integrator,
+                     LanderEnvOptions options)
+    : options_(options), sim_(std::move(model), integrator) {
+  Validate(options_);
+  const double r_max = sim_.model().planet().radius_km + options_.max_altitude_km;
+  observation_spec_ = {{sim_.model().planet().radius_km, -10.0, -10.0}, {r_max, 10.0, 10.0}};
+  action_spec_.low = {options_.alpha_min_deg * kDegToRad};
+  action_spec_.high = {options_.alpha_max_deg * kDegToRad};
+  if (options_.actions == ActionSet::kAlphaThrust) {
+    action_spec_.low.push_back(options_.thrust_min_n);
+    action_spec_.high.push_back(options_.thrust_max_n);
+  }
+}
+
+double LanderEnv::IntervalAt(double altitude_km) const {
+  const LanderEnvOptions& o = options_;
+  if (o.shrink_below_km <= 0.0 || altitude_km >= o.shrink_below_km) return o.interval_s;
+  const double dt = o.interval_s * std::max(altitude_km, 0.0) / o.shrink_below_km;
+  return std::max(dt, o.min_interval_s);
+}
+
+Observation LanderEnv::Observe() const {
+  const State& x = sim_.state();
+  return {sim_.model().planet().radius_km + x[0], x[1], x[2]};
+}
+
+Observation LanderEnv::Reset(std::uint64_t seed) {
+  const LanderEnvOptions& o = options_;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> unit(-1.0, 1.0);
+  const double h0 = o.initial_altitude_km + o.initial_altitude_spread_km * unit(rng);
+  State x0 = CircularOrbit(sim_.model(), h0);
+  x0[2] *= 1.0 + o.along_track_speed_spread * unit(rng);
+  sim_.Reset(0.0, x0);
+  steps_ = 0;
+  done_ = false;
+  return Observe();
+}
+
+StepResult LanderEnv::Step(const std::vector<double>& action) {
+  const LanderEnvOptions& o = options_;
+  Require(!done_, "LanderEnv::Step", "(episode over)", "call Reset before stepping again");
+  Require(action.size() == action_spec_.size(), "action size", action.size(),
+          "must equal the action spec's size (" + std::to_string(action_spec_.size()) + ")");
+  Controls u;
+  u.alpha_rad = std::clamp(action[0], action_spec_.low[0], action_spec_.high[0]);
+  u.thrust_n = o.actions == ActionSet::kAlphaThrust
+                   ? std::clamp(action[1], action_spec_.low[1], action_spec_.high[1])
+                   : o.fixed_thrust_n;
+  if (!std::isfinite(action[0]) || (action.size() > 1 && !std::isfinite(action[1]))) {
+    u = sim_.controls();  // a non-finite action holds the previous controls
+  }
+  const double t0 = sim_.time_s();
+  const double heat0 = sim_.integrals().heat_load;
+  const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]));
+  ++steps_;
+  StepResult r;
+  r.observation = Observe();
+  r.dt_s = sim_.time_s() - t0;
+  r.heat = sim_.integrals().heat_load - heat0;
+  // running terms: the interval's heat integral, or the book's mean heating rate
+  if (o.heat_weight > 0.0) r.reward -= o.heat_weight * r.heat / o.heat_reference;
+  if (o.heat_rate_weight > 0.0 && r.dt_s > 0.0) r.reward -= o.heat_rate_weight * (r.heat / r.dt_s) / 6e7;
+  const State& x = sim_.state();
+  if (status == SimStatus::kTouchdown) {
+    r.end = EpisodeEnd::kTouchdown;
+    r.touchdown_vertical_ms = -1000.0 * x[1];
+    r.touchdown_horizontal_ms = 1000.0 * x[2];
+    const double speed_kms = std::hypot(x[1], x[2]);
+    r.reward += o.touchdown_exp_weight * std::exp(-o.touchdown_exp_rate * speed_kms);
+    const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
+    const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
+    r.reward -= o.touchdown_speed_penalty * (a * a + b * b);
+    if (r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
+        std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms) {
+      r.reward += o.soft_landing_bonus;
+    }
+  } else if (status != SimStatus::kRunning) {
+    r.end = EpisodeEnd::kIntegratorFailure;
+    r.reward -= o.failure_penalty;
+  } else if (x[0] > o.max_altitude_km) {
+    r.end = EpisodeEnd::kOutOfBounds;
+    r.reward -= o.failure_penalty;
+  } else if (steps_ >= o.max_steps) {
+    r.end = EpisodeEnd::kStepLimit;
+  }
+  done_ = r.done();
+  return r;
+}
+
+}  // namespace titanrl

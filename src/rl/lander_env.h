@@ -1,0 +1,110 @@
+#pragma once
+// The landing task as a reinforcement-learning environment (chapter 15.7, TitanLanderClass):
+// an episode starts in a circular orbit; each step holds the agent's action (alpha, or alpha
+// and thrust) for one control interval, integrates the flight model with the exact
+// touchdown of the Simulator, and returns the observation [r km, ur km/s, ut km/s], a reward
+// made of named terms, and why the episode ended. The control interval can shrink with
+// altitude, so that a flare in the last metres can be flown. No libtorch here: the trainer
+// (src/rl, issue 4) adapts this contract to tensors.
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "sim/simulator.h"
+
+namespace titanrl {
+
+/// Which actions the agent sets.
+enum class ActionSet { kAlpha, kAlphaThrust };
+ActionSet ParseActionSet(const std::string& text, const std::string& field);
+std::string ToString(ActionSet set);
+
+/// The [environment] options.
+struct LanderEnvOptions {
+  double initial_altitude_km = 300.0;
+  double initial_altitude_spread_km = 0.0;  ///< reset draws h0 uniformly in +- this
+  double along_track_speed_spread = 0.0;    ///< reset scales ut0 by 1 + U(-x, x)
+  ActionSet actions = ActionSet::kAlphaThrust;
+  double alpha_min_deg = 0.0;
+  double alpha_max_deg = 45.0;
+  double thrust_min_n = 0.0;
+  double thrust_max_n = 400.0;
+  double fixed_thrust_n = 0.0;  ///< thrust when actions = "alpha"
+  double interval_s = 10.0;     ///< control interval high up
+  /// Below this altitude the interval shrinks in proportion to altitude (0 = never)
+  double shrink_below_km = 1.0;
+  double min_interval_s = 0.05;  ///< the shortest interval
+  long max_steps = 5000;         ///< step limit of an episode
+  double max_altitude_km = 1000.0;  ///< out of bounds above this
+  // reward terms (see README "Reward"):
+  double heat_weight = 0.0;          ///< - heat_weight * interval heat integral / heat_reference
+  double heat_reference = 1e9;       ///< heat-load scale of the heat term
+  double heat_rate_weight = 0.0;     ///< - heat_rate_weight * interval mean heating rate / 6e7 (book)
+  double touchdown_exp_weight = 0.0; ///< + w exp(-touchdown_exp_rate |v| km/s) at touchdown (book)
+  double touchdown_exp_rate = 13.0;
+  double soft_landing_bonus = 0.0;   ///< + bonus when vertical and horizontal limits hold
+  double touchdown_speed_penalty = 0.0;  ///< - w ((vz/vz_max)^2 + (vx/vx_max)^2) at touchdown
+  double max_vertical_speed_ms = 1.5;
+  double max_horizontal_speed_ms = 3.0;
+  double failure_penalty = 0.0;      ///< - this when the episode ends out of bounds or failed
+};
+void Validate(const LanderEnvOptions& options);
+
+/// Why an episode ended.
+enum class EpisodeEnd { kNone, kTouchdown, kStepLimit, kOutOfBounds, kIntegratorFailure };
+std::string ToString(EpisodeEnd end);
+
+/// Bounds of a box space.
+struct BoxSpec {
+  std::vector<double> low, high;
+  std::size_t size() const { return low.size(); }
+};
+
+using Observation = std::array<double, 3>;  ///< [r km, ur km/s, ut km/s]
+
+/// One step's outcome.
+struct StepResult {
+  Observation observation{};
+  double reward = 0.0;
+  EpisodeEnd end = EpisodeEnd::kNone;
+  bool done() const { return end != EpisodeEnd::kNone; }
+  double dt_s = 0.0;              ///< the interval actually flown (shorter at touchdown)
+  double heat = 0.0;              ///< heat integral over the interval
+  double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
+};
+
+class LanderEnv {
+ public:
+  LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions integrator,
+            LanderEnvOptions options);
+
+  /// Starts an episode; the seed fixes the randomised start (unused without spreads).
+  Observation Reset(std::uint64_t seed);
+  /// Holds `action` (physical units: alpha rad[, thrust N], clipped to the bounds) for one
+  /// control interval.
+  StepResult Step(const std::vector<double>& action);
+
+  const BoxSpec& observation_spec() const { return observation_spec_; }
+  const BoxSpec& action_spec() const { return action_spec_; }
+  /// The control interval at altitude_km.
+  double IntervalAt(double altitude_km) const;
+
+  const Simulator& simulator() const { return sim_; }
+  long steps() const { return steps_; }
+  double time_s() const { return sim_.time_s(); }
+  const LanderEnvOptions& options() const { return options_; }
+
+ private:
+  Observation Observe() const;
+  LanderEnvOptions options_;
+  Simulator sim_;
+  BoxSpec observation_spec_, action_spec_;
+  long steps_ = 0;
+  bool done_ = true;
+};
+
+}  // namespace titanrl

@@ -1,0 +1,127 @@
+#include "rl/lander_env.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+namespace {
+
+constexpr double kRadius = 2575.0;
+
+std::shared_ptr<const FlightModel> Model() {
+  auto atm = std::make_shared<const Atmosphere>(
+      std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+      DensityInterpolation::kLogLinear);
+  return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+}
+
+LanderEnvOptions BookLike() {
+  LanderEnvOptions o;
+  o.actions = ActionSet::kAlpha;
+  o.alpha_max_deg = 15.0;
+  o.heat_rate_weight = 1.0;
+  o.touchdown_exp_weight = 1000.0;
+  o.shrink_below_km = 0.0;
+  o.max_steps = 2520;
+  return o;
+}
+
+TEST(LanderEnvTest, ResetAndStepContract) {
+  LanderEnv env(Model(), IntegratorOptions{}, LanderEnvOptions{});
+  const Observation obs = env.Reset(1);
+  EXPECT_DOUBLE_EQ(obs[0], kRadius + 300.0);
+  EXPECT_EQ(obs[1], 0.0);
+  EXPECT_NEAR(obs[2], std::sqrt(8978.14 / (kRadius + 300.0)), 1e-15);
+  EXPECT_EQ(env.observation_spec().size(), 3u);
+  ASSERT_EQ(env.action_spec().size(), 2u);
+  EXPECT_NEAR(env.action_spec().high[0], M_PI / 4, 1e-15);
+  EXPECT_EQ(env.action_spec().high[1], 400.0);
+  const StepResult r = env.Step({0.2, 100.0});
+  EXPECT_FALSE(r.done());
+  EXPECT_DOUBLE_EQ(r.dt_s, 10.0);
+  EXPECT_EQ(env.steps(), 1);
+  EXPECT_THROW(env.Step({0.2}), InputError);  // wrong action size
+}
+
+TEST(LanderEnvTest, TouchdownEndsTheEpisodeAtTheExactContact) {
+  LanderEnvOptions o = BookLike();
+  o.initial_altitude_km = 100.0;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  env.Reset(0);
+  StepResult r;
+  while (!r.done()) r = env.Step({0.0});
+  ASSERT_EQ(r.end, EpisodeEnd::kTouchdown);
+  EXPECT_NEAR(r.observation[0], kRadius, 1e-9);
+  EXPECT_LT(r.dt_s, 10.0 + 1e-12);
+  // the same flight through the plain simulator lands at the same time and speed
+  Simulator sim(Model(), IntegratorOptions{});
+  ControlSchedule s;
+  for (long k = 0; k < env.steps(); ++k) {
+    s.start_s.push_back(10.0 * static_cast<double>(k));
+    s.controls.push_back({0.0, 0.0});
+  }
+  const RunResult plain = Fly(sim, 0.0, CircularOrbit(*Model(), 100.0), MakeScheduleLaw(s), 1e5);
+  EXPECT_NEAR(env.time_s(), plain.t_s, 1e-9);
+  EXPECT_NEAR(r.touchdown_vertical_ms, plain.vertical_speed_ms(), 1e-9);
+  // the touchdown term by hand: 1000 exp(-13 |v| km/s), plus the last interval's heating term
+  const double speed_kms = std::hypot(r.observation[1], r.observation[2]);
+  EXPECT_NEAR(r.reward, 1000.0 * std::exp(-13.0 * speed_kms) - (r.heat / r.dt_s) / 6e7, 1e-9);
+  EXPECT_THROW(env.Step({0.0}), InputError);  // the episode is over
+}
+
+TEST(LanderEnvTest, BookStepRewardIsTheIntervalMeanHeatingRate) {
+  LanderEnv env(Model(), IntegratorOptions{}, BookLike());
+  env.Reset(0);
+  const StepResult r = env.Step({15.0 * M_PI / 180.0});
+  // by hand: the heat integral of the same 10 s from the simulator, divided by 10 s and 6e7
+  Simulator sim(Model(), IntegratorOptions{});
+  sim.Reset(0.0, CircularOrbit(*Model(), 300.0));
+  sim.Advance({15.0 * M_PI / 180.0, 0.0}, 10.0);
+  EXPECT_NEAR(r.reward, -(sim.integrals().heat_load / 10.0) / 6e7, 1e-12);
+  EXPECT_LT(r.reward, 0.0);
+}
+
+TEST(LanderEnvTest, ActionsAreClippedToTheSpec) {
+  LanderEnv a(Model(), IntegratorOptions{}, LanderEnvOptions{}), b(Model(), IntegratorOptions{}, LanderEnvOptions{});
+  a.Reset(0);
+  b.Reset(0);
+  const StepResult ra = a.Step({10.0, 1e6});  // far outside: clipped to 45 deg, 400 N
+  const StepResult rb = b.Step({M_PI / 4, 400.0});
+  EXPECT_EQ(ra.observation, rb.observation);
+}
+
+TEST(LanderEnvTest, SeedsRepeatAndDiffer) {
+  LanderEnvOptions o;
+  o.initial_altitude_spread_km = 20.0;
+  o.along_track_speed_spread = 0.01;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  const Observation a = env.Reset(7), b = env.Reset(7), c = env.Reset(8);
+  EXPECT_EQ(a, b);
+  EXPECT_NE(a, c);
+  EXPECT_LE(std::fabs(a[0] - kRadius - 300.0), 20.0);
+}
+
+TEST(LanderEnvTest, IntervalShrinksNearTheGround) {
+  LanderEnvOptions o;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(50.0), 10.0);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(0.5), 5.0);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(1e-3), 0.05);  // 1 m: the floor
+}
+
+TEST(LanderEnvTest, BadOptionsNameTheField) {
+  LanderEnvOptions o;
+  o.interval_s = -1.0;
+  try {
+    Validate(o);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_STREQ(e.what(), "environment.interval_s = -1: must be finite and > 0");
+  }
+}
+
+}  // namespace
+}  // namespace titanrl
