@@ -533,6 +533,7 @@ int RunOptimize(const OptimizeFlags& f) {
   j["constraint_evaluations"] = r.constraint_evaluations;
   j["gradient_evaluations"] = r.gradient_evaluations;
   j["trajectory_simulations"] = r.simulations;
+  j["sensitivity_fallbacks"] = r.sensitivity_fallbacks;
   j["wall_time_s"] = r.wall_time_s;
   j["initial_altitude_km"] = o.initial_altitude_km;
   j["horizon_scale"] = r.horizon_scale;

@@ -226,7 +226,8 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
   if (o.transcription == Transcription::kMultipleShooting && N > 1) {
     index_nodes_ = static_cast<int>(x_lower_.size());
     for (int k = 1; k < N; ++k) {
-      x_lower_.insert(x_lower_.end(), {-1.0, -50.0, -5.0});
+      // h in [0, 2000 km], ur in [-5, 5] km/s, ut in [0, 5] km/s (scaled)
+      x_lower_.insert(x_lower_.end(), {0.0, -50.0, 0.0});
       x_upper_.insert(x_upper_.end(), {20.0, 50.0, 5.0});
     }
   }
@@ -260,7 +261,9 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
       if (kinds_[k] == Kind::kGridded) add("clearance_m[" + std::to_string(k) + "]", 0.0, kInf);
     }
     if (flare) add("grid_end_above_flare_m", 0.0, kInf);
-    add("touchdown_altitude_m", 0.0, 0.0);
+    // the flight must have reached the ground (h = 0 at contact, so the row is flat there):
+    // an inequality with room, not a degenerate equality with a zero gradient
+    add("touchdown_altitude_m", -kInf, 0.01);
     add("touchdown_vertical_speed_ms", -kInf, o.max_vertical_speed_ms);
     add("touchdown_horizontal_speed_ms", -o.max_horizontal_speed_ms, o.max_horizontal_speed_ms);
   }
@@ -378,35 +381,49 @@ const OptimalLandingProblem::Evaluation& OptimalLandingProblem::Evaluate(
   if (!derivatives || options_.gradients == GradientMethod::kExact) {
     EvaluateExact(x, derivatives, &e);
     ++(derivatives ? gradient_evaluations_ : value_evaluations_);
+    if (derivatives && !e.ok) {
+      // the sensitivities failed where the values did not (their corrector can stall on a
+      // wild trial trajectory): difference this one point rather than stop the solver
+      Evaluation values;
+      EvaluateExact(x, false, &values);
+      if (values.ok) {
+        ++sensitivity_fallbacks_;
+        e = DifferenceAt(x, std::move(values));
+      }
+    }
   } else {
     // forward differences of the whole problem, one simulation per variable
     EvaluateExact(x, false, &e);
     ++gradient_evaluations_;
-    if (e.ok) {
-      e.gradient.assign(n_, 0.0);
-      e.jacobian.assign(static_cast<std::size_t>(m_) * n_, 0.0);
-      std::vector<double> xp = x;
-      for (int j = 0; j < n_ && e.ok; ++j) {
-        double step = options_.finite_difference_step * std::max(typical_[j], std::fabs(x[j]));
-        if (x[j] + step > x_upper_[j]) step = -step;
-        xp[j] = x[j] + step;
-        Evaluation ep;
-        EvaluateExact(xp, false, &ep);
-        xp[j] = x[j];
-        if (!ep.ok) {
-          e.ok = false;
-          e.message = "finite difference: " + ep.message;
-          break;
-        }
-        e.gradient[j] = (ep.objective - e.objective) / step;
-        for (int i = 0; i < m_; ++i) e.jacobian[i * n_ + j] = (ep.g[i] - e.g[i]) / step;
-      }
-    }
+    if (e.ok) e = DifferenceAt(x, std::move(e));
   }
   cached_x_ = x;
   cached_derivatives_ = derivatives;
   cached_ = std::move(e);
   return cached_;
+}
+
+OptimalLandingProblem::Evaluation OptimalLandingProblem::DifferenceAt(const std::vector<double>& x,
+                                                                     Evaluation e) {
+  e.gradient.assign(n_, 0.0);
+  e.jacobian.assign(static_cast<std::size_t>(m_) * n_, 0.0);
+  std::vector<double> xp = x;
+  for (int j = 0; j < n_ && e.ok; ++j) {
+    double step = options_.finite_difference_step * std::max(typical_[j], std::fabs(x[j]));
+    if (x[j] + step > x_upper_[j]) step = -step;
+    xp[j] = x[j] + step;
+    Evaluation ep;
+    EvaluateExact(xp, false, &ep);
+    xp[j] = x[j];
+    if (!ep.ok) {
+      e.ok = false;
+      e.message = "finite difference: " + ep.message;
+      break;
+    }
+    e.gradient[j] = (ep.objective - e.objective) / step;
+    for (int i = 0; i < m_; ++i) e.jacobian[i * n_ + j] = (ep.g[i] - e.g[i]) / step;
+  }
+  return e;
 }
 
 void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool derivatives,
@@ -839,6 +856,109 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.initial_cost = e0.cost;
     result.initial_segments = e0.segments;
   }
+  // NLopt SLSQP from xs (updated in place); sets status and message
+  auto run_slsqp = [&](std::vector<double>& xs, int max_evaluations, double ftol_rel) {  // NOLINT
+    // NLopt SLSQP on the same functions: bounds on g become one-sided inequalities
+    const int n = problem.num_variables(), m = problem.num_constraints();
+    nlopt::opt opt(nlopt::LD_SLSQP, n);
+    opt.set_lower_bounds(problem.lower());
+    opt.set_upper_bounds(problem.upper());
+    struct Data {
+      OptimalLandingProblem* problem;
+      std::vector<int> rows;      // constraint index
+      std::vector<double> signs;  // +1: g - upper <= 0, -1: lower - g <= 0
+      std::vector<double> bounds;
+      std::vector<double> scales;
+      std::vector<IterationRecord>* records;
+      const std::function<void(const IterationRecord&)>* log;
+      int iteration = 0;
+    };
+    Data ineq{&problem, {}, {}, {}, {}, &result.iterations_log, &log}, eq = ineq;
+    // SLSQP is sensitive to scaling: divide each constraint by its largest gradient entry at
+    // the initial guess (IPOPT does the same internally)
+    std::vector<double> row_scale(m, 1.0);
+    {
+      const auto& e0 = problem.Evaluate(xs, true);
+      if (e0.ok) {
+        for (int i = 0; i < m; ++i) {
+          double big = 0.0;
+          for (int j = 0; j < n; ++j) big = std::max(big, std::fabs(e0.jacobian[i * n + j]));
+          row_scale[i] = 1.0 / std::max(1.0, big);
+        }
+      }
+    }
+    for (int i = 0; i < m; ++i) {
+      const double lo = problem.solver_lower(i), hi = problem.solver_upper(i);
+      if (lo == hi) {
+        eq.rows.push_back(i);
+        eq.signs.push_back(row_scale[i]);
+        eq.bounds.push_back(lo);
+        continue;
+      }
+      if (std::isfinite(hi)) {
+        ineq.rows.push_back(i);
+        ineq.signs.push_back(row_scale[i]);
+        ineq.bounds.push_back(hi);
+      }
+      if (std::isfinite(lo)) {
+        ineq.rows.push_back(i);
+        ineq.signs.push_back(-row_scale[i]);
+        ineq.bounds.push_back(lo);
+      }
+    }
+    auto objective = [](unsigned n, const double* xv, double* grad, void* d) {
+      auto* data = static_cast<Data*>(d);
+      const auto& e = data->problem->Evaluate(std::vector<double>(xv, xv + n), grad != nullptr);
+      if (!e.ok) throw nlopt::forced_stop();
+      if (grad != nullptr) {
+        std::copy(e.gradient.begin(), e.gradient.end(), grad);
+        IterationRecord rec{++data->iteration, e.objective, data->problem->MaxViolation(e.g), 0.0};
+        data->records->push_back(rec);
+        if (*data->log) (*data->log)(rec);
+      }
+      return e.objective;
+    };
+    auto constraints = [](unsigned mc, double* out, unsigned n, const double* xv, double* grad,
+                          void* d) {
+      auto* data = static_cast<Data*>(d);
+      const auto& e = data->problem->Evaluate(std::vector<double>(xv, xv + n), grad != nullptr);
+      if (!e.ok) throw nlopt::forced_stop();
+      for (unsigned r = 0; r < mc; ++r) {
+        const int i = data->rows[r];
+        out[r] = data->signs[r] * (e.g[i] - data->bounds[r]);
+        if (grad != nullptr) {
+          for (unsigned j = 0; j < n; ++j) grad[r * n + j] = data->signs[r] * e.jacobian[i * n + j];
+        }
+      }
+    };
+    opt.set_min_objective(objective, &ineq);
+    if (!ineq.rows.empty()) {
+      // tolerances in the scaled rows' units: constraint_tolerance of the unscaled constraint
+      std::vector<double> tol(ineq.rows.size());
+      for (std::size_t r = 0; r < tol.size(); ++r) tol[r] = 0.1 * o.constraint_tolerance * std::fabs(ineq.signs[r]);
+      opt.add_inequality_mconstraint(constraints, &ineq, tol);
+    }
+    if (!eq.rows.empty()) {
+      std::vector<double> tol(eq.rows.size());
+      for (std::size_t r = 0; r < tol.size(); ++r) tol[r] = 0.1 * o.constraint_tolerance * std::fabs(eq.signs[r]);
+      opt.add_equality_mconstraint(constraints, &eq, tol);
+    }
+    opt.set_ftol_rel(ftol_rel);
+    opt.set_maxeval(max_evaluations);
+    double f = 0.0;
+    try {
+      const nlopt::result res = opt.optimize(xs, f);
+      result.status = res == nlopt::MAXEVAL_REACHED ? "max_iterations" : "success";
+      result.message = "NLopt SLSQP finished with code " + std::to_string(static_cast<int>(res));
+    } catch (const nlopt::forced_stop&) {
+      result.status = "simulation_failed";
+      result.message = "NLopt SLSQP stopped: a trajectory could not be simulated";
+    } catch (const std::exception& ex) {
+      result.status = "solver_failed";
+      result.message = std::string("NLopt SLSQP failed: ") + ex.what();
+    }
+    result.iterations += ineq.iteration;
+  };
   std::vector<double> x = x0;
   if (o.solver == NlpSolver::kIpopt) {
     Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
@@ -880,89 +1000,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.success = it != IpoptStatusTable().end() && it->second.second;
     result.message = std::string("IPOPT: ") + IpoptMessage(status);
   } else {
-    // NLopt SLSQP on the same functions: bounds on g become one-sided inequalities
-    const int n = problem.num_variables(), m = problem.num_constraints();
-    nlopt::opt opt(nlopt::LD_SLSQP, n);
-    opt.set_lower_bounds(problem.lower());
-    opt.set_upper_bounds(problem.upper());
-    struct Data {
-      OptimalLandingProblem* problem;
-      std::vector<int> rows;      // constraint index
-      std::vector<double> signs;  // +1: g - upper <= 0, -1: lower - g <= 0
-      std::vector<double> bounds;
-      std::vector<IterationRecord>* records;
-      const std::function<void(const IterationRecord&)>* log;
-      int iteration = 0;
-    };
-    Data ineq{&problem, {}, {}, {}, &result.iterations_log, &log}, eq = ineq;
-    for (int i = 0; i < m; ++i) {
-      const double lo = problem.solver_lower(i), hi = problem.solver_upper(i);
-      if (lo == hi) {
-        eq.rows.push_back(i);
-        eq.signs.push_back(1.0);
-        eq.bounds.push_back(lo);
-        continue;
-      }
-      if (std::isfinite(hi)) {
-        ineq.rows.push_back(i);
-        ineq.signs.push_back(1.0);
-        ineq.bounds.push_back(hi);
-      }
-      if (std::isfinite(lo)) {
-        ineq.rows.push_back(i);
-        ineq.signs.push_back(-1.0);
-        ineq.bounds.push_back(lo);
-      }
-    }
-    auto objective = [](unsigned n, const double* xv, double* grad, void* d) {
-      auto* data = static_cast<Data*>(d);
-      const auto& e = data->problem->Evaluate(std::vector<double>(xv, xv + n), grad != nullptr);
-      if (!e.ok) throw nlopt::forced_stop();
-      if (grad != nullptr) {
-        std::copy(e.gradient.begin(), e.gradient.end(), grad);
-        IterationRecord rec{++data->iteration, e.objective, data->problem->MaxViolation(e.g), 0.0};
-        data->records->push_back(rec);
-        if (*data->log) (*data->log)(rec);
-      }
-      return e.objective;
-    };
-    auto constraints = [](unsigned mc, double* out, unsigned n, const double* xv, double* grad,
-                          void* d) {
-      auto* data = static_cast<Data*>(d);
-      const auto& e = data->problem->Evaluate(std::vector<double>(xv, xv + n), grad != nullptr);
-      if (!e.ok) throw nlopt::forced_stop();
-      for (unsigned r = 0; r < mc; ++r) {
-        const int i = data->rows[r];
-        out[r] = data->signs[r] * (e.g[i] - data->bounds[r]);
-        if (grad != nullptr) {
-          for (unsigned j = 0; j < n; ++j) grad[r * n + j] = data->signs[r] * e.jacobian[i * n + j];
-        }
-      }
-    };
-    opt.set_min_objective(objective, &ineq);
-    if (!ineq.rows.empty()) {
-      opt.add_inequality_mconstraint(constraints, &ineq,
-                                     std::vector<double>(ineq.rows.size(), o.constraint_tolerance));
-    }
-    if (!eq.rows.empty()) {
-      opt.add_equality_mconstraint(constraints, &eq,
-                                   std::vector<double>(eq.rows.size(), o.constraint_tolerance));
-    }
-    opt.set_ftol_rel(o.tolerance);
-    opt.set_maxeval(o.max_iterations * 5);
-    double f = 0.0;
-    try {
-      const nlopt::result res = opt.optimize(x, f);
-      result.status = res == nlopt::MAXEVAL_REACHED ? "max_iterations" : "success";
-      result.message = "NLopt SLSQP finished with code " + std::to_string(static_cast<int>(res));
-    } catch (const nlopt::forced_stop&) {
-      result.status = "simulation_failed";
-      result.message = "NLopt SLSQP stopped: a trajectory could not be simulated";
-    } catch (const std::exception& ex) {
-      result.status = "solver_failed";
-      result.message = std::string("NLopt SLSQP failed: ") + ex.what();
-    }
-    result.iterations = ineq.iteration;
+    run_slsqp(x, o.max_iterations * 5, o.tolerance);
   }
   const auto& e = problem.Evaluate(x, false);
   if (!e.ok) {
@@ -996,6 +1034,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   result.constraint_names = problem.constraint_names();
   result.constraint_values = e.g;
   result.simulations = problem.simulations();
+  result.sensitivity_fallbacks = problem.sensitivity_fallbacks();
   result.gradient_evaluations = problem.gradient_evaluations();
   result.cost_evaluations = problem.value_evaluations() + problem.gradient_evaluations();
   result.constraint_evaluations = result.cost_evaluations;

@@ -90,8 +90,8 @@ struct OptimalControlOptions {
   double tolerance = 1e-6;             ///< IPOPT tol (scaled optimality)
   /// The solver sees inequality limits tightened by this much (m, m/s): IPOPT judges
   /// feasibility on gradient-scaled constraints, and the touchdown speeds, with gradients
-  /// near 1e4, could otherwise end 1e-5 m/s outside the user's limits.
-  double constraint_margin = 0.0;
+  /// near 1e4, otherwise end up to 2e-5 m/s outside the user's limits (measured).
+  double constraint_margin = 2e-5;
   double constraint_tolerance = 1e-6;  ///< IPOPT constr_viol_tol (constraint units below)
   int max_iterations = 500;
   double lbfgs_initial_hessian = 1000.0;  ///< IPOPT limited_memory_init_val
@@ -136,6 +136,7 @@ struct OptimalControlResult {
   long constraint_evaluations = 0;
   long gradient_evaluations = 0;
   long simulations = 0;  ///< trajectory integrations, sensitivities or not
+  long sensitivity_fallbacks = 0;  ///< gradients differenced because sensitivities failed
   double cost = 0.0;          ///< physical cost (see cost_name) at the solution
   double initial_cost = 0.0;  ///< the same at the initial guess
   double objective = 0.0;     ///< scaled objective the solver minimised
@@ -204,6 +205,8 @@ class OptimalLandingProblem {
   double MaxViolation(const std::vector<double>& g) const;
 
   long simulations() const { return simulations_; }
+  /// Points where the sensitivities failed and forward differences stood in.
+  long sensitivity_fallbacks() const { return sensitivity_fallbacks_; }
   long gradient_evaluations() const { return gradient_evaluations_; }
   long value_evaluations() const { return value_evaluations_; }
 
@@ -214,6 +217,7 @@ class OptimalLandingProblem {
  private:
   enum class Kind { kGridded, kApproach, kLast };
   void EvaluateExact(const std::vector<double>& x, bool derivatives, Evaluation* e);
+  Evaluation DifferenceAt(const std::vector<double>& x, Evaluation values);
   Controls SegmentControls(const std::vector<double>& x, int k) const;
 
   std::shared_ptr<const FlightModel> model_;
@@ -235,6 +239,7 @@ class OptimalLandingProblem {
   bool initial_pass_ = false;  // single-shooting pass of InitialPoint (no continuity rows)
   Evaluation cached_;
   long simulations_ = 0, gradient_evaluations_ = 0, value_evaluations_ = 0;
+  long sensitivity_fallbacks_ = 0;
 };
 
 /// Solves the problem; `log` receives one line per iteration (may be empty).

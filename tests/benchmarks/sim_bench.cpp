@@ -136,3 +136,31 @@ BENCHMARK(BM_BaselinePlainCvodeGlide10s)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace titanrl
+
+// --- optimal control: one evaluation of the default problem at its initial guess ------------
+#include "control/optimal_control.h"
+
+namespace titanrl {
+namespace {
+
+void OptimalLanding(benchmark::State& state, bool derivatives) {
+  OptimalLandingProblem problem(Model(), IntegratorOptions{}, OptimalControlOptions{});
+  std::vector<double> x = problem.InitialPoint();
+  long sims = 0;
+  for (auto _ : state) {
+    x[0] += 1e-12;  // defeat the cache
+    const auto& e = problem.Evaluate(x, derivatives);
+    if (!e.ok) state.SkipWithError("evaluation failed");
+    ++sims;
+  }
+  state.counters["segments"] = static_cast<double>(problem.simulations()) / static_cast<double>(sims);
+}
+
+void BM_OptimalLandingValues(benchmark::State& state) { OptimalLanding(state, false); }
+BENCHMARK(BM_OptimalLandingValues)->Unit(benchmark::kMillisecond);
+
+void BM_OptimalLandingExactGradient(benchmark::State& state) { OptimalLanding(state, true); }
+BENCHMARK(BM_OptimalLandingExactGradient)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace titanrl
