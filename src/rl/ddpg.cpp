@@ -1,0 +1,114 @@
+#include "rl/ddpg.h"
+
+namespace titanrl {
+
+ReplayBuffer::ReplayBuffer(std::int64_t capacity, int observations, int actions)
+    : capacity_(capacity) {
+  const auto f = torch::TensorOptions().dtype(torch::kFloat32);
+  observation_ = torch::zeros({capacity, observations}, f);
+  action_ = torch::zeros({capacity, actions}, f);
+  reward_ = torch::zeros({capacity, 1}, f);
+  next_observation_ = torch::zeros({capacity, observations}, f);
+  done_ = torch::zeros({capacity, 1}, f);
+}
+
+void ReplayBuffer::Add(const float* observation, const float* action, float reward,
+                       const float* next_observation, bool done) {
+  const std::int64_t no = observation_.size(1), na = action_.size(1);
+  std::copy(observation, observation + no, observation_.data_ptr<float>() + next_ * no);
+  std::copy(action, action + na, action_.data_ptr<float>() + next_ * na);
+  reward_.data_ptr<float>()[next_] = reward;
+  std::copy(next_observation, next_observation + no, next_observation_.data_ptr<float>() + next_ * no);
+  done_.data_ptr<float>()[next_] = done ? 1.0f : 0.0f;
+  next_ = (next_ + 1) % capacity_;
+  size_ = std::min(size_ + 1, capacity_);
+}
+
+Batch ReplayBuffer::Sample(std::int64_t count, torch::Generator& generator) const {
+  const torch::Tensor index = torch::randint(0, size_, {count}, generator, torch::kLong);
+  return {observation_.index_select(0, index), action_.index_select(0, index),
+          reward_.index_select(0, index), next_observation_.index_select(0, index),
+          done_.index_select(0, index)};
+}
+
+void ReplayBuffer::Save(torch::serialize::OutputArchive& a) const {
+  a.write("replay.observation", observation_);
+  a.write("replay.action", action_);
+  a.write("replay.reward", reward_);
+  a.write("replay.next_observation", next_observation_);
+  a.write("replay.done", done_);
+  a.write("replay.counters", torch::tensor({capacity_, size_, next_}, torch::kLong));
+}
+
+void ReplayBuffer::Load(torch::serialize::InputArchive& a) {
+  torch::Tensor counters;
+  a.read("replay.observation", observation_);
+  a.read("replay.action", action_);
+  a.read("replay.reward", reward_);
+  a.read("replay.next_observation", next_observation_);
+  a.read("replay.done", done_);
+  a.read("replay.counters", counters);
+  capacity_ = counters[0].item<std::int64_t>();
+  size_ = counters[1].item<std::int64_t>();
+  next_ = counters[2].item<std::int64_t>();
+}
+
+std::vector<double> OrnsteinUhlenbeck::Sample(std::mt19937_64& rng) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (double& x : state) x += theta * (mean - x) + sigma * normal(rng);
+  sigma = std::max(sigma_min, sigma * (1.0 - sigma_decay));
+  return state;
+}
+
+DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling, DdpgOptions options)
+    : options_(options) {
+  actor = Actor(observations, actions, options.hidden, scaling);
+  actor_target = Actor(observations, actions, options.hidden, scaling);
+  critic = Critic(observations, actions, options.hidden, scaling);
+  critic_target = Critic(observations, actions, options.hidden, scaling);
+  HardUpdate(*actor_target, *actor);
+  HardUpdate(*critic_target, *critic);
+  actor_optimizer = std::make_unique<torch::optim::Adam>(actor->parameters(),
+                                                         torch::optim::AdamOptions(options.actor_lr));
+  critic_optimizer = std::make_unique<torch::optim::Adam>(
+      critic->parameters(), torch::optim::AdamOptions(options.critic_lr));
+}
+
+UpdateStats DdpgAgent::Update(const Batch& b) {
+  UpdateStats stats;
+  torch::Tensor target;
+  {
+    torch::NoGradGuard no_grad;
+    target = b.reward + options_.discount * (1.0 - b.done) *
+                            critic_target->forward(b.next_observation, actor_target->forward(b.next_observation));
+  }
+  const torch::Tensor critic_loss = torch::mse_loss(critic->forward(b.observation, b.action), target);
+  critic_optimizer->zero_grad();
+  critic_loss.backward();
+  if (options_.grad_clip_norm > 0.0) {
+    torch::nn::utils::clip_grad_norm_(critic->parameters(), options_.grad_clip_norm);
+  }
+  critic_optimizer->step();
+  const torch::Tensor actor_loss = -critic->forward(b.observation, actor->forward(b.observation)).mean();
+  actor_optimizer->zero_grad();
+  actor_loss.backward();
+  if (options_.grad_clip_norm > 0.0) {
+    torch::nn::utils::clip_grad_norm_(actor->parameters(), options_.grad_clip_norm);
+  }
+  actor_optimizer->step();
+  SoftUpdate(*actor_target, *actor, options_.tau);
+  SoftUpdate(*critic_target, *critic, options_.tau);
+  stats.critic_loss = critic_loss.item<double>();
+  stats.actor_loss = actor_loss.item<double>();
+  return stats;
+}
+
+std::vector<double> DdpgAgent::Act(const std::vector<double>& observation) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor obs =
+      torch::tensor(std::vector<float>(observation.begin(), observation.end())).reshape({1, -1});
+  const torch::Tensor a = actor->forward(obs).reshape({-1});
+  return std::vector<double>(a.data_ptr<float>(), a.data_ptr<float>() + a.numel());
+}
+
+}  // namespace titanrl

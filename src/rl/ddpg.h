@@ -1,0 +1,80 @@
+#pragma once
+// DDPG (Lillicrap et al. 2016) pieces in libtorch: a replay buffer preallocated as contiguous
+// tensors, Ornstein-Uhlenbeck exploration noise with the chapter's decaying standard
+// deviation, and the actor-critic update with target networks and soft updates. Actions
+// inside the agent are normalised to [-1, 1]; the actor maps them to physical units.
+
+#include <torch/torch.h>
+
+#include <cstdint>
+#include <random>
+#include <string>
+
+#include "rl/networks.h"
+
+namespace titanrl {
+
+/// Agent hyper-parameters (defaults: the chapter's toolbox defaults and the DDPG paper).
+struct DdpgOptions {
+  int hidden = 128;             ///< units per hidden layer (Figures 15.10-15.11)
+  double discount = 0.99;       ///< toolbox default
+  double tau = 1e-3;            ///< target smoothing factor, toolbox default
+  double actor_lr = 1e-4;       ///< DDPG paper
+  double critic_lr = 1e-3;      ///< DDPG paper
+  int minibatch = 64;           ///< toolbox default
+  double grad_clip_norm = 0.0;  ///< 0 = no clipping
+};
+
+/// A minibatch of transitions.
+struct Batch {
+  torch::Tensor observation, action, reward, next_observation, done;
+};
+
+/// Fixed-capacity ring of transitions in contiguous tensors.
+class ReplayBuffer {
+ public:
+  ReplayBuffer(std::int64_t capacity, int observations, int actions);
+  void Add(const float* observation, const float* action, float reward,
+           const float* next_observation, bool done);
+  std::int64_t size() const { return size_; }
+  std::int64_t capacity() const { return capacity_; }
+  /// Uniform sample with replacement.
+  Batch Sample(std::int64_t count, torch::Generator& generator) const;
+  void Save(torch::serialize::OutputArchive& archive) const;
+  void Load(torch::serialize::InputArchive& archive);
+
+ private:
+  std::int64_t capacity_, size_ = 0, next_ = 0;
+  torch::Tensor observation_, action_, reward_, next_observation_, done_;
+};
+
+/// Ornstein-Uhlenbeck noise on normalised actions: dx = theta (mu - x) + sigma N(0, 1), with
+/// sigma decaying by (1 - decay) per sample down to a floor.
+struct OrnsteinUhlenbeck {
+  double theta = 0.15, mean = 0.0, sigma = 0.3, sigma_decay = 1e-5, sigma_min = 0.001;
+  std::vector<double> state;
+  void Reset(std::size_t size) { state.assign(size, mean); }
+  std::vector<double> Sample(std::mt19937_64& rng);
+};
+
+struct UpdateStats {
+  double critic_loss = 0.0, actor_loss = 0.0;
+};
+
+class DdpgAgent {
+ public:
+  DdpgAgent(int observations, int actions, const PolicyScaling& scaling, DdpgOptions options);
+  /// One gradient step of critic and actor, then soft target updates.
+  UpdateStats Update(const Batch& batch);
+  /// Normalised deterministic action for one observation.
+  std::vector<double> Act(const std::vector<double>& observation);
+  Actor actor{nullptr}, actor_target{nullptr};
+  Critic critic{nullptr}, critic_target{nullptr};
+  std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
+  const DdpgOptions& options() const { return options_; }
+
+ private:
+  DdpgOptions options_;
+};
+
+}  // namespace titanrl

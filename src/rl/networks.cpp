@@ -1,0 +1,114 @@
+#include "rl/networks.h"
+
+#include <torch/script.h>
+
+#include <filesystem>
+
+#include "util/files.h"
+
+namespace titanrl {
+
+namespace {
+torch::Tensor Row(const std::vector<double>& v) {
+  return torch::tensor(std::vector<float>(v.begin(), v.end())).reshape({1, static_cast<long>(v.size())});
+}
+}  // namespace
+
+PolicyScaling OrbitScaling(double radius_km, double initial_altitude_km, double orbital_speed_kms,
+                           std::vector<double> action_low, std::vector<double> action_high) {
+  PolicyScaling s;
+  s.observation_offset = {radius_km + 0.5 * initial_altitude_km, 0.0, 0.5 * orbital_speed_kms};
+  s.observation_scale = {0.5 * initial_altitude_km, 0.3, 0.5 * orbital_speed_kms};
+  s.action_low = std::move(action_low);
+  s.action_high = std::move(action_high);
+  return s;
+}
+
+ActorImpl::ActorImpl(int observations, int actions, int hidden, const PolicyScaling& scaling)
+    : l1(register_module("l1", torch::nn::Linear(observations, hidden))),
+      l2(register_module("l2", torch::nn::Linear(hidden, hidden))),
+      l3(register_module("l3", torch::nn::Linear(hidden, actions))) {
+  observation_offset = register_buffer("observation_offset", Row(scaling.observation_offset));
+  observation_scale = register_buffer("observation_scale", Row(scaling.observation_scale));
+  action_low = register_buffer("action_low", Row(scaling.action_low));
+  action_high = register_buffer("action_high", Row(scaling.action_high));
+}
+
+torch::Tensor ActorImpl::forward(const torch::Tensor& observation) {
+  const torch::Tensor x = (observation - observation_offset) / observation_scale;
+  return torch::tanh(l3(torch::relu(l2(torch::relu(l1(x))))));
+}
+
+torch::Tensor ActorImpl::ToPhysical(const torch::Tensor& normalised) const {
+  return action_low + 0.5 * (normalised + 1.0) * (action_high - action_low);
+}
+
+CriticImpl::CriticImpl(int observations, int actions, int hidden, const PolicyScaling& scaling)
+    : observation_branch(register_module("observation_branch", torch::nn::Linear(observations, hidden))),
+      action_branch(register_module("action_branch", torch::nn::Linear(actions, hidden))),
+      l2(register_module("l2", torch::nn::Linear(hidden, hidden))),
+      l3(register_module("l3", torch::nn::Linear(hidden, 1))) {
+  observation_offset = register_buffer("observation_offset", Row(scaling.observation_offset));
+  observation_scale = register_buffer("observation_scale", Row(scaling.observation_scale));
+}
+
+torch::Tensor CriticImpl::forward(const torch::Tensor& observation, const torch::Tensor& action) {
+  const torch::Tensor x = (observation - observation_offset) / observation_scale;
+  return l3(torch::relu(l2(torch::relu(observation_branch(x) + action_branch(action)))));
+}
+
+void HardUpdate(torch::nn::Module& to, const torch::nn::Module& from) {
+  torch::NoGradGuard no_grad;
+  auto dst = to.named_parameters(true);
+  for (const auto& p : from.named_parameters(true)) dst[p.key()].copy_(p.value());
+  auto dst_buffers = to.named_buffers(true);
+  for (const auto& b : from.named_buffers(true)) dst_buffers[b.key()].copy_(b.value());
+}
+
+void SoftUpdate(torch::nn::Module& to, const torch::nn::Module& from, double tau) {
+  torch::NoGradGuard no_grad;
+  auto dst = to.parameters(true);
+  const auto src = from.parameters(true);
+  for (std::size_t i = 0; i < dst.size(); ++i) dst[i].mul_(1.0 - tau).add_(src[i], tau);
+}
+
+void ExportPolicy(Actor& actor, const std::string& path, const std::string& metadata_json) {
+  torch::NoGradGuard no_grad;
+  torch::jit::Module m("TitanLanderPolicy");
+  auto add = [&](const std::string& name, const torch::Tensor& t) {
+    m.register_parameter(name, t.detach().clone(), /*is_buffer=*/false);
+  };
+  add("w1", actor->l1->weight);
+  add("b1", actor->l1->bias);
+  add("w2", actor->l2->weight);
+  add("b2", actor->l2->bias);
+  add("w3", actor->l3->weight);
+  add("b3", actor->l3->bias);
+  m.register_buffer("observation_offset", actor->observation_offset.clone());
+  m.register_buffer("observation_scale", actor->observation_scale.clone());
+  m.register_buffer("action_low", actor->action_low.clone());
+  m.register_buffer("action_high", actor->action_high.clone());
+  m.register_attribute("metadata_json", c10::StringType::get(), metadata_json);
+  m.define(R"JIT(
+def forward(self, observation: Tensor) -> Tensor:
+    x = (observation - self.observation_offset) / self.observation_scale
+    h = torch.relu(torch.addmm(self.b1, x, self.w1.t()))
+    h = torch.relu(torch.addmm(self.b2, h, self.w2.t()))
+    a = torch.tanh(torch.addmm(self.b3, h, self.w3.t()))
+    return self.action_low + 0.5 * (a + 1.0) * (self.action_high - self.action_low)
+
+def metadata(self) -> str:
+    return self.metadata_json
+)JIT");
+  const std::string tmp = TemporarySibling(path);
+  try {
+    m.save(tmp);
+    std::filesystem::rename(tmp, path);
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+}
+
+}  // namespace titanrl

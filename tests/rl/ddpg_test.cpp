@@ -1,0 +1,102 @@
+#include "rl/ddpg.h"
+
+#include <gtest/gtest.h>
+
+#include "../test_util.h"
+
+namespace titanrl {
+namespace {
+
+TEST(ReplayBufferTest, WrapsAroundAndKeepsTheNewest) {
+  ReplayBuffer buffer(4, 3, 1);
+  for (int i = 0; i < 6; ++i) {
+    const float obs[3] = {static_cast<float>(i), 0.0f, 0.0f};
+    const float act[1] = {0.5f};
+    buffer.Add(obs, act, static_cast<float>(i), obs, i == 5);
+  }
+  EXPECT_EQ(buffer.size(), 4);
+  torch::Generator gen = at::detail::createCPUGenerator(7);
+  const Batch b = buffer.Sample(1000, gen);
+  // only rewards 2..5 survive the wrap-around
+  EXPECT_GE(b.reward.min().item<float>(), 2.0f);
+  EXPECT_LE(b.reward.max().item<float>(), 5.0f);
+  EXPECT_TRUE(torch::equal(b.observation.select(1, 0).unsqueeze(1), b.reward));
+}
+
+TEST(ReplayBufferTest, SamplesUniformly) {
+  ReplayBuffer buffer(10, 3, 1);
+  for (int i = 0; i < 10; ++i) {
+    const float obs[3] = {0.0f, 0.0f, 0.0f};
+    const float act[1] = {0.0f};
+    buffer.Add(obs, act, static_cast<float>(i), obs, false);
+  }
+  torch::Generator gen = at::detail::createCPUGenerator(11);
+  const torch::Tensor r = buffer.Sample(100000, gen).reward.flatten();
+  const torch::Tensor counts = torch::bincount(r.to(torch::kLong), {}, 10).to(torch::kDouble);
+  // chi-square against uniform with 9 degrees of freedom: 99.9 % quantile 27.9
+  const double expected = 10000.0;
+  const double chi2 = ((counts - expected).pow(2) / expected).sum().item<double>();
+  EXPECT_LT(chi2, 27.9);
+}
+
+TEST(ReplayBufferTest, SaveLoadRoundTrip) {
+  ReplayBuffer a(5, 3, 2), b(5, 3, 2);
+  for (int i = 0; i < 7; ++i) {
+    const float obs[3] = {1.0f * i, 2.0f * i, 3.0f * i};
+    const float act[2] = {0.1f * i, -0.1f * i};
+    a.Add(obs, act, static_cast<float>(i), obs, i % 2 == 0);
+  }
+  testing::TempDir dir;
+  {
+    torch::serialize::OutputArchive out;
+    a.Save(out);
+    out.save_to(dir.path() + "/replay.pt");
+  }
+  torch::serialize::InputArchive in;
+  in.load_from(dir.path() + "/replay.pt");
+  b.Load(in);
+  EXPECT_EQ(b.size(), 5);
+  torch::Generator g1 = at::detail::createCPUGenerator(3), g2 = at::detail::createCPUGenerator(3);
+  const Batch x = a.Sample(20, g1), y = b.Sample(20, g2);
+  EXPECT_TRUE(torch::equal(x.observation, y.observation));
+  EXPECT_TRUE(torch::equal(x.done, y.done));
+}
+
+TEST(DdpgTest, CriticLearnsAConstantReturnAndTargetsTrail) {
+  torch::manual_seed(0);
+  DdpgOptions o;
+  o.discount = 0.0;  // Q = reward
+  o.hidden = 32;
+  o.critic_lr = 1e-2;
+  DdpgAgent agent(3, 1, OrbitScaling(2575.0, 300.0, 1.7, {0.0}, {0.26}), o);
+  ReplayBuffer buffer(64, 3, 1);
+  for (int i = 0; i < 64; ++i) {
+    const float obs[3] = {2600.0f + i, -0.01f, 1.0f};
+    const float act[1] = {0.0f};
+    buffer.Add(obs, act, 2.0f, obs, true);
+  }
+  torch::Generator gen = at::detail::createCPUGenerator(5);
+  double first = 0.0, last = 0.0;
+  for (int k = 0; k < 300; ++k) {
+    const UpdateStats s = agent.Update(buffer.Sample(32, gen));
+    if (k == 0) first = s.critic_loss;
+    last = s.critic_loss;
+  }
+  EXPECT_LT(last, 1e-2 * first);
+  // soft targets have moved toward, not onto, the trained networks
+  const torch::Tensor w = agent.critic->l3->weight, wt = agent.critic_target->l3->weight;
+  EXPECT_FALSE(torch::equal(w, wt));
+}
+
+TEST(DdpgTest, OrnsteinUhlenbeckDecaysToItsFloor) {
+  OrnsteinUhlenbeck noise;
+  noise.sigma_decay = 0.1;
+  noise.Reset(2);
+  std::mt19937_64 rng(1);
+  for (int i = 0; i < 200; ++i) noise.Sample(rng);
+  EXPECT_DOUBLE_EQ(noise.sigma, noise.sigma_min);
+  EXPECT_EQ(noise.state.size(), 2u);
+}
+
+}  // namespace
+}  // namespace titanrl
