@@ -1,5 +1,7 @@
 #include "rl/ddpg.h"
 
+#include <cmath>
+
 namespace titanrl {
 
 ReplayBuffer::ReplayBuffer(std::int64_t capacity, int observations, int actions)
@@ -60,6 +62,61 @@ std::vector<double> OrnsteinUhlenbeck::Sample(std::mt19937_64& rng) {
   return state;
 }
 
+FusedAdam::FusedAdam(std::vector<torch::Tensor> parameters, double lr, double beta1, double beta2,
+                     double eps)
+    : params_(std::move(parameters)), lr_(lr), beta1_(beta1), beta2_(beta2), eps_(eps) {
+  for (const auto& p : params_) {
+    m_.push_back(torch::zeros_like(p));
+    v_.push_back(torch::zeros_like(p));
+  }
+}
+
+void FusedAdam::zero_grad() {
+  for (auto& p : params_) {
+    if (p.grad().defined()) p.mutable_grad().zero_();
+  }
+}
+
+void FusedAdam::step() {
+  torch::NoGradGuard no_grad;
+  ++step_;
+  std::vector<torch::Tensor> grads;
+  grads.reserve(params_.size());
+  for (const auto& p : params_) grads.push_back(p.grad());
+  const double c1 = 1.0 - std::pow(beta1_, static_cast<double>(step_));
+  const double c2 = 1.0 - std::pow(beta2_, static_cast<double>(step_));
+  at::_foreach_mul_(m_, beta1_);
+  at::_foreach_add_(m_, grads, 1.0 - beta1_);
+  at::_foreach_mul_(v_, beta2_);
+  at::_foreach_addcmul_(v_, grads, grads, 1.0 - beta2_);
+  std::vector<torch::Tensor> denom = at::_foreach_sqrt(v_);
+  at::_foreach_div_(denom, std::sqrt(c2));
+  at::_foreach_add_(denom, eps_);
+  at::_foreach_addcdiv_(params_, m_, denom, -lr_ / c1);
+}
+
+void FusedAdam::Save(torch::serialize::OutputArchive& a, const std::string& prefix) const {
+  for (std::size_t i = 0; i < m_.size(); ++i) {
+    a.write(prefix + ".m" + std::to_string(i), m_[i]);
+    a.write(prefix + ".v" + std::to_string(i), v_[i]);
+  }
+  a.write(prefix + ".step", torch::tensor({step_}, torch::kLong));
+}
+
+void FusedAdam::Load(torch::serialize::InputArchive& a, const std::string& prefix) {
+  torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < m_.size(); ++i) {
+    torch::Tensor m, v;
+    a.read(prefix + ".m" + std::to_string(i), m);
+    a.read(prefix + ".v" + std::to_string(i), v);
+    m_[i].copy_(m);
+    v_[i].copy_(v);
+  }
+  torch::Tensor step;
+  a.read(prefix + ".step", step);
+  step_ = step[0].item<std::int64_t>();
+}
+
 DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling, DdpgOptions options)
     : options_(options) {
   actor = Actor(observations, actions, options.hidden, scaling);
@@ -68,10 +125,12 @@ DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling
   critic_target = Critic(observations, actions, options.hidden, scaling);
   HardUpdate(*actor_target, *actor);
   HardUpdate(*critic_target, *critic);
-  actor_optimizer = std::make_unique<torch::optim::Adam>(actor->parameters(),
-                                                         torch::optim::AdamOptions(options.actor_lr));
-  critic_optimizer = std::make_unique<torch::optim::Adam>(
-      critic->parameters(), torch::optim::AdamOptions(options.critic_lr));
+  actor_params_ = actor->parameters();
+  actor_target_params_ = actor_target->parameters();
+  critic_params_ = critic->parameters();
+  critic_target_params_ = critic_target->parameters();
+  actor_optimizer = std::make_unique<FusedAdam>(actor_params_, options.actor_lr);
+  critic_optimizer = std::make_unique<FusedAdam>(critic_params_, options.critic_lr);
 }
 
 UpdateStats DdpgAgent::Update(const Batch& b) {
@@ -96,8 +155,14 @@ UpdateStats DdpgAgent::Update(const Batch& b) {
     torch::nn::utils::clip_grad_norm_(actor->parameters(), options_.grad_clip_norm);
   }
   actor_optimizer->step();
-  SoftUpdate(*actor_target, *actor, options_.tau);
-  SoftUpdate(*critic_target, *critic, options_.tau);
+  {
+    // soft target updates, all tensors of a network in two multi-tensor calls
+    torch::NoGradGuard no_grad;
+    at::_foreach_mul_(actor_target_params_, 1.0 - options_.tau);
+    at::_foreach_add_(actor_target_params_, actor_params_, options_.tau);
+    at::_foreach_mul_(critic_target_params_, 1.0 - options_.tau);
+    at::_foreach_add_(critic_target_params_, critic_params_, options_.tau);
+  }
   stats.critic_loss = critic_loss.item<double>();
   stats.actor_loss = actor_loss.item<double>();
   return stats;

@@ -57,6 +57,26 @@ struct OrnsteinUhlenbeck {
   std::vector<double> Sample(std::mt19937_64& rng);
 };
 
+/// Adam (Kingma & Ba) over a parameter list with ATen's multi-tensor (_foreach) kernels: the
+/// same arithmetic as torch::optim::Adam (bias-corrected, eps outside the square root), in a
+/// handful of calls per step instead of a dozen per parameter, which for the chapter's small
+/// networks is most of the update's cost.
+class FusedAdam {
+ public:
+  FusedAdam(std::vector<torch::Tensor> parameters, double lr, double beta1 = 0.9,
+            double beta2 = 0.999, double eps = 1e-8);
+  void zero_grad();
+  void step();
+  std::int64_t steps() const { return step_; }
+  void Save(torch::serialize::OutputArchive& archive, const std::string& prefix) const;
+  void Load(torch::serialize::InputArchive& archive, const std::string& prefix);
+
+ private:
+  std::vector<torch::Tensor> params_, m_, v_;
+  double lr_, beta1_, beta2_, eps_;
+  std::int64_t step_ = 0;
+};
+
 struct UpdateStats {
   double critic_loss = 0.0, actor_loss = 0.0;
 };
@@ -70,11 +90,13 @@ class DdpgAgent {
   std::vector<double> Act(const std::vector<double>& observation);
   Actor actor{nullptr}, actor_target{nullptr};
   Critic critic{nullptr}, critic_target{nullptr};
-  std::unique_ptr<torch::optim::Adam> actor_optimizer, critic_optimizer;
+  std::unique_ptr<FusedAdam> actor_optimizer, critic_optimizer;
   const DdpgOptions& options() const { return options_; }
 
  private:
   DdpgOptions options_;
+  std::vector<torch::Tensor> actor_params_, actor_target_params_, critic_params_,
+      critic_target_params_;
 };
 
 }  // namespace titanrl

@@ -88,6 +88,30 @@ TEST(DdpgTest, CriticLearnsAConstantReturnAndTargetsTrail) {
   EXPECT_FALSE(torch::equal(w, wt));
 }
 
+TEST(DdpgTest, FusedAdamMatchesTorchAdam) {
+  torch::manual_seed(4);
+  torch::nn::Linear a(5, 3), b(5, 3);
+  {
+    torch::NoGradGuard no_grad;
+    b->weight.copy_(a->weight);
+    b->bias.copy_(a->bias);
+  }
+  torch::optim::Adam reference(a->parameters(), torch::optim::AdamOptions(1e-2));
+  FusedAdam fused(b->parameters(), 1e-2);
+  const torch::Tensor x = torch::randn({16, 5}), y = torch::randn({16, 3});
+  for (int k = 0; k < 50; ++k) {
+    reference.zero_grad();
+    torch::mse_loss(a->forward(x), y).backward();
+    reference.step();
+    fused.zero_grad();
+    torch::mse_loss(b->forward(x), y).backward();
+    fused.step();
+  }
+  EXPECT_TRUE(torch::allclose(a->weight, b->weight, 1e-6, 1e-6));
+  EXPECT_TRUE(torch::allclose(a->bias, b->bias, 1e-6, 1e-6));
+  EXPECT_EQ(fused.steps(), 50);
+}
+
 TEST(DdpgTest, OrnsteinUhlenbeckDecaysToItsFloor) {
   OrnsteinUhlenbeck noise;
   noise.sigma_decay = 0.1;
