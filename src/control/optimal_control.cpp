@@ -608,19 +608,19 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     }
   }
   // continuity rows were pushed first; now the terminal constraints
-  if (o.terminal == TerminalCondition::kBook) {
-    Row gh, gr, gt;
+  // a component of the final state times a unit factor, with its gradient
+  auto push_final = [&](int component, double factor) {
+    Row grad;
     if (derivatives) {
-      gh = De[0];
-      gr = De[1];
-      gt = De[2];
-      for (double& v : gh) v *= 1000.0;
-      for (double& v : gr) v *= 1000.0;
-      for (double& v : gt) v *= 1000.0;
+      grad = De[component];
+      for (double& v : grad) v *= factor;
     }
-    push(last.z[0] * 1000.0, derivatives ? &gh : nullptr);
-    push(last.z[1] * 1000.0, derivatives ? &gr : nullptr);
-    push(last.z[2] * 1000.0, derivatives ? &gt : nullptr);
+    push(last.z[component] * factor, derivatives ? &grad : nullptr);
+  };
+  if (o.terminal == TerminalCondition::kBook) {
+    push_final(0, 1000.0);  // altitude, m
+    push_final(1, 1000.0);  // radial speed, m/s
+    push_final(2, 1000.0);  // tangential speed, m/s
   } else {
     for (std::size_t i = 0; i < clearance_values.size(); ++i) {
       push(clearance_values[i], derivatives ? &clearance_grads[i] : nullptr);
@@ -634,18 +634,9 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
       }
       push(x_grid_end[0] * 1000.0 - FlareAltitudeM(x), derivatives ? &grad : nullptr);
     }
-    Row gh, gz, gx;
-    if (derivatives) {
-      gh = De[0];
-      gz = De[1];
-      gx = De[2];
-      for (double& v : gh) v *= 1000.0;
-      for (double& v : gz) v *= -1000.0;
-      for (double& v : gx) v *= 1000.0;
-    }
-    push(last.z[0] * 1000.0, derivatives ? &gh : nullptr);
-    push(-last.z[1] * 1000.0, derivatives ? &gz : nullptr);
-    push(last.z[2] * 1000.0, derivatives ? &gx : nullptr);
+    push_final(0, 1000.0);   // touchdown altitude, m
+    push_final(1, -1000.0);  // vertical speed, m/s down
+    push_final(2, 1000.0);   // horizontal speed, m/s
   }
   for (std::size_t i = 0; i < peaks.size(); ++i) {
     push(peaks[i] - x[index_peak_], derivatives ? &peak_grads[i] : nullptr);

@@ -47,10 +47,9 @@ void BM_RightHandSide(benchmark::State& state) {
 }
 BENCHMARK(BM_RightHandSide);
 
-void BM_GlideToTouchdown(benchmark::State& state) {
+void Glide(benchmark::State& state, const ControlLaw& law) {
   Simulator sim(Model(), IntegratorOptions{});
   const State x0 = CircularOrbit(*Model(), 300.0);
-  const ControlLaw law = MakeConstantLaw({kAlphaRad, 0.0});
   long rhs = 0;
   for (auto _ : state) {
     const RunResult r = Fly(sim, 0.0, x0, law, 1.2e5);
@@ -59,20 +58,11 @@ void BM_GlideToTouchdown(benchmark::State& state) {
   }
   state.counters["rhs_evals"] = static_cast<double>(rhs);
 }
+
+void BM_GlideToTouchdown(benchmark::State& state) { Glide(state, MakeConstantLaw({kAlphaRad, 0.0})); }
 BENCHMARK(BM_GlideToTouchdown)->Unit(benchmark::kMillisecond);
 
-void BM_GlideWith10sControlChanges(benchmark::State& state) {
-  Simulator sim(Model(), IntegratorOptions{});
-  const State x0 = CircularOrbit(*Model(), 300.0);
-  const ControlLaw law = TenSecondLaw;
-  long rhs = 0;
-  for (auto _ : state) {
-    const RunResult r = Fly(sim, 0.0, x0, law, 1.2e5);
-    if (r.status != SimStatus::kTouchdown) state.SkipWithError("no touchdown");
-    rhs = r.rhs_evaluations;
-  }
-  state.counters["rhs_evals"] = static_cast<double>(rhs);
-}
+void BM_GlideWith10sControlChanges(benchmark::State& state) { Glide(state, TenSecondLaw); }
 BENCHMARK(BM_GlideWith10sControlChanges)->Unit(benchmark::kMillisecond);
 
 // --- the baseline: a plain CVODES loop -----------------------------------------------------

@@ -20,6 +20,15 @@ std::shared_ptr<const FlightModel> Model(double density_scale = 1.0) {
 // a vacuum: density scaled to nothing
 std::shared_ptr<const FlightModel> Vacuum() { return Model(1e-300); }
 
+// tolerances far below the defaults, for tests of the model rather than of rtol
+IntegratorOptions Tight() {
+  IntegratorOptions tight;
+  tight.rtol = 1e-12;
+  tight.atol_altitude_km = 1e-12;
+  tight.atol_speed_kms = 1e-14;
+  return tight;
+}
+
 double Energy(const State& x) {
   const double r = kRadius + x[0];
   return 0.5 * (x[1] * x[1] + x[2] * x[2]) - kMu / r;
@@ -43,11 +52,7 @@ TEST(SimulatorTest, VacuumCircularOrbitKeepsRadiusAndEnergy) {
 TEST(SimulatorTest, EccentricOrbitPeriodMatchesKepler) {
   // start at periapsis 300 km with 5 % above circular speed; after one Kepler period the
   // state must return to the start (tight tolerances: this checks the model, not rtol)
-  IntegratorOptions tight;
-  tight.rtol = 1e-12;
-  tight.atol_altitude_km = 1e-12;
-  tight.atol_speed_kms = 1e-14;
-  Simulator sim(Vacuum(), tight);
+  Simulator sim(Vacuum(), Tight());
   State x0 = CircularOrbit(sim.model(), 300.0);
   x0[2] *= 1.05;
   const double a = -kMu / (2.0 * Energy(x0));
@@ -88,11 +93,7 @@ TEST(SimulatorTest, TouchdownTimeAgreesWithBisectionOnSeparateRuns) {
   // bisect on the flight time limit: below the touchdown time the run ends in the air.
   // Each run has its own step sequence, so tolerances are tight enough that the runs'
   // global errors (millimetres at rtol 1e-8 after 100 km of descent) do not hide the root
-  IntegratorOptions tight;
-  tight.rtol = 1e-12;
-  tight.atol_altitude_km = 1e-12;
-  tight.atol_speed_kms = 1e-14;
-  Simulator sim(Model(), tight);
+  Simulator sim(Model(), Tight());
   const State x0 = CircularOrbit(sim.model(), 100.0);
   const RunResult contact = Fly(sim, 0.0, x0, MakeConstantLaw({}), 1e5);
   ASSERT_EQ(contact.status, SimStatus::kTouchdown);
