@@ -76,6 +76,12 @@ TEST(CliTest, BadInputsGiveOneLineAndExitCode2) {
   ExpectBadInput("atmosphere --plot " + dir.path() + "/a.pdf", "extension must be .png or .svg");
   ExpectBadInput("trim --wetted-area-m2 -1", "--wetted-area-m2 = -1: must be finite and > 0");
   ExpectBadInput("frobnicate", "frobnicate");
+  ExpectBadInput("simulate --controls-from " + dir.Write("s.json", "not json") + out,
+                 "is not valid JSON");
+  ExpectBadInput("simulate --controls-from " + dir.Write("t.json", "{\"status\": 1}") + out,
+                 "is not a titanrl optimize solution.json");
+  ExpectBadInput("simulate --controls-from /nonexistent/solution.json" + out,
+                 "--controls-from = /nonexistent/solution.json: file does not exist");
   // nothing was written for the failed runs
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/o/summary.json"));
 }
