@@ -340,16 +340,17 @@ void ControlSchedule::Validate(const std::string& what) const {
   Require(!start_s.empty(), what, "(empty)", "needs at least one control segment");
   Require(start_s.size() == controls.size(), what, start_s.size(),
           "needs one control per start time");
+  // messages are built only for a failing row (schedules can have thousands of rows)
   for (std::size_t k = 0; k < start_s.size(); ++k) {
+    const bool time_ok = std::isfinite(start_s[k]) && (k == 0 || start_s[k] > start_s[k - 1]);
+    const bool alpha_ok = std::isfinite(controls[k].alpha_rad);
+    const bool thrust_ok = std::isfinite(controls[k].thrust_n) && controls[k].thrust_n >= 0.0;
+    if (time_ok && alpha_ok && thrust_ok) continue;
     const std::string row = what + " row " + std::to_string(k + 1);
     Require(std::isfinite(start_s[k]), row + " t_s", start_s[k], "must be finite");
-    if (k > 0) {
-      Require(start_s[k] > start_s[k - 1], row + " t_s", start_s[k], "times must increase");
-    }
-    Require(std::isfinite(controls[k].alpha_rad), row + " alpha_rad", controls[k].alpha_rad,
-            "must be finite");
-    Require(std::isfinite(controls[k].thrust_n) && controls[k].thrust_n >= 0.0, row + " thrust_n",
-            controls[k].thrust_n, "must be finite and >= 0");
+    Require(k == 0 || start_s[k] > start_s[k - 1], row + " t_s", start_s[k], "times must increase");
+    Require(alpha_ok, row + " alpha_rad", controls[k].alpha_rad, "must be finite");
+    Require(thrust_ok, row + " thrust_n", controls[k].thrust_n, "must be finite and >= 0");
   }
 }
 
