@@ -64,8 +64,11 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_no
                   "TOML config file (default: built-in MODEL.md values = configs/default.toml)");
   cmd->add_option("--altitude-km", f.altitude_km,
                   "initial circular-orbit altitude, km (default " + default_note + ")");
-  cmd->add_option("--alpha-deg", f.alpha_deg, "constant angle of attack, deg, in [-90, 90]");
-  cmd->add_option("--thrust-n", f.thrust_n, "constant thrust, N, >= 0");
+  cmd->add_option("--alpha-deg", f.alpha_deg,
+                  "constant angle of attack, deg, in [-90, 90] (default config simulation.alpha_deg "
+                  "= 15; land: 0)");
+  cmd->add_option("--thrust-n", f.thrust_n,
+                  "constant thrust, N, >= 0 (default config simulation.thrust_n = 0)");
   cmd->add_option("--controls", f.controls_csv,
                   "CSV of piecewise-constant controls with header t_s,alpha_rad,thrust_n "
                   "(replaces --alpha-deg/--thrust-n)");
@@ -80,7 +83,8 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_no
   cmd->add_option("--table", f.table, "atmosphere table name or CSV path");
   cmd->add_option("--out", f.out_dir, "output directory (created)")->required();
   cmd->add_option("--plot-format", f.plot_format, "plot image format: png or svg, or none")
-      ->check(CLI::IsMember({"png", "svg", "none"}));
+      ->check(CLI::IsMember({"png", "svg", "none"}))
+      ->capture_default_str();
 }
 
 ControlSchedule ReadControlsCsv(const std::string& path) {
