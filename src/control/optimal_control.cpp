@@ -17,7 +17,6 @@ namespace titanrl {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 // scales of the node states of multiple shooting: h / 100 km, ur / 0.1 km/s, ut / 1 km/s
 constexpr double kNodeScale[3] = {100.0, 0.1, 1.0};
 constexpr double kPercent = 100.0;
@@ -847,8 +846,8 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.initial_cost = e0.cost;
     result.initial_segments = e0.segments;
   }
-  // NLopt SLSQP from xs (updated in place); sets status and message
-  auto run_slsqp = [&](std::vector<double>& xs, int max_evaluations, double ftol_rel) {  // NOLINT
+  // NLopt SLSQP from xs (updated in place); sets status, message and iterations
+  auto run_slsqp = [&](std::vector<double>& xs) {
     // NLopt SLSQP on the same functions: bounds on g become one-sided inequalities
     const int n = problem.num_variables(), m = problem.num_constraints();
     nlopt::opt opt(nlopt::LD_SLSQP, n);
@@ -934,8 +933,8 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
       for (std::size_t r = 0; r < tol.size(); ++r) tol[r] = 0.1 * o.constraint_tolerance * std::fabs(eq.signs[r]);
       opt.add_equality_mconstraint(constraints, &eq, tol);
     }
-    opt.set_ftol_rel(ftol_rel);
-    opt.set_maxeval(max_evaluations);
+    opt.set_ftol_rel(o.tolerance);
+    opt.set_maxeval(o.max_iterations * 5);
     double f = 0.0;
     try {
       const nlopt::result res = opt.optimize(xs, f);
@@ -991,7 +990,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.success = it != IpoptStatusTable().end() && it->second.second;
     result.message = std::string("IPOPT: ") + IpoptMessage(status);
   } else {
-    run_slsqp(x, o.max_iterations * 5, o.tolerance);
+    run_slsqp(x);
   }
   const auto& e = problem.Evaluate(x, false);
   if (!e.ok) {

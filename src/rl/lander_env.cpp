@@ -7,10 +7,6 @@
 
 namespace titanrl {
 
-namespace {
-constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
-}
-
 ActionSet ParseActionSet(const std::string& text, const std::string& field) {
   if (text == "alpha") return ActionSet::kAlpha;
   if (text == "alpha_thrust") return ActionSet::kAlphaThrust;

@@ -70,6 +70,9 @@ struct FlightPoint {
   double stagnation_temperature_k = 0.0;
 };
 
+/// Degrees to radians, for the *_deg options of every layer.
+inline constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+
 /// Recovery factor and ratio of specific heats of the stagnation temperature (equation 15.21).
 inline constexpr double kRecoveryFactor = 0.88;
 inline constexpr double kGamma = 1.4;
