@@ -41,17 +41,20 @@ target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt Pk
                       SUNDIALS::cvodes)
 
 # rl: the landing environment (the trainer, with libtorch, builds on it)
-titanrl_library(titanrl_rl src/rl/lander_env.cpp)
+titanrl_library(titanrl_rl src/rl/lander_env.cpp src/rl/training_options.cpp)
 target_link_libraries(titanrl_rl PUBLIC titanrl_sim)
 
 # rl_torch: networks and DDPG (the only libtorch users)
-titanrl_library(titanrl_rl_torch src/rl/networks.cpp src/rl/ddpg.cpp)
-target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}")
+titanrl_library(titanrl_rl_torch src/rl/networks.cpp src/rl/ddpg.cpp src/rl/trainer.cpp
+                src/rl/policy_file.cpp)
+target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"
+                      nlohmann_json::nlohmann_json)
 
 # app: config files, commands, CLI
-titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp)
+titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp
+                src/app/learning_commands.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
-target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim spdlog::spdlog
+target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
                       nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
 
 add_executable(titanrl src/app/main.cpp)

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "app/config.h"
+#include "app/learning_commands.h"
 #include "app/outputs.h"
 #include "control/trim.h"
 #include "util/error.h"
@@ -155,36 +156,6 @@ ControlSchedule ReadSolutionSchedule(const std::string& path) {
   ControlSchedule schedule = ScheduleOf(SolutionSegments(j, "--controls-from"));
   schedule.Validate("--controls-from " + path);
   return schedule;
-}
-
-std::string Fixed(double v, int digits) {
-  std::ostringstream out;
-  out << std::fixed << std::setprecision(digits) << v;
-  return out.str();
-}
-
-void PrintSummary(const std::string& label, const nlohmann::json& s) {
-  std::cout << label << ": " << s["status"].get<std::string>();
-  if (s["touchdown"].get<bool>()) {
-    std::cout << " at t = " << Fixed(s["touchdown_time_s"].get<double>(), 3) << " s";
-  } else {
-    std::cout << " at t = " << Fixed(s["final_time_s"].get<double>(), 3)
-              << " s, altitude " << Fixed(s["final_altitude_km"].get<double>(), 6) << " km";
-  }
-  std::cout << ", vertical " << Fixed(s["vertical_speed_ms"].get<double>(), 3)
-            << " m/s (down), horizontal " << Fixed(s["horizontal_speed_ms"].get<double>(), 3)
-            << " m/s, speed " << Fixed(s["speed_ms"].get<double>(), 3) << " m/s\n";
-  std::cout << "  heat load " << std::setprecision(6) << s["heat_load"].get<double>()
-            << ", mean heating rate " << s["mean_heating_rate"].get<double>()
-            << ", peak heating rate " << s["peak_heating_rate"].get<double>()
-            << ", mean q " << s["mean_dynamic_pressure_pa"].get<double>() << " Pa"
-            << ", peak q " << s["peak_dynamic_pressure_pa"].get<double>() << " Pa\n";
-  std::cout << "  " << s["integrator_steps"].get<long>() << " steps, "
-            << s["rhs_evaluations"].get<long>() << " rhs evaluations, wall "
-            << Fixed(1e3 * s["wall_time_s"].get<double>(), 3) << " ms\n";
-  if (!s["message"].get<std::string>().empty()) {
-    std::cout << "  message: " << s["message"].get<std::string>() << "\n";
-  }
 }
 
 int RunFlight(const FlightFlags& flags, const std::string& label, Config config) {
@@ -663,6 +634,11 @@ int RunCli(int argc, char** argv) {
       ->check(CLI::IsMember({"png", "svg", "none"}))
       ->capture_default_str();
 
+  TrainFlags train;
+  CLI::App* train_cmd = AddTrainCommand(app, train);
+  PolicyFlags policy;
+  CLI::App* policy_cmd = AddPolicyCommand(app, policy);
+
   if (argc > 1 && argv[1][0] != '-') {
     bool known = false;
     std::string names;
@@ -719,6 +695,8 @@ int RunCli(int argc, char** argv) {
       return RunFlight(land, "land", config);
     }
     if (trim_cmd->parsed()) return RunTrim(trim);
+    if (train_cmd->parsed()) return RunTrain(train);
+    if (policy_cmd->parsed()) return RunPolicy(policy);
   } catch (const InputError& e) {
     std::cerr << "titanrl: error: " << e.what() << "\n";
     return 2;

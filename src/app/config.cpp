@@ -61,6 +61,30 @@ class Section {
     }
     throw InputError(FieldMessage(Key(key), Render(*node), "must be a string"));
   }
+  void Read(const std::string& key, std::vector<std::string>& out) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    const toml::array* array = node->as_array();
+    if (array == nullptr) throw InputError(FieldMessage(Key(key), Render(*node), "must be an array of strings"));
+    std::vector<std::string> values;
+    for (const auto& item : *array) {
+      if (!item.is_string()) throw InputError(FieldMessage(Key(key), Render(item), "must be a string"));
+      values.push_back(*item.value<std::string>());
+    }
+    out = values;
+  }
+  void Read(const std::string& key, int& out) {
+    long v = out;
+    Read(key, v);
+    Require(v >= -2147483647L && v <= 2147483647L, Key(key), v, "must fit in 32 bits");
+    out = static_cast<int>(v);
+  }
+  void Read(const std::string& key, std::uint64_t& out) {
+    long v = static_cast<long>(out);
+    Read(key, v);
+    Require(v >= 0, Key(key), v, "must be >= 0");
+    out = static_cast<std::uint64_t>(v);
+  }
   template <typename Enum, typename Parser>
   void ReadEnum(const std::string& key, Enum& out, Parser parse) {
     std::string text;
@@ -111,6 +135,89 @@ const toml::node* root_table_for_ipopt(const Section& root, const std::string& s
   const toml::node* oc = root.table()->get(section);
   if (oc == nullptr || !oc->is_table()) return nullptr;
   return oc->as_table()->get("ipopt");
+}
+
+void ReadLearning(Section& root, Config& c) {
+  Section env = root.Sub("environment");
+  LanderEnvOptions& e = c.environment;
+  env.Read("initial_altitude_km", e.initial_altitude_km);
+  env.Read("initial_altitude_spread_km", e.initial_altitude_spread_km);
+  env.Read("along_track_speed_spread", e.along_track_speed_spread);
+  env.ReadEnum("actions", e.actions, ParseActionSet);
+  env.Read("alpha_min_deg", e.alpha_min_deg);
+  env.Read("alpha_max_deg", e.alpha_max_deg);
+  env.Read("thrust_min_n", e.thrust_min_n);
+  env.Read("thrust_max_n", e.thrust_max_n);
+  env.Read("fixed_thrust_n", e.fixed_thrust_n);
+  env.Read("interval_s", e.interval_s);
+  env.Read("shrink_below_km", e.shrink_below_km);
+  env.Read("min_interval_s", e.min_interval_s);
+  env.Read("max_steps", e.max_steps);
+  env.Read("max_altitude_km", e.max_altitude_km);
+  env.Read("heat_weight", e.heat_weight);
+  env.Read("heat_reference", e.heat_reference);
+  env.Read("heat_rate_weight", e.heat_rate_weight);
+  env.Read("touchdown_exp_weight", e.touchdown_exp_weight);
+  env.Read("touchdown_exp_rate", e.touchdown_exp_rate);
+  env.Read("soft_landing_bonus", e.soft_landing_bonus);
+  env.Read("touchdown_speed_penalty", e.touchdown_speed_penalty);
+  env.Read("max_vertical_speed_ms", e.max_vertical_speed_ms);
+  env.Read("max_horizontal_speed_ms", e.max_horizontal_speed_ms);
+  env.Read("failure_penalty", e.failure_penalty);
+  env.Finish();
+
+  Section dd = root.Sub("ddpg");
+  DdpgOptions& d = c.ddpg;
+  dd.Read("hidden", d.hidden);
+  dd.Read("discount", d.discount);
+  dd.Read("tau", d.tau);
+  dd.Read("actor_lr", d.actor_lr);
+  dd.Read("critic_lr", d.critic_lr);
+  dd.Read("minibatch", d.minibatch);
+  dd.Read("grad_clip_norm", d.grad_clip_norm);
+  dd.Finish();
+
+  Section no = root.Sub("noise");
+  NoiseOptions& n = c.noise;
+  no.ReadEnum("type", n.type, ParseNoiseType);
+  no.Read("theta", n.theta);
+  no.Read("mean", n.mean);
+  no.Read("sigma", n.sigma);
+  no.Read("sigma_decay", n.sigma_decay);
+  no.Read("sigma_min", n.sigma_min);
+  no.Finish();
+
+  Section tr = root.Sub("training");
+  TrainingOptions& t = c.training;
+  tr.Read("max_episodes", t.max_episodes);
+  tr.Read("stop_on_average_reward", t.stop_on_average_reward);
+  tr.Read("stop_average_reward", t.stop_average_reward);
+  tr.Read("average_window", t.average_window);
+  tr.Read("wall_budget_s", t.wall_budget_s);
+  tr.Read("checkpoint_every", t.checkpoint_every);
+  tr.Read("warmup_steps", t.warmup_steps);
+  tr.Read("updates_per_step", t.updates_per_step);
+  tr.Read("num_envs", t.num_envs);
+  tr.Read("replay_capacity", t.replay_capacity);
+  tr.Read("seed", t.seed);
+  tr.Read("threads", t.threads);
+  tr.Finish();
+
+  Section ev = root.Sub("evaluation");
+  EvaluationOptions& v = c.evaluation;
+  ev.Read("episodes", v.episodes);
+  ev.Read("seed", v.seed);
+  ev.Read("max_vertical_speed_ms", v.max_vertical_speed_ms);
+  ev.Read("max_horizontal_speed_ms", v.max_horizontal_speed_ms);
+  ev.Read("atmosphere_tables", v.atmosphere_tables);
+  ev.Read("density_scale_min", v.density_scale_min);
+  ev.Read("density_scale_max", v.density_scale_max);
+  ev.Read("mass_spread", v.mass_spread);
+  ev.Read("cd0_spread", v.cd0_spread);
+  ev.Read("initial_altitude_spread_km", v.initial_altitude_spread_km);
+  ev.Read("along_track_speed_spread", v.along_track_speed_spread);
+  ev.Read("threads", v.threads);
+  ev.Finish();
 }
 
 void ReadModel(Section& root, Config& c) {
@@ -211,6 +318,7 @@ void ReadModel(Section& root, Config& c) {
   oc.Read("max_flare_s", q.max_flare_s);
   oc.Read("finite_difference_step", q.finite_difference_step);
   oc.Finish({"ipopt"});
+  ReadLearning(root, c);
   if (const toml::node* node = root_table_for_ipopt(root, "optimal_control")) {
     const toml::table* ipopt = node->as_table();
     Require(ipopt != nullptr, "optimal_control.ipopt", "(not a table)", "must be a table of IPOPT options");
@@ -253,7 +361,35 @@ void Validate(const SimulationOptions& s) {
           "must be finite and >= 0 (0 = endpoints only)");
 }
 
+void Validate(const EvaluationOptions& v) {
+  Require(v.episodes >= 1 && v.episodes <= 1000000, "evaluation.episodes", v.episodes, "must be in [1, 1e6]");
+  Require(std::isfinite(v.max_vertical_speed_ms) && v.max_vertical_speed_ms > 0.0,
+          "evaluation.max_vertical_speed_ms", v.max_vertical_speed_ms, "must be finite and > 0");
+  Require(std::isfinite(v.max_horizontal_speed_ms) && v.max_horizontal_speed_ms > 0.0,
+          "evaluation.max_horizontal_speed_ms", v.max_horizontal_speed_ms, "must be finite and > 0");
+  Require(!v.atmosphere_tables.empty(), "evaluation.atmosphere_tables", "[]", "must name at least one table");
+  Require(std::isfinite(v.density_scale_min) && v.density_scale_min > 0.0, "evaluation.density_scale_min",
+          v.density_scale_min, "must be finite and > 0");
+  Require(std::isfinite(v.density_scale_max) && v.density_scale_max >= v.density_scale_min,
+          "evaluation.density_scale_max", v.density_scale_max, "must be finite and >= density_scale_min");
+  for (auto [x, name] : {std::pair{v.mass_spread, "mass_spread"}, {v.cd0_spread, "cd0_spread"},
+                         {v.along_track_speed_spread, "along_track_speed_spread"}}) {
+    Require(std::isfinite(x) && x >= 0.0 && x < 0.5, std::string("evaluation.") + name, x, "must be in [0, 0.5)");
+  }
+  Require(std::isfinite(v.initial_altitude_spread_km) && v.initial_altitude_spread_km >= 0.0,
+          "evaluation.initial_altitude_spread_km", v.initial_altitude_spread_km, "must be finite and >= 0");
+  Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
+}
+
 void Validate(const Config& c) {
+  Validate(c.environment);
+  Validate(c.ddpg);
+  Validate(c.noise);
+  Validate(c.training);
+  Validate(c.evaluation);
+  Require(c.environment.initial_altitude_km > c.evaluation.initial_altitude_spread_km,
+          "evaluation.initial_altitude_spread_km", c.evaluation.initial_altitude_spread_km,
+          "must be below environment.initial_altitude_km");
   Validate(c.planet);
   Validate(c.vehicle);
   Validate(c.integrator);
@@ -347,6 +483,54 @@ std::string ToToml(const Config& c) {
       << "\nsensitivity_error_control = " << b(q.sensitivity_error_control)
       << "\nmax_approach_s = " << q.max_approach_s << "\nmax_flare_s = " << q.max_flare_s
       << "\nfinite_difference_step = " << q.finite_difference_step << "\n";
+  const LanderEnvOptions& e = c.environment;
+  out << "\n[environment]\ninitial_altitude_km = " << e.initial_altitude_km
+      << "\ninitial_altitude_spread_km = " << e.initial_altitude_spread_km
+      << "\nalong_track_speed_spread = " << e.along_track_speed_spread
+      << "\nactions = " << str(ToString(e.actions)) << "\nalpha_min_deg = " << e.alpha_min_deg
+      << "\nalpha_max_deg = " << e.alpha_max_deg << "\nthrust_min_n = " << e.thrust_min_n
+      << "\nthrust_max_n = " << e.thrust_max_n << "\nfixed_thrust_n = " << e.fixed_thrust_n
+      << "\ninterval_s = " << e.interval_s << "\nshrink_below_km = " << e.shrink_below_km
+      << "\nmin_interval_s = " << e.min_interval_s << "\nmax_steps = " << e.max_steps
+      << "\nmax_altitude_km = " << e.max_altitude_km << "\nheat_weight = " << e.heat_weight
+      << "\nheat_reference = " << e.heat_reference << "\nheat_rate_weight = " << e.heat_rate_weight
+      << "\ntouchdown_exp_weight = " << e.touchdown_exp_weight
+      << "\ntouchdown_exp_rate = " << e.touchdown_exp_rate
+      << "\nsoft_landing_bonus = " << e.soft_landing_bonus
+      << "\ntouchdown_speed_penalty = " << e.touchdown_speed_penalty
+      << "\nmax_vertical_speed_ms = " << e.max_vertical_speed_ms
+      << "\nmax_horizontal_speed_ms = " << e.max_horizontal_speed_ms
+      << "\nfailure_penalty = " << e.failure_penalty << "\n";
+  const DdpgOptions& d = c.ddpg;
+  out << "\n[ddpg]\nhidden = " << d.hidden << "\ndiscount = " << d.discount << "\ntau = " << d.tau
+      << "\nactor_lr = " << d.actor_lr << "\ncritic_lr = " << d.critic_lr
+      << "\nminibatch = " << d.minibatch << "\ngrad_clip_norm = " << d.grad_clip_norm << "\n";
+  const NoiseOptions& n = c.noise;
+  out << "\n[noise]\ntype = " << str(ToString(n.type)) << "\ntheta = " << n.theta
+      << "\nmean = " << n.mean << "\nsigma = " << n.sigma << "\nsigma_decay = " << n.sigma_decay
+      << "\nsigma_min = " << n.sigma_min << "\n";
+  const TrainingOptions& t = c.training;
+  out << "\n[training]\nmax_episodes = " << t.max_episodes
+      << "\nstop_on_average_reward = " << b(t.stop_on_average_reward)
+      << "\nstop_average_reward = " << t.stop_average_reward
+      << "\naverage_window = " << t.average_window << "\nwall_budget_s = " << t.wall_budget_s
+      << "\ncheckpoint_every = " << t.checkpoint_every << "\nwarmup_steps = " << t.warmup_steps
+      << "\nupdates_per_step = " << t.updates_per_step << "\nnum_envs = " << t.num_envs
+      << "\nreplay_capacity = " << t.replay_capacity << "\nseed = " << t.seed
+      << "\nthreads = " << t.threads << "\n";
+  const EvaluationOptions& ev = c.evaluation;
+  out << "\n[evaluation]\nepisodes = " << ev.episodes << "\nseed = " << ev.seed
+      << "\nmax_vertical_speed_ms = " << ev.max_vertical_speed_ms
+      << "\nmax_horizontal_speed_ms = " << ev.max_horizontal_speed_ms << "\natmosphere_tables = [";
+  for (std::size_t i = 0; i < ev.atmosphere_tables.size(); ++i) {
+    out << (i ? ", " : "") << str(ev.atmosphere_tables[i]);
+  }
+  out << "]\ndensity_scale_min = " << ev.density_scale_min
+      << "\ndensity_scale_max = " << ev.density_scale_max << "\nmass_spread = " << ev.mass_spread
+      << "\ncd0_spread = " << ev.cd0_spread
+      << "\ninitial_altitude_spread_km = " << ev.initial_altitude_spread_km
+      << "\nalong_track_speed_spread = " << ev.along_track_speed_spread
+      << "\nthreads = " << ev.threads << "\n";
   if (!q.ipopt_options.empty()) {
     out << "\n[optimal_control.ipopt]\n";
     for (const auto& opt : q.ipopt_options) {

@@ -5,9 +5,13 @@
 // defaults; configs/book.toml reproduces the book's released code.
 
 #include <memory>
+#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "control/optimal_control.h"
+#include "rl/lander_env.h"
+#include "rl/training_options.h"
 #include "sim/atmosphere.h"
 #include "sim/flight_model.h"
 #include "sim/simulator.h"
@@ -31,6 +35,23 @@ struct SimulationOptions {
 };
 void Validate(const SimulationOptions& options);
 
+/// The [evaluation] section: success limits and the Monte-Carlo dispersions of `titanrl evaluate`.
+struct EvaluationOptions {
+  long episodes = 100;                 ///< dispersed cases
+  std::uint64_t seed = 7;              ///< fixes the dispersed cases
+  double max_vertical_speed_ms = 1.5;  ///< success: touchdown vertical speed at most this
+  double max_horizontal_speed_ms = 3.0;
+  /// atmosphere tables drawn uniformly for the dispersed cases
+  std::vector<std::string> atmosphere_tables = {"yelle1997_min", "yelle1997_avg", "yelle1997_max"};
+  double density_scale_min = 0.9, density_scale_max = 1.1;  ///< uniform factor on density
+  double mass_spread = 0.05;             ///< mass scaled by 1 + U(-x, x)
+  double cd0_spread = 0.1;               ///< cD0 scaled by 1 + U(-x, x)
+  double initial_altitude_spread_km = 5.0;  ///< start altitude + U(-x, x)
+  double along_track_speed_spread = 0.001;  ///< start ut scaled by 1 + U(-x, x)
+  long threads = 2;                      ///< worker threads for the flights
+};
+void Validate(const EvaluationOptions& options);
+
 /// Everything a flight needs.
 struct Config {
   std::string source = "(built-in defaults)";  ///< file the config came from
@@ -40,6 +61,11 @@ struct Config {
   IntegratorOptions integrator;
   SimulationOptions simulation;
   OptimalControlOptions optimal_control;
+  LanderEnvOptions environment;
+  DdpgOptions ddpg;
+  NoiseOptions noise;
+  TrainingOptions training;
+  EvaluationOptions evaluation;
 };
 
 /// Parses a TOML config file; throws InputError on any problem.

@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <iomanip>
+#include <iostream>
+#include <sstream>
 
 #include "app/config.h"
 #include "util/files.h"
@@ -52,6 +54,50 @@ nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_alt
                 {"heat_load", "heating_rate integrated over time (x s)"},
                 {"speeds", "m/s; vertical positive down"}};
   return j;
+}
+
+std::string Fixed(double v, int digits) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << v;
+  return out.str();
+}
+
+void PrintSummary(const std::string& label, const nlohmann::json& s) {
+  std::cout << label << ": " << s["status"].get<std::string>();
+  if (s["touchdown"].get<bool>()) {
+    std::cout << " at t = " << Fixed(s["touchdown_time_s"].get<double>(), 3) << " s";
+  } else {
+    std::cout << " at t = " << Fixed(s["final_time_s"].get<double>(), 3)
+              << " s, altitude " << Fixed(s["final_altitude_km"].get<double>(), 6) << " km";
+  }
+  std::cout << ", vertical " << Fixed(s["vertical_speed_ms"].get<double>(), 3)
+            << " m/s (down), horizontal " << Fixed(s["horizontal_speed_ms"].get<double>(), 3)
+            << " m/s, speed " << Fixed(s["speed_ms"].get<double>(), 3) << " m/s\n";
+  std::cout << "  heat load " << std::setprecision(6) << s["heat_load"].get<double>()
+            << ", mean heating rate " << s["mean_heating_rate"].get<double>()
+            << ", peak heating rate " << s["peak_heating_rate"].get<double>()
+            << ", mean q " << s["mean_dynamic_pressure_pa"].get<double>() << " Pa"
+            << ", peak q " << s["peak_dynamic_pressure_pa"].get<double>() << " Pa\n";
+  std::cout << "  " << s["integrator_steps"].get<long>() << " steps, "
+            << s["rhs_evaluations"].get<long>() << " rhs evaluations, wall "
+            << Fixed(1e3 * s["wall_time_s"].get<double>(), 3) << " ms\n";
+  if (!s["message"].get<std::string>().empty()) {
+    std::cout << "  message: " << s["message"].get<std::string>() << "\n";
+  }
+}
+
+RunResult SimulatorResult(const Simulator& sim, SimStatus status) {
+  RunResult r;
+  r.status = status;
+  r.message = sim.message();
+  r.t_s = sim.time_s();
+  r.x = sim.state();
+  r.integrals = sim.integrals();
+  r.peaks = sim.peaks();
+  r.steps = sim.steps();
+  r.rhs_evaluations = sim.rhs_evaluations();
+  r.grazing_contact = sim.grazing_contact();
+  return r;
 }
 
 void WriteJson(const std::string& path, const nlohmann::json& json) {

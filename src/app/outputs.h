@@ -20,6 +20,13 @@ void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySam
 /// The summary of one flight (fields documented in README.md).
 nlohmann::json FlightSummary(const RunResult& result, double t0_s, double initial_altitude_km);
 
+/// Prints the summary's headline numbers to stdout.
+void PrintSummary(const std::string& label, const nlohmann::json& summary);
+/// Fixed-point formatting.
+std::string Fixed(double v, int digits);
+/// The RunResult of a simulator's current trajectory.
+RunResult SimulatorResult(const Simulator& sim, SimStatus status);
+
 /// Writes JSON atomically, pretty-printed.
 void WriteJson(const std::string& path, const nlohmann::json& json);
 

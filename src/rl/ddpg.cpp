@@ -34,25 +34,40 @@ Batch ReplayBuffer::Sample(std::int64_t count, torch::Generator& generator) cons
 }
 
 void ReplayBuffer::Save(torch::serialize::OutputArchive& a) const {
-  a.write("replay.observation", observation_);
-  a.write("replay.action", action_);
-  a.write("replay.reward", reward_);
-  a.write("replay.next_observation", next_observation_);
-  a.write("replay.done", done_);
+  // only the filled rows: a fresh 1e6 buffer would otherwise write 40 MB of zeros
+  a.write("replay.observation", observation_.narrow(0, 0, size_));
+  a.write("replay.action", action_.narrow(0, 0, size_));
+  a.write("replay.reward", reward_.narrow(0, 0, size_));
+  a.write("replay.next_observation", next_observation_.narrow(0, 0, size_));
+  a.write("replay.done", done_.narrow(0, 0, size_));
   a.write("replay.counters", torch::tensor({capacity_, size_, next_}, torch::kLong));
 }
 
 void ReplayBuffer::Load(torch::serialize::InputArchive& a) {
   torch::Tensor counters;
-  a.read("replay.observation", observation_);
-  a.read("replay.action", action_);
-  a.read("replay.reward", reward_);
-  a.read("replay.next_observation", next_observation_);
-  a.read("replay.done", done_);
   a.read("replay.counters", counters);
-  capacity_ = counters[0].item<std::int64_t>();
-  size_ = counters[1].item<std::int64_t>();
-  next_ = counters[2].item<std::int64_t>();
+  const std::int64_t capacity = counters[0].item<std::int64_t>();
+  const std::int64_t size = counters[1].item<std::int64_t>();
+  const std::int64_t next = counters[2].item<std::int64_t>();
+  if (capacity != capacity_ || size < 0 || size > capacity || next < 0 || next >= capacity) {
+    throw std::invalid_argument("replay buffer of capacity " + std::to_string(capacity) +
+                                " does not fit this one of capacity " + std::to_string(capacity_));
+  }
+  auto read = [&](const char* key, torch::Tensor& into) {
+    torch::Tensor t;
+    a.read(key, t);
+    if (t.dim() != 2 || t.size(0) != size || t.size(1) != into.size(1)) {
+      throw std::invalid_argument(std::string(key) + " has the wrong shape");
+    }
+    into.narrow(0, 0, size).copy_(t);
+  };
+  read("replay.observation", observation_);
+  read("replay.action", action_);
+  read("replay.reward", reward_);
+  read("replay.next_observation", next_observation_);
+  read("replay.done", done_);
+  size_ = size;
+  next_ = next;
 }
 
 std::vector<double> OrnsteinUhlenbeck::Sample(std::mt19937_64& rng) {

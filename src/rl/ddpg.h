@@ -11,19 +11,9 @@
 #include <string>
 
 #include "rl/networks.h"
+#include "rl/training_options.h"
 
 namespace titanrl {
-
-/// Agent hyper-parameters (defaults: the chapter's toolbox defaults and the DDPG paper).
-struct DdpgOptions {
-  int hidden = 128;             ///< units per hidden layer (Figures 15.10-15.11)
-  double discount = 0.99;       ///< toolbox default
-  double tau = 1e-3;            ///< target smoothing factor, toolbox default
-  double actor_lr = 1e-4;       ///< DDPG paper
-  double critic_lr = 1e-3;      ///< DDPG paper
-  int minibatch = 64;           ///< toolbox default
-  double grad_clip_norm = 0.0;  ///< 0 = no clipping
-};
 
 /// A minibatch of transitions.
 struct Batch {

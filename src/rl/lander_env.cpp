@@ -109,7 +109,7 @@ Observation LanderEnv::Reset(std::uint64_t seed) {
   return Observe();
 }
 
-StepResult LanderEnv::Step(const std::vector<double>& action) {
+StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver* observer) {
   const LanderEnvOptions& o = options_;
   Require(!done_, "LanderEnv::Step", "(episode over)", "call Reset before stepping again");
   Require(action.size() == action_spec_.size(), "action size", action.size(),
@@ -124,7 +124,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action) {
   }
   const double t0 = sim_.time_s();
   const double heat0 = sim_.integrals().heat_load;
-  const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]));
+  const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]), observer);
   ++steps_;
   StepResult r;
   r.observation = Observe();
@@ -142,7 +142,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action) {
     r.reward += o.touchdown_exp_weight * std::exp(-o.touchdown_exp_rate * speed_kms);
     const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
     const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
-    r.reward -= o.touchdown_speed_penalty * (a * a + b * b);
+    r.reward -= o.touchdown_speed_penalty * std::log1p(a * a + b * b);
     if (r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
         std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms) {
       r.reward += o.soft_landing_bonus;

@@ -47,7 +47,7 @@ struct LanderEnvOptions {
   double touchdown_exp_weight = 0.0; ///< + w exp(-touchdown_exp_rate |v| km/s) at touchdown (book)
   double touchdown_exp_rate = 13.0;
   double soft_landing_bonus = 0.0;   ///< + bonus when vertical and horizontal limits hold
-  double touchdown_speed_penalty = 0.0;  ///< - w ((vz/vz_max)^2 + (vx/vx_max)^2) at touchdown
+  double touchdown_speed_penalty = 0.0;  ///< - w ln(1 + (vz/vz_max)^2 + (vx/vx_max)^2) at touchdown
   double max_vertical_speed_ms = 1.5;
   double max_horizontal_speed_ms = 3.0;
   double failure_penalty = 0.0;      ///< - this when the episode ends out of bounds or failed
@@ -86,7 +86,8 @@ class LanderEnv {
   Observation Reset(std::uint64_t seed);
   /// Holds `action` (physical units: alpha rad[, thrust N], clipped to the bounds) for one
   /// control interval.
-  StepResult Step(const std::vector<double>& action);
+  /// `observer` (optional) receives trajectory samples of the interval.
+  StepResult Step(const std::vector<double>& action, TrajectoryObserver* observer = nullptr);
 
   const BoxSpec& observation_spec() const { return observation_spec_; }
   const BoxSpec& action_spec() const { return action_spec_; }

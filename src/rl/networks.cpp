@@ -14,11 +14,12 @@ torch::Tensor Row(const std::vector<double>& v) {
 }
 }  // namespace
 
-PolicyScaling OrbitScaling(double radius_km, double initial_altitude_km, double orbital_speed_kms,
-                           std::vector<double> action_low, std::vector<double> action_high) {
+PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
+                             std::vector<double> action_high) {
   PolicyScaling s;
-  s.observation_offset = {radius_km + 0.5 * initial_altitude_km, 0.0, 0.5 * orbital_speed_kms};
-  s.observation_scale = {0.5 * initial_altitude_km, 0.3, 0.5 * orbital_speed_kms};
+  s.observation_offset = {radius_km, 0.0, 0.0};
+  s.observation_scale = {1e-4, 1e-3, 1e-3};  // 0.1 m, 1 m/s, 1 m/s
+  s.observation_gain = {1.0 / 8.0, 1.0 / 4.0, 1.0 / 4.0};  // asinh(3e6) = 15.6, asinh(1700) = 8.1
   s.action_low = std::move(action_low);
   s.action_high = std::move(action_high);
   return s;
@@ -30,12 +31,13 @@ ActorImpl::ActorImpl(int observations, int actions, int hidden, const PolicyScal
       l3(register_module("l3", torch::nn::Linear(hidden, actions))) {
   observation_offset = register_buffer("observation_offset", Row(scaling.observation_offset));
   observation_scale = register_buffer("observation_scale", Row(scaling.observation_scale));
+  observation_gain = register_buffer("observation_gain", Row(scaling.observation_gain));
   action_low = register_buffer("action_low", Row(scaling.action_low));
   action_high = register_buffer("action_high", Row(scaling.action_high));
 }
 
 torch::Tensor ActorImpl::forward(const torch::Tensor& observation) {
-  const torch::Tensor x = (observation - observation_offset) / observation_scale;
+  const torch::Tensor x = observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
   return torch::tanh(l3(torch::relu(l2(torch::relu(l1(x))))));
 }
 
@@ -50,10 +52,11 @@ CriticImpl::CriticImpl(int observations, int actions, int hidden, const PolicySc
       l3(register_module("l3", torch::nn::Linear(hidden, 1))) {
   observation_offset = register_buffer("observation_offset", Row(scaling.observation_offset));
   observation_scale = register_buffer("observation_scale", Row(scaling.observation_scale));
+  observation_gain = register_buffer("observation_gain", Row(scaling.observation_gain));
 }
 
 torch::Tensor CriticImpl::forward(const torch::Tensor& observation, const torch::Tensor& action) {
-  const torch::Tensor x = (observation - observation_offset) / observation_scale;
+  const torch::Tensor x = observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
   return l3(torch::relu(l2(torch::relu(observation_branch(x) + action_branch(action)))));
 }
 
@@ -86,12 +89,13 @@ void ExportPolicy(Actor& actor, const std::string& path, const std::string& meta
   add("b3", actor->l3->bias);
   m.register_buffer("observation_offset", actor->observation_offset.clone());
   m.register_buffer("observation_scale", actor->observation_scale.clone());
+  m.register_buffer("observation_gain", actor->observation_gain.clone());
   m.register_buffer("action_low", actor->action_low.clone());
   m.register_buffer("action_high", actor->action_high.clone());
   m.register_attribute("metadata_json", c10::StringType::get(), metadata_json);
   m.define(R"JIT(
 def forward(self, observation: Tensor) -> Tensor:
-    x = (observation - self.observation_offset) / self.observation_scale
+    x = self.observation_gain * torch.asinh((observation - self.observation_offset) / self.observation_scale)
     h = torch.relu(torch.addmm(self.b1, x, self.w1.t()))
     h = torch.relu(torch.addmm(self.b2, h, self.w2.t()))
     a = torch.tanh(torch.addmm(self.b3, h, self.w3.t()))

@@ -13,16 +13,22 @@
 
 namespace titanrl {
 
-/// Fixed observation normalisation x_n = (x - offset) / scale and action bounds.
+/// Fixed observation normalisation x_n = gain * asinh((x - offset) / scale) and action bounds.
+/// asinh is linear within `scale` of the offset and logarithmic beyond, so one feature
+/// resolves both the orbit (300 km, 1.7 km/s) and the flare (0.1 m, 1 m/s): a linear scaling
+/// fitted to the orbit puts the last metre within 1e-5 of zero, where no 128-unit layer can
+/// see the difference between flaring too early and too late.
 struct PolicyScaling {
   std::vector<double> observation_offset;  ///< r km, ur km/s, ut km/s
   std::vector<double> observation_scale;
+  std::vector<double> observation_gain;
   std::vector<double> action_low, action_high;  ///< physical units
 };
 
-/// Scaling from the orbit: r about R + h0/2 over h0/2, ur over 0.3 km/s, ut over the orbital speed.
-PolicyScaling OrbitScaling(double radius_km, double initial_altitude_km, double orbital_speed_kms,
-                           std::vector<double> action_low, std::vector<double> action_high);
+/// The landing scaling: altitude over 0.1 m, speeds over 1 m/s, gains that map the 300 km
+/// orbit to about 2.
+PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
+                             std::vector<double> action_high);
 
 class ActorImpl : public torch::nn::Module {
  public:
@@ -32,7 +38,7 @@ class ActorImpl : public torch::nn::Module {
   /// Physical action from a normalised one.
   torch::Tensor ToPhysical(const torch::Tensor& normalised) const;
   torch::nn::Linear l1{nullptr}, l2{nullptr}, l3{nullptr};
-  torch::Tensor observation_offset, observation_scale, action_low, action_high;
+  torch::Tensor observation_offset, observation_scale, observation_gain, action_low, action_high;
 };
 TORCH_MODULE(Actor);
 
@@ -42,7 +48,7 @@ class CriticImpl : public torch::nn::Module {
   /// Q(observation, normalised action), [B, 1].
   torch::Tensor forward(const torch::Tensor& observation, const torch::Tensor& action);
   torch::nn::Linear observation_branch{nullptr}, action_branch{nullptr}, l2{nullptr}, l3{nullptr};
-  torch::Tensor observation_offset, observation_scale;
+  torch::Tensor observation_offset, observation_scale, observation_gain;
 };
 TORCH_MODULE(Critic);
 

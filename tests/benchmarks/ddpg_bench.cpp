@@ -12,7 +12,7 @@ void BM_DdpgUpdate(benchmark::State& state) {
   torch::set_num_threads(static_cast<int>(state.range(1)));
   torch::manual_seed(0);
   DdpgOptions o;
-  DdpgAgent agent(3, 1, OrbitScaling(2575.0, 300.0, 1.7, {0.0}, {0.26}), o);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
   const std::int64_t n = 100000;
   ReplayBuffer buffer(n, 3, 1);
   const torch::Tensor obs = torch::randn({n, 3}), act = torch::rand({n, 1}) * 2 - 1,

@@ -68,7 +68,7 @@ TEST(DdpgTest, CriticLearnsAConstantReturnAndTargetsTrail) {
   o.discount = 0.0;  // Q = reward
   o.hidden = 32;
   o.critic_lr = 1e-2;
-  DdpgAgent agent(3, 1, OrbitScaling(2575.0, 300.0, 1.7, {0.0}, {0.26}), o);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
   ReplayBuffer buffer(64, 3, 1);
   for (int i = 0; i < 64; ++i) {
     const float obs[3] = {2600.0f + i, -0.01f, 1.0f};

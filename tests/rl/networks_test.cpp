@@ -9,7 +9,7 @@ namespace titanrl {
 namespace {
 
 PolicyScaling Scaling() {
-  return OrbitScaling(2575.0, 300.0, 1.7675, {0.0, 0.0}, {0.785398, 400.0});
+  return LandingScaling(2575.0, {0.0, 0.0}, {0.785398, 400.0});
 }
 
 TEST(NetworksTest, ShapesAndActionBoundsForExtremeInputs) {
@@ -39,13 +39,13 @@ TEST(NetworksTest, GradientsFlowThroughActorAndCritic) {
   for (const auto& p : actor->parameters()) EXPECT_GT(p.grad().abs().sum().item<float>(), 0.0f);
   for (const auto& p : critic->parameters()) EXPECT_GT(p.grad().abs().sum().item<float>(), 0.0f);
   // the normalisation is a buffer (saved with the actor), not a parameter
-  EXPECT_EQ(actor->named_buffers().size(), 4u);
+  EXPECT_EQ(actor->named_buffers().size(), 5u);
   EXPECT_EQ(actor->named_parameters().size(), 6u);
 }
 
 TEST(NetworksTest, SoftAndHardUpdates) {
   torch::manual_seed(2);
-  Actor a(3, 1, 16, OrbitScaling(2575.0, 300.0, 1.7, {0.0}, {0.26})), b(3, 1, 16, OrbitScaling(2575.0, 300.0, 1.7, {0.0}, {0.26}));
+  Actor a(3, 1, 16, LandingScaling(2575.0, {0.0}, {0.26})), b(3, 1, 16, LandingScaling(2575.0, {0.0}, {0.26}));
   const torch::Tensor before = b->l1->weight.clone();
   SoftUpdate(*b, *a, 0.25);
   EXPECT_TRUE(torch::allclose(b->l1->weight, 0.75 * before + 0.25 * a->l1->weight));

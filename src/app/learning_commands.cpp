@@ -1,0 +1,226 @@
+#include "app/learning_commands.h"
+
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <csignal>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+
+#include "app/config.h"
+#include "app/outputs.h"
+#include "rl/policy_file.h"
+#include "rl/trainer.h"
+#include "util/error.h"
+#include "util/files.h"
+
+namespace titanrl {
+
+namespace {
+
+std::atomic<bool> g_stop_requested{false};
+
+extern "C" void OnStopSignal(int) { g_stop_requested.store(true); }
+
+// Installs SIGINT/SIGTERM handlers for the lifetime of a training run.
+class StopSignals {
+ public:
+  StopSignals() {
+    g_stop_requested.store(false);
+    struct sigaction action {};
+    action.sa_handler = OnStopSignal;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, &old_int_);
+    sigaction(SIGTERM, &action, &old_term_);
+  }
+  ~StopSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_int_ {}, old_term_ {};
+};
+
+std::string Duration(double s) {
+  const long total = static_cast<long>(s + 0.5);
+  std::ostringstream out;
+  if (total >= 3600) out << total / 3600 << "h";
+  if (total >= 60) out << (total / 60) % 60 << "m";
+  out << total % 60 << "s";
+  return out.str();
+}
+
+}  // namespace
+
+CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
+  CLI::App* cmd = app.add_subcommand(
+      "train", "Train a DDPG landing policy (chapter 15.7); checkpoints and exports TorchScript");
+  cmd->add_option("--config", f.config_path, "training config ([environment], [ddpg], [noise], [training])")
+      ->capture_default_str();
+  cmd->add_option("--run", f.run_dir,
+                  "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default runs/<config name>)");
+  cmd->add_option("--seed", f.seed, "override training.seed (networks, noise, sampling, starts)");
+  cmd->add_option("--episodes", f.episodes,
+                  "override training.max_episodes (the total, counting episodes before a --resume)");
+  cmd->add_option("--budget-s", f.budget_s, "override training.wall_budget_s: stop after this many seconds");
+  cmd->add_option("--num-envs", f.num_envs, "override training.num_envs (environments stepped together)");
+  cmd->add_option("--threads", f.threads, "override training.threads (libtorch threads; 1 = reproducible)");
+  cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
+  cmd->add_option("--plot-format", f.plot_format, "png, svg or none (trajectory plot of the final rollout)")
+      ->check(CLI::IsMember({"png", "svg", "none"}))
+      ->capture_default_str();
+  return cmd;
+}
+
+int RunTrain(const TrainFlags& f) {
+  Config config = LoadConfig(f.config_path);
+  if (f.seed) {
+    Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
+    config.training.seed = static_cast<std::uint64_t>(*f.seed);
+  }
+  if (f.episodes) {
+    Require(*f.episodes >= 1, "--episodes", *f.episodes, "must be >= 1");
+    config.training.max_episodes = *f.episodes;
+  }
+  if (f.budget_s) {
+    Require(std::isfinite(*f.budget_s) && *f.budget_s >= 0.0, "--budget-s", *f.budget_s,
+            "must be finite and >= 0 (0 = no budget)");
+    config.training.wall_budget_s = *f.budget_s;
+  }
+  if (f.num_envs) {
+    Require(*f.num_envs >= 1 && *f.num_envs <= 4096, "--num-envs", *f.num_envs, "must be in [1, 4096]");
+    config.training.num_envs = *f.num_envs;
+  }
+  if (f.threads) {
+    Require(*f.threads >= 1 && *f.threads <= 256, "--threads", *f.threads, "must be in [1, 256]");
+    config.training.threads = static_cast<int>(*f.threads);
+  }
+  Validate(config);
+  const std::string run_dir =
+      f.run_dir.empty() ? "runs/" + std::filesystem::path(f.config_path).stem().string() : f.run_dir;
+  if (!f.resume && std::filesystem::exists(run_dir + "/checkpoint.pt")) {
+    throw InputError(FieldMessage("--run", run_dir,
+                                  "already holds a checkpoint; pass --resume to continue it or choose another --run"));
+  }
+  if (!f.resume && std::filesystem::exists(run_dir + "/metrics.csv")) {
+    std::filesystem::remove(run_dir + "/metrics.csv");  // a run that never reached a checkpoint
+  }
+
+  TrainerSetup setup;
+  setup.model = BuildFlightModel(config);
+  setup.integrator = config.integrator;
+  setup.environment = config.environment;
+  setup.ddpg = config.ddpg;
+  setup.noise = config.noise;
+  setup.training = config.training;
+  setup.config_toml = ToToml(config);
+  setup.config_source = config.source;
+  setup.run_dir = run_dir;
+  Trainer trainer(setup);
+  if (f.resume) {
+    trainer.Resume();
+    spdlog::info("resumed {} at episode {} ({} environment steps, {} updates)", run_dir,
+                 trainer.episodes(), trainer.total_steps(), trainer.total_updates());
+  }
+  WriteTextAtomic(run_dir + "/config.toml", setup.config_toml);
+  const TrainingOptions& t = config.training;
+  spdlog::info("training {} from {}: up to {} episodes{}{}, {} environment(s), seed {}, {} thread(s)",
+               run_dir, config.source, t.max_episodes,
+               t.wall_budget_s > 0.0 ? ", budget " + Duration(t.wall_budget_s) : "",
+               t.stop_on_average_reward ? ", stop at average reward " + Fixed(t.stop_average_reward, 1) : "",
+               t.num_envs, t.seed, t.threads);
+
+  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  auto progress = [&](const EpisodeMetrics& m, double remaining_s) {
+    if (tty) std::cerr << "\r\033[K";
+    spdlog::info("episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
+                 "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s",
+                 m.episode, m.steps, m.reward, m.average_reward, m.q0, m.outcome,
+                 m.touchdown_vertical_ms, m.touchdown_horizontal_ms, m.noise_sigma, m.updates_per_s,
+                 m.env_steps_per_s);
+    if (tty) {
+      double left = remaining_s;
+      if (t.wall_budget_s > 0.0) left = std::min(left, t.wall_budget_s - m.wall_s);
+      std::cerr << "[train] episode " << m.episode << "/" << t.max_episodes << "  "
+                << Fixed(m.env_steps_per_s, 0) << " steps/s  " << Fixed(m.updates_per_s, 0)
+                << " upd/s  elapsed " << Duration(m.wall_s) << "  left ~" << Duration(std::max(left, 0.0))
+                << std::flush;
+    }
+  };
+  StopReason reason;
+  {
+    StopSignals signals;
+    reason = trainer.Train(&g_stop_requested, progress);
+  }
+  if (tty) std::cerr << "\r\033[K";
+  spdlog::info("stopped: {} after {} episodes, {} environment steps, {} updates, {}", ToString(reason),
+               trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
+               Duration(trainer.wall_s()));
+
+  // the final deterministic rollout (Figure 15.13)
+  TrajectoryRecorder recorder(config.simulation.sample_interval_s);
+  const RolloutResult rollout = trainer.Rollout(&recorder);
+  const Simulator& sim = trainer.rollout_simulator();
+  const SimStatus status = rollout.end == EpisodeEnd::kTouchdown ? SimStatus::kTouchdown
+                           : rollout.end == EpisodeEnd::kIntegratorFailure ? SimStatus::kIntegratorFailure
+                                                                           : SimStatus::kTimeLimit;
+  nlohmann::json summary = FlightSummary(SimulatorResult(sim, status), 0.0, config.environment.initial_altitude_km);
+  summary["episode_end"] = ToString(rollout.end);
+  summary["episode_reward"] = rollout.reward;
+  summary["episode_steps"] = rollout.steps;
+  summary["soft_landing"] = rollout.end == EpisodeEnd::kTouchdown &&
+                            rollout.touchdown_vertical_ms <= config.environment.max_vertical_speed_ms &&
+                            std::fabs(rollout.touchdown_horizontal_ms) <= config.environment.max_horizontal_speed_ms;
+  summary["training"] = {{"stop_reason", ToString(reason)},
+                         {"episodes", trainer.episodes()},
+                         {"environment_steps", trainer.total_steps()},
+                         {"gradient_updates", trainer.total_updates()},
+                         {"wall_time_s", trainer.wall_s()},
+                         {"seed", config.training.seed},
+                         {"last_average_reward", trainer.history().empty() ? 0.0 : trainer.history().back().average_reward},
+                         {"policy", trainer.policy_path()},
+                         {"checkpoint", trainer.checkpoint_path()}};
+  summary["config_source"] = config.source;
+  WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());
+  if (f.plot_format != "none") {
+    WriteTrajectoryPlot(run_dir + "/trajectory." + f.plot_format, recorder.samples(),
+                        "trained policy (" + run_dir + ", episode " + std::to_string(trainer.episodes()) + ")");
+  }
+  WriteJson(run_dir + "/summary.json", summary);
+  PrintSummary("policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")", summary);
+  std::cout << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
+            << Duration(trainer.wall_s()) << "\n  wrote " << run_dir
+            << "/{metrics.csv,checkpoint.pt,policy.pt,training_curve.png,trajectory.csv,summary.json,config.toml}\n";
+  return 0;
+}
+
+CLI::App* AddPolicyCommand(CLI::App& app, PolicyFlags& f) {
+  CLI::App* cmd = app.add_subcommand("policy", "Check an exported policy file: its contract, metadata and actions");
+  cmd->add_option("policy", f.policy_path, "TorchScript policy (.pt)")->required();
+  cmd->add_option("--state", f.state, "evaluate at this state: r_km ur_kms ut_kms")->expected(3);
+  return cmd;
+}
+
+int RunPolicy(const PolicyFlags& f) {
+  Policy policy = Policy::Load(f.policy_path, "policy");
+  std::cout << "policy " << f.policy_path << ": " << policy.action_names.size() << " action(s)";
+  for (std::size_t i = 0; i < policy.action_names.size(); ++i) {
+    std::cout << (i ? ", " : " ") << policy.action_names[i] << " in [" << policy.action_low[i] << ", "
+              << policy.action_high[i] << "]";
+  }
+  std::cout << "\n  metadata: ";
+  nlohmann::json brief = policy.metadata;
+  brief.erase("config_toml");
+  std::cout << brief.dump() << "\n";
+  if (!f.state.empty()) {
+    const std::vector<double> action = policy.Act({f.state[0], f.state[1], f.state[2]});
+    std::cout << "  action at [" << f.state[0] << ", " << f.state[1] << ", " << f.state[2] << "]:";
+    for (double a : action) std::cout << " " << std::setprecision(9) << a;
+    std::cout << "\n";
+  }
+  return 0;
+}
+
+}  // namespace titanrl

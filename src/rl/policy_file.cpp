@@ -1,0 +1,132 @@
+#include "rl/policy_file.h"
+
+#include <cmath>
+#include <filesystem>
+#include <sstream>
+
+#include "util/error.h"
+
+namespace titanrl {
+
+namespace {
+
+std::string FirstLine(const std::string& text) { return text.substr(0, text.find('\n')); }
+
+void CheckBounds(const Policy& p, const float* action, std::int64_t rows, const std::string& where) {
+  const std::size_t n = p.action_names.size();
+  for (std::int64_t r = 0; r < rows; ++r) {
+    for (std::size_t j = 0; j < n; ++j) {
+      const double a = action[r * n + j];
+      const double slack = 1e-6 * std::max(1.0, std::fabs(p.action_high[j] - p.action_low[j]));
+      if (!std::isfinite(a) || a < p.action_low[j] - slack || a > p.action_high[j] + slack) {
+        std::ostringstream msg;
+        msg << p.path << ": action outside bounds" << where << ": " << p.action_names[j] << " = " << a
+            << ", the metadata bounds it to [" << p.action_low[j] << ", " << p.action_high[j] << "]";
+        throw InputError(msg.str());
+      }
+    }
+  }
+}
+
+}  // namespace
+
+Policy Policy::Load(const std::string& path, const std::string& field) {
+  Policy p;
+  p.path = path;
+  if (!std::filesystem::is_regular_file(path)) {
+    throw InputError(FieldMessage(field, path, "must be an existing policy file (.pt)"));
+  }
+  try {
+    p.module_ = std::make_shared<torch::jit::Module>(torch::jit::load(path));
+  } catch (const std::exception& e) {
+    throw InputError(path + ": not a TorchScript module (" + FirstLine(e.what()) + ")");
+  }
+  p.module_->eval();
+  const auto method = p.module_->find_method("metadata");
+  if (!method) {
+    throw InputError(path + ": missing metadata: the module has no metadata() method returning the "
+                     "JSON contract (see README, \"Policy files\")");
+  }
+  try {
+    const c10::IValue v = (*method)(std::vector<c10::IValue>{});
+    if (!v.isString()) throw InputError(path + ": metadata() must return a string");
+    p.metadata = nlohmann::json::parse(v.toStringRef());
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw InputError(path + ": metadata() is not valid JSON (" + FirstLine(e.what()) + ")");
+  }
+  const nlohmann::json& m = p.metadata;
+  if (!m.is_object() || m.value("format", "") != "titanrl-policy") {
+    throw InputError(path + ": metadata.format must be \"titanrl-policy\"");
+  }
+  if (!m.contains("actions") || !m["actions"].is_array() || m["actions"].empty() || m["actions"].size() > 2) {
+    throw InputError(path + ": metadata.actions must list 1 or 2 actions with name, low and high");
+  }
+  const char* expected[] = {"alpha_rad", "thrust_n"};
+  for (std::size_t j = 0; j < m["actions"].size(); ++j) {
+    const nlohmann::json& a = m["actions"][j];
+    if (!a.is_object() || !a.contains("name") || !a["name"].is_string() || !a.contains("low") ||
+        !a["low"].is_number() || !a.contains("high") || !a["high"].is_number()) {
+      throw InputError(path + ": metadata.actions[" + std::to_string(j) + "] needs name, low and high");
+    }
+    const std::string name = a["name"].get<std::string>();
+    if (name != expected[j]) {
+      throw InputError(path + ": metadata.actions[" + std::to_string(j) + "].name = \"" + name +
+                       "\": must be \"" + expected[j] + "\"");
+    }
+    const double low = a["low"].get<double>(), high = a["high"].get<double>();
+    if (!(std::isfinite(low) && std::isfinite(high) && low < high)) {
+      throw InputError(path + ": metadata.actions[" + std::to_string(j) + "] bounds must be finite with low < high");
+    }
+    p.action_names.push_back(name);
+    p.action_low.push_back(low);
+    p.action_high.push_back(high);
+  }
+  p.action_set = p.action_names.size() == 2 ? ActionSet::kAlphaThrust : ActionSet::kAlpha;
+  if (m.contains("fixed_thrust_n")) {
+    if (!m["fixed_thrust_n"].is_number() || m["fixed_thrust_n"].get<double>() < 0.0) {
+      throw InputError(path + ": metadata.fixed_thrust_n must be a number >= 0");
+    }
+    p.fixed_thrust_n = m["fixed_thrust_n"].get<double>();
+  }
+  // probe: a batch of states from orbit to the ground must give [B, n] actions inside the bounds
+  const torch::Tensor probe = torch::tensor({{2875.0f, 0.0f, 1.7675f}, {2675.0f, -0.05f, 1.2f},
+                                             {2576.0f, -0.01f, 0.1f}, {2575.001f, -0.0015f, 0.003f}});
+  torch::Tensor out;
+  try {
+    torch::NoGradGuard no_grad;
+    out = p.module_->forward({probe}).toTensor();
+  } catch (const std::exception& e) {
+    throw InputError(path + ": forward() fails on a float32 batch of states [4, 3] (r km, ur km/s, "
+                     "ut km/s): wrong input width? (" + FirstLine(e.what()) + ")");
+  }
+  const std::int64_t n = static_cast<std::int64_t>(p.action_names.size());
+  if (out.dim() != 2 || out.size(0) != 4 || out.size(1) != n) {
+    std::ostringstream shape;
+    shape << out.sizes();
+    throw InputError(path + ": forward() on a [4, 3] batch returned shape " + shape.str() +
+                     ", the metadata promises [4, " + std::to_string(n) + "]");
+  }
+  out = out.to(torch::kFloat32).contiguous();
+  CheckBounds(p, out.data_ptr<float>(), 4, " on the probe states");
+  return p;
+}
+
+std::vector<double> Policy::Act(const Observation& o) {
+  torch::NoGradGuard no_grad;
+  float obs[3] = {static_cast<float>(o[0]), static_cast<float>(o[1]), static_cast<float>(o[2])};
+  const torch::Tensor in = torch::from_blob(obs, {1, 3}, torch::kFloat32);
+  const torch::Tensor out = module_->forward({in}).toTensor().to(torch::kFloat32).contiguous();
+  const std::size_t n = action_names.size();
+  if (out.numel() != static_cast<std::int64_t>(n)) {
+    throw InputError(path + ": forward() returned " + std::to_string(out.numel()) + " values, expected " +
+                     std::to_string(n));
+  }
+  std::ostringstream where;
+  where << " at state [" << o[0] << ", " << o[1] << ", " << o[2] << "]";
+  CheckBounds(*this, out.data_ptr<float>(), 1, where.str());
+  return std::vector<double>(out.data_ptr<float>(), out.data_ptr<float>() + n);
+}
+
+}  // namespace titanrl

@@ -1,0 +1,38 @@
+#pragma once
+// Loads an exported policy (the contract of ExportPolicy): a TorchScript module whose
+// forward takes a float32 batch of raw states [B, 3] = [r km, ur km/s, ut km/s] and returns
+// the physical action [B, n] (alpha rad[, thrust N]), and whose metadata() returns JSON with
+// the action names and bounds. Any module that keeps this contract loads, including one
+// scripted in Python; one that does not is rejected with a message saying what is wrong.
+
+#include <torch/script.h>
+
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "rl/lander_env.h"
+
+namespace titanrl {
+
+class Policy {
+ public:
+  /// Loads and checks `path` (`field` names the flag in messages); throws InputError.
+  static Policy Load(const std::string& path, const std::string& field);
+
+  /// The physical action at one state; throws InputError when it leaves the bounds.
+  std::vector<double> Act(const Observation& observation);
+
+  std::string path;
+  nlohmann::json metadata;
+  std::vector<std::string> action_names;
+  std::vector<double> action_low, action_high;
+  ActionSet action_set = ActionSet::kAlphaThrust;
+  double fixed_thrust_n = 0.0;
+
+ private:
+  std::shared_ptr<torch::jit::Module> module_;
+};
+
+}  // namespace titanrl

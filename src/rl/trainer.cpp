@@ -1,0 +1,589 @@
+#include "rl/trainer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "util/error.h"
+#include "util/files.h"
+#include "util/plot.h"
+
+namespace titanrl {
+
+namespace {
+
+constexpr std::int64_t kCheckpointFormat = 1;
+
+// Keys of the [training] table that may change between a run and its resumption: they
+// decide when to stop and how often to save, not what is learned.
+bool ResumableChange(const std::string& key) {
+  for (const char* free : {"simulation.", "optimal_control.", "evaluation."}) {
+    if (key.rfind(free, 0) == 0) return true;
+  }
+  return key == "training.max_episodes" || key == "training.wall_budget_s" ||
+         key == "training.stop_on_average_reward" || key == "training.stop_average_reward" ||
+         key == "training.checkpoint_every" || key == "training.threads";
+}
+
+std::map<std::string, std::string> TomlLines(const std::string& text) {
+  std::map<std::string, std::string> out;
+  std::istringstream in(text);
+  std::string line, section;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    if (line[0] == '[') {
+      section = line.substr(1, line.find(']') - 1);
+      continue;
+    }
+    const auto eq = line.find(" = ");
+    if (eq == std::string::npos) continue;
+    out[(section.empty() ? "" : section + ".") + line.substr(0, eq)] = line.substr(eq + 3);
+  }
+  return out;
+}
+
+// Names the first key whose value differs between the checkpoint's config and this one.
+void RequireSameConfig(const std::string& saved, const std::string& now, const std::string& path) {
+  const auto a = TomlLines(saved), b = TomlLines(now);
+  for (const auto& [key, value] : a) {
+    if (ResumableChange(key)) continue;
+    auto it = b.find(key);
+    const std::string current = it == b.end() ? "(absent)" : it->second;
+    if (current != value) {
+      throw InputError(path + ": checkpoint was made with " + key + " = " + value +
+                       ", the config now has " + current + "; resume needs the same config "
+                       "(only [training] stop rules, checkpoint_every and threads may change)");
+    }
+  }
+  for (const auto& [key, value] : b) {
+    if (!ResumableChange(key) && a.count(key) == 0) {
+      throw InputError(path + ": checkpoint has no " + key + " (the config now sets " + value +
+                       "); resume needs the same config");
+    }
+  }
+}
+
+std::uint64_t Fnv1a(const std::string& text) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : text) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+std::string Hex(std::uint64_t v) {
+  std::ostringstream out;
+  out << std::hex << std::setw(16) << std::setfill('0') << v;
+  return out.str();
+}
+
+torch::Tensor RowTensor(const std::vector<float>& v, std::int64_t rows, std::int64_t cols) {
+  return torch::from_blob(const_cast<float*>(v.data()), {rows, cols}, torch::kFloat32).clone();
+}
+
+void WriteModule(torch::serialize::OutputArchive& a, const std::string& prefix,
+                 const torch::nn::Module& m) {
+  for (const auto& p : m.named_parameters(true)) a.write(prefix + "." + p.key(), p.value());
+  for (const auto& b : m.named_buffers(true)) a.write(prefix + "." + b.key(), b.value(), true);
+}
+
+void ReadModule(torch::serialize::InputArchive& a, const std::string& prefix, torch::nn::Module& m) {
+  torch::NoGradGuard no_grad;
+  for (auto& p : m.named_parameters(true)) {
+    torch::Tensor t;
+    a.read(prefix + "." + p.key(), t);
+    if (t.sizes() != p.value().sizes()) {
+      throw InputError("checkpoint: " + prefix + "." + p.key() + " has the wrong shape");
+    }
+    p.value().copy_(t);
+  }
+  for (auto& b : m.named_buffers(true)) {
+    torch::Tensor t;
+    a.read(prefix + "." + b.key(), t, true);
+    b.value().copy_(t);
+  }
+}
+
+std::string Fixed(double v, int digits) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << v;
+  return out.str();
+}
+
+}  // namespace
+
+std::string ToString(StopReason reason) {
+  switch (reason) {
+    case StopReason::kNone: return "none";
+    case StopReason::kMaxEpisodes: return "max_episodes";
+    case StopReason::kAverageReward: return "average_reward";
+    case StopReason::kWallBudget: return "wall_budget";
+    case StopReason::kInterrupted: return "interrupted";
+  }
+  return "unknown";
+}
+
+std::string MetricsCsvHeader() {
+  return "episode,steps,total_steps,total_updates,episode_reward,average_reward,episode_q0,outcome,"
+         "touchdown_vertical_ms,touchdown_horizontal_ms,touchdown_speed_ms,flight_time_s,"
+         "mean_heating_rate,actor_loss,critic_loss,noise_sigma,updates_per_s,env_steps_per_s,wall_s";
+}
+
+std::string MetricsCsvRow(const EpisodeMetrics& m) {
+  std::ostringstream out;
+  out << std::setprecision(10) << m.episode << ',' << m.steps << ',' << m.total_steps << ','
+      << m.total_updates << ',' << m.reward << ',' << m.average_reward << ',' << m.q0 << ','
+      << m.outcome << ',' << m.touchdown_vertical_ms << ',' << m.touchdown_horizontal_ms << ','
+      << m.touchdown_speed_ms << ',' << m.flight_time_s << ',' << m.mean_heating_rate << ','
+      << m.actor_loss << ',' << m.critic_loss << ',' << m.noise_sigma << ','
+      << std::setprecision(6) << m.updates_per_s << ',' << m.env_steps_per_s << ',' << m.wall_s;
+  return out.str();
+}
+
+Trainer::Trainer(TrainerSetup setup)
+    : setup_(std::move(setup)), rng_(setup_.training.seed),
+      sample_generator_(at::make_generator<at::CPUGeneratorImpl>(setup_.training.seed)) {
+  Validate(setup_.ddpg);
+  Validate(setup_.noise);
+  Validate(setup_.training);
+  torch::set_num_threads(setup_.training.threads);
+  for (long i = 0; i < setup_.training.num_envs; ++i) {
+    envs_.push_back(std::make_unique<LanderEnv>(setup_.model, setup_.integrator, setup_.environment));
+  }
+  LanderEnvOptions nominal = setup_.environment;
+  nominal.initial_altitude_spread_km = 0.0;
+  nominal.along_track_speed_spread = 0.0;
+  eval_env_ = std::make_unique<LanderEnv>(setup_.model, setup_.integrator, nominal);
+  const BoxSpec& actions = envs_[0]->action_spec();
+  torch::manual_seed(setup_.training.seed);
+  agent_ = std::make_unique<DdpgAgent>(
+      3, static_cast<int>(actions.size()),
+      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high), setup_.ddpg);
+  replay_ = std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, 3,
+                                           static_cast<int>(actions.size()));
+  for (long i = 0; i < setup_.training.num_envs; ++i) {
+    OrnsteinUhlenbeck n;
+    n.theta = setup_.noise.type == NoiseType::kGaussian ? 1.0 : setup_.noise.theta;
+    n.mean = setup_.noise.mean;
+    n.sigma = setup_.noise.sigma;
+    n.sigma_decay = setup_.noise.sigma_decay;
+    n.sigma_min = setup_.noise.sigma_min;
+    n.Reset(actions.size());
+    noise_.push_back(n);
+  }
+  EnsureDirectory(setup_.run_dir, "--run");
+  session_start_ = std::chrono::steady_clock::now();
+}
+
+Trainer::~Trainer() = default;
+
+double Trainer::wall_s() const {
+  return wall_before_s_ +
+         std::chrono::duration<double>(std::chrono::steady_clock::now() - session_start_).count();
+}
+
+double Trainer::Q0(const Observation& o) {
+  torch::NoGradGuard no_grad;
+  const torch::Tensor obs = torch::tensor({static_cast<float>(o[0]), static_cast<float>(o[1]),
+                                           static_cast<float>(o[2])}).reshape({1, 3});
+  return agent_->critic->forward(obs, agent_->actor->forward(obs)).item<double>();
+}
+
+void Trainer::AppendMetrics(const EpisodeMetrics& m) {
+  const std::string path = metrics_path();
+  const bool fresh = !std::filesystem::exists(path);
+  std::ofstream out(path, std::ios::app);
+  if (!out) throw std::runtime_error("cannot append to " + path);
+  if (fresh) out << MetricsCsvHeader() << '\n';
+  out << MetricsCsvRow(m) << '\n';
+  out.flush();
+  if (!out) throw std::runtime_error("write to " + path + " failed");
+}
+
+void Trainer::WriteTrainingCurve() {
+  if (history_.empty()) return;
+  PlotSeries reward{"episode reward", {}, {}}, average{"average reward", {}, {}}, q0{"episode Q0", {}, {}};
+  for (const auto& m : history_) {
+    reward.x.push_back(m.episode);
+    reward.y.push_back(m.reward);
+    average.x.push_back(m.episode);
+    average.y.push_back(m.average_reward);
+    q0.x.push_back(m.episode);
+    q0.y.push_back(m.q0);
+  }
+  PlotPanel panel;
+  panel.title = "Training (Figure 15.12)";
+  panel.x_label = "episode";
+  panel.y_label = "reward";
+  panel.series = {reward, average, q0};
+  Figure figure;
+  figure.title = "titanrl train: " + setup_.run_dir;
+  figure.columns = 1;
+  figure.height_px = 600;
+  figure.panels = {panel};
+  WriteFigure(setup_.run_dir + "/training_curve.png", figure);
+}
+
+std::string Trainer::PolicyMetadata() const {
+  const BoxSpec& spec = envs_[0]->action_spec();
+  nlohmann::json actions = nlohmann::json::array();
+  const char* names[] = {"alpha_rad", "thrust_n"};
+  for (std::size_t i = 0; i < spec.size(); ++i) {
+    actions.push_back({{"name", names[i]}, {"low", spec.low[i]}, {"high", spec.high[i]}});
+  }
+  const LanderEnvOptions& e = setup_.environment;
+  nlohmann::json j = {
+      {"format", "titanrl-policy"},
+      {"format_version", 1},
+      {"observation", {{"names", {"r_km", "ur_kms", "ut_kms"}}, {"dtype", "float32"}, {"shape", {-1, 3}}}},
+      {"actions", actions},
+      {"action_set", ToString(e.actions)},
+      {"fixed_thrust_n", e.fixed_thrust_n},
+      {"control_interval", {{"interval_s", e.interval_s}, {"shrink_below_km", e.shrink_below_km},
+                            {"min_interval_s", e.min_interval_s}}},
+      {"config_hash", Hex(Fnv1a(setup_.config_toml))},
+      {"config_source", setup_.config_source},
+      {"config_toml", setup_.config_toml},
+      {"episode", episodes_},
+      {"training_step", total_steps_},
+      {"gradient_updates", total_updates_},
+      {"seed", setup_.training.seed},
+  };
+  return j.dump();
+}
+
+void Trainer::ExportPolicy(const std::string& path) {
+  titanrl::ExportPolicy(agent_->actor, path, PolicyMetadata());
+}
+
+void Trainer::SaveCheckpoint() {
+  torch::serialize::OutputArchive a;
+  a.write("format", torch::tensor({kCheckpointFormat}, torch::kLong));
+  a.write("config_toml", c10::IValue(setup_.config_toml));
+  WriteModule(a, "actor", *agent_->actor);
+  WriteModule(a, "actor_target", *agent_->actor_target);
+  WriteModule(a, "critic", *agent_->critic);
+  WriteModule(a, "critic_target", *agent_->critic_target);
+  agent_->actor_optimizer->Save(a, "actor_optimizer");
+  agent_->critic_optimizer->Save(a, "critic_optimizer");
+  replay_->Save(a);
+  const std::size_t na = noise_[0].state.size();
+  std::vector<double> noise_state, noise_sigma;
+  for (const auto& n : noise_) {
+    noise_state.insert(noise_state.end(), n.state.begin(), n.state.end());
+    noise_sigma.push_back(n.sigma);
+  }
+  a.write("noise.state", torch::tensor(noise_state, torch::kFloat64).reshape({-1, static_cast<long>(na)}));
+  a.write("noise.sigma", torch::tensor(noise_sigma, torch::kFloat64));
+  std::ostringstream rng;
+  rng << rng_;
+  a.write("rng.mt19937_64", c10::IValue(rng.str()));
+  a.write("rng.sample_generator", sample_generator_.get_state());
+  a.write("counters", torch::tensor({episodes_, total_steps_, total_updates_}, torch::kLong));
+  a.write("counters.update_credit", torch::tensor({update_credit_}, torch::kFloat64));
+  a.write("counters.wall_s", torch::tensor({wall_s()}, torch::kFloat64));
+  std::vector<double> rewards;
+  for (const auto& m : history_) rewards.push_back(m.reward);
+  a.write("history.reward", torch::tensor(rewards, torch::kFloat64));
+  std::ostringstream metrics;
+  for (const auto& m : history_) metrics << MetricsCsvRow(m) << '\n';
+  a.write("history.metrics_csv", c10::IValue(metrics.str()));
+
+  const std::string path = checkpoint_path();
+  const std::string tmp = TemporarySibling(path);
+  try {
+    a.save_to(tmp);
+    std::filesystem::rename(tmp, path);
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove(tmp, ec);
+    throw;
+  }
+  ExportPolicy(policy_path());
+  WriteTrainingCurve();
+}
+
+namespace {
+
+torch::serialize::InputArchive OpenCheckpoint(const std::string& path) {
+  if (!std::filesystem::exists(path)) {
+    throw InputError(path + ": no checkpoint to resume from (run without --resume first)");
+  }
+  torch::serialize::InputArchive a;
+  try {
+    a.load_from(path);
+  } catch (const c10::Error& e) {
+    throw InputError(path + ": not a readable titanrl checkpoint (corrupt or truncated file)");
+  }
+  torch::Tensor format;
+  if (!a.try_read("format", format) || format.numel() != 1 || format.item<std::int64_t>() != kCheckpointFormat) {
+    throw InputError(path + ": not a titanrl checkpoint of format " + std::to_string(kCheckpointFormat));
+  }
+  return a;
+}
+
+}  // namespace
+
+long InspectCheckpoint(const std::string& path) {
+  torch::serialize::InputArchive a = OpenCheckpoint(path);
+  torch::Tensor counters;
+  try {
+    a.read("counters", counters);
+  } catch (const c10::Error&) {
+    throw InputError(path + ": checkpoint has no counters");
+  }
+  return counters[0].item<long>();
+}
+
+void Trainer::Resume() {
+  const std::string path = checkpoint_path();
+  torch::serialize::InputArchive a = OpenCheckpoint(path);
+  try {
+    c10::IValue config;
+    a.read("config_toml", config);
+    RequireSameConfig(config.toStringRef(), setup_.config_toml, path);
+    ReadModule(a, "actor", *agent_->actor);
+    ReadModule(a, "actor_target", *agent_->actor_target);
+    ReadModule(a, "critic", *agent_->critic);
+    ReadModule(a, "critic_target", *agent_->critic_target);
+    agent_->actor_optimizer->Load(a, "actor_optimizer");
+    agent_->critic_optimizer->Load(a, "critic_optimizer");
+    replay_->Load(a);
+    torch::Tensor noise_state, noise_sigma, counters, credit, wall, rewards;
+    a.read("noise.state", noise_state);
+    a.read("noise.sigma", noise_sigma);
+    for (std::size_t i = 0; i < noise_.size(); ++i) {
+      for (std::size_t j = 0; j < noise_[i].state.size(); ++j) {
+        noise_[i].state[j] = noise_state[i][j].item<double>();
+      }
+      noise_[i].sigma = noise_sigma[i].item<double>();
+    }
+    c10::IValue rng;
+    a.read("rng.mt19937_64", rng);
+    std::istringstream(rng.toStringRef()) >> rng_;
+    torch::Tensor generator_state;
+    a.read("rng.sample_generator", generator_state);
+    sample_generator_.set_state(generator_state);
+    a.read("counters", counters);
+    episodes_ = counters[0].item<long>();
+    total_steps_ = counters[1].item<long>();
+    total_updates_ = counters[2].item<long>();
+    a.read("counters.update_credit", credit);
+    update_credit_ = credit[0].item<double>();
+    a.read("counters.wall_s", wall);
+    wall_before_s_ = wall[0].item<double>();
+    session_start_ = std::chrono::steady_clock::now();
+    c10::IValue metrics;
+    a.read("history.metrics_csv", metrics);
+    // the metrics rows up to the checkpoint are the run's history; later rows (written after
+    // the checkpoint by a run that was then killed) are dropped
+    history_.clear();
+    std::istringstream in(metrics.toStringRef());
+    std::string line;
+    std::string text = MetricsCsvHeader() + "\n";
+    while (std::getline(in, line)) {
+      text += line + "\n";
+      std::istringstream row(line);
+      EpisodeMetrics m;
+      std::string cell;
+      std::vector<std::string> cells;
+      while (std::getline(row, cell, ',')) cells.push_back(cell);
+      m.episode = std::stol(cells.at(0));
+      m.steps = std::stol(cells.at(1));
+      m.total_steps = std::stol(cells.at(2));
+      m.total_updates = std::stol(cells.at(3));
+      m.reward = std::stod(cells.at(4));
+      m.average_reward = std::stod(cells.at(5));
+      m.q0 = std::stod(cells.at(6));
+      m.outcome = cells.at(7);
+      history_.push_back(m);
+    }
+    WriteTextAtomic(metrics_path(), text);
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    what = what.substr(0, what.find('\n'));
+    throw InputError(path + ": checkpoint is incomplete or does not match this config (" + what + ")");
+  }
+}
+
+StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCallback& progress) {
+  const TrainingOptions& t = setup_.training;
+  StopReason reason = StopReason::kNone;
+  long since_checkpoint = 0;
+  while (reason == StopReason::kNone) {
+    if (episodes_ >= t.max_episodes) {
+      reason = StopReason::kMaxEpisodes;
+      break;
+    }
+    if (t.wall_budget_s > 0.0 && wall_s() >= t.wall_budget_s) {
+      reason = StopReason::kWallBudget;
+      break;
+    }
+    if (t.stop_on_average_reward && !history_.empty() &&
+        history_.back().average_reward >= t.stop_average_reward) {
+      reason = StopReason::kAverageReward;
+      break;
+    }
+    bool interrupted = false;
+    const long before = episodes_;
+    RunRound(std::min<long>(t.num_envs, t.max_episodes - episodes_), interrupt, progress, &interrupted);
+    since_checkpoint += episodes_ - before;
+    if (interrupted) {
+      reason = StopReason::kInterrupted;
+      break;
+    }
+    if (since_checkpoint >= t.checkpoint_every) {
+      SaveCheckpoint();
+      since_checkpoint = 0;
+    }
+  }
+  SaveCheckpoint();
+  return reason;
+}
+
+void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
+                       const ProgressCallback& progress, bool* interrupted) {
+  const TrainingOptions& t = setup_.training;
+  const auto round_start = std::chrono::steady_clock::now();
+  const long steps_before = total_steps_, updates_before = total_updates_;
+  const std::int64_t na = static_cast<std::int64_t>(envs_[0]->action_spec().size());
+  const BoxSpec& spec = envs_[0]->action_spec();
+  std::vector<Observation> obs(count);
+  std::vector<double> reward(count, 0.0), q0(count, 0.0), heat(count, 0.0);
+  std::vector<StepResult> last(count);
+  std::vector<bool> done(count, false);
+  for (long i = 0; i < count; ++i) {
+    obs[i] = envs_[i]->Reset(rng_());
+    noise_[i].Reset(na);
+    q0[i] = Q0(obs[i]);
+  }
+  double actor_loss_sum = 0.0, critic_loss_sum = 0.0;
+  long losses = 0, running = count;
+  std::vector<float> obs_flat, action_flat(na), next_flat(3);
+  std::vector<long> active;
+  while (running > 0) {
+    if (interrupt != nullptr && interrupt->load()) {
+      *interrupted = true;
+      break;
+    }
+    active.clear();
+    obs_flat.clear();
+    for (long i = 0; i < count; ++i) {
+      if (done[i]) continue;
+      active.push_back(i);
+      for (double v : obs[i]) obs_flat.push_back(static_cast<float>(v));
+    }
+    torch::Tensor actions;
+    {
+      torch::NoGradGuard no_grad;
+      actions = agent_->actor->forward(RowTensor(obs_flat, static_cast<long>(active.size()), 3)).contiguous();
+    }
+    const float* a = actions.data_ptr<float>();
+    for (std::size_t k = 0; k < active.size(); ++k) {
+      const long i = active[k];
+      const std::vector<double> n = noise_[i].Sample(rng_);
+      std::vector<double> physical(na);
+      for (std::int64_t j = 0; j < na; ++j) {
+        const double normalised = std::clamp(a[k * na + j] + n[j], -1.0, 1.0);
+        action_flat[j] = static_cast<float>(normalised);
+        physical[j] = spec.low[j] + 0.5 * (normalised + 1.0) * (spec.high[j] - spec.low[j]);
+      }
+      const StepResult r = envs_[i]->Step(physical);
+      for (int j = 0; j < 3; ++j) next_flat[j] = static_cast<float>(r.observation[j]);
+      // a step limit truncates the episode: its value still bootstraps from the next state
+      const bool terminal = r.done() && r.end != EpisodeEnd::kStepLimit;
+      replay_->Add(obs_flat.data() + 3 * k, action_flat.data(), static_cast<float>(r.reward),
+                   next_flat.data(), terminal);
+      reward[i] += r.reward;
+      heat[i] += r.heat;
+      obs[i] = r.observation;
+      ++total_steps_;
+      if (r.done()) {
+        done[i] = true;
+        last[i] = r;
+        --running;
+      }
+    }
+    if (replay_->size() >= std::max<long>(t.warmup_steps, setup_.ddpg.minibatch)) {
+      update_credit_ += t.updates_per_step * static_cast<double>(active.size());
+      while (update_credit_ >= 1.0) {
+        update_credit_ -= 1.0;
+        const UpdateStats s = agent_->Update(replay_->Sample(setup_.ddpg.minibatch, sample_generator_));
+        actor_loss_sum += s.actor_loss;
+        critic_loss_sum += s.critic_loss;
+        ++losses;
+        ++total_updates_;
+      }
+    }
+  }
+  if (*interrupted) return;
+  const double round_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - round_start).count();
+  for (long i = 0; i < count; ++i) {
+    EpisodeMetrics m;
+    m.episode = ++episodes_;
+    m.steps = envs_[i]->steps();
+    m.total_steps = total_steps_;
+    m.total_updates = total_updates_;
+    m.reward = reward[i];
+    m.q0 = q0[i];
+    m.outcome = ToString(last[i].end);
+    if (last[i].end == EpisodeEnd::kTouchdown) {
+      m.touchdown_vertical_ms = last[i].touchdown_vertical_ms;
+      m.touchdown_horizontal_ms = last[i].touchdown_horizontal_ms;
+      m.touchdown_speed_ms = std::hypot(m.touchdown_vertical_ms, m.touchdown_horizontal_ms);
+    }
+    m.flight_time_s = envs_[i]->time_s();
+    m.mean_heating_rate = m.flight_time_s > 0.0 ? heat[i] / m.flight_time_s : 0.0;
+    m.actor_loss = losses > 0 ? actor_loss_sum / losses : 0.0;
+    m.critic_loss = losses > 0 ? critic_loss_sum / losses : 0.0;
+    m.noise_sigma = noise_[i].sigma;
+    m.updates_per_s = (total_updates_ - updates_before) / round_s;
+    m.env_steps_per_s = (total_steps_ - steps_before) / round_s;
+    m.wall_s = wall_s();
+    history_.push_back(m);
+    const long window = std::min<long>(setup_.training.average_window, static_cast<long>(history_.size()));
+    double sum = 0.0;
+    for (long k = 0; k < window; ++k) sum += history_[history_.size() - 1 - k].reward;
+    history_.back().average_reward = sum / window;
+    AppendMetrics(history_.back());
+    if (progress) {
+      const double per_episode = m.wall_s / std::max<long>(episodes_, 1);
+      progress(history_.back(), per_episode * (setup_.training.max_episodes - episodes_));
+    }
+  }
+}
+
+RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
+  RolloutResult out;
+  LanderEnv& env = *eval_env_;
+  Observation o = env.Reset(0);
+  const BoxSpec& spec = env.action_spec();
+  torch::NoGradGuard no_grad;
+  while (true) {
+    const torch::Tensor obs = torch::tensor({static_cast<float>(o[0]), static_cast<float>(o[1]),
+                                             static_cast<float>(o[2])}).reshape({1, 3});
+    const torch::Tensor a = agent_->actor->ToPhysical(agent_->actor->forward(obs)).reshape({-1});
+    std::vector<double> physical(spec.size());
+    for (std::size_t j = 0; j < spec.size(); ++j) physical[j] = a[j].item<double>();
+    const StepResult r = env.Step(physical, observer);
+    out.reward += r.reward;
+    o = r.observation;
+    if (r.done()) {
+      out.end = r.end;
+      out.touchdown_vertical_ms = r.touchdown_vertical_ms;
+      out.touchdown_horizontal_ms = r.touchdown_horizontal_ms;
+      break;
+    }
+  }
+  out.steps = env.steps();
+  out.flight_time_s = env.time_s();
+  return out;
+}
+
+}  // namespace titanrl

@@ -1,0 +1,130 @@
+#pragma once
+// The DDPG trainer of chapter 15.7 as a command-line tool's engine: N landing environments
+// stepped together feed a replay buffer; the agent learns after a warm-up; every episode is
+// a row of metrics.csv; checkpoints (everything needed to continue exactly) and the exported
+// TorchScript policy are written atomically every K episodes and at the end.
+//
+// Episodes run in rounds of num_envs environments that start together; checkpoints and stop
+// rules act between rounds, so a run stopped by its episode limit and resumed repeats an
+// uninterrupted run exactly (one thread, same seed). A stop requested by a signal ends the
+// current round early: its unfinished episodes are dropped, the learning done in them is kept.
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "rl/ddpg.h"
+#include "rl/lander_env.h"
+#include "rl/training_options.h"
+
+namespace titanrl {
+
+/// Everything a trainer needs.
+struct TrainerSetup {
+  std::shared_ptr<const FlightModel> model;
+  IntegratorOptions integrator;
+  LanderEnvOptions environment;
+  DdpgOptions ddpg;
+  NoiseOptions noise;
+  TrainingOptions training;
+  std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
+  std::string config_source;  ///< where the config came from (for metadata)
+  std::string run_dir;
+};
+
+/// One row of metrics.csv.
+struct EpisodeMetrics {
+  long episode = 0;         ///< 1-based
+  long steps = 0;           ///< environment steps of this episode
+  long total_steps = 0;     ///< environment steps so far, all environments
+  long total_updates = 0;
+  double reward = 0.0;
+  double average_reward = 0.0;  ///< over the last average_window episodes
+  double q0 = 0.0;              ///< critic's value of the initial observation under the actor
+  std::string outcome;
+  double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0, touchdown_speed_ms = 0.0;
+  double flight_time_s = 0.0;
+  double mean_heating_rate = 0.0;  ///< heat integral / flight time
+  double actor_loss = 0.0, critic_loss = 0.0;  ///< means over the round's updates
+  double noise_sigma = 0.0;
+  double updates_per_s = 0.0, env_steps_per_s = 0.0;  ///< over the round
+  double wall_s = 0.0;  ///< training time so far (all sessions of the run)
+};
+std::string MetricsCsvHeader();
+std::string MetricsCsvRow(const EpisodeMetrics& m);
+
+enum class StopReason { kNone, kMaxEpisodes, kAverageReward, kWallBudget, kInterrupted };
+std::string ToString(StopReason reason);
+
+/// A deterministic episode of the current policy.
+struct RolloutResult {
+  EpisodeEnd end = EpisodeEnd::kNone;
+  double reward = 0.0;
+  long steps = 0;
+  double flight_time_s = 0.0;
+  double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
+};
+
+/// Progress after each episode: the metrics row and the estimated remaining seconds.
+using ProgressCallback = std::function<void(const EpisodeMetrics&, double remaining_s)>;
+
+class Trainer {
+ public:
+  explicit Trainer(TrainerSetup setup);
+  ~Trainer();
+
+  /// Loads run_dir/checkpoint.pt (InputError when missing, corrupt or made by another
+  /// config) and truncates metrics.csv to its episodes.
+  void Resume();
+  /// Trains until a stop rule holds or *interrupt becomes true; checkpoints at the end.
+  StopReason Train(const std::atomic<bool>* interrupt, const ProgressCallback& progress);
+
+  void SaveCheckpoint();
+  void ExportPolicy(const std::string& path);
+  /// Flies the deterministic policy from the nominal start (no spreads, no noise).
+  RolloutResult Rollout(TrajectoryObserver* observer = nullptr);
+  /// The simulator of the last rollout (its integrals, peaks and final state).
+  const Simulator& rollout_simulator() const { return eval_env_->simulator(); }
+
+  long episodes() const { return episodes_; }
+  long total_steps() const { return total_steps_; }
+  long total_updates() const { return total_updates_; }
+  double wall_s() const;
+  const std::vector<EpisodeMetrics>& history() const { return history_; }
+  DdpgAgent& agent() { return *agent_; }
+  std::string checkpoint_path() const { return setup_.run_dir + "/checkpoint.pt"; }
+  std::string policy_path() const { return setup_.run_dir + "/policy.pt"; }
+  std::string metrics_path() const { return setup_.run_dir + "/metrics.csv"; }
+  /// The JSON metadata stored in exported policies.
+  std::string PolicyMetadata() const;
+
+ private:
+  void RunRound(long count, const std::atomic<bool>* interrupt, const ProgressCallback& progress,
+                bool* interrupted);
+  void AppendMetrics(const EpisodeMetrics& m);
+  void WriteTrainingCurve();
+  double Q0(const Observation& observation);
+
+  TrainerSetup setup_;
+  std::vector<std::unique_ptr<LanderEnv>> envs_;
+  std::unique_ptr<LanderEnv> eval_env_;
+  std::unique_ptr<DdpgAgent> agent_;
+  std::unique_ptr<ReplayBuffer> replay_;
+  std::vector<OrnsteinUhlenbeck> noise_;
+  std::mt19937_64 rng_;
+  torch::Generator sample_generator_;
+  long episodes_ = 0, total_steps_ = 0, total_updates_ = 0;
+  double update_credit_ = 0.0;
+  double wall_before_s_ = 0.0;  ///< training time of earlier sessions of this run
+  std::chrono::steady_clock::time_point session_start_;
+  std::vector<EpisodeMetrics> history_;
+};
+
+/// Loads and checks a checkpoint file without a trainer (tests, tools): returns its episodes.
+long InspectCheckpoint(const std::string& path);
+
+}  // namespace titanrl

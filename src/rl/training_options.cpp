@@ -1,0 +1,69 @@
+#include "rl/training_options.h"
+
+#include <cmath>
+
+#include "util/error.h"
+
+namespace titanrl {
+
+namespace {
+void Positive(double v, const std::string& field) {
+  Require(std::isfinite(v) && v > 0.0, field, v, "must be finite and > 0");
+}
+void NonNegative(double v, const std::string& field) {
+  Require(std::isfinite(v) && v >= 0.0, field, v, "must be finite and >= 0");
+}
+}  // namespace
+
+void Validate(const DdpgOptions& o) {
+  Require(o.hidden >= 1 && o.hidden <= 4096, "ddpg.hidden", o.hidden, "must be in [1, 4096]");
+  Require(std::isfinite(o.discount) && o.discount > 0.0 && o.discount <= 1.0, "ddpg.discount",
+          o.discount, "must be in (0, 1]");
+  Require(std::isfinite(o.tau) && o.tau > 0.0 && o.tau <= 1.0, "ddpg.tau", o.tau, "must be in (0, 1]");
+  Positive(o.actor_lr, "ddpg.actor_lr");
+  Positive(o.critic_lr, "ddpg.critic_lr");
+  Require(o.minibatch >= 1 && o.minibatch <= 65536, "ddpg.minibatch", o.minibatch,
+          "must be in [1, 65536]");
+  NonNegative(o.grad_clip_norm, "ddpg.grad_clip_norm");
+}
+
+NoiseType ParseNoiseType(const std::string& text, const std::string& field) {
+  if (text == "ornstein_uhlenbeck") return NoiseType::kOrnsteinUhlenbeck;
+  if (text == "gaussian") return NoiseType::kGaussian;
+  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"ornstein_uhlenbeck\" or \"gaussian\""));
+}
+
+std::string ToString(NoiseType type) {
+  return type == NoiseType::kGaussian ? "gaussian" : "ornstein_uhlenbeck";
+}
+
+void Validate(const NoiseOptions& o) {
+  Require(std::isfinite(o.theta) && o.theta >= 0.0 && o.theta <= 1.0, "noise.theta", o.theta,
+          "must be in [0, 1]");
+  Require(std::isfinite(o.mean) && std::fabs(o.mean) <= 1.0, "noise.mean", o.mean,
+          "must be in [-1, 1] (normalised action units)");
+  NonNegative(o.sigma, "noise.sigma");
+  Require(std::isfinite(o.sigma_decay) && o.sigma_decay >= 0.0 && o.sigma_decay < 1.0,
+          "noise.sigma_decay", o.sigma_decay, "must be in [0, 1)");
+  NonNegative(o.sigma_min, "noise.sigma_min");
+  Require(o.sigma_min <= o.sigma, "noise.sigma_min", o.sigma_min, "must be <= noise.sigma");
+}
+
+void Validate(const TrainingOptions& o) {
+  Require(o.max_episodes >= 1, "training.max_episodes", o.max_episodes, "must be >= 1");
+  Require(std::isfinite(o.stop_average_reward), "training.stop_average_reward",
+          o.stop_average_reward, "must be finite");
+  Require(o.average_window >= 1, "training.average_window", o.average_window, "must be >= 1");
+  NonNegative(o.wall_budget_s, "training.wall_budget_s");
+  Require(o.checkpoint_every >= 1, "training.checkpoint_every", o.checkpoint_every, "must be >= 1");
+  Require(o.warmup_steps >= 0, "training.warmup_steps", o.warmup_steps, "must be >= 0");
+  Require(std::isfinite(o.updates_per_step) && o.updates_per_step >= 0.0 && o.updates_per_step <= 64.0,
+          "training.updates_per_step", o.updates_per_step, "must be in [0, 64]");
+  Require(o.num_envs >= 1 && o.num_envs <= 4096, "training.num_envs", o.num_envs,
+          "must be in [1, 4096]");
+  Require(o.replay_capacity >= 1 && o.replay_capacity <= 100000000, "training.replay_capacity",
+          o.replay_capacity, "must be in [1, 1e8]");
+  Require(o.threads >= 1 && o.threads <= 256, "training.threads", o.threads, "must be in [1, 256]");
+}
+
+}  // namespace titanrl
