@@ -52,7 +52,7 @@ target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"
 
 # app: config files, commands, CLI
 titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp
-                src/app/learning_commands.cpp)
+                src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
                       nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
@@ -83,6 +83,8 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(ddpg_test tests/rl/ddpg_test.cpp titanrl_rl_torch)
   titanrl_test(config_test tests/app/config_test.cpp titanrl_app)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
+  titanrl_test(train_cli_test tests/app/train_cli_test.cpp titanrl_app)
+  titanrl_test(evaluate_cli_test tests/app/evaluate_cli_test.cpp titanrl_app)
   add_dependencies(cli_test titanrl)
 endif()
 

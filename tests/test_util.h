@@ -1,7 +1,10 @@
 #pragma once
 // Helpers shared by the tests: temporary files and the project's own data/config paths.
 
+#include <sys/wait.h>
 #include <unistd.h>
+
+#include <array>
 
 #include <cstdio>
 #include <filesystem>
@@ -35,5 +38,27 @@ class TempDir {
  private:
   std::string path_;
 };
+
+/// Runs a shell command; returns its exit code (-1 when killed) and its stdout + stderr.
+struct CommandOutput {
+  int exit_code;
+  std::string text;
+};
+inline CommandOutput RunCommand(const std::string& command) {
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
+  std::string text;
+  std::array<char, 4096> buffer{};
+  while (pipe != nullptr && std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) {
+    text += buffer.data();
+  }
+  const int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
+}
+
+/// Reads a whole file ("" when missing).
+inline std::string ReadFile(const std::string& path) {
+  std::ifstream in(path);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
 
 }  // namespace titanrl::testing

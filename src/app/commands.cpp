@@ -121,49 +121,13 @@ ControlSchedule ReadControlsCsv(const std::string& path) {
   return schedule;
 }
 
-nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
-  const std::string text = ReadTextFile(path, flag);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const std::exception& e) {
-    throw InputError(FieldMessage(flag, path, std::string("is not valid JSON (") + e.what() + ")"));
-  }
-  Require(j.is_object() && j.contains("segments") && j["segments"].is_array() &&
-              !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),
-          flag, path, "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
-  return j;
-}
-
-std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std::string& flag) {
-  std::vector<SolutionSegment> segments;
-  for (const auto& s : j["segments"]) {
-    Require(s.contains("start_s") && s.contains("alpha_rad") && s.contains("thrust_n") &&
-                s["start_s"].is_number() && s["alpha_rad"].is_number() && s["thrust_n"].is_number(),
-            flag + " segment", s.dump(), "needs numeric start_s, alpha_rad, thrust_n");
-    SolutionSegment seg;
-    seg.start_s = s["start_s"].get<double>();
-    seg.duration_s = s.value("duration_s", 0.0);
-    seg.controls = {s["alpha_rad"].get<double>(), s["thrust_n"].get<double>()};
-    seg.ends = s.value("ends", "time");
-    segments.push_back(seg);
-  }
-  return segments;
-}
-
-ControlSchedule ReadSolutionSchedule(const std::string& path) {
-  const nlohmann::json j = ReadSolutionJson(path, "--controls-from");
-  ControlSchedule schedule = ScheduleOf(SolutionSegments(j, "--controls-from"));
-  schedule.Validate("--controls-from " + path);
-  return schedule;
-}
 
 int RunFlight(const FlightFlags& flags, const std::string& label, Config config) {
   ApplyFlags(flags, config);
   const auto model = BuildFlightModel(config);
   ControlLaw law;
   if (!flags.controls_from.empty()) {
-    law = MakeScheduleLaw(ReadSolutionSchedule(flags.controls_from));
+    law = MakeScheduleLaw(ReadSolutionSchedule(flags.controls_from, "--controls-from"));
   } else if (!flags.controls_csv.empty()) {
     law = MakeScheduleLaw(ReadControlsCsv(flags.controls_csv));
   } else {
@@ -636,6 +600,11 @@ int RunCli(int argc, char** argv) {
 
   TrainFlags train;
   CLI::App* train_cmd = AddTrainCommand(app, train);
+  EvaluateFlags evaluate;
+  for (int i = 0; i < argc; ++i) evaluate.command_line += (i ? " " : "") + std::string(argv[i]);
+  CLI::App* evaluate_cmd = AddEvaluateCommand(app, evaluate);
+  ConstantGridFlags grid;
+  CLI::App* grid_cmd = AddConstantGridCommand(app, grid);
   PolicyFlags policy;
   CLI::App* policy_cmd = AddPolicyCommand(app, policy);
 
@@ -697,6 +666,8 @@ int RunCli(int argc, char** argv) {
     if (trim_cmd->parsed()) return RunTrim(trim);
     if (train_cmd->parsed()) return RunTrain(train);
     if (policy_cmd->parsed()) return RunPolicy(policy);
+    if (grid_cmd->parsed()) return RunConstantGrid(grid);
+    if (evaluate_cmd->parsed()) return RunEvaluate(evaluate);
   } catch (const InputError& e) {
     std::cerr << "titanrl: error: " << e.what() << "\n";
     return 2;

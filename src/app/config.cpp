@@ -175,6 +175,7 @@ void ReadLearning(Section& root, Config& c) {
   dd.Read("critic_lr", d.critic_lr);
   dd.Read("minibatch", d.minibatch);
   dd.Read("grad_clip_norm", d.grad_clip_norm);
+  dd.Read("preactivation_penalty", d.preactivation_penalty);
   dd.Finish();
 
   Section no = root.Sub("noise");
@@ -504,7 +505,8 @@ std::string ToToml(const Config& c) {
   const DdpgOptions& d = c.ddpg;
   out << "\n[ddpg]\nhidden = " << d.hidden << "\ndiscount = " << d.discount << "\ntau = " << d.tau
       << "\nactor_lr = " << d.actor_lr << "\ncritic_lr = " << d.critic_lr
-      << "\nminibatch = " << d.minibatch << "\ngrad_clip_norm = " << d.grad_clip_norm << "\n";
+      << "\nminibatch = " << d.minibatch << "\ngrad_clip_norm = " << d.grad_clip_norm
+      << "\npreactivation_penalty = " << d.preactivation_penalty << "\n";
   const NoiseOptions& n = c.noise;
   out << "\n[noise]\ntype = " << str(ToString(n.type)) << "\ntheta = " << n.theta
       << "\nmean = " << n.mean << "\nsigma = " << n.sigma << "\nsigma_decay = " << n.sigma_decay

@@ -3,13 +3,17 @@
 #include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <csignal>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 
 #include "app/config.h"
+#include "app/evaluation.h"
 #include "app/outputs.h"
+#include "app/report.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
 #include "util/error.h"
@@ -193,6 +197,201 @@ int RunTrain(const TrainFlags& f) {
   std::cout << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
             << Duration(trainer.wall_s()) << "\n  wrote " << run_dir
             << "/{metrics.csv,checkpoint.pt,policy.pt,training_curve.png,trajectory.csv,summary.json,config.toml}\n";
+  return 0;
+}
+
+CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
+  CLI::App* cmd = app.add_subcommand(
+      "evaluate", "Fly a policy and the optimal-control baseline on nominal and Monte-Carlo cases; write a report");
+  cmd->add_option("--policy", f.policy_path, "exported TorchScript policy (.pt), e.g. models/ddpg_landing/policy.pt")
+      ->required();
+  cmd->add_option("--baseline", f.baseline_path, "optimize solution.json replayed open-loop")->capture_default_str();
+  cmd->add_option("--config", f.config_path,
+                  "config for the model, environment and [evaluation] (default: the one stored in the policy, "
+                  "else the built-in defaults)");
+  cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")->capture_default_str();
+  cmd->add_option("--episodes", f.episodes, "dispersed Monte-Carlo cases (default evaluation.episodes = 100)");
+  cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
+  cmd->add_option("--threads", f.threads, "worker threads (default evaluation.threads = 2)");
+  cmd->add_option("--out", f.out_dir, "report directory (replaced when the new report is complete)")
+      ->capture_default_str();
+  cmd->add_flag("--trajectories", f.trajectories, "also write every flight's trajectory CSV");
+  cmd->add_option("--plot-format", f.plot_format, "png or none")->check(CLI::IsMember({"png", "none"}))
+      ->capture_default_str();
+  return cmd;
+}
+
+int RunEvaluate(const EvaluateFlags& f) {
+  // the config: --config, else the one the policy was trained with, else the defaults
+  Config config;
+  if (!f.config_path.empty()) {
+    config = LoadConfig(f.config_path);
+  } else {
+    const Policy probe = Policy::Load(f.policy_path, "--policy");
+    if (probe.metadata.contains("config_toml") && probe.metadata["config_toml"].is_string()) {
+      config = ParseConfig(probe.metadata["config_toml"].get<std::string>(), f.policy_path + " (metadata config_toml)");
+    }
+  }
+  std::vector<std::string> scenarios;
+  {
+    std::istringstream in(f.scenarios);
+    for (std::string s; std::getline(in, s, ',');) {
+      Require(s == "nominal" || s == "dispersed", "--scenarios", f.scenarios,
+              "must list nominal and/or dispersed, comma-separated");
+      if (std::find(scenarios.begin(), scenarios.end(), s) == scenarios.end()) scenarios.push_back(s);
+    }
+    Require(!scenarios.empty(), "--scenarios", f.scenarios, "must name at least one scenario");
+  }
+  if (f.episodes) {
+    Require(*f.episodes >= 1 && *f.episodes <= 1000000, "--episodes", *f.episodes, "must be in [1, 1e6]");
+    config.evaluation.episodes = *f.episodes;
+  }
+  if (f.seed) {
+    Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
+    config.evaluation.seed = static_cast<std::uint64_t>(*f.seed);
+  }
+  if (f.threads) {
+    Require(*f.threads >= 1 && *f.threads <= 256, "--threads", *f.threads, "must be in [1, 256]");
+    config.evaluation.threads = *f.threads;
+  }
+  Validate(config);
+  Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
+
+  EvaluationRequest request;
+  request.config = config;
+  request.policy_path = f.policy_path;
+  request.baseline_path = f.baseline_path;
+  request.nominal = std::find(scenarios.begin(), scenarios.end(), "nominal") != scenarios.end();
+  const bool dispersed = std::find(scenarios.begin(), scenarios.end(), "dispersed") != scenarios.end();
+  request.dispersed = dispersed ? config.evaluation.episodes : 0;
+  request.seed = config.evaluation.seed;
+  request.keep_trajectories = f.trajectories;
+  request.threads = config.evaluation.threads;
+  const EvaluationResult result = RunEvaluation(request);
+
+  ReportContext context;
+  context.out_dir = f.out_dir;
+  context.policy_path = f.policy_path;
+  context.baseline_path = f.baseline_path;
+  context.config_source = config.source;
+  context.config_toml = ToToml(config);
+  context.scenarios = scenarios;
+  context.dispersed = request.dispersed;
+  context.seed = request.seed;
+  context.max_vertical_speed_ms = config.evaluation.max_vertical_speed_ms;
+  context.max_horizontal_speed_ms = config.evaluation.max_horizontal_speed_ms;
+  const std::string metrics = (std::filesystem::path(f.policy_path).parent_path() / "metrics.csv").string();
+  if (std::filesystem::exists(metrics)) context.training_metrics_csv = metrics;
+  context.write_trajectories = f.trajectories;
+  context.command_line = f.command_line;
+  context.plot_format = f.plot_format;
+  context.threads = request.threads;
+  const nlohmann::json summary = WriteEvaluationReport(context, result);
+
+  const nlohmann::json& agg = summary["aggregates"];
+  for (const std::string& scenario : scenarios) {
+    for (const char* contender : {"policy", "baseline"}) {
+      const nlohmann::json& g = agg[scenario][contender];
+      std::cout << scenario << " " << contender << ": success " << Fixed(100.0 * g["success_rate"].get<double>(), 1)
+                << " % of " << g["flights"].get<long>() << ", touchdown "
+                << Fixed(g["metrics"]["touchdown_vertical_ms"]["mean"].get<double>(), 3) << " m/s down / "
+                << Fixed(g["metrics"]["touchdown_horizontal_ms"]["mean"].get<double>(), 3)
+                << " m/s along (mean), mean heating rate " << std::setprecision(6)
+                << g["metrics"]["mean_heating_rate"]["mean"].get<double>() << ", flight "
+                << Fixed(g["metrics"]["flight_time_s"]["mean"].get<double>(), 1) << " s\n";
+    }
+  }
+  const nlohmann::json& perf = summary["performance"];
+  std::cout << "  " << perf["flights"].get<long>() << " flights in "
+            << Fixed(perf["policy_wall_s"].get<double>() + perf["baseline_wall_s"].get<double>(), 2) << " s ("
+            << Fixed(perf["flights_per_s"].get<double>(), 1) << " flights/s), policy inference "
+            << Fixed(perf["inference_us_per_action"].get<double>(), 1) << " us/action\n"
+            << "  report: " << f.out_dir << "/report.html (also report.md, summary.json, flights.csv)\n";
+  return 0;
+}
+
+CLI::App* AddConstantGridCommand(CLI::App& app, ConstantGridFlags& f) {
+  CLI::App* cmd = app.add_subcommand(
+      "constant-grid",
+      "Fly every constant action on a grid in the training environment: the best constant policy "
+      "is the bar a learned policy must clear");
+  cmd->add_option("--config", f.config_path, "training config (its [environment] and reward)")
+      ->capture_default_str();
+  cmd->add_option("--alpha-step-deg", f.alpha_step_deg, "grid spacing of alpha, deg")->capture_default_str();
+  cmd->add_option("--thrust-step-n", f.thrust_step_n, "grid spacing of thrust, N")->capture_default_str();
+  cmd->add_option("--out", f.out_dir, "write grid.csv and best.json here");
+  return cmd;
+}
+
+int RunConstantGrid(const ConstantGridFlags& f) {
+  const Config config = LoadConfig(f.config_path);
+  Require(std::isfinite(f.alpha_step_deg) && f.alpha_step_deg > 0.0, "--alpha-step-deg",
+          f.alpha_step_deg, "must be finite and > 0");
+  Require(std::isfinite(f.thrust_step_n) && f.thrust_step_n > 0.0, "--thrust-step-n", f.thrust_step_n,
+          "must be finite and > 0");
+  LanderEnvOptions options = config.environment;
+  options.initial_altitude_spread_km = 0.0;
+  options.along_track_speed_spread = 0.0;
+  LanderEnv env(BuildFlightModel(config), config.integrator, options);
+  const BoxSpec& spec = env.action_spec();
+  auto grid = [](double low, double high, double step) {
+    std::vector<double> v;
+    const long n = static_cast<long>(std::floor((high - low) / step + 1e-9));
+    for (long k = 0; k <= n; ++k) v.push_back(low + k * step);
+    if (high - v.back() > 1e-9 * std::max(1.0, std::fabs(high))) v.push_back(high);
+    return v;
+  };
+  const std::vector<double> alphas = grid(options.alpha_min_deg, options.alpha_max_deg, f.alpha_step_deg);
+  const std::vector<double> thrusts = spec.size() == 2 ? grid(options.thrust_min_n, options.thrust_max_n, f.thrust_step_n)
+                                                       : std::vector<double>{options.fixed_thrust_n};
+  std::ostringstream csv;
+  csv << "alpha_deg,thrust_n,episode_return,outcome,touchdown_vertical_ms,touchdown_horizontal_ms,"
+         "touchdown_speed_ms,mean_heating_rate,heat_load,flight_time_s,steps\n";
+  nlohmann::json best;
+  double best_return = -std::numeric_limits<double>::infinity();
+  for (double alpha_deg : alphas) {
+    for (double thrust_n : thrusts) {
+      env.Reset(0);
+      std::vector<double> action{alpha_deg / kDegPerRad};
+      if (spec.size() == 2) action.push_back(thrust_n);
+      StepResult r;
+      double total = 0.0;
+      do {
+        r = env.Step(action);
+        total += r.reward;
+      } while (!r.done());
+      const Simulator& sim = env.simulator();
+      const double t = env.time_s();
+      const double heat = sim.integrals().heat_load;
+      const double speed = std::hypot(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
+      csv << std::setprecision(10) << alpha_deg << ',' << thrust_n << ',' << total << ',' << ToString(r.end)
+          << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms << ',' << speed << ','
+          << (t > 0 ? heat / t : 0.0) << ',' << heat << ',' << t << ',' << env.steps() << '\n';
+      if (total > best_return) {
+        best_return = total;
+        best = {{"alpha_deg", alpha_deg}, {"thrust_n", thrust_n}, {"episode_return", total},
+                {"outcome", ToString(r.end)}, {"touchdown_vertical_ms", r.touchdown_vertical_ms},
+                {"touchdown_horizontal_ms", r.touchdown_horizontal_ms}, {"touchdown_speed_ms", speed},
+                {"mean_heating_rate", t > 0 ? heat / t : 0.0}, {"heat_load", heat},
+                {"flight_time_s", t}, {"steps", env.steps()}};
+      }
+    }
+  }
+  best["config_source"] = config.source;
+  best["grid"] = {{"alpha_deg", alphas}, {"thrust_n", thrusts}};
+  std::cout << "best constant policy of " << alphas.size() * thrusts.size() << ": alpha "
+            << best["alpha_deg"].get<double>() << " deg, thrust " << best["thrust_n"].get<double>()
+            << " N: return " << Fixed(best_return, 4) << ", " << best["outcome"].get<std::string>()
+            << " at " << Fixed(best["touchdown_vertical_ms"].get<double>(), 3) << " m/s down, "
+            << Fixed(best["touchdown_horizontal_ms"].get<double>(), 3) << " m/s along, flight "
+            << Fixed(best["flight_time_s"].get<double>(), 1) << " s, mean heating rate "
+            << std::setprecision(6) << best["mean_heating_rate"].get<double>() << "\n";
+  if (!f.out_dir.empty()) {
+    EnsureDirectory(f.out_dir, "--out");
+    WriteTextAtomic(f.out_dir + "/grid.csv", csv.str());
+    WriteJson(f.out_dir + "/best.json", best);
+    std::cout << "  wrote " << f.out_dir << "/{grid.csv,best.json}\n";
+  }
   return 0;
 }
 

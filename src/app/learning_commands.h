@@ -27,4 +27,27 @@ struct PolicyFlags {
 CLI::App* AddPolicyCommand(CLI::App& app, PolicyFlags& flags);
 int RunPolicy(const PolicyFlags& flags);
 
+struct ConstantGridFlags {
+  std::string config_path = "configs/ddpg_landing.toml";
+  std::string out_dir;
+  double alpha_step_deg = 5.0, thrust_step_n = 50.0;
+};
+CLI::App* AddConstantGridCommand(CLI::App& app, ConstantGridFlags& flags);
+int RunConstantGrid(const ConstantGridFlags& flags);
+
+struct EvaluateFlags {
+  std::string policy_path;
+  std::string baseline_path = "models/optimal_landing/solution.json";
+  std::string config_path;  ///< default: the config stored in the policy's metadata
+  std::string scenarios = "nominal,dispersed";
+  std::optional<long> episodes, threads;
+  std::optional<long> seed;
+  std::string out_dir = "runs/evaluation";
+  bool trajectories = false;
+  std::string plot_format = "png";
+  std::string command_line;
+};
+CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& flags);
+int RunEvaluate(const EvaluateFlags& flags);
+
 }  // namespace titanrl

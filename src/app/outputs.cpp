@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "app/config.h"
+#include "util/error.h"
 #include "util/files.h"
 #include "util/plot.h"
 
@@ -98,6 +99,43 @@ RunResult SimulatorResult(const Simulator& sim, SimStatus status) {
   r.rhs_evaluations = sim.rhs_evaluations();
   r.grazing_contact = sim.grazing_contact();
   return r;
+}
+
+nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
+  const std::string text = ReadTextFile(path, flag);
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const std::exception& e) {
+    throw InputError(FieldMessage(flag, path, std::string("is not valid JSON (") + e.what() + ")"));
+  }
+  Require(j.is_object() && j.contains("segments") && j["segments"].is_array() &&
+              !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),
+          flag, path, "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
+  return j;
+}
+
+std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std::string& flag) {
+  std::vector<SolutionSegment> segments;
+  for (const auto& s : j["segments"]) {
+    Require(s.contains("start_s") && s.contains("alpha_rad") && s.contains("thrust_n") &&
+                s["start_s"].is_number() && s["alpha_rad"].is_number() && s["thrust_n"].is_number(),
+            flag + " segment", s.dump(), "needs numeric start_s, alpha_rad, thrust_n");
+    SolutionSegment seg;
+    seg.start_s = s["start_s"].get<double>();
+    seg.duration_s = s.value("duration_s", 0.0);
+    seg.controls = {s["alpha_rad"].get<double>(), s["thrust_n"].get<double>()};
+    seg.ends = s.value("ends", "time");
+    segments.push_back(seg);
+  }
+  return segments;
+}
+
+ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag) {
+  const nlohmann::json j = ReadSolutionJson(path, flag);
+  ControlSchedule schedule = ScheduleOf(SolutionSegments(j, flag));
+  schedule.Validate(flag + " " + path);
+  return schedule;
 }
 
 void WriteJson(const std::string& path, const nlohmann::json& json) {

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "control/optimal_control.h"
 #include "sim/simulator.h"
 
 namespace titanrl {
@@ -26,6 +27,12 @@ void PrintSummary(const std::string& label, const nlohmann::json& summary);
 std::string Fixed(double v, int digits);
 /// The RunResult of a simulator's current trajectory.
 RunResult SimulatorResult(const Simulator& sim, SimStatus status);
+
+/// Reads an optimize solution.json (InputError naming `flag` when it is not one).
+nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);
+std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution, const std::string& flag);
+/// The solution's controls as a schedule (open-loop replay).
+ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag);
 
 /// Writes JSON atomically, pretty-printed.
 void WriteJson(const std::string& path, const nlohmann::json& json);

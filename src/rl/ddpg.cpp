@@ -163,7 +163,14 @@ UpdateStats DdpgAgent::Update(const Batch& b) {
     torch::nn::utils::clip_grad_norm_(critic->parameters(), options_.grad_clip_norm);
   }
   critic_optimizer->step();
-  const torch::Tensor actor_loss = -critic->forward(b.observation, actor->forward(b.observation)).mean();
+  torch::Tensor actor_loss;
+  if (options_.preactivation_penalty > 0.0) {
+    const torch::Tensor pre = actor->PreActivation(b.observation);
+    actor_loss = -critic->forward(b.observation, torch::tanh(pre)).mean() +
+                 options_.preactivation_penalty * pre.pow(2).mean();
+  } else {
+    actor_loss = -critic->forward(b.observation, actor->forward(b.observation)).mean();
+  }
   actor_optimizer->zero_grad();
   actor_loss.backward();
   if (options_.grad_clip_norm > 0.0) {

@@ -101,8 +101,17 @@ Observation LanderEnv::Reset(std::uint64_t seed) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
   const double h0 = o.initial_altitude_km + o.initial_altitude_spread_km * unit(rng);
-  State x0 = CircularOrbit(sim_.model(), h0);
-  x0[2] *= 1.0 + o.along_track_speed_spread * unit(rng);
+  const double scale = 1.0 + o.along_track_speed_spread * unit(rng);
+  return ResetAt(h0, scale);
+}
+
+Observation LanderEnv::ResetAt(double altitude_km, double along_track_scale) {
+  Require(std::isfinite(altitude_km) && altitude_km > 0.0 && altitude_km < options_.max_altitude_km,
+          "initial altitude_km", altitude_km, "must be in (0, environment.max_altitude_km)");
+  Require(std::isfinite(along_track_scale) && along_track_scale > 0.0, "along-track speed scale",
+          along_track_scale, "must be finite and > 0");
+  State x0 = CircularOrbit(sim_.model(), altitude_km);
+  x0[2] *= along_track_scale;
   sim_.Reset(0.0, x0);
   steps_ = 0;
   done_ = false;
@@ -130,6 +139,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   r.observation = Observe();
   r.dt_s = sim_.time_s() - t0;
   r.heat = sim_.integrals().heat_load - heat0;
+  r.controls = u;
   // running terms: the interval's heat integral, or the book's mean heating rate
   if (o.heat_weight > 0.0) r.reward -= o.heat_weight * r.heat / o.heat_reference;
   if (o.heat_rate_weight > 0.0 && r.dt_s > 0.0) r.reward -= o.heat_rate_weight * (r.heat / r.dt_s) / 6e7;

@@ -74,6 +74,7 @@ struct StepResult {
   bool done() const { return end != EpisodeEnd::kNone; }
   double dt_s = 0.0;              ///< the interval actually flown (shorter at touchdown)
   double heat = 0.0;              ///< heat integral over the interval
+  Controls controls;              ///< the controls held (after clipping)
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
 };
 
@@ -84,6 +85,9 @@ class LanderEnv {
 
   /// Starts an episode; the seed fixes the randomised start (unused without spreads).
   Observation Reset(std::uint64_t seed);
+  /// Starts an episode from the circular orbit at altitude_km with ut scaled by
+  /// along_track_scale (evaluation cases).
+  Observation ResetAt(double altitude_km, double along_track_scale = 1.0);
   /// Holds `action` (physical units: alpha rad[, thrust N], clipped to the bounds) for one
   /// control interval.
   /// `observer` (optional) receives trajectory samples of the interval.

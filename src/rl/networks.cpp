@@ -36,9 +36,13 @@ ActorImpl::ActorImpl(int observations, int actions, int hidden, const PolicyScal
   action_high = register_buffer("action_high", Row(scaling.action_high));
 }
 
-torch::Tensor ActorImpl::forward(const torch::Tensor& observation) {
+torch::Tensor ActorImpl::PreActivation(const torch::Tensor& observation) {
   const torch::Tensor x = observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
-  return torch::tanh(l3(torch::relu(l2(torch::relu(l1(x))))));
+  return l3(torch::relu(l2(torch::relu(l1(x)))));
+}
+
+torch::Tensor ActorImpl::forward(const torch::Tensor& observation) {
+  return torch::tanh(PreActivation(observation));
 }
 
 torch::Tensor ActorImpl::ToPhysical(const torch::Tensor& normalised) const {

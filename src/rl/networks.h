@@ -35,6 +35,8 @@ class ActorImpl : public torch::nn::Module {
   ActorImpl(int observations, int actions, int hidden, const PolicyScaling& scaling);
   /// Normalised action in [-1, 1] from a raw observation batch [B, observations].
   torch::Tensor forward(const torch::Tensor& observation);
+  /// The last layer's output before tanh.
+  torch::Tensor PreActivation(const torch::Tensor& observation);
   /// Physical action from a normalised one.
   torch::Tensor ToPhysical(const torch::Tensor& normalised) const;
   torch::nn::Linear l1{nullptr}, l2{nullptr}, l3{nullptr};

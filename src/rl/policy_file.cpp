@@ -1,5 +1,9 @@
 #include "rl/policy_file.h"
 
+#include <torch/script.h>
+#include <torch/version.h>
+#include <ATen/Parallel.h>
+
 #include <cmath>
 #include <filesystem>
 #include <sstream>
@@ -7,6 +11,10 @@
 #include "util/error.h"
 
 namespace titanrl {
+
+struct Policy::Module {
+  torch::jit::Module module;
+};
 
 namespace {
 
@@ -37,12 +45,12 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
     throw InputError(FieldMessage(field, path, "must be an existing policy file (.pt)"));
   }
   try {
-    p.module_ = std::make_shared<torch::jit::Module>(torch::jit::load(path));
+    p.module_ = std::make_shared<Module>(Module{torch::jit::load(path)});
   } catch (const std::exception& e) {
     throw InputError(path + ": not a TorchScript module (" + FirstLine(e.what()) + ")");
   }
-  p.module_->eval();
-  const auto method = p.module_->find_method("metadata");
+  p.module_->module.eval();
+  const auto method = p.module_->module.find_method("metadata");
   if (!method) {
     throw InputError(path + ": missing metadata: the module has no metadata() method returning the "
                      "JSON contract (see README, \"Policy files\")");
@@ -96,7 +104,7 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
   torch::Tensor out;
   try {
     torch::NoGradGuard no_grad;
-    out = p.module_->forward({probe}).toTensor();
+    out = p.module_->module.forward({probe}).toTensor();
   } catch (const std::exception& e) {
     throw InputError(path + ": forward() fails on a float32 batch of states [4, 3] (r km, ur km/s, "
                      "ut km/s): wrong input width? (" + FirstLine(e.what()) + ")");
@@ -117,7 +125,7 @@ std::vector<double> Policy::Act(const Observation& o) {
   torch::NoGradGuard no_grad;
   float obs[3] = {static_cast<float>(o[0]), static_cast<float>(o[1]), static_cast<float>(o[2])};
   const torch::Tensor in = torch::from_blob(obs, {1, 3}, torch::kFloat32);
-  const torch::Tensor out = module_->forward({in}).toTensor().to(torch::kFloat32).contiguous();
+  const torch::Tensor out = module_->module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
   const std::size_t n = action_names.size();
   if (out.numel() != static_cast<std::int64_t>(n)) {
     throw InputError(path + ": forward() returned " + std::to_string(out.numel()) + " values, expected " +
@@ -127,6 +135,34 @@ std::vector<double> Policy::Act(const Observation& o) {
   where << " at state [" << o[0] << ", " << o[1] << ", " << o[2] << "]";
   CheckBounds(*this, out.data_ptr<float>(), 1, where.str());
   return std::vector<double>(out.data_ptr<float>(), out.data_ptr<float>() + n);
+}
+
+void Policy::ActBatch(const std::vector<Observation>& observations, std::vector<double>& out) {
+  torch::NoGradGuard no_grad;
+  const std::int64_t rows = static_cast<std::int64_t>(observations.size());
+  std::vector<float> flat(3 * observations.size());
+  for (std::size_t k = 0; k < observations.size(); ++k) {
+    for (int j = 0; j < 3; ++j) flat[3 * k + j] = static_cast<float>(observations[k][j]);
+  }
+  const torch::Tensor in = torch::from_blob(flat.data(), {rows, 3}, torch::kFloat32);
+  const torch::Tensor a = module_->module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
+  const std::int64_t n = static_cast<std::int64_t>(action_names.size());
+  if (a.dim() != 2 || a.size(0) != rows || a.size(1) != n) {
+    throw InputError(path + ": forward() on a batch of " + std::to_string(rows) +
+                     " states did not return [" + std::to_string(rows) + ", " + std::to_string(n) + "]");
+  }
+  CheckBounds(*this, a.data_ptr<float>(), rows, "");
+  out.assign(a.data_ptr<float>(), a.data_ptr<float>() + rows * n);
+}
+
+void Policy::SetThreads(int threads) { at::set_num_threads(threads); }
+
+std::string Policy::LibtorchVersion() { return TORCH_VERSION; }
+
+Policy Policy::Clone() const {
+  Policy p = *this;
+  p.module_ = std::make_shared<Module>(Module{module_->module.clone()});
+  return p;
 }
 
 }  // namespace titanrl

@@ -4,8 +4,7 @@
 // the physical action [B, n] (alpha rad[, thrust N]), and whose metadata() returns JSON with
 // the action names and bounds. Any module that keeps this contract loads, including one
 // scripted in Python; one that does not is rejected with a message saying what is wrong.
-
-#include <torch/script.h>
+// libtorch stays behind this header (pimpl), so its users compile without it.
 
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -23,6 +22,14 @@ class Policy {
 
   /// The physical action at one state; throws InputError when it leaves the bounds.
   std::vector<double> Act(const Observation& observation);
+  /// Physical actions of a batch of states in one forward pass: out[k * n + j].
+  void ActBatch(const std::vector<Observation>& observations, std::vector<double>& out);
+  /// libtorch's intra-op threads (the evaluator steps its own threads).
+  static void SetThreads(int threads);
+  /// The libtorch version this build links.
+  static std::string LibtorchVersion();
+  /// A copy with its own module (for another thread).
+  Policy Clone() const;
 
   std::string path;
   nlohmann::json metadata;
@@ -32,7 +39,8 @@ class Policy {
   double fixed_thrust_n = 0.0;
 
  private:
-  std::shared_ptr<torch::jit::Module> module_;
+  struct Module;
+  std::shared_ptr<Module> module_;
 };
 
 }  // namespace titanrl

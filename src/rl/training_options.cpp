@@ -25,6 +25,7 @@ void Validate(const DdpgOptions& o) {
   Require(o.minibatch >= 1 && o.minibatch <= 65536, "ddpg.minibatch", o.minibatch,
           "must be in [1, 65536]");
   NonNegative(o.grad_clip_norm, "ddpg.grad_clip_norm");
+  NonNegative(o.preactivation_penalty, "ddpg.preactivation_penalty");
 }
 
 NoiseType ParseNoiseType(const std::string& text, const std::string& field) {

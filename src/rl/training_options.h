@@ -17,6 +17,9 @@ struct DdpgOptions {
   double critic_lr = 1e-3;      ///< DDPG paper
   int minibatch = 64;           ///< toolbox default
   double grad_clip_norm = 0.0;  ///< 0 = no clipping
+  /// Actor loss + this x mean(pre-tanh output^2): keeps the actor out of tanh saturation,
+  /// where its gradient vanishes and it can no longer leave a corner of the action box
+  double preactivation_penalty = 0.0;
 };
 void Validate(const DdpgOptions& options);
 

@@ -1,0 +1,87 @@
+#pragma once
+// `titanrl evaluate`: a learned policy flown closed-loop in the landing environment and the
+// optimal-control baseline replayed open-loop (the same controls at the same times), on the
+// nominal case and on seeded Monte-Carlo cases that vary the atmosphere, mass, cD0 and start.
+// Both fly the same cases. No libtorch here: the policy is behind rl/policy_file.h.
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "app/config.h"
+#include "rl/policy_file.h"
+#include "sim/simulator.h"
+
+namespace titanrl {
+
+/// One flight condition.
+struct EvaluationCase {
+  std::string scenario;   ///< "nominal" or "dispersed"
+  long index = 0;         ///< 0 for nominal, 1..N for dispersed
+  std::string atmosphere_table;
+  double density_scale = 1.0;
+  double mass_kg = 0.0;
+  double cd0 = 0.0;
+  double initial_altitude_km = 0.0;
+  double along_track_scale = 1.0;  ///< ut0 = this x the circular speed
+};
+
+/// The cases of a run: nominal first (when asked), then `dispersed` seeded draws.
+std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
+                                      std::uint64_t seed);
+
+/// Metrics of one flight (units in the names; see README "Evaluation report").
+struct FlightRecord {
+  std::string contender;  ///< "policy" or "baseline"
+  EvaluationCase flight_case;
+  std::string outcome;    ///< touchdown, step_limit, out_of_bounds, time_limit, failure
+  bool success = false;   ///< touchdown within the speed limits
+  double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0, touchdown_speed_ms = 0.0;
+  double flight_time_s = 0.0;
+  double heat_load = 0.0, mean_heating_rate = 0.0, peak_heating_rate = 0.0;
+  double mean_dynamic_pressure_pa = 0.0, peak_dynamic_pressure_pa = 0.0;
+  double peak_stagnation_temperature_k = 0.0;
+  double thrust_impulse_ns = 0.0;       ///< integral of thrust over time, N s
+  double alpha_variation_rad = 0.0;     ///< total variation of alpha, rad
+  double episode_return = 0.0;          ///< policy only: the environment's reward
+  long control_steps = 0;
+  std::vector<TrajectorySample> trajectory;  ///< kept for nominal flights or on request
+};
+
+struct EvaluationRequest {
+  Config config;                  ///< model, environment and [evaluation]
+  std::string policy_path;
+  std::string baseline_path;
+  bool nominal = true;
+  long dispersed = 0;             ///< Monte-Carlo cases (0 = none)
+  std::uint64_t seed = 7;
+  bool keep_trajectories = false; ///< keep every flight's trajectory (nominal always kept)
+  long threads = 2;
+};
+
+struct EvaluationResult {
+  std::vector<FlightRecord> flights;
+  nlohmann::json policy_metadata;
+  nlohmann::json baseline_summary;     ///< the solution's own touchdown and cost
+  double inference_us_per_action = 0.0;  ///< batch of one, mean of repeated calls
+  double policy_wall_s = 0.0, baseline_wall_s = 0.0;
+  long policy_actions = 0;
+};
+
+/// Loads and checks the policy and the baseline, then flies every case (InputError on bad
+/// inputs, before any flight).
+EvaluationResult RunEvaluation(const EvaluationRequest& request);
+
+/// Aggregates (mean, std, p5, p50, p95, success rate) per scenario and contender.
+nlohmann::json Aggregate(const std::vector<FlightRecord>& flights);
+
+/// Names, units and meanings of the per-flight metrics (used by the report and summary.json).
+struct MetricInfo {
+  const char* name;
+  const char* unit;
+  const char* meaning;
+};
+const std::vector<MetricInfo>& FlightMetrics();
+double MetricValue(const FlightRecord& flight, const std::string& name);
+
+}  // namespace titanrl

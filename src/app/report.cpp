@@ -1,0 +1,508 @@
+#include "app/report.h"
+
+#include <sundials/sundials_config.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <sstream>
+
+#include "app/config.h"
+#include "app/outputs.h"
+#include "util/error.h"
+#include "util/files.h"
+#include "util/plot.h"
+
+namespace titanrl {
+
+namespace {
+
+std::string Base64(const std::string& bytes) {
+  static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const unsigned v = (static_cast<unsigned char>(bytes[i]) << 16) |
+                       (static_cast<unsigned char>(bytes[i + 1]) << 8) | static_cast<unsigned char>(bytes[i + 2]);
+    out += table[(v >> 18) & 63];
+    out += table[(v >> 12) & 63];
+    out += table[(v >> 6) & 63];
+    out += table[v & 63];
+  }
+  if (i < bytes.size()) {
+    unsigned v = static_cast<unsigned char>(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) v |= static_cast<unsigned char>(bytes[i + 1]) << 8;
+    out += table[(v >> 18) & 63];
+    out += table[(v >> 12) & 63];
+    out += i + 1 < bytes.size() ? table[(v >> 6) & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
+std::string Html(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+std::string Num(double v, int significant = 4) {
+  if (!std::isfinite(v)) return "n/a";
+  std::ostringstream out;
+  const double a = std::fabs(v);
+  if (a != 0.0 && (a >= 1e6 || a < 1e-3)) {
+    out << std::scientific << std::setprecision(significant - 1) << v;
+  } else {
+    out << std::setprecision(significant) << v;
+  }
+  return out.str();
+}
+
+std::string Percent(double v) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(1) << 100.0 * v << " %";
+  return out.str();
+}
+
+// a table in both formats
+struct Table {
+  std::vector<std::string> header;
+  std::vector<std::vector<std::string>> rows;
+  std::string Markdown() const {
+    std::ostringstream out;
+    out << "|";
+    for (const auto& h : header) out << " " << h << " |";
+    out << "\n|";
+    for (std::size_t i = 0; i < header.size(); ++i) out << (i == 0 ? " --- |" : " ---: |");
+    out << "\n";
+    for (const auto& r : rows) {
+      out << "|";
+      for (const auto& c : r) out << " " << c << " |";
+      out << "\n";
+    }
+    return out.str();
+  }
+  std::string HtmlTable() const {
+    std::ostringstream out;
+    out << "<table><thead><tr>";
+    for (const auto& h : header) out << "<th>" << Html(h) << "</th>";
+    out << "</tr></thead><tbody>";
+    for (const auto& r : rows) {
+      out << "<tr>";
+      for (const auto& c : r) out << "<td>" << Html(c) << "</td>";
+      out << "</tr>";
+    }
+    out << "</tbody></table>";
+    return out.str();
+  }
+};
+
+const char* kContenderTitle(const std::string& c) {
+  return c == "policy" ? "learned policy (closed loop)" : "optimal-control baseline (open loop)";
+}
+
+PlotSeries Series(const std::string& title, const std::vector<TrajectorySample>& samples,
+                  double (*x)(const TrajectorySample&), double (*y)(const TrajectorySample&),
+                  bool skip_ground = false) {
+  PlotSeries s;
+  s.title = title;
+  for (const auto& p : samples) {
+    if (skip_ground && p.x[0] <= 1e-7) continue;
+    s.x.push_back(x(p));
+    s.y.push_back(y(p));
+  }
+  return s;
+}
+
+const FlightRecord* Nominal(const EvaluationResult& r, const std::string& contender) {
+  for (const auto& f : r.flights) {
+    if (f.contender == contender && f.flight_case.scenario == "nominal") return &f;
+  }
+  return nullptr;
+}
+
+void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
+  const FlightRecord* p = Nominal(r, "policy");
+  const FlightRecord* b = Nominal(r, "baseline");
+  Figure fig;
+  fig.title = "Nominal landing: learned policy vs optimal-control baseline (Figures 15.8 and 15.13)";
+  fig.columns = 2;
+  fig.width_px = 1400;
+  fig.height_px = 1000;
+  auto t = [](const TrajectorySample& s) { return s.t_s; };
+  auto h = [](const TrajectorySample& s) { return s.x[0]; };
+  auto v = [](const TrajectorySample& s) { return s.point.speed_ms; };
+  auto alpha = [](const TrajectorySample& s) { return s.u.alpha_rad * kDegPerRad; };
+  auto thrust = [](const TrajectorySample& s) { return s.u.thrust_n; };
+  auto heat = [](const TrajectorySample& s) { return s.point.heating_rate; };
+  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false, {}};
+  PlotPanel speed{"Speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", true, true, false, {}};
+  PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false, {}};
+  PlotPanel heating{"Heating rate", "time (s)", "sqrt(rho) v^3 (sqrt(kg/m^3) (m/s)^3)", "", false, false, false, {}};
+  for (const auto& [rec, name] : {std::pair{p, "policy"}, {b, "baseline"}}) {
+    if (rec == nullptr) continue;
+    const auto& s = rec->trajectory;
+    altitude.series.push_back(Series(name, s, t, h));
+    speed.series.push_back(Series(name, s, h, v, true));
+    controls.series.push_back(Series(std::string(name) + " alpha", s, t, alpha));
+    PlotSeries th = Series(std::string(name) + " thrust", s, t, thrust);
+    th.right_axis = true;
+    controls.series.push_back(th);
+    heating.series.push_back(Series(name, s, t, heat));
+  }
+  fig.panels = {altitude, speed, controls, heating};
+  WriteFigure(path, fig);
+}
+
+void WriteScatterPlot(const std::string& path, const EvaluationResult& r, double vz_max, double vx_max) {
+  PlotPanel panel{"Touchdown speeds (every touchdown; the box is the success region)",
+                  "horizontal speed (m/s)", "vertical speed, down (m/s)", "", false, false, false, {}};
+  double top_x = vx_max, top_z = vz_max;
+  for (const char* contender : {"policy", "baseline"}) {
+    PlotSeries s;
+    s.title = contender;
+    s.style = "points pt 7 ps 0.8";
+    for (const auto& f : r.flights) {
+      if (f.contender != contender || f.outcome != "touchdown") continue;
+      s.x.push_back(f.touchdown_horizontal_ms);
+      s.y.push_back(f.touchdown_vertical_ms);
+      top_x = std::max(top_x, f.touchdown_horizontal_ms);
+      top_z = std::max(top_z, f.touchdown_vertical_ms);
+    }
+    if (!s.x.empty()) panel.series.push_back(s);
+  }
+  PlotSeries box;
+  box.title = "limits";
+  box.style = "lines dt 2 lw 2";
+  box.x = {0.0, vx_max, vx_max};
+  box.y = {vz_max, vz_max, 0.0};
+  panel.series.push_back(box);
+  Figure fig;
+  fig.title = "Monte-Carlo touchdowns";
+  fig.columns = 1;
+  fig.width_px = 1000;
+  fig.height_px = 750;
+  fig.panels = {panel};
+  WriteFigure(path, fig);
+}
+
+bool WriteTrainingPlot(const std::string& path, const std::string& metrics_csv) {
+  std::ifstream in(metrics_csv);
+  std::string line;
+  if (!std::getline(in, line)) return false;
+  std::vector<std::string> header;
+  {
+    std::istringstream row(line);
+    for (std::string c; std::getline(row, c, ',');) header.push_back(c);
+  }
+  auto column = [&](const std::string& name) {
+    for (std::size_t i = 0; i < header.size(); ++i) if (header[i] == name) return static_cast<long>(i);
+    return -1L;
+  };
+  const long ce = column("episode"), cr = column("episode_reward"), ca = column("average_reward"),
+             cq = column("episode_q0");
+  if (ce < 0 || cr < 0 || ca < 0 || cq < 0) return false;
+  PlotSeries reward{"episode reward", {}, {}}, average{"average reward", {}, {}}, q0{"episode Q0", {}, {}};
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::istringstream row(line);
+    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
+    if (static_cast<long>(cells.size()) <= std::max({ce, cr, ca, cq})) continue;
+    try {
+      const double e = std::stod(cells[ce]);
+      reward.x.push_back(e);
+      reward.y.push_back(std::stod(cells[cr]));
+      average.x.push_back(e);
+      average.y.push_back(std::stod(cells[ca]));
+      q0.x.push_back(e);
+      q0.y.push_back(std::stod(cells[cq]));
+    } catch (const std::exception&) {
+      continue;
+    }
+  }
+  if (reward.x.empty()) return false;
+  PlotPanel panel{"Training curve (Figure 15.12)", "episode", "reward", "", false, false, false,
+                  {reward, average, q0}};
+  Figure fig;
+  fig.title = "Training of the policy: " + metrics_csv;
+  fig.columns = 1;
+  fig.width_px = 1000;
+  fig.height_px = 600;
+  fig.panels = {panel};
+  WriteFigure(path, fig);
+  return true;
+}
+
+std::string Timestamp() {
+  const std::time_t now = std::time(nullptr);
+  char text[64];
+  std::strftime(text, sizeof text, "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
+  return text;
+}
+
+void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
+  WriteFileAtomic(path, [&](std::ostream& out) {
+    out << "contender,scenario,case,atmosphere_table,density_scale,mass_kg,cd0,initial_altitude_km,"
+           "along_track_scale,outcome,success";
+    for (const MetricInfo& m : FlightMetrics()) out << "," << m.name;
+    out << ",episode_return,control_steps\n" << std::setprecision(10);
+    for (const auto& f : r.flights) {
+      const EvaluationCase& c = f.flight_case;
+      out << f.contender << "," << c.scenario << "," << c.index << "," << c.atmosphere_table << ","
+          << c.density_scale << "," << c.mass_kg << "," << c.cd0 << "," << c.initial_altitude_km << ","
+          << c.along_track_scale << "," << f.outcome << "," << (f.success ? 1 : 0);
+      for (const MetricInfo& m : FlightMetrics()) out << "," << MetricValue(f, m.name);
+      out << "," << (f.contender == "policy" ? f.episode_return : NAN) << "," << f.control_steps << "\n";
+    }
+  });
+}
+
+}  // namespace
+
+nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult& r) {
+  nlohmann::json j;
+  nlohmann::json metadata = r.policy_metadata;
+  metadata.erase("config_toml");
+  j["inputs"] = {{"policy", c.policy_path}, {"baseline", c.baseline_path},
+                 {"config_source", c.config_source}, {"scenarios", c.scenarios},
+                 {"dispersed_cases", c.dispersed}, {"seed", c.seed},
+                 {"command", c.command_line}, {"threads", c.threads}};
+  j["success_limits"] = {{"max_vertical_speed_ms", c.max_vertical_speed_ms},
+                         {"max_horizontal_speed_ms", c.max_horizontal_speed_ms}};
+  j["versions"] = {{"titanrl", TITANRL_VERSION}, {"libtorch", Policy::LibtorchVersion()},
+                   {"sundials", SUNDIALS_VERSION}, {"generated", Timestamp()}};
+  j["policy_metadata"] = metadata;
+  j["baseline"] = r.baseline_summary;
+  j["aggregates"] = Aggregate(r.flights);
+  j["metrics"] = nlohmann::json::array();
+  for (const MetricInfo& m : FlightMetrics()) {
+    j["metrics"].push_back({{"name", m.name}, {"unit", m.unit}, {"meaning", m.meaning}});
+  }
+  const std::size_t flights = r.flights.size();
+  j["performance"] = {{"inference_us_per_action", r.inference_us_per_action},
+                      {"policy_actions", r.policy_actions},
+                      {"policy_wall_s", r.policy_wall_s},
+                      {"baseline_wall_s", r.baseline_wall_s},
+                      {"flights", flights},
+                      {"flights_per_s", flights / std::max(1e-9, r.policy_wall_s + r.baseline_wall_s)}};
+  nlohmann::json nominal = nlohmann::json::object();
+  for (const auto& f : r.flights) {
+    if (f.flight_case.scenario != "nominal") continue;
+    nlohmann::json n;
+    n["outcome"] = f.outcome;
+    n["success"] = f.success;
+    for (const MetricInfo& m : FlightMetrics()) n[m.name] = MetricValue(f, m.name);
+    if (f.contender == "policy") n["episode_return"] = f.episode_return;
+    nominal[f.contender] = n;
+  }
+  j["nominal"] = nominal;
+  j["files"] = {"report.html", "report.md", "summary.json", "flights.csv"};
+  return j;
+}
+
+nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationResult& r) {
+  namespace fs = std::filesystem;
+  const std::string final_dir = c.out_dir;
+  const std::string stage = final_dir + ".partial-" + std::to_string(::getpid());
+  std::error_code ec;
+  fs::remove_all(stage, ec);
+  fs::create_directories(stage + "/plots");
+  try {
+    nlohmann::json summary = EvaluationSummary(c, r);
+    const nlohmann::json& agg = summary["aggregates"];
+    std::vector<std::pair<std::string, std::string>> plots;  // file, caption
+    if (c.plot_format != "none") {
+      if (Nominal(r, "policy") != nullptr) {
+        WriteNominalPlot(stage + "/plots/nominal.png", r);
+        plots.push_back({"plots/nominal.png",
+                         "Nominal flight. Altitude against time; speed against altitude (both log scales, so "
+                         "the last metres show); the controls (alpha on the left axis, thrust on the right); "
+                         "the heating-rate indicator. Lines: the learned policy and the optimal-control baseline."});
+      }
+      if (agg.contains("dispersed")) {
+        WriteScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.max_vertical_speed_ms, c.max_horizontal_speed_ms);
+        plots.push_back({"plots/touchdown_scatter.png",
+                         "Touchdown speeds of every Monte-Carlo flight that reached the ground, vertical "
+                         "(down) against horizontal. A point inside the dashed box is a successful landing."});
+      }
+      if (!c.training_metrics_csv.empty() && WriteTrainingPlot(stage + "/plots/training_curve.png", c.training_metrics_csv)) {
+        plots.push_back({"plots/training_curve.png",
+                         "Training of the policy (from its run's metrics.csv): the return of each episode, "
+                         "its moving average and the critic's estimate Q0 of the return from the start."});
+        summary["inputs"]["training_metrics"] = c.training_metrics_csv;
+      }
+    }
+    summary["plots"] = nlohmann::json::array();
+    for (const auto& p : plots) summary["plots"].push_back(p.first);
+
+    // headline table
+    Table headline;
+    headline.header = {"scenario", "contender", "flights", "success rate", "vertical speed (m/s)",
+                       "horizontal speed (m/s)", "total speed (m/s)", "mean heating rate", "heat load",
+                       "flight time (s)"};
+    for (const char* scenario : {"nominal", "dispersed"}) {
+      if (!agg.contains(scenario)) continue;
+      for (const char* contender : {"policy", "baseline"}) {
+        if (!agg[scenario].contains(contender)) continue;
+        const nlohmann::json& g = agg[scenario][contender];
+        auto mean = [&](const char* m) { return Num(g["metrics"][m]["mean"].get<double>()); };
+        headline.rows.push_back({scenario, kContenderTitle(contender), std::to_string(g["flights"].get<long>()),
+                                 Percent(g["success_rate"].get<double>()), mean("touchdown_vertical_ms"),
+                                 mean("touchdown_horizontal_ms"), mean("touchdown_speed_ms"),
+                                 mean("mean_heating_rate"), mean("heat_load"), mean("flight_time_s")});
+      }
+    }
+    // distribution tables
+    std::vector<std::pair<std::string, Table>> details;
+    for (const char* scenario : {"nominal", "dispersed"}) {
+      if (!agg.contains(scenario)) continue;
+      for (const char* contender : {"policy", "baseline"}) {
+        if (!agg[scenario].contains(contender)) continue;
+        const nlohmann::json& g = agg[scenario][contender];
+        Table t;
+        t.header = {"metric", "unit", "mean", "std", "p5", "p50", "p95"};
+        for (const MetricInfo& m : FlightMetrics()) {
+          const nlohmann::json& s = g["metrics"][m.name];
+          t.rows.push_back({m.name, m.unit, Num(s["mean"].get<double>()), Num(s["std"].get<double>()),
+                            Num(s["p5"].get<double>()), Num(s["p50"].get<double>()), Num(s["p95"].get<double>())});
+        }
+        details.push_back({std::string(scenario) + ": " + kContenderTitle(contender) + " (" +
+                               std::to_string(g["flights"].get<long>()) + " flights, " +
+                               std::to_string(g["touchdowns"].get<long>()) + " touchdowns, " +
+                               std::to_string(g["successes"].get<long>()) + " successes)",
+                           t});
+      }
+    }
+    Table glossary;
+    glossary.header = {"metric", "unit", "meaning"};
+    for (const MetricInfo& m : FlightMetrics()) glossary.rows.push_back({m.name, m.unit, m.meaning});
+    const nlohmann::json& perf = summary["performance"];
+    Table performance;
+    performance.header = {"quantity", "value"};
+    performance.rows = {
+        {"policy inference per action, batch of one (us)", Num(perf["inference_us_per_action"].get<double>())},
+        {"policy actions taken (all flights)", std::to_string(perf["policy_actions"].get<long>())},
+        {"policy flights, wall time (s)", Num(perf["policy_wall_s"].get<double>())},
+        {"baseline flights, wall time (s)", Num(perf["baseline_wall_s"].get<double>())},
+        {"flights per second (both contenders)", Num(perf["flights_per_s"].get<double>())}};
+
+    const std::string intro =
+        "A point-mass vehicle starts in a circular orbit around Titan and must reach the ground as slowly as "
+        "possible while collecting little aerodynamic heating. Two controllers fly it here. The **learned "
+        "policy** is a neural network that reads the state (radius, radial and along-track speed) every "
+        "control interval and sets the angle of attack alpha and the thrust (closed loop). The "
+        "**optimal-control baseline** is the trajectory that minimises the heat load subject to the "
+        "touchdown limits, computed for the nominal model and replayed as a fixed schedule of controls "
+        "(open loop): it is optimal when the world matches the model and cannot react when it does not. "
+        "`nominal` is the model of the config; `dispersed` are seeded Monte-Carlo cases that change the "
+        "atmosphere profile (Yelle 1997 min/avg/max), scale the density, and perturb mass, cD0, the start "
+        "altitude and the along-track speed; both controllers fly the same cases.";
+    std::ostringstream limits;
+    limits << "A flight **succeeds** when it touches down with a vertical speed of at most "
+           << Num(c.max_vertical_speed_ms) << " m/s and a horizontal speed of at most "
+           << Num(c.max_horizontal_speed_ms) << " m/s. Speeds are in m/s (vertical positive down); the heating "
+           << "rate is the indicator sqrt(rho) v^3 with rho in kg/m^3 and v in m/s; the heat load is its time "
+           << "integral; percentiles p5/p50/p95 are over the cases of a scenario.";
+    const std::string versions = "titanrl " + summary["versions"]["titanrl"].get<std::string>() + ", libtorch " +
+                                 summary["versions"]["libtorch"].get<std::string>() + ", SUNDIALS " +
+                                 summary["versions"]["sundials"].get<std::string>() + "; generated " +
+                                 summary["versions"]["generated"].get<std::string>();
+    std::ostringstream inputs;
+    inputs << "- policy: `" << c.policy_path << "`\n- baseline: `" << c.baseline_path << "`\n- config: `"
+           << c.config_source << "`\n- scenarios: ";
+    for (std::size_t i = 0; i < c.scenarios.size(); ++i) inputs << (i ? ", " : "") << c.scenarios[i];
+    inputs << " (" << c.dispersed << " dispersed cases, seed " << c.seed << ")\n- command: `" << c.command_line
+           << "`\n- versions: " << versions << "\n";
+
+    // Markdown
+    std::ostringstream md;
+    md << "# titanrl evaluation report\n\n" << intro << "\n\n" << limits.str() << "\n\n## Headline\n\n"
+       << headline.Markdown() << "\n";
+    for (const auto& p : plots) md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
+    md << "## Distributions\n\n";
+    for (const auto& [title, t] : details) md << "### " << title << "\n\n" << t.Markdown() << "\n";
+    md << "## What the numbers mean\n\n" << glossary.Markdown() << "\n## Performance\n\n" << performance.Markdown()
+       << "\n## Inputs\n\n" << inputs.str() << "\n### Configuration\n\n```toml\n" << c.config_toml << "```\n";
+
+    // HTML
+    auto md_inline = [](std::string text) {  // **bold** and `code` of the intro
+      std::string out;
+      bool bold = false, code = false;
+      for (std::size_t i = 0; i < text.size(); ++i) {
+        if (text.compare(i, 2, "**") == 0) {
+          out += bold ? "</b>" : "<b>";
+          bold = !bold;
+          ++i;
+        } else if (text[i] == '`') {
+          out += code ? "</code>" : "<code>";
+          code = !code;
+        } else {
+          out += Html(std::string(1, text[i]));
+        }
+      }
+      return out;
+    };
+    std::ostringstream html;
+    html << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>titanrl evaluation report</title>"
+         << "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}"
+         << "table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;padding:4px 8px;text-align:right}"
+         << "th:first-child,td:first-child,td:nth-child(2){text-align:left}th{background:#f0f0f0}"
+         << "img{max-width:100%;border:1px solid #ddd}figcaption{font-style:italic;margin-bottom:2em}"
+         << "pre{background:#f6f6f6;padding:1em;overflow-x:auto}code{background:#f3f3f3}</style></head><body>\n"
+         << "<h1>titanrl evaluation report</h1>\n<p>" << md_inline(intro) << "</p>\n<p>" << md_inline(limits.str())
+         << "</p>\n<h2>Headline</h2>\n" << headline.HtmlTable() << "\n";
+    for (const auto& p : plots) {
+      html << "<figure><img alt=\"" << Html(p.first) << "\" src=\"data:image/png;base64,"
+           << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>" << Html(p.second)
+           << "</figcaption></figure>\n";
+    }
+    html << "<h2>Distributions</h2>\n";
+    for (const auto& [title, t] : details) html << "<h3>" << Html(title) << "</h3>\n" << t.HtmlTable() << "\n";
+    html << "<h2>What the numbers mean</h2>\n" << glossary.HtmlTable() << "\n<h2>Performance</h2>\n"
+         << performance.HtmlTable() << "\n<h2>Inputs</h2>\n<ul>";
+    {
+      std::istringstream lines(inputs.str());
+      for (std::string line; std::getline(lines, line);) html << "<li>" << md_inline(line.substr(2)) << "</li>";
+    }
+    html << "</ul>\n<details><summary>Configuration (TOML)</summary><pre>" << Html(c.config_toml)
+         << "</pre></details>\n</body></html>\n";
+
+    WriteTextAtomic(stage + "/report.md", md.str());
+    WriteTextAtomic(stage + "/report.html", html.str());
+    WriteJson(stage + "/summary.json", summary);
+    WriteFlightsCsv(stage + "/flights.csv", r);
+    if (c.write_trajectories) {
+      fs::create_directories(stage + "/trajectories");
+      for (const auto& f : r.flights) {
+        if (f.trajectory.empty()) continue;
+        WriteTrajectoryCsv(stage + "/trajectories/" + f.contender + "_" + f.flight_case.scenario + "_" +
+                               std::to_string(f.flight_case.index) + ".csv",
+                           f.trajectory);
+      }
+    }
+    // swap the complete report into place
+    const std::string old = final_dir + ".old-" + std::to_string(::getpid());
+    if (fs::exists(final_dir)) fs::rename(final_dir, old);
+    fs::rename(stage, final_dir);
+    fs::remove_all(old, ec);
+    return summary;
+  } catch (...) {
+    fs::remove_all(stage, ec);
+    throw;
+  }
+}
+
+}  // namespace titanrl

@@ -1,0 +1,36 @@
+#pragma once
+// The evaluation report: report.html (self-contained: styles inline, plots as data: URIs),
+// report.md (plots next to it), summary.json (every number the report shows), flights.csv
+// (one row per flight and contender) and, on request, every flight's trajectory. Everything
+// is written to a staging directory that replaces the output directory only when complete.
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "app/evaluation.h"
+
+namespace titanrl {
+
+struct ReportContext {
+  std::string out_dir;
+  std::string policy_path, baseline_path;
+  std::string config_source, config_toml;
+  std::vector<std::string> scenarios;
+  long dispersed = 0;
+  std::uint64_t seed = 0;
+  double max_vertical_speed_ms = 1.5, max_horizontal_speed_ms = 3.0;
+  std::string training_metrics_csv;  ///< the policy's run metrics.csv, "" when absent
+  bool write_trajectories = false;
+  std::string command_line;
+  std::string plot_format = "png";  ///< "png" or "none"
+  long threads = 1;
+};
+
+/// The summary.json content (also the source of every number in the report).
+nlohmann::json EvaluationSummary(const ReportContext& context, const EvaluationResult& result);
+
+/// Writes the whole report; returns the summary.
+nlohmann::json WriteEvaluationReport(const ReportContext& context, const EvaluationResult& result);
+
+}  // namespace titanrl

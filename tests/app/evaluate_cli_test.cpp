@@ -1,0 +1,222 @@
+// `titanrl evaluate` end to end: a constant policy scripted here flies exactly the simulator's
+// flight; the baseline replay lands where its solution.json says; the report files are all
+// there, self-contained and complete; bad policies and a missing baseline fail cleanly.
+#include <gtest/gtest.h>
+#include <torch/script.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <iomanip>
+#include <sstream>
+
+#include "../test_util.h"
+#include "app/config.h"
+#include "rl/lander_env.h"
+
+namespace titanrl {
+namespace {
+
+using testing::ReadFile;
+using testing::RunCommand;
+using testing::TempDir;
+
+const char* kConfig = R"TOML(
+[environment]
+initial_altitude_km = 40.0
+actions = "alpha_thrust"
+heat_weight = 1.0
+touchdown_speed_penalty = 10.0
+interval_s = 10.0
+shrink_below_km = 0.5
+min_interval_s = 0.05
+[evaluation]
+episodes = 5
+threads = 2
+)TOML";
+
+std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+
+std::string Metadata(double alpha_high = 0.785398, double thrust_high = 400.0) {
+  nlohmann::json m = {{"format", "titanrl-policy"},
+                      {"actions", {{{"name", "alpha_rad"}, {"low", 0.0}, {"high", alpha_high}},
+                                   {{"name", "thrust_n"}, {"low", 0.0}, {"high", thrust_high}}}}};
+  return m.dump();
+}
+
+// forward returns `action` for every state (a float32 [1, 2] buffer, broadcast)
+void SaveConstantPolicy(const std::string& path, float alpha, float thrust, const std::string& metadata,
+                        int input_width = 3) {
+  torch::jit::Module m("ConstantPolicy");
+  m.register_buffer("action", torch::tensor({{alpha, thrust}}));
+  m.register_buffer("w", torch::zeros({input_width, 2}));
+  if (!metadata.empty()) m.register_attribute("metadata_json", c10::StringType::get(), metadata);
+  std::string code = R"JIT(
+def forward(self, observation: Tensor) -> Tensor:
+    return torch.mm(observation, self.w) + self.action
+)JIT";
+  if (!metadata.empty()) code += "\ndef metadata(self) -> str:\n    return self.metadata_json\n";
+  m.define(code);
+  m.save(path);
+}
+
+// a two-segment open-loop schedule in solution.json form
+std::string WriteSolution(const TempDir& dir, const std::string& config_toml) {
+  nlohmann::json j = {{"config_toml", config_toml},
+                      {"initial_altitude_km", 40.0},
+                      {"cost_name", "heat_load"},
+                      {"cost", 1.0},
+                      {"segments", {{{"start_s", 0.0}, {"alpha_rad", 0.6}, {"thrust_n", 350.0}},
+                                    {{"start_s", 500.0}, {"alpha_rad", 0.7}, {"thrust_n", 400.0}}}}};
+  return dir.Write("solution.json", j.dump());
+}
+
+TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete) {
+  TempDir dir;
+  const std::string config = dir.Write("eval.toml", kConfig);
+  const std::string policy = dir.path() + "/constant.pt";
+  const float alpha = 0.55f, thrust = 330.0f;
+  SaveConstantPolicy(policy, alpha, thrust, Metadata());
+  const std::string baseline = WriteSolution(dir, kConfig);
+  const std::string out = dir.path() + "/report";
+  const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + baseline + " --config " +
+                                      config + " --out " + out + " --trajectories"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+
+  // the same flight by hand: a Simulator advanced over the environment's control intervals
+  const Config c = LoadConfig(config);
+  const auto model = BuildFlightModel(c);
+  LanderEnv intervals(model, c.integrator, c.environment);
+  Simulator sim(model, c.integrator);
+  sim.Reset(0.0, CircularOrbit(*model, 40.0));
+  const Controls u{static_cast<double>(alpha), static_cast<double>(thrust)};
+  SimStatus status = SimStatus::kRunning;
+  while (status == SimStatus::kRunning) {
+    status = sim.Advance(u, sim.time_s() + intervals.IntervalAt(sim.state()[0]));
+  }
+  ASSERT_EQ(status, SimStatus::kTouchdown);
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(out + "/summary.json"));
+  const nlohmann::json& p = summary["nominal"]["policy"];
+  EXPECT_EQ(p["outcome"], "touchdown");
+  EXPECT_EQ(p["touchdown_vertical_ms"].get<double>(), -1000.0 * sim.state()[1]);
+  EXPECT_EQ(p["touchdown_horizontal_ms"].get<double>(), 1000.0 * sim.state()[2]);
+  EXPECT_EQ(p["flight_time_s"].get<double>(), sim.time_s());
+  EXPECT_EQ(p["heat_load"].get<double>(), sim.integrals().heat_load);
+  EXPECT_NEAR(p["thrust_impulse_ns"].get<double>(), thrust * sim.time_s(), 1e-9 * thrust * sim.time_s());
+
+  // the baseline replays its schedule with the ordinary simulator
+  Simulator replay(model, c.integrator);
+  ControlSchedule schedule;
+  schedule.start_s = {0.0, 500.0};
+  schedule.controls = {{0.6, 350.0}, {0.7, 400.0}};
+  TrajectoryRecorder recorder(c.simulation.sample_interval_s);
+  const RunResult r = Fly(replay, 0.0, CircularOrbit(*model, 40.0), MakeScheduleLaw(schedule), c.simulation.t_end_s, &recorder);
+  const nlohmann::json& b = summary["nominal"]["baseline"];
+  EXPECT_EQ(b["touchdown_vertical_ms"].get<double>(), r.vertical_speed_ms()) << std::setprecision(17) << b["touchdown_vertical_ms"].get<double>() - r.vertical_speed_ms() << " " << r.steps << " " << b.dump();
+  EXPECT_EQ(b["flight_time_s"].get<double>(), r.t_s);
+
+  // every file; summary.json holds every number of the headline and the distributions
+  for (const char* f : {"report.html", "report.md", "summary.json", "flights.csv", "plots/nominal.png",
+                        "plots/touchdown_scatter.png", "trajectories/policy_nominal_0.csv",
+                        "trajectories/baseline_dispersed_5.csv"}) {
+    EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
+  }
+  for (const char* scenario : {"nominal", "dispersed"}) {
+    for (const char* contender : {"policy", "baseline"}) {
+      const nlohmann::json& g = summary["aggregates"][scenario][contender];
+      ASSERT_TRUE(g.contains("success_rate")) << scenario << contender;
+      EXPECT_EQ(g["flights"], std::string(scenario) == "nominal" ? 1 : 5);
+      for (const nlohmann::json& m : summary["metrics"]) {
+        for (const char* stat : {"mean", "std", "p5", "p50", "p95"}) {
+          EXPECT_TRUE(g["metrics"][m["name"].get<std::string>()].contains(stat)) << m["name"] << stat;
+        }
+      }
+    }
+  }
+  EXPECT_TRUE(summary["performance"].contains("inference_us_per_action"));
+  // one row per flight and contender, both contenders on the same cases
+  std::istringstream csv(ReadFile(out + "/flights.csv"));
+  std::vector<std::string> rows;
+  for (std::string line; std::getline(csv, line);) rows.push_back(line);
+  ASSERT_EQ(rows.size(), 1u + 2u * 6u);
+  auto case_columns = [](const std::string& row) {  // scenario .. along_track_scale
+    const auto a = row.find(','), z = row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", a + 1) + 1) + 1) + 1) + 1) + 1) + 1) + 1);
+    return row.substr(a, z - a);
+  };
+  for (std::size_t k = 1; k <= 6; ++k) EXPECT_EQ(case_columns(rows[k]), case_columns(rows[k + 6])) << rows[k];
+
+  // self-contained HTML: no network, no external files
+  const std::string html = ReadFile(out + "/report.html");
+  EXPECT_EQ(html.find("http"), std::string::npos);
+  EXPECT_EQ(html.find("<link"), std::string::npos);
+  EXPECT_EQ(html.find("<script"), std::string::npos);
+  for (std::size_t at = html.find("src=\""); at != std::string::npos; at = html.find("src=\"", at + 1)) {
+    EXPECT_EQ(html.compare(at + 5, 5, "data:"), 0) << html.substr(at, 60);
+  }
+  EXPECT_NE(html.find("m/s"), std::string::npos);
+}
+
+TEST(EvaluateCliTest, ShippedBaselineReplaysToItsSolutionTouchdown) {
+  const std::string solution = testing::SourcePath("models/optimal_landing/solution.json");
+  const nlohmann::json j = nlohmann::json::parse(ReadFile(solution));
+  TempDir dir;
+  const std::string policy = dir.path() + "/constant.pt";
+  SaveConstantPolicy(policy, 0.785398f, 400.0f, Metadata());
+  const std::string out = dir.path() + "/report";
+  const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + solution +
+                                      " --config " + testing::SourcePath("configs/ddpg_landing.toml") +
+                                      " --scenarios nominal --plot-format none --out " + out));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json b = nlohmann::json::parse(ReadFile(out + "/summary.json"))["nominal"]["baseline"];
+  // exactly the replay stored by `titanrl optimize` (the same simulator and schedule) ...
+  EXPECT_EQ(b["touchdown_vertical_ms"].get<double>(), j["replay"]["vertical_speed_ms"].get<double>());
+  EXPECT_EQ(b["touchdown_horizontal_ms"].get<double>(), j["replay"]["horizontal_speed_ms"].get<double>());
+  EXPECT_EQ(b["flight_time_s"].get<double>(), j["replay"]["touchdown_time_s"].get<double>());
+  // ... and the optimizer's own touchdown to the integrators' agreement
+  EXPECT_NEAR(b["touchdown_vertical_ms"].get<double>(), j["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(b["touchdown_horizontal_ms"].get<double>(), j["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(b["flight_time_s"].get<double>(), j["touchdown"]["time_s"].get<double>(), 0.01);
+}
+
+// exit code 2, one line naming the problem, and no report directory
+void ExpectRejected(const std::string& args, const std::string& out, const std::string& fragment) {
+  const auto run = RunCommand(Titanrl("evaluate " + args + " --out " + out));
+  EXPECT_EQ(run.exit_code, 2) << run.text;
+  EXPECT_NE(run.text.find(fragment), std::string::npos) << run.text;
+  EXPECT_EQ(std::count(run.text.begin(), run.text.end(), '\n'), 1) << run.text;
+  EXPECT_FALSE(std::filesystem::exists(out)) << "partial report left at " << out;
+  for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(out).parent_path())) {
+    EXPECT_EQ(e.path().filename().string().find("partial"), std::string::npos) << e.path();
+  }
+}
+
+TEST(EvaluateCliTest, BadPoliciesAndAMissingBaselineGiveOneLineErrorsAndNoReport) {
+  TempDir dir;
+  const std::string config = dir.Write("eval.toml", kConfig);
+  const std::string baseline = WriteSolution(dir, kConfig);
+  const std::string out = dir.path() + "/report";
+  const std::string common = " --config " + config + " --baseline " + baseline;
+
+  const std::string wide = dir.path() + "/wide.pt";
+  SaveConstantPolicy(wide, 0.5f, 100.0f, Metadata(), 4);
+  ExpectRejected("--policy " + wide + common, out, "wrong input width");
+
+  const std::string text = dir.Write("not_a_policy.pt", "this is not TorchScript\n");
+  ExpectRejected("--policy " + text + common, out, "not a TorchScript module");
+
+  const std::string bare = dir.path() + "/bare.pt";
+  SaveConstantPolicy(bare, 0.5f, 100.0f, "");
+  ExpectRejected("--policy " + bare + common, out, "missing metadata");
+
+  const std::string outside = dir.path() + "/outside.pt";
+  SaveConstantPolicy(outside, 0.5f, 500.0f, Metadata());
+  ExpectRejected("--policy " + outside + common, out, "action outside bounds on the probe states: thrust_n = 500");
+
+  const std::string good = dir.path() + "/good.pt";
+  SaveConstantPolicy(good, 0.5f, 100.0f, Metadata());
+  ExpectRejected("--policy " + good + " --config " + config + " --baseline " + dir.path() + "/missing.json", out,
+                 "--baseline");
+  ExpectRejected("--policy " + dir.path() + "/missing.pt" + common, out, "--policy");
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -1,0 +1,237 @@
+// `titanrl train` end to end: metrics, checkpoints and a policy that loads in other processes
+// (the titanrl executable, and Python where Debian's python3-torch is installed); exact resume;
+// a checkpoint that survives a kill in the middle of its write; bad checkpoints rejected.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/inotify.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "../test_util.h"
+#include "app/config.h"
+#include "rl/policy_file.h"
+#include "rl/trainer.h"
+
+namespace titanrl {
+namespace {
+
+using testing::ReadFile;
+using testing::RunCommand;
+using testing::TempDir;
+
+// A small task: a 40 km orbit lands in a few hundred steps.
+const char* kSmallConfig = R"TOML(
+[environment]
+initial_altitude_km = 40.0
+actions = "alpha_thrust"
+heat_weight = 1.0
+touchdown_speed_penalty = 10.0
+soft_landing_bonus = 10.0
+failure_penalty = 100.0
+interval_s = 10.0
+shrink_below_km = 0.2
+min_interval_s = 0.5
+[ddpg]
+hidden = 32
+minibatch = 16
+[training]
+max_episodes = 4
+warmup_steps = 50
+checkpoint_every = 1
+replay_capacity = 20000
+num_envs = 2
+seed = 5
+threads = 1
+)TOML";
+
+std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+
+std::vector<std::string> Lines(const std::string& text) {
+  std::vector<std::string> lines;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+// metrics.csv without the timing columns (updates_per_s, env_steps_per_s, wall_s)
+std::vector<std::string> MetricsWithoutTimes(const std::string& path) {
+  std::vector<std::string> out;
+  for (const std::string& line : Lines(ReadFile(path))) {
+    std::string cut = line;
+    for (int k = 0; k < 3; ++k) cut = cut.substr(0, cut.rfind(','));
+    out.push_back(cut);
+  }
+  return out;
+}
+
+TEST(TrainCliTest, ShortRunWritesMetricsCheckpointAndAPolicyThatLoadsElsewhere) {
+  TempDir dir;
+  const std::string config = dir.Write("small.toml", kSmallConfig);
+  const std::string run = dir.path() + "/run";
+  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none"));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  for (const char* file : {"metrics.csv", "checkpoint.pt", "policy.pt", "training_curve.png",
+                           "trajectory.csv", "summary.json", "config.toml"}) {
+    EXPECT_TRUE(std::filesystem::exists(run + "/" + file)) << file;
+  }
+  const auto lines = Lines(ReadFile(run + "/metrics.csv"));
+  ASSERT_EQ(lines.size(), 5u);  // header + 4 episodes
+  EXPECT_EQ(lines[0], MetricsCsvHeader());
+  EXPECT_EQ(lines[4].substr(0, 2), "4,");
+  EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 4);
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(run + "/summary.json"));
+  EXPECT_EQ(summary["training"]["episodes"], 4);
+  EXPECT_EQ(summary["training"]["stop_reason"], "max_episodes");
+
+  // the policy in this process, in the titanrl executable, and in Python agree
+  Policy policy = Policy::Load(run + "/policy.pt", "policy");
+  ASSERT_EQ(policy.action_names.size(), 2u);
+  EXPECT_EQ(policy.metadata["episode"], 4);
+  const Observation state{2595.0, -0.02, 0.9};
+  const std::vector<double> action = policy.Act(state);
+  const auto printed = RunCommand(Titanrl("policy " + run + "/policy.pt --state 2595 -0.02 0.9"));
+  ASSERT_EQ(printed.exit_code, 0) << printed.text;
+  const std::string tail = printed.text.substr(printed.text.find("]:") + 2);
+  double a0 = 0.0, a1 = 0.0;
+  std::istringstream(tail) >> a0 >> a1;
+  EXPECT_NEAR(a0, action[0], 1e-7 * std::max(1.0, std::fabs(action[0])));
+  EXPECT_NEAR(a1, action[1], 1e-6 * std::max(1.0, std::fabs(action[1])));
+
+  if (RunCommand("/usr/bin/python3 -c 'import torch'").exit_code != 0) {
+    GTEST_SKIP() << "Debian's python3-torch is not installed: the Python check is skipped";
+  }
+  const std::string script = dir.Write("load.py",
+      "import json, sys, torch\n"
+      "m = torch.jit.load(sys.argv[1])\n"
+      "meta = json.loads(m.metadata())\n"
+      "a = m(torch.tensor([[2595.0, -0.02, 0.9]], dtype=torch.float32))\n"
+      "print(meta['format'], '%.9g %.9g' % (a[0, 0].item(), a[0, 1].item()))\n");
+  const auto py = RunCommand("/usr/bin/python3 " + script + " " + run + "/policy.pt");
+  ASSERT_EQ(py.exit_code, 0) << py.text;
+  std::istringstream pin(py.text);
+  std::string format;
+  pin >> format >> a0 >> a1;
+  EXPECT_EQ(format, "titanrl-policy");
+  EXPECT_NEAR(a0, action[0], 1e-6 * std::max(1.0, std::fabs(action[0])));
+  EXPECT_NEAR(a1, action[1], 1e-5 * std::max(1.0, std::fabs(action[1])));
+}
+
+TEST(TrainCliTest, StoppedAndResumedRunRepeatsAnUninterruptedRun) {
+  TempDir dir;
+  const std::string config = dir.Write("small.toml", kSmallConfig);
+  const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
+  auto train = [&](const std::string& run, const std::string& extra) {
+    const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run +
+                                        " --plot-format none " + extra));
+    ASSERT_EQ(out.exit_code, 0) << out.text;
+  };
+  train(whole, "--episodes 6");
+  train(split, "--episodes 2");
+  EXPECT_EQ(InspectCheckpoint(split + "/checkpoint.pt"), 2);
+  // without --resume an existing run is never overwritten
+  const auto refused = RunCommand(Titanrl("train --config " + config + " --run " + split));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("--resume"), std::string::npos) << refused.text;
+  train(split, "--episodes 6 --resume");
+  const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
+  const auto b = MetricsWithoutTimes(split + "/metrics.csv");
+  ASSERT_EQ(a.size(), 7u);
+  EXPECT_EQ(a, b);
+  // the same weights: the same action at a state
+  Policy pa = Policy::Load(whole + "/policy.pt", "a"), pb = Policy::Load(split + "/policy.pt", "b");
+  EXPECT_EQ(pa.Act({2600.0, -0.01, 1.0}), pb.Act({2600.0, -0.01, 1.0}));
+}
+
+TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
+  TempDir dir;
+  const std::string config = dir.Write("small.toml", kSmallConfig);
+  const std::string run = dir.path() + "/run";
+  auto resume = [&](const std::string& cfg) {
+    return RunCommand(Titanrl("train --config " + cfg + " --run " + run + " --resume --plot-format none"));
+  };
+  auto missing = resume(config);
+  EXPECT_EQ(missing.exit_code, 2) << missing.text;
+  EXPECT_NE(missing.text.find("no checkpoint"), std::string::npos) << missing.text;
+
+  ASSERT_EQ(RunCommand(Titanrl("train --config " + config + " --run " + run + " --episodes 2 --plot-format none")).exit_code, 0);
+  const std::string changed = dir.Write("changed.toml", std::string(kSmallConfig) + "[noise]\nsigma = 0.2\n");
+  auto mismatched = resume(changed);
+  EXPECT_EQ(mismatched.exit_code, 2) << mismatched.text;
+  EXPECT_NE(mismatched.text.find("noise.sigma = 0.29999"), std::string::npos) << mismatched.text;
+  EXPECT_EQ(std::count(mismatched.text.begin(), mismatched.text.end(), '\n'), 1) << mismatched.text;
+
+  const std::string bytes = ReadFile(run + "/checkpoint.pt");
+  std::ofstream(run + "/checkpoint.pt", std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 2);
+  auto corrupt = resume(config);
+  EXPECT_EQ(corrupt.exit_code, 2) << corrupt.text;
+  EXPECT_NE(corrupt.text.find("corrupt"), std::string::npos) << corrupt.text;
+  EXPECT_EQ(std::count(corrupt.text.begin(), corrupt.text.end(), '\n'), 1) << corrupt.text;
+}
+
+// Kills the trainer with SIGKILL the moment it creates the temporary file of its second
+// checkpoint (inotify), i.e. while that checkpoint is being written: the first checkpoint
+// must still load, and a resume from it must work.
+TEST(TrainCliTest, KillDuringACheckpointWriteLeavesThePreviousCheckpointIntact) {
+  TempDir dir;
+  const std::string config = dir.Write("small.toml", std::string(kSmallConfig));
+  const std::string run = dir.path() + "/run";
+  std::filesystem::create_directories(run);
+  const int fd = inotify_init1(IN_NONBLOCK);
+  ASSERT_GE(fd, 0);
+  ASSERT_GE(inotify_add_watch(fd, run.c_str(), IN_CREATE), 0);
+  const pid_t child = fork();
+  if (child == 0) {
+    const std::string binary = TITANRL_BINARY;
+    ::execl(binary.c_str(), binary.c_str(), "--log-level", "off", "train", "--config", config.c_str(),
+            "--run", run.c_str(), "--episodes", "40", "--num-envs", "1", "--plot-format", "none",
+            static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  int temporaries = 0;
+  bool killed = false;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  alignas(struct inotify_event) char buffer[4096];
+  while (!killed && std::chrono::steady_clock::now() < deadline) {
+    const ssize_t n = ::read(fd, buffer, sizeof buffer);
+    if (n <= 0) {
+      int status = 0;
+      if (::waitpid(child, &status, WNOHANG) == child) break;  // finished without a kill
+      continue;
+    }
+    for (char* p = buffer; p < buffer + n;) {
+      const auto* event = reinterpret_cast<const struct inotify_event*>(p);
+      const std::string name = event->len > 0 ? event->name : "";
+      if (name.rfind("checkpoint.pt.tmp-", 0) == 0 && ++temporaries == 2) {
+        ::kill(child, SIGKILL);
+        killed = true;
+        break;
+      }
+      p += sizeof(struct inotify_event) + event->len;
+    }
+  }
+  ::close(fd);
+  int status = 0;
+  ::waitpid(child, &status, 0);
+  ASSERT_TRUE(killed) << "the trainer never started its second checkpoint";
+  ASSERT_TRUE(WIFSIGNALED(status));
+  // the first checkpoint (or, if the rename won the race, the second) is intact
+  const long episodes = InspectCheckpoint(run + "/checkpoint.pt");
+  EXPECT_TRUE(episodes == 1 || episodes == 2) << episodes;
+  const auto resumed = RunCommand(Titanrl("train --config " + config + " --run " + run +
+                                          " --episodes 3 --num-envs 1 --resume --plot-format none"));
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.text;
+  // rows written after the surviving checkpoint were dropped and then flown again
+  const auto lines = Lines(ReadFile(run + "/metrics.csv"));
+  ASSERT_EQ(lines.size(), 4u);
+  for (int k = 1; k <= 3; ++k) EXPECT_EQ(lines[k].substr(0, 2), std::to_string(k) + ",");
+}
+
+}  // namespace
+}  // namespace titanrl
