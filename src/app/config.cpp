@@ -164,6 +164,7 @@ void ReadLearning(Section& root, Config& c) {
   env.Read("max_vertical_speed_ms", e.max_vertical_speed_ms);
   env.Read("max_horizontal_speed_ms", e.max_horizontal_speed_ms);
   env.Read("failure_penalty", e.failure_penalty);
+  env.Read("step_limit_penalty", e.step_limit_penalty);
   env.Finish();
 
   Section dd = root.Sub("ddpg");
@@ -501,7 +502,8 @@ std::string ToToml(const Config& c) {
       << "\ntouchdown_speed_penalty = " << e.touchdown_speed_penalty
       << "\nmax_vertical_speed_ms = " << e.max_vertical_speed_ms
       << "\nmax_horizontal_speed_ms = " << e.max_horizontal_speed_ms
-      << "\nfailure_penalty = " << e.failure_penalty << "\n";
+      << "\nfailure_penalty = " << e.failure_penalty
+      << "\nstep_limit_penalty = " << e.step_limit_penalty << "\n";
   const DdpgOptions& d = c.ddpg;
   out << "\n[ddpg]\nhidden = " << d.hidden << "\ndiscount = " << d.discount << "\ntau = " << d.tau
       << "\nactor_lr = " << d.actor_lr << "\ncritic_lr = " << d.critic_lr

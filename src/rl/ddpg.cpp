@@ -93,11 +93,15 @@ void FusedAdam::zero_grad() {
 }
 
 void FusedAdam::step() {
-  torch::NoGradGuard no_grad;
-  ++step_;
   std::vector<torch::Tensor> grads;
   grads.reserve(params_.size());
   for (const auto& p : params_) grads.push_back(p.grad());
+  step(grads);
+}
+
+void FusedAdam::step(const std::vector<torch::Tensor>& grads) {
+  torch::NoGradGuard no_grad;
+  ++step_;
   const double c1 = 1.0 - std::pow(beta1_, static_cast<double>(step_));
   const double c2 = 1.0 - std::pow(beta2_, static_cast<double>(step_));
   at::_foreach_mul_(m_, beta1_);
@@ -148,14 +152,104 @@ DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling
   critic_optimizer = std::make_unique<FusedAdam>(critic_params_, options.critic_lr);
 }
 
+torch::Tensor DdpgAgent::Target(const Batch& b) {
+  torch::NoGradGuard no_grad;
+  return b.reward + options_.discount * (1.0 - b.done) *
+                        critic_target->forward(b.next_observation, actor_target->forward(b.next_observation));
+}
+
+void DdpgAgent::SoftUpdateTargets() {
+  // all tensors of a network in two multi-tensor calls
+  torch::NoGradGuard no_grad;
+  at::_foreach_mul_(actor_target_params_, 1.0 - options_.tau);
+  at::_foreach_add_(actor_target_params_, actor_params_, options_.tau);
+  at::_foreach_mul_(critic_target_params_, 1.0 - options_.tau);
+  at::_foreach_add_(critic_target_params_, critic_params_, options_.tau);
+}
+
+// Scales gradients to a total norm of at most max_norm (torch::nn::utils::clip_grad_norm_).
+void ClipGradients(std::vector<torch::Tensor>& grads, double max_norm) {
+  if (max_norm <= 0.0) return;
+  double total = 0.0;
+  for (const auto& g : grads) total += g.pow(2).sum().item<double>();
+  const double coefficient = max_norm / (std::sqrt(total) + 1e-6);
+  if (coefficient < 1.0) at::_foreach_mul_(grads, coefficient);
+}
+
+std::vector<torch::Tensor> DdpgAgent::CriticGradients(const Batch& b, const torch::Tensor& y, double* loss) {
+  // z1 = Wo x + bo + Wa a + ba, h1 = relu(z1), h2 = relu(W2 h1 + b2), q = W3 h2 + b3;
+  // loss = mean((q - y)^2)
+  torch::NoGradGuard no_grad;
+  CriticImpl& c = *critic;
+  const double rows = static_cast<double>(b.observation.size(0));
+  const torch::Tensor x =
+      c.observation_gain * torch::asinh((b.observation - c.observation_offset) / c.observation_scale);
+  torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
+  z1.addmm_(b.action, c.action_branch->weight.t()).add_(c.action_branch->bias);
+  const torch::Tensor h1 = at::relu(z1);
+  const torch::Tensor h2 = at::relu(at::addmm(c.l2->bias, h1, c.l2->weight.t()));
+  const torch::Tensor diff = at::addmm(c.l3->bias, h2, c.l3->weight.t()) - y;
+  if (loss != nullptr) *loss = diff.pow(2).mean().item<double>();
+  const torch::Tensor dq = diff * (2.0 / rows);
+  const torch::Tensor dz2 = at::threshold_backward(dq.mm(c.l3->weight), h2, 0);
+  const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
+  const torch::Tensor db1 = dz1.sum(0);
+  // the order of critic->parameters()
+  return {dz1.t().mm(x), db1, dz1.t().mm(b.action), db1, dz2.t().mm(h1), dz2.sum(0), dq.t().mm(h2), dq.sum(0)};
+}
+
+std::vector<torch::Tensor> DdpgAgent::ActorGradients(const Batch& b, double* loss) {
+  // a1 = relu(W1 x + b1), a2 = relu(W2 a1 + b2), pre = W3 a2 + b3, act = tanh(pre);
+  // loss = -mean(Q(x, act)) + penalty mean(pre^2)
+  torch::NoGradGuard no_grad;
+  CriticImpl& c = *critic;
+  ActorImpl& a = *actor;
+  const double rows = static_cast<double>(b.observation.size(0));
+  const torch::Tensor xa =
+      a.observation_gain * torch::asinh((b.observation - a.observation_offset) / a.observation_scale);
+  const torch::Tensor a1 = at::relu(at::addmm(a.l1->bias, xa, a.l1->weight.t()));
+  const torch::Tensor a2 = at::relu(at::addmm(a.l2->bias, a1, a.l2->weight.t()));
+  const torch::Tensor pre = at::addmm(a.l3->bias, a2, a.l3->weight.t());
+  const torch::Tensor act = at::tanh(pre);
+  const torch::Tensor x =
+      c.observation_gain * torch::asinh((b.observation - c.observation_offset) / c.observation_scale);
+  torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
+  z1.addmm_(act, c.action_branch->weight.t()).add_(c.action_branch->bias);
+  const torch::Tensor h1 = at::relu(z1);
+  const torch::Tensor h2 = at::relu(at::addmm(c.l2->bias, h1, c.l2->weight.t()));
+  const double penalty = options_.preactivation_penalty;
+  if (loss != nullptr) {
+    const torch::Tensor q = at::addmm(c.l3->bias, h2, c.l3->weight.t());
+    *loss = -q.mean().item<double>() + (penalty > 0.0 ? penalty * pre.pow(2).mean().item<double>() : 0.0);
+  }
+  // dLoss/dq = -1 / rows on every row
+  const torch::Tensor dh2 = c.l3->weight.expand({b.observation.size(0), c.l3->weight.size(1)}) * (-1.0 / rows);
+  const torch::Tensor dz2 = at::threshold_backward(dh2, h2, 0);
+  const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
+  torch::Tensor dpre = dz1.mm(c.action_branch->weight) * (1.0 - act * act);
+  if (penalty > 0.0) dpre.add_(pre, 2.0 * penalty / static_cast<double>(pre.numel()));
+  const torch::Tensor dy2 = at::threshold_backward(dpre.mm(a.l3->weight), a2, 0);
+  const torch::Tensor dy1 = at::threshold_backward(dy2.mm(a.l2->weight), a1, 0);
+  return {dy1.t().mm(xa), dy1.sum(0), dy2.t().mm(a1), dy2.sum(0), dpre.t().mm(a2), dpre.sum(0)};
+}
+
 UpdateStats DdpgAgent::Update(const Batch& b) {
   UpdateStats stats;
-  torch::Tensor target;
-  {
-    torch::NoGradGuard no_grad;
-    target = b.reward + options_.discount * (1.0 - b.done) *
-                            critic_target->forward(b.next_observation, actor_target->forward(b.next_observation));
-  }
+  const torch::Tensor y = Target(b);
+  std::vector<torch::Tensor> critic_grads = CriticGradients(b, y, &stats.critic_loss);
+  ClipGradients(critic_grads, options_.grad_clip_norm);
+  critic_optimizer->step(critic_grads);
+  // the actor follows the critic just updated
+  std::vector<torch::Tensor> actor_grads = ActorGradients(b, &stats.actor_loss);
+  ClipGradients(actor_grads, options_.grad_clip_norm);
+  actor_optimizer->step(actor_grads);
+  SoftUpdateTargets();
+  return stats;
+}
+
+UpdateStats DdpgAgent::UpdateWithAutograd(const Batch& b) {
+  UpdateStats stats;
+  const torch::Tensor target = Target(b);
   const torch::Tensor critic_loss = torch::mse_loss(critic->forward(b.observation, b.action), target);
   critic_optimizer->zero_grad();
   critic_loss.backward();
@@ -177,14 +271,7 @@ UpdateStats DdpgAgent::Update(const Batch& b) {
     torch::nn::utils::clip_grad_norm_(actor->parameters(), options_.grad_clip_norm);
   }
   actor_optimizer->step();
-  {
-    // soft target updates, all tensors of a network in two multi-tensor calls
-    torch::NoGradGuard no_grad;
-    at::_foreach_mul_(actor_target_params_, 1.0 - options_.tau);
-    at::_foreach_add_(actor_target_params_, actor_params_, options_.tau);
-    at::_foreach_mul_(critic_target_params_, 1.0 - options_.tau);
-    at::_foreach_add_(critic_target_params_, critic_params_, options_.tau);
-  }
+  SoftUpdateTargets();
   stats.critic_loss = critic_loss.item<double>();
   stats.actor_loss = actor_loss.item<double>();
   return stats;

@@ -57,6 +57,8 @@ class FusedAdam {
             double beta2 = 0.999, double eps = 1e-8);
   void zero_grad();
   void step();
+  /// One step with explicitly computed gradients (one per parameter, same shapes).
+  void step(const std::vector<torch::Tensor>& grads);
   std::int64_t steps() const { return step_; }
   void Save(torch::serialize::OutputArchive& archive, const std::string& prefix) const;
   void Load(torch::serialize::InputArchive& archive, const std::string& prefix);
@@ -71,11 +73,24 @@ struct UpdateStats {
   double critic_loss = 0.0, actor_loss = 0.0;
 };
 
+/// Scales gradients to a total norm of at most max_norm (no-op for max_norm <= 0), as
+/// torch::nn::utils::clip_grad_norm_.
+void ClipGradients(std::vector<torch::Tensor>& grads, double max_norm);
+
 class DdpgAgent {
  public:
   DdpgAgent(int observations, int actions, const PolicyScaling& scaling, DdpgOptions options);
-  /// One gradient step of critic and actor, then soft target updates.
+  /// One gradient step of critic and actor, then soft target updates. The gradients are
+  /// written out by hand (the networks are three small layers each): the same arithmetic as
+  /// autograd without its graph bookkeeping, which dominates at these sizes.
   UpdateStats Update(const Batch& batch);
+  /// Hand-written gradients of the critic loss (targets y) and of the actor loss, in the order
+  /// of parameters(); `loss` (optional) receives the loss.
+  std::vector<torch::Tensor> CriticGradients(const Batch& batch, const torch::Tensor& y, double* loss);
+  std::vector<torch::Tensor> ActorGradients(const Batch& batch, double* loss);
+  torch::Tensor Target(const Batch& batch);
+  /// The same step through autograd (the reference the hand-written gradients are tested on).
+  UpdateStats UpdateWithAutograd(const Batch& batch);
   /// Normalised deterministic action for one observation.
   std::vector<double> Act(const std::vector<double>& observation);
   Actor actor{nullptr}, actor_target{nullptr};
@@ -84,6 +99,7 @@ class DdpgAgent {
   const DdpgOptions& options() const { return options_; }
 
  private:
+  void SoftUpdateTargets();
   DdpgOptions options_;
   std::vector<torch::Tensor> actor_params_, actor_target_params_, critic_params_,
       critic_target_params_;

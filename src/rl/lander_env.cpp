@@ -68,6 +68,7 @@ void Validate(const LanderEnvOptions& o) {
   positive(o.max_vertical_speed_ms, "max_vertical_speed_ms");
   positive(o.max_horizontal_speed_ms, "max_horizontal_speed_ms");
   nonneg(o.failure_penalty, "failure_penalty");
+  nonneg(o.step_limit_penalty, "step_limit_penalty");
 }
 
 LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions integrator,
@@ -165,6 +166,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
     r.reward -= o.failure_penalty;
   } else if (steps_ >= o.max_steps) {
     r.end = EpisodeEnd::kStepLimit;
+    r.reward -= o.step_limit_penalty;
   }
   done_ = r.done();
   return r;

@@ -51,6 +51,10 @@ struct LanderEnvOptions {
   double max_vertical_speed_ms = 1.5;
   double max_horizontal_speed_ms = 3.0;
   double failure_penalty = 0.0;      ///< - this when the episode ends out of bounds or failed
+  /// - this when the step limit ends an episode in the air; > 0 also makes the step limit a
+  /// terminal state for learning (otherwise it truncates and bootstraps). Without it a policy
+  /// can skim the ground at a few decimetres until the limit and never pay for a touchdown.
+  double step_limit_penalty = 0.0;
 };
 void Validate(const LanderEnvOptions& options);
 

@@ -495,8 +495,9 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       }
       const StepResult r = envs_[i]->Step(physical);
       for (int j = 0; j < 3; ++j) next_flat[j] = static_cast<float>(r.observation[j]);
-      // a step limit truncates the episode: its value still bootstraps from the next state
-      const bool terminal = r.done() && r.end != EpisodeEnd::kStepLimit;
+      // a step limit truncates the episode (its value still bootstraps from the next state),
+      // unless the task penalises it as a failure
+      const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
       replay_->Add(obs_flat.data() + 3 * k, action_flat.data(), static_cast<float>(r.reward),
                    next_flat.data(), terminal);
       reward[i] += r.reward;

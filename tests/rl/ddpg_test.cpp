@@ -88,6 +88,62 @@ TEST(DdpgTest, CriticLearnsAConstantReturnAndTargetsTrail) {
   EXPECT_FALSE(torch::equal(w, wt));
 }
 
+// The hand-written backward passes against autograd, on the same parameters and batch.
+TEST(DdpgTest, HandWrittenGradientsMatchAutograd) {
+  for (double penalty : {0.0, 0.05}) {
+    DdpgOptions o;
+    o.hidden = 32;
+    o.preactivation_penalty = penalty;
+    torch::manual_seed(7);
+    DdpgAgent agent(3, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}), o);
+    torch::manual_seed(8);
+    const long rows = 64;
+    Batch batch;
+    batch.observation = torch::stack({2575.0 + 300.0 * torch::rand({rows}), -0.05 * torch::rand({rows}),
+                                      1.7 * torch::rand({rows})}, 1).to(torch::kFloat32);
+    batch.action = 2.0 * torch::rand({rows, 2}) - 1.0;
+    batch.reward = -torch::rand({rows, 1});
+    batch.next_observation = batch.observation.clone();
+    batch.done = (torch::rand({rows, 1}) < 0.1).to(torch::kFloat32);
+    const torch::Tensor y = agent.Target(batch);
+    double manual_loss = 0.0;
+    const auto critic_grads = agent.CriticGradients(batch, y, &manual_loss);
+    const torch::Tensor loss = torch::mse_loss(agent.critic->forward(batch.observation, batch.action), y);
+    loss.backward();
+    EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * loss.item<double>());
+    const auto cp = agent.critic->parameters();
+    ASSERT_EQ(cp.size(), critic_grads.size());
+    for (std::size_t i = 0; i < cp.size(); ++i) {
+      const double scale = cp[i].grad().abs().max().item<double>();
+      EXPECT_LT((critic_grads[i].reshape(cp[i].sizes()) - cp[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-9)
+          << "critic parameter " << i;
+    }
+    double manual_actor_loss = 0.0;
+    const auto actor_grads = agent.ActorGradients(batch, &manual_actor_loss);
+    const torch::Tensor pre = agent.actor->PreActivation(batch.observation);
+    const torch::Tensor actor_loss =
+        -agent.critic->forward(batch.observation, torch::tanh(pre)).mean() + penalty * pre.pow(2).mean();
+    actor_loss.backward();
+    EXPECT_NEAR(manual_actor_loss, actor_loss.item<double>(), 1e-6 * std::fabs(actor_loss.item<double>()));
+    const auto ap = agent.actor->parameters();
+    ASSERT_EQ(ap.size(), actor_grads.size());
+    for (std::size_t i = 0; i < ap.size(); ++i) {
+      const double scale = ap[i].grad().abs().max().item<double>();
+      EXPECT_LT((actor_grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
+          << "actor parameter " << i << " penalty " << penalty;
+    }
+  }
+  // clipping: the same scaling as clip_grad_norm_
+  std::vector<torch::Tensor> grads = {torch::full({3}, 2.0), torch::full({2, 2}, -1.0)};
+  std::vector<torch::Tensor> params = {torch::zeros({3}, torch::requires_grad()), torch::zeros({2, 2}, torch::requires_grad())};
+  params[0].mutable_grad() = grads[0].clone();
+  params[1].mutable_grad() = grads[1].clone();
+  ClipGradients(grads, 1.5);
+  torch::nn::utils::clip_grad_norm_(params, 1.5);
+  EXPECT_TRUE(torch::allclose(grads[0], params[0].grad()));
+  EXPECT_TRUE(torch::allclose(grads[1], params[1].grad()));
+}
+
 TEST(DdpgTest, FusedAdamMatchesTorchAdam) {
   torch::manual_seed(4);
   torch::nn::Linear a(5, 3), b(5, 3);
