@@ -185,6 +185,9 @@ int RunTrain(const TrainFlags& f) {
                          {"seed", config.training.seed},
                          {"last_average_reward", trainer.history().empty() ? 0.0 : trainer.history().back().average_reward},
                          {"policy", trainer.policy_path()},
+                         {"best_policy", trainer.best_policy_path()},
+                         {"best_policy_episode", trainer.best_episode()},
+                         {"best_policy_return", trainer.best_return()},
                          {"checkpoint", trainer.checkpoint_path()}};
   summary["config_source"] = config.source;
   WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());
@@ -195,8 +198,10 @@ int RunTrain(const TrainFlags& f) {
   WriteJson(run_dir + "/summary.json", summary);
   PrintSummary("policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")", summary);
   std::cout << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
-            << Duration(trainer.wall_s()) << "\n  wrote " << run_dir
-            << "/{metrics.csv,checkpoint.pt,policy.pt,training_curve.png,trajectory.csv,summary.json,config.toml}\n";
+            << Duration(trainer.wall_s()) << "; best deterministic return " << Fixed(trainer.best_return(), 3)
+            << " at episode " << trainer.best_episode() << " (best_policy.pt)\n  wrote " << run_dir
+            << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,training_curve.png,"
+               "trajectory.csv,summary.json,config.toml}\n";
   return 0;
 }
 

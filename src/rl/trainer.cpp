@@ -260,6 +260,23 @@ void Trainer::ExportPolicy(const std::string& path) {
 }
 
 void Trainer::SaveCheckpoint() {
+  if (evaluated_updates_ != total_updates_) {
+    // the deterministic policy from the nominal start: the best one is kept as best_policy.pt
+    const RolloutResult r = Rollout(nullptr);
+    evaluated_updates_ = total_updates_;
+    const std::string path = setup_.run_dir + "/evaluations.csv";
+    const bool fresh = !std::filesystem::exists(path);
+    std::ofstream out(path, std::ios::app);
+    if (fresh) out << "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_horizontal_ms,flight_time_s\n";
+    out << std::setprecision(10) << episodes_ << ',' << total_steps_ << ',' << r.reward << ',' << ToString(r.end)
+        << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms << ',' << r.flight_time_s << '\n';
+    if (!out) throw std::runtime_error("write to " + path + " failed");
+    if (r.reward > best_return_) {
+      best_return_ = r.reward;
+      best_episode_ = episodes_;
+      ExportPolicy(best_policy_path());
+    }
+  }
   torch::serialize::OutputArchive a;
   a.write("format", torch::tensor({kCheckpointFormat}, torch::kLong));
   a.write("config_toml", c10::IValue(setup_.config_toml));
@@ -291,6 +308,8 @@ void Trainer::SaveCheckpoint() {
   std::ostringstream metrics;
   for (const auto& m : history_) metrics << MetricsCsvRow(m) << '\n';
   a.write("history.metrics_csv", c10::IValue(metrics.str()));
+  a.write("best.return", torch::tensor({best_return_}, torch::kFloat64));
+  a.write("best.episode", torch::tensor({best_episode_, evaluated_updates_}, torch::kLong));
 
   const std::string path = checkpoint_path();
   const std::string tmp = TemporarySibling(path);
@@ -378,6 +397,12 @@ void Trainer::Resume() {
     session_start_ = std::chrono::steady_clock::now();
     c10::IValue metrics;
     a.read("history.metrics_csv", metrics);
+    torch::Tensor best_return, best_episode;
+    a.read("best.return", best_return);
+    a.read("best.episode", best_episode);
+    best_return_ = best_return[0].item<double>();
+    best_episode_ = best_episode[0].item<long>();
+    evaluated_updates_ = best_episode[1].item<long>();
     // the metrics rows up to the checkpoint are the run's history; later rows (written after
     // the checkpoint by a run that was then killed) are dropped
     history_.clear();
@@ -402,6 +427,17 @@ void Trainer::Resume() {
       history_.push_back(m);
     }
     WriteTextAtomic(metrics_path(), text);
+    // evaluations written after the checkpoint are dropped too
+    const std::string evaluations = setup_.run_dir + "/evaluations.csv";
+    if (std::filesystem::exists(evaluations)) {
+      std::ifstream in_eval(evaluations);
+      std::string kept, row;
+      if (std::getline(in_eval, row)) kept = row + "\n";
+      while (std::getline(in_eval, row)) {
+        if (!row.empty() && std::stol(row.substr(0, row.find(','))) <= episodes_) kept += row + "\n";
+      }
+      WriteTextAtomic(evaluations, kept);
+    }
   } catch (const InputError&) {
     throw;
   } catch (const std::exception& e) {

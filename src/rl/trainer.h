@@ -12,6 +12,7 @@
 #include <atomic>
 #include <chrono>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <random>
 #include <string>
@@ -83,6 +84,8 @@ class Trainer {
   /// Trains until a stop rule holds or *interrupt becomes true; checkpoints at the end.
   StopReason Train(const std::atomic<bool>* interrupt, const ProgressCallback& progress);
 
+  /// Checkpoint, policy.pt and the training curve; first a deterministic evaluation flight
+  /// whose return, if the best so far, also exports best_policy.pt (see evaluations.csv).
   void SaveCheckpoint();
   void ExportPolicy(const std::string& path);
   /// Flies the deterministic policy from the nominal start (no spreads, no noise).
@@ -99,6 +102,9 @@ class Trainer {
   std::string checkpoint_path() const { return setup_.run_dir + "/checkpoint.pt"; }
   std::string policy_path() const { return setup_.run_dir + "/policy.pt"; }
   std::string metrics_path() const { return setup_.run_dir + "/metrics.csv"; }
+  std::string best_policy_path() const { return setup_.run_dir + "/best_policy.pt"; }
+  double best_return() const { return best_return_; }
+  long best_episode() const { return best_episode_; }
   /// The JSON metadata stored in exported policies.
   std::string PolicyMetadata() const;
 
@@ -122,6 +128,9 @@ class Trainer {
   double wall_before_s_ = 0.0;  ///< training time of earlier sessions of this run
   std::chrono::steady_clock::time_point session_start_;
   std::vector<EpisodeMetrics> history_;
+  double best_return_ = -std::numeric_limits<double>::infinity();
+  long best_episode_ = -1;
+  long evaluated_updates_ = -1;  ///< the weights last evaluated (by update count)
 };
 
 /// Loads and checks a checkpoint file without a trainer (tests, tools): returns its episodes.

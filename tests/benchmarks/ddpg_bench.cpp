@@ -4,6 +4,8 @@
 #include <benchmark/benchmark.h>
 
 #include "rl/ddpg.h"
+#include "rl/lander_env.h"
+#include "sim/atmosphere.h"
 
 namespace titanrl {
 namespace {
@@ -28,6 +30,47 @@ void BM_DdpgUpdate(benchmark::State& state) {
                                                        benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_DdpgUpdate)->Args({64, 1})->Args({256, 1})->Unit(benchmark::kMicrosecond)->MinTime(3.0);
+
+// Environment steps per second of N landing environments stepped together the way the
+// trainer does it: one batched actor forward for all of them, then one Step each, episodes
+// restarting as they end (default landing task: 10 s intervals shrinking below 1 km).
+void BM_EnvironmentSteps(benchmark::State& state) {
+  torch::set_num_threads(1);
+  torch::manual_seed(0);
+  const long n = state.range(0);
+  auto table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007"));
+  auto model = std::make_shared<const FlightModel>(
+      Planet{}, std::make_shared<const Atmosphere>(table, DensityInterpolation::kLogLinear, 1.0), VehicleParams{});
+  LanderEnvOptions options;
+  std::vector<std::unique_ptr<LanderEnv>> envs;
+  std::vector<Observation> obs;
+  for (long i = 0; i < n; ++i) {
+    envs.push_back(std::make_unique<LanderEnv>(model, IntegratorOptions{}, options));
+    obs.push_back(envs.back()->Reset(i));
+  }
+  DdpgOptions o;
+  DdpgAgent agent(3, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785398, 400.0}), o);
+  std::vector<float> flat(3 * n);
+  long steps = 0;
+  for (auto _ : state) {
+    for (long i = 0; i < n; ++i) {
+      for (int j = 0; j < 3; ++j) flat[3 * i + j] = static_cast<float>(obs[i][j]);
+    }
+    torch::Tensor a;
+    {
+      torch::NoGradGuard no_grad;
+      a = agent.actor->ToPhysical(agent.actor->forward(torch::from_blob(flat.data(), {n, 3}))).contiguous();
+    }
+    const float* p = a.data_ptr<float>();
+    for (long i = 0; i < n; ++i) {
+      const StepResult r = envs[i]->Step({p[2 * i], p[2 * i + 1]});
+      obs[i] = r.done() ? envs[i]->Reset(steps + i) : r.observation;
+    }
+    steps += n;
+  }
+  state.counters["env_steps_per_s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_EnvironmentSteps)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond)->MinTime(3.0);
 
 }  // namespace
 }  // namespace titanrl

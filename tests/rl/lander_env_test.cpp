@@ -84,6 +84,43 @@ TEST(LanderEnvTest, BookStepRewardIsTheIntervalMeanHeatingRate) {
   EXPECT_LT(r.reward, 0.0);
 }
 
+// The default task's terms by hand: the interval heat over 1e9, at touchdown
+// -10 ln(1 + (vz/1.5)^2 + (vx/3)^2) and the bonus only inside the limits.
+TEST(LanderEnvTest, LandingTaskTouchdownTermsByHand) {
+  LanderEnvOptions o;
+  o.initial_altitude_km = 40.0;
+  o.heat_weight = 1.0;
+  o.touchdown_speed_penalty = 10.0;
+  o.soft_landing_bonus = 10.0;
+  for (const double vz_max : {1.5, 1000.0}) {  // a hard landing, then the same judged soft
+    o.max_vertical_speed_ms = vz_max;
+    o.max_horizontal_speed_ms = 2.0 * vz_max;
+    LanderEnv env(Model(), IntegratorOptions{}, o);
+    env.Reset(0);
+    StepResult r;
+    while (!r.done()) r = env.Step({0.7, 400.0});
+    ASSERT_EQ(r.end, EpisodeEnd::kTouchdown);
+    const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
+    const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
+    const bool soft = r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
+                      std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
+    EXPECT_EQ(soft, vz_max > 100.0);
+    EXPECT_NEAR(r.reward, -r.heat / 1e9 - 10.0 * std::log(1.0 + a * a + b * b) + (soft ? 10.0 : 0.0), 1e-12);
+  }
+}
+
+TEST(LanderEnvTest, StepLimitPenaltyEndsAnEpisodeInTheAir) {
+  LanderEnvOptions o;
+  o.max_steps = 3;
+  o.step_limit_penalty = 100.0;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  env.Reset(0);
+  StepResult r;
+  for (int k = 0; k < 3; ++k) r = env.Step({0.2, 0.0});
+  EXPECT_EQ(r.end, EpisodeEnd::kStepLimit);
+  EXPECT_NEAR(r.reward, -100.0, 1e-9);  // no heat term configured
+}
+
 TEST(LanderEnvTest, ActionsAreClippedToTheSpec) {
   LanderEnv a(Model(), IntegratorOptions{}, LanderEnvOptions{}), b(Model(), IntegratorOptions{}, LanderEnvOptions{});
   a.Reset(0);
