@@ -151,7 +151,7 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
   PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false, {}};
   PlotPanel speed{"Speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", true, true, false, {}};
   PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false, {}};
-  PlotPanel heating{"Heating rate", "time (s)", "sqrt(rho) v^3 (sqrt(kg/m^3) (m/s)^3)", "", false, false, false, {}};
+  PlotPanel heating{"Heating rate", "time (s)", "sqrt(rho) v^3 (sqrt(kg/m^3) (m/s)^3, log)", "", false, true, false, {}};
   for (const auto& [rec, name] : {std::pair{p, "policy"}, {b, "baseline"}}) {
     if (rec == nullptr) continue;
     const auto& s = rec->trajectory;
@@ -161,7 +161,9 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
     PlotSeries th = Series(std::string(name) + " thrust", s, t, thrust);
     th.right_axis = true;
     controls.series.push_back(th);
-    heating.series.push_back(Series(name, s, t, heat));
+    PlotSeries hs = Series(name, s, t, heat);
+    for (double& y : hs.y) y = std::max(y, 1e-3);  // log axis
+    heating.series.push_back(hs);
   }
   fig.panels = {altitude, speed, controls, heating};
   WriteFigure(path, fig);
@@ -350,21 +352,38 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
 
     // headline table
     Table headline;
-    headline.header = {"scenario", "contender", "flights", "success rate", "vertical speed (m/s)",
-                       "horizontal speed (m/s)", "total speed (m/s)", "mean heating rate", "heat load",
-                       "flight time (s)"};
+    headline.header = {"scenario", "contender", "flights", "success rate", "vertical speed (m/s, mean)",
+                       "horizontal speed (m/s, mean)", "total speed (m/s, mean)", "mean heating rate (mean)",
+                       "heat load (mean)", "flight time (s, mean)"};
     for (const char* scenario : {"nominal", "dispersed"}) {
       if (!agg.contains(scenario)) continue;
       for (const char* contender : {"policy", "baseline"}) {
         if (!agg[scenario].contains(contender)) continue;
         const nlohmann::json& g = agg[scenario][contender];
-        auto mean = [&](const char* m) { return Num(g["metrics"][m]["mean"].get<double>()); };
+        auto mean = [&](const char* m) { return g["metrics"][m]["mean"].get<double>(); };
         headline.rows.push_back({scenario, kContenderTitle(contender), std::to_string(g["flights"].get<long>()),
-                                 Percent(g["success_rate"].get<double>()), mean("touchdown_vertical_ms"),
-                                 mean("touchdown_horizontal_ms"), mean("touchdown_speed_ms"),
-                                 mean("mean_heating_rate"), mean("heat_load"), mean("flight_time_s")});
+                                 Percent(g["success_rate"].get<double>()), Fixed(mean("touchdown_vertical_ms"), 4),
+                                 Fixed(mean("touchdown_horizontal_ms"), 4), Fixed(mean("touchdown_speed_ms"), 4),
+                                 Num(mean("mean_heating_rate")), Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0)});
       }
     }
+    // findings in words, from the same numbers
+    std::ostringstream findings;
+    for (const char* scenario : {"nominal", "dispersed"}) {
+      if (!agg.contains(scenario) || !agg[scenario].contains("policy") || !agg[scenario].contains("baseline")) continue;
+      const nlohmann::json &p = agg[scenario]["policy"], &b = agg[scenario]["baseline"];
+      auto m = [](const nlohmann::json& g, const char* name) { return g["metrics"][name]["mean"].get<double>(); };
+      findings << "- " << scenario << " (" << p["flights"].get<long>() << (p["flights"].get<long>() == 1 ? " flight" : " cases")
+               << "): the learned policy lands softly in " << Percent(p["success_rate"].get<double>()) << ", the baseline in "
+               << Percent(b["success_rate"].get<double>()) << "; mean touchdown " << Fixed(m(p, "touchdown_vertical_ms"), 3)
+               << " / " << Fixed(m(p, "touchdown_horizontal_ms"), 3) << " m/s (down / along) against "
+               << Fixed(m(b, "touchdown_vertical_ms"), 3) << " / " << Fixed(m(b, "touchdown_horizontal_ms"), 3)
+               << " m/s; heat load " << Num(m(p, "heat_load")) << " against " << Num(m(b, "heat_load")) << " ("
+               << Fixed(m(p, "heat_load") / std::max(1e-300, m(b, "heat_load")), 2) << " x the baseline's).\n";
+    }
+    findings << "- Success is judged on the speeds flown, without tolerance. The baseline is replayed by the ordinary "
+                "simulator, which can differ from the optimizer's own integration by fractions of a mm/s: an optimum "
+                "that sits on a limit can then miss it by that much.\n";
     // distribution tables
     std::vector<std::pair<std::string, Table>> details;
     for (const char* scenario : {"nominal", "dispersed"}) {
@@ -430,7 +449,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     // Markdown
     std::ostringstream md;
     md << "# titanrl evaluation report\n\n" << intro << "\n\n" << limits.str() << "\n\n## Headline\n\n"
-       << headline.Markdown() << "\n";
+       << headline.Markdown() << "\n" << findings.str() << "\n";
     for (const auto& p : plots) md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
     md << "## Distributions\n\n";
     for (const auto& [title, t] : details) md << "### " << title << "\n\n" << t.Markdown() << "\n";
@@ -463,7 +482,12 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
          << "img{max-width:100%;border:1px solid #ddd}figcaption{font-style:italic;margin-bottom:2em}"
          << "pre{background:#f6f6f6;padding:1em;overflow-x:auto}code{background:#f3f3f3}</style></head><body>\n"
          << "<h1>titanrl evaluation report</h1>\n<p>" << md_inline(intro) << "</p>\n<p>" << md_inline(limits.str())
-         << "</p>\n<h2>Headline</h2>\n" << headline.HtmlTable() << "\n";
+         << "</p>\n<h2>Headline</h2>\n" << headline.HtmlTable() << "\n<ul>";
+    {
+      std::istringstream lines(findings.str());
+      for (std::string line; std::getline(lines, line);) html << "<li>" << Html(line.substr(2)) << "</li>";
+    }
+    html << "</ul>\n";
     for (const auto& p : plots) {
       html << "<figure><img alt=\"" << Html(p.first) << "\" src=\"data:image/png;base64,"
            << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>" << Html(p.second)
