@@ -205,10 +205,15 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   std::vector<std::size_t> active;
   std::vector<Observation> batch;
   std::vector<double> actions;
+  // the nominal flight is a batch of its own: a batched forward can differ from a batch of
+  // one in the last bits (BLAS blocking), and the nominal result must not depend on how many
+  // dispersed cases fly beside it
+  for (const bool nominal_group : {true, false}) {
   while (true) {
     active.clear();
     batch.clear();
     for (std::size_t k = 0; k < flights.size(); ++k) {
+      if ((cases[k].scenario == "nominal") != nominal_group) continue;
       if (!flights[k].done) {
         active.push_back(k);
         batch.push_back(flights[k].observation);
@@ -236,6 +241,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
         if (f.recorder) f.record.trajectory = f.recorder->samples();
       }
     });
+  }
   }
   result.policy_wall_s = Seconds(policy_start);
 
