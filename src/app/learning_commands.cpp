@@ -299,8 +299,8 @@ int RunEvaluate(const EvaluateFlags& f) {
       const nlohmann::json& g = agg[scenario][contender];
       std::cout << scenario << " " << contender << ": success " << Fixed(100.0 * g["success_rate"].get<double>(), 1)
                 << " % of " << g["flights"].get<long>() << ", touchdown "
-                << Fixed(g["metrics"]["touchdown_vertical_ms"]["mean"].get<double>(), 3) << " m/s down / "
-                << Fixed(g["metrics"]["touchdown_horizontal_ms"]["mean"].get<double>(), 3)
+                << Fixed(g["metrics"]["touchdown_vertical_ms"]["mean"].get<double>(), 4) << " m/s down / "
+                << Fixed(g["metrics"]["touchdown_horizontal_ms"]["mean"].get<double>(), 4)
                 << " m/s along (mean), mean heating rate " << std::setprecision(6)
                 << g["metrics"]["mean_heating_rate"]["mean"].get<double>() << ", flight "
                 << Fixed(g["metrics"]["flight_time_s"]["mean"].get<double>(), 1) << " s\n";
