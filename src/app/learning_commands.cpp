@@ -170,7 +170,7 @@ int RunTrain(const TrainFlags& f) {
   const SimStatus status = rollout.end == EpisodeEnd::kTouchdown ? SimStatus::kTouchdown
                            : rollout.end == EpisodeEnd::kIntegratorFailure ? SimStatus::kIntegratorFailure
                                                                            : SimStatus::kTimeLimit;
-  nlohmann::json summary = FlightSummary(SimulatorResult(sim, status), 0.0, config.environment.initial_altitude_km);
+  nlohmann::json summary = FlightSummary(ResultOf(sim, status), 0.0, config.environment.initial_altitude_km);
   summary["episode_end"] = ToString(rollout.end);
   summary["episode_reward"] = rollout.reward;
   summary["episode_steps"] = rollout.steps;

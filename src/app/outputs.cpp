@@ -87,19 +87,6 @@ void PrintSummary(const std::string& label, const nlohmann::json& s) {
   }
 }
 
-RunResult SimulatorResult(const Simulator& sim, SimStatus status) {
-  RunResult r;
-  r.status = status;
-  r.message = sim.message();
-  r.t_s = sim.time_s();
-  r.x = sim.state();
-  r.integrals = sim.integrals();
-  r.peaks = sim.peaks();
-  r.steps = sim.steps();
-  r.rhs_evaluations = sim.rhs_evaluations();
-  r.grazing_contact = sim.grazing_contact();
-  return r;
-}
 
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
   const std::string text = ReadTextFile(path, flag);

@@ -25,8 +25,6 @@ nlohmann::json FlightSummary(const RunResult& result, double t0_s, double initia
 void PrintSummary(const std::string& label, const nlohmann::json& summary);
 /// Fixed-point formatting.
 std::string Fixed(double v, int digits);
-/// The RunResult of a simulator's current trajectory.
-RunResult SimulatorResult(const Simulator& sim, SimStatus status);
 
 /// Reads an optimize solution.json (InputError naming `flag` when it is not one).
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);

@@ -371,6 +371,20 @@ ControlLaw MakeConstantLaw(Controls controls) {
   return [controls](double, const State&) { return ControlSegment{controls}; };
 }
 
+RunResult ResultOf(const Simulator& sim, SimStatus status) {
+  RunResult r;
+  r.status = status;
+  r.message = sim.message();
+  r.t_s = sim.time_s();
+  r.x = sim.state();
+  r.integrals = sim.integrals();
+  r.peaks = sim.peaks();
+  r.steps = sim.steps();
+  r.grazing_contact = sim.grazing_contact();
+  r.rhs_evaluations = sim.rhs_evaluations();
+  return r;
+}
+
 RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& law, double t_end_s,
               TrajectoryObserver* observer) {
   const auto start = std::chrono::steady_clock::now();
@@ -398,15 +412,11 @@ RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& la
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
     observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
   }
-  result.status = status;
-  if (result.message.empty()) result.message = sim.message();
-  result.t_s = sim.time_s();
-  result.x = sim.state();
-  result.integrals = sim.integrals();
-  result.peaks = sim.peaks();
-  result.steps = sim.steps();
-  result.grazing_contact = sim.grazing_contact();
-  result.rhs_evaluations = sim.rhs_evaluations();
+  const long control_changes = result.control_changes;
+  const std::string message = result.message;
+  result = ResultOf(sim, status);
+  result.control_changes = control_changes;
+  if (!message.empty()) result.message = message;
   result.wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

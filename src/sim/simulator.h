@@ -199,6 +199,9 @@ struct RunResult {
   double flight_time_s(double t0_s) const { return t_s - t0_s; }
 };
 
+/// The RunResult of the simulator's current trajectory ending with `status` (wall time 0).
+RunResult ResultOf(const Simulator& sim, SimStatus status);
+
 /// Flies from (t0_s, x0) under `law` until touchdown, t_end_s or failure.
 RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& law, double t_end_s,
               TrajectoryObserver* observer = nullptr);

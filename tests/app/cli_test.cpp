@@ -14,21 +14,10 @@
 namespace titanrl {
 namespace {
 
-struct Output {
-  int exit_code;
-  std::string text;  // stdout and stderr
-};
+using Output = testing::CommandOutput;
 
 Output RunTitanrl(const std::string& args) {
-  const std::string command = std::string(TITANRL_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = ::popen(command.c_str(), "r");
-  std::string text;
-  std::array<char, 4096> buffer{};
-  while (pipe != nullptr && std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) {
-    text += buffer.data();
-  }
-  const int status = ::pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
+  return testing::RunCommand(std::string(TITANRL_BINARY) + " " + args);
 }
 
 // A bad input: exit code 2 and exactly one line of error naming the problem.

@@ -14,20 +14,11 @@
 namespace titanrl {
 namespace {
 
-struct Output {
-  int exit_code;
-  std::string text;
-};
+using Output = testing::CommandOutput;
 
 Output RunTitanrl(const std::string& args) {
-  const std::string command = "cd " + std::string(TITANRL_SOURCE_DIR) + " && " +
-                              std::string(TITANRL_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = ::popen(command.c_str(), "r");
-  std::string text;
-  std::array<char, 4096> buffer{};
-  while (pipe != nullptr && std::fgets(buffer.data(), buffer.size(), pipe) != nullptr) text += buffer.data();
-  const int status = ::pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
+  // from the source tree: the configs are named relative to it
+  return testing::RunCommand("cd " + std::string(TITANRL_SOURCE_DIR) + " && " + TITANRL_BINARY + " " + args);
 }
 
 nlohmann::json ReadJson(const std::string& path) {
