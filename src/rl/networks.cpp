@@ -2,7 +2,6 @@
 
 #include <torch/script.h>
 
-#include <filesystem>
 
 #include "util/files.h"
 
@@ -108,15 +107,7 @@ def forward(self, observation: Tensor) -> Tensor:
 def metadata(self) -> str:
     return self.metadata_json
 )JIT");
-  const std::string tmp = TemporarySibling(path);
-  try {
-    m.save(tmp);
-    std::filesystem::rename(tmp, path);
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw;
-  }
+  ReplaceAtomically(path, [&](const std::string& tmp) { m.save(tmp); });
 }
 
 }  // namespace titanrl

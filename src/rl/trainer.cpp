@@ -311,16 +311,7 @@ void Trainer::SaveCheckpoint() {
   a.write("best.return", torch::tensor({best_return_}, torch::kFloat64));
   a.write("best.episode", torch::tensor({best_episode_, evaluated_updates_}, torch::kLong));
 
-  const std::string path = checkpoint_path();
-  const std::string tmp = TemporarySibling(path);
-  try {
-    a.save_to(tmp);
-    std::filesystem::rename(tmp, path);
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(tmp, ec);
-    throw;
-  }
+  ReplaceAtomically(checkpoint_path(), [&](const std::string& tmp) { a.save_to(tmp); });
   ExportPolicy(policy_path());
   WriteTrainingCurve();
 }

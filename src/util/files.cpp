@@ -18,15 +18,19 @@ std::string TemporarySibling(const std::string& path) {
 }
 
 void WriteFileAtomic(const std::string& path, const std::function<void(std::ostream&)>& writer) {
+  ReplaceAtomically(path, [&](const std::string& tmp) {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw std::runtime_error("cannot open " + tmp + " for writing");
+    writer(out);
+    out.flush();
+    if (!out) throw std::runtime_error("write to " + tmp + " failed");
+  });
+}
+
+void ReplaceAtomically(const std::string& path, const std::function<void(const std::string&)>& write) {
   const std::string tmp = TemporarySibling(path);
   try {
-    {
-      std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-      if (!out) throw std::runtime_error("cannot open " + tmp + " for writing");
-      writer(out);
-      out.flush();
-      if (!out) throw std::runtime_error("write to " + tmp + " failed");
-    }
+    write(tmp);
     std::error_code ec;
     std::filesystem::rename(tmp, path, ec);
     if (ec) throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + ec.message());

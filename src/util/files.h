@@ -12,6 +12,10 @@ namespace titanrl {
 /// On any failure the temporary file is removed and the old `path` (if any) is untouched.
 void WriteFileAtomic(const std::string& path, const std::function<void(std::ostream&)>& writer);
 
+/// The same for writers that take a file name (libtorch archives): `write` fills the
+/// temporary path, which then replaces `path`; on failure it is removed.
+void ReplaceAtomically(const std::string& path, const std::function<void(const std::string&)>& write);
+
 /// Writes `text` atomically to `path`.
 void WriteTextAtomic(const std::string& path, const std::string& text);
 
