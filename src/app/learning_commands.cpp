@@ -108,8 +108,11 @@ int RunTrain(const TrainFlags& f) {
     throw InputError(FieldMessage("--run", run_dir,
                                   "already holds a checkpoint; pass --resume to continue it or choose another --run"));
   }
-  if (!f.resume && std::filesystem::exists(run_dir + "/metrics.csv")) {
-    std::filesystem::remove(run_dir + "/metrics.csv");  // a run that never reached a checkpoint
+  if (!f.resume) {  // a run that never reached a checkpoint leaves nothing to keep
+    for (const char* file : {"/metrics.csv", "/evaluations.csv"}) {
+      std::error_code ec;
+      std::filesystem::remove(run_dir + file, ec);
+    }
   }
 
   TrainerSetup setup;

@@ -159,10 +159,4 @@ void Policy::SetThreads(int threads) { at::set_num_threads(threads); }
 
 std::string Policy::LibtorchVersion() { return TORCH_VERSION; }
 
-Policy Policy::Clone() const {
-  Policy p = *this;
-  p.module_ = std::make_shared<Module>(Module{module_->module.clone()});
-  return p;
-}
-
 }  // namespace titanrl

@@ -28,8 +28,6 @@ class Policy {
   static void SetThreads(int threads);
   /// The libtorch version this build links.
   static std::string LibtorchVersion();
-  /// A copy with its own module (for another thread).
-  Policy Clone() const;
 
   std::string path;
   nlohmann::json metadata;
