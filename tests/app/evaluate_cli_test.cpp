@@ -177,6 +177,46 @@ TEST(EvaluateCliTest, ShippedBaselineReplaysToItsSolutionTouchdown) {
   EXPECT_NEAR(b["flight_time_s"].get<double>(), j["touchdown"]["time_s"].get<double>(), 0.01);
 }
 
+// A policy scripted in Python (Debian's python3-torch) follows the same contract and flies.
+TEST(EvaluateCliTest, PolicyScriptedInPythonIsEvaluated) {
+  if (RunCommand("/usr/bin/python3 -c 'import torch'").exit_code != 0) {
+    GTEST_SKIP() << "Debian's python3-torch is not installed";
+  }
+  TempDir dir;
+  const std::string script = dir.Write("constant.py",
+      "import json, sys, torch\n"
+      "class Constant(torch.nn.Module):\n"
+      "    def __init__(self):\n"
+      "        super().__init__()\n"
+      "        self.register_buffer('action', torch.tensor([[0.55, 330.0]]))\n"
+      "        self.meta = json.dumps({'format': 'titanrl-policy', 'actions': [\n"
+      "            {'name': 'alpha_rad', 'low': 0.0, 'high': 0.785398}, {'name': 'thrust_n', 'low': 0.0, 'high': 400.0}]})\n"
+      "    def forward(self, observation: torch.Tensor) -> torch.Tensor:\n"
+      "        return self.action.expand(observation.shape[0], 2).clone()\n"
+      "    @torch.jit.export\n"
+      "    def metadata(self) -> str:\n"
+      "        return self.meta\n"
+      "torch.jit.script(Constant()).save(sys.argv[1])\n");
+  const std::string python_policy = dir.path() + "/python.pt", cpp_policy = dir.path() + "/cpp.pt";
+  const auto made = RunCommand("/usr/bin/python3 " + script + " " + python_policy);
+  ASSERT_EQ(made.exit_code, 0) << made.text;
+  SaveConstantPolicy(cpp_policy, 0.55f, 330.0f, Metadata());
+  const std::string config = dir.Write("eval.toml", kConfig);
+  const std::string baseline = WriteSolution(dir, kConfig);
+  nlohmann::json nominal[2];
+  int k = 0;
+  for (const std::string& policy : {python_policy, cpp_policy}) {
+    const std::string out = dir.path() + "/report" + std::to_string(k);
+    const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + baseline + " --config " +
+                                        config + " --scenarios nominal --plot-format none --out " + out));
+    ASSERT_EQ(run.exit_code, 0) << run.text;
+    nominal[k++] = nlohmann::json::parse(ReadFile(out + "/summary.json"))["nominal"]["policy"];
+  }
+  // the same constant action from Python and from C++: the same flight
+  EXPECT_EQ(nominal[0]["touchdown_vertical_ms"], nominal[1]["touchdown_vertical_ms"]);
+  EXPECT_EQ(nominal[0]["flight_time_s"], nominal[1]["flight_time_s"]);
+}
+
 // exit code 2, one line naming the problem, and no report directory
 void ExpectRejected(const std::string& args, const std::string& out, const std::string& fragment) {
   const auto run = RunCommand(Titanrl("evaluate " + args + " --out " + out));
