@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <csignal>
 #include <filesystem>
 #include <iomanip>
@@ -168,12 +169,17 @@ int RunTrain(const TrainFlags& f) {
 
   // the final deterministic rollout (Figure 15.13)
   TrajectoryRecorder recorder(config.simulation.sample_interval_s);
+  const auto rollout_start = std::chrono::steady_clock::now();
   const RolloutResult rollout = trainer.Rollout(&recorder);
+  const double rollout_wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - rollout_start).count();
   const Simulator& sim = trainer.rollout_simulator();
   const SimStatus status = rollout.end == EpisodeEnd::kTouchdown ? SimStatus::kTouchdown
                            : rollout.end == EpisodeEnd::kIntegratorFailure ? SimStatus::kIntegratorFailure
                                                                            : SimStatus::kTimeLimit;
-  nlohmann::json summary = FlightSummary(ResultOf(sim, status), 0.0, config.environment.initial_altitude_km);
+  RunResult flown = ResultOf(sim, status);
+  flown.wall_time_s = rollout_wall_s;  // policy inference included
+  nlohmann::json summary = FlightSummary(flown, 0.0, config.environment.initial_altitude_km);
   summary["episode_end"] = ToString(rollout.end);
   summary["episode_reward"] = rollout.reward;
   summary["episode_steps"] = rollout.steps;
