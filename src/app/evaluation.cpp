@@ -287,35 +287,26 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
 
 const std::vector<MetricInfo>& FlightMetrics() {
   static const std::vector<MetricInfo> metrics = {
-      {"touchdown_vertical_ms", "m/s", "sink rate at touchdown (positive down); the final state when there was no touchdown"},
-      {"touchdown_horizontal_ms", "m/s", "along-track speed at touchdown"},
-      {"touchdown_speed_ms", "m/s", "total speed at touchdown"},
-      {"flight_time_s", "s", "time from the start to touchdown (or the end of the flight)"},
-      {"heat_load", "sqrt(kg/m^3) (m/s)^3 s", "time integral of the heating-rate indicator sqrt(rho) v^3: what the optimal control minimises"},
-      {"mean_heating_rate", "sqrt(kg/m^3) (m/s)^3", "heat load divided by flight time (the chapter's cost)"},
-      {"peak_heating_rate", "sqrt(kg/m^3) (m/s)^3", "largest heating-rate indicator along the flight"},
-      {"mean_dynamic_pressure_pa", "Pa", "time mean of the dynamic pressure rho v^2 / 2"},
-      {"peak_dynamic_pressure_pa", "Pa", "largest dynamic pressure"},
-      {"peak_stagnation_temperature_k", "K", "largest stagnation temperature"},
-      {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time"},
-      {"alpha_variation_rad", "rad", "control activity: sum of |changes| of the angle of attack"},
+      {"touchdown_vertical_ms", "m/s", "sink rate at touchdown (positive down); the final state when there was no touchdown", &FlightRecord::touchdown_vertical_ms},
+      {"touchdown_horizontal_ms", "m/s", "along-track speed at touchdown", &FlightRecord::touchdown_horizontal_ms},
+      {"touchdown_speed_ms", "m/s", "total speed at touchdown", &FlightRecord::touchdown_speed_ms},
+      {"flight_time_s", "s", "time from the start to touchdown (or the end of the flight)", &FlightRecord::flight_time_s},
+      {"heat_load", "sqrt(kg/m^3) (m/s)^3 s", "time integral of the heating-rate indicator sqrt(rho) v^3: what the optimal control minimises", &FlightRecord::heat_load},
+      {"mean_heating_rate", "sqrt(kg/m^3) (m/s)^3", "heat load divided by flight time (the chapter's cost)", &FlightRecord::mean_heating_rate},
+      {"peak_heating_rate", "sqrt(kg/m^3) (m/s)^3", "largest heating-rate indicator along the flight", &FlightRecord::peak_heating_rate},
+      {"mean_dynamic_pressure_pa", "Pa", "time mean of the dynamic pressure rho v^2 / 2", &FlightRecord::mean_dynamic_pressure_pa},
+      {"peak_dynamic_pressure_pa", "Pa", "largest dynamic pressure", &FlightRecord::peak_dynamic_pressure_pa},
+      {"peak_stagnation_temperature_k", "K", "largest stagnation temperature", &FlightRecord::peak_stagnation_temperature_k},
+      {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time", &FlightRecord::thrust_impulse_ns},
+      {"alpha_variation_rad", "rad", "control activity: sum of |changes| of the angle of attack", &FlightRecord::alpha_variation_rad},
   };
   return metrics;
 }
 
 double MetricValue(const FlightRecord& f, const std::string& name) {
-  if (name == "touchdown_vertical_ms") return f.touchdown_vertical_ms;
-  if (name == "touchdown_horizontal_ms") return f.touchdown_horizontal_ms;
-  if (name == "touchdown_speed_ms") return f.touchdown_speed_ms;
-  if (name == "flight_time_s") return f.flight_time_s;
-  if (name == "heat_load") return f.heat_load;
-  if (name == "mean_heating_rate") return f.mean_heating_rate;
-  if (name == "peak_heating_rate") return f.peak_heating_rate;
-  if (name == "mean_dynamic_pressure_pa") return f.mean_dynamic_pressure_pa;
-  if (name == "peak_dynamic_pressure_pa") return f.peak_dynamic_pressure_pa;
-  if (name == "peak_stagnation_temperature_k") return f.peak_stagnation_temperature_k;
-  if (name == "thrust_impulse_ns") return f.thrust_impulse_ns;
-  if (name == "alpha_variation_rad") return f.alpha_variation_rad;
+  for (const MetricInfo& m : FlightMetrics()) {
+    if (name == m.name) return f.*m.field;
+  }
   throw std::logic_error("unknown metric " + name);
 }
 

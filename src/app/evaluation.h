@@ -80,6 +80,7 @@ struct MetricInfo {
   const char* name;
   const char* unit;
   const char* meaning;
+  double FlightRecord::*field;
 };
 const std::vector<MetricInfo>& FlightMetrics();
 double MetricValue(const FlightRecord& flight, const std::string& name);

@@ -469,7 +469,10 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
       since_checkpoint = 0;
     }
   }
-  SaveCheckpoint();
+  // the end: unless the last round was just saved (a stop inside a round learned since)
+  if (since_checkpoint > 0 || reason == StopReason::kInterrupted || !std::filesystem::exists(checkpoint_path())) {
+    SaveCheckpoint();
+  }
   return reason;
 }
 
