@@ -104,7 +104,10 @@ struct OptimalControlOptions {
     double number;
   };
   std::vector<SolverOption> ipopt_options;
-  bool sensitivity_error_control = false; ///< include sensitivities in CVODES's error test
+  /// Include the sensitivities in the integrator's error test: derivatives accurate to ~1e-7
+  /// instead of ~1e-5 at 1.7x the cost of a gradient, and IPOPT then converges in fewer
+  /// iterations (measured on the default problem: 120 instead of 235, BENCHMARKS.md).
+  bool sensitivity_error_control = true;
   double max_approach_s = 100000.0;  ///< cap on the approach (or the final segment without flare)
   double max_flare_s = 100000.0;     ///< cap on the flare
   double finite_difference_step = 1e-7;  ///< relative forward-difference step

@@ -1,7 +1,7 @@
 #pragma once
 // One constant-control segment of a trajectory and the exact first derivatives of its end
-// with respect to its initial state and its controls: CVODES forward sensitivities
-// (staggered; sensitivity right-hand sides from a central-difference Jacobian of the model). A segment ends after
+// with respect to its initial state and its controls: forward sensitivities integrated with
+// the state by CVODE (right-hand sides from the model's exact Jacobian). A segment ends after
 // a duration, when the altitude falls to a target (the start of a flare), or at ground
 // contact; at a state-dependent end the event-time correction is applied. The optimal-control
 // transcriptions chain these per-segment maps, so a full gradient costs a few simulations
@@ -74,7 +74,8 @@ class SegmentIntegrator {
   IntegratorOptions options_;
   struct Sundials;
   std::unique_ptr<Sundials> sun_;
-  double p_[kSensitivityColumns] = {};  // alpha, thrust, and three dummies for x0 columns
+  Controls controls_;
+  bool sensitivity_error_control_ = false;
   double target_km_ = 0.0;
   bool watch_altitude_ = false;
   std::size_t hint_ = 0;

@@ -197,9 +197,15 @@ Atmosphere::Atmosphere(std::shared_ptr<const AtmosphereTable> table, DensityInte
 }
 
 AtmosphereSample Atmosphere::At(double altitude_km, std::size_t* hint) const {
+  return At(altitude_km, hint, nullptr);
+}
+
+AtmosphereSample Atmosphere::At(double altitude_km, std::size_t* hint,
+                                AtmosphereSlopes* slopes) const {
   const AtmosphereTable& t = *table_;
   const std::size_t n = t.altitude_km_.size();
   AtmosphereSample s;
+  AtmosphereSlopes d;  // zero below the table
   if (!(altitude_km > t.altitude_km_[0])) {  // below the table (or NaN input): surface values
     s.density_kgm3 = t.density_kgm3_[0];
     s.temperature_k = t.temperature_k_[0];
@@ -209,17 +215,28 @@ AtmosphereSample Atmosphere::At(double altitude_km, std::size_t* hint) const {
         t.density_kgm3_[n - 1] * std::exp(-(altitude_km - t.altitude_km_[n - 1]) / t.top_scale_height_km_);
     s.temperature_k = t.temperature_k_[n - 1];
     s.speed_of_sound_ms = t.speed_of_sound_ms_[n - 1];
+    d.density_kgm3_per_km = -s.density_kgm3 / t.top_scale_height_km_;
   } else {
     const std::size_t i = t.Locate(altitude_km, hint != nullptr ? *hint : 0);
     if (hint != nullptr) *hint = i;
     const double dh = altitude_km - t.altitude_km_[i];
-    s.density_kgm3 = mode_ == DensityInterpolation::kLogLinear
-                         ? std::exp(t.log_density_[i] + t.log_density_slope_[i] * dh)
-                         : t.density_kgm3_[i] + t.density_slope_[i] * dh;
+    if (mode_ == DensityInterpolation::kLogLinear) {
+      s.density_kgm3 = std::exp(t.log_density_[i] + t.log_density_slope_[i] * dh);
+      d.density_kgm3_per_km = s.density_kgm3 * t.log_density_slope_[i];
+    } else {
+      s.density_kgm3 = t.density_kgm3_[i] + t.density_slope_[i] * dh;
+      d.density_kgm3_per_km = t.density_slope_[i];
+    }
     s.temperature_k = t.temperature_k_[i] + t.temperature_slope_[i] * dh;
     s.speed_of_sound_ms = t.speed_of_sound_ms_[i] + t.sound_slope_[i] * dh;
+    d.temperature_k_per_km = t.temperature_slope_[i];
+    d.speed_of_sound_ms_per_km = t.sound_slope_[i];
   }
   s.density_kgm3 *= density_scale_;
+  if (slopes != nullptr) {
+    d.density_kgm3_per_km *= density_scale_;
+    *slopes = d;
+  }
   return s;
 }
 

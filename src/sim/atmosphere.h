@@ -19,6 +19,13 @@ struct AtmosphereSample {
   double speed_of_sound_ms = 0.0;
 };
 
+/// Altitude derivatives of the interpolant (per km), one-sided (upward) at table nodes.
+struct AtmosphereSlopes {
+  double density_kgm3_per_km = 0.0;
+  double temperature_k_per_km = 0.0;
+  double speed_of_sound_ms_per_km = 0.0;
+};
+
 /// How density is interpolated between table nodes.
 enum class DensityInterpolation {
   kLogLinear,  ///< log(density) linear in altitude (exact on exponential profiles); default
@@ -89,6 +96,9 @@ class Atmosphere {
   /// Density, temperature and speed of sound at altitude_km. `hint` (may be null) caches the
   /// table interval between calls so that a trajectory does no repeated searches.
   AtmosphereSample At(double altitude_km, std::size_t* hint = nullptr) const;
+
+  /// The same, plus the altitude derivatives of the three columns (for exact Jacobians).
+  AtmosphereSample At(double altitude_km, std::size_t* hint, AtmosphereSlopes* slopes) const;
 
   /// Density scale height H = -rho / (d rho / dh) of the interpolant at altitude_km (km).
   double ScaleHeightKm(double altitude_km) const;

@@ -152,4 +152,103 @@ void FlightModel::Derivatives(const double* x, const Controls& u, double* dx, Fl
   dx[2] = -x[1] * x[2] / r + force_n[1] * to_kms2;
 }
 
+bool FlightModel::Jacobian(const double* x, const Controls& u,
+                           double jac[kJacobianRows][kJacobianColumns], std::size_t* hint) const {
+  if (vehicle_.hypersonic.enabled) return false;
+  enum { kH, kUr, kUt, kAlpha, kThrust };
+  for (int i = 0; i < kJacobianRows; ++i) {
+    for (int c = 0; c < kJacobianColumns; ++c) jac[i][c] = 0.0;
+  }
+  AtmosphereSlopes slope;
+  const AtmosphereSample air = atmosphere_->At(x[0], hint, &slope);
+  const double ur = x[1], ut = x[2];
+  const double v = std::sqrt(ur * ur + ut * ut);  // km/s
+  const double ca = std::cos(u.alpha_rad), sa = std::sin(u.alpha_rad);
+  // force derivatives d(F_r, F_t)/d(h, ur, ut, alpha, thrust), N per unit
+  double dfr[kJacobianColumns] = {}, dft[kJacobianColumns] = {};
+  // thrust along b = (ur_hat ca + sigma ut_hat sa, ut_hat ca - sigma ur_hat sa)
+  const double sigma = vehicle_.thrust_direction == ThrustDirection::kBodyAxis ? 1.0 : -1.0;
+  double ur_hat = 0.0, ut_hat = 1.0;
+  if (v >= kMinSpeedKms) {
+    ur_hat = ur / v;
+    ut_hat = ut / v;
+    // speeds: M = 1000 v / a; aerodynamic force = P v (-cd ur + cl ut, -cd ut - cl ur) with
+    // P = 0.5 rho S 1e6 (N per (km/s)^2), which is q S (-cd u_hat + cl n_hat)
+    const double s = vehicle_.wetted_area_m2;
+    const double p = 0.5e6 * air.density_kgm3 * s;
+    const double dp_dh = 0.5e6 * slope.density_kgm3_per_km * s;
+    const double mach = 1000.0 * v / air.speed_of_sound_ms;
+    const double dmach[3] = {-mach * slope.speed_of_sound_ms_per_km / air.speed_of_sound_ms,
+                             1000.0 * ur_hat / air.speed_of_sound_ms,
+                             1000.0 * ut_hat / air.speed_of_sound_ms};
+    double k = k0_, dk_dmach = 0.0;
+    if (mach >= 1.0) {
+      const double root = std::sqrt(mach * mach + 16.0 * k0_ * k0_ * mach - 1.0);
+      k = 0.25 * root;
+      dk_dmach = (2.0 * mach + 16.0 * k0_ * k0_) / (8.0 * root);
+    }
+    const double cl = vehicle_.cl_alpha_per_rad * u.alpha_rad;
+    const double cd = vehicle_.cd0 + k * cl * cl;
+    const double ar = -cd * ur + cl * ut, at = -cd * ut - cl * ur;  // force / (P v)
+    const double dv[3] = {0.0, ur_hat, ut_hat};
+    for (int c = kH; c <= kUt; ++c) {
+      const double dcd = dk_dmach * dmach[c] * cl * cl;
+      const double dp = c == kH ? dp_dh : 0.0;
+      double dar = -dcd * ur, dat = -dcd * ut;
+      if (c == kUr) {
+        dar -= cd;
+        dat -= cl;
+      } else if (c == kUt) {
+        dar += cl;
+        dat -= cd;
+      }
+      dfr[c] = dp * v * ar + p * dv[c] * ar + p * v * dar;
+      dft[c] = dp * v * at + p * dv[c] * at + p * v * dat;
+    }
+    const double dcl = vehicle_.cl_alpha_per_rad, dcd = 2.0 * k * cl * dcl;
+    dfr[kAlpha] = p * v * (-dcd * ur + dcl * ut);
+    dft[kAlpha] = p * v * (-dcd * ut - dcl * ur);
+    // the thrust direction turns with the velocity: d(u_hat)/d(ur, ut)
+    const double v3 = v * v * v;
+    const double dur_hat[2] = {ut * ut / v3, -ur * ut / v3};
+    const double dut_hat[2] = {-ur * ut / v3, ur * ur / v3};
+    for (int j = 0; j < 2; ++j) {
+      dfr[kUr + j] += u.thrust_n * (dur_hat[j] * ca + sigma * dut_hat[j] * sa);
+      dft[kUr + j] += u.thrust_n * (dut_hat[j] * ca - sigma * dur_hat[j] * sa);
+    }
+    // integrands: heating sqrt(rho) (1000 v)^3, q = 0.5 rho (1000 v)^2, T0 = T (1 + c M^2)
+    const double heat = std::sqrt(air.density_kgm3) * 1e9 * v * v * v;
+    const double q = 0.5e6 * air.density_kgm3 * v * v;
+    const double c0 = 0.5 * kRecoveryFactor * (kGamma - 1.0);
+    jac[3][kH] = 0.5 * heat * slope.density_kgm3_per_km / air.density_kgm3;
+    jac[4][kH] = q * slope.density_kgm3_per_km / air.density_kgm3;
+    jac[5][kH] = slope.temperature_k_per_km * (1.0 + c0 * mach * mach) +
+                 air.temperature_k * 2.0 * c0 * mach * dmach[0];
+    for (int c = kUr; c <= kUt; ++c) {
+      jac[3][c] = 3.0 * heat * dv[c] / v;
+      jac[4][c] = 2.0 * q * dv[c] / v;
+      jac[5][c] = air.temperature_k * 2.0 * c0 * mach * dmach[c];
+    }
+  } else {
+    jac[5][kH] = slope.temperature_k_per_km;
+  }
+  dfr[kAlpha] += u.thrust_n * (-ur_hat * sa + sigma * ut_hat * ca);
+  dft[kAlpha] += u.thrust_n * (-ut_hat * sa - sigma * ur_hat * ca);
+  dfr[kThrust] = ur_hat * ca + sigma * ut_hat * sa;
+  dft[kThrust] = ut_hat * ca - sigma * ur_hat * sa;
+  const double r = planet_.radius_km + x[0];
+  const double to_kms2 = 1.0 / (1000.0 * vehicle_.mass_kg);
+  jac[0][kUr] = 1.0;
+  for (int c = 0; c < kJacobianColumns; ++c) {
+    jac[1][c] = dfr[c] * to_kms2;
+    jac[2][c] = dft[c] * to_kms2;
+  }
+  jac[1][kH] += -ut * ut / (r * r) + 2.0 * planet_.mu_km3_s2 / (r * r * r);
+  jac[1][kUt] += 2.0 * ut / r;
+  jac[2][kH] += ur * ut / (r * r);
+  jac[2][kUr] += -ut / r;
+  jac[2][kUt] += -ur / r;
+  return true;
+}
+
 }  // namespace titanrl

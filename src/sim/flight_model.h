@@ -88,6 +88,18 @@ class FlightModel {
   void Derivatives(const double* x, const Controls& u, double* dx, FlightPoint* point,
                    std::size_t* hint) const;
 
+  /// Columns of Jacobian().
+  static constexpr int kJacobianColumns = 5;  ///< h, ur, ut, alpha, thrust
+  /// Rows: h_dot, ur_dot, ut_dot, heating rate, dynamic pressure, stagnation temperature.
+  static constexpr int kJacobianRows = 6;
+
+  /// Exact derivatives of the state derivative and of the three integrands (rows) with
+  /// respect to h km, ur km/s, ut km/s, alpha rad and thrust N (columns), at state x.
+  /// The atmosphere's derivative is one-sided at table nodes. Returns false (and leaves
+  /// `jacobian` untouched) when the hypersonic blend is enabled: callers difference then.
+  bool Jacobian(const double* x, const Controls& u, double jacobian[kJacobianRows][kJacobianColumns],
+                std::size_t* hint) const;
+
   /// Aerodynamic and thrust force in N, radial and tangential components, at state x.
   void Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
               std::size_t* hint) const;

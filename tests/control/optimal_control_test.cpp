@@ -17,14 +17,13 @@ std::shared_ptr<const FlightModel> Model() {
 }
 
 // Every gradient and Jacobian entry of the exact derivatives against central differences.
-// The sensitivities run at rtol 1e-9 with sensitivity error control (difference-quotient
-// sensitivity right-hand sides cannot go much tighter); the differences run at rtol 1e-13 so
-// that integration noise stays far below the difference step.
+// The sensitivities run at rtol 1e-11 with sensitivity error control; the differences run at
+// rtol 1e-13 so that integration noise stays far below the difference step.
 void CheckGradients(OptimalControlOptions options) {
   IntegratorOptions sens;
-  sens.rtol = 1e-9;
-  sens.atol_altitude_km = 1e-10;
-  sens.atol_speed_kms = 1e-10;
+  sens.rtol = 1e-11;
+  sens.atol_altitude_km = 1e-12;
+  sens.atol_speed_kms = 1e-12;
   IntegratorOptions fine;
   fine.rtol = 1e-13;
   fine.atol_altitude_km = 1e-14;
@@ -52,13 +51,15 @@ void CheckGradients(OptimalControlOptions options) {
                              : n;
   for (int j = 0; j < n; ++j) {
     // node states (multiple shooting) and the horizon scale move whole segments smoothly:
-    // larger steps, above the integration noise
+    // larger steps, above the integration noise, and one more Richardson level against the
+    // larger truncation error (touchdown speeds are strongly nonlinear in the node states)
     const bool smooth = j >= first_node || j == exact.horizon_index();
-    const double h = (smooth ? 1e-2 : 1e-5) * exact.typical_step()[j];
-    std::vector<double> d_obj(2), gp, gm;
-    std::vector<std::vector<double>> d_g(2, std::vector<double>(m));
-    for (int level = 0; level < 2; ++level) {
-      const double step = level == 0 ? h : 0.5 * h;
+    const double h = (smooth ? 3e-2 : 1e-5) * exact.typical_step()[j];
+    const int levels = smooth ? 3 : 2;
+    std::vector<double> d_obj(levels), gp, gm;
+    std::vector<std::vector<double>> d_g(levels, std::vector<double>(m));
+    for (int level = 0; level < levels; ++level) {
+      const double step = h / static_cast<double>(1 << level);
       std::vector<double> xp = x, xm = x;
       xp[j] += step;
       xm[j] -= step;
@@ -66,8 +67,20 @@ void CheckGradients(OptimalControlOptions options) {
       d_obj[level] = (fp - fm) / (2.0 * step);
       for (int i = 0; i < m; ++i) d_g[level][i] = (gp[i] - gm[i]) / (2.0 * step);
     }
-    fd_grad[j] = (4.0 * d_obj[1] - d_obj[0]) / 3.0;
-    for (int i = 0; i < m; ++i) fd_jac[i * n + j] = (4.0 * d_g[1][i] - d_g[0][i]) / 3.0;
+    // Richardson: central differences have errors in h^2, h^4, ...
+    auto extrapolate = [levels](std::vector<double> d) {
+      double factor = 4.0;
+      for (int round = 1; round < levels; ++round, factor *= 4.0) {
+        for (int k = 0; k + round < levels; ++k) d[k] = (factor * d[k + 1] - d[k]) / (factor - 1.0);
+      }
+      return d[0];
+    };
+    fd_grad[j] = extrapolate(d_obj);
+    for (int i = 0; i < m; ++i) {
+      std::vector<double> column(levels);
+      for (int level = 0; level < levels; ++level) column[level] = d_g[level][i];
+      fd_jac[i * n + j] = extrapolate(column);
+    }
   }
   // an entry counts as significant above 1e-2 of its row's largest entry (and above 1e-6
   // constraint units per unit of the variable): there the relative error must stay below

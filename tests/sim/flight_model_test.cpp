@@ -117,6 +117,76 @@ TEST(FlightModelTest, HypersonicBlendIsNewtonianAtHighMachAndPolarAtLow) {
   EXPECT_LT(f_on[1], 0.0);
 }
 
+// The exact Jacobian against central differences of Derivatives and the integrands, at
+// states between table nodes (where the interpolant is smooth), sub- and supersonic, with both
+// thrust directions and both density interpolations.
+TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
+  struct Case {
+    double x[3];
+    Controls u;
+    ThrustDirection direction;
+    DensityInterpolation mode;
+  };
+  const Case cases[] = {
+      {{301.3, -0.002, 1.73}, {0.3, 250.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
+      {{40.7, -0.05, 0.6}, {0.7, 400.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
+      {{0.0123, -0.0015, 0.003}, {0.5, 380.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
+      {{12.3, 0.01, 0.25}, {0.2, 100.0}, ThrustDirection::kBookCode, DensityInterpolation::kLinear},
+      {{1502.0, -0.3, 1.2}, {0.0, 0.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
+  };
+  for (const Case& k : cases) {
+    VehicleParams vehicle;
+    vehicle.thrust_direction = k.direction;
+    const FlightModel m(Planet{},
+                        std::make_shared<const Atmosphere>(
+                            std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+                            k.mode),
+                        vehicle);
+    auto rows = [&](const double* x, const Controls& u, double* out) {
+      FlightPoint p;
+      m.Derivatives(x, u, out, &p, nullptr);
+      out[3] = p.heating_rate;
+      out[4] = p.dynamic_pressure_pa;
+      out[5] = p.stagnation_temperature_k;
+    };
+    double jac[6][5];
+    ASSERT_TRUE(m.Jacobian(k.x, k.u, jac, nullptr));
+    // steps well inside the local scales: altitude, speed, alpha and thrust
+    const double speed = std::hypot(k.x[1], k.x[2]);
+    const double typical[5] = {1e-3 * std::min(1.0, std::max(k.x[0], 1e-3)), 1e-5 * speed,
+                               1e-5 * speed, 1e-4, 1e-2};
+    for (int c = 0; c < 5; ++c) {
+      double xp[3] = {k.x[0], k.x[1], k.x[2]}, xm[3] = {k.x[0], k.x[1], k.x[2]};
+      Controls up = k.u, um = k.u;
+      const double step = typical[c];
+      if (c < 3) {
+        xp[c] += step;
+        xm[c] -= step;
+      } else if (c == 3) {
+        up.alpha_rad += step;
+        um.alpha_rad -= step;
+      } else {
+        up.thrust_n += step;
+        um.thrust_n -= step;
+      }
+      double fp[6], fm[6];
+      rows(xp, up, fp);
+      rows(xm, um, fm);
+      for (int i = 0; i < 6; ++i) {
+        const double difference = (fp[i] - fm[i]) / (2.0 * step);
+        const double tolerance = 1e-6 * std::fabs(difference) + 1e-12 * (std::fabs(fp[i]) + 1e-9) / step;
+        EXPECT_NEAR(jac[i][c], difference, tolerance)
+            << "row " << i << " column " << c << " at h " << k.x[0] << " km";
+      }
+    }
+  }
+  VehicleParams hypersonic;
+  hypersonic.hypersonic.enabled = true;
+  double jac[6][5];
+  const double x[3] = {100.0, 0.0, 1.0};
+  EXPECT_FALSE(Model(hypersonic).Jacobian(x, Controls{}, jac, nullptr));
+}
+
 TEST(FlightModelTest, ValidationNamesTheField) {
   VehicleParams v;
   v.mass_kg = -5.0;
