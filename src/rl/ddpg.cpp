@@ -77,13 +77,48 @@ std::vector<double> OrnsteinUhlenbeck::Sample(std::mt19937_64& rng) {
   return state;
 }
 
+namespace {
+// Views of `flat` with the shapes of `like`, in order.
+std::vector<torch::Tensor> ViewsLike(const torch::Tensor& flat, const std::vector<torch::Tensor>& like) {
+  std::vector<torch::Tensor> views;
+  std::int64_t offset = 0;
+  for (const auto& t : like) {
+    views.push_back(flat.narrow(0, offset, t.numel()).view(t.sizes()));
+    offset += t.numel();
+  }
+  return views;
+}
+}  // namespace
+
+torch::Tensor FlattenParameters(const std::vector<torch::Tensor>& parameters) {
+  torch::NoGradGuard no_grad;
+  std::int64_t total = 0;
+  for (const auto& p : parameters) total += p.numel();
+  torch::Tensor flat = torch::empty({total}, parameters.at(0).options().requires_grad(false));
+  std::int64_t offset = 0;
+  for (torch::Tensor p : parameters) {  // a handle: set_ changes the module's tensor itself
+    const std::int64_t n = p.numel();
+    flat.narrow(0, offset, n).copy_(p.reshape({-1}));
+    const std::vector<std::int64_t> sizes = p.sizes().vec();
+    std::vector<std::int64_t> strides(sizes.size(), 1);
+    for (int i = static_cast<int>(sizes.size()) - 2; i >= 0; --i) strides[i] = strides[i + 1] * sizes[i + 1];
+    p.set_(flat.storage(), offset, sizes, strides);
+    offset += n;
+  }
+  return flat;
+}
+
 FusedAdam::FusedAdam(std::vector<torch::Tensor> parameters, double lr, double beta1, double beta2,
                      double eps)
     : params_(std::move(parameters)), lr_(lr), beta1_(beta1), beta2_(beta2), eps_(eps) {
-  for (const auto& p : params_) {
-    m_.push_back(torch::zeros_like(p));
-    v_.push_back(torch::zeros_like(p));
-  }
+  flat_ = FlattenParameters(params_);
+  flat_m_ = torch::zeros_like(flat_);
+  flat_v_ = torch::zeros_like(flat_);
+  flat_grad_ = torch::zeros_like(flat_);
+  denom_ = torch::empty_like(flat_);
+  m_ = ViewsLike(flat_m_, params_);
+  v_ = ViewsLike(flat_v_, params_);
+  grad_views_ = ViewsLike(flat_grad_, params_);
 }
 
 void FusedAdam::zero_grad() {
@@ -93,25 +128,37 @@ void FusedAdam::zero_grad() {
 }
 
 void FusedAdam::step() {
-  std::vector<torch::Tensor> grads;
-  grads.reserve(params_.size());
-  for (const auto& p : params_) grads.push_back(p.grad());
-  step(grads);
+  torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < params_.size(); ++i) {
+    const torch::Tensor& g = params_[i].grad();
+    if (g.defined()) {
+      grad_views_[i].copy_(g);
+    } else {
+      grad_views_[i].zero_();
+    }
+  }
+  StepWithGradientBuffer();
 }
 
 void FusedAdam::step(const std::vector<torch::Tensor>& grads) {
   torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < params_.size(); ++i) grad_views_[i].copy_(grads.at(i).view(params_[i].sizes()));
+  StepWithGradientBuffer();
+}
+
+void FusedAdam::StepWithGradientBuffer() {
+  torch::NoGradGuard no_grad;
   ++step_;
   const double c1 = 1.0 - std::pow(beta1_, static_cast<double>(step_));
   const double c2 = 1.0 - std::pow(beta2_, static_cast<double>(step_));
-  at::_foreach_mul_(m_, beta1_);
-  at::_foreach_add_(m_, grads, 1.0 - beta1_);
-  at::_foreach_mul_(v_, beta2_);
-  at::_foreach_addcmul_(v_, grads, grads, 1.0 - beta2_);
-  std::vector<torch::Tensor> denom = at::_foreach_sqrt(v_);
-  at::_foreach_div_(denom, std::sqrt(c2));
-  at::_foreach_add_(denom, eps_);
-  at::_foreach_addcdiv_(params_, m_, denom, -lr_ / c1);
+  flat_m_.mul_(beta1_);
+  flat_m_.add_(flat_grad_, 1.0 - beta1_);
+  flat_v_.mul_(beta2_);
+  flat_v_.addcmul_(flat_grad_, flat_grad_, 1.0 - beta2_);
+  at::sqrt_out(denom_, flat_v_);
+  denom_.div_(std::sqrt(c2));
+  denom_.add_(eps_);
+  flat_.addcdiv_(flat_m_, denom_, -lr_ / c1);
 }
 
 void FusedAdam::Save(torch::serialize::OutputArchive& a, const std::string& prefix) const {
@@ -144,27 +191,45 @@ DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling
   critic_target = Critic(observations, actions, options.hidden, scaling);
   HardUpdate(*actor_target, *actor);
   HardUpdate(*critic_target, *critic);
-  actor_params_ = actor->parameters();
-  actor_target_params_ = actor_target->parameters();
-  critic_params_ = critic->parameters();
-  critic_target_params_ = critic_target->parameters();
-  actor_optimizer = std::make_unique<FusedAdam>(actor_params_, options.actor_lr);
-  critic_optimizer = std::make_unique<FusedAdam>(critic_params_, options.critic_lr);
+  actor_optimizer = std::make_unique<FusedAdam>(actor->parameters(), options.actor_lr);
+  critic_optimizer = std::make_unique<FusedAdam>(critic->parameters(), options.critic_lr);
+  actor_flat_ = actor_optimizer->flat_parameters();
+  critic_flat_ = critic_optimizer->flat_parameters();
+  actor_target_flat_ = FlattenParameters(actor_target->parameters());
+  critic_target_flat_ = FlattenParameters(critic_target->parameters());
+}
+
+// All four networks are built from one PolicyScaling (and checkpoints restore the same
+// buffers), so the scaled observation of a batch is computed once, with the actor's buffers.
+torch::Tensor DdpgAgent::ScaledObservation(const torch::Tensor& observation) const {
+  const ActorImpl& a = *actor;
+  return a.observation_gain * torch::asinh((observation - a.observation_offset) / a.observation_scale);
 }
 
 torch::Tensor DdpgAgent::Target(const Batch& b) {
   torch::NoGradGuard no_grad;
-  return b.reward + options_.discount * (1.0 - b.done) *
-                        critic_target->forward(b.next_observation, actor_target->forward(b.next_observation));
+  return TargetScaled(ScaledObservation(b.next_observation), b);
+}
+
+// The target networks' forward passes as their modules compute them (Linear is addmm).
+torch::Tensor DdpgAgent::TargetScaled(const torch::Tensor& xn, const Batch& b) {
+  torch::NoGradGuard no_grad;
+  ActorImpl& a = *actor_target;
+  CriticImpl& c = *critic_target;
+  const torch::Tensor a1 = (at::addmm(a.l1->bias, xn, a.l1->weight.t())).relu_();
+  const torch::Tensor a2 = (at::addmm(a.l2->bias, a1, a.l2->weight.t())).relu_();
+  const torch::Tensor act = (at::addmm(a.l3->bias, a2, a.l3->weight.t())).tanh_();
+  const torch::Tensor h1 = (at::addmm(c.observation_branch->bias, xn, c.observation_branch->weight.t()) +
+                                     at::addmm(c.action_branch->bias, act, c.action_branch->weight.t())).relu_();
+  const torch::Tensor h2 = (at::addmm(c.l2->bias, h1, c.l2->weight.t())).relu_();
+  const torch::Tensor q = at::addmm(c.l3->bias, h2, c.l3->weight.t());
+  return b.reward + options_.discount * (1.0 - b.done) * q;
 }
 
 void DdpgAgent::SoftUpdateTargets() {
-  // all tensors of a network in two multi-tensor calls
   torch::NoGradGuard no_grad;
-  at::_foreach_mul_(actor_target_params_, 1.0 - options_.tau);
-  at::_foreach_add_(actor_target_params_, actor_params_, options_.tau);
-  at::_foreach_mul_(critic_target_params_, 1.0 - options_.tau);
-  at::_foreach_add_(critic_target_params_, critic_params_, options_.tau);
+  actor_target_flat_.mul_(1.0 - options_.tau).add_(actor_flat_, options_.tau);
+  critic_target_flat_.mul_(1.0 - options_.tau).add_(critic_flat_, options_.tau);
 }
 
 // Scales gradients to a total norm of at most max_norm (torch::nn::utils::clip_grad_norm_).
@@ -176,73 +241,96 @@ void ClipGradients(std::vector<torch::Tensor>& grads, double max_norm) {
   if (coefficient < 1.0) at::_foreach_mul_(grads, coefficient);
 }
 
-std::vector<torch::Tensor> DdpgAgent::CriticGradients(const Batch& b, const torch::Tensor& y, double* loss) {
+const std::vector<torch::Tensor>& DdpgAgent::CriticGradients(const Batch& b, const torch::Tensor& y,
+                                                             double* loss) {
+  torch::NoGradGuard no_grad;
+  return CriticGradientsScaled(ScaledObservation(b.observation), b, y, loss);
+}
+
+const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(const torch::Tensor& x, const Batch& b,
+                                                                   const torch::Tensor& y, double* loss) {
   // z1 = Wo x + bo + Wa a + ba, h1 = relu(z1), h2 = relu(W2 h1 + b2), q = W3 h2 + b3;
   // loss = mean((q - y)^2)
   torch::NoGradGuard no_grad;
   CriticImpl& c = *critic;
   const double rows = static_cast<double>(b.observation.size(0));
-  const torch::Tensor x =
-      c.observation_gain * torch::asinh((b.observation - c.observation_offset) / c.observation_scale);
   torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
   z1.addmm_(b.action, c.action_branch->weight.t()).add_(c.action_branch->bias);
-  const torch::Tensor h1 = at::relu(z1);
-  const torch::Tensor h2 = at::relu(at::addmm(c.l2->bias, h1, c.l2->weight.t()));
+  const torch::Tensor h1 = (z1).relu_();
+  const torch::Tensor h2 = (at::addmm(c.l2->bias, h1, c.l2->weight.t())).relu_();
   const torch::Tensor diff = at::addmm(c.l3->bias, h2, c.l3->weight.t()) - y;
   if (loss != nullptr) *loss = diff.pow(2).mean().item<double>();
   const torch::Tensor dq = diff * (2.0 / rows);
   const torch::Tensor dz2 = at::threshold_backward(dq.mm(c.l3->weight), h2, 0);
   const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
-  const torch::Tensor db1 = dz1.sum(0);
-  // the order of critic->parameters()
-  return {dz1.t().mm(x), db1, dz1.t().mm(b.action), db1, dz2.t().mm(h1), dz2.sum(0), dq.t().mm(h2), dq.sum(0)};
+  // into the optimizer's buffer, in the order of critic->parameters()
+  std::vector<torch::Tensor>& g = critic_optimizer->gradient_views();
+  at::mm_out(g[0], dz1.t(), x);
+  at::sum_out(g[1], dz1, {0});
+  at::mm_out(g[2], dz1.t(), b.action);
+  g[3].copy_(g[1]);
+  at::mm_out(g[4], dz2.t(), h1);
+  at::sum_out(g[5], dz2, {0});
+  at::mm_out(g[6], dq.t(), h2);
+  at::sum_out(g[7], dq, {0});
+  return g;
 }
 
-std::vector<torch::Tensor> DdpgAgent::ActorGradients(const Batch& b, double* loss) {
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, double* loss) {
+  torch::NoGradGuard no_grad;
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss);
+}
+
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::Tensor& x, double* loss) {
   // a1 = relu(W1 x + b1), a2 = relu(W2 a1 + b2), pre = W3 a2 + b3, act = tanh(pre);
   // loss = -mean(Q(x, act)) + penalty mean(pre^2)
   torch::NoGradGuard no_grad;
   CriticImpl& c = *critic;
   ActorImpl& a = *actor;
-  const double rows = static_cast<double>(b.observation.size(0));
-  const torch::Tensor xa =
-      a.observation_gain * torch::asinh((b.observation - a.observation_offset) / a.observation_scale);
-  const torch::Tensor a1 = at::relu(at::addmm(a.l1->bias, xa, a.l1->weight.t()));
-  const torch::Tensor a2 = at::relu(at::addmm(a.l2->bias, a1, a.l2->weight.t()));
+  const std::int64_t rows = x.size(0);
+  const torch::Tensor a1 = (at::addmm(a.l1->bias, x, a.l1->weight.t())).relu_();
+  const torch::Tensor a2 = (at::addmm(a.l2->bias, a1, a.l2->weight.t())).relu_();
   const torch::Tensor pre = at::addmm(a.l3->bias, a2, a.l3->weight.t());
   const torch::Tensor act = at::tanh(pre);
-  const torch::Tensor x =
-      c.observation_gain * torch::asinh((b.observation - c.observation_offset) / c.observation_scale);
   torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
   z1.addmm_(act, c.action_branch->weight.t()).add_(c.action_branch->bias);
-  const torch::Tensor h1 = at::relu(z1);
-  const torch::Tensor h2 = at::relu(at::addmm(c.l2->bias, h1, c.l2->weight.t()));
+  const torch::Tensor h1 = (z1).relu_();
+  const torch::Tensor h2 = (at::addmm(c.l2->bias, h1, c.l2->weight.t())).relu_();
   const double penalty = options_.preactivation_penalty;
   if (loss != nullptr) {
     const torch::Tensor q = at::addmm(c.l3->bias, h2, c.l3->weight.t());
     *loss = -q.mean().item<double>() + (penalty > 0.0 ? penalty * pre.pow(2).mean().item<double>() : 0.0);
   }
   // dLoss/dq = -1 / rows on every row
-  const torch::Tensor dh2 = c.l3->weight.expand({b.observation.size(0), c.l3->weight.size(1)}) * (-1.0 / rows);
+  const torch::Tensor dh2 = c.l3->weight.expand({rows, c.l3->weight.size(1)}) * (-1.0 / static_cast<double>(rows));
   const torch::Tensor dz2 = at::threshold_backward(dh2, h2, 0);
   const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
   torch::Tensor dpre = dz1.mm(c.action_branch->weight) * (1.0 - act * act);
   if (penalty > 0.0) dpre.add_(pre, 2.0 * penalty / static_cast<double>(pre.numel()));
   const torch::Tensor dy2 = at::threshold_backward(dpre.mm(a.l3->weight), a2, 0);
   const torch::Tensor dy1 = at::threshold_backward(dy2.mm(a.l2->weight), a1, 0);
-  return {dy1.t().mm(xa), dy1.sum(0), dy2.t().mm(a1), dy2.sum(0), dpre.t().mm(a2), dpre.sum(0)};
+  std::vector<torch::Tensor>& g = actor_optimizer->gradient_views();
+  at::mm_out(g[0], dy1.t(), x);
+  at::sum_out(g[1], dy1, {0});
+  at::mm_out(g[2], dy2.t(), a1);
+  at::sum_out(g[3], dy2, {0});
+  at::mm_out(g[4], dpre.t(), a2);
+  at::sum_out(g[5], dpre, {0});
+  return g;
 }
 
 UpdateStats DdpgAgent::Update(const Batch& b) {
+  torch::NoGradGuard no_grad;
   UpdateStats stats;
-  const torch::Tensor y = Target(b);
-  std::vector<torch::Tensor> critic_grads = CriticGradients(b, y, &stats.critic_loss);
+  const torch::Tensor x = ScaledObservation(b.observation);
+  const torch::Tensor y = TargetScaled(ScaledObservation(b.next_observation), b);
+  std::vector<torch::Tensor> critic_grads = CriticGradientsScaled(x, b, y, &stats.critic_loss);
   ClipGradients(critic_grads, options_.grad_clip_norm);
-  critic_optimizer->step(critic_grads);
+  critic_optimizer->StepWithGradientBuffer();
   // the actor follows the critic just updated
-  std::vector<torch::Tensor> actor_grads = ActorGradients(b, &stats.actor_loss);
+  std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss);
   ClipGradients(actor_grads, options_.grad_clip_norm);
-  actor_optimizer->step(actor_grads);
+  actor_optimizer->StepWithGradientBuffer();
   SoftUpdateTargets();
   return stats;
 }

@@ -47,24 +47,38 @@ struct OrnsteinUhlenbeck {
   std::vector<double> Sample(std::mt19937_64& rng);
 };
 
-/// Adam (Kingma & Ba) over a parameter list with ATen's multi-tensor (_foreach) kernels: the
-/// same arithmetic as torch::optim::Adam (bias-corrected, eps outside the square root), in a
-/// handful of calls per step instead of a dozen per parameter, which for the chapter's small
-/// networks is most of the update's cost.
+/// Moves `parameters` into one contiguous float buffer, which it returns: each parameter
+/// becomes a view of its slice (same tensor object, so the modules that own them see no
+/// change). Optimizer steps and soft updates then cost a few calls on one tensor instead of
+/// a few calls per parameter, which for the chapter's small networks is most of their cost.
+torch::Tensor FlattenParameters(const std::vector<torch::Tensor>& parameters);
+
+/// Adam (Kingma & Ba) over a parameter list flattened into one buffer (FlattenParameters):
+/// the same arithmetic as torch::optim::Adam (bias-corrected, eps outside the square root)
+/// in eight tensor calls per step. Gradients are read from a flat buffer of the same layout,
+/// which callers can write directly (gradient_views()).
 class FusedAdam {
  public:
   FusedAdam(std::vector<torch::Tensor> parameters, double lr, double beta1 = 0.9,
             double beta2 = 0.999, double eps = 1e-8);
   void zero_grad();
+  /// One step with the parameters' autograd gradients.
   void step();
   /// One step with explicitly computed gradients (one per parameter, same shapes).
   void step(const std::vector<torch::Tensor>& grads);
+  /// One step with the gradients already in gradient_views().
+  void StepWithGradientBuffer();
+  /// Views of the flat gradient buffer, one per parameter, in order and shape.
+  std::vector<torch::Tensor>& gradient_views() { return grad_views_; }
+  /// The flat parameter buffer (the parameters are views of it).
+  const torch::Tensor& flat_parameters() const { return flat_; }
   std::int64_t steps() const { return step_; }
   void Save(torch::serialize::OutputArchive& archive, const std::string& prefix) const;
   void Load(torch::serialize::InputArchive& archive, const std::string& prefix);
 
  private:
-  std::vector<torch::Tensor> params_, m_, v_;
+  std::vector<torch::Tensor> params_, m_, v_, grad_views_;  // views of the flat buffers
+  torch::Tensor flat_, flat_m_, flat_v_, flat_grad_, denom_;
   double lr_, beta1_, beta2_, eps_;
   std::int64_t step_ = 0;
 };
@@ -85,9 +99,10 @@ class DdpgAgent {
   /// autograd without its graph bookkeeping, which dominates at these sizes.
   UpdateStats Update(const Batch& batch);
   /// Hand-written gradients of the critic loss (targets y) and of the actor loss, in the order
-  /// of parameters(); `loss` (optional) receives the loss.
-  std::vector<torch::Tensor> CriticGradients(const Batch& batch, const torch::Tensor& y, double* loss);
-  std::vector<torch::Tensor> ActorGradients(const Batch& batch, double* loss);
+  /// of parameters(), written into the optimizers' gradient buffers (the returned views);
+  /// `loss` (optional) receives the loss.
+  const std::vector<torch::Tensor>& CriticGradients(const Batch& batch, const torch::Tensor& y, double* loss);
+  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, double* loss);
   torch::Tensor Target(const Batch& batch);
   /// The same step through autograd (the reference the hand-written gradients are tested on).
   UpdateStats UpdateWithAutograd(const Batch& batch);
@@ -100,9 +115,14 @@ class DdpgAgent {
 
  private:
   void SoftUpdateTargets();
+  /// The observation scaling the networks share (they are built from one PolicyScaling).
+  torch::Tensor ScaledObservation(const torch::Tensor& observation) const;
+  const std::vector<torch::Tensor>& CriticGradientsScaled(const torch::Tensor& x, const Batch& batch,
+                                                          const torch::Tensor& y, double* loss);
+  const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss);
+  torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch);
   DdpgOptions options_;
-  std::vector<torch::Tensor> actor_params_, actor_target_params_, critic_params_,
-      critic_target_params_;
+  torch::Tensor actor_flat_, actor_target_flat_, critic_flat_, critic_target_flat_;
 };
 
 }  // namespace titanrl
