@@ -377,17 +377,33 @@ const OptimalLandingProblem::Evaluation& OptimalLandingProblem::Evaluate(
     const std::vector<double>& x, bool derivatives) {
   if (x == cached_x_ && (cached_derivatives_ || !derivatives)) return cached_;
   Evaluation e;
-  if (!derivatives || options_.gradients == GradientMethod::kExact) {
-    EvaluateExact(x, derivatives, &e);
-    ++(derivatives ? gradient_evaluations_ : value_evaluations_);
-    if (derivatives && !e.ok) {
-      // the sensitivities failed where the values did not (their corrector can stall on a
-      // wild trial trajectory): difference this one point rather than stop the solver
-      Evaluation values;
-      EvaluateExact(x, false, &values);
-      if (values.ok) {
+  if (!derivatives) {
+    EvaluateExact(x, false, &e);
+    ++value_evaluations_;
+  } else if (options_.gradients == GradientMethod::kExact) {
+    // The values always come from the values-only integration, the derivatives from the
+    // sensitivity run: with sensitivity error control the two take different steps, and their
+    // touchdown speeds differ by integration error (~1e-5 m/s). Values that depended on
+    // whether a gradient was asked for would let the solver accept a point on one set and be
+    // judged on the other.
+    if (x == cached_x_) {
+      e = cached_;
+    } else {
+      EvaluateExact(x, false, &e);
+      ++value_evaluations_;
+    }
+    if (e.ok) {
+      Evaluation d;
+      EvaluateExact(x, true, &d);
+      ++gradient_evaluations_;
+      if (d.ok) {
+        e.gradient = std::move(d.gradient);
+        e.jacobian = std::move(d.jacobian);
+      } else {
+        // the sensitivities failed where the values did not (their corrector can stall on a
+        // wild trial trajectory): difference this one point rather than stop the solver
         ++sensitivity_fallbacks_;
-        e = DifferenceAt(x, std::move(values));
+        e = DifferenceAt(x, std::move(e));
       }
     }
   } else {
