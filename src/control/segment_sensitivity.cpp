@@ -21,7 +21,6 @@ SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, 
 }
 
 namespace {
-constexpr double kSqrt2 = 1.4142135623730951;
 constexpr int kValues = 6;                                       // z
 constexpr int kAugmented = kValues * (1 + kSensitivityColumns);  // z and dz/d(column)
 // scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1 km/s
@@ -117,18 +116,18 @@ struct SegmentCallbacks {
     auto* self = static_cast<SegmentIntegrator*>(data);
     const double* x = N_VGetArrayPointer(y);
     double* w = N_VGetArrayPointer(ewt);
-    const IntegratorOptions& o = self->options_;
-    const double atol[3] = {o.atol_altitude_km, o.atol_speed_kms, o.atol_speed_kms};
     const sunindextype n = N_VGetLength(y);
     for (sunindextype i = 0; i < n; ++i) w[i] = 0.0;
-    for (int i = 0; i < 3; ++i) w[i] = kSqrt2 / (o.rtol * std::fabs(x[i]) + atol[i]);
+    FlightStateErrorWeights(self->options_, x, w);
     if (n == kAugmented && self->sensitivity_error_control_) {
       for (int c = 0; c < kSensitivityColumns; ++c) {
+        // CVODES's estimated sensitivity weights: scale * w(scale * s)
         const double scale = kColumnScale[c];
-        for (int i = 0; i < 3; ++i) {
-          const double s = x[kValues * (1 + c) + i];
-          w[kValues * (1 + c) + i] = scale * kSqrt2 / (o.rtol * std::fabs(scale * s) + atol[i]);
-        }
+        const double* column = x + kValues * (1 + c);
+        const double scaled[3] = {scale * column[0], scale * column[1], scale * column[2]};
+        double* wc = w + kValues * (1 + c);
+        FlightStateErrorWeights(self->options_, scaled, wc);
+        for (int i = 0; i < 3; ++i) wc[i] *= scale;
       }
     }
     return 0;

@@ -39,6 +39,13 @@ void Validate(const IntegratorOptions& o) {
           o.max_step_s, "must be finite and >= 0 (0 = unlimited)");
 }
 
+void FlightStateErrorWeights(const IntegratorOptions& o, const double* x, double* w) {
+  constexpr double kSqrt2 = 1.4142135623730951;
+  w[0] = kSqrt2 / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
+  w[1] = kSqrt2 / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
+  w[2] = kSqrt2 / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
+}
+
 State CircularOrbit(const FlightModel& model, double altitude_km) {
   Require(std::isfinite(altitude_km) && altitude_km >= 0.0, "initial altitude_km", altitude_km,
           "must be finite and >= 0");
@@ -121,13 +128,8 @@ struct SimulatorCallbacks {
   // as CVODES quadratures without error control, at half the vector-operation overhead.
   static int ErrorWeights(N_Vector y, N_Vector ewt, void* user_data) {
     auto* sim = static_cast<Simulator*>(user_data);
-    const double* x = N_VGetArrayPointer(y);
     double* w = N_VGetArrayPointer(ewt);
-    const IntegratorOptions& o = sim->options_;
-    constexpr double kSqrt2 = 1.4142135623730951;
-    w[0] = kSqrt2 / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
-    w[1] = kSqrt2 / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
-    w[2] = kSqrt2 / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
+    FlightStateErrorWeights(sim->options_, N_VGetArrayPointer(y), w);
     w[3] = w[4] = w[5] = 0.0;
     return 0;
   }

@@ -34,6 +34,11 @@ struct IntegratorOptions {
 };
 void Validate(const IntegratorOptions& options);
 
+/// CVODE error weights of the three flight states h, ur, ut at x, written to w[0..2]:
+/// sqrt(2) / (rtol |x_i| + atol_i). The integrals appended to the state get zero weight, and
+/// the sqrt(2) keeps the WRMS norm over six components equal to that of the three states.
+void FlightStateErrorWeights(const IntegratorOptions& options, const double* x, double* w);
+
 /// State x = [altitude km, ur km/s, ut km/s].
 using State = std::array<double, 3>;
 
