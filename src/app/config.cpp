@@ -319,6 +319,7 @@ void ReadModel(Section& root, Config& c) {
   oc.Read("max_approach_s", q.max_approach_s);
   oc.Read("max_flare_s", q.max_flare_s);
   oc.Read("finite_difference_step", q.finite_difference_step);
+  oc.Read("threads", q.threads);
   oc.Finish({"ipopt"});
   ReadLearning(root, c);
   if (const toml::node* node = root_table_for_ipopt(root, "optimal_control")) {
@@ -484,7 +485,8 @@ std::string ToToml(const Config& c) {
       << "\nlbfgs_initial_hessian = " << q.lbfgs_initial_hessian
       << "\nsensitivity_error_control = " << b(q.sensitivity_error_control)
       << "\nmax_approach_s = " << q.max_approach_s << "\nmax_flare_s = " << q.max_flare_s
-      << "\nfinite_difference_step = " << q.finite_difference_step << "\n";
+      << "\nfinite_difference_step = " << q.finite_difference_step
+      << "\nthreads = " << q.threads << "\n";
   const LanderEnvOptions& e = c.environment;
   out << "\n[environment]\ninitial_altitude_km = " << e.initial_altitude_km
       << "\ninitial_altitude_spread_km = " << e.initial_altitude_spread_km

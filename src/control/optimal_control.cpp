@@ -9,6 +9,7 @@
 #include <limits>
 #include <map>
 #include <nlopt.hpp>
+#include <thread>
 
 #include "util/error.h"
 
@@ -144,6 +145,7 @@ void Validate(const OptimalControlOptions& o) {
   Require(std::isfinite(o.finite_difference_step) && o.finite_difference_step > 0.0 &&
               o.finite_difference_step < 0.1,
           p + "finite_difference_step", o.finite_difference_step, "must be in (0, 0.1)");
+  Require(o.threads >= 1 && o.threads <= 64, p + "threads", o.threads, "must be in [1, 64]");
 }
 
 std::vector<double> GridWeights(TimeGrid grid, int count, double factor) {
@@ -180,6 +182,10 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
     : model_(std::move(model)), options_(std::move(options)), integrator_(model_, integrator) {
   Validate(options_);
   integrator_.SetSensitivityErrorControl(options_.sensitivity_error_control);
+  for (int t = 1; t < options_.threads; ++t) {
+    helpers_.push_back(std::make_unique<SegmentIntegrator>(model_, integrator));
+    helpers_.back()->SetSensitivityErrorControl(options_.sensitivity_error_control);
+  }
   const OptimalControlOptions& o = options_;
   const int N = o.segments;
   const bool book = o.terminal == TerminalCondition::kBook;
@@ -394,7 +400,7 @@ const OptimalLandingProblem::Evaluation& OptimalLandingProblem::Evaluate(
     }
     if (e.ok) {
       Evaluation d;
-      EvaluateExact(x, true, &d);
+      EvaluateExact(x, true, &d, &e.segment_starts);
       ++gradient_evaluations_;
       if (d.ok) {
         e.gradient = std::move(d.gradient);
@@ -441,8 +447,24 @@ OptimalLandingProblem::Evaluation OptimalLandingProblem::DifferenceAt(const std:
   return e;
 }
 
+OptimalLandingProblem::SegmentArgs OptimalLandingProblem::ArgsOf(const std::vector<double>& x, int k,
+                                                                 int grid_index) const {
+  SegmentArgs a;
+  a.u = SegmentControls(x, k);
+  if (kinds_[k] == Kind::kGridded) {
+    a.duration_s = HorizonScale(x) * grid_s_[grid_index];
+  } else if (kinds_[k] == Kind::kApproach) {
+    a.end = SegmentEnd::kAltitude;
+  } else {
+    a.end = SegmentEnd::kGround;
+  }
+  // an approach or flare that never reaches its event (controls that cruise) stops here
+  a.cap_s = kinds_[k] == Kind::kLast && index_flare_ >= 0 ? options_.max_flare_s : options_.max_approach_s;
+  return a;
+}
+
 void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool derivatives,
-                                          Evaluation* e) {
+                                          Evaluation* e, const std::vector<State>* starts) {
   const OptimalControlOptions& o = options_;
   const int N = o.segments;
   const int n = n_;
@@ -450,6 +472,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   e->ok = false;
   e->g.clear();
   e->segments.clear();
+  e->segment_starts.clear();
   if (derivatives) {
     e->gradient.assign(n, 0.0);
     e->jacobian.assign(static_cast<std::size_t>(m_) * n, 0.0);
@@ -459,7 +482,6 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     e->g.push_back(value);
     if (derivatives) grad_g.push_back(grad != nullptr ? *grad : Row(n, 0.0));
   };
-  const double scale = HorizonScale(x);
   const double flare_km = FlareAltitudeM(x) / 1000.0;
 
   State xs = x0_;
@@ -481,6 +503,30 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   std::vector<Row> peak_grads;
   int grid_index = 0;
 
+  // sensitivity runs of all segments at once, from the values run's start states
+  std::vector<SegmentResult> parallel;
+  if (derivatives && starts != nullptr && static_cast<int>(starts->size()) == N) {
+    parallel.resize(N);
+    std::vector<SegmentArgs> args;
+    for (int k = 0, g = 0; k < N; ++k) {
+      args.push_back(ArgsOf(x, k, g));
+      if (kinds_[k] == Kind::kGridded) ++g;
+    }
+    const int workers = 1 + static_cast<int>(helpers_.size());
+    auto work = [&](int worker) {
+      SegmentIntegrator& integrator = worker == 0 ? integrator_ : *helpers_[worker - 1];
+      for (int k = worker; k < N; k += workers) {
+        const SegmentArgs& a = args[k];
+        parallel[k] = integrator.Run((*starts)[k], a.u, a.end, a.duration_s, flare_km, a.cap_s, true);
+      }
+    };
+    std::vector<std::thread> pool;
+    for (int w = 1; w < workers; ++w) pool.emplace_back(work, w);
+    work(0);
+    for (auto& t : pool) t.join();
+    simulations_ += N;
+  }
+
   for (int k = 0; k < N; ++k) {
     // start state: the previous end, or a node (multiple shooting)
     if (k > 0 && index_nodes_ >= 0) {
@@ -493,22 +539,14 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
         }
       }
     }
-    const Controls u = SegmentControls(x, k);
-    SegmentEnd end = SegmentEnd::kDuration;
-    double duration = 0.0;
-    if (kinds_[k] == Kind::kGridded) {
-      duration = scale * grid_s_[grid_index];
-    } else if (kinds_[k] == Kind::kApproach) {
-      end = SegmentEnd::kAltitude;
-    } else {
-      end = SegmentEnd::kGround;
-    }
+    const SegmentArgs a = ArgsOf(x, k, grid_index);
+    const Controls u = a.u;
     if (k == N - 1 && derivatives) last_start = Ds;
-    // an approach or flare that never reaches its event (controls that cruise) stops here
-    const double cap_s = kinds_[k] == Kind::kLast && index_flare_ >= 0 ? o.max_flare_s
-                                                                      : o.max_approach_s;
-    const SegmentResult r = integrator_.Run(xs, u, end, duration, flare_km, cap_s, derivatives);
-    ++simulations_;
+    e->segment_starts.push_back(xs);
+    const SegmentResult r = parallel.empty()
+                                ? integrator_.Run(xs, u, a.end, a.duration_s, flare_km, a.cap_s, derivatives)
+                                : std::move(parallel[k]);
+    if (parallel.empty()) ++simulations_;
     if (!r.ok) {
       e->message = "segment " + std::to_string(k) + ": " + r.message;
       return;

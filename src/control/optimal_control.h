@@ -113,6 +113,9 @@ struct OptimalControlOptions {
   double max_approach_s = 100000.0;  ///< cap on the approach (or the final segment without flare)
   double max_flare_s = 100000.0;     ///< cap on the flare
   double finite_difference_step = 1e-7;  ///< relative forward-difference step
+  /// Threads for the sensitivity runs of a gradient: the segments are integrated in parallel
+  /// from the start states of the values run (results do not depend on the count).
+  int threads = 2;
 };
 void Validate(const OptimalControlOptions& options);
 
@@ -201,6 +204,7 @@ class OptimalLandingProblem {
     std::vector<SolutionSegment> segments;
     bool touchdown = false;
     double touchdown_time_s = 0.0, vertical_speed_ms = 0.0, horizontal_speed_ms = 0.0;
+    std::vector<State> segment_starts;  ///< the state each segment started from
   };
   /// Values (and, with derivatives, gradient and Jacobian: exact or by forward differences
   /// as configured). Cached on x.
@@ -221,13 +225,23 @@ class OptimalLandingProblem {
 
  private:
   enum class Kind { kGridded, kApproach, kLast };
-  void EvaluateExact(const std::vector<double>& x, bool derivatives, Evaluation* e);
+  /// With derivatives and `starts` (the values run's segment_starts), the segments'
+  /// sensitivity runs start from those states and run in parallel (options.threads).
+  void EvaluateExact(const std::vector<double>& x, bool derivatives, Evaluation* e,
+                     const std::vector<State>* starts = nullptr);
+  struct SegmentArgs {
+    Controls u;
+    SegmentEnd end = SegmentEnd::kDuration;
+    double duration_s = 0.0, cap_s = 0.0;
+  };
+  SegmentArgs ArgsOf(const std::vector<double>& x, int k, int grid_index) const;
   Evaluation DifferenceAt(const std::vector<double>& x, Evaluation values);
   Controls SegmentControls(const std::vector<double>& x, int k) const;
 
   std::shared_ptr<const FlightModel> model_;
   OptimalControlOptions options_;
   SegmentIntegrator integrator_;
+  std::vector<std::unique_ptr<SegmentIntegrator>> helpers_;  ///< one per extra thread
   int n_ = 0, m_ = 0, n_controls_ = 0;
   int index_scale_ = -1, index_flare_ = -1, index_peak_ = -1, index_nodes_ = -1;
   std::vector<Kind> kinds_;

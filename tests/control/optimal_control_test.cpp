@@ -157,6 +157,27 @@ TEST(OptimalControlTest, GradientsBookFormulation) {
   CheckGradients(o);
 }
 
+// The sensitivity runs of a gradient go in parallel from the values run's start states: the
+// numbers must not depend on the thread count.
+TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
+  for (Transcription transcription : {Transcription::kSingleShooting, Transcription::kMultipleShooting}) {
+    OptimalControlOptions one = Small(), three = Small();
+    one.transcription = three.transcription = transcription;
+    one.threads = 1;
+    three.threads = 3;
+    OptimalLandingProblem a(Model(), IntegratorOptions{}, one), b(Model(), IntegratorOptions{}, three);
+    const std::vector<double> x = a.InitialPoint();
+    b.InitialPoint();
+    const auto ea = a.Evaluate(x, true);
+    const auto eb = b.Evaluate(x, true);
+    ASSERT_TRUE(ea.ok && eb.ok) << ea.message << eb.message;
+    EXPECT_EQ(ea.g, eb.g);
+    EXPECT_EQ(ea.gradient, eb.gradient);
+    EXPECT_EQ(ea.jacobian, eb.jacobian);
+    EXPECT_EQ(a.simulations(), b.simulations());
+  }
+}
+
 TEST(OptimalControlTest, ExponentialGridMatchesTheBook) {
   const std::vector<double> w = GridWeights(TimeGrid::kExponential, 5, 4.0);
   double sum = 0.0;
@@ -188,6 +209,9 @@ TEST(OptimalControlTest, BadOptionsNameTheField) {
   o = {};
   o.thrust_min_n = 500.0;
   EXPECT_NE(error(o).find("optimal_control.thrust_min_n = 500: must be <= thrust_max_n"), std::string::npos);
+  o = {};
+  o.threads = 0;
+  EXPECT_EQ(error(o), "optimal_control.threads = 0: must be in [1, 64]");
   EXPECT_THROW(ParseCostKind("fuel", "optimal_control.cost"), InputError);
   try {
     ParseCostKind("fuel", "optimal_control.cost");
