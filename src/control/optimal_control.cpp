@@ -503,15 +503,15 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   std::vector<Row> peak_grads;
   int grid_index = 0;
 
+  std::vector<SegmentArgs> args;  // controls, end and duration of each segment
+  for (int k = 0, g = 0; k < N; ++k) {
+    args.push_back(ArgsOf(x, k, g));
+    if (kinds_[k] == Kind::kGridded) ++g;
+  }
   // sensitivity runs of all segments at once, from the values run's start states
   std::vector<SegmentResult> parallel;
   if (derivatives && starts != nullptr && static_cast<int>(starts->size()) == N) {
     parallel.resize(N);
-    std::vector<SegmentArgs> args;
-    for (int k = 0, g = 0; k < N; ++k) {
-      args.push_back(ArgsOf(x, k, g));
-      if (kinds_[k] == Kind::kGridded) ++g;
-    }
     const int workers = 1 + static_cast<int>(helpers_.size());
     auto work = [&](int worker) {
       SegmentIntegrator& integrator = worker == 0 ? integrator_ : *helpers_[worker - 1];
@@ -539,7 +539,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
         }
       }
     }
-    const SegmentArgs a = ArgsOf(x, k, grid_index);
+    const SegmentArgs& a = args[k];
     const Controls u = a.u;
     if (k == N - 1 && derivatives) last_start = Ds;
     e->segment_starts.push_back(xs);
