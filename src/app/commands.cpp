@@ -80,7 +80,9 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_no
   cmd->add_option("--sample-interval-s", f.sample_interval_s,
                   "trajectory.csv sample spacing, s (config simulation.sample_interval_s)");
   cmd->add_option("--rtol", f.rtol, "integrator relative tolerance (config integrator.rtol)");
-  cmd->add_option("--method", f.method, "integrator: adams (default) or bdf");
+  cmd->add_option("--method", f.method,
+                 "integrator: adams (CVODES, default), bdf (CVODES) or erk (ARKODE explicit "
+                 "Runge-Kutta, Dormand-Prince 5(4): fastest with frequent control changes)");
   cmd->add_option("--table", f.table, "atmosphere table name or CSV path");
   cmd->add_option("--out", f.out_dir, "output directory (created)")->required();
   cmd->add_option("--plot-format", f.plot_format, "plot image format: png or svg, or none")

@@ -1,5 +1,6 @@
 #include "sim/simulator.h"
 
+#include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
@@ -13,18 +14,23 @@
 
 #include "util/error.h"
 
-#include <algorithm>
-
 namespace titanrl {
 
 IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field) {
   if (text == "adams") return IntegratorMethod::kAdams;
   if (text == "bdf") return IntegratorMethod::kBdf;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"adams\" or \"bdf\""));
+  if (text == "erk") return IntegratorMethod::kErk;
+  throw InputError(
+      FieldMessage(field, "\"" + text + "\"", "must be \"adams\", \"bdf\" or \"erk\""));
 }
 
 std::string ToString(IntegratorMethod method) {
-  return method == IntegratorMethod::kAdams ? "adams" : "bdf";
+  switch (method) {
+    case IntegratorMethod::kAdams: return "adams";
+    case IntegratorMethod::kBdf: return "bdf";
+    case IntegratorMethod::kErk: return "erk";
+  }
+  return "unknown";
 }
 
 void Validate(const IntegratorOptions& o) {
@@ -80,16 +86,76 @@ void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
 }
 
 // SUNDIALS objects owned by one simulator, created once.
+// CVODES (adams, bdf) or ARKODE's ERKStep (erk) behind one set of calls; the return flags of
+// the two packages agree (success 0, stop time 1, root 2, too much work -1).
 struct Simulator::Sundials {
   SUNContext ctx = nullptr;
   void* cvode = nullptr;
+  void* erk = nullptr;
   // y = [h, ur, ut, heat integral, q integral, T0 integral]
   N_Vector y = nullptr, scratch = nullptr;
   SUNNonlinearSolver nls = nullptr;
   SUNMatrix matrix = nullptr;
   SUNLinearSolver ls = nullptr;
+  static_assert(CV_TSTOP_RETURN == ARK_TSTOP_RETURN && CV_ROOT_RETURN == ARK_ROOT_RETURN &&
+                CV_TOO_MUCH_WORK == ARK_TOO_MUCH_WORK);
+
+  // A new trajectory forgets everything; a control switch restarts the integration at (t, y).
+  // CVODES can only restart from order 1 with a fresh step-size estimate (CVodeReInit);
+  // a Runge-Kutta method needs no history, so ERKStepReset keeps the step-size controller's
+  // state and only recomputes f at the new point.
+  void Restart(bool new_trajectory, double t, N_Vector y0, ARKRhsFn rhs) {
+    if (cvode != nullptr) {
+      CVodeReInit(cvode, t, y0);
+    } else if (new_trajectory) {
+      ERKStepReInit(erk, rhs, t, y0);
+    } else {
+      ERKStepReset(erk, t, y0);
+    }
+  }
+  long NumSteps() const {
+    long n = 0;
+    if (cvode != nullptr) CVodeGetNumSteps(cvode, &n);
+    else ERKStepGetNumSteps(erk, &n);
+    return n;
+  }
+  void SetStopTime(double t) {
+    if (cvode != nullptr) CVodeSetStopTime(cvode, t);
+    else ERKStepSetStopTime(erk, t);
+  }
+  void SetMaxNumSteps(long n) {
+    if (cvode != nullptr) CVodeSetMaxNumSteps(cvode, n);
+    else ERKStepSetMaxNumSteps(erk, n);
+  }
+  int Integrate(double t_out, N_Vector yout, double* t_ret) {
+    if (cvode != nullptr) return CVode(cvode, t_out, yout, t_ret, CV_NORMAL);
+    return ERKStepEvolve(erk, t_out, yout, t_ret, ARK_NORMAL);
+  }
+  void RootInfo(int* roots) {
+    if (cvode != nullptr) CVodeGetRootInfo(cvode, roots);
+    else ERKStepGetRootInfo(erk, roots);
+  }
+  // the dense output of the last step
+  void Interpolate(double t, N_Vector out) {
+    if (cvode != nullptr) CVodeGetDky(cvode, t, 0, out);
+    else ERKStepGetDky(erk, t, 0, out);
+  }
+  double CurrentTime() const {
+    double t = 0.0;
+    if (cvode != nullptr) CVodeGetCurrentTime(cvode, &t);
+    else ERKStepGetCurrentTime(erk, &t);
+    return t;
+  }
+  double LastStep() const {
+    double h = 0.0;
+    if (cvode != nullptr) CVodeGetLastStep(cvode, &h);
+    else ERKStepGetLastStep(erk, &h);
+    return h;
+  }
+
   ~Sundials() {
     if (cvode != nullptr) CVodeFree(&cvode);
+    if (erk != nullptr) ERKStepFree(&erk);
     if (nls != nullptr) SUNNonlinSolFree(nls);
     if (ls != nullptr) SUNLinSolFree(ls);
     if (matrix != nullptr) SUNMatDestroy(matrix);
@@ -161,6 +227,23 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
   s.y = N_VNew_Serial(6, s.ctx);
   s.scratch = N_VNew_Serial(6, s.ctx);
   N_VConst(0.0, s.y);
+  if (options_.method == IntegratorMethod::kErk) {
+    // Dormand-Prince 5(4): fewest right-hand sides per accepted step at these tolerances
+    // among ARKODE's tables on the 15-degree glide (measured, BENCHMARKS.md)
+    s.erk = ERKStepCreate(SimulatorCallbacks::Rhs, 0.0, s.y, s.ctx);
+    if (s.erk == nullptr) throw std::runtime_error("ERKStepCreate failed");
+    Check(ERKStepSetTableNum(s.erk, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");
+    Check(ERKStepSetUserData(s.erk, this), "ERKStepSetUserData");
+    Check(ERKStepSetErrHandlerFn(s.erk, SimulatorCallbacks::ErrorHandler, this), "ErrHandler");
+    Check(ERKStepWFtolerances(s.erk, SimulatorCallbacks::ErrorWeights), "ERKStepWFtolerances");
+    Check(ERKStepRootInit(s.erk, 2, SimulatorCallbacks::Roots), "ERKStepRootInit");
+    int directions[2] = {-1, +1};
+    Check(ERKStepSetRootDirection(s.erk, directions), "ERKStepSetRootDirection");
+    Check(ERKStepSetNoInactiveRootWarn(s.erk), "ERKStepSetNoInactiveRootWarn");
+    Check(ERKStepSetMaxNumSteps(s.erk, -1), "ERKStepSetMaxNumSteps");
+    if (options_.max_step_s > 0.0) Check(ERKStepSetMaxStep(s.erk, options_.max_step_s), "MaxStep");
+    return;
+  }
   const bool adams = options_.method == IntegratorMethod::kAdams;
   s.cvode = CVodeCreate(adams ? CV_ADAMS : CV_BDF, s.ctx);
   if (s.cvode == nullptr) throw std::runtime_error("CVodeCreate failed");
@@ -218,12 +301,9 @@ bool Simulator::FindGrazingContact(double* t_contact) {
   // the altitude minimum lies below ground: bisect h(t) = 0 on the last step's interpolant
   // between its start (h > 0, else the h root would have fired) and the minimum
   Sundials& s = *sun_;
-  double t_now = 0.0, h_last = 0.0;
-  CVodeGetCurrentTime(s.cvode, &t_now);
-  CVodeGetLastStep(s.cvode, &h_last);
-  double lo = std::max(t_now - h_last, t_s_), hi = *t_contact;
+  double lo = std::max(s.CurrentTime() - s.LastStep(), t_s_), hi = *t_contact;
   auto altitude = [&](double t) {
-    CVodeGetDky(s.cvode, t, 0, s.scratch);
+    s.Interpolate(t, s.scratch);
     return N_VGetArrayPointer(s.scratch)[0];
   };
   if (altitude(lo) < 0.0) return false;
@@ -260,15 +340,15 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     y[3] = integrals_.heat_load;
     y[4] = integrals_.dynamic_pressure_pa_s;
     y[5] = integrals_.stagnation_temperature_k_s;
-    CVodeReInit(s.cvode, t_s_, s.y);
-    steps_at_reinit_ = steps_;
+    s.Restart(fresh_, t_s_, s.y, SimulatorCallbacks::Rhs);
+    steps_at_reinit_ = steps_ - s.NumSteps();
     needs_reinit_ = false;
   }
   if (fresh_ && observer != nullptr) {
     observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), false);
   }
   fresh_ = false;
-  CVodeSetStopTime(s.cvode, t_stop_s);
+  s.SetStopTime(t_stop_s);
   SimStatus status = SimStatus::kRunning;
   while (true) {
     // integrate to the next sample time or the stop time; CVODES interpolates to it
@@ -278,20 +358,19 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
       continue;
     }
     const double t_out = next_sample > t_s_ ? std::min(next_sample, t_stop_s) : t_stop_s;
-    CVodeSetMaxNumSteps(s.cvode, std::max(1L, options_.max_steps - steps_));
+    s.SetMaxNumSteps(std::max(1L, options_.max_steps - steps_));
     double t_ret = t_s_;
     cvode_error_.clear();
-    const int flag = CVode(s.cvode, t_out, s.y, &t_ret, CV_NORMAL);
-    long nst = 0;
-    CVodeGetNumSteps(s.cvode, &nst);
-    steps_ = steps_at_reinit_ + nst;
+    const int flag = s.Integrate(t_out, s.y, &t_ret);
+    steps_ = steps_at_reinit_ + s.NumSteps();
     if (flag == CV_TOO_MUCH_WORK) {
       return Fail(SimStatus::kStepLimit,
                   "integrator step limit " + std::to_string(options_.max_steps) + " reached");
     }
     if (flag < 0) {
       return Fail(SimStatus::kIntegratorFailure,
-                  "CVODES flag " + std::to_string(flag) + (cvode_error_.empty() ? "" : ": ") +
+                  std::string(s.cvode != nullptr ? "CVODES" : "ARKODE") + " flag " +
+                      std::to_string(flag) + (cvode_error_.empty() ? "" : ": ") +
                       cvode_error_);
     }
     if (!std::isfinite(y[0]) || !std::isfinite(y[1]) || !std::isfinite(y[2])) {
@@ -300,21 +379,19 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     bool contact = false;
     if (flag == CV_ROOT_RETURN) {
       int roots[2] = {0, 0};
-      CVodeGetRootInfo(s.cvode, roots);
+      s.RootInfo(roots);
       if (roots[0] != 0) {
         contact = true;
       } else if (roots[1] != 0 && y[0] < 0.0) {
         // CVODES's root search over a step with an ur sign change also watches h, so this
         // is only a fallback for a crossing its search could not bracket
         contact = FindGrazingContact(&t_ret);
-        if (contact) CVodeGetDky(s.cvode, t_ret, 0, s.y);
+        if (contact) s.Interpolate(t_ret, s.y);
       }
       if (contact) {
         // grazing: the step that holds the contact ends above ground again, so only the
         // altitude-minimum root (ur = 0) made the root search look inside it
-        double t_end = t_ret;
-        CVodeGetCurrentTime(s.cvode, &t_end);
-        CVodeGetDky(s.cvode, t_end, 0, s.scratch);
+        s.Interpolate(s.CurrentTime(), s.scratch);
         grazing_contact_ = N_VGetArrayPointer(s.scratch)[0] > 0.0;
       }
     }

@@ -1,6 +1,8 @@
 #pragma once
 // Integrates the flight model with SUNDIALS CVODES (variable-order Adams with fixed-point
-// iteration by default, the analogue of the book's ode113; BDF with Newton selectable).
+// iteration by default, the analogue of the book's ode113; BDF with Newton selectable) or
+// with ARKODE's explicit Runge-Kutta stepper (Dormand-Prince 5(4)), which restarts at a
+// control switch without losing its step size and is 3-4x faster with frequent switches.
 // Controls are held constant between stop times (no stepping across a switch). Ground
 // contact is exact: CVODES root finding on the altitude, plus roots of ur (altitude minima)
 // so that a grazing dip below the ground inside one step is caught at its first crossing.
@@ -19,13 +21,13 @@
 
 namespace titanrl {
 
-enum class IntegratorMethod { kAdams, kBdf };
+enum class IntegratorMethod { kAdams, kBdf, kErk };
 IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field);
 std::string ToString(IntegratorMethod method);
 
 /// Integrator settings.
 struct IntegratorOptions {
-  IntegratorMethod method = IntegratorMethod::kAdams;  ///< adams (fixed point) or bdf (Newton)
+  IntegratorMethod method = IntegratorMethod::kAdams;  ///< adams (fixed point), bdf, erk
   double rtol = 1e-8;                                  ///< relative tolerance
   double atol_altitude_km = 1e-9;                      ///< absolute tolerance on h (1 micrometre)
   double atol_speed_kms = 1e-8;                        ///< absolute tolerance on ur, ut (1e-5 m/s)

@@ -58,7 +58,7 @@ TEST(CliTest, BadInputsGiveOneLineAndExitCode2) {
   ExpectBadInput("simulate --t-end-s 0" + out, "--t-end-s = 0: must be finite and > 0");
   ExpectBadInput("simulate --t-end-s -3" + out, "--t-end-s = -3: must be finite and > 0");
   ExpectBadInput("simulate --altitude-km abc" + out, "--altitude-km");
-  ExpectBadInput("simulate --method rk4" + out, "--method = \"rk4\": must be \"adams\" or \"bdf\"");
+  ExpectBadInput("simulate --method rk4" + out, "--method = \"rk4\": must be \"adams\", \"bdf\" or \"erk\"");
   ExpectBadInput("simulate --controls " + dir.Write("c.csv", "t,a,f\n0,0,0\n") + out,
                  "must be exactly t_s,alpha_rad,thrust_n");
   ExpectBadInput("atmosphere --table jupiter", "atmosphere.table = \"jupiter\"");
@@ -115,6 +115,23 @@ TEST(CliTest, ControlsCsvReplaysASchedule) {
   const nlohmann::json s = nlohmann::json::parse(in);
   EXPECT_EQ(s["status"], "touchdown");
   EXPECT_EQ(s["control_intervals"], 2);
+}
+
+TEST(CliTest, ExplicitRungeKuttaMethodLandsWhereAdamsDoes) {
+  testing::TempDir dir;
+  auto touchdown = [&](const std::string& method) {
+    const Output out = RunTitanrl("simulate --altitude-km 100 --method " + method + " --out " +
+                                  dir.path() + "/" + method + " --plot-format none");
+    EXPECT_EQ(out.exit_code, 0) << out.text;
+    std::ifstream in(dir.path() + "/" + method + "/summary.json");
+    return nlohmann::json::parse(in);
+  };
+  const nlohmann::json adams = touchdown("adams"), erk = touchdown("erk");
+  ASSERT_EQ(erk["status"], "touchdown");
+  // the two integrators agree to their integration error at rtol 1e-8
+  EXPECT_NEAR(erk["touchdown_time_s"].get<double>(), adams["touchdown_time_s"].get<double>(), 1e-2);
+  EXPECT_NEAR(erk["vertical_speed_ms"].get<double>(), adams["vertical_speed_ms"].get<double>(), 1e-4);
+  EXPECT_NEAR(erk["heat_load"].get<double>() / adams["heat_load"].get<double>(), 1.0, 1e-6);
 }
 
 }  // namespace

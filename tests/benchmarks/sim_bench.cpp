@@ -1,6 +1,7 @@
 // Google Benchmark of the simulation core. The baseline is a plain CVODES loop in the same
 // process (Adams, fixed point, same tolerances, no quadratures, no root finding, restarts at
 // every control change with CVodeReInit), so results read as ratios on the same machine.
+// The glides also report their errors against an rtol-1e-12 run of the same flight.
 #include <benchmark/benchmark.h>
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
@@ -47,16 +48,31 @@ void BM_RightHandSide(benchmark::State& state) {
 }
 BENCHMARK(BM_RightHandSide);
 
-void Glide(benchmark::State& state, const ControlLaw& law) {
-  Simulator sim(Model(), IntegratorOptions{});
+void Glide(benchmark::State& state, const ControlLaw& law,
+           IntegratorMethod method = IntegratorMethod::kAdams) {
+  IntegratorOptions options;
+  options.method = method;
+  Simulator sim(Model(), options);
   const State x0 = CircularOrbit(*Model(), 300.0);
-  long rhs = 0;
+  RunResult r;
   for (auto _ : state) {
-    const RunResult r = Fly(sim, 0.0, x0, law, 1.2e5);
+    r = Fly(sim, 0.0, x0, law, 1.2e5);
     if (r.status != SimStatus::kTouchdown) state.SkipWithError("no touchdown");
-    rhs = r.rhs_evaluations;
   }
-  state.counters["rhs_evals"] = static_cast<double>(rhs);
+  // accuracy against an rtol-1e-12 run of the same flight (untimed), so that the methods
+  // are compared at what they deliver, not only at the same rtol
+  IntegratorOptions tight;
+  tight.rtol = 1e-12;
+  tight.atol_altitude_km = 1e-12;
+  tight.atol_speed_kms = 1e-14;
+  Simulator reference_sim(Model(), tight);
+  const RunResult reference = Fly(reference_sim, 0.0, x0, law, 1.2e5);
+  state.counters["rhs_evals"] = static_cast<double>(r.rhs_evaluations);
+  state.counters["touchdown_time_error_s"] = std::fabs(r.t_s - reference.t_s);
+  state.counters["vertical_speed_error_ms"] =
+      std::fabs(r.vertical_speed_ms() - reference.vertical_speed_ms());
+  state.counters["heat_load_rel_error"] =
+      std::fabs(r.integrals.heat_load / reference.integrals.heat_load - 1.0);
 }
 
 void BM_GlideToTouchdown(benchmark::State& state) { Glide(state, MakeConstantLaw({kAlphaRad, 0.0})); }
@@ -64,6 +80,17 @@ BENCHMARK(BM_GlideToTouchdown)->Unit(benchmark::kMillisecond);
 
 void BM_GlideWith10sControlChanges(benchmark::State& state) { Glide(state, TenSecondLaw); }
 BENCHMARK(BM_GlideWith10sControlChanges)->Unit(benchmark::kMillisecond);
+
+// the same with integrator.method = "erk" (ARKODE, Dormand-Prince 5(4))
+void BM_GlideToTouchdownErk(benchmark::State& state) {
+  Glide(state, MakeConstantLaw({kAlphaRad, 0.0}), IntegratorMethod::kErk);
+}
+BENCHMARK(BM_GlideToTouchdownErk)->Unit(benchmark::kMillisecond);
+
+void BM_GlideWith10sControlChangesErk(benchmark::State& state) {
+  Glide(state, TenSecondLaw, IntegratorMethod::kErk);
+}
+BENCHMARK(BM_GlideWith10sControlChangesErk)->Unit(benchmark::kMillisecond);
 
 // --- the baseline: a plain CVODES loop -----------------------------------------------------
 struct PlainData {

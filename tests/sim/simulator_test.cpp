@@ -20,22 +20,38 @@ std::shared_ptr<const FlightModel> Model(double density_scale = 1.0) {
 // a vacuum: density scaled to nothing
 std::shared_ptr<const FlightModel> Vacuum() { return Model(1e-300); }
 
-// tolerances far below the defaults, for tests of the model rather than of rtol
-IntegratorOptions Tight() {
-  IntegratorOptions tight;
-  tight.rtol = 1e-12;
-  tight.atol_altitude_km = 1e-12;
-  tight.atol_speed_kms = 1e-14;
-  return tight;
-}
+// Every test runs with each integrator: CVODES Adams (the default) and ARKODE's explicit
+// Runge-Kutta method; BDF is compared with Adams at the end.
+class SimulatorTest : public ::testing::TestWithParam<IntegratorMethod> {
+ protected:
+  IntegratorOptions Options() const {
+    IntegratorOptions options;
+    options.method = GetParam();
+    return options;
+  }
+  // tolerances far below the defaults, for tests of the model rather than of rtol
+  IntegratorOptions Tight() const {
+    IntegratorOptions tight = Options();
+    tight.rtol = 1e-12;
+    tight.atol_altitude_km = 1e-12;
+    tight.atol_speed_kms = 1e-14;
+    return tight;
+  }
+};
 
 double Energy(const State& x) {
   const double r = kRadius + x[0];
   return 0.5 * (x[1] * x[1] + x[2] * x[2]) - kMu / r;
 }
 
-TEST(SimulatorTest, VacuumCircularOrbitKeepsRadiusAndEnergy) {
-  Simulator sim(Vacuum(), IntegratorOptions{});
+TEST_P(SimulatorTest, VacuumCircularOrbitKeepsRadiusAndEnergy) {
+  // The circular orbit is a fixed point of (h, ur, ut): Adams sees a zero derivative and
+  // keeps it to rounding. Runge-Kutta steps grow until rounding-level departures are
+  // amplified to the local tolerance (measured: 3.9e-8 at rtol 1e-8, 2.4e-10 at 1e-10),
+  // so the explicit method is held to 1e-9 at rtol 1e-10.
+  IntegratorOptions options = Options();
+  if (GetParam() == IntegratorMethod::kErk) options.rtol = 1e-10;
+  Simulator sim(Vacuum(), options);
   const State x0 = CircularOrbit(sim.model(), 300.0);
   const double r0 = kRadius + 300.0;
   const double period_s = 2.0 * kPi * std::sqrt(r0 * r0 * r0 / kMu);
@@ -49,7 +65,7 @@ TEST(SimulatorTest, VacuumCircularOrbitKeepsRadiusAndEnergy) {
   EXPECT_NEAR((kRadius + sim.state()[0]) / r0, 1.0, 1e-9);
 }
 
-TEST(SimulatorTest, EccentricOrbitPeriodMatchesKepler) {
+TEST_P(SimulatorTest, EccentricOrbitPeriodMatchesKepler) {
   // start at periapsis 300 km with 5 % above circular speed; after one Kepler period the
   // state must return to the start (tight tolerances: this checks the model, not rtol)
   Simulator sim(Vacuum(), Tight());
@@ -67,8 +83,8 @@ TEST(SimulatorTest, EccentricOrbitPeriodMatchesKepler) {
   EXPECT_NEAR(Energy(sim.state()) / Energy(x0), 1.0, 1e-9);
 }
 
-TEST(SimulatorTest, BallisticLandingFrom100km) {
-  Simulator sim(Model(), IntegratorOptions{});
+TEST_P(SimulatorTest, BallisticLandingFrom100km) {
+  Simulator sim(Model(), Options());
   const RunResult r =
       Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5);
   ASSERT_EQ(r.status, SimStatus::kTouchdown);
@@ -78,8 +94,8 @@ TEST(SimulatorTest, BallisticLandingFrom100km) {
   EXPECT_GT(r.vertical_speed_ms(), 50.0);
 }
 
-TEST(SimulatorTest, FifteenDegreeGlideFrom300kmLandsUnder10ms) {
-  Simulator sim(Model(), IntegratorOptions{});
+TEST_P(SimulatorTest, FifteenDegreeGlideFrom300kmLandsUnder10ms) {
+  Simulator sim(Model(), Options());
   const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0),
                           MakeConstantLaw({15.0 * kPi / 180.0, 0.0}), 1.2e5);
   ASSERT_EQ(r.status, SimStatus::kTouchdown);
@@ -89,7 +105,7 @@ TEST(SimulatorTest, FifteenDegreeGlideFrom300kmLandsUnder10ms) {
   EXPECT_LT(r.t_s, 18000.0);
 }
 
-TEST(SimulatorTest, TouchdownTimeAgreesWithBisectionOnSeparateRuns) {
+TEST_P(SimulatorTest, TouchdownTimeAgreesWithBisectionOnSeparateRuns) {
   // bisect on the flight time limit: below the touchdown time the run ends in the air.
   // Each run has its own step sequence, so tolerances are tight enough that the runs'
   // global errors (millimetres at rtol 1e-8 after 100 km of descent) do not hide the root
@@ -110,7 +126,7 @@ TEST(SimulatorTest, TouchdownTimeAgreesWithBisectionOnSeparateRuns) {
   EXPECT_LT(before.x[0], 1e-7);  // 0.1 mm, the time tolerance above times the speed
 }
 
-TEST(SimulatorTest, GrazingDipBelowTheGroundInsideOneStepIsCaught) {
+TEST_P(SimulatorTest, GrazingDipBelowTheGroundInsideOneStepIsCaught) {
   // vacuum Kepler ellipses from 10 km apoapsis whose periapsis lies millimetres below the
   // ground: they dip under and come back within a few seconds, usually inside one step
   int grazing = 0;
@@ -119,7 +135,7 @@ TEST(SimulatorTest, GrazingDipBelowTheGroundInsideOneStepIsCaught) {
     const double ra = kRadius + 10.0, rp = kRadius - dip_km;
     const double a = 0.5 * (ra + rp), e = (ra - rp) / (ra + rp);
     const double va = std::sqrt(kMu * rp / (a * ra));
-    IntegratorOptions options;
+    IntegratorOptions options = Options();
     options.rtol = 1e-11;
     Simulator sim(Vacuum(), options);
     const RunResult r = Fly(sim, 0.0, State{10.0, 0.0, va}, MakeConstantLaw({}), 1e5);
@@ -138,13 +154,13 @@ TEST(SimulatorTest, GrazingDipBelowTheGroundInsideOneStepIsCaught) {
   EXPECT_GE(grazing, 4);
 }
 
-TEST(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
+TEST_P(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
   const auto model = Model();
   const State x0 = CircularOrbit(*model, 100.0);
   ControlSchedule schedule;
   schedule.start_s = {0.0, 120.0, 300.0, 450.5};
   schedule.controls = {{0.0, 0.0}, {0.1, 100.0}, {0.25, 0.0}, {0.05, 150.0}};
-  Simulator sim(model, IntegratorOptions{});
+  Simulator sim(model, Options());
   const RunResult whole = Fly(sim, 0.0, x0, MakeScheduleLaw(schedule), 1e5);
   ASSERT_EQ(whole.status, SimStatus::kTouchdown);
   EXPECT_EQ(whole.control_changes, 4);
@@ -153,7 +169,7 @@ TEST(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
   double t = 0.0, heat = 0.0;
   SimStatus status = SimStatus::kRunning;
   for (std::size_t k = 0; k < schedule.start_s.size() && status == SimStatus::kRunning; ++k) {
-    Simulator piece(model, IntegratorOptions{});
+    Simulator piece(model, Options());
     piece.Reset(t, x);
     const double stop = k + 1 < schedule.start_s.size() ? schedule.start_s[k + 1] : 1e5;
     status = piece.Advance(schedule.controls[k], stop);
@@ -165,11 +181,15 @@ TEST(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
   EXPECT_NEAR(t, whole.t_s, 1e-6 * whole.t_s);
   EXPECT_NEAR(x[1], whole.x[1], 1e-9);
   EXPECT_NEAR(x[2], whole.x[2], 1e-9);
-  EXPECT_NEAR(heat / whole.integrals.heat_load, 1.0, 1e-7);
+  // Adams restarts from scratch at every switch, so the two runs take the same steps; the
+  // explicit method keeps its step size across a switch and a fresh one does not, so the
+  // two differ by integration error (3e-7 of the heat against an rtol-1e-12 reference)
+  const double heat_tolerance = GetParam() == IntegratorMethod::kErk ? 2e-6 : 1e-7;
+  EXPECT_NEAR(heat / whole.integrals.heat_load, 1.0, heat_tolerance);
 }
 
-TEST(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
-  Simulator sim(Model(), IntegratorOptions{});
+TEST_P(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
+  Simulator sim(Model(), Options());
   TrajectoryRecorder rec(0.01);
   const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5, &rec);
   ASSERT_EQ(r.status, SimStatus::kTouchdown);
@@ -188,8 +208,8 @@ TEST(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
   EXPECT_NEAR(r.peaks.heating_rate / peak, 1.0, 1e-3);
 }
 
-TEST(SimulatorTest, ReusedSimulatorRepeatsExactly) {
-  Simulator sim(Model(), IntegratorOptions{});
+TEST_P(SimulatorTest, ReusedSimulatorRepeatsExactly) {
+  Simulator sim(Model(), Options());
   const State x0 = CircularOrbit(sim.model(), 100.0);
   const RunResult a = Fly(sim, 0.0, x0, MakeConstantLaw({0.1, 50.0}), 1e5);
   Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeConstantLaw({0.2, 0.0}), 500.0);
@@ -200,14 +220,14 @@ TEST(SimulatorTest, ReusedSimulatorRepeatsExactly) {
   EXPECT_EQ(a.rhs_evaluations, b.rhs_evaluations);
 }
 
-TEST(SimulatorTest, FailuresComeBackAsStatus) {
-  IntegratorOptions few;
+TEST_P(SimulatorTest, FailuresComeBackAsStatus) {
+  IntegratorOptions few = Options();
   few.max_steps = 10;
   Simulator sim(Model(), few);
   const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5);
   EXPECT_EQ(r.status, SimStatus::kStepLimit);
   EXPECT_FALSE(r.message.empty());
-  Simulator ok(Model(), IntegratorOptions{});
+  Simulator ok(Model(), Options());
   ok.Reset(0.0, CircularOrbit(ok.model(), 100.0));
   EXPECT_EQ(ok.Advance(Controls{std::nan(""), 0.0}, 10.0), SimStatus::kNonFinite);
   const RunResult normal = Fly(ok, 0.0, CircularOrbit(ok.model(), 100.0), MakeConstantLaw({}), 1e5);
@@ -219,8 +239,8 @@ TEST(SimulatorTest, FailuresComeBackAsStatus) {
   EXPECT_DOUBLE_EQ(limited.t_s, 100.0);
 }
 
-TEST(SimulatorTest, SwitchTimesAtRoundingDistanceAreNotIntervals) {
-  Simulator sim(Model(), IntegratorOptions{});
+TEST_P(SimulatorTest, SwitchTimesAtRoundingDistanceAreNotIntervals) {
+  Simulator sim(Model(), Options());
   ControlSchedule s;
   s.start_s = {0.0, 16999.999999999993, 17000.0};
   s.controls = {{0.2, 0.0}, {0.3, 0.0}, {0.25, 0.0}};
@@ -229,7 +249,13 @@ TEST(SimulatorTest, SwitchTimesAtRoundingDistanceAreNotIntervals) {
   EXPECT_EQ(r.status, SimStatus::kTouchdown) << r.message;
 }
 
-TEST(SimulatorTest, BdfAgreesWithAdams) {
+INSTANTIATE_TEST_SUITE_P(Methods, SimulatorTest,
+                         ::testing::Values(IntegratorMethod::kAdams, IntegratorMethod::kErk),
+                         [](const ::testing::TestParamInfo<IntegratorMethod>& info) {
+                           return ToString(info.param);
+                         });
+
+TEST(SimulatorMethodsTest, BdfAgreesWithAdams) {
   IntegratorOptions bdf;
   bdf.method = IntegratorMethod::kBdf;
   Simulator a(Model(), IntegratorOptions{}), b(Model(), bdf);
