@@ -798,6 +798,10 @@ class LandingTnlp : public Ipopt::TNLP {
               std::vector<IterationRecord>* records)
       : problem_(problem), x_(std::move(x0)), log_(log), records_(records) {}
 
+  /// The point of least constraint violation among all evaluated, and that violation.
+  const std::vector<double>& least_violation_x() const { return least_x_; }
+  double least_violation() const { return least_violation_; }
+
   bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac, Ipopt::Index& nnz_h,
                     IndexStyleEnum& style) override {
     n = problem_.num_variables();
@@ -844,6 +848,11 @@ class LandingTnlp : public Ipopt::TNLP {
     const auto& e = Eval(x, false);
     if (!e.ok) return false;
     std::copy(e.g.begin(), e.g.end(), g);
+    const double violation = problem_.MaxViolation(e.g);
+    if (violation < least_violation_) {
+      least_violation_ = violation;
+      least_x_.assign(x, x + problem_.num_variables());
+    }
     return true;
   }
   bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool, Ipopt::Index m, Ipopt::Index,
@@ -883,6 +892,8 @@ class LandingTnlp : public Ipopt::TNLP {
  private:
   OptimalLandingProblem& problem_;
   std::vector<double> x_;
+  std::vector<double> least_x_;
+  double least_violation_ = std::numeric_limits<double>::infinity();
   const std::function<void(const IterationRecord&)>& log_;
   std::vector<IterationRecord>* records_;
 };
@@ -1043,6 +1054,13 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.status = it != IpoptStatusTable().end() ? it->second.first : "ipopt_status_" + std::to_string(status);
     result.success = it != IpoptStatusTable().end() && it->second.second;
     result.message = std::string("IPOPT: ") + IpoptMessage(status);
+    // a run without success reports the least violation it reached, at the point reaching it
+    if (!result.success && !nlp->least_violation_x().empty() &&
+        nlp->least_violation() < problem.MaxViolation(problem.Evaluate(x, false).g)) {
+      x = nlp->least_violation_x();
+      result.least_violation_point = true;
+      result.message += "; the solution reported is the point of least constraint violation";
+    }
   } else {
     run_slsqp(x);
   }

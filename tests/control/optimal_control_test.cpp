@@ -178,6 +178,30 @@ TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
   }
 }
 
+// A run that ends without success reports the least violation it reached (the point of it
+// when that is not the last iterate): never more than the initial guess's.
+TEST(OptimalControlTest, UnsuccessfulRunReportsTheLeastViolationReached) {
+  OptimalControlOptions o;
+  o.segments = 8;
+  o.terminal = TerminalCondition::kBook;
+  o.controls = ControlSet::kAlpha;
+  o.alpha_max_deg = 15.0;
+  o.horizon_s = 3000.0;
+  o.cost = CostKind::kMeanHeatingRate;
+  o.guess_alpha_deg = 5.0;
+  o.max_iterations = 25;
+  OptimalLandingProblem problem(Model(), IntegratorOptions{}, o);
+  const std::vector<double> x0 = problem.InitialPoint();
+  const double initial_violation = problem.MaxViolation(problem.Evaluate(x0, false).g);
+  const OptimalControlResult r = SolveOptimalLanding(problem, nullptr);
+  EXPECT_FALSE(r.success);
+  EXPECT_GT(r.max_violation, o.constraint_tolerance);
+  EXPECT_LE(r.max_violation, initial_violation);
+  if (r.least_violation_point) {
+    EXPECT_NE(r.message.find("least constraint violation"), std::string::npos) << r.message;
+  }
+}
+
 TEST(OptimalControlTest, ExponentialGridMatchesTheBook) {
   const std::vector<double> w = GridWeights(TimeGrid::kExponential, 5, 4.0);
   double sum = 0.0;
