@@ -309,6 +309,7 @@ void ReadModel(Section& root, Config& c) {
   oc.ReadEnum("solver", q.solver, ParseNlpSolver);
   oc.ReadEnum("gradients", q.gradients, ParseGradientMethod);
   oc.Read("tolerance", q.tolerance);
+  oc.Read("slsqp_ftol_rel", q.slsqp_ftol_rel);
   oc.Read("constraint_tolerance", q.constraint_tolerance);
   oc.Read("constraint_margin", q.constraint_margin);
   long iterations = q.max_iterations;
@@ -479,7 +480,8 @@ std::string ToToml(const Config& c) {
       << "\nwarm_start = " << str(q.warm_start)
       << "\ntranscription = " << str(ToString(q.transcription))
       << "\nsolver = " << str(ToString(q.solver)) << "\ngradients = " << str(ToString(q.gradients))
-      << "\ntolerance = " << q.tolerance << "\nconstraint_tolerance = " << q.constraint_tolerance
+      << "\ntolerance = " << q.tolerance << "\nslsqp_ftol_rel = " << q.slsqp_ftol_rel
+      << "\nconstraint_tolerance = " << q.constraint_tolerance
       << "\nconstraint_margin = " << q.constraint_margin
       << "\nmax_iterations = " << q.max_iterations
       << "\nlbfgs_initial_hessian = " << q.lbfgs_initial_hessian

@@ -131,6 +131,8 @@ void Validate(const OptimalControlOptions& o) {
   finite(o.guess_approach_alpha_deg, "guess_approach_alpha_deg");
   finite(o.guess_flare_alpha_deg, "guess_flare_alpha_deg");
   Require(std::isfinite(o.tolerance) && o.tolerance > 0.0, p + "tolerance", o.tolerance, "must be > 0");
+  Require(std::isfinite(o.slsqp_ftol_rel) && o.slsqp_ftol_rel > 0.0, p + "slsqp_ftol_rel",
+          o.slsqp_ftol_rel, "must be > 0");
   Require(std::isfinite(o.constraint_margin) && o.constraint_margin >= 0.0, p + "constraint_margin",
           o.constraint_margin, "must be finite and >= 0");
   Require(std::isfinite(o.constraint_tolerance) && o.constraint_tolerance > 0.0,
@@ -798,9 +800,11 @@ class LandingTnlp : public Ipopt::TNLP {
               std::vector<IterationRecord>* records)
       : problem_(problem), x_(std::move(x0)), log_(log), records_(records) {}
 
-  /// The point of least constraint violation among all evaluated, and that violation.
+  /// The best point evaluated (the feasible one of least objective, else the one of least
+  /// constraint violation), and its violation.
   const std::vector<double>& least_violation_x() const { return least_x_; }
   double least_violation() const { return least_violation_; }
+  double least_objective() const { return least_objective_; }
 
   bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac, Ipopt::Index& nnz_h,
                     IndexStyleEnum& style) override {
@@ -848,9 +852,16 @@ class LandingTnlp : public Ipopt::TNLP {
     const auto& e = Eval(x, false);
     if (!e.ok) return false;
     std::copy(e.g.begin(), e.g.end(), g);
+    // the best point so far: feasible (to the tolerance) with the lowest objective, else
+    // the least violation
     const double violation = problem_.MaxViolation(e.g);
-    if (violation < least_violation_) {
+    const double tolerance = problem_.options().constraint_tolerance;
+    const bool better = violation <= tolerance
+                            ? least_violation_ > tolerance || e.objective < least_objective_
+                            : violation < least_violation_;
+    if (better) {
       least_violation_ = violation;
+      least_objective_ = e.objective;
       least_x_.assign(x, x + problem_.num_variables());
     }
     return true;
@@ -894,6 +905,7 @@ class LandingTnlp : public Ipopt::TNLP {
   std::vector<double> x_;
   std::vector<double> least_x_;
   double least_violation_ = std::numeric_limits<double>::infinity();
+  double least_objective_ = std::numeric_limits<double>::infinity();
   const std::function<void(const IterationRecord&)>& log_;
   std::vector<IterationRecord>* records_;
 };
@@ -998,7 +1010,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
       for (std::size_t r = 0; r < tol.size(); ++r) tol[r] = 0.1 * o.constraint_tolerance * std::fabs(eq.signs[r]);
       opt.add_equality_mconstraint(constraints, &eq, tol);
     }
-    opt.set_ftol_rel(o.tolerance);
+    opt.set_ftol_rel(o.slsqp_ftol_rel);
     opt.set_maxeval(o.max_iterations * 5);
     double f = 0.0;
     try {
@@ -1054,12 +1066,22 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.status = it != IpoptStatusTable().end() ? it->second.first : "ipopt_status_" + std::to_string(status);
     result.success = it != IpoptStatusTable().end() && it->second.second;
     result.message = std::string("IPOPT: ") + IpoptMessage(status);
-    // a run without success reports the least violation it reached, at the point reaching it
-    if (!result.success && !nlp->least_violation_x().empty() &&
-        nlp->least_violation() < problem.MaxViolation(problem.Evaluate(x, false).g)) {
-      x = nlp->least_violation_x();
-      result.least_violation_point = true;
-      result.message += "; the solution reported is the point of least constraint violation";
+    // a run without success reports the best point it evaluated (the feasible one of least
+    // cost, else the least violation it reached) when that is better than its last iterate
+    if (!result.success && !nlp->least_violation_x().empty()) {
+      const auto& last = problem.Evaluate(x, false);
+      const double last_violation = problem.MaxViolation(last.g);
+      const bool best_is_better =
+          nlp->least_violation() <= o.constraint_tolerance
+              ? last_violation > o.constraint_tolerance || nlp->least_objective() < last.objective
+              : nlp->least_violation() < last_violation;
+      if (best_is_better) {
+        x = nlp->least_violation_x();
+        result.least_violation_point = true;
+        result.message += nlp->least_violation() <= o.constraint_tolerance
+                              ? "; the solution reported is the feasible point of least cost evaluated"
+                              : "; the solution reported is the point of least constraint violation";
+      }
     }
   } else {
     run_slsqp(x);

@@ -88,6 +88,10 @@ struct OptimalControlOptions {
   NlpSolver solver = NlpSolver::kIpopt;
   GradientMethod gradients = GradientMethod::kExact;
   double tolerance = 1e-6;             ///< IPOPT tol (scaled optimality)
+  /// NLopt SLSQP stops when an iteration changes the objective by less than this, relative.
+  /// A criterion of another kind than IPOPT's: at 1e-6 SLSQP stopped after 5 iterations
+  /// 7e-5 above the optimum; at 1e-10 it converges (BENCHMARKS.md).
+  double slsqp_ftol_rel = 1e-10;
   /// The solver sees inequality limits tightened by this much (m, m/s). Two reasons, both
   /// measured: IPOPT judges feasibility on gradient-scaled constraints, and the touchdown
   /// speeds (gradients near 1e4) otherwise end up to 6e-5 m/s outside the user's limits; and

@@ -107,12 +107,6 @@ void ReadModule(torch::serialize::InputArchive& a, const std::string& prefix, to
   }
 }
 
-std::string Fixed(double v, int digits) {
-  std::ostringstream out;
-  out << std::fixed << std::setprecision(digits) << v;
-  return out.str();
-}
-
 }  // namespace
 
 std::string ToString(StopReason reason) {

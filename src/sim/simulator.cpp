@@ -228,8 +228,8 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
   s.scratch = N_VNew_Serial(6, s.ctx);
   N_VConst(0.0, s.y);
   if (options_.method == IntegratorMethod::kErk) {
-    // Dormand-Prince 5(4): fewest right-hand sides per accepted step at these tolerances
-    // among ARKODE's tables on the 15-degree glide (measured, BENCHMARKS.md)
+    // Dormand-Prince 5(4), the pair of MATLAB's ode45; ARKODE's other 4th/5th-order pairs
+    // were within the timing noise of it on the glides of BENCHMARKS.md
     s.erk = ERKStepCreate(SimulatorCallbacks::Rhs, 0.0, s.y, s.ctx);
     if (s.erk == nullptr) throw std::runtime_error("ERKStepCreate failed");
     Check(ERKStepSetTableNum(s.erk, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");

@@ -81,6 +81,7 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   expect("cost = \"fuel\"", "optimal_control.cost = \"fuel\": must be one of");
   expect("horizon_s = -100.0", "optimal_control.horizon_s = -100: must be finite and > 0");
   expect("segmnets = 10", "optimal_control.segmnets = 10: unknown key");
+  expect("slsqp_ftol_rel = 0.0", "optimal_control.slsqp_ftol_rel = 0: must be > 0");
 }
 
 }  // namespace

@@ -34,6 +34,7 @@ BENCHMARK(BM_DdpgUpdate)->Args({64, 1})->Args({256, 1})->Unit(benchmark::kMicros
 // Environment steps per second of N landing environments stepped together the way the
 // trainer does it: one batched actor forward for all of them, then one Step each, episodes
 // restarting as they end (default landing task: 10 s intervals shrinking below 1 km).
+// Arguments: N, and the integrator (0 = adams, the default; 1 = erk).
 void BM_EnvironmentSteps(benchmark::State& state) {
   torch::set_num_threads(1);
   torch::manual_seed(0);
@@ -42,10 +43,12 @@ void BM_EnvironmentSteps(benchmark::State& state) {
   auto model = std::make_shared<const FlightModel>(
       Planet{}, std::make_shared<const Atmosphere>(table, DensityInterpolation::kLogLinear, 1.0), VehicleParams{});
   LanderEnvOptions options;
+  IntegratorOptions integrator;
+  integrator.method = state.range(1) == 1 ? IntegratorMethod::kErk : IntegratorMethod::kAdams;
   std::vector<std::unique_ptr<LanderEnv>> envs;
   std::vector<Observation> obs;
   for (long i = 0; i < n; ++i) {
-    envs.push_back(std::make_unique<LanderEnv>(model, IntegratorOptions{}, options));
+    envs.push_back(std::make_unique<LanderEnv>(model, integrator, options));
     obs.push_back(envs.back()->Reset(i));
   }
   DdpgOptions o;
@@ -70,7 +73,9 @@ void BM_EnvironmentSteps(benchmark::State& state) {
   }
   state.counters["env_steps_per_s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_EnvironmentSteps)->Arg(1)->Arg(8)->Arg(64)->Unit(benchmark::kMicrosecond)->MinTime(3.0);
+BENCHMARK(BM_EnvironmentSteps)
+    ->Args({1, 0})->Args({8, 0})->Args({64, 0})->Args({1, 1})->Args({8, 1})->Args({64, 1})
+    ->Unit(benchmark::kMicrosecond)->MinTime(3.0);
 
 }  // namespace
 }  // namespace titanrl
