@@ -343,7 +343,7 @@ struct OptimizeFlags {
   std::string config_path = "configs/optimal_landing.toml";
   std::string out_dir = "runs/optimize";
   std::optional<std::string> solver, gradients, transcription, warm_start;
-  std::optional<int> segments, max_iterations;
+  std::optional<int> segments, max_iterations, threads;
   std::string plot_format = "png";
 };
 
@@ -430,6 +430,7 @@ int RunOptimize(const OptimizeFlags& f) {
   if (f.transcription) o.transcription = ParseTranscription(*f.transcription, "--transcription");
   if (f.segments) o.segments = *f.segments;
   if (f.max_iterations) o.max_iterations = *f.max_iterations;
+  if (f.threads) o.threads = *f.threads;
   if (f.warm_start) o.warm_start = *f.warm_start;
   Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
@@ -596,6 +597,9 @@ int RunCli(int argc, char** argv) {
   opt_cmd->add_option("--transcription", opt.transcription, "single_shooting or multiple_shooting");
   opt_cmd->add_option("--segments", opt.segments, "override optimal_control.segments");
   opt_cmd->add_option("--max-iterations", opt.max_iterations, "override optimal_control.max_iterations");
+  opt_cmd->add_option("--threads", opt.threads,
+                      "threads for a gradient's segment sensitivity runs (override "
+                      "optimal_control.threads, default 2; results do not depend on it)");
   opt_cmd->add_option("--warm-start", opt.warm_start, "start from this solution.json");
   opt_cmd->add_option("--plot-format", opt.plot_format, "png, svg or none")
       ->check(CLI::IsMember({"png", "svg", "none"}))

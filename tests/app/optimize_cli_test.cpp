@@ -82,6 +82,10 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   expect("horizon_s = -100.0", "optimal_control.horizon_s = -100: must be finite and > 0");
   expect("segmnets = 10", "optimal_control.segmnets = 10: unknown key");
   expect("slsqp_ftol_rel = 0.0", "optimal_control.slsqp_ftol_rel = 0: must be > 0");
+  const Output threads = RunTitanrl("optimize --threads 0 --out " + dir.path() + "/t");
+  EXPECT_EQ(threads.exit_code, 2) << threads.text;
+  EXPECT_NE(threads.text.find("optimal_control.threads = 0: must be in [1, 64]"), std::string::npos)
+      << threads.text;
 }
 
 }  // namespace
