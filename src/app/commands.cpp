@@ -470,7 +470,7 @@ int RunOptimize(const OptimizeFlags& f) {
   j["initial_cost"] = r.initial_cost;
   j["objective"] = r.objective;
   j["max_violation"] = r.max_violation;
-  j["least_violation_point"] = r.least_violation_point;
+  j["best_evaluated_point"] = r.best_evaluated_point;
   j["iterations"] = r.iterations;
   j["cost_evaluations"] = r.cost_evaluations;
   j["constraint_evaluations"] = r.constraint_evaluations;

@@ -793,6 +793,15 @@ const char* IpoptMessage(Ipopt::ApplicationReturnStatus s) {
   }
 }
 
+// Whether a point (violation, objective) is better than another: a feasible point (to the
+// tolerance) beats an infeasible one, feasible points compare by objective, infeasible ones
+// by violation.
+bool BetterPoint(double violation, double objective, double other_violation,
+                 double other_objective, double tolerance) {
+  if (violation > tolerance) return violation < other_violation;
+  return other_violation > tolerance || objective < other_objective;
+}
+
 class LandingTnlp : public Ipopt::TNLP {
  public:
   LandingTnlp(OptimalLandingProblem& problem, std::vector<double> x0,
@@ -800,11 +809,11 @@ class LandingTnlp : public Ipopt::TNLP {
               std::vector<IterationRecord>* records)
       : problem_(problem), x_(std::move(x0)), log_(log), records_(records) {}
 
-  /// The best point evaluated (the feasible one of least objective, else the one of least
-  /// constraint violation), and its violation.
-  const std::vector<double>& least_violation_x() const { return least_x_; }
-  double least_violation() const { return least_violation_; }
-  double least_objective() const { return least_objective_; }
+  /// The best point evaluated (BetterPoint: the feasible one of least objective, else the
+  /// one of least constraint violation), its violation and objective.
+  const std::vector<double>& best_x() const { return best_x_; }
+  double best_violation() const { return best_violation_; }
+  double best_objective() const { return best_objective_; }
 
   bool get_nlp_info(Ipopt::Index& n, Ipopt::Index& m, Ipopt::Index& nnz_jac, Ipopt::Index& nnz_h,
                     IndexStyleEnum& style) override {
@@ -852,17 +861,12 @@ class LandingTnlp : public Ipopt::TNLP {
     const auto& e = Eval(x, false);
     if (!e.ok) return false;
     std::copy(e.g.begin(), e.g.end(), g);
-    // the best point so far: feasible (to the tolerance) with the lowest objective, else
-    // the least violation
     const double violation = problem_.MaxViolation(e.g);
-    const double tolerance = problem_.options().constraint_tolerance;
-    const bool better = violation <= tolerance
-                            ? least_violation_ > tolerance || e.objective < least_objective_
-                            : violation < least_violation_;
-    if (better) {
-      least_violation_ = violation;
-      least_objective_ = e.objective;
-      least_x_.assign(x, x + problem_.num_variables());
+    if (BetterPoint(violation, e.objective, best_violation_, best_objective_,
+                    problem_.options().constraint_tolerance)) {
+      best_violation_ = violation;
+      best_objective_ = e.objective;
+      best_x_.assign(x, x + problem_.num_variables());
     }
     return true;
   }
@@ -903,9 +907,9 @@ class LandingTnlp : public Ipopt::TNLP {
  private:
   OptimalLandingProblem& problem_;
   std::vector<double> x_;
-  std::vector<double> least_x_;
-  double least_violation_ = std::numeric_limits<double>::infinity();
-  double least_objective_ = std::numeric_limits<double>::infinity();
+  std::vector<double> best_x_;
+  double best_violation_ = std::numeric_limits<double>::infinity();
+  double best_objective_ = std::numeric_limits<double>::infinity();
   const std::function<void(const IterationRecord&)>& log_;
   std::vector<IterationRecord>* records_;
 };
@@ -1068,17 +1072,13 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.message = std::string("IPOPT: ") + IpoptMessage(status);
     // a run without success reports the best point it evaluated (the feasible one of least
     // cost, else the least violation it reached) when that is better than its last iterate
-    if (!result.success && !nlp->least_violation_x().empty()) {
+    if (!result.success && !nlp->best_x().empty()) {
       const auto& last = problem.Evaluate(x, false);
-      const double last_violation = problem.MaxViolation(last.g);
-      const bool best_is_better =
-          nlp->least_violation() <= o.constraint_tolerance
-              ? last_violation > o.constraint_tolerance || nlp->least_objective() < last.objective
-              : nlp->least_violation() < last_violation;
-      if (best_is_better) {
-        x = nlp->least_violation_x();
-        result.least_violation_point = true;
-        result.message += nlp->least_violation() <= o.constraint_tolerance
+      if (BetterPoint(nlp->best_violation(), nlp->best_objective(), problem.MaxViolation(last.g),
+                      last.objective, o.constraint_tolerance)) {
+        x = nlp->best_x();
+        result.best_evaluated_point = true;
+        result.message += nlp->best_violation() <= o.constraint_tolerance
                               ? "; the solution reported is the feasible point of least cost evaluated"
                               : "; the solution reported is the point of least constraint violation";
       }

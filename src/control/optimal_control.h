@@ -153,9 +153,10 @@ struct OptimalControlResult {
   double initial_cost = 0.0;  ///< the same at the initial guess
   double objective = 0.0;     ///< scaled objective the solver minimised
   double max_violation = 0.0; ///< largest constraint violation, constraint units
-  /// True when the solution is not the solver's last iterate but the point of least
-  /// constraint violation it evaluated (a run that ended without success)
-  bool least_violation_point = false;
+  /// True when the solution is not the solver's last iterate but the best point it
+  /// evaluated (a run that ended without success): the feasible point of least cost, else
+  /// the point of least constraint violation
+  bool best_evaluated_point = false;
   double wall_time_s = 0.0;
   double horizon_scale = 1.0;
   double flare_altitude_m = 0.0;

@@ -197,7 +197,7 @@ TEST(OptimalControlTest, UnsuccessfulRunReportsTheLeastViolationReached) {
   EXPECT_FALSE(r.success);
   EXPECT_GT(r.max_violation, o.constraint_tolerance);
   EXPECT_LE(r.max_violation, initial_violation);
-  if (r.least_violation_point) {
+  if (r.best_evaluated_point) {
     EXPECT_NE(r.message.find("least constraint violation"), std::string::npos) << r.message;
   }
 }
