@@ -145,7 +145,8 @@ TEST(OptimalControlTest, GradientsFreeHorizonAndMeanCost) {
   CheckGradients(o);
 }
 
-TEST(OptimalControlTest, GradientsBookFormulation) {
+// A small book-formulation problem: terminal equalities, alpha only, heating-rate mean.
+OptimalControlOptions SmallBook() {
   OptimalControlOptions o;
   o.segments = 8;
   o.terminal = TerminalCondition::kBook;
@@ -154,8 +155,10 @@ TEST(OptimalControlTest, GradientsBookFormulation) {
   o.horizon_s = 3000.0;  // the end stays in the air (below ground the model is not smooth)
   o.cost = CostKind::kMeanHeatingRate;
   o.guess_alpha_deg = 5.0;
-  CheckGradients(o);
+  return o;
 }
+
+TEST(OptimalControlTest, GradientsBookFormulation) { CheckGradients(SmallBook()); }
 
 // The sensitivity runs of a gradient go in parallel from the values run's start states: the
 // numbers must not depend on the thread count.
@@ -181,14 +184,7 @@ TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
 // A run that ends without success reports the least violation it reached (the point of it
 // when that is not the last iterate): never more than the initial guess's.
 TEST(OptimalControlTest, UnsuccessfulRunReportsTheLeastViolationReached) {
-  OptimalControlOptions o;
-  o.segments = 8;
-  o.terminal = TerminalCondition::kBook;
-  o.controls = ControlSet::kAlpha;
-  o.alpha_max_deg = 15.0;
-  o.horizon_s = 3000.0;
-  o.cost = CostKind::kMeanHeatingRate;
-  o.guess_alpha_deg = 5.0;
+  OptimalControlOptions o = SmallBook();
   o.max_iterations = 25;
   OptimalLandingProblem problem(Model(), IntegratorOptions{}, o);
   const std::vector<double> x0 = problem.InitialPoint();
