@@ -341,7 +341,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     y[4] = integrals_.dynamic_pressure_pa_s;
     y[5] = integrals_.stagnation_temperature_k_s;
     s.Restart(fresh_, t_s_, s.y, SimulatorCallbacks::Rhs);
-    steps_at_reinit_ = steps_ - s.NumSteps();
+    steps_offset_ = steps_ - s.NumSteps();
     needs_reinit_ = false;
   }
   if (fresh_ && observer != nullptr) {
@@ -362,7 +362,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     double t_ret = t_s_;
     cvode_error_.clear();
     const int flag = s.Integrate(t_out, s.y, &t_ret);
-    steps_ = steps_at_reinit_ + s.NumSteps();
+    steps_ = steps_offset_ + s.NumSteps();
     if (flag == CV_TOO_MUCH_WORK) {
       return Fail(SimStatus::kStepLimit,
                   "integrator step limit " + std::to_string(options_.max_steps) + " reached");

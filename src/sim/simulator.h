@@ -156,7 +156,7 @@ class Simulator {
   Integrals integrals_{};
   Peaks peaks_{};
   long steps_ = 0;
-  long steps_at_reinit_ = 0;
+  long steps_offset_ = 0;  ///< steps_ minus the integrator's own step counter
   long rhs_evaluations_ = 0;
   bool needs_reinit_ = true;
   bool fresh_ = true;
