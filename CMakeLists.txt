@@ -38,7 +38,7 @@ target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes S
 titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensitivity.cpp
                 src/control/optimal_control.cpp)
 target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
-                      SUNDIALS::cvodes)
+                      SUNDIALS::cvodes SUNDIALS::arkode)
 
 # rl: the landing environment (the trainer, with libtorch, builds on it)
 titanrl_library(titanrl_rl src/rl/lander_env.cpp src/rl/training_options.cpp)

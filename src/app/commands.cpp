@@ -342,7 +342,7 @@ int RunTrim(const TrimFlags& f) {
 struct OptimizeFlags {
   std::string config_path = "configs/optimal_landing.toml";
   std::string out_dir = "runs/optimize";
-  std::optional<std::string> solver, gradients, transcription, warm_start;
+  std::optional<std::string> solver, gradients, transcription, warm_start, method;
   std::optional<int> segments, max_iterations, threads;
   std::string plot_format = "png";
 };
@@ -432,6 +432,7 @@ int RunOptimize(const OptimizeFlags& f) {
   if (f.max_iterations) o.max_iterations = *f.max_iterations;
   if (f.threads) o.threads = *f.threads;
   if (f.warm_start) o.warm_start = *f.warm_start;
+  if (f.method) config.integrator.method = ParseIntegratorMethod(*f.method, "--method");
   Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
   const auto model = BuildFlightModel(config);
@@ -600,6 +601,9 @@ int RunCli(int argc, char** argv) {
   opt_cmd->add_option("--threads", opt.threads,
                       "threads for a gradient's segment sensitivity runs (override "
                       "optimal_control.threads, default 2; results do not depend on it)");
+  opt_cmd->add_option("--method", opt.method,
+                      "integrator of the segments and their sensitivities: adams, bdf or erk "
+                      "(override integrator.method)");
   opt_cmd->add_option("--warm-start", opt.warm_start, "start from this solution.json");
   opt_cmd->add_option("--plot-format", opt.plot_format, "png, svg or none")
       ->check(CLI::IsMember({"png", "svg", "none"}))

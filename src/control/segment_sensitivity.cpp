@@ -1,7 +1,10 @@
 #include "control/segment_sensitivity.h"
 
+#include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
+#include <sunlinsol/sunlinsol_dense.h>
+#include <sunmatrix/sunmatrix_dense.h>
 #include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
 #include <algorithm>
@@ -27,27 +30,54 @@ constexpr int kAugmented = kValues * (1 + kSensitivityColumns);  // z and dz/d(c
 constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1};
 
 void Check(int flag, const char* what) {
-  if (flag < 0) throw std::runtime_error(std::string("CVODES setup failed in ") + what);
+  if (flag < 0) throw std::runtime_error(std::string("SUNDIALS setup failed in ") + what);
 }
 }  // namespace
 
-// One CVODE memory per system size: the values alone (6) or the values with their five
+struct SegmentCallbacks;
+
+// One integrator memory per system size: the values alone (6) or the values with their five
 // sensitivity columns appended (36). The sensitivities are integrated as plain components of
 // one system rather than through CVODES's sensitivity module: one fixed-point iteration and
 // one set of vector operations per step instead of six, the Jacobian evaluated once per
 // right-hand side (measured: 4x faster than CVODES staggered sensitivities here).
+// The integrator is the Simulator's choice (IntegratorOptions::method): CVODES Adams or BDF,
+// or ARKODE's explicit Dormand-Prince pair; the return flags of the two packages agree.
 struct SegmentIntegrator::Sundials {
   SUNContext ctx = nullptr;
   struct System {
     void* cvode = nullptr;
+    void* erk = nullptr;
     N_Vector y = nullptr;
     SUNNonlinearSolver nls = nullptr;
+    SUNMatrix matrix = nullptr;
+    SUNLinearSolver ls = nullptr;
+    // every segment starts afresh (also the step-size estimate), so a segment's numbers do
+    // not depend on which segments the same integrator ran before (threads = any count)
+    void Restart();
+    void SetStopTime(double t) {
+      if (cvode != nullptr) CVodeSetStopTime(cvode, t);
+      else ERKStepSetStopTime(erk, t);
+    }
+    int Integrate(double t_out, double* t_ret) {
+      if (cvode != nullptr) return CVode(cvode, t_out, y, t_ret, CV_NORMAL);
+      return ERKStepEvolve(erk, t_out, y, t_ret, ARK_NORMAL);
+    }
+    void RootInfo(int* roots) {
+      if (cvode != nullptr) CVodeGetRootInfo(cvode, roots);
+      else ERKStepGetRootInfo(erk, roots);
+    }
   };
   System values, augmented;
+  static_assert(CV_SUCCESS == ARK_SUCCESS && CV_TSTOP_RETURN == ARK_TSTOP_RETURN &&
+                CV_ROOT_RETURN == ARK_ROOT_RETURN);
   ~Sundials() {
     for (System* system : {&values, &augmented}) {
       if (system->cvode != nullptr) CVodeFree(&system->cvode);
+      if (system->erk != nullptr) ERKStepFree(&system->erk);
       if (system->nls != nullptr) SUNNonlinSolFree(system->nls);
+      if (system->ls != nullptr) SUNLinSolFree(system->ls);
+      if (system->matrix != nullptr) SUNMatDestroy(system->matrix);
       if (system->y != nullptr) N_VDestroy(system->y);
     }
     if (ctx != nullptr) SUNContext_Free(&ctx);
@@ -146,6 +176,11 @@ struct SegmentCallbacks {
   }
 };
 
+void SegmentIntegrator::Sundials::System::Restart() {
+  if (cvode != nullptr) CVodeReInit(cvode, 0.0, y);
+  else ERKStepReInit(erk, SegmentCallbacks::Rhs, 0.0, y);
+}
+
 SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
                                      IntegratorOptions options)
     : model_(std::move(model)), options_(options), sun_(std::make_unique<Sundials>()) {
@@ -155,7 +190,28 @@ SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
   for (auto [system, size] : {std::pair{&s.values, kValues}, std::pair{&s.augmented, kAugmented}}) {
     system->y = N_VNew_Serial(size, s.ctx);
     N_VConst(0.0, system->y);
-    system->cvode = CVodeCreate(CV_ADAMS, s.ctx);
+    // a segment of a sane trajectory takes a few thousand steps at most; a wild trial point of
+    // the optimizer fails fast instead of grinding (the solver then shortens its step)
+    const long max_steps = std::min(options_.max_steps, 50000L);
+    // g[0] = ur rising through zero (an altitude minimum), g[1] = h falling through the target
+    int directions[2] = {+1, -1};
+    if (options_.method == IntegratorMethod::kErk) {
+      // Dormand-Prince 5(4), as the Simulator's erk
+      system->erk = ERKStepCreate(SegmentCallbacks::Rhs, 0.0, system->y, s.ctx);
+      if (system->erk == nullptr) throw std::runtime_error("ERKStepCreate failed");
+      void* erk = system->erk;
+      Check(ERKStepSetTableNum(erk, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");
+      Check(ERKStepSetUserData(erk, this), "ERKStepSetUserData");
+      Check(ERKStepSetErrHandlerFn(erk, SegmentCallbacks::ErrorHandler, this), "ERKStepSetErrHandlerFn");
+      Check(ERKStepWFtolerances(erk, SegmentCallbacks::ErrorWeights), "ERKStepWFtolerances");
+      Check(ERKStepSetMaxNumSteps(erk, max_steps), "ERKStepSetMaxNumSteps");
+      Check(ERKStepRootInit(erk, 2, SegmentCallbacks::Roots), "ERKStepRootInit");
+      Check(ERKStepSetRootDirection(erk, directions), "ERKStepSetRootDirection");
+      Check(ERKStepSetNoInactiveRootWarn(erk), "ERKStepSetNoInactiveRootWarn");
+      continue;
+    }
+    const bool adams = options_.method == IntegratorMethod::kAdams;
+    system->cvode = CVodeCreate(adams ? CV_ADAMS : CV_BDF, s.ctx);
     if (system->cvode == nullptr) throw std::runtime_error("CVodeCreate failed");
     void* cvode = system->cvode;
     Check(CVodeInit(cvode, SegmentCallbacks::Rhs, 0.0, system->y), "CVodeInit");
@@ -164,14 +220,18 @@ SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
     // the same error weights as the Simulator (the sqrt(2) keeps the WRMS norm of the three
     // flight states as for a 3-vector)
     Check(CVodeWFtolerances(cvode, SegmentCallbacks::ErrorWeights), "CVodeWFtolerances");
-    system->nls = SUNNonlinSol_FixedPoint(system->y, 0, s.ctx);
-    Check(CVodeSetNonlinearSolver(cvode, system->nls), "CVodeSetNonlinearSolver");
-    // a segment of a sane trajectory takes a few thousand steps at most; a wild trial point of
-    // the optimizer fails fast instead of grinding (the solver then shortens its step)
-    Check(CVodeSetMaxNumSteps(cvode, std::min(options_.max_steps, 50000L)), "CVodeSetMaxNumSteps");
+    if (adams) {
+      system->nls = SUNNonlinSol_FixedPoint(system->y, 0, s.ctx);
+      Check(CVodeSetNonlinearSolver(cvode, system->nls), "CVodeSetNonlinearSolver");
+    } else {
+      // Newton iterations with a difference-quotient Jacobian of the whole system
+      system->matrix = SUNDenseMatrix(size, size, s.ctx);
+      system->ls = SUNLinSol_Dense(system->y, system->matrix, s.ctx);
+      Check(CVodeSetLinearSolver(cvode, system->ls, system->matrix), "CVodeSetLinearSolver");
+    }
+    Check(CVodeSetMaxNumSteps(cvode, max_steps), "CVodeSetMaxNumSteps");
     Check(CVodeSetMaxHnilWarns(cvode, -1), "CVodeSetMaxHnilWarns");
     Check(CVodeRootInit(cvode, 2, SegmentCallbacks::Roots), "CVodeRootInit");
-    int directions[2] = {+1, -1};
     Check(CVodeSetRootDirection(cvode, directions), "CVodeSetRootDirection");
     Check(CVodeSetNoInactiveRootWarn(cvode), "CVodeSetNoInactiveRootWarn");
   }
@@ -204,13 +264,13 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   if (sensitivities) {
     for (int c = 2; c < kSensitivityColumns; ++c) y[kValues * (1 + c) + (c - 2)] = 1.0;
   }
-  CVodeReInit(system.cvode, 0.0, system.y);
-  CVodeSetStopTime(system.cvode, t_stop);
+  system.Restart();
+  system.SetStopTime(t_stop);
   double t = 0.0;
   while (true) {
-    const int flag = CVode(system.cvode, t_stop, system.y, &t, CV_NORMAL);
+    const int flag = system.Integrate(t_stop, &t);
     if (flag < 0) {
-      r.message = "CVODES failed with flag " + std::to_string(flag) + " at t = " + std::to_string(t) +
+      r.message = std::string(system.cvode != nullptr ? "CVODES" : "ARKODE") + " failed with flag " + std::to_string(flag) + " at t = " + std::to_string(t) +
                   (error_.empty() ? "" : ": " + error_);
       r.rhs_evaluations = rhs_evaluations_;
       return r;
@@ -222,7 +282,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
     }
     if (flag == CV_ROOT_RETURN) {
       int roots[2] = {0, 0};
-      CVodeGetRootInfo(system.cvode, roots);
+      system.RootInfo(roots);
       if (roots[1] != 0) {  // the altitude event ends the segment
         r.end = end;
         break;

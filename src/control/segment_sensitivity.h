@@ -1,7 +1,8 @@
 #pragma once
 // One constant-control segment of a trajectory and the exact first derivatives of its end
 // with respect to its initial state and its controls: forward sensitivities integrated with
-// the state by CVODE (right-hand sides from the model's exact Jacobian). A segment ends after
+// the state by the Simulator's integrator (CVODES Adams or BDF, or ARKODE's explicit
+// Dormand-Prince pair; right-hand sides from the model's exact Jacobian). A segment ends after
 // a duration, when the altitude falls to a target (the start of a flare), or at ground
 // contact; at a state-dependent end the event-time correction is applied. The optimal-control
 // transcriptions chain these per-segment maps, so a full gradient costs a few simulations

@@ -86,6 +86,11 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   EXPECT_EQ(threads.exit_code, 2) << threads.text;
   EXPECT_NE(threads.text.find("optimal_control.threads = 0: must be in [1, 64]"), std::string::npos)
       << threads.text;
+  const Output method = RunTitanrl("optimize --method rk4 --out " + dir.path() + "/m");
+  EXPECT_EQ(method.exit_code, 2) << method.text;
+  EXPECT_NE(method.text.find("--method = \"rk4\": must be \"adams\", \"bdf\" or \"erk\""),
+            std::string::npos)
+      << method.text;
 }
 
 }  // namespace

@@ -18,9 +18,14 @@ std::shared_ptr<const FlightModel> Model() {
 
 // Every gradient and Jacobian entry of the exact derivatives against central differences.
 // The sensitivities run at rtol 1e-11 with sensitivity error control; the differences run at
-// rtol 1e-13 so that integration noise stays far below the difference step.
-void CheckGradients(OptimalControlOptions options) {
+// rtol 1e-13 so that integration noise stays far below the difference step. The sensitivities
+// use the integrator `method`; the differences always use Adams, whose results at 1e-13 vary
+// smoothly with the decisions (Dormand-Prince's touchdown state, interpolated at the root,
+// jitters by 4e-5 m/s per radian at the difference step: noise, not a derivative).
+void CheckGradients(OptimalControlOptions options,
+                    IntegratorMethod method = IntegratorMethod::kAdams) {
   IntegratorOptions sens;
+  sens.method = method;
   sens.rtol = 1e-11;
   sens.atol_altitude_km = 1e-12;
   sens.atol_speed_kms = 1e-12;
@@ -113,6 +118,22 @@ OptimalControlOptions Small() {
 }
 
 TEST(OptimalControlTest, GradientsSingleShootingAlphaThrust) { CheckGradients(Small()); }
+
+// The segment integrator runs the Simulator's method: the sensitivities are as exact with
+// ARKODE's explicit Runge-Kutta pair and with CVODES BDF (Newton on the whole system).
+TEST(OptimalControlTest, GradientsSingleShootingAlphaThrustErk) {
+  CheckGradients(Small(), IntegratorMethod::kErk);
+}
+
+TEST(OptimalControlTest, GradientsSingleShootingAlphaThrustBdf) {
+  CheckGradients(Small(), IntegratorMethod::kBdf);
+}
+
+TEST(OptimalControlTest, GradientsMultipleShootingAlphaThrustErk) {
+  OptimalControlOptions o = Small();
+  o.transcription = Transcription::kMultipleShooting;
+  CheckGradients(o, IntegratorMethod::kErk);
+}
 
 TEST(OptimalControlTest, GradientsSingleShootingAlphaOnly) {
   OptimalControlOptions o = Small();
