@@ -28,6 +28,9 @@ constexpr int kValues = 6;                                       // z
 constexpr int kAugmented = kValues * (1 + kSensitivityColumns);  // z and dz/d(column)
 // scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1 km/s
 constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1};
+// a segment of a sane trajectory takes a few thousand steps at most; a wild trial point of
+// the optimizer fails fast instead of grinding (the solver then shortens its step)
+constexpr long kMaxSegmentSteps = 50000;
 
 void Check(int flag, const char* what) {
   if (flag < 0) throw std::runtime_error(std::string("SUNDIALS setup failed in ") + what);
@@ -67,10 +70,16 @@ struct SegmentIntegrator::Sundials {
       if (cvode != nullptr) CVodeGetRootInfo(cvode, roots);
       else ERKStepGetRootInfo(erk, roots);
     }
+    long NumSteps() const {
+      long n = 0;
+      if (cvode != nullptr) CVodeGetNumSteps(cvode, &n);
+      else ERKStepGetNumSteps(erk, &n);
+      return n;
+    }
   };
   System values, augmented;
   static_assert(CV_SUCCESS == ARK_SUCCESS && CV_TSTOP_RETURN == ARK_TSTOP_RETURN &&
-                CV_ROOT_RETURN == ARK_ROOT_RETURN);
+                CV_ROOT_RETURN == ARK_ROOT_RETURN && CV_TOO_MUCH_WORK == ARK_TOO_MUCH_WORK);
   ~Sundials() {
     for (System* system : {&values, &augmented}) {
       if (system->cvode != nullptr) CVodeFree(&system->cvode);
@@ -190,9 +199,7 @@ SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
   for (auto [system, size] : {std::pair{&s.values, kValues}, std::pair{&s.augmented, kAugmented}}) {
     system->y = N_VNew_Serial(size, s.ctx);
     N_VConst(0.0, system->y);
-    // a segment of a sane trajectory takes a few thousand steps at most; a wild trial point of
-    // the optimizer fails fast instead of grinding (the solver then shortens its step)
-    const long max_steps = std::min(options_.max_steps, 50000L);
+    const long max_steps = std::min(options_.max_steps, kMaxSegmentSteps);
     // g[0] = ur rising through zero (an altitude minimum), g[1] = h falling through the target
     int directions[2] = {+1, -1};
     if (options_.method == IntegratorMethod::kErk) {
@@ -266,9 +273,19 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   }
   system.Restart();
   system.SetStopTime(t_stop);
+  // the step limit holds for the whole segment: the integrators count it per call, and a wild
+  // trial point can return at altitude minima (ur roots) over and over
+  const long first_step = system.NumSteps();
+  const long max_steps = std::min(options_.max_steps, kMaxSegmentSteps);
   double t = 0.0;
   while (true) {
     const int flag = system.Integrate(t_stop, &t);
+    if (flag == CV_TOO_MUCH_WORK || system.NumSteps() - first_step > max_steps) {
+      r.message = "more than " + std::to_string(max_steps) + " integrator steps in one segment (t = " +
+                  std::to_string(t) + " s)";
+      r.rhs_evaluations = rhs_evaluations_;
+      return r;
+    }
     if (flag < 0) {
       r.message = std::string(system.cvode != nullptr ? "CVODES" : "ARKODE") + " failed with flag " + std::to_string(flag) + " at t = " + std::to_string(t) +
                   (error_.empty() ? "" : ": " + error_);

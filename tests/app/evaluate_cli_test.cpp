@@ -161,9 +161,18 @@ TEST(EvaluateCliTest, ShippedBaselineReplaysToItsSolutionTouchdown) {
   TempDir dir;
   const std::string policy = dir.path() + "/constant.pt";
   SaveConstantPolicy(policy, 0.785398f, 400.0f, Metadata());
+  // the evaluator flies everything with its config's integrator: give it the optimizer's
+  // (the [integrator] section of the solution's effective config)
+  const std::string used = j["config_toml"].get<std::string>();
+  const std::size_t begin = used.find("[integrator]");
+  ASSERT_NE(begin, std::string::npos) << used;
+  const std::size_t end = used.find("\n[", begin);
+  const std::string config =
+      dir.Write("eval.toml", ReadFile(testing::SourcePath("configs/ddpg_landing.toml")) + "\n" +
+                                 used.substr(begin, end == std::string::npos ? end : end - begin + 1));
   const std::string out = dir.path() + "/report";
   const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + solution +
-                                      " --config " + testing::SourcePath("configs/ddpg_landing.toml") +
+                                      " --config " + config +
                                       " --scenarios nominal --plot-format none --out " + out));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json b = nlohmann::json::parse(ReadFile(out + "/summary.json"))["nominal"]["baseline"];

@@ -160,8 +160,11 @@ BENCHMARK(BM_BaselinePlainCvodeGlide10s)->Unit(benchmark::kMillisecond);
 namespace titanrl {
 namespace {
 
-void OptimalLanding(benchmark::State& state, bool derivatives) {
-  OptimalLandingProblem problem(Model(), IntegratorOptions{}, OptimalControlOptions{});
+// with the integrator `method` (erk is the default problem's; adams the Simulator's default)
+void OptimalLanding(benchmark::State& state, bool derivatives, IntegratorMethod method) {
+  IntegratorOptions integrator;
+  integrator.method = method;
+  OptimalLandingProblem problem(Model(), integrator, OptimalControlOptions{});
   std::vector<double> x = problem.InitialPoint();
   long sims = 0, timed_simulations = 0;
   for (auto _ : state) {
@@ -181,11 +184,19 @@ void OptimalLanding(benchmark::State& state, bool derivatives) {
   state.counters["segments"] = static_cast<double>(timed_simulations) / static_cast<double>(sims);
 }
 
-void BM_OptimalLandingValues(benchmark::State& state) { OptimalLanding(state, false); }
-BENCHMARK(BM_OptimalLandingValues)->Unit(benchmark::kMillisecond);
+void BM_OptimalLandingValues(benchmark::State& state, IntegratorMethod method) {
+  OptimalLanding(state, false, method);
+}
+BENCHMARK_CAPTURE(BM_OptimalLandingValues, adams, IntegratorMethod::kAdams)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_OptimalLandingValues, erk, IntegratorMethod::kErk)->Unit(benchmark::kMillisecond);
 
-void BM_OptimalLandingExactGradient(benchmark::State& state) { OptimalLanding(state, true); }
-BENCHMARK(BM_OptimalLandingExactGradient)->Unit(benchmark::kMillisecond);
+void BM_OptimalLandingExactGradient(benchmark::State& state, IntegratorMethod method) {
+  OptimalLanding(state, true, method);
+}
+BENCHMARK_CAPTURE(BM_OptimalLandingExactGradient, adams, IntegratorMethod::kAdams)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_OptimalLandingExactGradient, erk, IntegratorMethod::kErk)
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 }  // namespace titanrl

@@ -202,6 +202,29 @@ TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
   }
 }
 
+// The step limit holds for a whole segment, whatever the integrator, not per integrator call:
+// the integration returns at every altitude minimum, and a wild trial point of the solver that
+// skips along the ground used to get a fresh 50,000 steps at each (minutes for one segment).
+TEST(OptimalControlTest, SegmentStepLimitHoldsForTheWholeSegment) {
+  for (IntegratorMethod method : {IntegratorMethod::kAdams, IntegratorMethod::kErk}) {
+    IntegratorOptions limited;
+    limited.method = method;
+    limited.max_steps = 200;
+    SegmentIntegrator integrator(Model(), limited);
+    const State orbit = CircularOrbit(integrator.model(), 300.0);
+    const Controls u{45.0 * M_PI / 180.0, 400.0};
+    const SegmentResult r = integrator.Run(orbit, u, SegmentEnd::kGround, 0.0, 0.0, 1e5, false);
+    EXPECT_FALSE(r.ok) << ToString(method);
+    EXPECT_NE(r.message.find("more than 200 integrator steps in one segment"), std::string::npos)
+        << r.message;
+    limited.max_steps = IntegratorOptions{}.max_steps;
+    SegmentIntegrator unlimited(Model(), limited);
+    const SegmentResult full = unlimited.Run(orbit, u, SegmentEnd::kGround, 0.0, 0.0, 1e5, false);
+    EXPECT_TRUE(full.ok) << full.message;
+    EXPECT_EQ(full.end, SegmentEnd::kGround) << ToString(method);
+  }
+}
+
 // A run that ends without success reports the least violation it reached (the point of it
 // when that is not the last iterate): never more than the initial guess's.
 TEST(OptimalControlTest, UnsuccessfulRunReportsTheLeastViolationReached) {
