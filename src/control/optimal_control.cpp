@@ -169,7 +169,10 @@ std::vector<double> GridWeights(TimeGrid grid, int count, double factor) {
 ControlSchedule ScheduleOf(const std::vector<SolutionSegment>& segments) {
   ControlSchedule s;
   for (const auto& seg : segments) {
-    if (!s.start_s.empty() && !(seg.start_s > s.start_s.back())) continue;  // zero-length
+    if (!s.start_s.empty() && !(seg.start_s > s.start_s.back())) {
+      s.controls.back() = seg.controls;  // the previous segment had zero length
+      continue;
+    }
     s.start_s.push_back(seg.start_s);
     s.controls.push_back(seg.controls);
   }
