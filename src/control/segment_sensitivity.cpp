@@ -271,18 +271,6 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   if (sensitivities) {
     for (int c = 2; c < kSensitivityColumns; ++c) y[kValues * (1 + c) + (c - 2)] = 1.0;
   }
-  if (end != SegmentEnd::kDuration && x0[0] <= target_km_) {
-    // already at or below its event altitude: the segment has zero length (the identity
-    // map), so the flight stays continuous in the start state and the target instead of
-    // cruising to the time cap when a trial point starts the approach below the flare altitude
-    r.ok = true;
-    r.end = end;
-    for (int i = 0; i < 3; ++i) r.z[i] = x0[i];
-    if (sensitivities) {
-      for (int c = 2; c < kSensitivityColumns; ++c) r.dz[c][c - 2] = 1.0;
-    }
-    return r;
-  }
   system.Restart();
   system.SetStopTime(t_stop);
   // the step limit holds for the whole segment: the integrators count it per call, and a wild

@@ -225,33 +225,6 @@ TEST(OptimalControlTest, SegmentStepLimitHoldsForTheWholeSegment) {
   }
 }
 
-// An approach that starts at or below its flare altitude has zero length (the identity map)
-// instead of cruising to its time cap: the flight stays continuous across that boundary.
-TEST(OptimalControlTest, SegmentStartingBelowItsEventAltitudeHasZeroLength) {
-  SegmentIntegrator integrator(Model(), IntegratorOptions{});
-  const State x0{0.004, -0.0015, 0.003};  // 4 m up, 1.5 m/s down, 3 m/s along
-  const Controls u{0.3, 200.0};
-  for (bool sensitivities : {false, true}) {
-    const SegmentResult r = integrator.Run(x0, u, SegmentEnd::kAltitude, 0.0, 0.005, 1e5, sensitivities);
-    ASSERT_TRUE(r.ok) << r.message;
-    EXPECT_EQ(r.end, SegmentEnd::kAltitude);
-    EXPECT_EQ(r.duration_s, 0.0);
-    for (int i = 0; i < 3; ++i) EXPECT_EQ(r.z[i], x0[i]);
-    for (int i = 3; i < 6; ++i) EXPECT_EQ(r.z[i], 0.0);
-    if (sensitivities) {
-      for (int c = 0; c < kSensitivityColumns; ++c) {
-        for (int i = 0; i < 6; ++i) EXPECT_EQ(r.dz[c][i], c >= 2 && i == c - 2 ? 1.0 : 0.0) << c << " " << i;
-      }
-    }
-  }
-  // just above the target it flies down to it: a short segment that ends on the altitude
-  const SegmentResult above = integrator.Run(x0, u, SegmentEnd::kAltitude, 0.0, 0.0039, 1e5, false);
-  ASSERT_TRUE(above.ok) << above.message;
-  EXPECT_GT(above.duration_s, 0.0);
-  EXPECT_LT(above.duration_s, 1.0);
-  EXPECT_NEAR(above.z[0], 0.0039, 1e-9);
-}
-
 // A zero-length segment hands its start to the next one: the replay flies the later controls.
 TEST(OptimalControlTest, ScheduleSkipsZeroLengthSegments) {
   std::vector<SolutionSegment> segments(3);
