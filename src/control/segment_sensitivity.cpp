@@ -287,7 +287,8 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
       return r;
     }
     if (flag < 0) {
-      r.message = std::string(system.cvode != nullptr ? "CVODES" : "ARKODE") + " failed with flag " + std::to_string(flag) + " at t = " + std::to_string(t) +
+      r.message = std::string(system.cvode != nullptr ? "CVODES" : "ARKODE") + " failed with flag " +
+                  std::to_string(flag) + " at t = " + std::to_string(t) +
                   (error_.empty() ? "" : ": " + error_);
       r.rhs_evaluations = rhs_evaluations_;
       return r;
