@@ -11,6 +11,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "sim/sundials_stepper.h"
+
 namespace titanrl {
 
 SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, const Controls& u) {
@@ -37,53 +39,25 @@ void Check(int flag, const char* what) {
 }
 }  // namespace
 
-struct SegmentCallbacks;
-
 // One integrator memory per system size: the values alone (6) or the values with their five
 // sensitivity columns appended (36). The sensitivities are integrated as plain components of
 // one system rather than through CVODES's sensitivity module: one fixed-point iteration and
 // one set of vector operations per step instead of six, the Jacobian evaluated once per
 // right-hand side (measured: 4x faster than CVODES staggered sensitivities here).
 // The integrator is the Simulator's choice (IntegratorOptions::method): CVODES Adams or BDF,
-// or ARKODE's explicit Dormand-Prince pair; the return flags of the two packages agree.
+// or ARKODE's explicit Dormand-Prince pair, behind the Simulator's SundialsStepper.
 struct SegmentIntegrator::Sundials {
   SUNContext ctx = nullptr;
-  struct System {
-    void* cvode = nullptr;
-    void* erk = nullptr;
+  struct System : SundialsStepper {
     N_Vector y = nullptr;
     SUNNonlinearSolver nls = nullptr;
     SUNMatrix matrix = nullptr;
     SUNLinearSolver ls = nullptr;
-    // every segment starts afresh (also the step-size estimate), so a segment's numbers do
-    // not depend on which segments the same integrator ran before (threads = any count)
-    void Restart();
-    void SetStopTime(double t) {
-      if (cvode != nullptr) CVodeSetStopTime(cvode, t);
-      else ERKStepSetStopTime(erk, t);
-    }
-    int Integrate(double t_out, double* t_ret) {
-      if (cvode != nullptr) return CVode(cvode, t_out, y, t_ret, CV_NORMAL);
-      return ERKStepEvolve(erk, t_out, y, t_ret, ARK_NORMAL);
-    }
-    void RootInfo(int* roots) {
-      if (cvode != nullptr) CVodeGetRootInfo(cvode, roots);
-      else ERKStepGetRootInfo(erk, roots);
-    }
-    long NumSteps() const {
-      long n = 0;
-      if (cvode != nullptr) CVodeGetNumSteps(cvode, &n);
-      else ERKStepGetNumSteps(erk, &n);
-      return n;
-    }
   };
   System values, augmented;
-  static_assert(CV_SUCCESS == ARK_SUCCESS && CV_TSTOP_RETURN == ARK_TSTOP_RETURN &&
-                CV_ROOT_RETURN == ARK_ROOT_RETURN && CV_TOO_MUCH_WORK == ARK_TOO_MUCH_WORK);
   ~Sundials() {
     for (System* system : {&values, &augmented}) {
-      if (system->cvode != nullptr) CVodeFree(&system->cvode);
-      if (system->erk != nullptr) ERKStepFree(&system->erk);
+      system->Free();  // before the context
       if (system->nls != nullptr) SUNNonlinSolFree(system->nls);
       if (system->ls != nullptr) SUNLinSolFree(system->ls);
       if (system->matrix != nullptr) SUNMatDestroy(system->matrix);
@@ -185,11 +159,6 @@ struct SegmentCallbacks {
   }
 };
 
-void SegmentIntegrator::Sundials::System::Restart() {
-  if (cvode != nullptr) CVodeReInit(cvode, 0.0, y);
-  else ERKStepReInit(erk, SegmentCallbacks::Rhs, 0.0, y);
-}
-
 SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
                                      IntegratorOptions options)
     : model_(std::move(model)), options_(options), sun_(std::make_unique<Sundials>()) {
@@ -271,7 +240,9 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   if (sensitivities) {
     for (int c = 2; c < kSensitivityColumns; ++c) y[kValues * (1 + c) + (c - 2)] = 1.0;
   }
-  system.Restart();
+  // every segment starts afresh (also the step-size estimate), so a segment's numbers do not
+  // depend on which segments the same integrator ran before (threads = any count)
+  system.Restart(true, 0.0, system.y, SegmentCallbacks::Rhs);
   system.SetStopTime(t_stop);
   // the step limit holds for the whole segment: the integrators count it per call, and a wild
   // trial point can return at altitude minima (ur roots) over and over
@@ -279,7 +250,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   const long max_steps = std::min(options_.max_steps, kMaxSegmentSteps);
   double t = 0.0;
   while (true) {
-    const int flag = system.Integrate(t_stop, &t);
+    const int flag = system.Integrate(t_stop, system.y, &t);
     if (flag == CV_TOO_MUCH_WORK || system.NumSteps() - first_step > max_steps) {
       r.message = "more than " + std::to_string(max_steps) + " integrator steps in one segment (t = " +
                   std::to_string(t) + " s)";
@@ -287,7 +258,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
       return r;
     }
     if (flag < 0) {
-      r.message = std::string(system.cvode != nullptr ? "CVODES" : "ARKODE") + " failed with flag " +
+      r.message = std::string(system.Package()) + " failed with flag " +
                   std::to_string(flag) + " at t = " + std::to_string(t) +
                   (error_.empty() ? "" : ": " + error_);
       r.rhs_evaluations = rhs_evaluations_;

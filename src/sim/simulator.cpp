@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "sim/sundials_stepper.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -85,77 +86,18 @@ void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
   }
 }
 
-// SUNDIALS objects owned by one simulator, created once.
-// CVODES (adams, bdf) or ARKODE's ERKStep (erk) behind one set of calls; the return flags of
-// the two packages agree (success 0, stop time 1, root 2, too much work -1).
-struct Simulator::Sundials {
+// SUNDIALS objects owned by one simulator, created once; the stepper is CVODES (adams, bdf)
+// or ARKODE's ERKStep (erk).
+struct Simulator::Sundials : SundialsStepper {
   SUNContext ctx = nullptr;
-  void* cvode = nullptr;
-  void* erk = nullptr;
   // y = [h, ur, ut, heat integral, q integral, T0 integral]
   N_Vector y = nullptr, scratch = nullptr;
   SUNNonlinearSolver nls = nullptr;
   SUNMatrix matrix = nullptr;
   SUNLinearSolver ls = nullptr;
-  static_assert(CV_TSTOP_RETURN == ARK_TSTOP_RETURN && CV_ROOT_RETURN == ARK_ROOT_RETURN &&
-                CV_TOO_MUCH_WORK == ARK_TOO_MUCH_WORK);
-
-  // A new trajectory forgets everything; a control switch restarts the integration at (t, y).
-  // CVODES can only restart from order 1 with a fresh step-size estimate (CVodeReInit);
-  // a Runge-Kutta method needs no history, so ERKStepReset keeps the step-size controller's
-  // state and only recomputes f at the new point.
-  void Restart(bool new_trajectory, double t, N_Vector y0, ARKRhsFn rhs) {
-    if (cvode != nullptr) {
-      CVodeReInit(cvode, t, y0);
-    } else if (new_trajectory) {
-      ERKStepReInit(erk, rhs, t, y0);
-    } else {
-      ERKStepReset(erk, t, y0);
-    }
-  }
-  long NumSteps() const {
-    long n = 0;
-    if (cvode != nullptr) CVodeGetNumSteps(cvode, &n);
-    else ERKStepGetNumSteps(erk, &n);
-    return n;
-  }
-  void SetStopTime(double t) {
-    if (cvode != nullptr) CVodeSetStopTime(cvode, t);
-    else ERKStepSetStopTime(erk, t);
-  }
-  void SetMaxNumSteps(long n) {
-    if (cvode != nullptr) CVodeSetMaxNumSteps(cvode, n);
-    else ERKStepSetMaxNumSteps(erk, n);
-  }
-  int Integrate(double t_out, N_Vector yout, double* t_ret) {
-    if (cvode != nullptr) return CVode(cvode, t_out, yout, t_ret, CV_NORMAL);
-    return ERKStepEvolve(erk, t_out, yout, t_ret, ARK_NORMAL);
-  }
-  void RootInfo(int* roots) {
-    if (cvode != nullptr) CVodeGetRootInfo(cvode, roots);
-    else ERKStepGetRootInfo(erk, roots);
-  }
-  // the dense output of the last step
-  void Interpolate(double t, N_Vector out) {
-    if (cvode != nullptr) CVodeGetDky(cvode, t, 0, out);
-    else ERKStepGetDky(erk, t, 0, out);
-  }
-  double CurrentTime() const {
-    double t = 0.0;
-    if (cvode != nullptr) CVodeGetCurrentTime(cvode, &t);
-    else ERKStepGetCurrentTime(erk, &t);
-    return t;
-  }
-  double LastStep() const {
-    double h = 0.0;
-    if (cvode != nullptr) CVodeGetLastStep(cvode, &h);
-    else ERKStepGetLastStep(erk, &h);
-    return h;
-  }
 
   ~Sundials() {
-    if (cvode != nullptr) CVodeFree(&cvode);
-    if (erk != nullptr) ERKStepFree(&erk);
+    Free();  // before the context
     if (nls != nullptr) SUNNonlinSolFree(nls);
     if (ls != nullptr) SUNLinSolFree(ls);
     if (matrix != nullptr) SUNMatDestroy(matrix);
@@ -369,7 +311,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     }
     if (flag < 0) {
       return Fail(SimStatus::kIntegratorFailure,
-                  std::string(s.cvode != nullptr ? "CVODES" : "ARKODE") + " flag " +
+                  std::string(s.Package()) + " flag " +
                       std::to_string(flag) + (cvode_error_.empty() ? "" : ": ") +
                       cvode_error_);
     }
