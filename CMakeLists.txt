@@ -30,7 +30,8 @@ endfunction()
 titanrl_library(titanrl_util src/util/files.cpp src/util/plot.cpp)
 
 # sim: atmosphere, flight model, integrator
-titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp)
+titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp
+                src/sim/sundials_stepper.cpp)
 target_compile_definitions(titanrl_sim PRIVATE TITANRL_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes SUNDIALS::arkode)
 

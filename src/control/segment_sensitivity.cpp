@@ -1,11 +1,7 @@
 #include "control/segment_sensitivity.h"
 
-#include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
-#include <sunlinsol/sunlinsol_dense.h>
-#include <sunmatrix/sunmatrix_dense.h>
-#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
 #include <algorithm>
 #include <cmath>
@@ -50,17 +46,11 @@ struct SegmentIntegrator::Sundials {
   SUNContext ctx = nullptr;
   struct System : SundialsStepper {
     N_Vector y = nullptr;
-    SUNNonlinearSolver nls = nullptr;
-    SUNMatrix matrix = nullptr;
-    SUNLinearSolver ls = nullptr;
   };
   System values, augmented;
   ~Sundials() {
     for (System* system : {&values, &augmented}) {
-      system->Free();  // before the context
-      if (system->nls != nullptr) SUNNonlinSolFree(system->nls);
-      if (system->ls != nullptr) SUNLinSolFree(system->ls);
-      if (system->matrix != nullptr) SUNMatDestroy(system->matrix);
+      system->Free();  // before the vector and the context
       if (system->y != nullptr) N_VDestroy(system->y);
     }
     if (ctx != nullptr) SUNContext_Free(&ctx);
@@ -168,48 +158,22 @@ SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
   for (auto [system, size] : {std::pair{&s.values, kValues}, std::pair{&s.augmented, kAugmented}}) {
     system->y = N_VNew_Serial(size, s.ctx);
     N_VConst(0.0, system->y);
-    const long max_steps = std::min(options_.max_steps, kMaxSegmentSteps);
-    // g[0] = ur rising through zero (an altitude minimum), g[1] = h falling through the target
-    int directions[2] = {+1, -1};
-    if (options_.method == IntegratorMethod::kErk) {
-      // Dormand-Prince 5(4), as the Simulator's erk
-      system->erk = ERKStepCreate(SegmentCallbacks::Rhs, 0.0, system->y, s.ctx);
-      if (system->erk == nullptr) throw std::runtime_error("ERKStepCreate failed");
-      void* erk = system->erk;
-      Check(ERKStepSetTableNum(erk, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");
-      Check(ERKStepSetUserData(erk, this), "ERKStepSetUserData");
-      Check(ERKStepSetErrHandlerFn(erk, SegmentCallbacks::ErrorHandler, this), "ERKStepSetErrHandlerFn");
-      Check(ERKStepWFtolerances(erk, SegmentCallbacks::ErrorWeights), "ERKStepWFtolerances");
-      Check(ERKStepSetMaxNumSteps(erk, max_steps), "ERKStepSetMaxNumSteps");
-      Check(ERKStepRootInit(erk, 2, SegmentCallbacks::Roots), "ERKStepRootInit");
-      Check(ERKStepSetRootDirection(erk, directions), "ERKStepSetRootDirection");
-      Check(ERKStepSetNoInactiveRootWarn(erk), "ERKStepSetNoInactiveRootWarn");
-      continue;
-    }
-    const bool adams = options_.method == IntegratorMethod::kAdams;
-    system->cvode = CVodeCreate(adams ? CV_ADAMS : CV_BDF, s.ctx);
-    if (system->cvode == nullptr) throw std::runtime_error("CVodeCreate failed");
-    void* cvode = system->cvode;
-    Check(CVodeInit(cvode, SegmentCallbacks::Rhs, 0.0, system->y), "CVodeInit");
-    Check(CVodeSetUserData(cvode, this), "CVodeSetUserData");
-    Check(CVodeSetErrHandlerFn(cvode, SegmentCallbacks::ErrorHandler, this), "CVodeSetErrHandlerFn");
+    StepperSetup setup;
+    setup.method = options_.method;
+    setup.rhs = SegmentCallbacks::Rhs;
     // the same error weights as the Simulator (the sqrt(2) keeps the WRMS norm of the three
     // flight states as for a 3-vector)
-    Check(CVodeWFtolerances(cvode, SegmentCallbacks::ErrorWeights), "CVodeWFtolerances");
-    if (adams) {
-      system->nls = SUNNonlinSol_FixedPoint(system->y, 0, s.ctx);
-      Check(CVodeSetNonlinearSolver(cvode, system->nls), "CVodeSetNonlinearSolver");
-    } else {
-      // Newton iterations with a difference-quotient Jacobian of the whole system
-      system->matrix = SUNDenseMatrix(size, size, s.ctx);
-      system->ls = SUNLinSol_Dense(system->y, system->matrix, s.ctx);
-      Check(CVodeSetLinearSolver(cvode, system->ls, system->matrix), "CVodeSetLinearSolver");
+    setup.error_weights = SegmentCallbacks::ErrorWeights;
+    setup.roots = SegmentCallbacks::Roots;
+    setup.root_directions[0] = +1;  // ur rising through zero: an altitude minimum
+    setup.root_directions[1] = -1;  // h falling through the target
+    setup.error_handler = SegmentCallbacks::ErrorHandler;
+    setup.user_data = this;
+    setup.max_steps = std::min(options_.max_steps, kMaxSegmentSteps);
+    system->Create(setup, s.ctx, system->y);
+    if (system->cvode != nullptr) {
+      Check(CVodeSetMaxHnilWarns(system->cvode, -1), "CVodeSetMaxHnilWarns");
     }
-    Check(CVodeSetMaxNumSteps(cvode, max_steps), "CVodeSetMaxNumSteps");
-    Check(CVodeSetMaxHnilWarns(cvode, -1), "CVodeSetMaxHnilWarns");
-    Check(CVodeRootInit(cvode, 2, SegmentCallbacks::Roots), "CVodeRootInit");
-    Check(CVodeSetRootDirection(cvode, directions), "CVodeSetRootDirection");
-    Check(CVodeSetNoInactiveRootWarn(cvode), "CVodeSetNoInactiveRootWarn");
   }
 }
 

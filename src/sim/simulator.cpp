@@ -1,12 +1,8 @@
 #include "sim/simulator.h"
 
-#include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
-#include <sunlinsol/sunlinsol_dense.h>
-#include <sunmatrix/sunmatrix_dense.h>
-#include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
 #include <algorithm>
 #include <chrono>
@@ -92,15 +88,9 @@ struct Simulator::Sundials : SundialsStepper {
   SUNContext ctx = nullptr;
   // y = [h, ur, ut, heat integral, q integral, T0 integral]
   N_Vector y = nullptr, scratch = nullptr;
-  SUNNonlinearSolver nls = nullptr;
-  SUNMatrix matrix = nullptr;
-  SUNLinearSolver ls = nullptr;
 
   ~Sundials() {
-    Free();  // before the context
-    if (nls != nullptr) SUNNonlinSolFree(nls);
-    if (ls != nullptr) SUNLinSolFree(ls);
-    if (matrix != nullptr) SUNMatDestroy(matrix);
+    Free();  // before the vectors and the context
     for (N_Vector v : {y, scratch}) {
       if (v != nullptr) N_VDestroy(v);
     }
@@ -169,44 +159,17 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
   s.y = N_VNew_Serial(6, s.ctx);
   s.scratch = N_VNew_Serial(6, s.ctx);
   N_VConst(0.0, s.y);
-  if (options_.method == IntegratorMethod::kErk) {
-    // Dormand-Prince 5(4), the pair of MATLAB's ode45; ARKODE's other 4th/5th-order pairs
-    // were within the timing noise of it on the glides of BENCHMARKS.md
-    s.erk = ERKStepCreate(SimulatorCallbacks::Rhs, 0.0, s.y, s.ctx);
-    if (s.erk == nullptr) throw std::runtime_error("ERKStepCreate failed");
-    Check(ERKStepSetTableNum(s.erk, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");
-    Check(ERKStepSetUserData(s.erk, this), "ERKStepSetUserData");
-    Check(ERKStepSetErrHandlerFn(s.erk, SimulatorCallbacks::ErrorHandler, this), "ErrHandler");
-    Check(ERKStepWFtolerances(s.erk, SimulatorCallbacks::ErrorWeights), "ERKStepWFtolerances");
-    Check(ERKStepRootInit(s.erk, 2, SimulatorCallbacks::Roots), "ERKStepRootInit");
-    int directions[2] = {-1, +1};
-    Check(ERKStepSetRootDirection(s.erk, directions), "ERKStepSetRootDirection");
-    Check(ERKStepSetNoInactiveRootWarn(s.erk), "ERKStepSetNoInactiveRootWarn");
-    Check(ERKStepSetMaxNumSteps(s.erk, -1), "ERKStepSetMaxNumSteps");
-    if (options_.max_step_s > 0.0) Check(ERKStepSetMaxStep(s.erk, options_.max_step_s), "MaxStep");
-    return;
-  }
-  const bool adams = options_.method == IntegratorMethod::kAdams;
-  s.cvode = CVodeCreate(adams ? CV_ADAMS : CV_BDF, s.ctx);
-  if (s.cvode == nullptr) throw std::runtime_error("CVodeCreate failed");
-  Check(CVodeInit(s.cvode, SimulatorCallbacks::Rhs, 0.0, s.y), "CVodeInit");
-  Check(CVodeSetUserData(s.cvode, this), "CVodeSetUserData");
-  Check(CVodeSetErrHandlerFn(s.cvode, SimulatorCallbacks::ErrorHandler, this), "ErrHandler");
-  Check(CVodeWFtolerances(s.cvode, SimulatorCallbacks::ErrorWeights), "CVodeWFtolerances");
-  if (adams) {
-    s.nls = SUNNonlinSol_FixedPoint(s.y, 0, s.ctx);
-    Check(CVodeSetNonlinearSolver(s.cvode, s.nls), "CVodeSetNonlinearSolver");
-  } else {
-    s.matrix = SUNDenseMatrix(6, 6, s.ctx);
-    s.ls = SUNLinSol_Dense(s.y, s.matrix, s.ctx);
-    Check(CVodeSetLinearSolver(s.cvode, s.ls, s.matrix), "CVodeSetLinearSolver");
-  }
-  Check(CVodeRootInit(s.cvode, 2, SimulatorCallbacks::Roots), "CVodeRootInit");
-  int directions[2] = {-1, +1};
-  Check(CVodeSetRootDirection(s.cvode, directions), "CVodeSetRootDirection");
-  Check(CVodeSetNoInactiveRootWarn(s.cvode), "CVodeSetNoInactiveRootWarn");
-  Check(CVodeSetMaxNumSteps(s.cvode, -1), "CVodeSetMaxNumSteps");
-  if (options_.max_step_s > 0.0) Check(CVodeSetMaxStep(s.cvode, options_.max_step_s), "MaxStep");
+  StepperSetup setup;
+  setup.method = options_.method;
+  setup.rhs = SimulatorCallbacks::Rhs;
+  setup.error_weights = SimulatorCallbacks::ErrorWeights;
+  setup.roots = SimulatorCallbacks::Roots;
+  setup.root_directions[0] = -1;  // h falling through zero: contact
+  setup.root_directions[1] = +1;  // ur rising through zero: an altitude minimum
+  setup.error_handler = SimulatorCallbacks::ErrorHandler;
+  setup.user_data = this;
+  setup.max_step_s = options_.max_step_s;  // the step limit is set per call in Advance
+  s.Create(setup, s.ctx, s.y);
 }
 
 Simulator::~Simulator() = default;

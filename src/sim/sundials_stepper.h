@@ -2,12 +2,28 @@
 // CVODES (adams, bdf) or ARKODE's ERKStep (erk) behind one set of calls, for the Simulator and
 // the optimizer's segment integrator: whichever of the two memories is set is used. The return
 // flags of the two packages agree (success 0, stop time 1, root 2, too much work -1). The owner
-// creates and configures the memory and calls Free() before its SUNContext goes.
+// keeps the SUNContext and the state vector and calls Free() before they go.
 
 #include <arkode/arkode_erkstep.h>
 #include <cvodes/cvodes.h>
 
+#include "sim/simulator.h"
+
 namespace titanrl {
+
+/// The callbacks and settings of one integrator memory. The function types of the two
+/// packages are the same (ARKODE's names are used).
+struct StepperSetup {
+  IntegratorMethod method = IntegratorMethod::kAdams;
+  ARKRhsFn rhs = nullptr;
+  ARKEwtFn error_weights = nullptr;
+  ARKRootFn roots = nullptr;  ///< two root functions
+  int root_directions[2] = {0, 0};
+  ARKErrHandlerFn error_handler = nullptr;
+  void* user_data = nullptr;
+  long max_steps = -1;       ///< per integrator call; -1: unlimited
+  double max_step_s = 0.0;   ///< largest step; 0: unlimited
+};
 
 struct SundialsStepper {
   void* cvode = nullptr;
@@ -19,10 +35,13 @@ struct SundialsStepper {
   SundialsStepper(const SundialsStepper&) = delete;
   SundialsStepper& operator=(const SundialsStepper&) = delete;
   ~SundialsStepper() { Free(); }
-  void Free() {
-    if (cvode != nullptr) CVodeFree(&cvode);
-    if (erk != nullptr) ERKStepFree(&erk);
-  }
+  /// Creates the memory for y (its length sets the system size): Adams with fixed-point
+  /// iteration, BDF with Newton iterations on a dense difference-quotient Jacobian, or
+  /// ERKStep with the Dormand-Prince 5(4) table (the pair of MATLAB's ode45; ARKODE's other
+  /// 4th/5th-order pairs were within the timing noise of it on the glides of BENCHMARKS.md).
+  /// Throws std::runtime_error when SUNDIALS refuses a setting.
+  void Create(const StepperSetup& setup, SUNContext ctx, N_Vector y);
+  void Free();
 
   // Restarts the integration at (t, y0). CVODES can only restart from order 1 with a fresh
   // step-size estimate (CVodeReInit); a Runge-Kutta method needs no history, so unless told
@@ -77,6 +96,11 @@ struct SundialsStepper {
     return h;
   }
   const char* Package() const { return cvode != nullptr ? "CVODES" : "ARKODE"; }
+
+ private:
+  SUNNonlinearSolver nls_ = nullptr;  // Adams
+  SUNMatrix matrix_ = nullptr;        // BDF
+  SUNLinearSolver ls_ = nullptr;      // BDF
 };
 
 }  // namespace titanrl
