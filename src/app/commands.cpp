@@ -521,6 +521,10 @@ int RunOptimize(const OptimizeFlags& f) {
               << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
               << Fixed(r.flare_altitude_m, 3) << " m\n";
   } else {
+    if (r.touchdown) {
+      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2) << " s, before the end of "
+                << "the horizon:\n";
+    }
     std::cout << "  end of horizon: altitude " << Fixed(r.constraint_values[r.constraint_values.size() - 3], 3)
               << " m, radial speed " << Fixed(r.constraint_values[r.constraint_values.size() - 2], 4)
               << " m/s, tangential speed " << Fixed(r.constraint_values.back(), 4) << " m/s\n";

@@ -458,6 +458,9 @@ OptimalLandingProblem::SegmentArgs OptimalLandingProblem::ArgsOf(const std::vect
   a.u = SegmentControls(x, k);
   if (kinds_[k] == Kind::kGridded) {
     a.duration_s = HorizonScale(x) * grid_s_[grid_index];
+    // the book formulation has no touchdown segment: its flight ends wherever it meets the
+    // ground (MODEL.md), and the remaining segments have zero length
+    if (options_.terminal == TerminalCondition::kBook) a.end = SegmentEnd::kDurationOrGround;
   } else if (kinds_[k] == Kind::kApproach) {
     a.end = SegmentEnd::kAltitude;
   } else {
@@ -576,7 +579,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
         for (int c = 0; c < kSensitivityColumns; ++c) dcol[c] = r.dz[c][i];
         column_gradient(dcol, De[i]);
       }
-      if (kinds_[k] == Kind::kGridded) {
+      if (kinds_[k] == Kind::kGridded && r.end == SegmentEnd::kDuration) {
         if (index_scale_ >= 0) {
           const double per_unit = grid_s_[grid_index] / kPercent;
           for (int i = 0; i < 6; ++i) De[i][index_scale_] += r.dz_dduration[i] * per_unit;
@@ -594,8 +597,8 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     seg.start_s = T;
     seg.duration_s = r.duration_s;
     seg.controls = u;
-    seg.ends = kinds_[k] == Kind::kGridded ? "time"
-               : kinds_[k] == Kind::kApproach ? "flare_altitude" : "ground";
+    seg.ends = r.end == SegmentEnd::kGround || kinds_[k] == Kind::kLast ? "ground"
+               : kinds_[k] == Kind::kApproach ? "flare_altitude" : "time";
     e->segments.push_back(seg);
     T += r.duration_s;
     for (int i = 0; i < 3; ++i) Q[i] += r.z[3 + i];
@@ -701,7 +704,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   }
 
   // cost
-  e->touchdown = o.terminal == TerminalCondition::kTouchdown && last.end == SegmentEnd::kGround;
+  e->touchdown = last.end == SegmentEnd::kGround;
   e->touchdown_time_s = T;
   e->vertical_speed_ms = -1000.0 * last.z[1];
   e->horizontal_speed_ms = 1000.0 * last.z[2];

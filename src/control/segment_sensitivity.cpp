@@ -189,11 +189,23 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   rhs_evaluations_ = 0;
   error_.clear();
   controls_ = u;
-  target_km_ = end == SegmentEnd::kGround ? 0.0 : target_km;
+  const bool ground = end == SegmentEnd::kGround || end == SegmentEnd::kDurationOrGround;
+  const bool timed = end == SegmentEnd::kDuration || end == SegmentEnd::kDurationOrGround;
+  // how the segment ends when the altitude event comes first
+  const SegmentEnd event_end = end == SegmentEnd::kDurationOrGround ? SegmentEnd::kGround : end;
+  target_km_ = ground ? 0.0 : target_km;
   watch_altitude_ = end != SegmentEnd::kDuration;
-  const double t_stop = end == SegmentEnd::kDuration ? duration_s : max_duration_s;
+  const double t_stop = timed ? duration_s : max_duration_s;
   if (!(t_stop > 0.0)) {
     r.message = "segment duration must be > 0";
+    return r;
+  }
+  if (end == SegmentEnd::kDurationOrGround && x0[0] <= 0.0) {
+    // on the ground already (the flight ended in an earlier segment): nothing moves
+    r.ok = true;
+    r.end = SegmentEnd::kGround;
+    for (int i = 0; i < 3; ++i) r.z[i] = x0[i];
+    for (int c = 2; c < kSensitivityColumns; ++c) r.dz[c][c - 2] = 1.0;
     return r;
   }
   double* y = N_VGetArrayPointer(system.y);
@@ -237,7 +249,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
       int roots[2] = {0, 0};
       system.RootInfo(roots);
       if (roots[1] != 0) {  // the altitude event ends the segment
-        r.end = end;
+        r.end = event_end;
         break;
       }
       if (roots[0] != 0 && (!r.has_minimum || y[0] < r.minimum_altitude_km)) {
@@ -250,12 +262,15 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
       }
       continue;
     }
-    r.end = end == SegmentEnd::kDuration ? SegmentEnd::kDuration : SegmentEnd::kNone;
+    r.end = timed ? SegmentEnd::kDuration : SegmentEnd::kNone;
     break;
   }
   r.ok = true;
   r.duration_s = t;
   for (int i = 0; i < kValues; ++i) r.z[i] = y[i];
+  // the flight ends on the ground: exactly there (the root is found to ~1e-12 km), so that the
+  // next segment sees a flight that has ended
+  if (end == SegmentEnd::kDurationOrGround && r.end == SegmentEnd::kGround) r.z[0] = 0.0;
   r.rhs_evaluations = rhs_evaluations_;
   if (!sensitivities) return r;
   for (int c = 0; c < kSensitivityColumns; ++c) {

@@ -27,6 +27,10 @@ enum class SegmentEnd {
   kDuration,  ///< after a fixed time
   kAltitude,  ///< when the altitude falls through a target
   kGround,    ///< at ground contact
+  /// after a fixed time, or at ground contact if that comes first (the book formulation,
+  /// whose flight also ends on the ground); a start at or below the ground is a contact of
+  /// zero length
+  kDurationOrGround,
   kNone,      ///< internal: event not reached before the time cap
 };
 
@@ -58,7 +62,11 @@ class SegmentIntegrator {
   SegmentIntegrator& operator=(const SegmentIntegrator&) = delete;
 
   /// Flies x0 with constant u. `end` kDuration: for `duration_s`; kAltitude: until h falls
-  /// through target_km (or max_duration_s); kGround: until contact (or max_duration_s).
+  /// through target_km (or max_duration_s); kGround: until contact (or max_duration_s);
+  /// kDurationOrGround: for `duration_s` unless contact comes first (then `end` is kGround).
+  /// A grazing dip through the target inside one step ends the segment at its first
+  /// crossing: the altitude minimum (a root of ur) makes the root search look inside the
+  /// step, where it watches h as well.
   /// With sensitivities, fills dz, dz_dduration / dz_dtarget and the minimum's derivatives.
   SegmentResult Run(const State& x0, const Controls& u, SegmentEnd end, double duration_s,
                     double target_km, double max_duration_s, bool sensitivities);
@@ -71,9 +79,9 @@ class SegmentIntegrator {
 
  private:
   friend struct SegmentCallbacks;
+  struct Sundials;
   std::shared_ptr<const FlightModel> model_;
   IntegratorOptions options_;
-  struct Sundials;
   std::unique_ptr<Sundials> sun_;
   Controls controls_;
   bool sensitivity_error_control_ = false;

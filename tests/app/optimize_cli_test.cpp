@@ -64,8 +64,22 @@ TEST(OptimizeCliTest, BookFormulationEndsInfeasibleAndSaysSo) {
   const nlohmann::json s = ReadJson(dir.path() + "/solution.json");
   EXPECT_FALSE(s["success"].get<bool>());
   EXPECT_NE(s["status"], "success");
-  EXPECT_GT(s["max_violation"].get<double>(), 1e-3);
+  // the flight ends on the ground, and never at rest there (a 15-degree glide lands at about
+  // 7.6 m/s): the least violation is metres per second
+  EXPECT_GT(s["max_violation"].get<double>(), 1.0);
   EXPECT_NE(out.text.find("max constraint violation"), std::string::npos);
+  // the replay by the ordinary simulator ends where the optimizer's flight ended (within 0.1 s:
+  // the last part of this flight skims the ground at a few m/s for minutes, so the two
+  // integrations' step sequences move its contact by centimetres)
+  ASSERT_TRUE(s["touchdown"]["reached"].get<bool>()) << out.text;
+  const Output replay = RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " +
+                                   dir.path() + "/replay --plot-format none");
+  ASSERT_EQ(replay.exit_code, 0) << replay.text;
+  const nlohmann::json r = ReadJson(dir.path() + "/replay/summary.json");
+  EXPECT_EQ(r["status"], "touchdown");
+  EXPECT_NEAR(r["touchdown_time_s"].get<double>(), s["touchdown"]["time_s"].get<double>(), 0.1);
+  EXPECT_NEAR(r["vertical_speed_ms"].get<double>(), s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-2);
+  EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(), s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-2);
 }
 
 TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {

@@ -23,10 +23,11 @@ std::shared_ptr<const FlightModel> Model() {
 // smoothly with the decisions (Dormand-Prince's touchdown state, interpolated at the root,
 // jitters by 4e-5 m/s per radian at the difference step: noise, not a derivative).
 void CheckGradients(OptimalControlOptions options,
-                    IntegratorMethod method = IntegratorMethod::kAdams) {
+                    IntegratorMethod method = IntegratorMethod::kAdams,
+                    double sensitivity_rtol = 1e-11) {
   IntegratorOptions sens;
   sens.method = method;
-  sens.rtol = 1e-11;
+  sens.rtol = sensitivity_rtol;
   sens.atol_altitude_km = 1e-12;
   sens.atol_speed_kms = 1e-12;
   IntegratorOptions fine;
@@ -181,6 +182,35 @@ OptimalControlOptions SmallBook() {
 
 TEST(OptimalControlTest, GradientsBookFormulation) { CheckGradients(SmallBook()); }
 
+// The book formulation's flight also ends on the ground (MODEL.md): here inside the grid, so
+// the contact segment carries the event-time correction and the later segments have zero
+// length (their controls act on nothing). A ballistic entry from 100 km (contact after about
+// 950 s, 134 m/s down): a short flight whose end is smooth in the controls. Its sensitivities
+// need rtol 1e-13 to agree to 1e-5 (at 1e-11 the first segment's entries are 1.5e-5 off).
+TEST(OptimalControlTest, GradientsBookFormulationEndingOnTheGround) {
+  OptimalControlOptions o = SmallBook();
+  o.initial_altitude_km = 100.0;
+  o.guess_alpha_deg = 0.0;
+  o.horizon_s = 1700.0;
+  o.grid = TimeGrid::kUniform;
+  OptimalLandingProblem problem(Model(), IntegratorOptions{}, o);
+  const auto e = problem.Evaluate(problem.InitialPoint(), false);
+  ASSERT_TRUE(e.ok) << e.message;
+  ASSERT_TRUE(e.touchdown);
+  int contact = -1;
+  for (int k = 0; k < o.segments; ++k) {
+    if (e.segments[k].ends == "ground" && contact < 0) contact = k;
+  }
+  // the contact lies well inside a middle segment, not at a boundary
+  ASSERT_GT(contact, 0);
+  ASSERT_LT(contact, o.segments - 1);
+  EXPECT_GT(e.segments[contact].duration_s, 0.1 * o.horizon_s / o.segments);
+  EXPECT_LT(e.segments[contact].duration_s, 0.9 * o.horizon_s / o.segments);
+  EXPECT_EQ(e.segments.back().duration_s, 0.0);
+  EXPECT_EQ(e.g[0], 0.0);  // the end of the horizon is on the ground
+  CheckGradients(o, IntegratorMethod::kAdams, 1e-13);
+}
+
 // The sensitivity runs of a gradient go in parallel from the values run's start states: the
 // numbers must not depend on the thread count.
 TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
@@ -223,6 +253,50 @@ TEST(OptimalControlTest, SegmentStepLimitHoldsForTheWholeSegment) {
     EXPECT_TRUE(full.ok) << full.message;
     EXPECT_EQ(full.end, SegmentEnd::kGround) << ToString(method);
   }
+}
+
+// Kepler ellipses from 10 km apoapsis in a vacuum whose periapsis lies millimetres below the
+// ground dip under and come back, often inside one integrator step: the segment still ends at
+// the first crossing (analytic time from Kepler's equation; the altitude minimum makes the
+// root search look inside the step, where it also watches h), for a ground end and for the
+// book's duration-or-ground end; a segment that starts on the ground does not move.
+TEST(OptimalControlTest, SegmentsEndAtTheFirstCrossingOfAGrazingDip) {
+  constexpr double kMu = 8978.14, kRadius = 2575.0;
+  auto vacuum = std::make_shared<const FlightModel>(
+      Planet{},
+      std::make_shared<const Atmosphere>(
+          std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+          DensityInterpolation::kLogLinear, 1e-300),
+      VehicleParams{});
+  IntegratorOptions options;
+  options.rtol = 1e-11;
+  SegmentIntegrator integrator(vacuum, options);
+  for (SegmentEnd end : {SegmentEnd::kGround, SegmentEnd::kDurationOrGround}) {
+    for (double dip_mm : {1.0, 2.0, 3.0, 5.0, 8.0}) {
+      const double ra = kRadius + 10.0, rp = kRadius - dip_mm * 1e-6;
+      const double a = 0.5 * (ra + rp), e = (ra - rp) / (ra + rp);
+      const double va = std::sqrt(kMu * rp / (a * ra));
+      const double big_e = 2.0 * M_PI - std::acos((1.0 - kRadius / a) / e);
+      const double t_cross = (big_e - e * std::sin(big_e) - M_PI) / std::sqrt(kMu / (a * a * a));
+      for (bool sensitivities : {false, true}) {
+        const SegmentResult r =
+            integrator.Run(State{10.0, 0.0, va}, Controls{}, end, 2.0 * t_cross, 0.0, 1e5, sensitivities);
+        ASSERT_TRUE(r.ok) << r.message;
+        EXPECT_EQ(r.end, SegmentEnd::kGround) << dip_mm << " mm";
+        EXPECT_NEAR(r.z[0], 0.0, 1e-9) << dip_mm;
+        EXPECT_LT(r.z[1], 0.0) << dip_mm;  // still descending: the first crossing
+        EXPECT_NEAR(r.duration_s, t_cross, 1e-7 / std::fabs(r.z[1])) << dip_mm << " mm";
+      }
+    }
+  }
+  const SegmentResult still =
+      integrator.Run(State{0.0, -0.01, 0.1}, Controls{}, SegmentEnd::kDurationOrGround, 10.0, 0.0, 1e5, true);
+  ASSERT_TRUE(still.ok);
+  EXPECT_EQ(still.end, SegmentEnd::kGround);
+  EXPECT_EQ(still.duration_s, 0.0);
+  EXPECT_EQ(still.z[1], -0.01);
+  EXPECT_EQ(still.dz[3][1], 1.0);  // d ur_end / d ur_start
+  EXPECT_EQ(still.dz[0][1], 0.0);  // the controls act on nothing
 }
 
 // A zero-length segment hands its start to the next one: the replay flies the later controls.
