@@ -442,6 +442,15 @@ int RunOptimize(const OptimizeFlags& f) {
     std::vector<Controls> controls;
     for (const auto& s : SolutionSegments(j, "optimal_control.warm_start")) controls.push_back(s.controls);
     problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
+    if (j.contains("solver_point")) {
+      const SolverPoint point = SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
+      if (problem.SetWarmStartPoint(point)) {
+        spdlog::info("warm start: the earlier run's point{}", point.has_multipliers() ? " and IPOPT multipliers" : "");
+      } else {
+        spdlog::info("warm start: the earlier run's point has {} variables, this problem {}: its controls only",
+                     point.x.size(), problem.num_variables());
+      }
+    }
   }
   EnsureDirectory(f.out_dir, "--out");
   spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
@@ -496,6 +505,7 @@ int RunOptimize(const OptimizeFlags& f) {
                            {"upper", bound(problem.constraint_upper()[i])}});
   }
   j["constraints"] = constraints;
+  j["solver_point"] = SolverPointJson(r.final_point);
   nlohmann::json log = nlohmann::json::array();
   for (const auto& it : r.iterations_log) {
     log.push_back({{"iteration", it.iteration}, {"objective", it.objective},

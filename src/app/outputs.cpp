@@ -118,6 +118,51 @@ std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std
   return segments;
 }
 
+nlohmann::json SolverPointJson(const SolverPoint& point) {
+  nlohmann::json j = {{"decision_vector", point.x},
+                      {"cost_reference", point.cost_reference},
+                      {"peak_reference", point.peak_reference}};
+  if (point.has_multipliers()) {
+    j["multipliers"] = {{"constraints", point.constraint_multipliers},
+                        {"lower_bounds", point.lower_bound_multipliers},
+                        {"upper_bounds", point.upper_bound_multipliers}};
+  }
+  return j;
+}
+
+SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag) {
+  auto numbers = [&](const nlohmann::json& parent, const std::string& key, const std::string& field) {
+    Require(parent.contains(key) && parent[key].is_array(), flag + " " + field, "(missing)",
+            "must be an array of numbers");
+    std::vector<double> v;
+    for (const auto& e : parent[key]) {
+      Require(e.is_number() && std::isfinite(e.get<double>()), flag + " " + field, e.dump(),
+              "must be a finite number");
+      v.push_back(e.get<double>());
+    }
+    return v;
+  };
+  auto positive = [&](const std::string& key) {
+    const std::string field = "solver_point." + key;
+    Require(j.contains(key) && j[key].is_number() && j[key].get<double>() > 0.0, flag + " " + field,
+            j.contains(key) ? j[key].dump() : "(missing)", "must be a number > 0");
+    return j[key].get<double>();
+  };
+  Require(j.is_object(), flag + " solver_point", j.dump(), "must be an object");
+  SolverPoint point;
+  point.x = numbers(j, "decision_vector", "solver_point.decision_vector");
+  point.cost_reference = positive("cost_reference");
+  point.peak_reference = positive("peak_reference");
+  if (j.contains("multipliers")) {
+    const nlohmann::json& m = j["multipliers"];
+    Require(m.is_object(), flag + " solver_point.multipliers", m.dump(), "must be an object");
+    point.constraint_multipliers = numbers(m, "constraints", "solver_point.multipliers.constraints");
+    point.lower_bound_multipliers = numbers(m, "lower_bounds", "solver_point.multipliers.lower_bounds");
+    point.upper_bound_multipliers = numbers(m, "upper_bounds", "solver_point.multipliers.upper_bounds");
+  }
+  return point;
+}
+
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag) {
   const nlohmann::json j = ReadSolutionJson(path, flag);
   ControlSchedule schedule = ScheduleOf(SolutionSegments(j, flag));

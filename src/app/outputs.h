@@ -29,6 +29,10 @@ std::string Fixed(double v, int digits);
 /// Reads an optimize solution.json (InputError naming `flag` when it is not one).
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);
 std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution, const std::string& flag);
+/// The solver's point in solution.json ("solver_point"), and back (InputError naming `flag`
+/// for a malformed one).
+nlohmann::json SolverPointJson(const SolverPoint& point);
+SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag);
 /// The solution's controls as a schedule (open-loop replay).
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag);
 

@@ -307,6 +307,18 @@ void OptimalLandingProblem::SetWarmStart(const std::vector<Controls>& controls,
   warm_flare_m_ = flare_altitude_m;
 }
 
+bool OptimalLandingProblem::SetWarmStartPoint(const SolverPoint& point) {
+  const std::size_t n = static_cast<std::size_t>(n_), m = static_cast<std::size_t>(m_);
+  if (point.x.size() != n || !(point.cost_reference > 0.0) || !(point.peak_reference > 0.0)) return false;
+  if (point.has_multipliers() &&
+      (point.constraint_multipliers.size() != m || point.lower_bound_multipliers.size() != n ||
+       point.upper_bound_multipliers.size() != n)) {
+    return false;
+  }
+  warm_point_ = point;
+  return true;
+}
+
 std::vector<double> OptimalLandingProblem::InitialPoint() {
   const OptimalControlOptions& o = options_;
   std::vector<double> x(n_, 0.0);
@@ -328,6 +340,7 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
     if (index_scale_ >= 0) x[index_scale_] = (warm_scale_ - 1.0) * kPercent;
     if (index_flare_ >= 0 && warm_flare_m_ > 0.0) x[index_flare_] = warm_flare_m_;
   }
+  if (!warm_point_.x.empty()) x = warm_point_.x;
   for (int i = 0; i < n_; ++i) x[i] = std::clamp(x[i], x_lower_[i], x_upper_[i]);
   // nodes and references from a single-shooting pass of the guess
   const int saved_nodes = index_nodes_;
@@ -339,6 +352,13 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
   index_nodes_ = saved_nodes;
   initial_pass_ = false;
   if (!e.ok) throw std::runtime_error("the initial guess cannot be simulated: " + e.message);
+  if (!warm_point_.x.empty()) {
+    // the earlier run's point as it was: its scales, its nodes, its peak variable
+    cost_reference_ = warm_point_.cost_reference;
+    peak_reference_ = warm_point_.peak_reference;
+    cached_x_.clear();
+    return x;
+  }
   cost_reference_ = std::max(std::fabs(e.cost), 1e-300);
   peak_reference_ = 1.0;
   if (index_peak_ >= 0) {
@@ -843,10 +863,36 @@ class LandingTnlp : public Ipopt::TNLP {
     }
     return true;
   }
-  bool get_starting_point(Ipopt::Index n, bool, Ipopt::Number* x, bool, Ipopt::Number*,
-                          Ipopt::Number*, Ipopt::Index, bool, Ipopt::Number*) override {
+  bool get_starting_point(Ipopt::Index, bool, Ipopt::Number* x, bool init_z, Ipopt::Number* z_L,
+                          Ipopt::Number* z_U, Ipopt::Index, bool init_lambda,
+                          Ipopt::Number* lambda) override {
     std::copy(x_.begin(), x_.end(), x);
+    const SolverPoint* warm = problem_.warm_point();
+    const bool known = warm != nullptr && warm->has_multipliers();
+    // warm_start_init_point asks for multipliers: the earlier run's, else zeros (IPOPT pushes
+    // them to warm_start_mult_bound_push)
+    if (init_z && !known) {
+      std::fill(z_L, z_L + problem_.num_variables(), 0.0);
+      std::fill(z_U, z_U + problem_.num_variables(), 0.0);
+    }
+    if (init_lambda && !known) std::fill(lambda, lambda + problem_.num_constraints(), 0.0);
+    if (known) {
+      if (init_z) {
+        std::copy(warm->lower_bound_multipliers.begin(), warm->lower_bound_multipliers.end(), z_L);
+        std::copy(warm->upper_bound_multipliers.begin(), warm->upper_bound_multipliers.end(), z_U);
+      }
+      if (init_lambda) {
+        std::copy(warm->constraint_multipliers.begin(), warm->constraint_multipliers.end(), lambda);
+      }
+    }
     return true;
+  }
+  /// Counts the initial point among the evaluated ones (a warm start that wanders off never
+  /// reports a worse point than where it started).
+  void SeedBest(const std::vector<double>& x, double violation, double objective) {
+    best_x_ = x;
+    best_violation_ = violation;
+    best_objective_ = objective;
   }
   const OptimalLandingProblem::Evaluation& Eval(const Ipopt::Number* x, bool derivatives) {
     std::vector<double> v(x, x + problem_.num_variables());
@@ -893,11 +939,17 @@ class LandingTnlp : public Ipopt::TNLP {
     return true;
   }
   void finalize_solution(Ipopt::SolverReturn, Ipopt::Index n, const Ipopt::Number* x,
-                         const Ipopt::Number*, const Ipopt::Number*, Ipopt::Index,
-                         const Ipopt::Number*, const Ipopt::Number*, Ipopt::Number,
+                         const Ipopt::Number* z_L, const Ipopt::Number* z_U, Ipopt::Index m,
+                         const Ipopt::Number*, const Ipopt::Number* lambda, Ipopt::Number,
                          const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
     x_.assign(x, x + n);
+    z_lower_.assign(z_L, z_L + n);
+    z_upper_.assign(z_U, z_U + n);
+    lambda_.assign(lambda, lambda + m);
   }
+  const std::vector<double>& z_lower() const { return z_lower_; }
+  const std::vector<double>& z_upper() const { return z_upper_; }
+  const std::vector<double>& lambda() const { return lambda_; }
   bool intermediate_callback(Ipopt::AlgorithmMode, Ipopt::Index iter, Ipopt::Number obj,
                              Ipopt::Number inf_pr, Ipopt::Number, Ipopt::Number,
                              Ipopt::Number d_norm, Ipopt::Number, Ipopt::Number, Ipopt::Number,
@@ -912,7 +964,7 @@ class LandingTnlp : public Ipopt::TNLP {
 
  private:
   OptimalLandingProblem& problem_;
-  std::vector<double> x_;
+  std::vector<double> x_, z_lower_, z_upper_, lambda_;
   std::vector<double> best_x_;
   double best_violation_ = std::numeric_limits<double>::infinity();
   double best_objective_ = std::numeric_limits<double>::infinity();
@@ -928,11 +980,15 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   const OptimalControlOptions& o = problem.options();
   OptimalControlResult result;
   std::vector<double> x0 = problem.InitialPoint();
+  double initial_violation = 0.0, initial_objective = 0.0;
   {
     const auto& e0 = problem.Evaluate(x0, false);
     result.initial_cost = e0.cost;
     result.initial_segments = e0.segments;
+    initial_violation = problem.MaxViolation(e0.g);
+    initial_objective = e0.objective;
   }
+  bool last_iterate = true;  // whether x is the solver's own last iterate
   // NLopt SLSQP from xs (updated in place); sets status, message and iterations
   auto run_slsqp = [&](std::vector<double>& xs) {
     // NLopt SLSQP on the same functions: bounds on g become one-sided inequalities
@@ -1050,6 +1106,17 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     // the first quasi-Newton steps are 1 / init_val of the gradient: small, since the touchdown
     // speeds are sharply nonlinear in the flare controls (1 gives steps of a radian)
     app->Options()->SetNumericValue("limited_memory_init_val", o.lbfgs_initial_hessian);
+    if (problem.warm_started()) {
+      // resume where the earlier run ended: its multipliers (zeros when the solution has
+      // none), the point left where it is instead of pushed 1 % into the bounds (IPOPT's
+      // warm-start settings; the config's [optimal_control.ipopt] table may override them)
+      app->Options()->SetStringValue("warm_start_init_point", "yes");
+      for (const char* name : {"warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
+                               "warm_start_slack_bound_frac", "warm_start_mult_bound_push"}) {
+        app->Options()->SetNumericValue(name, 1e-9);
+      }
+      app->Options()->SetNumericValue("mu_init", 1e-6);
+    }
     for (const auto& opt : o.ipopt_options) {
       bool ok = false;
       switch (opt.type) {
@@ -1069,6 +1136,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
       throw std::runtime_error("IPOPT failed to initialise");
     }
     Ipopt::SmartPtr<LandingTnlp> nlp = new LandingTnlp(problem, x0, log, &result.iterations_log);
+    nlp->SeedBest(x0, initial_violation, initial_objective);
     const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(nlp);
     x = nlp->x();
     result.iterations = static_cast<int>(result.iterations_log.size()) - 1;
@@ -1083,11 +1151,17 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
       if (BetterPoint(nlp->best_violation(), nlp->best_objective(), problem.MaxViolation(last.g),
                       last.objective, o.constraint_tolerance)) {
         x = nlp->best_x();
+        last_iterate = false;
         result.best_evaluated_point = true;
         result.message += nlp->best_violation() <= o.constraint_tolerance
                               ? "; the solution reported is the feasible point of least cost evaluated"
                               : "; the solution reported is the point of least constraint violation";
       }
+    }
+    if (last_iterate && nlp->lambda().size() == static_cast<std::size_t>(problem.num_constraints())) {
+      result.final_point.constraint_multipliers = nlp->lambda();
+      result.final_point.lower_bound_multipliers = nlp->z_lower();
+      result.final_point.upper_bound_multipliers = nlp->z_upper();
     }
   } else {
     run_slsqp(x);
@@ -1114,6 +1188,9 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.success = false;
     result.status = "infeasible";
   }
+  result.final_point.x = x;
+  result.final_point.cost_reference = problem.cost_reference();
+  result.final_point.peak_reference = problem.peak_reference();
   result.segments = e.segments;
   result.touchdown = e.touchdown;
   result.touchdown_time_s = e.touchdown_time_s;

@@ -139,6 +139,16 @@ struct SolutionSegment {
   std::string ends;  ///< "time", "flare_altitude", "ground"
 };
 
+/// Where a solver run ended, in the problem's own variables: the decision vector with the
+/// scales of its objective and peak variable, and (IPOPT) the multipliers of the constraints
+/// and of the variable bounds. Saved in solution.json: a warm start from it resumes there.
+struct SolverPoint {
+  std::vector<double> x;
+  double cost_reference = 0.0, peak_reference = 0.0;
+  std::vector<double> constraint_multipliers, lower_bound_multipliers, upper_bound_multipliers;
+  bool has_multipliers() const { return !lower_bound_multipliers.empty(); }
+};
+
 struct OptimalControlResult {
   std::string status;   ///< "success", "acceptable", "infeasible", "max_iterations", ...
   std::string message;  ///< the solver's own words
@@ -169,6 +179,7 @@ struct OptimalControlResult {
   std::vector<IterationRecord> iterations_log;
   std::vector<std::string> constraint_names;
   std::vector<double> constraint_values;
+  SolverPoint final_point;  ///< the reported point; multipliers when it is IPOPT's last iterate
 };
 
 /// The transcribed problem: decision vector, bounds, cost and constraints with gradients.
@@ -200,6 +211,16 @@ class OptimalLandingProblem {
   /// Starts from an earlier solution instead of constant controls (one control per segment).
   void SetWarmStart(const std::vector<Controls>& controls, double horizon_scale,
                     double flare_altitude_m);
+  /// Starts from an earlier run's own point (and IPOPT from its multipliers) when it has this
+  /// problem's shape; returns false, changing nothing, when its sizes differ.
+  bool SetWarmStartPoint(const SolverPoint& point);
+  /// Whether the initial point comes from an earlier solution (controls or point).
+  bool warm_started() const { return !warm_controls_.empty() || !warm_point_.x.empty(); }
+  /// The warm-start point in use, or nullptr.
+  const SolverPoint* warm_point() const { return warm_point_.x.empty() ? nullptr : &warm_point_; }
+  /// The scales of the objective (the initial guess's cost) and of the peak variable.
+  double cost_reference() const { return cost_reference_; }
+  double peak_reference() const { return peak_reference_; }
 
   struct Evaluation {
     bool ok = false;
@@ -261,6 +282,7 @@ class OptimalLandingProblem {
   State x0_{};
   std::vector<Controls> warm_controls_;
   double warm_scale_ = 1.0, warm_flare_m_ = 0.0;
+  SolverPoint warm_point_;
   std::vector<double> cached_x_;
   bool cached_derivatives_ = false;
   bool initial_pass_ = false;  // single-shooting pass of InitialPoint (no continuity rows)

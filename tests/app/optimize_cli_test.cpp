@@ -54,6 +54,18 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   EXPECT_NEAR(r["touchdown_time_s"].get<double>(), s["touchdown"]["time_s"].get<double>(), 1e-2);
   EXPECT_NEAR(r["vertical_speed_ms"].get<double>(), s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
   EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(), s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
+  // a warm start from the solution resumes at its point with IPOPT's multipliers: it is
+  // optimal already (measured: 2 iterations, against 55 from the constant guess)
+  ASSERT_TRUE(s["solver_point"]["multipliers"].is_object());
+  const Output warm = RunTitanrl("optimize --warm-start " + dir.path() + "/solution.json --out " + dir.path() +
+                                 "/warm --plot-format none");
+  ASSERT_EQ(warm.exit_code, 0) << warm.text;
+  EXPECT_NE(warm.text.find("warm start: the earlier run's point and IPOPT multipliers"), std::string::npos)
+      << warm.text;
+  const nlohmann::json w = ReadJson(dir.path() + "/warm/solution.json");
+  EXPECT_EQ(w["status"], "success");
+  EXPECT_LE(w["iterations"].get<int>(), 5);
+  EXPECT_NEAR(w["cost"].get<double>() / s["cost"].get<double>(), 1.0, 1e-7);
 }
 
 TEST(OptimizeCliTest, BookFormulationEndsInfeasibleAndSaysSo) {
@@ -100,6 +112,20 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   EXPECT_EQ(threads.exit_code, 2) << threads.text;
   EXPECT_NE(threads.text.find("optimal_control.threads = 0: must be in [1, 64]"), std::string::npos)
       << threads.text;
+  // a warm-start file whose saved point is malformed
+  std::string segments;
+  for (int k = 0; k < 20; ++k) {
+    segments += std::string(k ? "," : "") + "{\"start_s\": " + std::to_string(100 * k) +
+                ", \"alpha_rad\": 0.5, \"thrust_n\": 300}";
+  }
+  const std::string warm = dir.Write(
+      "warm.json", "{\"segments\": [" + segments +
+                       "], \"config_toml\": \"\", \"initial_altitude_km\": 300, \"solver_point\": "
+                       "{\"decision_vector\": [0.5, \"x\"], \"cost_reference\": 1, \"peak_reference\": 1}}");
+  const Output bad_warm = RunTitanrl("optimize --warm-start " + warm + " --out " + dir.path() + "/w");
+  EXPECT_EQ(bad_warm.exit_code, 2) << bad_warm.text;
+  EXPECT_NE(bad_warm.text.find("solver_point.decision_vector = \"x\": must be a finite number"), std::string::npos)
+      << bad_warm.text;
   const Output method = RunTitanrl("optimize --method rk4 --out " + dir.path() + "/m");
   EXPECT_EQ(method.exit_code, 2) << method.text;
   EXPECT_NE(method.text.find("--method = \"rk4\": must be \"adams\", \"bdf\" or \"erk\""),

@@ -299,6 +299,29 @@ TEST(OptimalControlTest, SegmentsEndAtTheFirstCrossingOfAGrazingDip) {
   EXPECT_EQ(still.dz[0][1], 0.0);  // the controls act on nothing
 }
 
+// A warm start takes an earlier run's point only when it has this problem's shape, and then
+// as it was: the same decision vector, the same objective scale.
+TEST(OptimalControlTest, WarmStartPointNeedsTheProblemsShape) {
+  OptimalControlOptions o = Small();
+  OptimalLandingProblem cold(Model(), IntegratorOptions{}, o);
+  const std::vector<double> x = cold.InitialPoint();
+  SolverPoint point;
+  point.x = x;
+  for (double& v : point.x) v *= 0.9;  // inside the bounds, and not the guess
+  point.cost_reference = 2.0 * cold.cost_reference();
+  point.peak_reference = 1.0;
+  OptimalLandingProblem warm(Model(), IntegratorOptions{}, o);
+  ASSERT_TRUE(warm.SetWarmStartPoint(point));
+  EXPECT_EQ(warm.InitialPoint(), point.x);
+  EXPECT_EQ(warm.cost_reference(), point.cost_reference);
+  SolverPoint short_point = point;
+  short_point.x.pop_back();
+  EXPECT_FALSE(OptimalLandingProblem(Model(), IntegratorOptions{}, o).SetWarmStartPoint(short_point));
+  SolverPoint bad_multipliers = point;
+  bad_multipliers.lower_bound_multipliers.assign(x.size(), 0.0);  // the others missing
+  EXPECT_FALSE(OptimalLandingProblem(Model(), IntegratorOptions{}, o).SetWarmStartPoint(bad_multipliers));
+}
+
 // A zero-length segment hands its start to the next one: the replay flies the later controls.
 TEST(OptimalControlTest, ScheduleSkipsZeroLengthSegments) {
   std::vector<SolutionSegment> segments(3);
