@@ -988,7 +988,6 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     initial_violation = problem.MaxViolation(e0.g);
     initial_objective = e0.objective;
   }
-  bool last_iterate = true;  // whether x is the solver's own last iterate
   // NLopt SLSQP from xs (updated in place); sets status, message and iterations
   auto run_slsqp = [&](std::vector<double>& xs) {
     // NLopt SLSQP on the same functions: bounds on g become one-sided inequalities
@@ -1139,6 +1138,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     nlp->SeedBest(x0, initial_violation, initial_objective);
     const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(nlp);
     x = nlp->x();
+    bool last_iterate = true;  // whether x is IPOPT's own last iterate (its multipliers' point)
     result.iterations = static_cast<int>(result.iterations_log.size()) - 1;
     const auto it = IpoptStatusTable().find(status);
     result.status = it != IpoptStatusTable().end() ? it->second.first : "ipopt_status_" + std::to_string(status);
