@@ -531,13 +531,21 @@ int RunOptimize(const OptimizeFlags& f) {
               << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
               << Fixed(r.flare_altitude_m, 3) << " m\n";
   } else {
+    // the three terminal rows, by name (continuity rows come before them, peak rows after)
+    auto row = [&r](const std::string& name) {
+      for (std::size_t i = 0; i < r.constraint_names.size(); ++i) {
+        if (r.constraint_names[i] == name) return r.constraint_values[i];
+      }
+      return std::nan("");
+    };
+    const std::string speeds = "radial speed " + Fixed(row("final_radial_speed_ms"), 4) +
+                               " m/s, tangential speed " + Fixed(row("final_tangential_speed_ms"), 4) + " m/s";
     if (r.touchdown) {
-      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2) << " s, before the end of "
-                << "the horizon:\n";
+      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2)
+                << " s, before the end of the horizon: " << speeds << "\n";
+    } else {
+      std::cout << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds << "\n";
     }
-    std::cout << "  end of horizon: altitude " << Fixed(r.constraint_values[r.constraint_values.size() - 3], 3)
-              << " m, radial speed " << Fixed(r.constraint_values[r.constraint_values.size() - 2], 4)
-              << " m/s, tangential speed " << Fixed(r.constraint_values.back(), 4) << " m/s\n";
   }
   std::cout << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
             << " gradient evaluations\n  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
