@@ -132,8 +132,8 @@ nlohmann::json SolverPointJson(const SolverPoint& point) {
 
 SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag) {
   auto numbers = [&](const nlohmann::json& parent, const std::string& key, const std::string& field) {
-    Require(parent.contains(key) && parent[key].is_array(), flag + " " + field, "(missing)",
-            "must be an array of numbers");
+    Require(parent.contains(key) && parent[key].is_array(), flag + " " + field,
+            parent.contains(key) ? parent[key].dump() : "(missing)", "must be an array of numbers");
     std::vector<double> v;
     for (const auto& e : parent[key]) {
       Require(e.is_number() && std::isfinite(e.get<double>()), flag + " " + field, e.dump(),

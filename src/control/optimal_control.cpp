@@ -552,7 +552,8 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     for (int w = 1; w < workers; ++w) pool.emplace_back(work, w);
     work(0);
     for (auto& t : pool) t.join();
-    simulations_ += N;
+    // segments of a flight that has ended (no right-hand side evaluated) are no simulations
+    for (const SegmentResult& r : parallel) simulations_ += r.rhs_evaluations > 0 ? 1 : 0;
   }
 
   for (int k = 0; k < N; ++k) {
@@ -574,7 +575,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     const SegmentResult r = parallel.empty()
                                 ? integrator_.Run(xs, u, a.end, a.duration_s, flare_km, a.cap_s, derivatives)
                                 : std::move(parallel[k]);
-    if (parallel.empty()) ++simulations_;
+    if (parallel.empty() && r.rhs_evaluations > 0) ++simulations_;
     if (!r.ok) {
       e->message = "segment " + std::to_string(k) + ": " + r.message;
       return;

@@ -79,9 +79,9 @@ class SegmentIntegrator {
 
  private:
   friend struct SegmentCallbacks;
-  struct Sundials;
   std::shared_ptr<const FlightModel> model_;
   IntegratorOptions options_;
+  struct Sundials;
   std::unique_ptr<Sundials> sun_;
   Controls controls_;
   bool sensitivity_error_control_ = false;
