@@ -407,6 +407,9 @@ double OptimalLandingProblem::MaxViolation(const std::vector<double>& g) const {
 const OptimalLandingProblem::Evaluation& OptimalLandingProblem::Evaluate(
     const std::vector<double>& x, bool derivatives) {
   if (x == cached_x_ && (cached_derivatives_ || !derivatives)) return cached_;
+  for (int i = 0; i < n_ && i < static_cast<int>(x.size()); ++i) {
+    bound_excess_ = std::max({bound_excess_, x_lower_[i] - x[i], x[i] - x_upper_[i]});
+  }
   Evaluation e;
   if (!derivatives) {
     EvaluateExact(x, false, &e);
@@ -895,9 +898,20 @@ class LandingTnlp : public Ipopt::TNLP {
     best_violation_ = violation;
     best_objective_ = objective;
   }
+  // IPOPT relaxes the variable bounds by bound_relax_factor (1e-8) while it iterates and
+  // projects its final point back into them. The problem is evaluated in the bounds
+  // themselves, so that the reported point is one that was evaluated: 1e-8 rad of a flare
+  // control can decide whether the flight lands at all (measured: IPOPT's "optimal" point on
+  // 40 segments, projected, cruised to the flare's time cap 1.8 m/s outside the limits).
+  const std::vector<double>& InBounds(const Ipopt::Number* x) {
+    in_bounds_.assign(x, x + problem_.num_variables());
+    for (std::size_t i = 0; i < in_bounds_.size(); ++i) {
+      in_bounds_[i] = std::clamp(in_bounds_[i], problem_.lower()[i], problem_.upper()[i]);
+    }
+    return in_bounds_;
+  }
   const OptimalLandingProblem::Evaluation& Eval(const Ipopt::Number* x, bool derivatives) {
-    std::vector<double> v(x, x + problem_.num_variables());
-    return problem_.Evaluate(v, derivatives);
+    return problem_.Evaluate(InBounds(x), derivatives);
   }
   bool eval_f(Ipopt::Index, const Ipopt::Number* x, bool, Ipopt::Number& f) override {
     const auto& e = Eval(x, false);
@@ -919,7 +933,7 @@ class LandingTnlp : public Ipopt::TNLP {
                     problem_.options().constraint_tolerance)) {
       best_violation_ = violation;
       best_objective_ = e.objective;
-      best_x_.assign(x, x + problem_.num_variables());
+      best_x_ = InBounds(x);
     }
     return true;
   }
@@ -943,7 +957,8 @@ class LandingTnlp : public Ipopt::TNLP {
                          const Ipopt::Number* z_L, const Ipopt::Number* z_U, Ipopt::Index m,
                          const Ipopt::Number*, const Ipopt::Number* lambda, Ipopt::Number,
                          const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
-    x_.assign(x, x + n);
+    x_ = InBounds(x);  // projected by IPOPT already (honor_original_bounds); clamped for sure
+    (void)n;
     z_lower_.assign(z_L, z_L + n);
     z_upper_.assign(z_U, z_U + n);
     lambda_.assign(lambda, lambda + m);
@@ -965,7 +980,7 @@ class LandingTnlp : public Ipopt::TNLP {
 
  private:
   OptimalLandingProblem& problem_;
-  std::vector<double> x_, z_lower_, z_upper_, lambda_;
+  std::vector<double> x_, z_lower_, z_upper_, lambda_, in_bounds_;
   std::vector<double> best_x_;
   double best_violation_ = std::numeric_limits<double>::infinity();
   double best_objective_ = std::numeric_limits<double>::infinity();

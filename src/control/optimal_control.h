@@ -242,6 +242,9 @@ class OptimalLandingProblem {
   /// Largest violation of the bounds of g (constraint units).
   double MaxViolation(const std::vector<double>& g) const;
 
+  /// The farthest any point passed to Evaluate lay outside the variable bounds (0 when all
+  /// were inside): the solvers evaluate the problem inside its bounds only.
+  double largest_bound_excess() const { return bound_excess_; }
   long simulations() const { return simulations_; }
   /// Points where the sensitivities failed and forward differences stood in.
   long sensitivity_fallbacks() const { return sensitivity_fallbacks_; }
@@ -289,6 +292,7 @@ class OptimalLandingProblem {
   Evaluation cached_;
   long simulations_ = 0, gradient_evaluations_ = 0, value_evaluations_ = 0;
   long sensitivity_fallbacks_ = 0;
+  double bound_excess_ = 0.0;
 };
 
 /// Solves the problem; `log` receives one line per iteration (may be empty).

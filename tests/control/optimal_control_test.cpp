@@ -299,6 +299,30 @@ TEST(OptimalControlTest, SegmentsEndAtTheFirstCrossingOfAGrazingDip) {
   EXPECT_EQ(still.dz[0][1], 0.0);  // the controls act on nothing
 }
 
+// IPOPT relaxes the bounds by 1e-8 while it iterates and projects its final point back: the
+// problem must only ever be evaluated inside the bounds, so that the reported point is one
+// that was evaluated (1e-8 of a flare control can decide whether the flight lands).
+TEST(OptimalControlTest, IpoptEvaluatesOnlyInsideTheBounds) {
+  // the default problem as configs/optimal_landing.toml poses it (erk, probing, scaling 1)
+  OptimalControlOptions o;
+  using Option = OptimalControlOptions::SolverOption;
+  o.ipopt_options = {Option{"mu_oracle", Option::Type::kString, "probing", 0.0},
+                     Option{"nlp_scaling_max_gradient", Option::Type::kNumber, "1", 1.0}};
+  IntegratorOptions erk;
+  erk.method = IntegratorMethod::kErk;
+  OptimalLandingProblem problem(Model(), erk, o);
+  const OptimalControlResult r = SolveOptimalLanding(problem, nullptr);
+  EXPECT_EQ(r.status, "success");
+  EXPECT_EQ(problem.largest_bound_excess(), 0.0);  // 1e-8 without the clamp (measured)
+  // the test means something: the run ends with variables on their bounds
+  int on_bounds = 0;
+  for (int i = 0; i < problem.num_variables(); ++i) {
+    const double v = r.final_point.x[i];
+    on_bounds += std::fabs(v - problem.lower()[i]) < 1e-7 || std::fabs(v - problem.upper()[i]) < 1e-7;
+  }
+  EXPECT_GT(on_bounds, 0);
+}
+
 // A warm start takes an earlier run's point only when it has this problem's shape, and then
 // as it was: the same decision vector, the same objective scale.
 TEST(OptimalControlTest, WarmStartPointNeedsTheProblemsShape) {
