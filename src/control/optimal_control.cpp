@@ -872,28 +872,29 @@ class LandingTnlp : public Ipopt::TNLP {
                           Ipopt::Number* lambda) override {
     std::copy(x_.begin(), x_.end(), x);
     const SolverPoint* warm = problem_.warm_point();
-    const bool known = warm != nullptr && warm->has_multipliers();
     // warm_start_init_point asks for multipliers: the earlier run's, else zeros (IPOPT pushes
     // them to warm_start_mult_bound_push)
-    if (init_z && !known) {
-      std::fill(z_L, z_L + problem_.num_variables(), 0.0);
-      std::fill(z_U, z_U + problem_.num_variables(), 0.0);
+    const SolverPoint* known = warm != nullptr && warm->has_multipliers() ? warm : nullptr;
+    auto fill = [](const std::vector<double>* from, int count, Ipopt::Number* to) {
+      if (from != nullptr) std::copy(from->begin(), from->end(), to);
+      else std::fill(to, to + count, 0.0);
+    };
+    const int n = problem_.num_variables(), m = problem_.num_constraints();
+    if (init_z) {
+      fill(known ? &known->lower_bound_multipliers : nullptr, n, z_L);
+      fill(known ? &known->upper_bound_multipliers : nullptr, n, z_U);
     }
-    if (init_lambda && !known) std::fill(lambda, lambda + problem_.num_constraints(), 0.0);
-    if (known) {
-      if (init_z) {
-        std::copy(warm->lower_bound_multipliers.begin(), warm->lower_bound_multipliers.end(), z_L);
-        std::copy(warm->upper_bound_multipliers.begin(), warm->upper_bound_multipliers.end(), z_U);
-      }
-      if (init_lambda) {
-        std::copy(warm->constraint_multipliers.begin(), warm->constraint_multipliers.end(), lambda);
-      }
-    }
+    if (init_lambda) fill(known ? &known->constraint_multipliers : nullptr, m, lambda);
     return true;
   }
-  /// Counts the initial point among the evaluated ones (a warm start that wanders off never
-  /// reports a worse point than where it started).
-  void SeedBest(const std::vector<double>& x, double violation, double objective) {
+  /// Keeps x when it is better than the best point so far (BetterPoint). The solver offers
+  /// its initial point too, so a warm start that wanders off never reports a worse point than
+  /// where it started.
+  void Consider(const std::vector<double>& x, double violation, double objective) {
+    if (!BetterPoint(violation, objective, best_violation_, best_objective_,
+                     problem_.options().constraint_tolerance)) {
+      return;
+    }
     best_x_ = x;
     best_violation_ = violation;
     best_objective_ = objective;
@@ -928,13 +929,7 @@ class LandingTnlp : public Ipopt::TNLP {
     const auto& e = Eval(x, false);
     if (!e.ok) return false;
     std::copy(e.g.begin(), e.g.end(), g);
-    const double violation = problem_.MaxViolation(e.g);
-    if (BetterPoint(violation, e.objective, best_violation_, best_objective_,
-                    problem_.options().constraint_tolerance)) {
-      best_violation_ = violation;
-      best_objective_ = e.objective;
-      best_x_ = InBounds(x);
-    }
+    Consider(in_bounds_, problem_.MaxViolation(e.g), e.objective);  // in_bounds_: set by Eval
     return true;
   }
   bool eval_jac_g(Ipopt::Index n, const Ipopt::Number* x, bool, Ipopt::Index m, Ipopt::Index,
@@ -958,7 +953,6 @@ class LandingTnlp : public Ipopt::TNLP {
                          const Ipopt::Number*, const Ipopt::Number* lambda, Ipopt::Number,
                          const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
     x_ = InBounds(x);  // projected by IPOPT already (honor_original_bounds); clamped for sure
-    (void)n;
     z_lower_.assign(z_L, z_L + n);
     z_upper_.assign(z_U, z_U + n);
     lambda_.assign(lambda, lambda + m);
@@ -1151,7 +1145,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
       throw std::runtime_error("IPOPT failed to initialise");
     }
     Ipopt::SmartPtr<LandingTnlp> nlp = new LandingTnlp(problem, x0, log, &result.iterations_log);
-    nlp->SeedBest(x0, initial_violation, initial_objective);
+    nlp->Consider(x0, initial_violation, initial_objective);
     const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(nlp);
     x = nlp->x();
     bool last_iterate = true;  // whether x is IPOPT's own last iterate (its multipliers' point)
