@@ -31,7 +31,7 @@ titanrl_library(titanrl_util src/util/files.cpp src/util/plot.cpp)
 
 # sim: atmosphere, flight model, integrator
 titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp
-                src/sim/sundials_stepper.cpp)
+                src/sim/sundials_stepper.cpp src/sim/dispersions.cpp)
 target_compile_definitions(titanrl_sim PRIVATE TITANRL_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes SUNDIALS::arkode)
 
@@ -75,6 +75,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(atmosphere_test tests/sim/atmosphere_test.cpp titanrl_sim)
   titanrl_test(flight_model_test tests/sim/flight_model_test.cpp titanrl_sim)
   titanrl_test(simulator_test tests/sim/simulator_test.cpp titanrl_sim)
+  titanrl_test(dispersions_test tests/sim/dispersions_test.cpp titanrl_sim)
   titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
   titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
   titanrl_test(optimize_cli_test tests/app/optimize_cli_test.cpp titanrl_app)

@@ -144,6 +144,7 @@ void ReadLearning(Section& root, Config& c) {
   env.Read("initial_altitude_spread_km", e.initial_altitude_spread_km);
   env.Read("along_track_speed_spread", e.along_track_speed_spread);
   env.ReadEnum("actions", e.actions, ParseActionSet);
+  env.ReadEnum("observations", e.observations, ParseObservationSet);
   env.Read("alpha_min_deg", e.alpha_min_deg);
   env.Read("alpha_max_deg", e.alpha_max_deg);
   env.Read("thrust_min_n", e.thrust_min_n);
@@ -177,6 +178,11 @@ void ReadLearning(Section& root, Config& c) {
   dd.Read("minibatch", d.minibatch);
   dd.Read("grad_clip_norm", d.grad_clip_norm);
   dd.Read("preactivation_penalty", d.preactivation_penalty);
+  dd.ReadEnum("algorithm", d.algorithm, ParseAlgorithm);
+  dd.Read("policy_delay", d.policy_delay);
+  dd.Read("target_noise", d.target_noise);
+  dd.Read("target_noise_clip", d.target_noise_clip);
+  dd.Read("n_step", d.n_step);
   dd.Finish();
 
   Section no = root.Sub("noise");
@@ -203,6 +209,9 @@ void ReadLearning(Section& root, Config& c) {
   tr.Read("replay_capacity", t.replay_capacity);
   tr.Read("seed", t.seed);
   tr.Read("threads", t.threads);
+  tr.ReadEnum("mode", t.mode, ParseTrainingMode);
+  tr.Read("dispersed_fraction", t.dispersed_fraction);
+  tr.Read("selection_cases", t.selection_cases);
   tr.Finish();
 
   Section ev = root.Sub("evaluation");
@@ -211,13 +220,13 @@ void ReadLearning(Section& root, Config& c) {
   ev.Read("seed", v.seed);
   ev.Read("max_vertical_speed_ms", v.max_vertical_speed_ms);
   ev.Read("max_horizontal_speed_ms", v.max_horizontal_speed_ms);
-  ev.Read("atmosphere_tables", v.atmosphere_tables);
-  ev.Read("density_scale_min", v.density_scale_min);
-  ev.Read("density_scale_max", v.density_scale_max);
-  ev.Read("mass_spread", v.mass_spread);
-  ev.Read("cd0_spread", v.cd0_spread);
-  ev.Read("initial_altitude_spread_km", v.initial_altitude_spread_km);
-  ev.Read("along_track_speed_spread", v.along_track_speed_spread);
+  ev.Read("atmosphere_tables", v.dispersions.atmosphere_tables);
+  ev.Read("density_scale_min", v.dispersions.density_scale_min);
+  ev.Read("density_scale_max", v.dispersions.density_scale_max);
+  ev.Read("mass_spread", v.dispersions.mass_spread);
+  ev.Read("cd0_spread", v.dispersions.cd0_spread);
+  ev.Read("initial_altitude_spread_km", v.dispersions.initial_altitude_spread_km);
+  ev.Read("along_track_speed_spread", v.dispersions.along_track_speed_spread);
   ev.Read("threads", v.threads);
   ev.Finish();
 }
@@ -371,17 +380,7 @@ void Validate(const EvaluationOptions& v) {
           "evaluation.max_vertical_speed_ms", v.max_vertical_speed_ms, "must be finite and > 0");
   Require(std::isfinite(v.max_horizontal_speed_ms) && v.max_horizontal_speed_ms > 0.0,
           "evaluation.max_horizontal_speed_ms", v.max_horizontal_speed_ms, "must be finite and > 0");
-  Require(!v.atmosphere_tables.empty(), "evaluation.atmosphere_tables", "[]", "must name at least one table");
-  Require(std::isfinite(v.density_scale_min) && v.density_scale_min > 0.0, "evaluation.density_scale_min",
-          v.density_scale_min, "must be finite and > 0");
-  Require(std::isfinite(v.density_scale_max) && v.density_scale_max >= v.density_scale_min,
-          "evaluation.density_scale_max", v.density_scale_max, "must be finite and >= density_scale_min");
-  for (auto [x, name] : {std::pair{v.mass_spread, "mass_spread"}, {v.cd0_spread, "cd0_spread"},
-                         {v.along_track_speed_spread, "along_track_speed_spread"}}) {
-    Require(std::isfinite(x) && x >= 0.0 && x < 0.5, std::string("evaluation.") + name, x, "must be in [0, 0.5)");
-  }
-  Require(std::isfinite(v.initial_altitude_spread_km) && v.initial_altitude_spread_km >= 0.0,
-          "evaluation.initial_altitude_spread_km", v.initial_altitude_spread_km, "must be finite and >= 0");
+  Validate(v.dispersions, "evaluation");
   Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
 }
 
@@ -391,8 +390,8 @@ void Validate(const Config& c) {
   Validate(c.noise);
   Validate(c.training);
   Validate(c.evaluation);
-  Require(c.environment.initial_altitude_km > c.evaluation.initial_altitude_spread_km,
-          "evaluation.initial_altitude_spread_km", c.evaluation.initial_altitude_spread_km,
+  Require(c.environment.initial_altitude_km > c.evaluation.dispersions.initial_altitude_spread_km,
+          "evaluation.initial_altitude_spread_km", c.evaluation.dispersions.initial_altitude_spread_km,
           "must be below environment.initial_altitude_km");
   Validate(c.planet);
   Validate(c.vehicle);
@@ -493,7 +492,8 @@ std::string ToToml(const Config& c) {
   out << "\n[environment]\ninitial_altitude_km = " << e.initial_altitude_km
       << "\ninitial_altitude_spread_km = " << e.initial_altitude_spread_km
       << "\nalong_track_speed_spread = " << e.along_track_speed_spread
-      << "\nactions = " << str(ToString(e.actions)) << "\nalpha_min_deg = " << e.alpha_min_deg
+      << "\nactions = " << str(ToString(e.actions))
+      << "\nobservations = " << str(ToString(e.observations)) << "\nalpha_min_deg = " << e.alpha_min_deg
       << "\nalpha_max_deg = " << e.alpha_max_deg << "\nthrust_min_n = " << e.thrust_min_n
       << "\nthrust_max_n = " << e.thrust_max_n << "\nfixed_thrust_n = " << e.fixed_thrust_n
       << "\ninterval_s = " << e.interval_s << "\nshrink_below_km = " << e.shrink_below_km
@@ -512,7 +512,10 @@ std::string ToToml(const Config& c) {
   out << "\n[ddpg]\nhidden = " << d.hidden << "\ndiscount = " << d.discount << "\ntau = " << d.tau
       << "\nactor_lr = " << d.actor_lr << "\ncritic_lr = " << d.critic_lr
       << "\nminibatch = " << d.minibatch << "\ngrad_clip_norm = " << d.grad_clip_norm
-      << "\npreactivation_penalty = " << d.preactivation_penalty << "\n";
+      << "\npreactivation_penalty = " << d.preactivation_penalty
+      << "\nalgorithm = " << str(ToString(d.algorithm)) << "\npolicy_delay = " << d.policy_delay
+      << "\ntarget_noise = " << d.target_noise << "\ntarget_noise_clip = " << d.target_noise_clip
+      << "\nn_step = " << d.n_step << "\n";
   const NoiseOptions& n = c.noise;
   out << "\n[noise]\ntype = " << str(ToString(n.type)) << "\ntheta = " << n.theta
       << "\nmean = " << n.mean << "\nsigma = " << n.sigma << "\nsigma_decay = " << n.sigma_decay
@@ -525,19 +528,21 @@ std::string ToToml(const Config& c) {
       << "\ncheckpoint_every = " << t.checkpoint_every << "\nwarmup_steps = " << t.warmup_steps
       << "\nupdates_per_step = " << t.updates_per_step << "\nnum_envs = " << t.num_envs
       << "\nreplay_capacity = " << t.replay_capacity << "\nseed = " << t.seed
-      << "\nthreads = " << t.threads << "\n";
+      << "\nthreads = " << t.threads << "\nmode = " << str(ToString(t.mode))
+      << "\ndispersed_fraction = " << t.dispersed_fraction
+      << "\nselection_cases = " << t.selection_cases << "\n";
   const EvaluationOptions& ev = c.evaluation;
   out << "\n[evaluation]\nepisodes = " << ev.episodes << "\nseed = " << ev.seed
       << "\nmax_vertical_speed_ms = " << ev.max_vertical_speed_ms
       << "\nmax_horizontal_speed_ms = " << ev.max_horizontal_speed_ms << "\natmosphere_tables = [";
-  for (std::size_t i = 0; i < ev.atmosphere_tables.size(); ++i) {
-    out << (i ? ", " : "") << str(ev.atmosphere_tables[i]);
+  for (std::size_t i = 0; i < ev.dispersions.atmosphere_tables.size(); ++i) {
+    out << (i ? ", " : "") << str(ev.dispersions.atmosphere_tables[i]);
   }
-  out << "]\ndensity_scale_min = " << ev.density_scale_min
-      << "\ndensity_scale_max = " << ev.density_scale_max << "\nmass_spread = " << ev.mass_spread
-      << "\ncd0_spread = " << ev.cd0_spread
-      << "\ninitial_altitude_spread_km = " << ev.initial_altitude_spread_km
-      << "\nalong_track_speed_spread = " << ev.along_track_speed_spread
+  out << "]\ndensity_scale_min = " << ev.dispersions.density_scale_min
+      << "\ndensity_scale_max = " << ev.dispersions.density_scale_max << "\nmass_spread = " << ev.dispersions.mass_spread
+      << "\ncd0_spread = " << ev.dispersions.cd0_spread
+      << "\ninitial_altitude_spread_km = " << ev.dispersions.initial_altitude_spread_km
+      << "\nalong_track_speed_spread = " << ev.dispersions.along_track_speed_spread
       << "\nthreads = " << ev.threads << "\n";
   if (!q.ipopt_options.empty()) {
     out << "\n[optimal_control.ipopt]\n";

@@ -13,6 +13,7 @@
 #include "rl/lander_env.h"
 #include "rl/training_options.h"
 #include "sim/atmosphere.h"
+#include "sim/dispersions.h"
 #include "sim/flight_model.h"
 #include "sim/simulator.h"
 
@@ -41,13 +42,8 @@ struct EvaluationOptions {
   std::uint64_t seed = 7;              ///< fixes the dispersed cases
   double max_vertical_speed_ms = 1.5;  ///< success: touchdown vertical speed at most this
   double max_horizontal_speed_ms = 3.0;
-  /// atmosphere tables drawn uniformly for the dispersed cases
-  std::vector<std::string> atmosphere_tables = {"yelle1997_min", "yelle1997_avg", "yelle1997_max"};
-  double density_scale_min = 0.9, density_scale_max = 1.1;  ///< uniform factor on density
-  double mass_spread = 0.05;             ///< mass scaled by 1 + U(-x, x)
-  double cd0_spread = 0.1;               ///< cD0 scaled by 1 + U(-x, x)
-  double initial_altitude_spread_km = 5.0;  ///< start altitude + U(-x, x)
-  double along_track_speed_spread = 0.001;  ///< start ut scaled by 1 + U(-x, x)
+  /// the dispersed cases of `evaluate`, and of `train` when training.dispersed_fraction > 0
+  DispersionOptions dispersions;
   long threads = 2;                      ///< worker threads for the flights
 };
 void Validate(const EvaluationOptions& options);

@@ -23,26 +23,6 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
-// Flight models of the cases, sharing one loaded table per name.
-class CaseModels {
- public:
-  explicit CaseModels(const Config& config) : config_(config) {}
-  std::shared_ptr<const FlightModel> For(const EvaluationCase& c) {
-    auto& table = tables_[c.atmosphere_table];
-    if (!table) table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(c.atmosphere_table));
-    auto atmosphere = std::make_shared<const Atmosphere>(table, config_.atmosphere.density_interpolation,
-                                                         c.density_scale);
-    VehicleParams vehicle = config_.vehicle;
-    vehicle.mass_kg = c.mass_kg;
-    vehicle.cd0 = c.cd0;
-    return std::make_shared<const FlightModel>(config_.planet, atmosphere, vehicle);
-  }
-
- private:
-  const Config& config_;
-  std::map<std::string, std::shared_ptr<const AtmosphereTable>> tables_;
-};
-
 void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
   const double t = sim.time_s();
   r.flight_time_s = t;
@@ -93,34 +73,32 @@ struct PolicyFlight {
 
 }  // namespace
 
-std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
-                                      std::uint64_t seed) {
-  std::vector<EvaluationCase> cases;
-  const EvaluationOptions& e = config.evaluation;
-  EvaluationCase base;
+FlightCase NominalCase(const Config& config) {
+  FlightCase base;
   base.atmosphere_table = config.atmosphere.table;
   base.density_scale = config.atmosphere.density_scale;
   base.mass_kg = config.vehicle.mass_kg;
   base.cd0 = config.vehicle.cd0;
   base.initial_altitude_km = config.environment.initial_altitude_km;
+  return base;
+}
+
+std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
+                                      std::uint64_t seed) {
+  std::vector<EvaluationCase> cases;
+  const FlightCase base = NominalCase(config);
   if (nominal) {
-    EvaluationCase c = base;
+    EvaluationCase c;
+    static_cast<FlightCase&>(c) = base;
     c.scenario = "nominal";
     cases.push_back(c);
   }
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> unit(-1.0, 1.0), zero_one(0.0, 1.0);
+  std::mt19937_64 rng = CaseRng(seed, CaseStream::kEvaluation);
   for (long k = 1; k <= dispersed; ++k) {
-    EvaluationCase c = base;
+    EvaluationCase c;
+    static_cast<FlightCase&>(c) = DrawCase(config.evaluation.dispersions, base, rng);
     c.scenario = "dispersed";
     c.index = k;
-    c.atmosphere_table = e.atmosphere_tables[static_cast<std::size_t>(zero_one(rng) * e.atmosphere_tables.size()) %
-                                             e.atmosphere_tables.size()];
-    c.density_scale = e.density_scale_min + (e.density_scale_max - e.density_scale_min) * zero_one(rng);
-    c.mass_kg = base.mass_kg * (1.0 + e.mass_spread * unit(rng));
-    c.cd0 = base.cd0 * (1.0 + e.cd0_spread * unit(rng));
-    c.initial_altitude_km = base.initial_altitude_km + e.initial_altitude_spread_km * unit(rng);
-    c.along_track_scale = 1.0 + e.along_track_speed_spread * unit(rng);
     cases.push_back(c);
   }
   return cases;
@@ -169,14 +147,16 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   spdlog::info("evaluate {} against {}: {}{} dispersed flights each, {} thread(s)", request.policy_path,
                request.baseline_path, request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
   const std::vector<EvaluationCase> cases = MakeCases(config, request.nominal, request.dispersed, request.seed);
-  CaseModels models(config);
+  CaseModels models(config.planet, config.atmosphere.density_interpolation, config.vehicle);
   std::vector<std::shared_ptr<const FlightModel>> case_models;
   for (const auto& c : cases) case_models.push_back(models.For(c));
   const double sample_s = config.simulation.sample_interval_s > 0.0 ? config.simulation.sample_interval_s : 10.0;
 
   // inference latency at a batch of one
   {
-    LanderEnv env(case_models[0], config.integrator, config.environment);
+    LanderEnvOptions latency_options = config.environment;
+    latency_options.observations = policy.observation_set;
+    LanderEnv env(case_models[0], config.integrator, latency_options);
     const Observation o = env.ResetAt(cases[0].initial_altitude_km, cases[0].along_track_scale);
     policy.Act(o);  // warm-up
     const int calls = 2000;
@@ -190,6 +170,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   const auto policy_start = Clock::now();
   std::vector<PolicyFlight> flights(cases.size());
   LanderEnvOptions env_options = config.environment;
+  env_options.observations = policy.observation_set;
   env_options.initial_altitude_spread_km = 0.0;
   env_options.along_track_speed_spread = 0.0;
   for (std::size_t k = 0; k < cases.size(); ++k) {

@@ -10,23 +10,22 @@
 
 #include "app/config.h"
 #include "rl/policy_file.h"
+#include "sim/dispersions.h"
 #include "sim/simulator.h"
 
 namespace titanrl {
 
-/// One flight condition.
-struct EvaluationCase {
+/// One flight condition of a run.
+struct EvaluationCase : FlightCase {
   std::string scenario;   ///< "nominal" or "dispersed"
   long index = 0;         ///< 0 for nominal, 1..N for dispersed
-  std::string atmosphere_table;
-  double density_scale = 1.0;
-  double mass_kg = 0.0;
-  double cd0 = 0.0;
-  double initial_altitude_km = 0.0;
-  double along_track_scale = 1.0;  ///< ut0 = this x the circular speed
 };
 
-/// The cases of a run: nominal first (when asked), then `dispersed` seeded draws.
+/// The nominal case of a config: its model and the environment's start.
+FlightCase NominalCase(const Config& config);
+
+/// The cases of a run: nominal first (when asked), then `dispersed` draws from the
+/// evaluation stream of `seed` (CaseStream::kEvaluation).
 std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
                                       std::uint64_t seed);
 

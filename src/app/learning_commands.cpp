@@ -123,6 +123,9 @@ int RunTrain(const TrainFlags& f) {
   setup.ddpg = config.ddpg;
   setup.noise = config.noise;
   setup.training = config.training;
+  setup.dispersions = config.evaluation.dispersions;
+  setup.nominal_case = NominalCase(config);
+  setup.density_interpolation = config.atmosphere.density_interpolation;
   setup.config_toml = ToToml(config);
   setup.config_source = config.source;
   setup.run_dir = run_dir;
@@ -412,7 +415,10 @@ int RunConstantGrid(const ConstantGridFlags& f) {
 CLI::App* AddPolicyCommand(CLI::App& app, PolicyFlags& f) {
   CLI::App* cmd = app.add_subcommand("policy", "Check an exported policy file: its contract, metadata and actions");
   cmd->add_option("policy", f.policy_path, "TorchScript policy (.pt)")->required();
-  cmd->add_option("--state", f.state, "evaluate at this state: r_km ur_kms ut_kms")->expected(3);
+  cmd->add_option("--state", f.state,
+                  "evaluate at this observation: r_km ur_kms ut_kms (and aero_acceleration_ms2 for a "
+                  "policy that observes it)")
+      ->expected(3, 4);
   return cmd;
 }
 
@@ -428,8 +434,16 @@ int RunPolicy(const PolicyFlags& f) {
   brief.erase("config_toml");
   std::cout << brief.dump() << "\n";
   if (!f.state.empty()) {
-    const std::vector<double> action = policy.Act({f.state[0], f.state[1], f.state[2]});
-    std::cout << "  action at [" << f.state[0] << ", " << f.state[1] << ", " << f.state[2] << "]:";
+    Observation o;
+    o.size = static_cast<int>(f.state.size());
+    for (int j = 0; j < o.size; ++j) o[j] = f.state[j];
+    const std::size_t width = ObservationNames(policy.observation_set).size();
+    Require(f.state.size() == width, "--state", f.state.size(),
+            "must give " + std::to_string(width) + " values: the policy observes " + ToString(policy.observation_set));
+    const std::vector<double> action = policy.Act(o);
+    std::cout << "  action at [";
+    for (int j = 0; j < o.size; ++j) std::cout << (j ? ", " : "") << f.state[j];
+    std::cout << "]:";
     for (double a : action) std::cout << " " << std::setprecision(9) << a;
     std::cout << "\n";
   }

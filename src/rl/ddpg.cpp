@@ -4,7 +4,7 @@
 
 namespace titanrl {
 
-ReplayBuffer::ReplayBuffer(std::int64_t capacity, int observations, int actions)
+ReplayBuffer::ReplayBuffer(std::int64_t capacity, int observations, int actions, bool discounts)
     : capacity_(capacity) {
   const auto f = torch::TensorOptions().dtype(torch::kFloat32);
   observation_ = torch::zeros({capacity, observations}, f);
@@ -12,34 +12,38 @@ ReplayBuffer::ReplayBuffer(std::int64_t capacity, int observations, int actions)
   reward_ = torch::zeros({capacity, 1}, f);
   next_observation_ = torch::zeros({capacity, observations}, f);
   done_ = torch::zeros({capacity, 1}, f);
+  if (discounts) discount_ = torch::zeros({capacity, 1}, f);
 }
 
 void ReplayBuffer::Add(const float* observation, const float* action, float reward,
-                       const float* next_observation, bool done) {
+                       const float* next_observation, bool done, float discount) {
   const std::int64_t no = observation_.size(1), na = action_.size(1);
   std::copy(observation, observation + no, observation_.data_ptr<float>() + next_ * no);
   std::copy(action, action + na, action_.data_ptr<float>() + next_ * na);
   reward_.data_ptr<float>()[next_] = reward;
   std::copy(next_observation, next_observation + no, next_observation_.data_ptr<float>() + next_ * no);
   done_.data_ptr<float>()[next_] = done ? 1.0f : 0.0f;
+  if (discount_.defined()) discount_.data_ptr<float>()[next_] = discount;
   next_ = (next_ + 1) % capacity_;
   size_ = std::min(size_ + 1, capacity_);
 }
 
 Batch ReplayBuffer::Sample(std::int64_t count, torch::Generator& generator) const {
   const torch::Tensor index = torch::randint(0, size_, {count}, generator, torch::kLong);
-  return {observation_.index_select(0, index), action_.index_select(0, index),
+  Batch b{observation_.index_select(0, index), action_.index_select(0, index),
           reward_.index_select(0, index), next_observation_.index_select(0, index),
-          done_.index_select(0, index)};
+          done_.index_select(0, index), torch::Tensor()};
+  if (discount_.defined()) b.discount = discount_.index_select(0, index);
+  return b;
 }
 
 void ReplayBuffer::Save(torch::serialize::OutputArchive& a) const {
-  // only the filled rows: a fresh 1e6 buffer would otherwise write 40 MB of zeros
-  a.write("replay.observation", observation_.narrow(0, 0, size_));
-  a.write("replay.action", action_.narrow(0, 0, size_));
-  a.write("replay.reward", reward_.narrow(0, 0, size_));
-  a.write("replay.next_observation", next_observation_.narrow(0, 0, size_));
-  a.write("replay.done", done_.narrow(0, 0, size_));
+  a.write("replay.observation", observation_.narrow(0, 0, size_).clone());
+  a.write("replay.action", action_.narrow(0, 0, size_).clone());
+  a.write("replay.reward", reward_.narrow(0, 0, size_).clone());
+  a.write("replay.next_observation", next_observation_.narrow(0, 0, size_).clone());
+  a.write("replay.done", done_.narrow(0, 0, size_).clone());
+  if (discount_.defined()) a.write("replay.discount", discount_.narrow(0, 0, size_).clone());
   a.write("replay.counters", torch::tensor({capacity_, size_, next_}, torch::kLong));
 }
 
@@ -66,6 +70,7 @@ void ReplayBuffer::Load(torch::serialize::InputArchive& a) {
   read("replay.reward", reward_);
   read("replay.next_observation", next_observation_);
   read("replay.done", done_);
+  if (discount_.defined()) read("replay.discount", discount_);
   size_ = size;
   next_ = next;
 }
@@ -197,6 +202,14 @@ DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling
   critic_flat_ = critic_optimizer->flat_parameters();
   actor_target_flat_ = FlattenParameters(actor_target->parameters());
   critic_target_flat_ = FlattenParameters(critic_target->parameters());
+  if (twin()) {  // built after the others, so that DDPG's initial weights do not change
+    critic2 = Critic(observations, actions, options.hidden, scaling);
+    critic2_target = Critic(observations, actions, options.hidden, scaling);
+    HardUpdate(*critic2_target, *critic2);
+    critic2_optimizer = std::make_unique<FusedAdam>(critic2->parameters(), options.critic_lr);
+    critic2_flat_ = critic2_optimizer->flat_parameters();
+    critic2_target_flat_ = FlattenParameters(critic2_target->parameters());
+  }
 }
 
 // All four networks are built from one PolicyScaling (and checkpoints restore the same
@@ -206,23 +219,40 @@ torch::Tensor DdpgAgent::ScaledObservation(const torch::Tensor& observation) con
   return a.observation_gain * torch::asinh((observation - a.observation_offset) / a.observation_scale);
 }
 
-torch::Tensor DdpgAgent::Target(const Batch& b) {
+torch::Tensor DdpgAgent::Target(const Batch& b, torch::Generator* generator) {
   torch::NoGradGuard no_grad;
-  return TargetScaled(ScaledObservation(b.next_observation), b);
+  return TargetScaled(ScaledObservation(b.next_observation), b, generator);
 }
 
-// The target networks' forward passes as their modules compute them (Linear is addmm).
-torch::Tensor DdpgAgent::TargetScaled(const torch::Tensor& xn, const Batch& b) {
+namespace {
+// A critic's forward pass on a scaled observation, as its module computes it (Linear is addmm).
+torch::Tensor CriticScaled(CriticImpl& c, const torch::Tensor& x, const torch::Tensor& act) {
+  const torch::Tensor h1 = (at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t()) +
+                            at::addmm(c.action_branch->bias, act, c.action_branch->weight.t())).relu_();
+  const torch::Tensor h2 = (at::addmm(c.l2->bias, h1, c.l2->weight.t())).relu_();
+  return at::addmm(c.l3->bias, h2, c.l3->weight.t());
+}
+}  // namespace
+
+torch::Tensor DdpgAgent::TargetScaled(const torch::Tensor& xn, const Batch& b, torch::Generator* generator) {
   torch::NoGradGuard no_grad;
   ActorImpl& a = *actor_target;
-  CriticImpl& c = *critic_target;
   const torch::Tensor a1 = (at::addmm(a.l1->bias, xn, a.l1->weight.t())).relu_();
   const torch::Tensor a2 = (at::addmm(a.l2->bias, a1, a.l2->weight.t())).relu_();
-  const torch::Tensor act = (at::addmm(a.l3->bias, a2, a.l3->weight.t())).tanh_();
-  const torch::Tensor h1 = (at::addmm(c.observation_branch->bias, xn, c.observation_branch->weight.t()) +
-                                     at::addmm(c.action_branch->bias, act, c.action_branch->weight.t())).relu_();
-  const torch::Tensor h2 = (at::addmm(c.l2->bias, h1, c.l2->weight.t())).relu_();
-  const torch::Tensor q = at::addmm(c.l3->bias, h2, c.l3->weight.t());
+  torch::Tensor act = (at::addmm(a.l3->bias, a2, a.l3->weight.t())).tanh_();
+  torch::Tensor q;
+  if (twin()) {
+    if (generator == nullptr) throw std::logic_error("TD3's target needs a generator for its noise");
+    if (options_.target_noise > 0.0) {
+      const double c = options_.target_noise_clip;
+      const torch::Tensor noise = at::normal(0.0, options_.target_noise, act.sizes(), *generator).clamp_(-c, c);
+      act = (act + noise).clamp_(-1.0, 1.0);
+    }
+    q = at::min(CriticScaled(*critic_target, xn, act), CriticScaled(*critic2_target, xn, act));
+  } else {
+    q = CriticScaled(*critic_target, xn, act);
+  }
+  if (b.discount.defined()) return b.reward + b.discount * (1.0 - b.done) * q;
   return b.reward + options_.discount * (1.0 - b.done) * q;
 }
 
@@ -230,6 +260,7 @@ void DdpgAgent::SoftUpdateTargets() {
   torch::NoGradGuard no_grad;
   actor_target_flat_.mul_(1.0 - options_.tau).add_(actor_flat_, options_.tau);
   critic_target_flat_.mul_(1.0 - options_.tau).add_(critic_flat_, options_.tau);
+  if (twin()) critic2_target_flat_.mul_(1.0 - options_.tau).add_(critic2_flat_, options_.tau);
 }
 
 // Scales gradients to a total norm of at most max_norm (torch::nn::utils::clip_grad_norm_).
@@ -244,15 +275,15 @@ void ClipGradients(std::vector<torch::Tensor>& grads, double max_norm) {
 const std::vector<torch::Tensor>& DdpgAgent::CriticGradients(const Batch& b, const torch::Tensor& y,
                                                              double* loss) {
   torch::NoGradGuard no_grad;
-  return CriticGradientsScaled(ScaledObservation(b.observation), b, y, loss);
+  return CriticGradientsScaled(*critic, *critic_optimizer, ScaledObservation(b.observation), b, y, loss);
 }
 
-const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(const torch::Tensor& x, const Batch& b,
+const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(CriticImpl& c, FusedAdam& optimizer,
+                                                                   const torch::Tensor& x, const Batch& b,
                                                                    const torch::Tensor& y, double* loss) {
   // z1 = Wo x + bo + Wa a + ba, h1 = relu(z1), h2 = relu(W2 h1 + b2), q = W3 h2 + b3;
   // loss = mean((q - y)^2)
   torch::NoGradGuard no_grad;
-  CriticImpl& c = *critic;
   const double rows = static_cast<double>(b.observation.size(0));
   torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
   z1.addmm_(b.action, c.action_branch->weight.t()).add_(c.action_branch->bias);
@@ -264,7 +295,7 @@ const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(const torch::
   const torch::Tensor dz2 = at::threshold_backward(dq.mm(c.l3->weight), h2, 0);
   const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
   // into the optimizer's buffer, in the order of critic->parameters()
-  std::vector<torch::Tensor>& g = critic_optimizer->gradient_views();
+  std::vector<torch::Tensor>& g = optimizer.gradient_views();
   at::mm_out(g[0], dz1.t(), x);
   at::sum_out(g[1], dz1, {0});
   at::mm_out(g[2], dz1.t(), b.action);
@@ -319,19 +350,28 @@ const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::T
   return g;
 }
 
-UpdateStats DdpgAgent::Update(const Batch& b) {
+UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long update_index) {
   torch::NoGradGuard no_grad;
   UpdateStats stats;
   const torch::Tensor x = ScaledObservation(b.observation);
-  const torch::Tensor y = TargetScaled(ScaledObservation(b.next_observation), b);
-  std::vector<torch::Tensor> critic_grads = CriticGradientsScaled(x, b, y, &stats.critic_loss);
+  const torch::Tensor y = TargetScaled(ScaledObservation(b.next_observation), b, generator);
+  std::vector<torch::Tensor> critic_grads = CriticGradientsScaled(*critic, *critic_optimizer, x, b, y, &stats.critic_loss);
   ClipGradients(critic_grads, options_.grad_clip_norm);
   critic_optimizer->StepWithGradientBuffer();
+  if (twin()) {
+    double loss2 = 0.0;
+    std::vector<torch::Tensor> grads2 = CriticGradientsScaled(*critic2, *critic2_optimizer, x, b, y, &loss2);
+    ClipGradients(grads2, options_.grad_clip_norm);
+    critic2_optimizer->StepWithGradientBuffer();
+    stats.critic_loss = 0.5 * (stats.critic_loss + loss2);
+    if (update_index % options_.policy_delay != options_.policy_delay - 1) return stats;
+  }
   // the actor follows the critic just updated
   std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss);
   ClipGradients(actor_grads, options_.grad_clip_norm);
   actor_optimizer->StepWithGradientBuffer();
   SoftUpdateTargets();
+  stats.actor_updated = true;
   return stats;
 }
 

@@ -18,24 +18,29 @@ namespace titanrl {
 /// A minibatch of transitions.
 struct Batch {
   torch::Tensor observation, action, reward, next_observation, done;
+  /// Per-transition bootstrap factor (discount^n of an n-step transition); undefined for
+  /// one-step transitions, which bootstrap with DdpgOptions::discount
+  torch::Tensor discount;
 };
 
-/// Fixed-capacity ring of transitions in contiguous tensors.
+/// Fixed-capacity ring of transitions in contiguous tensors; with `discounts`, each transition
+/// also stores its bootstrap factor (n-step returns).
 class ReplayBuffer {
  public:
-  ReplayBuffer(std::int64_t capacity, int observations, int actions);
+  ReplayBuffer(std::int64_t capacity, int observations, int actions, bool discounts = false);
   void Add(const float* observation, const float* action, float reward,
-           const float* next_observation, bool done);
+           const float* next_observation, bool done, float discount = 0.0f);
   std::int64_t size() const { return size_; }
   std::int64_t capacity() const { return capacity_; }
   /// Uniform sample with replacement.
   Batch Sample(std::int64_t count, torch::Generator& generator) const;
+  /// Writes the filled rows only (copies: a view would save the whole preallocated storage).
   void Save(torch::serialize::OutputArchive& archive) const;
   void Load(torch::serialize::InputArchive& archive);
 
  private:
   std::int64_t capacity_, size_ = 0, next_ = 0;
-  torch::Tensor observation_, action_, reward_, next_observation_, done_;
+  torch::Tensor observation_, action_, reward_, next_observation_, done_, discount_;
 };
 
 /// Ornstein-Uhlenbeck noise on normalised actions: dx = theta (mu - x) + sigma N(0, 1), with
@@ -85,6 +90,7 @@ class FusedAdam {
 
 struct UpdateStats {
   double critic_loss = 0.0, actor_loss = 0.0;
+  bool actor_updated = false;  ///< TD3 updates the actor every policy_delay updates only
 };
 
 /// Scales gradients to a total norm of at most max_norm (no-op for max_norm <= 0), as
@@ -97,32 +103,40 @@ class DdpgAgent {
   /// One gradient step of critic and actor, then soft target updates. The gradients are
   /// written out by hand (the networks are three small layers each): the same arithmetic as
   /// autograd without its graph bookkeeping, which dominates at these sizes.
-  UpdateStats Update(const Batch& batch);
+  /// TD3: both critics step; the actor and the targets step when update_index % policy_delay
+  /// == policy_delay - 1; `generator` draws the target-policy noise (required for TD3).
+  UpdateStats Update(const Batch& batch, torch::Generator* generator = nullptr, long update_index = 0);
   /// Hand-written gradients of the critic loss (targets y) and of the actor loss, in the order
   /// of parameters(), written into the optimizers' gradient buffers (the returned views);
   /// `loss` (optional) receives the loss.
   const std::vector<torch::Tensor>& CriticGradients(const Batch& batch, const torch::Tensor& y, double* loss);
   const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, double* loss);
-  torch::Tensor Target(const Batch& batch);
+  /// The critics' regression target: reward + discount (1 - done) Q'(s', a'), with TD3's
+  /// smoothed target action and the smaller of the twin target critics.
+  torch::Tensor Target(const Batch& batch, torch::Generator* generator = nullptr);
   /// The same step through autograd (the reference the hand-written gradients are tested on).
   UpdateStats UpdateWithAutograd(const Batch& batch);
   /// Normalised deterministic action for one observation.
   std::vector<double> Act(const std::vector<double>& observation);
   Actor actor{nullptr}, actor_target{nullptr};
   Critic critic{nullptr}, critic_target{nullptr};
-  std::unique_ptr<FusedAdam> actor_optimizer, critic_optimizer;
+  Critic critic2{nullptr}, critic2_target{nullptr};  ///< TD3's second critic (null for DDPG)
+  std::unique_ptr<FusedAdam> actor_optimizer, critic_optimizer, critic2_optimizer;
+  bool twin() const { return options_.algorithm == Algorithm::kTd3; }
   const DdpgOptions& options() const { return options_; }
 
  private:
   void SoftUpdateTargets();
   /// The observation scaling the networks share (they are built from one PolicyScaling).
   torch::Tensor ScaledObservation(const torch::Tensor& observation) const;
-  const std::vector<torch::Tensor>& CriticGradientsScaled(const torch::Tensor& x, const Batch& batch,
+  const std::vector<torch::Tensor>& CriticGradientsScaled(CriticImpl& c, FusedAdam& optimizer,
+                                                          const torch::Tensor& x, const Batch& batch,
                                                           const torch::Tensor& y, double* loss);
   const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss);
-  torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch);
+  torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch, torch::Generator* generator);
   DdpgOptions options_;
   torch::Tensor actor_flat_, actor_target_flat_, critic_flat_, critic_target_flat_;
+  torch::Tensor critic2_flat_, critic2_target_flat_;
 };
 
 }  // namespace titanrl

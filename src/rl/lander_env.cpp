@@ -15,6 +15,31 @@ ActionSet ParseActionSet(const std::string& text, const std::string& field) {
 
 std::string ToString(ActionSet set) { return set == ActionSet::kAlpha ? "alpha" : "alpha_thrust"; }
 
+ObservationSet ParseObservationSet(const std::string& text, const std::string& field) {
+  if (text == "state") return ObservationSet::kState;
+  if (text == "state_aero") return ObservationSet::kStateAero;
+  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"state\" or \"state_aero\""));
+}
+
+std::string ToString(ObservationSet set) { return set == ObservationSet::kState ? "state" : "state_aero"; }
+
+std::vector<std::string> ObservationNames(ObservationSet set) {
+  std::vector<std::string> names = {"r_km", "ur_kms", "ut_kms"};
+  if (set == ObservationSet::kStateAero) names.push_back("aero_acceleration_ms2");
+  return names;
+}
+
+ObservationSet ObservationSetFromNames(const std::vector<std::string>& names, const std::string& field) {
+  for (ObservationSet set : {ObservationSet::kState, ObservationSet::kStateAero}) {
+    if (names == ObservationNames(set)) return set;
+  }
+  std::string text = "[";
+  for (std::size_t i = 0; i < names.size(); ++i) text += (i ? ", \"" : "\"") + names[i] + "\"";
+  throw InputError(FieldMessage(field, text + "]",
+                                "must be [\"r_km\", \"ur_kms\", \"ut_kms\"] with \"aero_acceleration_ms2\" "
+                                "as an optional fourth"));
+}
+
 std::string ToString(EpisodeEnd end) {
   switch (end) {
     case EpisodeEnd::kNone: return "running";
@@ -77,6 +102,10 @@ LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions
   Validate(options_);
   const double r_max = sim_.model().planet().radius_km + options_.max_altitude_km;
   observation_spec_ = {{sim_.model().planet().radius_km, -10.0, -10.0}, {r_max, 10.0, 10.0}};
+  if (options_.observations == ObservationSet::kStateAero) {
+    observation_spec_.low.push_back(0.0);
+    observation_spec_.high.push_back(1000.0);  // m/s^2: far above any glide's deceleration
+  }
   action_spec_.low = {options_.alpha_min_deg * kDegToRad};
   action_spec_.high = {options_.alpha_max_deg * kDegToRad};
   if (options_.actions == ActionSet::kAlphaThrust) {
@@ -94,7 +123,17 @@ double LanderEnv::IntervalAt(double altitude_km) const {
 
 Observation LanderEnv::Observe() const {
   const State& x = sim_.state();
-  return {sim_.model().planet().radius_km + x[0], x[1], x[2]};
+  Observation o{sim_.model().planet().radius_km + x[0], x[1], x[2]};
+  if (options_.observations == ObservationSet::kStateAero) {
+    // the controls just held (none before the first step); thrust is known, so it is left out
+    Controls aero = steps_ == 0 ? Controls{} : sim_.controls();
+    aero.thrust_n = 0.0;
+    double force_n[2];
+    sim_.model().Forces(x.data(), aero, force_n, nullptr, nullptr);
+    o.values[3] = std::hypot(force_n[0], force_n[1]) / sim_.model().vehicle().mass_kg;
+    o.size = 4;
+  }
+  return o;
 }
 
 Observation LanderEnv::Reset(std::uint64_t seed) {

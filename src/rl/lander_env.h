@@ -2,12 +2,14 @@
 // The landing task as a reinforcement-learning environment (chapter 15.7, TitanLanderClass):
 // an episode starts in a circular orbit; each step holds the agent's action (alpha, or alpha
 // and thrust) for one control interval, integrates the flight model with the exact
-// touchdown of the Simulator, and returns the observation [r km, ur km/s, ut km/s], a reward
-// made of named terms, and why the episode ended. The control interval can shrink with
-// altitude, so that a flare in the last metres can be flown. No libtorch here: the trainer
-// (src/rl, issue 4) adapts this contract to tensors.
+// touchdown of the Simulator, and returns the observation ([r km, ur km/s, ut km/s], with the
+// measured aerodynamic acceleration as an option), a reward made of named terms, and why the
+// episode ended. The control interval can shrink with altitude, so that a flare in the last
+// metres can be flown. No libtorch here: the trainer adapts this contract to tensors.
 
+#include <algorithm>
 #include <array>
+#include <initializer_list>
 #include <cstdint>
 #include <memory>
 #include <random>
@@ -23,8 +25,39 @@ enum class ActionSet { kAlpha, kAlphaThrust };
 ActionSet ParseActionSet(const std::string& text, const std::string& field);
 std::string ToString(ActionSet set);
 
+/// What the agent observes: the state alone, or the state and the aerodynamic acceleration
+/// an accelerometer measures (lift and drag over mass under the controls being held), which
+/// tells a thin atmosphere from a thick one before the trajectory does.
+enum class ObservationSet { kState, kStateAero };
+ObservationSet ParseObservationSet(const std::string& text, const std::string& field);
+std::string ToString(ObservationSet set);
+/// The observation names of a set, as policy metadata lists them.
+std::vector<std::string> ObservationNames(ObservationSet set);
+/// The set whose names are `names` (policy metadata); throws InputError naming `field`.
+ObservationSet ObservationSetFromNames(const std::vector<std::string>& names, const std::string& field);
+
+inline constexpr int kMaxObservations = 4;
+
+/// [r km, ur km/s, ut km/s] and, with ObservationSet::kStateAero, the aerodynamic
+/// acceleration in m/s^2.
+struct Observation {
+  std::array<double, kMaxObservations> values{};
+  int size = 3;
+  Observation() = default;
+  Observation(std::initializer_list<double> list) : size(static_cast<int>(list.size())) {
+    std::copy(list.begin(), list.begin() + std::min<int>(size, kMaxObservations), values.begin());
+  }
+  double operator[](std::size_t i) const { return values[i]; }
+  double& operator[](std::size_t i) { return values[i]; }
+  const double* begin() const { return values.data(); }
+  const double* end() const { return values.data() + size; }
+  bool operator==(const Observation& o) const { return size == o.size && values == o.values; }
+  bool operator!=(const Observation& o) const { return !(*this == o); }
+};
+
 /// The [environment] options.
 struct LanderEnvOptions {
+  ObservationSet observations = ObservationSet::kState;
   double initial_altitude_km = 300.0;
   double initial_altitude_spread_km = 0.0;  ///< reset draws h0 uniformly in +- this
   double along_track_speed_spread = 0.0;    ///< reset scales ut0 by 1 + U(-x, x)
@@ -68,8 +101,6 @@ struct BoxSpec {
   std::size_t size() const { return low.size(); }
 };
 
-using Observation = std::array<double, 3>;  ///< [r km, ur km/s, ut km/s]
-
 /// One step's outcome.
 struct StepResult {
   Observation observation{};
@@ -92,6 +123,9 @@ class LanderEnv {
   /// Starts an episode from the circular orbit at altitude_km with ut scaled by
   /// along_track_scale (evaluation cases).
   Observation ResetAt(double altitude_km, double along_track_scale = 1.0);
+  /// Flies `model` from the next reset on (dispersed cases); the bounds stay those of the
+  /// model the environment was built with.
+  void SetModel(std::shared_ptr<const FlightModel> model) { sim_.SetModel(std::move(model)); }
   /// Holds `action` (physical units: alpha rad[, thrust N], clipped to the bounds) for one
   /// control interval.
   /// `observer` (optional) receives trajectory samples of the interval.

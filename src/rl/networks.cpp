@@ -14,11 +14,16 @@ torch::Tensor Row(const std::vector<double>& v) {
 }  // namespace
 
 PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
-                             std::vector<double> action_high) {
+                             std::vector<double> action_high, int observations) {
   PolicyScaling s;
   s.observation_offset = {radius_km, 0.0, 0.0};
   s.observation_scale = {1e-4, 1e-3, 1e-3};  // 0.1 m, 1 m/s, 1 m/s
   s.observation_gain = {1.0 / 8.0, 1.0 / 4.0, 1.0 / 4.0};  // asinh(3e6) = 15.6, asinh(1700) = 8.1
+  if (observations == 4) {
+    s.observation_offset.push_back(0.0);
+    s.observation_scale.push_back(1e-3);  // m/s^2
+    s.observation_gain.push_back(1.0 / 4.0);  // asinh(1350) = 7.9
+  }
   s.action_low = std::move(action_low);
   s.action_high = std::move(action_high);
   return s;
@@ -98,6 +103,7 @@ void ExportPolicy(Actor& actor, const std::string& path, const std::string& meta
   m.register_attribute("metadata_json", c10::StringType::get(), metadata_json);
   m.define(R"JIT(
 def forward(self, observation: Tensor) -> Tensor:
+    observation = observation.float()
     x = self.observation_gain * torch.asinh((observation - self.observation_offset) / self.observation_scale)
     h = torch.relu(torch.addmm(self.b1, x, self.w1.t()))
     h = torch.relu(torch.addmm(self.b2, h, self.w2.t()))

@@ -26,9 +26,10 @@ struct PolicyScaling {
 };
 
 /// The landing scaling: altitude over 0.1 m, speeds over 1 m/s, gains that map the 300 km
-/// orbit to about 2.
+/// orbit to about 2; a fourth observation (aerodynamic acceleration) over 1 mm/s^2, which
+/// maps Titan's gravity (1.35 m/s^2) to about 2.
 PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
-                             std::vector<double> action_high);
+                             std::vector<double> action_high, int observations = 3);
 
 class ActorImpl : public torch::nn::Module {
  public:

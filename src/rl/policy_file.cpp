@@ -98,22 +98,34 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
     }
     p.fixed_thrust_n = m["fixed_thrust_n"].get<double>();
   }
+  if (m.contains("observation") && m["observation"].is_object() && m["observation"].contains("names")) {
+    const nlohmann::json& names = m["observation"]["names"];
+    std::vector<std::string> list;
+    if (names.is_array()) {
+      for (const auto& name : names) list.push_back(name.is_string() ? name.get<std::string>() : name.dump());
+    }
+    p.observation_set = ObservationSetFromNames(list, path + ": metadata.observation.names");
+  }
   // probe: a batch of states from orbit to the ground must give [B, n] actions inside the bounds
-  const torch::Tensor probe = torch::tensor({{2875.0f, 0.0f, 1.7675f}, {2675.0f, -0.05f, 1.2f},
-                                             {2576.0f, -0.01f, 0.1f}, {2575.001f, -0.0015f, 0.003f}});
+  torch::Tensor probe = torch::tensor({{2875.0f, 0.0f, 1.7675f}, {2675.0f, -0.05f, 1.2f},
+                                       {2576.0f, -0.01f, 0.1f}, {2575.001f, -0.0015f, 0.003f}});
+  if (p.observation_set == ObservationSet::kStateAero) {
+    probe = torch::cat({probe, torch::tensor({{0.0f}, {0.5f}, {1.3f}, {0.2f}})}, 1);
+  }
+  const std::string width = std::to_string(probe.size(1));
   torch::Tensor out;
   try {
     torch::NoGradGuard no_grad;
     out = p.module_->module.forward({probe}).toTensor();
   } catch (const std::exception& e) {
-    throw InputError(path + ": forward() fails on a float32 batch of states [4, 3] (r km, ur km/s, "
-                     "ut km/s): wrong input width? (" + FirstLine(e.what()) + ")");
+    throw InputError(path + ": forward() fails on a float32 batch of observations [4, " + width +
+                     "] (metadata.observation.names): wrong input width? (" + FirstLine(e.what()) + ")");
   }
   const std::int64_t n = static_cast<std::int64_t>(p.action_names.size());
   if (out.dim() != 2 || out.size(0) != 4 || out.size(1) != n) {
     std::ostringstream shape;
     shape << out.sizes();
-    throw InputError(path + ": forward() on a [4, 3] batch returned shape " + shape.str() +
+    throw InputError(path + ": forward() on a [4, " + width + "] batch returned shape " + shape.str() +
                      ", the metadata promises [4, " + std::to_string(n) + "]");
   }
   out = out.to(torch::kFloat32).contiguous();
@@ -123,8 +135,10 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
 
 std::vector<double> Policy::Act(const Observation& o) {
   torch::NoGradGuard no_grad;
-  float obs[3] = {static_cast<float>(o[0]), static_cast<float>(o[1]), static_cast<float>(o[2])};
-  const torch::Tensor in = torch::from_blob(obs, {1, 3}, torch::kFloat32);
+  RequireWidth(o);
+  float obs[kMaxObservations];
+  for (int j = 0; j < o.size; ++j) obs[j] = static_cast<float>(o[j]);
+  const torch::Tensor in = torch::from_blob(obs, {1, o.size}, torch::kFloat32);
   const torch::Tensor out = module_->module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
   const std::size_t n = action_names.size();
   if (out.numel() != static_cast<std::int64_t>(n)) {
@@ -132,7 +146,9 @@ std::vector<double> Policy::Act(const Observation& o) {
                      std::to_string(n));
   }
   std::ostringstream where;
-  where << " at state [" << o[0] << ", " << o[1] << ", " << o[2] << "]";
+  where << " at observation [";
+  for (int j = 0; j < o.size; ++j) where << (j ? ", " : "") << o[j];
+  where << "]";
   CheckBounds(*this, out.data_ptr<float>(), 1, where.str());
   return std::vector<double>(out.data_ptr<float>(), out.data_ptr<float>() + n);
 }
@@ -140,11 +156,13 @@ std::vector<double> Policy::Act(const Observation& o) {
 void Policy::ActBatch(const std::vector<Observation>& observations, std::vector<double>& out) {
   torch::NoGradGuard no_grad;
   const std::int64_t rows = static_cast<std::int64_t>(observations.size());
-  std::vector<float> flat(3 * observations.size());
+  const int width = static_cast<int>(ObservationNames(observation_set).size());
+  std::vector<float> flat(width * observations.size());
   for (std::size_t k = 0; k < observations.size(); ++k) {
-    for (int j = 0; j < 3; ++j) flat[3 * k + j] = static_cast<float>(observations[k][j]);
+    RequireWidth(observations[k]);
+    for (int j = 0; j < width; ++j) flat[width * k + j] = static_cast<float>(observations[k][j]);
   }
-  const torch::Tensor in = torch::from_blob(flat.data(), {rows, 3}, torch::kFloat32);
+  const torch::Tensor in = torch::from_blob(flat.data(), {rows, width}, torch::kFloat32);
   const torch::Tensor a = module_->module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
   const std::int64_t n = static_cast<std::int64_t>(action_names.size());
   if (a.dim() != 2 || a.size(0) != rows || a.size(1) != n) {
@@ -153,6 +171,14 @@ void Policy::ActBatch(const std::vector<Observation>& observations, std::vector<
   }
   CheckBounds(*this, a.data_ptr<float>(), rows, "");
   out.assign(a.data_ptr<float>(), a.data_ptr<float>() + rows * n);
+}
+
+void Policy::RequireWidth(const Observation& o) const {
+  const std::size_t width = ObservationNames(observation_set).size();
+  if (static_cast<std::size_t>(o.size) != width) {
+    throw InputError(path + ": the policy observes " + std::to_string(width) + " values (" +
+                     ToString(observation_set) + "), the environment gave " + std::to_string(o.size));
+  }
 }
 
 void Policy::SetThreads(int threads) { at::set_num_threads(threads); }

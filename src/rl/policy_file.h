@@ -1,8 +1,9 @@
 #pragma once
 // Loads an exported policy (the contract of ExportPolicy): a TorchScript module whose
-// forward takes a float32 batch of raw states [B, 3] = [r km, ur km/s, ut km/s] and returns
-// the physical action [B, n] (alpha rad[, thrust N]), and whose metadata() returns JSON with
-// the action names and bounds. Any module that keeps this contract loads, including one
+// forward takes a float32 batch of raw observations [B, m] (m = 3: [r km, ur km/s, ut km/s];
+// m = 4 adds the aerodynamic acceleration in m/s^2, as metadata.observation.names says) and
+// returns the physical action [B, n] (alpha rad[, thrust N]), and whose metadata() returns
+// JSON with the action names and bounds. Any module that keeps this contract loads, including one
 // scripted in Python; one that does not is rejected with a message saying what is wrong.
 // libtorch stays behind this header (pimpl), so its users compile without it.
 
@@ -34,9 +35,12 @@ class Policy {
   std::vector<std::string> action_names;
   std::vector<double> action_low, action_high;
   ActionSet action_set = ActionSet::kAlphaThrust;
+  /// What forward() takes (metadata.observation.names; the state alone when absent)
+  ObservationSet observation_set = ObservationSet::kState;
   double fixed_thrust_n = 0.0;
 
  private:
+  void RequireWidth(const Observation& observation) const;
   struct Module;
   std::shared_ptr<Module> module_;
 };

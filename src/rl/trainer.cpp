@@ -19,15 +19,17 @@ namespace {
 
 constexpr std::int64_t kCheckpointFormat = 1;
 
-// Keys of the [training] table that may change between a run and its resumption: they
-// decide when to stop and how often to save, not what is learned.
+// Keys that may change between a run and its resumption: they decide when to stop, how often
+// to save and how the work is spread, not what is learned. The [evaluation] dispersion ranges
+// are what dispersed training and checkpoint selection draw from, so they stay.
 bool ResumableChange(const std::string& key) {
-  for (const char* free : {"simulation.", "optimal_control.", "evaluation."}) {
+  for (const char* free : {"simulation.", "optimal_control."}) {
     if (key.rfind(free, 0) == 0) return true;
   }
   return key == "training.max_episodes" || key == "training.wall_budget_s" ||
          key == "training.stop_on_average_reward" || key == "training.stop_average_reward" ||
-         key == "training.checkpoint_every" || key == "training.threads";
+         key == "training.checkpoint_every" || key == "training.threads" || key == "training.mode" ||
+         key == "evaluation.episodes" || key == "evaluation.seed" || key == "evaluation.threads";
 }
 
 std::map<std::string, std::string> TomlLines(const std::string& text) {
@@ -151,13 +153,28 @@ Trainer::Trainer(TrainerSetup setup)
   nominal.initial_altitude_spread_km = 0.0;
   nominal.along_track_speed_spread = 0.0;
   eval_env_ = std::make_unique<LanderEnv>(setup_.model, setup_.integrator, nominal);
+  observations_ = static_cast<int>(envs_[0]->observation_spec().size());
+  const TrainingOptions& t = setup_.training;
+  if (t.dispersed_fraction > 0.0 || t.selection_cases > 0) {
+    Validate(setup_.dispersions, "evaluation");
+    case_models_ = std::make_unique<CaseModels>(setup_.model->planet(), setup_.density_interpolation,
+                                                setup_.model->vehicle());
+    case_rng_ = CaseRng(t.seed, CaseStream::kTraining);
+    std::mt19937_64 selection = CaseRng(t.seed, CaseStream::kSelection);
+    for (long k = 0; k < t.selection_cases; ++k) {
+      selection_cases_.push_back(DrawCase(setup_.dispersions, setup_.nominal_case, selection));
+      selection_models_.push_back(case_models_->For(selection_cases_.back()));
+      selection_envs_.push_back(std::make_unique<LanderEnv>(selection_models_.back(), setup_.integrator, nominal));
+    }
+  }
   const BoxSpec& actions = envs_[0]->action_spec();
   torch::manual_seed(setup_.training.seed);
   agent_ = std::make_unique<DdpgAgent>(
-      3, static_cast<int>(actions.size()),
-      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high), setup_.ddpg);
-  replay_ = std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, 3,
-                                           static_cast<int>(actions.size()));
+      observations_, static_cast<int>(actions.size()),
+      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_), setup_.ddpg);
+  replay_ = std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, observations_,
+                                           static_cast<int>(actions.size()), setup_.ddpg.n_step > 1);
+  pending_.resize(setup_.training.num_envs);
   for (long i = 0; i < setup_.training.num_envs; ++i) {
     OrnsteinUhlenbeck n;
     n.theta = setup_.noise.type == NoiseType::kGaussian ? 1.0 : setup_.noise.theta;
@@ -179,10 +196,16 @@ double Trainer::wall_s() const {
          std::chrono::duration<double>(std::chrono::steady_clock::now() - session_start_).count();
 }
 
+namespace {
+torch::Tensor ObservationRow(const Observation& o) {
+  std::vector<float> row(o.begin(), o.end());
+  return torch::tensor(row).reshape({1, o.size});
+}
+}  // namespace
+
 double Trainer::Q0(const Observation& o) {
   torch::NoGradGuard no_grad;
-  const torch::Tensor obs = torch::tensor({static_cast<float>(o[0]), static_cast<float>(o[1]),
-                                           static_cast<float>(o[2])}).reshape({1, 3});
+  const torch::Tensor obs = ObservationRow(o);
   return agent_->critic->forward(obs, agent_->actor->forward(obs)).item<double>();
 }
 
@@ -232,7 +255,10 @@ std::string Trainer::PolicyMetadata() const {
   nlohmann::json j = {
       {"format", "titanrl-policy"},
       {"format_version", 1},
-      {"observation", {{"names", {"r_km", "ur_kms", "ut_kms"}}, {"dtype", "float32"}, {"shape", {-1, 3}}}},
+      {"observation", {{"names", ObservationNames(e.observations)},
+                       {"dtype", "float32 or float64"},
+                       {"shape", {-1, observations_}}}},
+      {"algorithm", ToString(setup_.ddpg.algorithm)},
       {"actions", actions},
       {"action_set", ToString(e.actions)},
       {"fixed_thrust_n", e.fixed_thrust_n},
@@ -255,18 +281,26 @@ void Trainer::ExportPolicy(const std::string& path) {
 
 void Trainer::SaveCheckpoint() {
   if (evaluated_updates_ != total_updates_) {
-    // the deterministic policy from the nominal start: the best one is kept as best_policy.pt
-    const RolloutResult r = Rollout(nullptr);
+    // the deterministic policy on the nominal start (and the selection cases): the best one
+    // is kept as best_policy.pt
+    const SelectionResult e = EvaluateForSelection();
+    const RolloutResult& r = e.nominal;
     evaluated_updates_ = total_updates_;
     const std::string path = setup_.run_dir + "/evaluations.csv";
     const bool fresh = !std::filesystem::exists(path);
     std::ofstream out(path, std::ios::app);
-    if (fresh) out << "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_horizontal_ms,flight_time_s\n";
+    if (fresh) {
+      out << "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_horizontal_ms,"
+             "flight_time_s,heat_load,selection_cases,selection_successes,selection_mean_return,"
+             "selection_mean_heat_load,score,wall_s\n";
+    }
     out << std::setprecision(10) << episodes_ << ',' << total_steps_ << ',' << r.reward << ',' << ToString(r.end)
-        << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms << ',' << r.flight_time_s << '\n';
+        << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms << ',' << r.flight_time_s << ','
+        << r.heat_load << ',' << e.cases << ',' << e.successes << ',' << e.mean_return << ','
+        << e.mean_heat_load << ',' << e.score << ',' << wall_s() << '\n';
     if (!out) throw std::runtime_error("write to " + path + " failed");
-    if (r.reward > best_return_) {
-      best_return_ = r.reward;
+    if (e.score > best_return_) {
+      best_return_ = e.score;
       best_episode_ = episodes_;
       ExportPolicy(best_policy_path());
     }
@@ -280,6 +314,11 @@ void Trainer::SaveCheckpoint() {
   WriteModule(a, "critic_target", *agent_->critic_target);
   agent_->actor_optimizer->Save(a, "actor_optimizer");
   agent_->critic_optimizer->Save(a, "critic_optimizer");
+  if (agent_->twin()) {
+    WriteModule(a, "critic2", *agent_->critic2);
+    WriteModule(a, "critic2_target", *agent_->critic2_target);
+    agent_->critic2_optimizer->Save(a, "critic2_optimizer");
+  }
   replay_->Save(a);
   const std::size_t na = noise_[0].state.size();
   std::vector<double> noise_state, noise_sigma;
@@ -292,6 +331,9 @@ void Trainer::SaveCheckpoint() {
   std::ostringstream rng;
   rng << rng_;
   a.write("rng.mt19937_64", c10::IValue(rng.str()));
+  std::ostringstream case_rng;
+  case_rng << case_rng_;
+  a.write("rng.cases", c10::IValue(case_rng.str()));
   a.write("rng.sample_generator", sample_generator_.get_state());
   a.write("counters", torch::tensor({episodes_, total_steps_, total_updates_}, torch::kLong));
   a.write("counters.update_credit", torch::tensor({update_credit_}, torch::kFloat64));
@@ -355,6 +397,11 @@ void Trainer::Resume() {
     ReadModule(a, "critic_target", *agent_->critic_target);
     agent_->actor_optimizer->Load(a, "actor_optimizer");
     agent_->critic_optimizer->Load(a, "critic_optimizer");
+    if (agent_->twin()) {
+      ReadModule(a, "critic2", *agent_->critic2);
+      ReadModule(a, "critic2_target", *agent_->critic2_target);
+      agent_->critic2_optimizer->Load(a, "critic2_optimizer");
+    }
     replay_->Load(a);
     torch::Tensor noise_state, noise_sigma, counters, credit, wall, rewards;
     a.read("noise.state", noise_state);
@@ -368,6 +415,9 @@ void Trainer::Resume() {
     c10::IValue rng;
     a.read("rng.mt19937_64", rng);
     std::istringstream(rng.toStringRef()) >> rng_;
+    c10::IValue case_rng;
+    a.read("rng.cases", case_rng);
+    std::istringstream(case_rng.toStringRef()) >> case_rng_;
     torch::Tensor generator_state;
     a.read("rng.sample_generator", generator_state);
     sample_generator_.set_state(generator_state);
@@ -410,6 +460,15 @@ void Trainer::Resume() {
       m.q0 = std::stod(cells.at(6));
       m.outcome = cells.at(7);
       history_.push_back(m);
+    }
+    // the exact rewards (the CSV rows hold 10 digits), so that running averages repeat
+    a.read("history.reward", rewards);
+    if (rewards.numel() != static_cast<std::int64_t>(history_.size())) {
+      throw InputError(path + ": history.reward has " + std::to_string(rewards.numel()) + " rewards for " +
+                       std::to_string(history_.size()) + " metrics rows");
+    }
+    for (std::size_t k = 0; k < history_.size(); ++k) {
+      history_[k].reward = rewards[static_cast<std::int64_t>(k)].item<double>();
     }
     WriteTextAtomic(metrics_path(), text);
     // evaluations written after the checkpoint are dropped too
@@ -470,25 +529,83 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   return reason;
 }
 
+Observation Trainer::ResetEpisode(long i) {
+  LanderEnv& env = *envs_[i];
+  const TrainingOptions& t = setup_.training;
+  FlightCase flight_case = setup_.nominal_case;
+  bool dispersed = false;
+  if (t.dispersed_fraction > 0.0) {
+    std::uniform_real_distribution<double> zero_one(0.0, 1.0);
+    dispersed = zero_one(case_rng_) < t.dispersed_fraction;
+    if (dispersed) flight_case = DrawCase(setup_.dispersions, setup_.nominal_case, case_rng_);
+  }
+  episode_cases_.push_back(flight_case);
+  if (!dispersed) {
+    if (case_models_) env.SetModel(setup_.model);
+    return env.Reset(rng_());
+  }
+  rng_();  // the nominal starts' stream advances either way
+  env.SetModel(case_models_->For(flight_case));
+  return env.ResetAt(flight_case.initial_altitude_km, flight_case.along_track_scale);
+}
+
+void Trainer::Store(long i, const float* observation, const float* action, float reward,
+                    const float* next_observation, bool terminal, bool end) {
+  const int n = setup_.ddpg.n_step;
+  if (n == 1) {
+    replay_->Add(observation, action, reward, next_observation, terminal);
+    return;
+  }
+  const std::size_t na = envs_[0]->action_spec().size();
+  std::vector<Pending>& queue = pending_[i];
+  queue.push_back({std::vector<float>(observation, observation + observations_),
+                   std::vector<float>(action, action + na), reward});
+  // the oldest pending transition: its n-step return and the bootstrap factor discount^m
+  auto emit = [&] {
+    double ret = 0.0, factor = 1.0;
+    for (const Pending& p : queue) {
+      ret += factor * p.reward;
+      factor *= setup_.ddpg.discount;
+    }
+    replay_->Add(queue.front().observation.data(), queue.front().action.data(), static_cast<float>(ret),
+                 next_observation, terminal, static_cast<float>(factor));
+    queue.erase(queue.begin());
+  };
+  if (static_cast<int>(queue.size()) == n) emit();
+  if (end) {
+    while (!queue.empty()) emit();
+  }
+}
+
+UpdateStats Trainer::UpdateOnce() {
+  const UpdateStats s = agent_->Update(replay_->Sample(setup_.ddpg.minibatch, sample_generator_),
+                                       &sample_generator_, total_updates_);
+  ++total_updates_;
+  return s;
+}
+
 void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
                        const ProgressCallback& progress, bool* interrupted) {
   const TrainingOptions& t = setup_.training;
   const auto round_start = std::chrono::steady_clock::now();
   const long steps_before = total_steps_, updates_before = total_updates_;
   const std::int64_t na = static_cast<std::int64_t>(envs_[0]->action_spec().size());
+  const int no = observations_;
   const BoxSpec& spec = envs_[0]->action_spec();
   std::vector<Observation> obs(count);
   std::vector<double> reward(count, 0.0), q0(count, 0.0), heat(count, 0.0);
   std::vector<StepResult> last(count);
   std::vector<bool> done(count, false);
+  const std::size_t first_case = episode_cases_.size();
   for (long i = 0; i < count; ++i) {
-    obs[i] = envs_[i]->Reset(rng_());
+    pending_[i].clear();
+    obs[i] = ResetEpisode(i);
     noise_[i].Reset(na);
     q0[i] = Q0(obs[i]);
   }
   double actor_loss_sum = 0.0, critic_loss_sum = 0.0;
-  long losses = 0, running = count;
-  std::vector<float> obs_flat, action_flat(na), next_flat(3);
+  long critic_losses = 0, actor_losses = 0, running = count;
+  std::vector<float> obs_flat, action_flat(na), next_flat(no);
   std::vector<long> active;
   while (running > 0) {
     if (interrupt != nullptr && interrupt->load()) {
@@ -505,7 +622,7 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
     torch::Tensor actions;
     {
       torch::NoGradGuard no_grad;
-      actions = agent_->actor->forward(RowTensor(obs_flat, static_cast<long>(active.size()), 3)).contiguous();
+      actions = agent_->actor->forward(RowTensor(obs_flat, static_cast<long>(active.size()), no)).contiguous();
     }
     const float* a = actions.data_ptr<float>();
     for (std::size_t k = 0; k < active.size(); ++k) {
@@ -518,12 +635,12 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
         physical[j] = spec.low[j] + 0.5 * (normalised + 1.0) * (spec.high[j] - spec.low[j]);
       }
       const StepResult r = envs_[i]->Step(physical);
-      for (int j = 0; j < 3; ++j) next_flat[j] = static_cast<float>(r.observation[j]);
+      for (int j = 0; j < no; ++j) next_flat[j] = static_cast<float>(r.observation[j]);
       // a step limit truncates the episode (its value still bootstraps from the next state),
       // unless the task penalises it as a failure
       const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
-      replay_->Add(obs_flat.data() + 3 * k, action_flat.data(), static_cast<float>(r.reward),
-                   next_flat.data(), terminal);
+      Store(i, obs_flat.data() + no * k, action_flat.data(), static_cast<float>(r.reward), next_flat.data(),
+            terminal, r.done());
       reward[i] += r.reward;
       heat[i] += r.heat;
       obs[i] = r.observation;
@@ -538,15 +655,20 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       update_credit_ += t.updates_per_step * static_cast<double>(active.size());
       while (update_credit_ >= 1.0) {
         update_credit_ -= 1.0;
-        const UpdateStats s = agent_->Update(replay_->Sample(setup_.ddpg.minibatch, sample_generator_));
-        actor_loss_sum += s.actor_loss;
+        const UpdateStats s = UpdateOnce();
         critic_loss_sum += s.critic_loss;
-        ++losses;
-        ++total_updates_;
+        ++critic_losses;
+        if (s.actor_updated) {
+          actor_loss_sum += s.actor_loss;
+          ++actor_losses;
+        }
       }
     }
   }
-  if (*interrupted) return;
+  if (*interrupted) {
+    episode_cases_.resize(first_case);
+    return;
+  }
   const double round_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - round_start).count();
   for (long i = 0; i < count; ++i) {
@@ -565,8 +687,8 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
     }
     m.flight_time_s = envs_[i]->time_s();
     m.mean_heating_rate = m.flight_time_s > 0.0 ? heat[i] / m.flight_time_s : 0.0;
-    m.actor_loss = losses > 0 ? actor_loss_sum / losses : 0.0;
-    m.critic_loss = losses > 0 ? critic_loss_sum / losses : 0.0;
+    m.actor_loss = actor_losses > 0 ? actor_loss_sum / actor_losses : 0.0;
+    m.critic_loss = critic_losses > 0 ? critic_loss_sum / critic_losses : 0.0;
     m.noise_sigma = noise_[i].sigma;
     m.updates_per_s = (total_updates_ - updates_before) / round_s;
     m.env_steps_per_s = (total_steps_ - steps_before) / round_s;
@@ -584,6 +706,78 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
   }
 }
 
+std::vector<RolloutResult> Trainer::FlyDeterministic(std::vector<std::unique_ptr<LanderEnv>>& envs,
+                                                     const std::vector<Observation>& starts) {
+  const std::size_t count = envs.size();
+  std::vector<RolloutResult> out(count);
+  std::vector<Observation> obs = starts;
+  std::vector<bool> done(count, false);
+  std::vector<std::size_t> active;
+  std::vector<float> flat;
+  const BoxSpec& spec = envs_[0]->action_spec();
+  const std::size_t na = spec.size();
+  torch::NoGradGuard no_grad;
+  while (true) {
+    active.clear();
+    flat.clear();
+    for (std::size_t k = 0; k < count; ++k) {
+      if (done[k]) continue;
+      active.push_back(k);
+      for (double v : obs[k]) flat.push_back(static_cast<float>(v));
+    }
+    if (active.empty()) break;
+    const torch::Tensor a =
+        agent_->actor->ToPhysical(agent_->actor->forward(RowTensor(flat, static_cast<long>(active.size()), observations_)))
+            .to(torch::kFloat64)
+            .contiguous();
+    const double* act = a.data_ptr<double>();
+    for (std::size_t i = 0; i < active.size(); ++i) {
+      const std::size_t k = active[i];
+      const StepResult r = envs[k]->Step(std::vector<double>(act + i * na, act + (i + 1) * na));
+      out[k].reward += r.reward;
+      obs[k] = r.observation;
+      if (r.done()) {
+        done[k] = true;
+        RolloutResult& o = out[k];
+        o.end = r.end;
+        o.touchdown_vertical_ms = r.touchdown_vertical_ms;
+        o.touchdown_horizontal_ms = r.touchdown_horizontal_ms;
+        o.steps = envs[k]->steps();
+        o.flight_time_s = envs[k]->time_s();
+        o.heat_load = envs[k]->simulator().integrals().heat_load;
+        o.soft = r.end == EpisodeEnd::kTouchdown &&
+                 r.touchdown_vertical_ms <= setup_.environment.max_vertical_speed_ms &&
+                 std::fabs(r.touchdown_horizontal_ms) <= setup_.environment.max_horizontal_speed_ms;
+      }
+    }
+  }
+  return out;
+}
+
+SelectionResult Trainer::EvaluateForSelection() {
+  SelectionResult e;
+  e.nominal = Rollout(nullptr);
+  e.cases = static_cast<long>(selection_envs_.size());
+  if (e.cases == 0) {
+    e.score = e.nominal.reward;
+    return e;
+  }
+  std::vector<Observation> starts;
+  for (std::size_t k = 0; k < selection_envs_.size(); ++k) {
+    starts.push_back(selection_envs_[k]->ResetAt(selection_cases_[k].initial_altitude_km,
+                                                 selection_cases_[k].along_track_scale));
+  }
+  const std::vector<RolloutResult> flown = FlyDeterministic(selection_envs_, starts);
+  for (const RolloutResult& r : flown) {
+    e.successes += r.soft;
+    e.mean_return += r.reward / e.cases;
+    e.mean_heat_load += r.heat_load / e.cases;
+  }
+  const double all_return = (e.nominal.reward + e.mean_return * e.cases) / (e.cases + 1);
+  e.score = static_cast<double>(e.successes + (e.nominal.soft ? 1 : 0)) + all_return / 1000.0;
+  return e;
+}
+
 RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
   RolloutResult out;
   LanderEnv& env = *eval_env_;
@@ -591,8 +785,7 @@ RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
   const BoxSpec& spec = env.action_spec();
   torch::NoGradGuard no_grad;
   while (true) {
-    const torch::Tensor obs = torch::tensor({static_cast<float>(o[0]), static_cast<float>(o[1]),
-                                             static_cast<float>(o[2])}).reshape({1, 3});
+    const torch::Tensor obs = ObservationRow(o);
     const torch::Tensor a = agent_->actor->ToPhysical(agent_->actor->forward(obs)).reshape({-1});
     std::vector<double> physical(spec.size());
     for (std::size_t j = 0; j < spec.size(); ++j) physical[j] = a[j].item<double>();
@@ -608,6 +801,10 @@ RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
   }
   out.steps = env.steps();
   out.flight_time_s = env.time_s();
+  out.heat_load = env.simulator().integrals().heat_load;
+  out.soft = out.end == EpisodeEnd::kTouchdown &&
+             out.touchdown_vertical_ms <= setup_.environment.max_vertical_speed_ms &&
+             std::fabs(out.touchdown_horizontal_ms) <= setup_.environment.max_horizontal_speed_ms;
   return out;
 }
 

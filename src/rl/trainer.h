@@ -21,6 +21,7 @@
 #include "rl/ddpg.h"
 #include "rl/lander_env.h"
 #include "rl/training_options.h"
+#include "sim/dispersions.h"
 
 namespace titanrl {
 
@@ -32,6 +33,11 @@ struct TrainerSetup {
   DdpgOptions ddpg;
   NoiseOptions noise;
   TrainingOptions training;
+  /// The dispersion ranges (the config's [evaluation] ones), the nominal case and the density
+  /// interpolation: what dispersed episodes and checkpoint selection fly
+  DispersionOptions dispersions;
+  FlightCase nominal_case;
+  DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;
@@ -68,6 +74,20 @@ struct RolloutResult {
   long steps = 0;
   double flight_time_s = 0.0;
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
+  double heat_load = 0.0;
+  bool soft = false;  ///< touchdown within the environment's speed limits
+};
+
+/// The deterministic policy on the checkpoint-selection cases (the nominal flight first).
+struct SelectionResult {
+  RolloutResult nominal;
+  long cases = 0;      ///< dispersed selection cases flown
+  long successes = 0;  ///< soft touchdowns among them
+  double mean_return = 0.0, mean_heat_load = 0.0;  ///< over the dispersed cases
+  /// What checkpoints are ranked by: the nominal return without selection cases; with them,
+  /// the soft landings (nominal included) plus the mean return over all flights / 1000 (a
+  /// tie-break: returns lie within +-1000)
+  double score = 0.0;
 };
 
 /// Progress after each episode: the metrics row and the estimated remaining seconds.
@@ -90,6 +110,9 @@ class Trainer {
   void ExportPolicy(const std::string& path);
   /// Flies the deterministic policy from the nominal start (no spreads, no noise).
   RolloutResult Rollout(TrajectoryObserver* observer = nullptr);
+  /// Flies the nominal case and the selection cases (training.selection_cases, drawn once from
+  /// the seed's selection stream) with the deterministic policy.
+  SelectionResult EvaluateForSelection();
   /// The simulator of the last rollout (its integrals, peaks and final state).
   const Simulator& rollout_simulator() const { return eval_env_->simulator(); }
 
@@ -99,6 +122,9 @@ class Trainer {
   double wall_s() const;
   const std::vector<EpisodeMetrics>& history() const { return history_; }
   DdpgAgent& agent() { return *agent_; }
+  /// The flight case episode `episode` (1-based) flew: nominal unless dispersed training drew
+  /// it (valid for the episodes of this session).
+  const std::vector<FlightCase>& episode_cases() const { return episode_cases_; }
   std::string checkpoint_path() const { return setup_.run_dir + "/checkpoint.pt"; }
   std::string policy_path() const { return setup_.run_dir + "/policy.pt"; }
   std::string metrics_path() const { return setup_.run_dir + "/metrics.csv"; }
@@ -111,6 +137,20 @@ class Trainer {
  private:
   void RunRound(long count, const std::atomic<bool>* interrupt, const ProgressCallback& progress,
                 bool* interrupted);
+  /// Resets environment i for a new episode: a dispersed case or the nominal start.
+  Observation ResetEpisode(long i);
+  /// Stores a transition of environment i through its n-step queue; `end` flushes the queue.
+  struct Pending {
+    std::vector<float> observation, action;
+    float reward;
+  };
+  void Store(long i, const float* observation, const float* action, float reward,
+             const float* next_observation, bool terminal, bool end);
+  /// One gradient update from the replay buffer.
+  UpdateStats UpdateOnce();
+  /// Flies the deterministic actor from each env's reset state to the end, in lockstep.
+  std::vector<RolloutResult> FlyDeterministic(std::vector<std::unique_ptr<LanderEnv>>& envs,
+                                              const std::vector<Observation>& starts);
   void AppendMetrics(const EpisodeMetrics& m);
   void WriteTrainingCurve();
   double Q0(const Observation& observation);
@@ -118,6 +158,13 @@ class Trainer {
   TrainerSetup setup_;
   std::vector<std::unique_ptr<LanderEnv>> envs_;
   std::unique_ptr<LanderEnv> eval_env_;
+  int observations_ = 3;  ///< observation width
+  std::unique_ptr<CaseModels> case_models_;
+  std::mt19937_64 case_rng_;  ///< the training stream of dispersed cases
+  std::vector<FlightCase> episode_cases_, selection_cases_;
+  std::vector<std::shared_ptr<const FlightModel>> selection_models_;
+  std::vector<std::unique_ptr<LanderEnv>> selection_envs_;
+  std::vector<std::vector<Pending>> pending_;  ///< n-step queues, one per environment
   std::unique_ptr<DdpgAgent> agent_;
   std::unique_ptr<ReplayBuffer> replay_;
   std::vector<OrnsteinUhlenbeck> noise_;

@@ -26,6 +26,29 @@ void Validate(const DdpgOptions& o) {
           "must be in [1, 65536]");
   NonNegative(o.grad_clip_norm, "ddpg.grad_clip_norm");
   NonNegative(o.preactivation_penalty, "ddpg.preactivation_penalty");
+  Require(o.policy_delay >= 1 && o.policy_delay <= 100, "ddpg.policy_delay", o.policy_delay,
+          "must be in [1, 100]");
+  NonNegative(o.target_noise, "ddpg.target_noise");
+  NonNegative(o.target_noise_clip, "ddpg.target_noise_clip");
+  Require(o.n_step >= 1 && o.n_step <= 100, "ddpg.n_step", o.n_step, "must be in [1, 100]");
+}
+
+Algorithm ParseAlgorithm(const std::string& text, const std::string& field) {
+  if (text == "ddpg") return Algorithm::kDdpg;
+  if (text == "td3") return Algorithm::kTd3;
+  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"ddpg\" or \"td3\""));
+}
+
+std::string ToString(Algorithm algorithm) { return algorithm == Algorithm::kTd3 ? "td3" : "ddpg"; }
+
+TrainingMode ParseTrainingMode(const std::string& text, const std::string& field) {
+  if (text == "deterministic") return TrainingMode::kDeterministic;
+  if (text == "concurrent") return TrainingMode::kConcurrent;
+  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"deterministic\" or \"concurrent\""));
+}
+
+std::string ToString(TrainingMode mode) {
+  return mode == TrainingMode::kConcurrent ? "concurrent" : "deterministic";
 }
 
 NoiseType ParseNoiseType(const std::string& text, const std::string& field) {
@@ -65,6 +88,10 @@ void Validate(const TrainingOptions& o) {
   Require(o.replay_capacity >= 1 && o.replay_capacity <= 100000000, "training.replay_capacity",
           o.replay_capacity, "must be in [1, 1e8]");
   Require(o.threads >= 1 && o.threads <= 256, "training.threads", o.threads, "must be in [1, 256]");
+  Require(std::isfinite(o.dispersed_fraction) && o.dispersed_fraction >= 0.0 && o.dispersed_fraction <= 1.0,
+          "training.dispersed_fraction", o.dispersed_fraction, "must be in [0, 1]");
+  Require(o.selection_cases >= 0 && o.selection_cases <= 10000, "training.selection_cases",
+          o.selection_cases, "must be in [0, 10000]");
 }
 
 }  // namespace titanrl

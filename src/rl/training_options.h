@@ -8,6 +8,13 @@
 
 namespace titanrl {
 
+/// The actor-critic update: DDPG (Lillicrap et al. 2016), or TD3 (Fujimoto et al. 2018): twin
+/// critics and the smaller of their targets, noise on the target action, and actor and target
+/// updates every policy_delay critic updates.
+enum class Algorithm { kDdpg, kTd3 };
+Algorithm ParseAlgorithm(const std::string& text, const std::string& field);
+std::string ToString(Algorithm algorithm);
+
 /// Agent hyper-parameters (defaults: the chapter's toolbox defaults and the DDPG paper).
 struct DdpgOptions {
   int hidden = 128;             ///< units per hidden layer (Figures 15.10-15.11)
@@ -20,6 +27,13 @@ struct DdpgOptions {
   /// Actor loss + this x mean(pre-tanh output^2): keeps the actor out of tanh saturation,
   /// where its gradient vanishes and it can no longer leave a corner of the action box
   double preactivation_penalty = 0.0;
+  Algorithm algorithm = Algorithm::kDdpg;
+  int policy_delay = 2;            ///< TD3: critic updates per actor and target update
+  double target_noise = 0.2;       ///< TD3: std of the target action's noise (normalised action)
+  double target_noise_clip = 0.5;  ///< TD3: the noise is clipped to +- this
+  /// Transitions of the replay buffer sum this many rewards (n-step returns) and bootstrap
+  /// from the state n steps later with discount^n
+  int n_step = 1;
 };
 void Validate(const DdpgOptions& options);
 
@@ -38,6 +52,15 @@ struct NoiseOptions {
 };
 void Validate(const NoiseOptions& options);
 
+/// How environment stepping and learning share the machine.
+enum class TrainingMode {
+  kDeterministic,  ///< one thread steps and learns in turn: a seed repeats a run exactly
+  kConcurrent,     ///< a learner thread updates while the main thread steps the environments
+                   ///< with a snapshot of the actor; faster on two cores, not repeatable
+};
+TrainingMode ParseTrainingMode(const std::string& text, const std::string& field);
+std::string ToString(TrainingMode mode);
+
 /// The trainer's loop, stop rules and bookkeeping.
 struct TrainingOptions {
   long max_episodes = 5000;           ///< the chapter's MaxEpisodes
@@ -52,6 +75,13 @@ struct TrainingOptions {
   long replay_capacity = 1000000;     ///< transitions kept
   std::uint64_t seed = 1;             ///< fixes networks, noise, sampling and starts
   int threads = 1;                    ///< libtorch intra-op threads
+  TrainingMode mode = TrainingMode::kDeterministic;
+  /// Share of episodes flown on a dispersed case ([evaluation] ranges, the training stream of
+  /// the seed); the others fly the nominal model
+  double dispersed_fraction = 0.0;
+  /// Checkpoints are judged on the nominal flight and this many dispersed cases of the
+  /// selection stream (0: the nominal flight's return alone)
+  long selection_cases = 0;
 };
 void Validate(const TrainingOptions& options);
 

@@ -188,6 +188,13 @@ void Simulator::Reset(double t_s, const State& x) {
   UpdatePeaks();
 }
 
+void Simulator::SetModel(std::shared_ptr<const FlightModel> model) {
+  Require(model != nullptr, "Simulator::SetModel", "null", "needs a flight model");
+  model_ = std::move(model);
+  hint_ = 0;  // an interval of the previous model's table
+  needs_reinit_ = true;
+}
+
 void Simulator::UpdatePeaks() {
   const FlightPoint p = model_->Point(x_.data(), &hint_);
   peaks_.heating_rate = std::max(peaks_.heating_rate, p.heating_rate);

@@ -117,6 +117,9 @@ class Simulator {
 
   /// Starts a new trajectory at (t_s, x): integrals, peaks and counters are zeroed.
   void Reset(double t_s, const State& x);
+  /// Flies another model from the next Reset on (a dispersed case); the integrator's memory
+  /// is kept.
+  void SetModel(std::shared_ptr<const FlightModel> model);
 
   /// Integrates with constant controls until t_stop_s or ground contact. Returns kRunning at
   /// t_stop_s, kTouchdown at contact (time and state exactly there), or a failure status.
@@ -134,6 +137,7 @@ class Simulator {
   long rhs_evaluations() const { return rhs_evaluations_; }
   const std::string& message() const { return message_; }
   const FlightModel& model() const { return *model_; }
+  const std::shared_ptr<const FlightModel>& model_ptr() const { return model_; }
   const IntegratorOptions& options() const { return options_; }
 
   /// Figures of merit at the current state.

@@ -18,6 +18,7 @@
 #include "app/config.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
+#include "util/error.h"
 
 namespace titanrl {
 namespace {
@@ -147,6 +148,50 @@ TEST(TrainCliTest, StoppedAndResumedRunRepeatsAnUninterruptedRun) {
   // the same weights: the same action at a state
   Policy pa = Policy::Load(whole + "/policy.pt", "a"), pb = Policy::Load(split + "/policy.pt", "b");
   EXPECT_EQ(pa.Act({2600.0, -0.01, 1.0}), pb.Act({2600.0, -0.01, 1.0}));
+}
+
+// The same with every learning option of the landing task on: TD3, 3-step returns, dispersed
+// episodes, the aerodynamic-acceleration observation and selection on dispersed cases.
+TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy) {
+  TempDir dir;
+  std::string text = kSmallConfig;
+  text.replace(text.find("[ddpg]\n"), 7, "[ddpg]\nalgorithm = \"td3\"\nn_step = 3\npolicy_delay = 2\n");
+  text.replace(text.find("[environment]\n"), 14, "[environment]\nobservations = \"state_aero\"\n");
+  text += "dispersed_fraction = 0.5\nselection_cases = 2\n[evaluation]\ninitial_altitude_spread_km = 2.0\n";
+  const std::string config = dir.Write("td3.toml", text);
+  const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
+  auto train = [&](const std::string& run, const std::string& extra) {
+    const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run +
+                                        " --plot-format none " + extra));
+    ASSERT_EQ(out.exit_code, 0) << out.text;
+  };
+  train(whole, "--episodes 6");
+  train(split, "--episodes 2");
+  train(split, "--episodes 6 --resume");
+  const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
+  ASSERT_EQ(a.size(), 7u);
+  EXPECT_EQ(a, MetricsWithoutTimes(split + "/metrics.csv"));
+  // evaluations.csv names the selection flights: 2 cases each time
+  const auto evaluations = Lines(ReadFile(whole + "/evaluations.csv"));
+  ASSERT_GE(evaluations.size(), 2u);
+  EXPECT_NE(evaluations[0].find("selection_successes"), std::string::npos) << evaluations[0];
+  Policy pa = Policy::Load(whole + "/policy.pt", "a"), pb = Policy::Load(split + "/policy.pt", "b");
+  EXPECT_EQ(pa.observation_set, ObservationSet::kStateAero);
+  EXPECT_EQ(pa.metadata["algorithm"], "td3");
+  const Observation o{2600.0, -0.01, 1.0, 0.3};
+  EXPECT_EQ(pa.Act(o), pb.Act(o));
+  // a three-value observation is refused with a message naming the policy
+  try {
+    pa.Act({2600.0, -0.01, 1.0});
+    ADD_FAILURE() << "a 3-value observation was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("observes 4"), std::string::npos) << e.what();
+  }
+  // the CLI takes the fourth value
+  const auto printed = RunCommand(Titanrl("policy " + whole + "/policy.pt --state 2600 -0.01 1.0 0.3"));
+  EXPECT_EQ(printed.exit_code, 0) << printed.text;
+  const auto short_state = RunCommand(Titanrl("policy " + whole + "/policy.pt --state 2600 -0.01 1.0"));
+  EXPECT_EQ(short_state.exit_code, 2) << short_state.text;
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {

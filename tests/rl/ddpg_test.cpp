@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "../test_util.h"
 
 namespace titanrl {
@@ -166,6 +168,117 @@ TEST(DdpgTest, FusedAdamMatchesTorchAdam) {
   EXPECT_TRUE(torch::allclose(a->weight, b->weight, 1e-6, 1e-6));
   EXPECT_TRUE(torch::allclose(a->bias, b->bias, 1e-6, 1e-6));
   EXPECT_EQ(fused.steps(), 50);
+}
+
+// A tiny TD3 agent whose target is computed here by hand: the target actor's action plus
+// clipped noise (drawn from a copy of the generator), clipped to [-1, 1], into both target
+// critics; the smaller value, discounted, plus the reward.
+TEST(Td3Test, TargetIsTheClippedMinimumOfTheTwinCriticsWithSmoothedActions) {
+  DdpgOptions o;
+  o.hidden = 8;
+  o.algorithm = Algorithm::kTd3;
+  o.discount = 0.9;
+  o.target_noise = 0.3;
+  o.target_noise_clip = 0.4;
+  torch::manual_seed(3);
+  DdpgAgent agent(3, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}), o);
+  Batch b;
+  b.observation = torch::tensor({{2600.0f, -0.01f, 1.0f}, {2580.0f, -0.002f, 0.1f}, {2576.0f, 0.0f, 0.01f}});
+  b.next_observation = b.observation + 0.5;
+  b.action = torch::zeros({3, 2});
+  b.reward = torch::tensor({{1.0f}, {-2.0f}, {0.5f}});
+  b.done = torch::tensor({{0.0f}, {1.0f}, {0.0f}});
+  torch::Generator g1 = at::detail::createCPUGenerator(9);
+  torch::Generator g2 = g1.clone();
+  const torch::Tensor y = agent.Target(b, &g1);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor noise = at::normal(0.0, 0.3, {3, 2}, g2).clamp(-0.4, 0.4);
+  const torch::Tensor a = (agent.actor_target->forward(b.next_observation) + noise).clamp(-1.0, 1.0);
+  const torch::Tensor q1 = agent.critic_target->forward(b.next_observation, a);
+  const torch::Tensor q2 = agent.critic2_target->forward(b.next_observation, a);
+  for (int k = 0; k < 3; ++k) {
+    const double q = std::min(q1[k][0].item<double>(), q2[k][0].item<double>());
+    const double expected = b.reward[k][0].item<double>() + 0.9 * (1.0 - b.done[k][0].item<double>()) * q;
+    EXPECT_NEAR(y[k][0].item<double>(), expected, 1e-5) << "row " << k;
+  }
+  // the twins were initialised independently: the minimum is a real choice
+  EXPECT_FALSE(torch::equal(q1, q2));
+}
+
+TEST(Td3Test, BothCriticsLearnAndTheActorUpdatesEveryPolicyDelay) {
+  DdpgOptions o;
+  o.hidden = 16;
+  o.algorithm = Algorithm::kTd3;
+  o.policy_delay = 3;
+  torch::manual_seed(4);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
+  ReplayBuffer buffer(64, 3, 1);
+  for (int i = 0; i < 64; ++i) {
+    const float obs[3] = {2600.0f + i, -0.01f, 1.0f};
+    const float act[1] = {0.1f};
+    buffer.Add(obs, act, 1.0f, obs, i % 4 == 0);
+  }
+  torch::Generator gen = at::detail::createCPUGenerator(5);
+  std::vector<bool> updated;
+  for (long k = 0; k < 9; ++k) {
+    const torch::Tensor c1 = agent.critic->l3->weight.clone(), c2 = agent.critic2->l3->weight.clone();
+    const torch::Tensor actor = agent.actor->l3->weight.clone(), target = agent.actor_target->l3->weight.clone();
+    const torch::Tensor critic_target = agent.critic2_target->l3->weight.clone();
+    const UpdateStats s = agent.Update(buffer.Sample(16, gen), &gen, k);
+    EXPECT_FALSE(torch::equal(c1, agent.critic->l3->weight)) << "update " << k;
+    EXPECT_FALSE(torch::equal(c2, agent.critic2->l3->weight)) << "update " << k;
+    EXPECT_EQ(!torch::equal(actor, agent.actor->l3->weight), s.actor_updated) << "update " << k;
+    EXPECT_EQ(!torch::equal(target, agent.actor_target->l3->weight), s.actor_updated) << "update " << k;
+    EXPECT_EQ(!torch::equal(critic_target, agent.critic2_target->l3->weight), s.actor_updated) << "update " << k;
+    updated.push_back(s.actor_updated);
+  }
+  EXPECT_EQ(updated, (std::vector<bool>{false, false, true, false, false, true, false, false, true}));
+  EXPECT_EQ(agent.actor_optimizer->steps(), 3);
+  EXPECT_EQ(agent.critic2_optimizer->steps(), 9);
+}
+
+TEST(ReplayBufferTest, NStepDiscountsBootstrapPerTransition) {
+  DdpgOptions o;
+  o.hidden = 8;
+  o.discount = 0.5;
+  torch::manual_seed(6);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
+  Batch b;
+  b.observation = torch::tensor({{2600.0f, -0.01f, 1.0f}, {2590.0f, -0.01f, 1.0f}});
+  b.next_observation = b.observation;
+  b.action = torch::zeros({2, 1});
+  b.reward = torch::tensor({{1.0f}, {2.0f}});
+  b.done = torch::zeros({2, 1});
+  const torch::Tensor one_step = agent.Target(b);
+  b.discount = torch::tensor({{0.125f}, {0.0625f}});  // 0.5^3, 0.5^4
+  const torch::Tensor n_step = agent.Target(b);
+  torch::NoGradGuard no_grad;
+  const torch::Tensor q = agent.critic_target->forward(b.next_observation, agent.actor_target->forward(b.next_observation));
+  EXPECT_NEAR(one_step[0][0].item<double>(), 1.0 + 0.5 * q[0][0].item<double>(), 1e-6);
+  EXPECT_NEAR(n_step[0][0].item<double>(), 1.0 + 0.125 * q[0][0].item<double>(), 1e-6);
+  EXPECT_NEAR(n_step[1][0].item<double>(), 2.0 + 0.0625 * q[1][0].item<double>(), 1e-6);
+}
+
+TEST(ReplayBufferTest, CheckpointHoldsOnlyTheFilledRows) {
+  testing::TempDir dir;
+  auto saved_bytes = [&](long rows) {
+    ReplayBuffer buffer(100000, 3, 2, true);
+    for (long i = 0; i < rows; ++i) {
+      const float obs[3] = {1.0f, 2.0f, 3.0f};
+      const float act[2] = {0.1f, 0.2f};
+      buffer.Add(obs, act, 1.0f, obs, false, 0.9f);
+    }
+    torch::serialize::OutputArchive out;
+    buffer.Save(out);
+    const std::string path = dir.path() + "/replay" + std::to_string(rows) + ".pt";
+    out.save_to(path);
+    return static_cast<double>(std::filesystem::file_size(path));
+  };
+  const double small = saved_bytes(10), large = saved_bytes(10000);
+  // 100000 rows x 10 floats would be 4 MB; 10000 rows are 0.4 MB
+  EXPECT_LT(small, 20000.0);
+  EXPECT_GT(large, 350000.0);
+  EXPECT_LT(large, 600000.0);
 }
 
 TEST(DdpgTest, OrnsteinUhlenbeckDecaysToItsFloor) {
