@@ -153,6 +153,8 @@ void ReadLearning(Section& root, Config& c) {
   env.Read("interval_s", e.interval_s);
   env.Read("shrink_below_km", e.shrink_below_km);
   env.Read("min_interval_s", e.min_interval_s);
+  env.Read("grow_above_km", e.grow_above_km);
+  env.Read("max_interval_s", e.max_interval_s);
   env.Read("max_steps", e.max_steps);
   env.Read("max_altitude_km", e.max_altitude_km);
   env.Read("heat_weight", e.heat_weight);
@@ -497,7 +499,8 @@ std::string ToToml(const Config& c) {
       << "\nalpha_max_deg = " << e.alpha_max_deg << "\nthrust_min_n = " << e.thrust_min_n
       << "\nthrust_max_n = " << e.thrust_max_n << "\nfixed_thrust_n = " << e.fixed_thrust_n
       << "\ninterval_s = " << e.interval_s << "\nshrink_below_km = " << e.shrink_below_km
-      << "\nmin_interval_s = " << e.min_interval_s << "\nmax_steps = " << e.max_steps
+      << "\nmin_interval_s = " << e.min_interval_s << "\ngrow_above_km = " << e.grow_above_km
+      << "\nmax_interval_s = " << e.max_interval_s << "\nmax_steps = " << e.max_steps
       << "\nmax_altitude_km = " << e.max_altitude_km << "\nheat_weight = " << e.heat_weight
       << "\nheat_reference = " << e.heat_reference << "\nheat_rate_weight = " << e.heat_rate_weight
       << "\ntouchdown_exp_weight = " << e.touchdown_exp_weight

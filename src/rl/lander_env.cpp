@@ -80,6 +80,11 @@ void Validate(const LanderEnvOptions& o) {
   positive(o.min_interval_s, "min_interval_s");
   Require(o.min_interval_s <= o.interval_s, p + "min_interval_s", o.min_interval_s,
           "must be <= interval_s");
+  nonneg(o.grow_above_km, "grow_above_km");
+  Require(o.grow_above_km == 0.0 || o.grow_above_km >= o.shrink_below_km, p + "grow_above_km", o.grow_above_km,
+          "must be 0 or >= shrink_below_km");
+  Require(std::isfinite(o.max_interval_s) && o.max_interval_s >= o.interval_s && o.max_interval_s <= 3600.0,
+          p + "max_interval_s", o.max_interval_s, "must be in [interval_s, 3600] s");
   Require(o.max_steps > 0, p + "max_steps", o.max_steps, "must be > 0");
   Require(std::isfinite(o.max_altitude_km) && o.max_altitude_km > o.initial_altitude_km + o.initial_altitude_spread_km,
           p + "max_altitude_km", o.max_altitude_km, "must be above the highest start");
@@ -116,6 +121,9 @@ LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions
 
 double LanderEnv::IntervalAt(double altitude_km) const {
   const LanderEnvOptions& o = options_;
+  if (o.grow_above_km > 0.0 && altitude_km > o.grow_above_km) {
+    return std::min(o.interval_s * altitude_km / o.grow_above_km, o.max_interval_s);
+  }
   if (o.shrink_below_km <= 0.0 || altitude_km >= o.shrink_below_km) return o.interval_s;
   const double dt = o.interval_s * std::max(altitude_km, 0.0) / o.shrink_below_km;
   return std::max(dt, o.min_interval_s);

@@ -71,6 +71,9 @@ struct LanderEnvOptions {
   /// Below this altitude the interval shrinks in proportion to altitude (0 = never)
   double shrink_below_km = 1.0;
   double min_interval_s = 0.05;  ///< the shortest interval
+  /// Above this altitude the interval grows in proportion to altitude (0 = never) ...
+  double grow_above_km = 0.0;
+  double max_interval_s = 10.0;  ///< ... up to this
   long max_steps = 5000;         ///< step limit of an episode
   double max_altitude_km = 1000.0;  ///< out of bounds above this
   // reward terms (see README "Reward"):

@@ -175,6 +175,15 @@ Trainer::Trainer(TrainerSetup setup)
   replay_ = std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, observations_,
                                            static_cast<int>(actions.size()), setup_.ddpg.n_step > 1);
   pending_.resize(setup_.training.num_envs);
+  if (t.mode == TrainingMode::kConcurrent) {
+    const PolicyScaling scaling =
+        LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_);
+    acting_actor_ = Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
+    selection_actor_ = Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
+    acting_flat_ = FlattenParameters(acting_actor_->parameters());
+    selection_flat_ = FlattenParameters(selection_actor_->parameters());
+    learner_ = std::make_unique<Learner>();
+  }
   for (long i = 0; i < setup_.training.num_envs; ++i) {
     OrnsteinUhlenbeck n;
     n.theta = setup_.noise.type == NoiseType::kGaussian ? 1.0 : setup_.noise.theta;
@@ -189,7 +198,110 @@ Trainer::Trainer(TrainerSetup setup)
   session_start_ = std::chrono::steady_clock::now();
 }
 
-Trainer::~Trainer() = default;
+Trainer::~Trainer() { StopLearner(); }
+
+Actor& Trainer::ActingActor() { return learner_ ? acting_actor_ : agent_->actor; }
+
+void Trainer::StartLearner() {
+  if (!learner_ || learner_->thread.joinable()) return;
+  {
+    torch::NoGradGuard no_grad;
+    acting_flat_.copy_(agent_->actor_optimizer->flat_parameters());
+  }
+  learner_->stop = false;
+  learner_->error = nullptr;
+  learner_->thread = std::thread([this] { LearnerLoop(); });
+}
+
+void Trainer::StopLearner() {
+  if (!learner_ || !learner_->thread.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(learner_->mutex);
+    learner_->stop = true;
+  }
+  learner_->wake.notify_all();
+  learner_->thread.join();
+}
+
+void Trainer::LearnerLoop() {
+  Learner& l = *learner_;
+  torch::set_num_threads(1);
+  try {
+    while (true) {
+      {
+        std::unique_lock<std::mutex> lock(l.mutex);
+        l.wake.wait(lock, [&] { return l.stop || update_credit_ >= 1.0; });
+        if (l.stop) return;
+        update_credit_ -= 1.0;
+      }
+      Batch batch;
+      {
+        std::lock_guard<std::mutex> lock(l.replay_mutex);
+        batch = replay_->Sample(setup_.ddpg.minibatch, sample_generator_);
+      }
+      UpdateStats stats;
+      {
+        std::lock_guard<std::mutex> lock(l.agent_mutex);
+        stats = agent_->Update(batch, &sample_generator_, total_updates_.load());
+        ++total_updates_;
+      }
+      {
+        std::lock_guard<std::mutex> lock(l.acting_mutex);
+        torch::NoGradGuard no_grad;
+        acting_flat_.copy_(agent_->actor_optimizer->flat_parameters());
+      }
+      {
+        std::lock_guard<std::mutex> lock(l.mutex);
+        l.critic_loss_sum += stats.critic_loss;
+        ++l.critic_losses;
+        if (stats.actor_updated) {
+          l.actor_loss_sum += stats.actor_loss;
+          ++l.actor_losses;
+        }
+      }
+      l.wake.notify_all();
+    }
+  } catch (...) {
+    std::lock_guard<std::mutex> lock(l.mutex);
+    l.error = std::current_exception();
+    l.stop = true;
+    l.wake.notify_all();
+  }
+}
+
+void Trainer::EarnUpdates(long steps, double* critic_loss_sum, long* critic_losses, double* actor_loss_sum,
+                          long* actor_losses) {
+  const double earned = setup_.training.updates_per_step * static_cast<double>(steps);
+  if (!learner_) {
+    update_credit_ += earned;
+    while (update_credit_ >= 1.0) {
+      update_credit_ -= 1.0;
+      const UpdateStats s = UpdateOnce();
+      *critic_loss_sum += s.critic_loss;
+      ++*critic_losses;
+      if (s.actor_updated) {
+        *actor_loss_sum += s.actor_loss;
+        ++*actor_losses;
+      }
+    }
+    return;
+  }
+  // the learner may lag this many updates behind the steps before the stepping waits: enough to
+  // keep both threads busy, little enough to keep the data the updates see fresh
+  constexpr double kMaxLag = 64.0;
+  Learner& l = *learner_;
+  std::unique_lock<std::mutex> lock(l.mutex);
+  update_credit_ += earned;
+  l.wake.notify_all();
+  l.wake.wait(lock, [&] { return l.stop || update_credit_ <= kMaxLag; });
+  if (l.error) std::rethrow_exception(l.error);
+  *critic_loss_sum += l.critic_loss_sum;
+  *critic_losses += l.critic_losses;
+  *actor_loss_sum += l.actor_loss_sum;
+  *actor_losses += l.actor_losses;
+  l.critic_loss_sum = l.actor_loss_sum = 0.0;
+  l.critic_losses = l.actor_losses = 0;
+}
 
 double Trainer::wall_s() const {
   return wall_before_s_ +
@@ -205,6 +317,8 @@ torch::Tensor ObservationRow(const Observation& o) {
 
 double Trainer::Q0(const Observation& o) {
   torch::NoGradGuard no_grad;
+  std::unique_lock<std::mutex> lock;
+  if (learner_) lock = std::unique_lock<std::mutex>(learner_->agent_mutex);
   const torch::Tensor obs = ObservationRow(o);
   return agent_->critic->forward(obs, agent_->actor->forward(obs)).item<double>();
 }
@@ -263,13 +377,14 @@ std::string Trainer::PolicyMetadata() const {
       {"action_set", ToString(e.actions)},
       {"fixed_thrust_n", e.fixed_thrust_n},
       {"control_interval", {{"interval_s", e.interval_s}, {"shrink_below_km", e.shrink_below_km},
-                            {"min_interval_s", e.min_interval_s}}},
+                            {"min_interval_s", e.min_interval_s}, {"grow_above_km", e.grow_above_km},
+                            {"max_interval_s", e.max_interval_s}}},
       {"config_hash", Hex(Fnv1a(setup_.config_toml))},
       {"config_source", setup_.config_source},
       {"config_toml", setup_.config_toml},
       {"episode", episodes_},
       {"training_step", total_steps_},
-      {"gradient_updates", total_updates_},
+      {"gradient_updates", total_updates_.load()},
       {"seed", setup_.training.seed},
   };
   return j.dump();
@@ -282,10 +397,18 @@ void Trainer::ExportPolicy(const std::string& path) {
 void Trainer::SaveCheckpoint() {
   if (evaluated_updates_ != total_updates_) {
     // the deterministic policy on the nominal start (and the selection cases): the best one
-    // is kept as best_policy.pt
-    const SelectionResult e = EvaluateForSelection();
+    // is kept as best_policy.pt. The concurrent mode flies a copy while the learner goes on.
+    long updates = total_updates_;
+    if (learner_) {
+      std::lock_guard<std::mutex> lock(learner_->acting_mutex);
+      torch::NoGradGuard no_grad;
+      selection_flat_.copy_(acting_flat_);
+      updates = total_updates_;
+    }
+    Actor& evaluated = learner_ ? selection_actor_ : agent_->actor;
+    const SelectionResult e = EvaluateForSelection(evaluated);
     const RolloutResult& r = e.nominal;
-    evaluated_updates_ = total_updates_;
+    evaluated_updates_ = updates;
     const std::string path = setup_.run_dir + "/evaluations.csv";
     const bool fresh = !std::filesystem::exists(path);
     std::ofstream out(path, std::ios::app);
@@ -302,9 +425,11 @@ void Trainer::SaveCheckpoint() {
     if (e.score > best_return_) {
       best_return_ = e.score;
       best_episode_ = episodes_;
-      ExportPolicy(best_policy_path());
+      titanrl::ExportPolicy(evaluated, best_policy_path(), PolicyMetadata());
     }
   }
+  std::unique_lock<std::mutex> agent_lock;
+  if (learner_) agent_lock = std::unique_lock<std::mutex>(learner_->agent_mutex);
   torch::serialize::OutputArchive a;
   a.write("format", torch::tensor({kCheckpointFormat}, torch::kLong));
   a.write("config_toml", c10::IValue(setup_.config_toml));
@@ -335,8 +460,13 @@ void Trainer::SaveCheckpoint() {
   case_rng << case_rng_;
   a.write("rng.cases", c10::IValue(case_rng.str()));
   a.write("rng.sample_generator", sample_generator_.get_state());
-  a.write("counters", torch::tensor({episodes_, total_steps_, total_updates_}, torch::kLong));
-  a.write("counters.update_credit", torch::tensor({update_credit_}, torch::kFloat64));
+  a.write("counters", torch::tensor({episodes_, total_steps_, total_updates_.load()}, torch::kLong));
+  double credit = update_credit_;
+  if (learner_) {
+    std::lock_guard<std::mutex> lock(learner_->mutex);
+    credit = update_credit_;
+  }
+  a.write("counters.update_credit", torch::tensor({credit}, torch::kFloat64));
   a.write("counters.wall_s", torch::tensor({wall_s()}, torch::kFloat64));
   std::vector<double> rewards;
   for (const auto& m : history_) rewards.push_back(m.reward);
@@ -495,6 +625,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   const TrainingOptions& t = setup_.training;
   StopReason reason = StopReason::kNone;
   long since_checkpoint = 0;
+  StartLearner();
   while (reason == StopReason::kNone) {
     if (episodes_ >= t.max_episodes) {
       reason = StopReason::kMaxEpisodes;
@@ -522,6 +653,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
       since_checkpoint = 0;
     }
   }
+  StopLearner();
   // the end: unless the last round was just saved (a stop inside a round learned since)
   if (since_checkpoint > 0 || reason == StopReason::kInterrupted || !std::filesystem::exists(checkpoint_path())) {
     SaveCheckpoint();
@@ -622,7 +754,9 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
     torch::Tensor actions;
     {
       torch::NoGradGuard no_grad;
-      actions = agent_->actor->forward(RowTensor(obs_flat, static_cast<long>(active.size()), no)).contiguous();
+      std::unique_lock<std::mutex> lock;
+      if (learner_) lock = std::unique_lock<std::mutex>(learner_->acting_mutex);
+      actions = ActingActor()->forward(RowTensor(obs_flat, static_cast<long>(active.size()), no)).contiguous();
     }
     const float* a = actions.data_ptr<float>();
     for (std::size_t k = 0; k < active.size(); ++k) {
@@ -639,8 +773,12 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       // a step limit truncates the episode (its value still bootstraps from the next state),
       // unless the task penalises it as a failure
       const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
-      Store(i, obs_flat.data() + no * k, action_flat.data(), static_cast<float>(r.reward), next_flat.data(),
-            terminal, r.done());
+      {
+        std::unique_lock<std::mutex> lock;
+        if (learner_) lock = std::unique_lock<std::mutex>(learner_->replay_mutex);
+        Store(i, obs_flat.data() + no * k, action_flat.data(), static_cast<float>(r.reward), next_flat.data(),
+              terminal, r.done());
+      }
       reward[i] += r.reward;
       heat[i] += r.heat;
       obs[i] = r.observation;
@@ -652,17 +790,8 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       }
     }
     if (replay_->size() >= std::max<long>(t.warmup_steps, setup_.ddpg.minibatch)) {
-      update_credit_ += t.updates_per_step * static_cast<double>(active.size());
-      while (update_credit_ >= 1.0) {
-        update_credit_ -= 1.0;
-        const UpdateStats s = UpdateOnce();
-        critic_loss_sum += s.critic_loss;
-        ++critic_losses;
-        if (s.actor_updated) {
-          actor_loss_sum += s.actor_loss;
-          ++actor_losses;
-        }
-      }
+      EarnUpdates(static_cast<long>(active.size()), &critic_loss_sum, &critic_losses, &actor_loss_sum,
+                  &actor_losses);
     }
   }
   if (*interrupted) {
@@ -706,7 +835,7 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
   }
 }
 
-std::vector<RolloutResult> Trainer::FlyDeterministic(std::vector<std::unique_ptr<LanderEnv>>& envs,
+std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor, std::vector<std::unique_ptr<LanderEnv>>& envs,
                                                      const std::vector<Observation>& starts) {
   const std::size_t count = envs.size();
   std::vector<RolloutResult> out(count);
@@ -727,7 +856,7 @@ std::vector<RolloutResult> Trainer::FlyDeterministic(std::vector<std::unique_ptr
     }
     if (active.empty()) break;
     const torch::Tensor a =
-        agent_->actor->ToPhysical(agent_->actor->forward(RowTensor(flat, static_cast<long>(active.size()), observations_)))
+        actor->ToPhysical(actor->forward(RowTensor(flat, static_cast<long>(active.size()), observations_)))
             .to(torch::kFloat64)
             .contiguous();
     const double* act = a.data_ptr<double>();
@@ -754,9 +883,11 @@ std::vector<RolloutResult> Trainer::FlyDeterministic(std::vector<std::unique_ptr
   return out;
 }
 
-SelectionResult Trainer::EvaluateForSelection() {
+SelectionResult Trainer::EvaluateForSelection() { return EvaluateForSelection(agent_->actor); }
+
+SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
   SelectionResult e;
-  e.nominal = Rollout(nullptr);
+  e.nominal = RolloutWith(actor, nullptr);
   e.cases = static_cast<long>(selection_envs_.size());
   if (e.cases == 0) {
     e.score = e.nominal.reward;
@@ -767,7 +898,7 @@ SelectionResult Trainer::EvaluateForSelection() {
     starts.push_back(selection_envs_[k]->ResetAt(selection_cases_[k].initial_altitude_km,
                                                  selection_cases_[k].along_track_scale));
   }
-  const std::vector<RolloutResult> flown = FlyDeterministic(selection_envs_, starts);
+  const std::vector<RolloutResult> flown = FlyDeterministic(actor, selection_envs_, starts);
   for (const RolloutResult& r : flown) {
     e.successes += r.soft;
     e.mean_return += r.reward / e.cases;
@@ -778,7 +909,9 @@ SelectionResult Trainer::EvaluateForSelection() {
   return e;
 }
 
-RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
+RolloutResult Trainer::Rollout(TrajectoryObserver* observer) { return RolloutWith(agent_->actor, observer); }
+
+RolloutResult Trainer::RolloutWith(Actor& actor, TrajectoryObserver* observer) {
   RolloutResult out;
   LanderEnv& env = *eval_env_;
   Observation o = env.Reset(0);
@@ -786,7 +919,7 @@ RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
   torch::NoGradGuard no_grad;
   while (true) {
     const torch::Tensor obs = ObservationRow(o);
-    const torch::Tensor a = agent_->actor->ToPhysical(agent_->actor->forward(obs)).reshape({-1});
+    const torch::Tensor a = actor->ToPhysical(actor->forward(obs)).reshape({-1});
     std::vector<double> physical(spec.size());
     for (std::size_t j = 0; j < spec.size(); ++j) physical[j] = a[j].item<double>();
     const StepResult r = env.Step(physical, observer);

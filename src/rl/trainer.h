@@ -6,16 +6,27 @@
 //
 // Episodes run in rounds of num_envs environments that start together; checkpoints and stop
 // rules act between rounds, so a run stopped by its episode limit and resumed repeats an
-// uninterrupted run exactly (one thread, same seed). A stop requested by a signal ends the
-// current round early: its unfinished episodes are dropped, the learning done in them is kept.
+// uninterrupted run exactly (deterministic mode, one thread, same seed). A stop requested by a
+// signal ends the current round early: its unfinished episodes are dropped, the learning done
+// in them is kept.
+//
+// In the concurrent mode a learner thread makes the gradient updates while the calling thread
+// steps the environments with a copy of the actor refreshed after every update; the updates
+// still follow updates_per_step (the stepping waits when the learner falls behind), and the
+// checkpoint-selection flights fly a copy of the actor while the learner goes on. Which
+// minibatch meets which weights then depends on thread timing: runs do not repeat exactly.
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <exception>
 #include <functional>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "rl/ddpg.h"
@@ -118,7 +129,7 @@ class Trainer {
 
   long episodes() const { return episodes_; }
   long total_steps() const { return total_steps_; }
-  long total_updates() const { return total_updates_; }
+  long total_updates() const { return total_updates_.load(); }
   double wall_s() const;
   const std::vector<EpisodeMetrics>& history() const { return history_; }
   DdpgAgent& agent() { return *agent_; }
@@ -148,9 +159,36 @@ class Trainer {
              const float* next_observation, bool terminal, bool end);
   /// One gradient update from the replay buffer.
   UpdateStats UpdateOnce();
+  /// Makes the updates that `steps` new environment steps earn (inline, or by the learner).
+  void EarnUpdates(long steps, double* critic_loss_sum, long* critic_losses, double* actor_loss_sum,
+                   long* actor_losses);
+  void StartLearner();
+  void StopLearner();
+  void LearnerLoop();
+  /// The actor the environments and the selection flights use: the agent's own in the
+  /// deterministic mode, a copy in the concurrent mode.
+  Actor& ActingActor();
+  /// The concurrent mode's learner thread and what it shares with the stepping thread.
+  struct Learner {
+    std::thread thread;
+    std::mutex mutex;  ///< guards the fields below and update_credit_
+    std::condition_variable wake;
+    bool stop = false;
+    std::exception_ptr error;
+    double critic_loss_sum = 0.0, actor_loss_sum = 0.0;
+    long critic_losses = 0, actor_losses = 0;
+    std::mutex agent_mutex;    ///< held by an update; by the stepping thread to read the agent
+    std::mutex replay_mutex;   ///< Add and Sample
+    std::mutex acting_mutex;   ///< the acting copy of the actor
+  };
+  std::unique_ptr<Learner> learner_;
+  Actor acting_actor_{nullptr}, selection_actor_{nullptr};
+  torch::Tensor acting_flat_, selection_flat_;
   /// Flies the deterministic actor from each env's reset state to the end, in lockstep.
-  std::vector<RolloutResult> FlyDeterministic(std::vector<std::unique_ptr<LanderEnv>>& envs,
+  std::vector<RolloutResult> FlyDeterministic(Actor& actor, std::vector<std::unique_ptr<LanderEnv>>& envs,
                                               const std::vector<Observation>& starts);
+  SelectionResult EvaluateForSelection(Actor& actor);
+  RolloutResult RolloutWith(Actor& actor, TrajectoryObserver* observer);
   void AppendMetrics(const EpisodeMetrics& m);
   void WriteTrainingCurve();
   double Q0(const Observation& observation);
@@ -170,7 +208,8 @@ class Trainer {
   std::vector<OrnsteinUhlenbeck> noise_;
   std::mt19937_64 rng_;
   torch::Generator sample_generator_;
-  long episodes_ = 0, total_steps_ = 0, total_updates_ = 0;
+  long episodes_ = 0, total_steps_ = 0;
+  std::atomic<long> total_updates_{0};
   double update_credit_ = 0.0;
   double wall_before_s_ = 0.0;  ///< training time of earlier sessions of this run
   std::chrono::steady_clock::time_point session_start_;

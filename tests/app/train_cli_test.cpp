@@ -194,6 +194,40 @@ TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy)
   EXPECT_EQ(short_state.exit_code, 2) << short_state.text;
 }
 
+// The concurrent mode (a learner thread beside the stepping thread): it trains, checkpoints,
+// resumes and exports, and makes the updates updates_per_step asks for; what it does not
+// promise is to repeat a run exactly.
+TEST(TrainCliTest, ConcurrentModeTrainsCheckpointsResumesAndExports) {
+  TempDir dir;
+  std::string text = kSmallConfig;
+  text += "mode = \"concurrent\"\nupdates_per_step = 0.5\nselection_cases = 2\n";
+  const std::string config = dir.Write("concurrent.toml", text);
+  const std::string run = dir.path() + "/run";
+  const auto first = RunCommand(Titanrl("train --config " + config + " --run " + run + " --episodes 4 --plot-format none"));
+  ASSERT_EQ(first.exit_code, 0) << first.text;
+  EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 4);
+  const auto resumed =
+      RunCommand(Titanrl("train --config " + config + " --run " + run + " --episodes 6 --resume --plot-format none"));
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.text;
+  EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 6);
+  const auto rows = Lines(ReadFile(run + "/metrics.csv"));
+  ASSERT_EQ(rows.size(), 7u);
+  // the last row's counters: every update earned by the steps after the warm-up is made, less
+  // the learner's allowed lag (64) and the fraction carried over
+  std::vector<std::string> cells;
+  {
+    std::istringstream row(rows.back());
+    for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
+  }
+  const long steps = std::stol(cells.at(2)), updates = std::stol(cells.at(3));
+  EXPECT_GT(updates, 0);
+  EXPECT_LE(updates, static_cast<long>(0.5 * (steps - 50)) + 1);
+  EXPECT_GE(updates, static_cast<long>(0.5 * (steps - 50)) - 66);
+  Policy policy = Policy::Load(run + "/policy.pt", "policy");
+  EXPECT_EQ(policy.metadata["episode"], 6);
+  EXPECT_TRUE(std::filesystem::exists(run + "/best_policy.pt"));
+}
+
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);

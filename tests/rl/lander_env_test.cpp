@@ -149,6 +149,42 @@ TEST(LanderEnvTest, IntervalShrinksNearTheGround) {
   EXPECT_DOUBLE_EQ(env.IntervalAt(1e-3), 0.05);  // 1 m: the floor
 }
 
+TEST(LanderEnvTest, IntervalGrowsHighUpWhenAsked) {
+  LanderEnvOptions o;
+  o.grow_above_km = 20.0;
+  o.max_interval_s = 60.0;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(10.0), 10.0);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(20.0), 10.0);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(50.0), 25.0);
+  EXPECT_DOUBLE_EQ(env.IntervalAt(300.0), 60.0);  // the cap
+  EXPECT_DOUBLE_EQ(env.IntervalAt(0.5), 5.0);     // the shrink near the ground is unchanged
+}
+
+// The fourth observation is what an accelerometer reads: |lift + drag| / mass under the
+// controls just held, by hand from the flight model's forces at the state.
+TEST(LanderEnvTest, AeroObservationIsTheMeasuredAerodynamicAcceleration) {
+  LanderEnvOptions o;
+  o.observations = ObservationSet::kStateAero;
+  o.initial_altitude_km = 60.0;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  const Observation start = env.ResetAt(60.0);
+  ASSERT_EQ(start.size, 4);
+  const State x0 = env.simulator().state();
+  double f0[2];
+  env.simulator().model().Forces(x0.data(), Controls{}, f0, nullptr, nullptr);
+  EXPECT_NEAR(start[3], std::hypot(f0[0], f0[1]) / 2000.0, 1e-12);
+  EXPECT_GT(start[3], 0.0);
+  const StepResult r = env.Step({0.2, 300.0});
+  const State x = env.simulator().state();
+  double f[2];
+  env.simulator().model().Forces(x.data(), Controls{0.2, 0.0}, f, nullptr, nullptr);
+  EXPECT_NEAR(r.observation[3], std::hypot(f[0], f[1]) / 2000.0, 1e-12);
+  EXPECT_EQ(env.observation_spec().size(), 4u);
+  // the thinner the air, the smaller the reading at the same state
+  EXPECT_LT(LanderEnv(Model(), IntegratorOptions{}, o).ResetAt(120.0)[3], start[3]);
+}
+
 TEST(LanderEnvTest, BadOptionsNameTheField) {
   LanderEnvOptions o;
   o.interval_s = -1.0;
