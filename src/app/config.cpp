@@ -185,6 +185,7 @@ void ReadLearning(Section& root, Config& c) {
   dd.Read("target_noise", d.target_noise);
   dd.Read("target_noise_clip", d.target_noise_clip);
   dd.Read("n_step", d.n_step);
+  dd.Read("actor_start_updates", d.actor_start_updates);
   dd.Finish();
 
   Section no = root.Sub("noise");
@@ -214,6 +215,10 @@ void ReadLearning(Section& root, Config& c) {
   tr.ReadEnum("mode", t.mode, ParseTrainingMode);
   tr.Read("dispersed_fraction", t.dispersed_fraction);
   tr.Read("selection_cases", t.selection_cases);
+  tr.Read("keep_best_policies", t.keep_best_policies);
+  tr.Read("demonstrations", t.demonstrations);
+  tr.Read("behaviour_cloning_steps", t.behaviour_cloning_steps);
+  tr.Read("behaviour_cloning_lr", t.behaviour_cloning_lr);
   tr.Finish();
 
   Section ev = root.Sub("evaluation");
@@ -518,7 +523,7 @@ std::string ToToml(const Config& c) {
       << "\npreactivation_penalty = " << d.preactivation_penalty
       << "\nalgorithm = " << str(ToString(d.algorithm)) << "\npolicy_delay = " << d.policy_delay
       << "\ntarget_noise = " << d.target_noise << "\ntarget_noise_clip = " << d.target_noise_clip
-      << "\nn_step = " << d.n_step << "\n";
+      << "\nn_step = " << d.n_step << "\nactor_start_updates = " << d.actor_start_updates << "\n";
   const NoiseOptions& n = c.noise;
   out << "\n[noise]\ntype = " << str(ToString(n.type)) << "\ntheta = " << n.theta
       << "\nmean = " << n.mean << "\nsigma = " << n.sigma << "\nsigma_decay = " << n.sigma_decay
@@ -533,7 +538,11 @@ std::string ToToml(const Config& c) {
       << "\nreplay_capacity = " << t.replay_capacity << "\nseed = " << t.seed
       << "\nthreads = " << t.threads << "\nmode = " << str(ToString(t.mode))
       << "\ndispersed_fraction = " << t.dispersed_fraction
-      << "\nselection_cases = " << t.selection_cases << "\n";
+      << "\nselection_cases = " << t.selection_cases
+      << "\nkeep_best_policies = " << b(t.keep_best_policies) << "\ndemonstrations = [";
+  for (std::size_t i = 0; i < t.demonstrations.size(); ++i) out << (i ? ", " : "") << str(t.demonstrations[i]);
+  out << "]\nbehaviour_cloning_steps = " << t.behaviour_cloning_steps
+      << "\nbehaviour_cloning_lr = " << t.behaviour_cloning_lr << "\n";
   const EvaluationOptions& ev = c.evaluation;
   out << "\n[evaluation]\nepisodes = " << ev.episodes << "\nseed = " << ev.seed
       << "\nmax_vertical_speed_ms = " << ev.max_vertical_speed_ms

@@ -126,6 +126,9 @@ int RunTrain(const TrainFlags& f) {
   setup.dispersions = config.evaluation.dispersions;
   setup.nominal_case = NominalCase(config);
   setup.density_interpolation = config.atmosphere.density_interpolation;
+  for (const std::string& path : config.training.demonstrations) {
+    setup.demonstrations.push_back(ReadSolutionSchedule(path, "training.demonstrations"));
+  }
   setup.config_toml = ToToml(config);
   setup.config_source = config.source;
   setup.run_dir = run_dir;

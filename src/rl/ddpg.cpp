@@ -364,8 +364,14 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
     ClipGradients(grads2, options_.grad_clip_norm);
     critic2_optimizer->StepWithGradientBuffer();
     stats.critic_loss = 0.5 * (stats.critic_loss + loss2);
-    if (update_index % options_.policy_delay != options_.policy_delay - 1) return stats;
   }
+  if (update_index < options_.actor_start_updates) {  // the critics' warm-up: their targets follow
+    torch::NoGradGuard guard;
+    critic_target_flat_.mul_(1.0 - options_.tau).add_(critic_flat_, options_.tau);
+    if (twin()) critic2_target_flat_.mul_(1.0 - options_.tau).add_(critic2_flat_, options_.tau);
+    return stats;
+  }
+  if (twin() && update_index % options_.policy_delay != options_.policy_delay - 1) return stats;
   // the actor follows the critic just updated
   std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss);
   ClipGradients(actor_grads, options_.grad_clip_norm);

@@ -1,5 +1,7 @@
 #include "rl/trainer.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -29,6 +31,7 @@ bool ResumableChange(const std::string& key) {
   return key == "training.max_episodes" || key == "training.wall_budget_s" ||
          key == "training.stop_on_average_reward" || key == "training.stop_average_reward" ||
          key == "training.checkpoint_every" || key == "training.threads" || key == "training.mode" ||
+         key == "training.keep_best_policies" ||
          key == "evaluation.episodes" || key == "evaluation.seed" || key == "evaluation.threads";
 }
 
@@ -426,6 +429,10 @@ void Trainer::SaveCheckpoint() {
       best_return_ = e.score;
       best_episode_ = episodes_;
       titanrl::ExportPolicy(evaluated, best_policy_path(), PolicyMetadata());
+      if (setup_.training.keep_best_policies) {
+        titanrl::ExportPolicy(evaluated, setup_.run_dir + "/best_policy_episode" + std::to_string(episodes_) + ".pt",
+                              PolicyMetadata());
+      }
     }
   }
   std::unique_lock<std::mutex> agent_lock;
@@ -625,6 +632,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   const TrainingOptions& t = setup_.training;
   StopReason reason = StopReason::kNone;
   long since_checkpoint = 0;
+  if (episodes_ == 0 && total_steps_ == 0 && !setup_.demonstrations.empty()) LearnFromDemonstrations();
   StartLearner();
   while (reason == StopReason::kNone) {
     if (episodes_ >= t.max_episodes) {
@@ -659,6 +667,63 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
     SaveCheckpoint();
   }
   return reason;
+}
+
+void Trainer::LearnFromDemonstrations() {
+  const BoxSpec& spec = envs_[0]->action_spec();
+  const std::size_t na = spec.size();
+  std::vector<float> demo_obs, demo_actions, next(observations_);
+  long transitions = 0;
+  for (std::size_t d = 0; d < setup_.demonstrations.size(); ++d) {
+    const ControlSchedule& plan = setup_.demonstrations[d];
+    LanderEnv& env = *eval_env_;
+    Observation o = env.Reset(0);
+    pending_[0].clear();
+    while (true) {
+      // the plan's controls at the start of the interval, as a normalised action
+      const Controls u = plan.At(env.time_s()).controls;
+      const double physical[2] = {u.alpha_rad, u.thrust_n};
+      std::vector<double> action(na);
+      std::vector<float> normalised(na);
+      for (std::size_t j = 0; j < na; ++j) {
+        action[j] = std::clamp(physical[j], spec.low[j], spec.high[j]);
+        normalised[j] = static_cast<float>(2.0 * (action[j] - spec.low[j]) / (spec.high[j] - spec.low[j]) - 1.0);
+      }
+      const std::vector<float> row(o.begin(), o.end());
+      const StepResult r = env.Step(action);
+      for (int j = 0; j < observations_; ++j) next[j] = static_cast<float>(r.observation[j]);
+      const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
+      Store(0, row.data(), normalised.data(), static_cast<float>(r.reward), next.data(), terminal, r.done());
+      demo_obs.insert(demo_obs.end(), row.begin(), row.end());
+      demo_actions.insert(demo_actions.end(), normalised.begin(), normalised.end());
+      ++transitions;
+      o = r.observation;
+      if (r.done()) {
+        spdlog::info("demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
+                     "heat load {:.4g}", d + 1, env.steps(), ToString(r.end), env.time_s(),
+                     r.touchdown_vertical_ms, r.touchdown_horizontal_ms,
+                     env.simulator().integrals().heat_load);
+        break;
+      }
+    }
+  }
+  const long steps = setup_.training.behaviour_cloning_steps;
+  if (steps == 0) return;
+  const torch::Tensor x = RowTensor(demo_obs, transitions, observations_);
+  const torch::Tensor y = RowTensor(demo_actions, transitions, static_cast<std::int64_t>(na));
+  torch::optim::Adam adam(agent_->actor->parameters(), torch::optim::AdamOptions(setup_.training.behaviour_cloning_lr));
+  double loss = 0.0;
+  for (long k = 0; k < steps; ++k) {
+    adam.zero_grad();
+    const torch::Tensor l = torch::mse_loss(agent_->actor->forward(x), y);
+    l.backward();
+    adam.step();
+    loss = l.item<double>();
+  }
+  for (auto& p : agent_->actor->parameters()) p.mutable_grad() = torch::Tensor();
+  HardUpdate(*agent_->actor_target, *agent_->actor);
+  spdlog::info("behaviour cloning: {} Adam steps on {} demonstration transitions, final mean squared error {:.3g}",
+               steps, transitions, loss);
 }
 
 Observation Trainer::ResetEpisode(long i) {

@@ -49,6 +49,8 @@ struct TrainerSetup {
   DispersionOptions dispersions;
   FlightCase nominal_case;
   DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
+  /// The plans of training.demonstrations (same order)
+  std::vector<ControlSchedule> demonstrations;
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;
@@ -148,6 +150,9 @@ class Trainer {
  private:
   void RunRound(long count, const std::atomic<bool>* interrupt, const ProgressCallback& progress,
                 bool* interrupted);
+  /// Before the first episode: the demonstrations' transitions into the replay buffer, then
+  /// behaviour cloning of the actor on their actions.
+  void LearnFromDemonstrations();
   /// Resets environment i for a new episode: a dispersed case or the nominal start.
   Observation ResetEpisode(long i);
   /// Stores a transition of environment i through its n-step queue; `end` flushes the queue.

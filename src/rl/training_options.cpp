@@ -31,6 +31,8 @@ void Validate(const DdpgOptions& o) {
   NonNegative(o.target_noise, "ddpg.target_noise");
   NonNegative(o.target_noise_clip, "ddpg.target_noise_clip");
   Require(o.n_step >= 1 && o.n_step <= 100, "ddpg.n_step", o.n_step, "must be in [1, 100]");
+  Require(o.actor_start_updates >= 0 && o.actor_start_updates <= 100000000, "ddpg.actor_start_updates",
+          o.actor_start_updates, "must be in [0, 1e8]");
 }
 
 Algorithm ParseAlgorithm(const std::string& text, const std::string& field) {
@@ -92,6 +94,11 @@ void Validate(const TrainingOptions& o) {
           "training.dispersed_fraction", o.dispersed_fraction, "must be in [0, 1]");
   Require(o.selection_cases >= 0 && o.selection_cases <= 10000, "training.selection_cases",
           o.selection_cases, "must be in [0, 10000]");
+  Require(o.behaviour_cloning_steps >= 0 && o.behaviour_cloning_steps <= 1000000,
+          "training.behaviour_cloning_steps", o.behaviour_cloning_steps, "must be in [0, 1e6]");
+  Require(o.behaviour_cloning_steps == 0 || !o.demonstrations.empty(), "training.behaviour_cloning_steps",
+          o.behaviour_cloning_steps, "needs training.demonstrations");
+  Positive(o.behaviour_cloning_lr, "training.behaviour_cloning_lr");
 }
 
 }  // namespace titanrl

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace titanrl {
 
@@ -34,6 +35,9 @@ struct DdpgOptions {
   /// Transitions of the replay buffer sum this many rewards (n-step returns) and bootstrap
   /// from the state n steps later with discount^n
   int n_step = 1;
+  /// The first this many updates train the critics only (their targets follow): a critic
+  /// that has learnt the demonstrations' values does not pull a cloned actor off them
+  long actor_start_updates = 0;
 };
 void Validate(const DdpgOptions& options);
 
@@ -82,6 +86,14 @@ struct TrainingOptions {
   /// Checkpoints are judged on the nominal flight and this many dispersed cases of the
   /// selection stream (0: the nominal flight's return alone)
   long selection_cases = 0;
+  /// Also keeps every best policy as best_policy_episodeN.pt (benchmarks of time to threshold)
+  bool keep_best_policies = false;
+  /// Optimal-control solutions (solution.json) flown open loop on the nominal model before the
+  /// first episode: their transitions seed the replay buffer, and the actor is first fitted to
+  /// their actions by this many full-batch Adam steps (behaviour cloning; 0 = none)
+  std::vector<std::string> demonstrations;
+  long behaviour_cloning_steps = 0;
+  double behaviour_cloning_lr = 1e-3;
 };
 void Validate(const TrainingOptions& options);
 

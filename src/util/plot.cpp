@@ -1,5 +1,13 @@
 #include "util/plot.h"
 
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -14,13 +22,60 @@ namespace titanrl {
 
 namespace {
 
+// A gnuplot single-quoted string: gnuplot performs neither backslash escapes nor backquote
+// command substitution inside one, and '' is its only escape. Control characters (a newline
+// would end the command) become '?': user-derived titles and labels stay data.
 std::string Quote(const std::string& s) {
-  std::string out = "\"";
+  std::string out = "'";
   for (char c : s) {
-    if (c == '"' || c == '\\') out += '\\';
-    out += c;
+    const unsigned char u = static_cast<unsigned char>(c);
+    if (c == '\'') {
+      out += "''";
+    } else if (u < 0x20 || u == 0x7f) {
+      out += '?';
+    } else {
+      out += c;
+    }
   }
-  return out + "\"";
+  return out + "'";
+}
+
+// The gnuplot executable on PATH, or "".
+std::string FindGnuplot() {
+  const char* path = std::getenv("PATH");
+  std::istringstream dirs(path != nullptr ? path : "/usr/bin:/bin");
+  for (std::string dir; std::getline(dirs, dir, ':');) {
+    if (dir.empty()) continue;
+    const std::string candidate = dir + "/gnuplot";
+    if (::access(candidate.c_str(), X_OK) == 0) return candidate;
+  }
+  return "";
+}
+
+extern "C" char** environ;
+
+// Runs gnuplot in `dir` on the script file `script` (a name inside dir) as its standard input,
+// its standard error into `log` (a name inside dir), without a shell. Returns its exit status
+// (-1 when it could not be started).
+int RunGnuplot(const std::string& gnuplot, const std::string& dir, const std::string& script,
+               const std::string& log) {
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addchdir_np(&actions, dir.c_str());
+  posix_spawn_file_actions_addopen(&actions, 0, script.c_str(), O_RDONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 2, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+  std::string arg0 = "gnuplot";
+  char* argv[] = {arg0.data(), nullptr};
+  pid_t pid = 0;
+  const int spawned = posix_spawn(&pid, gnuplot.c_str(), &actions, nullptr, argv, environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (spawned != 0) return -1;
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return -1;
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
 std::string Extension(const std::string& path) {
@@ -37,7 +92,7 @@ void ValidatePlotPath(const std::string& path, const std::string& field) {
   Require(ext == ".png" || ext == ".svg", field, path, "extension must be .png or .svg");
 }
 
-bool GnuplotAvailable() { return std::system("command -v gnuplot >/dev/null 2>&1") == 0; }
+bool GnuplotAvailable() { return !FindGnuplot().empty(); }
 
 void WriteFigure(const std::string& path, const Figure& fig) {
   const std::string ext = Extension(path);
@@ -52,8 +107,15 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   } else {
     ValidatePlotPath(path, "plot file");
   }
-  const std::string tmp = TemporarySibling(path) + ext;
-  gp << "set output " << Quote(tmp) << "\n";
+  // gnuplot runs in the figure's directory and writes a file whose name we chose: no
+  // user-derived path reaches its script
+  const std::filesystem::path target(path);
+  const std::string dir = target.has_parent_path() ? target.parent_path().string() : ".";
+  static std::atomic<unsigned> counter{0};
+  const std::string stem = ".titanrl-plot-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  const std::string tmp_name = stem + ext;
+  const std::string tmp = dir + "/" + tmp_name;
+  gp << "set output " << Quote(tmp_name) << "\n";
   // data blocks
   int block = 0;
   for (const PlotPanel& panel : fig.panels) {
@@ -95,23 +157,26 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   }
   gp << "unset multiplot\nset output\n";
 
-  const std::string script = TemporarySibling(path) + ".gp";
-  WriteTextAtomic(script, gp.str());
-  const std::string command = "gnuplot " + Quote(script) + " 2>" + Quote(script + ".log");
-  const int rc = std::system(command.c_str());
+  const std::string gnuplot = FindGnuplot();
+  if (gnuplot.empty()) throw std::runtime_error("gnuplot not found on PATH (run tools/setup)");
+  const std::string script = dir + "/" + stem + ".gp", log_path = dir + "/" + stem + ".log";
   std::error_code ec;
   std::string log;
-  if (rc != 0) {
-    try {
-      log = ReadTextFile(script + ".log", "gnuplot log");
-    } catch (...) {
-    }
+  int rc = -1;
+  try {
+    WriteTextAtomic(script, gp.str());
+    rc = RunGnuplot(gnuplot, dir, stem + ".gp", stem + ".log");
+    if (rc != 0) log = ReadTextFile(log_path, "gnuplot log");
+  } catch (...) {
   }
   std::filesystem::remove(script, ec);
-  std::filesystem::remove(script + ".log", ec);
-  if (rc != 0 || !std::filesystem::exists(tmp)) {
+  std::filesystem::remove(log_path, ec);
+  // gnuplot reports a failed write (a full disk) only on its standard error: a figure is
+  // accepted when gnuplot succeeded silently and the file is not empty
+  std::error_code size_ec;
+  const bool written = std::filesystem::exists(tmp) && std::filesystem::file_size(tmp, size_ec) > 0 && !size_ec;
+  if (rc != 0 || !written) {
     std::filesystem::remove(tmp, ec);
-    if (!GnuplotAvailable()) throw std::runtime_error("gnuplot not found on PATH (run tools/setup)");
     throw std::runtime_error("gnuplot failed writing " + path + ": " + log.substr(0, 400));
   }
   std::filesystem::rename(tmp, path, ec);

@@ -1,5 +1,7 @@
 // End-to-end tests of the titanrl executable: exit codes, one-line errors, outputs.
 #include <gtest/gtest.h>
+
+#include <vector>
 #include <sys/wait.h>
 
 #include <array>
@@ -132,6 +134,40 @@ TEST(CliTest, ExplicitRungeKuttaMethodLandsWhereAdamsDoes) {
   EXPECT_NEAR(erk["touchdown_time_s"].get<double>(), adams["touchdown_time_s"].get<double>(), 1e-2);
   EXPECT_NEAR(erk["vertical_speed_ms"].get<double>(), adams["vertical_speed_ms"].get<double>(), 1e-4);
   EXPECT_NEAR(erk["heat_load"].get<double>() / adams["heat_load"].get<double>(), 1.0, 1e-6);
+}
+
+// A shell word that holds `text` literally (the tests start the binary through popen's shell).
+std::string ShellWord(const std::string& text) {
+  std::string out = "'";
+  for (char c : text) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return out + "'";
+}
+
+// Figures are drawn without a shell and every user-derived string reaches gnuplot as data:
+// output directories whose names are shell or gnuplot syntax get their figures, and nothing
+// those names spell out is run.
+TEST(CliTest, OutputPathsThatLookLikeCommandsAreOnlyPaths) {
+  testing::TempDir dir;
+  const std::string marker = dir.path() + "/executed";
+  const std::vector<std::string> names = {
+      "inj_$(touch " + marker + "1)",  "inj_`touch " + marker + "2`", "semi;touch " + marker + "3",
+      "pipe|touch " + marker + "4",    "amp&touch " + marker + "5",   "quote'\"x",
+      "back\\slash\\n",                "new\nline",                   "unicode_\xc3\xa9\xe2\x82\xac",
+      "at@macro",                      "gp'`touch " + marker + "6`'"};
+  for (const std::string& name : names) {
+    const std::string out = dir.path() + "/" + name;
+    const Output run = RunTitanrl("land --out " + ShellWord(out));
+    EXPECT_EQ(run.exit_code, 0) << name << ": " << run.text;
+    EXPECT_TRUE(std::filesystem::exists(out + "/trajectory.png")) << name;
+    EXPECT_TRUE(std::filesystem::exists(out + "/summary.json")) << name;
+  }
+  for (int k = 1; k <= 6; ++k) {
+    EXPECT_FALSE(std::filesystem::exists(marker + std::to_string(k))) << "command " << k << " was executed";
+  }
+  // no temporary file of the figure writer is left behind
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(dir.path())) {
+    EXPECT_EQ(entry.path().filename().string().rfind(".titanrl-plot-", 0), std::string::npos) << entry.path();
+  }
 }
 
 }  // namespace
