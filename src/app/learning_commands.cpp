@@ -127,7 +127,21 @@ int RunTrain(const TrainFlags& f) {
   setup.nominal_case = NominalCase(config);
   setup.density_interpolation = config.atmosphere.density_interpolation;
   for (const std::string& path : config.training.demonstrations) {
-    setup.demonstrations.push_back(ReadSolutionSchedule(path, "training.demonstrations"));
+    const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
+    const double h0 = solution["initial_altitude_km"].get<double>();
+    Require(std::fabs(h0 - config.environment.initial_altitude_km) <= 1e-9,
+            "training.demonstrations " + path + " initial_altitude_km", h0,
+            "must equal environment.initial_altitude_km (" + Fixed(config.environment.initial_altitude_km, 3) +
+                "): a demonstration is flown from the environment's start");
+    Demonstration demo;
+    demo.schedule = ReadSolutionSchedule(path, "training.demonstrations");
+    const nlohmann::json& segments = solution["segments"];
+    if (segments.size() >= 2 && segments.back().value("ends", "") == "ground" &&
+        segments[segments.size() - 2].value("ends", "") == "flare_altitude" && solution.contains("flare_altitude_m") &&
+        solution["flare_altitude_m"].is_number()) {
+      demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / 1000.0;
+    }
+    setup.demonstrations.push_back(demo);
   }
   setup.config_toml = ToToml(config);
   setup.config_source = config.source;
@@ -233,6 +247,9 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   cmd->add_option("--episodes", f.episodes, "dispersed Monte-Carlo cases (default evaluation.episodes = 100)");
   cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
   cmd->add_option("--threads", f.threads, "worker threads (default evaluation.threads = 2)");
+  cmd->add_option("--method", f.method,
+                  "integrator of every flight: adams, bdf or erk (default: the config's integrator.method; "
+                  "erk is about twice as fast here, see BENCHMARKS.md for its effect on outcomes)");
   cmd->add_option("--out", f.out_dir, "report directory (replaced when the new report is complete)")
       ->capture_default_str();
   cmd->add_flag("--trajectories", f.trajectories, "also write every flight's trajectory CSV");
@@ -274,6 +291,7 @@ int RunEvaluate(const EvaluateFlags& f) {
     Require(*f.threads >= 1 && *f.threads <= 256, "--threads", *f.threads, "must be in [1, 256]");
     config.evaluation.threads = *f.threads;
   }
+  if (!f.method.empty()) config.integrator.method = ParseIntegratorMethod(f.method, "--method");
   Validate(config);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
 

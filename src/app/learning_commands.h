@@ -42,6 +42,7 @@ struct EvaluateFlags {
   std::string scenarios = "nominal,dispersed";
   std::optional<long> episodes, threads;
   std::optional<long> seed;
+  std::string method;  ///< integrator of the flights (default: the config's integrator.method)
   std::string out_dir = "runs/evaluation";
   bool trajectories = false;
   std::string plot_format = "png";

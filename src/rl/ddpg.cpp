@@ -374,6 +374,22 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
   if (twin() && update_index % options_.policy_delay != options_.policy_delay - 1) return stats;
   // the actor follows the critic just updated
   std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss);
+  if (demo_weight_ > 0.0 && generator != nullptr) {
+    const torch::Tensor index =
+        torch::randint(0, demo_observations_.size(0), {b.observation.size(0)}, *generator, torch::kLong);
+    const torch::Tensor obs = demo_observations_.index_select(0, index);
+    const torch::Tensor target = demo_actions_.index_select(0, index);
+    torch::AutoGradMode enable(true);
+    for (auto& p : actor->parameters()) p.mutable_grad() = torch::Tensor();
+    const torch::Tensor bc = demo_weight_ * torch::mse_loss(actor->forward(obs), target);
+    bc.backward();
+    const std::vector<torch::Tensor> params = actor->parameters();
+    for (std::size_t i = 0; i < params.size(); ++i) {
+      actor_grads[i].add_(params[i].grad());
+      params[i].mutable_grad() = torch::Tensor();
+    }
+    stats.actor_loss += bc.item<double>();
+  }
   ClipGradients(actor_grads, options_.grad_clip_norm);
   actor_optimizer->StepWithGradientBuffer();
   SoftUpdateTargets();
@@ -409,6 +425,12 @@ UpdateStats DdpgAgent::UpdateWithAutograd(const Batch& b) {
   stats.critic_loss = critic_loss.item<double>();
   stats.actor_loss = actor_loss.item<double>();
   return stats;
+}
+
+void DdpgAgent::SetDemonstrations(torch::Tensor observations, torch::Tensor actions, double weight) {
+  demo_observations_ = std::move(observations);
+  demo_actions_ = std::move(actions);
+  demo_weight_ = demo_observations_.defined() && demo_observations_.size(0) > 0 ? weight : 0.0;
 }
 
 std::vector<double> DdpgAgent::Act(const std::vector<double>& observation) {

@@ -116,6 +116,12 @@ class DdpgAgent {
   torch::Tensor Target(const Batch& batch, torch::Generator* generator = nullptr);
   /// The same step through autograd (the reference the hand-written gradients are tested on).
   UpdateStats UpdateWithAutograd(const Batch& batch);
+  /// Demonstration pairs (raw observations, normalised actions) for the behaviour-cloning
+  /// term: with weight > 0 each actor update adds weight x the mean squared error of the
+  /// actor on a minibatch of them (drawn with the update's generator) to the actor loss,
+  /// which keeps the actor near the demonstrations where they were flown (TD3+BC, Fujimoto
+  /// and Gu 2021).
+  void SetDemonstrations(torch::Tensor observations, torch::Tensor actions, double weight);
   /// Normalised deterministic action for one observation.
   std::vector<double> Act(const std::vector<double>& observation);
   Actor actor{nullptr}, actor_target{nullptr};
@@ -135,6 +141,8 @@ class DdpgAgent {
   const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss);
   torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch, torch::Generator* generator);
   DdpgOptions options_;
+  torch::Tensor demo_observations_, demo_actions_;
+  double demo_weight_ = 0.0;
   torch::Tensor actor_flat_, actor_target_flat_, critic_flat_, critic_target_flat_;
   torch::Tensor critic2_flat_, critic2_target_flat_;
 };

@@ -632,7 +632,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   const TrainingOptions& t = setup_.training;
   StopReason reason = StopReason::kNone;
   long since_checkpoint = 0;
-  if (episodes_ == 0 && total_steps_ == 0 && !setup_.demonstrations.empty()) LearnFromDemonstrations();
+  if (!setup_.demonstrations.empty()) LearnFromDemonstrations(episodes_ == 0 && total_steps_ == 0);
   StartLearner();
   while (reason == StopReason::kNone) {
     if (episodes_ >= t.max_episodes) {
@@ -669,19 +669,31 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   return reason;
 }
 
-void Trainer::LearnFromDemonstrations() {
+void Trainer::LearnFromDemonstrations(bool seed_replay) {
   const BoxSpec& spec = envs_[0]->action_spec();
   const std::size_t na = spec.size();
   std::vector<float> demo_obs, demo_actions, next(observations_);
   long transitions = 0;
   for (std::size_t d = 0; d < setup_.demonstrations.size(); ++d) {
-    const ControlSchedule& plan = setup_.demonstrations[d];
+    const Demonstration& demo = setup_.demonstrations[d];
+    const ControlSchedule& plan = demo.schedule;
+    const std::size_t flare = plan.controls.size() - 1;
     LanderEnv& env = *eval_env_;
     Observation o = env.Reset(0);
     pending_[0].clear();
+    bool flaring = false;
     while (true) {
       // the plan's controls at the start of the interval, as a normalised action
-      const Controls u = plan.At(env.time_s()).controls;
+      Controls u = plan.At(env.time_s()).controls;
+      if (demo.flare_altitude_km >= 0.0) {
+        flaring = flaring || env.simulator().state()[0] <= demo.flare_altitude_km;
+        const ControlSegment held = plan.At(env.time_s());
+        if (flaring) {
+          u = plan.controls[flare];
+        } else if (std::isinf(held.until_s)) {
+          u = plan.controls[flare - 1];  // the approach holds until the flare altitude
+        }
+      }
       const double physical[2] = {u.alpha_rad, u.thrust_n};
       std::vector<double> action(na);
       std::vector<float> normalised(na);
@@ -693,24 +705,27 @@ void Trainer::LearnFromDemonstrations() {
       const StepResult r = env.Step(action);
       for (int j = 0; j < observations_; ++j) next[j] = static_cast<float>(r.observation[j]);
       const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
-      Store(0, row.data(), normalised.data(), static_cast<float>(r.reward), next.data(), terminal, r.done());
+      if (seed_replay) {
+        Store(0, row.data(), normalised.data(), static_cast<float>(r.reward), next.data(), terminal, r.done());
+      }
       demo_obs.insert(demo_obs.end(), row.begin(), row.end());
       demo_actions.insert(demo_actions.end(), normalised.begin(), normalised.end());
       ++transitions;
       o = r.observation;
-      if (r.done()) {
+      if (r.done() && seed_replay) {
         spdlog::info("demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
                      "heat load {:.4g}", d + 1, env.steps(), ToString(r.end), env.time_s(),
                      r.touchdown_vertical_ms, r.touchdown_horizontal_ms,
                      env.simulator().integrals().heat_load);
-        break;
       }
+      if (r.done()) break;
     }
   }
-  const long steps = setup_.training.behaviour_cloning_steps;
-  if (steps == 0) return;
   const torch::Tensor x = RowTensor(demo_obs, transitions, observations_);
   const torch::Tensor y = RowTensor(demo_actions, transitions, static_cast<std::int64_t>(na));
+  agent_->SetDemonstrations(x, y, setup_.training.behaviour_cloning_weight);
+  const long steps = setup_.training.behaviour_cloning_steps;
+  if (!seed_replay || steps == 0) return;
   torch::optim::Adam adam(agent_->actor->parameters(), torch::optim::AdamOptions(setup_.training.behaviour_cloning_lr));
   double loss = 0.0;
   for (long k = 0; k < steps; ++k) {

@@ -36,6 +36,14 @@
 
 namespace titanrl {
 
+/// An optimal-control plan flown open loop as a demonstration: its time schedule, except that
+/// a flare that the plan starts at an altitude (the default problem's last segment) starts
+/// when the flight reaches that altitude.
+struct Demonstration {
+  ControlSchedule schedule;
+  double flare_altitude_km = -1.0;  ///< < 0: the schedule alone
+};
+
 /// Everything a trainer needs.
 struct TrainerSetup {
   std::shared_ptr<const FlightModel> model;
@@ -50,7 +58,7 @@ struct TrainerSetup {
   FlightCase nominal_case;
   DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
   /// The plans of training.demonstrations (same order)
-  std::vector<ControlSchedule> demonstrations;
+  std::vector<Demonstration> demonstrations;
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;
@@ -150,9 +158,10 @@ class Trainer {
  private:
   void RunRound(long count, const std::atomic<bool>* interrupt, const ProgressCallback& progress,
                 bool* interrupted);
-  /// Before the first episode: the demonstrations' transitions into the replay buffer, then
-  /// behaviour cloning of the actor on their actions.
-  void LearnFromDemonstrations();
+  /// Flies the demonstrations: their observations and normalised actions (for the agent's
+  /// behaviour-cloning term); `seed_replay` (before the first episode) also stores their
+  /// transitions in the replay buffer and fits the actor to them.
+  void LearnFromDemonstrations(bool seed_replay);
   /// Resets environment i for a new episode: a dispersed case or the nominal start.
   Observation ResetEpisode(long i);
   /// Stores a transition of environment i through its n-step queue; `end` flushes the queue.

@@ -99,6 +99,9 @@ void Validate(const TrainingOptions& o) {
   Require(o.behaviour_cloning_steps == 0 || !o.demonstrations.empty(), "training.behaviour_cloning_steps",
           o.behaviour_cloning_steps, "needs training.demonstrations");
   Positive(o.behaviour_cloning_lr, "training.behaviour_cloning_lr");
+  NonNegative(o.behaviour_cloning_weight, "training.behaviour_cloning_weight");
+  Require(o.behaviour_cloning_weight == 0.0 || !o.demonstrations.empty(), "training.behaviour_cloning_weight",
+          o.behaviour_cloning_weight, "needs training.demonstrations");
 }
 
 }  // namespace titanrl

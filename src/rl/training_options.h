@@ -94,6 +94,8 @@ struct TrainingOptions {
   std::vector<std::string> demonstrations;
   long behaviour_cloning_steps = 0;
   double behaviour_cloning_lr = 1e-3;
+  /// Weight of the demonstrations' behaviour-cloning term in every actor update (0 = none)
+  double behaviour_cloning_weight = 0.0;
 };
 void Validate(const TrainingOptions& options);
 

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -226,6 +227,42 @@ TEST(TrainCliTest, ConcurrentModeTrainsCheckpointsResumesAndExports) {
   Policy policy = Policy::Load(run + "/policy.pt", "policy");
   EXPECT_EQ(policy.metadata["episode"], 6);
   EXPECT_TRUE(std::filesystem::exists(run + "/best_policy.pt"));
+}
+
+// Demonstrations: the shipped optimal landing flown open loop seeds the replay buffer, and
+// behaviour cloning fits the actor to its actions before any episode (no RL update happens
+// here: the warm-up is never reached).
+TEST(TrainCliTest, DemonstrationsSeedTheReplayAndTheActorIsClonedFromThem) {
+  TempDir dir;
+  const std::string config = dir.Write("demo.toml", R"TOML(
+[ddpg]
+hidden = 32
+[training]
+max_episodes = 2
+num_envs = 2
+warmup_steps = 100000000
+replay_capacity = 20000
+checkpoint_every = 2
+behaviour_cloning_steps = 400
+behaviour_cloning_weight = 1.0
+seed = 3
+)TOML" + std::string("demonstrations = [\"") + testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n");
+  const std::string run = dir.path() + "/run";
+  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none"));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  EXPECT_NE(out.text.find("demonstration 1:"), std::string::npos) << out.text;
+  EXPECT_NE(out.text.find("behaviour cloning: 400 Adam steps"), std::string::npos) << out.text;
+  // the plan holds 45 deg and no thrust for its first hour: the cloned actor does the same in orbit
+  Policy policy = Policy::Load(run + "/policy.pt", "policy");
+  const double r_km = 2575.0 + 300.0, v_kms = std::sqrt(8978.14 / r_km);
+  const std::vector<double> a = policy.Act({r_km, 0.0, v_kms});
+  EXPECT_NEAR(a[0], 0.7853981633974483, 0.05 * 0.785);
+  EXPECT_NEAR(a[1], 0.0, 0.05 * 400.0);
+  // a start that is not the plan's is refused before training
+  const std::string elsewhere = dir.Write("elsewhere.toml", ReadFile(config) + "[environment]\ninitial_altitude_km = 200.0\n");
+  const auto refused = RunCommand(Titanrl("train --config " + elsewhere + " --run " + dir.path() + "/other"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("training.demonstrations"), std::string::npos) << refused.text;
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
