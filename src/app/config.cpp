@@ -220,6 +220,7 @@ void ReadLearning(Section& root, Config& c) {
   tr.Read("behaviour_cloning_steps", t.behaviour_cloning_steps);
   tr.Read("behaviour_cloning_lr", t.behaviour_cloning_lr);
   tr.Read("behaviour_cloning_weight", t.behaviour_cloning_weight);
+  tr.Read("behaviour_cloning_half_life_updates", t.behaviour_cloning_half_life_updates);
   tr.Finish();
 
   Section ev = root.Sub("evaluation");
@@ -544,7 +545,8 @@ std::string ToToml(const Config& c) {
   for (std::size_t i = 0; i < t.demonstrations.size(); ++i) out << (i ? ", " : "") << str(t.demonstrations[i]);
   out << "]\nbehaviour_cloning_steps = " << t.behaviour_cloning_steps
       << "\nbehaviour_cloning_lr = " << t.behaviour_cloning_lr
-      << "\nbehaviour_cloning_weight = " << t.behaviour_cloning_weight << "\n";
+      << "\nbehaviour_cloning_weight = " << t.behaviour_cloning_weight
+      << "\nbehaviour_cloning_half_life_updates = " << t.behaviour_cloning_half_life_updates << "\n";
   const EvaluationOptions& ev = c.evaluation;
   out << "\n[evaluation]\nepisodes = " << ev.episodes << "\nseed = " << ev.seed
       << "\nmax_vertical_speed_ms = " << ev.max_vertical_speed_ms

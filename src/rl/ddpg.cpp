@@ -309,20 +309,34 @@ const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(CriticImpl& c
 
 const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, double* loss) {
   torch::NoGradGuard no_grad;
-  return ActorGradientsScaled(ScaledObservation(b.observation), loss);
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss, torch::Tensor(), torch::Tensor());
 }
 
-const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::Tensor& x, double* loss) {
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, const torch::Tensor& demo_observation,
+                                                            const torch::Tensor& demo_action, double* loss) {
+  torch::NoGradGuard no_grad;
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss, ScaledObservation(demo_observation),
+                              demo_action);
+}
+
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::Tensor& x, double* loss,
+                                                                  const torch::Tensor& demo_x,
+                                                                  const torch::Tensor& demo_action) {
   // a1 = relu(W1 x + b1), a2 = relu(W2 a1 + b2), pre = W3 a2 + b3, act = tanh(pre);
-  // loss = -mean(Q(x, act)) + penalty mean(pre^2)
+  // loss = -mean(Q(x, act)) + penalty mean(pre^2) [+ w mean((act_d - a_d)^2) on demonstration
+  // rows x_d, stacked below x so that one pass through the actor serves both]
   torch::NoGradGuard no_grad;
   CriticImpl& c = *critic;
   ActorImpl& a = *actor;
   const std::int64_t rows = x.size(0);
-  const torch::Tensor a1 = (at::addmm(a.l1->bias, x, a.l1->weight.t())).relu_();
+  const bool demo = demo_x.defined();
+  const torch::Tensor xa = demo ? torch::cat({x, demo_x}) : x;
+  const torch::Tensor a1 = (at::addmm(a.l1->bias, xa, a.l1->weight.t())).relu_();
   const torch::Tensor a2 = (at::addmm(a.l2->bias, a1, a.l2->weight.t())).relu_();
-  const torch::Tensor pre = at::addmm(a.l3->bias, a2, a.l3->weight.t());
-  const torch::Tensor act = at::tanh(pre);
+  const torch::Tensor pre_all = at::addmm(a.l3->bias, a2, a.l3->weight.t());
+  const torch::Tensor act_all = at::tanh(pre_all);
+  const torch::Tensor pre = demo ? pre_all.narrow(0, 0, rows) : pre_all;
+  const torch::Tensor act = demo ? act_all.narrow(0, 0, rows) : act_all;
   torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
   z1.addmm_(act, c.action_branch->weight.t()).add_(c.action_branch->bias);
   const torch::Tensor h1 = (z1).relu_();
@@ -338,10 +352,17 @@ const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::T
   const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
   torch::Tensor dpre = dz1.mm(c.action_branch->weight) * (1.0 - act * act);
   if (penalty > 0.0) dpre.add_(pre, 2.0 * penalty / static_cast<double>(pre.numel()));
+  if (demo) {
+    const torch::Tensor act_d = act_all.narrow(0, rows, demo_x.size(0));
+    const torch::Tensor diff = act_d - demo_action;
+    if (loss != nullptr) *loss += demo_weight_ * diff.pow(2).mean().item<double>();
+    const torch::Tensor dpre_d = diff * (2.0 * demo_weight_ / static_cast<double>(diff.numel())) * (1.0 - act_d * act_d);
+    dpre = torch::cat({dpre, dpre_d});
+  }
   const torch::Tensor dy2 = at::threshold_backward(dpre.mm(a.l3->weight), a2, 0);
   const torch::Tensor dy1 = at::threshold_backward(dy2.mm(a.l2->weight), a1, 0);
   std::vector<torch::Tensor>& g = actor_optimizer->gradient_views();
-  at::mm_out(g[0], dy1.t(), x);
+  at::mm_out(g[0], dy1.t(), xa);
   at::sum_out(g[1], dy1, {0});
   at::mm_out(g[2], dy2.t(), a1);
   at::sum_out(g[3], dy2, {0});
@@ -373,23 +394,17 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
   }
   if (twin() && update_index % options_.policy_delay != options_.policy_delay - 1) return stats;
   // the actor follows the critic just updated
-  std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss);
+  torch::Tensor demo_x, demo_action;
+  if (demo_half_life_ > 0.0) {
+    demo_weight_ = demo_initial_weight_ * std::exp2(-static_cast<double>(update_index) / demo_half_life_);
+  }
   if (demo_weight_ > 0.0 && generator != nullptr) {
     const torch::Tensor index =
         torch::randint(0, demo_observations_.size(0), {b.observation.size(0)}, *generator, torch::kLong);
-    const torch::Tensor obs = demo_observations_.index_select(0, index);
-    const torch::Tensor target = demo_actions_.index_select(0, index);
-    torch::AutoGradMode enable(true);
-    for (auto& p : actor->parameters()) p.mutable_grad() = torch::Tensor();
-    const torch::Tensor bc = demo_weight_ * torch::mse_loss(actor->forward(obs), target);
-    bc.backward();
-    const std::vector<torch::Tensor> params = actor->parameters();
-    for (std::size_t i = 0; i < params.size(); ++i) {
-      actor_grads[i].add_(params[i].grad());
-      params[i].mutable_grad() = torch::Tensor();
-    }
-    stats.actor_loss += bc.item<double>();
+    demo_x = ScaledObservation(demo_observations_.index_select(0, index));
+    demo_action = demo_actions_.index_select(0, index);
   }
+  std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss, demo_x, demo_action);
   ClipGradients(actor_grads, options_.grad_clip_norm);
   actor_optimizer->StepWithGradientBuffer();
   SoftUpdateTargets();
@@ -427,10 +442,12 @@ UpdateStats DdpgAgent::UpdateWithAutograd(const Batch& b) {
   return stats;
 }
 
-void DdpgAgent::SetDemonstrations(torch::Tensor observations, torch::Tensor actions, double weight) {
+void DdpgAgent::SetDemonstrations(torch::Tensor observations, torch::Tensor actions, double weight,
+                                  double half_life_updates) {
   demo_observations_ = std::move(observations);
   demo_actions_ = std::move(actions);
-  demo_weight_ = demo_observations_.defined() && demo_observations_.size(0) > 0 ? weight : 0.0;
+  demo_initial_weight_ = demo_weight_ = demo_observations_.defined() && demo_observations_.size(0) > 0 ? weight : 0.0;
+  demo_half_life_ = half_life_updates;
 }
 
 std::vector<double> DdpgAgent::Act(const std::vector<double>& observation) {

@@ -111,6 +111,9 @@ class DdpgAgent {
   /// `loss` (optional) receives the loss.
   const std::vector<torch::Tensor>& CriticGradients(const Batch& batch, const torch::Tensor& y, double* loss);
   const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, double* loss);
+  /// The same with the behaviour-cloning term on demonstration rows (SetDemonstrations' weight).
+  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, const torch::Tensor& demo_observation,
+                                                   const torch::Tensor& demo_action, double* loss);
   /// The critics' regression target: reward + discount (1 - done) Q'(s', a'), with TD3's
   /// smoothed target action and the smaller of the twin target critics.
   torch::Tensor Target(const Batch& batch, torch::Generator* generator = nullptr);
@@ -121,7 +124,9 @@ class DdpgAgent {
   /// actor on a minibatch of them (drawn with the update's generator) to the actor loss,
   /// which keeps the actor near the demonstrations where they were flown (TD3+BC, Fujimoto
   /// and Gu 2021).
-  void SetDemonstrations(torch::Tensor observations, torch::Tensor actions, double weight);
+  /// With half_life_updates > 0 the weight halves every that many updates (of update_index).
+  void SetDemonstrations(torch::Tensor observations, torch::Tensor actions, double weight,
+                         double half_life_updates = 0.0);
   /// Normalised deterministic action for one observation.
   std::vector<double> Act(const std::vector<double>& observation);
   Actor actor{nullptr}, actor_target{nullptr};
@@ -138,11 +143,12 @@ class DdpgAgent {
   const std::vector<torch::Tensor>& CriticGradientsScaled(CriticImpl& c, FusedAdam& optimizer,
                                                           const torch::Tensor& x, const Batch& batch,
                                                           const torch::Tensor& y, double* loss);
-  const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss);
+  const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss,
+                                                         const torch::Tensor& demo_x, const torch::Tensor& demo_action);
   torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch, torch::Generator* generator);
   DdpgOptions options_;
   torch::Tensor demo_observations_, demo_actions_;
-  double demo_weight_ = 0.0;
+  double demo_weight_ = 0.0, demo_initial_weight_ = 0.0, demo_half_life_ = 0.0;
   torch::Tensor actor_flat_, actor_target_flat_, critic_flat_, critic_target_flat_;
   torch::Tensor critic2_flat_, critic2_target_flat_;
 };

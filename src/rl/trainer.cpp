@@ -723,7 +723,8 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
   }
   const torch::Tensor x = RowTensor(demo_obs, transitions, observations_);
   const torch::Tensor y = RowTensor(demo_actions, transitions, static_cast<std::int64_t>(na));
-  agent_->SetDemonstrations(x, y, setup_.training.behaviour_cloning_weight);
+  agent_->SetDemonstrations(x, y, setup_.training.behaviour_cloning_weight,
+                            setup_.training.behaviour_cloning_half_life_updates);
   const long steps = setup_.training.behaviour_cloning_steps;
   if (!seed_replay || steps == 0) return;
   torch::optim::Adam adam(agent_->actor->parameters(), torch::optim::AdamOptions(setup_.training.behaviour_cloning_lr));

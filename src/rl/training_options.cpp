@@ -100,6 +100,7 @@ void Validate(const TrainingOptions& o) {
           o.behaviour_cloning_steps, "needs training.demonstrations");
   Positive(o.behaviour_cloning_lr, "training.behaviour_cloning_lr");
   NonNegative(o.behaviour_cloning_weight, "training.behaviour_cloning_weight");
+  NonNegative(o.behaviour_cloning_half_life_updates, "training.behaviour_cloning_half_life_updates");
   Require(o.behaviour_cloning_weight == 0.0 || !o.demonstrations.empty(), "training.behaviour_cloning_weight",
           o.behaviour_cloning_weight, "needs training.demonstrations");
 }

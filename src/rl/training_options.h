@@ -96,6 +96,8 @@ struct TrainingOptions {
   double behaviour_cloning_lr = 1e-3;
   /// Weight of the demonstrations' behaviour-cloning term in every actor update (0 = none)
   double behaviour_cloning_weight = 0.0;
+  /// The weight halves every this many gradient updates (0 = constant)
+  double behaviour_cloning_half_life_updates = 0.0;
 };
 void Validate(const TrainingOptions& options);
 

@@ -170,6 +170,43 @@ TEST(DdpgTest, FusedAdamMatchesTorchAdam) {
   EXPECT_EQ(fused.steps(), 50);
 }
 
+// The behaviour-cloning term's hand-written gradient (demonstration rows stacked below the
+// minibatch in one actor pass) against autograd of -mean Q + penalty mean pre^2 + w mean (act_d - a_d)^2.
+TEST(DdpgTest, BehaviourCloningGradientMatchesAutograd) {
+  DdpgOptions o;
+  o.hidden = 32;
+  o.preactivation_penalty = 0.01;
+  torch::manual_seed(17);
+  DdpgAgent agent(4, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}, 4), o);
+  torch::manual_seed(18);
+  const long rows = 64, demo_rows = 64;
+  auto observations = [](long n) {
+    return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}), 1.7 * torch::rand({n}),
+                         2.0 * torch::rand({n})}, 1).to(torch::kFloat32);
+  };
+  Batch batch;
+  batch.observation = observations(rows);
+  const torch::Tensor demo_obs = observations(demo_rows);
+  const torch::Tensor demo_act = 2.0 * torch::rand({demo_rows, 2}) - 1.0;
+  const double weight = 3.0;
+  agent.SetDemonstrations(demo_obs, demo_act, weight);
+  double manual_loss = 0.0;
+  const auto grads = agent.ActorGradients(batch, demo_obs, demo_act, &manual_loss);
+  const torch::Tensor pre = agent.actor->PreActivation(batch.observation);
+  const torch::Tensor loss = -agent.critic->forward(batch.observation, torch::tanh(pre)).mean() +
+                             0.01 * pre.pow(2).mean() +
+                             weight * torch::mse_loss(agent.actor->forward(demo_obs), demo_act);
+  loss.backward();
+  EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * std::fabs(loss.item<double>()));
+  const auto ap = agent.actor->parameters();
+  ASSERT_EQ(ap.size(), grads.size());
+  for (std::size_t i = 0; i < ap.size(); ++i) {
+    const double scale = ap[i].grad().abs().max().item<double>();
+    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
+        << "actor parameter " << i;
+  }
+}
+
 // A tiny TD3 agent whose target is computed here by hand: the target actor's action plus
 // clipped noise (drawn from a copy of the generator), clipped to [-1, 1], into both target
 // critics; the smaller value, discounted, plus the reward.
