@@ -1,6 +1,8 @@
 #include "app/learning_commands.h"
 
+#include <fcntl.h>
 #include <spdlog/spdlog.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -73,7 +75,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   cmd->add_option("--num-envs", f.num_envs, "override training.num_envs (environments stepped together)");
   cmd->add_option("--threads", f.threads, "override training.threads (libtorch threads; 1 = reproducible)");
   cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
-  cmd->add_option("--plot-format", f.plot_format, "png, svg or none (trajectory plot of the final rollout)")
+  cmd->add_option("--plot-format", f.plot_format, "png, svg or none (the training curve at each checkpoint and the final rollout's trajectory)")
       ->check(CLI::IsMember({"png", "svg", "none"}))
       ->capture_default_str();
   return cmd;
@@ -108,6 +110,20 @@ int RunTrain(const TrainFlags& f) {
   if (!f.resume && std::filesystem::exists(run_dir + "/checkpoint.pt")) {
     throw InputError(FieldMessage("--run", run_dir,
                                   "already holds a checkpoint; pass --resume to continue it or choose another --run"));
+  }
+  for (const char* file : {"/policy.pt", "/best_policy.pt"}) {
+    if (!std::filesystem::exists(run_dir + "/checkpoint.pt") && std::filesystem::exists(run_dir + file)) {
+      throw InputError(FieldMessage("--run", run_dir,
+                                    std::string("holds ") + (file + 1) +
+                                        " but no checkpoint.pt (a shipped or copied policy?): training would "
+                                        "overwrite it; choose another --run"));
+    }
+  }
+  EnsureDirectory(run_dir, "--run");
+  // one training per run directory at a time: an advisory lock held until this process ends
+  const int lock_fd = ::open((run_dir + "/.titanrl-train.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd < 0 || ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    throw InputError(FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
   }
   if (!f.resume) {  // a run that never reached a checkpoint leaves nothing to keep
     for (const char* file : {"/metrics.csv", "/evaluations.csv"}) {
@@ -146,6 +162,7 @@ int RunTrain(const TrainFlags& f) {
   setup.config_toml = ToToml(config);
   setup.config_source = config.source;
   setup.run_dir = run_dir;
+  setup.plots = f.plot_format != "none";
   Trainer trainer(setup);
   if (f.resume) {
     trainer.Resume();
@@ -294,6 +311,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   if (!f.method.empty()) config.integrator.method = ParseIntegratorMethod(f.method, "--method");
   Validate(config);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
+  RequireReplaceableReport(f.out_dir, "--out");
 
   EvaluationRequest request;
   request.config = config;

@@ -315,9 +315,23 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   return j;
 }
 
+void RequireReplaceableReport(const std::string& dir, const std::string& field) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::exists(fs::symlink_status(dir, ec))) return;
+  if (!fs::is_directory(dir, ec)) {
+    throw InputError(FieldMessage(field, dir, "exists and is not a directory: a report never replaces a file"));
+  }
+  if (fs::is_empty(dir, ec) || fs::exists(dir + "/" + kEvaluationMarker, ec)) return;
+  throw InputError(FieldMessage(field, dir,
+                                "holds files that no titanrl evaluate wrote (no " + std::string(kEvaluationMarker) +
+                                "): a report replaces only an earlier report; choose another directory"));
+}
+
 nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationResult& r) {
   namespace fs = std::filesystem;
   const std::string final_dir = c.out_dir;
+  RequireReplaceableReport(final_dir, "--out");
   const std::string stage = final_dir + ".partial-" + std::to_string(::getpid());
   std::error_code ec;
   fs::remove_all(stage, ec);
@@ -517,6 +531,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
                            f.trajectory);
       }
     }
+    WriteTextAtomic(stage + "/" + kEvaluationMarker, "titanrl evaluate\n");
     // swap the complete report into place
     const std::string old = final_dir + ".old-" + std::to_string(::getpid());
     if (fs::exists(final_dir)) fs::rename(final_dir, old);

@@ -338,7 +338,7 @@ void Trainer::AppendMetrics(const EpisodeMetrics& m) {
 }
 
 void Trainer::WriteTrainingCurve() {
-  if (history_.empty()) return;
+  if (history_.empty() || !setup_.plots) return;
   PlotSeries reward{"episode reward", {}, {}}, average{"average reward", {}, {}}, q0{"episode Q0", {}, {}};
   for (const auto& m : history_) {
     reward.x.push_back(m.episode);

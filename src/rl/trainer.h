@@ -62,6 +62,7 @@ struct TrainerSetup {
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;
+  bool plots = true;  ///< draw training_curve.png at each checkpoint
 };
 
 /// One row of metrics.csv.

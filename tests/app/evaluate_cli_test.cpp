@@ -267,5 +267,38 @@ TEST(EvaluateCliTest, BadPoliciesAndAMissingBaselineGiveOneLineErrorsAndNoReport
   ExpectRejected("--policy " + dir.path() + "/missing.pt" + common, out, "--policy");
 }
 
+// --out replaces only an earlier report: a file, a training run or a policy's directory given
+// as --out is refused before anything is flown, and stays as it was.
+TEST(EvaluateCliTest, OutNeverReplacesWhatEvaluateDidNotWrite) {
+  TempDir dir;
+  const std::string config = dir.Write("eval.toml", kConfig);
+  const std::string baseline = WriteSolution(dir, kConfig);
+  const std::string good = dir.path() + "/good.pt";
+  SaveConstantPolicy(good, 0.5f, 100.0f, Metadata());
+  const std::string common = "evaluate --policy " + good + " --config " + config + " --baseline " + baseline +
+                             " --scenarios nominal --plot-format none --out ";
+  const std::string file = dir.Write("notes.txt", "keep me\n");
+  const std::string run = dir.path() + "/run";
+  std::filesystem::create_directories(run);
+  std::ofstream(run + "/checkpoint.pt") << "weights";
+  std::filesystem::copy_file(good, run + "/policy.pt");
+  for (const std::string& target : {file, run}) {
+    const auto out = RunCommand(Titanrl(common + target));
+    EXPECT_EQ(out.exit_code, 2) << out.text;
+    EXPECT_NE(out.text.find("--out"), std::string::npos) << out.text;
+  }
+  EXPECT_EQ(ReadFile(file), "keep me\n");
+  EXPECT_EQ(ReadFile(run + "/checkpoint.pt"), "weights");
+  EXPECT_TRUE(std::filesystem::exists(run + "/policy.pt"));
+  // an earlier report, or an empty directory, is replaced
+  const std::string report = dir.path() + "/report";
+  ASSERT_EQ(RunCommand(Titanrl(common + report)).exit_code, 0);
+  EXPECT_TRUE(std::filesystem::exists(report + "/.titanrl-evaluate"));
+  EXPECT_EQ(RunCommand(Titanrl(common + report)).exit_code, 0);
+  const std::string empty = dir.path() + "/empty";
+  std::filesystem::create_directories(empty);
+  EXPECT_EQ(RunCommand(Titanrl(common + empty)).exit_code, 0);
+}
+
 }  // namespace
 }  // namespace titanrl

@@ -77,12 +77,25 @@ TEST(TrainCliTest, ShortRunWritesMetricsCheckpointAndAPolicyThatLoadsElsewhere) 
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);
   const std::string run = dir.path() + "/run";
-  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none"));
+  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format png"));
   ASSERT_EQ(out.exit_code, 0) << out.text;
   for (const char* file : {"metrics.csv", "checkpoint.pt", "policy.pt", "training_curve.png",
-                           "trajectory.csv", "summary.json", "config.toml"}) {
+                           "trajectory.csv", "summary.json", "config.toml", "trajectory.png"}) {
     EXPECT_TRUE(std::filesystem::exists(run + "/" + file)) << file;
   }
+  // --plot-format none draws no figure at all
+  const std::string quiet = dir.path() + "/quiet";
+  ASSERT_EQ(RunCommand(Titanrl("train --config " + config + " --run " + quiet + " --episodes 2 --plot-format none")).exit_code, 0);
+  EXPECT_FALSE(std::filesystem::exists(quiet + "/training_curve.png"));
+  EXPECT_FALSE(std::filesystem::exists(quiet + "/trajectory.png"));
+  // a directory with a policy but no checkpoint (a copy of models/ddpg_landing) is never trained over
+  const std::string copy = dir.path() + "/copy";
+  std::filesystem::create_directories(copy);
+  std::filesystem::copy_file(run + "/policy.pt", copy + "/policy.pt");
+  const auto refused = RunCommand(Titanrl("train --config " + config + " --run " + copy + " --plot-format none"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("policy.pt but no checkpoint.pt"), std::string::npos) << refused.text;
+  EXPECT_TRUE(std::filesystem::exists(copy + "/policy.pt"));
   const auto lines = Lines(ReadFile(run + "/metrics.csv"));
   ASSERT_EQ(lines.size(), 5u);  // header + 4 episodes
   EXPECT_EQ(lines[0], MetricsCsvHeader());
