@@ -173,8 +173,10 @@ struct AtmosphereFlags {
 int RunAtmosphere(const AtmosphereFlags& f) {
   const DensityInterpolation mode = ParseDensityInterpolation(f.interpolation, "--interpolation");
   Require(std::isfinite(f.step_km) && f.step_km > 0.0, "--step-km", f.step_km, "must be > 0");
-  Require(std::isfinite(f.max_altitude_km) && f.max_altitude_km > 0.0, "--max-altitude-km",
-          f.max_altitude_km, "must be > 0");
+  Require(std::isfinite(f.max_altitude_km) && f.max_altitude_km > 0.0 && f.max_altitude_km <= 1e5,
+          "--max-altitude-km", f.max_altitude_km, "must be in (0, 1e5] km");
+  Require(f.max_altitude_km / f.step_km <= 1e6, "--step-km", f.step_km,
+          "must leave at most 1e6 grid rows up to --max-altitude-km");
   for (double h : f.altitudes_km) Require(std::isfinite(h), "--altitude-km", h, "must be finite");
   if (!f.plot.empty()) ValidatePlotPath(f.plot, "--plot");
   std::vector<std::string> names =

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <set>
 #include <sstream>
 #include <toml++/toml.h>
@@ -118,11 +119,23 @@ class Section {
     used_.insert(key);
     return table_ == nullptr ? nullptr : table_->get(key);
   }
+  // The value as a message shows it: tables by kind only, long values cut.
   static std::string Render(const toml::node& node) {
-    if (node.is_string()) return "\"" + *node.value<std::string>() + "\"";
-    std::ostringstream out;
-    node.visit([&](auto&& v) { out << v; });
-    return out.str();
+    if (node.is_table()) return "(a table)";
+    std::string text;
+    if (node.is_string()) {
+      text = "\"" + *node.value<std::string>() + "\"";
+    } else if (node.is_array() && node.as_array()->size() > 16) {
+      text = "(an array of " + std::to_string(node.as_array()->size()) + " values)";
+    } else {
+      std::ostringstream out;
+      node.visit([&](auto&& v) { out << v; });
+      text = out.str();
+    }
+    for (char& c : text) {
+      if (static_cast<unsigned char>(c) < 0x20) c = ' ';
+    }
+    return text.size() > 200 ? text.substr(0, 200) + "..." : text;
   }
   const toml::table* table_;
   std::string prefix_;
@@ -381,6 +394,9 @@ void Validate(const SimulationOptions& s) {
   Require(std::isfinite(s.sample_interval_s) && s.sample_interval_s >= 0.0,
           "simulation.sample_interval_s", s.sample_interval_s,
           "must be finite and >= 0 (0 = endpoints only)");
+  // trajectory.csv and the figures hold one row per sample
+  Require(s.sample_interval_s == 0.0 || s.t_end_s / s.sample_interval_s <= 1e7, "simulation.sample_interval_s",
+          s.sample_interval_s, "must leave at most 1e7 samples over simulation.t_end_s");
 }
 
 void Validate(const EvaluationOptions& v) {
@@ -412,7 +428,58 @@ void Validate(const Config& c) {
   Require(!c.atmosphere.table.empty(), "atmosphere.table", "\"\"", "must name a table");
 }
 
+namespace {
+
+// Bounds checked before parsing: toml++ recurses per nesting level, so a hostile file could
+// otherwise exhaust the stack.
+constexpr std::size_t kMaxConfigBytes = 1 << 20;
+constexpr int kMaxConfigNesting = 32;
+
+// The deepest nesting of arrays, inline tables and dotted header or key parts in `text`,
+// outside strings and comments.
+int ConfigNesting(const std::string& text) {
+  int depth = 0, deepest = 0, dots = 0;
+  char quote = 0;
+  bool comment = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '\n') {
+      comment = false;
+      dots = 0;
+      continue;
+    }
+    if (comment) continue;
+    if (quote != 0) {
+      if (c == '\\' && quote == '"') {
+        ++i;
+      } else if (c == quote) {
+        quote = 0;
+      }
+      continue;
+    }
+    if (c == '#') {
+      comment = true;
+    } else if (c == '"' || c == '\'') {
+      quote = c;
+    } else if (c == '[' || c == '{') {
+      deepest = std::max(deepest, ++depth + dots);
+    } else if (c == ']' || c == '}') {
+      depth = std::max(0, depth - 1);
+    } else if (c == '.') {
+      deepest = std::max(deepest, depth + ++dots);
+    }
+  }
+  return deepest;
+}
+
+}  // namespace
+
 Config ParseConfig(const std::string& text, const std::string& source) {
+  Require(text.size() <= kMaxConfigBytes, source + " size", text.size(),
+          "must be at most " + std::to_string(kMaxConfigBytes) + " bytes");
+  const int nesting = ConfigNesting(text);
+  Require(nesting <= kMaxConfigNesting, source + " nesting depth", nesting,
+          "must be at most " + std::to_string(kMaxConfigNesting) + " (arrays, inline tables and dotted names)");
   toml::table root_table;
   try {
     root_table = toml::parse(text, source);
@@ -438,8 +505,33 @@ Config LoadConfig(const std::string& path) {
 std::string ToToml(const Config& c) {
   std::ostringstream out;
   out.precision(17);
-  auto str = [](const std::string& s) { return "\"" + s + "\""; };
-  out << "# effective configuration (source: " << c.source << ")\n";
+  // a TOML basic string: quotes, backslashes and control characters escaped
+  auto str = [](const std::string& s) {
+    std::string out = "\"";
+    for (char ch : s) {
+      const unsigned char u = static_cast<unsigned char>(ch);
+      if (ch == '"' || ch == '\\') {
+        out += '\\';
+        out += ch;
+      } else if (ch == '\n') {
+        out += "\\n";
+      } else if (ch == '\t') {
+        out += "\\t";
+      } else if (u < 0x20 || u == 0x7f) {
+        char buffer[8];
+        std::snprintf(buffer, sizeof buffer, "\\u%04x", u);
+        out += buffer;
+      } else {
+        out += ch;
+      }
+    }
+    return out + "\"";
+  };
+  std::string source = c.source;
+  for (char& ch : source) {
+    if (static_cast<unsigned char>(ch) < 0x20) ch = ' ';
+  }
+  out << "# effective configuration (source: " << source << ")\n";
   out << "[planet]\nmu_km3_s2 = " << c.planet.mu_km3_s2 << "\nradius_km = " << c.planet.radius_km
       << "\n\n";
   out << "[atmosphere]\ntable = " << str(c.atmosphere.table)

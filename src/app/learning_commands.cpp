@@ -385,6 +385,12 @@ int RunConstantGrid(const ConstantGridFlags& f) {
           f.alpha_step_deg, "must be finite and > 0");
   Require(std::isfinite(f.thrust_step_n) && f.thrust_step_n > 0.0, "--thrust-step-n", f.thrust_step_n,
           "must be finite and > 0");
+  // each grid point is a full flight: bound the grid before computing it
+  constexpr double kMaxGridPoints = 10000.0;
+  Require((config.environment.alpha_max_deg - config.environment.alpha_min_deg) / f.alpha_step_deg <= kMaxGridPoints,
+          "--alpha-step-deg", f.alpha_step_deg, "must leave at most 10000 grid points over the alpha range");
+  Require((config.environment.thrust_max_n - config.environment.thrust_min_n) / f.thrust_step_n <= kMaxGridPoints,
+          "--thrust-step-n", f.thrust_step_n, "must leave at most 10000 grid points over the thrust range");
   LanderEnvOptions options = config.environment;
   options.initial_altitude_spread_km = 0.0;
   options.along_track_speed_spread = 0.0;

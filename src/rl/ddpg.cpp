@@ -63,6 +63,7 @@ void ReplayBuffer::Load(torch::serialize::InputArchive& a) {
     if (t.dim() != 2 || t.size(0) != size || t.size(1) != into.size(1)) {
       throw std::invalid_argument(std::string(key) + " has the wrong shape");
     }
+    if (!torch::isfinite(t).all().item<bool>()) throw std::invalid_argument(std::string(key) + " holds non-finite values");
     into.narrow(0, 0, size).copy_(t);
   };
   read("replay.observation", observation_);
@@ -180,6 +181,10 @@ void FusedAdam::Load(torch::serialize::InputArchive& a, const std::string& prefi
     torch::Tensor m, v;
     a.read(prefix + ".m" + std::to_string(i), m);
     a.read(prefix + ".v" + std::to_string(i), v);
+    if (m.sizes() != m_[i].sizes() || v.sizes() != v_[i].sizes() || !torch::isfinite(m).all().item<bool>() ||
+        !torch::isfinite(v).all().item<bool>() || (v < 0).any().item<bool>()) {
+      throw std::invalid_argument(prefix + " moment " + std::to_string(i) + " has the wrong shape or values");
+    }
     m_[i].copy_(m);
     v_[i].copy_(v);
   }

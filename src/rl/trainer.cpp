@@ -103,6 +103,9 @@ void ReadModule(torch::serialize::InputArchive& a, const std::string& prefix, to
     if (t.sizes() != p.value().sizes()) {
       throw InputError("checkpoint: " + prefix + "." + p.key() + " has the wrong shape");
     }
+    if (!torch::isfinite(t).all().item<bool>()) {
+      throw InputError("checkpoint: " + prefix + "." + p.key() + " holds non-finite values");
+    }
     p.value().copy_(t);
   }
   for (auto& b : m.named_buffers(true)) {
@@ -559,6 +562,7 @@ void Trainer::Resume() {
     a.read("rng.sample_generator", generator_state);
     sample_generator_.set_state(generator_state);
     a.read("counters", counters);
+    if (counters.numel() != 3) throw InputError(path + ": counters must hold 3 values");
     episodes_ = counters[0].item<long>();
     total_steps_ = counters[1].item<long>();
     total_updates_ = counters[2].item<long>();
@@ -566,6 +570,14 @@ void Trainer::Resume() {
     update_credit_ = credit[0].item<double>();
     a.read("counters.wall_s", wall);
     wall_before_s_ = wall[0].item<double>();
+    for (auto [value, name] : {std::pair{episodes_, "episodes"}, {total_steps_, "environment steps"},
+                               {total_updates_.load(), "updates"}}) {
+      if (value < 0) throw InputError(path + ": checkpoint counter " + name + " = " + std::to_string(value) + ": must be >= 0");
+    }
+    if (!std::isfinite(update_credit_) || update_credit_ < 0.0 || update_credit_ > 1e6 ||
+        !std::isfinite(wall_before_s_) || wall_before_s_ < 0.0) {
+      throw InputError(path + ": checkpoint counters update_credit / wall_s must be finite and >= 0");
+    }
     session_start_ = std::chrono::steady_clock::now();
     c10::IValue metrics;
     a.read("history.metrics_csv", metrics);

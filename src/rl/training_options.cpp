@@ -87,8 +87,9 @@ void Validate(const TrainingOptions& o) {
           "training.updates_per_step", o.updates_per_step, "must be in [0, 64]");
   Require(o.num_envs >= 1 && o.num_envs <= 4096, "training.num_envs", o.num_envs,
           "must be in [1, 4096]");
-  Require(o.replay_capacity >= 1 && o.replay_capacity <= 100000000, "training.replay_capacity",
-          o.replay_capacity, "must be in [1, 1e8]");
+  // preallocated: 1e7 transitions of the landing task are about 0.5 GB
+  Require(o.replay_capacity >= 1 && o.replay_capacity <= 10000000, "training.replay_capacity",
+          o.replay_capacity, "must be in [1, 1e7]");
   Require(o.threads >= 1 && o.threads <= 256, "training.threads", o.threads, "must be in [1, 256]");
   Require(std::isfinite(o.dispersed_fraction) && o.dispersed_fraction >= 0.0 && o.dispersed_fraction <= 1.0,
           "training.dispersed_fraction", o.dispersed_fraction, "must be in [0, 1]");

@@ -1,6 +1,10 @@
 // End-to-end tests of the titanrl executable: exit codes, one-line errors, outputs.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
+#include <chrono>
+
 #include <vector>
 #include <sys/wait.h>
 
@@ -168,6 +172,23 @@ TEST(CliTest, OutputPathsThatLookLikeCommandsAreOnlyPaths) {
   for (const auto& entry : std::filesystem::recursive_directory_iterator(dir.path())) {
     EXPECT_EQ(entry.path().filename().string().rfind(".titanrl-plot-", 0), std::string::npos) << entry.path();
   }
+}
+
+// Quantities that size an allocation are bounded before any work: one line, exit 2, at once.
+TEST(CliTest, AllocationSizesAreBoundedBeforeAnyWork) {
+  testing::TempDir dir;
+  const std::string config = testing::SourcePath("configs/ddpg_landing.toml");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"constant-grid --config " + config + " --thrust-step-n 1e-300", "--thrust-step-n"},
+      {"constant-grid --config " + config + " --alpha-step-deg 1e-9", "--alpha-step-deg"},
+      {"atmosphere --step-km 1e-9 --csv " + dir.path() + "/a.csv", "--step-km"},
+      {"atmosphere --max-altitude-km 1e300 --csv " + dir.path() + "/a.csv", "--max-altitude-km"},
+      {"simulate --sample-interval-s 1e-7 --out " + dir.path() + "/s", "simulation.sample_interval_s"},
+      {"simulate --t-end-s 1e308 --thrust-n 400 --out " + dir.path() + "/s", "simulation.sample_interval_s"},
+  };
+  for (const auto& [args, field] : cases) ExpectBadInput(args, field);
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/a.csv"));
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/s"));
 }
 
 }  // namespace

@@ -72,6 +72,36 @@ TEST(ConfigTest, ErrorsNameKeyValueAndRule) {
             std::string::npos);
 }
 
+// Strings that TOML must escape survive the effective config written back (the same text goes
+// into solution.json, policy metadata and checkpoints).
+TEST(ConfigTest, StringsWithQuotesBackslashesAndControlCharactersRoundTrip) {
+  Config c;
+  c.atmosphere.table = "dir \"quoted\"\\back\\slash\ttab";
+  c.training.demonstrations = {"a\"b.json", "c\\d\ne.json"};
+  c.source = "odd\nsource";
+  const Config back = ParseConfig(ToToml(c), "roundtrip");
+  EXPECT_EQ(back.atmosphere.table, c.atmosphere.table);
+  EXPECT_EQ(back.training.demonstrations, c.training.demonstrations);
+}
+
+// Hostile structure is refused before parsing or reported briefly: a header nested thousands
+// of levels deep (the parser recurses per level), a huge file, an unknown key holding a table.
+TEST(ConfigTest, DeepNestingHugeFilesAndTableValuedUnknownKeysGiveOneLine) {
+  std::string header = "[a";
+  for (int i = 0; i < 30000; ++i) header += ".a";
+  EXPECT_NE(ErrorOf(header + "]\n").find("nesting depth = 30001"), std::string::npos);
+  EXPECT_NE(ErrorOf("x = " + std::string(5000, '[') + std::string(5000, ']') + "\n").find("nesting depth"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("# " + std::string(2 << 20, 'x') + "\n").find("size"), std::string::npos);
+  // brackets inside strings and comments do not count
+  EXPECT_EQ(ErrorOf("[atmosphere]\ntable = \"[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[\" # {{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{\n")
+                .find("nesting"), std::string::npos);
+  std::string wide = "[vehicle.extra]\n";
+  for (int i = 0; i < 20000; ++i) wide += "k" + std::to_string(i) + " = " + std::to_string(i) + "\n";
+  const std::string error = ErrorOf(wide);
+  EXPECT_EQ(error, "vehicle.extra = (a table): unknown key");
+}
+
 TEST(ConfigTest, MissingFile) {
   try {
     LoadConfig("/nonexistent/config.toml");

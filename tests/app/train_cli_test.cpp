@@ -302,6 +302,40 @@ TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   EXPECT_EQ(corrupt.exit_code, 2) << corrupt.text;
   EXPECT_NE(corrupt.text.find("corrupt"), std::string::npos) << corrupt.text;
   EXPECT_EQ(std::count(corrupt.text.begin(), corrupt.text.end(), '\n'), 1) << corrupt.text;
+
+  // a well-formed checkpoint with NaN weights or a negative counter is refused
+  std::ofstream(run + "/checkpoint.pt", std::ios::binary | std::ios::trunc) << bytes;
+  auto rewrite = [&](const std::string& key, const torch::Tensor& value) {
+    torch::serialize::InputArchive in;
+    in.load_from(run + "/checkpoint.pt");
+    torch::serialize::OutputArchive out;
+    for (const std::string& k : in.keys()) {
+      torch::Tensor t;
+      if (in.try_read(k, t)) {
+        out.write(k, k == key ? value : t);
+        continue;
+      }
+      c10::IValue v;
+      in.read(k, v);
+      out.write(k, v);
+    }
+    out.save_to(run + "/checkpoint.pt");
+  };
+  {
+    torch::serialize::InputArchive in;
+    in.load_from(run + "/checkpoint.pt");
+    torch::Tensor w;
+    in.read("actor.l1.weight", w);
+    rewrite("actor.l1.weight", torch::full_like(w, std::nan("")));
+  }
+  auto nan = resume(config);
+  EXPECT_EQ(nan.exit_code, 2) << nan.text;
+  EXPECT_NE(nan.text.find("actor.l1.weight holds non-finite values"), std::string::npos) << nan.text;
+  std::ofstream(run + "/checkpoint.pt", std::ios::binary | std::ios::trunc) << bytes;
+  rewrite("counters", torch::tensor({-5L, 10L, 10L}, torch::kLong));
+  auto negative = resume(config);
+  EXPECT_EQ(negative.exit_code, 2) << negative.text;
+  EXPECT_NE(negative.text.find("episodes = -5"), std::string::npos) << negative.text;
 }
 
 // Kills the trainer with SIGKILL the moment it creates the temporary file of its second
