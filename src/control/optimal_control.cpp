@@ -11,6 +11,7 @@
 #include <nlopt.hpp>
 #include <thread>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -21,25 +22,6 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // scales of the node states of multiple shooting: h / 100 km, ur / 0.1 km/s, ut / 1 km/s
 constexpr double kNodeScale[3] = {100.0, 0.1, 1.0};
 constexpr double kPercent = 100.0;
-
-template <typename Enum>
-Enum ParseEnum(const std::string& text, const std::string& field,
-               const std::vector<std::pair<const char*, Enum>>& table) {
-  std::string names;
-  for (const auto& [name, value] : table) {
-    if (text == name) return value;
-    names += std::string(names.empty() ? "" : ", ") + "\"" + name + "\"";
-  }
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be one of " + names));
-}
-
-template <typename Enum>
-std::string EnumName(Enum v, const std::vector<std::pair<const char*, Enum>>& table) {
-  for (const auto& [name, value] : table) {
-    if (value == v) return name;
-  }
-  return "unknown";
-}
 
 const std::vector<std::pair<const char*, ControlSet>> kControlSets = {
     {"alpha", ControlSet::kAlpha}, {"alpha_thrust", ControlSet::kAlphaThrust}};

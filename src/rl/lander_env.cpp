@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -15,13 +16,15 @@ ActionSet ParseActionSet(const std::string& text, const std::string& field) {
 
 std::string ToString(ActionSet set) { return set == ActionSet::kAlpha ? "alpha" : "alpha_thrust"; }
 
-ObservationSet ParseObservationSet(const std::string& text, const std::string& field) {
-  if (text == "state") return ObservationSet::kState;
-  if (text == "state_aero") return ObservationSet::kStateAero;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"state\" or \"state_aero\""));
-}
+namespace {
+const EnumTable<ObservationSet> kObservationSets = {{"state", ObservationSet::kState},
+                                                    {"state_aero", ObservationSet::kStateAero}};
+}  // namespace
 
-std::string ToString(ObservationSet set) { return set == ObservationSet::kState ? "state" : "state_aero"; }
+ObservationSet ParseObservationSet(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kObservationSets);
+}
+std::string ToString(ObservationSet set) { return EnumName(set, kObservationSets); }
 
 std::vector<std::string> ObservationNames(ObservationSet set) {
   std::vector<std::string> names = {"r_km", "ur_kms", "ut_kms"};

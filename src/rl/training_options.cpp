@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -35,23 +36,21 @@ void Validate(const DdpgOptions& o) {
           o.actor_start_updates, "must be in [0, 1e8]");
 }
 
-Algorithm ParseAlgorithm(const std::string& text, const std::string& field) {
-  if (text == "ddpg") return Algorithm::kDdpg;
-  if (text == "td3") return Algorithm::kTd3;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"ddpg\" or \"td3\""));
-}
+namespace {
+const EnumTable<Algorithm> kAlgorithms = {{"ddpg", Algorithm::kDdpg}, {"td3", Algorithm::kTd3}};
+const EnumTable<TrainingMode> kModes = {{"deterministic", TrainingMode::kDeterministic},
+                                        {"concurrent", TrainingMode::kConcurrent}};
+}  // namespace
 
-std::string ToString(Algorithm algorithm) { return algorithm == Algorithm::kTd3 ? "td3" : "ddpg"; }
+Algorithm ParseAlgorithm(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kAlgorithms);
+}
+std::string ToString(Algorithm algorithm) { return EnumName(algorithm, kAlgorithms); }
 
 TrainingMode ParseTrainingMode(const std::string& text, const std::string& field) {
-  if (text == "deterministic") return TrainingMode::kDeterministic;
-  if (text == "concurrent") return TrainingMode::kConcurrent;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"deterministic\" or \"concurrent\""));
+  return ParseEnum(text, field, kModes);
 }
-
-std::string ToString(TrainingMode mode) {
-  return mode == TrainingMode::kConcurrent ? "concurrent" : "deterministic";
-}
+std::string ToString(TrainingMode mode) { return EnumName(mode, kModes); }
 
 NoiseType ParseNoiseType(const std::string& text, const std::string& field) {
   if (text == "ornstein_uhlenbeck") return NoiseType::kOrnsteinUhlenbeck;

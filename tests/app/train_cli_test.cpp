@@ -55,6 +55,12 @@ threads = 1
 
 std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
 
+// Trains `config` into `run` with `extra` flags and no figures; the run must succeed.
+void TrainOk(const std::string& config, const std::string& run, const std::string& extra) {
+  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none " + extra));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+}
+
 std::vector<std::string> Lines(const std::string& text) {
   std::vector<std::string> lines;
   std::istringstream in(text);
@@ -142,11 +148,7 @@ TEST(TrainCliTest, StoppedAndResumedRunRepeatsAnUninterruptedRun) {
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);
   const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
-  auto train = [&](const std::string& run, const std::string& extra) {
-    const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run +
-                                        " --plot-format none " + extra));
-    ASSERT_EQ(out.exit_code, 0) << out.text;
-  };
+  auto train = [&](const std::string& run, const std::string& extra) { TrainOk(config, run, extra); };
   train(whole, "--episodes 6");
   train(split, "--episodes 2");
   EXPECT_EQ(InspectCheckpoint(split + "/checkpoint.pt"), 2);
@@ -174,11 +176,7 @@ TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy)
   text += "dispersed_fraction = 0.5\nselection_cases = 2\n[evaluation]\ninitial_altitude_spread_km = 2.0\n";
   const std::string config = dir.Write("td3.toml", text);
   const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
-  auto train = [&](const std::string& run, const std::string& extra) {
-    const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run +
-                                        " --plot-format none " + extra));
-    ASSERT_EQ(out.exit_code, 0) << out.text;
-  };
+  auto train = [&](const std::string& run, const std::string& extra) { TrainOk(config, run, extra); };
   train(whole, "--episodes 6");
   train(split, "--episodes 2");
   train(split, "--episodes 6 --resume");
