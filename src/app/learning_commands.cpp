@@ -217,6 +217,10 @@ int RunTrain(const TrainFlags& f) {
   RunResult flown = ResultOf(sim, status);
   flown.wall_time_s = rollout_wall_s;  // policy inference included
   nlohmann::json summary = FlightSummary(flown, 0.0, config.environment.initial_altitude_km);
+  // an episode that ended in the air ended by the environment's rule, not the simulator's
+  if (rollout.end == EpisodeEnd::kOutOfBounds || rollout.end == EpisodeEnd::kStepLimit) {
+    summary["status"] = ToString(rollout.end);
+  }
   summary["episode_end"] = ToString(rollout.end);
   summary["episode_reward"] = rollout.reward;
   summary["episode_steps"] = rollout.steps;
@@ -490,6 +494,8 @@ int RunPolicy(const PolicyFlags& f) {
     for (int j = 0; j < o.size; ++j) std::cout << (j ? ", " : "") << f.state[j];
     std::cout << "]:";
     for (double a : action) std::cout << " " << std::setprecision(9) << a;
+    std::cout << "\n  alpha = " << Fixed(action[0] * kDegPerRad, 2) << " deg (" << Fixed(action[0], 4) << " rad)";
+    if (action.size() > 1) std::cout << ", thrust = " << Fixed(action[1], 1) << " N";
     std::cout << "\n";
   }
   return 0;
