@@ -998,7 +998,8 @@ SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
     e.mean_heat_load += r.heat_load / e.cases;
   }
   const double all_return = (e.nominal.reward + e.mean_return * e.cases) / (e.cases + 1);
-  e.score = static_cast<double>(e.successes + (e.nominal.soft ? 1 : 0)) + all_return / 1000.0;
+  // a soft nominal landing first (it outweighs every dispersed case), then the dispersed ones
+  e.score = static_cast<double>(e.successes + (e.nominal.soft ? e.cases + 1 : 0)) + all_return / 1000.0;
   return e;
 }
 

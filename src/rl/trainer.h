@@ -107,8 +107,8 @@ struct SelectionResult {
   long successes = 0;  ///< soft touchdowns among them
   double mean_return = 0.0, mean_heat_load = 0.0;  ///< over the dispersed cases
   /// What checkpoints are ranked by: the nominal return without selection cases; with them,
-  /// the soft landings (nominal included) plus the mean return over all flights / 1000 (a
-  /// tie-break: returns lie within +-1000)
+  /// cases + 1 for a soft nominal landing (it comes first), plus the soft dispersed landings,
+  /// plus the mean return over all flights / 1000 (a tie-break: returns lie within +-1000)
   double score = 0.0;
 };
 
