@@ -1,5 +1,7 @@
 #include "app/outputs.h"
 
+#include <limits>
+
 #include <cmath>
 #include <iomanip>
 #include <iostream>
@@ -99,20 +101,58 @@ nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag
   Require(j.is_object() && j.contains("segments") && j["segments"].is_array() &&
               !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),
           flag, path, "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
+  const nlohmann::json& h0 = j["initial_altitude_km"];
+  Require(h0.is_number() && std::isfinite(h0.get<double>()) && h0.get<double>() > 0.0,
+          flag + " " + path + " initial_altitude_km", h0.dump(), "must be a number > 0");
+  Require(j["config_toml"].is_string(), flag + " " + path + " config_toml", "(" + std::string(j["config_toml"].type_name()) + ")",
+          "must be a string");
   return j;
 }
 
+namespace {
+// A JSON value as a message shows it: short.
+std::string Brief(const nlohmann::json& value) {
+  const std::string text = value.dump();
+  return text.size() > 80 ? text.substr(0, 80) + "..." : text;
+}
+}  // namespace
+
 std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std::string& flag) {
   std::vector<SolutionSegment> segments;
-  for (const auto& s : j["segments"]) {
-    Require(s.contains("start_s") && s.contains("alpha_rad") && s.contains("thrust_n") &&
-                s["start_s"].is_number() && s["alpha_rad"].is_number() && s["thrust_n"].is_number(),
-            flag + " segment", s.dump(), "needs numeric start_s, alpha_rad, thrust_n");
+  double previous_start_s = -std::numeric_limits<double>::infinity();
+  for (std::size_t k = 0; k < j["segments"].size(); ++k) {
+    const nlohmann::json& s = j["segments"][k];
+    const std::string where = flag + " segments[" + std::to_string(k) + "]";
+    Require(s.is_object(), where, Brief(s), "must be an object");
+    // the same rules as a controls CSV: finite numbers, starts in order, alpha within +-90 deg,
+    // thrust >= 0
+    auto number = [&](const char* key, bool required) {
+      if (!s.contains(key)) {
+        Require(!required, where + "." + key, "(missing)", "must be a number");
+        return 0.0;
+      }
+      Require(s[key].is_number() && std::isfinite(s[key].get<double>()), where + "." + key, Brief(s[key]),
+              "must be a finite number");
+      return s[key].get<double>();
+    };
     SolutionSegment seg;
-    seg.start_s = s["start_s"].get<double>();
-    seg.duration_s = s.value("duration_s", 0.0);
-    seg.controls = {s["alpha_rad"].get<double>(), s["thrust_n"].get<double>()};
-    seg.ends = s.value("ends", "time");
+    seg.start_s = number("start_s", true);
+    seg.duration_s = number("duration_s", false);
+    seg.controls = {number("alpha_rad", true), number("thrust_n", true)};
+    Require(seg.start_s >= previous_start_s, where + ".start_s", seg.start_s,
+            "must not be before the previous segment's start");
+    Require(seg.duration_s >= 0.0, where + ".duration_s", seg.duration_s, "must be >= 0");
+    Require(std::fabs(seg.controls.alpha_rad) <= 0.5 * M_PI, where + ".alpha_rad", seg.controls.alpha_rad,
+            "must be within +-pi/2 rad");
+    Require(seg.controls.thrust_n >= 0.0, where + ".thrust_n", seg.controls.thrust_n, "must be >= 0");
+    seg.ends = "time";
+    if (s.contains("ends")) {
+      Require(s["ends"].is_string(), where + ".ends", Brief(s["ends"]), "must be a string");
+      seg.ends = s["ends"].get<std::string>();
+      Require(seg.ends == "time" || seg.ends == "flare_altitude" || seg.ends == "ground", where + ".ends",
+              Brief(s["ends"]), "must be \"time\", \"flare_altitude\" or \"ground\"");
+    }
+    previous_start_s = seg.start_s;
     segments.push_back(seg);
   }
   return segments;

@@ -5,6 +5,10 @@
 #include <sys/wait.h>
 
 #include <array>
+#include <vector>
+#include <algorithm>
+#include <filesystem>
+#include <functional>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -131,6 +135,45 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   EXPECT_NE(method.text.find("--method = \"rk4\": must be \"adams\", \"bdf\" or \"erk\""),
             std::string::npos)
       << method.text;
+}
+
+// solution.json is read by one reader with the rules of a controls CSV: every bad field gives
+// one line naming it (segments[k].field = value: rule) and exit 2, before anything is flown.
+TEST(OptimizeCliTest, BadSolutionFilesNameTheFieldAndFlyNothing) {
+  testing::TempDir dir;
+  const nlohmann::json good = ReadJson(testing::SourcePath("models/optimal_landing/solution.json"));
+  struct Case {
+    std::string name;
+    std::function<void(nlohmann::json&)> edit;
+    std::string expected;
+  };
+  const std::vector<Case> cases = {
+      {"string_duration", [](nlohmann::json& j) { j["segments"][3]["duration_s"] = "x"; },
+       "segments[3].duration_s = \"x\": must be a finite number"},
+      {"string_start", [](nlohmann::json& j) { j["segments"][2]["start_s"] = "soon"; },
+       "segments[2].start_s = \"soon\": must be a finite number"},
+      {"out_of_order", [](nlohmann::json& j) { j["segments"][4]["start_s"] = 1.0; },
+       "segments[4].start_s = 1: must not be before the previous segment's start"},
+      {"huge_alpha", [](nlohmann::json& j) { j["segments"][1]["alpha_rad"] = 1000.0; },
+       "segments[1].alpha_rad = 1000: must be within +-pi/2 rad"},
+      {"negative_thrust", [](nlohmann::json& j) { j["segments"][0]["thrust_n"] = -1.0; },
+       "segments[0].thrust_n = -1: must be >= 0"},
+      {"missing_alpha", [](nlohmann::json& j) { j["segments"][5].erase("alpha_rad"); },
+       "segments[5].alpha_rad = (missing): must be a number"},
+      {"bad_end", [](nlohmann::json& j) { j["segments"][0]["ends"] = 7; }, "segments[0].ends = 7: must be a string"},
+      {"string_altitude", [](nlohmann::json& j) { j["initial_altitude_km"] = "high"; },
+       "initial_altitude_km = \"high\": must be a number > 0"},
+  };
+  for (const Case& c : cases) {
+    nlohmann::json j = good;
+    c.edit(j);
+    const std::string path = dir.Write(c.name + ".json", j.dump());
+    const Output out = RunTitanrl("simulate --controls-from " + path + " --out " + dir.path() + "/" + c.name);
+    EXPECT_EQ(out.exit_code, 2) << c.name << ": " << out.text;
+    EXPECT_NE(out.text.find(c.expected), std::string::npos) << c.name << ": " << out.text;
+    EXPECT_EQ(std::count(out.text.begin(), out.text.end(), '\n'), 1) << c.name << ": " << out.text;
+    EXPECT_FALSE(std::filesystem::exists(dir.path() + "/" + c.name)) << c.name;
+  }
 }
 
 }  // namespace
