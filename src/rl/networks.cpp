@@ -1,5 +1,7 @@
 #include "rl/networks.h"
 
+#include <cstdio>
+
 #include <torch/script.h>
 
 
@@ -83,6 +85,23 @@ void SoftUpdate(torch::nn::Module& to, const torch::nn::Module& from, double tau
   for (std::size_t i = 0; i < dst.size(); ++i) dst[i].mul_(1.0 - tau).add_(src[i], tau);
 }
 
+std::string WeightsDigest(const torch::jit::Module& module) {
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&](const unsigned char* bytes, std::size_t n) {
+    for (std::size_t i = 0; i < n; ++i) h = (h ^ bytes[i]) * 1099511628211ull;
+  };
+  auto add = [&](const std::string& name, const torch::Tensor& value) {
+    mix(reinterpret_cast<const unsigned char*>(name.data()), name.size());
+    const torch::Tensor t = value.detach().to(torch::kFloat32).contiguous();
+    mix(reinterpret_cast<const unsigned char*>(t.data_ptr<float>()), static_cast<std::size_t>(t.numel()) * sizeof(float));
+  };
+  for (const auto& p : module.named_parameters(false)) add(p.name, p.value);
+  for (const auto& b : module.named_buffers(false)) add(b.name, b.value);
+  char text[17];
+  std::snprintf(text, sizeof text, "%016llx", static_cast<unsigned long long>(h));
+  return text;
+}
+
 void ExportPolicy(Actor& actor, const std::string& path, const std::string& metadata_json) {
   torch::NoGradGuard no_grad;
   torch::jit::Module m("TitanLanderPolicy");
@@ -101,6 +120,7 @@ void ExportPolicy(Actor& actor, const std::string& path, const std::string& meta
   m.register_buffer("action_low", actor->action_low.clone());
   m.register_buffer("action_high", actor->action_high.clone());
   m.register_attribute("metadata_json", c10::StringType::get(), metadata_json);
+  m.register_attribute("weights_digest", c10::StringType::get(), WeightsDigest(m));
   m.define(R"JIT(
 def forward(self, observation: Tensor) -> Tensor:
     observation = observation.float()

@@ -6,6 +6,7 @@
 // ReLU -> Linear 1. The normalisation and the bounds are registered buffers, so they are saved
 // with the actor and baked into the exported TorchScript policy.
 
+#include <torch/script.h>
 #include <torch/torch.h>
 
 #include <string>
@@ -59,6 +60,11 @@ TORCH_MODULE(Critic);
 void HardUpdate(torch::nn::Module& to, const torch::nn::Module& from);
 /// to = (1 - tau) to + tau from, parameters only.
 void SoftUpdate(torch::nn::Module& to, const torch::nn::Module& from, double tau);
+
+/// FNV-1a (64 bit, hex) over the names and float32 bytes of a module's parameters and buffers
+/// in order: exported policies store it (attribute weights_digest) and loading checks it, so
+/// corrupted weights are refused instead of flown.
+std::string WeightsDigest(const torch::jit::Module& module);
 
 /// Exports the actor as a TorchScript module: raw observation [B, 3] in, physical action
 /// [B, n] out, with `metadata_json` (a string attribute) describing the contract. Written to a

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "rl/networks.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -50,6 +51,12 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
     throw InputError(path + ": not a TorchScript module (" + FirstLine(e.what()) + ")");
   }
   p.module_->module.eval();
+  if (p.module_->module.hasattr("weights_digest")) {
+    const c10::IValue stored = p.module_->module.attr("weights_digest");
+    if (!stored.isString() || stored.toStringRef() != WeightsDigest(p.module_->module)) {
+      throw InputError(path + ": weights do not match the digest stored with them (a corrupted file?)");
+    }
+  }
   const auto method = p.module_->module.find_method("metadata");
   if (!method) {
     throw InputError(path + ": missing metadata: the module has no metadata() method returning the "

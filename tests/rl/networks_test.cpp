@@ -1,9 +1,15 @@
 #include "rl/networks.h"
 
 #include <gtest/gtest.h>
+
+#include <iterator>
+
+#include <fstream>
 #include <torch/script.h>
 
 #include "../test_util.h"
+#include "util/error.h"
+#include "rl/policy_file.h"
 
 namespace titanrl {
 namespace {
@@ -66,6 +72,44 @@ TEST(NetworksTest, ExportedTorchScriptMatchesTheEagerActor) {
   EXPECT_TRUE(torch::allclose(eager, scripted, 1e-6, 1e-5)) << eager << scripted;
   EXPECT_EQ(loaded.get_method("metadata")({}).toStringRef(),
             R"({"observation": ["r_km", "ur_kms", "ut_kms"]})");
+}
+
+// The exported weights carry their digest: a file whose weight bytes were flipped on disk, or
+// whose weights were changed after export, is refused by the loader; float64 input is accepted.
+TEST(NetworksTest, CorruptedWeightsAreRefusedAndFloat64InputIsAccepted) {
+  torch::manual_seed(4);
+  Actor actor(3, 2, 128, Scaling());
+  testing::TempDir dir;
+  const std::string path = dir.path() + "/policy.pt";
+  ExportPolicy(actor, path, R"({"format": "titanrl-policy", "actions": [{"name": "alpha_rad", "low": 0.0, "high": 0.785}, {"name": "thrust_n", "low": 0.0, "high": 400.0}]})");
+  EXPECT_NO_THROW(Policy::Load(path, "policy"));
+  torch::jit::Module loaded = torch::jit::load(path);
+  const torch::Tensor obs = torch::tensor({{2800.0, -0.01, 1.2}}, torch::kFloat64);
+  EXPECT_EQ(loaded.forward({obs}).toTensor().scalar_type(), torch::kFloat32);
+  // flip 64 bytes in the middle of w2's data (stored uncompressed in the archive)
+  const torch::Tensor w2 = loaded.attr("w2").toTensor().contiguous();
+  const std::string needle(reinterpret_cast<const char*>(w2.data_ptr<float>()) + 4096, 64);
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  const std::size_t at = bytes.find(needle);
+  ASSERT_NE(at, std::string::npos);
+  for (std::size_t i = 0; i < 64; ++i) bytes[at + i] = static_cast<char>(~bytes[at + i]);
+  const std::string flipped = dir.path() + "/flipped.pt";
+  std::ofstream(flipped, std::ios::binary) << bytes;
+  try {
+    Policy::Load(flipped, "policy");
+    ADD_FAILURE() << "a policy with flipped weight bytes loaded";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("digest"), std::string::npos) << e.what();
+  }
+  // weights changed after export, digest kept
+  loaded.attr("w1").toTensor().add_(0.5);
+  const std::string edited = dir.path() + "/edited.pt";
+  loaded.save(edited);
+  EXPECT_THROW(Policy::Load(edited, "policy"), InputError);
 }
 
 }  // namespace
