@@ -224,9 +224,7 @@ int RunTrain(const TrainFlags& f) {
   summary["episode_end"] = ToString(rollout.end);
   summary["episode_reward"] = rollout.reward;
   summary["episode_steps"] = rollout.steps;
-  summary["soft_landing"] = rollout.end == EpisodeEnd::kTouchdown &&
-                            rollout.touchdown_vertical_ms <= config.environment.max_vertical_speed_ms &&
-                            std::fabs(rollout.touchdown_horizontal_ms) <= config.environment.max_horizontal_speed_ms;
+  summary["soft_landing"] = rollout.soft;
   summary["training"] = {{"stop_reason", ToString(reason)},
                          {"episodes", trainer.episodes()},
                          {"environment_steps", trainer.total_steps()},

@@ -204,10 +204,9 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
     const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
     const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
     r.reward -= o.touchdown_speed_penalty * std::log1p(a * a + b * b);
-    if (r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
-        std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms) {
-      r.reward += o.soft_landing_bonus;
-    }
+    r.soft_landing = r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
+                     std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
+    if (r.soft_landing) r.reward += o.soft_landing_bonus;
   } else if (status != SimStatus::kRunning) {
     r.end = EpisodeEnd::kIntegratorFailure;
     r.reward -= o.failure_penalty;

@@ -114,6 +114,7 @@ struct StepResult {
   double heat = 0.0;              ///< heat integral over the interval
   Controls controls;              ///< the controls held (after clipping)
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
+  bool soft_landing = false;  ///< touchdown within max_vertical_speed_ms and max_horizontal_speed_ms
 };
 
 class LanderEnv {

@@ -928,6 +928,20 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
   }
 }
 
+namespace {
+// The end of a rollout: how the last step ended it and the flight's totals (the reward is summed
+// by the caller).
+void FinishRollout(const LanderEnv& env, const StepResult& last, RolloutResult* out) {
+  out->end = last.end;
+  out->touchdown_vertical_ms = last.touchdown_vertical_ms;
+  out->touchdown_horizontal_ms = last.touchdown_horizontal_ms;
+  out->soft = last.soft_landing;
+  out->steps = env.steps();
+  out->flight_time_s = env.time_s();
+  out->heat_load = env.simulator().integrals().heat_load;
+}
+}  // namespace
+
 std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor, std::vector<std::unique_ptr<LanderEnv>>& envs,
                                                      const std::vector<Observation>& starts) {
   const std::size_t count = envs.size();
@@ -960,16 +974,7 @@ std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor, std::vector<s
       obs[k] = r.observation;
       if (r.done()) {
         done[k] = true;
-        RolloutResult& o = out[k];
-        o.end = r.end;
-        o.touchdown_vertical_ms = r.touchdown_vertical_ms;
-        o.touchdown_horizontal_ms = r.touchdown_horizontal_ms;
-        o.steps = envs[k]->steps();
-        o.flight_time_s = envs[k]->time_s();
-        o.heat_load = envs[k]->simulator().integrals().heat_load;
-        o.soft = r.end == EpisodeEnd::kTouchdown &&
-                 r.touchdown_vertical_ms <= setup_.environment.max_vertical_speed_ms &&
-                 std::fabs(r.touchdown_horizontal_ms) <= setup_.environment.max_horizontal_speed_ms;
+        FinishRollout(*envs[k], r, &out[k]);
       }
     }
   }
@@ -1020,19 +1025,10 @@ RolloutResult Trainer::RolloutWith(Actor& actor, TrajectoryObserver* observer) {
     out.reward += r.reward;
     o = r.observation;
     if (r.done()) {
-      out.end = r.end;
-      out.touchdown_vertical_ms = r.touchdown_vertical_ms;
-      out.touchdown_horizontal_ms = r.touchdown_horizontal_ms;
-      break;
+      FinishRollout(env, r, &out);
+      return out;
     }
   }
-  out.steps = env.steps();
-  out.flight_time_s = env.time_s();
-  out.heat_load = env.simulator().integrals().heat_load;
-  out.soft = out.end == EpisodeEnd::kTouchdown &&
-             out.touchdown_vertical_ms <= setup_.environment.max_vertical_speed_ms &&
-             std::fabs(out.touchdown_horizontal_ms) <= setup_.environment.max_horizontal_speed_ms;
-  return out;
 }
 
 }  // namespace titanrl

@@ -105,6 +105,7 @@ TEST(LanderEnvTest, LandingTaskTouchdownTermsByHand) {
     const bool soft = r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
                       std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
     EXPECT_EQ(soft, vz_max > 100.0);
+    EXPECT_EQ(r.soft_landing, soft);
     EXPECT_NEAR(r.reward, -r.heat / 1e9 - 10.0 * std::log(1.0 + a * a + b * b) + (soft ? 10.0 : 0.0), 1e-12);
   }
 }
