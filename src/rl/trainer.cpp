@@ -258,12 +258,7 @@ void Trainer::LearnerLoop() {
       }
       {
         std::lock_guard<std::mutex> lock(l.mutex);
-        l.critic_loss_sum += stats.critic_loss;
-        ++l.critic_losses;
-        if (stats.actor_updated) {
-          l.actor_loss_sum += stats.actor_loss;
-          ++l.actor_losses;
-        }
+        l.losses.Add(stats);
       }
       l.wake.notify_all();
     }
@@ -275,20 +270,30 @@ void Trainer::LearnerLoop() {
   }
 }
 
-void Trainer::EarnUpdates(long steps, double* critic_loss_sum, long* critic_losses, double* actor_loss_sum,
-                          long* actor_losses) {
+void Trainer::LossTotals::Add(const UpdateStats& stats) {
+  critic += stats.critic_loss;
+  ++critic_updates;
+  if (stats.actor_updated) {
+    actor += stats.actor_loss;
+    ++actor_updates;
+  }
+}
+
+void Trainer::LossTotals::Take(LossTotals& other) {
+  critic += other.critic;
+  actor += other.actor;
+  critic_updates += other.critic_updates;
+  actor_updates += other.actor_updates;
+  other = LossTotals{};
+}
+
+void Trainer::EarnUpdates(long steps, LossTotals* losses) {
   const double earned = setup_.training.updates_per_step * static_cast<double>(steps);
   if (!learner_) {
     update_credit_ += earned;
     while (update_credit_ >= 1.0) {
       update_credit_ -= 1.0;
-      const UpdateStats s = UpdateOnce();
-      *critic_loss_sum += s.critic_loss;
-      ++*critic_losses;
-      if (s.actor_updated) {
-        *actor_loss_sum += s.actor_loss;
-        ++*actor_losses;
-      }
+      losses->Add(UpdateOnce());
     }
     return;
   }
@@ -301,12 +306,7 @@ void Trainer::EarnUpdates(long steps, double* critic_loss_sum, long* critic_loss
   l.wake.notify_all();
   l.wake.wait(lock, [&] { return l.stop || update_credit_ <= kMaxLag; });
   if (l.error) std::rethrow_exception(l.error);
-  *critic_loss_sum += l.critic_loss_sum;
-  *critic_losses += l.critic_losses;
-  *actor_loss_sum += l.actor_loss_sum;
-  *actor_losses += l.actor_losses;
-  l.critic_loss_sum = l.actor_loss_sum = 0.0;
-  l.critic_losses = l.actor_losses = 0;
+  losses->Take(l.losses);
 }
 
 double Trainer::wall_s() const {
@@ -828,8 +828,8 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
     noise_[i].Reset(na);
     q0[i] = Q0(obs[i]);
   }
-  double actor_loss_sum = 0.0, critic_loss_sum = 0.0;
-  long critic_losses = 0, actor_losses = 0, running = count;
+  LossTotals losses;
+  long running = count;
   std::vector<float> obs_flat, action_flat(na), next_flat(no);
   std::vector<long> active;
   while (running > 0) {
@@ -883,8 +883,7 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       }
     }
     if (replay_->size() >= std::max<long>(t.warmup_steps, setup_.ddpg.minibatch)) {
-      EarnUpdates(static_cast<long>(active.size()), &critic_loss_sum, &critic_losses, &actor_loss_sum,
-                  &actor_losses);
+      EarnUpdates(static_cast<long>(active.size()), &losses);
     }
   }
   if (*interrupted) {
@@ -909,8 +908,8 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
     }
     m.flight_time_s = envs_[i]->time_s();
     m.mean_heating_rate = m.flight_time_s > 0.0 ? heat[i] / m.flight_time_s : 0.0;
-    m.actor_loss = actor_losses > 0 ? actor_loss_sum / actor_losses : 0.0;
-    m.critic_loss = critic_losses > 0 ? critic_loss_sum / critic_losses : 0.0;
+    m.actor_loss = losses.actor_updates > 0 ? losses.actor / losses.actor_updates : 0.0;
+    m.critic_loss = losses.critic_updates > 0 ? losses.critic / losses.critic_updates : 0.0;
     m.noise_sigma = noise_[i].sigma;
     m.updates_per_s = (total_updates_ - updates_before) / round_s;
     m.env_steps_per_s = (total_steps_ - steps_before) / round_s;

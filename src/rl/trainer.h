@@ -175,8 +175,15 @@ class Trainer {
   /// One gradient update from the replay buffer.
   UpdateStats UpdateOnce();
   /// Makes the updates that `steps` new environment steps earn (inline, or by the learner).
-  void EarnUpdates(long steps, double* critic_loss_sum, long* critic_losses, double* actor_loss_sum,
-                   long* actor_losses);
+  /// Sums of the losses of a round's updates (the actor's over the updates that moved it).
+  struct LossTotals {
+    double critic = 0.0, actor = 0.0;
+    long critic_updates = 0, actor_updates = 0;
+    void Add(const UpdateStats& stats);
+    /// Adds `other` and clears it.
+    void Take(LossTotals& other);
+  };
+  void EarnUpdates(long steps, LossTotals* losses);
   void StartLearner();
   void StopLearner();
   void LearnerLoop();
@@ -190,8 +197,7 @@ class Trainer {
     std::condition_variable wake;
     bool stop = false;
     std::exception_ptr error;
-    double critic_loss_sum = 0.0, actor_loss_sum = 0.0;
-    long critic_losses = 0, actor_losses = 0;
+    LossTotals losses;  ///< of the updates since the stepping thread last took them
     std::mutex agent_mutex;    ///< held by an update; by the stepping thread to read the agent
     std::mutex replay_mutex;   ///< Add and Sample
     std::mutex acting_mutex;   ///< the acting copy of the actor
