@@ -111,7 +111,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   Policy policy = Policy::Load(request.policy_path, "--policy");
   Policy::SetThreads(1);
   const nlohmann::json solution = ReadSolutionJson(request.baseline_path, "--baseline");
-  const ControlSchedule schedule = ReadSolutionSchedule(request.baseline_path, "--baseline");
+  const ControlSchedule schedule = SolutionSchedule(solution, request.baseline_path, "--baseline");
   const double baseline_h0 = solution["initial_altitude_km"].get<double>();
   Require(std::fabs(baseline_h0 - config.environment.initial_altitude_km) <= 1e-9,
           "--baseline " + request.baseline_path + " initial_altitude_km", baseline_h0,

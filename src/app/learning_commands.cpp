@@ -150,7 +150,7 @@ int RunTrain(const TrainFlags& f) {
             "must equal environment.initial_altitude_km (" + Fixed(config.environment.initial_altitude_km, 3) +
                 "): a demonstration is flown from the environment's start");
     Demonstration demo;
-    demo.schedule = ReadSolutionSchedule(path, "training.demonstrations");
+    demo.schedule = SolutionSchedule(solution, path, "training.demonstrations");
     const nlohmann::json& segments = solution["segments"];
     if (segments.size() >= 2 && segments.back().value("ends", "") == "ground" &&
         segments[segments.size() - 2].value("ends", "") == "flare_altitude" && solution.contains("flare_altitude_m") &&

@@ -204,8 +204,11 @@ SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag
 }
 
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag) {
-  const nlohmann::json j = ReadSolutionJson(path, flag);
-  ControlSchedule schedule = ScheduleOf(SolutionSegments(j, flag));
+  return SolutionSchedule(ReadSolutionJson(path, flag), path, flag);
+}
+
+ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path, const std::string& flag) {
+  ControlSchedule schedule = ScheduleOf(SolutionSegments(solution, flag));
   schedule.Validate(flag + " " + path);
   return schedule;
 }

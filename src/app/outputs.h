@@ -35,6 +35,8 @@ nlohmann::json SolverPointJson(const SolverPoint& point);
 SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag);
 /// The solution's controls as a schedule (open-loop replay).
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag);
+/// The same from a solution already read (ReadSolutionJson of `path`).
+ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path, const std::string& flag);
 
 /// Writes JSON atomically, pretty-printed.
 void WriteJson(const std::string& path, const nlohmann::json& json);

@@ -316,8 +316,8 @@ double Trainer::wall_s() const {
 
 namespace {
 torch::Tensor ObservationRow(const Observation& o) {
-  std::vector<float> row(o.begin(), o.end());
-  return torch::tensor(row).reshape({1, o.size});
+  const std::vector<float> row(o.begin(), o.end());
+  return RowTensor(row, 1, o.size);
 }
 }  // namespace
 
