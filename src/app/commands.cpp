@@ -6,6 +6,8 @@
 #include <CLI/CLI.hpp>
 #include <chrono>
 #include <cmath>
+#include <cerrno>
+#include <charconv>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
@@ -135,7 +137,7 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   } else {
     law = MakeConstantLaw({config.simulation.alpha_deg / kDegPerRad, config.simulation.thrust_n});
   }
-  EnsureDirectory(flags.out_dir, "--out");
+  StagedDirectory out(flags.out_dir, label == "land" ? "land" : "simulate", "--out");
   Simulator sim(model, config.integrator);
   TrajectoryRecorder recorder(config.simulation.sample_interval_s);
   const State x0 = CircularOrbit(*model, config.simulation.initial_altitude_km);
@@ -145,14 +147,15 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   const RunResult result = Fly(sim, 0.0, x0, law, config.simulation.t_end_s, &recorder);
   nlohmann::json summary = FlightSummary(result, 0.0, config.simulation.initial_altitude_km);
   summary["config_source"] = config.source;
-  const std::string dir = flags.out_dir;
-  WriteTrajectoryCsv(dir + "/trajectory.csv", recorder.samples());
-  WriteTextAtomic(dir + "/config.toml", ToToml(config));
+  WriteTrajectoryCsv(out.File("trajectory.csv"), recorder.samples());
+  WriteTextAtomic(out.File("config.toml"), ToToml(config));
   if (flags.plot_format != "none") {
-    WriteTrajectoryPlot(dir + "/trajectory." + flags.plot_format, recorder.samples(),
+    WriteTrajectoryPlot(out.File("trajectory." + flags.plot_format), recorder.samples(),
                         label + " from " + Fixed(config.simulation.initial_altitude_km, 1) + " km");
   }
-  WriteJson(dir + "/summary.json", summary);
+  WriteJson(out.File("summary.json"), summary);
+  out.Commit();
+  const std::string& dir = flags.out_dir;
   PrintSummary(label, summary);
   std::cout << "  wrote " << dir << "/{trajectory.csv,summary.json,config.toml"
             << (flags.plot_format != "none" ? ",trajectory." + flags.plot_format : "") << "}\n";
@@ -269,13 +272,15 @@ int RunTrim(const TrimFlags& f) {
             *f.wetted_area_m2, "must be finite and > 0");
     config.vehicle.wetted_area_m2 = *f.wetted_area_m2;
   }
-  Require(std::isfinite(f.duration_s) && f.duration_s > 0.0, "--duration-s", f.duration_s,
-          "must be finite and > 0");
+  Require(std::isfinite(f.duration_s) && f.duration_s > 0.0 && f.duration_s <= 1e6, "--duration-s",
+          f.duration_s, "must be in (0, 1e6] s");
   for (double h : f.altitudes_km) {
     Require(std::isfinite(h) && h >= 0.0, "--altitude-km", h, "must be finite and >= 0");
   }
   Validate(config);
   const TrimMethod method = ParseTrimMethod(f.method, "--method");
+  std::optional<StagedDirectory> out;
+  if (!f.out_dir.empty()) out.emplace(f.out_dir, "trim", "--out");
   const auto model = BuildFlightModel(config);
   Simulator sim(model, config.integrator);
   nlohmann::json all = nlohmann::json::array();
@@ -328,12 +333,10 @@ int RunTrim(const TrimFlags& f) {
     fig.panels.push_back({"Speed at " + Fixed(h, 1) + " km", "time (s)", "speed (m/s)", "", false,
                           false, false, {{"speed", t, v}}});
   }
-  if (!f.out_dir.empty()) {
-    EnsureDirectory(f.out_dir, "--out");
-    WriteJson(f.out_dir + "/trim.json", all);
-    if (f.plot_format != "none") {
-      WriteFigure(f.out_dir + "/level_flight." + f.plot_format, fig);
-    }
+  if (out) {
+    WriteJson(out->File("trim.json"), all);
+    if (f.plot_format != "none") WriteFigure(out->File("level_flight." + f.plot_format), fig);
+    out->Commit();
     std::cout << "  wrote " << f.out_dir << "/trim.json"
               << (f.plot_format != "none" ? " and level_flight." + f.plot_format : "") << "\n";
   }
@@ -454,7 +457,7 @@ int RunOptimize(const OptimizeFlags& f) {
       }
     }
   }
-  EnsureDirectory(f.out_dir, "--out");
+  StagedDirectory out(f.out_dir, "optimize", "--out");
   spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
                problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
                ToString(o.solver), ToString(o.gradients), ToString(o.cost));
@@ -516,12 +519,13 @@ int RunOptimize(const OptimizeFlags& f) {
   j["iteration_log"] = log;
   j["config_source"] = config.source;
   j["config_toml"] = ToToml(config);
-  WriteTrajectoryCsv(f.out_dir + "/trajectory.csv", best.samples());
+  WriteTrajectoryCsv(out.File("trajectory.csv"), best.samples());
   if (f.plot_format != "none") {
-    WriteOptimumPlot(f.out_dir + "/optimum." + f.plot_format, best.samples(), guess.samples(),
+    WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(),
                      "Optimal landing (" + ToString(o.cost) + ", " + r.status + ")");
   }
-  WriteJson(f.out_dir + "/solution.json", j);
+  WriteJson(out.File("solution.json"), j);
+  out.Commit();
   std::cout << "optimize: " << r.status << " (" << r.message << ") after " << r.iterations
             << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
   std::cout << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
@@ -556,6 +560,36 @@ int RunOptimize(const OptimizeFlags& f) {
 }
 
 }  // namespace
+
+// Every flag value is checked as text before CLI11 converts it: an empty value is an error
+// (never the default), and an integer beyond 64 bits or a number beyond a double's range is
+// rejected instead of saturated.
+void CheckFlagValues(CLI::App* app) {
+  for (CLI::Option* option : app->get_options()) {
+    if (option->get_expected_min() == 0) continue;  // a flag without a value
+    const std::string type = option->get_type_name().substr(0, option->get_type_name().find(':'));
+    option->check(CLI::Validator(
+        [type](std::string& text) -> std::string {
+          if (text.empty()) return "value '' must not be empty";
+          if (type == "INT" || type == "UINT") {
+            long long value = 0;
+            const char* end = text.data() + text.size();
+            const auto [ptr, ec] = std::from_chars(text.data() + (text[0] == '+'), end, value);
+            if (ec == std::errc::result_out_of_range) return "value " + text + " must be an integer in 64 bits";
+            if (ec != std::errc() || ptr != end) return "value " + text + " must be an integer";
+          } else if (type == "FLOAT") {
+            errno = 0;
+            char* end = nullptr;
+            const double value = std::strtod(text.c_str(), &end);
+            if (end == text.c_str() || *end != '\0') return "value " + text + " must be a number";
+            if (errno == ERANGE && std::fabs(value) > 1.0) return "value " + text + " must be within a double's range";
+          }
+          return {};
+        },
+        ""));
+  }
+  for (CLI::App* sub : app->get_subcommands({})) CheckFlagValues(sub);
+}
 
 int RunCli(int argc, char** argv) {
   CLI::App app{"titanrl: learn to land on Titan. Simulate, optimize, train and evaluate.",
@@ -656,6 +690,7 @@ int RunCli(int argc, char** argv) {
       return 2;
     }
   }
+  CheckFlagValues(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -125,6 +125,10 @@ int RunTrain(const TrainFlags& f) {
   if (lock_fd < 0 || ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
     throw InputError(FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
   }
+  // checkpoint and plot temporaries of a run that was killed
+  if (const int stale = RemoveStaleTemporaries(run_dir); stale > 0) {
+    spdlog::info("removed {} temporary file(s) that a killed run left in {}", stale, run_dir);
+  }
   if (!f.resume) {  // a run that never reached a checkpoint leaves nothing to keep
     for (const char* file : {"/metrics.csv", "/evaluations.csv"}) {
       std::error_code ec;
@@ -313,7 +317,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   if (!f.method.empty()) config.integrator.method = ParseIntegratorMethod(f.method, "--method");
   Validate(config);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
-  RequireReplaceableReport(f.out_dir, "--out");
+  StagedDirectory::RequireReplaceable(f.out_dir, "evaluate", "--out");
 
   EvaluationRequest request;
   request.config = config;

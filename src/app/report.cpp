@@ -315,28 +315,13 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   return j;
 }
 
-void RequireReplaceableReport(const std::string& dir, const std::string& field) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  if (!fs::exists(fs::symlink_status(dir, ec))) return;
-  if (!fs::is_directory(dir, ec)) {
-    throw InputError(FieldMessage(field, dir, "exists and is not a directory: a report never replaces a file"));
-  }
-  if (fs::is_empty(dir, ec) || fs::exists(dir + "/" + kEvaluationMarker, ec)) return;
-  throw InputError(FieldMessage(field, dir,
-                                "holds files that no titanrl evaluate wrote (no " + std::string(kEvaluationMarker) +
-                                "): a report replaces only an earlier report; choose another directory"));
-}
-
 nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationResult& r) {
   namespace fs = std::filesystem;
   const std::string final_dir = c.out_dir;
-  RequireReplaceableReport(final_dir, "--out");
-  const std::string stage = final_dir + ".partial-" + std::to_string(::getpid());
-  std::error_code ec;
-  fs::remove_all(stage, ec);
+  StagedDirectory out(final_dir, "evaluate", "--out");
+  const std::string& stage = out.path();
   fs::create_directories(stage + "/plots");
-  try {
+  {
     nlohmann::json summary = EvaluationSummary(c, r);
     const nlohmann::json& agg = summary["aggregates"];
     std::vector<std::pair<std::string, std::string>> plots;  // file, caption
@@ -531,16 +516,8 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
                            f.trajectory);
       }
     }
-    WriteTextAtomic(stage + "/" + kEvaluationMarker, "titanrl evaluate\n");
-    // swap the complete report into place
-    const std::string old = final_dir + ".old-" + std::to_string(::getpid());
-    if (fs::exists(final_dir)) fs::rename(final_dir, old);
-    fs::rename(stage, final_dir);
-    fs::remove_all(old, ec);
+    out.Commit();
     return summary;
-  } catch (...) {
-    fs::remove_all(stage, ec);
-    throw;
   }
 }
 

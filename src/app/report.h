@@ -33,10 +33,4 @@ nlohmann::json EvaluationSummary(const ReportContext& context, const EvaluationR
 /// Writes the whole report; returns the summary.
 nlohmann::json WriteEvaluationReport(const ReportContext& context, const EvaluationResult& result);
 
-/// The file every evaluation report holds: a directory with it may be replaced by a new report.
-inline constexpr const char* kEvaluationMarker = ".titanrl-evaluate";
-/// Throws InputError unless `dir` is absent, an empty directory, or a report of `evaluate`
-/// (never a file, a training run or a directory holding a policy).
-void RequireReplaceableReport(const std::string& dir, const std::string& field);
-
 }  // namespace titanrl

@@ -1085,7 +1085,8 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   };
   std::vector<double> x = x0;
   if (o.solver == NlpSolver::kIpopt) {
-    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = IpoptApplicationFactory();
+    // no console journal: IPOPT would print option documentation on stdout for a rejected option
+    Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(/*create_console_out=*/false);
     app->Options()->SetIntegerValue("print_level", 0);
     app->Options()->SetStringValue("sb", "yes");
     app->Options()->SetStringValue("hessian_approximation", "limited-memory");

@@ -133,7 +133,9 @@ def forward(self, observation: Tensor) -> Tensor:
 def metadata(self) -> str:
     return self.metadata_json
 )JIT");
-  ReplaceAtomically(path, [&](const std::string& tmp) { m.save(tmp); });
+  // libtorch's archive writer throws from its destructor when its stream fails: it writes to a
+  // stream that never fails, whose error is reported afterwards
+  ReplaceAtomically(path, [&](const std::string& tmp) { WriteGuarded(tmp, [&](std::ostream& out) { m.save(out); }); });
 }
 
 }  // namespace titanrl

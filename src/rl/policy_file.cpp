@@ -140,23 +140,41 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
   return p;
 }
 
+namespace {
+
+// The policy's forward() on `in` as a float32 tensor; an error inside it (a TorchScript
+// exception, a value that is not a tensor) becomes one line naming the file and the input.
+torch::Tensor Forward(torch::jit::Module& module, const torch::Tensor& in, const std::string& path,
+                      const std::function<std::string()>& where) {
+  try {
+    return module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
+  } catch (const std::exception& e) {
+    throw InputError(path + ": forward() failed" + where() + " (" + FirstLine(e.what()) + ")");
+  }
+}
+
+}  // namespace
+
 std::vector<double> Policy::Act(const Observation& o) {
   torch::NoGradGuard no_grad;
   RequireWidth(o);
   float obs[kMaxObservations];
   for (int j = 0; j < o.size; ++j) obs[j] = static_cast<float>(o[j]);
+  const auto where = [&o] {
+    std::ostringstream text;
+    text << " at observation [";
+    for (int j = 0; j < o.size; ++j) text << (j ? ", " : "") << o[j];
+    text << "]";
+    return text.str();
+  };
   const torch::Tensor in = torch::from_blob(obs, {1, o.size}, torch::kFloat32);
-  const torch::Tensor out = module_->module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
+  const torch::Tensor out = Forward(module_->module, in, path, where);
   const std::size_t n = action_names.size();
   if (out.numel() != static_cast<std::int64_t>(n)) {
     throw InputError(path + ": forward() returned " + std::to_string(out.numel()) + " values, expected " +
                      std::to_string(n));
   }
-  std::ostringstream where;
-  where << " at observation [";
-  for (int j = 0; j < o.size; ++j) where << (j ? ", " : "") << o[j];
-  where << "]";
-  CheckBounds(*this, out.data_ptr<float>(), 1, where.str());
+  CheckBounds(*this, out.data_ptr<float>(), 1, where());
   return std::vector<double>(out.data_ptr<float>(), out.data_ptr<float>() + n);
 }
 
@@ -170,7 +188,9 @@ void Policy::ActBatch(const std::vector<Observation>& observations, std::vector<
     for (int j = 0; j < width; ++j) flat[width * k + j] = static_cast<float>(observations[k][j]);
   }
   const torch::Tensor in = torch::from_blob(flat.data(), {rows, width}, torch::kFloat32);
-  const torch::Tensor a = module_->module.forward({in}).toTensor().to(torch::kFloat32).contiguous();
+  const torch::Tensor a = Forward(module_->module, in, path, [rows] {
+    return " on a batch of " + std::to_string(rows) + " observations";
+  });
   const std::int64_t n = static_cast<std::int64_t>(action_names.size());
   if (a.dim() != 2 || a.size(0) != rows || a.size(1) != n) {
     throw InputError(path + ": forward() on a batch of " + std::to_string(rows) +

@@ -19,6 +19,36 @@ namespace titanrl {
 
 namespace {
 
+// A CSV cell of a run's history: the whole cell must be the number; the error names the file,
+// the row and the column
+long CsvInteger(const std::string& cell, const std::string& field) {
+  std::size_t used = 0;
+  long value = 0;
+  try {
+    value = std::stol(cell, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  Require(used == cell.size() && !cell.empty(), field, "\"" + cell + "\"", "must be an integer");
+  return value;
+}
+
+double CsvNumber(const std::string& cell, const std::string& field) {
+  std::size_t used = 0;
+  double value = 0.0;
+  try {
+    value = std::stod(cell, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  Require(used == cell.size() && !cell.empty(), field, "\"" + cell + "\"", "must be a number");
+  return value;
+}
+
+}  // namespace
+
+namespace {
+
 constexpr std::int64_t kCheckpointFormat = 1;
 
 // Keys that may change between a run and its resumption: they decide when to stop, how often
@@ -487,7 +517,11 @@ void Trainer::SaveCheckpoint() {
   a.write("best.return", torch::tensor({best_return_}, torch::kFloat64));
   a.write("best.episode", torch::tensor({best_episode_, evaluated_updates_}, torch::kLong));
 
-  ReplaceAtomically(checkpoint_path(), [&](const std::string& tmp) { a.save_to(tmp); });
+  // a stream that never fails towards libtorch's writer (which throws from its destructor when
+  // its stream fails); a failed write is reported once the archive is complete
+  ReplaceAtomically(checkpoint_path(), [&](const std::string& tmp) {
+    WriteGuarded(tmp, [&](std::ostream& out) { a.save_to(out); });
+  });
   ExportPolicy(policy_path());
   WriteTrainingCurve();
 }
@@ -600,13 +634,15 @@ void Trainer::Resume() {
       std::string cell;
       std::vector<std::string> cells;
       while (std::getline(row, cell, ',')) cells.push_back(cell);
-      m.episode = std::stol(cells.at(0));
-      m.steps = std::stol(cells.at(1));
-      m.total_steps = std::stol(cells.at(2));
-      m.total_updates = std::stol(cells.at(3));
-      m.reward = std::stod(cells.at(4));
-      m.average_reward = std::stod(cells.at(5));
-      m.q0 = std::stod(cells.at(6));
+      const std::string where = path + " history.metrics_csv row " + std::to_string(history_.size() + 1);
+      Require(cells.size() >= 8, where, line, "must have at least 8 columns");
+      m.episode = CsvInteger(cells[0], where + " episode");
+      m.steps = CsvInteger(cells[1], where + " steps");
+      m.total_steps = CsvInteger(cells[2], where + " total_steps");
+      m.total_updates = CsvInteger(cells[3], where + " total_updates");
+      m.reward = CsvNumber(cells[4], where + " reward");
+      m.average_reward = CsvNumber(cells[5], where + " average_reward");
+      m.q0 = CsvNumber(cells[6], where + " q0");
       m.outcome = cells.at(7);
       history_.push_back(m);
     }
@@ -626,8 +662,11 @@ void Trainer::Resume() {
       std::ifstream in_eval(evaluations);
       std::string kept, row;
       if (std::getline(in_eval, row)) kept = row + "\n";
-      while (std::getline(in_eval, row)) {
-        if (!row.empty() && std::stol(row.substr(0, row.find(','))) <= episodes_) kept += row + "\n";
+      for (int number = 2; std::getline(in_eval, row); ++number) {
+        if (row.empty()) continue;
+        const long episode = CsvInteger(row.substr(0, row.find(',')),
+                                        evaluations + " row " + std::to_string(number) + " episode");
+        if (episode <= episodes_) kept += row + "\n";
       }
       WriteTextAtomic(evaluations, kept);
     }

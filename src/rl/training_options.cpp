@@ -75,13 +75,17 @@ void Validate(const NoiseOptions& o) {
 }
 
 void Validate(const TrainingOptions& o) {
-  Require(o.max_episodes >= 1, "training.max_episodes", o.max_episodes, "must be >= 1");
+  Require(o.max_episodes >= 1 && o.max_episodes <= 1000000000, "training.max_episodes", o.max_episodes,
+          "must be in [1, 1e9]");
   Require(std::isfinite(o.stop_average_reward), "training.stop_average_reward",
           o.stop_average_reward, "must be finite");
   Require(o.average_window >= 1, "training.average_window", o.average_window, "must be >= 1");
-  NonNegative(o.wall_budget_s, "training.wall_budget_s");
-  Require(o.checkpoint_every >= 1, "training.checkpoint_every", o.checkpoint_every, "must be >= 1");
-  Require(o.warmup_steps >= 0, "training.warmup_steps", o.warmup_steps, "must be >= 0");
+  Require(std::isfinite(o.wall_budget_s) && o.wall_budget_s >= 0.0 && o.wall_budget_s <= 3.2e7,
+          "training.wall_budget_s", o.wall_budget_s, "must be in [0, 3.2e7] s (a year; 0: none)");
+  Require(o.checkpoint_every >= 1 && o.checkpoint_every <= 1000000000, "training.checkpoint_every",
+          o.checkpoint_every, "must be in [1, 1e9]");
+  Require(o.warmup_steps >= 0 && o.warmup_steps <= 1000000000, "training.warmup_steps", o.warmup_steps,
+          "must be in [0, 1e9]");
   Require(std::isfinite(o.updates_per_step) && o.updates_per_step >= 0.0 && o.updates_per_step <= 64.0,
           "training.updates_per_step", o.updates_per_step, "must be in [0, 64]");
   Require(o.num_envs >= 1 && o.num_envs <= 4096, "training.num_envs", o.num_envs,

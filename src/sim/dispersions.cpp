@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "sim/atmosphere.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -9,6 +10,16 @@ namespace titanrl {
 void Validate(const DispersionOptions& v, const std::string& section) {
   const std::string p = section + ".";
   Require(!v.atmosphere_tables.empty(), p + "atmosphere_tables", "[]", "must name at least one table");
+  Require(v.atmosphere_tables.size() <= 64, p + "atmosphere_tables", v.atmosphere_tables.size(),
+          "must name at most 64 tables");
+  for (std::size_t k = 0; k < v.atmosphere_tables.size(); ++k) {
+    // every table loads now, not at the first case that draws it
+    try {
+      LoadAtmosphereTable(v.atmosphere_tables[k]);
+    } catch (const InputError& e) {
+      throw InputError(p + "atmosphere_tables[" + std::to_string(k) + "]: " + e.what());
+    }
+  }
   Require(std::isfinite(v.density_scale_min) && v.density_scale_min > 0.0, p + "density_scale_min",
           v.density_scale_min, "must be finite and > 0");
   Require(std::isfinite(v.density_scale_max) && v.density_scale_max >= v.density_scale_min,

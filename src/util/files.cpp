@@ -1,6 +1,13 @@
 #include "util/files.h"
 
+#include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <regex>
+#include <streambuf>
 
 #include <atomic>
 #include <cstdio>
@@ -17,14 +24,166 @@ std::string TemporarySibling(const std::string& path) {
   return path + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
 }
 
-void WriteFileAtomic(const std::string& path, const std::function<void(std::ostream&)>& writer) {
-  ReplaceAtomically(path, [&](const std::string& tmp) {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error("cannot open " + tmp + " for writing");
+namespace {
+
+// A buffered stream over a file descriptor that accepts every byte: the first failed write is
+// remembered (with its errno) and later bytes are dropped, so a writer never sees the failure.
+class GuardedFileBuf : public std::streambuf {
+ public:
+  explicit GuardedFileBuf(int fd) : fd_(fd) { setp(buffer_, buffer_ + sizeof(buffer_)); }
+  int error() const { return error_; }
+  void Flush() { Drain(pbase(), pptr() - pbase()); setp(buffer_, buffer_ + sizeof(buffer_)); }
+
+ protected:
+  int_type overflow(int_type ch) override {
+    Flush();
+    if (!traits_type::eq_int_type(ch, traits_type::eof())) {
+      *pptr() = traits_type::to_char_type(ch);
+      pbump(1);
+    }
+    return traits_type::not_eof(ch);
+  }
+  std::streamsize xsputn(const char* s, std::streamsize n) override {
+    if (n >= static_cast<std::streamsize>(sizeof(buffer_))) {
+      Flush();
+      Drain(s, n);
+      return n;
+    }
+    return std::streambuf::xsputn(s, n);
+  }
+  int sync() override {
+    Flush();
+    return 0;
+  }
+
+ private:
+  void Drain(const char* data, std::streamsize n) {
+    while (n > 0 && error_ == 0) {
+      const ssize_t done = ::write(fd_, data, static_cast<std::size_t>(n));
+      if (done < 0 && errno == EINTR) continue;
+      if (done <= 0) {
+        error_ = done < 0 ? errno : EIO;
+        return;
+      }
+      data += done;
+      n -= done;
+    }
+  }
+  int fd_;
+  int error_ = 0;
+  char buffer_[1 << 16];
+};
+
+bool ProcessRuns(long pid) { return pid == ::getpid() || ::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH; }
+
+}  // namespace
+
+void WriteGuarded(const std::string& path, const std::function<void(std::ostream&)>& writer) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error("cannot open " + path + " for writing: " + std::strerror(errno));
+  GuardedFileBuf buf(fd);
+  std::ostream out(&buf);
+  try {
     writer(out);
-    out.flush();
-    if (!out) throw std::runtime_error("write to " + tmp + " failed");
-  });
+  } catch (...) {
+    ::close(fd);
+    throw;
+  }
+  buf.Flush();
+  int error = buf.error();
+  if (::close(fd) != 0 && error == 0) error = errno;
+  if (error != 0) throw std::runtime_error("writing " + path + " failed: " + std::strerror(error));
+}
+
+void WriteFileAtomic(const std::string& path, const std::function<void(std::ostream&)>& writer) {
+  ReplaceAtomically(path, [&](const std::string& tmp) { WriteGuarded(tmp, writer); });
+}
+
+int RemoveStaleTemporaries(const std::string& dir, const std::string& prefix) {
+  namespace fs = std::filesystem;
+  static const std::regex kTemporary(R"(^(.*)\.(?:tmp|partial|old)-([0-9]+)(?:-[0-9]+)?$)");
+  static const std::regex kPlot(R"(^\.titanrl-plot-([0-9]+)-[0-9]+\..*$)");
+  int removed = 0;
+  std::error_code ec;
+  for (fs::directory_iterator it(dir.empty() ? "." : dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    std::smatch m;
+    long pid = 0;
+    if (std::regex_match(name, m, kTemporary) && m[1].str().rfind(prefix, 0) == 0) {
+      pid = std::stol(m[2].str());
+    } else if (prefix.empty() && std::regex_match(name, m, kPlot)) {
+      pid = std::stol(m[1].str());
+    } else {
+      continue;
+    }
+    if (ProcessRuns(pid)) continue;
+    std::error_code rm;
+    fs::remove_all(it->path(), rm);
+    if (!rm) ++removed;
+  }
+  return removed;
+}
+
+void StagedDirectory::RequireReplaceable(const std::string& target, const std::string& command,
+                                         const std::string& flag) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!fs::exists(fs::symlink_status(target, ec))) return;
+  if (fs::is_symlink(fs::symlink_status(target, ec)) || !fs::is_directory(target, ec)) {
+    throw InputError(FieldMessage(flag, target, "exists and is not a directory: an output directory never replaces a file"));
+  }
+  for (const char* precious : {"policy.pt", "best_policy.pt", "checkpoint.pt", ".titanrl-train.lock"}) {
+    if (fs::exists(fs::path(target) / precious, ec)) {
+      throw InputError(FieldMessage(flag, target, std::string("holds ") + precious +
+                                                      " (a policy or a training run): it is never replaced; choose another directory"));
+    }
+  }
+  if (fs::is_empty(target, ec) || fs::exists(fs::path(target) / Marker(command), ec)) return;
+  throw InputError(FieldMessage(flag, target, "holds files that no titanrl " + command + " wrote (no " +
+                                                  Marker(command) + "): choose another directory"));
+}
+
+StagedDirectory::StagedDirectory(std::string target, std::string command, std::string flag)
+    : target_(std::move(target)), command_(std::move(command)) {
+  namespace fs = std::filesystem;
+  while (target_.size() > 1 && target_.back() == '/') target_.pop_back();
+  Require(!target_.empty() && target_ != "." && target_ != "/" && fs::path(target_).filename() != "..",
+          flag, target_, "must name a directory to create or replace (not . , .. or /)");
+  RequireReplaceable(target_, command_, flag);
+  const fs::path parent = fs::path(target_).has_parent_path() ? fs::path(target_).parent_path() : fs::path(".");
+  EnsureDirectory(parent.string(), flag);
+  RemoveStaleTemporaries(parent.string(), fs::path(target_).filename().string());
+  stage_ = target_ + ".partial-" + std::to_string(::getpid());
+  std::error_code ec;
+  fs::remove_all(stage_, ec);
+  fs::create_directory(stage_, ec);
+  if (ec) throw InputError(FieldMessage(flag, target_, "cannot create its staging directory " + stage_ + " (" + ec.message() + ")"));
+}
+
+StagedDirectory::~StagedDirectory() {
+  if (committed_) return;
+  std::error_code ec;
+  std::filesystem::remove_all(stage_, ec);
+}
+
+void StagedDirectory::Commit() {
+  namespace fs = std::filesystem;
+  WriteTextAtomic(File(Marker(command_)), "titanrl " + command_ + "\n");
+  const std::string old = target_ + ".old-" + std::to_string(::getpid());
+  std::error_code ec;
+  fs::remove_all(old, ec);
+  if (fs::exists(fs::symlink_status(target_, ec))) {
+    fs::rename(target_, old, ec);
+    if (ec) throw std::runtime_error("cannot move " + target_ + " aside: " + ec.message());
+  }
+  fs::rename(stage_, target_, ec);
+  if (ec) {
+    std::error_code back;
+    if (fs::exists(old, back)) fs::rename(old, target_, back);
+    throw std::runtime_error("cannot move " + stage_ + " to " + target_ + ": " + ec.message());
+  }
+  committed_ = true;
+  fs::remove_all(old, ec);
 }
 
 void ReplaceAtomically(const std::string& path, const std::function<void(const std::string&)>& write) {

@@ -28,4 +28,45 @@ void EnsureDirectory(const std::string& dir, const std::string& what);
 /// A unique temporary sibling path for `path` ("path.tmp-<pid>-<counter>").
 std::string TemporarySibling(const std::string& path);
 
+/// Writes through `writer` into a fresh file at `path` with a stream that never fails towards
+/// the writer: a failed write (a full disk, a file-size limit) is remembered and reported by a
+/// runtime_error after `writer` returns. For writers that must not see a failing stream, such
+/// as libtorch's archive writer, which throws from its destructor when it does.
+void WriteGuarded(const std::string& path, const std::function<void(std::ostream&)>& writer);
+
+/// Removes the temporaries ("NAME.tmp-<pid>-<n>", "NAME.partial-<pid>", "NAME.old-<pid>",
+/// ".titanrl-plot-<pid>-<n>.*") whose NAME starts with `prefix` and that a process which no longer
+/// runs left in `dir`. Returns how many it removed.
+int RemoveStaleTemporaries(const std::string& dir, const std::string& prefix = "");
+
+/// An output directory built complete in a staging directory beside its target and swapped in
+/// by Commit(). The target may be missing, an empty directory, or a directory that `command`
+/// wrote before (it holds the marker file ".titanrl-<command>"); anything else is refused with
+/// an InputError naming `flag`, and a directory holding a policy or a checkpoint is never
+/// replaced. Without Commit() the staging directory is removed and the target is untouched.
+class StagedDirectory {
+ public:
+  StagedDirectory(std::string target, std::string command, std::string flag);
+  ~StagedDirectory();
+  StagedDirectory(const StagedDirectory&) = delete;
+  StagedDirectory& operator=(const StagedDirectory&) = delete;
+
+  /// The staging directory that the command fills.
+  const std::string& path() const { return stage_; }
+  /// `name` inside the staging directory.
+  std::string File(const std::string& name) const { return stage_ + "/" + name; }
+  /// Writes the marker and swaps the staging directory in place of the target.
+  void Commit();
+
+  /// The marker file's name for `command`.
+  static std::string Marker(const std::string& command) { return ".titanrl-" + command; }
+  /// Throws unless `target` may be replaced by `command`'s output (the rule above).
+  static void RequireReplaceable(const std::string& target, const std::string& command,
+                                 const std::string& flag);
+
+ private:
+  std::string target_, command_, stage_;
+  bool committed_ = false;
+};
+
 }  // namespace titanrl

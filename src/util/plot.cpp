@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <sstream>
 #include <stdexcept>
 
@@ -94,6 +95,26 @@ void ValidatePlotPath(const std::string& path, const std::string& field) {
 
 bool GnuplotAvailable() { return !FindGnuplot().empty(); }
 
+namespace {
+
+// gnuplot reports a failed write (a full disk) only on its standard error and may exit 0: an
+// image is complete when it ends as its format ends (PNG's IEND chunk, SVG's closing tag).
+bool CompleteImage(const std::string& path, const std::string& ext) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (ec || size < 12) return false;
+  std::ifstream in(path, std::ios::binary);
+  const std::streamoff tail = std::min<std::streamoff>(static_cast<std::streamoff>(size), 64);
+  in.seekg(-tail, std::ios::end);
+  std::string end(static_cast<std::size_t>(tail), '\0');
+  in.read(end.data(), tail);
+  if (!in) return false;
+  if (ext == ".png") return end.compare(end.size() - 12, 8, std::string("\0\0\0\0IEND", 8)) == 0;
+  return end.find("</svg>") != std::string::npos;
+}
+
+}  // namespace
+
 void WriteFigure(const std::string& path, const Figure& fig) {
   const std::string ext = Extension(path);
   std::ostringstream gp;
@@ -167,17 +188,19 @@ void WriteFigure(const std::string& path, const Figure& fig) {
     WriteTextAtomic(script, gp.str());
     rc = RunGnuplot(gnuplot, dir, stem + ".gp", stem + ".log");
     if (rc != 0) log = ReadTextFile(log_path, "gnuplot log");
+    for (char& c : log) c = c == '\n' ? ' ' : c;
   } catch (...) {
   }
   std::filesystem::remove(script, ec);
   std::filesystem::remove(log_path, ec);
   // gnuplot reports a failed write (a full disk) only on its standard error: a figure is
   // accepted when gnuplot succeeded silently and the file is not empty
-  std::error_code size_ec;
-  const bool written = std::filesystem::exists(tmp) && std::filesystem::file_size(tmp, size_ec) > 0 && !size_ec;
+  const bool written = CompleteImage(tmp, ext);
   if (rc != 0 || !written) {
     std::filesystem::remove(tmp, ec);
-    throw std::runtime_error("gnuplot failed writing " + path + ": " + log.substr(0, 400));
+    const std::string why = rc == 0 ? "the image it wrote is incomplete (a full disk?)"
+                                    : "exit status " + std::to_string(rc) + (log.empty() ? "" : ": " + log.substr(0, 400));
+    throw std::runtime_error("gnuplot failed writing " + path + ": " + why);
   }
   std::filesystem::rename(tmp, path, ec);
   if (ec) throw std::runtime_error("cannot rename " + tmp + " to " + path + ": " + ec.message());
