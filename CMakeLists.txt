@@ -27,7 +27,9 @@ function(titanrl_library name)
 endfunction()
 
 # util: errors and files, depends on nothing
-titanrl_library(titanrl_util src/util/files.cpp src/util/plot.cpp)
+find_package(ZLIB REQUIRED)
+titanrl_library(titanrl_util src/util/files.cpp src/util/plot.cpp src/util/zip_archive.cpp)
+target_link_libraries(titanrl_util PRIVATE ZLIB::ZLIB)
 
 # sim: atmosphere, flight model, integrator
 titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp
@@ -71,6 +73,7 @@ if(TITANRL_BUILD_TESTS)
     target_compile_definitions(${name} PRIVATE
       TITANRL_SOURCE_DIR="${PROJECT_SOURCE_DIR}" TITANRL_BINARY="$<TARGET_FILE:titanrl>")
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+    add_dependencies(${name} titanrl)
   endfunction()
   titanrl_test(atmosphere_test tests/sim/atmosphere_test.cpp titanrl_sim)
   titanrl_test(flight_model_test tests/sim/flight_model_test.cpp titanrl_sim)
@@ -79,7 +82,6 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
   titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
   titanrl_test(optimize_cli_test tests/app/optimize_cli_test.cpp titanrl_app)
-  add_dependencies(optimize_cli_test titanrl)
   titanrl_test(lander_env_test tests/rl/lander_env_test.cpp titanrl_rl)
   titanrl_test(networks_test tests/rl/networks_test.cpp titanrl_rl_torch)
   titanrl_test(ddpg_test tests/rl/ddpg_test.cpp titanrl_rl_torch)
@@ -87,7 +89,14 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
   titanrl_test(train_cli_test tests/app/train_cli_test.cpp titanrl_app)
   titanrl_test(evaluate_cli_test tests/app/evaluate_cli_test.cpp titanrl_app)
-  add_dependencies(cli_test titanrl)
+  # the hostile-input campaign against the built binary (tests/fuzz/fuzz_cli.py: about 600
+  # inputs, under three minutes on two cores); Debian's interpreter, as tools/setup installs it
+  find_program(TITANRL_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(TITANRL_PYTHON3)
+    add_test(NAME fuzz_cli COMMAND ${TITANRL_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_cli.py
+             --binary $<TARGET_FILE:titanrl> --source ${PROJECT_SOURCE_DIR})
+    set_tests_properties(fuzz_cli PROPERTIES TIMEOUT 900)
+  endif()
 endif()
 
 if(TITANRL_BUILD_BENCHMARKS)

@@ -55,8 +55,8 @@ void ApplyFlags(const FlightFlags& f, Config& c) {
           "--altitude-km", c.simulation.initial_altitude_km, "must be finite and >= 0");
   Require(std::isfinite(c.simulation.alpha_deg) && std::fabs(c.simulation.alpha_deg) <= 90.0,
           "--alpha-deg", c.simulation.alpha_deg, "must be in [-90, 90] deg");
-  Require(std::isfinite(c.simulation.thrust_n) && c.simulation.thrust_n >= 0.0, "--thrust-n",
-          c.simulation.thrust_n, "must be finite and >= 0");
+  Require(std::isfinite(c.simulation.thrust_n) && c.simulation.thrust_n >= 0.0 && c.simulation.thrust_n <= 1e6,
+          "--thrust-n", c.simulation.thrust_n, "must be in [0, 1e6] N");
   Require(std::isfinite(c.simulation.t_end_s) && c.simulation.t_end_s > 0.0, "--t-end-s",
           c.simulation.t_end_s, "must be finite and > 0");
   Validate(c);
@@ -160,6 +160,10 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   std::cout << "  wrote " << dir << "/{trajectory.csv,summary.json,config.toml"
             << (flags.plot_format != "none" ? ",trajectory." + flags.plot_format : "") << "}\n";
   const bool failed = result.status != SimStatus::kTouchdown && result.status != SimStatus::kTimeLimit;
+  if (failed) {
+    std::cerr << "titanrl: failure: the " << label << " flight ended in " << ToString(result.status) << " at t = "
+              << Fixed(result.t_s, 3) << " s (its outputs are written)\n";
+  }
   return failed ? 1 : 0;
 }
 
@@ -182,6 +186,8 @@ int RunAtmosphere(const AtmosphereFlags& f) {
           "must leave at most 1e6 grid rows up to --max-altitude-km");
   for (double h : f.altitudes_km) Require(std::isfinite(h), "--altitude-km", h, "must be finite");
   if (!f.plot.empty()) ValidatePlotPath(f.plot, "--plot");
+  if (!f.plot.empty()) RequireParentDirectory(f.plot, "--plot");
+  if (!f.csv.empty()) RequireParentDirectory(f.csv, "--csv");
   std::vector<std::string> names =
       f.table == "all" ? BuiltinAtmosphereTables() : std::vector<std::string>{f.table};
   std::vector<Atmosphere> atmospheres;
@@ -268,8 +274,8 @@ struct TrimFlags {
 int RunTrim(const TrimFlags& f) {
   Config config = LoadConfigOrDefaults(f.config_path);
   if (f.wetted_area_m2) {
-    Require(std::isfinite(*f.wetted_area_m2) && *f.wetted_area_m2 > 0.0, "--wetted-area-m2",
-            *f.wetted_area_m2, "must be finite and > 0");
+    Require(std::isfinite(*f.wetted_area_m2) && *f.wetted_area_m2 > 0.0 && *f.wetted_area_m2 <= 1e4,
+            "--wetted-area-m2", *f.wetted_area_m2, "must be in (0, 1e4] m^2");
     config.vehicle.wetted_area_m2 = *f.wetted_area_m2;
   }
   Require(std::isfinite(f.duration_s) && f.duration_s > 0.0 && f.duration_s <= 1e6, "--duration-s",

@@ -383,12 +383,12 @@ void ReadModel(Section& root, Config& c) {
 }  // namespace
 
 void Validate(const SimulationOptions& s) {
-  Require(std::isfinite(s.initial_altitude_km) && s.initial_altitude_km >= 0.0,
-          "simulation.initial_altitude_km", s.initial_altitude_km, "must be finite and >= 0");
+  Require(std::isfinite(s.initial_altitude_km) && s.initial_altitude_km >= 0.0 && s.initial_altitude_km <= 1e5,
+          "simulation.initial_altitude_km", s.initial_altitude_km, "must be in [0, 1e5] km");
   Require(std::isfinite(s.alpha_deg) && s.alpha_deg >= -90.0 && s.alpha_deg <= 90.0,
           "simulation.alpha_deg", s.alpha_deg, "must be in [-90, 90] deg");
-  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0, "simulation.thrust_n", s.thrust_n,
-          "must be finite and >= 0");
+  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0 && s.thrust_n <= 1e6, "simulation.thrust_n",
+          s.thrust_n, "must be in [0, 1e6] N");
   Require(std::isfinite(s.t_end_s) && s.t_end_s > 0.0, "simulation.t_end_s", s.t_end_s,
           "must be finite and > 0");
   Require(std::isfinite(s.sample_interval_s) && s.sample_interval_s >= 0.0,

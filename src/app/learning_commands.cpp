@@ -9,6 +9,7 @@
 #include <chrono>
 #include <csignal>
 #include <filesystem>
+#include <optional>
 #include <iomanip>
 #include <iostream>
 #include <limits>
@@ -397,6 +398,8 @@ int RunConstantGrid(const ConstantGridFlags& f) {
           "--alpha-step-deg", f.alpha_step_deg, "must leave at most 10000 grid points over the alpha range");
   Require((config.environment.thrust_max_n - config.environment.thrust_min_n) / f.thrust_step_n <= kMaxGridPoints,
           "--thrust-step-n", f.thrust_step_n, "must leave at most 10000 grid points over the thrust range");
+  std::optional<StagedDirectory> out;
+  if (!f.out_dir.empty()) out.emplace(f.out_dir, "constant-grid", "--out");
   LanderEnvOptions options = config.environment;
   options.initial_altitude_spread_km = 0.0;
   options.along_track_speed_spread = 0.0;
@@ -455,9 +458,9 @@ int RunConstantGrid(const ConstantGridFlags& f) {
             << Fixed(best["flight_time_s"].get<double>(), 1) << " s, mean heating rate "
             << std::setprecision(6) << best["mean_heating_rate"].get<double>() << "\n";
   if (!f.out_dir.empty()) {
-    EnsureDirectory(f.out_dir, "--out");
-    WriteTextAtomic(f.out_dir + "/grid.csv", csv.str());
-    WriteJson(f.out_dir + "/best.json", best);
+    WriteTextAtomic(out->File("grid.csv"), csv.str());
+    WriteJson(out->File("best.json"), best);
+    out->Commit();
     std::cout << "  wrote " << f.out_dir << "/{grid.csv,best.json}\n";
   }
   return 0;

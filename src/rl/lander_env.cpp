@@ -88,7 +88,7 @@ void Validate(const LanderEnvOptions& o) {
           "must be 0 or >= shrink_below_km");
   Require(std::isfinite(o.max_interval_s) && o.max_interval_s >= o.interval_s && o.max_interval_s <= 3600.0,
           p + "max_interval_s", o.max_interval_s, "must be in [interval_s, 3600] s");
-  Require(o.max_steps > 0, p + "max_steps", o.max_steps, "must be > 0");
+  Require(o.max_steps > 0 && o.max_steps <= 10000000, p + "max_steps", o.max_steps, "must be in [1, 1e7]");
   Require(std::isfinite(o.max_altitude_km) && o.max_altitude_km > o.initial_altitude_km + o.initial_altitude_spread_km,
           p + "max_altitude_km", o.max_altitude_km, "must be above the highest start");
   nonneg(o.heat_weight, "heat_weight");

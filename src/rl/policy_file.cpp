@@ -10,6 +10,7 @@
 
 #include "rl/networks.h"
 #include "util/error.h"
+#include "util/zip_archive.h"
 
 namespace titanrl {
 
@@ -19,7 +20,11 @@ struct Policy::Module {
 
 namespace {
 
-std::string FirstLine(const std::string& text) { return text.substr(0, text.find('\n')); }
+// The first line of a library's message, at most 300 characters
+std::string FirstLine(const std::string& text) {
+  const std::string line = text.substr(0, text.find('\n'));
+  return line.size() > 300 ? line.substr(0, 300) + "..." : line;
+}
 
 void CheckBounds(const Policy& p, const float* action, std::int64_t rows, const std::string& where) {
   const std::size_t n = p.action_names.size();
@@ -44,6 +49,11 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
   p.path = path;
   if (!std::filesystem::is_regular_file(path)) {
     throw InputError(FieldMessage(field, path, "must be an existing policy file (.pt)"));
+  }
+  try {
+    VerifyZipArchive(path, std::size_t{1} << 30);
+  } catch (const std::exception& e) {
+    throw InputError(path + ": not a TorchScript module (its zip archive: " + FirstLine(e.what()) + ")");
   }
   try {
     p.module_ = std::make_shared<Module>(Module{torch::jit::load(path)});

@@ -13,6 +13,7 @@
 
 #include "util/error.h"
 #include "util/files.h"
+#include "util/zip_archive.h"
 #include "util/plot.h"
 
 namespace titanrl {
@@ -531,6 +532,11 @@ namespace {
 torch::serialize::InputArchive OpenCheckpoint(const std::string& path) {
   if (!std::filesystem::exists(path)) {
     throw InputError(path + ": no checkpoint to resume from (run without --resume first)");
+  }
+  try {
+    VerifyZipArchive(path);
+  } catch (const std::exception& e) {
+    throw InputError(path + ": not a readable titanrl checkpoint (corrupt or truncated file: " + std::string(e.what()) + ")");
   }
   torch::serialize::InputArchive a;
   try {

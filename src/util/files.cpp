@@ -99,6 +99,15 @@ void WriteFileAtomic(const std::string& path, const std::function<void(std::ostr
   ReplaceAtomically(path, [&](const std::string& tmp) { WriteGuarded(tmp, writer); });
 }
 
+void RequireParentDirectory(const std::string& path, const std::string& flag) {
+  const std::filesystem::path p(path);
+  const std::filesystem::path parent = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
+  std::error_code ec;
+  Require(!path.empty() && p.has_filename(), flag, path, "must name a file");
+  Require(std::filesystem::is_directory(parent, ec), flag, path,
+          "its directory " + parent.string() + " does not exist");
+}
+
 int RemoveStaleTemporaries(const std::string& dir, const std::string& prefix) {
   namespace fs = std::filesystem;
   static const std::regex kTemporary(R"(^(.*)\.(?:tmp|partial|old)-([0-9]+)(?:-[0-9]+)?$)");

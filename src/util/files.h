@@ -25,6 +25,9 @@ std::string ReadTextFile(const std::string& path, const std::string& what);
 /// Creates `dir` and its parents; throws InputError naming the flag when that fails.
 void EnsureDirectory(const std::string& dir, const std::string& what);
 
+/// Throws InputError naming `flag` unless the directory that will hold the file `path` exists.
+void RequireParentDirectory(const std::string& path, const std::string& flag);
+
 /// A unique temporary sibling path for `path` ("path.tmp-<pid>-<counter>").
 std::string TemporarySibling(const std::string& path);
 
