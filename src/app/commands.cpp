@@ -275,7 +275,7 @@ int RunTrim(const TrimFlags& f) {
   Config config = LoadConfigOrDefaults(f.config_path);
   if (f.wetted_area_m2) {
     Require(std::isfinite(*f.wetted_area_m2) && *f.wetted_area_m2 > 0.0 && *f.wetted_area_m2 <= 1e4,
-            "--wetted-area-m2", *f.wetted_area_m2, "must be in (0, 1e4] m^2");
+            "--wetted-area-m2", *f.wetted_area_m2, "must be finite and > 0 (at most 1e4 m^2)");
     config.vehicle.wetted_area_m2 = *f.wetted_area_m2;
   }
   Require(std::isfinite(f.duration_s) && f.duration_s > 0.0 && f.duration_s <= 1e6, "--duration-s",

@@ -120,6 +120,16 @@ int RunTrain(const TrainFlags& f) {
                                         "overwrite it; choose another --run"));
     }
   }
+  {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (fs::exists(fs::symlink_status(run_dir, ec))) {
+      Require(fs::is_directory(run_dir, ec), "--run", run_dir, "exists and is not a directory");
+      // a run directory is empty or holds a titanrl training (its lock file)
+      Require(fs::is_empty(run_dir, ec) || fs::exists(run_dir + "/.titanrl-train.lock", ec), "--run", run_dir,
+              "holds files that no titanrl train wrote (no .titanrl-train.lock): choose another --run");
+    }
+  }
   EnsureDirectory(run_dir, "--run");
   // one training per run directory at a time: an advisory lock held until this process ends
   const int lock_fd = ::open((run_dir + "/.titanrl-train.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);

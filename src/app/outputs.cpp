@@ -103,7 +103,7 @@ nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag
           flag, path, "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
   const nlohmann::json& h0 = j["initial_altitude_km"];
   Require(h0.is_number() && std::isfinite(h0.get<double>()) && h0.get<double>() > 0.0 && h0.get<double>() <= 1e5,
-          flag + " " + path + " initial_altitude_km", h0.dump(), "must be a number in (0, 1e5] km");
+          flag + " " + path + " initial_altitude_km", h0.dump(), "must be a number > 0 (at most 1e5 km)");
   Require(j["segments"].size() <= 100000, flag + " " + path + " segments", j["segments"].size(),
           "must hold at most 100000 segments");
   Require(j["config_toml"].is_string(), flag + " " + path + " config_toml", "(" + std::string(j["config_toml"].type_name()) + ")",

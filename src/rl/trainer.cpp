@@ -458,6 +458,7 @@ void Trainer::SaveCheckpoint() {
         << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms << ',' << r.flight_time_s << ','
         << r.heat_load << ',' << e.cases << ',' << e.successes << ',' << e.mean_return << ','
         << e.mean_heat_load << ',' << e.score << ',' << wall_s() << '\n';
+    out.flush();
     if (!out) throw std::runtime_error("write to " + path + " failed");
     if (e.score > best_return_) {
       best_return_ = e.score;

@@ -329,6 +329,11 @@ def output_cases(ctx):
             cases.append(Case("outputs", "%s --out %r" % (command, bad),
                               ["--log-level", "warn"] + argv + ["--out", bad], ["error"]))
 
+    train = ["train", "--config", ctx.source + "/configs/ddpg_book.toml", "--episodes", "1", "--plot-format", "none"]
+    for label, setup in kinds + [("an evaluation report", lambda d: target_other(d, "evaluate"))]:
+        cases.append(Case("outputs", "train --run over %s" % label,
+                          ["--log-level", "warn"] + train + ["--run", "{dir}/target"], ["error"],
+                          setup=setup, protect="target"))
     # a full disk, simulated by a file-size limit: exit 1, the earlier output untouched
     full = [
         ("simulate", fast["simulate"], 8), ("simulate", fast["simulate"], 40),

@@ -103,7 +103,8 @@ TEST(NetworksTest, CorruptedWeightsAreRefusedAndFloat64InputIsAccepted) {
     Policy::Load(flipped, "policy");
     ADD_FAILURE() << "a policy with flipped weight bytes loaded";
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("digest"), std::string::npos) << e.what();
+    // the archive's CRC-32 catches it before the weights digest is computed
+    EXPECT_NE(std::string(e.what()).find("CRC-32 mismatch"), std::string::npos) << e.what();
   }
   // weights changed after export, digest kept
   loaded.attr("w1").toTensor().add_(0.5);
