@@ -8,6 +8,10 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# the libraries also go into the Python extension (a shared object); without semantic
+# interposition, -fPIC keeps the inlining of a non-PIC build
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+add_compile_options(-fno-semantic-interposition)
 
 find_package(SUNDIALS REQUIRED)
 find_package(CLI11 CONFIG QUIET)
@@ -63,6 +67,27 @@ target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_
 add_executable(titanrl src/app/main.cpp)
 target_link_libraries(titanrl PRIVATE titanrl_app)
 
+# python: the titanrl module (pybind11) for Debian's interpreter, in build/python/titanrl
+option(TITANRL_BUILD_PYTHON "Build the Python module" ON)
+if(TITANRL_BUILD_PYTHON AND EXISTS /usr/bin/python3)
+  set(Python_EXECUTABLE /usr/bin/python3)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(Python COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG)
+endif()
+if(TITANRL_BUILD_PYTHON AND pybind11_FOUND AND Python_FOUND)
+  set(TITANRL_PYTHON_DIR ${CMAKE_BINARY_DIR}/python)
+  pybind11_add_module(_titanrl src/python/module.cpp)
+  target_link_libraries(_titanrl PRIVATE titanrl_app)
+  set_target_properties(_titanrl PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${TITANRL_PYTHON_DIR}/titanrl)
+  configure_file(python/titanrl/__init__.py ${TITANRL_PYTHON_DIR}/titanrl/__init__.py COPYONLY)
+  configure_file(python/pyproject.toml ${TITANRL_PYTHON_DIR}/pyproject.toml @ONLY)
+  file(WRITE ${TITANRL_PYTHON_DIR}/titanrl/_paths.py
+       "# where the shipped configs, data and models are (written by CMake)\nSOURCE_DIR = \"${PROJECT_SOURCE_DIR}\"\n")
+elseif(TITANRL_BUILD_PYTHON)
+  message(WARNING "titanrl: no pybind11 or Python development files: the Python module is not built (run tools/setup)")
+endif()
+
 if(TITANRL_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
@@ -89,6 +114,15 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
   titanrl_test(train_cli_test tests/app/train_cli_test.cpp titanrl_app)
   titanrl_test(evaluate_cli_test tests/app/evaluate_cli_test.cpp titanrl_app)
+  if(TARGET _titanrl)
+    # the Python module's tests, against the C++ environment's own rollout
+    add_executable(env_rollout tests/python/env_rollout.cpp)
+    target_link_libraries(env_rollout PRIVATE titanrl_app)
+    add_test(NAME python_module COMMAND ${Python_EXECUTABLE} -m unittest -v test_titanrl
+             WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
+    set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
+      "PYTHONPATH=${TITANRL_PYTHON_DIR};TITANRL_BINARY=$<TARGET_FILE:titanrl>;TITANRL_ENV_ROLLOUT=$<TARGET_FILE:env_rollout>;TITANRL_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+  endif()
   # the hostile-input campaign against the built binary (tests/fuzz/fuzz_cli.py: about 600
   # inputs, under three minutes on two cores); Debian's interpreter, as tools/setup installs it
   find_program(TITANRL_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)

@@ -37,10 +37,6 @@ struct FlightFlags {
   std::string plot_format = "png";
 };
 
-Config LoadConfigOrDefaults(const std::string& path) {
-  return path.empty() ? Config{} : LoadConfig(path);
-}
-
 void ApplyFlags(const FlightFlags& f, Config& c) {
   if (f.altitude_km) c.simulation.initial_altitude_km = *f.altitude_km;
   if (f.alpha_deg) c.simulation.alpha_deg = *f.alpha_deg;

@@ -474,7 +474,50 @@ int ConfigNesting(const std::string& text) {
 
 }  // namespace
 
-Config ParseConfig(const std::string& text, const std::string& source) {
+namespace {
+
+// "SECTION.KEY=VALUE": VALUE is a TOML value (a number, a boolean, a quoted string, an array);
+// a bare word that is not one is taken as a string. Sets the key in `root`, creating its tables.
+void ApplyOverride(const std::string& item, toml::table& root) {
+  const std::size_t eq = item.find('=');
+  Require(eq != std::string::npos && eq > 0, "override", item, "must read SECTION.KEY=VALUE");
+  auto trim = [](std::string text) {
+    const std::size_t a = text.find_first_not_of(" \t"), b = text.find_last_not_of(" \t");
+    return a == std::string::npos ? std::string() : text.substr(a, b - a + 1);
+  };
+  const std::string path = trim(item.substr(0, eq)), value = trim(item.substr(eq + 1));
+  std::vector<std::string> keys;
+  for (std::size_t start = 0;;) {
+    const std::size_t dot = path.find('.', start);
+    keys.push_back(path.substr(start, dot - start));
+    if (dot == std::string::npos) break;
+    start = dot + 1;
+  }
+  for (const std::string& key : keys) {
+    Require(!key.empty() && key.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") == std::string::npos,
+            "override " + item, path, "must be SECTION.KEY in lower-case letters, digits and _");
+  }
+  Require(keys.size() >= 2, "override " + item, path, "must name a section and a key (SECTION.KEY)");
+  Require(!value.empty() && value.size() <= 4096, "override " + path, value, "must be a value of at most 4096 characters");
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + value);
+  } catch (const toml::parse_error&) {
+    parsed = toml::table{{"v", value}};  // a bare word: a string
+  }
+  toml::table* table = &root;
+  for (std::size_t k = 0; k + 1 < keys.size(); ++k) {
+    toml::node* child = table->get(keys[k]);
+    if (child == nullptr) child = &table->insert_or_assign(keys[k], toml::table{}).first->second;
+    Require(child->is_table(), "override " + path, keys[k], "is not a section");
+    table = child->as_table();
+  }
+  table->insert_or_assign(keys.back(), *parsed.get("v"));
+}
+
+}  // namespace
+
+Config ParseConfig(const std::string& text, const std::string& source, const std::vector<std::string>& overrides) {
   Require(text.size() <= kMaxConfigBytes, source + " size", text.size(),
           "must be at most " + std::to_string(kMaxConfigBytes) + " bytes");
   const int nesting = ConfigNesting(text);
@@ -489,6 +532,7 @@ Config ParseConfig(const std::string& text, const std::string& source) {
                      std::to_string(where.column) + ": TOML syntax error: " +
                      std::string(e.description()));
   }
+  for (const std::string& item : overrides) ApplyOverride(item, root_table);
   Config c;
   c.source = source;
   Section root(&root_table, "");
@@ -498,8 +542,13 @@ Config ParseConfig(const std::string& text, const std::string& source) {
   return c;
 }
 
-Config LoadConfig(const std::string& path) {
-  return ParseConfig(ReadTextFile(path, "--config"), path);
+Config LoadConfig(const std::string& path, const std::vector<std::string>& overrides) {
+  return ParseConfig(ReadTextFile(path, "--config"), path, overrides);
+}
+
+Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::string>& overrides) {
+  return path.empty() ? (overrides.empty() ? Config{} : ParseConfig("", "(built-in defaults)", overrides))
+                      : LoadConfig(path, overrides);
 }
 
 std::string ToToml(const Config& c) {

@@ -64,10 +64,14 @@ struct Config {
   EvaluationOptions evaluation;
 };
 
-/// Parses a TOML config file; throws InputError on any problem.
-Config LoadConfig(const std::string& path);
-/// Parses TOML text (`source` names it in messages).
-Config ParseConfig(const std::string& text, const std::string& source);
+/// Parses a TOML config file, then applies `overrides` ("SECTION.KEY=VALUE", VALUE in TOML;
+/// a bare word is a string) with the file's rules; throws InputError on any problem.
+Config LoadConfig(const std::string& path, const std::vector<std::string>& overrides = {});
+/// Parses TOML text (`source` names it in messages), then applies `overrides`.
+Config ParseConfig(const std::string& text, const std::string& source,
+                   const std::vector<std::string>& overrides = {});
+/// LoadConfig, or the built-in defaults (with `overrides`) when `path` is empty.
+Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::string>& overrides = {});
 /// Validates every section.
 void Validate(const Config& config);
 /// Renders the config back as TOML (written next to outputs so runs are self-describing).

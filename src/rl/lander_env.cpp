@@ -192,31 +192,48 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   r.heat = sim_.integrals().heat_load - heat0;
   r.controls = u;
   // running terms: the interval's heat integral, or the book's mean heating rate
-  if (o.heat_weight > 0.0) r.reward -= o.heat_weight * r.heat / o.heat_reference;
-  if (o.heat_rate_weight > 0.0 && r.dt_s > 0.0) r.reward -= o.heat_rate_weight * (r.heat / r.dt_s) / 6e7;
+  // each term is added as it was computed (negation is exact: the sum is the same bits)
+  if (o.heat_weight > 0.0) {
+    r.terms.heat = -(o.heat_weight * r.heat / o.heat_reference);
+    r.reward += r.terms.heat;
+  }
+  if (o.heat_rate_weight > 0.0 && r.dt_s > 0.0) {
+    r.terms.heat_rate = -(o.heat_rate_weight * (r.heat / r.dt_s) / 6e7);
+    r.reward += r.terms.heat_rate;
+  }
   const State& x = sim_.state();
   if (status == SimStatus::kTouchdown) {
     r.end = EpisodeEnd::kTouchdown;
     r.touchdown_vertical_ms = -1000.0 * x[1];
     r.touchdown_horizontal_ms = 1000.0 * x[2];
     const double speed_kms = std::hypot(x[1], x[2]);
-    r.reward += o.touchdown_exp_weight * std::exp(-o.touchdown_exp_rate * speed_kms);
+    r.terms.touchdown_exp = o.touchdown_exp_weight * std::exp(-o.touchdown_exp_rate * speed_kms);
+    r.reward += r.terms.touchdown_exp;
     const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
     const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
-    r.reward -= o.touchdown_speed_penalty * std::log1p(a * a + b * b);
+    r.terms.touchdown_speed = -(o.touchdown_speed_penalty * std::log1p(a * a + b * b));
+    r.reward += r.terms.touchdown_speed;
     r.soft_landing = r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
                      std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
-    if (r.soft_landing) r.reward += o.soft_landing_bonus;
+    if (r.soft_landing) {
+      r.terms.soft_landing_bonus = o.soft_landing_bonus;
+      r.reward += r.terms.soft_landing_bonus;
+    }
   } else if (status != SimStatus::kRunning) {
     r.end = EpisodeEnd::kIntegratorFailure;
-    r.reward -= o.failure_penalty;
+    r.terms.failure = -o.failure_penalty;
+    r.reward += r.terms.failure;
   } else if (x[0] > o.max_altitude_km) {
     r.end = EpisodeEnd::kOutOfBounds;
-    r.reward -= o.failure_penalty;
+    r.terms.failure = -o.failure_penalty;
+    r.reward += r.terms.failure;
   } else if (steps_ >= o.max_steps) {
     r.end = EpisodeEnd::kStepLimit;
-    r.reward -= o.step_limit_penalty;
+    r.terms.step_limit = -o.step_limit_penalty;
+    r.reward += r.terms.step_limit;
   }
+  r.truncated = r.end == EpisodeEnd::kStepLimit && !(o.step_limit_penalty > 0.0);
+  r.terminated = r.done() && !r.truncated;
   done_ = r.done();
   return r;
 }

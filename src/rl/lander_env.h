@@ -104,12 +104,29 @@ struct BoxSpec {
   std::size_t size() const { return low.size(); }
 };
 
+/// The named terms of one step's reward (their sum is StepResult::reward).
+struct RewardTerms {
+  double heat = 0.0;               ///< - heat_weight * interval heat / heat_reference
+  double heat_rate = 0.0;          ///< - heat_rate_weight * mean heating rate / 6e7
+  double touchdown_exp = 0.0;      ///< + touchdown_exp_weight * exp(-rate |v|)
+  double touchdown_speed = 0.0;    ///< - touchdown_speed_penalty * ln(1 + ...)
+  double soft_landing_bonus = 0.0; ///< + soft_landing_bonus
+  double failure = 0.0;            ///< - failure_penalty
+  double step_limit = 0.0;         ///< - step_limit_penalty
+};
+
 /// One step's outcome.
 struct StepResult {
   Observation observation{};
   double reward = 0.0;
+  RewardTerms terms;
   EpisodeEnd end = EpisodeEnd::kNone;
   bool done() const { return end != EpisodeEnd::kNone; }
+  /// The episode reached a terminal state (touchdown, out of bounds, integrator failure, or
+  /// the step limit when it carries a penalty): nothing follows it to bootstrap from.
+  bool terminated = false;
+  /// The step limit cut the episode short without a penalty: the state is not terminal.
+  bool truncated = false;
   double dt_s = 0.0;              ///< the interval actually flown (shorter at touchdown)
   double heat = 0.0;              ///< heat integral over the interval
   Controls controls;              ///< the controls held (after clipping)

@@ -762,7 +762,7 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
       const std::vector<float> row(o.begin(), o.end());
       const StepResult r = env.Step(action);
       for (int j = 0; j < observations_; ++j) next[j] = static_cast<float>(r.observation[j]);
-      const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
+      const bool terminal = r.terminated;
       if (seed_replay) {
         Store(0, row.data(), normalised.data(), static_cast<float>(r.reward), next.data(), terminal, r.done());
       }
@@ -911,7 +911,7 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       for (int j = 0; j < no; ++j) next_flat[j] = static_cast<float>(r.observation[j]);
       // a step limit truncates the episode (its value still bootstraps from the next state),
       // unless the task penalises it as a failure
-      const bool terminal = r.done() && (r.end != EpisodeEnd::kStepLimit || setup_.environment.step_limit_penalty > 0.0);
+      const bool terminal = r.terminated;
       {
         std::unique_lock<std::mutex> lock;
         if (learner_) lock = std::unique_lock<std::mutex>(learner_->replay_mutex);

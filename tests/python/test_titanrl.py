@@ -1,0 +1,244 @@
+"""The titanrl Python module against its C++ core and its contract (run by ctest with
+/usr/bin/python3; PYTHONPATH, TITANRL_BINARY, TITANRL_ENV_ROLLOUT and TITANRL_SOURCE_DIR
+come from CMake)."""
+import csv
+import json
+import os
+import subprocess
+import tempfile
+import threading
+import time
+import unittest
+
+import numpy as np
+
+import titanrl
+
+SOURCE = os.environ.get("TITANRL_SOURCE_DIR", os.path.join(os.path.dirname(__file__), "..", ".."))
+BINARY = os.environ.get("TITANRL_BINARY", os.path.join(SOURCE, "build", "titanrl"))
+ROLLOUT = os.environ.get("TITANRL_ENV_ROLLOUT", os.path.join(SOURCE, "build", "env_rollout"))
+LANDING = os.path.join(SOURCE, "configs", "ddpg_landing.toml")
+BOOK = os.path.join(SOURCE, "configs", "ddpg_book.toml")
+POLICY = os.path.join(SOURCE, "models", "ddpg_landing", "policy.pt")
+
+
+def fixed_action(space, k):
+    """The action sequence of tests/python/env_rollout.cpp."""
+    mult = [37, 53]
+    return np.array([space.low[j] + (space.high[j] - space.low[j]) * float((mult[j] * k) % 101) / 100.0
+                     for j in range(space.shape[0])])
+
+
+class EnvironmentTest(unittest.TestCase):
+    def test_spaces_and_the_step_contract(self):
+        env = titanrl.LanderEnv(LANDING)
+        self.assertEqual(env.observation_space.shape, (4,))
+        self.assertEqual(env.action_space.shape, (2,))
+        self.assertEqual(env.observation_space.dtype, np.float64)
+        np.testing.assert_allclose(env.action_space.high, [np.pi / 4, 400.0])
+        self.assertEqual(env.observation_names, ["r_km", "ur_kms", "ut_kms", "aero_acceleration_ms2"])
+        obs, info = env.reset(seed=3)
+        self.assertEqual(obs.shape, (4,))
+        self.assertEqual(obs.dtype, np.float64)
+        self.assertEqual(info, {})
+        obs, reward, terminated, truncated, info = env.step(np.array([0.5, 100.0]))
+        self.assertIsInstance(reward, float)
+        self.assertIsInstance(terminated, bool)
+        self.assertIsInstance(truncated, bool)
+        for key in ("reward_terms", "interval_s", "heat", "time_s", "end", "alpha_rad", "thrust_n"):
+            self.assertIn(key, info)
+        self.assertAlmostEqual(sum(info["reward_terms"].values()), reward, places=12)
+        self.assertEqual(info["interval_s"], 10.0)
+        env.close()
+        self.assertIsNone(env.render())
+
+    def test_rollout_equals_the_cpp_environment_bit_for_bit(self):
+        for config, overrides in ((LANDING, {}), (BOOK, {"environment.initial_altitude_spread_km": 4.0})):
+            args = [ROLLOUT, config, "11"] + ["%s=%s" % (k, v) for k, v in overrides.items()]
+            lines = subprocess.run(args, capture_output=True, text=True, check=True).stdout.splitlines()
+            env = titanrl.LanderEnv(config, overrides=overrides)
+            obs, _ = env.reset(seed=11)
+            self.assertEqual([float(v) for v in lines[0].split()[1:]], list(obs))
+            width = len(obs)
+            for k, line in enumerate(lines[1:]):
+                fields = line.split()[1:]
+                obs, reward, terminated, truncated, info = env.step(fixed_action(env.action_space, k))
+                self.assertEqual([float(v) for v in fields[:width]], list(obs), "step %d" % k)
+                self.assertEqual(float(fields[width]), reward, "step %d" % k)
+                self.assertEqual((fields[width + 1], fields[width + 2]), (str(int(terminated)), str(int(truncated))))
+                self.assertEqual(fields[width + 3], info["end"] or "-")
+            self.assertTrue(terminated or truncated)
+            self.assertGreater(len(lines), 50)
+
+    def test_a_seed_repeats_the_episode_and_another_seed_does_not(self):
+        spread = {"environment.initial_altitude_spread_km": 5.0, "environment.along_track_speed_spread": 0.001}
+        a, b = titanrl.LanderEnv(LANDING, spread), titanrl.LanderEnv(LANDING, spread)
+        self.assertTrue(np.array_equal(a.reset(seed=5)[0], b.reset(seed=5)[0]))
+        self.assertFalse(np.array_equal(a.reset(seed=5)[0], a.reset(seed=6)[0]))
+        # without a seed, the stream goes on: two resets differ, and repeat after the same seed
+        a.reset(seed=9)
+        first, second = a.reset()[0], a.reset()[0]
+        self.assertFalse(np.array_equal(first, second))
+        b.reset(seed=9)
+        self.assertTrue(np.array_equal(first, b.reset()[0]))
+
+    def test_errors_are_value_errors_with_the_cli_message_and_a_finished_episode_refuses_a_step(self):
+        with self.assertRaisesRegex(ValueError, r"environment.max_steps = -3: must be in \[1, 1e7\]"):
+            titanrl.LanderEnv(LANDING, overrides={"environment.max_steps": -3})
+        with self.assertRaisesRegex(ValueError, "nonsense"):
+            titanrl.LanderEnv(LANDING, overrides={"environment.nonsense": 1})
+        with self.assertRaisesRegex(ValueError, "file does not exist"):
+            titanrl.LanderEnv("/nonexistent.toml")
+        env = titanrl.LanderEnv(LANDING, overrides={"environment.max_steps": 2, "environment.step_limit_penalty": 0})
+        env.reset(seed=1)
+        with self.assertRaisesRegex(ValueError, "action size"):
+            env.step([0.1])
+        env.step([0.1, 0.0])
+        _, _, terminated, truncated, info = env.step([0.1, 0.0])
+        self.assertTrue(truncated)
+        self.assertFalse(terminated)
+        self.assertEqual(info["end"], "step_limit")
+        with self.assertRaisesRegex(RuntimeError, "call reset"):
+            env.step([0.1, 0.0])
+        with self.assertRaisesRegex(ValueError, "case.mass_kg"):
+            env.reset(options={"case": {"mass_kg": -1.0}})
+
+    def test_gymnasium_registration_and_env_checker_where_gymnasium_is_installed(self):
+        try:
+            import gymnasium
+            from gymnasium.utils.env_checker import check_env
+        except ImportError:
+            self.skipTest("gymnasium is not installed (not in Debian bookworm)")
+        titanrl.register()
+        env = gymnasium.make("titanrl/Landing-v0")
+        check_env(env.unwrapped)
+        gymnasium.make("titanrl/LandingBook-v0").reset(seed=1)
+
+
+class VectorTest(unittest.TestCase):
+    def test_vector_steps_equal_single_environments_and_reset_automatically(self):
+        overrides = {"environment.max_steps": 7, "environment.step_limit_penalty": 0,
+                     "environment.initial_altitude_spread_km": 2.0}
+        vec = titanrl.VectorLanderEnv(3, LANDING, overrides)
+        singles = [titanrl.LanderEnv(LANDING, overrides) for _ in range(3)]
+        obs, _ = vec.reset(seed=20)
+        self.assertEqual(obs.shape, (3, 4))
+        for k, env in enumerate(singles):
+            self.assertTrue(np.array_equal(obs[k], env.reset(seed=20 + k)[0]))
+        actions = np.array([[0.2, 0.0], [0.4, 100.0], [0.7, 400.0]])
+        for step in range(7):
+            obs, rewards, terminated, truncated, info = vec.step(actions)
+            for k, env in enumerate(singles):
+                o, r, term, trunc, i = env.step(actions[k])
+                self.assertEqual(r, rewards[k])
+                self.assertTrue(np.array_equal(o, info["final_observation"][k]))
+        self.assertTrue(truncated.all())
+        self.assertEqual(info["end"], ["step_limit"] * 3)
+        # the returned observations start the next episodes (drawn from the continuing streams)
+        self.assertTrue(np.all(np.abs(obs[:, 2] - 1.7671) < 0.01))
+        self.assertFalse(np.array_equal(obs, info["final_observation"]))
+        with self.assertRaisesRegex(ValueError, "actions shape"):
+            vec.step(np.zeros((2, 2)))
+
+    def test_the_gil_is_released_while_the_environments_step(self):
+        vec = titanrl.VectorLanderEnv(1024, LANDING)
+        vec.reset(seed=1)
+        actions = np.tile([0.5, 100.0], (1024, 1))
+        inside = threading.Event()
+        finished = threading.Event()
+
+        def stepper():
+            for _ in range(3):
+                inside.set()
+                vec.step(actions)
+            inside.clear()
+            finished.set()
+
+        count = 0
+        thread = threading.Thread(target=stepper)
+        thread.start()
+        while not finished.is_set():
+            if inside.is_set():
+                count += 1
+        thread.join()
+        # while C++ steps 3 x 1024 environments, this thread kept running Python
+        self.assertGreater(count, 1000)
+
+
+class SimulatorAndToolsTest(unittest.TestCase):
+    def test_simulate_equals_the_cli_summary(self):
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([BINARY, "--log-level", "warn", "simulate", "--config", LANDING, "--plot-format", "none",
+                            "--out", d + "/s"], check=True, capture_output=True)
+            with open(d + "/s/summary.json") as f:
+                cli = json.load(f)
+        py = titanrl.simulate(LANDING)
+        for key in ("wall_time_s", "wall_s"):
+            cli.pop(key, None)
+            py["summary"].pop(key, None)
+        self.assertEqual(cli, py["summary"])
+        t = py["trajectory"]
+        self.assertAlmostEqual(t["altitude_km"][0], 300.0)
+        self.assertEqual(len(t["t_s"]), len(t["speed_ms"]))
+
+    def test_simulate_with_controls_and_bad_controls(self):
+        out = titanrl.simulate(None, {"simulation.initial_altitude_km": 100.0}, controls=[[0.0, 0.0, 0.0]])
+        self.assertEqual(out["summary"]["status"], "touchdown")
+        with self.assertRaisesRegex(ValueError, "controls"):
+            titanrl.simulate(None, controls=[[5.0, 0.0, 0.0]])
+
+    def test_atmosphere_matches_the_table_at_its_rows(self):
+        a = titanrl.atmosphere("yelle1997_avg", [0.0, 100.0])
+        self.assertAlmostEqual(a["density_kgm3"][0], 5.43503)
+        self.assertAlmostEqual(a["temperature_k"][1], 142.06)
+        with self.assertRaisesRegex(ValueError, "atmosphere.table"):
+            titanrl.atmosphere("nope", [0.0])
+
+    def test_policy_from_python_matches_the_cli(self):
+        policy = titanrl.load_policy(POLICY)
+        self.assertEqual(policy.action_names, ["alpha_rad", "thrust_n"])
+        state = np.array([2600.0, -0.01, 0.5, 0.3])
+        action = policy(state)
+        cli = subprocess.run([BINARY, "policy", POLICY, "--state"] + ["%r" % v for v in state],
+                             capture_output=True, text=True, check=True).stdout
+        self.assertIn("%.4f rad" % action[0], cli)
+        batch = policy(np.stack([state, state]))
+        self.assertEqual(batch.shape, (2, 2))
+        with self.assertRaisesRegex(ValueError, "observes 4 values"):
+            policy(np.array([2600.0, -0.01, 0.5]))
+
+    def test_evaluation_cases_are_the_reports_cases(self):
+        cases = titanrl.evaluation_cases(LANDING, seed=7, n=3)
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([BINARY, "--log-level", "warn", "evaluate", "--policy", POLICY, "--config", LANDING,
+                            "--baseline", os.path.join(SOURCE, "models", "optimal_landing", "solution.json"),
+                            "--scenarios", "dispersed", "--episodes", "3", "--seed", "7", "--plot-format", "none",
+                            "--out", d + "/e"], check=True, capture_output=True)
+            with open(d + "/e/flights.csv") as f:
+                rows = [r for r in csv.DictReader(f) if r["contender"] == "policy"]
+        self.assertEqual(len(rows), 3)
+        for case, row in zip(cases, rows):
+            self.assertEqual(case["index"], int(row["case"]))
+            self.assertEqual(case["atmosphere_table"], row["atmosphere_table"])
+            for key in ("density_scale", "mass_kg", "cd0", "initial_altitude_km", "along_track_scale"):
+                self.assertAlmostEqual(case[key], float(row[key]), delta=1e-9 * max(1.0, abs(case[key])))
+
+    def test_the_python_evaluation_example_matches_the_evaluator(self):
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([BINARY, "--log-level", "warn", "evaluate", "--policy", POLICY, "--config", LANDING,
+                            "--baseline", os.path.join(SOURCE, "models", "optimal_landing", "solution.json"),
+                            "--scenarios", "dispersed", "--episodes", "12", "--plot-format", "none",
+                            "--out", d + "/e"], check=True, capture_output=True)
+            try:
+                import torch  # noqa: F401 (the example loads the policy with PyTorch)
+            except ImportError:
+                self.skipTest("python3-torch is not installed")
+            run = subprocess.run(["/usr/bin/python3", os.path.join(SOURCE, "tools", "examples", "evaluate_policy.py"),
+                                  "--policy", POLICY, "--config", LANDING, "--cases", "12",
+                                  "--compare", d + "/e/flights.csv"], capture_output=True, text=True)
+        self.assertEqual(run.returncode, 0, run.stdout + run.stderr)
+        self.assertIn("0 case(s) differ", run.stdout)
+
+
+if __name__ == "__main__":
+    unittest.main()
