@@ -35,6 +35,7 @@ struct FlightFlags {
   std::string controls_from;
   std::string out_dir;
   std::string plot_format = "png";
+  std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
 };
 
 void ApplyFlags(const FlightFlags& f, Config& c) {
@@ -61,6 +62,7 @@ void ApplyFlags(const FlightFlags& f, Config& c) {
 void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_note) {
   cmd->add_option("--config", f.config_path,
                   "TOML config file (default: built-in MODEL.md values = configs/default.toml)");
+  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   cmd->add_option("--altitude-km", f.altitude_km,
                   "initial circular-orbit altitude, km (default " + default_note + ")");
   cmd->add_option("--alpha-deg", f.alpha_deg,
@@ -260,6 +262,7 @@ int RunAtmosphere(const AtmosphereFlags& f) {
 struct TrimFlags {
   std::string config_path;
   std::vector<double> altitudes_km = {1.0, 100.0};
+  std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
   std::optional<double> wetted_area_m2;
   std::string method = "max-lift-to-drag";
   double duration_s = 3600.0;
@@ -268,7 +271,7 @@ struct TrimFlags {
 };
 
 int RunTrim(const TrimFlags& f) {
-  Config config = LoadConfigOrDefaults(f.config_path);
+  Config config = LoadConfigOrDefaults(f.config_path, f.overrides);
   if (f.wetted_area_m2) {
     Require(std::isfinite(*f.wetted_area_m2) && *f.wetted_area_m2 > 0.0 && *f.wetted_area_m2 <= 1e4,
             "--wetted-area-m2", *f.wetted_area_m2, "must be finite and > 0 (at most 1e4 m^2)");
@@ -352,6 +355,7 @@ struct OptimizeFlags {
   std::optional<std::string> solver, gradients, transcription, warm_start, method;
   std::optional<int> segments, max_iterations, threads;
   std::string plot_format = "png";
+  std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
 };
 
 nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments) {
@@ -430,7 +434,7 @@ RunResult Replay(const std::shared_ptr<const FlightModel>& model, const Integrat
 }
 
 int RunOptimize(const OptimizeFlags& f) {
-  Config config = LoadConfig(f.config_path);
+  Config config = LoadConfig(f.config_path, f.overrides);
   OptimalControlOptions& o = config.optimal_control;
   if (f.solver) o.solver = ParseNlpSolver(*f.solver, "--solver");
   if (f.gradients) o.gradients = ParseGradientMethod(*f.gradients, "--gradients");
@@ -632,6 +636,7 @@ int RunCli(int argc, char** argv) {
   CLI::App* trim_cmd =
       app.add_subcommand("trim", "Level-flight equilibrium (chapter 15.5) and an hour of flight from it");
   trim_cmd->add_option("--config", trim.config_path, "TOML config file (default: built-in)");
+  trim_cmd->add_option("--set", trim.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   trim_cmd->add_option("--altitude-km", trim.altitudes_km, "trim altitudes, km")
       ->capture_default_str();
   trim_cmd->add_option("--wetted-area-m2", trim.wetted_area_m2,
@@ -651,6 +656,7 @@ int RunCli(int argc, char** argv) {
       "optimize", "Optimal landing trajectory (chapter 15.6): direct shooting with IPOPT");
   opt_cmd->add_option("--config", opt.config_path, "problem config ([optimal_control] section)")
       ->capture_default_str();
+  opt_cmd->add_option("--set", opt.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   opt_cmd->add_option("--out", opt.out_dir, "output directory")->capture_default_str();
   opt_cmd->add_option("--solver", opt.solver, "ipopt or slsqp (NLopt cross-check)");
   opt_cmd->add_option("--gradients", opt.gradients,
@@ -719,16 +725,16 @@ int RunCli(int argc, char** argv) {
                 "cannot be combined with --controls");
         const nlohmann::json j = ReadSolutionJson(sim.controls_from, "--controls-from");
         Config config = sim.config_path.empty()
-                            ? ParseConfig(j["config_toml"].get<std::string>(), sim.controls_from)
-                            : LoadConfig(sim.config_path);
+                            ? ParseConfig(j["config_toml"].get<std::string>(), sim.controls_from, sim.overrides)
+                            : LoadConfig(sim.config_path, sim.overrides);
         config.simulation.initial_altitude_km = j["initial_altitude_km"].get<double>();
         return RunFlight(sim, "replay", config);
       }
-      return RunFlight(sim, "simulate", LoadConfigOrDefaults(sim.config_path));
+      return RunFlight(sim, "simulate", LoadConfigOrDefaults(sim.config_path, sim.overrides));
     }
     if (opt_cmd->parsed()) return RunOptimize(opt);
     if (land_cmd->parsed()) {
-      Config config = LoadConfigOrDefaults(land.config_path);
+      Config config = LoadConfigOrDefaults(land.config_path, land.overrides);
       config.simulation.initial_altitude_km = 100.0;
       config.simulation.alpha_deg = 0.0;
       config.simulation.thrust_n = 0.0;

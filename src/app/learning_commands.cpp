@@ -67,6 +67,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
       "train", "Train a DDPG landing policy (chapter 15.7); checkpoints and exports TorchScript");
   cmd->add_option("--config", f.config_path, "training config ([environment], [ddpg], [noise], [training])")
       ->capture_default_str();
+  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   cmd->add_option("--run", f.run_dir,
                   "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default runs/<config name>)");
   cmd->add_option("--seed", f.seed, "override training.seed (networks, noise, sampling, starts)");
@@ -83,7 +84,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
 }
 
 int RunTrain(const TrainFlags& f) {
-  Config config = LoadConfig(f.config_path);
+  Config config = LoadConfig(f.config_path, f.overrides);
   if (f.seed) {
     Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
     config.training.seed = static_cast<std::uint64_t>(*f.seed);
@@ -277,6 +278,7 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   cmd->add_option("--config", f.config_path,
                   "config for the model, environment and [evaluation] (default: the one stored in the policy, "
                   "else the built-in defaults)");
+  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")->capture_default_str();
   cmd->add_option("--episodes", f.episodes, "dispersed Monte-Carlo cases (default evaluation.episodes = 100)");
   cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
@@ -296,11 +298,14 @@ int RunEvaluate(const EvaluateFlags& f) {
   // the config: --config, else the one the policy was trained with, else the defaults
   Config config;
   if (!f.config_path.empty()) {
-    config = LoadConfig(f.config_path);
+    config = LoadConfig(f.config_path, f.overrides);
   } else {
     const Policy probe = Policy::Load(f.policy_path, "--policy");
     if (probe.metadata.contains("config_toml") && probe.metadata["config_toml"].is_string()) {
-      config = ParseConfig(probe.metadata["config_toml"].get<std::string>(), f.policy_path + " (metadata config_toml)");
+      config = ParseConfig(probe.metadata["config_toml"].get<std::string>(), f.policy_path + " (metadata config_toml)",
+                           f.overrides);
+    } else {
+      config = LoadConfigOrDefaults("", f.overrides);
     }
   }
   std::vector<std::string> scenarios;
@@ -390,6 +395,7 @@ CLI::App* AddConstantGridCommand(CLI::App& app, ConstantGridFlags& f) {
       "is the bar a learned policy must clear");
   cmd->add_option("--config", f.config_path, "training config (its [environment] and reward)")
       ->capture_default_str();
+  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   cmd->add_option("--alpha-step-deg", f.alpha_step_deg, "grid spacing of alpha, deg")->capture_default_str();
   cmd->add_option("--thrust-step-n", f.thrust_step_n, "grid spacing of thrust, N")->capture_default_str();
   cmd->add_option("--out", f.out_dir, "write grid.csv and best.json here");
@@ -397,7 +403,7 @@ CLI::App* AddConstantGridCommand(CLI::App& app, ConstantGridFlags& f) {
 }
 
 int RunConstantGrid(const ConstantGridFlags& f) {
-  const Config config = LoadConfig(f.config_path);
+  const Config config = LoadConfig(f.config_path, f.overrides);
   Require(std::isfinite(f.alpha_step_deg) && f.alpha_step_deg > 0.0, "--alpha-step-deg",
           f.alpha_step_deg, "must be finite and > 0");
   Require(std::isfinite(f.thrust_step_n) && f.thrust_step_n > 0.0, "--thrust-step-n", f.thrust_step_n,

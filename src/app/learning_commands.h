@@ -16,6 +16,7 @@ struct TrainFlags {
   std::optional<double> budget_s;
   bool resume = false;
   std::string plot_format = "png";
+  std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
 };
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& flags);
 int RunTrain(const TrainFlags& flags);
@@ -31,6 +32,7 @@ struct ConstantGridFlags {
   std::string config_path = "configs/ddpg_landing.toml";
   std::string out_dir;
   double alpha_step_deg = 5.0, thrust_step_n = 50.0;
+  std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
 };
 CLI::App* AddConstantGridCommand(CLI::App& app, ConstantGridFlags& flags);
 int RunConstantGrid(const ConstantGridFlags& flags);
@@ -47,6 +49,7 @@ struct EvaluateFlags {
   bool trajectories = false;
   std::string plot_format = "png";
   std::string command_line;
+  std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
 };
 CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& flags);
 int RunEvaluate(const EvaluateFlags& flags);

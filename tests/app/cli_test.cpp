@@ -191,5 +191,23 @@ TEST(CliTest, AllocationSizesAreBoundedBeforeAnyWork) {
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/s"));
 }
 
+TEST(CliTest, SetOverridesAConfigKeyWithTheFilesRules) {
+  testing::TempDir dir;
+  const Output run = RunTitanrl("--log-level warn simulate --set simulation.alpha_deg=20 --set "
+                                "atmosphere.table=yelle1997_min --set 'vehicle.mass_kg = 2100.5' --plot-format none "
+                                "--t-end-s 2000 --out " + dir.path() + "/s");
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const std::string effective = testing::ReadFile(dir.path() + "/s/config.toml");
+  EXPECT_NE(effective.find("alpha_deg = 20\n"), std::string::npos) << effective;
+  EXPECT_NE(effective.find("table = \"yelle1997_min\""), std::string::npos) << effective;
+  EXPECT_NE(effective.find("mass_kg = 2100.5"), std::string::npos) << effective;
+  ExpectBadInput("simulate --set vehicle.masss=3 --out " + dir.path() + "/x", "vehicle.masss = 3: unknown key");
+  ExpectBadInput("simulate --set vehicle.mass_kg=-1 --out " + dir.path() + "/x", "vehicle.mass_kg");
+  ExpectBadInput("simulate --set vehicle --out " + dir.path() + "/x", "must read SECTION.KEY=VALUE");
+  ExpectBadInput("train --config " + testing::SourcePath("configs/ddpg_book.toml") + " --set ddpg.minibatch_size=abc --run " +
+                     dir.path() + "/r",
+                 "ddpg.minibatch_size");
+}
+
 }  // namespace
 }  // namespace titanrl
