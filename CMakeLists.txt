@@ -58,11 +58,12 @@ target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"
                       nlohmann_json::nlohmann_json)
 
 # app: config files, commands, CLI
+find_package(MPI REQUIRED COMPONENTS CXX)
 titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp
-                src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp)
+                src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp src/app/mpi_world.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
-                      nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus)
+                      nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus MPI::MPI_CXX)
 
 add_executable(titanrl src/app/main.cpp)
 target_link_libraries(titanrl PRIVATE titanrl_app)

@@ -19,6 +19,7 @@
 #include "app/outputs.h"
 #include "control/trim.h"
 #include "util/error.h"
+#include "app/mpi_world.h"
 #include "util/files.h"
 #include "util/plot.h"
 
@@ -747,9 +748,15 @@ int RunCli(int argc, char** argv) {
     if (grid_cmd->parsed()) return RunConstantGrid(grid);
     if (evaluate_cmd->parsed()) return RunEvaluate(evaluate);
   } catch (const InputError& e) {
-    std::cerr << "titanrl: error: " << e.what() << "\n";
+    // under MPI every rank read the same input: rank 0 says it once
+    if (CurrentMpiRank() == 0) std::cerr << "titanrl: error: " << e.what() << "\n";
     return 2;
   } catch (const std::exception& e) {
+    if (CurrentMpiRank() != 0 || MpiWorld::Get().size() > 1) {
+      // a rank that fails while the others wait for it ends the whole job
+      std::cerr << "titanrl: failure on MPI rank " << CurrentMpiRank() << ": " << e.what() << "\n";
+      MpiWorld::Get().Abort(1);
+    }
     std::cerr << "titanrl: failure: " << e.what() << "\n";
     return 1;
   }

@@ -4,11 +4,15 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstring>
+#include <tuple>
+#include <type_traits>
 #include <cmath>
 #include <future>
 #include <map>
 #include <random>
 
+#include "app/mpi_world.h"
 #include "app/outputs.h"
 #include "rl/lander_env.h"
 #include "util/error.h"
@@ -104,6 +108,121 @@ std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long d
   return cases;
 }
 
+namespace {
+
+// A byte image of flight records for the gather: every rank runs the same binary on one kind
+// of machine, so doubles travel as their bytes (NaN included) and samples as their structs.
+class Packer {
+ public:
+  template <class T>
+  void Put(const T& value) {
+    static_assert(std::is_trivially_copyable<T>::value, "raw bytes only");
+    bytes_.append(reinterpret_cast<const char*>(&value), sizeof(T));
+  }
+  void PutString(const std::string& text) {
+    Put<std::uint64_t>(text.size());
+    bytes_ += text;
+  }
+  const std::string& bytes() const { return bytes_; }
+
+ private:
+  std::string bytes_;
+};
+
+class Unpacker {
+ public:
+  explicit Unpacker(const std::string& bytes) : bytes_(bytes) {}
+  template <class T>
+  T Get() {
+    T value;
+    if (at_ + sizeof(T) > bytes_.size()) throw std::runtime_error("truncated flight records from a rank");
+    std::memcpy(&value, bytes_.data() + at_, sizeof(T));
+    at_ += sizeof(T);
+    return value;
+  }
+  std::string GetString() {
+    const auto n = Get<std::uint64_t>();
+    if (at_ + n > bytes_.size()) throw std::runtime_error("truncated flight records from a rank");
+    std::string text = bytes_.substr(at_, n);
+    at_ += n;
+    return text;
+  }
+  bool done() const { return at_ == bytes_.size(); }
+
+ private:
+  const std::string& bytes_;
+  std::size_t at_ = 0;
+};
+
+void Pack(const FlightRecord& f, Packer& p) {
+  p.PutString(f.contender);
+  const EvaluationCase& c = f.flight_case;
+  p.PutString(c.scenario);
+  p.Put(c.index);
+  p.PutString(c.atmosphere_table);
+  for (double v : {c.density_scale, c.mass_kg, c.cd0, c.initial_altitude_km, c.along_track_scale}) p.Put(v);
+  p.PutString(f.outcome);
+  p.Put(f.success);
+  for (const MetricInfo& m : FlightMetrics()) p.Put(f.*m.field);
+  p.Put(f.episode_return);
+  p.Put(f.control_steps);
+  p.Put<std::uint64_t>(f.trajectory.size());
+  for (const TrajectorySample& s : f.trajectory) p.Put(s);
+}
+
+FlightRecord Unpack(Unpacker& u) {
+  FlightRecord f;
+  f.contender = u.GetString();
+  EvaluationCase& c = f.flight_case;
+  c.scenario = u.GetString();
+  c.index = u.Get<long>();
+  c.atmosphere_table = u.GetString();
+  for (double* v : {&c.density_scale, &c.mass_kg, &c.cd0, &c.initial_altitude_km, &c.along_track_scale}) {
+    *v = u.Get<double>();
+  }
+  f.outcome = u.GetString();
+  f.success = u.Get<bool>();
+  for (const MetricInfo& m : FlightMetrics()) f.*m.field = u.Get<double>();
+  f.episode_return = u.Get<double>();
+  f.control_steps = u.Get<long>();
+  f.trajectory.resize(u.Get<std::uint64_t>());
+  for (TrajectorySample& s : f.trajectory) s = u.Get<TrajectorySample>();
+  return f;
+}
+
+// Rank 0 receives every rank's flights and orders them as one process flies them: the
+// policy's, then the baseline's, each nominal first and then by case index. Wall times are
+// the slowest rank's; the action count is the sum.
+void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
+  Packer p;
+  p.Put(result->policy_wall_s);
+  p.Put(result->baseline_wall_s);
+  p.Put(result->policy_actions);
+  p.Put<std::uint64_t>(result->flights.size());
+  for (const FlightRecord& f : result->flights) Pack(f, p);
+  const std::vector<std::string> parts = world.Gather(p.bytes());
+  if (!world.root()) return;
+  result->flights.clear();
+  result->policy_actions = 0;
+  for (const std::string& part : parts) {
+    Unpacker u(part);
+    result->policy_wall_s = std::max(result->policy_wall_s, u.Get<double>());
+    result->baseline_wall_s = std::max(result->baseline_wall_s, u.Get<double>());
+    result->policy_actions += u.Get<long>();
+    const auto n = u.Get<std::uint64_t>();
+    for (std::uint64_t k = 0; k < n; ++k) result->flights.push_back(Unpack(u));
+    if (!u.done()) throw std::runtime_error("flight records from a rank have trailing bytes");
+  }
+  std::stable_sort(result->flights.begin(), result->flights.end(), [](const FlightRecord& a, const FlightRecord& b) {
+    auto key = [](const FlightRecord& f) {
+      return std::make_tuple(f.contender != "policy", f.flight_case.scenario != "nominal", f.flight_case.index);
+    };
+    return key(a) < key(b);
+  });
+}
+
+}  // namespace
+
 EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   const Config& config = request.config;
   EvaluationResult result;
@@ -146,14 +265,25 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
 
   spdlog::info("evaluate {} against {}: {}{} dispersed flights each, {} thread(s)", request.policy_path,
                request.baseline_path, request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
-  const std::vector<EvaluationCase> cases = MakeCases(config, request.nominal, request.dispersed, request.seed);
+  // lockstep groups: the nominal case alone, the dispersed ones in groups of consecutive
+  // indices. A batched forward can differ from another batch's in the last bits (BLAS
+  // blocking), so a case's flight depends on its group only: the same on any number of ranks.
+  // Groups are dealt to the MPI ranks in turn (rank 0 flies the nominal case).
+  const MpiWorld& world = MpiWorld::Get();
+  const std::vector<EvaluationCase> all_cases = MakeCases(config, request.nominal, request.dispersed, request.seed);
+  auto group_of = [](const EvaluationCase& c) { return c.scenario == "nominal" ? -1L : (c.index - 1) / kLockstepGroup; };
+  std::vector<EvaluationCase> cases;
+  for (const EvaluationCase& c : all_cases) {
+    const long g = group_of(c);
+    if ((g < 0 ? 0 : g % world.size()) == world.rank()) cases.push_back(c);
+  }
   CaseModels models(config.planet, config.atmosphere.density_interpolation, config.vehicle);
   std::vector<std::shared_ptr<const FlightModel>> case_models;
   for (const auto& c : cases) case_models.push_back(models.For(c));
   const double sample_s = config.simulation.sample_interval_s > 0.0 ? config.simulation.sample_interval_s : 10.0;
 
   // inference latency at a batch of one
-  {
+  if (!cases.empty()) {
     LanderEnvOptions latency_options = config.environment;
     latency_options.observations = policy.observation_set;
     LanderEnv env(case_models[0], config.integrator, latency_options);
@@ -183,25 +313,27 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
     f.record.contender = "policy";
     f.record.flight_case = cases[k];
   }
+  // every group flies in lockstep with one batched forward per group and tick (the groups'
+  // flights step together on the worker threads)
   std::vector<std::size_t> active;
   std::vector<Observation> batch;
-  std::vector<double> actions;
-  // the nominal flight is a batch of its own: a batched forward can differ from a batch of
-  // one in the last bits (BLAS blocking), and the nominal result must not depend on how many
-  // dispersed cases fly beside it
-  for (const bool nominal_group : {true, false}) {
+  std::vector<double> actions, group_actions;
   while (true) {
     active.clear();
-    batch.clear();
-    for (std::size_t k = 0; k < flights.size(); ++k) {
-      if ((cases[k].scenario == "nominal") != nominal_group) continue;
-      if (!flights[k].done) {
+    actions.clear();
+    for (std::size_t k = 0; k < flights.size();) {
+      const long group = group_of(cases[k]);
+      batch.clear();
+      for (; k < flights.size() && group_of(cases[k]) == group; ++k) {
+        if (flights[k].done) continue;
         active.push_back(k);
         batch.push_back(flights[k].observation);
       }
+      if (batch.empty()) continue;
+      policy.ActBatch(batch, group_actions);
+      actions.insert(actions.end(), group_actions.begin(), group_actions.end());
     }
     if (active.empty()) break;
-    policy.ActBatch(batch, actions);
     result.policy_actions += static_cast<long>(active.size());
     const std::size_t n = policy.action_names.size();
     ParallelFor(static_cast<long>(active.size()), request.threads, [&](long i) {
@@ -222,7 +354,6 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
         if (f.recorder) f.record.trajectory = f.recorder->samples();
       }
     });
-  }
   }
   result.policy_wall_s = Seconds(policy_start);
 
@@ -263,6 +394,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   result.baseline_wall_s = Seconds(baseline_start);
   for (auto& f : flights) result.flights.push_back(std::move(f.record));
   for (auto& b : baseline) result.flights.push_back(std::move(b));
+  if (world.size() > 1) GatherOnRoot(world, &result);
   return result;
 }
 

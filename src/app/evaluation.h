@@ -47,6 +47,10 @@ struct FlightRecord {
   std::vector<TrajectorySample> trajectory;  ///< kept for nominal flights or on request
 };
 
+/// Dispersed cases fly in lockstep groups of this many consecutive indices (one batched
+/// forward per group and tick): a case's flight does not depend on how many ranks run.
+inline constexpr long kLockstepGroup = 50;
+
 struct EvaluationRequest {
   Config config;                  ///< model, environment and [evaluation]
   std::string policy_path;

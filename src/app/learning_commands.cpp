@@ -16,6 +16,7 @@
 
 #include "app/config.h"
 #include "app/evaluation.h"
+#include "app/mpi_world.h"
 #include "app/outputs.h"
 #include "app/report.h"
 #include "rl/policy_file.h"
@@ -295,6 +296,9 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
 }
 
 int RunEvaluate(const EvaluateFlags& f) {
+  // under mpirun the cases are dealt to the ranks and rank 0 writes the one report
+  const MpiWorld& world = MpiWorld::Get();
+  if (!world.root()) spdlog::set_level(spdlog::level::err);
   // the config: --config, else the one the policy was trained with, else the defaults
   Config config;
   if (!f.config_path.empty()) {
@@ -346,6 +350,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   request.keep_trajectories = f.trajectories;
   request.threads = config.evaluation.threads;
   const EvaluationResult result = RunEvaluation(request);
+  if (!world.root()) return 0;
 
   ReportContext context;
   context.out_dir = f.out_dir;

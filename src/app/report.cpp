@@ -14,6 +14,7 @@
 #include "app/config.h"
 #include "app/outputs.h"
 #include "util/error.h"
+#include "app/mpi_world.h"
 #include "util/files.h"
 #include "util/plot.h"
 
@@ -298,6 +299,7 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
                       {"policy_actions", r.policy_actions},
                       {"policy_wall_s", r.policy_wall_s},
                       {"baseline_wall_s", r.baseline_wall_s},
+                      {"mpi_ranks", MpiWorld::Get().size()},
                       {"flights", flights},
                       {"flights_per_s", flights / std::max(1e-9, r.policy_wall_s + r.baseline_wall_s)}};
   nlohmann::json nominal = nlohmann::json::object();

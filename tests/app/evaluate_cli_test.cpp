@@ -301,4 +301,32 @@ TEST(EvaluateCliTest, OutNeverReplacesWhatEvaluateDidNotWrite) {
 }
 
 }  // namespace
+// the same flights on 1 and 3 MPI ranks (shared memory and loopback only): flights.csv byte
+// for byte, summary.json but for its timings, the command line and the rank count
+TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
+  if (std::system("command -v mpirun > /dev/null 2>&1") != 0) GTEST_SKIP() << "mpirun is not installed";
+  TempDir dir;
+  const std::string args = "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+                           " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+                           " --scenarios nominal,dispersed --episodes 110 --threads 1 --plot-format none --out ";
+  const auto one = RunCommand(Titanrl(args + dir.path() + "/one"));
+  ASSERT_EQ(one.exit_code, 0) << one.text;
+  const auto three = RunCommand("mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
+                                "--allow-run-as-root -np 3 " + Titanrl(args + dir.path() + "/three"));
+  ASSERT_EQ(three.exit_code, 0) << three.text;
+  EXPECT_EQ(ReadFile(dir.path() + "/one/flights.csv"), ReadFile(dir.path() + "/three/flights.csv"));
+  nlohmann::json a = nlohmann::json::parse(ReadFile(dir.path() + "/one/summary.json"));
+  nlohmann::json b = nlohmann::json::parse(ReadFile(dir.path() + "/three/summary.json"));
+  EXPECT_EQ(a["performance"]["mpi_ranks"], 1);
+  EXPECT_EQ(b["performance"]["mpi_ranks"], 3);
+  for (nlohmann::json* j : {&a, &b}) {
+    j->erase("performance");
+    (*j)["versions"].erase("generated");
+    (*j)["inputs"].erase("command");
+  }
+  EXPECT_EQ(a, b);
+  // one report: rank 0 printed the summary once
+  EXPECT_EQ(three.text.find("nominal policy"), three.text.rfind("nominal policy")) << three.text;
+}
+
 }  // namespace titanrl
