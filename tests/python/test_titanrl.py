@@ -227,14 +227,14 @@ class SimulatorAndToolsTest(unittest.TestCase):
         with tempfile.TemporaryDirectory() as d:
             subprocess.run([BINARY, "--log-level", "warn", "evaluate", "--policy", POLICY, "--config", LANDING,
                             "--baseline", os.path.join(SOURCE, "models", "optimal_landing", "solution.json"),
-                            "--scenarios", "dispersed", "--episodes", "12", "--plot-format", "none",
+                            "--scenarios", "dispersed", "--episodes", "60", "--plot-format", "none",
                             "--out", d + "/e"], check=True, capture_output=True)
             try:
                 import torch  # noqa: F401 (the example loads the policy with PyTorch)
             except ImportError:
                 self.skipTest("python3-torch is not installed")
             run = subprocess.run(["/usr/bin/python3", os.path.join(SOURCE, "tools", "examples", "evaluate_policy.py"),
-                                  "--policy", POLICY, "--config", LANDING, "--cases", "12",
+                                  "--policy", POLICY, "--config", LANDING, "--cases", "60",
                                   "--compare", d + "/e/flights.csv"], capture_output=True, text=True)
         self.assertEqual(run.returncode, 0, run.stdout + run.stderr)
         self.assertIn("0 case(s) differ", run.stdout)

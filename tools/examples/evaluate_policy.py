@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Flies an exported policy (loaded with PyTorch) on the dispersed cases of `titanrl evaluate`
-from Python, in the evaluator's lockstep batches, and prints the success rate; with
+from Python, in the evaluator's lockstep groups of 50 cases, and prints the success rate; with
 --compare FLIGHTS_CSV it checks every case's outcome against the evaluator's flights.csv.
 
     PYTHONPATH=build/python /usr/bin/python3 tools/examples/evaluate_policy.py \\
@@ -34,8 +34,14 @@ def main():
     end, soft = [""] * len(cases), [False] * len(cases)
     with torch.no_grad():
         while not all(done):
-            active = [k for k in range(len(cases)) if not done[k]]
-            actions = policy(torch.from_numpy(np.stack([obs[k] for k in active]))).double().numpy()
+            # one batched forward per lockstep group of 50 consecutive cases, as the evaluator does
+            active, rows = [], []
+            for group in sorted({(c["index"] - 1) // 50 for c in cases}):
+                members = [k for k in range(len(cases)) if not done[k] and (cases[k]["index"] - 1) // 50 == group]
+                if members:
+                    active += members
+                    rows.append(policy(torch.from_numpy(np.stack([obs[k] for k in members]))).double().numpy())
+            actions = np.concatenate(rows)
             for row, k in enumerate(active):
                 obs[k], _, terminated, truncated, info = envs[k].step(actions[row])
                 if terminated or truncated:
