@@ -13,40 +13,11 @@
 
 #include "util/error.h"
 #include "util/files.h"
+#include "util/parse.h"
 #include "util/zip_archive.h"
 #include "util/plot.h"
 
 namespace titanrl {
-
-namespace {
-
-// A CSV cell of a run's history: the whole cell must be the number; the error names the file,
-// the row and the column
-long CsvInteger(const std::string& cell, const std::string& field) {
-  std::size_t used = 0;
-  long value = 0;
-  try {
-    value = std::stol(cell, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  Require(used == cell.size() && !cell.empty(), field, "\"" + cell + "\"", "must be an integer");
-  return value;
-}
-
-double CsvNumber(const std::string& cell, const std::string& field) {
-  std::size_t used = 0;
-  double value = 0.0;
-  try {
-    value = std::stod(cell, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  Require(used == cell.size() && !cell.empty(), field, "\"" + cell + "\"", "must be a number");
-  return value;
-}
-
-}  // namespace
 
 namespace {
 
@@ -643,13 +614,13 @@ void Trainer::Resume() {
       while (std::getline(row, cell, ',')) cells.push_back(cell);
       const std::string where = path + " history.metrics_csv row " + std::to_string(history_.size() + 1);
       Require(cells.size() >= 8, where, line, "must have at least 8 columns");
-      m.episode = CsvInteger(cells[0], where + " episode");
-      m.steps = CsvInteger(cells[1], where + " steps");
-      m.total_steps = CsvInteger(cells[2], where + " total_steps");
-      m.total_updates = CsvInteger(cells[3], where + " total_updates");
-      m.reward = CsvNumber(cells[4], where + " reward");
-      m.average_reward = CsvNumber(cells[5], where + " average_reward");
-      m.q0 = CsvNumber(cells[6], where + " q0");
+      m.episode = ParseIntegerCell(cells[0], where + " episode");
+      m.steps = ParseIntegerCell(cells[1], where + " steps");
+      m.total_steps = ParseIntegerCell(cells[2], where + " total_steps");
+      m.total_updates = ParseIntegerCell(cells[3], where + " total_updates");
+      m.reward = ParseNumberCell(cells[4], where + " reward");
+      m.average_reward = ParseNumberCell(cells[5], where + " average_reward");
+      m.q0 = ParseNumberCell(cells[6], where + " q0");
       m.outcome = cells.at(7);
       history_.push_back(m);
     }
@@ -671,7 +642,7 @@ void Trainer::Resume() {
       if (std::getline(in_eval, row)) kept = row + "\n";
       for (int number = 2; std::getline(in_eval, row); ++number) {
         if (row.empty()) continue;
-        const long episode = CsvInteger(row.substr(0, row.find(',')),
+        const long episode = ParseIntegerCell(row.substr(0, row.find(',')),
                                         evaluations + " row " + std::to_string(number) + " episode");
         if (episode <= episodes_) kept += row + "\n";
       }

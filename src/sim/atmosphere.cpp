@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "util/error.h"
+#include "util/parse.h"
 #include "util/files.h"
 
 #ifndef TITANRL_SOURCE_DATA_DIR
@@ -40,20 +41,6 @@ std::vector<std::string> SplitCsvLine(const std::string& line) {
   return fields;
 }
 
-double ParseNumber(const std::string& text, const std::string& where) {
-  if (text.empty()) throw InputError(FieldMessage(where, "\"\"", "value is missing"));
-  std::size_t used = 0;
-  double value = 0.0;
-  try {
-    value = std::stod(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != text.size()) {
-    throw InputError(FieldMessage(where, "\"" + text + "\"", "must be a number"));
-  }
-  return value;
-}
 
 }  // namespace
 
@@ -88,10 +75,10 @@ AtmosphereTable AtmosphereTable::FromCsv(const std::string& path, const std::str
                                         std::to_string(header.size())));
     }
     const std::string where = path + ":" + std::to_string(line_number) + " ";
-    alt.push_back(ParseNumber(fields[c_alt], where + "altitude_km"));
-    rho.push_back(ParseNumber(fields[c_rho], where + "density_kgm3"));
-    temp.push_back(ParseNumber(fields[c_t], where + "temperature_K"));
-    sound.push_back(ParseNumber(fields[c_a], where + "speed_of_sound_ms"));
+    alt.push_back(ParseNumberCell(fields[c_alt], where + "altitude_km"));
+    rho.push_back(ParseNumberCell(fields[c_rho], where + "density_kgm3"));
+    temp.push_back(ParseNumberCell(fields[c_t], where + "temperature_K"));
+    sound.push_back(ParseNumberCell(fields[c_a], where + "speed_of_sound_ms"));
   }
   return AtmosphereTable(name.empty() ? path : name, std::move(alt), std::move(rho),
                          std::move(temp), std::move(sound));
