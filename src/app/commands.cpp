@@ -568,6 +568,47 @@ int RunOptimize(const OptimizeFlags& f) {
 
 }  // namespace
 
+// Edit distance of two short words (flag names).
+std::size_t EditDistance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = up;
+    }
+  }
+  return row[b.size()];
+}
+
+// " (did you mean --episodes?)" for the first unexpected --word of a parse error that is a
+// near miss of a flag of the subcommand given, else "".
+std::string SuggestFlag(CLI::App& app, const std::string& message) {
+  if (message.find("not expected") == std::string::npos) return "";
+  CLI::App* scope = &app;
+  for (CLI::App* sub : app.get_subcommands({})) {
+    if (sub->parsed()) scope = sub;
+  }
+  std::istringstream words(message.substr(message.find(':') + 1));
+  for (std::string word; words >> word;) {
+    if (word.rfind("--", 0) != 0) continue;
+    const std::string given = word.substr(0, word.find('='));
+    std::string best;
+    std::size_t best_distance = 3;
+    for (const CLI::Option* option : scope->get_options()) {
+      for (const std::string& name : option->get_lnames()) {
+        const std::size_t d = EditDistance(given, "--" + name);
+        if (d < best_distance) best_distance = d, best = "--" + name;
+      }
+    }
+    if (!best.empty()) return " (did you mean " + best + "?)";
+  }
+  return "";
+}
+
 // Every flag value is checked as text before CLI11 converts it: an empty value is an error
 // (never the default), and an integer beyond 64 bits or a number beyond a double's range is
 // rejected instead of saturated.
@@ -709,7 +750,7 @@ int RunCli(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::cerr << "titanrl: " << e.what() << "\n";
+    std::cerr << "titanrl: " << e.what() << SuggestFlag(app, e.what()) << "\n";
     return 2;
   }
 

@@ -281,7 +281,8 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
                   "else the built-in defaults)");
   cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")->capture_default_str();
-  cmd->add_option("--episodes", f.episodes, "dispersed Monte-Carlo cases (default evaluation.episodes = 100)");
+  cmd->add_option("--cases,--episodes", f.episodes,
+                  "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
   cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
   cmd->add_option("--threads", f.threads, "worker threads (default evaluation.threads = 2)");
   cmd->add_option("--method", f.method,
@@ -323,7 +324,7 @@ int RunEvaluate(const EvaluateFlags& f) {
     Require(!scenarios.empty(), "--scenarios", f.scenarios, "must name at least one scenario");
   }
   if (f.episodes) {
-    Require(*f.episodes >= 1 && *f.episodes <= 1000000, "--episodes", *f.episodes, "must be in [1, 1e6]");
+    Require(*f.episodes >= 1 && *f.episodes <= 1000000, "--cases", *f.episodes, "must be in [1, 1e6]");
     config.evaluation.episodes = *f.episodes;
   }
   if (f.seed) {

@@ -209,5 +209,13 @@ TEST(CliTest, SetOverridesAConfigKeyWithTheFilesRules) {
                  "ddpg.minibatch_size");
 }
 
+TEST(CliTest, AMistypedFlagSuggestsTheNearestOne) {
+  ExpectBadInput("train --episode 8", "not expected: 8 --episode (did you mean --episodes?)");
+  ExpectBadInput("simulate --altitud-km 3 --out x", "(did you mean --altitude-km?)");
+  const Output far = RunTitanrl("simulate --zzzzzz 3 --out x");
+  EXPECT_EQ(far.exit_code, 2);
+  EXPECT_EQ(far.text.find("did you mean"), std::string::npos) << far.text;
+}
+
 }  // namespace
 }  // namespace titanrl
