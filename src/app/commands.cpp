@@ -468,9 +468,10 @@ int RunOptimize(const OptimizeFlags& f) {
   spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
                problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
                ToString(o.solver), ToString(o.gradients), ToString(o.cost));
-  spdlog::info("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step");
+  // the iteration log: on the console with --log-level debug, always in solution.json
+  spdlog::debug("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step");
   const OptimalControlResult r = SolveOptimalLanding(problem, [](const IterationRecord& it) {
-    spdlog::info("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective, it.violation,
+    spdlog::debug("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective, it.violation,
                  it.step);
   });
   // replay the optimum and the guess with the ordinary simulator (what evaluate will do)

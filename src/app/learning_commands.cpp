@@ -505,10 +505,12 @@ int RunPolicy(const PolicyFlags& f) {
     std::cout << (i ? ", " : " ") << policy.action_names[i] << " in [" << policy.action_low[i] << ", "
               << policy.action_high[i] << "]";
   }
-  std::cout << "\n  metadata: ";
+  // the metadata, indented (its config_toml is long: the policy's training config)
   nlohmann::json brief = policy.metadata;
   brief.erase("config_toml");
-  std::cout << brief.dump() << "\n";
+  std::string pretty = brief.dump(2);
+  for (std::size_t at = 0; (at = pretty.find('\n', at)) != std::string::npos; at += 3) pretty.replace(at, 1, "\n  ");
+  std::cout << "\n  metadata (config_toml left out): " << pretty << "\n";
   if (!f.state.empty()) {
     Observation o;
     o.size = static_cast<int>(f.state.size());
