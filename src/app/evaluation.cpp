@@ -449,9 +449,25 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
     g["touchdowns"] = touchdowns;
     g["successes"] = successes;
     g["success_rate"] = static_cast<double>(successes) / group.size();
+    // how the flights ended: a touchdown is soft (a success) or hard
+    nlohmann::json outcomes = nlohmann::json::object();
+    for (const FlightRecord* f : group) {
+      const std::string key = f->outcome == "touchdown" ? (f->success ? "touchdown_soft" : "touchdown_hard") : f->outcome;
+      outcomes[key] = outcomes.value(key, 0L) + 1;
+    }
+    g["outcomes"] = outcomes;
     for (const MetricInfo& m : FlightMetrics()) {
+      // touchdown speeds are over the flights that touched down (null when none did)
+      const bool touchdown_metric = std::string(m.name).rfind("touchdown_", 0) == 0;
       std::vector<double> v;
-      for (const FlightRecord* f : group) v.push_back(MetricValue(*f, m.name));
+      for (const FlightRecord* f : group) {
+        if (!touchdown_metric || f->outcome == "touchdown") v.push_back(MetricValue(*f, m.name));
+      }
+      if (v.empty()) {
+        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"p5", nullptr}, {"p50", nullptr},
+                                {"p95", nullptr}, {"flights", 0}};
+        continue;
+      }
       double mean = 0.0;
       for (double x : v) mean += x;
       mean /= v.size();
@@ -459,7 +475,7 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
       for (double x : v) var += (x - mean) * (x - mean);
       const double std_dev = v.size() > 1 ? std::sqrt(var / (v.size() - 1)) : 0.0;
       g["metrics"][m.name] = {{"mean", mean}, {"std", std_dev}, {"p5", Percentile(v, 5)},
-                              {"p50", Percentile(v, 50)}, {"p95", Percentile(v, 95)}};
+                              {"p50", Percentile(v, 50)}, {"p95", Percentile(v, 95)}, {"flights", v.size()}};
     }
     if (key.second == "policy") {
       double mean_return = 0.0;

@@ -5,6 +5,7 @@
 // Both fly the same cases. No libtorch here: the policy is behind rl/policy_file.h.
 
 #include <nlohmann/json.hpp>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -75,8 +76,15 @@ struct EvaluationResult {
 /// inputs, before any flight).
 EvaluationResult RunEvaluation(const EvaluationRequest& request);
 
-/// Aggregates (mean, std, p5, p50, p95, success rate) per scenario and contender.
+/// Aggregates per scenario and contender: success rate, outcome counts, and per metric the
+/// mean, std, p5, p50, p95 and the number of flights they are over (touchdown speeds: the
+/// flights that touched down; null statistics when none did).
 nlohmann::json Aggregate(const std::vector<FlightRecord>& flights);
+
+/// A statistic of Aggregate's metrics, NaN where it is null.
+inline double Statistic(const nlohmann::json& metric, const char* key) {
+  return metric[key].is_number() ? metric[key].get<double>() : std::nan("");
+}
 
 /// Names, units and meanings of the per-flight metrics (used by the report and summary.json).
 struct MetricInfo {

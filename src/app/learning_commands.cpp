@@ -376,13 +376,24 @@ int RunEvaluate(const EvaluateFlags& f) {
   for (const std::string& scenario : scenarios) {
     for (const char* contender : {"policy", "baseline"}) {
       const nlohmann::json& g = agg[scenario][contender];
+      const nlohmann::json& metrics = g["metrics"];
+      const long touchdowns = g["touchdowns"].get<long>();
       std::cout << scenario << " " << contender << ": success " << Fixed(100.0 * g["success_rate"].get<double>(), 1)
-                << " % of " << g["flights"].get<long>() << ", touchdown "
-                << Fixed(g["metrics"]["touchdown_vertical_ms"]["mean"].get<double>(), 4) << " m/s down / "
-                << Fixed(g["metrics"]["touchdown_horizontal_ms"]["mean"].get<double>(), 4)
-                << " m/s along (mean), mean heating rate " << std::setprecision(6)
-                << g["metrics"]["mean_heating_rate"]["mean"].get<double>() << ", flight "
-                << Fixed(g["metrics"]["flight_time_s"]["mean"].get<double>(), 1) << " s\n";
+                << " % of " << g["flights"].get<long>();
+      if (touchdowns > 0) {
+        std::cout << ", touchdown " << Fixed(Statistic(metrics["touchdown_vertical_ms"], "mean"), 4) << " m/s down / "
+                  << Fixed(Statistic(metrics["touchdown_horizontal_ms"], "mean"), 4) << " m/s along (mean of "
+                  << touchdowns << " touchdown" << (touchdowns == 1 ? "" : "s") << ")";
+      } else {
+        std::cout << ", no touchdown";
+      }
+      std::cout << ", heat load " << std::setprecision(4) << Statistic(metrics["heat_load"], "mean")
+                << " sqrt(kg/m^3) (m/s)^3 s, flight " << Fixed(Statistic(metrics["flight_time_s"], "mean"), 1) << " s";
+      std::string ends;
+      for (const auto& [outcome, count] : g["outcomes"].items()) {
+        ends += (ends.empty() ? "" : ", ") + std::to_string(count.get<long>()) + " " + outcome;
+      }
+      std::cout << " (" << ends << ")\n";
     }
   }
   const nlohmann::json& perf = summary["performance"];

@@ -60,6 +60,7 @@ nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_alt
 }
 
 std::string Fixed(double v, int digits) {
+  if (std::isnan(v)) return "n/a";
   std::ostringstream out;
   out << std::fixed << std::setprecision(digits) << v;
   return out.str();

@@ -3,6 +3,7 @@
 #include <sundials/sundials_config.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <ctime>
 #include <filesystem>
@@ -317,6 +318,19 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   return j;
 }
 
+namespace {
+// "87 soft, 13 hard, 1 out of bounds": the outcome counts of an aggregate
+std::string Outcomes(const nlohmann::json& outcomes) {
+  std::string text;
+  for (const auto& [outcome, count] : outcomes.items()) {
+    std::string name = outcome == "touchdown_soft" ? "soft" : outcome == "touchdown_hard" ? "hard" : outcome;
+    std::replace(name.begin(), name.end(), '_', ' ');
+    text += (text.empty() ? "" : ", ") + std::to_string(count.get<long>()) + " " + name;
+  }
+  return text;
+}
+}  // namespace
+
 nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationResult& r) {
   namespace fs = std::filesystem;
   const std::string final_dir = c.out_dir;
@@ -355,17 +369,18 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     Table headline;
     headline.header = {"scenario", "contender", "flights", "success rate", "vertical speed (m/s, mean)",
                        "horizontal speed (m/s, mean)", "total speed (m/s, mean)", "mean heating rate (mean)",
-                       "heat load (mean)", "flight time (s, mean)"};
+                       "heat load (mean)", "flight time (s, mean)", "how the flights ended"};
     for (const char* scenario : {"nominal", "dispersed"}) {
       if (!agg.contains(scenario)) continue;
       for (const char* contender : {"policy", "baseline"}) {
         if (!agg[scenario].contains(contender)) continue;
         const nlohmann::json& g = agg[scenario][contender];
-        auto mean = [&](const char* m) { return g["metrics"][m]["mean"].get<double>(); };
+        auto mean = [&](const char* m) { return Statistic(g["metrics"][m], "mean"); };
         headline.rows.push_back({scenario, kContenderTitle(contender), std::to_string(g["flights"].get<long>()),
                                  Percent(g["success_rate"].get<double>()), Fixed(mean("touchdown_vertical_ms"), 4),
                                  Fixed(mean("touchdown_horizontal_ms"), 4), Fixed(mean("touchdown_speed_ms"), 4),
-                                 Num(mean("mean_heating_rate")), Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0)});
+                                 Num(mean("mean_heating_rate")), Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0),
+                                 Outcomes(g["outcomes"])});
       }
     }
     // findings in words, from the same numbers
@@ -373,7 +388,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     for (const char* scenario : {"nominal", "dispersed"}) {
       if (!agg.contains(scenario) || !agg[scenario].contains("policy") || !agg[scenario].contains("baseline")) continue;
       const nlohmann::json &p = agg[scenario]["policy"], &b = agg[scenario]["baseline"];
-      auto m = [](const nlohmann::json& g, const char* name) { return g["metrics"][name]["mean"].get<double>(); };
+      auto m = [](const nlohmann::json& g, const char* name) { return Statistic(g["metrics"][name], "mean"); };
       findings << "- " << scenario << " (" << p["flights"].get<long>() << (p["flights"].get<long>() == 1 ? " flight" : " cases")
                << "): the learned policy lands softly in " << Percent(p["success_rate"].get<double>()) << ", the baseline in "
                << Percent(b["success_rate"].get<double>()) << "; mean touchdown " << Fixed(m(p, "touchdown_vertical_ms"), 3)
@@ -396,8 +411,8 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
         t.header = {"metric", "unit", "mean", "std", "p5", "p50", "p95"};
         for (const MetricInfo& m : FlightMetrics()) {
           const nlohmann::json& s = g["metrics"][m.name];
-          t.rows.push_back({m.name, m.unit, Num(s["mean"].get<double>()), Num(s["std"].get<double>()),
-                            Num(s["p5"].get<double>()), Num(s["p50"].get<double>()), Num(s["p95"].get<double>())});
+          t.rows.push_back({m.name, m.unit, Num(Statistic(s, "mean")), Num(Statistic(s, "std")),
+                            Num(Statistic(s, "p5")), Num(Statistic(s, "p50")), Num(Statistic(s, "p95"))});
         }
         details.push_back({std::string(scenario) + ": " + kContenderTitle(contender) + " (" +
                                std::to_string(g["flights"].get<long>()) + " flights, " +

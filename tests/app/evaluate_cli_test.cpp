@@ -329,4 +329,27 @@ TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
   EXPECT_EQ(three.text.find("nominal policy"), three.text.rfind("nominal policy")) << three.text;
 }
 
+// touchdown speeds are over the flights that touched down; every aggregate counts its outcomes
+TEST(EvaluateCliTest, TouchdownMetricsLeaveOutFlightsThatDidNotTouchDown) {
+  TempDir dir;
+  const auto run = RunCommand(Titanrl("--log-level warn evaluate --policy " +
+                                      testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
+                                      testing::SourcePath("models/optimal_landing/solution.json") +
+                                      " --cases 2 --set environment.max_steps=5 --plot-format none --out " +
+                                      dir.path() + "/e"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  EXPECT_NE(run.text.find("dispersed policy: success 0.0 % of 2, no touchdown"), std::string::npos) << run.text;
+  const nlohmann::json agg = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"))["aggregates"];
+  const nlohmann::json& policy = agg["dispersed"]["policy"];
+  EXPECT_EQ(policy["outcomes"], nlohmann::json({{"step_limit", 2}}));
+  EXPECT_EQ(policy["metrics"]["touchdown_vertical_ms"]["flights"], 0);
+  EXPECT_TRUE(policy["metrics"]["touchdown_vertical_ms"]["mean"].is_null());
+  EXPECT_EQ(policy["metrics"]["flight_time_s"]["flights"], 2);
+  const nlohmann::json& baseline = agg["dispersed"]["baseline"];
+  long counted = 0;
+  for (const auto& item : baseline["outcomes"].items()) counted += item.value().get<long>();
+  EXPECT_EQ(counted, 2);
+  EXPECT_EQ(baseline["metrics"]["touchdown_vertical_ms"]["flights"], baseline["touchdowns"]);
+}
+
 }  // namespace titanrl
