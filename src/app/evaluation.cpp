@@ -434,6 +434,16 @@ double Percentile(std::vector<double> v, double p) {
 }
 }  // namespace
 
+std::pair<double, double> WilsonInterval(long successes, long trials) {
+  if (trials <= 0) return {0.0, 1.0};
+  constexpr double z = 1.959963984540054;  // the 97.5 % quantile of the standard normal
+  const double n = static_cast<double>(trials), p = successes / n;
+  const double denominator = 1.0 + z * z / n;
+  const double center = (p + z * z / (2.0 * n)) / denominator;
+  const double half = z * std::sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / denominator;
+  return {std::max(0.0, center - half), std::min(1.0, center + half)};
+}
+
 nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
   nlohmann::json out = nlohmann::json::object();
   std::map<std::pair<std::string, std::string>, std::vector<const FlightRecord*>> groups;
@@ -449,6 +459,8 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
     g["touchdowns"] = touchdowns;
     g["successes"] = successes;
     g["success_rate"] = static_cast<double>(successes) / group.size();
+    const auto [low, high] = WilsonInterval(successes, static_cast<long>(group.size()));
+    g["success_rate_ci95"] = {low, high};
     // how the flights ended: a touchdown is soft (a success) or hard
     nlohmann::json outcomes = nlohmann::json::object();
     for (const FlightRecord* f : group) {

@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "app/config.h"
@@ -80,6 +81,9 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request);
 /// mean, std, p5, p50, p95 and the number of flights they are over (touchdown speeds: the
 /// flights that touched down; null statistics when none did).
 nlohmann::json Aggregate(const std::vector<FlightRecord>& flights);
+
+/// The 95 % Wilson score interval of a success rate (the interval the report gives).
+std::pair<double, double> WilsonInterval(long successes, long trials);
 
 /// A statistic of Aggregate's metrics, NaN where it is null.
 inline double Statistic(const nlohmann::json& metric, const char* key) {

@@ -367,7 +367,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
 
     // headline table
     Table headline;
-    headline.header = {"scenario", "contender", "flights", "success rate", "vertical speed (m/s, mean)",
+    headline.header = {"scenario", "contender", "flights", "success rate (95 % Wilson interval)", "vertical speed (m/s, mean)",
                        "horizontal speed (m/s, mean)", "total speed (m/s, mean)", "mean heating rate (mean)",
                        "heat load (mean)", "flight time (s, mean)", "how the flights ended"};
     for (const char* scenario : {"nominal", "dispersed"}) {
@@ -377,7 +377,10 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
         const nlohmann::json& g = agg[scenario][contender];
         auto mean = [&](const char* m) { return Statistic(g["metrics"][m], "mean"); };
         headline.rows.push_back({scenario, kContenderTitle(contender), std::to_string(g["flights"].get<long>()),
-                                 Percent(g["success_rate"].get<double>()), Fixed(mean("touchdown_vertical_ms"), 4),
+                                 Percent(g["success_rate"].get<double>()) + " (" +
+                                     Percent(g["success_rate_ci95"][0].get<double>()) + " - " +
+                                     Percent(g["success_rate_ci95"][1].get<double>()) + ")",
+                                 Fixed(mean("touchdown_vertical_ms"), 4),
                                  Fixed(mean("touchdown_horizontal_ms"), 4), Fixed(mean("touchdown_speed_ms"), 4),
                                  Num(mean("mean_heating_rate")), Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0),
                                  Outcomes(g["outcomes"])});

@@ -11,6 +11,7 @@
 
 #include "../test_util.h"
 #include "app/config.h"
+#include "app/evaluation.h"
 #include "rl/lander_env.h"
 
 namespace titanrl {
@@ -350,6 +351,20 @@ TEST(EvaluateCliTest, TouchdownMetricsLeaveOutFlightsThatDidNotTouchDown) {
   for (const auto& item : baseline["outcomes"].items()) counted += item.value().get<long>();
   EXPECT_EQ(counted, 2);
   EXPECT_EQ(baseline["metrics"]["touchdown_vertical_ms"]["flights"], baseline["touchdowns"]);
+}
+
+// Wilson score intervals against hand-computed values: 83 of 100 is 74.5-89.1 %, 0 of 100 is
+// 0-3.7 %, 29 of 29 is 88.3-100 %
+TEST(EvaluateCliTest, SuccessRatesCarryWilsonIntervals) {
+  const auto [low, high] = WilsonInterval(83, 100);
+  EXPECT_NEAR(low, 0.744519, 1e-5);
+  EXPECT_NEAR(high, 0.891065, 1e-5);
+  const auto [zero_low, zero_high] = WilsonInterval(0, 100);
+  EXPECT_NEAR(zero_low, 0.0, 1e-12);
+  EXPECT_NEAR(zero_high, 0.036994, 1e-5);
+  const auto [all_low, all_high] = WilsonInterval(29, 29);
+  EXPECT_NEAR(all_low, 0.88303, 1e-5);
+  EXPECT_EQ(all_high, 1.0);
 }
 
 }  // namespace titanrl
