@@ -8,32 +8,32 @@
 
 namespace titanrl {
 
-/// The double in `text`; throws InputError naming `where` when it is empty or not all a number.
-inline double ParseNumberCell(const std::string& text, const std::string& where) {
+/// `convert(text, &used)` (std::stod, std::stol) on the whole of `text`; throws InputError
+/// naming `where` when the cell is empty or not all `rule` says.
+template <class T, class Convert>
+T ParseCell(const std::string& text, const std::string& where, Convert convert, const char* rule) {
   if (text.empty()) throw InputError(FieldMessage(where, "\"\"", "value is missing"));
   std::size_t used = 0;
-  double value = 0.0;
+  T value{};
   try {
-    value = std::stod(text, &used);
+    value = convert(text, &used);
   } catch (const std::exception&) {
     used = 0;
   }
-  if (used != text.size()) throw InputError(FieldMessage(where, "\"" + text + "\"", "must be a number"));
+  if (used != text.size()) throw InputError(FieldMessage(where, "\"" + text + "\"", rule));
   return value;
 }
 
-/// The integer in `text`, by the same rules.
+/// The double in a cell.
+inline double ParseNumberCell(const std::string& text, const std::string& where) {
+  return ParseCell<double>(text, where, [](const std::string& t, std::size_t* used) { return std::stod(t, used); },
+                           "must be a number");
+}
+
+/// The integer in a cell.
 inline long ParseIntegerCell(const std::string& text, const std::string& where) {
-  if (text.empty()) throw InputError(FieldMessage(where, "\"\"", "value is missing"));
-  std::size_t used = 0;
-  long value = 0;
-  try {
-    value = std::stol(text, &used);
-  } catch (const std::exception&) {
-    used = 0;
-  }
-  if (used != text.size()) throw InputError(FieldMessage(where, "\"" + text + "\"", "must be an integer"));
-  return value;
+  return ParseCell<long>(text, where, [](const std::string& t, std::size_t* used) { return std::stol(t, used); },
+                         "must be an integer");
 }
 
 }  // namespace titanrl
