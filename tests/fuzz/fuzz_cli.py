@@ -526,8 +526,8 @@ def resource_cases(ctx):
                           setup=lambda d, t=text: write(d, "c.toml", t)))
     cases.append(Case("resources", "atmosphere table of 3 million rows",
                       ["atmosphere", "--table", "{dir}/big.csv"], ["error"],
-                      setup=lambda d: write(d, "big.csv", "altitude_km,density_kgm3,temperature_k\n" +
-                                            "".join("%d,1e-3,90\n" % i for i in range(3000000)))))
+                      setup=lambda d: write(d, "big.csv", "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n" +
+                                            "".join("%d,1e-3,90,190\n" % i for i in range(3000000)))))
     return cases
 
 
@@ -640,14 +640,14 @@ def input_file_cases(ctx):
                           ["simulate", "--controls", "{dir}/c.csv", "--out", "{dir}/o"], ["error"],
                           setup=lambda d, t=text: write(d, "c.csv", t)))
     tables = {
-        "non-numeric density": "altitude_km,density_kgm3,temperature_k\n0,5.4,94\n10,x,90\n",
-        "negative density": "altitude_km,density_kgm3,temperature_k\n0,5.4,94\n10,-1,90\n",
-        "altitudes not increasing": "altitude_km,density_kgm3,temperature_k\n0,5.4,94\n10,3,90\n5,2,90\n",
-        "one row": "altitude_km,density_kgm3,temperature_k\n0,5.4,94\n",
+        "non-numeric density": "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n0,5.4,94,190\n10,x,90,190\n",
+        "negative density": "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n0,5.4,94,190\n10,-1,90,190\n",
+        "altitudes not increasing": "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n0,5.4,94,190\n10,3,90,190\n5,2,90,190\n",
+        "one row": "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n0,5.4,94,190\n",
         "empty": "",
-        "zero temperature": "altitude_km,density_kgm3,temperature_k\n0,5.4,0\n10,3,90\n",
-        "inf altitude": "altitude_km,density_kgm3,temperature_k\n0,5.4,94\ninf,3,90\n",
-        "wrong header": "a,b,c\n0,5.4,94\n10,3,90\n",
+        "zero temperature": "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n0,5.4,0,190\n10,3,90,190\n",
+        "inf altitude": "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n0,5.4,94,190\ninf,3,90,190\n",
+        "wrong header": "a,b,c\n0,5.4,94,190\n10,3,90,190\n",
     }
     for label, text in tables.items():
         cases.append(Case("input files", "atmosphere table %s" % label,
