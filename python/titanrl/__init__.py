@@ -135,10 +135,7 @@ class LanderEnv(_gym.Env if _gym is not None else object):
         return obs, {}
 
     def step(self, action):
-        try:
-            return self._env.step(np.asarray(action, dtype=np.float64).reshape(-1))
-        except RuntimeError as e:
-            raise RuntimeError(str(e)) from None
+        return self._env.step(np.asarray(action, dtype=np.float64).reshape(-1))
 
     def render(self):
         return None

@@ -389,11 +389,7 @@ int RunEvaluate(const EvaluateFlags& f) {
       }
       std::cout << ", heat load " << std::setprecision(4) << Statistic(metrics["heat_load"], "mean")
                 << " sqrt(kg/m^3) (m/s)^3 s, flight " << Fixed(Statistic(metrics["flight_time_s"], "mean"), 1) << " s";
-      std::string ends;
-      for (const auto& [outcome, count] : g["outcomes"].items()) {
-        ends += (ends.empty() ? "" : ", ") + std::to_string(count.get<long>()) + " " + outcome;
-      }
-      std::cout << " (" << ends << ")\n";
+      std::cout << " (" << Outcomes(g["outcomes"]) << ")\n";
     }
   }
   const nlohmann::json& perf = summary["performance"];

@@ -318,7 +318,6 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   return j;
 }
 
-namespace {
 // "87 soft, 13 hard, 1 out of bounds": the outcome counts of an aggregate
 std::string Outcomes(const nlohmann::json& outcomes) {
   std::string text;
@@ -329,7 +328,6 @@ std::string Outcomes(const nlohmann::json& outcomes) {
   }
   return text;
 }
-}  // namespace
 
 nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationResult& r) {
   namespace fs = std::filesystem;

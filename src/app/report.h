@@ -30,6 +30,9 @@ struct ReportContext {
 /// The summary.json content (also the source of every number in the report).
 nlohmann::json EvaluationSummary(const ReportContext& context, const EvaluationResult& result);
 
+/// "87 soft, 13 hard, 1 out of bounds": an aggregate's outcome counts in words.
+std::string Outcomes(const nlohmann::json& outcomes);
+
 /// Writes the whole report; returns the summary.
 nlohmann::json WriteEvaluationReport(const ReportContext& context, const EvaluationResult& result);
 

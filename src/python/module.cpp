@@ -33,10 +33,6 @@ namespace {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
-Config MakeConfig(const std::string& path, const std::vector<std::string>& overrides) {
-  return LoadConfigOrDefaults(path, overrides);
-}
-
 py::dict CaseDict(const EvaluationCase& c) {
   py::dict d;
   d["scenario"] = c.scenario;
@@ -111,7 +107,7 @@ std::vector<double> ActionVector(const Array& action, std::size_t n) {
 class Env {
  public:
   Env(const std::string& config_path, const std::vector<std::string>& overrides)
-      : config_(MakeConfig(config_path, overrides)),
+      : config_(LoadConfigOrDefaults(config_path, overrides)),
         nominal_model_(BuildFlightModel(config_)),
         models_(config_.planet, config_.atmosphere.density_interpolation, config_.vehicle),
         env_(nominal_model_, config_.integrator, config_.environment),
@@ -238,7 +234,7 @@ py::object Json(const nlohmann::json& j) { return py::module_::import("json").at
 
 py::dict Simulate(const std::string& config_path, const std::vector<std::string>& overrides,
                   const std::optional<Array>& controls, double sample_interval_s) {
-  const Config config = MakeConfig(config_path, overrides);
+  const Config config = LoadConfigOrDefaults(config_path, overrides);
   ControlLaw law;
   if (controls) {
     const Array& c = *controls;
@@ -323,7 +319,7 @@ py::dict AtmosphereAt(const std::string& table, const Array& altitudes_km, const
 
 py::list EvaluationCases(const std::string& config_path, const std::vector<std::string>& overrides,
                          std::optional<std::uint64_t> seed, std::optional<long> n, bool nominal) {
-  const Config config = MakeConfig(config_path, overrides);
+  const Config config = LoadConfigOrDefaults(config_path, overrides);
   const long count = n ? *n : config.evaluation.episodes;
   Require(count >= 0 && count <= 10000000, "n", count, "must be in [0, 1e7]");
   py::list list;
