@@ -32,7 +32,7 @@ endfunction()
 
 # util: errors and files, depends on nothing
 find_package(ZLIB REQUIRED)
-titanrl_library(titanrl_util src/util/files.cpp src/util/plot.cpp src/util/zip_archive.cpp)
+titanrl_library(titanrl_util src/util/files.cpp src/util/html.cpp src/util/plot.cpp src/util/zip_archive.cpp)
 target_link_libraries(titanrl_util PRIVATE ZLIB::ZLIB)
 
 # sim: atmosphere, flight model, integrator
@@ -60,7 +60,8 @@ target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"
 # app: config files, commands, CLI
 find_package(MPI REQUIRED COMPONENTS CXX)
 titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp
-                src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp src/app/mpi_world.cpp)
+                src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp src/app/mpi_world.cpp
+                src/app/sweep.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
 target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
                       nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus MPI::MPI_CXX)
@@ -115,6 +116,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
   titanrl_test(train_cli_test tests/app/train_cli_test.cpp titanrl_app)
   titanrl_test(evaluate_cli_test tests/app/evaluate_cli_test.cpp titanrl_app)
+  titanrl_test(sweep_test tests/app/sweep_test.cpp titanrl_app)
   if(TARGET _titanrl)
     # the Python module's tests, against the C++ environment's own rollout
     add_executable(env_rollout tests/python/env_rollout.cpp)

@@ -16,6 +16,7 @@
 
 #include "app/config.h"
 #include "app/learning_commands.h"
+#include "app/sweep.h"
 #include "app/outputs.h"
 #include "control/trim.h"
 #include "util/error.h"
@@ -727,6 +728,8 @@ int RunCli(int argc, char** argv) {
   CLI::App* grid_cmd = AddConstantGridCommand(app, grid);
   PolicyFlags policy;
   CLI::App* policy_cmd = AddPolicyCommand(app, policy);
+  SweepFlags sweep;
+  CLI::App* sweep_cmd = AddSweepCommand(app, sweep);
 
   if (argc > 1 && argv[1][0] != '-') {
     bool known = false;
@@ -789,6 +792,7 @@ int RunCli(int argc, char** argv) {
     if (policy_cmd->parsed()) return RunPolicy(policy);
     if (grid_cmd->parsed()) return RunConstantGrid(grid);
     if (evaluate_cmd->parsed()) return RunEvaluate(evaluate);
+    if (sweep_cmd->parsed()) return RunSweep(sweep);
   } catch (const InputError& e) {
     // under MPI every rank read the same input: rank 0 says it once
     if (CurrentMpiRank() == 0) std::cerr << "titanrl: error: " << e.what() << "\n";

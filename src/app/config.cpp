@@ -14,6 +14,9 @@ namespace titanrl {
 
 namespace {
 
+// When set, every key a reader asks for is added here (ConfigKeys).
+std::set<std::string>* known_keys = nullptr;
+
 // Reads the keys of one TOML table, remembering which were used, so that leftovers
 // (unknown keys, typos) can be reported.
 class Section {
@@ -117,6 +120,7 @@ class Section {
  private:
   const toml::node* Find(const std::string& key) {
     used_.insert(key);
+    if (known_keys != nullptr) known_keys->insert(Key(key));
     return table_ == nullptr ? nullptr : table_->get(key);
   }
   // The value as a message shows it: tables by kind only, long values cut.
@@ -540,6 +544,21 @@ Config ParseConfig(const std::string& text, const std::string& source, const std
   root.Finish();
   Validate(c);
   return c;
+}
+
+bool IsConfigKey(const std::string& key) {
+  static const std::set<std::string> keys = [] {
+    std::set<std::string> all;
+    known_keys = &all;
+    toml::table empty;
+    Config c;
+    Section root(&empty, "");
+    ReadModel(root, c);
+    known_keys = nullptr;
+    return all;
+  }();
+  // IPOPT's own options pass through unchecked (optimal_control.ipopt.NAME)
+  return keys.count(key) > 0 || (key.rfind("optimal_control.ipopt.", 0) == 0 && key.size() > 22);
 }
 
 Config LoadConfig(const std::string& path, const std::vector<std::string>& overrides) {

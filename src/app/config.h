@@ -72,6 +72,8 @@ Config ParseConfig(const std::string& text, const std::string& source,
                    const std::vector<std::string>& overrides = {});
 /// LoadConfig, or the built-in defaults (with `overrides`) when `path` is empty.
 Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::string>& overrides = {});
+/// True when `key` ("SECTION.KEY", sub-tables dotted) is a key a config file may set.
+bool IsConfigKey(const std::string& key);
 /// Validates every section.
 void Validate(const Config& config);
 /// Renders the config back as TOML (written next to outputs so runs are self-describing).

@@ -270,12 +270,13 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   // blocking), so a case's flight depends on its group only: the same on any number of ranks.
   // Groups are dealt to the MPI ranks in turn (rank 0 flies the nominal case).
   const MpiWorld& world = MpiWorld::Get();
+  const int ranks = request.across_ranks ? world.size() : 1, rank = request.across_ranks ? world.rank() : 0;
   const std::vector<EvaluationCase> all_cases = MakeCases(config, request.nominal, request.dispersed, request.seed);
   auto group_of = [](const EvaluationCase& c) { return c.scenario == "nominal" ? -1L : (c.index - 1) / kLockstepGroup; };
   std::vector<EvaluationCase> cases;
   for (const EvaluationCase& c : all_cases) {
     const long g = group_of(c);
-    if ((g < 0 ? 0 : g % world.size()) == world.rank()) cases.push_back(c);
+    if ((g < 0 ? 0 : g % ranks) == rank) cases.push_back(c);
   }
   CaseModels models(config.planet, config.atmosphere.density_interpolation, config.vehicle);
   std::vector<std::shared_ptr<const FlightModel>> case_models;
@@ -394,7 +395,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   result.baseline_wall_s = Seconds(baseline_start);
   for (auto& f : flights) result.flights.push_back(std::move(f.record));
   for (auto& b : baseline) result.flights.push_back(std::move(b));
-  if (world.size() > 1) GatherOnRoot(world, &result);
+  if (ranks > 1) GatherOnRoot(world, &result);
   return result;
 }
 

@@ -62,6 +62,9 @@ struct EvaluationRequest {
   std::uint64_t seed = 7;
   bool keep_trajectories = false; ///< keep every flight's trajectory (nominal always kept)
   long threads = 2;
+  /// Under mpirun the groups of cases are dealt to the ranks and gathered on rank 0; false: this
+  /// process flies them all (a rank of a sweep evaluating its own trial)
+  bool across_ranks = true;
 };
 
 struct EvaluationResult {

@@ -84,7 +84,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   return cmd;
 }
 
-int RunTrain(const TrainFlags& f) {
+int RunTrain(const TrainFlags& f, bool* interrupted) {
   Config config = LoadConfig(f.config_path, f.overrides);
   if (f.seed) {
     Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
@@ -194,7 +194,7 @@ int RunTrain(const TrainFlags& f) {
                t.stop_on_average_reward ? ", stop at average reward " + Fixed(t.stop_average_reward, 1) : "",
                t.num_envs, t.seed, t.threads);
 
-  const bool tty = ::isatty(STDERR_FILENO) != 0;
+  const bool tty = f.progress_line && ::isatty(STDERR_FILENO) != 0;
   auto progress = [&](const EpisodeMetrics& m, double remaining_s) {
     if (tty) std::cerr << "\r\033[K";
     spdlog::info("episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
@@ -216,6 +216,7 @@ int RunTrain(const TrainFlags& f) {
     StopSignals signals;
     reason = trainer.Train(&g_stop_requested, progress);
   }
+  if (interrupted != nullptr) *interrupted = reason == StopReason::kInterrupted;
   if (tty) std::cerr << "\r\033[K";
   spdlog::info("stopped: {} after {} episodes, {} environment steps, {} updates, {}", ToString(reason),
                trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
@@ -370,6 +371,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.command_line = f.command_line;
   context.plot_format = f.plot_format;
   context.threads = request.threads;
+  context.mpi_ranks = world.size();
   const nlohmann::json summary = WriteEvaluationReport(context, result);
 
   const nlohmann::json& agg = summary["aggregates"];

@@ -17,9 +17,11 @@ struct TrainFlags {
   bool resume = false;
   std::string plot_format = "png";
   std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
+  bool progress_line = true;           ///< the live progress line on a terminal's stderr
 };
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& flags);
-int RunTrain(const TrainFlags& flags);
+/// Trains; `interrupted` (when given) says whether SIGINT or SIGTERM stopped the training.
+int RunTrain(const TrainFlags& flags, bool* interrupted = nullptr);
 
 struct PolicyFlags {
   std::string policy_path;

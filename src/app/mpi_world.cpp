@@ -70,6 +70,16 @@ std::vector<std::string> MpiWorld::Gather(const std::string& mine) const {
   return parts;
 }
 
+std::string MpiWorld::Broadcast(const std::string& text) const {
+  if (!active_ || size_ == 1) return text;
+  long long length = root() ? static_cast<long long>(text.size()) : 0;
+  PMPI_Bcast(&length, 1, MPI_LONG_LONG, 0, MPI_COMM_WORLD);
+  if (length < 0 || length > (1LL << 30)) throw std::runtime_error("MPI broadcast beyond 1 GB");
+  std::string out = root() ? text : std::string(static_cast<std::size_t>(length), '\0');
+  PMPI_Bcast(out.data(), static_cast<int>(length), MPI_CHAR, 0, MPI_COMM_WORLD);
+  return out;
+}
+
 void MpiWorld::Abort(int code) const {
   if (active_) PMPI_Abort(MPI_COMM_WORLD, code);
   std::exit(code);

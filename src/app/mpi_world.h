@@ -18,6 +18,8 @@ class MpiWorld {
   bool active() const { return active_; }
   /// Every rank's buffer, in rank order, on rank 0 (an empty list on the others).
   std::vector<std::string> Gather(const std::string& mine) const;
+  /// Rank 0's `text` on every rank (the others' argument is ignored).
+  std::string Broadcast(const std::string& text) const;
   /// Ends every rank of the job with `code` (a rank that failed while others wait).
   [[noreturn]] void Abort(int code) const;
 

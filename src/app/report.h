@@ -25,6 +25,7 @@ struct ReportContext {
   std::string command_line;
   std::string plot_format = "png";  ///< "png" or "none"
   long threads = 1;
+  int mpi_ranks = 1;  ///< ranks that flew the cases
 };
 
 /// The summary.json content (also the source of every number in the report).
