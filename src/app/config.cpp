@@ -203,6 +203,9 @@ void ReadLearning(Section& root, Config& c) {
   dd.Read("target_noise_clip", d.target_noise_clip);
   dd.Read("n_step", d.n_step);
   dd.Read("actor_start_updates", d.actor_start_updates);
+  dd.Read("smoothness_temporal_weight", d.smoothness_temporal_weight);
+  dd.Read("smoothness_spatial_weight", d.smoothness_spatial_weight);
+  dd.Read("smoothness_spatial_sigma", d.smoothness_spatial_sigma);
   dd.Finish();
 
   Section no = root.Sub("noise");
@@ -685,7 +688,10 @@ std::string ToToml(const Config& c) {
       << "\npreactivation_penalty = " << d.preactivation_penalty
       << "\nalgorithm = " << str(ToString(d.algorithm)) << "\npolicy_delay = " << d.policy_delay
       << "\ntarget_noise = " << d.target_noise << "\ntarget_noise_clip = " << d.target_noise_clip
-      << "\nn_step = " << d.n_step << "\nactor_start_updates = " << d.actor_start_updates << "\n";
+      << "\nn_step = " << d.n_step << "\nactor_start_updates = " << d.actor_start_updates
+      << "\nsmoothness_temporal_weight = " << d.smoothness_temporal_weight
+      << "\nsmoothness_spatial_weight = " << d.smoothness_spatial_weight
+      << "\nsmoothness_spatial_sigma = " << d.smoothness_spatial_sigma << "\n";
   const NoiseOptions& n = c.noise;
   out << "\n[noise]\ntype = " << str(ToString(n.type)) << "\ntheta = " << n.theta
       << "\nmean = " << n.mean << "\nsigma = " << n.sigma << "\nsigma_decay = " << n.sigma_decay

@@ -31,7 +31,7 @@ FlightCase NominalCase(const Config& config);
 std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
                                       std::uint64_t seed);
 
-/// Metrics of one flight (units in the names; see README "Evaluation report").
+/// Metrics of one flight (units in the names; see docs/evaluation.md).
 struct FlightRecord {
   std::string contender;  ///< "policy" or "baseline"
   EvaluationCase flight_case;

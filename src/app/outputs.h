@@ -18,7 +18,7 @@ inline constexpr const char* kTrajectoryCsvHeader =
 /// Writes samples to `path` atomically.
 void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySample>& samples);
 
-/// The summary of one flight (fields documented in README.md).
+/// The summary of one flight (fields documented in docs/commands.md, "Outputs").
 nlohmann::json FlightSummary(const RunResult& result, double t0_s, double initial_altitude_km);
 
 /// Prints the summary's headline numbers to stdout.

@@ -324,24 +324,44 @@ const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, cons
                               demo_action);
 }
 
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, const torch::Tensor& noisy_observation,
+                                                            double* loss) {
+  torch::NoGradGuard no_grad;
+  const bool temporal = options_.smoothness_temporal_weight > 0.0, spatial = options_.smoothness_spatial_weight > 0.0;
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss, torch::Tensor(), torch::Tensor(),
+                              temporal ? ScaledObservation(b.next_observation) : torch::Tensor(),
+                              spatial ? ScaledObservation(noisy_observation) : torch::Tensor());
+}
+
 const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::Tensor& x, double* loss,
                                                                   const torch::Tensor& demo_x,
-                                                                  const torch::Tensor& demo_action) {
+                                                                  const torch::Tensor& demo_action,
+                                                                  const torch::Tensor& next_x,
+                                                                  const torch::Tensor& noisy_x) {
   // a1 = relu(W1 x + b1), a2 = relu(W2 a1 + b2), pre = W3 a2 + b3, act = tanh(pre);
   // loss = -mean(Q(x, act)) + penalty mean(pre^2) [+ w mean((act_d - a_d)^2) on demonstration
   // rows x_d, stacked below x so that one pass through the actor serves both]
+  // [+ wt mean((act - act(x'))^2) + ws mean((act - act(x~))^2), the CAPS terms on the next and
+  // the perturbed observations, stacked below those]
   torch::NoGradGuard no_grad;
   CriticImpl& c = *critic;
   ActorImpl& a = *actor;
   const std::int64_t rows = x.size(0);
-  const bool demo = demo_x.defined();
-  const torch::Tensor xa = demo ? torch::cat({x, demo_x}) : x;
+  const bool demo = demo_x.defined(), temporal = next_x.defined(), spatial = noisy_x.defined();
+  std::vector<torch::Tensor> stacked{x};
+  if (demo) stacked.push_back(demo_x);
+  const std::int64_t next_row = rows + (demo ? demo_x.size(0) : 0);
+  if (temporal) stacked.push_back(next_x);
+  const std::int64_t noisy_row = next_row + (temporal ? rows : 0);
+  if (spatial) stacked.push_back(noisy_x);
+  const torch::Tensor xa = stacked.size() > 1 ? torch::cat(stacked) : x;
   const torch::Tensor a1 = (at::addmm(a.l1->bias, xa, a.l1->weight.t())).relu_();
   const torch::Tensor a2 = (at::addmm(a.l2->bias, a1, a.l2->weight.t())).relu_();
   const torch::Tensor pre_all = at::addmm(a.l3->bias, a2, a.l3->weight.t());
   const torch::Tensor act_all = at::tanh(pre_all);
-  const torch::Tensor pre = demo ? pre_all.narrow(0, 0, rows) : pre_all;
-  const torch::Tensor act = demo ? act_all.narrow(0, 0, rows) : act_all;
+  const bool extra = stacked.size() > 1;
+  const torch::Tensor pre = extra ? pre_all.narrow(0, 0, rows) : pre_all;
+  const torch::Tensor act = extra ? act_all.narrow(0, 0, rows) : act_all;
   torch::Tensor z1 = at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t());
   z1.addmm_(act, c.action_branch->weight.t()).add_(c.action_branch->bias);
   const torch::Tensor h1 = (z1).relu_();
@@ -357,12 +377,27 @@ const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::T
   const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
   torch::Tensor dpre = dz1.mm(c.action_branch->weight) * (1.0 - act * act);
   if (penalty > 0.0) dpre.add_(pre, 2.0 * penalty / static_cast<double>(pre.numel()));
+  std::vector<torch::Tensor> dpre_rows;
   if (demo) {
     const torch::Tensor act_d = act_all.narrow(0, rows, demo_x.size(0));
     const torch::Tensor diff = act_d - demo_action;
     if (loss != nullptr) *loss += demo_weight_ * diff.pow(2).mean().item<double>();
-    const torch::Tensor dpre_d = diff * (2.0 * demo_weight_ / static_cast<double>(diff.numel())) * (1.0 - act_d * act_d);
-    dpre = torch::cat({dpre, dpre_d});
+    dpre_rows.push_back(diff * (2.0 * demo_weight_ / static_cast<double>(diff.numel())) * (1.0 - act_d * act_d));
+  }
+  // a smoothness term w mean((act - act_o)^2) pulls both rows together
+  auto smoothness = [&](std::int64_t first_row, double weight) {
+    const torch::Tensor act_o = act_all.narrow(0, first_row, rows);
+    const torch::Tensor diff = act - act_o;
+    if (loss != nullptr) *loss += weight * diff.pow(2).mean().item<double>();
+    const torch::Tensor dact = diff * (2.0 * weight / static_cast<double>(diff.numel()));
+    dpre.add_(dact * (1.0 - act * act));
+    dpre_rows.push_back(-dact * (1.0 - act_o * act_o));
+  };
+  if (temporal) smoothness(next_row, options_.smoothness_temporal_weight);
+  if (spatial) smoothness(noisy_row, options_.smoothness_spatial_weight);
+  if (!dpre_rows.empty()) {
+    dpre_rows.insert(dpre_rows.begin(), dpre);
+    dpre = torch::cat(dpre_rows);
   }
   const torch::Tensor dy2 = at::threshold_backward(dpre.mm(a.l3->weight), a2, 0);
   const torch::Tensor dy1 = at::threshold_backward(dy2.mm(a.l2->weight), a1, 0);
@@ -409,7 +444,14 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
     demo_x = ScaledObservation(demo_observations_.index_select(0, index));
     demo_action = demo_actions_.index_select(0, index);
   }
-  std::vector<torch::Tensor> actor_grads = ActorGradientsScaled(x, &stats.actor_loss, demo_x, demo_action);
+  // CAPS: the next observations and Gaussian perturbations of the observations (scaled)
+  torch::Tensor next_x, noisy_x;
+  if (options_.smoothness_temporal_weight > 0.0) next_x = ScaledObservation(b.next_observation);
+  if (options_.smoothness_spatial_weight > 0.0 && generator != nullptr) {
+    noisy_x = x + options_.smoothness_spatial_sigma * torch::randn(x.sizes(), *generator, x.options());
+  }
+  std::vector<torch::Tensor> actor_grads =
+      ActorGradientsScaled(x, &stats.actor_loss, demo_x, demo_action, next_x, noisy_x);
   ClipGradients(actor_grads, options_.grad_clip_norm);
   actor_optimizer->StepWithGradientBuffer();
   SoftUpdateTargets();

@@ -114,6 +114,12 @@ class DdpgAgent {
   /// The same with the behaviour-cloning term on demonstration rows (SetDemonstrations' weight).
   const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, const torch::Tensor& demo_observation,
                                                    const torch::Tensor& demo_action, double* loss);
+  /// The same with the action-smoothness terms (CAPS, Mysore et al. 2021) of the options:
+  /// smoothness_temporal_weight x mean (pi(s) - pi(s'))^2 over the batch's next observations
+  /// and smoothness_spatial_weight x mean (pi(s) - pi(s~))^2 over `noisy_observation` (raw
+  /// observations; Update draws them around s in the networks' scaled coordinates).
+  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, const torch::Tensor& noisy_observation,
+                                                   double* loss);
   /// The critics' regression target: reward + discount (1 - done) Q'(s', a'), with TD3's
   /// smoothed target action and the smaller of the twin target critics.
   torch::Tensor Target(const Batch& batch, torch::Generator* generator = nullptr);
@@ -144,7 +150,9 @@ class DdpgAgent {
                                                           const torch::Tensor& x, const Batch& batch,
                                                           const torch::Tensor& y, double* loss);
   const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss,
-                                                         const torch::Tensor& demo_x, const torch::Tensor& demo_action);
+                                                         const torch::Tensor& demo_x, const torch::Tensor& demo_action,
+                                                         const torch::Tensor& next_x = torch::Tensor(),
+                                                         const torch::Tensor& noisy_x = torch::Tensor());
   torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch, torch::Generator* generator);
   DdpgOptions options_;
   torch::Tensor demo_observations_, demo_actions_;

@@ -76,7 +76,7 @@ struct LanderEnvOptions {
   double max_interval_s = 10.0;  ///< ... up to this
   long max_steps = 5000;         ///< step limit of an episode
   double max_altitude_km = 1000.0;  ///< out of bounds above this
-  // reward terms (see README "Reward"):
+  // reward terms (see docs/training.md, "Reward"):
   double heat_weight = 0.0;          ///< - heat_weight * interval heat integral / heat_reference
   double heat_reference = 1e9;       ///< heat-load scale of the heat term
   double heat_rate_weight = 0.0;     ///< - heat_rate_weight * interval mean heating rate / 6e7 (book)

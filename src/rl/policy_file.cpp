@@ -70,7 +70,7 @@ Policy Policy::Load(const std::string& path, const std::string& field) {
   const auto method = p.module_->module.find_method("metadata");
   if (!method) {
     throw InputError(path + ": missing metadata: the module has no metadata() method returning the "
-                     "JSON contract (see README, \"Policy files\")");
+                     "JSON contract (see docs/training.md, \"Policy files\")");
   }
   try {
     const c10::IValue v = (*method)(std::vector<c10::IValue>{});

@@ -34,6 +34,15 @@ void Validate(const DdpgOptions& o) {
   Require(o.n_step >= 1 && o.n_step <= 100, "ddpg.n_step", o.n_step, "must be in [1, 100]");
   Require(o.actor_start_updates >= 0 && o.actor_start_updates <= 100000000, "ddpg.actor_start_updates",
           o.actor_start_updates, "must be in [0, 1e8]");
+  Require(std::isfinite(o.smoothness_temporal_weight) && o.smoothness_temporal_weight >= 0.0 &&
+              o.smoothness_temporal_weight <= 1e6,
+          "ddpg.smoothness_temporal_weight", o.smoothness_temporal_weight, "must be in [0, 1e6]");
+  Require(std::isfinite(o.smoothness_spatial_weight) && o.smoothness_spatial_weight >= 0.0 &&
+              o.smoothness_spatial_weight <= 1e6,
+          "ddpg.smoothness_spatial_weight", o.smoothness_spatial_weight, "must be in [0, 1e6]");
+  Require(std::isfinite(o.smoothness_spatial_sigma) && o.smoothness_spatial_sigma > 0.0 &&
+              o.smoothness_spatial_sigma <= 10.0,
+          "ddpg.smoothness_spatial_sigma", o.smoothness_spatial_sigma, "must be in (0, 10]");
 }
 
 namespace {

@@ -38,6 +38,13 @@ struct DdpgOptions {
   /// The first this many updates train the critics only (their targets follow): a critic
   /// that has learnt the demonstrations' values does not pull a cloned actor off them
   long actor_start_updates = 0;
+  /// Action smoothness (CAPS, Mysore et al. 2021), added to the actor loss: this weight x the
+  /// mean squared change of the normalised action from a state to the next one stored with it
+  double smoothness_temporal_weight = 0.0;
+  /// ... and this weight x the mean squared change to a nearby state: the observation in the
+  /// networks' scaled coordinates plus Gaussian noise of this standard deviation
+  double smoothness_spatial_weight = 0.0;
+  double smoothness_spatial_sigma = 0.05;
 };
 void Validate(const DdpgOptions& options);
 

@@ -207,6 +207,52 @@ TEST(DdpgTest, BehaviourCloningGradientMatchesAutograd) {
   }
 }
 
+// The action-smoothness terms' hand-written gradient (next and perturbed observations stacked
+// below the minibatch) against autograd of -mean Q + penalty mean pre^2
+// + wt mean (pi(s) - pi(s'))^2 + ws mean (pi(s) - pi(s~))^2: both rows of each pair move.
+TEST(DdpgTest, SmoothnessGradientMatchesAutograd) {
+  DdpgOptions o;
+  o.hidden = 32;
+  o.preactivation_penalty = 0.01;
+  o.smoothness_temporal_weight = 2.0;
+  o.smoothness_spatial_weight = 0.5;
+  torch::manual_seed(21);
+  DdpgAgent agent(4, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}, 4), o);
+  torch::manual_seed(22);
+  const long rows = 64;
+  auto observations = [](long n) {
+    return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}), 1.7 * torch::rand({n}),
+                         2.0 * torch::rand({n})}, 1).to(torch::kFloat32);
+  };
+  Batch batch;
+  batch.observation = observations(rows);
+  batch.next_observation = observations(rows);
+  const torch::Tensor noisy = batch.observation + 0.01 * torch::randn({rows, 4});
+  double manual_loss = 0.0;
+  const auto grads = agent.ActorGradients(batch, noisy, &manual_loss);
+  const torch::Tensor pre = agent.actor->PreActivation(batch.observation);
+  const torch::Tensor act = torch::tanh(pre);
+  const torch::Tensor loss = -agent.critic->forward(batch.observation, act).mean() + 0.01 * pre.pow(2).mean() +
+                             2.0 * (act - agent.actor->forward(batch.next_observation)).pow(2).mean() +
+                             0.5 * (act - agent.actor->forward(noisy)).pow(2).mean();
+  loss.backward();
+  EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * std::fabs(loss.item<double>()));
+  const auto ap = agent.actor->parameters();
+  ASSERT_EQ(ap.size(), grads.size());
+  for (std::size_t i = 0; i < ap.size(); ++i) {
+    const double scale = ap[i].grad().abs().max().item<double>();
+    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
+        << "actor parameter " << i;
+  }
+  // the terms change the gradient: without them it is the plain actor gradient
+  DdpgOptions plain = o;
+  plain.smoothness_temporal_weight = plain.smoothness_spatial_weight = 0.0;
+  torch::manual_seed(21);
+  DdpgAgent reference(4, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}, 4), plain);
+  const auto plain_grads = reference.ActorGradients(batch, &manual_loss);
+  EXPECT_GT((plain_grads[0] - grads[0]).abs().max().item<double>(), 1e-6);
+}
+
 // A tiny TD3 agent whose target is computed here by hand: the target actor's action plus
 // clipped noise (drawn from a copy of the generator), clipped to [-1, 1], into both target
 // critics; the smaller value, discounted, plus the reward.
