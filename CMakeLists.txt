@@ -34,11 +34,11 @@ endfunction()
 find_package(ZLIB REQUIRED)
 titanrl_library(titanrl_util src/util/files.cpp src/util/html.cpp src/util/plot.cpp src/util/zip_archive.cpp)
 target_link_libraries(titanrl_util PRIVATE ZLIB::ZLIB)
+target_compile_definitions(titanrl_util PRIVATE TITANRL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # sim: atmosphere, flight model, integrator
 titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp
                 src/sim/sundials_stepper.cpp src/sim/dispersions.cpp)
-target_compile_definitions(titanrl_sim PRIVATE TITANRL_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes SUNDIALS::arkode)
 
 # control: level-flight trim (and later optimal control)
@@ -61,13 +61,27 @@ target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"
 find_package(MPI REQUIRED COMPONENTS CXX)
 titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp
                 src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp src/app/mpi_world.cpp
-                src/app/sweep.cpp)
+                src/app/sweep.cpp src/app/sweep_spec.cpp src/app/sweep_report.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
+# the commit of the source tree, refreshed at every build (generated/git_version.h)
+add_custom_target(titanrl_git_version
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUTPUT=${CMAKE_BINARY_DIR}/generated/git_version.h
+          -P ${PROJECT_SOURCE_DIR}/cmake/git_version.cmake
+  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/git_version.h)
+add_dependencies(titanrl_app titanrl_git_version)
+target_include_directories(titanrl_app PRIVATE ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
                       nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus MPI::MPI_CXX)
 
 add_executable(titanrl src/app/main.cpp)
 target_link_libraries(titanrl PRIVATE titanrl_app)
+
+# cmake --install build --prefix DIR: DIR/bin/titanrl finds DIR/share/titanrl/{configs,data,models}
+include(GNUInstallDirs)
+install(TARGETS titanrl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY configs data models DESTINATION ${CMAKE_INSTALL_DATADIR}/titanrl)
+install(FILES README.md BENCHMARKS.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(DIRECTORY docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
 
 # python: the titanrl module (pybind11) for Debian's interpreter, in build/python/titanrl
 option(TITANRL_BUILD_PYTHON "Build the Python module" ON)
@@ -114,6 +128,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(ddpg_test tests/rl/ddpg_test.cpp titanrl_rl_torch)
   titanrl_test(config_test tests/app/config_test.cpp titanrl_app)
   titanrl_test(cli_test tests/app/cli_test.cpp titanrl_app)
+  target_compile_definitions(cli_test PRIVATE TITANRL_CMAKE="${CMAKE_COMMAND}" TITANRL_BUILD_DIR="${CMAKE_BINARY_DIR}")
   titanrl_test(train_cli_test tests/app/train_cli_test.cpp titanrl_app)
   titanrl_test(evaluate_cli_test tests/app/evaluate_cli_test.cpp titanrl_app)
   titanrl_test(sweep_test tests/app/sweep_test.cpp titanrl_app)

@@ -17,6 +17,7 @@
 #include "app/config.h"
 #include "app/learning_commands.h"
 #include "app/sweep.h"
+#include "git_version.h"
 #include "app/outputs.h"
 #include "control/trim.h"
 #include "util/error.h"
@@ -645,7 +646,8 @@ int RunCli(int argc, char** argv) {
   CLI::App app{"titanrl: learn to land on Titan. Simulate, optimize, train and evaluate.",
                "titanrl"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", std::string("titanrl ") + TITANRL_VERSION);
+  app.set_version_flag("--version", std::string("titanrl ") + TITANRL_VERSION + " (commit " + TITANRL_GIT_COMMIT +
+                                        ")\nshipped configs, data and models: " + ShippedRoot());
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "log level: trace, debug, info, warn, error, off")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));

@@ -558,7 +558,13 @@ bool IsConfigKey(const std::string& key) {
     Section root(&empty, "");
     ReadModel(root, c);
     known_keys = nullptr;
-    return all;
+    // sections are read by name too: keep the leaves only
+    std::set<std::string> leaves;
+    for (const std::string& key : all) {
+      const auto next = all.upper_bound(key + ".");
+      if (next == all.end() || next->rfind(key + ".", 0) != 0) leaves.insert(key);
+    }
+    return leaves;
   }();
   // IPOPT's own options pass through unchecked (optimal_control.ipopt.NAME)
   return keys.count(key) > 0 || (key.rfind("optimal_control.ipopt.", 0) == 0 && key.size() > 22);

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <limits>
 #include <chrono>
 #include <cstring>
 #include <tuple>
@@ -443,6 +444,130 @@ std::pair<double, double> WilsonInterval(long successes, long trials) {
   const double center = (p + z * z / (2.0 * n)) / denominator;
   const double half = z * std::sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / denominator;
   return {std::max(0.0, center - half), std::min(1.0, center + half)};
+}
+
+nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
+  std::vector<const FlightRecord*> dispersed;
+  std::vector<std::string> contenders;
+  for (const FlightRecord& f : flights) {
+    if (f.flight_case.scenario != "dispersed") continue;
+    dispersed.push_back(&f);
+    if (std::find(contenders.begin(), contenders.end(), f.contender) == contenders.end()) {
+      contenders.push_back(f.contender);
+    }
+  }
+  nlohmann::json out = nlohmann::json::object();
+  if (dispersed.empty()) return out;
+  auto group = [](const std::vector<const FlightRecord*>& members) {
+    long soft = 0;
+    for (const FlightRecord* f : members) soft += f->success ? 1 : 0;
+    const long n = static_cast<long>(members.size());
+    return nlohmann::json{{"flights", n}, {"successes", soft},
+                          {"success_rate", n > 0 ? static_cast<double>(soft) / n : 0.0}};
+  };
+  // the atmosphere tables, in the order they first appear
+  std::vector<std::string> tables;
+  for (const FlightRecord* f : dispersed) {
+    if (std::find(tables.begin(), tables.end(), f->flight_case.atmosphere_table) == tables.end()) {
+      tables.push_back(f->flight_case.atmosphere_table);
+    }
+  }
+  // tercile bounds of a case parameter over the cases (each case counted once)
+  struct Parameter {
+    const char* name;
+    double FlightCase::*field;
+  };
+  const std::vector<Parameter> parameters{{"density_scale", &FlightCase::density_scale},
+                                          {"mass_kg", &FlightCase::mass_kg},
+                                          {"cd0", &FlightCase::cd0}};
+  std::map<std::string, std::pair<double, double>> bounds;
+  for (const Parameter& p : parameters) {
+    std::map<long, double> per_case;
+    for (const FlightRecord* f : dispersed) per_case[f->flight_case.index] = f->flight_case.*(p.field);
+    std::vector<double> v;
+    for (const auto& [index, value] : per_case) v.push_back(value);
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    bounds[p.name] = {v[(n - 1) / 3], v[(2 * (n - 1)) / 3]};
+  }
+  for (const std::string& contender : contenders) {
+    std::vector<const FlightRecord*> mine;
+    for (const FlightRecord* f : dispersed) {
+      if (f->contender == contender) mine.push_back(f);
+    }
+    nlohmann::json c;
+    c["atmosphere_table"] = nlohmann::json::array();
+    for (const std::string& table : tables) {
+      std::vector<const FlightRecord*> members;
+      for (const FlightRecord* f : mine) {
+        if (f->flight_case.atmosphere_table == table) members.push_back(f);
+      }
+      nlohmann::json g = group(members);
+      g["group"] = table;
+      c["atmosphere_table"].push_back(g);
+    }
+    for (const Parameter& p : parameters) {
+      const auto [t1, t2] = bounds[p.name];
+      c[p.name] = nlohmann::json::array();
+      const char* names[] = {"lowest third", "middle third", "highest third"};
+      for (int k = 0; k < 3; ++k) {
+        std::vector<const FlightRecord*> members;
+        double low = std::numeric_limits<double>::infinity(), high = -low;
+        for (const FlightRecord* f : mine) {
+          const double v = f->flight_case.*(p.field);
+          const int tercile = v <= t1 ? 0 : v <= t2 ? 1 : 2;
+          if (tercile != k) continue;
+          members.push_back(f);
+          low = std::min(low, v);
+          high = std::max(high, v);
+        }
+        nlohmann::json g = group(members);
+        g["group"] = names[k];
+        g["low"] = members.empty() ? nlohmann::json() : nlohmann::json(low);
+        g["high"] = members.empty() ? nlohmann::json() : nlohmann::json(high);
+        c[p.name].push_back(g);
+      }
+    }
+    out[contender] = c;
+  }
+  return out;
+}
+
+nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count) {
+  std::map<std::string, std::vector<const FlightRecord*>> failed;
+  for (const FlightRecord& f : flights) {
+    if (f.flight_case.scenario == "dispersed" && !f.success) failed[f.contender].push_back(&f);
+  }
+  nlohmann::json out = nlohmann::json::object();
+  for (auto& [contender, list] : failed) {
+    std::stable_sort(list.begin(), list.end(), [](const FlightRecord* a, const FlightRecord* b) {
+      const bool air_a = a->outcome != "touchdown", air_b = b->outcome != "touchdown";
+      if (air_a != air_b) return air_a;
+      if (air_a) return a->flight_case.index < b->flight_case.index;
+      return a->touchdown_speed_ms > b->touchdown_speed_ms;
+    });
+    nlohmann::json worst = nlohmann::json::array();
+    for (std::size_t k = 0; k < list.size() && k < count; ++k) {
+      const FlightRecord& f = *list[k];
+      nlohmann::json w{{"case", f.flight_case.index},
+                       {"outcome", f.outcome},
+                       {"atmosphere_table", f.flight_case.atmosphere_table},
+                       {"density_scale", f.flight_case.density_scale},
+                       {"mass_kg", f.flight_case.mass_kg},
+                       {"cd0", f.flight_case.cd0},
+                       {"initial_altitude_km", f.flight_case.initial_altitude_km},
+                       {"along_track_scale", f.flight_case.along_track_scale},
+                       {"flight_time_s", f.flight_time_s},
+                       {"heat_load", f.heat_load}};
+      if (f.outcome == "touchdown") {
+        w["touchdown_vertical_ms"] = f.touchdown_vertical_ms;
+        w["touchdown_horizontal_ms"] = f.touchdown_horizontal_ms;
+      }
+      worst.push_back(w);
+    }
+    out[contender] = worst;
+  }
+  return out;
 }
 
 nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {

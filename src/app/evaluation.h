@@ -85,6 +85,16 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request);
 /// flights that touched down; null statistics when none did).
 nlohmann::json Aggregate(const std::vector<FlightRecord>& flights);
 
+/// Success of the dispersed flights broken down by dispersion, per contender: per atmosphere
+/// table (in the order of the tables' first appearance) and per tercile of the density scale,
+/// the mass and cD0 (tercile bounds from the cases themselves, shared by the contenders).
+/// Each group: {"group", "low", "high" (terciles only), "flights", "successes", "success_rate"}.
+nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights);
+
+/// Up to `count` failed dispersed flights of each contender, worst first: flights that never
+/// touched down (by index), then the hardest touchdowns by total speed; each with its case.
+nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count = 3);
+
 /// The 95 % Wilson score interval of a success rate (the interval the report gives).
 std::pair<double, double> WilsonInterval(long successes, long trials);
 

@@ -71,12 +71,12 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
   cmd->add_option("--run", f.run_dir,
                   "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default runs/<config name>)");
-  cmd->add_option("--seed", f.seed, "override training.seed (networks, noise, sampling, starts)");
+  cmd->add_option("--seed", f.seed, "training seed: networks, noise, sampling, starts (default: the config's training.seed)");
   cmd->add_option("--episodes", f.episodes,
-                  "override training.max_episodes (the total, counting episodes before a --resume)");
-  cmd->add_option("--budget-s", f.budget_s, "override training.wall_budget_s: stop after this many seconds");
-  cmd->add_option("--num-envs", f.num_envs, "override training.num_envs (environments stepped together)");
-  cmd->add_option("--threads", f.threads, "override training.threads (libtorch threads; 1 = reproducible)");
+                  "episodes in all, counting those before a --resume (default: the config's training.max_episodes)");
+  cmd->add_option("--budget-s", f.budget_s, "stop after this many seconds of training, 0 = no budget (default: the config's training.wall_budget_s)");
+  cmd->add_option("--num-envs", f.num_envs, "environments stepped together (default: the config's training.num_envs)");
+  cmd->add_option("--threads", f.threads, "libtorch threads, 1 = reproducible (default: the config's training.threads)");
   cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
   cmd->add_option("--plot-format", f.plot_format, "png, svg or none (the training curve at each checkpoint and the final rollout's trajectory)")
       ->check(CLI::IsMember({"png", "svg", "none"}))
@@ -365,7 +365,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.seed = request.seed;
   context.max_vertical_speed_ms = config.evaluation.max_vertical_speed_ms;
   context.max_horizontal_speed_ms = config.evaluation.max_horizontal_speed_ms;
-  const std::string metrics = (std::filesystem::path(f.policy_path).parent_path() / "metrics.csv").string();
+  const std::string metrics = (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();
   if (std::filesystem::exists(metrics)) context.training_metrics_csv = metrics;
   context.write_trajectories = f.trajectories;
   context.command_line = f.command_line;

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "app/config.h"
+#include "git_version.h"
 #include "app/outputs.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -248,11 +249,14 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
                  {"command", c.command_line}, {"threads", c.threads}};
   j["success_limits"] = {{"max_vertical_speed_ms", c.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.max_horizontal_speed_ms}};
-  j["versions"] = {{"titanrl", TITANRL_VERSION}, {"libtorch", Policy::LibtorchVersion()},
+  j["versions"] = {{"titanrl", TITANRL_VERSION}, {"git_commit", TITANRL_GIT_COMMIT},
+                   {"libtorch", Policy::LibtorchVersion()},
                    {"sundials", SUNDIALS_VERSION}, {"generated", Timestamp()}};
   j["policy_metadata"] = metadata;
   j["baseline"] = r.baseline_summary;
   j["aggregates"] = Aggregate(r.flights);
+  j["by_dispersion"] = DispersionBreakdown(r.flights);
+  j["worst_flights"] = WorstFlights(r.flights);
   j["metrics"] = nlohmann::json::array();
   for (const MetricInfo& m : FlightMetrics()) {
     j["metrics"].push_back({{"name", m.name}, {"unit", m.unit}, {"meaning", m.meaning}});
@@ -360,6 +364,12 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
                << " m/s; heat load " << Num(m(p, "heat_load")) << " against " << Num(m(b, "heat_load")) << " ("
                << Fixed(m(p, "heat_load") / std::max(1e-300, m(b, "heat_load")), 2) << " x the baseline's).\n";
     }
+    if (r.policy_metadata.contains("episode") && r.policy_metadata["episode"].is_number()) {
+      findings << "- The policy is from episode " << r.policy_metadata["episode"].dump()
+               << " of its training. A training's best_policy.pt is the checkpoint that flew best on the nominal "
+                  "case and the training's own selection cases, a stream disjoint from these dispersed cases: "
+                  "the dispersed numbers here are independent evidence, the nominal one is not.\n";
+    }
     findings << "- Success is judged on the speeds flown, without tolerance. The baseline is replayed by the ordinary "
                 "simulator, which can differ from the optimizer's own integration by fractions of a mm/s: an optimum "
                 "that sits on a limit can then miss it by that much.\n";
@@ -382,6 +392,52 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
                                std::to_string(g["touchdowns"].get<long>()) + " touchdowns, " +
                                std::to_string(g["successes"].get<long>()) + " successes)",
                            t});
+      }
+    }
+    // success by dispersion: one row per group, one column per contender
+    Table by_dispersion;
+    const nlohmann::json& bd = summary["by_dispersion"];
+    if (!bd.empty()) {
+      std::vector<std::string> contenders;
+      for (const char* contender : {"policy", "baseline"}) {
+        if (bd.contains(contender)) contenders.push_back(contender);
+      }
+      by_dispersion.header = {"dispersion", "cases"};
+      for (const std::string& contender : contenders) by_dispersion.header.push_back(std::string(kContenderTitle(contender)) + ": soft landings");
+      const nlohmann::json& first = bd[contenders.front()];
+      const std::vector<std::pair<std::string, std::string>> parameters{
+          {"atmosphere_table", "atmosphere"}, {"density_scale", "density scale"}, {"mass_kg", "mass (kg)"}, {"cd0", "cD0"}};
+      for (const auto& [key, title] : parameters) {
+        for (std::size_t k = 0; k < first[key].size(); ++k) {
+          const nlohmann::json& g = first[key][k];
+          std::string label = title + ": " + g["group"].get<std::string>();
+          if (g.contains("low") && g["low"].is_number()) {
+            label += " (" + Num(g["low"].get<double>()) + " to " + Num(g["high"].get<double>()) + ")";
+          }
+          std::vector<std::string> row{label, std::to_string(g["flights"].get<long>())};
+          for (const std::string& contender : contenders) {
+            const nlohmann::json& h = bd[contender][key][k];
+            row.push_back(std::to_string(h["successes"].get<long>()) + " (" + Percent(h["success_rate"].get<double>()) + ")");
+          }
+          by_dispersion.rows.push_back(row);
+        }
+      }
+    }
+    // the worst failed flights of each contender, with their cases
+    Table worst;
+    worst.header = {"contender", "case", "how it ended", "touchdown down / along (m/s)", "atmosphere", "density scale",
+                    "mass (kg)", "cD0", "start altitude (km)"};
+    for (const char* contender : {"policy", "baseline"}) {
+      if (!summary["worst_flights"].contains(contender)) continue;
+      for (const nlohmann::json& w : summary["worst_flights"][contender]) {
+        worst.rows.push_back({kContenderTitle(contender), std::to_string(w["case"].get<long>()), w["outcome"].get<std::string>(),
+                              w.contains("touchdown_vertical_ms")
+                                  ? Fixed(w["touchdown_vertical_ms"].get<double>(), 3) + " / " +
+                                        Fixed(w["touchdown_horizontal_ms"].get<double>(), 3)
+                                  : std::string("-"),
+                              w["atmosphere_table"].get<std::string>(), Fixed(w["density_scale"].get<double>(), 4),
+                              Fixed(w["mass_kg"].get<double>(), 1), Num(w["cd0"].get<double>()),
+                              Fixed(w["initial_altitude_km"].get<double>(), 2)});
       }
     }
     Table glossary;
@@ -414,7 +470,8 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
            << Num(c.max_horizontal_speed_ms) << " m/s. Speeds are in m/s (vertical positive down); the heating "
            << "rate is the indicator sqrt(rho) v^3 with rho in kg/m^3 and v in m/s; the heat load is its time "
            << "integral; percentiles p5/p50/p95 are over the cases of a scenario.";
-    const std::string versions = "titanrl " + summary["versions"]["titanrl"].get<std::string>() + ", libtorch " +
+    const std::string versions = "titanrl " + summary["versions"]["titanrl"].get<std::string>() + " (commit " +
+                                 summary["versions"]["git_commit"].get<std::string>() + "), libtorch " +
                                  summary["versions"]["libtorch"].get<std::string>() + ", SUNDIALS " +
                                  summary["versions"]["sundials"].get<std::string>() + "; generated " +
                                  summary["versions"]["generated"].get<std::string>();
@@ -430,6 +487,16 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     md << "# titanrl evaluation report\n\n" << intro << "\n\n" << limits.str() << "\n\n## Headline\n\n"
        << headline.Markdown() << "\n" << findings.str() << "\n";
     for (const auto& p : plots) md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
+    if (!by_dispersion.rows.empty()) {
+      md << "## Success by dispersion\n\nSoft landings of the dispersed cases per atmosphere table and per third of "
+            "each scaled parameter (the thirds split the cases by the parameter's value).\n\n"
+         << by_dispersion.Markdown() << "\n";
+    }
+    if (!worst.rows.empty()) {
+      md << "## Worst failed flights\n\nUp to three per contender: flights that never touched down first, then the "
+            "hardest touchdowns. `titanrl evaluate --trajectories` writes every flight's trajectory.\n\n"
+         << worst.Markdown() << "\n";
+    }
     md << "## Distributions\n\n";
     for (const auto& [title, t] : details) md << "### " << title << "\n\n" << t.Markdown() << "\n";
     md << "## What the numbers mean\n\n" << glossary.Markdown() << "\n## Performance\n\n" << performance.Markdown()
@@ -471,6 +538,17 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
       html << "<figure><img alt=\"" << Html(p.first) << "\" src=\"data:image/png;base64,"
            << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>" << Html(p.second)
            << "</figcaption></figure>\n";
+    }
+    if (!by_dispersion.rows.empty()) {
+      html << "<h2>Success by dispersion</h2>\n<p>Soft landings of the dispersed cases per atmosphere table and per "
+              "third of each scaled parameter (the thirds split the cases by the parameter's value).</p>\n"
+           << by_dispersion.HtmlTable() << "\n";
+    }
+    if (!worst.rows.empty()) {
+      html << "<h2>Worst failed flights</h2>\n<p>Up to three per contender: flights that never touched down first, "
+              "then the hardest touchdowns. <code>titanrl evaluate --trajectories</code> writes every flight's "
+              "trajectory.</p>\n"
+           << worst.HtmlTable() << "\n";
     }
     html << "<h2>Distributions</h2>\n";
     for (const auto& [title, t] : details) html << "<h3>" << Html(title) << "</h3>\n" << t.HtmlTable() << "\n";

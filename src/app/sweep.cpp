@@ -30,286 +30,11 @@
 #include "util/html.h"
 #include "util/parse.h"
 #include "util/plot.h"
+#include "app/sweep_report.h"
 
 namespace titanrl {
 
 namespace fs = std::filesystem;
-
-std::string SweepConfiguration::OverridesText() const {
-  std::string text;
-  for (const auto& [key, value] : overrides) text += (text.empty() ? "" : "; ") + key + "=" + value;
-  return text;
-}
-
-namespace {
-
-constexpr long kMaxConfigurations = 10000;
-constexpr long kMaxSeeds = 1000;
-
-// A value as TOML text (what `--set KEY=VALUE` takes).
-std::string TomlText(const toml::node& node) {
-  toml::table t;
-  node.visit([&](const auto& v) { t.insert("v", v); });
-  std::ostringstream out;
-  out << toml::toml_formatter(t, toml::format_flags::none);
-  std::string text = out.str();
-  const std::string prefix = "v = ";
-  if (text.rfind(prefix, 0) == 0) text = text.substr(prefix.size());
-  while (!text.empty() && (text.back() == '\n' || text.back() == '\r')) text.pop_back();
-  return text;
-}
-
-// The leaves of a table as dotted paths, in the table's (sorted) key order.
-void Flatten(const toml::table& table, const std::string& prefix,
-             std::vector<std::pair<std::string, const toml::node*>>* leaves) {
-  for (const auto& [k, node] : table) {
-    const std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
-    if (node.is_table()) {
-      Flatten(*node.as_table(), path, leaves);
-    } else {
-      leaves->push_back({path, &node});
-    }
-  }
-}
-
-// Reads the keys of one table of the sweep file; leftovers are unknown keys.
-class SpecTable {
- public:
-  SpecTable(const toml::table* table, std::string source, std::string prefix)
-      : table_(table), source_(std::move(source)), prefix_(std::move(prefix)) {}
-  std::string Field(const std::string& key) const {
-    return source_ + " " + (prefix_.empty() ? key : prefix_ + "." + key);
-  }
-  const toml::node* Get(const std::string& key) {
-    used_.insert(key);
-    return table_ == nullptr ? nullptr : table_->get(key);
-  }
-  bool Has(const std::string& key) const { return table_ != nullptr && table_->get(key) != nullptr; }
-  std::string String(const std::string& key, const std::string& fallback) {
-    const toml::node* n = Get(key);
-    if (n == nullptr) return fallback;
-    Require(n->is_string(), Field(key), Render(*n), "must be a string");
-    return *n->value<std::string>();
-  }
-  long Integer(const std::string& key, long fallback, long low, long high) {
-    const toml::node* n = Get(key);
-    if (n == nullptr) return fallback;
-    Require(n->is_integer(), Field(key), Render(*n), "must be an integer");
-    const long v = static_cast<long>(*n->value<int64_t>());
-    Require(v >= low && v <= high, Field(key), v, "must be in [" + std::to_string(low) + ", " + std::to_string(high) + "]");
-    return v;
-  }
-  double Number(const std::string& key, double fallback, double low, double high, bool open_low) {
-    const toml::node* n = Get(key);
-    if (n == nullptr) return fallback;
-    Require(n->is_integer() || n->is_floating_point(), Field(key), Render(*n), "must be a number");
-    const double v = *n->value<double>();
-    std::ostringstream rule;
-    rule << "must be finite and in " << (open_low ? "(" : "[") << low << ", " << high << "]";
-    Require(std::isfinite(v) && (open_low ? v > low : v >= low) && v <= high, Field(key), v, rule.str());
-    return v;
-  }
-  const toml::table* Table(const std::string& key) {
-    const toml::node* n = Get(key);
-    if (n == nullptr) return nullptr;
-    Require(n->is_table(), Field(key), Render(*n), "must be a table");
-    return n->as_table();
-  }
-  void Finish() const {
-    if (table_ == nullptr) return;
-    for (const auto& [k, node] : *table_) {
-      const std::string key(k.str());
-      if (used_.count(key) == 0) throw InputError(FieldMessage(Field(key), Render(node), "unknown key"));
-    }
-  }
-  static std::string Render(const toml::node& node) {
-    if (node.is_table()) return "(a table)";
-    if (node.is_array() && node.as_array()->size() > 8) return "(an array)";
-    std::string text = TomlText(node);
-    if (text.size() > 80) text = text.substr(0, 77) + "...";
-    return text;
-  }
-
- private:
-  const toml::table* table_;
-  std::string source_, prefix_;
-  std::set<std::string> used_;
-};
-
-bool SafeName(const std::string& name) {
-  return !name.empty() && name.size() <= 64 &&
-         name.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") == std::string::npos;
-}
-
-// An override's key: a config key, not one the sweep itself sets.
-void CheckOverrideKey(const std::string& field, const std::string& key, const std::string& value) {
-  if (key == "training.seed") {
-    throw InputError(FieldMessage(field, value, "training.seed is set by the sweep's seeds list; remove it"));
-  }
-  if (key == "training.max_episodes" || key == "training.wall_budget_s") {
-    throw InputError(FieldMessage(field, value, key + " is set by the sweep's [budget]; remove it"));
-  }
-  if (!IsConfigKey(key)) {
-    throw InputError(FieldMessage(field, value, key + " is not a config key (configs/default.toml lists them)"));
-  }
-}
-
-std::string Pad(long index, long count) {
-  std::string digits = std::to_string(index);
-  const std::size_t width = std::max<std::size_t>(2, std::to_string(count).size());
-  return std::string(width > digits.size() ? width - digits.size() : 0, '0') + digits;
-}
-
-}  // namespace
-
-SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
-  Require(text.size() <= (1 << 20), source + " size", text.size(), "must be at most 1048576 bytes");
-  toml::table root_table;
-  try {
-    root_table = toml::parse(text, source);
-  } catch (const toml::parse_error& e) {
-    const auto& where = e.source().begin;
-    throw InputError(source + ":" + std::to_string(where.line) + ":" + std::to_string(where.column) +
-                     ": TOML syntax error: " + std::string(e.description()));
-  }
-  SweepSpec spec;
-  spec.source = source;
-  SpecTable root(&root_table, source, "");
-  Require(root.Has("config"), source + " config", "(missing)", "must name the base config file");
-  spec.base_config = root.String("config", "");
-  Require(!spec.base_config.empty(), source + " config", "\"\"", "must name the base config file");
-
-  Require(root.Has("seeds"), source + " seeds", "(missing)", "must list the training seeds, e.g. seeds = [1, 2, 3]");
-  {
-    const toml::node* n = root.Get("seeds");
-    Require(n->is_array(), root.Field("seeds"), SpecTable::Render(*n), "must be an array of integers");
-    const toml::array& seeds = *n->as_array();
-    Require(!seeds.empty(), root.Field("seeds"), "[]", "must list at least one seed");
-    Require(static_cast<long>(seeds.size()) <= kMaxSeeds, root.Field("seeds"), seeds.size(), "must list at most 1000 seeds");
-    std::set<std::uint64_t> seen;
-    for (const toml::node& s : seeds) {
-      Require(s.is_integer() && *s.value<int64_t>() >= 0, root.Field("seeds"), SpecTable::Render(s),
-              "must be integers >= 0");
-      const auto seed = static_cast<std::uint64_t>(*s.value<int64_t>());
-      Require(seen.insert(seed).second, root.Field("seeds"), seed, "lists this seed twice");
-      spec.seeds.push_back(seed);
-    }
-  }
-
-  {
-    Require(root.Has("budget"), source + " budget", "(missing)",
-            "must give the training budget: [budget] episodes = N and/or wall_s = S");
-    SpecTable budget(root.Table("budget"), source, "budget");
-    spec.budget_episodes = budget.Integer("episodes", 0, 1, 1000000000);
-    spec.budget_wall_s = budget.Number("wall_s", 0.0, 0.0, 3.2e7, true);
-    budget.Finish();
-    Require(spec.budget_episodes > 0 || spec.budget_wall_s > 0.0, source + " budget", "(a table)",
-            "must give episodes or wall_s (or both)");
-  }
-  {
-    SpecTable ev(root.Table("evaluation"), source, "evaluation");
-    spec.evaluation_cases = ev.Integer("cases", spec.evaluation_cases, 1, 1000000);
-    spec.evaluation_seed = static_cast<std::uint64_t>(ev.Integer("seed", 7, 0, std::numeric_limits<long>::max()));
-    spec.baseline = ev.String("baseline", spec.baseline);
-    Require(!spec.baseline.empty(), ev.Field("baseline"), "\"\"", "must name an optimize solution.json");
-    spec.policy = ev.String("policy", spec.policy);
-    Require(spec.policy == "best" || spec.policy == "final", ev.Field("policy"), spec.policy,
-            "must be best (best_policy.pt, the training's selection) or final (policy.pt)");
-    if (const toml::node* n = ev.Get("contenders")) {
-      Require(n->is_array(), ev.Field("contenders"), SpecTable::Render(*n), "must be an array of strings");
-      spec.contenders.clear();
-      for (const toml::node& c : *n->as_array()) {
-        Require(c.is_string() && (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline"),
-                ev.Field("contenders"), SpecTable::Render(c), "must list policy and baseline");
-        spec.contenders.push_back(*c.value<std::string>());
-      }
-      for (const char* needed : {"policy", "baseline"}) {
-        Require(std::find(spec.contenders.begin(), spec.contenders.end(), needed) != spec.contenders.end(),
-                ev.Field("contenders"), SpecTable::Render(*n),
-                std::string("must include ") + needed +
-                    " (the trial's policy is judged by its heat load against the baseline's)");
-      }
-    }
-    spec.evaluation_threads = ev.Integer("threads", 0, 1, 256);
-    ev.Finish();
-  }
-  {
-    SpecTable th(root.Table("threshold"), source, "threshold");
-    spec.threshold_heat_ratio = th.Number("heat_ratio", spec.threshold_heat_ratio, 0.0, 1e6, true);
-    spec.threshold_success = th.Number("selection_success", spec.threshold_success, 0.0, 1.0, false);
-    th.Finish();
-  }
-  spec.training_threads = root.Integer("training_threads", 0, 1, 256);
-
-  const bool grid = root.Has("grid"), trials = root.Has("trials");
-  Require(!(grid && trials), source + " grid", "(a table)", "give [grid] or [[trials]], not both");
-  if (grid) {
-    const toml::table* table = root.Table("grid");
-    std::vector<std::pair<std::string, const toml::node*>> leaves;
-    Flatten(*table, "", &leaves);
-    Require(!leaves.empty(), source + " grid", "{}", "must name at least one SECTION.KEY = [values]");
-    long combinations = 1;
-    std::vector<std::vector<std::string>> values;
-    for (const auto& [key, node] : leaves) {
-      const std::string field = source + " grid." + key;
-      CheckOverrideKey(field, key, SpecTable::Render(*node));
-      Require(node->is_array(), field, SpecTable::Render(*node), "must be an array of the values to try");
-      const toml::array& array = *node->as_array();
-      Require(!array.empty(), field, "[]", "must list at least one value (an empty grid has no trials)");
-      std::vector<std::string> texts;
-      for (const toml::node& v : array) texts.push_back(TomlText(v));
-      Require(combinations <= kMaxConfigurations / static_cast<long>(texts.size()), source + " grid", "(a table)",
-              "must have at most 10000 configurations");
-      combinations *= static_cast<long>(texts.size());
-      values.push_back(texts);
-    }
-    for (long c = 0; c < combinations; ++c) {
-      SweepConfiguration configuration;
-      configuration.name = "config" + Pad(c + 1, combinations);
-      long rest = c;
-      std::vector<std::pair<std::string, std::string>> reversed;
-      for (std::size_t k = leaves.size(); k-- > 0;) {
-        const long n = static_cast<long>(values[k].size());
-        reversed.push_back({leaves[k].first, values[k][rest % n]});
-        rest /= n;
-      }
-      configuration.overrides.assign(reversed.rbegin(), reversed.rend());
-      spec.configurations.push_back(configuration);
-    }
-  } else if (trials) {
-    const toml::node* n = root.Get("trials");
-    Require(n->is_array_of_tables(), source + " trials", SpecTable::Render(*n),
-            "must be an array of tables ([[trials]] sections)");
-    const toml::array& list = *n->as_array();
-    Require(!list.empty() && static_cast<long>(list.size()) <= kMaxConfigurations, source + " trials", list.size(),
-            "must list 1 to 10000 trials");
-    std::set<std::string> names;
-    for (std::size_t i = 0; i < list.size(); ++i) {
-      const std::string prefix = source + " trials[" + std::to_string(i + 1) + "]";
-      SweepConfiguration configuration;
-      configuration.name = "config" + Pad(static_cast<long>(i) + 1, static_cast<long>(list.size()));
-      std::vector<std::pair<std::string, const toml::node*>> leaves;
-      Flatten(*list[i].as_table(), "", &leaves);
-      for (const auto& [key, node] : leaves) {
-        if (key == "name") {
-          Require(node->is_string() && SafeName(*node->value<std::string>()), prefix + ".name",
-                  SpecTable::Render(*node), "must be 1-64 letters, digits, '_' or '-' (it names directories)");
-          configuration.name = *node->value<std::string>();
-          continue;
-        }
-        CheckOverrideKey(prefix + "." + key, key, SpecTable::Render(*node));
-        configuration.overrides.push_back({key, TomlText(*node)});
-      }
-      Require(names.insert(configuration.name).second, prefix + ".name", configuration.name,
-              "names another trial already");
-      spec.configurations.push_back(configuration);
-    }
-  } else {
-    spec.configurations.push_back({"base", {}});
-  }
-  root.Finish();
-  return spec;
-}
 
 namespace {
 
@@ -375,26 +100,6 @@ struct TrialOutcome {
   bool kept = false;      ///< finished by an earlier run of the sweep
 };
 
-std::vector<std::vector<std::string>> ReadCsv(const std::string& path) {
-  std::vector<std::vector<std::string>> rows;
-  std::ifstream in(path);
-  for (std::string line; std::getline(in, line);) {
-    std::vector<std::string> cells;
-    std::istringstream cells_in(line);
-    for (std::string cell; std::getline(cells_in, cell, ',');) cells.push_back(cell);
-    if (!line.empty() && line.back() == ',') cells.emplace_back();
-    rows.push_back(cells);
-  }
-  return rows;
-}
-
-// The column `name` of a CSV header row (-1 when absent).
-long Column(const std::vector<std::string>& header, const std::string& name) {
-  const auto it = std::find(header.begin(), header.end(), name);
-  return it == header.end() ? -1 : static_cast<long>(it - header.begin());
-}
-
-double JsonNumber(const nlohmann::json& j) { return j.is_number() ? j.get<double>() : std::nan(""); }
 
 nlohmann::json NumberOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
 
@@ -712,7 +417,6 @@ class Sweep {
   }
 
   int Finish(const std::vector<std::string>& parts, double wall_s);
-  void WriteReport(const std::vector<nlohmann::json>& records, double wall_s);
 
   SweepSpec spec_;
   std::string out_;
@@ -720,76 +424,6 @@ class Sweep {
   Console console_;
   std::vector<Trial> trials_;
 };
-
-// The trials.csv columns, in order (every trial's record has them).
-const std::vector<std::string>& TrialColumns() {
-  static const std::vector<std::string> columns{
-      "configuration", "overrides", "seed", "status", "error", "episodes", "environment_steps", "gradient_updates",
-      "training_wall_s", "stop_reason", "time_to_threshold_s", "threshold_episode", "policy", "policy_episode",
-      "nominal_soft", "nominal_touchdown_vertical_ms", "nominal_touchdown_horizontal_ms", "nominal_heat_load",
-      "nominal_heat_ratio", "dispersed_cases", "dispersed_success", "dispersed_success_ci95_low",
-      "dispersed_success_ci95_high", "dispersed_touchdown_vertical_ms_mean", "dispersed_touchdown_vertical_ms_p95",
-      "dispersed_touchdown_horizontal_ms_mean", "dispersed_touchdown_horizontal_ms_p95", "dispersed_heat_ratio",
-      "baseline_dispersed_success", "evaluation_wall_s", "trial_wall_s", "run_dir"};
-  return columns;
-}
-
-// The summary.csv metrics: statistics over a configuration's finished seeds.
-const std::vector<std::string>& SummaryMetrics() {
-  static const std::vector<std::string> metrics{
-      "dispersed_success", "nominal_heat_ratio", "dispersed_heat_ratio", "time_to_threshold_s", "training_wall_s",
-      "episodes", "nominal_touchdown_vertical_ms", "nominal_touchdown_horizontal_ms",
-      "dispersed_touchdown_vertical_ms_p95", "dispersed_touchdown_horizontal_ms_p95"};
-  return metrics;
-}
-
-std::string CsvCell(const nlohmann::json& value) {
-  std::string text;
-  if (value.is_null()) return "";
-  if (value.is_string()) {
-    text = value.get<std::string>();
-  } else if (value.is_boolean()) {
-    text = value.get<bool>() ? "true" : "false";
-  } else if (value.is_number_float()) {
-    std::ostringstream out;
-    out << std::setprecision(10) << value.get<double>();
-    text = out.str();
-  } else {
-    text = value.dump();
-  }
-  if (text.find_first_of(",\"\n\r") != std::string::npos) {
-    std::string quoted = "\"";
-    for (char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
-    return quoted + "\"";
-  }
-  return text;
-}
-
-struct Stats {
-  long n = 0;
-  double mean = std::nan(""), std = std::nan(""), min = std::nan(""), max = std::nan("");
-};
-
-Stats StatsOf(const std::vector<double>& values) {
-  Stats s;
-  std::vector<double> v;
-  for (double x : values) {
-    if (std::isfinite(x)) v.push_back(x);
-  }
-  s.n = static_cast<long>(v.size());
-  if (v.empty()) return s;
-  double sum = 0.0;
-  for (double x : v) sum += x;
-  s.mean = sum / v.size();
-  if (v.size() > 1) {
-    double sq = 0.0;
-    for (double x : v) sq += (x - s.mean) * (x - s.mean);
-    s.std = std::sqrt(sq / (v.size() - 1));
-  }
-  s.min = *std::min_element(v.begin(), v.end());
-  s.max = *std::max_element(v.begin(), v.end());
-  return s;
-}
 
 int Sweep::Finish(const std::vector<std::string>& parts, double wall_s) {
   std::vector<TrialOutcome> outcomes(trials_.size());
@@ -847,240 +481,22 @@ int Sweep::Finish(const std::vector<std::string>& parts, double wall_s) {
                std::to_string(kept) + " kept from an earlier run), " + std::to_string(failed) + " failed, " +
                std::to_string(unfinished) + " unfinished; wrote " + out_ + "/trials.csv");
   if (failed > 0 || unfinished > 0) {
-    for (const std::string& f : failures) std::cerr << "titanrl: error: " << f << "\n";
-    if (unfinished > 0) {
-      std::cerr << "titanrl: sweep interrupted: " << unfinished
-                << " trial(s) unfinished; the same command resumes them from their checkpoints\n";
+    // one line per trial that failed (or one for an interruption)
+    const std::string wait = "no summary.csv or report.html until every trial has finished";
+    for (const std::string& f : failures) {
+      std::cerr << "titanrl: error: " << f << " (" << failed << " of " << trials_.size() << " trials failed; " << wait
+                << ")\n";
     }
-    std::cerr << "titanrl: summary.csv and report.html are written once every trial has finished\n";
-    if (unfinished > 0) return 130;
+    if (unfinished > 0) {
+      std::cerr << "titanrl: sweep interrupted: " << unfinished << " of " << trials_.size()
+                << " trials unfinished; the same command resumes them from their checkpoints (" << wait << ")\n";
+      return 130;
+    }
     return only_input_errors ? 2 : 1;
   }
-  WriteReport(records, wall_s);
+  WriteSweepReport(spec_, out_, records, world_.size(), wall_s);
   console_.Say("wrote " + out_ + "/{trials.csv,summary.csv,report.html}");
   return 0;
-}
-
-void Sweep::WriteReport(const std::vector<nlohmann::json>& records, double wall_s) {
-  // summary.csv: per configuration, statistics over its seeds
-  struct ConfigurationStats {
-    const SweepConfiguration* configuration;
-    std::vector<const nlohmann::json*> trials;
-    std::map<std::string, Stats> stats;
-    long reached = 0, nominal_soft = 0;
-  };
-  std::vector<ConfigurationStats> per;
-  for (const SweepConfiguration& c : spec_.configurations) {
-    ConfigurationStats s{&c, {}, {}, 0, 0};
-    for (const nlohmann::json& r : records) {
-      if (r["configuration"] == c.name) s.trials.push_back(&r);
-    }
-    for (const std::string& m : SummaryMetrics()) {
-      std::vector<double> values;
-      for (const nlohmann::json* r : s.trials) values.push_back(JsonNumber((*r)[m]));
-      s.stats[m] = StatsOf(values);
-    }
-    for (const nlohmann::json* r : s.trials) {
-      s.reached += (*r)["time_to_threshold_s"].is_number() ? 1 : 0;
-      s.nominal_soft += (*r)["nominal_soft"].get<bool>() ? 1 : 0;
-    }
-    per.push_back(s);
-  }
-  auto num = [](double v) {
-    if (!std::isfinite(v)) return std::string();
-    std::ostringstream out;
-    out << std::setprecision(8) << v;
-    return out.str();
-  };
-  std::ostringstream csv;
-  csv << "configuration,overrides,seeds,nominal_soft,threshold_reached";
-  for (const std::string& m : SummaryMetrics()) csv << "," << m << "_mean," << m << "_std," << m << "_min," << m << "_max";
-  csv << "\n";
-  for (const ConfigurationStats& s : per) {
-    csv << s.configuration->name << "," << CsvCell(s.configuration->OverridesText()) << "," << s.trials.size() << ","
-        << s.nominal_soft << "," << s.reached;
-    for (const std::string& m : SummaryMetrics()) {
-      const Stats& st = s.stats.at(m);
-      csv << "," << num(st.mean) << "," << num(st.std) << "," << num(st.min) << "," << num(st.max);
-    }
-    csv << "\n";
-  }
-
-  // the best configuration: the highest mean dispersed success, then the lowest heat ratio
-  const ConfigurationStats* best = &per.front();
-  for (const ConfigurationStats& s : per) {
-    const double a = s.stats.at("dispersed_success").mean, b = best->stats.at("dispersed_success").mean;
-    const double ha = s.stats.at("nominal_heat_ratio").mean, hb = best->stats.at("nominal_heat_ratio").mean;
-    if (a > b + 1e-12 || (std::fabs(a - b) <= 1e-12 && ha < hb)) best = &s;
-  }
-
-  // figures: success against heat ratio, and the learning curves of every trial
-  std::vector<std::pair<std::string, std::string>> images;  // caption, base64 PNG
-  if (GnuplotAvailable()) {
-    Figure scatter;
-    scatter.width_px = 1000;
-    scatter.height_px = 650;
-    PlotPanel panel;
-    panel.title = "Dispersed success against nominal heat load (one point per seed)";
-    panel.x_label = "nominal heat load / the optimal baseline's";
-    panel.y_label = "soft landings of the dispersed cases, %";
-    Figure curves;
-    curves.width_px = 1000;
-    curves.height_px = 650;
-    PlotPanel learning;
-    learning.title = "Learning curves: average episode reward of every seed";
-    learning.x_label = "episode";
-    learning.y_label = "average reward";
-    int colour = 1;
-    for (const ConfigurationStats& s : per) {
-      PlotSeries points;
-      points.title = s.configuration->name;
-      points.style = "points pt 7 ps 1.6 lc " + std::to_string(colour);
-      bool first = true;
-      for (const nlohmann::json* r : s.trials) {
-        const double x = JsonNumber((*r)["nominal_heat_ratio"]);
-        if (std::isfinite(x)) {
-          points.x.push_back(x);
-          points.y.push_back(100.0 * JsonNumber((*r)["dispersed_success"]));
-        }
-        const auto rows = ReadCsv(out_ + "/" + (*r)["run_dir"].get<std::string>() + "/metrics.csv");
-        if (rows.size() < 2) continue;
-        const long ce = Column(rows[0], "episode"), ca = Column(rows[0], "average_reward");
-        if (ce < 0 || ca < 0) continue;
-        PlotSeries curve;
-        curve.title = first ? s.configuration->name : "";
-        curve.style = "lines lw 1.5 lc " + std::to_string(colour);
-        for (std::size_t k = 1; k < rows.size(); ++k) {
-          if (rows[k].size() != rows[0].size()) continue;
-          try {
-            curve.x.push_back(ParseNumberCell(rows[k][ce], "metrics.csv"));
-            curve.y.push_back(ParseNumberCell(rows[k][ca], "metrics.csv"));
-          } catch (const InputError&) {
-            curve.x.resize(curve.y.size());
-          }
-        }
-        learning.series.push_back(curve);
-        first = false;
-      }
-      panel.series.push_back(points);
-      ++colour;
-    }
-    scatter.panels.push_back(panel);
-    curves.panels.push_back(learning);
-    for (const auto& [figure, caption] :
-         {std::pair<const Figure*, std::string>{&scatter,
-                                                "Each point is one seed's policy on the trial's evaluation: "
-                                                "right is hotter, up is more robust."},
-          {&curves, "Average episode reward against episode, every seed of every configuration (colour: "
-                    "configuration)."}}) {
-      const std::string path = TemporarySibling(out_ + "/.titanrl-plot") + ".png";
-      try {
-        WriteFigure(path, *figure);
-        images.push_back({caption, Base64(ReadTextFile(path, "plot"))});
-      } catch (const std::exception& e) {
-        spdlog::warn("sweep report: a figure failed ({})", e.what());
-      }
-      std::error_code ec;
-      fs::remove(path, ec);
-    }
-  }
-
-  auto pct = [](double v) { return std::isfinite(v) ? Fixed(100.0 * v, 1) + " %" : std::string("n/a"); };
-  auto fixed = [](double v, int digits) { return std::isfinite(v) ? Fixed(v, digits) : std::string("n/a"); };
-  auto spread = [&](const Stats& st, const std::function<std::string(double)>& f) {
-    if (st.n == 0) return std::string("n/a");
-    std::string text = f(st.mean);
-    if (st.n > 1) text += " &plusmn; " + f(st.std) + " (" + f(st.min) + " to " + f(st.max) + ")";
-    return text;
-  };
-  auto pct_plain = [](double v) { return Fixed(100.0 * v, 1); };
-  auto ratio = [](double v) { return Fixed(v, 3); };
-  auto seconds = [](double v) { return Fixed(v, 0); };
-
-  std::ostringstream html;
-  html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>titanrl sweep report</title>"
-       << "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}"
-       << "table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;padding:4px 8px;text-align:right}"
-       << "th:first-child,td:first-child,td:nth-child(2){text-align:left}th{background:#f0f0f0}"
-       << "img{max-width:100%;border:1px solid #ddd}figcaption{font-style:italic;margin-bottom:2em}"
-       << "pre{background:#f6f6f6;padding:1em;overflow-x:auto}code{background:#f3f3f3}</style></head><body>\n"
-       << "<h1>titanrl sweep report</h1>\n<p>Sweep <code>" << Html(spec_.source) << "</code> on <code>"
-       << Html(spec_.base_config) << "</code>: " << spec_.configurations.size() << " configuration(s) x "
-       << spec_.seeds.size() << " seed(s); training budget "
-       << (spec_.budget_episodes > 0 ? std::to_string(spec_.budget_episodes) + " episodes" : std::string())
-       << (spec_.budget_episodes > 0 && spec_.budget_wall_s > 0 ? " or " : "")
-       << (spec_.budget_wall_s > 0 ? Fixed(spec_.budget_wall_s, 0) + " s" : std::string()) << " per trial; each "
-       << "trial's " << (spec_.policy == "best" ? "best_policy.pt (the training's selection)" : "final policy.pt")
-       << " flies the nominal case and " << spec_.evaluation_cases << " dispersed cases (evaluation seed "
-       << spec_.evaluation_seed << ") beside the optimal-control baseline <code>" << Html(spec_.baseline)
-       << "</code>; a landing is soft within the config's evaluation.max_vertical_speed_ms and "
-       << "max_horizontal_speed_ms. Time to threshold: the training time of the "
-       << "first checkpoint whose nominal flight landed softly within " << Fixed(spec_.threshold_heat_ratio, 2)
-       << "x the baseline's nominal heat load and whose selection cases (the training's own stream, not these) "
-       << "landed softly in at least " << Fixed(100.0 * spec_.threshold_success, 0) << " %. Wall time of this run: "
-       << Fixed(wall_s, 0) << " s on " << world_.size() << " MPI rank(s).</p>\n";
-  html << "<h2>Best configuration: " << Html(best->configuration->name) << "</h2>\n<p>"
-       << (best->configuration->OverridesText().empty() ? "the base config"
-                                                        : "<code>" + Html(best->configuration->OverridesText()) + "</code>")
-       << ": the highest mean dispersed success (ties: the lower heat ratio).</p>\n<table><tr><th>seed</th>"
-       << "<th>dispersed success (95 % CI)</th><th>nominal</th><th>nominal heat / baseline</th>"
-       << "<th>time to threshold, s</th><th>training, s</th><th>episodes</th><th>policy</th></tr>\n";
-  for (const nlohmann::json* r : best->trials) {
-    html << "<tr><td>" << (*r)["seed"].get<std::uint64_t>() << "</td><td>" << pct(JsonNumber((*r)["dispersed_success"]))
-         << " (" << pct(JsonNumber((*r)["dispersed_success_ci95_low"])) << " to "
-         << pct(JsonNumber((*r)["dispersed_success_ci95_high"])) << ")</td><td>"
-         << ((*r)["nominal_soft"].get<bool>() ? "soft" : "hard") << " ("
-         << fixed(JsonNumber((*r)["nominal_touchdown_vertical_ms"]), 3) << " / "
-         << fixed(JsonNumber((*r)["nominal_touchdown_horizontal_ms"]), 3) << " m/s)</td><td>"
-         << fixed(JsonNumber((*r)["nominal_heat_ratio"]), 3) << "</td><td>"
-         << ((*r)["time_to_threshold_s"].is_number() ? Fixed((*r)["time_to_threshold_s"].get<double>(), 0)
-                                                     : std::string("not reached"))
-         << "</td><td>" << fixed(JsonNumber((*r)["training_wall_s"]), 0) << "</td><td>" << (*r)["episodes"].dump()
-         << "</td><td>" << Html((*r)["run_dir"].get<std::string>()) << "/" << Html((*r)["policy"].get<std::string>())
-         << " (episode " << (*r)["policy_episode"].dump() << ")</td></tr>\n";
-  }
-  html << "</table>\n";
-  for (const auto& [caption, data] : images) {
-    html << "<figure><img alt=\"" << Html(caption) << "\" src=\"data:image/png;base64," << data
-         << "\"><figcaption>" << Html(caption) << "</figcaption></figure>\n";
-  }
-  if (images.empty()) html << "<p>No figures: gnuplot is not installed.</p>\n";
-  html << "<h2>Configurations</h2>\n<p>Mean &plusmn; standard deviation (min to max) over the seeds.</p>\n"
-       << "<table><tr><th>configuration</th><th>overrides</th><th>seeds</th><th>dispersed success, %</th>"
-       << "<th>nominal soft</th><th>nominal heat / baseline</th><th>dispersed heat / baseline</th>"
-       << "<th>threshold reached</th><th>time to threshold, s</th><th>training, s</th></tr>\n";
-  for (const ConfigurationStats& s : per) {
-    html << "<tr><td>" << Html(s.configuration->name) << "</td><td>"
-         << Html(s.configuration->OverridesText().empty() ? "(base config)" : s.configuration->OverridesText())
-         << "</td><td>" << s.trials.size() << "</td><td>" << spread(s.stats.at("dispersed_success"), pct_plain)
-         << "</td><td>" << s.nominal_soft << " of " << s.trials.size() << "</td><td>"
-         << spread(s.stats.at("nominal_heat_ratio"), ratio) << "</td><td>"
-         << spread(s.stats.at("dispersed_heat_ratio"), ratio) << "</td><td>" << s.reached << " of "
-         << s.trials.size() << "</td><td>" << spread(s.stats.at("time_to_threshold_s"), seconds) << "</td><td>"
-         << spread(s.stats.at("training_wall_s"), seconds) << "</td></tr>\n";
-  }
-  html << "</table>\n<h2>Trials</h2>\n<table><tr><th>configuration</th><th>seed</th><th>episodes</th>"
-       << "<th>dispersed success</th><th>nominal down / along, m/s</th><th>nominal heat / baseline</th>"
-       << "<th>dispersed p95 down / along, m/s</th><th>time to threshold, s</th><th>upd/s</th><th>steps/s</th></tr>\n";
-  for (const nlohmann::json& r : records) {
-    const double train_s = JsonNumber(r["training_wall_s"]);
-    html << "<tr><td>" << Html(r["configuration"].get<std::string>()) << "</td><td>" << r["seed"].dump()
-         << "</td><td>" << r["episodes"].dump() << "</td><td>" << pct(JsonNumber(r["dispersed_success"]))
-         << "</td><td>" << fixed(JsonNumber(r["nominal_touchdown_vertical_ms"]), 3) << " / "
-         << fixed(JsonNumber(r["nominal_touchdown_horizontal_ms"]), 3) << "</td><td>"
-         << fixed(JsonNumber(r["nominal_heat_ratio"]), 3) << "</td><td>"
-         << fixed(JsonNumber(r["dispersed_touchdown_vertical_ms_p95"]), 3) << " / "
-         << fixed(JsonNumber(r["dispersed_touchdown_horizontal_ms_p95"]), 3) << "</td><td>"
-         << (r["time_to_threshold_s"].is_number() ? Fixed(r["time_to_threshold_s"].get<double>(), 0)
-                                                  : std::string("not reached"))
-         << "</td><td>" << fixed(JsonNumber(r["gradient_updates"]) / train_s, 0) << "</td><td>"
-         << fixed(JsonNumber(r["environment_steps"]) / train_s, 0) << "</td></tr>\n";
-  }
-  html << "</table>\n<p>Every trial's numbers are in trials.csv, the statistics in summary.csv; each trial's run "
-       << "directory, evaluation report and log are under trials/.</p>\n<details><summary>Sweep file</summary><pre>"
-       << Html(ReadTextFile(out_ + "/sweep.toml", "sweep file")) << "</pre></details>\n</body></html>\n";
-  WriteTextAtomic(out_ + "/summary.csv", csv.str());
-  WriteTextAtomic(out_ + "/report.html", html.str());
 }
 
 }  // namespace
@@ -1099,10 +515,10 @@ int RunSweep(const SweepFlags& f) {
   SweepSpec spec = ParseSweepSpec(ReadTextFile(f.spec_path, "--spec"), f.spec_path);
   // the base config must read before any work (the overrides are read by each trial)
   std::error_code ec;
-  Require(fs::is_regular_file(spec.base_config, ec), f.spec_path + " config", spec.base_config,
+  Require(fs::is_regular_file(ShippedPath(spec.base_config), ec), f.spec_path + " config", spec.base_config,
           "no such file (paths are relative to the working directory)");
   LoadConfig(spec.base_config);
-  Require(fs::is_regular_file(spec.baseline, ec), f.spec_path + " evaluation.baseline", spec.baseline,
+  Require(fs::is_regular_file(ShippedPath(spec.baseline), ec), f.spec_path + " evaluation.baseline", spec.baseline,
           "no such file (paths are relative to the working directory)");
   ReadSolutionJson(spec.baseline, f.spec_path + " evaluation.baseline");
   Sweep sweep(std::move(spec), f.out_dir, world);

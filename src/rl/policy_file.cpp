@@ -1,4 +1,5 @@
 #include "rl/policy_file.h"
+#include "util/files.h"
 
 #include <torch/script.h>
 #include <torch/version.h>
@@ -44,8 +45,9 @@ void CheckBounds(const Policy& p, const float* action, std::int64_t rows, const 
 
 }  // namespace
 
-Policy Policy::Load(const std::string& path, const std::string& field) {
+Policy Policy::Load(const std::string& requested, const std::string& field) {
   Policy p;
+  const std::string path = ShippedPath(requested);
   p.path = path;
   if (!std::filesystem::is_regular_file(path)) {
     throw InputError(FieldMessage(field, path, "must be an existing policy file (.pt)"));

@@ -9,9 +9,6 @@
 #include "util/parse.h"
 #include "util/files.h"
 
-#ifndef TITANRL_SOURCE_DATA_DIR
-#define TITANRL_SOURCE_DATA_DIR "data"
-#endif
 
 namespace titanrl {
 
@@ -149,7 +146,7 @@ std::size_t AtmosphereTable::Locate(double altitude_km, std::size_t hint) const 
 
 std::string DataDirectory() {
   if (const char* env = std::getenv("TITANRL_DATA_DIR"); env != nullptr && *env != '\0') return env;
-  return TITANRL_SOURCE_DATA_DIR;
+  return ShippedRoot() + "/data";
 }
 
 std::vector<std::string> BuiltinAtmosphereTables() {

@@ -213,8 +213,35 @@ void WriteTextAtomic(const std::string& path, const std::string& text) {
   WriteFileAtomic(path, [&](std::ostream& out) { out << text; });
 }
 
-std::string ReadTextFile(const std::string& path, const std::string& what) {
+#ifndef TITANRL_SOURCE_DIR
+#define TITANRL_SOURCE_DIR "."
+#endif
+
+std::string ShippedRoot() {
+  static const std::string root = [] {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+    if (!ec && exe.parent_path().filename() == "bin") {
+      const fs::path share = exe.parent_path().parent_path() / "share" / "titanrl";
+      if (fs::is_directory(share / "configs", ec)) return share.string();
+    }
+    return std::string(TITANRL_SOURCE_DIR);
+  }();
+  return root;
+}
+
+std::string ShippedPath(const std::string& path) {
+  namespace fs = std::filesystem;
   std::error_code ec;
+  if (path.empty() || fs::path(path).is_absolute() || fs::exists(fs::symlink_status(path, ec))) return path;
+  const fs::path shipped = fs::path(ShippedRoot()) / path;
+  return fs::exists(shipped, ec) ? shipped.string() : path;
+}
+
+std::string ReadTextFile(const std::string& requested, const std::string& what) {
+  std::error_code ec;
+  const std::string path = ShippedPath(requested);
   if (!std::filesystem::is_regular_file(path, ec)) {
     throw InputError(FieldMessage(what, path, "file does not exist or is not a regular file"));
   }

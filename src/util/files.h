@@ -19,7 +19,19 @@ void ReplaceAtomically(const std::string& path, const std::function<void(const s
 /// Writes `text` atomically to `path`.
 void WriteTextAtomic(const std::string& path, const std::string& text);
 
-/// Reads a whole text file; throws InputError naming the path when it cannot be read.
+/// The directory that holds the shipped configs/, data/ and models/: PREFIX/share/titanrl when
+/// the running executable is PREFIX/bin/titanrl of an installed titanrl (`cmake --install`),
+/// else the source tree the binary was built from.
+std::string ShippedRoot();
+
+/// `path` when it exists, is absolute or is empty; else the shipped file of that relative name
+/// (configs/..., models/..., data/...) under ShippedRoot() when there is one; else `path`. So an
+/// installed titanrl finds `configs/ddpg_landing.toml` from any working directory, and a file
+/// of that name in the working directory still comes first.
+std::string ShippedPath(const std::string& path);
+
+/// Reads a whole text file (ShippedPath of `path`); throws InputError naming the path when it
+/// cannot be read.
 std::string ReadTextFile(const std::string& path, const std::string& what);
 
 /// Creates `dir` and its parents; throws InputError naming the flag when that fails.

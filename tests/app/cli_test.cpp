@@ -37,7 +37,8 @@ void ExpectBadInput(const std::string& args, const std::string& fragment) {
 TEST(CliTest, HelpExplainsEverySubcommand) {
   const Output out = RunTitanrl("--help");
   EXPECT_EQ(out.exit_code, 0);
-  for (const char* sub : {"atmosphere", "simulate", "land", "trim"}) {
+  for (const char* sub : {"atmosphere", "simulate", "land", "trim", "optimize", "train", "evaluate", "constant-grid",
+                          "policy", "sweep"}) {
     EXPECT_NE(out.text.find(sub), std::string::npos) << sub;
   }
   const Output sim = RunTitanrl("simulate --help");
@@ -215,6 +216,44 @@ TEST(CliTest, AMistypedFlagSuggestsTheNearestOne) {
   const Output far = RunTitanrl("simulate --zzzzzz 3 --out x");
   EXPECT_EQ(far.exit_code, 2);
   EXPECT_EQ(far.text.find("did you mean"), std::string::npos) << far.text;
+}
+
+// `cmake --install` into a prefix: the installed binary finds its configs, data and models
+// there from any working directory (simulate, optimize, evaluate with the documented paths)
+TEST(CliTest, InstalledTitanrlRunsFromAnyDirectory) {
+  testing::TempDir dir;
+  const std::string prefix = dir.path() + "/prefix";
+  const auto install = testing::RunCommand(std::string(TITANRL_CMAKE) + " --install " + TITANRL_BUILD_DIR +
+                                           " --prefix " + prefix + " > /dev/null");
+  ASSERT_EQ(install.exit_code, 0) << install.text;
+  const std::string bin = prefix + "/bin/titanrl";
+  ASSERT_TRUE(std::filesystem::exists(bin));
+  for (const char* shipped : {"share/titanrl/configs/ddpg_landing.toml", "share/titanrl/data/README.md",
+                              "share/titanrl/models/ddpg_landing/policy.pt", "share/doc/titanrl/README.md"}) {
+    EXPECT_TRUE(std::filesystem::exists(prefix + "/" + shipped)) << shipped;
+  }
+  const std::string work = dir.path() + "/elsewhere";
+  std::filesystem::create_directories(work);
+  const std::string cd = "cd " + work + " && " + bin + " ";
+  const auto version = testing::RunCommand(cd + "--version");
+  EXPECT_NE(version.text.find(prefix + "/share/titanrl"), std::string::npos) << version.text;
+  const auto glide = testing::RunCommand(cd + "--log-level warn simulate --config configs/default.toml --out glide");
+  ASSERT_EQ(glide.exit_code, 0) << glide.text;
+  EXPECT_TRUE(std::filesystem::exists(work + "/glide/summary.json"));
+  const auto optimum = testing::RunCommand(cd + "--log-level warn optimize --config configs/optimal_landing.toml "
+                                                "--plot-format none --out optimize");
+  ASSERT_EQ(optimum.exit_code, 0) << optimum.text;
+  const auto report = testing::RunCommand(cd + "--log-level warn evaluate --policy models/ddpg_landing/policy.pt "
+                                               "--cases 2 --plot-format none --out evaluation");
+  ASSERT_EQ(report.exit_code, 0) << report.text;
+  const nlohmann::json summary = nlohmann::json::parse(testing::ReadFile(work + "/evaluation/summary.json"));
+  EXPECT_EQ(summary["inputs"]["baseline"], "models/optimal_landing/solution.json");
+  // a file of the same name in the working directory comes first
+  std::filesystem::create_directories(work + "/configs");
+  std::ofstream(work + "/configs/default.toml") << "[simulation]\nalpha_deg = 20.0\n";
+  const auto local = testing::RunCommand(cd + "--log-level warn simulate --config configs/default.toml --out local");
+  ASSERT_EQ(local.exit_code, 0) << local.text;
+  EXPECT_NE(testing::ReadFile(work + "/local/config.toml").find("alpha_deg = 20"), std::string::npos);
 }
 
 }  // namespace

@@ -368,3 +368,93 @@ TEST(EvaluateCliTest, SuccessRatesCarryWilsonIntervals) {
 }
 
 }  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// The per-dispersion table and the worst flights of summary.json against flights.csv: counts
+// per atmosphere table and per third of each parameter, recomputed here from the rows.
+TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
+  TempDir dir;
+  const auto run = RunCommand(Titanrl("--log-level warn evaluate --policy " +
+                                      testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
+                                      testing::SourcePath("models/optimal_landing/solution.json") +
+                                      " --scenarios dispersed --cases 30 --plot-format none --out " + dir.path() + "/e"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
+  EXPECT_TRUE(summary["versions"]["git_commit"].is_string());
+  struct Row {
+    std::string contender, table;
+    double density_scale, mass_kg, cd0;
+    bool success;
+    std::string outcome;
+  };
+  std::vector<Row> rows;
+  std::istringstream csv(ReadFile(dir.path() + "/e/flights.csv"));
+  std::string line;
+  std::getline(csv, line);  // header: contender,scenario,case,atmosphere_table,density_scale,mass_kg,cd0,...
+  while (std::getline(csv, line)) {
+    std::vector<std::string> cells;
+    std::istringstream in(line);
+    for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
+    rows.push_back({cells[0], cells[3], std::stod(cells[4]), std::stod(cells[5]), std::stod(cells[6]),
+                    cells[10] == "1", cells[9]});
+  }
+  ASSERT_EQ(rows.size(), 60u);
+  for (const char* contender : {"policy", "baseline"}) {
+    const nlohmann::json& c = summary["by_dispersion"][contender];
+    long total = 0;
+    for (const nlohmann::json& g : c["atmosphere_table"]) {
+      long flights = 0, soft = 0;
+      for (const Row& r : rows) {
+        if (r.contender == contender && r.table == g["group"].get<std::string>()) {
+          ++flights;
+          soft += r.success;
+        }
+      }
+      EXPECT_EQ(g["flights"].get<long>(), flights) << g.dump();
+      EXPECT_EQ(g["successes"].get<long>(), soft) << g.dump();
+      total += flights;
+    }
+    EXPECT_EQ(total, 30);
+    for (const std::pair<const char*, double Row::*>& p :
+         {std::pair<const char*, double Row::*>{"density_scale", &Row::density_scale}, {"mass_kg", &Row::mass_kg},
+          {"cd0", &Row::cd0}}) {
+      ASSERT_EQ(c[p.first].size(), 3u);
+      long covered = 0;
+      for (const nlohmann::json& g : c[p.first]) {
+        long flights = 0, soft = 0;
+        for (const Row& r : rows) {
+          // the CSV holds 10 significant digits: a range test with that slack
+          const double v = r.*(p.second), slack = 1e-9 * std::fabs(v);
+          if (r.contender == contender && v >= g["low"].get<double>() - slack && v <= g["high"].get<double>() + slack) {
+            ++flights;
+            soft += r.success;
+          }
+        }
+        EXPECT_EQ(g["flights"].get<long>(), flights) << p.first << " " << g.dump();
+        EXPECT_EQ(g["successes"].get<long>(), soft) << p.first << " " << g.dump();
+        EXPECT_EQ(g["flights"].get<long>(), 10) << p.first << " " << g.dump();  // 30 distinct values in thirds
+        covered += flights;
+      }
+      EXPECT_EQ(covered, 30) << p.first;
+    }
+    // the worst flights are failed ones, at most three, worst first
+    long failed = 0;
+    for (const Row& r : rows) failed += r.contender == contender && !r.success;
+    const nlohmann::json& worst = summary["worst_flights"].value(contender, nlohmann::json::array());
+    EXPECT_EQ(static_cast<long>(worst.size()), std::min(3L, failed)) << contender;
+    for (std::size_t k = 1; k < worst.size(); ++k) {
+      if (worst[k - 1]["outcome"] == "touchdown" && worst[k]["outcome"] == "touchdown") {
+        EXPECT_GE(std::hypot(worst[k - 1]["touchdown_vertical_ms"].get<double>(), worst[k - 1]["touchdown_horizontal_ms"].get<double>()),
+                  std::hypot(worst[k]["touchdown_vertical_ms"].get<double>(), worst[k]["touchdown_horizontal_ms"].get<double>()));
+      }
+    }
+  }
+  const std::string html = ReadFile(dir.path() + "/e/report.html");
+  EXPECT_NE(html.find("Success by dispersion"), std::string::npos);
+  EXPECT_NE(html.find("Worst failed flights"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace titanrl

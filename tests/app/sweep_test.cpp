@@ -307,9 +307,15 @@ TEST(SweepCliTest, TrialWithAnInvalidOverrideFailsAlone) {
   const std::string out = dir.path() + "/out";
   const auto run = RunCommand(Titanrl("sweep --spec " + spec + " --out " + out));
   EXPECT_EQ(run.exit_code, 2) << run.text;
-  EXPECT_NE(run.text.find("titanrl: error: trial bad-seed1 (ddpg.tau=5.0): ddpg.tau = 5: must be in (0, 1]\n"),
+  EXPECT_NE(run.text.find("titanrl: error: trial bad-seed1 (ddpg.tau=5.0): ddpg.tau = 5: must be in (0, 1] (1 of 2 "
+                          "trials failed; no summary.csv or report.html until every trial has finished)\n"),
             std::string::npos)
       << run.text;
+  // one message line; the rest is the sweep's own progress
+  long messages = 0;
+  std::istringstream lines(run.text);
+  for (std::string line; std::getline(lines, line);) messages += line.rfind("titanrl: ", 0) == 0 ? 1 : 0;
+  EXPECT_EQ(messages, 1) << run.text;
   const auto trials = CsvRows(out + "/trials.csv");
   ASSERT_EQ(trials.size(), 3u);
   EXPECT_EQ(Cell(trials, 1, "status"), "finished");

@@ -810,6 +810,69 @@ def config_mutation_cases(ctx):
     return cases
 
 
+def sweep_cases(ctx):
+    """Hostile sweep files and sweep directories: one line and exit 2 before any training."""
+    head = ('config = "%s/configs/ddpg_landing.toml"\nseeds = [1]\n[budget]\nepisodes = 1\n'
+            '[evaluation]\ncases = 1\nbaseline = "%s"\n' % (ctx.source, ctx.baseline))
+    texts = {
+        "not TOML": "config = [",
+        "empty": "",
+        "binary": "\x00\x01\x02\xff" * 100,
+        "2 MB": "# " + "x" * (2 << 20),
+        "deeply nested tables": head + "[grid]\n" + "a." * 2000 + "b = [1]\n",
+        "seeds = 2^63": head.replace("seeds = [1]", "seeds = [9223372036854775807, -9223372036854775808]"),
+        "seeds a string": head.replace("seeds = [1]", 'seeds = "1,2"'),
+        "seeds empty": head.replace("seeds = [1]", "seeds = []"),
+        "budget wall_s nan": head.replace("episodes = 1", "wall_s = nan"),
+        "budget wall_s inf": head.replace("episodes = 1", "wall_s = inf"),
+        "budget episodes 1e12": head.replace("episodes = 1", "episodes = 1000000000000"),
+        "evaluation cases -1": head.replace("cases = 1", "cases = -1"),
+        "a grid of 2^20 configurations": head + "[grid]\n" + "".join(
+            "ddpg.%s = [%s]\n" % (k, ", ".join(str(0.1 + i / 100) for i in range(32)))
+            for k in ("tau", "actor_lr", "critic_lr", "discount")),
+        "a trial name with a path": head + '[[trials]]\nname = "../../etc"\n',
+        "a trial name with a shell command": head + '[[trials]]\nname = "$(touch {canary})"\n',
+        "an override of an unknown key": head + "[[trials]]\nddpg.warp_drive = 1\n",
+        "an override of a whole section": head + "[[trials]]\nddpg = 1\n",
+        "an override of training.seed": head + "[[trials]]\ntraining.seed = 2\n",
+        "grid and trials": head + "[grid]\nddpg.tau = [0.1]\n[[trials]]\nname = \"x\"\n",
+        "base config missing": head.replace("configs/ddpg_landing.toml", "configs/none.toml"),
+        "base config a directory": head.replace("configs/ddpg_landing.toml", "configs"),
+        "baseline /dev/zero": head.replace(ctx.baseline, "/dev/zero"),
+        "baseline a policy": head.replace(ctx.baseline, ctx.policy),
+    }
+    cases = []
+    for label, text in texts.items():
+        mode = "wb" if label == "binary" else "w"
+        data = text.encode("latin-1") if mode == "wb" else text
+        cases.append(Case("sweep files", "sweep file: %s" % label,
+                          ["sweep", "--spec", "{dir}/s.toml", "--out", "{dir}/sweep"], ["error"],
+                          setup=lambda d, t=data, m=mode: write(d, "s.toml", t, m),
+                          check=lambda d, r: "the sweep directory was created" if os.path.exists(
+                              os.path.join(d, "sweep")) else None))
+
+    def foreign(d):
+        write(d, "s.toml", head)
+        write(d, "sweep/notes.txt", "mine\n")
+
+    def link(d):
+        write(d, "s.toml", head)
+        os.makedirs(os.path.join(d, "elsewhere"))
+        os.symlink(os.path.join(d, "elsewhere"), os.path.join(d, "sweep"))
+
+    for label, setup in {"--out holds files no sweep wrote": foreign,
+                         "--out is a symlink": link,
+                         "--out is a file": lambda d: (write(d, "s.toml", head), write(d, "sweep", "x"))}.items():
+        cases.append(Case("sweep files", "sweep: %s" % label,
+                          ["sweep", "--spec", "{dir}/s.toml", "--out", "{dir}/sweep"], ["error"], setup=setup,
+                          protect="sweep" if label != "--out is a symlink" else None))
+    cases.append(Case("sweep files", "sweep: --spec missing", ["sweep", "--spec", "{dir}/none.toml", "--out", "{dir}/o"],
+                      ["error"]))
+    cases.append(Case("sweep files", "sweep: --spec a directory", ["sweep", "--spec", "{dir}", "--out", "{dir}/o"],
+                      ["error"]))
+    return cases
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--binary", required=True)
@@ -833,7 +896,7 @@ def main():
     ctx.torch = subprocess.run(["/usr/bin/python3", "-c", "import torch"], capture_output=True).returncode == 0
 
     cases = (injection_cases(ctx) + output_cases(ctx) + crash_cases(ctx) + resource_cases(ctx)
-             + flag_value_cases(ctx) + input_file_cases(ctx))
+             + flag_value_cases(ctx) + input_file_cases(ctx) + sweep_cases(ctx))
     cases = [c for c in cases if args.only in c.klass]
     start = time.monotonic()
     tally = defaultdict(Counter)
