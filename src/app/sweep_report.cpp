@@ -357,9 +357,7 @@ void HtmlTrials(std::ostream& html, const std::vector<nlohmann::json>& records) 
          << "</td><td>" << fixed(JsonNumber(r["gradient_updates"]) / train_s, 0) << "</td><td>"
          << fixed(JsonNumber(r["environment_steps"]) / train_s, 0) << "</td></tr>\n";
   }
-  html << "</table>\n<p>Every trial's numbers are in trials.csv, the statistics in summary.csv; each trial's run "
-       << "directory, evaluation report and log are under trials/.</p>\n<details><summary>Sweep file</summary><pre>"
-       << Html(ReadTextFile(out_ + "/sweep.toml", "sweep file")) << "</pre></details>\n</body></html>\n";
+  html << "</table>\n";
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include <toml++/toml.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <limits>
 #include <set>
@@ -23,8 +24,22 @@ namespace {
 constexpr long kMaxConfigurations = 10000;
 constexpr long kMaxSeeds = 1000;
 
-// A value as TOML text (what `--set KEY=VALUE` takes).
+// A value as TOML text (what `--set KEY=VALUE` takes); floats in their shortest form that
+// reads back to the same double (0.05, not 0.050000000000000003).
 std::string TomlText(const toml::node& node) {
+  if (node.is_floating_point()) {
+    char buffer[64];
+    const double v = *node.value<double>();
+    const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, v);
+    std::string text(buffer, error == std::errc() ? end : buffer);
+    if (std::isfinite(v) && text.find_first_of(".e") == std::string::npos) text += ".0";
+    return text;
+  }
+  if (node.is_array()) {
+    std::string text = "[";
+    for (const toml::node& element : *node.as_array()) text += (text.size() > 1 ? ", " : "") + TomlText(element);
+    return text + "]";
+  }
   toml::table t;
   node.visit([&](const auto& v) { t.insert("v", v); });
   std::ostringstream out;

@@ -25,6 +25,15 @@ Output RunTitanrl(const std::string& args) {
   return testing::RunCommand("cd " + std::string(TITANRL_SOURCE_DIR) + " && " + TITANRL_BINARY + " " + args);
 }
 
+// /proc/cpuinfo's vendor_id (GenuineIntel, AuthenticAMD), "unknown" without one.
+std::string CpuVendor() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("vendor_id", 0) == 0) return line.substr(line.find(':') + 2);
+  }
+  return "unknown";
+}
+
 nlohmann::json ReadJson(const std::string& path) {
   std::ifstream in(path);
   return nlohmann::json::parse(in);
@@ -41,8 +50,12 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   EXPECT_TRUE(s["touchdown"]["reached"].get<bool>());
   EXPECT_LE(s["touchdown"]["vertical_speed_ms"].get<double>(), 1.5 + 1e-6);
   EXPECT_LE(s["touchdown"]["horizontal_speed_ms"].get<double>(), 3.0 + 1e-6);
-  // golden file (tools/regenerate_golden): same machine class, same build, same answer
-  const nlohmann::json golden = ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"));
+  // golden file (tools/regenerate_golden): same machine class, same build, same answer; one
+  // entry per CPU vendor (BLAS rounding steers IPOPT to optima equal in cost, not in time)
+  const nlohmann::json machines = ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"))["machines"];
+  const std::string vendor = CpuVendor();
+  if (!machines.contains(vendor)) GTEST_SKIP() << "no golden entry for CPU vendor " << vendor << " (tools/regenerate_golden)";
+  const nlohmann::json& golden = machines[vendor];
   EXPECT_NEAR(s["cost"].get<double>() / golden["cost"].get<double>(), 1.0, 1e-4);
   EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), golden["touchdown_time_s"].get<double>(), 1.0);
   EXPECT_NEAR(s["touchdown"]["vertical_speed_ms"].get<double>(),

@@ -4,7 +4,9 @@
 #include "app/sweep.h"
 
 #include <gtest/gtest.h>
+#include <fcntl.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -85,7 +87,7 @@ std::string Cell(const std::vector<std::vector<std::string>>& rows, std::size_t 
 TEST(SweepSpecTest, GridIsEveryCombinationInKeyOrder) {
   const SweepSpec spec = ParseSweepSpec(Head("[3, 1]") +
                                             "[grid]\nddpg.algorithm = [\"ddpg\", \"td3\"]\n"
-                                            "training.dispersed_fraction = [0.0, 0.75, 1]\n",
+                                            "training.dispersed_fraction = [0.0, 0.75, 1]\nddpg.tau = [0.05]\n",
                                         "s.toml");
   EXPECT_EQ(spec.seeds, (std::vector<std::uint64_t>{3, 1}));
   EXPECT_EQ(spec.budget_episodes, 4);
@@ -93,10 +95,14 @@ TEST(SweepSpecTest, GridIsEveryCombinationInKeyOrder) {
   EXPECT_EQ(spec.evaluation_cases, 3);
   ASSERT_EQ(spec.configurations.size(), 6u);
   EXPECT_EQ(spec.configurations[0].name, "config01");
-  EXPECT_EQ(spec.configurations[0].OverridesText(), "ddpg.algorithm=\"ddpg\"; training.dispersed_fraction=0.0");
-  EXPECT_EQ(spec.configurations[2].OverridesText(), "ddpg.algorithm=\"ddpg\"; training.dispersed_fraction=1");
+  // keys in their (sorted) table order; floats in their shortest form
+  EXPECT_EQ(spec.configurations[0].OverridesText(),
+            "ddpg.algorithm=\"ddpg\"; ddpg.tau=0.05; training.dispersed_fraction=0.0");
+  EXPECT_EQ(spec.configurations[2].OverridesText(),
+            "ddpg.algorithm=\"ddpg\"; ddpg.tau=0.05; training.dispersed_fraction=1");
   EXPECT_EQ(spec.configurations[5].name, "config06");
-  EXPECT_EQ(spec.configurations[5].OverridesText(), "ddpg.algorithm=\"td3\"; training.dispersed_fraction=1");
+  EXPECT_EQ(spec.configurations[5].OverridesText(),
+            "ddpg.algorithm=\"td3\"; ddpg.tau=0.05; training.dispersed_fraction=1");
 }
 
 TEST(SweepSpecTest, TrialListKeepsNamesAndAnySubTable) {
@@ -113,7 +119,7 @@ TEST(SweepSpecTest, TrialListKeepsNamesAndAnySubTable) {
   ASSERT_EQ(spec.configurations[1].overrides.size(), 2u);
   EXPECT_EQ(spec.configurations[1].overrides[0].first, "optimal_control.ipopt.tol");
   EXPECT_EQ(spec.configurations[1].overrides[0].second, "0.5");
-  EXPECT_EQ(spec.configurations[1].overrides[1].second, "[ \"a.json\", \"b.json\" ]");
+  EXPECT_EQ(spec.configurations[1].overrides[1].second, "[\"a.json\", \"b.json\"]");
   EXPECT_EQ(spec.threshold_heat_ratio, 1.5);
   // neither a grid nor a list: the base config alone, over the seeds
   EXPECT_EQ(ParseSweepSpec(Head(), "s.toml").configurations.size(), 1u);
@@ -131,7 +137,7 @@ TEST(SweepSpecTest, BadFilesNameTheKey) {
       {Head() + "[grid]\n", "s.toml grid = {}"},
       {Head() + "[grid]\nddpg.algorithm = []\n", "s.toml grid.ddpg.algorithm = []: must list at least one value"},
       {Head() + "[grid]\nddpg.algorithm = \"td3\"\n", "grid.ddpg.algorithm = \"td3\": must be an array"},
-      {Head() + "[grid]\nddpg.algorythm = [\"td3\"]\n", "grid.ddpg.algorythm = [ \"td3\" ]: ddpg.algorythm is not a config key"},
+      {Head() + "[grid]\nddpg.algorythm = [\"td3\"]\n", "grid.ddpg.algorythm = [\"td3\"]: ddpg.algorythm is not a config key"},
       {Head() + "[[trials]]\nddpg.nope = 1\n", "s.toml trials[1].ddpg.nope = 1: ddpg.nope is not a config key"},
       {Head() + "[[trials]]\ntraining.seed = 4\n", "training.seed is set by the sweep's seeds list"},
       {Head() + "[[trials]]\ntraining.max_episodes = 4\n", "training.max_episodes is set by the sweep's [budget]"},
@@ -248,8 +254,10 @@ TEST(SweepCliTest, KilledSweepResumesWithoutRedoingFinishedTrials) {
   TempDir dir;
   const std::string spec = dir.Write("sweep.toml", TwoConfigurations(12));
   const std::string out = dir.path() + "/out";
-  const std::string command = std::string(kMpirun) + " -np 2 " + Titanrl("sweep --spec " + spec + " --out " + out) +
-                              " > " + dir.path() + "/first.log 2>&1";
+  // exec: the child is mpirun itself, which forwards SIGTERM to the ranks and waits for them
+  const std::string command = "exec " + std::string(kMpirun) + " -np 2 " +
+                              Titanrl("sweep --spec " + spec + " --out " + out) + " > " + dir.path() +
+                              "/first.log 2>&1";
   const pid_t child = fork();
   if (child == 0) {
     ::setpgid(0, 0);
@@ -275,8 +283,19 @@ TEST(SweepCliTest, KilledSweepResumesWithoutRedoingFinishedTrials) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   if (!exited) {
-    ::kill(-child, SIGTERM);
+    ::kill(child, SIGTERM);
     ::waitpid(child, &status, 0);
+  }
+  // the ranks have let go of their trials' training locks
+  for (const char* t : {"ddpg-seed1", "ddpg-seed2", "td3-seed1", "td3-seed2"}) {
+    const std::string lock = out + "/trials/" + t + "/run/.titanrl-train.lock";
+    const int fd = ::open(lock.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0) continue;
+    const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (::flock(fd, LOCK_EX | LOCK_NB) != 0 && std::chrono::steady_clock::now() < until) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    ::close(fd);
   }
   const std::vector<std::string> before = finished();
   ASSERT_FALSE(before.empty()) << ReadFile(dir.path() + "/first.log");
