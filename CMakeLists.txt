@@ -48,7 +48,7 @@ target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt Pk
                       SUNDIALS::cvodes SUNDIALS::arkode)
 
 # rl: the landing environment (the trainer, with libtorch, builds on it)
-titanrl_library(titanrl_rl src/rl/lander_env.cpp src/rl/training_options.cpp)
+titanrl_library(titanrl_rl src/rl/lander_env.cpp src/rl/training_options.cpp src/rl/training_curve.cpp)
 target_link_libraries(titanrl_rl PUBLIC titanrl_sim)
 
 # rl_torch: networks and DDPG (the only libtorch users)

@@ -152,7 +152,8 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   WriteTextAtomic(out.File("config.toml"), ToToml(config));
   if (flags.plot_format != "none") {
     WriteTrajectoryPlot(out.File("trajectory." + flags.plot_format), recorder.samples(),
-                        label + " from " + Fixed(config.simulation.initial_altitude_km, 1) + " km");
+                        label + " from " + Fixed(config.simulation.initial_altitude_km, 1) + " km: " +
+                            OutcomeTitle(summary));
   }
   WriteJson(out.File("summary.json"), summary);
   out.Commit();
@@ -333,13 +334,14 @@ int RunTrim(const TrimFlags& f) {
     for (const auto& s : rec.samples()) {
       t.push_back(s.t_s);
       dh.push_back((s.x[0] - h) * 1000.0);
-      v.push_back(1000.0 * std::hypot(s.x[1], s.x[2]));
+      v.push_back(1000.0 * std::hypot(s.x[1], s.x[2]) - trim.speed_ms);
     }
     fig.panels.push_back({"Altitude change at " + Fixed(h, 1) + " km", "time (s)",
                           "altitude - trim altitude (m)", "", false, false, false,
                           {{"altitude change", t, dh}}});
-    fig.panels.push_back({"Speed at " + Fixed(h, 1) + " km", "time (s)", "speed (m/s)", "", false,
-                          false, false, {{"speed", t, v}}});
+    fig.panels.push_back({"Speed change at " + Fixed(h, 1) + " km (trim " + Fixed(trim.speed_ms, 3) + " m/s)",
+                          "time (s)", "speed - trim speed (m/s)", "", false, false, false,
+                          {{"speed change", t, v}}});
   }
   if (out) {
     WriteJson(out->File("trim.json"), all);
@@ -371,56 +373,102 @@ nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments) {
   return a;
 }
 
+// The optimum over the initial guess: the whole flight, then its last two minutes (from replays
+// sampled every 0.1 s: the flare lasts seconds) against the time to touchdown.
 void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
-                      const std::vector<TrajectorySample>& guess, const std::string& title) {
-  auto series = [](const std::vector<TrajectorySample>& v, const std::string& name, int what,
-                   const std::string& style) {
-    PlotSeries s{name, {}, {}, false, style};
+                      const std::vector<TrajectorySample>& guess, const std::vector<TrajectorySample>& best_dense,
+                      const std::vector<TrajectorySample>& guess_dense, const std::string& title) {
+  auto value = [](const TrajectorySample& p, int what) {
+    switch (what) {
+      case 0: return p.x[0];
+      case 1: return -1000.0 * p.x[1];
+      case 2: return 1000.0 * p.x[2];
+      case 3: return p.u.alpha_rad * kDegPerRad;
+      case 4: return p.u.thrust_n;
+      default: return 1000.0 * p.x[0];  // altitude in metres
+    }
+  };
+  auto series = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
+                    const std::string& style, bool right = false) {
+    PlotSeries s{name, {}, {}, right, style};
     for (const auto& p : v) {
       s.x.push_back(p.t_s);
-      switch (what) {
-        case 0: s.y.push_back(p.x[0]); break;
-        case 1: s.y.push_back(-1000.0 * p.x[1]); break;
-        case 2: s.y.push_back(1000.0 * p.x[2]); break;
-        case 3: s.y.push_back(p.u.alpha_rad * kDegPerRad); break;
-        case 4: s.y.push_back(p.u.thrust_n); break;
-        case 5: s.y.push_back(p.point.heating_rate); break;
-      }
+      s.y.push_back(value(p, what));
     }
     return s;
   };
-  // the last minutes: altitude in metres against time to touchdown
-  auto final_approach = [](const std::vector<TrajectorySample>& v, const std::string& name,
-                           const std::string& style) {
-    PlotSeries s{name, {}, {}, false, style};
+  // the last two minutes, against time to touchdown
+  auto final_approach = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
+                            const std::string& style, bool right = false) {
+    PlotSeries s{name, {}, {}, right, style};
     if (v.empty()) return s;
     const double t_end = v.back().t_s;
     for (const auto& p : v) {
-      if (t_end - p.t_s <= 120.0) {
-        s.x.push_back(p.t_s - t_end);
-        s.y.push_back(1000.0 * p.x[0]);
-      }
+      if (t_end - p.t_s > 120.0) continue;
+      s.x.push_back(p.t_s - t_end);
+      s.y.push_back(value(p, what));
     }
     return s;
+  };
+  // a padded axis, so that a control held at its bound does not lie on the frame
+  auto pad = [&](PlotPanel* panel, int what, bool right) {
+    double lo = 1e300, hi = -1e300;
+    for (const auto* v : {&best, &guess}) {
+      for (const auto& p : *v) {
+        lo = std::min(lo, value(p, what));
+        hi = std::max(hi, value(p, what));
+      }
+    }
+    if (lo > hi) return;
+    const double margin = std::max(0.06 * (hi - lo), 0.05 * std::max(std::fabs(hi), 1.0));
+    (right ? panel->y2_min : panel->y_min) = lo - margin;
+    (right ? panel->y2_max : panel->y_max) = hi + margin;
   };
   Figure fig;
   fig.title = title;
   fig.columns = 2;
-  fig.height_px = 1100;
+  fig.height_px = 1500;
   const std::string opt = "lines lw 2", ini = "lines dt 2";
+  PlotPanel alpha{"Angle of attack", "time (s)", "alpha (deg)", "", false, false, false,
+                  {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")}};
+  pad(&alpha, 3, false);
+  PlotPanel thrust{"Thrust", "time (s)", "thrust (N)", "", false, false, false,
+                   {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")}};
+  pad(&thrust, 4, false);
+  PlotPanel approach_controls{"Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
+                              false, false, false,
+                              {final_approach(best_dense, "alpha, optimum", 3, "steps lw 2"),
+                               final_approach(guess_dense, "alpha, initial guess", 3, "steps dt 2"),
+                               final_approach(best_dense, "thrust, optimum", 4, "steps lw 2", true),
+                               final_approach(guess_dense, "thrust, initial guess", 4, "steps dt 2", true)}};
+  pad(&approach_controls, 3, false);
+  pad(&approach_controls, 4, true);
+  approach_controls.key = "center left box opaque";
+  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false,
+                     {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)}};
+  altitude.y_min = 0.0;
+  PlotPanel approach_altitude{"Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "", false,
+                              false, false,
+                              {final_approach(best_dense, "optimum", 5, opt),
+                               final_approach(guess_dense, "initial guess", 5, ini)}};
+  approach_altitude.y_min = 0.0;
+  PlotPanel approach_speeds{"Final two minutes: speeds", "time to touchdown (s)", "m/s", "", false, false, false,
+                            {final_approach(best_dense, "down, optimum", 1, opt),
+                             final_approach(guess_dense, "down, initial guess", 1, ini),
+                             final_approach(best_dense, "along, optimum", 2, "lines lw 2 lc 3"),
+                             final_approach(guess_dense, "along, initial guess", 2, "lines dt 2 lc 3")}};
+  approach_speeds.key = "center left box opaque";
   fig.panels = {
-      {"Altitude", "time (s)", "altitude (km)", "", false, false, false,
-       {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)}},
-      {"Final two minutes", "time to touchdown (s)", "altitude (m)", "", false, false, false,
-       {final_approach(best, "optimum", opt), final_approach(guess, "initial guess", ini)}},
+      altitude,
+      approach_altitude,
       {"Vertical speed (down)", "time (s)", "m/s", "", false, false, false,
        {series(best, "optimum", 1, opt), series(guess, "initial guess", 1, ini)}},
+      approach_speeds,
       {"Horizontal speed", "time (s)", "m/s", "", false, false, false,
        {series(best, "optimum", 2, opt), series(guess, "initial guess", 2, ini)}},
-      {"Angle of attack", "time (s)", "alpha (deg)", "", false, false, false,
-       {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")}},
-      {"Thrust", "time (s)", "thrust (N)", "", false, false, false,
-       {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")}},
+      approach_controls,
+      alpha,
+      thrust,
   };
   WriteFigure(path, fig);
 }
@@ -531,8 +579,11 @@ int RunOptimize(const OptimizeFlags& f) {
   j["config_toml"] = ToToml(config);
   WriteTrajectoryCsv(out.File("trajectory.csv"), best.samples());
   if (f.plot_format != "none") {
-    WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(),
-                     "Optimal landing (" + ToString(o.cost) + ", " + r.status + ")");
+    TrajectoryRecorder best_dense(0.1), guess_dense(0.1);
+    Replay(model, config.integrator, o.initial_altitude_km, r.segments, &best_dense);
+    Replay(model, config.integrator, o.initial_altitude_km, r.initial_segments, &guess_dense);
+    WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(), best_dense.samples(),
+                     guess_dense.samples(), "Optimal landing (" + ToString(o.cost) + ", " + r.status + ")");
   }
   WriteJson(out.File("solution.json"), j);
   out.Commit();

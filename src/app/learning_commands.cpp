@@ -259,7 +259,8 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
   WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());
   if (f.plot_format != "none") {
     WriteTrajectoryPlot(run_dir + "/trajectory." + f.plot_format, recorder.samples(),
-                        "trained policy (" + run_dir + ", episode " + std::to_string(trainer.episodes()) + ")");
+                        "trained policy (" + run_dir + ", episode " + std::to_string(trainer.episodes()) +
+                            "): " + OutcomeTitle(summary));
   }
   WriteJson(run_dir + "/summary.json", summary);
   PrintSummary("policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")", summary);

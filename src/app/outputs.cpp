@@ -1,5 +1,7 @@
 #include "app/outputs.h"
 
+#include <algorithm>
+
 #include <limits>
 
 #include <cmath>
@@ -220,33 +222,81 @@ void WriteJson(const std::string& path, const nlohmann::json& json) {
   WriteTextAtomic(path, json.dump(2) + "\n");
 }
 
+std::string OutcomeTitle(const nlohmann::json& summary) {
+  auto number = [&](const char* key) {
+    return summary.contains(key) && summary[key].is_number() ? summary[key].get<double>() : std::nan("");
+  };
+  const std::string status =
+      summary.contains("status") && summary["status"].is_string() ? summary["status"].get<std::string>() : "unknown";
+  if (status == "touchdown") {
+    return "touchdown after " + Fixed(number("touchdown_time_s"), 0) + " s at " + Fixed(number("vertical_speed_ms"), 2) +
+           " m/s down, " + Fixed(number("horizontal_speed_ms"), 2) + " m/s along";
+  }
+  std::string text = status;
+  std::replace(text.begin(), text.end(), '_', ' ');
+  return text + " at t = " + Fixed(number("final_time_s"), 0) + " s, " + Fixed(number("final_altitude_km"), 3) +
+         " km up";
+}
+
 void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
                          const std::string& title) {
-  std::vector<double> t, h, vdown, valong, alpha, thrust, heat, q;
+  std::vector<double> t, h, speed, vdown, valong, alpha, thrust, heat, q;
+  // speeds on a log axis (the last metres per second show), floored at 1 mm/s
+  auto positive = [](double v) { return std::max(std::fabs(v), 1e-3); };
   for (const TrajectorySample& s : samples) {
     t.push_back(s.t_s);
     h.push_back(s.x[0]);
-    vdown.push_back(-1000.0 * s.x[1]);
-    valong.push_back(1000.0 * s.x[2]);
+    speed.push_back(positive(1000.0 * std::hypot(s.x[1], s.x[2])));
+    vdown.push_back(positive(-1000.0 * s.x[1]));
+    valong.push_back(positive(1000.0 * s.x[2]));
     alpha.push_back(s.u.alpha_rad * kDegPerRad);
     thrust.push_back(s.u.thrust_n);
     heat.push_back(s.point.heating_rate);
     q.push_back(s.point.dynamic_pressure_pa);
   }
+  auto constant = [](const std::vector<double>& v) {
+    return v.empty() || std::all_of(v.begin(), v.end(), [&](double x) { return x == v.front(); });
+  };
+  // a padded range, so that a control held at its bound does not lie on the frame
+  auto pad = [](const std::vector<double>& v, double* low, double* high) {
+    if (v.empty()) return;
+    const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+    const double margin = std::max(0.06 * (*hi - *lo), 0.05 * std::max(std::fabs(*hi), 1.0));
+    *low = *lo - margin;
+    *high = *hi + margin;
+  };
   Figure fig;
   fig.title = title;
   fig.columns = 2;
-  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false,
-                     {{"altitude", t, h}}};
-  PlotPanel speeds{"Speeds", "time (s)", "speed (m/s)", "", false, false, false,
-                   {{"vertical (down)", t, vdown}, {"horizontal", t, valong}}};
-  PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false,
-                     {{"alpha", t, alpha, false, "steps lw 2"},
-                      {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
-  PlotPanel heating{"Heating and dynamic pressure", "time (s)", "sqrt(rho) v^3",
+  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false, {{"altitude", t, h}}};
+  altitude.y_min = 0.0;
+  altitude.key = "off";
+  PlotPanel speeds{"Speeds (log scale)", "time (s)", "speed (m/s)", "", false, true, false,
+                   {{"total", t, speed, false, "lines lw 2"},
+                    {"vertical (down)", t, vdown},
+                    {"horizontal", t, valong}}};
+  speeds.key = "bottom left box opaque";
+  PlotPanel heating{"Heating and dynamic pressure", "time (s)", "heating rate, sqrt(kg/m^3) (m/s)^3",
                     "dynamic pressure (Pa)", false, false, false,
                     {{"heating rate", t, heat}, {"dynamic pressure", t, q, true, "lines dt 2"}}};
-  fig.panels = {altitude, speeds, controls, heating};
+  heating.key = "top left box opaque";
+  if (constant(alpha) && constant(thrust)) {
+    // constant controls: said in the title instead of a panel of flat lines
+    if (!alpha.empty()) {
+      fig.title += " (alpha " + Fixed(alpha.front(), 1) + " deg, thrust " + Fixed(thrust.front(), 0) +
+                   " N throughout)";
+    }
+    fig.columns = 3;
+    fig.width_px = 1500;
+    fig.height_px = 500;
+    fig.panels = {altitude, speeds, heating};
+  } else {
+    PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false,
+                       {{"alpha", t, alpha, false, "steps lw 2"}, {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
+    pad(alpha, &controls.y_min, &controls.y_max);
+    pad(thrust, &controls.y2_min, &controls.y2_max);
+    fig.panels = {altitude, speeds, controls, heating};
+  }
   WriteFigure(path, fig);
 }
 

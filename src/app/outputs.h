@@ -42,6 +42,10 @@ ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::stri
 void WriteJson(const std::string& path, const nlohmann::json& json);
 
 /// Time histories (altitude, speeds, controls, heating and dynamic pressure) as a 2x2 figure.
+/// "touchdown after 16550 s at 2.80 m/s down, 7.10 m/s along" (or how the flight ended) of a
+/// flight summary (FlightSummary): what a trajectory figure's title says.
+std::string OutcomeTitle(const nlohmann::json& summary);
+
 void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
                          const std::string& title);
 

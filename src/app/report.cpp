@@ -15,6 +15,7 @@
 #include "app/config.h"
 #include "git_version.h"
 #include "app/outputs.h"
+#include "rl/training_curve.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/html.h"
@@ -166,52 +167,6 @@ void WriteScatterPlot(const std::string& path, const EvaluationResult& r, double
   WriteFigure(path, fig);
 }
 
-bool WriteTrainingPlot(const std::string& path, const std::string& metrics_csv) {
-  std::ifstream in(metrics_csv);
-  std::string line;
-  if (!std::getline(in, line)) return false;
-  std::vector<std::string> header;
-  {
-    std::istringstream row(line);
-    for (std::string c; std::getline(row, c, ',');) header.push_back(c);
-  }
-  auto column = [&](const std::string& name) {
-    for (std::size_t i = 0; i < header.size(); ++i) if (header[i] == name) return static_cast<long>(i);
-    return -1L;
-  };
-  const long ce = column("episode"), cr = column("episode_reward"), ca = column("average_reward"),
-             cq = column("episode_q0");
-  if (ce < 0 || cr < 0 || ca < 0 || cq < 0) return false;
-  PlotSeries reward{"episode reward", {}, {}}, average{"average reward", {}, {}}, q0{"episode Q0", {}, {}};
-  while (std::getline(in, line)) {
-    std::vector<std::string> cells;
-    std::istringstream row(line);
-    for (std::string c; std::getline(row, c, ',');) cells.push_back(c);
-    if (static_cast<long>(cells.size()) <= std::max({ce, cr, ca, cq})) continue;
-    try {
-      const double e = std::stod(cells[ce]);
-      reward.x.push_back(e);
-      reward.y.push_back(std::stod(cells[cr]));
-      average.x.push_back(e);
-      average.y.push_back(std::stod(cells[ca]));
-      q0.x.push_back(e);
-      q0.y.push_back(std::stod(cells[cq]));
-    } catch (const std::exception&) {
-      continue;
-    }
-  }
-  if (reward.x.empty()) return false;
-  PlotPanel panel{"Training curve (Figure 15.12)", "episode", "reward", "", false, false, false,
-                  {reward, average, q0}};
-  Figure fig;
-  fig.title = "Training of the policy: " + metrics_csv;
-  fig.columns = 1;
-  fig.width_px = 1000;
-  fig.height_px = 600;
-  fig.panels = {panel};
-  WriteFigure(path, fig);
-  return true;
-}
 
 std::string Timestamp() {
   const std::time_t now = std::time(nullptr);
@@ -319,10 +274,15 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
                          "Touchdown speeds of every Monte-Carlo flight that reached the ground, vertical "
                          "(down) against horizontal. A point inside the dashed box is a successful landing."});
       }
-      if (!c.training_metrics_csv.empty() && WriteTrainingPlot(stage + "/plots/training_curve.png", c.training_metrics_csv)) {
+      if (!c.training_metrics_csv.empty() && WriteTrainingCurve(stage + "/plots/training_curve.png", c.training_metrics_csv,
+                                   (std::filesystem::path(c.training_metrics_csv).parent_path() / "evaluations.csv").string(),
+                                   "Training of the policy: " + c.training_metrics_csv)) {
         plots.push_back({"plots/training_curve.png",
-                         "Training of the policy (from its run's metrics.csv): the return of each episode, "
-                         "its moving average and the critic's estimate Q0 of the return from the start."});
+                         "Training of the policy (its run's metrics.csv and evaluations.csv): the return of "
+                         "each episode, its moving average, the critic's discounted estimate Q0 of the return "
+                         "from the start (right axis), each checkpoint's deterministic nominal flight, and the "
+                         "selection cases' soft landings per checkpoint; the ringed point is the checkpoint "
+                         "that best_policy.pt holds."});
         summary["inputs"]["training_metrics"] = c.training_metrics_csv;
       }
     }

@@ -1,4 +1,5 @@
 #include "rl/trainer.h"
+#include "rl/training_curve.h"
 
 #include <spdlog/spdlog.h>
 
@@ -344,26 +345,8 @@ void Trainer::AppendMetrics(const EpisodeMetrics& m) {
 
 void Trainer::WriteTrainingCurve() {
   if (history_.empty() || !setup_.plots) return;
-  PlotSeries reward{"episode reward", {}, {}}, average{"average reward", {}, {}}, q0{"episode Q0", {}, {}};
-  for (const auto& m : history_) {
-    reward.x.push_back(m.episode);
-    reward.y.push_back(m.reward);
-    average.x.push_back(m.episode);
-    average.y.push_back(m.average_reward);
-    q0.x.push_back(m.episode);
-    q0.y.push_back(m.q0);
-  }
-  PlotPanel panel;
-  panel.title = "Training (Figure 15.12)";
-  panel.x_label = "episode";
-  panel.y_label = "reward";
-  panel.series = {reward, average, q0};
-  Figure figure;
-  figure.title = "titanrl train: " + setup_.run_dir;
-  figure.columns = 1;
-  figure.height_px = 600;
-  figure.panels = {panel};
-  WriteFigure(setup_.run_dir + "/training_curve.png", figure);
+  titanrl::WriteTrainingCurve(setup_.run_dir + "/training_curve.png", setup_.run_dir + "/metrics.csv",
+                              setup_.run_dir + "/evaluations.csv", "titanrl train: " + setup_.run_dir);
 }
 
 std::string Trainer::PolicyMetadata() const {

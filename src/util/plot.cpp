@@ -154,7 +154,7 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   gp << "\nset grid\nset key top right box opaque\n";
   block = 0;
   for (const PlotPanel& panel : fig.panels) {
-    gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\n";
+    gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\nset yrange [*:*]\nset y2range [*:*]\n";
     gp << "set title " << Quote(panel.title) << "\nset xlabel " << Quote(panel.x_label)
        << "\nset ylabel " << Quote(panel.y_label) << "\n";
     bool any_right = false;
@@ -164,6 +164,17 @@ void WriteFigure(const std::string& path, const Figure& fig) {
     } else {
       gp << "unset y2label\n";
     }
+    auto range = [&](const char* axis, double low, double high) {
+      if (!std::isfinite(low) && !std::isfinite(high)) return;
+      gp << "set " << axis << "range [";
+      if (std::isfinite(low)) gp << low;
+      gp << ":";
+      if (std::isfinite(high)) gp << high;
+      gp << "]\n";
+    };
+    range("y", panel.y_min, panel.y_max);
+    range("y2", panel.y2_min, panel.y2_max);
+    gp << "set key default\nset key " << (panel.key.empty() ? "top right box opaque" : panel.key) << "\n";
     if (panel.log_x) gp << "set logscale x\n";
     if (panel.log_y) gp << "set logscale y\n";
     if (panel.log_y2) gp << "set logscale y2\n";

@@ -3,6 +3,7 @@
 // written to PNG (pngcairo) or SVG by the output file's extension. Data travel inline as
 // gnuplot datablocks; the image is written to a temporary file and renamed into place.
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -21,6 +22,11 @@ struct PlotPanel {
   std::string title, x_label, y_label, y2_label;
   bool log_x = false, log_y = false, log_y2 = false;
   std::vector<PlotSeries> series;
+  /// Axis limits; NaN: from the data
+  double y_min = kAuto, y_max = kAuto, y2_min = kAuto, y2_max = kAuto;
+  /// gnuplot "set key" arguments of this panel ("" = top right, boxed)
+  std::string key;
+  static constexpr double kAuto = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// A figure: panels in `columns` columns.

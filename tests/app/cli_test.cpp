@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "../test_util.h"
+#include "app/outputs.h"
 
 namespace titanrl {
 namespace {
@@ -216,6 +217,17 @@ TEST(CliTest, AMistypedFlagSuggestsTheNearestOne) {
   const Output far = RunTitanrl("simulate --zzzzzz 3 --out x");
   EXPECT_EQ(far.exit_code, 2);
   EXPECT_EQ(far.text.find("did you mean"), std::string::npos) << far.text;
+}
+
+// a figure's title says how the flight ended, also for a flight that never touched down
+// (touchdown_time_s is null there)
+TEST(CliTest, OutcomeTitleNamesTheEnd) {
+  EXPECT_EQ(OutcomeTitle({{"status", "touchdown"}, {"touchdown_time_s", 16550.2}, {"vertical_speed_ms", 2.764},
+                          {"horizontal_speed_ms", 7.106}}),
+            "touchdown after 16550 s at 2.76 m/s down, 7.11 m/s along");
+  EXPECT_EQ(OutcomeTitle({{"status", "step_limit"}, {"touchdown_time_s", nullptr}, {"final_time_s", 3490.4},
+                          {"final_altitude_km", 0.0125}}),
+            "step limit at t = 3490 s, 0.013 km up");
 }
 
 // `cmake --install` into a prefix: the installed binary finds its configs, data and models

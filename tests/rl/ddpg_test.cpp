@@ -170,6 +170,23 @@ TEST(DdpgTest, FusedAdamMatchesTorchAdam) {
   EXPECT_EQ(fused.steps(), 50);
 }
 
+// n random 4-input landing observations [r km, ur km/s, ut km/s, aero m/s^2] around the orbit.
+torch::Tensor LandingObservations(long n) {
+  return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}), 1.7 * torch::rand({n}),
+                       2.0 * torch::rand({n})}, 1).to(torch::kFloat32);
+}
+
+// Hand-written actor gradients against the .grad() autograd left on the actor's parameters.
+void ExpectActorGradientsMatchAutograd(DdpgAgent& agent, const std::vector<torch::Tensor>& grads) {
+  const auto ap = agent.actor->parameters();
+  ASSERT_EQ(ap.size(), grads.size());
+  for (std::size_t i = 0; i < ap.size(); ++i) {
+    const double scale = ap[i].grad().abs().max().item<double>();
+    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
+        << "actor parameter " << i;
+  }
+}
+
 // The behaviour-cloning term's hand-written gradient (demonstration rows stacked below the
 // minibatch in one actor pass) against autograd of -mean Q + penalty mean pre^2 + w mean (act_d - a_d)^2.
 TEST(DdpgTest, BehaviourCloningGradientMatchesAutograd) {
@@ -180,13 +197,9 @@ TEST(DdpgTest, BehaviourCloningGradientMatchesAutograd) {
   DdpgAgent agent(4, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}, 4), o);
   torch::manual_seed(18);
   const long rows = 64, demo_rows = 64;
-  auto observations = [](long n) {
-    return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}), 1.7 * torch::rand({n}),
-                         2.0 * torch::rand({n})}, 1).to(torch::kFloat32);
-  };
   Batch batch;
-  batch.observation = observations(rows);
-  const torch::Tensor demo_obs = observations(demo_rows);
+  batch.observation = LandingObservations(rows);
+  const torch::Tensor demo_obs = LandingObservations(demo_rows);
   const torch::Tensor demo_act = 2.0 * torch::rand({demo_rows, 2}) - 1.0;
   const double weight = 3.0;
   agent.SetDemonstrations(demo_obs, demo_act, weight);
@@ -198,13 +211,7 @@ TEST(DdpgTest, BehaviourCloningGradientMatchesAutograd) {
                              weight * torch::mse_loss(agent.actor->forward(demo_obs), demo_act);
   loss.backward();
   EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * std::fabs(loss.item<double>()));
-  const auto ap = agent.actor->parameters();
-  ASSERT_EQ(ap.size(), grads.size());
-  for (std::size_t i = 0; i < ap.size(); ++i) {
-    const double scale = ap[i].grad().abs().max().item<double>();
-    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
-        << "actor parameter " << i;
-  }
+  ExpectActorGradientsMatchAutograd(agent, grads);
 }
 
 // The action-smoothness terms' hand-written gradient (next and perturbed observations stacked
@@ -220,13 +227,9 @@ TEST(DdpgTest, SmoothnessGradientMatchesAutograd) {
   DdpgAgent agent(4, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}, 4), o);
   torch::manual_seed(22);
   const long rows = 64;
-  auto observations = [](long n) {
-    return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}), 1.7 * torch::rand({n}),
-                         2.0 * torch::rand({n})}, 1).to(torch::kFloat32);
-  };
   Batch batch;
-  batch.observation = observations(rows);
-  batch.next_observation = observations(rows);
+  batch.observation = LandingObservations(rows);
+  batch.next_observation = LandingObservations(rows);
   const torch::Tensor noisy = batch.observation + 0.01 * torch::randn({rows, 4});
   double manual_loss = 0.0;
   const auto grads = agent.ActorGradients(batch, noisy, &manual_loss);
@@ -237,13 +240,7 @@ TEST(DdpgTest, SmoothnessGradientMatchesAutograd) {
                              0.5 * (act - agent.actor->forward(noisy)).pow(2).mean();
   loss.backward();
   EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * std::fabs(loss.item<double>()));
-  const auto ap = agent.actor->parameters();
-  ASSERT_EQ(ap.size(), grads.size());
-  for (std::size_t i = 0; i < ap.size(); ++i) {
-    const double scale = ap[i].grad().abs().max().item<double>();
-    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
-        << "actor parameter " << i;
-  }
+  ExpectActorGradientsMatchAutograd(agent, grads);
   // the terms change the gradient: without them it is the plain actor gradient
   DdpgOptions plain = o;
   plain.smoothness_temporal_weight = plain.smoothness_spatial_weight = 0.0;
