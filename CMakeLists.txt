@@ -32,7 +32,7 @@ endfunction()
 
 # util: errors and files, depends on nothing
 find_package(ZLIB REQUIRED)
-titanrl_library(titanrl_util src/util/files.cpp src/util/html.cpp src/util/plot.cpp src/util/zip_archive.cpp)
+titanrl_library(titanrl_util src/util/csv.cpp src/util/files.cpp src/util/html.cpp src/util/plot.cpp src/util/zip_archive.cpp)
 target_link_libraries(titanrl_util PRIVATE ZLIB::ZLIB)
 target_compile_definitions(titanrl_util PRIVATE TITANRL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

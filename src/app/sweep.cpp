@@ -26,6 +26,7 @@
 #include "app/outputs.h"
 #include "app/report.h"
 #include "util/error.h"
+#include "util/csv.h"
 #include "util/files.h"
 #include "util/html.h"
 #include "util/parse.h"
@@ -109,13 +110,13 @@ nlohmann::json NumberOrNull(double v) { return std::isfinite(v) ? nlohmann::json
 std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, const SweepSpec& spec,
                                           double baseline_nominal_heat, double max_vertical_ms,
                                           double max_horizontal_ms) {
-  const auto rows = ReadCsv(evaluations_csv);
+  const auto rows = ReadCsvRows(evaluations_csv);
   if (rows.size() < 2) return {std::nan(""), std::nan("")};
   const auto& h = rows[0];
-  const long c_outcome = Column(h, "outcome"), c_v = Column(h, "touchdown_vertical_ms"),
-             c_h = Column(h, "touchdown_horizontal_ms"), c_heat = Column(h, "heat_load"),
-             c_cases = Column(h, "selection_cases"), c_soft = Column(h, "selection_successes"),
-             c_wall = Column(h, "wall_s"), c_episode = Column(h, "episode");
+  const long c_outcome = CsvColumn(h, "outcome"), c_v = CsvColumn(h, "touchdown_vertical_ms"),
+             c_h = CsvColumn(h, "touchdown_horizontal_ms"), c_heat = CsvColumn(h, "heat_load"),
+             c_cases = CsvColumn(h, "selection_cases"), c_soft = CsvColumn(h, "selection_successes"),
+             c_wall = CsvColumn(h, "wall_s"), c_episode = CsvColumn(h, "episode");
   for (long c : {c_outcome, c_v, c_h, c_heat, c_cases, c_soft, c_wall, c_episode}) {
     if (c < 0) throw InputError(FieldMessage(evaluations_csv, "(header)", "lacks a column the sweep reads"));
   }

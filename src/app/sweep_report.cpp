@@ -5,7 +5,6 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <fstream>
 #include <functional>
 #include <iomanip>
 #include <map>
@@ -13,33 +12,14 @@
 
 #include "app/outputs.h"
 #include "util/error.h"
+#include "util/csv.h"
 #include "util/files.h"
 #include "util/html.h"
-#include "util/parse.h"
 #include "util/plot.h"
 
 namespace titanrl {
 
 namespace fs = std::filesystem;
-
-std::vector<std::vector<std::string>> ReadCsv(const std::string& path) {
-  std::vector<std::vector<std::string>> rows;
-  std::ifstream in(path);
-  for (std::string line; std::getline(in, line);) {
-    std::vector<std::string> cells;
-    std::istringstream cells_in(line);
-    for (std::string cell; std::getline(cells_in, cell, ',');) cells.push_back(cell);
-    if (!line.empty() && line.back() == ',') cells.emplace_back();
-    rows.push_back(cells);
-  }
-  return rows;
-}
-
-// The column `name` of a CSV header row (-1 when absent).
-long Column(const std::vector<std::string>& header, const std::string& name) {
-  const auto it = std::find(header.begin(), header.end(), name);
-  return it == header.end() ? -1 : static_cast<long>(it - header.begin());
-}
 
 double JsonNumber(const nlohmann::json& j) { return j.is_number() ? j.get<double>() : std::nan(""); }
 
@@ -209,22 +189,11 @@ std::vector<std::pair<std::string, std::string>> Figures(const std::vector<Confi
           points.x.push_back(x);
           points.y.push_back(100.0 * JsonNumber((*r)["dispersed_success"]));
         }
-        const auto rows = ReadCsv(out + "/" + (*r)["run_dir"].get<std::string>() + "/metrics.csv");
-        if (rows.size() < 2) continue;
-        const long ce = Column(rows[0], "episode"), ca = Column(rows[0], "average_reward");
-        if (ce < 0 || ca < 0) continue;
-        PlotSeries curve;
-        curve.title = first ? s.configuration->name : "";
-        curve.style = "lines lw 1.5 lc " + std::to_string(colour);
-        for (std::size_t k = 1; k < rows.size(); ++k) {
-          if (rows[k].size() != rows[0].size()) continue;
-          try {
-            curve.x.push_back(ParseNumberCell(rows[k][ce], "metrics.csv"));
-            curve.y.push_back(ParseNumberCell(rows[k][ca], "metrics.csv"));
-          } catch (const InputError&) {
-            curve.x.resize(curve.y.size());
-          }
-        }
+        const auto m = ReadCsvNumbers(out + "/" + (*r)["run_dir"].get<std::string>() + "/metrics.csv",
+                                      {"episode", "average_reward"});
+        if (m[0].empty()) continue;
+        PlotSeries curve{first ? s.configuration->name : "", m[0], m[1], false,
+                         "lines lw 1.5 lc " + std::to_string(colour)};
         learning.series.push_back(curve);
         first = false;
       }

@@ -10,12 +10,6 @@
 
 namespace titanrl {
 
-/// The rows of a comma-separated file without quoted cells (a training's metrics.csv and
-/// evaluations.csv); empty when the file is missing.
-std::vector<std::vector<std::string>> ReadCsv(const std::string& path);
-/// The index of column `name` in a header row (-1 when absent).
-long Column(const std::vector<std::string>& header, const std::string& name);
-
 /// A JSON number as a double, NaN for anything else.
 double JsonNumber(const nlohmann::json& j);
 

@@ -1,63 +1,15 @@
 #include "rl/training_curve.h"
 
-#include <algorithm>
-#include <fstream>
-#include <limits>
-#include <sstream>
 #include <vector>
 
+#include "util/csv.h"
 #include "util/plot.h"
 
 namespace titanrl {
 
-namespace {
-
-// The columns `names` of a CSV file with a header row, row by row; rows with a cell that is
-// not a number are left out (a history is read for a figure, not validated).
-std::vector<std::vector<double>> Columns(const std::string& path, const std::vector<std::string>& names) {
-  std::vector<std::vector<double>> out(names.size());
-  std::ifstream in(path);
-  std::string line;
-  if (!std::getline(in, line)) return out;
-  std::vector<std::string> header;
-  {
-    std::istringstream row(line);
-    for (std::string cell; std::getline(row, cell, ',');) header.push_back(cell);
-  }
-  std::vector<long> index;
-  for (const std::string& name : names) {
-    const auto it = std::find(header.begin(), header.end(), name);
-    if (it == header.end()) return std::vector<std::vector<double>>(names.size());
-    index.push_back(static_cast<long>(it - header.begin()));
-  }
-  while (std::getline(in, line)) {
-    std::vector<std::string> cells;
-    std::istringstream row(line);
-    for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
-    std::vector<double> values;
-    for (long i : index) {
-      if (i >= static_cast<long>(cells.size())) break;
-      std::size_t used = 0;
-      double v = 0.0;
-      try {
-        v = std::stod(cells[i], &used);
-      } catch (const std::exception&) {
-        used = 0;
-      }
-      if (used == 0 || used != cells[i].size()) break;
-      values.push_back(v);
-    }
-    if (values.size() != names.size()) continue;
-    for (std::size_t k = 0; k < names.size(); ++k) out[k].push_back(values[k]);
-  }
-  return out;
-}
-
-}  // namespace
-
 bool WriteTrainingCurve(const std::string& path, const std::string& metrics_csv, const std::string& evaluations_csv,
                         const std::string& title) {
-  const auto m = Columns(metrics_csv, {"episode", "episode_reward", "average_reward", "episode_q0"});
+  const auto m = ReadCsvNumbers(metrics_csv, {"episode", "episode_reward", "average_reward", "episode_q0"});
   if (m[0].empty()) return false;
   PlotPanel returns;
   returns.title = title + " - returns (Figure 15.12); the critic's Q0 is a discounted value, on the right axis";
@@ -69,7 +21,7 @@ bool WriteTrainingCurve(const std::string& path, const std::string& metrics_csv,
                     {"Q0 of the start", m[0], m[3], true, "lines lc rgb '#e6550d' lw 1 dt 2"}};
   returns.key = "above horizontal box";
   std::vector<PlotPanel> panels{returns};
-  const auto e = Columns(evaluations_csv, {"episode", "episode_return", "selection_cases", "selection_successes",
+  const auto e = ReadCsvNumbers(evaluations_csv, {"episode", "episode_return", "selection_cases", "selection_successes",
                                            "score"});
   if (!e[0].empty()) {
     // the checkpoint best_policy.pt holds: the highest score (the trainer's rule, first wins)
