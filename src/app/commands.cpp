@@ -241,10 +241,16 @@ int RunAtmosphere(const AtmosphereFlags& f) {
                   "temperature (K)", false, true, false, {}};
     PlotPanel bottom{"Speed of sound", "altitude (km)", "speed of sound (m/s)", "", false, false,
                      false, {}};
+    // one colour per table in both panels, one line style per quantity; legends beside the data
+    const char* colours[] = {"#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"};
+    top.key = "outside right top vertical box";
+    bottom.key = "outside right top vertical box";
+    int k = 0;
     for (const Atmosphere& atm : atmospheres) {
-      PlotSeries rho{"density " + atm.table().name(), grid, {}};
-      PlotSeries temp{"temperature " + atm.table().name(), grid, {}, true, "lines dt 2"};
-      PlotSeries sound{atm.table().name(), grid, {}};
+      const std::string colour = std::string(" lc rgb '") + colours[k++ % 6] + "'";
+      PlotSeries rho{"density, " + atm.table().name(), grid, {}, false, "lines lw 2" + colour};
+      PlotSeries temp{"temperature, " + atm.table().name(), grid, {}, true, "lines lw 1 dt 2" + colour};
+      PlotSeries sound{atm.table().name(), grid, {}, false, "lines lw 2" + colour};
       for (double h : grid) {
         const AtmosphereSample s = atm.At(h);
         rho.y.push_back(s.density_kgm3);

@@ -138,35 +138,34 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
 void WriteScatterPlot(const std::string& path, const EvaluationResult& r, double vz_max, double vx_max) {
   PlotPanel panel{"Touchdown speeds (every touchdown; the box is the success region)",
                   "horizontal speed (m/s)", "vertical speed, down (m/s)", "", false, false, false, {}};
-  double top_x = vx_max, top_z = vz_max;
-  for (const char* contender : {"policy", "baseline"}) {
-    PlotSeries s;
-    s.title = contender;
-    s.style = "points pt 7 ps 0.8";
+  panel.key = "outside right top vertical box";
+  // each contender keeps its colour whichever of them touched down; the nominal flights ringed
+  const std::vector<std::pair<const char*, const char*>> contenders{{"policy", "#1f77b4"}, {"baseline", "#ff7f0e"}};
+  for (const auto& [contender, colour] : contenders) {
+    PlotSeries dispersed{std::string(contender) + ", dispersed", {}, {}, false,
+                         std::string("points pt 7 ps 0.8 lc rgb '") + colour + "'"};
+    PlotSeries nominal{std::string(contender) + ", nominal", {}, {}, false,
+                       std::string("points pt 6 ps 3 lw 2 lc rgb '") + colour + "'"};
     for (const auto& f : r.flights) {
       if (f.contender != contender || f.outcome != "touchdown") continue;
+      PlotSeries& s = f.flight_case.scenario == "nominal" ? nominal : dispersed;
       s.x.push_back(f.touchdown_horizontal_ms);
       s.y.push_back(f.touchdown_vertical_ms);
-      top_x = std::max(top_x, f.touchdown_horizontal_ms);
-      top_z = std::max(top_z, f.touchdown_vertical_ms);
     }
-    if (!s.x.empty()) panel.series.push_back(s);
+    for (PlotSeries* s : {&dispersed, &nominal}) {
+      if (!s->x.empty()) panel.series.push_back(*s);
+    }
   }
-  PlotSeries box;
-  box.title = "limits";
-  box.style = "lines dt 2 lw 2";
-  box.x = {0.0, vx_max, vx_max};
-  box.y = {vz_max, vz_max, 0.0};
-  panel.series.push_back(box);
+  panel.series.push_back({"success limits", {0.0, vx_max, vx_max}, {vz_max, vz_max, 0.0}, false, "lines dt 2 lw 2 lc rgb '#333333'"});
+  panel.y_min = 0.0;
   Figure fig;
   fig.title = "Monte-Carlo touchdowns";
   fig.columns = 1;
-  fig.width_px = 1000;
+  fig.width_px = 1100;
   fig.height_px = 750;
   fig.panels = {panel};
   WriteFigure(path, fig);
 }
-
 
 std::string Timestamp() {
   const std::time_t now = std::time(nullptr);
@@ -271,8 +270,9 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
       if (agg.contains("dispersed")) {
         WriteScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.max_vertical_speed_ms, c.max_horizontal_speed_ms);
         plots.push_back({"plots/touchdown_scatter.png",
-                         "Touchdown speeds of every Monte-Carlo flight that reached the ground, vertical "
-                         "(down) against horizontal. A point inside the dashed box is a successful landing."});
+                         "Touchdown speeds of every flight that reached the ground, vertical (down) against "
+                         "horizontal; each contender in its colour, its nominal flight ringed. A point inside the "
+                         "dashed box is a successful landing."});
       }
       if (!c.training_metrics_csv.empty() && WriteTrainingCurve(stage + "/plots/training_curve.png", c.training_metrics_csv,
                                    (std::filesystem::path(c.training_metrics_csv).parent_path() / "evaluations.csv").string(),
