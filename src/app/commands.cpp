@@ -13,6 +13,7 @@
 #include <iostream>
 #include <optional>
 #include <sstream>
+#include <tuple>
 
 #include "app/config.h"
 #include "app/learning_commands.h"
@@ -418,17 +419,12 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
   };
   // a padded axis, so that a control held at its bound does not lie on the frame
   auto pad = [&](PlotPanel* panel, int what, bool right) {
-    double lo = 1e300, hi = -1e300;
+    std::vector<double> values;
     for (const auto* v : {&best, &guess}) {
-      for (const auto& p : *v) {
-        lo = std::min(lo, value(p, what));
-        hi = std::max(hi, value(p, what));
-      }
+      for (const auto& p : *v) values.push_back(value(p, what));
     }
-    if (lo > hi) return;
-    const double margin = std::max(0.06 * (hi - lo), 0.05 * std::max(std::fabs(hi), 1.0));
-    (right ? panel->y2_min : panel->y_min) = lo - margin;
-    (right ? panel->y2_max : panel->y_max) = hi + margin;
+    if (values.empty()) return;
+    std::tie(right ? panel->y2_min : panel->y_min, right ? panel->y2_max : panel->y_max) = PaddedRange(values);
   };
   Figure fig;
   fig.title = title;

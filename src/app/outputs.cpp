@@ -8,6 +8,7 @@
 #include <iomanip>
 #include <iostream>
 #include <sstream>
+#include <tuple>
 
 #include "app/config.h"
 #include "util/error.h"
@@ -257,14 +258,6 @@ void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySa
   auto constant = [](const std::vector<double>& v) {
     return v.empty() || std::all_of(v.begin(), v.end(), [&](double x) { return x == v.front(); });
   };
-  // a padded range, so that a control held at its bound does not lie on the frame
-  auto pad = [](const std::vector<double>& v, double* low, double* high) {
-    if (v.empty()) return;
-    const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
-    const double margin = std::max(0.06 * (*hi - *lo), 0.05 * std::max(std::fabs(*hi), 1.0));
-    *low = *lo - margin;
-    *high = *hi + margin;
-  };
   Figure fig;
   fig.title = title;
   fig.columns = 2;
@@ -293,8 +286,8 @@ void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySa
   } else {
     PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false,
                        {{"alpha", t, alpha, false, "steps lw 2"}, {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
-    pad(alpha, &controls.y_min, &controls.y_max);
-    pad(thrust, &controls.y2_min, &controls.y2_max);
+    std::tie(controls.y_min, controls.y_max) = PaddedRange(alpha);
+    std::tie(controls.y2_min, controls.y2_max) = PaddedRange(thrust);
     fig.panels = {altitude, speeds, controls, heating};
   }
   WriteFigure(path, fig);

@@ -382,8 +382,7 @@ class Sweep {
         TimeToThreshold(run_dir + "/evaluations.csv", spec_, baseline_heat, config.evaluation.max_vertical_speed_ms,
                         config.evaluation.max_horizontal_speed_ms);
     const long cases = dp["flights"].get<long>();
-    const long soft = static_cast<long>(std::llround(dp["success_rate"].get<double>() * cases));
-    const auto [low, high] = WilsonInterval(soft, cases);
+    const double low = dp["success_rate_ci95"][0].get<double>(), high = dp["success_rate_ci95"][1].get<double>();
     return {{"configuration", trial.configuration->name},
             {"overrides", trial.configuration->OverridesText()},
             {"seed", trial.seed},

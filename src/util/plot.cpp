@@ -1,5 +1,7 @@
 #include "util/plot.h"
 
+#include <algorithm>
+
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/stat.h>
@@ -114,6 +116,13 @@ bool CompleteImage(const std::string& path, const std::string& ext) {
 }
 
 }  // namespace
+
+std::pair<double, double> PaddedRange(const std::vector<double>& values) {
+  if (values.empty()) return {PlotPanel::kAuto, PlotPanel::kAuto};
+  const auto [lo, hi] = std::minmax_element(values.begin(), values.end());
+  const double margin = std::max(0.06 * (*hi - *lo), 0.05 * std::max(std::fabs(*hi), 1.0));
+  return {*lo - margin, *hi + margin};
+}
 
 void WriteFigure(const std::string& path, const Figure& fig) {
   const std::string ext = Extension(path);

@@ -5,6 +5,7 @@
 
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace titanrl {
@@ -36,6 +37,10 @@ struct Figure {
   int width_px = 1200, height_px = 900;
   std::vector<PlotPanel> panels;
 };
+
+/// An axis range around `values` with a margin (6 % of their span, at least 5 % of the largest
+/// magnitude or 0.05), so that a curve held at a bound does not lie on the frame; NaNs when empty.
+std::pair<double, double> PaddedRange(const std::vector<double>& values);
 
 /// Renders the figure to `path` (.png or .svg). Throws InputError for another extension and
 /// std::runtime_error when gnuplot fails or is missing.
