@@ -41,9 +41,9 @@ titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/
                 src/sim/sundials_stepper.cpp src/sim/dispersions.cpp)
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes SUNDIALS::arkode)
 
-# control: level-flight trim (and later optimal control)
+# control: level-flight trim, optimal control and re-planning guidance
 titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensitivity.cpp
-                src/control/optimal_control.cpp)
+                src/control/optimal_control.cpp src/control/guidance.cpp)
 target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
                       SUNDIALS::cvodes SUNDIALS::arkode)
 
@@ -122,6 +122,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(dispersions_test tests/sim/dispersions_test.cpp titanrl_sim)
   titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
   titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
+  titanrl_test(guidance_test tests/control/guidance_test.cpp titanrl_control)
   titanrl_test(optimize_cli_test tests/app/optimize_cli_test.cpp titanrl_app)
   titanrl_test(lander_env_test tests/rl/lander_env_test.cpp titanrl_rl)
   titanrl_test(networks_test tests/rl/networks_test.cpp titanrl_rl_torch)

@@ -77,6 +77,20 @@ class Section {
     }
     out = values;
   }
+  void Read(const std::string& key, std::vector<double>& out) {
+    const toml::node* node = Find(key);
+    if (node == nullptr) return;
+    const toml::array* array = node->as_array();
+    if (array == nullptr) throw InputError(FieldMessage(Key(key), Render(*node), "must be an array of numbers"));
+    std::vector<double> values;
+    for (const auto& item : *array) {
+      if (!(item.is_floating_point() || item.is_integer())) {
+        throw InputError(FieldMessage(Key(key), Render(item), "must be a number"));
+      }
+      values.push_back(*item.value<double>());
+    }
+    out = values;
+  }
   void Read(const std::string& key, int& out) {
     long v = out;
     Read(key, v);
@@ -317,6 +331,9 @@ void ReadModel(Section& root, Config& c) {
   oc.Read("segments", segments);
   q.segments = static_cast<int>(std::clamp(segments, -1L, 100000L));
   oc.ReadEnum("controls", q.controls, ParseControlSet);
+  oc.Read("initial_state", q.initial_state);
+  oc.Read("start_time_s", q.start_time_s);
+  oc.Read("grid_durations_s", q.grid_durations_s);
   oc.Read("alpha_min_deg", q.alpha_min_deg);
   oc.Read("alpha_max_deg", q.alpha_max_deg);
   oc.Read("thrust_min_n", q.thrust_min_n);
@@ -635,7 +652,16 @@ std::string ToToml(const Config& c) {
       << "\nt_end_s = " << s.t_end_s << "\nsample_interval_s = " << s.sample_interval_s << "\n\n";
   const OptimalControlOptions& q = c.optimal_control;
   auto b = [](bool v) { return v ? "true" : "false"; };
+  auto numbers = [](const std::vector<double>& values) {
+    std::ostringstream list;
+    list.precision(17);
+    list << "[";
+    for (std::size_t i = 0; i < values.size(); ++i) list << (i ? ", " : "") << values[i];
+    return list.str() + "]";
+  };
   out << "[optimal_control]\ninitial_altitude_km = " << q.initial_altitude_km
+      << "\ninitial_state = " << numbers(q.initial_state) << "\nstart_time_s = " << q.start_time_s
+      << "\ngrid_durations_s = " << numbers(q.grid_durations_s)
       << "\nsegments = " << q.segments << "\ncontrols = " << str(ToString(q.controls))
       << "\nalpha_min_deg = " << q.alpha_min_deg << "\nalpha_max_deg = " << q.alpha_max_deg
       << "\nthrust_min_n = " << q.thrust_min_n << "\nthrust_max_n = " << q.thrust_max_n

@@ -68,7 +68,8 @@ void Validate(const OptimalControlOptions& o) {
   };
   Require(std::isfinite(o.initial_altitude_km) && o.initial_altitude_km > 0.0,
           p + "initial_altitude_km", o.initial_altitude_km, "must be finite and > 0");
-  const int min_segments = o.terminal == TerminalCondition::kBook ? 1 : (o.flare ? 3 : 2);
+  // a re-plan near the ground keeps the approach and the flare only
+  const int min_segments = o.terminal == TerminalCondition::kBook ? 1 : (o.flare ? 2 : 1);
   Require(o.segments >= min_segments && o.segments <= 500, p + "segments", o.segments,
           "must be in [" + std::to_string(min_segments) + ", 500] for this formulation");
   for (auto [v, name] : {std::pair{o.alpha_min_deg, "alpha_min_deg"}, {o.alpha_max_deg, "alpha_max_deg"}}) {
@@ -86,6 +87,23 @@ void Validate(const OptimalControlOptions& o) {
           o.fixed_thrust_n, "must be finite and >= 0");
   Require(std::isfinite(o.grid_factor) && o.grid_factor > 0.0, p + "grid_factor", o.grid_factor,
           "must be finite and > 0");
+  Require(o.initial_state.empty() || o.initial_state.size() == 3, p + "initial_state",
+          o.initial_state.size(), "must be empty or [r km, ur km/s, ut km/s] (3 numbers)");
+  for (std::size_t i = 0; i < o.initial_state.size(); ++i) {
+    Require(std::isfinite(o.initial_state[i]), p + "initial_state[" + std::to_string(i) + "]",
+            o.initial_state[i], "must be finite");
+  }
+  Require(std::isfinite(o.start_time_s), p + "start_time_s", o.start_time_s, "must be finite");
+  {
+    const int gridded = o.terminal == TerminalCondition::kBook ? o.segments : (o.flare ? o.segments - 2 : o.segments - 1);
+    Require(o.grid_durations_s.empty() || static_cast<int>(o.grid_durations_s.size()) == gridded,
+            p + "grid_durations_s", o.grid_durations_s.size(),
+            "must be empty or hold one duration per gridded segment (" + std::to_string(gridded) + " here)");
+    for (std::size_t i = 0; i < o.grid_durations_s.size(); ++i) {
+      Require(std::isfinite(o.grid_durations_s[i]) && o.grid_durations_s[i] > 0.0,
+              p + "grid_durations_s[" + std::to_string(i) + "]", o.grid_durations_s[i], "must be finite and > 0");
+    }
+  }
   Require(std::isfinite(o.horizon_s) && o.horizon_s > 0.0, p + "horizon_s", o.horizon_s,
           "must be finite and > 0");
   Require(std::isfinite(o.horizon_scale_min) && o.horizon_scale_min > 0.0, p + "horizon_scale_min",
@@ -183,9 +201,18 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
     if (flare) kinds_[N - 2] = Kind::kApproach;
   }
   const int gridded = book ? N : (flare ? N - 2 : N - 1);
-  const std::vector<double> w = GridWeights(o.grid, gridded, o.grid_factor);
-  for (double v : w) grid_s_.push_back(v * o.horizon_s);
-  x0_ = CircularOrbit(*model_, o.initial_altitude_km);
+  if (!o.grid_durations_s.empty()) {
+    grid_s_ = o.grid_durations_s;
+  } else {
+    for (double v : GridWeights(o.grid, gridded, o.grid_factor)) grid_s_.push_back(v * o.horizon_s);
+  }
+  if (o.initial_state.empty()) {
+    x0_ = CircularOrbit(*model_, o.initial_altitude_km);
+  } else {
+    x0_ = {o.initial_state[0] - model_->planet().radius_km, o.initial_state[1], o.initial_state[2]};
+    Require(x0_[0] >= 0.0, "optimal_control.initial_state[0]", o.initial_state[0],
+            "must be at least the planet's radius (" + std::to_string(model_->planet().radius_km) + " km)");
+  }
 
   // decision vector
   n_controls_ = o.controls == ControlSet::kAlphaThrust ? 2 : 1;
@@ -301,6 +328,59 @@ bool OptimalLandingProblem::SetWarmStartPoint(const SolverPoint& point) {
   return true;
 }
 
+bool OptimalLandingProblem::SetShiftedWarmStartPoint(const SolverPoint& point, int dropped) {
+  const int N = options_.segments;
+  const int gridded = static_cast<int>(grid_s_.size());
+  if (dropped < 0) return false;
+  const int old_n = n_ + dropped * (n_controls_ + (index_nodes_ >= 0 ? 3 : 0));
+  if (static_cast<int>(point.x.size()) != old_n) return false;
+  // the decision vector: controls of the dropped segments, then of the rest; the scalar
+  // variables; nodes 1..N-1 of the old problem, whose first `dropped` are gone
+  SolverPoint shifted = point;
+  auto shift_x = [&](const std::vector<double>& v) {
+    std::vector<double> out(v.begin() + dropped * n_controls_, v.begin() + (N + dropped) * n_controls_);
+    const int scalars_end = index_nodes_ >= 0 ? index_nodes_ : n_;
+    const int scalars = scalars_end - N * n_controls_;
+    const auto scalars_begin = v.begin() + (N + dropped) * n_controls_;
+    out.insert(out.end(), scalars_begin, scalars_begin + scalars);
+    if (index_nodes_ >= 0) out.insert(out.end(), scalars_begin + scalars + 3 * dropped, v.end());
+    return out;
+  };
+  shifted.x = shift_x(point.x);
+  if (point.has_multipliers()) {
+    const int old_m = m_ + dropped * ((index_nodes_ >= 0 ? 3 : 0) + (options_.terminal == TerminalCondition::kTouchdown ? 1 : 0) +
+                                      (index_peak_ >= 0 ? 1 : 0));
+    if (static_cast<int>(point.constraint_multipliers.size()) != old_m ||
+        static_cast<int>(point.lower_bound_multipliers.size()) != old_n ||
+        static_cast<int>(point.upper_bound_multipliers.size()) != old_n) {
+      return false;
+    }
+    shifted.lower_bound_multipliers = shift_x(point.lower_bound_multipliers);
+    shifted.upper_bound_multipliers = shift_x(point.upper_bound_multipliers);
+    // rows: continuity (3 per joint), clearance (one per gridded segment), the rest; peak
+    // rows (one per segment) last
+    const std::vector<double>& g = point.constraint_multipliers;
+    std::vector<double> out;
+    std::size_t at = 0;
+    if (index_nodes_ >= 0) {
+      at = 3 * static_cast<std::size_t>(N + dropped - 1);
+      out.insert(out.end(), g.begin() + 3 * dropped, g.begin() + at);
+    }
+    if (options_.terminal == TerminalCondition::kTouchdown) {
+      const std::size_t rows = static_cast<std::size_t>(gridded + dropped);
+      out.insert(out.end(), g.begin() + at + dropped, g.begin() + at + rows);
+      at += rows;
+    }
+    const std::size_t peak_rows = index_peak_ >= 0 ? static_cast<std::size_t>(N + dropped) : 0;
+    out.insert(out.end(), g.begin() + at, g.end() - peak_rows);
+    if (peak_rows > 0) out.insert(out.end(), g.end() - peak_rows + dropped, g.end());
+    shifted.constraint_multipliers = out;
+  }
+  if (!SetWarmStartPoint(shifted)) return false;
+  rescale_warm_point_ = true;
+  return true;
+}
+
 std::vector<double> OptimalLandingProblem::InitialPoint() {
   const OptimalControlOptions& o = options_;
   std::vector<double> x(n_, 0.0);
@@ -334,6 +414,18 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
   index_nodes_ = saved_nodes;
   initial_pass_ = false;
   if (!e.ok) throw std::runtime_error("the initial guess cannot be simulated: " + e.message);
+  if (!warm_point_.x.empty() && rescale_warm_point_) {
+    // a shifted plan: the objective scale of this start (what remains of the cost), the
+    // multipliers rescaled with it, the peak variable's scale kept
+    const double reference = std::max(std::fabs(e.cost), 1e-300);
+    const double factor = warm_point_.cost_reference / reference;
+    for (auto* v : {&warm_point_.constraint_multipliers, &warm_point_.lower_bound_multipliers,
+                    &warm_point_.upper_bound_multipliers}) {
+      for (double& m : *v) m *= factor;
+    }
+    warm_point_.cost_reference = reference;
+    rescale_warm_point_ = false;
+  }
   if (!warm_point_.x.empty()) {
     // the earlier run's point as it was: its scales, its nodes, its peak variable
     cost_reference_ = warm_point_.cost_reference;
@@ -346,14 +438,14 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
   if (index_peak_ >= 0) {
     // the guess's peak over segment ends, through a fresh pass
     Simulator sim(model_, IntegratorOptions{});
-    const RunResult r = Fly(sim, 0.0, x0_, MakeScheduleLaw(ScheduleOf(e.segments)), 1e7);
+    const RunResult r = Fly(sim, o.start_time_s, x0_, MakeScheduleLaw(ScheduleOf(e.segments)), o.start_time_s + 1e7);
     peak_reference_ = std::max(r.peaks.heating_rate, 1e-300);
     x[index_peak_] = 1.0;
   }
   if (index_nodes_ >= 0) {
     // node k is the state at the start of segment k of the single-shooting pass
     Simulator sim(model_, IntegratorOptions{});
-    sim.Reset(0.0, x0_);
+    sim.Reset(o.start_time_s, x0_);
     for (int k = 1; k < o.segments; ++k) {
       const SolutionSegment& prev = e.segments[k - 1];
       sim.Advance(prev.controls, prev.start_s + prev.duration_s);
@@ -506,7 +598,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   Row dT(derivatives ? n : 0, 0.0);
   std::array<Row, 6> De;  // d end z / dx of the current segment
   for (auto& r : De) r.assign(derivatives ? n : 0, 0.0);
-  State x_grid_end{};
+  State x_grid_end = x0_;  // the start when no segment is gridded (a re-plan of the approach)
   Row d_grid_end_h(derivatives ? n : 0, 0.0);
   SegmentResult last;
   std::array<Row, 3> last_start;      // d start state / dx of the last segment
@@ -600,7 +692,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
       }
     }
     SolutionSegment seg;
-    seg.start_s = T;
+    seg.start_s = o.start_time_s + T;
     seg.duration_s = r.duration_s;
     seg.controls = u;
     seg.ends = r.end == SegmentEnd::kGround || kinds_[k] == Kind::kLast ? "ground"
@@ -711,7 +803,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
 
   // cost
   e->touchdown = last.end == SegmentEnd::kGround;
-  e->touchdown_time_s = T;
+  e->touchdown_time_s = o.start_time_s + T;
   e->vertical_speed_ms = -1000.0 * last.z[1];
   e->horizontal_speed_ms = 1000.0 * last.z[2];
   Row grad(derivatives ? n : 0, 0.0);

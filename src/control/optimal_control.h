@@ -55,7 +55,15 @@ std::string ToString(GradientMethod v);
 
 /// The [optimal_control] section.
 struct OptimalControlOptions {
-  double initial_altitude_km = 300.0;  ///< circular orbit at the start
+  double initial_altitude_km = 300.0;  ///< circular orbit at the start (without initial_state)
+  /// A start anywhere instead: [r km, ur km/s, ut km/s] (radius, radial and tangential
+  /// speed); empty: the circular orbit at initial_altitude_km
+  std::vector<double> initial_state;
+  double start_time_s = 0.0;  ///< the time of the start (segment times count from it)
+  /// The gridded segments' durations (s), one per segment before the approach and flare (all
+  /// segments in the book formulation); empty: horizon_s spread by `grid`. A re-plan passes
+  /// what remains of its plan here.
+  std::vector<double> grid_durations_s;
   int segments = 20;                   ///< control segments N
   ControlSet controls = ControlSet::kAlphaThrust;
   double alpha_min_deg = 0.0;
@@ -214,6 +222,16 @@ class OptimalLandingProblem {
   /// Starts from an earlier run's own point (and IPOPT from its multipliers) when it has this
   /// problem's shape; returns false, changing nothing, when its sizes differ.
   bool SetWarmStartPoint(const SolverPoint& point);
+  /// Starts from the point of an earlier run of this problem with `dropped` more gridded
+  /// segments at its front (a plan re-solved later along its own flight): the controls,
+  /// nodes, constraint rows and multipliers of the dropped segments are removed, the rest
+  /// kept, the objective scale taken from this problem's start (multipliers rescaled with
+  /// it). Returns false, changing nothing, when the point does not have that shape.
+  bool SetShiftedWarmStartPoint(const SolverPoint& point, int dropped);
+  /// The start state [h km, ur km/s, ut km/s] and time.
+  const State& initial_state() const { return x0_; }
+  /// The gridded segments' durations (s) before any horizon scaling.
+  const std::vector<double>& grid_durations_s() const { return grid_s_; }
   /// Whether the initial point comes from an earlier solution (controls or point).
   bool warm_started() const { return !warm_controls_.empty() || !warm_point_.x.empty(); }
   /// The warm-start point in use, or nullptr.
@@ -283,6 +301,7 @@ class OptimalLandingProblem {
   double thrust_scale_n_ = 1.0;
   double cost_reference_ = 1.0, peak_reference_ = 1.0;
   State x0_{};
+  bool rescale_warm_point_ = false;  ///< the warm point's scales are recomputed at the start
   std::vector<Controls> warm_controls_;
   double warm_scale_ = 1.0, warm_flare_m_ = 0.0;
   SolverPoint warm_point_;

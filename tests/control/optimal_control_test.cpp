@@ -396,7 +396,7 @@ TEST(OptimalControlTest, BadOptionsNameTheField) {
   };
   OptimalControlOptions o;
   o.segments = 0;
-  EXPECT_EQ(error(o).rfind("optimal_control.segments = 0: must be in [3, 500]", 0), 0u) << error(o);
+  EXPECT_EQ(error(o).rfind("optimal_control.segments = 0: must be in [2, 500]", 0), 0u) << error(o);
   o = {};
   o.alpha_min_deg = 30.0;
   o.alpha_max_deg = 10.0;

@@ -1,0 +1,219 @@
+#include "control/guidance.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "util/error.h"
+
+namespace titanrl {
+
+namespace {
+
+int GriddedCount(const OptimalControlOptions& o) {
+  return o.terminal == TerminalCondition::kBook ? o.segments : (o.flare ? o.segments - 2 : o.segments - 1);
+}
+
+// Magnitude of the aerodynamic specific force (m/s^2) at x: the force without thrust over
+// the vehicle's mass, as an accelerometer with the commanded thrust removed reads it.
+double AeroAccelerationMs2(const FlightModel& model, const State& x, Controls u) {
+  u.thrust_n = 0.0;
+  double force_n[2];
+  model.Forces(x.data(), u, force_n, nullptr, nullptr);
+  return std::hypot(force_n[0], force_n[1]) / model.vehicle().mass_kg;
+}
+
+}  // namespace
+
+bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, double planet_radius_km,
+                      OptimalControlOptions* options, int* dropped, double min_remaining_s) {
+  const OptimalControlOptions& o = plan.options;
+  const std::vector<SolutionSegment>& segments = plan.result.segments;
+  if (o.terminal != TerminalCondition::kTouchdown) return false;
+  if (static_cast<int>(segments.size()) != o.segments) return false;
+  const int gridded = GriddedCount(o);
+  int passed = 0;
+  while (passed < gridded && segments[passed].start_s + segments[passed].duration_s - t_s < min_remaining_s) {
+    ++passed;
+  }
+  // in the flare (below its altitude once the grid has passed) the plan is held to the ground
+  if (passed == gridded && o.flare && 1000.0 * x[0] <= plan.result.flare_altitude_m) return false;
+  if (passed == gridded && !o.flare) return false;
+  OptimalControlOptions next = o;
+  next.segments = o.segments - passed;
+  next.initial_state = {x[0] + planet_radius_km, x[1], x[2]};
+  next.start_time_s = t_s;
+  next.warm_start.clear();
+  next.grid_durations_s.clear();
+  const double scale = plan.result.horizon_scale > 0.0 ? plan.result.horizon_scale : 1.0;
+  for (int k = passed; k < gridded; ++k) {
+    const SolutionSegment& s = segments[k];
+    const double remaining_s = k == passed ? s.start_s + s.duration_s - t_s : s.duration_s;
+    next.grid_durations_s.push_back(remaining_s / scale);
+  }
+  *options = next;
+  *dropped = passed;
+  return true;
+}
+
+bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
+            const State& x, LandingPlan* replanned) {
+  OptimalControlOptions o;
+  int dropped = 0;
+  if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
+  OptimalLandingProblem problem(model, plan.integrator, o);
+  if (!problem.SetShiftedWarmStartPoint(plan.result.final_point, dropped)) {
+    std::vector<Controls> controls;
+    for (std::size_t k = static_cast<std::size_t>(dropped); k < plan.result.segments.size(); ++k) {
+      controls.push_back(plan.result.segments[k].controls);
+    }
+    problem.SetWarmStart(controls, plan.result.horizon_scale, plan.result.flare_altitude_m);
+  }
+  replanned->options = o;
+  replanned->integrator = plan.integrator;
+  replanned->result = SolveOptimalLanding(problem, {});
+  return true;
+}
+
+void Validate(const GuidanceOptions& o) {
+  const std::string p = "guidance.";
+  Require(std::isfinite(o.replan_interval_s) && o.replan_interval_s > 0.0, p + "replan_interval_s",
+          o.replan_interval_s, "must be finite and > 0");
+  for (std::size_t i = 0; i < o.replan_altitudes_m.size(); ++i) {
+    const double h = o.replan_altitudes_m[i];
+    Require(std::isfinite(h) && h > 0.0, p + "replan_altitudes_m[" + std::to_string(i) + "]", h,
+            "must be finite and > 0");
+    if (i > 0) {
+      Require(h < o.replan_altitudes_m[i - 1], p + "replan_altitudes_m[" + std::to_string(i) + "]", h,
+              "must be below the altitude before it (the list descends)");
+    }
+  }
+  Require(std::isfinite(o.density_filter_time_s) && o.density_filter_time_s > 0.0, p + "density_filter_time_s",
+          o.density_filter_time_s, "must be finite and > 0");
+  Require(std::isfinite(o.min_measured_acceleration_ms2) && o.min_measured_acceleration_ms2 >= 0.0,
+          p + "min_measured_acceleration_ms2", o.min_measured_acceleration_ms2, "must be finite and >= 0");
+  Require(o.max_iterations > 0, p + "max_iterations", o.max_iterations, "must be > 0");
+}
+
+GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const GuidanceModel& guidance_model,
+                       const LandingPlan& reference, const GuidanceOptions& options, double t_end_s,
+                       TrajectoryObserver* observer) {
+  using Clock = std::chrono::steady_clock;
+  const auto flight_start = Clock::now();
+  GuidedFlight flight;
+  sim.Reset(t0_s, x0);
+  LandingPlan plan = reference;
+  plan.options.max_iterations = options.max_iterations;
+  const std::vector<double>& altitudes = options.replan_altitudes_m;
+  std::size_t next_altitude = 0;
+  while (next_altitude < altitudes.size() && altitudes[next_altitude] >= 1000.0 * x0[0]) ++next_altitude;
+  double next_replan_s = t0_s;  // the first re-plan: at the start, from the true state
+  double density_factor = 1.0;
+  const std::shared_ptr<const FlightModel> nominal = guidance_model(1.0);
+  bool in_flare = false;
+  double last_alpha = std::numeric_limits<double>::quiet_NaN();
+
+  auto replan = [&](double t_s, const State& x) {
+    ReplanRecord record;
+    record.t_s = t_s;
+    record.altitude_m = 1000.0 * x[0];
+    record.density_scale = density_factor;
+    LandingPlan next;
+    const auto start = Clock::now();
+    bool attempted = true;
+    try {
+      attempted = Replan(options.estimate_density ? guidance_model(density_factor) : nominal, plan, t_s, x, &next);
+    } catch (const std::exception& e) {
+      next.result.success = false;
+      next.result.status = "error";
+      next.result.message = e.what();
+    }
+    if (!attempted) return;
+    record.wall_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+    record.status = next.result.status;
+    record.iterations = next.result.iterations;
+    record.planned_cost = next.result.cost;
+    record.adopted = next.result.success && next.result.touchdown;
+    if (record.adopted) plan = std::move(next);
+    flight.replans.push_back(record);
+  };
+
+  SimStatus status = SimStatus::kRunning;
+  while (status == SimStatus::kRunning) {
+    const double t = sim.time_s();
+    const State x = sim.state();
+    const double h_m = 1000.0 * x[0];
+    if (t >= t_end_s) {
+      status = SimStatus::kTimeLimit;
+      if (observer != nullptr) observer->Sample(t, x, sim.controls(), sim.PointNow(), true);
+      break;
+    }
+    // re-plan points: every interval above the highest listed altitude, then each altitude
+    const bool high = altitudes.empty() || h_m > altitudes.front();
+    bool due = high && t >= next_replan_s;
+    while (next_altitude < altitudes.size() && h_m <= altitudes[next_altitude] + 1e-3) {
+      due = true;
+      ++next_altitude;
+    }
+    if (due && !in_flare) {
+      replan(t, x);
+      next_replan_s = t + options.replan_interval_s;
+    }
+    // the plan's controls: gridded segments by time, then the approach to the flare altitude
+    // and the flare held to the ground
+    const OptimalControlOptions& o = plan.options;
+    const std::vector<SolutionSegment>& segs = plan.result.segments;
+    const int gridded = GriddedCount(o);
+    Controls u;
+    double until_s = std::numeric_limits<double>::infinity();
+    double target_m = -std::numeric_limits<double>::infinity();  // the next altitude event
+    int k = 0;
+    while (k < gridded && t >= segs[k].start_s + segs[k].duration_s) ++k;
+    if (k < gridded) {
+      u = segs[k].controls;
+      until_s = segs[k].start_s + segs[k].duration_s;
+    } else if (o.flare && !in_flare && h_m > plan.result.flare_altitude_m + 1e-3) {
+      u = segs[o.segments - 2].controls;
+      target_m = plan.result.flare_altitude_m;
+    } else {
+      in_flare = in_flare || o.flare;
+      u = segs[o.segments - 1].controls;
+    }
+    if (!in_flare && next_altitude < altitudes.size()) target_m = std::max(target_m, altitudes[next_altitude]);
+    // the guidance cycle: up to 10 s, closing on the next altitude event a quarter of the
+    // remaining time at a time (a millimetre at the event)
+    double step_s = 10.0;
+    const double sink_ms = -1000.0 * x[1];
+    if (std::isfinite(target_m) && sink_ms > 0.0) {
+      step_s = std::clamp((h_m - target_m) / (4.0 * sink_ms), 1e-5, 10.0);
+    }
+    double stop_s = std::min({t + step_s, until_s, t_end_s});
+    if (high) stop_s = std::min(stop_s, std::max(next_replan_s, t + 1e-3));
+    if (std::isfinite(last_alpha) && u.alpha_rad != last_alpha) flight.alpha_variation_rad += std::fabs(u.alpha_rad - last_alpha);
+    if (!(u.alpha_rad == last_alpha && u.thrust_n == sim.controls().thrust_n)) ++flight.control_changes;
+    last_alpha = u.alpha_rad;
+    status = sim.Advance(u, stop_s, observer);
+    flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);
+    if (options.estimate_density && status == SimStatus::kRunning) {
+      // the measured aerodynamic acceleration against the nominal model's at the same state
+      const double predicted = AeroAccelerationMs2(*nominal, sim.state(), u);
+      if (predicted >= options.min_measured_acceleration_ms2 && predicted > 0.0) {
+        const double measured = AeroAccelerationMs2(sim.model(), sim.state(), u);
+        const double gain = 1.0 - std::exp(-(sim.time_s() - t) / options.density_filter_time_s);
+        density_factor += gain * (measured / predicted - density_factor);
+      }
+    }
+  }
+  if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
+    observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
+  }
+  flight.run = ResultOf(sim, status);
+  flight.run.control_changes = flight.control_changes;
+  flight.run.wall_time_s = std::chrono::duration<double>(Clock::now() - flight_start).count();
+  flight.density_scale = density_factor;
+  return flight;
+}
+
+}  // namespace titanrl

@@ -1,0 +1,86 @@
+#pragma once
+// Closed-loop optimal guidance: the landing problem re-solved along the flight from the true
+// state with the guidance's own model, warm-started from the plan it replaces, and its controls
+// flown until the next re-plan point (a time interval high up, then a list of altitudes).
+// Optionally the guidance's model carries a density scale estimated from the measured
+// aerodynamic acceleration, as predictor-corrector entry guidance does.
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "control/optimal_control.h"
+
+namespace titanrl {
+
+/// A solved landing problem: the options it was solved with and its result.
+struct LandingPlan {
+  OptimalControlOptions options;
+  IntegratorOptions integrator;  ///< the problem's integrator (re-plans use it too)
+  OptimalControlResult result;
+};
+
+/// What remains of `plan` from time t_s and state x [h km, ur km/s, ut km/s]: the problem's
+/// options (start, the remaining gridded durations, the approach and the flare) and how many
+/// gridded segments have passed. A gridded segment with less than `min_remaining_s` left is
+/// counted as passed. Returns false when the flight is past the approach (nothing to re-plan)
+/// or the plan is not a touchdown plan.
+bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, double planet_radius_km,
+                      OptimalControlOptions* options, int* dropped, double min_remaining_s = 1.0);
+
+/// Solves what remains of `plan` from (t_s, x) with `model`, warm-started from the plan's own
+/// point shifted to the new start; the new plan is in *replanned. Returns false when there is
+/// nothing to re-plan (RemainingProblem); the solver's verdict is in replanned->result.
+bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
+            const State& x, LandingPlan* replanned);
+
+/// The [guidance] section: the re-planning contender of `titanrl evaluate`.
+struct GuidanceOptions {
+  double replan_interval_s = 1000.0;  ///< time between re-plans above the highest altitude below
+  /// re-plans when the altitude falls through each of these (m, descending)
+  std::vector<double> replan_altitudes_m = {20000, 10000, 5000, 2000, 1000, 500, 200, 100, 50, 20};
+  /// estimate the density scale from the measured aerodynamic acceleration before each re-plan
+  bool estimate_density = false;
+  /// time constant of the estimate's first-order filter: over dt it moves by
+  /// (1 - exp(-dt / this)) of the way to the measured / predicted acceleration ratio
+  double density_filter_time_s = 100.0;
+  /// aerodynamic accelerations below this (m/s^2) are not measured (thin air high up)
+  double min_measured_acceleration_ms2 = 1e-3;
+  int max_iterations = 200;  ///< IPOPT iterations of a re-plan
+};
+void Validate(const GuidanceOptions& options);
+
+/// One re-plan of a guided flight.
+struct ReplanRecord {
+  double t_s = 0.0;
+  double altitude_m = 0.0;
+  double density_scale = 1.0;  ///< the guidance model's density factor at this re-plan
+  std::string status;          ///< the solver's status
+  bool adopted = false;        ///< the new plan replaced the previous one
+  int iterations = 0;
+  double wall_time_s = 0.0;
+  double planned_cost = 0.0;   ///< the re-plan's remaining cost
+};
+
+/// A flight under re-planning guidance.
+struct GuidedFlight {
+  RunResult run;
+  std::vector<ReplanRecord> replans;
+  double density_scale = 1.0;   ///< the final estimate (1 without estimation)
+  double thrust_impulse_ns = 0.0;
+  double alpha_variation_rad = 0.0;
+  long control_changes = 0;
+};
+
+/// The guidance's model of the atmosphere scaled by a density factor (1: its nominal model).
+using GuidanceModel = std::function<std::shared_ptr<const FlightModel>(double density_factor)>;
+
+/// Flies from (t0_s, x0) on the simulator's (true) model under re-planning guidance, starting
+/// with a re-plan of `reference` (the baseline plan) from the true start. Stops at touchdown,
+/// t_end_s or an integrator failure.
+GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const GuidanceModel& guidance_model,
+                       const LandingPlan& reference, const GuidanceOptions& options, double t_end_s,
+                       TrajectoryObserver* observer = nullptr);
+
+}  // namespace titanrl
