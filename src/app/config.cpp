@@ -271,7 +271,21 @@ void ReadLearning(Section& root, Config& c) {
   ev.Read("initial_altitude_spread_km", v.dispersions.initial_altitude_spread_km);
   ev.Read("along_track_speed_spread", v.dispersions.along_track_speed_spread);
   ev.Read("threads", v.threads);
+  ev.Read("contenders", v.contenders);
+  ev.Read("oracle", v.oracle);
+  ev.Read("oracle_max_iterations", v.oracle_max_iterations);
+  ev.Read("oracle_max_solve_s", v.oracle_max_solve_s);
   ev.Finish();
+  Section gd = root.Sub("guidance");
+  GuidanceOptions& gu = c.guidance;
+  gd.Read("replan_interval_s", gu.replan_interval_s);
+  gd.Read("replan_altitudes_m", gu.replan_altitudes_m);
+  gd.Read("estimate_density", gu.estimate_density);
+  gd.Read("density_filter_time_s", gu.density_filter_time_s);
+  gd.Read("min_measured_acceleration_ms2", gu.min_measured_acceleration_ms2);
+  gd.Read("max_iterations", gu.max_iterations);
+  gd.Read("max_replan_s", gu.max_replan_s);
+  gd.Finish();
 }
 
 void ReadModel(Section& root, Config& c) {
@@ -376,6 +390,7 @@ void ReadModel(Section& root, Config& c) {
   oc.Read("max_flare_s", q.max_flare_s);
   oc.Read("finite_difference_step", q.finite_difference_step);
   oc.Read("threads", q.threads);
+  oc.Read("max_wall_s", q.max_wall_s);
   oc.Finish({"ipopt"});
   ReadLearning(root, c);
   if (const toml::node* node = root_table_for_ipopt(root, "optimal_control")) {
@@ -431,6 +446,18 @@ void Validate(const EvaluationOptions& v) {
           "evaluation.max_horizontal_speed_ms", v.max_horizontal_speed_ms, "must be finite and > 0");
   Validate(v.dispersions, "evaluation");
   Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
+  Require(!v.contenders.empty(), "evaluation.contenders", "[]", "must name at least one of policy, replanning, open_loop");
+  for (std::size_t i = 0; i < v.contenders.size(); ++i) {
+    const std::string& name = v.contenders[i];
+    Require(name == "policy" || name == "replanning" || name == "open_loop",
+            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must be policy, replanning or open_loop");
+    Require(std::count(v.contenders.begin(), v.contenders.end(), name) == 1,
+            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must not repeat");
+  }
+  Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000, "evaluation.oracle_max_iterations",
+          v.oracle_max_iterations, "must be in [1, 100000]");
+  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0, "evaluation.oracle_max_solve_s",
+          v.oracle_max_solve_s, "must be finite and > 0");
 }
 
 void Validate(const Config& c) {
@@ -439,6 +466,7 @@ void Validate(const Config& c) {
   Validate(c.noise);
   Validate(c.training);
   Validate(c.evaluation);
+  Validate(c.guidance);
   Require(c.environment.initial_altitude_km > c.evaluation.dispersions.initial_altitude_spread_km,
           "evaluation.initial_altitude_spread_km", c.evaluation.dispersions.initial_altitude_spread_km,
           "must be below environment.initial_altitude_km");
@@ -691,7 +719,7 @@ std::string ToToml(const Config& c) {
       << "\nsensitivity_error_control = " << b(q.sensitivity_error_control)
       << "\nmax_approach_s = " << q.max_approach_s << "\nmax_flare_s = " << q.max_flare_s
       << "\nfinite_difference_step = " << q.finite_difference_step
-      << "\nthreads = " << q.threads << "\n";
+      << "\nthreads = " << q.threads << "\nmax_wall_s = " << q.max_wall_s << "\n";
   const LanderEnvOptions& e = c.environment;
   out << "\n[environment]\ninitial_altitude_km = " << e.initial_altitude_km
       << "\ninitial_altitude_spread_km = " << e.initial_altitude_spread_km
@@ -757,7 +785,17 @@ std::string ToToml(const Config& c) {
       << "\ncd0_spread = " << ev.dispersions.cd0_spread
       << "\ninitial_altitude_spread_km = " << ev.dispersions.initial_altitude_spread_km
       << "\nalong_track_speed_spread = " << ev.dispersions.along_track_speed_spread
-      << "\nthreads = " << ev.threads << "\n";
+      << "\nthreads = " << ev.threads << "\ncontenders = [";
+  for (std::size_t i = 0; i < ev.contenders.size(); ++i) out << (i ? ", " : "") << str(ev.contenders[i]);
+  out << "]\noracle = " << b(ev.oracle) << "\noracle_max_iterations = " << ev.oracle_max_iterations
+      << "\noracle_max_solve_s = " << ev.oracle_max_solve_s << "\n";
+  const GuidanceOptions& gu = c.guidance;
+  out << "\n[guidance]\nreplan_interval_s = " << gu.replan_interval_s
+      << "\nreplan_altitudes_m = " << numbers(gu.replan_altitudes_m)
+      << "\nestimate_density = " << b(gu.estimate_density)
+      << "\ndensity_filter_time_s = " << gu.density_filter_time_s
+      << "\nmin_measured_acceleration_ms2 = " << gu.min_measured_acceleration_ms2
+      << "\nmax_iterations = " << gu.max_iterations << "\nmax_replan_s = " << gu.max_replan_s << "\n";
   if (!q.ipopt_options.empty()) {
     out << "\n[optimal_control.ipopt]\n";
     for (const auto& opt : q.ipopt_options) {

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "control/guidance.h"
 #include "control/optimal_control.h"
 #include "rl/lander_env.h"
 #include "rl/training_options.h"
@@ -45,6 +46,12 @@ struct EvaluationOptions {
   /// the dispersed cases of `evaluate`, and of `train` when training.dispersed_fraction > 0
   DispersionOptions dispersions;
   long threads = 2;                      ///< worker threads for the flights
+  /// who flies: "policy" (needs --policy), "replanning" (optimal guidance re-planning closed
+  /// loop), "open_loop" (the baseline's plan replayed)
+  std::vector<std::string> contenders = {"policy", "replanning", "open_loop"};
+  bool oracle = false;               ///< also solve each case with its own true model
+  int oracle_max_iterations = 300;   ///< IPOPT iterations of an oracle solve
+  double oracle_max_solve_s = 20.0;  ///< wall seconds of an oracle solve
 };
 void Validate(const EvaluationOptions& options);
 
@@ -62,6 +69,7 @@ struct Config {
   NoiseOptions noise;
   TrainingOptions training;
   EvaluationOptions evaluation;
+  GuidanceOptions guidance;
 };
 
 /// Parses a TOML config file, then applies `overrides` ("SECTION.KEY=VALUE", VALUE in TOML;

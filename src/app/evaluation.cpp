@@ -11,10 +11,13 @@
 #include <cmath>
 #include <future>
 #include <map>
+#include <mutex>
+#include <optional>
 #include <random>
 
 #include "app/mpi_world.h"
 #include "app/outputs.h"
+#include "control/guidance.h"
 #include "rl/lander_env.h"
 #include "util/error.h"
 
@@ -167,6 +170,12 @@ void Pack(const FlightRecord& f, Packer& p) {
   for (const MetricInfo& m : FlightMetrics()) p.Put(f.*m.field);
   p.Put(f.episode_return);
   p.Put(f.control_steps);
+  p.Put(f.replans);
+  p.Put(f.failed_replans);
+  p.Put<std::uint64_t>(f.replan_wall_s.size());
+  for (double v : f.replan_wall_s) p.Put(v);
+  p.Put(f.density_estimate);
+  p.PutString(f.solver_status);
   p.Put<std::uint64_t>(f.trajectory.size());
   for (const TrajectorySample& s : f.trajectory) p.Put(s);
 }
@@ -186,18 +195,26 @@ FlightRecord Unpack(Unpacker& u) {
   for (const MetricInfo& m : FlightMetrics()) f.*m.field = u.Get<double>();
   f.episode_return = u.Get<double>();
   f.control_steps = u.Get<long>();
+  f.replans = u.Get<long>();
+  f.failed_replans = u.Get<long>();
+  f.replan_wall_s.resize(u.Get<std::uint64_t>());
+  for (double& v : f.replan_wall_s) v = u.Get<double>();
+  f.density_estimate = u.Get<double>();
+  f.solver_status = u.GetString();
   f.trajectory.resize(u.Get<std::uint64_t>());
   for (TrajectorySample& s : f.trajectory) s = u.Get<TrajectorySample>();
   return f;
 }
 
-// Rank 0 receives every rank's flights and orders them as one process flies them: the
-// policy's, then the baseline's, each nominal first and then by case index. Wall times are
+// Rank 0 receives every rank's flights and orders them as one process flies them: by
+// contender (ContenderNames), each nominal first and then by case index. Wall times are
 // the slowest rank's; the action count is the sum.
 void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
   Packer p;
   p.Put(result->policy_wall_s);
   p.Put(result->baseline_wall_s);
+  p.Put(result->replanning_wall_s);
+  p.Put(result->oracle_wall_s);
   p.Put(result->policy_actions);
   p.Put<std::uint64_t>(result->flights.size());
   for (const FlightRecord& f : result->flights) Pack(f, p);
@@ -209,6 +226,8 @@ void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
     Unpacker u(part);
     result->policy_wall_s = std::max(result->policy_wall_s, u.Get<double>());
     result->baseline_wall_s = std::max(result->baseline_wall_s, u.Get<double>());
+    result->replanning_wall_s = std::max(result->replanning_wall_s, u.Get<double>());
+    result->oracle_wall_s = std::max(result->oracle_wall_s, u.Get<double>());
     result->policy_actions += u.Get<long>();
     const auto n = u.Get<std::uint64_t>();
     for (std::uint64_t k = 0; k < n; ++k) result->flights.push_back(Unpack(u));
@@ -216,7 +235,9 @@ void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
   }
   std::stable_sort(result->flights.begin(), result->flights.end(), [](const FlightRecord& a, const FlightRecord& b) {
     auto key = [](const FlightRecord& f) {
-      return std::make_tuple(f.contender != "policy", f.flight_case.scenario != "nominal", f.flight_case.index);
+      const auto& names = ContenderNames();
+      return std::make_tuple(std::find(names.begin(), names.end(), f.contender) - names.begin(),
+                             f.flight_case.scenario != "nominal", f.flight_case.index);
     };
     return key(a) < key(b);
   });
@@ -227,9 +248,29 @@ void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
 EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   const Config& config = request.config;
   EvaluationResult result;
+  // who flies: the request's contenders, else the config's; the policy only with --policy
+  const bool explicit_contenders = !request.contenders.empty();
+  const std::vector<std::string>& wanted = explicit_contenders ? request.contenders : config.evaluation.contenders;
+  auto wants = [&](const char* name) { return std::find(wanted.begin(), wanted.end(), name) != wanted.end(); };
+  for (const std::string& name : wanted) {
+    Require(name == "policy" || name == "replanning" || name == "open_loop", "--contenders", name,
+            "must be policy, replanning or open_loop");
+  }
+  if (explicit_contenders && wants("policy") && request.policy_path.empty()) {
+    throw InputError("--policy: (missing): the contender policy needs a policy file (or leave policy out of --contenders)");
+  }
+  const bool run_policy = wants("policy") && !request.policy_path.empty();
+  const bool run_replanning = wants("replanning"), run_open_loop = wants("open_loop"), run_oracle = request.oracle;
+  for (const auto& [run, name] : {std::pair{run_policy, "policy"}, {run_replanning, "replanning"},
+                                  {run_open_loop, "baseline"}, {run_oracle, "oracle"}}) {
+    (run ? result.contenders_run : result.contenders_not_run).push_back(name);
+  }
   // inputs first: nothing is flown (or written) unless the policy and the baseline are sound
-  Policy policy = Policy::Load(request.policy_path, "--policy");
-  Policy::SetThreads(1);
+  std::optional<Policy> loaded;
+  if (run_policy) {
+    loaded = Policy::Load(request.policy_path, "--policy");
+    Policy::SetThreads(1);
+  }
   const nlohmann::json solution = ReadSolutionJson(request.baseline_path, "--baseline");
   const ControlSchedule schedule = SolutionSchedule(solution, request.baseline_path, "--baseline");
   const double baseline_h0 = solution["initial_altitude_km"].get<double>();
@@ -237,13 +278,37 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
           "--baseline " + request.baseline_path + " initial_altitude_km", baseline_h0,
           "must equal the environment's initial_altitude_km (" +
               std::to_string(config.environment.initial_altitude_km) + "): both must fly the same cases");
-  const std::size_t env_actions = config.environment.actions == ActionSet::kAlphaThrust ? 2 : 1;
-  if (policy.action_names.size() != env_actions) {
-    throw InputError(request.policy_path + ": the policy sets " + std::to_string(policy.action_names.size()) +
-                     " action(s) but environment.actions = \"" + ToString(config.environment.actions) +
-                     "\" needs " + std::to_string(env_actions));
+  // the re-planning guidance and the oracle solve the baseline's own problem
+  LandingPlan reference;
+  if (run_replanning || run_oracle) {
+    const Config plan_config = ParseConfig(solution["config_toml"].get<std::string>(), request.baseline_path + " config_toml");
+    reference.options = plan_config.optimal_control;
+    reference.integrator = plan_config.integrator;
+    reference.options.warm_start.clear();
+    Require(reference.options.terminal == TerminalCondition::kTouchdown && reference.options.solver == NlpSolver::kIpopt,
+            "--baseline " + request.baseline_path + " optimal_control.terminal", ToString(reference.options.terminal),
+            "must be touchdown (solved with ipopt) for the re-planning guidance and the oracle");
+    reference.result.segments = SolutionSegments(solution, "--baseline");
+    Require(static_cast<int>(reference.result.segments.size()) == reference.options.segments,
+            "--baseline " + request.baseline_path + " segments", reference.result.segments.size(),
+            "must number optimal_control.segments (" + std::to_string(reference.options.segments) + ") of its config");
+    reference.result.success = solution.value("success", false);
+    reference.result.touchdown = true;
+    reference.result.horizon_scale = solution.value("horizon_scale", 1.0);
+    reference.result.flare_altitude_m = solution.value("flare_altitude_m", 0.0);
+    reference.result.cost = solution.value("cost", 0.0);
+    if (solution.contains("solver_point")) {
+      reference.result.final_point = SolverPointFromJson(solution["solver_point"], "--baseline " + request.baseline_path);
+    }
   }
-  {
+  if (run_policy) {
+    Policy& policy = *loaded;
+    const std::size_t env_actions = config.environment.actions == ActionSet::kAlphaThrust ? 2 : 1;
+    if (policy.action_names.size() != env_actions) {
+      throw InputError(request.policy_path + ": the policy sets " + std::to_string(policy.action_names.size()) +
+                       " action(s) but environment.actions = \"" + ToString(config.environment.actions) +
+                       "\" needs " + std::to_string(env_actions));
+    }
     const double env_low[] = {config.environment.alpha_min_deg / kDegPerRad, config.environment.thrust_min_n};
     const double env_high[] = {config.environment.alpha_max_deg / kDegPerRad, config.environment.thrust_max_n};
     for (std::size_t j = 0; j < env_actions; ++j) {
@@ -255,8 +320,8 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
                          std::to_string(env_high[j]) + "]");
       }
     }
+    result.policy_metadata = policy.metadata;
   }
-  result.policy_metadata = policy.metadata;
   result.baseline_summary = {{"path", request.baseline_path},
                              {"cost_name", solution.value("cost_name", "")},
                              {"cost", solution.value("cost", 0.0)},
@@ -264,8 +329,13 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
                              {"touchdown", solution.value("touchdown", nlohmann::json())},
                              {"segments", solution["segments"].size()}};
 
-  spdlog::info("evaluate {} against {}: {}{} dispersed flights each, {} thread(s)", request.policy_path,
-               request.baseline_path, request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
+  {
+    std::string names;
+    for (const std::string& c : result.contenders_run) names += (names.empty() ? "" : ", ") + c;
+    spdlog::info("evaluate {} ({}) against {}: {}{} dispersed flights each, {} thread(s)",
+                 run_policy ? request.policy_path : "no policy", names, request.baseline_path,
+                 request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
+  }
   // lockstep groups: the nominal case alone, the dispersed ones in groups of consecutive
   // indices. A batched forward can differ from another batch's in the last bits (BLAS
   // blocking), so a case's flight depends on its group only: the same on any number of ranks.
@@ -284,6 +354,19 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   for (const auto& c : cases) case_models.push_back(models.For(c));
   const double sample_s = config.simulation.sample_interval_s > 0.0 ? config.simulation.sample_interval_s : 10.0;
 
+  const double t_end_s = std::max(config.simulation.t_end_s, 4.0 * schedule.start_s.back());
+  auto initial_state = [&](std::size_t k) {
+    State x0 = CircularOrbit(*case_models[k], cases[k].initial_altitude_km);
+    x0[2] *= cases[k].along_track_scale;
+    return x0;
+  };
+  auto keep_trajectory = [&](std::size_t k) { return request.keep_trajectories || cases[k].scenario == "nominal"; };
+  auto outcome_of = [](SimStatus status) {
+    return status == SimStatus::kTouchdown ? "touchdown" : status == SimStatus::kTimeLimit ? "time_limit" : "failure";
+  };
+  std::vector<PolicyFlight> flights;
+  if (run_policy) {
+  Policy& policy = *loaded;
   // inference latency at a batch of one
   if (!cases.empty()) {
     LanderEnvOptions latency_options = config.environment;
@@ -300,7 +383,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   // the policy: every case in lockstep, one batched forward per tick, environments stepped
   // on the worker threads
   const auto policy_start = Clock::now();
-  std::vector<PolicyFlight> flights(cases.size());
+  flights.resize(cases.size());
   LanderEnvOptions env_options = config.environment;
   env_options.observations = policy.observation_set;
   env_options.initial_altitude_spread_km = 0.0;
@@ -358,26 +441,126 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
     });
   }
   result.policy_wall_s = Seconds(policy_start);
+  }
 
-  // the baseline: its schedule replayed open-loop on every case
+  // the re-planning guidance: each case flown closed loop, re-solved from its true state with
+  // the guidance's model (the nominal one, its density scaled by the estimate when asked)
+  std::vector<FlightRecord> guided;
+  if (run_replanning) {
+    const auto start = Clock::now();
+    guided.resize(cases.size());
+    const FlightCase nominal_case = NominalCase(config);
+    std::mutex models_mutex;
+    const GuidanceModel guidance_model = [&](double factor) {
+      FlightCase c = nominal_case;
+      c.density_scale *= factor;
+      std::lock_guard<std::mutex> lock(models_mutex);
+      return models.For(c);
+    };
+    ParallelFor(static_cast<long>(cases.size()), request.threads, [&](long k) {
+      Simulator sim(case_models[k], config.integrator);
+      std::unique_ptr<TrajectoryRecorder> recorder;
+      if (keep_trajectory(k)) recorder = std::make_unique<TrajectoryRecorder>(sample_s);
+      const GuidedFlight g = FlyGuided(sim, 0.0, initial_state(k), guidance_model, reference, config.guidance, t_end_s,
+                                       recorder.get());
+      FlightRecord& r = guided[k];
+      r.contender = "replanning";
+      r.flight_case = cases[k];
+      r.outcome = outcome_of(g.run.status);
+      FillFromSimulator(sim, r);
+      Judge(config.evaluation, r);
+      r.thrust_impulse_ns = g.thrust_impulse_ns;
+      r.alpha_variation_rad = g.alpha_variation_rad;
+      r.control_steps = g.control_changes;
+      r.replans = static_cast<long>(g.replans.size());
+      for (const ReplanRecord& rp : g.replans) {
+        r.failed_replans += rp.adopted ? 0 : 1;
+        r.replan_wall_s.push_back(rp.wall_time_s);
+      }
+      r.density_estimate = g.density_scale;
+      if (recorder) r.trajectory = recorder->samples();
+    });
+    result.replanning_wall_s = Seconds(start);
+  }
+
+  // the oracle: each case's problem solved with its own true model from its own start,
+  // warm-started from the baseline, and its plan flown open loop in that model
+  std::vector<FlightRecord> oracle;
+  if (run_oracle) {
+    const auto start = Clock::now();
+    oracle.resize(cases.size());
+    ParallelFor(static_cast<long>(cases.size()), request.threads, [&](long k) {
+      OptimalControlOptions o = reference.options;
+      const State x0 = initial_state(k);
+      o.initial_state = {x0[0] + case_models[k]->planet().radius_km, x0[1], x0[2]};
+      o.max_iterations = config.evaluation.oracle_max_iterations;
+      o.max_wall_s = config.evaluation.oracle_max_solve_s;
+      OptimalControlResult solved;
+      try {
+        OptimalLandingProblem problem(case_models[k], reference.integrator, o);
+        if (!problem.SetShiftedWarmStartPoint(reference.result.final_point, 0)) {
+          std::vector<Controls> controls;
+          for (const SolutionSegment& seg : reference.result.segments) controls.push_back(seg.controls);
+          problem.SetWarmStart(controls, reference.result.horizon_scale, reference.result.flare_altitude_m);
+        }
+        solved = SolveOptimalLanding(problem, {});
+        if (!solved.success && solved.status != "max_wall_time") {
+          // a cold start from the constant guess before the case is called unlandable
+          OptimalLandingProblem cold(case_models[k], reference.integrator, o);
+          const OptimalControlResult second = SolveOptimalLanding(cold, {});
+          if (second.success || !solved.touchdown) solved = second;
+        }
+      } catch (const std::exception& e) {
+        solved.success = false;
+        solved.status = "error";
+      }
+      FlightRecord& r = oracle[k];
+      r.contender = "oracle";
+      r.flight_case = cases[k];
+      r.solver_status = solved.status;
+      Simulator sim(case_models[k], config.integrator);
+      std::unique_ptr<TrajectoryRecorder> recorder;
+      if (keep_trajectory(k)) recorder = std::make_unique<TrajectoryRecorder>(sample_s);
+      if (solved.segments.empty()) {
+        r.outcome = "failure";
+        FillFromSimulator(sim, r);
+      } else {
+        const ControlSchedule plan = ScheduleOf(solved.segments);
+        const RunResult run = Fly(sim, 0.0, x0, MakeScheduleLaw(plan), t_end_s, recorder.get());
+        r.outcome = outcome_of(run.status);
+        FillFromSimulator(sim, r);
+        for (const SolutionSegment& seg : solved.segments) {
+          r.thrust_impulse_ns += seg.controls.thrust_n * seg.duration_s;
+          ++r.control_steps;
+        }
+        for (std::size_t i = 1; i < solved.segments.size(); ++i) {
+          r.alpha_variation_rad += std::fabs(solved.segments[i].controls.alpha_rad - solved.segments[i - 1].controls.alpha_rad);
+        }
+      }
+      // landable: the solver met the touchdown limits (inside its constraint margin) in its own
+      // integration; the replay's speeds are reported as flown (they can differ from the
+      // solver's by fractions of a mm/s, and an optimum sits on the limits)
+      r.success = solved.success && solved.touchdown;
+      if (recorder) r.trajectory = recorder->samples();
+    });
+    result.oracle_wall_s = Seconds(start);
+  }
+
+  // the baseline: its schedule replayed open-loop on every case (the time limit of `titanrl
+  // simulate`, so that the nominal replay is that command's flight)
   const auto baseline_start = Clock::now();
-  std::vector<FlightRecord> baseline(cases.size());
-  // the time limit of `titanrl simulate`, so that the nominal replay is that command's flight
-  const double t_end_s = std::max(config.simulation.t_end_s, 4.0 * schedule.start_s.back());
-  ParallelFor(static_cast<long>(cases.size()), request.threads, [&](long k) {
+  std::vector<FlightRecord> baseline(run_open_loop ? cases.size() : 0);
+  if (run_open_loop) ParallelFor(static_cast<long>(cases.size()), request.threads, [&](long k) {
     auto sim = std::make_unique<Simulator>(case_models[k], config.integrator);
     std::unique_ptr<TrajectoryRecorder> recorder;
     if (request.keep_trajectories || cases[k].scenario == "nominal") {
       recorder = std::make_unique<TrajectoryRecorder>(sample_s);
     }
-    State x0 = CircularOrbit(*case_models[k], cases[k].initial_altitude_km);
-    x0[2] *= cases[k].along_track_scale;
-    const RunResult run = Fly(*sim, 0.0, x0, MakeScheduleLaw(schedule), t_end_s, recorder.get());
+    const RunResult run = Fly(*sim, 0.0, initial_state(k), MakeScheduleLaw(schedule), t_end_s, recorder.get());
     FlightRecord& r = baseline[k];
     r.contender = "baseline";
     r.flight_case = cases[k];
-    r.outcome = run.status == SimStatus::kTouchdown ? "touchdown"
-                : run.status == SimStatus::kTimeLimit ? "time_limit" : "failure";
+    r.outcome = outcome_of(run.status);
     FillFromSimulator(*sim, r);
     Judge(config.evaluation, r);
     // control effort of the schedule over the flight
@@ -393,11 +576,21 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
     }
     if (recorder) r.trajectory = recorder->samples();
   });
-  result.baseline_wall_s = Seconds(baseline_start);
+  result.baseline_wall_s = run_open_loop ? Seconds(baseline_start) : 0.0;
   for (auto& f : flights) result.flights.push_back(std::move(f.record));
+  for (auto& g : guided) result.flights.push_back(std::move(g));
   for (auto& b : baseline) result.flights.push_back(std::move(b));
+  for (auto& o : oracle) result.flights.push_back(std::move(o));
   if (ranks > 1) GatherOnRoot(world, &result);
   return result;
+}
+
+std::string ContenderTitle(const std::string& contender) {
+  if (contender == "policy") return "learned policy (closed loop)";
+  if (contender == "replanning") return "optimal guidance (re-planning)";
+  if (contender == "baseline") return "optimal-control plan (open loop)";
+  if (contender == "oracle") return "oracle (the case's true model)";
+  return contender;
 }
 
 const std::vector<MetricInfo>& FlightMetrics() {

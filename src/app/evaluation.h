@@ -1,8 +1,10 @@
 #pragma once
-// `titanrl evaluate`: a learned policy flown closed-loop in the landing environment and the
-// optimal-control baseline replayed open-loop (the same controls at the same times), on the
-// nominal case and on seeded Monte-Carlo cases that vary the atmosphere, mass, cD0 and start.
-// Both fly the same cases. No libtorch here: the policy is behind rl/policy_file.h.
+// `titanrl evaluate`: a learned policy flown closed-loop in the landing environment, optimal
+// guidance re-planning closed loop from the true state, and the optimal-control baseline
+// replayed open-loop (the same controls at the same times), on the nominal case and on seeded
+// Monte-Carlo cases that vary the atmosphere, mass, cD0 and start; optionally an oracle solves
+// each case with its own true model. All fly the same cases. No libtorch here: the policy is
+// behind rl/policy_file.h.
 
 #include <nlohmann/json.hpp>
 #include <cmath>
@@ -31,9 +33,18 @@ FlightCase NominalCase(const Config& config);
 std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
                                       std::uint64_t seed);
 
+/// The contenders, in report order: the learned policy, optimal guidance re-planning closed loop,
+/// the baseline's plan replayed open loop, and the oracle (each case solved with its true model).
+inline const std::vector<std::string>& ContenderNames() {
+  static const std::vector<std::string> names = {"policy", "replanning", "baseline", "oracle"};
+  return names;
+}
+/// How the report names a contender.
+std::string ContenderTitle(const std::string& contender);
+
 /// Metrics of one flight (units in the names; see docs/evaluation.md).
 struct FlightRecord {
-  std::string contender;  ///< "policy" or "baseline"
+  std::string contender;  ///< one of ContenderNames()
   EvaluationCase flight_case;
   std::string outcome;    ///< touchdown, step_limit, out_of_bounds, time_limit, failure
   bool success = false;   ///< touchdown within the speed limits
@@ -46,6 +57,12 @@ struct FlightRecord {
   double alpha_variation_rad = 0.0;     ///< total variation of alpha, rad
   double episode_return = 0.0;          ///< policy only: the environment's reward
   long control_steps = 0;
+  /// re-planning guidance only: re-plans tried, those not adopted (the previous plan flown
+  /// on), the wall time of each re-plan (s), the final density-scale estimate
+  long replans = 0, failed_replans = 0;
+  std::vector<double> replan_wall_s;
+  double density_estimate = 1.0;
+  std::string solver_status;  ///< oracle only: the solver's status of the case's solve
   std::vector<TrajectorySample> trajectory;  ///< kept for nominal flights or on request
 };
 
@@ -65,6 +82,9 @@ struct EvaluationRequest {
   /// Under mpirun the groups of cases are dealt to the ranks and gathered on rank 0; false: this
   /// process flies them all (a rank of a sweep evaluating its own trial)
   bool across_ranks = true;
+  /// "policy", "replanning", "open_loop" (config.evaluation.contenders unless set here)
+  std::vector<std::string> contenders;
+  bool oracle = false;
 };
 
 struct EvaluationResult {
@@ -72,8 +92,10 @@ struct EvaluationResult {
   nlohmann::json policy_metadata;
   nlohmann::json baseline_summary;     ///< the solution's own touchdown and cost
   double inference_us_per_action = 0.0;  ///< batch of one, mean of repeated calls
-  double policy_wall_s = 0.0, baseline_wall_s = 0.0;
+  double policy_wall_s = 0.0, baseline_wall_s = 0.0, replanning_wall_s = 0.0, oracle_wall_s = 0.0;
   long policy_actions = 0;
+  std::vector<std::string> contenders_run;      ///< record names (ContenderNames) that flew
+  std::vector<std::string> contenders_not_run;  ///< and those that did not
 };
 
 /// Loads and checks the policy and the baseline, then flies every case (InputError on bad

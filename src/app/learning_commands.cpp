@@ -274,10 +274,22 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
 
 CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   CLI::App* cmd = app.add_subcommand(
-      "evaluate", "Fly a policy and the optimal-control baseline on nominal and Monte-Carlo cases; write a report");
-  cmd->add_option("--policy", f.policy_path, "exported TorchScript policy (.pt), e.g. models/ddpg_landing/policy.pt")
-      ->required();
-  cmd->add_option("--baseline", f.baseline_path, "optimize solution.json replayed open-loop")->capture_default_str();
+      "evaluate",
+      "Fly a policy, re-planning optimal guidance and the optimal-control plan on nominal and Monte-Carlo cases "
+      "(optionally against a per-case oracle); write a report");
+  cmd->add_option("--policy", f.policy_path,
+                  "exported TorchScript policy (.pt), e.g. models/ddpg_landing/policy.pt (without it the guidance "
+                  "contenders fly alone)");
+  cmd->add_option("--baseline", f.baseline_path,
+                  "optimize solution.json: the plan replayed open-loop, and the problem the re-planning guidance and "
+                  "the oracle solve")
+      ->capture_default_str();
+  cmd->add_option("--contenders", f.contenders,
+                  "comma-separated: policy, replanning, open_loop (default evaluation.contenders: all three)");
+  cmd->add_flag("--oracle", f.oracle,
+                "also solve every case with its own true model: which cases can land softly at all, and each "
+                "contender's heat-load regret (default evaluation.oracle = false)");
+  cmd->add_flag("--no-oracle", f.no_oracle, "no oracle, whatever evaluation.oracle says");
   cmd->add_option("--config", f.config_path,
                   "config for the model, environment and [evaluation] (default: the one stored in the policy, "
                   "else the built-in defaults)");
@@ -298,14 +310,24 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   return cmd;
 }
 
+namespace {
+bool run_policy_reported(const nlohmann::json& summary) {
+  const nlohmann::json& run = summary["contenders"]["run"];
+  return std::find(run.begin(), run.end(), "policy") != run.end();
+}
+}  // namespace
+
 int RunEvaluate(const EvaluateFlags& f) {
   // under mpirun the cases are dealt to the ranks and rank 0 writes the one report
   const MpiWorld& world = MpiWorld::Get();
   if (!world.root()) spdlog::set_level(spdlog::level::err);
   // the config: --config, else the one the policy was trained with, else the defaults
   Config config;
+  Require(!(f.oracle && f.no_oracle), "--oracle", "--no-oracle", "can not be given with --no-oracle");
   if (!f.config_path.empty()) {
     config = LoadConfig(f.config_path, f.overrides);
+  } else if (f.policy_path.empty()) {
+    config = LoadConfigOrDefaults("", f.overrides);
   } else {
     const Policy probe = Policy::Load(f.policy_path, "--policy");
     if (probe.metadata.contains("config_toml") && probe.metadata["config_toml"].is_string()) {
@@ -338,6 +360,19 @@ int RunEvaluate(const EvaluateFlags& f) {
     config.evaluation.threads = *f.threads;
   }
   if (!f.method.empty()) config.integrator.method = ParseIntegratorMethod(f.method, "--method");
+  std::vector<std::string> contenders;
+  if (!f.contenders.empty()) {
+    std::istringstream in(f.contenders);
+    for (std::string s; std::getline(in, s, ',');) {
+      Require(s == "policy" || s == "replanning" || s == "open_loop", "--contenders", f.contenders,
+              "must list policy, replanning and/or open_loop, comma-separated");
+      if (std::find(contenders.begin(), contenders.end(), s) == contenders.end()) contenders.push_back(s);
+    }
+    Require(!contenders.empty(), "--contenders", f.contenders, "must name at least one contender");
+    config.evaluation.contenders = contenders;
+  }
+  if (f.oracle) config.evaluation.oracle = true;
+  if (f.no_oracle) config.evaluation.oracle = false;
   Validate(config);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
   StagedDirectory::RequireReplaceable(f.out_dir, "evaluate", "--out");
@@ -352,6 +387,15 @@ int RunEvaluate(const EvaluateFlags& f) {
   request.seed = config.evaluation.seed;
   request.keep_trajectories = f.trajectories;
   request.threads = config.evaluation.threads;
+  request.contenders = contenders;
+  if (contenders.empty()) {
+    // the config's contenders; its policy only when there is one
+    for (const std::string& c : config.evaluation.contenders) {
+      if (c != "policy" || !f.policy_path.empty()) request.contenders.push_back(c);
+    }
+    Require(!request.contenders.empty(), "evaluation.contenders", "[\"policy\"]", "names only the policy, and --policy is missing");
+  }
+  request.oracle = config.evaluation.oracle;
   const EvaluationResult result = RunEvaluation(request);
   if (!world.root()) return 0;
 
@@ -366,8 +410,10 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.seed = request.seed;
   context.max_vertical_speed_ms = config.evaluation.max_vertical_speed_ms;
   context.max_horizontal_speed_ms = config.evaluation.max_horizontal_speed_ms;
-  const std::string metrics = (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();
-  if (std::filesystem::exists(metrics)) context.training_metrics_csv = metrics;
+  if (!f.policy_path.empty()) {
+    const std::string metrics = (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();
+    if (std::filesystem::exists(metrics)) context.training_metrics_csv = metrics;
+  }
   context.write_trajectories = f.trajectories;
   context.command_line = f.command_line;
   context.plot_format = f.plot_format;
@@ -377,7 +423,8 @@ int RunEvaluate(const EvaluateFlags& f) {
 
   const nlohmann::json& agg = summary["aggregates"];
   for (const std::string& scenario : scenarios) {
-    for (const char* contender : {"policy", "baseline"}) {
+    for (const std::string& contender : ContenderNames()) {
+      if (!agg.contains(scenario) || !agg[scenario].contains(contender)) continue;
       const nlohmann::json& g = agg[scenario][contender];
       const nlohmann::json& metrics = g["metrics"];
       const long touchdowns = g["touchdowns"].get<long>();
@@ -396,11 +443,35 @@ int RunEvaluate(const EvaluateFlags& f) {
     }
   }
   const nlohmann::json& perf = summary["performance"];
-  std::cout << "  " << perf["flights"].get<long>() << " flights in "
-            << Fixed(perf["policy_wall_s"].get<double>() + perf["baseline_wall_s"].get<double>(), 2) << " s ("
-            << Fixed(perf["flights_per_s"].get<double>(), 1) << " flights/s), policy inference "
-            << Fixed(perf["inference_us_per_action"].get<double>(), 1) << " us/action\n"
-            << "  report: " << f.out_dir << "/report.html (also report.md, summary.json, flights.csv)\n";
+  std::cout << "  " << perf["flights"].get<long>() << " flights in " << Fixed(perf["wall_s"].get<double>(), 2) << " s ("
+            << Fixed(perf["flights_per_s"].get<double>(), 1) << " flights/s)";
+  if (run_policy_reported(summary)) {
+    std::cout << ", policy inference " << Fixed(perf["inference_us_per_action"].get<double>(), 1) << " us/action";
+  }
+  if (summary["compute"].contains("replanning")) {
+    const nlohmann::json& g = summary["compute"]["replanning"];
+    std::cout << ", re-plans " << Fixed(g["replans_per_flight"]["mean"].get<double>(), 1) << " per flight ("
+              << g["failed_replans"].get<long>() << " not adopted), " << Fixed(g["replan_wall_s"]["p50"].get<double>(), 3)
+              << " / " << Fixed(g["replan_wall_s"]["p95"].get<double>(), 3) << " s p50 / p95";
+  }
+  std::cout << "\n";
+  if (summary.contains("oracle")) {
+    for (const auto& [scenario, o] : summary["oracle"].items()) {
+      std::cout << "  oracle, " << scenario << ": " << o["landable_cases"].get<long>() << " of " << o["cases"].get<long>()
+                << " case(s) can land softly";
+      for (const auto& [contender, g] : o["contenders"].items()) {
+        std::cout << "; " << contender << " lands "
+                  << (g["success_rate_over_landable"].is_number() ? Fixed(100.0 * g["success_rate_over_landable"].get<double>(), 1) + " %"
+                                                                  : std::string("-"))
+                  << " of them, heat regret "
+                  << (g["heat_regret"]["mean"].is_number() ? Fixed(100.0 * g["heat_regret"]["mean"].get<double>(), 2) + " %"
+                                                           : std::string("-"))
+                  << " (mean)";
+      }
+      std::cout << "\n";
+    }
+  }
+  std::cout << "  report: " << f.out_dir << "/report.html (also report.md, summary.json, flights.csv)\n";
   return 0;
 }
 

@@ -76,9 +76,29 @@ struct Table {
   }
 };
 
-const char* kContenderTitle(const std::string& c) {
-  return c == "policy" ? "learned policy (closed loop)" : "optimal-control baseline (open loop)";
+const char* kColours[] = {"#1f77b4", "#2ca02c", "#ff7f0e", "#7f7f7f"};  // by ContenderNames()
+
+std::string ContenderColour(const std::string& contender) {
+  const auto& names = ContenderNames();
+  const std::size_t k = static_cast<std::size_t>(std::find(names.begin(), names.end(), contender) - names.begin());
+  return k < names.size() ? kColours[k] : "#000000";
 }
+
+// p50 / p95 / max and the mean of a list (NaN when empty)
+nlohmann::json Spread(std::vector<double> v) {
+  if (v.empty()) return {{"count", 0}, {"mean", nullptr}, {"p50", nullptr}, {"p95", nullptr}, {"max", nullptr}};
+  std::sort(v.begin(), v.end());
+  auto q = [&](double f) {
+    const double at = f * static_cast<double>(v.size() - 1);
+    const std::size_t lo = static_cast<std::size_t>(std::floor(at)), hi = std::min(v.size() - 1, lo + 1);
+    return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
+  };
+  double sum = 0.0;
+  for (double x : v) sum += x;
+  return {{"count", v.size()}, {"mean", sum / static_cast<double>(v.size())}, {"p50", q(0.5)}, {"p95", q(0.95)}, {"max", v.back()}};
+}
+
+double JsonNumber(const nlohmann::json& j) { return j.is_number() ? j.get<double>() : NAN; }
 
 PlotSeries Series(const std::string& title, const std::vector<TrajectorySample>& samples,
                   double (*x)(const TrajectorySample&), double (*y)(const TrajectorySample&),
@@ -101,10 +121,8 @@ const FlightRecord* Nominal(const EvaluationResult& r, const std::string& conten
 }
 
 void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
-  const FlightRecord* p = Nominal(r, "policy");
-  const FlightRecord* b = Nominal(r, "baseline");
   Figure fig;
-  fig.title = "Nominal landing: learned policy vs optimal-control baseline (Figures 15.8 and 15.13)";
+  fig.title = "Nominal landing of every contender (Figures 15.8 and 15.13)";
   fig.columns = 2;
   fig.width_px = 1400;
   fig.height_px = 1000;
@@ -118,13 +136,14 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
   PlotPanel speed{"Speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", true, true, false, {}};
   PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false, {}};
   PlotPanel heating{"Heating rate", "time (s)", "sqrt(rho) v^3 (sqrt(kg/m^3) (m/s)^3, log)", "", false, true, false, {}};
-  for (const auto& [rec, name] : {std::pair{p, "policy"}, {b, "baseline"}}) {
+  for (const std::string& name : ContenderNames()) {
+    const FlightRecord* rec = Nominal(r, name);
     if (rec == nullptr) continue;
     const auto& s = rec->trajectory;
     altitude.series.push_back(Series(name, s, t, h));
     speed.series.push_back(Series(name, s, h, v, true));
-    controls.series.push_back(Series(std::string(name) + " alpha", s, t, alpha));
-    PlotSeries th = Series(std::string(name) + " thrust", s, t, thrust);
+    controls.series.push_back(Series(name + " alpha", s, t, alpha));
+    PlotSeries th = Series(name + " thrust", s, t, thrust);
     th.right_axis = true;
     controls.series.push_back(th);
     PlotSeries hs = Series(name, s, t, heat);
@@ -140,11 +159,11 @@ void WriteScatterPlot(const std::string& path, const EvaluationResult& r, double
                   "horizontal speed (m/s)", "vertical speed, down (m/s)", "", false, false, false, {}};
   panel.key = "outside right top vertical box";
   // each contender keeps its colour whichever of them touched down; the nominal flights ringed
-  const std::vector<std::pair<const char*, const char*>> contenders{{"policy", "#1f77b4"}, {"baseline", "#ff7f0e"}};
-  for (const auto& [contender, colour] : contenders) {
-    PlotSeries dispersed{std::string(contender) + ", dispersed", {}, {}, false,
+  for (const std::string& contender : ContenderNames()) {
+    const std::string colour = ContenderColour(contender);
+    PlotSeries dispersed{contender + ", dispersed", {}, {}, false,
                          std::string("points pt 7 ps 0.8 lc rgb '") + colour + "'"};
-    PlotSeries nominal{std::string(contender) + ", nominal", {}, {}, false,
+    PlotSeries nominal{contender + ", nominal", {}, {}, false,
                        std::string("points pt 6 ps 3 lw 2 lc rgb '") + colour + "'"};
     for (const auto& f : r.flights) {
       if (f.contender != contender || f.outcome != "touchdown") continue;
@@ -179,14 +198,19 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
     out << "contender,scenario,case,atmosphere_table,density_scale,mass_kg,cd0,initial_altitude_km,"
            "along_track_scale,outcome,success";
     for (const MetricInfo& m : FlightMetrics()) out << "," << m.name;
-    out << ",episode_return,control_steps\n" << std::setprecision(10);
+    out << ",episode_return,control_steps,replans,failed_replans,replan_wall_max_s,density_estimate,solver_status\n"
+        << std::setprecision(10);
     for (const auto& f : r.flights) {
       const EvaluationCase& c = f.flight_case;
       out << f.contender << "," << c.scenario << "," << c.index << "," << c.atmosphere_table << ","
           << c.density_scale << "," << c.mass_kg << "," << c.cd0 << "," << c.initial_altitude_km << ","
           << c.along_track_scale << "," << f.outcome << "," << (f.success ? 1 : 0);
       for (const MetricInfo& m : FlightMetrics()) out << "," << MetricValue(f, m.name);
-      out << "," << (f.contender == "policy" ? f.episode_return : NAN) << "," << f.control_steps << "\n";
+      out << "," << (f.contender == "policy" ? f.episode_return : NAN) << "," << f.control_steps;
+      const bool guided = f.contender == "replanning";
+      const double slowest = f.replan_wall_s.empty() ? NAN : *std::max_element(f.replan_wall_s.begin(), f.replan_wall_s.end());
+      out << "," << (guided ? std::to_string(f.replans) : "") << "," << (guided ? std::to_string(f.failed_replans) : "")
+          << "," << (guided ? slowest : NAN) << "," << (guided ? f.density_estimate : NAN) << "," << f.solver_status << "\n";
     }
   });
 }
@@ -196,7 +220,7 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
 nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult& r) {
   nlohmann::json j;
   nlohmann::json metadata = r.policy_metadata;
-  metadata.erase("config_toml");
+  if (metadata.is_object()) metadata.erase("config_toml");
   j["inputs"] = {{"policy", c.policy_path}, {"baseline", c.baseline_path},
                  {"config_source", c.config_source}, {"scenarios", c.scenarios},
                  {"dispersed_cases", c.dispersed}, {"seed", c.seed},
@@ -216,13 +240,103 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
     j["metrics"].push_back({{"name", m.name}, {"unit", m.unit}, {"meaning", m.meaning}});
   }
   const std::size_t flights = r.flights.size();
+  const double wall_s = r.policy_wall_s + r.baseline_wall_s + r.replanning_wall_s + r.oracle_wall_s;
+  j["contenders"] = {{"run", r.contenders_run}, {"not_run", r.contenders_not_run}};
   j["performance"] = {{"inference_us_per_action", r.inference_us_per_action},
                       {"policy_actions", r.policy_actions},
                       {"policy_wall_s", r.policy_wall_s},
+                      {"replanning_wall_s", r.replanning_wall_s},
                       {"baseline_wall_s", r.baseline_wall_s},
+                      {"oracle_wall_s", r.oracle_wall_s},
+                      {"wall_s", wall_s},
                       {"mpi_ranks", c.mpi_ranks},
                       {"flights", flights},
-                      {"flights_per_s", flights / std::max(1e-9, r.policy_wall_s + r.baseline_wall_s)}};
+                      {"flights_per_s", flights / std::max(1e-9, wall_s)}};
+  // compute cost per flight of each contender
+  nlohmann::json compute = nlohmann::json::object();
+  auto has = [&](const char* name) {
+    return std::find(r.contenders_run.begin(), r.contenders_run.end(), name) != r.contenders_run.end();
+  };
+  if (has("policy")) {
+    long policy_flights = 0;
+    for (const auto& f : r.flights) policy_flights += f.contender == "policy" ? 1 : 0;
+    compute["policy"] = {{"inference_us_per_action", r.inference_us_per_action},
+                         {"actions_per_flight", policy_flights > 0 ? static_cast<double>(r.policy_actions) / policy_flights : 0.0},
+                         {"wall_s", r.policy_wall_s}};
+  }
+  if (has("replanning")) {
+    std::vector<double> per_flight, walls, flight_max;
+    long failed = 0, flights_with_failures = 0;
+    for (const auto& f : r.flights) {
+      if (f.contender != "replanning") continue;
+      per_flight.push_back(static_cast<double>(f.replans));
+      walls.insert(walls.end(), f.replan_wall_s.begin(), f.replan_wall_s.end());
+      if (!f.replan_wall_s.empty()) flight_max.push_back(*std::max_element(f.replan_wall_s.begin(), f.replan_wall_s.end()));
+      failed += f.failed_replans;
+      flights_with_failures += f.failed_replans > 0 ? 1 : 0;
+    }
+    compute["replanning"] = {{"replans_per_flight", Spread(per_flight)},
+                             {"replan_wall_s", Spread(walls)},
+                             {"slowest_replan_per_flight_s", Spread(flight_max)},
+                             {"failed_replans", failed},
+                             {"flights_with_failed_replans", flights_with_failures},
+                             {"wall_s", r.replanning_wall_s}};
+  }
+  if (has("baseline")) compute["baseline"] = {{"wall_s", r.baseline_wall_s}};
+  if (has("oracle")) compute["oracle"] = {{"wall_s", r.oracle_wall_s}};
+  j["compute"] = compute;
+  // against the oracle, per scenario: which cases can land softly at all, and each
+  // contender's success over those and heat-load regret (contender / oracle - 1) where both
+  // landed softly
+  if (has("oracle")) {
+    nlohmann::json oracle = nlohmann::json::object();
+    for (const char* scenario : {"nominal", "dispersed"}) {
+      std::map<long, const FlightRecord*> truth;
+      for (const auto& f : r.flights) {
+        if (f.contender == "oracle" && f.flight_case.scenario == scenario) truth[f.flight_case.index] = &f;
+      }
+      if (truth.empty()) continue;
+      long landable = 0;
+      std::vector<double> oracle_heat;
+      for (const auto& [index, f] : truth) {
+        if (!f->success) continue;
+        ++landable;
+        oracle_heat.push_back(f->heat_load);
+      }
+      nlohmann::json o = {{"cases", truth.size()}, {"landable_cases", landable},
+                          {"landable_rate", static_cast<double>(landable) / static_cast<double>(truth.size())},
+                          {"heat_load", Spread(oracle_heat)}};
+      nlohmann::json per = nlohmann::json::object();
+      for (const std::string& contender : r.contenders_run) {
+        if (contender == "oracle") continue;
+        long flown = 0, successes = 0, on_landable = 0, successes_on_landable = 0;
+        std::vector<double> regret;
+        for (const auto& f : r.flights) {
+          if (f.contender != contender || f.flight_case.scenario != scenario) continue;
+          const auto it = truth.find(f.flight_case.index);
+          if (it == truth.end()) continue;
+          ++flown;
+          successes += f.success ? 1 : 0;
+          if (!it->second->success) continue;
+          ++on_landable;
+          if (!f.success) continue;
+          ++successes_on_landable;
+          regret.push_back(f.heat_load / std::max(1e-300, it->second->heat_load) - 1.0);
+        }
+        per[contender] = {{"flights", flown},
+                          {"success_rate", flown > 0 ? static_cast<double>(successes) / flown : 0.0},
+                          {"landable_flights", on_landable},
+                          {"successes_on_landable", successes_on_landable},
+                          {"success_rate_over_landable",
+                           on_landable > 0 ? nlohmann::json(static_cast<double>(successes_on_landable) / on_landable)
+                                           : nlohmann::json(nullptr)},
+                          {"heat_regret", Spread(regret)}};
+      }
+      o["contenders"] = per;
+      oracle[scenario] = o;
+    }
+    j["oracle"] = oracle;
+  }
   nlohmann::json nominal = nlohmann::json::object();
   for (const auto& f : r.flights) {
     if (f.flight_case.scenario != "nominal") continue;
@@ -260,12 +374,13 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     const nlohmann::json& agg = summary["aggregates"];
     std::vector<std::pair<std::string, std::string>> plots;  // file, caption
     if (c.plot_format != "none") {
-      if (Nominal(r, "policy") != nullptr) {
+      if (agg.contains("nominal")) {
         WriteNominalPlot(stage + "/plots/nominal.png", r);
         plots.push_back({"plots/nominal.png",
                          "Nominal flight. Altitude against time; speed against altitude (both log scales, so "
                          "the last metres show); the controls (alpha on the left axis, thrust on the right); "
-                         "the heating-rate indicator. Lines: the learned policy and the optimal-control baseline."});
+                         "the heating-rate indicator. One line per contender that flew (policy, re-planning "
+                         "guidance, open-loop plan, oracle)."});
       }
       if (agg.contains("dispersed")) {
         WriteScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.max_vertical_speed_ms, c.max_horizontal_speed_ms);
@@ -296,11 +411,11 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
                        "heat load (mean)", "flight time (s, mean)", "how the flights ended"};
     for (const char* scenario : {"nominal", "dispersed"}) {
       if (!agg.contains(scenario)) continue;
-      for (const char* contender : {"policy", "baseline"}) {
+      for (const std::string& contender : ContenderNames()) {
         if (!agg[scenario].contains(contender)) continue;
         const nlohmann::json& g = agg[scenario][contender];
         auto mean = [&](const char* m) { return Statistic(g["metrics"][m], "mean"); };
-        headline.rows.push_back({scenario, kContenderTitle(contender), std::to_string(g["flights"].get<long>()),
+        headline.rows.push_back({scenario, ContenderTitle(contender), std::to_string(g["flights"].get<long>()),
                                  Percent(g["success_rate"].get<double>()) + " (" +
                                      Percent(g["success_rate_ci95"][0].get<double>()) + " - " +
                                      Percent(g["success_rate_ci95"][1].get<double>()) + ")",
@@ -313,16 +428,48 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     // findings in words, from the same numbers
     std::ostringstream findings;
     for (const char* scenario : {"nominal", "dispersed"}) {
-      if (!agg.contains(scenario) || !agg[scenario].contains("policy") || !agg[scenario].contains("baseline")) continue;
-      const nlohmann::json &p = agg[scenario]["policy"], &b = agg[scenario]["baseline"];
+      if (!agg.contains(scenario)) continue;
       auto m = [](const nlohmann::json& g, const char* name) { return Statistic(g["metrics"][name], "mean"); };
-      findings << "- " << scenario << " (" << p["flights"].get<long>() << (p["flights"].get<long>() == 1 ? " flight" : " cases")
-               << "): the learned policy lands softly in " << Percent(p["success_rate"].get<double>()) << ", the baseline in "
-               << Percent(b["success_rate"].get<double>()) << "; mean touchdown " << Fixed(m(p, "touchdown_vertical_ms"), 3)
-               << " / " << Fixed(m(p, "touchdown_horizontal_ms"), 3) << " m/s (down / along) against "
-               << Fixed(m(b, "touchdown_vertical_ms"), 3) << " / " << Fixed(m(b, "touchdown_horizontal_ms"), 3)
-               << " m/s; heat load " << Num(m(p, "heat_load")) << " against " << Num(m(b, "heat_load")) << " ("
-               << Fixed(m(p, "heat_load") / std::max(1e-300, m(b, "heat_load")), 2) << " x the baseline's).\n";
+      const bool open_loop = agg[scenario].contains("baseline");
+      std::string line;
+      long cases = 0;
+      for (const std::string& contender : ContenderNames()) {
+        if (!agg[scenario].contains(contender)) continue;
+        const nlohmann::json& g = agg[scenario][contender];
+        cases = g["flights"].get<long>();
+        line += std::string(line.empty() ? "" : "; ") + "the " + ContenderTitle(contender) + " lands softly in " +
+                Percent(g["success_rate"].get<double>()) + " (mean touchdown " + Fixed(m(g, "touchdown_vertical_ms"), 3) +
+                " / " + Fixed(m(g, "touchdown_horizontal_ms"), 3) + " m/s down / along, heat load " + Num(m(g, "heat_load"));
+        if (open_loop && contender != "baseline") {
+          line += ", " + Fixed(m(g, "heat_load") / std::max(1e-300, m(agg[scenario]["baseline"], "heat_load")), 2) +
+                  " x the open-loop plan's";
+        }
+        line += ")";
+      }
+      findings << "- " << scenario << " (" << cases << (cases == 1 ? " flight" : " cases") << "): " << line << ".\n";
+    }
+    if (summary.contains("oracle")) {
+      for (const auto& [scenario, o] : summary["oracle"].items()) {
+        findings << "- Oracle, " << scenario << ": " << o["landable_cases"].get<long>() << " of " << o["cases"].get<long>()
+                 << " cases can land softly with their own true model known.";
+        for (const auto& [contender, g] : o["contenders"].items()) {
+          findings << " The " << ContenderTitle(contender) << " lands "
+                   << (g["success_rate_over_landable"].is_number() ? Percent(g["success_rate_over_landable"].get<double>()) : std::string("-"))
+                   << " of those";
+          if (g["heat_regret"]["mean"].is_number()) {
+            findings << " with " << Percent(g["heat_regret"]["mean"].get<double>()) << " more heat load than the oracle (mean)";
+          }
+          findings << ".";
+        }
+        findings << "\n";
+      }
+    }
+    if (!r.contenders_not_run.empty()) {
+      findings << "- Not run here:";
+      for (std::size_t i = 0; i < r.contenders_not_run.size(); ++i) {
+        findings << (i ? "," : "") << " the " << ContenderTitle(r.contenders_not_run[i]);
+      }
+      findings << " (`--contenders`, `--oracle`, `--policy`).\n";
     }
     if (r.policy_metadata.contains("episode") && r.policy_metadata["episode"].is_number()) {
       findings << "- The policy is from episode " << r.policy_metadata["episode"].dump()
@@ -337,7 +484,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     std::vector<std::pair<std::string, Table>> details;
     for (const char* scenario : {"nominal", "dispersed"}) {
       if (!agg.contains(scenario)) continue;
-      for (const char* contender : {"policy", "baseline"}) {
+      for (const std::string& contender : ContenderNames()) {
         if (!agg[scenario].contains(contender)) continue;
         const nlohmann::json& g = agg[scenario][contender];
         Table t;
@@ -347,7 +494,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
           t.rows.push_back({m.name, m.unit, Num(Statistic(s, "mean")), Num(Statistic(s, "std")),
                             Num(Statistic(s, "p5")), Num(Statistic(s, "p50")), Num(Statistic(s, "p95"))});
         }
-        details.push_back({std::string(scenario) + ": " + kContenderTitle(contender) + " (" +
+        details.push_back({std::string(scenario) + ": " + ContenderTitle(contender) + " (" +
                                std::to_string(g["flights"].get<long>()) + " flights, " +
                                std::to_string(g["touchdowns"].get<long>()) + " touchdowns, " +
                                std::to_string(g["successes"].get<long>()) + " successes)",
@@ -359,11 +506,11 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     const nlohmann::json& bd = summary["by_dispersion"];
     if (!bd.empty()) {
       std::vector<std::string> contenders;
-      for (const char* contender : {"policy", "baseline"}) {
+      for (const std::string& contender : ContenderNames()) {
         if (bd.contains(contender)) contenders.push_back(contender);
       }
       by_dispersion.header = {"dispersion", "cases"};
-      for (const std::string& contender : contenders) by_dispersion.header.push_back(std::string(kContenderTitle(contender)) + ": soft landings");
+      for (const std::string& contender : contenders) by_dispersion.header.push_back(std::string(ContenderTitle(contender)) + ": soft landings");
       const nlohmann::json& first = bd[contenders.front()];
       const std::vector<std::pair<std::string, std::string>> parameters{
           {"atmosphere_table", "atmosphere"}, {"density_scale", "density scale"}, {"mass_kg", "mass (kg)"}, {"cd0", "cD0"}};
@@ -387,10 +534,10 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     Table worst;
     worst.header = {"contender", "case", "how it ended", "touchdown down / along (m/s)", "atmosphere", "density scale",
                     "mass (kg)", "cD0", "start altitude (km)"};
-    for (const char* contender : {"policy", "baseline"}) {
+    for (const std::string& contender : ContenderNames()) {
       if (!summary["worst_flights"].contains(contender)) continue;
       for (const nlohmann::json& w : summary["worst_flights"][contender]) {
-        worst.rows.push_back({kContenderTitle(contender), std::to_string(w["case"].get<long>()), w["outcome"].get<std::string>(),
+        worst.rows.push_back({ContenderTitle(contender), std::to_string(w["case"].get<long>()), w["outcome"].get<std::string>(),
                               w.contains("touchdown_vertical_ms")
                                   ? Fixed(w["touchdown_vertical_ms"].get<double>(), 3) + " / " +
                                         Fixed(w["touchdown_horizontal_ms"].get<double>(), 3)
@@ -406,24 +553,70 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     const nlohmann::json& perf = summary["performance"];
     Table performance;
     performance.header = {"quantity", "value"};
-    performance.rows = {
-        {"policy inference per action, batch of one (us)", Num(perf["inference_us_per_action"].get<double>())},
-        {"policy actions taken (all flights)", std::to_string(perf["policy_actions"].get<long>())},
-        {"policy flights, wall time (s)", Num(perf["policy_wall_s"].get<double>())},
-        {"baseline flights, wall time (s)", Num(perf["baseline_wall_s"].get<double>())},
-        {"flights per second (both contenders)", Num(perf["flights_per_s"].get<double>())}};
+    const nlohmann::json& compute = summary["compute"];
+    if (compute.contains("policy")) {
+      performance.rows.push_back({"policy inference per action, batch of one (us)", Num(perf["inference_us_per_action"].get<double>())});
+      performance.rows.push_back({"policy actions per flight", Num(compute["policy"]["actions_per_flight"].get<double>())});
+      performance.rows.push_back({"policy flights, wall time (s)", Num(perf["policy_wall_s"].get<double>())});
+    }
+    if (compute.contains("replanning")) {
+      const nlohmann::json& g = compute["replanning"];
+      performance.rows.push_back({"re-plans per flight (mean / max)", Num(JsonNumber(g["replans_per_flight"]["mean"])) + " / " +
+                                                                           Num(JsonNumber(g["replans_per_flight"]["max"]))});
+      performance.rows.push_back({"re-plan wall time (s, p50 / p95 / max)", Num(JsonNumber(g["replan_wall_s"]["p50"])) + " / " +
+                                                                                Num(JsonNumber(g["replan_wall_s"]["p95"])) + " / " +
+                                                                                Num(JsonNumber(g["replan_wall_s"]["max"]))});
+      performance.rows.push_back({"re-plans not adopted (the previous plan flown on) / flights with any",
+                                  std::to_string(g["failed_replans"].get<long>()) + " / " +
+                                      std::to_string(g["flights_with_failed_replans"].get<long>())});
+      performance.rows.push_back({"re-planning guidance flights, wall time (s)", Num(perf["replanning_wall_s"].get<double>())});
+    }
+    if (compute.contains("baseline")) {
+      performance.rows.push_back({"open-loop plan flights, wall time (s)", Num(perf["baseline_wall_s"].get<double>())});
+    }
+    if (compute.contains("oracle")) {
+      performance.rows.push_back({"oracle solves and flights, wall time (s)", Num(perf["oracle_wall_s"].get<double>())});
+    }
+    performance.rows.push_back({"flights per second (all contenders)", Num(perf["flights_per_s"].get<double>())});
+    // against the oracle
+    Table against_oracle;
+    against_oracle.header = {"scenario", "contender", "success (all cases)", "success over landable cases",
+                             "heat regret vs oracle (mean / p50 / p95)", "flights in the regret"};
+    if (summary.contains("oracle")) {
+      for (const auto& [scenario, o] : summary["oracle"].items()) {
+        against_oracle.rows.push_back({scenario, ContenderTitle("oracle") + ": " + std::to_string(o["landable_cases"].get<long>()) +
+                                                     " of " + std::to_string(o["cases"].get<long>()) + " landable",
+                                       Percent(o["landable_rate"].get<double>()), "-",
+                                       "heat load " + Num(JsonNumber(o["heat_load"]["mean"])) + " (mean)", "-"});
+        for (const std::string& contender : ContenderNames()) {
+          if (!o["contenders"].contains(contender)) continue;
+          const nlohmann::json& g = o["contenders"][contender];
+          auto pct = [](const nlohmann::json& v) { return v.is_number() ? Percent(v.get<double>()) : std::string("-"); };
+          against_oracle.rows.push_back(
+              {scenario, ContenderTitle(contender), pct(g["success_rate"]),
+               pct(g["success_rate_over_landable"]) + " (" + std::to_string(g["successes_on_landable"].get<long>()) + " of " +
+                   std::to_string(g["landable_flights"].get<long>()) + ")",
+               pct(g["heat_regret"]["mean"]) + " / " + pct(g["heat_regret"]["p50"]) + " / " + pct(g["heat_regret"]["p95"]),
+               std::to_string(g["heat_regret"]["count"].get<long>())});
+        }
+      }
+    }
 
     const std::string intro =
         "A point-mass vehicle starts in a circular orbit around Titan and must reach the ground as slowly as "
-        "possible while collecting little aerodynamic heating. Two controllers fly it here. The **learned "
+        "possible while collecting little aerodynamic heating. Up to three controllers fly it here. The **learned "
         "policy** is a neural network that reads the state (radius, radial and along-track speed) every "
-        "control interval and sets the angle of attack alpha and the thrust (closed loop). The "
-        "**optimal-control baseline** is the trajectory that minimises the heat load subject to the "
-        "touchdown limits, computed for the nominal model and replayed as a fixed schedule of controls "
-        "(open loop): it is optimal when the world matches the model and cannot react when it does not. "
-        "`nominal` is the model of the config; `dispersed` are seeded Monte-Carlo cases that change the "
-        "atmosphere profile (Yelle 1997 min/avg/max), scale the density, and perturb mass, cD0, the start "
-        "altitude and the along-track speed; both controllers fly the same cases.";
+        "control interval and sets the angle of attack alpha and the thrust (closed loop). **Optimal guidance "
+        "(re-planning)** re-solves the optimal landing from the true state at re-plan points (every [guidance] "
+        "replan_interval_s high up, then at a list of altitudes) with its own model of the world (the nominal one, "
+        "its density optionally scaled by an estimate from the measured aerodynamic acceleration) and flies each "
+        "plan until the next re-plan point. The **optimal-control plan (open loop)** is the trajectory that "
+        "minimises the heat load subject to the touchdown limits, computed once for the nominal model and "
+        "replayed as a fixed schedule of controls: optimal when the world matches the model, blind when it does "
+        "not. With --oracle, the **oracle** solves each case with its own true model. `nominal` is the model of "
+        "the config; `dispersed` are seeded Monte-Carlo cases that change the atmosphere profile (Yelle 1997 "
+        "min/avg/max), scale the density, and perturb mass, cD0, the start altitude and the along-track speed; "
+        "every contender flies the same cases.";
     std::ostringstream limits;
     limits << "A flight **succeeds** when it touches down with a vertical speed of at most "
            << Num(c.max_vertical_speed_ms) << " m/s and a horizontal speed of at most "
@@ -447,6 +640,12 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     md << "# titanrl evaluation report\n\n" << intro << "\n\n" << limits.str() << "\n\n## Headline\n\n"
        << headline.Markdown() << "\n" << findings.str() << "\n";
     for (const auto& p : plots) md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
+    const std::string oracle_text =
+        "The oracle solves each case's landing problem with the case's own model (its dispersions known) from its "
+        "own start and flies its plan in that model: a case it cannot land softly is called not landable, and its "
+        "heat load is the floor for the case. The regret is a contender's heat load over the oracle's, minus one, "
+        "on the cases both landed softly.";
+    if (!against_oracle.rows.empty()) md << "## Against the oracle\n\n" << oracle_text << "\n\n" << against_oracle.Markdown() << "\n";
     if (!by_dispersion.rows.empty()) {
       md << "## Success by dispersion\n\nSoft landings of the dispersed cases per atmosphere table and per third of "
             "each scaled parameter (the thirds split the cases by the parameter's value).\n\n"
@@ -498,6 +697,9 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
       html << "<figure><img alt=\"" << Html(p.first) << "\" src=\"data:image/png;base64,"
            << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>" << Html(p.second)
            << "</figcaption></figure>\n";
+    }
+    if (!against_oracle.rows.empty()) {
+      html << "<h2>Against the oracle</h2>\n<p>" << Html(oracle_text) << "</p>\n" << against_oracle.HtmlTable() << "\n";
     }
     if (!by_dispersion.rows.empty()) {
       html << "<h2>Success by dispersion</h2>\n<p>Soft landings of the dispersed cases per atmosphere table and per "

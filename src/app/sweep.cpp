@@ -319,6 +319,7 @@ class Sweep {
       request.seed = spec_.evaluation_seed;
       request.threads = config.evaluation.threads;
       request.across_ranks = false;
+      for (const std::string& c : spec_.contenders) request.contenders.push_back(c == "baseline" ? "open_loop" : c);
       const auto evaluation_start = Clock::now();
       const EvaluationResult result = RunEvaluation(request);
       ReportContext context;

@@ -213,8 +213,9 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
       Require(n->is_array(), ev.Field("contenders"), SpecTable::Render(*n), "must be an array of strings");
       spec.contenders.clear();
       for (const toml::node& c : *n->as_array()) {
-        Require(c.is_string() && (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline"),
-                ev.Field("contenders"), SpecTable::Render(c), "must list policy and baseline");
+        Require(c.is_string() && (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline" ||
+                                  *c.value<std::string>() == "replanning"),
+                ev.Field("contenders"), SpecTable::Render(c), "must list policy, baseline and optionally replanning");
         spec.contenders.push_back(*c.value<std::string>());
       }
       for (const char* needed : {"policy", "baseline"}) {

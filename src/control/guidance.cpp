@@ -95,6 +95,8 @@ void Validate(const GuidanceOptions& o) {
   Require(std::isfinite(o.min_measured_acceleration_ms2) && o.min_measured_acceleration_ms2 >= 0.0,
           p + "min_measured_acceleration_ms2", o.min_measured_acceleration_ms2, "must be finite and >= 0");
   Require(o.max_iterations > 0, p + "max_iterations", o.max_iterations, "must be > 0");
+  Require(std::isfinite(o.max_replan_s) && o.max_replan_s > 0.0, p + "max_replan_s", o.max_replan_s,
+          "must be finite and > 0");
 }
 
 GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const GuidanceModel& guidance_model,
@@ -106,6 +108,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
   sim.Reset(t0_s, x0);
   LandingPlan plan = reference;
   plan.options.max_iterations = options.max_iterations;
+  plan.options.max_wall_s = options.max_replan_s;
   const std::vector<double>& altitudes = options.replan_altitudes_m;
   std::size_t next_altitude = 0;
   while (next_altitude < altitudes.size() && altitudes[next_altitude] >= 1000.0 * x0[0]) ++next_altitude;
@@ -131,7 +134,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
       next.result.message = e.what();
     }
     if (!attempted) return;
-    record.wall_time_s = std::chrono::duration<double>(Clock::now() - start).count();
+    // the solve's own time, without waiting for another thread's solve (one IPOPT at a time)
+    record.wall_time_s = next.result.wall_time_s > 0.0 ? next.result.wall_time_s
+                                                       : std::chrono::duration<double>(Clock::now() - start).count();
     record.status = next.result.status;
     record.iterations = next.result.iterations;
     record.planned_cost = next.result.cost;

@@ -48,6 +48,8 @@ struct GuidanceOptions {
   /// aerodynamic accelerations below this (m/s^2) are not measured (thin air high up)
   double min_measured_acceleration_ms2 = 1e-3;
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
+  /// wall-clock budget of a re-plan (s): the guidance's compute budget
+  double max_replan_s = 1.0;
 };
 void Validate(const GuidanceOptions& options);
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <nlopt.hpp>
 #include <thread>
 
@@ -148,6 +149,8 @@ void Validate(const OptimalControlOptions& o) {
               o.finite_difference_step < 0.1,
           p + "finite_difference_step", o.finite_difference_step, "must be in (0, 0.1)");
   Require(o.threads >= 1 && o.threads <= 64, p + "threads", o.threads, "must be in [1, 64]");
+  Require(std::isfinite(o.max_wall_s) && o.max_wall_s >= 0.0, p + "max_wall_s", o.max_wall_s,
+          "must be finite and >= 0 (0: no limit)");
 }
 
 std::vector<double> GridWeights(TimeGrid grid, int count, double factor) {
@@ -916,6 +919,12 @@ class LandingTnlp : public Ipopt::TNLP {
   /// The best point evaluated (BetterPoint: the feasible one of least objective, else the
   /// one of least constraint violation), its violation and objective.
   const std::vector<double>& best_x() const { return best_x_; }
+  /// Stops the solve at the first iteration after `deadline`.
+  void SetDeadline(std::chrono::steady_clock::time_point deadline) {
+    deadline_ = deadline;
+    has_deadline_ = true;
+  }
+  bool deadline_hit() const { return deadline_hit_; }
   double best_violation() const { return best_violation_; }
   double best_objective() const { return best_objective_; }
 
@@ -1042,11 +1051,17 @@ class LandingTnlp : public Ipopt::TNLP {
     IterationRecord rec{static_cast<int>(iter), obj, inf_pr, d_norm};
     records_->push_back(rec);
     if (log_) log_(rec);
+    if (has_deadline_ && std::chrono::steady_clock::now() > deadline_) {
+      deadline_hit_ = true;
+      return false;
+    }
     return true;
   }
   const std::vector<double>& x() const { return x_; }
 
  private:
+  std::chrono::steady_clock::time_point deadline_{};
+  bool has_deadline_ = false, deadline_hit_ = false;
   OptimalLandingProblem& problem_;
   std::vector<double> x_, z_lower_, z_upper_, lambda_, in_bounds_;
   std::vector<double> best_x_;
@@ -1061,6 +1076,7 @@ class LandingTnlp : public Ipopt::TNLP {
 OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
                                          const std::function<void(const IterationRecord&)>& log) {
   const auto start = std::chrono::steady_clock::now();
+  double waited_s = 0.0;  // for another thread's IPOPT solve (not part of this solve's time)
   const OptimalControlOptions& o = problem.options();
   OptimalControlResult result;
   std::vector<double> x0 = problem.InitialPoint();
@@ -1177,6 +1193,13 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   };
   std::vector<double> x = x0;
   if (o.solver == NlpSolver::kIpopt) {
+    // one IPOPT solve at a time in a process: MUMPS, its linear solver, keeps state in
+    // Fortran module variables and is not thread-safe (the gradients' segment integrations
+    // still run on options.threads threads). The lock outlives the application and the NLP.
+    static std::mutex ipopt_mutex;
+    const auto wait_start = std::chrono::steady_clock::now();
+    std::lock_guard<std::mutex> ipopt_lock(ipopt_mutex);
+    waited_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wait_start).count();
     // no console journal: IPOPT would print option documentation on stdout for a rejected option
     Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(/*create_console_out=*/false);
     app->Options()->SetIntegerValue("print_level", 0);
@@ -1220,6 +1243,10 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
       throw std::runtime_error("IPOPT failed to initialise");
     }
     Ipopt::SmartPtr<LandingTnlp> nlp = new LandingTnlp(problem, x0, log, &result.iterations_log);
+    if (o.max_wall_s > 0.0) {
+      nlp->SetDeadline(std::chrono::steady_clock::now() +
+                       std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(o.max_wall_s)));
+    }
     nlp->Consider(x0, initial_violation, initial_objective);
     const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(nlp);
     x = nlp->x();
@@ -1229,6 +1256,10 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.status = it != IpoptStatusTable().end() ? it->second.first : "ipopt_status_" + std::to_string(status);
     result.success = it != IpoptStatusTable().end() && it->second.second;
     result.message = std::string("IPOPT: ") + IpoptMessage(status);
+    if (nlp->deadline_hit()) {
+      result.status = "max_wall_time";
+      result.message = "IPOPT: stopped at optimal_control.max_wall_s (" + std::to_string(o.max_wall_s) + " s)";
+    }
     // a run without success reports the best point it evaluated (the feasible one of least
     // cost, else the least violation it reached) when that is better than its last iterate
     if (!result.success && !nlp->best_x().empty()) {
@@ -1291,7 +1322,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   result.cost_evaluations = problem.value_evaluations() + problem.gradient_evaluations();
   result.constraint_evaluations = result.cost_evaluations;
   result.wall_time_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() - waited_s;
   return result;
 }
 
