@@ -20,6 +20,7 @@
 #include "app/sweep.h"
 #include "git_version.h"
 #include "app/outputs.h"
+#include "control/guidance.h"
 #include "control/trim.h"
 #include "util/error.h"
 #include "app/mpi_world.h"
@@ -364,7 +365,9 @@ int RunTrim(const TrimFlags& f) {
 struct OptimizeFlags {
   std::string config_path = "configs/optimal_landing.toml";
   std::string out_dir = "runs/optimize";
-  std::optional<std::string> solver, gradients, transcription, warm_start, method;
+  std::optional<std::string> solver, gradients, transcription, warm_start, method, replan_from;
+  std::vector<double> initial_state;  ///< r km, ur km/s, ut km/s
+  std::optional<double> start_time_s;
   std::optional<int> segments, max_iterations, threads;
   std::string plot_format = "png";
   std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
@@ -477,13 +480,14 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
 
 // replays segments with the ordinary simulator, sampled every interval_s
 RunResult Replay(const std::shared_ptr<const FlightModel>& model, const IntegratorOptions& integrator,
-                 double altitude_km, const std::vector<SolutionSegment>& segments,
+                 double t0_s, const State& x0, const std::vector<SolutionSegment>& segments,
                  TrajectoryRecorder* recorder) {
   Simulator sim(model, integrator);
-  double t_end = 0.0;
+  double t_end = t0_s;
   for (const auto& s : segments) t_end = std::max(t_end, s.start_s + s.duration_s);
-  return Fly(sim, 0.0, CircularOrbit(*model, altitude_km), MakeScheduleLaw(ScheduleOf(segments)),
-             std::max(2.0 * t_end, t_end + 3600.0), recorder);
+  const double length_s = t_end - t0_s;
+  return Fly(sim, t0_s, x0, MakeScheduleLaw(ScheduleOf(segments)), t0_s + std::max(2.0 * length_s, length_s + 3600.0),
+             recorder);
 }
 
 int RunOptimize(const OptimizeFlags& f) {
@@ -497,10 +501,66 @@ int RunOptimize(const OptimizeFlags& f) {
   if (f.threads) o.threads = *f.threads;
   if (f.warm_start) o.warm_start = *f.warm_start;
   if (f.method) config.integrator.method = ParseIntegratorMethod(*f.method, "--method");
+  if (!f.initial_state.empty()) {
+    Require(f.initial_state.size() == 3, "--initial-state", f.initial_state.size(),
+            "must give 3 numbers: r km, ur km/s, ut km/s");
+    o.initial_state = f.initial_state;
+  }
+  if (f.start_time_s) o.start_time_s = *f.start_time_s;
   Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
   const auto model = BuildFlightModel(config);
+  // --replan-from: what remains of an earlier plan from --start-time, from --initial-state or
+  // else the plan's own state then (its replay), warm-started from the plan shifted
+  std::optional<LandingPlan> previous;
+  int dropped = 0;
+  if (f.replan_from) {
+    Require(o.warm_start.empty(), "--warm-start", o.warm_start, "can not be given with --replan-from");
+    Require(f.start_time_s.has_value(), "--start-time", "(missing)", "is needed with --replan-from");
+    const nlohmann::json j = ReadSolutionJson(*f.replan_from, "--replan-from");
+    previous = LandingPlanFromSolution(j, *f.replan_from, "--replan-from");
+    State x{};
+    if (!o.initial_state.empty()) {
+      x = {o.initial_state[0] - model->planet().radius_km, o.initial_state[1], o.initial_state[2]};
+    } else {
+      Simulator sim(model, config.integrator);
+      sim.Reset(previous->options.start_time_s,
+                previous->options.initial_state.empty()
+                    ? CircularOrbit(*model, previous->options.initial_altitude_km)
+                    : State{previous->options.initial_state[0] - model->planet().radius_km,
+                            previous->options.initial_state[1], previous->options.initial_state[2]});
+      const ControlSchedule schedule = ScheduleOf(previous->result.segments);
+      for (std::size_t k = 0; k < schedule.start_s.size() && sim.time_s() < o.start_time_s; ++k) {
+        const double end = k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], o.start_time_s) : o.start_time_s;
+        if (end > sim.time_s() && sim.Advance(schedule.controls[k], end) != SimStatus::kRunning) break;
+      }
+      Require(std::fabs(sim.time_s() - o.start_time_s) < 1e-9, "--start-time", o.start_time_s,
+              "must lie before the plan's touchdown (its replay ended at " + std::to_string(sim.time_s()) + " s)");
+      x = sim.state();
+    }
+    OptimalControlOptions remaining;
+    Require(RemainingProblem(*previous, o.start_time_s, x, model->planet().radius_km, &remaining, &dropped),
+            "--start-time", o.start_time_s, "must lie before the plan's flare (nothing of it remains to re-plan)");
+    // the plan's problem from the new start; this command's solver settings
+    remaining.max_iterations = o.max_iterations;
+    remaining.threads = o.threads;
+    remaining.max_wall_s = o.max_wall_s;
+    o = remaining;
+    config.optimal_control = o;
+    spdlog::info("re-plan of {} from {} s: {} segments remain ({} gridded segments passed)", *f.replan_from,
+                 o.start_time_s, o.segments, dropped);
+  }
   OptimalLandingProblem problem(model, config.integrator, o);
+  if (previous) {
+    if (problem.SetShiftedWarmStartPoint(previous->result.final_point, dropped)) {
+      spdlog::info("warm start: the plan's point shifted to the new start{}",
+                   previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
+    } else {
+      std::vector<Controls> controls;
+      for (std::size_t k = dropped; k < previous->result.segments.size(); ++k) controls.push_back(previous->result.segments[k].controls);
+      problem.SetWarmStart(controls, previous->result.horizon_scale, previous->result.flare_altitude_m);
+    }
+  }
   if (!o.warm_start.empty()) {
     const nlohmann::json j = ReadSolutionJson(o.warm_start, "optimal_control.warm_start");
     std::vector<Controls> controls;
@@ -528,9 +588,9 @@ int RunOptimize(const OptimizeFlags& f) {
   });
   // replay the optimum and the guess with the ordinary simulator (what evaluate will do)
   TrajectoryRecorder best(10.0), guess(10.0);
-  const RunResult replay =
-      Replay(model, config.integrator, o.initial_altitude_km, r.segments, &best);
-  Replay(model, config.integrator, o.initial_altitude_km, r.initial_segments, &guess);
+  const State x0 = problem.initial_state();
+  const RunResult replay = Replay(model, config.integrator, o.start_time_s, x0, r.segments, &best);
+  Replay(model, config.integrator, o.start_time_s, x0, r.initial_segments, &guess);
 
   nlohmann::json j;
   j["status"] = r.status;
@@ -554,12 +614,14 @@ int RunOptimize(const OptimizeFlags& f) {
   j["sensitivity_fallbacks"] = r.sensitivity_fallbacks;
   j["wall_time_s"] = r.wall_time_s;
   j["initial_altitude_km"] = o.initial_altitude_km;
+  j["initial_state"] = {{"r_km", x0[0] + model->planet().radius_km}, {"ur_kms", x0[1]}, {"ut_kms", x0[2]}};
+  j["start_time_s"] = o.start_time_s;
   j["horizon_scale"] = r.horizon_scale;
   j["flare_altitude_m"] = r.flare_altitude_m;
   j["touchdown"] = {{"reached", r.touchdown}, {"time_s", r.touchdown_time_s},
                     {"vertical_speed_ms", r.vertical_speed_ms},
                     {"horizontal_speed_ms", r.horizontal_speed_ms}};
-  j["replay"] = FlightSummary(replay, 0.0, o.initial_altitude_km);
+  j["replay"] = FlightSummary(replay, o.start_time_s, x0[0]);
   j["segments"] = SegmentsJson(r.segments);
   j["initial_segments"] = SegmentsJson(r.initial_segments);
   nlohmann::json constraints = nlohmann::json::array();
@@ -582,8 +644,8 @@ int RunOptimize(const OptimizeFlags& f) {
   WriteTrajectoryCsv(out.File("trajectory.csv"), best.samples());
   if (f.plot_format != "none") {
     TrajectoryRecorder best_dense(0.1), guess_dense(0.1);
-    Replay(model, config.integrator, o.initial_altitude_km, r.segments, &best_dense);
-    Replay(model, config.integrator, o.initial_altitude_km, r.initial_segments, &guess_dense);
+    Replay(model, config.integrator, o.start_time_s, x0, r.segments, &best_dense);
+    Replay(model, config.integrator, o.start_time_s, x0, r.initial_segments, &guess_dense);
     WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(), best_dense.samples(),
                      guess_dense.samples(), "Optimal landing (" + ToString(o.cost) + ", " + r.status + ")");
   }
@@ -770,6 +832,15 @@ int RunCli(int argc, char** argv) {
                       "integrator of the segments and their sensitivities: adams, bdf or erk "
                       "(override integrator.method)");
   opt_cmd->add_option("--warm-start", opt.warm_start, "start from this solution.json");
+  opt_cmd->add_option("--initial-state", opt.initial_state,
+                      "start from this state instead of the circular orbit: r km, ur km/s, ut km/s "
+                      "(optimal_control.initial_state)")
+      ->delimiter(',')
+      ->expected(3);
+  opt_cmd->add_option("--start-time", opt.start_time_s, "time of the start, s (optimal_control.start_time_s)");
+  opt_cmd->add_option("--replan-from", opt.replan_from,
+                      "solve what remains of this solution.json from --start-time (its remaining grid, the approach "
+                      "and the flare), from --initial-state or else the plan's own state then, warm-started from it");
   opt_cmd->add_option("--plot-format", opt.plot_format, "png, svg or none")
       ->check(CLI::IsMember({"png", "svg", "none"}))
       ->capture_default_str();

@@ -451,7 +451,7 @@ void Validate(const EvaluationOptions& v) {
     const std::string& name = v.contenders[i];
     Require(name == "policy" || name == "replanning" || name == "open_loop",
             "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must be policy, replanning or open_loop");
-    Require(std::count(v.contenders.begin(), v.contenders.end(), name) == 1,
+    Require(std::find(v.contenders.begin(), v.contenders.begin() + static_cast<long>(i), name) == v.contenders.begin() + static_cast<long>(i),
             "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must not repeat");
   }
   Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000, "evaluation.oracle_max_iterations",

@@ -280,27 +280,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
               std::to_string(config.environment.initial_altitude_km) + "): both must fly the same cases");
   // the re-planning guidance and the oracle solve the baseline's own problem
   LandingPlan reference;
-  if (run_replanning || run_oracle) {
-    const Config plan_config = ParseConfig(solution["config_toml"].get<std::string>(), request.baseline_path + " config_toml");
-    reference.options = plan_config.optimal_control;
-    reference.integrator = plan_config.integrator;
-    reference.options.warm_start.clear();
-    Require(reference.options.terminal == TerminalCondition::kTouchdown && reference.options.solver == NlpSolver::kIpopt,
-            "--baseline " + request.baseline_path + " optimal_control.terminal", ToString(reference.options.terminal),
-            "must be touchdown (solved with ipopt) for the re-planning guidance and the oracle");
-    reference.result.segments = SolutionSegments(solution, "--baseline");
-    Require(static_cast<int>(reference.result.segments.size()) == reference.options.segments,
-            "--baseline " + request.baseline_path + " segments", reference.result.segments.size(),
-            "must number optimal_control.segments (" + std::to_string(reference.options.segments) + ") of its config");
-    reference.result.success = solution.value("success", false);
-    reference.result.touchdown = true;
-    reference.result.horizon_scale = solution.value("horizon_scale", 1.0);
-    reference.result.flare_altitude_m = solution.value("flare_altitude_m", 0.0);
-    reference.result.cost = solution.value("cost", 0.0);
-    if (solution.contains("solver_point")) {
-      reference.result.final_point = SolverPointFromJson(solution["solver_point"], "--baseline " + request.baseline_path);
-    }
-  }
+  if (run_replanning || run_oracle) reference = LandingPlanFromSolution(solution, request.baseline_path, "--baseline");
   if (run_policy) {
     Policy& policy = *loaded;
     const std::size_t env_actions = config.environment.actions == ActionSet::kAlphaThrust ? 2 : 1;

@@ -209,6 +209,30 @@ SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag
   return point;
 }
 
+LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::string& path, const std::string& flag) {
+  LandingPlan plan;
+  const Config plan_config = ParseConfig(solution["config_toml"].get<std::string>(), path + " config_toml");
+  plan.options = plan_config.optimal_control;
+  plan.integrator = plan_config.integrator;
+  plan.options.warm_start.clear();
+  Require(plan.options.terminal == TerminalCondition::kTouchdown && plan.options.solver == NlpSolver::kIpopt,
+          flag + " " + path + " optimal_control.terminal", ToString(plan.options.terminal),
+          "must be touchdown, solved with ipopt (the problem re-solved from later states)");
+  plan.result.segments = SolutionSegments(solution, flag);
+  Require(static_cast<int>(plan.result.segments.size()) == plan.options.segments, flag + " " + path + " segments",
+          plan.result.segments.size(),
+          "must number optimal_control.segments (" + std::to_string(plan.options.segments) + ") of its config");
+  plan.result.success = solution.value("success", false);
+  plan.result.touchdown = true;
+  plan.result.horizon_scale = solution.value("horizon_scale", 1.0);
+  plan.result.flare_altitude_m = solution.value("flare_altitude_m", 0.0);
+  plan.result.cost = solution.value("cost", 0.0);
+  if (solution.contains("solver_point")) {
+    plan.result.final_point = SolverPointFromJson(solution["solver_point"], flag + " " + path);
+  }
+  return plan;
+}
+
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag) {
   return SolutionSchedule(ReadSolutionJson(path, flag), path, flag);
 }

@@ -2,6 +2,8 @@
 // Files every flight command writes: trajectory.csv, summary.json and the time-history plot.
 
 #include <nlohmann/json.hpp>
+
+#include "control/guidance.h"
 #include <string>
 #include <vector>
 
@@ -33,6 +35,10 @@ std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution, co
 /// for a malformed one).
 nlohmann::json SolverPointJson(const SolverPoint& point);
 SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag);
+/// The plan of a solution read by ReadSolutionJson: its problem (the optimal_control and
+/// integrator sections of its config_toml), segments, flare altitude, horizon scale and solver
+/// point. InputError unless it is an IPOPT touchdown plan whose segments match its config.
+LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::string& path, const std::string& flag);
 /// The solution's controls as a schedule (open-loop replay).
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag);
 /// The same from a solution already read (ReadSolutionJson of `path`).

@@ -80,7 +80,7 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
   const std::string baseline = WriteSolution(dir, kConfig);
   const std::string out = dir.path() + "/report";
   const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + baseline + " --config " +
-                                      config + " --out " + out + " --trajectories"));
+                                      config + " --contenders policy,open_loop --out " + out + " --trajectories"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
 
   // the same flight by hand: a Simulator advanced over the environment's control intervals
@@ -309,7 +309,7 @@ TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
   TempDir dir;
   const std::string args = "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
                            " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
-                           " --scenarios nominal,dispersed --episodes 110 --threads 1 --plot-format none --out ";
+                           " --scenarios nominal,dispersed --episodes 110 --threads 1 --contenders policy,open_loop --plot-format none --out ";
   const auto one = RunCommand(Titanrl(args + dir.path() + "/one"));
   ASSERT_EQ(one.exit_code, 0) << one.text;
   const auto three = RunCommand("mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
@@ -336,7 +336,7 @@ TEST(EvaluateCliTest, TouchdownMetricsLeaveOutFlightsThatDidNotTouchDown) {
   const auto run = RunCommand(Titanrl("--log-level warn evaluate --policy " +
                                       testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
                                       testing::SourcePath("models/optimal_landing/solution.json") +
-                                      " --cases 2 --set environment.max_steps=5 --plot-format none --out " +
+                                      " --cases 2 --set environment.max_steps=5 --contenders policy,open_loop --plot-format none --out " +
                                       dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   EXPECT_NE(run.text.find("dispersed policy: success 0.0 % of 2, no touchdown"), std::string::npos) << run.text;
@@ -379,7 +379,7 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
   const auto run = RunCommand(Titanrl("--log-level warn evaluate --policy " +
                                       testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
                                       testing::SourcePath("models/optimal_landing/solution.json") +
-                                      " --scenarios dispersed --cases 30 --plot-format none --out " + dir.path() + "/e"));
+                                      " --scenarios dispersed --cases 30 --contenders policy,open_loop --plot-format none --out " + dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_TRUE(summary["versions"]["git_commit"].is_string());
@@ -454,6 +454,101 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
   const std::string html = ReadFile(dir.path() + "/e/report.html");
   EXPECT_NE(html.find("Success by dispersion"), std::string::npos);
   EXPECT_NE(html.find("Worst failed flights"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// Without a policy: the re-planning guidance, the open-loop plan and the oracle on the nominal
+// case and one dispersed case. On the nominal case re-planning changes nothing and the oracle
+// is the shipped optimum; every new summary.json field is there and the HTML stays
+// self-contained.
+TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
+  TempDir dir;
+  const std::string solution = testing::SourcePath("models/optimal_landing/solution.json");
+  const auto run = RunCommand(Titanrl("--log-level warn evaluate --baseline " + solution +
+                                      " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0.5"
+                                      " --set evaluation.oracle_max_solve_s=5 --out " + dir.path() + "/e"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
+  EXPECT_EQ(summary["contenders"]["run"], nlohmann::json({"replanning", "baseline", "oracle"}));
+  EXPECT_EQ(summary["contenders"]["not_run"], nlohmann::json({"policy"}));
+  const nlohmann::json& nominal = summary["nominal"];
+  const double heat = nominal["baseline"]["heat_load"].get<double>();
+  EXPECT_NEAR(nominal["replanning"]["heat_load"].get<double>(), heat, 1e-3 * heat);
+  EXPECT_NEAR(nominal["replanning"]["touchdown_vertical_ms"].get<double>(), nominal["baseline"]["touchdown_vertical_ms"].get<double>(), 0.01);
+  EXPECT_NEAR(nominal["replanning"]["flight_time_s"].get<double>(), nominal["baseline"]["flight_time_s"].get<double>(), 10.0);
+  // the oracle on the nominal case is the shipped optimum
+  const nlohmann::json shipped = nlohmann::json::parse(ReadFile(solution));
+  EXPECT_NEAR(nominal["oracle"]["heat_load"].get<double>(), shipped["cost"].get<double>(), 1e-4 * shipped["cost"].get<double>());
+  EXPECT_TRUE(nominal["oracle"]["success"].get<bool>());
+  const nlohmann::json& compute = summary["compute"]["replanning"];
+  for (const char* key : {"replans_per_flight", "replan_wall_s", "slowest_replan_per_flight_s"}) {
+    for (const char* stat : {"count", "mean", "p50", "p95", "max"}) EXPECT_TRUE(compute[key].contains(stat)) << key << stat;
+  }
+  EXPECT_GE(compute["replans_per_flight"]["max"].get<double>(), 20.0);
+  EXPECT_TRUE(compute.contains("failed_replans"));
+  EXPECT_FALSE(summary["compute"].contains("policy"));
+  for (const char* scenario : {"nominal", "dispersed"}) {
+    const nlohmann::json& o = summary["oracle"][scenario];
+    EXPECT_EQ(o["cases"], 1) << scenario;
+    for (const char* key : {"landable_cases", "landable_rate", "heat_load"}) EXPECT_TRUE(o.contains(key)) << key;
+    for (const char* contender : {"replanning", "baseline"}) {
+      const nlohmann::json& g = o["contenders"][contender];
+      for (const char* key : {"success_rate", "success_rate_over_landable", "successes_on_landable", "heat_regret"}) {
+        EXPECT_TRUE(g.contains(key)) << scenario << " " << contender << " " << key;
+      }
+    }
+  }
+  EXPECT_EQ(summary["oracle"]["nominal"]["landable_cases"], 1);
+  EXPECT_NEAR(summary["oracle"]["nominal"]["contenders"]["replanning"]["heat_regret"]["mean"].get<double>(), 0.0, 1e-3);
+  for (const char* key : {"replanning_wall_s", "oracle_wall_s", "baseline_wall_s", "wall_s"}) {
+    EXPECT_TRUE(summary["performance"].contains(key)) << key;
+  }
+  // flights.csv: one row per contender and case, the re-plans of the guidance's rows
+  std::istringstream csv(ReadFile(dir.path() + "/e/flights.csv"));
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_NE(header.find(",replans,failed_replans,replan_wall_max_s,density_estimate,solver_status"), std::string::npos);
+  long rows = 0, guided = 0;
+  for (std::string line; std::getline(csv, line); ++rows) guided += line.rfind("replanning,", 0) == 0 ? 1 : 0;
+  EXPECT_EQ(rows, 6);
+  EXPECT_EQ(guided, 2);
+  const std::string html = ReadFile(dir.path() + "/e/report.html");
+  for (const char* text : {"Against the oracle", "optimal guidance (re-planning)", "re-plan wall time", "Not run here"}) {
+    EXPECT_NE(html.find(text), std::string::npos) << text;
+  }
+  EXPECT_EQ(html.find("http"), std::string::npos);
+  for (std::size_t at = html.find("src=\""); at != std::string::npos; at = html.find("src=\"", at + 1)) {
+    EXPECT_EQ(html.compare(at + 5, 5, "data:"), 0) << html.substr(at, 60);
+  }
+}
+
+TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
+  TempDir dir;
+  const std::string common = "evaluate --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+                             " --scenarios nominal --out " + dir.path() + "/e ";
+  const auto bogus = RunCommand(Titanrl(common + "--contenders policy,fuzzy"));
+  EXPECT_EQ(bogus.exit_code, 2) << bogus.text;
+  EXPECT_NE(bogus.text.find("--contenders = policy,fuzzy: must list policy, replanning and/or open_loop"), std::string::npos)
+      << bogus.text;
+  const auto no_policy = RunCommand(Titanrl(common + "--contenders policy"));
+  EXPECT_EQ(no_policy.exit_code, 2) << no_policy.text;
+  EXPECT_NE(no_policy.text.find("--policy"), std::string::npos) << no_policy.text;
+  const auto both = RunCommand(Titanrl(common + "--oracle --no-oracle"));
+  EXPECT_EQ(both.exit_code, 2) << both.text;
+  const auto config = RunCommand(Titanrl(common + "--set 'evaluation.contenders=[\"open_loop\",\"open_loop\"]'"));
+  EXPECT_EQ(config.exit_code, 2) << config.text;
+  EXPECT_NE(config.text.find("evaluation.contenders[1] = \"open_loop\": must not repeat"), std::string::npos) << config.text;
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/e"));
+  // the open-loop plan alone, without a policy: quick
+  const auto quick = RunCommand(Titanrl("--log-level warn " + common + "--contenders open_loop --plot-format none"));
+  ASSERT_EQ(quick.exit_code, 0) << quick.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
+  EXPECT_EQ(summary["contenders"]["not_run"], nlohmann::json({"policy", "replanning", "oracle"}));
 }
 
 }  // namespace

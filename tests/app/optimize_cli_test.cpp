@@ -191,3 +191,47 @@ TEST(OptimizeCliTest, BadSolutionFilesNameTheFieldAndFlyNothing) {
 
 }  // namespace
 }  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// What remains of the shipped plan from a time on its own flight: the remaining segments,
+// solved from the plan's point in few iterations, at most the plan's cost.
+TEST(OptimizeCliTest, ReplanFromAPlanSolvesWhatRemains) {
+  testing::TempDir dir;
+  const std::string plan = testing::SourcePath("models/optimal_landing/solution.json");
+  const Output out = RunTitanrl("optimize --replan-from " + plan + " --start-time 16333 --out " + dir.path() +
+                                "/r --plot-format none");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json s = ReadJson(dir.path() + "/r/solution.json");
+  const nlohmann::json shipped = ReadJson(plan);
+  EXPECT_EQ(s["status"], "success") << s["message"];
+  EXPECT_DOUBLE_EQ(s["start_time_s"].get<double>(), 16333.0);
+  EXPECT_DOUBLE_EQ(s["segments"][0]["start_s"].get<double>(), 16333.0);
+  EXPECT_LT(s["segments"].size(), shipped["segments"].size());
+  EXPECT_LT(s["cost"].get<double>(), 0.01 * shipped["cost"].get<double>());
+  EXPECT_LE(s["iterations"].get<int>(), 30) << "warm start from the shifted plan";
+  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), shipped["touchdown"]["time_s"].get<double>(), 5.0);
+  EXPECT_TRUE(s.contains("initial_state"));
+  // and the same from an explicit state
+  const nlohmann::json& x = s["initial_state"];
+  const std::string state = std::to_string(x["r_km"].get<double>()) + "," + std::to_string(x["ur_kms"].get<double>()) + "," +
+                            std::to_string(x["ut_kms"].get<double>());
+  const Output again = RunTitanrl("optimize --replan-from " + plan + " --start-time 16333 --initial-state " + state +
+                                  " --out " + dir.path() + "/s --plot-format none");
+  ASSERT_EQ(again.exit_code, 0) << again.text;
+  EXPECT_NEAR(ReadJson(dir.path() + "/s/solution.json")["cost"].get<double>(), s["cost"].get<double>(),
+              1e-3 * s["cost"].get<double>());
+  const Output bad = RunTitanrl("optimize --initial-state 2600,0.1 --out " + dir.path() + "/b --plot-format none");
+  EXPECT_EQ(bad.exit_code, 2) << bad.text;
+  const Output late = RunTitanrl("optimize --replan-from " + plan + " --start-time 90000 --out " + dir.path() +
+                                 "/l --plot-format none");
+  EXPECT_EQ(late.exit_code, 2) << late.text;
+  EXPECT_NE(late.text.find("--start-time = 90000"), std::string::npos) << late.text;
+  const Output below = RunTitanrl("optimize --initial-state 2000,0,1 --out " + dir.path() + "/g --plot-format none");
+  EXPECT_EQ(below.exit_code, 2) << below.text;
+  EXPECT_NE(below.text.find("optimal_control.initial_state[0] = 2000"), std::string::npos) << below.text;
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -609,7 +609,8 @@ def input_file_cases(ctx):
         for argv in (["simulate", "--controls-from", "{dir}/solution.json", "--out", "{dir}/o"],
                      ["evaluate", "--policy", ctx.policy, "--baseline", "{dir}/solution.json", "--scenarios",
                       "nominal", "--out", "{dir}/o"]):
-            # evaluate flies the segments only: a broken config_toml beside them is not read
+            # evaluate's re-planning guidance solves the config_toml's problem: a broken one is an
+            # error there (the open-loop plan alone would fly the segments only)
             expect = ["error", "run"] if label == "config_toml not TOML" and argv[0] == "evaluate" else ["error"]
             cases.append(Case("input files", "solution.json %s (%s)" % (label, argv[0]),
                               ["--log-level", "warn"] + argv, expect, setup=setup))

@@ -213,6 +213,7 @@ class SimulatorAndToolsTest(unittest.TestCase):
             subprocess.run([BINARY, "--log-level", "warn", "evaluate", "--policy", POLICY, "--config", LANDING,
                             "--baseline", os.path.join(SOURCE, "models", "optimal_landing", "solution.json"),
                             "--scenarios", "dispersed", "--episodes", "3", "--seed", "7", "--plot-format", "none",
+                            "--contenders", "policy,open_loop",
                             "--out", d + "/e"], check=True, capture_output=True)
             with open(d + "/e/flights.csv") as f:
                 rows = [r for r in csv.DictReader(f) if r["contender"] == "policy"]
@@ -228,6 +229,7 @@ class SimulatorAndToolsTest(unittest.TestCase):
             subprocess.run([BINARY, "--log-level", "warn", "evaluate", "--policy", POLICY, "--config", LANDING,
                             "--baseline", os.path.join(SOURCE, "models", "optimal_landing", "solution.json"),
                             "--scenarios", "dispersed", "--episodes", "60", "--plot-format", "none",
+                            "--contenders", "policy,open_loop",
                             "--out", d + "/e"], check=True, capture_output=True)
             try:
                 import torch  # noqa: F401 (the example loads the policy with PyTorch)
