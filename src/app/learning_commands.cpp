@@ -285,7 +285,8 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
                   "the oracle solve")
       ->capture_default_str();
   cmd->add_option("--contenders", f.contenders,
-                  "comma-separated: policy, replanning, open_loop (default evaluation.contenders: all three)");
+                  "comma-separated: policy, replanning, open_loop (default evaluation.contenders: policy,open_loop; the "
+                  "re-planning guidance takes about 20 s per case)");
   cmd->add_flag("--oracle", f.oracle,
                 "also solve every case with its own true model: which cases can land softly at all, and each "
                 "contender's heat-load regret (default evaluation.oracle = false)");
