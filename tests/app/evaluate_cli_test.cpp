@@ -322,6 +322,7 @@ TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
   EXPECT_EQ(b["performance"]["mpi_ranks"], 3);
   for (nlohmann::json* j : {&a, &b}) {
     j->erase("performance");
+    j->erase("compute");  // per-contender timings
     (*j)["versions"].erase("generated");
     (*j)["inputs"].erase("command");
   }
