@@ -552,13 +552,9 @@ int RunOptimize(const OptimizeFlags& f) {
   }
   OptimalLandingProblem problem(model, config.integrator, o);
   if (previous) {
-    if (problem.SetShiftedWarmStartPoint(previous->result.final_point, dropped)) {
+    if (WarmStartFromPlan(problem, previous->result, dropped)) {
       spdlog::info("warm start: the plan's point shifted to the new start{}",
                    previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
-    } else {
-      std::vector<Controls> controls;
-      for (std::size_t k = dropped; k < previous->result.segments.size(); ++k) controls.push_back(previous->result.segments[k].controls);
-      problem.SetWarmStart(controls, previous->result.horizon_scale, previous->result.flare_altitude_m);
     }
   }
   if (!o.warm_start.empty()) {

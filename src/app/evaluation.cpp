@@ -478,11 +478,7 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
       OptimalControlResult solved;
       try {
         OptimalLandingProblem problem(case_models[k], reference.integrator, o);
-        if (!problem.SetShiftedWarmStartPoint(reference.result.final_point, 0)) {
-          std::vector<Controls> controls;
-          for (const SolutionSegment& seg : reference.result.segments) controls.push_back(seg.controls);
-          problem.SetWarmStart(controls, reference.result.horizon_scale, reference.result.flare_altitude_m);
-        }
+        WarmStartFromPlan(problem, reference.result, 0);
         solved = SolveOptimalLanding(problem, {});
         if (!solved.success && solved.status != "max_wall_time") {
           // a cold start from the constant guess before the case is called unlandable

@@ -58,19 +58,23 @@ bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, doubl
   return true;
 }
 
+bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan, int dropped) {
+  if (problem.SetShiftedWarmStartPoint(plan.final_point, dropped)) return true;
+  std::vector<Controls> controls;
+  for (std::size_t k = static_cast<std::size_t>(dropped); k < plan.segments.size(); ++k) {
+    controls.push_back(plan.segments[k].controls);
+  }
+  problem.SetWarmStart(controls, plan.horizon_scale, plan.flare_altitude_m);
+  return false;
+}
+
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned) {
   OptimalControlOptions o;
   int dropped = 0;
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
   OptimalLandingProblem problem(model, plan.integrator, o);
-  if (!problem.SetShiftedWarmStartPoint(plan.result.final_point, dropped)) {
-    std::vector<Controls> controls;
-    for (std::size_t k = static_cast<std::size_t>(dropped); k < plan.result.segments.size(); ++k) {
-      controls.push_back(plan.result.segments[k].controls);
-    }
-    problem.SetWarmStart(controls, plan.result.horizon_scale, plan.result.flare_altitude_m);
-  }
+  WarmStartFromPlan(problem, plan.result, dropped);
   replanned->options = o;
   replanned->integrator = plan.integrator;
   replanned->result = SolveOptimalLanding(problem, {});

@@ -29,6 +29,11 @@ struct LandingPlan {
 bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, double planet_radius_km,
                       OptimalControlOptions* options, int* dropped, double min_remaining_s = 1.0);
 
+/// Warm-starts `problem` (what remains of `plan` after `dropped` gridded segments) from the
+/// plan's solver point shifted to the new start, else from its remaining controls; returns
+/// whether the point (with its multipliers, when it has them) was used.
+bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan, int dropped);
+
 /// Solves what remains of `plan` from (t_s, x) with `model`, warm-started from the plan's own
 /// point shifted to the new start; the new plan is in *replanned. Returns false when there is
 /// nothing to re-plan (RemainingProblem); the solver's verdict is in replanned->result.
