@@ -30,10 +30,12 @@ function(titanrl_library name)
   target_compile_options(${name} PRIVATE -Wall -Wextra -Wno-unused-parameter)
 endfunction()
 
-# util: errors and files, depends on nothing
+# util: errors, files, plots, threads and the MPI world; depends on no other layer
 find_package(ZLIB REQUIRED)
-titanrl_library(titanrl_util src/util/csv.cpp src/util/files.cpp src/util/html.cpp src/util/plot.cpp src/util/zip_archive.cpp)
-target_link_libraries(titanrl_util PRIVATE ZLIB::ZLIB)
+find_package(MPI REQUIRED COMPONENTS CXX)
+titanrl_library(titanrl_util src/util/csv.cpp src/util/files.cpp src/util/html.cpp src/util/mpi_world.cpp
+                src/util/plot.cpp src/util/zip_archive.cpp)
+target_link_libraries(titanrl_util PRIVATE ZLIB::ZLIB MPI::MPI_CXX)
 target_compile_definitions(titanrl_util PRIVATE TITANRL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # sim: atmosphere, flight model, integrator
@@ -43,7 +45,9 @@ target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes S
 
 # control: level-flight trim, optimal control and re-planning guidance
 titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensitivity.cpp
-                src/control/optimal_control.cpp src/control/guidance.cpp)
+                src/control/optimal_control_options.cpp src/control/landing_problem.cpp
+                src/control/landing_problem_evaluation.cpp src/control/ipopt_driver.cpp
+                src/control/slsqp_driver.cpp src/control/optimal_control.cpp src/control/guidance.cpp)
 target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
                       SUNDIALS::cvodes SUNDIALS::arkode)
 
@@ -53,24 +57,36 @@ target_link_libraries(titanrl_rl PUBLIC titanrl_sim)
 
 # rl_torch: networks and DDPG (the only libtorch users)
 titanrl_library(titanrl_rl_torch src/rl/networks.cpp src/rl/ddpg.cpp src/rl/trainer.cpp
+                src/rl/trainer_checkpoint.cpp src/rl/trainer_rollouts.cpp
                 src/rl/policy_file.cpp)
 target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"
                       nlohmann_json::nlohmann_json)
 
-# app: config files, commands, CLI
-find_package(MPI REQUIRED COMPONENTS CXX)
-titanrl_library(titanrl_app src/app/config.cpp src/app/outputs.cpp src/app/commands.cpp
-                src/app/learning_commands.cpp src/app/evaluation.cpp src/app/report.cpp src/app/mpi_world.cpp
-                src/app/sweep.cpp src/app/sweep_spec.cpp src/app/sweep_report.cpp)
-target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
 # the commit of the source tree, refreshed at every build (generated/git_version.h)
 add_custom_target(titanrl_git_version
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUTPUT=${CMAKE_BINARY_DIR}/generated/git_version.h
           -P ${PROJECT_SOURCE_DIR}/cmake/git_version.cmake
   BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/git_version.h)
+
+# eval: evaluation cases, the contenders' flights, metrics, the flight outputs and the report
+titanrl_library(titanrl_eval src/eval/cases.cpp src/eval/metrics.cpp src/eval/evaluator.cpp
+                src/eval/record_exchange.cpp src/eval/flight_outputs.cpp src/eval/report.cpp
+                src/eval/report_sections.cpp src/eval/report_figures.cpp)
+add_dependencies(titanrl_eval titanrl_git_version)
+target_compile_definitions(titanrl_eval PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
+target_include_directories(titanrl_eval PRIVATE ${CMAKE_BINARY_DIR}/generated)
+target_link_libraries(titanrl_eval PUBLIC titanrl_control titanrl_rl_torch nlohmann_json::nlohmann_json
+                      PRIVATE spdlog::spdlog)
+
+# app: config files, commands, CLI
+titanrl_library(titanrl_app src/app/config.cpp src/app/solution_file.cpp src/app/commands.cpp
+                src/app/atmosphere_command.cpp src/app/flight_commands.cpp src/app/trim_command.cpp
+                src/app/optimize_command.cpp
+                src/app/learning_commands.cpp src/app/sweep.cpp src/app/sweep_spec.cpp src/app/sweep_report.cpp)
+target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
 add_dependencies(titanrl_app titanrl_git_version)
 target_include_directories(titanrl_app PRIVATE ${CMAKE_BINARY_DIR}/generated)
-target_link_libraries(titanrl_app PUBLIC titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
+target_link_libraries(titanrl_app PUBLIC titanrl_eval titanrl_control titanrl_sim titanrl_rl_torch spdlog::spdlog
                       nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus MPI::MPI_CXX)
 
 add_executable(titanrl src/app/main.cpp)
@@ -123,6 +139,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
   titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
   titanrl_test(guidance_test tests/control/guidance_test.cpp titanrl_control)
+  titanrl_test(evaluation_test tests/eval/evaluation_test.cpp titanrl_eval)
   titanrl_test(optimize_cli_test tests/app/optimize_cli_test.cpp titanrl_app)
   titanrl_test(lander_env_test tests/rl/lander_env_test.cpp titanrl_rl)
   titanrl_test(networks_test tests/rl/networks_test.cpp titanrl_rl_torch)

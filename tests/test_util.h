@@ -55,6 +55,15 @@ inline CommandOutput RunCommand(const std::string& command) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
 }
 
+/// The command line of the built titanrl binary with `args`.
+inline std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+
+/// Runs titanrl with `args`; from `directory` when given (the shipped configs are named
+/// relative to the source tree), else from the test's working directory.
+inline CommandOutput RunTitanrl(const std::string& args, const std::string& directory = "") {
+  return RunCommand((directory.empty() ? "" : "cd " + directory + " && ") + Titanrl(args));
+}
+
 /// Reads a whole file ("" when missing).
 inline std::string ReadFile(const std::string& path) {
   std::ifstream in(path);

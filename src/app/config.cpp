@@ -1,6 +1,8 @@
 #include "app/config.h"
 
 #include <algorithm>
+#include <charconv>
+#include <type_traits>
 #include <cmath>
 #include <cstdio>
 #include <set>
@@ -168,231 +170,64 @@ const toml::node* root_table_for_ipopt(const Section& root, const std::string& s
   return oc->as_table()->get("ipopt");
 }
 
-void ReadLearning(Section& root, Config& c) {
-  Section env = root.Sub("environment");
-  LanderEnvOptions& e = c.environment;
-  env.Read("initial_altitude_km", e.initial_altitude_km);
-  env.Read("initial_altitude_spread_km", e.initial_altitude_spread_km);
-  env.Read("along_track_speed_spread", e.along_track_speed_spread);
-  env.ReadEnum("actions", e.actions, ParseActionSet);
-  env.ReadEnum("observations", e.observations, ParseObservationSet);
-  env.Read("alpha_min_deg", e.alpha_min_deg);
-  env.Read("alpha_max_deg", e.alpha_max_deg);
-  env.Read("thrust_min_n", e.thrust_min_n);
-  env.Read("thrust_max_n", e.thrust_max_n);
-  env.Read("fixed_thrust_n", e.fixed_thrust_n);
-  env.Read("interval_s", e.interval_s);
-  env.Read("shrink_below_km", e.shrink_below_km);
-  env.Read("min_interval_s", e.min_interval_s);
-  env.Read("grow_above_km", e.grow_above_km);
-  env.Read("max_interval_s", e.max_interval_s);
-  env.Read("max_steps", e.max_steps);
-  env.Read("max_altitude_km", e.max_altitude_km);
-  env.Read("heat_weight", e.heat_weight);
-  env.Read("heat_reference", e.heat_reference);
-  env.Read("heat_rate_weight", e.heat_rate_weight);
-  env.Read("touchdown_exp_weight", e.touchdown_exp_weight);
-  env.Read("touchdown_exp_rate", e.touchdown_exp_rate);
-  env.Read("soft_landing_bonus", e.soft_landing_bonus);
-  env.Read("touchdown_speed_penalty", e.touchdown_speed_penalty);
-  env.Read("max_vertical_speed_ms", e.max_vertical_speed_ms);
-  env.Read("max_horizontal_speed_ms", e.max_horizontal_speed_ms);
-  env.Read("failure_penalty", e.failure_penalty);
-  env.Read("step_limit_penalty", e.step_limit_penalty);
-  env.Finish();
+// Reads one section's fields through its Serialize list.
+class TomlReader {
+ public:
+  explicit TomlReader(Section* section) : section_(section) {}
+  template <typename T>
+  void operator()(const char* key, T* value) {
+    section_->Read(key, *value);
+  }
+  template <typename Enum, typename Parser>
+  void operator()(const char* key, Enum* value, Parser parse) {
+    section_->ReadEnum(key, *value, parse);
+  }
+  // an int read as any integer and clamped, so that Validate names the field's own range
+  void Clamped(const char* key, int* value, long low, long high) {
+    long wide = *value;
+    section_->Read(key, wide);
+    *value = static_cast<int>(std::clamp(wide, low, high));
+  }
+  template <typename Options>
+  void Table(const char* key, Options* options) {
+    Section sub = section_->Sub(key);
+    TomlReader reader(&sub);
+    options->Serialize(reader);
+    sub.Finish();
+  }
 
-  Section dd = root.Sub("ddpg");
-  DdpgOptions& d = c.ddpg;
-  dd.Read("hidden", d.hidden);
-  dd.Read("discount", d.discount);
-  dd.Read("tau", d.tau);
-  dd.Read("actor_lr", d.actor_lr);
-  dd.Read("critic_lr", d.critic_lr);
-  dd.Read("minibatch", d.minibatch);
-  dd.Read("grad_clip_norm", d.grad_clip_norm);
-  dd.Read("preactivation_penalty", d.preactivation_penalty);
-  dd.ReadEnum("algorithm", d.algorithm, ParseAlgorithm);
-  dd.Read("policy_delay", d.policy_delay);
-  dd.Read("target_noise", d.target_noise);
-  dd.Read("target_noise_clip", d.target_noise_clip);
-  dd.Read("n_step", d.n_step);
-  dd.Read("actor_start_updates", d.actor_start_updates);
-  dd.Read("smoothness_temporal_weight", d.smoothness_temporal_weight);
-  dd.Read("smoothness_spatial_weight", d.smoothness_spatial_weight);
-  dd.Read("smoothness_spatial_sigma", d.smoothness_spatial_sigma);
-  dd.Finish();
+ private:
+  Section* section_;
+};
 
-  Section no = root.Sub("noise");
-  NoiseOptions& n = c.noise;
-  no.ReadEnum("type", n.type, ParseNoiseType);
-  no.Read("theta", n.theta);
-  no.Read("mean", n.mean);
-  no.Read("sigma", n.sigma);
-  no.Read("sigma_decay", n.sigma_decay);
-  no.Read("sigma_min", n.sigma_min);
-  no.Finish();
-
-  Section tr = root.Sub("training");
-  TrainingOptions& t = c.training;
-  tr.Read("max_episodes", t.max_episodes);
-  tr.Read("stop_on_average_reward", t.stop_on_average_reward);
-  tr.Read("stop_average_reward", t.stop_average_reward);
-  tr.Read("average_window", t.average_window);
-  tr.Read("wall_budget_s", t.wall_budget_s);
-  tr.Read("checkpoint_every", t.checkpoint_every);
-  tr.Read("warmup_steps", t.warmup_steps);
-  tr.Read("updates_per_step", t.updates_per_step);
-  tr.Read("num_envs", t.num_envs);
-  tr.Read("replay_capacity", t.replay_capacity);
-  tr.Read("seed", t.seed);
-  tr.Read("threads", t.threads);
-  tr.ReadEnum("mode", t.mode, ParseTrainingMode);
-  tr.Read("dispersed_fraction", t.dispersed_fraction);
-  tr.Read("selection_cases", t.selection_cases);
-  tr.Read("keep_best_policies", t.keep_best_policies);
-  tr.Read("demonstrations", t.demonstrations);
-  tr.Read("behaviour_cloning_steps", t.behaviour_cloning_steps);
-  tr.Read("behaviour_cloning_lr", t.behaviour_cloning_lr);
-  tr.Read("behaviour_cloning_weight", t.behaviour_cloning_weight);
-  tr.Read("behaviour_cloning_half_life_updates", t.behaviour_cloning_half_life_updates);
-  tr.Finish();
-
-  Section ev = root.Sub("evaluation");
-  EvaluationOptions& v = c.evaluation;
-  ev.Read("episodes", v.episodes);
-  ev.Read("seed", v.seed);
-  ev.Read("max_vertical_speed_ms", v.max_vertical_speed_ms);
-  ev.Read("max_horizontal_speed_ms", v.max_horizontal_speed_ms);
-  ev.Read("atmosphere_tables", v.dispersions.atmosphere_tables);
-  ev.Read("density_scale_min", v.dispersions.density_scale_min);
-  ev.Read("density_scale_max", v.dispersions.density_scale_max);
-  ev.Read("mass_spread", v.dispersions.mass_spread);
-  ev.Read("cd0_spread", v.dispersions.cd0_spread);
-  ev.Read("initial_altitude_spread_km", v.dispersions.initial_altitude_spread_km);
-  ev.Read("along_track_speed_spread", v.dispersions.along_track_speed_spread);
-  ev.Read("threads", v.threads);
-  ev.Read("contenders", v.contenders);
-  ev.Read("oracle", v.oracle);
-  ev.Read("oracle_max_iterations", v.oracle_max_iterations);
-  ev.Read("oracle_max_solve_s", v.oracle_max_solve_s);
-  ev.Finish();
-  Section gd = root.Sub("guidance");
-  GuidanceOptions& gu = c.guidance;
-  gd.Read("replan_interval_s", gu.replan_interval_s);
-  gd.Read("replan_altitudes_m", gu.replan_altitudes_m);
-  gd.Read("estimate_density", gu.estimate_density);
-  gd.Read("density_filter_time_s", gu.density_filter_time_s);
-  gd.Read("min_measured_acceleration_ms2", gu.min_measured_acceleration_ms2);
-  gd.Read("max_iterations", gu.max_iterations);
-  gd.Read("max_replan_s", gu.max_replan_s);
-  gd.Finish();
+template <typename Options>
+void ReadSection(Section& root, const char* name, Options* options,
+                 const std::set<std::string>& also_known = {}) {
+  Section section = root.Sub(name);
+  TomlReader reader(&section);
+  options->Serialize(reader);
+  section.Finish(also_known);
 }
 
-void ReadModel(Section& root, Config& c) {
-  Section planet = root.Sub("planet");
-  planet.Read("mu_km3_s2", c.planet.mu_km3_s2);
-  planet.Read("radius_km", c.planet.radius_km);
-  planet.Finish();
+// The sections of a config in the order the effective config writes them.
+template <typename Visit>
+void ForEachSection(Config& c, const Visit& visit) {
+  visit("planet", &c.planet);
+  visit("atmosphere", &c.atmosphere);
+  visit("vehicle", &c.vehicle);
+  visit("integrator", &c.integrator);
+  visit("simulation", &c.simulation);
+  visit("optimal_control", &c.optimal_control);
+  visit("environment", &c.environment);
+  visit("ddpg", &c.ddpg);
+  visit("noise", &c.noise);
+  visit("training", &c.training);
+  visit("evaluation", &c.evaluation);
+  visit("guidance", &c.guidance);
+}
 
-  Section atm = root.Sub("atmosphere");
-  atm.Read("table", c.atmosphere.table);
-  atm.ReadEnum("density_interpolation", c.atmosphere.density_interpolation,
-               ParseDensityInterpolation);
-  atm.Read("density_scale", c.atmosphere.density_scale);
-  atm.Finish();
-
-  Section veh = root.Sub("vehicle");
-  VehicleParams& v = c.vehicle;
-  veh.Read("mass_kg", v.mass_kg);
-  veh.Read("wetted_area_m2", v.wetted_area_m2);
-  veh.Read("cd0", v.cd0);
-  veh.Read("aspect_ratio", v.aspect_ratio);
-  veh.Read("oswald_efficiency", v.oswald_efficiency);
-  veh.Read("cl_alpha_per_rad", v.cl_alpha_per_rad);
-  veh.ReadEnum("thrust_direction", v.thrust_direction, ParseThrustDirection);
-  Section hyp = veh.Sub("hypersonic");
-  hyp.Read("enabled", v.hypersonic.enabled);
-  hyp.Read("blend_mach", v.hypersonic.blend_mach);
-  hyp.Read("blend_width_mach", v.hypersonic.blend_width_mach);
-  hyp.Read("cd_pi", v.hypersonic.cd_pi);
-  hyp.Read("reference_length_m", v.hypersonic.reference_length_m);
-  hyp.Finish();
-  veh.Finish();
-
-  Section integ = root.Sub("integrator");
-  IntegratorOptions& o = c.integrator;
-  integ.ReadEnum("method", o.method, ParseIntegratorMethod);
-  integ.Read("rtol", o.rtol);
-  integ.Read("atol_altitude_km", o.atol_altitude_km);
-  integ.Read("atol_speed_kms", o.atol_speed_kms);
-  integ.Read("max_steps", o.max_steps);
-  integ.Read("max_step_s", o.max_step_s);
-  integ.Finish();
-
-  Section sim = root.Sub("simulation");
-  SimulationOptions& s = c.simulation;
-  sim.Read("initial_altitude_km", s.initial_altitude_km);
-  sim.Read("alpha_deg", s.alpha_deg);
-  sim.Read("thrust_n", s.thrust_n);
-  sim.Read("t_end_s", s.t_end_s);
-  sim.Read("sample_interval_s", s.sample_interval_s);
-  sim.Finish();
-
-  Section oc = root.Sub("optimal_control");
-  OptimalControlOptions& q = c.optimal_control;
-  oc.Read("initial_altitude_km", q.initial_altitude_km);
-  long segments = q.segments;
-  oc.Read("segments", segments);
-  q.segments = static_cast<int>(std::clamp(segments, -1L, 100000L));
-  oc.ReadEnum("controls", q.controls, ParseControlSet);
-  oc.Read("initial_state", q.initial_state);
-  oc.Read("start_time_s", q.start_time_s);
-  oc.Read("grid_durations_s", q.grid_durations_s);
-  oc.Read("alpha_min_deg", q.alpha_min_deg);
-  oc.Read("alpha_max_deg", q.alpha_max_deg);
-  oc.Read("thrust_min_n", q.thrust_min_n);
-  oc.Read("thrust_max_n", q.thrust_max_n);
-  oc.Read("fixed_thrust_n", q.fixed_thrust_n);
-  oc.ReadEnum("grid", q.grid, ParseTimeGrid);
-  oc.Read("grid_factor", q.grid_factor);
-  oc.Read("horizon_s", q.horizon_s);
-  oc.Read("free_horizon", q.free_horizon);
-  oc.Read("horizon_scale_min", q.horizon_scale_min);
-  oc.Read("horizon_scale_max", q.horizon_scale_max);
-  oc.ReadEnum("cost", q.cost, ParseCostKind);
-  oc.Read("touchdown_speed_weight", q.touchdown_speed_weight);
-  oc.ReadEnum("terminal", q.terminal, ParseTerminalCondition);
-  oc.Read("max_vertical_speed_ms", q.max_vertical_speed_ms);
-  oc.Read("max_horizontal_speed_ms", q.max_horizontal_speed_ms);
-  oc.Read("clearance_m", q.clearance_m);
-  oc.Read("flare", q.flare);
-  oc.Read("flare_altitude_min_m", q.flare_altitude_min_m);
-  oc.Read("flare_altitude_max_m", q.flare_altitude_max_m);
-  oc.Read("flare_altitude_guess_m", q.flare_altitude_guess_m);
-  oc.Read("guess_alpha_deg", q.guess_alpha_deg);
-  oc.Read("guess_thrust_n", q.guess_thrust_n);
-  oc.Read("guess_approach_alpha_deg", q.guess_approach_alpha_deg);
-  oc.Read("guess_flare_alpha_deg", q.guess_flare_alpha_deg);
-  oc.Read("warm_start", q.warm_start);
-  oc.ReadEnum("transcription", q.transcription, ParseTranscription);
-  oc.ReadEnum("solver", q.solver, ParseNlpSolver);
-  oc.ReadEnum("gradients", q.gradients, ParseGradientMethod);
-  oc.Read("tolerance", q.tolerance);
-  oc.Read("slsqp_ftol_rel", q.slsqp_ftol_rel);
-  oc.Read("constraint_tolerance", q.constraint_tolerance);
-  oc.Read("constraint_margin", q.constraint_margin);
-  long iterations = q.max_iterations;
-  oc.Read("max_iterations", iterations);
-  q.max_iterations = static_cast<int>(std::clamp(iterations, -1L, 1000000L));
-  oc.Read("lbfgs_initial_hessian", q.lbfgs_initial_hessian);
-  oc.Read("sensitivity_error_control", q.sensitivity_error_control);
-  oc.Read("max_approach_s", q.max_approach_s);
-  oc.Read("max_flare_s", q.max_flare_s);
-  oc.Read("finite_difference_step", q.finite_difference_step);
-  oc.Read("threads", q.threads);
-  oc.Read("max_wall_s", q.max_wall_s);
-  oc.Finish({"ipopt"});
-  ReadLearning(root, c);
+// [optimal_control.ipopt]: IPOPT's own options, passed through by type
+void ReadIpoptOptions(Section& root, OptimalControlOptions& q) {
   if (const toml::node* node = root_table_for_ipopt(root, "optimal_control")) {
     const toml::table* ipopt = node->as_table();
     Require(ipopt != nullptr, "optimal_control.ipopt", "(not a table)", "must be a table of IPOPT options");
@@ -419,6 +254,18 @@ void ReadModel(Section& root, Config& c) {
   }
 }
 
+void ReadModel(Section& root, Config& c) {
+  ForEachSection(c, [&](const char* name, auto* options) {
+    using Options = std::remove_pointer_t<decltype(options)>;
+    if constexpr (std::is_same_v<Options, OptimalControlOptions>) {
+      ReadSection(root, name, options, {"ipopt"});
+    } else {
+      ReadSection(root, name, options);
+    }
+  });
+  ReadIpoptOptions(root, c.optimal_control);
+}
+
 }  // namespace
 
 void Validate(const SimulationOptions& s) {
@@ -436,28 +283,6 @@ void Validate(const SimulationOptions& s) {
   // trajectory.csv and the figures hold one row per sample
   Require(s.sample_interval_s == 0.0 || s.t_end_s / s.sample_interval_s <= 1e7, "simulation.sample_interval_s",
           s.sample_interval_s, "must leave at most 1e7 samples over simulation.t_end_s");
-}
-
-void Validate(const EvaluationOptions& v) {
-  Require(v.episodes >= 1 && v.episodes <= 1000000, "evaluation.episodes", v.episodes, "must be in [1, 1e6]");
-  Require(std::isfinite(v.max_vertical_speed_ms) && v.max_vertical_speed_ms > 0.0,
-          "evaluation.max_vertical_speed_ms", v.max_vertical_speed_ms, "must be finite and > 0");
-  Require(std::isfinite(v.max_horizontal_speed_ms) && v.max_horizontal_speed_ms > 0.0,
-          "evaluation.max_horizontal_speed_ms", v.max_horizontal_speed_ms, "must be finite and > 0");
-  Validate(v.dispersions, "evaluation");
-  Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
-  Require(!v.contenders.empty(), "evaluation.contenders", "[]", "must name at least one of policy, replanning, open_loop");
-  for (std::size_t i = 0; i < v.contenders.size(); ++i) {
-    const std::string& name = v.contenders[i];
-    Require(name == "policy" || name == "replanning" || name == "open_loop",
-            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must be policy, replanning or open_loop");
-    Require(std::find(v.contenders.begin(), v.contenders.begin() + static_cast<long>(i), name) == v.contenders.begin() + static_cast<long>(i),
-            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must not repeat");
-  }
-  Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000, "evaluation.oracle_max_iterations",
-          v.oracle_max_iterations, "must be in [1, 100000]");
-  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0, "evaluation.oracle_max_solve_s",
-          v.oracle_max_solve_s, "must be finite and > 0");
 }
 
 void Validate(const Config& c) {
@@ -624,194 +449,124 @@ Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::stri
                       : LoadConfig(path, overrides);
 }
 
-std::string ToToml(const Config& c) {
-  std::ostringstream out;
-  out.precision(17);
-  // a TOML basic string: quotes, backslashes and control characters escaped
-  auto str = [](const std::string& s) {
-    std::string out = "\"";
-    for (char ch : s) {
-      const unsigned char u = static_cast<unsigned char>(ch);
-      if (ch == '"' || ch == '\\') {
-        out += '\\';
-        out += ch;
-      } else if (ch == '\n') {
-        out += "\\n";
-      } else if (ch == '\t') {
-        out += "\\t";
-      } else if (u < 0x20 || u == 0x7f) {
-        char buffer[8];
-        std::snprintf(buffer, sizeof buffer, "\\u%04x", u);
-        out += buffer;
-      } else {
-        out += ch;
-      }
+namespace {
+
+// A TOML basic string: quotes, backslashes and control characters escaped.
+std::string TomlString(const std::string& s) {
+  std::string out = "\"";
+  for (char ch : s) {
+    const unsigned char u = static_cast<unsigned char>(ch);
+    if (ch == '"' || ch == '\\') {
+      out += '\\';
+      out += ch;
+    } else if (ch == '\n') {
+      out += "\\n";
+    } else if (ch == '\t') {
+      out += "\\t";
+    } else if (u < 0x20 || u == 0x7f) {
+      char buffer[8];
+      std::snprintf(buffer, sizeof buffer, "\\u%04x", u);
+      out += buffer;
+    } else {
+      out += ch;
     }
-    return out + "\"";
-  };
+  }
+  return out + "\"";
+}
+
+// The shortest text that reads back as the same double ("0.006", not 0.0060000000000000001),
+// with a decimal point so that TOML reads a float.
+std::string TomlNumber(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buffer[64];
+  const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, v);
+  std::string text(buffer, error == std::errc() ? end : buffer);
+  if (text.find_first_of(".e") == std::string::npos) text += ".0";
+  return text;
+}
+
+std::string TomlValue(double v) { return TomlNumber(v); }
+std::string TomlValue(long v) { return std::to_string(v); }
+std::string TomlValue(int v) { return std::to_string(v); }
+std::string TomlValue(std::uint64_t v) { return std::to_string(v); }
+std::string TomlValue(bool v) { return v ? "true" : "false"; }
+std::string TomlValue(const std::string& v) { return TomlString(v); }
+template <typename T>
+std::string TomlValue(const std::vector<T>& values) {
+  std::string text = "[";
+  for (std::size_t i = 0; i < values.size(); ++i) text += (i ? ", " : "") + TomlValue(values[i]);
+  return text + "]";
+}
+
+// Writes one section's fields through its Serialize list: "[name]", its keys, then its
+// sub-tables.
+class TomlWriter {
+ public:
+  explicit TomlWriter(std::string name) : name_(std::move(name)) {}
+  template <typename T>
+  void operator()(const char* key, T* value) {
+    body_ += std::string(key) + " = " + TomlValue(*value) + "\n";
+  }
+  template <typename Enum, typename Parser>
+  void operator()(const char* key, Enum* value, Parser) {
+    body_ += std::string(key) + " = " + TomlString(ToString(*value)) + "\n";
+  }
+  void Clamped(const char* key, int* value, long, long) { (*this)(key, value); }
+  template <typename Options>
+  void Table(const char* key, Options* options) {
+    TomlWriter sub(name_ + "." + key);
+    options->Serialize(sub);
+    tables_ += "\n" + sub.Text();
+  }
+  std::string Text() const { return "[" + name_ + "]\n" + body_ + tables_; }
+
+ private:
+  std::string name_, body_, tables_;
+};
+
+}  // namespace
+
+std::string ToToml(const Config& config) {
+  Config c = config;  // Serialize visits mutable fields
   std::string source = c.source;
   for (char& ch : source) {
     if (static_cast<unsigned char>(ch) < 0x20) ch = ' ';
   }
-  out << "# effective configuration (source: " << source << ")\n";
-  out << "[planet]\nmu_km3_s2 = " << c.planet.mu_km3_s2 << "\nradius_km = " << c.planet.radius_km
-      << "\n\n";
-  out << "[atmosphere]\ntable = " << str(c.atmosphere.table)
-      << "\ndensity_interpolation = " << str(ToString(c.atmosphere.density_interpolation))
-      << "\ndensity_scale = " << c.atmosphere.density_scale << "\n\n";
-  const VehicleParams& v = c.vehicle;
-  out << "[vehicle]\nmass_kg = " << v.mass_kg << "\nwetted_area_m2 = " << v.wetted_area_m2
-      << "\ncd0 = " << v.cd0 << "\naspect_ratio = " << v.aspect_ratio
-      << "\noswald_efficiency = " << v.oswald_efficiency
-      << "\ncl_alpha_per_rad = " << v.cl_alpha_per_rad
-      << "\nthrust_direction = " << str(ToString(v.thrust_direction)) << "\n\n";
-  out << "[vehicle.hypersonic]\nenabled = " << (v.hypersonic.enabled ? "true" : "false")
-      << "\nblend_mach = " << v.hypersonic.blend_mach
-      << "\nblend_width_mach = " << v.hypersonic.blend_width_mach
-      << "\ncd_pi = " << v.hypersonic.cd_pi
-      << "\nreference_length_m = " << v.hypersonic.reference_length_m << "\n\n";
-  const IntegratorOptions& o = c.integrator;
-  out << "[integrator]\nmethod = " << str(ToString(o.method)) << "\nrtol = " << o.rtol
-      << "\natol_altitude_km = " << o.atol_altitude_km << "\natol_speed_kms = " << o.atol_speed_kms
-      << "\nmax_steps = " << o.max_steps << "\nmax_step_s = " << o.max_step_s << "\n\n";
-  const SimulationOptions& s = c.simulation;
-  out << "[simulation]\ninitial_altitude_km = " << s.initial_altitude_km
-      << "\nalpha_deg = " << s.alpha_deg << "\nthrust_n = " << s.thrust_n
-      << "\nt_end_s = " << s.t_end_s << "\nsample_interval_s = " << s.sample_interval_s << "\n\n";
+  std::string out = "# effective configuration (source: " + source + ")\n";
+  bool first = true;
+  ForEachSection(c, [&](const char* name, auto* options) {
+    TomlWriter writer(name);
+    options->Serialize(writer);
+    out += (first ? "" : "\n") + writer.Text();
+    first = false;
+  });
   const OptimalControlOptions& q = c.optimal_control;
-  auto b = [](bool v) { return v ? "true" : "false"; };
-  auto numbers = [](const std::vector<double>& values) {
-    std::ostringstream list;
-    list.precision(17);
-    list << "[";
-    for (std::size_t i = 0; i < values.size(); ++i) list << (i ? ", " : "") << values[i];
-    return list.str() + "]";
-  };
-  out << "[optimal_control]\ninitial_altitude_km = " << q.initial_altitude_km
-      << "\ninitial_state = " << numbers(q.initial_state) << "\nstart_time_s = " << q.start_time_s
-      << "\ngrid_durations_s = " << numbers(q.grid_durations_s)
-      << "\nsegments = " << q.segments << "\ncontrols = " << str(ToString(q.controls))
-      << "\nalpha_min_deg = " << q.alpha_min_deg << "\nalpha_max_deg = " << q.alpha_max_deg
-      << "\nthrust_min_n = " << q.thrust_min_n << "\nthrust_max_n = " << q.thrust_max_n
-      << "\nfixed_thrust_n = " << q.fixed_thrust_n << "\ngrid = " << str(ToString(q.grid))
-      << "\ngrid_factor = " << q.grid_factor << "\nhorizon_s = " << q.horizon_s
-      << "\nfree_horizon = " << b(q.free_horizon) << "\nhorizon_scale_min = " << q.horizon_scale_min
-      << "\nhorizon_scale_max = " << q.horizon_scale_max << "\ncost = " << str(ToString(q.cost))
-      << "\ntouchdown_speed_weight = " << q.touchdown_speed_weight
-      << "\nterminal = " << str(ToString(q.terminal))
-      << "\nmax_vertical_speed_ms = " << q.max_vertical_speed_ms
-      << "\nmax_horizontal_speed_ms = " << q.max_horizontal_speed_ms
-      << "\nclearance_m = " << q.clearance_m << "\nflare = " << b(q.flare)
-      << "\nflare_altitude_min_m = " << q.flare_altitude_min_m
-      << "\nflare_altitude_max_m = " << q.flare_altitude_max_m
-      << "\nflare_altitude_guess_m = " << q.flare_altitude_guess_m
-      << "\nguess_alpha_deg = " << q.guess_alpha_deg << "\nguess_thrust_n = " << q.guess_thrust_n
-      << "\nguess_approach_alpha_deg = " << q.guess_approach_alpha_deg
-      << "\nguess_flare_alpha_deg = " << q.guess_flare_alpha_deg
-      << "\nwarm_start = " << str(q.warm_start)
-      << "\ntranscription = " << str(ToString(q.transcription))
-      << "\nsolver = " << str(ToString(q.solver)) << "\ngradients = " << str(ToString(q.gradients))
-      << "\ntolerance = " << q.tolerance << "\nslsqp_ftol_rel = " << q.slsqp_ftol_rel
-      << "\nconstraint_tolerance = " << q.constraint_tolerance
-      << "\nconstraint_margin = " << q.constraint_margin
-      << "\nmax_iterations = " << q.max_iterations
-      << "\nlbfgs_initial_hessian = " << q.lbfgs_initial_hessian
-      << "\nsensitivity_error_control = " << b(q.sensitivity_error_control)
-      << "\nmax_approach_s = " << q.max_approach_s << "\nmax_flare_s = " << q.max_flare_s
-      << "\nfinite_difference_step = " << q.finite_difference_step
-      << "\nthreads = " << q.threads << "\nmax_wall_s = " << q.max_wall_s << "\n";
-  const LanderEnvOptions& e = c.environment;
-  out << "\n[environment]\ninitial_altitude_km = " << e.initial_altitude_km
-      << "\ninitial_altitude_spread_km = " << e.initial_altitude_spread_km
-      << "\nalong_track_speed_spread = " << e.along_track_speed_spread
-      << "\nactions = " << str(ToString(e.actions))
-      << "\nobservations = " << str(ToString(e.observations)) << "\nalpha_min_deg = " << e.alpha_min_deg
-      << "\nalpha_max_deg = " << e.alpha_max_deg << "\nthrust_min_n = " << e.thrust_min_n
-      << "\nthrust_max_n = " << e.thrust_max_n << "\nfixed_thrust_n = " << e.fixed_thrust_n
-      << "\ninterval_s = " << e.interval_s << "\nshrink_below_km = " << e.shrink_below_km
-      << "\nmin_interval_s = " << e.min_interval_s << "\ngrow_above_km = " << e.grow_above_km
-      << "\nmax_interval_s = " << e.max_interval_s << "\nmax_steps = " << e.max_steps
-      << "\nmax_altitude_km = " << e.max_altitude_km << "\nheat_weight = " << e.heat_weight
-      << "\nheat_reference = " << e.heat_reference << "\nheat_rate_weight = " << e.heat_rate_weight
-      << "\ntouchdown_exp_weight = " << e.touchdown_exp_weight
-      << "\ntouchdown_exp_rate = " << e.touchdown_exp_rate
-      << "\nsoft_landing_bonus = " << e.soft_landing_bonus
-      << "\ntouchdown_speed_penalty = " << e.touchdown_speed_penalty
-      << "\nmax_vertical_speed_ms = " << e.max_vertical_speed_ms
-      << "\nmax_horizontal_speed_ms = " << e.max_horizontal_speed_ms
-      << "\nfailure_penalty = " << e.failure_penalty
-      << "\nstep_limit_penalty = " << e.step_limit_penalty << "\n";
-  const DdpgOptions& d = c.ddpg;
-  out << "\n[ddpg]\nhidden = " << d.hidden << "\ndiscount = " << d.discount << "\ntau = " << d.tau
-      << "\nactor_lr = " << d.actor_lr << "\ncritic_lr = " << d.critic_lr
-      << "\nminibatch = " << d.minibatch << "\ngrad_clip_norm = " << d.grad_clip_norm
-      << "\npreactivation_penalty = " << d.preactivation_penalty
-      << "\nalgorithm = " << str(ToString(d.algorithm)) << "\npolicy_delay = " << d.policy_delay
-      << "\ntarget_noise = " << d.target_noise << "\ntarget_noise_clip = " << d.target_noise_clip
-      << "\nn_step = " << d.n_step << "\nactor_start_updates = " << d.actor_start_updates
-      << "\nsmoothness_temporal_weight = " << d.smoothness_temporal_weight
-      << "\nsmoothness_spatial_weight = " << d.smoothness_spatial_weight
-      << "\nsmoothness_spatial_sigma = " << d.smoothness_spatial_sigma << "\n";
-  const NoiseOptions& n = c.noise;
-  out << "\n[noise]\ntype = " << str(ToString(n.type)) << "\ntheta = " << n.theta
-      << "\nmean = " << n.mean << "\nsigma = " << n.sigma << "\nsigma_decay = " << n.sigma_decay
-      << "\nsigma_min = " << n.sigma_min << "\n";
-  const TrainingOptions& t = c.training;
-  out << "\n[training]\nmax_episodes = " << t.max_episodes
-      << "\nstop_on_average_reward = " << b(t.stop_on_average_reward)
-      << "\nstop_average_reward = " << t.stop_average_reward
-      << "\naverage_window = " << t.average_window << "\nwall_budget_s = " << t.wall_budget_s
-      << "\ncheckpoint_every = " << t.checkpoint_every << "\nwarmup_steps = " << t.warmup_steps
-      << "\nupdates_per_step = " << t.updates_per_step << "\nnum_envs = " << t.num_envs
-      << "\nreplay_capacity = " << t.replay_capacity << "\nseed = " << t.seed
-      << "\nthreads = " << t.threads << "\nmode = " << str(ToString(t.mode))
-      << "\ndispersed_fraction = " << t.dispersed_fraction
-      << "\nselection_cases = " << t.selection_cases
-      << "\nkeep_best_policies = " << b(t.keep_best_policies) << "\ndemonstrations = [";
-  for (std::size_t i = 0; i < t.demonstrations.size(); ++i) out << (i ? ", " : "") << str(t.demonstrations[i]);
-  out << "]\nbehaviour_cloning_steps = " << t.behaviour_cloning_steps
-      << "\nbehaviour_cloning_lr = " << t.behaviour_cloning_lr
-      << "\nbehaviour_cloning_weight = " << t.behaviour_cloning_weight
-      << "\nbehaviour_cloning_half_life_updates = " << t.behaviour_cloning_half_life_updates << "\n";
-  const EvaluationOptions& ev = c.evaluation;
-  out << "\n[evaluation]\nepisodes = " << ev.episodes << "\nseed = " << ev.seed
-      << "\nmax_vertical_speed_ms = " << ev.max_vertical_speed_ms
-      << "\nmax_horizontal_speed_ms = " << ev.max_horizontal_speed_ms << "\natmosphere_tables = [";
-  for (std::size_t i = 0; i < ev.dispersions.atmosphere_tables.size(); ++i) {
-    out << (i ? ", " : "") << str(ev.dispersions.atmosphere_tables[i]);
-  }
-  out << "]\ndensity_scale_min = " << ev.dispersions.density_scale_min
-      << "\ndensity_scale_max = " << ev.dispersions.density_scale_max << "\nmass_spread = " << ev.dispersions.mass_spread
-      << "\ncd0_spread = " << ev.dispersions.cd0_spread
-      << "\ninitial_altitude_spread_km = " << ev.dispersions.initial_altitude_spread_km
-      << "\nalong_track_speed_spread = " << ev.dispersions.along_track_speed_spread
-      << "\nthreads = " << ev.threads << "\ncontenders = [";
-  for (std::size_t i = 0; i < ev.contenders.size(); ++i) out << (i ? ", " : "") << str(ev.contenders[i]);
-  out << "]\noracle = " << b(ev.oracle) << "\noracle_max_iterations = " << ev.oracle_max_iterations
-      << "\noracle_max_solve_s = " << ev.oracle_max_solve_s << "\n";
-  const GuidanceOptions& gu = c.guidance;
-  out << "\n[guidance]\nreplan_interval_s = " << gu.replan_interval_s
-      << "\nreplan_altitudes_m = " << numbers(gu.replan_altitudes_m)
-      << "\nestimate_density = " << b(gu.estimate_density)
-      << "\ndensity_filter_time_s = " << gu.density_filter_time_s
-      << "\nmin_measured_acceleration_ms2 = " << gu.min_measured_acceleration_ms2
-      << "\nmax_iterations = " << gu.max_iterations << "\nmax_replan_s = " << gu.max_replan_s << "\n";
   if (!q.ipopt_options.empty()) {
-    out << "\n[optimal_control.ipopt]\n";
+    out += "\n[optimal_control.ipopt]\n";
     for (const auto& opt : q.ipopt_options) {
-      out << opt.name << " = "
-          << (opt.type == OptimalControlOptions::SolverOption::Type::kString ? str(opt.text) : opt.text)
-          << "\n";
+      out += opt.name + " = " +
+             (opt.type == OptimalControlOptions::SolverOption::Type::kString   ? TomlString(opt.text)
+              : opt.type == OptimalControlOptions::SolverOption::Type::kNumber ? TomlNumber(opt.number)
+                                                                              : opt.text) +
+             "\n";
     }
   }
-  return out.str();
+  return out;
 }
 
-std::shared_ptr<const FlightModel> BuildFlightModel(const Config& c) {
-  auto table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(c.atmosphere.table));
-  auto atmosphere = std::make_shared<const Atmosphere>(table, c.atmosphere.density_interpolation,
-                                                       c.atmosphere.density_scale);
-  return std::make_shared<const FlightModel>(c.planet, atmosphere, c.vehicle);
+EvaluatorSetup EvaluatorSetupOf(const Config& config) {
+  EvaluatorSetup setup;
+  setup.planet = config.planet;
+  setup.atmosphere = config.atmosphere;
+  setup.vehicle = config.vehicle;
+  setup.integrator = config.integrator;
+  setup.environment = config.environment;
+  setup.guidance = config.guidance;
+  setup.evaluation = config.evaluation;
+  setup.sample_interval_s = config.simulation.sample_interval_s;
+  setup.t_end_s = config.simulation.t_end_s;
+  return setup;
 }
 
 }  // namespace titanrl

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "control/guidance.h"
+#include "eval/evaluator.h"
 #include "control/optimal_control.h"
 #include "rl/lander_env.h"
 #include "rl/training_options.h"
@@ -20,13 +21,6 @@
 
 namespace titanrl {
 
-/// The atmosphere section.
-struct AtmosphereOptions {
-  std::string table = "justus_braun_2007";  ///< built-in table name or CSV path
-  DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
-  double density_scale = 1.0;  ///< multiplies the table's density (dispersions)
-};
-
 /// The [simulation] section: the default flight of `titanrl simulate`.
 struct SimulationOptions {
   double initial_altitude_km = 300.0;  ///< circular orbit altitude at t = 0
@@ -34,26 +28,18 @@ struct SimulationOptions {
   double thrust_n = 0.0;               ///< constant thrust
   double t_end_s = 120000.0;           ///< flight time limit
   double sample_interval_s = 10.0;     ///< trajectory.csv spacing (the touchdown point is added)
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("initial_altitude_km", &initial_altitude_km);
+    a("alpha_deg", &alpha_deg);
+    a("thrust_n", &thrust_n);
+    a("t_end_s", &t_end_s);
+    a("sample_interval_s", &sample_interval_s);
+  }
 };
 void Validate(const SimulationOptions& options);
-
-/// The [evaluation] section: success limits and the Monte-Carlo dispersions of `titanrl evaluate`.
-struct EvaluationOptions {
-  long episodes = 100;                 ///< dispersed cases
-  std::uint64_t seed = 7;              ///< fixes the dispersed cases
-  double max_vertical_speed_ms = 1.5;  ///< success: touchdown vertical speed at most this
-  double max_horizontal_speed_ms = 3.0;
-  /// the dispersed cases of `evaluate`, and of `train` when training.dispersed_fraction > 0
-  DispersionOptions dispersions;
-  long threads = 2;                      ///< worker threads for the flights
-  /// who flies: "policy" (needs --policy), "replanning" (optimal guidance re-planning closed
-  /// loop: about 20 s per case here, so not by default), "open_loop" (the baseline's plan replayed)
-  std::vector<std::string> contenders = {"policy", "open_loop"};
-  bool oracle = false;               ///< also solve each case with its own true model
-  int oracle_max_iterations = 300;   ///< IPOPT iterations of an oracle solve
-  double oracle_max_solve_s = 20.0;  ///< wall seconds of an oracle solve
-};
-void Validate(const EvaluationOptions& options);
 
 /// Everything a flight needs.
 struct Config {
@@ -87,9 +73,7 @@ void Validate(const Config& config);
 /// Renders the config back as TOML (written next to outputs so runs are self-describing).
 std::string ToToml(const Config& config);
 
-/// Builds the shared, immutable flight model of a config.
-std::shared_ptr<const FlightModel> BuildFlightModel(const Config& config);
-
-inline constexpr double kDegPerRad = 57.29577951308232;
+/// What the evaluator flies with, from a config's sections.
+EvaluatorSetup EvaluatorSetupOf(const Config& config);
 
 }  // namespace titanrl

@@ -14,11 +14,13 @@
 #include <iostream>
 #include <limits>
 
+#include "app/cli_options.h"
 #include "app/config.h"
-#include "app/evaluation.h"
-#include "app/mpi_world.h"
-#include "app/outputs.h"
-#include "app/report.h"
+#include "app/solution_file.h"
+#include "eval/evaluator.h"
+#include "util/mpi_world.h"
+#include "eval/flight_outputs.h"
+#include "eval/report.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
 #include "util/error.h"
@@ -68,7 +70,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
       "train", "Train a DDPG landing policy (chapter 15.7); checkpoints and exports TorchScript");
   cmd->add_option("--config", f.config_path, "training config ([environment], [ddpg], [noise], [training])")
       ->capture_default_str();
-  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
+  AddSetOption(cmd, &f.overrides);
   cmd->add_option("--run", f.run_dir,
                   "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default runs/<config name>)");
   cmd->add_option("--seed", f.seed, "training seed: networks, noise, sampling, starts (default: the config's training.seed)");
@@ -78,9 +80,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   cmd->add_option("--num-envs", f.num_envs, "environments stepped together (default: the config's training.num_envs)");
   cmd->add_option("--threads", f.threads, "libtorch threads, 1 = reproducible (default: the config's training.threads)");
   cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
-  cmd->add_option("--plot-format", f.plot_format, "png, svg or none (the training curve at each checkpoint and the final rollout's trajectory)")
-      ->check(CLI::IsMember({"png", "svg", "none"}))
-      ->capture_default_str();
+  AddPlotFormatOption(cmd, &f.plot_format, "the training curve at each checkpoint and the final rollout's trajectory");
   return cmd;
 }
 
@@ -150,14 +150,14 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
   }
 
   TrainerSetup setup;
-  setup.model = BuildFlightModel(config);
+  setup.model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   setup.integrator = config.integrator;
   setup.environment = config.environment;
   setup.ddpg = config.ddpg;
   setup.noise = config.noise;
   setup.training = config.training;
   setup.dispersions = config.evaluation.dispersions;
-  setup.nominal_case = NominalCase(config);
+  setup.nominal_case = NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
   setup.density_interpolation = config.atmosphere.density_interpolation;
   for (const std::string& path : config.training.demonstrations) {
     const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
@@ -172,7 +172,7 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
     if (segments.size() >= 2 && segments.back().value("ends", "") == "ground" &&
         segments[segments.size() - 2].value("ends", "") == "flare_altitude" && solution.contains("flare_altitude_m") &&
         solution["flare_altitude_m"].is_number()) {
-      demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / 1000.0;
+      demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / kMetersPerKm;
     }
     setup.demonstrations.push_back(demo);
   }
@@ -294,7 +294,7 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   cmd->add_option("--config", f.config_path,
                   "config for the model, environment and [evaluation] (default: the one stored in the policy, "
                   "else the built-in defaults)");
-  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
+  AddSetOption(cmd, &f.overrides);
   cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")->capture_default_str();
   cmd->add_option("--cases,--episodes", f.episodes,
                   "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
@@ -306,8 +306,7 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   cmd->add_option("--out", f.out_dir, "report directory (replaced when the new report is complete)")
       ->capture_default_str();
   cmd->add_flag("--trajectories", f.trajectories, "also write every flight's trajectory CSV");
-  cmd->add_option("--plot-format", f.plot_format, "png or none")->check(CLI::IsMember({"png", "none"}))
-      ->capture_default_str();
+  AddPlotFormatOption(cmd, &f.plot_format, "the report's figures, embedded in report.html", false);
   return cmd;
 }
 
@@ -378,25 +377,25 @@ int RunEvaluate(const EvaluateFlags& f) {
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
   StagedDirectory::RequireReplaceable(f.out_dir, "evaluate", "--out");
 
+  std::vector<std::string> names = contenders;
+  if (names.empty()) {
+    // the config's contenders; its policy only when there is one
+    for (const std::string& c : config.evaluation.contenders) {
+      if (c != "policy" || !f.policy_path.empty()) names.push_back(c);
+    }
+    Require(!names.empty(), "evaluation.contenders", "[\"policy\"]", "names only the policy, and --policy is missing");
+  }
   EvaluationRequest request;
-  request.config = config;
+  request.setup = EvaluatorSetupOf(config);
+  request.contenders = SelectContenders(names, !f.policy_path.empty(), config.evaluation.oracle);
   request.policy_path = f.policy_path;
-  request.baseline_path = f.baseline_path;
+  request.baseline = LoadBaseline(f.baseline_path, request.contenders.replanning || request.contenders.oracle);
   request.nominal = std::find(scenarios.begin(), scenarios.end(), "nominal") != scenarios.end();
   const bool dispersed = std::find(scenarios.begin(), scenarios.end(), "dispersed") != scenarios.end();
   request.dispersed = dispersed ? config.evaluation.episodes : 0;
   request.seed = config.evaluation.seed;
   request.keep_trajectories = f.trajectories;
   request.threads = config.evaluation.threads;
-  request.contenders = contenders;
-  if (contenders.empty()) {
-    // the config's contenders; its policy only when there is one
-    for (const std::string& c : config.evaluation.contenders) {
-      if (c != "policy" || !f.policy_path.empty()) request.contenders.push_back(c);
-    }
-    Require(!request.contenders.empty(), "evaluation.contenders", "[\"policy\"]", "names only the policy, and --policy is missing");
-  }
-  request.oracle = config.evaluation.oracle;
   const EvaluationResult result = RunEvaluation(request);
   if (!world.root()) return 0;
 
@@ -483,7 +482,7 @@ CLI::App* AddConstantGridCommand(CLI::App& app, ConstantGridFlags& f) {
       "is the bar a learned policy must clear");
   cmd->add_option("--config", f.config_path, "training config (its [environment] and reward)")
       ->capture_default_str();
-  cmd->add_option("--set", f.overrides, "override a config key: SECTION.KEY=VALUE (VALUE in TOML, a bare word is a string; repeatable)");
+  AddSetOption(cmd, &f.overrides);
   cmd->add_option("--alpha-step-deg", f.alpha_step_deg, "grid spacing of alpha, deg")->capture_default_str();
   cmd->add_option("--thrust-step-n", f.thrust_step_n, "grid spacing of thrust, N")->capture_default_str();
   cmd->add_option("--out", f.out_dir, "write grid.csv and best.json here");
@@ -507,7 +506,7 @@ int RunConstantGrid(const ConstantGridFlags& f) {
   LanderEnvOptions options = config.environment;
   options.initial_altitude_spread_km = 0.0;
   options.along_track_speed_spread = 0.0;
-  LanderEnv env(BuildFlightModel(config), config.integrator, options);
+  LanderEnv env(BuildFlightModel(config.planet, config.atmosphere, config.vehicle), config.integrator, options);
   const BoxSpec& spec = env.action_spec();
   auto grid = [](double low, double high, double step) {
     std::vector<double> v;
@@ -527,7 +526,7 @@ int RunConstantGrid(const ConstantGridFlags& f) {
   for (double alpha_deg : alphas) {
     for (double thrust_n : thrusts) {
       env.Reset(0);
-      std::vector<double> action{alpha_deg / kDegPerRad};
+      std::vector<double> action{alpha_deg / kRadToDeg};
       if (spec.size() == 2) action.push_back(thrust_n);
       StepResult r;
       double total = 0.0;
@@ -605,7 +604,7 @@ int RunPolicy(const PolicyFlags& f) {
     for (int j = 0; j < o.size; ++j) std::cout << (j ? ", " : "") << f.state[j];
     std::cout << "]:";
     for (double a : action) std::cout << " " << std::setprecision(9) << a;
-    std::cout << "\n  alpha = " << Fixed(action[0] * kDegPerRad, 2) << " deg (" << Fixed(action[0], 4) << " rad)";
+    std::cout << "\n  alpha = " << Fixed(action[0] * kRadToDeg, 2) << " deg (" << Fixed(action[0], 4) << " rad)";
     if (action.size() > 1) std::cout << ", thrust = " << Fixed(action[1], 1) << " N";
     std::cout << "\n";
   }

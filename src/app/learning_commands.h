@@ -1,6 +1,6 @@
 #pragma once
-// The learning commands (train, evaluate, policy): registered on the CLI here, implemented in
-// learning_commands.cpp and evaluate.cpp, the only app files that include libtorch.
+// The learning commands (train, evaluate, policy, constant-grid): registered on the CLI and run
+// here, the only app file that includes libtorch (through rl/trainer.h).
 
 #include <CLI/CLI.hpp>
 #include <optional>

@@ -19,12 +19,14 @@
 #include <set>
 #include <sstream>
 
+#include "app/cli_options.h"
 #include "app/config.h"
-#include "app/evaluation.h"
+#include "app/solution_file.h"
+#include "eval/evaluator.h"
 #include "app/learning_commands.h"
-#include "app/mpi_world.h"
-#include "app/outputs.h"
-#include "app/report.h"
+#include "util/mpi_world.h"
+#include "eval/flight_outputs.h"
+#include "eval/report.h"
 #include "util/error.h"
 #include "util/csv.h"
 #include "util/files.h"
@@ -311,21 +313,23 @@ class Sweep {
                                                           : config.evaluation.threads;
       Validate(config);
       EvaluationRequest request;
-      request.config = config;
+      request.setup = EvaluatorSetupOf(config);
       request.policy_path = run_dir + (spec_.policy == "best" ? "/best_policy.pt" : "/policy.pt");
-      request.baseline_path = spec_.baseline;
+      std::vector<std::string> names;
+      for (const std::string& c : spec_.contenders) names.push_back(c == "baseline" ? "open_loop" : c);
+      request.contenders = SelectContenders(names, true, false);
+      request.baseline = LoadBaseline(spec_.baseline, request.contenders.replanning);
       request.nominal = true;
       request.dispersed = spec_.evaluation_cases;
       request.seed = spec_.evaluation_seed;
       request.threads = config.evaluation.threads;
       request.across_ranks = false;
-      for (const std::string& c : spec_.contenders) request.contenders.push_back(c == "baseline" ? "open_loop" : c);
       const auto evaluation_start = Clock::now();
       const EvaluationResult result = RunEvaluation(request);
       ReportContext context;
       context.out_dir = dir + "/evaluation";
       context.policy_path = request.policy_path;
-      context.baseline_path = request.baseline_path;
+      context.baseline_path = request.baseline.path;
       context.config_source = config.source;
       context.config_toml = ToToml(config);
       context.scenarios = {"nominal", "dispersed"};

@@ -10,7 +10,7 @@
 #include <map>
 #include <sstream>
 
-#include "app/outputs.h"
+#include "eval/flight_outputs.h"
 #include "util/error.h"
 #include "util/csv.h"
 #include "util/files.h"

@@ -39,7 +39,7 @@ bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, doubl
     ++passed;
   }
   // in the flare (below its altitude once the grid has passed) the plan is held to the ground
-  if (passed == gridded && o.flare && 1000.0 * x[0] <= plan.result.flare_altitude_m) return false;
+  if (passed == gridded && o.flare && kMetersPerKm * x[0] <= plan.result.flare_altitude_m) return false;
   if (passed == gridded && !o.flare) return false;
   OptimalControlOptions next = o;
   next.segments = o.segments - passed;
@@ -115,7 +115,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
   plan.options.max_wall_s = options.max_replan_s;
   const std::vector<double>& altitudes = options.replan_altitudes_m;
   std::size_t next_altitude = 0;
-  while (next_altitude < altitudes.size() && altitudes[next_altitude] >= 1000.0 * x0[0]) ++next_altitude;
+  while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0]) ++next_altitude;
   double next_replan_s = t0_s;  // the first re-plan: at the start, from the true state
   double density_factor = 1.0;
   const std::shared_ptr<const FlightModel> nominal = guidance_model(1.0);
@@ -125,7 +125,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
   auto replan = [&](double t_s, const State& x) {
     ReplanRecord record;
     record.t_s = t_s;
-    record.altitude_m = 1000.0 * x[0];
+    record.altitude_m = kMetersPerKm * x[0];
     record.density_scale = density_factor;
     LandingPlan next;
     const auto start = Clock::now();
@@ -134,7 +134,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
       attempted = Replan(options.estimate_density ? guidance_model(density_factor) : nominal, plan, t_s, x, &next);
     } catch (const std::exception& e) {
       next.result.success = false;
-      next.result.status = "error";
+      next.result.status = SolveStatus::kError;
       next.result.message = e.what();
     }
     if (!attempted) return;
@@ -153,7 +153,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
   while (status == SimStatus::kRunning) {
     const double t = sim.time_s();
     const State x = sim.state();
-    const double h_m = 1000.0 * x[0];
+    const double h_m = kMetersPerKm * x[0];
     if (t >= t_end_s) {
       status = SimStatus::kTimeLimit;
       if (observer != nullptr) observer->Sample(t, x, sim.controls(), sim.PointNow(), true);
@@ -194,7 +194,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
     // the guidance cycle: up to 10 s, closing on the next altitude event a quarter of the
     // remaining time at a time (a millimetre at the event)
     double step_s = 10.0;
-    const double sink_ms = -1000.0 * x[1];
+    const double sink_ms = -kMetersPerKm * x[1];
     if (std::isfinite(target_m) && sink_ms > 0.0) {
       step_s = std::clamp((h_m - target_m) / (4.0 * sink_ms), 1e-5, 10.0);
     }

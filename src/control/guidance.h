@@ -55,6 +55,18 @@ struct GuidanceOptions {
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
   /// wall-clock budget of a re-plan (s): the guidance's compute budget
   double max_replan_s = 1.0;
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("replan_interval_s", &replan_interval_s);
+    a("replan_altitudes_m", &replan_altitudes_m);
+    a("estimate_density", &estimate_density);
+    a("density_filter_time_s", &density_filter_time_s);
+    a("min_measured_acceleration_ms2", &min_measured_acceleration_ms2);
+    a("max_iterations", &max_iterations);
+    a("max_replan_s", &max_replan_s);
+  }
 };
 void Validate(const GuidanceOptions& options);
 
@@ -63,7 +75,7 @@ struct ReplanRecord {
   double t_s = 0.0;
   double altitude_m = 0.0;
   double density_scale = 1.0;  ///< the guidance model's density factor at this re-plan
-  std::string status;          ///< the solver's status
+  SolveStatus status = SolveStatus::kError;  ///< the solver's status
   bool adopted = false;        ///< the new plan replaced the previous one
   int iterations = 0;
   double wall_time_s = 0.0;

@@ -24,7 +24,6 @@
 
 namespace titanrl {
 
-enum class ControlSet { kAlpha, kAlphaThrust };
 enum class TimeGrid { kUniform, kLinear, kExponential };
 enum class CostKind {
   kHeatLoad,
@@ -38,14 +37,12 @@ enum class Transcription { kSingleShooting, kMultipleShooting };
 enum class NlpSolver { kIpopt, kSlsqp };
 enum class GradientMethod { kExact, kFiniteDifference };
 
-ControlSet ParseControlSet(const std::string& text, const std::string& field);
 TimeGrid ParseTimeGrid(const std::string& text, const std::string& field);
 CostKind ParseCostKind(const std::string& text, const std::string& field);
 TerminalCondition ParseTerminalCondition(const std::string& text, const std::string& field);
 Transcription ParseTranscription(const std::string& text, const std::string& field);
 NlpSolver ParseNlpSolver(const std::string& text, const std::string& field);
 GradientMethod ParseGradientMethod(const std::string& text, const std::string& field);
-std::string ToString(ControlSet v);
 std::string ToString(TimeGrid v);
 std::string ToString(CostKind v);
 std::string ToString(TerminalCondition v);
@@ -130,6 +127,58 @@ struct OptimalControlOptions {
   /// Threads for the sensitivity runs of a gradient: the segments are integrated in parallel
   /// from the start states of the values run (results do not depend on the count).
   int threads = 2;
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("initial_altitude_km", &initial_altitude_km);
+    a.Clamped("segments", &segments, -1, 100000);
+    a("controls", &controls, ParseControlSet);
+    a("initial_state", &initial_state);
+    a("start_time_s", &start_time_s);
+    a("grid_durations_s", &grid_durations_s);
+    a("alpha_min_deg", &alpha_min_deg);
+    a("alpha_max_deg", &alpha_max_deg);
+    a("thrust_min_n", &thrust_min_n);
+    a("thrust_max_n", &thrust_max_n);
+    a("fixed_thrust_n", &fixed_thrust_n);
+    a("grid", &grid, ParseTimeGrid);
+    a("grid_factor", &grid_factor);
+    a("horizon_s", &horizon_s);
+    a("free_horizon", &free_horizon);
+    a("horizon_scale_min", &horizon_scale_min);
+    a("horizon_scale_max", &horizon_scale_max);
+    a("cost", &cost, ParseCostKind);
+    a("touchdown_speed_weight", &touchdown_speed_weight);
+    a("terminal", &terminal, ParseTerminalCondition);
+    a("max_vertical_speed_ms", &max_vertical_speed_ms);
+    a("max_horizontal_speed_ms", &max_horizontal_speed_ms);
+    a("clearance_m", &clearance_m);
+    a("flare", &flare);
+    a("flare_altitude_min_m", &flare_altitude_min_m);
+    a("flare_altitude_max_m", &flare_altitude_max_m);
+    a("flare_altitude_guess_m", &flare_altitude_guess_m);
+    a("guess_alpha_deg", &guess_alpha_deg);
+    a("guess_thrust_n", &guess_thrust_n);
+    a("guess_approach_alpha_deg", &guess_approach_alpha_deg);
+    a("guess_flare_alpha_deg", &guess_flare_alpha_deg);
+    a("warm_start", &warm_start);
+    a("transcription", &transcription, ParseTranscription);
+    a("solver", &solver, ParseNlpSolver);
+    a("gradients", &gradients, ParseGradientMethod);
+    a("tolerance", &tolerance);
+    a("slsqp_ftol_rel", &slsqp_ftol_rel);
+    a("constraint_tolerance", &constraint_tolerance);
+    a("constraint_margin", &constraint_margin);
+    a.Clamped("max_iterations", &max_iterations, -1, 1000000);
+    a("lbfgs_initial_hessian", &lbfgs_initial_hessian);
+    a("sensitivity_error_control", &sensitivity_error_control);
+    a("max_approach_s", &max_approach_s);
+    a("max_flare_s", &max_flare_s);
+    a("finite_difference_step", &finite_difference_step);
+    a("threads", &threads);
+    a("max_wall_s", &max_wall_s);
+  }
 };
 void Validate(const OptimalControlOptions& options);
 
@@ -159,8 +208,38 @@ struct SolverPoint {
   bool has_multipliers() const { return !lower_bound_multipliers.empty(); }
 };
 
+/// How a solve ended: IPOPT's return codes, NLopt's outcomes and titanrl's own stops.
+enum class SolveStatus {
+  kSuccess,
+  kAcceptable,
+  kInfeasible,  ///< IPOPT's local infeasibility, or a final point outside the constraint tolerance
+  kSearchDirectionTooSmall,
+  kDiverging,
+  kUserStop,
+  kFeasiblePointFound,
+  kMaxIterations,
+  kRestorationFailed,
+  kStepComputationError,
+  kMaxCpuTime,
+  kNotEnoughDegreesOfFreedom,
+  kInvalidProblem,
+  kInvalidOption,
+  kInvalidNumber,
+  kUnrecoverableException,
+  kException,
+  kInsufficientMemory,
+  kInternalError,
+  kUnknownIpoptStatus,
+  kSimulationFailed,  ///< a trajectory of the solver's could not be simulated
+  kSolverFailed,      ///< NLopt failed
+  kMaxWallTime,       ///< stopped at optimal_control.max_wall_s
+  kError,             ///< the problem could not be set up (a caller's catch)
+};
+/// The name solution.json and the reports give a status ("success", "max_wall_time", ...).
+std::string ToString(SolveStatus status);
+
 struct OptimalControlResult {
-  std::string status;   ///< "success", "acceptable", "infeasible", "max_iterations", ...
+  SolveStatus status = SolveStatus::kError;
   std::string message;  ///< the solver's own words
   bool success = false;
   int iterations = 0;

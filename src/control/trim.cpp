@@ -3,26 +3,26 @@
 #include <cmath>
 #include <nlopt.hpp>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
 
+namespace {
+const EnumTable<TrimMethod> kTrimMethods = {{"max-lift-to-drag", TrimMethod::kMaxLiftToDrag}, {"nelder-mead", TrimMethod::kNelderMead}};
+}  // namespace
+
 TrimMethod ParseTrimMethod(const std::string& text, const std::string& field) {
-  if (text == "max-lift-to-drag") return TrimMethod::kMaxLiftToDrag;
-  if (text == "nelder-mead") return TrimMethod::kNelderMead;
-  throw InputError(
-      FieldMessage(field, "\"" + text + "\"", "must be \"max-lift-to-drag\" or \"nelder-mead\""));
+  return ParseEnum(text, field, kTrimMethods);
 }
 
-std::string ToString(TrimMethod method) {
-  return method == TrimMethod::kMaxLiftToDrag ? "max-lift-to-drag" : "nelder-mead";
-}
+std::string ToString(TrimMethod method) { return EnumName(method, kTrimMethods); }
 
 namespace {
 
 void LevelDerivatives(const FlightModel& model, double altitude_km, double speed_ms,
                       double alpha_rad, double thrust_n, double* dx) {
-  const double x[3] = {altitude_km, 0.0, speed_ms / 1000.0};
+  const double x[3] = {altitude_km, 0.0, speed_ms / kMetersPerKm};
   model.Derivatives(x, Controls{alpha_rad, thrust_n}, dx, nullptr, nullptr);
 }
 
@@ -46,7 +46,7 @@ double LevelFlightResidualMs2(const FlightModel& model, double altitude_km, doub
                               double alpha_rad, double thrust_n) {
   double dx[3];
   LevelDerivatives(model, altitude_km, speed_ms, alpha_rad, thrust_n, dx);
-  return 1000.0 * std::hypot(dx[1], dx[2]);
+  return kMetersPerKm * std::hypot(dx[1], dx[2]);
 }
 
 TrimResult TrimLevelFlight(const FlightModel& model, double altitude_km, TrimMethod method) {
@@ -54,7 +54,7 @@ TrimResult TrimLevelFlight(const FlightModel& model, double altitude_km, TrimMet
           "must be finite and >= 0");
   TrimResult r;
   r.altitude_km = altitude_km;
-  const double v_circular_ms = 1000.0 * model.CircularSpeedKms(altitude_km);
+  const double v_circular_ms = kMetersPerKm * model.CircularSpeedKms(altitude_km);
   if (method == TrimMethod::kMaxLiftToDrag) {
     // radial acceleration as a function of speed: -g at rest, > 0 at orbital speed
     auto radial = [&](double speed_ms) {
@@ -90,13 +90,13 @@ TrimResult TrimLevelFlight(const FlightModel& model, double altitude_km, TrimMet
       auto* data = static_cast<Data*>(d);
       ++*data->evaluations;
       double dx[3];
-      LevelDerivatives(*data->model, data->altitude_km, 1000.0 * p[1], p[2], p[0], dx);
+      LevelDerivatives(*data->model, data->altitude_km, kMetersPerKm * p[1], p[2], p[0], dx);
       return std::sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]);
     };
     nlopt::opt opt(nlopt::LN_NELDERMEAD, 3);
     opt.set_min_objective(cost, &data);
     opt.set_lower_bounds({0.0, 1e-6, -M_PI / 2});
-    opt.set_upper_bounds({1e5, v_circular_ms / 1000.0, M_PI / 2});
+    opt.set_upper_bounds({1e5, v_circular_ms / kMetersPerKm, M_PI / 2});
     opt.set_xtol_rel(1e-14);
     opt.set_ftol_abs(1e-18);
     opt.set_maxeval(20000);
@@ -111,7 +111,7 @@ TrimResult TrimLevelFlight(const FlightModel& model, double altitude_km, TrimMet
       r.message = std::string("NLopt Nelder-Mead failed: ") + e.what();
     }
     r.thrust_n = p[0];
-    r.speed_ms = 1000.0 * p[1];
+    r.speed_ms = kMetersPerKm * p[1];
     r.alpha_rad = p[2];
   }
   r.residual_ms2 = LevelFlightResidualMs2(model, altitude_km, r.speed_ms, r.alpha_rad, r.thrust_n);

@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "app/config.h"
-#include "app/evaluation.h"
-#include "app/outputs.h"
+#include "eval/evaluator.h"
+#include "eval/flight_outputs.h"
 #include "rl/lander_env.h"
 #include "rl/policy_file.h"
 #include "sim/atmosphere.h"
@@ -108,7 +108,7 @@ class Env {
  public:
   Env(const std::string& config_path, const std::vector<std::string>& overrides)
       : config_(LoadConfigOrDefaults(config_path, overrides)),
-        nominal_model_(BuildFlightModel(config_)),
+        nominal_model_(BuildFlightModel(config_.planet, config_.atmosphere, config_.vehicle)),
         models_(config_.planet, config_.atmosphere.density_interpolation, config_.vehicle),
         env_(nominal_model_, config_.integrator, config_.environment),
         seeder_(std::random_device{}()) {}
@@ -119,7 +119,7 @@ class Env {
     if (seed) seeder_.seed(*seed);
     const std::uint64_t draw = seed ? *seed : seeder_();
     if (flight_case) {
-      const FlightCase c = CaseFromDict(*flight_case, NominalCase(config_));
+      const FlightCase c = CaseFromDict(*flight_case, NominalCase(EvaluatorSetupOf(config_)));
       env_.SetModel(models_.For(c));
       done_ = false;
       return env_.ResetAt(c.initial_altitude_km, c.along_track_scale);
@@ -250,12 +250,12 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
             "the first control must start at t_s <= 0");
     law = MakeScheduleLaw(schedule);
   } else {
-    law = MakeConstantLaw({config.simulation.alpha_deg / kDegPerRad, config.simulation.thrust_n});
+    law = MakeConstantLaw({config.simulation.alpha_deg / kRadToDeg, config.simulation.thrust_n});
   }
   const double interval = sample_interval_s > 0.0 ? sample_interval_s : config.simulation.sample_interval_s;
   Require(std::isfinite(interval) && interval >= 0.0 && (interval == 0.0 || config.simulation.t_end_s / interval <= 1e7),
           "sample_interval_s", interval, "must be >= 0 and leave at most 1e7 samples");
-  const auto model = BuildFlightModel(config);
+  const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   Simulator sim(model, config.integrator);
   TrajectoryRecorder recorder(interval);
   const State x0 = CircularOrbit(*model, config.simulation.initial_altitude_km);
@@ -323,7 +323,8 @@ py::list EvaluationCases(const std::string& config_path, const std::vector<std::
   const long count = n ? *n : config.evaluation.episodes;
   Require(count >= 0 && count <= 10000000, "n", count, "must be in [0, 1e7]");
   py::list list;
-  for (const EvaluationCase& c : MakeCases(config, nominal, count, seed ? *seed : config.evaluation.seed)) {
+  for (const EvaluationCase& c : MakeCases(NominalCase(EvaluatorSetupOf(config)), config.evaluation.dispersions, nominal, count,
+                                                  seed ? *seed : config.evaluation.seed)) {
     list.append(CaseDict(c));
   }
   return list;

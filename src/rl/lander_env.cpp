@@ -8,14 +8,6 @@
 
 namespace titanrl {
 
-ActionSet ParseActionSet(const std::string& text, const std::string& field) {
-  if (text == "alpha") return ActionSet::kAlpha;
-  if (text == "alpha_thrust") return ActionSet::kAlphaThrust;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"alpha\" or \"alpha_thrust\""));
-}
-
-std::string ToString(ActionSet set) { return set == ActionSet::kAlpha ? "alpha" : "alpha_thrust"; }
-
 namespace {
 const EnumTable<ObservationSet> kObservationSets = {{"state", ObservationSet::kState},
                                                     {"state_aero", ObservationSet::kStateAero}};
@@ -116,7 +108,7 @@ LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions
   }
   action_spec_.low = {options_.alpha_min_deg * kDegToRad};
   action_spec_.high = {options_.alpha_max_deg * kDegToRad};
-  if (options_.actions == ActionSet::kAlphaThrust) {
+  if (options_.actions == ControlSet::kAlphaThrust) {
     action_spec_.low.push_back(options_.thrust_min_n);
     action_spec_.high.push_back(options_.thrust_max_n);
   }
@@ -176,7 +168,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
           "must equal the action spec's size (" + std::to_string(action_spec_.size()) + ")");
   Controls u;
   u.alpha_rad = std::clamp(action[0], action_spec_.low[0], action_spec_.high[0]);
-  u.thrust_n = o.actions == ActionSet::kAlphaThrust
+  u.thrust_n = o.actions == ControlSet::kAlphaThrust
                    ? std::clamp(action[1], action_spec_.low[1], action_spec_.high[1])
                    : o.fixed_thrust_n;
   if (!std::isfinite(action[0]) || (action.size() > 1 && !std::isfinite(action[1]))) {
@@ -204,8 +196,8 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   const State& x = sim_.state();
   if (status == SimStatus::kTouchdown) {
     r.end = EpisodeEnd::kTouchdown;
-    r.touchdown_vertical_ms = -1000.0 * x[1];
-    r.touchdown_horizontal_ms = 1000.0 * x[2];
+    r.touchdown_vertical_ms = -kMetersPerKm * x[1];
+    r.touchdown_horizontal_ms = kMetersPerKm * x[2];
     const double speed_kms = std::hypot(x[1], x[2]);
     r.terms.touchdown_exp = o.touchdown_exp_weight * std::exp(-o.touchdown_exp_rate * speed_kms);
     r.reward += r.terms.touchdown_exp;

@@ -21,10 +21,6 @@
 namespace titanrl {
 
 /// Which actions the agent sets.
-enum class ActionSet { kAlpha, kAlphaThrust };
-ActionSet ParseActionSet(const std::string& text, const std::string& field);
-std::string ToString(ActionSet set);
-
 /// What the agent observes: the state alone, or the state and the aerodynamic acceleration
 /// an accelerometer measures (lift and drag over mass under the controls being held), which
 /// tells a thin atmosphere from a thick one before the trajectory does.
@@ -61,7 +57,7 @@ struct LanderEnvOptions {
   double initial_altitude_km = 300.0;
   double initial_altitude_spread_km = 0.0;  ///< reset draws h0 uniformly in +- this
   double along_track_speed_spread = 0.0;    ///< reset scales ut0 by 1 + U(-x, x)
-  ActionSet actions = ActionSet::kAlphaThrust;
+  ControlSet actions = ControlSet::kAlphaThrust;
   double alpha_min_deg = 0.0;
   double alpha_max_deg = 45.0;
   double thrust_min_n = 0.0;
@@ -91,6 +87,39 @@ struct LanderEnvOptions {
   /// terminal state for learning (otherwise it truncates and bootstraps). Without it a policy
   /// can skim the ground at a few decimetres until the limit and never pay for a touchdown.
   double step_limit_penalty = 0.0;
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("initial_altitude_km", &initial_altitude_km);
+    a("initial_altitude_spread_km", &initial_altitude_spread_km);
+    a("along_track_speed_spread", &along_track_speed_spread);
+    a("actions", &actions, ParseControlSet);
+    a("observations", &observations, ParseObservationSet);
+    a("alpha_min_deg", &alpha_min_deg);
+    a("alpha_max_deg", &alpha_max_deg);
+    a("thrust_min_n", &thrust_min_n);
+    a("thrust_max_n", &thrust_max_n);
+    a("fixed_thrust_n", &fixed_thrust_n);
+    a("interval_s", &interval_s);
+    a("shrink_below_km", &shrink_below_km);
+    a("min_interval_s", &min_interval_s);
+    a("grow_above_km", &grow_above_km);
+    a("max_interval_s", &max_interval_s);
+    a("max_steps", &max_steps);
+    a("max_altitude_km", &max_altitude_km);
+    a("heat_weight", &heat_weight);
+    a("heat_reference", &heat_reference);
+    a("heat_rate_weight", &heat_rate_weight);
+    a("touchdown_exp_weight", &touchdown_exp_weight);
+    a("touchdown_exp_rate", &touchdown_exp_rate);
+    a("soft_landing_bonus", &soft_landing_bonus);
+    a("touchdown_speed_penalty", &touchdown_speed_penalty);
+    a("max_vertical_speed_ms", &max_vertical_speed_ms);
+    a("max_horizontal_speed_ms", &max_horizontal_speed_ms);
+    a("failure_penalty", &failure_penalty);
+    a("step_limit_penalty", &step_limit_penalty);
+  }
 };
 void Validate(const LanderEnvOptions& options);
 

@@ -110,7 +110,7 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
     p.action_low.push_back(low);
     p.action_high.push_back(high);
   }
-  p.action_set = p.action_names.size() == 2 ? ActionSet::kAlphaThrust : ActionSet::kAlpha;
+  p.action_set = p.action_names.size() == 2 ? ControlSet::kAlphaThrust : ControlSet::kAlpha;
   if (m.contains("fixed_thrust_n")) {
     if (!m["fixed_thrust_n"].is_number() || m["fixed_thrust_n"].get<double>() < 0.0) {
       throw InputError(path + ": metadata.fixed_thrust_n must be a number >= 0");

@@ -34,7 +34,7 @@ class Policy {
   nlohmann::json metadata;
   std::vector<std::string> action_names;
   std::vector<double> action_low, action_high;
-  ActionSet action_set = ActionSet::kAlphaThrust;
+  ControlSet action_set = ControlSet::kAlphaThrust;
   /// What forward() takes (metadata.observation.names; the state alone when absent)
   ObservationSet observation_set = ObservationSet::kState;
   double fixed_thrust_n = 0.0;

@@ -143,7 +143,6 @@ class Trainer {
   long total_updates() const { return total_updates_.load(); }
   double wall_s() const;
   const std::vector<EpisodeMetrics>& history() const { return history_; }
-  DdpgAgent& agent() { return *agent_; }
   /// The flight case episode `episode` (1-based) flew: nominal unless dispersed training drew
   /// it (valid for the episodes of this session).
   const std::vector<FlightCase>& episode_cases() const { return episode_cases_; }

@@ -49,6 +49,8 @@ namespace {
 const EnumTable<Algorithm> kAlgorithms = {{"ddpg", Algorithm::kDdpg}, {"td3", Algorithm::kTd3}};
 const EnumTable<TrainingMode> kModes = {{"deterministic", TrainingMode::kDeterministic},
                                         {"concurrent", TrainingMode::kConcurrent}};
+const EnumTable<NoiseType> kNoiseTypes = {{"ornstein_uhlenbeck", NoiseType::kOrnsteinUhlenbeck},
+                                          {"gaussian", NoiseType::kGaussian}};
 }  // namespace
 
 Algorithm ParseAlgorithm(const std::string& text, const std::string& field) {
@@ -62,14 +64,9 @@ TrainingMode ParseTrainingMode(const std::string& text, const std::string& field
 std::string ToString(TrainingMode mode) { return EnumName(mode, kModes); }
 
 NoiseType ParseNoiseType(const std::string& text, const std::string& field) {
-  if (text == "ornstein_uhlenbeck") return NoiseType::kOrnsteinUhlenbeck;
-  if (text == "gaussian") return NoiseType::kGaussian;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"ornstein_uhlenbeck\" or \"gaussian\""));
+  return ParseEnum(text, field, kNoiseTypes);
 }
-
-std::string ToString(NoiseType type) {
-  return type == NoiseType::kGaussian ? "gaussian" : "ornstein_uhlenbeck";
-}
+std::string ToString(NoiseType type) { return EnumName(type, kNoiseTypes); }
 
 void Validate(const NoiseOptions& o) {
   Require(std::isfinite(o.theta) && o.theta >= 0.0 && o.theta <= 1.0, "noise.theta", o.theta,

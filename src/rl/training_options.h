@@ -45,6 +45,28 @@ struct DdpgOptions {
   /// networks' scaled coordinates plus Gaussian noise of this standard deviation
   double smoothness_spatial_weight = 0.0;
   double smoothness_spatial_sigma = 0.05;
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("hidden", &hidden);
+    a("discount", &discount);
+    a("tau", &tau);
+    a("actor_lr", &actor_lr);
+    a("critic_lr", &critic_lr);
+    a("minibatch", &minibatch);
+    a("grad_clip_norm", &grad_clip_norm);
+    a("preactivation_penalty", &preactivation_penalty);
+    a("algorithm", &algorithm, ParseAlgorithm);
+    a("policy_delay", &policy_delay);
+    a("target_noise", &target_noise);
+    a("target_noise_clip", &target_noise_clip);
+    a("n_step", &n_step);
+    a("actor_start_updates", &actor_start_updates);
+    a("smoothness_temporal_weight", &smoothness_temporal_weight);
+    a("smoothness_spatial_weight", &smoothness_spatial_weight);
+    a("smoothness_spatial_sigma", &smoothness_spatial_sigma);
+  }
 };
 void Validate(const DdpgOptions& options);
 
@@ -60,6 +82,17 @@ struct NoiseOptions {
   double sigma = 0.3;         ///< initial standard deviation (toolbox default)
   double sigma_decay = 1e-5;  ///< per sample: sigma *= 1 - decay (the chapter's script)
   double sigma_min = 0.01;    ///< floor of sigma
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("type", &type, ParseNoiseType);
+    a("theta", &theta);
+    a("mean", &mean);
+    a("sigma", &sigma);
+    a("sigma_decay", &sigma_decay);
+    a("sigma_min", &sigma_min);
+  }
 };
 void Validate(const NoiseOptions& options);
 
@@ -105,6 +138,32 @@ struct TrainingOptions {
   double behaviour_cloning_weight = 0.0;
   /// The weight halves every this many gradient updates (0 = constant)
   double behaviour_cloning_half_life_updates = 0.0;
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("max_episodes", &max_episodes);
+    a("stop_on_average_reward", &stop_on_average_reward);
+    a("stop_average_reward", &stop_average_reward);
+    a("average_window", &average_window);
+    a("wall_budget_s", &wall_budget_s);
+    a("checkpoint_every", &checkpoint_every);
+    a("warmup_steps", &warmup_steps);
+    a("updates_per_step", &updates_per_step);
+    a("num_envs", &num_envs);
+    a("replay_capacity", &replay_capacity);
+    a("seed", &seed);
+    a("threads", &threads);
+    a("mode", &mode, ParseTrainingMode);
+    a("dispersed_fraction", &dispersed_fraction);
+    a("selection_cases", &selection_cases);
+    a("keep_best_policies", &keep_best_policies);
+    a("demonstrations", &demonstrations);
+    a("behaviour_cloning_steps", &behaviour_cloning_steps);
+    a("behaviour_cloning_lr", &behaviour_cloning_lr);
+    a("behaviour_cloning_weight", &behaviour_cloning_weight);
+    a("behaviour_cloning_half_life_updates", &behaviour_cloning_half_life_updates);
+  }
 };
 void Validate(const TrainingOptions& options);
 

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 #include "util/parse.h"
 #include "util/files.h"
@@ -12,15 +13,15 @@
 
 namespace titanrl {
 
+namespace {
+const EnumTable<DensityInterpolation> kDensityInterpolations = {{"log", DensityInterpolation::kLogLinear}, {"linear", DensityInterpolation::kLinear}};
+}  // namespace
+
 DensityInterpolation ParseDensityInterpolation(const std::string& text, const std::string& field) {
-  if (text == "log") return DensityInterpolation::kLogLinear;
-  if (text == "linear") return DensityInterpolation::kLinear;
-  throw InputError(FieldMessage(field, "\"" + text + "\"", "must be \"log\" or \"linear\""));
+  return ParseEnum(text, field, kDensityInterpolations);
 }
 
-std::string ToString(DensityInterpolation mode) {
-  return mode == DensityInterpolation::kLogLinear ? "log" : "linear";
-}
+std::string ToString(DensityInterpolation mode) { return EnumName(mode, kDensityInterpolations); }
 
 namespace {
 

@@ -32,6 +32,17 @@ void Validate(const DispersionOptions& v, const std::string& section) {
           p + "initial_altitude_spread_km", v.initial_altitude_spread_km, "must be finite and >= 0");
 }
 
+FlightCase NominalCase(const AtmosphereOptions& atmosphere, const VehicleParams& vehicle,
+                       double initial_altitude_km) {
+  FlightCase base;
+  base.atmosphere_table = atmosphere.table;
+  base.density_scale = atmosphere.density_scale;
+  base.mass_kg = vehicle.mass_kg;
+  base.cd0 = vehicle.cd0;
+  base.initial_altitude_km = initial_altitude_km;
+  return base;
+}
+
 FlightCase DrawCase(const DispersionOptions& e, const FlightCase& base, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> unit(-1.0, 1.0), zero_one(0.0, 1.0);
   FlightCase c = base;

@@ -40,6 +40,10 @@ struct FlightCase {
   double along_track_scale = 1.0;  ///< ut0 = this x the circular speed
 };
 
+/// The nominal case of a model: its atmosphere, mass and cD0, and the environment's start.
+FlightCase NominalCase(const AtmosphereOptions& atmosphere, const VehicleParams& vehicle,
+                       double initial_altitude_km);
+
 /// A case drawn around `nominal`: six draws from `rng` in a fixed order.
 FlightCase DrawCase(const DispersionOptions& options, const FlightCase& nominal, std::mt19937_64& rng);
 

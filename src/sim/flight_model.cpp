@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -17,16 +18,25 @@ double NitrogenViscosityPas(double temperature_k) {
 }
 }  // namespace
 
-ThrustDirection ParseThrustDirection(const std::string& text, const std::string& field) {
-  if (text == "body_axis") return ThrustDirection::kBodyAxis;
-  if (text == "book_code") return ThrustDirection::kBookCode;
-  throw InputError(
-      FieldMessage(field, "\"" + text + "\"", "must be \"body_axis\" or \"book_code\""));
+namespace {
+const EnumTable<ControlSet> kControlSets = {{"alpha", ControlSet::kAlpha}, {"alpha_thrust", ControlSet::kAlphaThrust}};
+}  // namespace
+
+ControlSet ParseControlSet(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kControlSets);
 }
 
-std::string ToString(ThrustDirection direction) {
-  return direction == ThrustDirection::kBodyAxis ? "body_axis" : "book_code";
+std::string ToString(ControlSet set) { return EnumName(set, kControlSets); }
+
+namespace {
+const EnumTable<ThrustDirection> kThrustDirections = {{"body_axis", ThrustDirection::kBodyAxis}, {"book_code", ThrustDirection::kBookCode}};
+}  // namespace
+
+ThrustDirection ParseThrustDirection(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kThrustDirections);
 }
+
+std::string ToString(ThrustDirection direction) { return EnumName(direction, kThrustDirections); }
 
 void Validate(const Planet& planet) {
   Require(std::isfinite(planet.mu_km3_s2) && planet.mu_km3_s2 > 0.0, "planet.mu_km3_s2",
@@ -85,7 +95,7 @@ FlightPoint FlightModel::Point(const double* x, std::size_t* hint) const {
   p.temperature_k = air.temperature_k;
   p.speed_of_sound_ms = air.speed_of_sound_ms;
   const double v_kms = std::sqrt(x[1] * x[1] + x[2] * x[2]);
-  p.speed_ms = 1000.0 * v_kms;
+  p.speed_ms = kMetersPerKm * v_kms;
   p.mach = p.speed_ms / air.speed_of_sound_ms;
   p.dynamic_pressure_pa = 0.5 * air.density_kgm3 * p.speed_ms * p.speed_ms;
   p.heating_rate = std::sqrt(air.density_kgm3) * p.speed_ms * p.speed_ms * p.speed_ms;
@@ -98,7 +108,7 @@ void FlightModel::Forces(const double* x, const Controls& u, double* force_n, Fl
                          std::size_t* hint) const {
   const FlightPoint p = Point(x, hint);
   if (point != nullptr) *point = p;
-  const double v_kms = p.speed_ms / 1000.0;
+  const double v_kms = p.speed_ms / kMetersPerKm;
   const double ca = std::cos(u.alpha_rad), sa = std::sin(u.alpha_rad);
   double fr = 0.0, ft = 0.0;
   double ur_hat = 0.0, ut_hat = 1.0;  // at rest: b = (sin a, cos a)
@@ -146,7 +156,7 @@ void FlightModel::Derivatives(const double* x, const Controls& u, double* dx, Fl
   double force_n[2];
   Forces(x, u, force_n, point, hint);
   const double r = planet_.radius_km + x[0];
-  const double to_kms2 = 1.0 / (1000.0 * vehicle_.mass_kg);
+  const double to_kms2 = 1.0 / (kMetersPerKm * vehicle_.mass_kg);
   dx[0] = x[1];
   dx[1] = x[2] * x[2] / r - planet_.mu_km3_s2 / (r * r) + force_n[0] * to_kms2;
   dx[2] = -x[1] * x[2] / r + force_n[1] * to_kms2;
@@ -177,10 +187,10 @@ bool FlightModel::Jacobian(const double* x, const Controls& u,
     const double s = vehicle_.wetted_area_m2;
     const double p = 0.5e6 * air.density_kgm3 * s;
     const double dp_dh = 0.5e6 * slope.density_kgm3_per_km * s;
-    const double mach = 1000.0 * v / air.speed_of_sound_ms;
+    const double mach = kMetersPerKm * v / air.speed_of_sound_ms;
     const double dmach[3] = {-mach * slope.speed_of_sound_ms_per_km / air.speed_of_sound_ms,
-                             1000.0 * ur_hat / air.speed_of_sound_ms,
-                             1000.0 * ut_hat / air.speed_of_sound_ms};
+                             kMetersPerKm * ur_hat / air.speed_of_sound_ms,
+                             kMetersPerKm * ut_hat / air.speed_of_sound_ms};
     double k = k0_, dk_dmach = 0.0;
     if (mach >= 1.0) {
       const double root = std::sqrt(mach * mach + 16.0 * k0_ * k0_ * mach - 1.0);
@@ -237,7 +247,7 @@ bool FlightModel::Jacobian(const double* x, const Controls& u,
   dfr[kThrust] = ur_hat * ca + sigma * ut_hat * sa;
   dft[kThrust] = ut_hat * ca - sigma * ur_hat * sa;
   const double r = planet_.radius_km + x[0];
-  const double to_kms2 = 1.0 / (1000.0 * vehicle_.mass_kg);
+  const double to_kms2 = 1.0 / (kMetersPerKm * vehicle_.mass_kg);
   jac[0][kUr] = 1.0;
   for (int c = 0; c < kJacobianColumns; ++c) {
     jac[1][c] = dfr[c] * to_kms2;
@@ -249,6 +259,15 @@ bool FlightModel::Jacobian(const double* x, const Controls& u,
   jac[2][kUr] += -ut / r;
   jac[2][kUt] += -ur / r;
   return true;
+}
+
+std::shared_ptr<const FlightModel> BuildFlightModel(const Planet& planet,
+                                                    const AtmosphereOptions& atmosphere,
+                                                    const VehicleParams& vehicle) {
+  auto table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(atmosphere.table));
+  auto model_atmosphere = std::make_shared<const Atmosphere>(
+      table, atmosphere.density_interpolation, atmosphere.density_scale);
+  return std::make_shared<const FlightModel>(planet, model_atmosphere, vehicle);
 }
 
 }  // namespace titanrl

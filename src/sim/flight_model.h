@@ -10,6 +10,7 @@
 #include <string>
 
 #include "sim/atmosphere.h"
+#include "sim/units.h"
 
 namespace titanrl {
 
@@ -17,6 +18,13 @@ namespace titanrl {
 struct Planet {
   double mu_km3_s2 = 8978.14;  ///< gravitational parameter GM (Jacobson et al. 2006)
   double radius_km = 2575.0;   ///< reference radius; altitude h = r - radius_km
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("mu_km3_s2", &mu_km3_s2);
+    a("radius_km", &radius_km);
+  }
 };
 
 /// Direction of the thrust vector.
@@ -34,6 +42,16 @@ struct HypersonicOptions {
   double blend_width_mach = 0.5;    ///< weight = 0.5 (1 + tanh((M - blend_mach) / width))
   double cd_pi = 0.001;             ///< C_D_pi of equation 15.9
   double reference_length_m = 0.0;  ///< Reynolds-number length; 0 = mean chord sqrt(s / AR)
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("enabled", &enabled);
+    a("blend_mach", &blend_mach);
+    a("blend_width_mach", &blend_width_mach);
+    a("cd_pi", &cd_pi);
+    a("reference_length_m", &reference_length_m);
+  }
 };
 
 /// Vehicle parameters (MODEL.md defaults).
@@ -46,11 +64,30 @@ struct VehicleParams {
   double cl_alpha_per_rad = 6.283185307179586;  ///< 2 pi, flat plate
   ThrustDirection thrust_direction = ThrustDirection::kBodyAxis;
   HypersonicOptions hypersonic;
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("mass_kg", &mass_kg);
+    a("wetted_area_m2", &wetted_area_m2);
+    a("cd0", &cd0);
+    a("aspect_ratio", &aspect_ratio);
+    a("oswald_efficiency", &oswald_efficiency);
+    a("cl_alpha_per_rad", &cl_alpha_per_rad);
+    a("thrust_direction", &thrust_direction, ParseThrustDirection);
+    a.Table("hypersonic", &hypersonic);
+  }
 };
 
 /// Validates vehicle parameters; throws InputError naming the field.
 void Validate(const VehicleParams& vehicle);
 void Validate(const Planet& planet);
+
+/// The controls a controller sets: alpha alone (thrust held fixed) or alpha and
+/// thrust (the optimizer's controls and the policy's actions).
+enum class ControlSet { kAlpha, kAlphaThrust };
+ControlSet ParseControlSet(const std::string& text, const std::string& field);
+std::string ToString(ControlSet set);
 
 /// Control inputs, held constant over an interval.
 struct Controls {
@@ -69,9 +106,6 @@ struct FlightPoint {
   double heating_rate = 0.0;  ///< sqrt(rho) v^3, rho kg/m^3, v m/s (equation 15.22)
   double stagnation_temperature_k = 0.0;
 };
-
-/// Degrees to radians, for the *_deg options of every layer.
-inline constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 
 /// Recovery factor and ratio of specific heats of the stagnation temperature (equation 15.21).
 inline constexpr double kRecoveryFactor = 0.88;
@@ -115,7 +149,6 @@ class FlightModel {
 
   const Planet& planet() const { return planet_; }
   const Atmosphere& atmosphere() const { return *atmosphere_; }
-  std::shared_ptr<const Atmosphere> atmosphere_ptr() const { return atmosphere_; }
   const VehicleParams& vehicle() const { return vehicle_; }
 
  private:
@@ -125,5 +158,27 @@ class FlightModel {
   double k0_;                   // 1 / (pi e AR)
   double reference_length_m_;   // for the hypersonic Reynolds number
 };
+
+/// The [atmosphere] section of a config: which table, how density is interpolated, and a
+/// density scale (the dispersions' multiplier).
+struct AtmosphereOptions {
+  std::string table = "justus_braun_2007";  ///< built-in table name or CSV path
+  DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
+  double density_scale = 1.0;  ///< multiplies the table's density (dispersions)
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("table", &table);
+    a("density_interpolation", &density_interpolation, ParseDensityInterpolation);
+    a("density_scale", &density_scale);
+  }
+};
+
+/// The shared, immutable flight model of a planet, an atmosphere and a vehicle (loads the
+/// table: InputError naming it when it is not a valid table).
+std::shared_ptr<const FlightModel> BuildFlightModel(const Planet& planet,
+                                                    const AtmosphereOptions& atmosphere,
+                                                    const VehicleParams& vehicle);
 
 }  // namespace titanrl

@@ -9,26 +9,20 @@
 #include <cmath>
 
 #include "sim/sundials_stepper.h"
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
 
+namespace {
+const EnumTable<IntegratorMethod> kIntegratorMethods = {{"adams", IntegratorMethod::kAdams}, {"bdf", IntegratorMethod::kBdf}, {"erk", IntegratorMethod::kErk}};
+}  // namespace
+
 IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field) {
-  if (text == "adams") return IntegratorMethod::kAdams;
-  if (text == "bdf") return IntegratorMethod::kBdf;
-  if (text == "erk") return IntegratorMethod::kErk;
-  throw InputError(
-      FieldMessage(field, "\"" + text + "\"", "must be \"adams\", \"bdf\" or \"erk\""));
+  return ParseEnum(text, field, kIntegratorMethods);
 }
 
-std::string ToString(IntegratorMethod method) {
-  switch (method) {
-    case IntegratorMethod::kAdams: return "adams";
-    case IntegratorMethod::kBdf: return "bdf";
-    case IntegratorMethod::kErk: return "erk";
-  }
-  return "unknown";
-}
+std::string ToString(IntegratorMethod method) { return EnumName(method, kIntegratorMethods); }
 
 void Validate(const IntegratorOptions& o) {
   Require(std::isfinite(o.rtol) && o.rtol > 0.0 && o.rtol < 1.0, "integrator.rtol", o.rtol,

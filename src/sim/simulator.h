@@ -33,6 +33,17 @@ struct IntegratorOptions {
   double atol_speed_kms = 1e-8;                        ///< absolute tolerance on ur, ut (1e-5 m/s)
   long max_steps = 2000000;                            ///< integrator steps per trajectory
   double max_step_s = 0.0;                             ///< largest step; 0 = unlimited
+
+  /// The section's config keys, one list for reading and writing them (app/config.cpp).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("method", &method, ParseIntegratorMethod);
+    a("rtol", &rtol);
+    a("atol_altitude_km", &atol_altitude_km);
+    a("atol_speed_kms", &atol_speed_kms);
+    a("max_steps", &max_steps);
+    a("max_step_s", &max_step_s);
+  }
 };
 void Validate(const IntegratorOptions& options);
 
@@ -99,7 +110,6 @@ class TrajectoryRecorder : public TrajectoryObserver {
   void Sample(double t_s, const State& x, const Controls& u, const FlightPoint& point,
               bool final) override;
   const std::vector<TrajectorySample>& samples() const { return samples_; }
-  void Clear() { samples_.clear(); next_index_ = 0; }
 
  private:
   double interval_s_;
@@ -207,7 +217,6 @@ struct RunResult {
   double vertical_speed_ms() const { return -1000.0 * x[1]; }
   double horizontal_speed_ms() const { return 1000.0 * x[2]; }
   double speed_ms() const { return 1000.0 * std::sqrt(x[1] * x[1] + x[2] * x[2]); }
-  double flight_time_s(double t0_s) const { return t_s - t0_s; }
 };
 
 /// The RunResult of the simulator's current trajectory ending with `status` (wall time 0).

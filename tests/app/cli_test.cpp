@@ -16,16 +16,14 @@
 #include <sstream>
 
 #include "../test_util.h"
-#include "app/outputs.h"
+#include "eval/flight_outputs.h"
 
 namespace titanrl {
 namespace {
 
 using Output = testing::CommandOutput;
 
-Output RunTitanrl(const std::string& args) {
-  return testing::RunCommand(std::string(TITANRL_BINARY) + " " + args);
-}
+using testing::RunTitanrl;
 
 // A bad input: exit code 2 and exactly one line of error naming the problem.
 void ExpectBadInput(const std::string& args, const std::string& fragment) {
@@ -200,7 +198,7 @@ TEST(CliTest, SetOverridesAConfigKeyWithTheFilesRules) {
                                 "--t-end-s 2000 --out " + dir.path() + "/s");
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const std::string effective = testing::ReadFile(dir.path() + "/s/config.toml");
-  EXPECT_NE(effective.find("alpha_deg = 20\n"), std::string::npos) << effective;
+  EXPECT_NE(effective.find("alpha_deg = 20.0\n"), std::string::npos) << effective;
   EXPECT_NE(effective.find("table = \"yelle1997_min\""), std::string::npos) << effective;
   EXPECT_NE(effective.find("mass_kg = 2100.5"), std::string::npos) << effective;
   ExpectBadInput("simulate --set vehicle.masss=3 --out " + dir.path() + "/x", "vehicle.masss = 3: unknown key");

@@ -30,14 +30,14 @@ TEST(ConfigTest, BookConfigReproducesTheReleasedCode) {
   EXPECT_DOUBLE_EQ(book.planet.mu_km3_s2, 9142.117);
   EXPECT_EQ(book.atmosphere.density_interpolation, DensityInterpolation::kLinear);
   EXPECT_EQ(book.vehicle.thrust_direction, ThrustDirection::kBookCode);
-  EXPECT_NO_THROW(BuildFlightModel(book));
+  EXPECT_NO_THROW(BuildFlightModel(book.planet, book.atmosphere, book.vehicle));
 }
 
 TEST(ConfigTest, BookLandingMatchesTheReleasedCodesRun) {
   // BOOK_FACTS.md: the released Landing script touches down after about 906 s at about
   // 99 m/s down and 11 m/s along
   const Config book = LoadConfig(testing::SourcePath("configs/book.toml"));
-  const auto model = BuildFlightModel(book);
+  const auto model = BuildFlightModel(book.planet, book.atmosphere, book.vehicle);
   Simulator sim(model, book.integrator);
   const RunResult r = Fly(sim, 0.0, CircularOrbit(*model, 100.0), MakeConstantLaw({}), 1e5);
   ASSERT_EQ(r.status, SimStatus::kTouchdown);

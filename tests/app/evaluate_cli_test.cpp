@@ -11,7 +11,7 @@
 
 #include "../test_util.h"
 #include "app/config.h"
-#include "app/evaluation.h"
+#include "eval/evaluator.h"
 #include "rl/lander_env.h"
 
 namespace titanrl {
@@ -35,7 +35,7 @@ episodes = 5
 threads = 2
 )TOML";
 
-std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+using testing::Titanrl;
 
 std::string Metadata(double alpha_high = 0.785398, double thrust_high = 400.0) {
   nlohmann::json m = {{"format", "titanrl-policy"},
@@ -85,7 +85,7 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
 
   // the same flight by hand: a Simulator advanced over the environment's control intervals
   const Config c = LoadConfig(config);
-  const auto model = BuildFlightModel(c);
+  const auto model = BuildFlightModel(c.planet, c.atmosphere, c.vehicle);
   LanderEnv intervals(model, c.integrator, c.environment);
   Simulator sim(model, c.integrator);
   sim.Reset(0.0, CircularOrbit(*model, 40.0));

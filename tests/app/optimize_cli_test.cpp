@@ -20,10 +20,8 @@ namespace {
 
 using Output = testing::CommandOutput;
 
-Output RunTitanrl(const std::string& args) {
-  // from the source tree: the configs are named relative to it
-  return testing::RunCommand("cd " + std::string(TITANRL_SOURCE_DIR) + " && " + TITANRL_BINARY + " " + args);
-}
+// from the source tree: the configs are named relative to it
+Output RunTitanrl(const std::string& args) { return testing::RunTitanrl(args, TITANRL_SOURCE_DIR); }
 
 // /proc/cpuinfo's vendor_id (GenuineIntel, AuthenticAMD), "unknown" without one.
 std::string CpuVendor() {

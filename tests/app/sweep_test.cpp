@@ -28,7 +28,7 @@ using testing::SourcePath;
 using testing::TempDir;
 namespace fs = std::filesystem;
 
-std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+using testing::Titanrl;
 
 const char* kMpirun = "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe --allow-run-as-root";
 

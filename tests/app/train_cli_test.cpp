@@ -53,7 +53,7 @@ seed = 5
 threads = 1
 )TOML";
 
-std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+using testing::Titanrl;
 
 // Trains `config` into `run` with `extra` flags and no figures; the run must succeed.
 void TrainOk(const std::string& config, const std::string& run, const std::string& extra) {
@@ -291,7 +291,7 @@ TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   const std::string changed = dir.Write("changed.toml", std::string(kSmallConfig) + "[noise]\nsigma = 0.2\n");
   auto mismatched = resume(changed);
   EXPECT_EQ(mismatched.exit_code, 2) << mismatched.text;
-  EXPECT_NE(mismatched.text.find("noise.sigma = 0.29999"), std::string::npos) << mismatched.text;
+  EXPECT_NE(mismatched.text.find("noise.sigma = 0.3, the config now has 0.2"), std::string::npos) << mismatched.text;
   EXPECT_EQ(std::count(mismatched.text.begin(), mismatched.text.end(), '\n'), 1) << mismatched.text;
 
   const std::string bytes = ReadFile(run + "/checkpoint.pt");

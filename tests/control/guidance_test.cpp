@@ -97,7 +97,7 @@ TEST(GuidanceTest, ResolvingFromTheOptimumReproducesTheRemainingOptimum) {
       // it takes 114 iterations and 22 s
       OptimalLandingProblem cold_problem(Model(), plan.integrator, warm.options);
       const OptimalControlResult cold = SolveOptimalLanding(cold_problem, {});
-      std::printf("  cold start: %d iterations %.3f s (%s)\n", cold.iterations, cold.wall_time_s, cold.status.c_str());
+      std::printf("  cold start: %d iterations %.3f s (%s)\n", cold.iterations, cold.wall_time_s, ToString(cold.status).c_str());
       EXPECT_TRUE(cold.success) << cold.message;
       EXPECT_NEAR(cold.cost, warm.result.cost, 1e-4 * plan.result.cost);
     }

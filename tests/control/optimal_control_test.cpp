@@ -234,7 +234,7 @@ TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
 
 // The step limit holds for a whole segment, whatever the integrator, not per integrator call:
 // the integration returns at every altitude minimum, and a wild trial point of the solver that
-// skips along the ground used to get a fresh 50,000 steps at each (minutes for one segment).
+// skips along the ground must not get a fresh 50,000 steps at each (minutes for one segment).
 TEST(OptimalControlTest, SegmentStepLimitHoldsForTheWholeSegment) {
   for (IntegratorMethod method : {IntegratorMethod::kAdams, IntegratorMethod::kErk}) {
     IntegratorOptions limited;
@@ -312,7 +312,7 @@ TEST(OptimalControlTest, IpoptEvaluatesOnlyInsideTheBounds) {
   erk.method = IntegratorMethod::kErk;
   OptimalLandingProblem problem(Model(), erk, o);
   const OptimalControlResult r = SolveOptimalLanding(problem, nullptr);
-  EXPECT_EQ(r.status, "success");
+  EXPECT_EQ(ToString(r.status), "success");
   EXPECT_EQ(problem.largest_bound_excess(), 0.0);  // 1e-8 without the clamp (measured)
   // the test means something: the run ends with variables on their bounds
   int on_bounds = 0;

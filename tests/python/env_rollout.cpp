@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
   }
   try {
     const Config config = LoadConfig(argv[1], std::vector<std::string>(argv + 3, argv + argc));
-    LanderEnv env(BuildFlightModel(config), config.integrator, config.environment);
+    LanderEnv env(BuildFlightModel(config.planet, config.atmosphere, config.vehicle), config.integrator, config.environment);
     Observation o = env.Reset(std::strtoull(argv[2], nullptr, 10));
     auto print = [](const Observation& x) {
       for (int j = 0; j < x.size; ++j) std::printf("%s%.17g", j ? " " : "", x[j]);

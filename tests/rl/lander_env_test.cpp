@@ -20,7 +20,7 @@ std::shared_ptr<const FlightModel> Model() {
 
 LanderEnvOptions BookLike() {
   LanderEnvOptions o;
-  o.actions = ActionSet::kAlpha;
+  o.actions = ControlSet::kAlpha;
   o.alpha_max_deg = 15.0;
   o.heat_rate_weight = 1.0;
   o.touchdown_exp_weight = 1000.0;

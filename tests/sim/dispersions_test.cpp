@@ -46,7 +46,7 @@ TEST(DispersionsTest, CasesLieInTheirRangesAndRepeatWithTheSeed) {
 }
 
 // The evaluation stream is mt19937_64(seed), drawn in this order: table, density scale, mass,
-// cD0, start altitude, along-track scale (the report's cases of earlier versions stay the same).
+// cD0, start altitude, along-track scale (a seed names the same cases in every release).
 TEST(DispersionsTest, EvaluationStreamIsTheSeedsMersenneTwisterInAFixedOrder) {
   std::mt19937_64 rng(11);
   std::uniform_real_distribution<double> unit(-1.0, 1.0), zero_one(0.0, 1.0);

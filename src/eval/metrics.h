@@ -1,37 +1,18 @@
 #pragma once
-// `titanrl evaluate`: a learned policy flown closed-loop in the landing environment, optimal
-// guidance re-planning closed loop from the true state, and the optimal-control baseline
-// replayed open-loop (the same controls at the same times), on the nominal case and on seeded
-// Monte-Carlo cases that vary the atmosphere, mass, cD0 and start; optionally an oracle solves
-// each case with its own true model. All fly the same cases. No libtorch here: the policy is
-// behind rl/policy_file.h.
+// What one flight of a contender measured, and the statistics of many: success rates with
+// Wilson intervals, per-metric distributions, success by dispersion and the worst flights.
 
 #include <nlohmann/json.hpp>
+
 #include <cmath>
 #include <string>
 #include <utility>
 #include <vector>
 
-#include "app/config.h"
-#include "rl/policy_file.h"
-#include "sim/dispersions.h"
+#include "eval/cases.h"
 #include "sim/simulator.h"
 
 namespace titanrl {
-
-/// One flight condition of a run.
-struct EvaluationCase : FlightCase {
-  std::string scenario;   ///< "nominal" or "dispersed"
-  long index = 0;         ///< 0 for nominal, 1..N for dispersed
-};
-
-/// The nominal case of a config: its model and the environment's start.
-FlightCase NominalCase(const Config& config);
-
-/// The cases of a run: nominal first (when asked), then `dispersed` draws from the
-/// evaluation stream of `seed` (CaseStream::kEvaluation).
-std::vector<EvaluationCase> MakeCases(const Config& config, bool nominal, long dispersed,
-                                      std::uint64_t seed);
 
 /// The contenders, in report order: the learned policy, optimal guidance re-planning closed loop,
 /// the baseline's plan replayed open loop, and the oracle (each case solved with its true model).
@@ -65,42 +46,6 @@ struct FlightRecord {
   std::string solver_status;  ///< oracle only: the solver's status of the case's solve
   std::vector<TrajectorySample> trajectory;  ///< kept for nominal flights or on request
 };
-
-/// Dispersed cases fly in lockstep groups of this many consecutive indices (one batched
-/// forward per group and tick): a case's flight does not depend on how many ranks run.
-inline constexpr long kLockstepGroup = 50;
-
-struct EvaluationRequest {
-  Config config;                  ///< model, environment and [evaluation]
-  std::string policy_path;
-  std::string baseline_path;
-  bool nominal = true;
-  long dispersed = 0;             ///< Monte-Carlo cases (0 = none)
-  std::uint64_t seed = 7;
-  bool keep_trajectories = false; ///< keep every flight's trajectory (nominal always kept)
-  long threads = 2;
-  /// Under mpirun the groups of cases are dealt to the ranks and gathered on rank 0; false: this
-  /// process flies them all (a rank of a sweep evaluating its own trial)
-  bool across_ranks = true;
-  /// "policy", "replanning", "open_loop" (config.evaluation.contenders unless set here)
-  std::vector<std::string> contenders;
-  bool oracle = false;
-};
-
-struct EvaluationResult {
-  std::vector<FlightRecord> flights;
-  nlohmann::json policy_metadata;
-  nlohmann::json baseline_summary;     ///< the solution's own touchdown and cost
-  double inference_us_per_action = 0.0;  ///< batch of one, mean of repeated calls
-  double policy_wall_s = 0.0, baseline_wall_s = 0.0, replanning_wall_s = 0.0, oracle_wall_s = 0.0;
-  long policy_actions = 0;
-  std::vector<std::string> contenders_run;      ///< record names (ContenderNames) that flew
-  std::vector<std::string> contenders_not_run;  ///< and those that did not
-};
-
-/// Loads and checks the policy and the baseline, then flies every case (InputError on bad
-/// inputs, before any flight).
-EvaluationResult RunEvaluation(const EvaluationRequest& request);
 
 /// Aggregates per scenario and contender: success rate, outcome counts, and per metric the
 /// mean, std, p5, p50, p95 and the number of flights they are over (touchdown speeds: the

@@ -1,4 +1,4 @@
-#include "app/mpi_world.h"
+#include "util/mpi_world.h"
 
 #include <mpi.h>
 

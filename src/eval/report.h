@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "app/evaluation.h"
+#include "eval/evaluator.h"
 
 namespace titanrl {
 

@@ -1,0 +1,187 @@
+#include "app/flight_commands.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <sstream>
+
+#include "app/cli_options.h"
+#include "app/config.h"
+#include "app/solution_file.h"
+#include "eval/flight_outputs.h"
+#include "util/error.h"
+#include "util/files.h"
+
+namespace titanrl {
+
+namespace {
+
+
+void ApplyFlags(const FlightFlags& f, Config& c) {
+  if (f.altitude_km) c.simulation.initial_altitude_km = *f.altitude_km;
+  if (f.alpha_deg) c.simulation.alpha_deg = *f.alpha_deg;
+  if (f.thrust_n) c.simulation.thrust_n = *f.thrust_n;
+  if (f.t_end_s) c.simulation.t_end_s = *f.t_end_s;
+  if (f.sample_interval_s) c.simulation.sample_interval_s = *f.sample_interval_s;
+  if (f.rtol) c.integrator.rtol = *f.rtol;
+  if (f.method) c.integrator.method = ParseIntegratorMethod(*f.method, "--method");
+  if (f.table) c.atmosphere.table = *f.table;
+  // flag values are checked under their flag names, then the whole config
+  Require(std::isfinite(c.simulation.initial_altitude_km) && c.simulation.initial_altitude_km >= 0,
+          "--altitude-km", c.simulation.initial_altitude_km, "must be finite and >= 0");
+  Require(std::isfinite(c.simulation.alpha_deg) && std::fabs(c.simulation.alpha_deg) <= 90.0,
+          "--alpha-deg", c.simulation.alpha_deg, "must be in [-90, 90] deg");
+  Require(std::isfinite(c.simulation.thrust_n) && c.simulation.thrust_n >= 0.0 && c.simulation.thrust_n <= 1e6,
+          "--thrust-n", c.simulation.thrust_n, "must be in [0, 1e6] N");
+  Require(std::isfinite(c.simulation.t_end_s) && c.simulation.t_end_s > 0.0, "--t-end-s",
+          c.simulation.t_end_s, "must be finite and > 0");
+  Validate(c);
+}
+
+void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_note) {
+  cmd->add_option("--config", f.config_path,
+                  "TOML config file (default: built-in MODEL.md values = configs/default.toml)");
+  AddSetOption(cmd, &f.overrides);
+  cmd->add_option("--altitude-km", f.altitude_km,
+                  "initial circular-orbit altitude, km (default " + default_note + ")");
+  cmd->add_option("--alpha-deg", f.alpha_deg,
+                  "constant angle of attack, deg, in [-90, 90] (default config simulation.alpha_deg "
+                  "= 15; land: 0)");
+  cmd->add_option("--thrust-n", f.thrust_n,
+                  "constant thrust, N, >= 0 (default config simulation.thrust_n = 0)");
+  cmd->add_option("--controls", f.controls_csv,
+                  "CSV of piecewise-constant controls with header t_s,alpha_rad,thrust_n "
+                  "(replaces --alpha-deg/--thrust-n)");
+  cmd->add_option("--controls-from", f.controls_from,
+                  "replay the controls of an optimize solution.json (its start altitude and, "
+                  "unless --config is given, its configuration)");
+  cmd->add_option("--t-end-s", f.t_end_s, "flight time limit, s (config simulation.t_end_s)");
+  cmd->add_option("--sample-interval-s", f.sample_interval_s,
+                  "trajectory.csv sample spacing, s (config simulation.sample_interval_s)");
+  cmd->add_option("--rtol", f.rtol, "integrator relative tolerance (config integrator.rtol)");
+  cmd->add_option("--method", f.method,
+                 "integrator: adams (CVODES, default), bdf (CVODES) or erk (ARKODE explicit "
+                 "Runge-Kutta, Dormand-Prince 5(4): fastest with frequent control changes)");
+  cmd->add_option("--table", f.table, "atmosphere table name or CSV path");
+  cmd->add_option("--out", f.out_dir, "output directory (created)")->required();
+  AddPlotFormatOption(cmd, &f.plot_format, "the trajectory figure");
+}
+
+ControlSchedule ReadControlsCsv(const std::string& path) {
+  const std::string text = ReadTextFile(path, "--controls");
+  std::istringstream in(text);
+  std::string line;
+  std::getline(in, line);
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  Require(line == "t_s,alpha_rad,thrust_n", "--controls " + path + " header", line,
+          "must be exactly t_s,alpha_rad,thrust_n");
+  ControlSchedule schedule;
+  int number = 1;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    std::istringstream row(line);
+    double t = NAN, a = NAN, f = NAN;
+    char c1 = 0, c2 = 0;
+    row >> t >> c1 >> a >> c2 >> f;
+    std::string rest;
+    row >> rest;
+    Require(!row.bad() && c1 == ',' && c2 == ',' && rest.empty() && std::isfinite(t) &&
+                std::isfinite(a) && std::isfinite(f),
+            path + ":" + std::to_string(number), line, "must be three finite numbers t_s,alpha_rad,thrust_n");
+    Require(std::fabs(a) <= M_PI / 2, path + ":" + std::to_string(number) + " alpha_rad", a,
+            "must be in [-pi/2, pi/2]");
+    schedule.start_s.push_back(t);
+    schedule.controls.push_back({a, f});
+  }
+  schedule.Validate("--controls " + path);
+  Require(schedule.start_s.front() <= 0.0, "--controls " + path + " row 1 t_s",
+          schedule.start_s.front(), "the first control must start at t_s <= 0");
+  return schedule;
+}
+
+
+int RunFlight(const FlightFlags& flags, const std::string& label, Config config) {
+  ApplyFlags(flags, config);
+  const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
+  ControlLaw law;
+  if (!flags.controls_from.empty()) {
+    law = MakeScheduleLaw(ReadSolutionSchedule(flags.controls_from, "--controls-from"));
+  } else if (!flags.controls_csv.empty()) {
+    law = MakeScheduleLaw(ReadControlsCsv(flags.controls_csv));
+  } else {
+    law = MakeConstantLaw({config.simulation.alpha_deg / kRadToDeg, config.simulation.thrust_n});
+  }
+  StagedDirectory out(flags.out_dir, label == "land" ? "land" : "simulate", "--out");
+  Simulator sim(model, config.integrator);
+  TrajectoryRecorder recorder(config.simulation.sample_interval_s);
+  const State x0 = CircularOrbit(*model, config.simulation.initial_altitude_km);
+  spdlog::info("{}: {} km circular orbit, t_end {} s, rtol {}", label,
+               config.simulation.initial_altitude_km, config.simulation.t_end_s,
+               config.integrator.rtol);
+  const RunResult result = Fly(sim, 0.0, x0, law, config.simulation.t_end_s, &recorder);
+  nlohmann::json summary = FlightSummary(result, 0.0, config.simulation.initial_altitude_km);
+  summary["config_source"] = config.source;
+  WriteTrajectoryCsv(out.File("trajectory.csv"), recorder.samples());
+  WriteTextAtomic(out.File("config.toml"), ToToml(config));
+  if (flags.plot_format != "none") {
+    WriteTrajectoryPlot(out.File("trajectory." + flags.plot_format), recorder.samples(),
+                        label + " from " + Fixed(config.simulation.initial_altitude_km, 1) + " km: " +
+                            OutcomeTitle(summary));
+  }
+  WriteJson(out.File("summary.json"), summary);
+  out.Commit();
+  const std::string& dir = flags.out_dir;
+  PrintSummary(label, summary);
+  std::cout << "  wrote " << dir << "/{trajectory.csv,summary.json,config.toml"
+            << (flags.plot_format != "none" ? ",trajectory." + flags.plot_format : "") << "}\n";
+  const bool failed = result.status != SimStatus::kTouchdown && result.status != SimStatus::kTimeLimit;
+  if (failed) {
+    std::cerr << "titanrl: failure: the " << label << " flight ended in " << ToString(result.status) << " at t = "
+              << Fixed(result.t_s, 3) << " s (its outputs are written)\n";
+  }
+  return failed ? 1 : 0;
+}
+
+}  // namespace
+
+CLI::App* AddSimulateCommand(CLI::App& app, FlightFlags& flags) {
+  CLI::App* cmd = app.add_subcommand(
+      "simulate", "Fly from a circular orbit with constant or scheduled controls to touchdown");
+  AddFlightFlags(cmd, flags, "config simulation.initial_altitude_km = 300");
+  return cmd;
+}
+
+CLI::App* AddLandCommand(CLI::App& app, FlightFlags& flags) {
+  CLI::App* cmd = app.add_subcommand(
+      "land", "The chapter's ballistic landing: 100 km orbit, alpha 0, no thrust (Figure 15.6)");
+  AddFlightFlags(cmd, flags, "100");
+  return cmd;
+}
+
+int RunSimulate(const FlightFlags& flags) {
+  if (!flags.controls_from.empty()) {
+    Require(flags.controls_csv.empty(), "--controls-from", flags.controls_from,
+            "cannot be combined with --controls");
+    const nlohmann::json j = ReadSolutionJson(flags.controls_from, "--controls-from");
+    Config config = flags.config_path.empty()
+                        ? ParseConfig(j["config_toml"].get<std::string>(), flags.controls_from, flags.overrides)
+                        : LoadConfig(flags.config_path, flags.overrides);
+    config.simulation.initial_altitude_km = j["initial_altitude_km"].get<double>();
+    return RunFlight(flags, "replay", config);
+  }
+  return RunFlight(flags, "simulate", LoadConfigOrDefaults(flags.config_path, flags.overrides));
+}
+
+int RunLand(const FlightFlags& flags) {
+  Config config = LoadConfigOrDefaults(flags.config_path, flags.overrides);
+  config.simulation.initial_altitude_km = 100.0;
+  config.simulation.alpha_deg = 0.0;
+  config.simulation.thrust_n = 0.0;
+  config.simulation.sample_interval_s = std::min(config.simulation.sample_interval_s, 5.0);
+  return RunFlight(flags, "land", config);
+}
+
+}  // namespace titanrl

@@ -1,0 +1,309 @@
+#include "app/optimize_command.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iomanip>
+#include <iostream>
+#include <optional>
+#include <sstream>
+
+#include "app/cli_options.h"
+#include "app/config.h"
+#include "app/solution_file.h"
+#include "control/guidance.h"
+#include "eval/flight_outputs.h"
+#include "util/error.h"
+#include "util/files.h"
+#include "util/plot.h"
+
+namespace titanrl {
+
+namespace {
+
+// The optimum over the initial guess: the whole flight, then its last two minutes (from replays
+// sampled every 0.1 s: the flare lasts seconds) against the time to touchdown.
+void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
+                      const std::vector<TrajectorySample>& guess, const std::vector<TrajectorySample>& best_dense,
+                      const std::vector<TrajectorySample>& guess_dense, const std::string& title) {
+  auto value = [](const TrajectorySample& p, int what) {
+    switch (what) {
+      case 0: return p.x[0];
+      case 1: return -kMetersPerKm * p.x[1];
+      case 2: return kMetersPerKm * p.x[2];
+      case 3: return p.u.alpha_rad * kRadToDeg;
+      case 4: return p.u.thrust_n;
+      default: return kMetersPerKm * p.x[0];  // altitude in metres
+    }
+  };
+  auto series = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
+                    const std::string& style, bool right = false) {
+    PlotSeries s{name, {}, {}, right, style};
+    for (const auto& p : v) {
+      s.x.push_back(p.t_s);
+      s.y.push_back(value(p, what));
+    }
+    return s;
+  };
+  // the last two minutes, against time to touchdown
+  auto final_approach = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
+                            const std::string& style, bool right = false) {
+    PlotSeries s{name, {}, {}, right, style};
+    if (v.empty()) return s;
+    const double t_end = v.back().t_s;
+    for (const auto& p : v) {
+      if (t_end - p.t_s > 120.0) continue;
+      s.x.push_back(p.t_s - t_end);
+      s.y.push_back(value(p, what));
+    }
+    return s;
+  };
+  // a padded axis, so that a control held at its bound does not lie on the frame
+  auto pad = [&](PlotPanel* panel, int what, bool right) {
+    std::vector<double> values;
+    for (const auto* v : {&best, &guess}) {
+      for (const auto& p : *v) values.push_back(value(p, what));
+    }
+    if (values.empty()) return;
+    std::tie(right ? panel->y2_min : panel->y_min, right ? panel->y2_max : panel->y_max) = PaddedRange(values);
+  };
+  Figure fig;
+  fig.title = title;
+  fig.columns = 2;
+  fig.height_px = 1500;
+  const std::string opt = "lines lw 2", ini = "lines dt 2";
+  PlotPanel alpha{"Angle of attack", "time (s)", "alpha (deg)", "", false, false, false,
+                  {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")}};
+  pad(&alpha, 3, false);
+  PlotPanel thrust{"Thrust", "time (s)", "thrust (N)", "", false, false, false,
+                   {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")}};
+  pad(&thrust, 4, false);
+  PlotPanel approach_controls{"Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
+                              false, false, false,
+                              {final_approach(best_dense, "alpha, optimum", 3, "steps lw 2"),
+                               final_approach(guess_dense, "alpha, initial guess", 3, "steps dt 2"),
+                               final_approach(best_dense, "thrust, optimum", 4, "steps lw 2", true),
+                               final_approach(guess_dense, "thrust, initial guess", 4, "steps dt 2", true)}};
+  pad(&approach_controls, 3, false);
+  pad(&approach_controls, 4, true);
+  approach_controls.key = "center left box opaque";
+  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false,
+                     {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)}};
+  altitude.y_min = 0.0;
+  PlotPanel approach_altitude{"Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "", false,
+                              false, false,
+                              {final_approach(best_dense, "optimum", 5, opt),
+                               final_approach(guess_dense, "initial guess", 5, ini)}};
+  approach_altitude.y_min = 0.0;
+  PlotPanel approach_speeds{"Final two minutes: speeds", "time to touchdown (s)", "m/s", "", false, false, false,
+                            {final_approach(best_dense, "down, optimum", 1, opt),
+                             final_approach(guess_dense, "down, initial guess", 1, ini),
+                             final_approach(best_dense, "along, optimum", 2, "lines lw 2 lc 3"),
+                             final_approach(guess_dense, "along, initial guess", 2, "lines dt 2 lc 3")}};
+  approach_speeds.key = "center left box opaque";
+  fig.panels = {
+      altitude,
+      approach_altitude,
+      {"Vertical speed (down)", "time (s)", "m/s", "", false, false, false,
+       {series(best, "optimum", 1, opt), series(guess, "initial guess", 1, ini)}},
+      approach_speeds,
+      {"Horizontal speed", "time (s)", "m/s", "", false, false, false,
+       {series(best, "optimum", 2, opt), series(guess, "initial guess", 2, ini)}},
+      approach_controls,
+      alpha,
+      thrust,
+  };
+  WriteFigure(path, fig);
+}
+
+// replays segments with the ordinary simulator, sampled every interval_s
+RunResult Replay(const std::shared_ptr<const FlightModel>& model, const IntegratorOptions& integrator,
+                 double t0_s, const State& x0, const std::vector<SolutionSegment>& segments,
+                 TrajectoryRecorder* recorder) {
+  Simulator sim(model, integrator);
+  double t_end = t0_s;
+  for (const auto& s : segments) t_end = std::max(t_end, s.start_s + s.duration_s);
+  const double length_s = t_end - t0_s;
+  return Fly(sim, t0_s, x0, MakeScheduleLaw(ScheduleOf(segments)), t0_s + std::max(2.0 * length_s, length_s + 3600.0),
+             recorder);
+}
+
+}  // namespace
+
+CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
+  CLI::App* cmd = app.add_subcommand(
+      "optimize", "Optimal landing trajectory (chapter 15.6): direct shooting with IPOPT");
+  cmd->add_option("--config", flags.config_path, "problem config ([optimal_control] section)")
+      ->capture_default_str();
+  AddSetOption(cmd, &flags.overrides);
+  cmd->add_option("--out", flags.out_dir, "output directory")->capture_default_str();
+  cmd->add_option("--solver", flags.solver, "ipopt or slsqp (NLopt cross-check)");
+  cmd->add_option("--gradients", flags.gradients,
+                      "exact (CVODES sensitivities) or finite-difference (forward differences)");
+  cmd->add_option("--transcription", flags.transcription, "single_shooting or multiple_shooting");
+  cmd->add_option("--segments", flags.segments, "override optimal_control.segments");
+  cmd->add_option("--max-iterations", flags.max_iterations, "override optimal_control.max_iterations");
+  cmd->add_option("--threads", flags.threads,
+                      "threads for a gradient's segment sensitivity runs (override "
+                      "optimal_control.threads, default 2; results do not depend on it)");
+  cmd->add_option("--method", flags.method,
+                      "integrator of the segments and their sensitivities: adams, bdf or erk "
+                      "(override integrator.method)");
+  cmd->add_option("--warm-start", flags.warm_start, "start from this solution.json");
+  cmd->add_option("--initial-state", flags.initial_state,
+                      "start from this state instead of the circular orbit: r km, ur km/s, ut km/s "
+                      "(optimal_control.initial_state)")
+      ->delimiter(',')
+      ->expected(3);
+  cmd->add_option("--start-time", flags.start_time_s, "time of the start, s (optimal_control.start_time_s)");
+  cmd->add_option("--replan-from", flags.replan_from,
+                      "solve what remains of this solution.json from --start-time (its remaining grid, the approach "
+                      "and the flare), from --initial-state or else the plan's own state then, warm-started from it");
+  AddPlotFormatOption(cmd, &flags.plot_format, "the optimum figure");
+  return cmd;
+}
+
+int RunOptimize(const OptimizeFlags& f) {
+  Config config = LoadConfig(f.config_path, f.overrides);
+  OptimalControlOptions& o = config.optimal_control;
+  if (f.solver) o.solver = ParseNlpSolver(*f.solver, "--solver");
+  if (f.gradients) o.gradients = ParseGradientMethod(*f.gradients, "--gradients");
+  if (f.transcription) o.transcription = ParseTranscription(*f.transcription, "--transcription");
+  if (f.segments) o.segments = *f.segments;
+  if (f.max_iterations) o.max_iterations = *f.max_iterations;
+  if (f.threads) o.threads = *f.threads;
+  if (f.warm_start) o.warm_start = *f.warm_start;
+  if (f.method) config.integrator.method = ParseIntegratorMethod(*f.method, "--method");
+  if (!f.initial_state.empty()) {
+    Require(f.initial_state.size() == 3, "--initial-state", f.initial_state.size(),
+            "must give 3 numbers: r km, ur km/s, ut km/s");
+    o.initial_state = f.initial_state;
+  }
+  if (f.start_time_s) o.start_time_s = *f.start_time_s;
+  Validate(config);
+  if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
+  const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
+  // --replan-from: what remains of an earlier plan from --start-time, from --initial-state or
+  // else the plan's own state then (its replay), warm-started from the plan shifted
+  std::optional<LandingPlan> previous;
+  int dropped = 0;
+  if (f.replan_from) {
+    Require(o.warm_start.empty(), "--warm-start", o.warm_start, "can not be given with --replan-from");
+    Require(f.start_time_s.has_value(), "--start-time", "(missing)", "is needed with --replan-from");
+    const nlohmann::json j = ReadSolutionJson(*f.replan_from, "--replan-from");
+    previous = LandingPlanFromSolution(j, *f.replan_from, "--replan-from");
+    State x{};
+    if (!o.initial_state.empty()) {
+      x = {o.initial_state[0] - model->planet().radius_km, o.initial_state[1], o.initial_state[2]};
+    } else {
+      Simulator sim(model, config.integrator);
+      sim.Reset(previous->options.start_time_s,
+                previous->options.initial_state.empty()
+                    ? CircularOrbit(*model, previous->options.initial_altitude_km)
+                    : State{previous->options.initial_state[0] - model->planet().radius_km,
+                            previous->options.initial_state[1], previous->options.initial_state[2]});
+      const ControlSchedule schedule = ScheduleOf(previous->result.segments);
+      for (std::size_t k = 0; k < schedule.start_s.size() && sim.time_s() < o.start_time_s; ++k) {
+        const double end = k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], o.start_time_s) : o.start_time_s;
+        if (end > sim.time_s() && sim.Advance(schedule.controls[k], end) != SimStatus::kRunning) break;
+      }
+      Require(std::fabs(sim.time_s() - o.start_time_s) < 1e-9, "--start-time", o.start_time_s,
+              "must lie before the plan's touchdown (its replay ended at " + std::to_string(sim.time_s()) + " s)");
+      x = sim.state();
+    }
+    OptimalControlOptions remaining;
+    Require(RemainingProblem(*previous, o.start_time_s, x, model->planet().radius_km, &remaining, &dropped),
+            "--start-time", o.start_time_s, "must lie before the plan's flare (nothing of it remains to re-plan)");
+    // the plan's problem from the new start; this command's solver settings
+    remaining.max_iterations = o.max_iterations;
+    remaining.threads = o.threads;
+    remaining.max_wall_s = o.max_wall_s;
+    o = remaining;
+    config.optimal_control = o;
+    spdlog::info("re-plan of {} from {} s: {} segments remain ({} gridded segments passed)", *f.replan_from,
+                 o.start_time_s, o.segments, dropped);
+  }
+  OptimalLandingProblem problem(model, config.integrator, o);
+  if (previous) {
+    if (WarmStartFromPlan(problem, previous->result, dropped)) {
+      spdlog::info("warm start: the plan's point shifted to the new start{}",
+                   previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
+    }
+  }
+  if (!o.warm_start.empty()) {
+    const nlohmann::json j = ReadSolutionJson(o.warm_start, "optimal_control.warm_start");
+    std::vector<Controls> controls;
+    for (const auto& s : SolutionSegments(j, "optimal_control.warm_start")) controls.push_back(s.controls);
+    problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
+    if (j.contains("solver_point")) {
+      const SolverPoint point = SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
+      if (problem.SetWarmStartPoint(point)) {
+        spdlog::info("warm start: the earlier run's point{}", point.has_multipliers() ? " and IPOPT multipliers" : "");
+      } else {
+        spdlog::info("warm start: the earlier run's point has {} variables, this problem {}: its controls only",
+                     point.x.size(), problem.num_variables());
+      }
+    }
+  }
+  StagedDirectory out(f.out_dir, "optimize", "--out");
+  spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
+               problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
+               ToString(o.solver), ToString(o.gradients), ToString(o.cost));
+  // the iteration log: on the console with --log-level debug, always in solution.json
+  spdlog::debug("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step");
+  const OptimalControlResult r = SolveOptimalLanding(problem, [](const IterationRecord& it) {
+    spdlog::debug("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective, it.violation,
+                 it.step);
+  });
+  // replay the optimum and the guess with the ordinary simulator (what evaluate will do)
+  TrajectoryRecorder best(10.0), guess(10.0);
+  const State x0 = problem.initial_state();
+  const RunResult replay = Replay(model, config.integrator, o.start_time_s, x0, r.segments, &best);
+  Replay(model, config.integrator, o.start_time_s, x0, r.initial_segments, &guess);
+
+  const nlohmann::json j = SolutionJson(problem, r, config, replay);
+  WriteTrajectoryCsv(out.File("trajectory.csv"), best.samples());
+  if (f.plot_format != "none") {
+    TrajectoryRecorder best_dense(0.1), guess_dense(0.1);
+    Replay(model, config.integrator, o.start_time_s, x0, r.segments, &best_dense);
+    Replay(model, config.integrator, o.start_time_s, x0, r.initial_segments, &guess_dense);
+    WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(), best_dense.samples(),
+                     guess_dense.samples(), "Optimal landing (" + ToString(o.cost) + ", " + ToString(r.status) + ")");
+  }
+  WriteJson(out.File("solution.json"), j);
+  out.Commit();
+  std::cout << "optimize: " << ToString(r.status) << " (" << r.message << ") after " << r.iterations
+            << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
+  std::cout << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
+            << r.initial_cost << "), max constraint violation " << std::scientific
+            << std::setprecision(2) << r.max_violation << std::defaultfloat << "\n";
+  if (o.terminal == TerminalCondition::kTouchdown) {
+    std::cout << "  touchdown " << (r.touchdown ? "at " : "NOT reached, end at ")
+              << Fixed(r.touchdown_time_s, 2) << " s: " << Fixed(r.vertical_speed_ms, 4)
+              << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
+              << Fixed(r.flare_altitude_m, 3) << " m\n";
+  } else {
+    // the three terminal rows, by name (continuity rows come before them, peak rows after)
+    auto row = [&r](const std::string& name) {
+      for (std::size_t i = 0; i < r.constraint_names.size(); ++i) {
+        if (r.constraint_names[i] == name) return r.constraint_values[i];
+      }
+      return std::nan("");
+    };
+    const std::string speeds = "radial speed " + Fixed(row("final_radial_speed_ms"), 4) +
+                               " m/s, tangential speed " + Fixed(row("final_tangential_speed_ms"), 4) + " m/s";
+    if (r.touchdown) {
+      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2)
+                << " s, before the end of the horizon: " << speeds << "\n";
+    } else {
+      std::cout << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds << "\n";
+    }
+  }
+  std::cout << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
+            << " gradient evaluations\n  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
+            << (f.plot_format != "none" ? ",optimum." + f.plot_format : "") << "}\n";
+  return r.success ? 0 : 1;  // the solution files are written either way
+}
+
+}  // namespace titanrl

@@ -1,0 +1,453 @@
+#include "eval/evaluator.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <mutex>
+
+#include "eval/record_exchange.h"
+#include "rl/policy_file.h"
+#include "util/error.h"
+#include "util/mpi_world.h"
+#include "util/parallel.h"
+
+namespace titanrl {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
+  const double t = sim.time_s();
+  r.flight_time_s = t;
+  r.heat_load = sim.integrals().heat_load;
+  r.mean_heating_rate = t > 0.0 ? r.heat_load / t : 0.0;
+  r.mean_dynamic_pressure_pa = t > 0.0 ? sim.integrals().dynamic_pressure_pa_s / t : 0.0;
+  r.peak_heating_rate = sim.peaks().heating_rate;
+  r.peak_dynamic_pressure_pa = sim.peaks().dynamic_pressure_pa;
+  r.peak_stagnation_temperature_k = sim.peaks().stagnation_temperature_k;
+  r.touchdown_vertical_ms = -kMetersPerKm * sim.state()[1];
+  r.touchdown_horizontal_ms = kMetersPerKm * sim.state()[2];
+  r.touchdown_speed_ms = std::hypot(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
+}
+
+void Judge(const EvaluationOptions& o, FlightRecord& r) {
+  r.success = r.outcome == "touchdown" && r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
+              std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
+}
+
+const char* OutcomeOf(SimStatus status) {
+  return status == SimStatus::kTouchdown   ? "touchdown"
+         : status == SimStatus::kTimeLimit ? "time_limit"
+                                           : "failure";
+}
+
+// Lockstep groups: the nominal case alone, the dispersed ones in groups of consecutive
+// indices. A batched forward can differ from another batch's in the last bits (BLAS
+// blocking), so a case's flight depends on its group only: the same on any number of ranks.
+long GroupOf(const EvaluationCase& c) {
+  return c.scenario == "nominal" ? -1L : (c.index - 1) / kLockstepGroup;
+}
+
+// The cases this process flies (its MPI rank's groups), their true models and what every
+// contender's flight of them shares.
+struct CaseSet {
+  const EvaluationRequest* request = nullptr;
+  CaseModels* models = nullptr;
+  std::vector<EvaluationCase> cases;
+  std::vector<std::shared_ptr<const FlightModel>> case_models;
+  double sample_s = 10.0;
+  double t_end_s = 0.0;
+
+  std::size_t size() const { return cases.size(); }
+  const EvaluatorSetup& setup() const { return request->setup; }
+  State InitialState(std::size_t k) const {
+    State x0 = CircularOrbit(*case_models[k], cases[k].initial_altitude_km);
+    x0[2] *= cases[k].along_track_scale;
+    return x0;
+  }
+  // a recorder for a flight whose trajectory is kept (nominal flights, or all on request)
+  std::unique_ptr<TrajectoryRecorder> Recorder(std::size_t k) const {
+    if (!request->keep_trajectories && cases[k].scenario != "nominal") return nullptr;
+    return std::make_unique<TrajectoryRecorder>(sample_s);
+  }
+  FlightRecord Record(const char* contender, std::size_t k) const {
+    FlightRecord r;
+    r.contender = contender;
+    r.flight_case = cases[k];
+    return r;
+  }
+};
+
+// The policy's actions must be the environment's, within its bounds.
+void CheckPolicy(const Policy& policy, const EvaluationRequest& request) {
+  const LanderEnvOptions& env = request.setup.environment;
+  const std::size_t env_actions = env.actions == ControlSet::kAlphaThrust ? 2 : 1;
+  if (policy.action_names.size() != env_actions) {
+    throw InputError(request.policy_path + ": the policy sets " + std::to_string(policy.action_names.size()) +
+                     " action(s) but environment.actions = \"" + ToString(env.actions) + "\" needs " +
+                     std::to_string(env_actions));
+  }
+  const double env_low[] = {env.alpha_min_deg / kRadToDeg, env.thrust_min_n};
+  const double env_high[] = {env.alpha_max_deg / kRadToDeg, env.thrust_max_n};
+  for (std::size_t j = 0; j < env_actions; ++j) {
+    const double slack = 1e-6 * std::max(1.0, env_high[j] - env_low[j]);
+    if (policy.action_low[j] < env_low[j] - slack || policy.action_high[j] > env_high[j] + slack) {
+      throw InputError(request.policy_path + ": metadata bounds of " + policy.action_names[j] + " [" +
+                       std::to_string(policy.action_low[j]) + ", " + std::to_string(policy.action_high[j]) +
+                       "] exceed the environment's [" + std::to_string(env_low[j]) + ", " +
+                       std::to_string(env_high[j]) + "]");
+    }
+  }
+}
+
+// The policy's inference time at a batch of one (mean of repeated calls), microseconds.
+double InferenceLatencyUs(Policy& policy, const CaseSet& set) {
+  LanderEnvOptions options = set.setup().environment;
+  options.observations = policy.observation_set;
+  LanderEnv env(set.case_models[0], set.setup().integrator, options);
+  const Observation o = env.ResetAt(set.cases[0].initial_altitude_km, set.cases[0].along_track_scale);
+  policy.Act(o);  // warm-up
+  const int calls = 2000;
+  const auto t0 = Clock::now();
+  for (int k = 0; k < calls; ++k) policy.Act(o);
+  return 1e6 * Seconds(t0) / calls;
+}
+
+struct PolicyFlight {
+  std::unique_ptr<LanderEnv> env;
+  std::unique_ptr<TrajectoryRecorder> recorder;
+  Observation observation{};
+  FlightRecord record;
+  double last_alpha = NAN;
+  bool done = false;
+};
+
+// The learned policy closed loop: every group flies in lockstep with one batched forward per
+// group and tick (the groups' flights step together on the worker threads).
+std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* actions_taken) {
+  const EvaluatorSetup& setup = set.setup();
+  std::vector<PolicyFlight> flights(set.size());
+  LanderEnvOptions env_options = setup.environment;
+  env_options.observations = policy.observation_set;
+  env_options.initial_altitude_spread_km = 0.0;
+  env_options.along_track_speed_spread = 0.0;
+  for (std::size_t k = 0; k < set.size(); ++k) {
+    PolicyFlight& f = flights[k];
+    f.env = std::make_unique<LanderEnv>(set.case_models[k], setup.integrator, env_options);
+    f.observation = f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale);
+    f.recorder = set.Recorder(k);
+    f.record = set.Record("policy", k);
+  }
+  std::vector<std::size_t> active;
+  std::vector<Observation> batch;
+  std::vector<double> actions, group_actions;
+  const std::size_t n = policy.action_names.size();
+  while (true) {
+    active.clear();
+    actions.clear();
+    for (std::size_t k = 0; k < flights.size();) {
+      const long group = GroupOf(set.cases[k]);
+      batch.clear();
+      for (; k < flights.size() && GroupOf(set.cases[k]) == group; ++k) {
+        if (flights[k].done) continue;
+        active.push_back(k);
+        batch.push_back(flights[k].observation);
+      }
+      if (batch.empty()) continue;
+      policy.ActBatch(batch, group_actions);
+      actions.insert(actions.end(), group_actions.begin(), group_actions.end());
+    }
+    if (active.empty()) break;
+    *actions_taken += static_cast<long>(active.size());
+    ParallelFor(static_cast<long>(active.size()), set.request->threads, [&](long i) {
+      PolicyFlight& f = flights[active[i]];
+      const std::vector<double> action(actions.begin() + i * n, actions.begin() + (i + 1) * n);
+      const StepResult r = f.env->Step(action, f.recorder.get());
+      f.observation = r.observation;
+      f.record.episode_return += r.reward;
+      f.record.thrust_impulse_ns += r.controls.thrust_n * r.dt_s;
+      if (std::isfinite(f.last_alpha)) f.record.alpha_variation_rad += std::fabs(r.controls.alpha_rad - f.last_alpha);
+      f.last_alpha = r.controls.alpha_rad;
+      ++f.record.control_steps;
+      if (r.done()) {
+        f.done = true;
+        f.record.outcome = r.end == EpisodeEnd::kIntegratorFailure ? "failure" : ToString(r.end);
+        FillFromSimulator(f.env->simulator(), f.record);
+        Judge(setup.evaluation, f.record);
+        if (f.recorder) f.record.trajectory = f.recorder->samples();
+      }
+    });
+  }
+  std::vector<FlightRecord> records;
+  for (PolicyFlight& f : flights) records.push_back(std::move(f.record));
+  return records;
+}
+
+// The re-planning guidance: each case flown closed loop, re-solved from its true state with
+// the guidance's model (the nominal one, its density scaled by the estimate when asked).
+std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& reference) {
+  const EvaluatorSetup& setup = set.setup();
+  std::vector<FlightRecord> records(set.size());
+  const FlightCase nominal_case = NominalCase(setup);
+  std::mutex models_mutex;
+  const GuidanceModel guidance_model = [&](double factor) {
+    FlightCase c = nominal_case;
+    c.density_scale *= factor;
+    std::lock_guard<std::mutex> lock(models_mutex);
+    return set.models->For(c);
+  };
+  ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
+    Simulator sim(set.case_models[k], setup.integrator);
+    std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
+    const GuidedFlight g = FlyGuided(sim, 0.0, set.InitialState(k), guidance_model, reference, setup.guidance,
+                                     set.t_end_s, recorder.get());
+    FlightRecord& r = records[k];
+    r = set.Record("replanning", k);
+    r.outcome = OutcomeOf(g.run.status);
+    FillFromSimulator(sim, r);
+    Judge(setup.evaluation, r);
+    r.thrust_impulse_ns = g.thrust_impulse_ns;
+    r.alpha_variation_rad = g.alpha_variation_rad;
+    r.control_steps = g.control_changes;
+    r.replans = static_cast<long>(g.replans.size());
+    for (const ReplanRecord& rp : g.replans) {
+      r.failed_replans += rp.adopted ? 0 : 1;
+      r.replan_wall_s.push_back(rp.wall_time_s);
+    }
+    r.density_estimate = g.density_scale;
+    if (recorder) r.trajectory = recorder->samples();
+  });
+  return records;
+}
+
+// One case's problem solved with its true model from its own start, warm-started from the
+// reference plan (and cold from the constant guess before the case is called unlandable).
+OptimalControlResult SolveOracleCase(const CaseSet& set, std::size_t k, const LandingPlan& reference) {
+  const EvaluationOptions& options = set.setup().evaluation;
+  OptimalControlOptions o = reference.options;
+  const State x0 = set.InitialState(k);
+  o.initial_state = {x0[0] + set.case_models[k]->planet().radius_km, x0[1], x0[2]};
+  o.max_iterations = options.oracle_max_iterations;
+  o.max_wall_s = options.oracle_max_solve_s;
+  OptimalControlResult solved;
+  try {
+    OptimalLandingProblem problem(set.case_models[k], reference.integrator, o);
+    WarmStartFromPlan(problem, reference.result, 0);
+    solved = SolveOptimalLanding(problem, {});
+    if (!solved.success && solved.status != SolveStatus::kMaxWallTime) {
+      OptimalLandingProblem cold(set.case_models[k], reference.integrator, o);
+      const OptimalControlResult second = SolveOptimalLanding(cold, {});
+      if (second.success || !solved.touchdown) solved = second;
+    }
+  } catch (const std::exception& e) {
+    solved.success = false;
+    solved.status = SolveStatus::kError;
+  }
+  return solved;
+}
+
+// The oracle: each case's own optimum, its plan flown open loop in the case's model.
+std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& reference) {
+  const EvaluatorSetup& setup = set.setup();
+  std::vector<FlightRecord> records(set.size());
+  ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
+    const OptimalControlResult solved = SolveOracleCase(set, k, reference);
+    FlightRecord& r = records[k];
+    r = set.Record("oracle", k);
+    r.solver_status = ToString(solved.status);
+    Simulator sim(set.case_models[k], setup.integrator);
+    std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
+    if (solved.segments.empty()) {
+      r.outcome = "failure";
+      FillFromSimulator(sim, r);
+    } else {
+      const ControlSchedule plan = ScheduleOf(solved.segments);
+      const RunResult run = Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(plan), set.t_end_s, recorder.get());
+      r.outcome = OutcomeOf(run.status);
+      FillFromSimulator(sim, r);
+      for (const SolutionSegment& seg : solved.segments) {
+        r.thrust_impulse_ns += seg.controls.thrust_n * seg.duration_s;
+        ++r.control_steps;
+      }
+      for (std::size_t i = 1; i < solved.segments.size(); ++i) {
+        r.alpha_variation_rad += std::fabs(solved.segments[i].controls.alpha_rad - solved.segments[i - 1].controls.alpha_rad);
+      }
+    }
+    // landable: the solver met the touchdown limits (inside its constraint margin) in its own
+    // integration; the replay's speeds are reported as flown (they can differ from the
+    // solver's by fractions of a mm/s, and an optimum sits on the limits)
+    r.success = solved.success && solved.touchdown;
+    if (recorder) r.trajectory = recorder->samples();
+  });
+  return records;
+}
+
+// The baseline: its schedule replayed open-loop on every case (the time limit of `titanrl
+// simulate`, so that the nominal replay is that command's flight).
+std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
+  const EvaluatorSetup& setup = set.setup();
+  const ControlSchedule& schedule = set.request->baseline.schedule;
+  std::vector<FlightRecord> records(set.size());
+  ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
+    Simulator sim(set.case_models[k], setup.integrator);
+    std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
+    const RunResult run = Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(schedule), set.t_end_s, recorder.get());
+    FlightRecord& r = records[k];
+    r = set.Record("baseline", k);
+    r.outcome = OutcomeOf(run.status);
+    FillFromSimulator(sim, r);
+    Judge(setup.evaluation, r);
+    // control effort of the schedule over the flight
+    double last_alpha = NAN;
+    for (std::size_t s = 0; s < schedule.start_s.size(); ++s) {
+      const double begin = std::max(0.0, schedule.start_s[s]);
+      const double end = std::min(run.t_s, s + 1 < schedule.start_s.size() ? schedule.start_s[s + 1] : run.t_s);
+      if (end <= begin) continue;
+      r.thrust_impulse_ns += schedule.controls[s].thrust_n * (end - begin);
+      if (std::isfinite(last_alpha)) r.alpha_variation_rad += std::fabs(schedule.controls[s].alpha_rad - last_alpha);
+      last_alpha = schedule.controls[s].alpha_rad;
+      ++r.control_steps;
+    }
+    if (recorder) r.trajectory = recorder->samples();
+  });
+  return records;
+}
+
+void Append(std::vector<FlightRecord>&& records, std::vector<FlightRecord>* all) {
+  for (FlightRecord& r : records) all->push_back(std::move(r));
+}
+
+}  // namespace
+
+void Validate(const EvaluationOptions& v) {
+  Require(v.episodes >= 1 && v.episodes <= 1000000, "evaluation.episodes", v.episodes, "must be in [1, 1e6]");
+  Require(std::isfinite(v.max_vertical_speed_ms) && v.max_vertical_speed_ms > 0.0,
+          "evaluation.max_vertical_speed_ms", v.max_vertical_speed_ms, "must be finite and > 0");
+  Require(std::isfinite(v.max_horizontal_speed_ms) && v.max_horizontal_speed_ms > 0.0,
+          "evaluation.max_horizontal_speed_ms", v.max_horizontal_speed_ms, "must be finite and > 0");
+  Validate(v.dispersions, "evaluation");
+  Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
+  Require(!v.contenders.empty(), "evaluation.contenders", "[]", "must name at least one of policy, replanning, open_loop");
+  for (std::size_t i = 0; i < v.contenders.size(); ++i) {
+    const std::string& name = v.contenders[i];
+    Require(name == "policy" || name == "replanning" || name == "open_loop",
+            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must be policy, replanning or open_loop");
+    Require(std::find(v.contenders.begin(), v.contenders.begin() + static_cast<long>(i), name) == v.contenders.begin() + static_cast<long>(i),
+            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must not repeat");
+  }
+  Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000, "evaluation.oracle_max_iterations",
+          v.oracle_max_iterations, "must be in [1, 100000]");
+  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0, "evaluation.oracle_max_solve_s",
+          v.oracle_max_solve_s, "must be finite and > 0");
+}
+
+FlightCase NominalCase(const EvaluatorSetup& setup) {
+  return NominalCase(setup.atmosphere, setup.vehicle, setup.environment.initial_altitude_km);
+}
+
+ContenderSelection SelectContenders(const std::vector<std::string>& names, bool have_policy, bool oracle) {
+  auto wants = [&](const char* name) { return std::find(names.begin(), names.end(), name) != names.end(); };
+  for (const std::string& name : names) {
+    Require(name == "policy" || name == "replanning" || name == "open_loop", "--contenders", name,
+            "must be policy, replanning or open_loop");
+  }
+  if (wants("policy") && !have_policy) {
+    throw InputError("--policy: (missing): the contender policy needs a policy file (or leave policy out of --contenders)");
+  }
+  ContenderSelection selection;
+  selection.policy = wants("policy");
+  selection.replanning = wants("replanning");
+  selection.open_loop = wants("open_loop");
+  selection.oracle = oracle;
+  return selection;
+}
+
+EvaluationResult RunEvaluation(const EvaluationRequest& request) {
+  const EvaluatorSetup& setup = request.setup;
+  const ContenderSelection& run = request.contenders;
+  const Baseline& baseline = request.baseline;
+  EvaluationResult result;
+  for (const auto& [flies, name] : {std::pair{run.policy, "policy"}, {run.replanning, "replanning"},
+                                    {run.open_loop, "baseline"}, {run.oracle, "oracle"}}) {
+    (flies ? result.contenders_run : result.contenders_not_run).push_back(name);
+  }
+  if ((run.replanning || run.oracle) && !baseline.plan) {
+    throw std::logic_error("RunEvaluation: re-planning and the oracle need the baseline's plan");
+  }
+  // inputs first: nothing is flown (or written) unless the policy and the baseline are sound
+  std::optional<Policy> loaded;
+  if (run.policy) {
+    loaded = Policy::Load(request.policy_path, "--policy");
+    Policy::SetThreads(1);
+  }
+  Require(std::fabs(baseline.initial_altitude_km - setup.environment.initial_altitude_km) <= 1e-9,
+          "--baseline " + baseline.path + " initial_altitude_km", baseline.initial_altitude_km,
+          "must equal the environment's initial_altitude_km (" +
+              std::to_string(setup.environment.initial_altitude_km) + "): both must fly the same cases");
+  if (loaded) {
+    CheckPolicy(*loaded, request);
+    result.policy_metadata = loaded->metadata;
+  }
+  result.baseline_summary = baseline.summary;
+  {
+    std::string names;
+    for (const std::string& c : result.contenders_run) names += (names.empty() ? "" : ", ") + c;
+    spdlog::info("evaluate {} ({}) against {}: {}{} dispersed flights each, {} thread(s)",
+                 run.policy ? request.policy_path : "no policy", names, baseline.path,
+                 request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
+  }
+  // the groups of cases are dealt to the MPI ranks in turn (rank 0 flies the nominal case)
+  const MpiWorld& world = MpiWorld::Get();
+  const int ranks = request.across_ranks ? world.size() : 1, rank = request.across_ranks ? world.rank() : 0;
+  CaseModels models(setup.planet, setup.atmosphere.density_interpolation, setup.vehicle);
+  CaseSet set;
+  set.request = &request;
+  set.models = &models;
+  for (const EvaluationCase& c : MakeCases(NominalCase(setup), setup.evaluation.dispersions, request.nominal,
+                                           request.dispersed, request.seed)) {
+    const long g = GroupOf(c);
+    if ((g < 0 ? 0 : g % ranks) == rank) set.cases.push_back(c);
+  }
+  for (const auto& c : set.cases) set.case_models.push_back(models.For(c));
+  set.sample_s = setup.sample_interval_s > 0.0 ? setup.sample_interval_s : 10.0;
+  set.t_end_s = std::max(setup.t_end_s, 4.0 * baseline.schedule.start_s.back());
+
+  std::vector<FlightRecord> policy, replanning, open_loop, oracle;
+  if (run.policy) {
+    if (!set.cases.empty()) result.inference_us_per_action = InferenceLatencyUs(*loaded, set);
+    const auto start = Clock::now();
+    policy = FlyPolicy(*loaded, set, &result.policy_actions);
+    result.policy_wall_s = Seconds(start);
+  }
+  if (run.replanning) {
+    const auto start = Clock::now();
+    replanning = FlyReplanning(set, *baseline.plan);
+    result.replanning_wall_s = Seconds(start);
+  }
+  if (run.oracle) {
+    const auto start = Clock::now();
+    oracle = FlyOracle(set, *baseline.plan);
+    result.oracle_wall_s = Seconds(start);
+  }
+  if (run.open_loop) {
+    const auto start = Clock::now();
+    open_loop = FlyOpenLoop(set);
+    result.baseline_wall_s = Seconds(start);
+  }
+  Append(std::move(policy), &result.flights);
+  Append(std::move(replanning), &result.flights);
+  Append(std::move(open_loop), &result.flights);
+  Append(std::move(oracle), &result.flights);
+  if (ranks > 1) GatherOnRoot(world, &result);
+  return result;
+}
+
+}  // namespace titanrl

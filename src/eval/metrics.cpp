@@ -1,0 +1,243 @@
+#include "eval/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+
+namespace titanrl {
+
+std::string ContenderTitle(const std::string& contender) {
+  if (contender == "policy") return "learned policy (closed loop)";
+  if (contender == "replanning") return "optimal guidance (re-planning)";
+  if (contender == "baseline") return "optimal-control plan (open loop)";
+  if (contender == "oracle") return "oracle (the case's true model)";
+  return contender;
+}
+
+const std::vector<MetricInfo>& FlightMetrics() {
+  static const std::vector<MetricInfo> metrics = {
+      {"touchdown_vertical_ms", "m/s", "sink rate at touchdown (positive down); the final state when there was no touchdown", &FlightRecord::touchdown_vertical_ms},
+      {"touchdown_horizontal_ms", "m/s", "along-track speed at touchdown", &FlightRecord::touchdown_horizontal_ms},
+      {"touchdown_speed_ms", "m/s", "total speed at touchdown", &FlightRecord::touchdown_speed_ms},
+      {"flight_time_s", "s", "time from the start to touchdown (or the end of the flight)", &FlightRecord::flight_time_s},
+      {"heat_load", "sqrt(kg/m^3) (m/s)^3 s", "time integral of the heating-rate indicator sqrt(rho) v^3: what the optimal control minimises", &FlightRecord::heat_load},
+      {"mean_heating_rate", "sqrt(kg/m^3) (m/s)^3", "heat load divided by flight time (the chapter's cost)", &FlightRecord::mean_heating_rate},
+      {"peak_heating_rate", "sqrt(kg/m^3) (m/s)^3", "largest heating-rate indicator along the flight", &FlightRecord::peak_heating_rate},
+      {"mean_dynamic_pressure_pa", "Pa", "time mean of the dynamic pressure rho v^2 / 2", &FlightRecord::mean_dynamic_pressure_pa},
+      {"peak_dynamic_pressure_pa", "Pa", "largest dynamic pressure", &FlightRecord::peak_dynamic_pressure_pa},
+      {"peak_stagnation_temperature_k", "K", "largest stagnation temperature", &FlightRecord::peak_stagnation_temperature_k},
+      {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time", &FlightRecord::thrust_impulse_ns},
+      {"alpha_variation_rad", "rad", "control activity: sum of |changes| of the angle of attack", &FlightRecord::alpha_variation_rad},
+  };
+  return metrics;
+}
+
+double MetricValue(const FlightRecord& f, const std::string& name) {
+  for (const MetricInfo& m : FlightMetrics()) {
+    if (name == m.name) return f.*m.field;
+  }
+  throw std::logic_error("unknown metric " + name);
+}
+
+namespace {
+double Percentile(std::vector<double> v, double p) {
+  std::sort(v.begin(), v.end());
+  if (v.size() == 1) return v[0];
+  const double x = p / 100.0 * (v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(std::floor(x));
+  const double w = x - i;
+  return i + 1 < v.size() ? v[i] * (1.0 - w) + v[i + 1] * w : v[i];
+}
+}  // namespace
+
+std::pair<double, double> WilsonInterval(long successes, long trials) {
+  if (trials <= 0) return {0.0, 1.0};
+  constexpr double z = 1.959963984540054;  // the 97.5 % quantile of the standard normal
+  const double n = static_cast<double>(trials), p = successes / n;
+  const double denominator = 1.0 + z * z / n;
+  const double center = (p + z * z / (2.0 * n)) / denominator;
+  const double half = z * std::sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / denominator;
+  return {std::max(0.0, center - half), std::min(1.0, center + half)};
+}
+
+nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
+  std::vector<const FlightRecord*> dispersed;
+  std::vector<std::string> contenders;
+  for (const FlightRecord& f : flights) {
+    if (f.flight_case.scenario != "dispersed") continue;
+    dispersed.push_back(&f);
+    if (std::find(contenders.begin(), contenders.end(), f.contender) == contenders.end()) {
+      contenders.push_back(f.contender);
+    }
+  }
+  nlohmann::json out = nlohmann::json::object();
+  if (dispersed.empty()) return out;
+  auto group = [](const std::vector<const FlightRecord*>& members) {
+    long soft = 0;
+    for (const FlightRecord* f : members) soft += f->success ? 1 : 0;
+    const long n = static_cast<long>(members.size());
+    return nlohmann::json{{"flights", n}, {"successes", soft},
+                          {"success_rate", n > 0 ? static_cast<double>(soft) / n : 0.0}};
+  };
+  // the atmosphere tables, in the order they first appear
+  std::vector<std::string> tables;
+  for (const FlightRecord* f : dispersed) {
+    if (std::find(tables.begin(), tables.end(), f->flight_case.atmosphere_table) == tables.end()) {
+      tables.push_back(f->flight_case.atmosphere_table);
+    }
+  }
+  // tercile bounds of a case parameter over the cases (each case counted once)
+  struct Parameter {
+    const char* name;
+    double FlightCase::*field;
+  };
+  const std::vector<Parameter> parameters{{"density_scale", &FlightCase::density_scale},
+                                          {"mass_kg", &FlightCase::mass_kg},
+                                          {"cd0", &FlightCase::cd0}};
+  std::map<std::string, std::pair<double, double>> bounds;
+  for (const Parameter& p : parameters) {
+    std::map<long, double> per_case;
+    for (const FlightRecord* f : dispersed) per_case[f->flight_case.index] = f->flight_case.*(p.field);
+    std::vector<double> v;
+    for (const auto& [index, value] : per_case) v.push_back(value);
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    bounds[p.name] = {v[(n - 1) / 3], v[(2 * (n - 1)) / 3]};
+  }
+  for (const std::string& contender : contenders) {
+    std::vector<const FlightRecord*> mine;
+    for (const FlightRecord* f : dispersed) {
+      if (f->contender == contender) mine.push_back(f);
+    }
+    nlohmann::json c;
+    c["atmosphere_table"] = nlohmann::json::array();
+    for (const std::string& table : tables) {
+      std::vector<const FlightRecord*> members;
+      for (const FlightRecord* f : mine) {
+        if (f->flight_case.atmosphere_table == table) members.push_back(f);
+      }
+      nlohmann::json g = group(members);
+      g["group"] = table;
+      c["atmosphere_table"].push_back(g);
+    }
+    for (const Parameter& p : parameters) {
+      const auto [t1, t2] = bounds[p.name];
+      c[p.name] = nlohmann::json::array();
+      const char* names[] = {"lowest third", "middle third", "highest third"};
+      for (int k = 0; k < 3; ++k) {
+        std::vector<const FlightRecord*> members;
+        double low = std::numeric_limits<double>::infinity(), high = -low;
+        for (const FlightRecord* f : mine) {
+          const double v = f->flight_case.*(p.field);
+          const int tercile = v <= t1 ? 0 : v <= t2 ? 1 : 2;
+          if (tercile != k) continue;
+          members.push_back(f);
+          low = std::min(low, v);
+          high = std::max(high, v);
+        }
+        nlohmann::json g = group(members);
+        g["group"] = names[k];
+        g["low"] = members.empty() ? nlohmann::json() : nlohmann::json(low);
+        g["high"] = members.empty() ? nlohmann::json() : nlohmann::json(high);
+        c[p.name].push_back(g);
+      }
+    }
+    out[contender] = c;
+  }
+  return out;
+}
+
+nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count) {
+  std::map<std::string, std::vector<const FlightRecord*>> failed;
+  for (const FlightRecord& f : flights) {
+    if (f.flight_case.scenario == "dispersed" && !f.success) failed[f.contender].push_back(&f);
+  }
+  nlohmann::json out = nlohmann::json::object();
+  for (auto& [contender, list] : failed) {
+    std::stable_sort(list.begin(), list.end(), [](const FlightRecord* a, const FlightRecord* b) {
+      const bool air_a = a->outcome != "touchdown", air_b = b->outcome != "touchdown";
+      if (air_a != air_b) return air_a;
+      if (air_a) return a->flight_case.index < b->flight_case.index;
+      return a->touchdown_speed_ms > b->touchdown_speed_ms;
+    });
+    nlohmann::json worst = nlohmann::json::array();
+    for (std::size_t k = 0; k < list.size() && k < count; ++k) {
+      const FlightRecord& f = *list[k];
+      nlohmann::json w{{"case", f.flight_case.index},
+                       {"outcome", f.outcome},
+                       {"atmosphere_table", f.flight_case.atmosphere_table},
+                       {"density_scale", f.flight_case.density_scale},
+                       {"mass_kg", f.flight_case.mass_kg},
+                       {"cd0", f.flight_case.cd0},
+                       {"initial_altitude_km", f.flight_case.initial_altitude_km},
+                       {"along_track_scale", f.flight_case.along_track_scale},
+                       {"flight_time_s", f.flight_time_s},
+                       {"heat_load", f.heat_load}};
+      if (f.outcome == "touchdown") {
+        w["touchdown_vertical_ms"] = f.touchdown_vertical_ms;
+        w["touchdown_horizontal_ms"] = f.touchdown_horizontal_ms;
+      }
+      worst.push_back(w);
+    }
+    out[contender] = worst;
+  }
+  return out;
+}
+
+nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
+  nlohmann::json out = nlohmann::json::object();
+  std::map<std::pair<std::string, std::string>, std::vector<const FlightRecord*>> groups;
+  for (const auto& f : flights) groups[{f.flight_case.scenario, f.contender}].push_back(&f);
+  for (const auto& [key, group] : groups) {
+    nlohmann::json g;
+    long touchdowns = 0, successes = 0;
+    for (const FlightRecord* f : group) {
+      touchdowns += f->outcome == "touchdown";
+      successes += f->success;
+    }
+    g["flights"] = group.size();
+    g["touchdowns"] = touchdowns;
+    g["successes"] = successes;
+    g["success_rate"] = static_cast<double>(successes) / group.size();
+    const auto [low, high] = WilsonInterval(successes, static_cast<long>(group.size()));
+    g["success_rate_ci95"] = {low, high};
+    // how the flights ended: a touchdown is soft (a success) or hard
+    nlohmann::json outcomes = nlohmann::json::object();
+    for (const FlightRecord* f : group) {
+      const std::string key = f->outcome == "touchdown" ? (f->success ? "touchdown_soft" : "touchdown_hard") : f->outcome;
+      outcomes[key] = outcomes.value(key, 0L) + 1;
+    }
+    g["outcomes"] = outcomes;
+    for (const MetricInfo& m : FlightMetrics()) {
+      // touchdown speeds are over the flights that touched down (null when none did)
+      const bool touchdown_metric = std::string(m.name).rfind("touchdown_", 0) == 0;
+      std::vector<double> v;
+      for (const FlightRecord* f : group) {
+        if (!touchdown_metric || f->outcome == "touchdown") v.push_back(MetricValue(*f, m.name));
+      }
+      if (v.empty()) {
+        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"p5", nullptr}, {"p50", nullptr},
+                                {"p95", nullptr}, {"flights", 0}};
+        continue;
+      }
+      double mean = 0.0;
+      for (double x : v) mean += x;
+      mean /= v.size();
+      double var = 0.0;
+      for (double x : v) var += (x - mean) * (x - mean);
+      const double std_dev = v.size() > 1 ? std::sqrt(var / (v.size() - 1)) : 0.0;
+      g["metrics"][m.name] = {{"mean", mean}, {"std", std_dev}, {"p5", Percentile(v, 5)},
+                              {"p50", Percentile(v, 50)}, {"p95", Percentile(v, 95)}, {"flights", v.size()}};
+    }
+    if (key.second == "policy") {
+      double mean_return = 0.0;
+      for (const FlightRecord* f : group) mean_return += f->episode_return;
+      g["mean_episode_return"] = mean_return / group.size();
+    }
+    out[key.first][key.second] = g;
+  }
+  return out;
+}
+
+}  // namespace titanrl

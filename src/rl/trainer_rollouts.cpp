@@ -1,0 +1,127 @@
+#include "rl/trainer.h"
+#include "rl/training_curve.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "util/error.h"
+#include "util/files.h"
+#include "util/parse.h"
+#include "util/zip_archive.h"
+#include "util/plot.h"
+#include "rl/tensor_rows.h"
+
+namespace titanrl {
+
+namespace {
+// The end of a rollout: how the last step ended it and the flight's totals (the reward is summed
+// by the caller).
+void FinishRollout(const LanderEnv& env, const StepResult& last, RolloutResult* out) {
+  out->end = last.end;
+  out->touchdown_vertical_ms = last.touchdown_vertical_ms;
+  out->touchdown_horizontal_ms = last.touchdown_horizontal_ms;
+  out->soft = last.soft_landing;
+  out->steps = env.steps();
+  out->flight_time_s = env.time_s();
+  out->heat_load = env.simulator().integrals().heat_load;
+}
+}  // namespace
+
+std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor, std::vector<std::unique_ptr<LanderEnv>>& envs,
+                                                     const std::vector<Observation>& starts) {
+  const std::size_t count = envs.size();
+  std::vector<RolloutResult> out(count);
+  std::vector<Observation> obs = starts;
+  std::vector<bool> done(count, false);
+  std::vector<std::size_t> active;
+  std::vector<float> flat;
+  const BoxSpec& spec = envs_[0]->action_spec();
+  const std::size_t na = spec.size();
+  torch::NoGradGuard no_grad;
+  while (true) {
+    active.clear();
+    flat.clear();
+    for (std::size_t k = 0; k < count; ++k) {
+      if (done[k]) continue;
+      active.push_back(k);
+      for (double v : obs[k]) flat.push_back(static_cast<float>(v));
+    }
+    if (active.empty()) break;
+    const torch::Tensor a =
+        actor->ToPhysical(actor->forward(RowTensor(flat, static_cast<long>(active.size()), observations_)))
+            .to(torch::kFloat64)
+            .contiguous();
+    const double* act = a.data_ptr<double>();
+    for (std::size_t i = 0; i < active.size(); ++i) {
+      const std::size_t k = active[i];
+      const StepResult r = envs[k]->Step(std::vector<double>(act + i * na, act + (i + 1) * na));
+      out[k].reward += r.reward;
+      obs[k] = r.observation;
+      if (r.done()) {
+        done[k] = true;
+        FinishRollout(*envs[k], r, &out[k]);
+      }
+    }
+  }
+  return out;
+}
+
+SelectionResult Trainer::EvaluateForSelection() { return EvaluateForSelection(agent_->actor); }
+
+SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
+  SelectionResult e;
+  e.nominal = RolloutWith(actor, nullptr);
+  e.cases = static_cast<long>(selection_envs_.size());
+  if (e.cases == 0) {
+    e.score = e.nominal.reward;
+    return e;
+  }
+  std::vector<Observation> starts;
+  for (std::size_t k = 0; k < selection_envs_.size(); ++k) {
+    starts.push_back(selection_envs_[k]->ResetAt(selection_cases_[k].initial_altitude_km,
+                                                 selection_cases_[k].along_track_scale));
+  }
+  const std::vector<RolloutResult> flown = FlyDeterministic(actor, selection_envs_, starts);
+  for (const RolloutResult& r : flown) {
+    e.successes += r.soft;
+    e.mean_return += r.reward / e.cases;
+    e.mean_heat_load += r.heat_load / e.cases;
+  }
+  const double all_return = (e.nominal.reward + e.mean_return * e.cases) / (e.cases + 1);
+  // a soft nominal landing first (it outweighs every dispersed case), then the dispersed ones
+  e.score = static_cast<double>(e.successes + (e.nominal.soft ? e.cases + 1 : 0)) + all_return / 1000.0;
+  return e;
+}
+
+RolloutResult Trainer::Rollout(TrajectoryObserver* observer) { return RolloutWith(agent_->actor, observer); }
+
+RolloutResult Trainer::RolloutWith(Actor& actor, TrajectoryObserver* observer) {
+  RolloutResult out;
+  LanderEnv& env = *eval_env_;
+  Observation o = env.Reset(0);
+  const BoxSpec& spec = env.action_spec();
+  torch::NoGradGuard no_grad;
+  while (true) {
+    const torch::Tensor obs = ObservationRow(o);
+    const torch::Tensor a = actor->ToPhysical(actor->forward(obs)).reshape({-1});
+    std::vector<double> physical(spec.size());
+    for (std::size_t j = 0; j < spec.size(); ++j) physical[j] = a[j].item<double>();
+    const StepResult r = env.Step(physical, observer);
+    out.reward += r.reward;
+    o = r.observation;
+    if (r.done()) {
+      FinishRollout(env, r, &out);
+      return out;
+    }
+  }
+}
+
+}  // namespace titanrl
