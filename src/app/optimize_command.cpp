@@ -7,6 +7,7 @@
 #include <iomanip>
 #include <iostream>
 #include <optional>
+#include <utility>
 #include <sstream>
 
 #include "app/cli_options.h"
@@ -129,6 +130,102 @@ RunResult Replay(const std::shared_ptr<const FlightModel>& model, const Integrat
              recorder);
 }
 
+// --replan-from: what remains of an earlier plan from --start-time, from --initial-state or
+// else the plan's own state then (its replay); sets config.optimal_control to that problem
+// (this command's solver settings) and returns the plan and how many gridded segments passed.
+std::pair<LandingPlan, int> RemainingOfPlan(const OptimizeFlags& f, const std::shared_ptr<const FlightModel>& model,
+                                           Config& config) {
+  OptimalControlOptions& o = config.optimal_control;
+  int dropped = 0;
+  std::optional<LandingPlan> previous;
+  Require(o.warm_start.empty(), "--warm-start", o.warm_start, "can not be given with --replan-from");
+  Require(f.start_time_s.has_value(), "--start-time", "(missing)", "is needed with --replan-from");
+  const nlohmann::json j = ReadSolutionJson(*f.replan_from, "--replan-from");
+  previous = LandingPlanFromSolution(j, *f.replan_from, "--replan-from");
+  State x{};
+  if (!o.initial_state.empty()) {
+    x = {o.initial_state[0] - model->planet().radius_km, o.initial_state[1], o.initial_state[2]};
+  } else {
+    Simulator sim(model, config.integrator);
+    sim.Reset(previous->options.start_time_s,
+              previous->options.initial_state.empty()
+                  ? CircularOrbit(*model, previous->options.initial_altitude_km)
+                  : State{previous->options.initial_state[0] - model->planet().radius_km,
+                          previous->options.initial_state[1], previous->options.initial_state[2]});
+    const ControlSchedule schedule = ScheduleOf(previous->result.segments);
+    for (std::size_t k = 0; k < schedule.start_s.size() && sim.time_s() < o.start_time_s; ++k) {
+      const double end = k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], o.start_time_s) : o.start_time_s;
+      if (end > sim.time_s() && sim.Advance(schedule.controls[k], end) != SimStatus::kRunning) break;
+    }
+    Require(std::fabs(sim.time_s() - o.start_time_s) < 1e-9, "--start-time", o.start_time_s,
+            "must lie before the plan's touchdown (its replay ended at " + std::to_string(sim.time_s()) + " s)");
+    x = sim.state();
+  }
+  OptimalControlOptions remaining;
+  Require(RemainingProblem(*previous, o.start_time_s, x, model->planet().radius_km, &remaining, &dropped),
+          "--start-time", o.start_time_s, "must lie before the plan's flare (nothing of it remains to re-plan)");
+  // the plan's problem from the new start; this command's solver settings
+  remaining.max_iterations = o.max_iterations;
+  remaining.threads = o.threads;
+  remaining.max_wall_s = o.max_wall_s;
+  o = remaining;
+  spdlog::info("re-plan of {} from {} s: {} segments remain ({} gridded segments passed)", *f.replan_from,
+               o.start_time_s, o.segments, dropped);
+  return {*previous, dropped};
+}
+
+// optimal_control.warm_start: the controls of an earlier solution and, when it has one and
+// the problems match, its solver point.
+void WarmStartFromFile(const OptimalControlOptions& o, OptimalLandingProblem& problem) {
+  const nlohmann::json j = ReadSolutionJson(o.warm_start, "optimal_control.warm_start");
+  std::vector<Controls> controls;
+  for (const auto& s : SolutionSegments(j, "optimal_control.warm_start")) controls.push_back(s.controls);
+  problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
+  if (j.contains("solver_point")) {
+    const SolverPoint point = SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
+    if (problem.SetWarmStartPoint(point)) {
+      spdlog::info("warm start: the earlier run's point{}", point.has_multipliers() ? " and IPOPT multipliers" : "");
+    } else {
+      spdlog::info("warm start: the earlier run's point has {} variables, this problem {}: its controls only",
+                   point.x.size(), problem.num_variables());
+    }
+  }
+}
+
+// The result in a few lines: status, cost, touchdown (or the horizon's end), the work done.
+void PrintOptimizeResult(const OptimizeFlags& f, const OptimalControlOptions& o, const OptimalControlResult& r) {
+  std::cout << "optimize: " << ToString(r.status) << " (" << r.message << ") after " << r.iterations
+            << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
+  std::cout << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
+            << r.initial_cost << "), max constraint violation " << std::scientific
+            << std::setprecision(2) << r.max_violation << std::defaultfloat << "\n";
+  if (o.terminal == TerminalCondition::kTouchdown) {
+    std::cout << "  touchdown " << (r.touchdown ? "at " : "NOT reached, end at ")
+              << Fixed(r.touchdown_time_s, 2) << " s: " << Fixed(r.vertical_speed_ms, 4)
+              << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
+              << Fixed(r.flare_altitude_m, 3) << " m\n";
+  } else {
+    // the three terminal rows, by name (continuity rows come before them, peak rows after)
+    auto row = [&r](const std::string& name) {
+      for (std::size_t i = 0; i < r.constraint_names.size(); ++i) {
+        if (r.constraint_names[i] == name) return r.constraint_values[i];
+      }
+      return std::nan("");
+    };
+    const std::string speeds = "radial speed " + Fixed(row("final_radial_speed_ms"), 4) +
+                               " m/s, tangential speed " + Fixed(row("final_tangential_speed_ms"), 4) + " m/s";
+    if (r.touchdown) {
+      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2)
+                << " s, before the end of the horizon: " << speeds << "\n";
+    } else {
+      std::cout << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds << "\n";
+    }
+  }
+  std::cout << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
+            << " gradient evaluations\n  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
+            << (f.plot_format != "none" ? ",optimum." + f.plot_format : "") << "}\n";
+}
+
 }  // namespace
 
 CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
@@ -184,45 +281,12 @@ int RunOptimize(const OptimizeFlags& f) {
   Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
   const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
-  // --replan-from: what remains of an earlier plan from --start-time, from --initial-state or
-  // else the plan's own state then (its replay), warm-started from the plan shifted
   std::optional<LandingPlan> previous;
   int dropped = 0;
   if (f.replan_from) {
-    Require(o.warm_start.empty(), "--warm-start", o.warm_start, "can not be given with --replan-from");
-    Require(f.start_time_s.has_value(), "--start-time", "(missing)", "is needed with --replan-from");
-    const nlohmann::json j = ReadSolutionJson(*f.replan_from, "--replan-from");
-    previous = LandingPlanFromSolution(j, *f.replan_from, "--replan-from");
-    State x{};
-    if (!o.initial_state.empty()) {
-      x = {o.initial_state[0] - model->planet().radius_km, o.initial_state[1], o.initial_state[2]};
-    } else {
-      Simulator sim(model, config.integrator);
-      sim.Reset(previous->options.start_time_s,
-                previous->options.initial_state.empty()
-                    ? CircularOrbit(*model, previous->options.initial_altitude_km)
-                    : State{previous->options.initial_state[0] - model->planet().radius_km,
-                            previous->options.initial_state[1], previous->options.initial_state[2]});
-      const ControlSchedule schedule = ScheduleOf(previous->result.segments);
-      for (std::size_t k = 0; k < schedule.start_s.size() && sim.time_s() < o.start_time_s; ++k) {
-        const double end = k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], o.start_time_s) : o.start_time_s;
-        if (end > sim.time_s() && sim.Advance(schedule.controls[k], end) != SimStatus::kRunning) break;
-      }
-      Require(std::fabs(sim.time_s() - o.start_time_s) < 1e-9, "--start-time", o.start_time_s,
-              "must lie before the plan's touchdown (its replay ended at " + std::to_string(sim.time_s()) + " s)");
-      x = sim.state();
-    }
-    OptimalControlOptions remaining;
-    Require(RemainingProblem(*previous, o.start_time_s, x, model->planet().radius_km, &remaining, &dropped),
-            "--start-time", o.start_time_s, "must lie before the plan's flare (nothing of it remains to re-plan)");
-    // the plan's problem from the new start; this command's solver settings
-    remaining.max_iterations = o.max_iterations;
-    remaining.threads = o.threads;
-    remaining.max_wall_s = o.max_wall_s;
-    o = remaining;
-    config.optimal_control = o;
-    spdlog::info("re-plan of {} from {} s: {} segments remain ({} gridded segments passed)", *f.replan_from,
-                 o.start_time_s, o.segments, dropped);
+    auto [plan, passed] = RemainingOfPlan(f, model, config);
+    previous = std::move(plan);
+    dropped = passed;
   }
   OptimalLandingProblem problem(model, config.integrator, o);
   if (previous) {
@@ -231,21 +295,7 @@ int RunOptimize(const OptimizeFlags& f) {
                    previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
     }
   }
-  if (!o.warm_start.empty()) {
-    const nlohmann::json j = ReadSolutionJson(o.warm_start, "optimal_control.warm_start");
-    std::vector<Controls> controls;
-    for (const auto& s : SolutionSegments(j, "optimal_control.warm_start")) controls.push_back(s.controls);
-    problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
-    if (j.contains("solver_point")) {
-      const SolverPoint point = SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
-      if (problem.SetWarmStartPoint(point)) {
-        spdlog::info("warm start: the earlier run's point{}", point.has_multipliers() ? " and IPOPT multipliers" : "");
-      } else {
-        spdlog::info("warm start: the earlier run's point has {} variables, this problem {}: its controls only",
-                     point.x.size(), problem.num_variables());
-      }
-    }
-  }
+  if (!o.warm_start.empty()) WarmStartFromFile(o, problem);
   StagedDirectory out(f.out_dir, "optimize", "--out");
   spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
                problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
@@ -273,36 +323,7 @@ int RunOptimize(const OptimizeFlags& f) {
   }
   WriteJson(out.File("solution.json"), j);
   out.Commit();
-  std::cout << "optimize: " << ToString(r.status) << " (" << r.message << ") after " << r.iterations
-            << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
-  std::cout << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
-            << r.initial_cost << "), max constraint violation " << std::scientific
-            << std::setprecision(2) << r.max_violation << std::defaultfloat << "\n";
-  if (o.terminal == TerminalCondition::kTouchdown) {
-    std::cout << "  touchdown " << (r.touchdown ? "at " : "NOT reached, end at ")
-              << Fixed(r.touchdown_time_s, 2) << " s: " << Fixed(r.vertical_speed_ms, 4)
-              << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
-              << Fixed(r.flare_altitude_m, 3) << " m\n";
-  } else {
-    // the three terminal rows, by name (continuity rows come before them, peak rows after)
-    auto row = [&r](const std::string& name) {
-      for (std::size_t i = 0; i < r.constraint_names.size(); ++i) {
-        if (r.constraint_names[i] == name) return r.constraint_values[i];
-      }
-      return std::nan("");
-    };
-    const std::string speeds = "radial speed " + Fixed(row("final_radial_speed_ms"), 4) +
-                               " m/s, tangential speed " + Fixed(row("final_tangential_speed_ms"), 4) + " m/s";
-    if (r.touchdown) {
-      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2)
-                << " s, before the end of the horizon: " << speeds << "\n";
-    } else {
-      std::cout << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds << "\n";
-    }
-  }
-  std::cout << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
-            << " gradient evaluations\n  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
-            << (f.plot_format != "none" ? ",optimum." + f.plot_format : "") << "}\n";
+  PrintOptimizeResult(f, o, r);
   return r.success ? 0 : 1;  // the solution files are written either way
 }
 

@@ -335,8 +335,7 @@ class Sweep {
       context.scenarios = {"nominal", "dispersed"};
       context.dispersed = request.dispersed;
       context.seed = request.seed;
-      context.max_vertical_speed_ms = config.evaluation.max_vertical_speed_ms;
-      context.max_horizontal_speed_ms = config.evaluation.max_horizontal_speed_ms;
+      context.touchdown = config.evaluation.touchdown;
       context.training_metrics_csv = run_dir + "/metrics.csv";
       context.command_line = "titanrl sweep --spec " + spec_.source + " --out " + out_ + " (trial " + name + ")";
       context.plot_format = GnuplotAvailable() ? "png" : "none";
@@ -384,8 +383,8 @@ class Sweep {
     const double dispersed_heat = Statistic(dp["metrics"]["heat_load"], "mean");
     const double baseline_dispersed_heat = Statistic(db["metrics"]["heat_load"], "mean");
     const auto [threshold_s, threshold_episode] =
-        TimeToThreshold(run_dir + "/evaluations.csv", spec_, baseline_heat, config.evaluation.max_vertical_speed_ms,
-                        config.evaluation.max_horizontal_speed_ms);
+        TimeToThreshold(run_dir + "/evaluations.csv", spec_, baseline_heat, config.evaluation.touchdown.max_vertical_speed_ms,
+                        config.evaluation.touchdown.max_horizontal_speed_ms);
     const long cases = dp["flights"].get<long>();
     const double low = dp["success_rate_ci95"][0].get<double>(), high = dp["success_rate_ci95"][1].get<double>();
     return {{"configuration", trial.configuration->name},

@@ -156,6 +156,110 @@ std::string Pad(long index, long count) {
 
 }  // namespace
 
+namespace {
+
+// [evaluation]: how each trial is evaluated.
+void ParseSweepEvaluation(SpecTable& root, const std::string& source, SweepSpec* out) {
+  SweepSpec& spec = *out;
+  SpecTable ev(root.Table("evaluation"), source, "evaluation");
+  spec.evaluation_cases = ev.Integer("cases", spec.evaluation_cases, 1, 1000000);
+  spec.evaluation_seed = static_cast<std::uint64_t>(ev.Integer("seed", 7, 0, std::numeric_limits<long>::max()));
+  spec.baseline = ev.String("baseline", spec.baseline);
+  Require(!spec.baseline.empty(), ev.Field("baseline"), "\"\"", "must name an optimize solution.json");
+  spec.policy = ev.String("policy", spec.policy);
+  Require(spec.policy == "best" || spec.policy == "final", ev.Field("policy"), spec.policy,
+          "must be best (best_policy.pt, the training's selection) or final (policy.pt)");
+  if (const toml::node* n = ev.Get("contenders")) {
+    Require(n->is_array(), ev.Field("contenders"), SpecTable::Render(*n), "must be an array of strings");
+    spec.contenders.clear();
+    for (const toml::node& c : *n->as_array()) {
+      Require(c.is_string() && (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline" ||
+                                *c.value<std::string>() == "replanning"),
+              ev.Field("contenders"), SpecTable::Render(c), "must list policy, baseline and optionally replanning");
+      spec.contenders.push_back(*c.value<std::string>());
+    }
+    for (const char* needed : {"policy", "baseline"}) {
+      Require(std::find(spec.contenders.begin(), spec.contenders.end(), needed) != spec.contenders.end(),
+              ev.Field("contenders"), SpecTable::Render(*n),
+              std::string("must include ") + needed +
+                  " (the trial's policy is judged by its heat load against the baseline's)");
+    }
+  }
+  spec.evaluation_threads = ev.Integer("threads", 0, 1, 256);
+  ev.Finish();
+}
+
+// [grid]: every combination of the listed values, one configuration each.
+void ParseSweepGrid(SpecTable& root, const std::string& source, SweepSpec* out) {
+  SweepSpec& spec = *out;
+  const toml::table* table = root.Table("grid");
+  std::vector<std::pair<std::string, const toml::node*>> leaves;
+  Flatten(*table, "", source + " grid", &leaves);
+  Require(!leaves.empty(), source + " grid", "{}", "must name at least one SECTION.KEY = [values]");
+  long combinations = 1;
+  std::vector<std::vector<std::string>> values;
+  for (const auto& [key, node] : leaves) {
+    const std::string field = source + " grid." + key;
+    CheckOverrideKey(field, key, SpecTable::Render(*node));
+    Require(node->is_array(), field, SpecTable::Render(*node), "must be an array of the values to try");
+    const toml::array& array = *node->as_array();
+    Require(!array.empty(), field, "[]", "must list at least one value (an empty grid has no trials)");
+    std::vector<std::string> texts;
+    for (const toml::node& v : array) texts.push_back(TomlText(v));
+    Require(combinations <= kMaxConfigurations / static_cast<long>(texts.size()), source + " grid", "(a table)",
+            "must have at most 10000 configurations");
+    combinations *= static_cast<long>(texts.size());
+    values.push_back(texts);
+  }
+  for (long c = 0; c < combinations; ++c) {
+    SweepConfiguration configuration;
+    configuration.name = "config" + Pad(c + 1, combinations);
+    long rest = c;
+    std::vector<std::pair<std::string, std::string>> reversed;
+    for (std::size_t k = leaves.size(); k-- > 0;) {
+      const long n = static_cast<long>(values[k].size());
+      reversed.push_back({leaves[k].first, values[k][rest % n]});
+      rest /= n;
+    }
+    configuration.overrides.assign(reversed.rbegin(), reversed.rend());
+    spec.configurations.push_back(configuration);
+  }
+}
+
+// [[trials]]: the configurations listed one by one, each optionally named.
+void ParseSweepTrials(SpecTable& root, const std::string& source, SweepSpec* out) {
+  SweepSpec& spec = *out;
+  const toml::node* n = root.Get("trials");
+  Require(n->is_array_of_tables(), source + " trials", SpecTable::Render(*n),
+          "must be an array of tables ([[trials]] sections)");
+  const toml::array& list = *n->as_array();
+  Require(!list.empty() && static_cast<long>(list.size()) <= kMaxConfigurations, source + " trials", list.size(),
+          "must list 1 to 10000 trials");
+  std::set<std::string> names;
+  for (std::size_t i = 0; i < list.size(); ++i) {
+    const std::string prefix = source + " trials[" + std::to_string(i + 1) + "]";
+    SweepConfiguration configuration;
+    configuration.name = "config" + Pad(static_cast<long>(i) + 1, static_cast<long>(list.size()));
+    std::vector<std::pair<std::string, const toml::node*>> leaves;
+    Flatten(*list[i].as_table(), "", prefix, &leaves);
+    for (const auto& [key, node] : leaves) {
+      if (key == "name") {
+        Require(node->is_string() && SafeName(*node->value<std::string>()), prefix + ".name",
+                SpecTable::Render(*node), "must be 1-64 letters, digits, '_' or '-' (it names directories)");
+        configuration.name = *node->value<std::string>();
+        continue;
+      }
+      CheckOverrideKey(prefix + "." + key, key, SpecTable::Render(*node));
+      configuration.overrides.push_back({key, TomlText(*node)});
+    }
+    Require(names.insert(configuration.name).second, prefix + ".name", configuration.name,
+            "names another trial already");
+    spec.configurations.push_back(configuration);
+  }
+}
+
+}  // namespace
+
 SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
   Require(text.size() <= (1 << 20), source + " size", text.size(), "must be at most 1048576 bytes");
   toml::table root_table;
@@ -200,34 +304,7 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
     Require(spec.budget_episodes > 0 || spec.budget_wall_s > 0.0, source + " budget", "(a table)",
             "must give episodes or wall_s (or both)");
   }
-  {
-    SpecTable ev(root.Table("evaluation"), source, "evaluation");
-    spec.evaluation_cases = ev.Integer("cases", spec.evaluation_cases, 1, 1000000);
-    spec.evaluation_seed = static_cast<std::uint64_t>(ev.Integer("seed", 7, 0, std::numeric_limits<long>::max()));
-    spec.baseline = ev.String("baseline", spec.baseline);
-    Require(!spec.baseline.empty(), ev.Field("baseline"), "\"\"", "must name an optimize solution.json");
-    spec.policy = ev.String("policy", spec.policy);
-    Require(spec.policy == "best" || spec.policy == "final", ev.Field("policy"), spec.policy,
-            "must be best (best_policy.pt, the training's selection) or final (policy.pt)");
-    if (const toml::node* n = ev.Get("contenders")) {
-      Require(n->is_array(), ev.Field("contenders"), SpecTable::Render(*n), "must be an array of strings");
-      spec.contenders.clear();
-      for (const toml::node& c : *n->as_array()) {
-        Require(c.is_string() && (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline" ||
-                                  *c.value<std::string>() == "replanning"),
-                ev.Field("contenders"), SpecTable::Render(c), "must list policy, baseline and optionally replanning");
-        spec.contenders.push_back(*c.value<std::string>());
-      }
-      for (const char* needed : {"policy", "baseline"}) {
-        Require(std::find(spec.contenders.begin(), spec.contenders.end(), needed) != spec.contenders.end(),
-                ev.Field("contenders"), SpecTable::Render(*n),
-                std::string("must include ") + needed +
-                    " (the trial's policy is judged by its heat load against the baseline's)");
-      }
-    }
-    spec.evaluation_threads = ev.Integer("threads", 0, 1, 256);
-    ev.Finish();
-  }
+  ParseSweepEvaluation(root, source, &spec);
   {
     SpecTable th(root.Table("threshold"), source, "threshold");
     spec.threshold_heat_ratio = th.Number("heat_ratio", spec.threshold_heat_ratio, 0.0, 1e6, true);
@@ -239,66 +316,9 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
   const bool grid = root.Has("grid"), trials = root.Has("trials");
   Require(!(grid && trials), source + " grid", "(a table)", "give [grid] or [[trials]], not both");
   if (grid) {
-    const toml::table* table = root.Table("grid");
-    std::vector<std::pair<std::string, const toml::node*>> leaves;
-    Flatten(*table, "", source + " grid", &leaves);
-    Require(!leaves.empty(), source + " grid", "{}", "must name at least one SECTION.KEY = [values]");
-    long combinations = 1;
-    std::vector<std::vector<std::string>> values;
-    for (const auto& [key, node] : leaves) {
-      const std::string field = source + " grid." + key;
-      CheckOverrideKey(field, key, SpecTable::Render(*node));
-      Require(node->is_array(), field, SpecTable::Render(*node), "must be an array of the values to try");
-      const toml::array& array = *node->as_array();
-      Require(!array.empty(), field, "[]", "must list at least one value (an empty grid has no trials)");
-      std::vector<std::string> texts;
-      for (const toml::node& v : array) texts.push_back(TomlText(v));
-      Require(combinations <= kMaxConfigurations / static_cast<long>(texts.size()), source + " grid", "(a table)",
-              "must have at most 10000 configurations");
-      combinations *= static_cast<long>(texts.size());
-      values.push_back(texts);
-    }
-    for (long c = 0; c < combinations; ++c) {
-      SweepConfiguration configuration;
-      configuration.name = "config" + Pad(c + 1, combinations);
-      long rest = c;
-      std::vector<std::pair<std::string, std::string>> reversed;
-      for (std::size_t k = leaves.size(); k-- > 0;) {
-        const long n = static_cast<long>(values[k].size());
-        reversed.push_back({leaves[k].first, values[k][rest % n]});
-        rest /= n;
-      }
-      configuration.overrides.assign(reversed.rbegin(), reversed.rend());
-      spec.configurations.push_back(configuration);
-    }
+    ParseSweepGrid(root, source, &spec);
   } else if (trials) {
-    const toml::node* n = root.Get("trials");
-    Require(n->is_array_of_tables(), source + " trials", SpecTable::Render(*n),
-            "must be an array of tables ([[trials]] sections)");
-    const toml::array& list = *n->as_array();
-    Require(!list.empty() && static_cast<long>(list.size()) <= kMaxConfigurations, source + " trials", list.size(),
-            "must list 1 to 10000 trials");
-    std::set<std::string> names;
-    for (std::size_t i = 0; i < list.size(); ++i) {
-      const std::string prefix = source + " trials[" + std::to_string(i + 1) + "]";
-      SweepConfiguration configuration;
-      configuration.name = "config" + Pad(static_cast<long>(i) + 1, static_cast<long>(list.size()));
-      std::vector<std::pair<std::string, const toml::node*>> leaves;
-      Flatten(*list[i].as_table(), "", prefix, &leaves);
-      for (const auto& [key, node] : leaves) {
-        if (key == "name") {
-          Require(node->is_string() && SafeName(*node->value<std::string>()), prefix + ".name",
-                  SpecTable::Render(*node), "must be 1-64 letters, digits, '_' or '-' (it names directories)");
-          configuration.name = *node->value<std::string>();
-          continue;
-        }
-        CheckOverrideKey(prefix + "." + key, key, SpecTable::Render(*node));
-        configuration.overrides.push_back({key, TomlText(*node)});
-      }
-      Require(names.insert(configuration.name).second, prefix + ".name", configuration.name,
-              "names another trial already");
-      spec.configurations.push_back(configuration);
-    }
+    ParseSweepTrials(root, source, &spec);
   } else {
     spec.configurations.push_back({"base", {}});
   }

@@ -103,6 +103,33 @@ void Validate(const GuidanceOptions& o) {
           "must be finite and > 0");
 }
 
+namespace {
+
+// The plan's controls at time t and altitude h_m: its gridded segments by time, then the
+// approach to the flare altitude and the flare held to the ground (entering it sets
+// *in_flare). Sets when gridded controls end (*until_s) and the plan's next altitude event
+// (*target_m, the flare altitude during the approach).
+Controls PlanControls(const LandingPlan& plan, double t, double h_m, bool* in_flare, double* until_s,
+                      double* target_m) {
+  const OptimalControlOptions& o = plan.options;
+  const std::vector<SolutionSegment>& segs = plan.result.segments;
+  const int gridded = GriddedCount(o);
+  int k = 0;
+  while (k < gridded && t >= segs[k].start_s + segs[k].duration_s) ++k;
+  if (k < gridded) {
+    *until_s = segs[k].start_s + segs[k].duration_s;
+    return segs[k].controls;
+  }
+  if (o.flare && !*in_flare && h_m > plan.result.flare_altitude_m + 1e-3) {
+    *target_m = plan.result.flare_altitude_m;
+    return segs[o.segments - 2].controls;
+  }
+  *in_flare = *in_flare || o.flare;
+  return segs[o.segments - 1].controls;
+}
+
+}  // namespace
+
 GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const GuidanceModel& guidance_model,
                        const LandingPlan& reference, const GuidanceOptions& options, double t_end_s,
                        TrajectoryObserver* observer) {
@@ -170,26 +197,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
       replan(t, x);
       next_replan_s = t + options.replan_interval_s;
     }
-    // the plan's controls: gridded segments by time, then the approach to the flare altitude
-    // and the flare held to the ground
-    const OptimalControlOptions& o = plan.options;
-    const std::vector<SolutionSegment>& segs = plan.result.segments;
-    const int gridded = GriddedCount(o);
-    Controls u;
     double until_s = std::numeric_limits<double>::infinity();
     double target_m = -std::numeric_limits<double>::infinity();  // the next altitude event
-    int k = 0;
-    while (k < gridded && t >= segs[k].start_s + segs[k].duration_s) ++k;
-    if (k < gridded) {
-      u = segs[k].controls;
-      until_s = segs[k].start_s + segs[k].duration_s;
-    } else if (o.flare && !in_flare && h_m > plan.result.flare_altitude_m + 1e-3) {
-      u = segs[o.segments - 2].controls;
-      target_m = plan.result.flare_altitude_m;
-    } else {
-      in_flare = in_flare || o.flare;
-      u = segs[o.segments - 1].controls;
-    }
+    const Controls u = PlanControls(plan, t, h_m, &in_flare, &until_s, &target_m);
     if (!in_flare && next_altitude < altitudes.size()) target_m = std::max(target_m, altitudes[next_altitude]);
     // the guidance cycle: up to 10 s, closing on the next altitude event a quarter of the
     // remaining time at a time (a millimetre at the event)

@@ -93,32 +93,40 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
     }
   }
 
-  // constraints, in the order EvaluateExact appends them
+  // the constraint rows, block by block (RowLayout); EvaluateExact fills each block
+  int* block = nullptr;
   auto add = [&](const std::string& name, double lo, double hi) {
+    ++*block;
     g_names_.push_back(name);
     g_lower_.push_back(lo);
     g_upper_.push_back(hi);
   };
+  block = &layout_.continuity;
   if (index_nodes_ >= 0) {
     for (int k = 0; k + 1 < N; ++k) {
       for (const char* c : {"h", "ur", "ut"}) add("continuity[" + std::to_string(k) + "]." + c, 0.0, 0.0);
     }
   }
+  block = &layout_.terminal;
   if (book) {
     add("final_altitude_m", 0.0, 0.0);
     add("final_radial_speed_ms", 0.0, 0.0);
     add("final_tangential_speed_ms", 0.0, 0.0);
   } else {
+    block = &layout_.clearance;
     for (int k = 0; k < N; ++k) {
       if (kinds_[k] == Kind::kGridded) add("clearance_m[" + std::to_string(k) + "]", 0.0, kInf);
     }
+    block = &layout_.flare;
     if (flare) add("grid_end_above_flare_m", 0.0, kInf);
+    block = &layout_.terminal;
     // the flight must have reached the ground (h = 0 at contact, so the row is flat there):
     // an inequality with room, not a degenerate equality with a zero gradient
     add("touchdown_altitude_m", -kInf, 0.01);
-    add("touchdown_vertical_speed_ms", -kInf, o.max_vertical_speed_ms);
-    add("touchdown_horizontal_speed_ms", -o.max_horizontal_speed_ms, o.max_horizontal_speed_ms);
+    add("touchdown_vertical_speed_ms", -kInf, o.touchdown.max_vertical_speed_ms);
+    add("touchdown_horizontal_speed_ms", -o.touchdown.max_horizontal_speed_ms, o.touchdown.max_horizontal_speed_ms);
   }
+  block = &layout_.peak;
   if (index_peak_ >= 0) {
     for (int k = 0; k < N; ++k) add("peak_heating[" + std::to_string(k) + "]", -kInf, 0.0);
   }

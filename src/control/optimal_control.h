@@ -77,8 +77,7 @@ struct OptimalControlOptions {
   CostKind cost = CostKind::kHeatLoad;
   double touchdown_speed_weight = 0.0;  ///< adds w ((vz/vz_max)^2 + (vx/vx_max)^2)
   TerminalCondition terminal = TerminalCondition::kTouchdown;
-  double max_vertical_speed_ms = 1.5;
-  double max_horizontal_speed_ms = 3.0;
+  TouchdownLimits touchdown;  ///< the touchdown constraints
   double clearance_m = 0.1;  ///< every altitude minimum before touchdown at least this high
   bool flare = true;         ///< last two segments: approach to a flare altitude, then flare
   double flare_altitude_min_m = 0.2;
@@ -151,8 +150,8 @@ struct OptimalControlOptions {
     a("cost", &cost, ParseCostKind);
     a("touchdown_speed_weight", &touchdown_speed_weight);
     a("terminal", &terminal, ParseTerminalCondition);
-    a("max_vertical_speed_ms", &max_vertical_speed_ms);
-    a("max_horizontal_speed_ms", &max_horizontal_speed_ms);
+    a("max_vertical_speed_ms", &touchdown.max_vertical_speed_ms);
+    a("max_horizontal_speed_ms", &touchdown.max_horizontal_speed_ms);
     a("clearance_m", &clearance_m);
     a("flare", &flare);
     a("flare_altitude_min_m", &flare_altitude_min_m);
@@ -366,6 +365,17 @@ class OptimalLandingProblem {
     double duration_s = 0.0, cap_s = 0.0;
   };
   SegmentArgs ArgsOf(const std::vector<double>& x, int k, int grid_index) const;
+  // the steps of EvaluateExact (landing_problem_evaluation.cpp)
+  struct Chain;
+  struct ConstraintRow;
+  struct ConstraintRows;
+  std::vector<SegmentResult> RunSegmentsInParallel(const std::vector<SegmentArgs>& args, double flare_km,
+                                                   const std::vector<State>& starts);
+  void ChainSegment(int k, int grid_index, const SegmentResult& r, Chain* c, std::vector<double>* d_duration) const;
+  void AppendSegmentRows(int k, const std::vector<double>& x, const SegmentResult& r, bool derivatives, Chain* c,
+                         ConstraintRows* rows) const;
+  void AppendTerminalRows(const std::vector<double>& x, bool derivatives, const Chain& c, ConstraintRows* rows) const;
+  void EvaluateCost(const std::vector<double>& x, bool derivatives, const Chain& c, Evaluation* e) const;
   Evaluation DifferenceAt(const std::vector<double>& x, Evaluation values);
   Controls SegmentControls(const std::vector<double>& x, int k) const;
 
@@ -379,6 +389,12 @@ class OptimalLandingProblem {
   std::vector<double> grid_s_;  ///< unscaled durations of the gridded segments
   std::vector<double> x_lower_, x_upper_, g_lower_, g_upper_, typical_;
   std::vector<std::string> g_names_;
+  /// The constraint rows by block, in this order: continuity (multiple shooting), clearance
+  /// (each gridded segment), flare (the grid's end above the flare altitude), terminal (the
+  /// final altitude and speeds), peak (heating at each segment end).
+  struct RowLayout {
+    int continuity = 0, clearance = 0, flare = 0, terminal = 0, peak = 0;
+  } layout_;
   double thrust_scale_n_ = 1.0;
   double cost_reference_ = 1.0, peak_reference_ = 1.0;
   State x0_{};

@@ -123,10 +123,7 @@ void Validate(const OptimalControlOptions& o) {
           p + "horizon_scale_max", o.horizon_scale_max, "must be finite and >= horizon_scale_min");
   Require(std::isfinite(o.touchdown_speed_weight) && o.touchdown_speed_weight >= 0.0,
           p + "touchdown_speed_weight", o.touchdown_speed_weight, "must be finite and >= 0");
-  Require(std::isfinite(o.max_vertical_speed_ms) && o.max_vertical_speed_ms > 0.0,
-          p + "max_vertical_speed_ms", o.max_vertical_speed_ms, "must be finite and > 0");
-  Require(std::isfinite(o.max_horizontal_speed_ms) && o.max_horizontal_speed_ms > 0.0,
-          p + "max_horizontal_speed_ms", o.max_horizontal_speed_ms, "must be finite and > 0");
+  Validate(o.touchdown, "optimal_control");
   Require(std::isfinite(o.clearance_m) && o.clearance_m >= 0.0, p + "clearance_m", o.clearance_m,
           "must be finite and >= 0");
   Require(std::isfinite(o.flare_altitude_min_m) && o.flare_altitude_min_m > 0.0,

@@ -39,8 +39,7 @@ void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
 }
 
 void Judge(const EvaluationOptions& o, FlightRecord& r) {
-  r.success = r.outcome == "touchdown" && r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
-              std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
+  r.success = r.outcome == "touchdown" && o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
 }
 
 const char* OutcomeOf(SimStatus status) {
@@ -329,10 +328,7 @@ void Append(std::vector<FlightRecord>&& records, std::vector<FlightRecord>* all)
 
 void Validate(const EvaluationOptions& v) {
   Require(v.episodes >= 1 && v.episodes <= 1000000, "evaluation.episodes", v.episodes, "must be in [1, 1e6]");
-  Require(std::isfinite(v.max_vertical_speed_ms) && v.max_vertical_speed_ms > 0.0,
-          "evaluation.max_vertical_speed_ms", v.max_vertical_speed_ms, "must be finite and > 0");
-  Require(std::isfinite(v.max_horizontal_speed_ms) && v.max_horizontal_speed_ms > 0.0,
-          "evaluation.max_horizontal_speed_ms", v.max_horizontal_speed_ms, "must be finite and > 0");
+  Validate(v.touchdown, "evaluation");
   Validate(v.dispersions, "evaluation");
   Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
   Require(!v.contenders.empty(), "evaluation.contenders", "[]", "must name at least one of policy, replanning, open_loop");

@@ -27,8 +27,7 @@ namespace titanrl {
 struct EvaluationOptions {
   long episodes = 100;                 ///< dispersed cases
   std::uint64_t seed = 7;              ///< fixes the dispersed cases
-  double max_vertical_speed_ms = 1.5;  ///< success: touchdown vertical speed at most this
-  double max_horizontal_speed_ms = 3.0;
+  TouchdownLimits touchdown;           ///< success: a soft touchdown
   /// the dispersed cases of `evaluate`, and of `train` when training.dispersed_fraction > 0
   DispersionOptions dispersions;
   long threads = 2;                      ///< worker threads for the flights
@@ -44,8 +43,8 @@ struct EvaluationOptions {
   void Serialize(Archive& a) {
     a("episodes", &episodes);
     a("seed", &seed);
-    a("max_vertical_speed_ms", &max_vertical_speed_ms);
-    a("max_horizontal_speed_ms", &max_horizontal_speed_ms);
+    a("max_vertical_speed_ms", &touchdown.max_vertical_speed_ms);
+    a("max_horizontal_speed_ms", &touchdown.max_horizontal_speed_ms);
     a("atmosphere_tables", &dispersions.atmosphere_tables);
     a("density_scale_min", &dispersions.density_scale_min);
     a("density_scale_max", &dispersions.density_scale_max);

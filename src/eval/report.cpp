@@ -126,48 +126,14 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c, const 
   return html.str();
 }
 
-}  // namespace
+bool Ran(const EvaluationResult& r, const char* contender) {
+  return std::find(r.contenders_run.begin(), r.contenders_run.end(), contender) != r.contenders_run.end();
+}
 
-nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult& r) {
-  nlohmann::json j;
-  nlohmann::json metadata = r.policy_metadata;
-  if (metadata.is_object()) metadata.erase("config_toml");
-  j["inputs"] = {{"policy", c.policy_path}, {"baseline", c.baseline_path},
-                 {"config_source", c.config_source}, {"scenarios", c.scenarios},
-                 {"dispersed_cases", c.dispersed}, {"seed", c.seed},
-                 {"command", c.command_line}, {"threads", c.threads}};
-  j["success_limits"] = {{"max_vertical_speed_ms", c.max_vertical_speed_ms},
-                         {"max_horizontal_speed_ms", c.max_horizontal_speed_ms}};
-  j["versions"] = {{"titanrl", TITANRL_VERSION}, {"git_commit", TITANRL_GIT_COMMIT},
-                   {"libtorch", Policy::LibtorchVersion()},
-                   {"sundials", SUNDIALS_VERSION}, {"generated", Timestamp()}};
-  j["policy_metadata"] = metadata;
-  j["baseline"] = r.baseline_summary;
-  j["aggregates"] = Aggregate(r.flights);
-  j["by_dispersion"] = DispersionBreakdown(r.flights);
-  j["worst_flights"] = WorstFlights(r.flights);
-  j["metrics"] = nlohmann::json::array();
-  for (const MetricInfo& m : FlightMetrics()) {
-    j["metrics"].push_back({{"name", m.name}, {"unit", m.unit}, {"meaning", m.meaning}});
-  }
-  const std::size_t flights = r.flights.size();
-  const double wall_s = r.policy_wall_s + r.baseline_wall_s + r.replanning_wall_s + r.oracle_wall_s;
-  j["contenders"] = {{"run", r.contenders_run}, {"not_run", r.contenders_not_run}};
-  j["performance"] = {{"inference_us_per_action", r.inference_us_per_action},
-                      {"policy_actions", r.policy_actions},
-                      {"policy_wall_s", r.policy_wall_s},
-                      {"replanning_wall_s", r.replanning_wall_s},
-                      {"baseline_wall_s", r.baseline_wall_s},
-                      {"oracle_wall_s", r.oracle_wall_s},
-                      {"wall_s", wall_s},
-                      {"mpi_ranks", c.mpi_ranks},
-                      {"flights", flights},
-                      {"flights_per_s", flights / std::max(1e-9, wall_s)}};
-  // compute cost per flight of each contender
+// The compute cost per flight of each contender that flew.
+nlohmann::json ComputeSummary(const EvaluationResult& r) {
+  auto has = [&](const char* name) { return Ran(r, name); };
   nlohmann::json compute = nlohmann::json::object();
-  auto has = [&](const char* name) {
-    return std::find(r.contenders_run.begin(), r.contenders_run.end(), name) != r.contenders_run.end();
-  };
   if (has("policy")) {
     long policy_flights = 0;
     for (const auto& f : r.flights) policy_flights += f.contender == "policy" ? 1 : 0;
@@ -195,59 +161,100 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   }
   if (has("baseline")) compute["baseline"] = {{"wall_s", r.baseline_wall_s}};
   if (has("oracle")) compute["oracle"] = {{"wall_s", r.oracle_wall_s}};
-  j["compute"] = compute;
-  // against the oracle, per scenario: which cases can land softly at all, and each
-  // contender's success over those and heat-load regret (contender / oracle - 1) where both
-  // landed softly
-  if (has("oracle")) {
-    nlohmann::json oracle = nlohmann::json::object();
-    for (const char* scenario : {"nominal", "dispersed"}) {
-      std::map<long, const FlightRecord*> truth;
-      for (const auto& f : r.flights) {
-        if (f.contender == "oracle" && f.flight_case.scenario == scenario) truth[f.flight_case.index] = &f;
-      }
-      if (truth.empty()) continue;
-      long landable = 0;
-      std::vector<double> oracle_heat;
-      for (const auto& [index, f] : truth) {
-        if (!f->success) continue;
-        ++landable;
-        oracle_heat.push_back(f->heat_load);
-      }
-      nlohmann::json o = {{"cases", truth.size()}, {"landable_cases", landable},
-                          {"landable_rate", static_cast<double>(landable) / static_cast<double>(truth.size())},
-                          {"heat_load", Spread(oracle_heat)}};
-      nlohmann::json per = nlohmann::json::object();
-      for (const std::string& contender : r.contenders_run) {
-        if (contender == "oracle") continue;
-        long flown = 0, successes = 0, on_landable = 0, successes_on_landable = 0;
-        std::vector<double> regret;
-        for (const auto& f : r.flights) {
-          if (f.contender != contender || f.flight_case.scenario != scenario) continue;
-          const auto it = truth.find(f.flight_case.index);
-          if (it == truth.end()) continue;
-          ++flown;
-          successes += f.success ? 1 : 0;
-          if (!it->second->success) continue;
-          ++on_landable;
-          if (!f.success) continue;
-          ++successes_on_landable;
-          regret.push_back(f.heat_load / std::max(1e-300, it->second->heat_load) - 1.0);
-        }
-        per[contender] = {{"flights", flown},
-                          {"success_rate", flown > 0 ? static_cast<double>(successes) / flown : 0.0},
-                          {"landable_flights", on_landable},
-                          {"successes_on_landable", successes_on_landable},
-                          {"success_rate_over_landable",
-                           on_landable > 0 ? nlohmann::json(static_cast<double>(successes_on_landable) / on_landable)
-                                           : nlohmann::json(nullptr)},
-                          {"heat_regret", Spread(regret)}};
-      }
-      o["contenders"] = per;
-      oracle[scenario] = o;
+  return compute;
+}
+
+// Against the oracle, per scenario: which cases can land softly at all, and each contender's
+// success over those and heat-load regret (contender / oracle - 1) where both landed softly.
+nlohmann::json OracleSummary(const EvaluationResult& r) {
+  nlohmann::json oracle = nlohmann::json::object();
+  for (const char* scenario : {"nominal", "dispersed"}) {
+    std::map<long, const FlightRecord*> truth;
+    for (const auto& f : r.flights) {
+      if (f.contender == "oracle" && f.flight_case.scenario == scenario) truth[f.flight_case.index] = &f;
     }
-    j["oracle"] = oracle;
+    if (truth.empty()) continue;
+    long landable = 0;
+    std::vector<double> oracle_heat;
+    for (const auto& [index, f] : truth) {
+      if (!f->success) continue;
+      ++landable;
+      oracle_heat.push_back(f->heat_load);
+    }
+    nlohmann::json o = {{"cases", truth.size()}, {"landable_cases", landable},
+                        {"landable_rate", static_cast<double>(landable) / static_cast<double>(truth.size())},
+                        {"heat_load", Spread(oracle_heat)}};
+    nlohmann::json per = nlohmann::json::object();
+    for (const std::string& contender : r.contenders_run) {
+      if (contender == "oracle") continue;
+      long flown = 0, successes = 0, on_landable = 0, successes_on_landable = 0;
+      std::vector<double> regret;
+      for (const auto& f : r.flights) {
+        if (f.contender != contender || f.flight_case.scenario != scenario) continue;
+        const auto it = truth.find(f.flight_case.index);
+        if (it == truth.end()) continue;
+        ++flown;
+        successes += f.success ? 1 : 0;
+        if (!it->second->success) continue;
+        ++on_landable;
+        if (!f.success) continue;
+        ++successes_on_landable;
+        regret.push_back(f.heat_load / std::max(1e-300, it->second->heat_load) - 1.0);
+      }
+      per[contender] = {{"flights", flown},
+                        {"success_rate", flown > 0 ? static_cast<double>(successes) / flown : 0.0},
+                        {"landable_flights", on_landable},
+                        {"successes_on_landable", successes_on_landable},
+                        {"success_rate_over_landable",
+                         on_landable > 0 ? nlohmann::json(static_cast<double>(successes_on_landable) / on_landable)
+                                         : nlohmann::json(nullptr)},
+                        {"heat_regret", Spread(regret)}};
+    }
+    o["contenders"] = per;
+    oracle[scenario] = o;
   }
+  return oracle;
+}
+
+}  // namespace
+
+nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult& r) {
+  nlohmann::json j;
+  nlohmann::json metadata = r.policy_metadata;
+  if (metadata.is_object()) metadata.erase("config_toml");
+  j["inputs"] = {{"policy", c.policy_path}, {"baseline", c.baseline_path},
+                 {"config_source", c.config_source}, {"scenarios", c.scenarios},
+                 {"dispersed_cases", c.dispersed}, {"seed", c.seed},
+                 {"command", c.command_line}, {"threads", c.threads}};
+  j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
+                         {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
+  j["versions"] = {{"titanrl", TITANRL_VERSION}, {"git_commit", TITANRL_GIT_COMMIT},
+                   {"libtorch", Policy::LibtorchVersion()},
+                   {"sundials", SUNDIALS_VERSION}, {"generated", Timestamp()}};
+  j["policy_metadata"] = metadata;
+  j["baseline"] = r.baseline_summary;
+  j["aggregates"] = Aggregate(r.flights);
+  j["by_dispersion"] = DispersionBreakdown(r.flights);
+  j["worst_flights"] = WorstFlights(r.flights);
+  j["metrics"] = nlohmann::json::array();
+  for (const MetricInfo& m : FlightMetrics()) {
+    j["metrics"].push_back({{"name", m.name}, {"unit", m.unit}, {"meaning", m.meaning}});
+  }
+  const std::size_t flights = r.flights.size();
+  const double wall_s = r.policy_wall_s + r.baseline_wall_s + r.replanning_wall_s + r.oracle_wall_s;
+  j["contenders"] = {{"run", r.contenders_run}, {"not_run", r.contenders_not_run}};
+  j["performance"] = {{"inference_us_per_action", r.inference_us_per_action},
+                      {"policy_actions", r.policy_actions},
+                      {"policy_wall_s", r.policy_wall_s},
+                      {"replanning_wall_s", r.replanning_wall_s},
+                      {"baseline_wall_s", r.baseline_wall_s},
+                      {"oracle_wall_s", r.oracle_wall_s},
+                      {"wall_s", wall_s},
+                      {"mpi_ranks", c.mpi_ranks},
+                      {"flights", flights},
+                      {"flights_per_s", flights / std::max(1e-9, wall_s)}};
+  j["compute"] = ComputeSummary(r);
+  if (Ran(r, "oracle")) j["oracle"] = OracleSummary(r);
   nlohmann::json nominal = nlohmann::json::object();
   for (const auto& f : r.flights) {
     if (f.flight_case.scenario != "nominal") continue;

@@ -116,7 +116,7 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
                        "guidance, open-loop plan, oracle)."});
     }
     if (agg.contains("dispersed")) {
-      WriteScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.max_vertical_speed_ms, c.max_horizontal_speed_ms);
+      WriteScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.touchdown.max_vertical_speed_ms, c.touchdown.max_horizontal_speed_ms);
       plots.push_back({"plots/touchdown_scatter.png",
                        "Touchdown speeds of every flight that reached the ground, vertical (down) against "
                        "horizontal; each contender in its colour, its nominal flight ringed. A point inside the "

@@ -263,8 +263,8 @@ std::string Intro() {
 std::string Limits(const ReportContext& c) {
   std::ostringstream limits;
   limits << "A flight **succeeds** when it touches down with a vertical speed of at most "
-         << Num(c.max_vertical_speed_ms) << " m/s and a horizontal speed of at most "
-         << Num(c.max_horizontal_speed_ms) << " m/s. Speeds are in m/s (vertical positive down); the heating "
+         << Num(c.touchdown.max_vertical_speed_ms) << " m/s and a horizontal speed of at most "
+         << Num(c.touchdown.max_horizontal_speed_ms) << " m/s. Speeds are in m/s (vertical positive down); the heating "
          << "rate is the indicator sqrt(rho) v^3 with rho in kg/m^3 and v in m/s; the heat load is its time "
          << "integral; percentiles p5/p50/p95 are over the cases of a scenario.";
   return limits.str();

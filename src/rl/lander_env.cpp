@@ -48,6 +48,7 @@ std::string ToString(EpisodeEnd end) {
 
 void Validate(const LanderEnvOptions& o) {
   const std::string p = "environment.";
+  Validate(o.touchdown, "environment");
   auto nonneg = [&](double v, const char* name) {
     Require(std::isfinite(v) && v >= 0.0, p + name, v, "must be finite and >= 0");
   };
@@ -90,8 +91,8 @@ void Validate(const LanderEnvOptions& o) {
   nonneg(o.touchdown_exp_rate, "touchdown_exp_rate");
   nonneg(o.soft_landing_bonus, "soft_landing_bonus");
   nonneg(o.touchdown_speed_penalty, "touchdown_speed_penalty");
-  positive(o.max_vertical_speed_ms, "max_vertical_speed_ms");
-  positive(o.max_horizontal_speed_ms, "max_horizontal_speed_ms");
+  positive(o.touchdown.max_vertical_speed_ms, "max_vertical_speed_ms");
+  positive(o.touchdown.max_horizontal_speed_ms, "max_horizontal_speed_ms");
   nonneg(o.failure_penalty, "failure_penalty");
   nonneg(o.step_limit_penalty, "step_limit_penalty");
 }
@@ -201,12 +202,11 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
     const double speed_kms = std::hypot(x[1], x[2]);
     r.terms.touchdown_exp = o.touchdown_exp_weight * std::exp(-o.touchdown_exp_rate * speed_kms);
     r.reward += r.terms.touchdown_exp;
-    const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
-    const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
+    const double a = r.touchdown_vertical_ms / o.touchdown.max_vertical_speed_ms;
+    const double b = r.touchdown_horizontal_ms / o.touchdown.max_horizontal_speed_ms;
     r.terms.touchdown_speed = -(o.touchdown_speed_penalty * std::log1p(a * a + b * b));
     r.reward += r.terms.touchdown_speed;
-    r.soft_landing = r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
-                     std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
+    r.soft_landing = o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
     if (r.soft_landing) {
       r.terms.soft_landing_bonus = o.soft_landing_bonus;
       r.reward += r.terms.soft_landing_bonus;

@@ -80,8 +80,7 @@ struct LanderEnvOptions {
   double touchdown_exp_rate = 13.0;
   double soft_landing_bonus = 0.0;   ///< + bonus when vertical and horizontal limits hold
   double touchdown_speed_penalty = 0.0;  ///< - w ln(1 + (vz/vz_max)^2 + (vx/vx_max)^2) at touchdown
-  double max_vertical_speed_ms = 1.5;
-  double max_horizontal_speed_ms = 3.0;
+  TouchdownLimits touchdown;  ///< a soft landing (the bonus, the speed penalty's scales)
   double failure_penalty = 0.0;      ///< - this when the episode ends out of bounds or failed
   /// - this when the step limit ends an episode in the air; > 0 also makes the step limit a
   /// terminal state for learning (otherwise it truncates and bootstraps). Without it a policy
@@ -115,8 +114,8 @@ struct LanderEnvOptions {
     a("touchdown_exp_rate", &touchdown_exp_rate);
     a("soft_landing_bonus", &soft_landing_bonus);
     a("touchdown_speed_penalty", &touchdown_speed_penalty);
-    a("max_vertical_speed_ms", &max_vertical_speed_ms);
-    a("max_horizontal_speed_ms", &max_horizontal_speed_ms);
+    a("max_vertical_speed_ms", &touchdown.max_vertical_speed_ms);
+    a("max_horizontal_speed_ms", &touchdown.max_horizontal_speed_ms);
     a("failure_penalty", &failure_penalty);
     a("step_limit_penalty", &step_limit_penalty);
   }
@@ -160,7 +159,7 @@ struct StepResult {
   double heat = 0.0;              ///< heat integral over the interval
   Controls controls;              ///< the controls held (after clipping)
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
-  bool soft_landing = false;  ///< touchdown within max_vertical_speed_ms and max_horizontal_speed_ms
+  bool soft_landing = false;  ///< touchdown within the environment's touchdown limits
 };
 
 class LanderEnv {

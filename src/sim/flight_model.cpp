@@ -38,6 +38,13 @@ ThrustDirection ParseThrustDirection(const std::string& text, const std::string&
 
 std::string ToString(ThrustDirection direction) { return EnumName(direction, kThrustDirections); }
 
+void Validate(const TouchdownLimits& limits, const std::string& section) {
+  Require(std::isfinite(limits.max_vertical_speed_ms) && limits.max_vertical_speed_ms > 0.0,
+          section + ".max_vertical_speed_ms", limits.max_vertical_speed_ms, "must be finite and > 0");
+  Require(std::isfinite(limits.max_horizontal_speed_ms) && limits.max_horizontal_speed_ms > 0.0,
+          section + ".max_horizontal_speed_ms", limits.max_horizontal_speed_ms, "must be finite and > 0");
+}
+
 void Validate(const Planet& planet) {
   Require(std::isfinite(planet.mu_km3_s2) && planet.mu_km3_s2 > 0.0, "planet.mu_km3_s2",
           planet.mu_km3_s2, "must be finite and > 0");

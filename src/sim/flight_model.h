@@ -5,6 +5,7 @@
 // equation 15.9 is blended in around Mach 4. The model is immutable and shared; all mutable
 // state (integrator memory, table hints) lives with the caller.
 
+#include <cmath>
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -82,6 +83,19 @@ struct VehicleParams {
 /// Validates vehicle parameters; throws InputError naming the field.
 void Validate(const VehicleParams& vehicle);
 void Validate(const Planet& planet);
+
+/// The touchdown of a soft landing: the optimizer's constraints, the environment's reward and
+/// success, and the evaluator's success all use these limits.
+struct TouchdownLimits {
+  double max_vertical_speed_ms = 1.5;    ///< sink rate at touchdown at most this (m/s, down)
+  double max_horizontal_speed_ms = 3.0;  ///< along-track speed at touchdown at most this, m/s
+  /// Whether a touchdown at these speeds (vertical positive down) is soft.
+  bool Soft(double vertical_ms, double horizontal_ms) const {
+    return vertical_ms <= max_vertical_speed_ms && std::fabs(horizontal_ms) <= max_horizontal_speed_ms;
+  }
+};
+/// Throws InputError naming `section`.max_vertical_speed_ms or .max_horizontal_speed_ms.
+void Validate(const TouchdownLimits& limits, const std::string& section);
 
 /// The controls a controller sets: alpha alone (thrust held fixed) or alpha and
 /// thrust (the optimizer's controls and the policy's actions).

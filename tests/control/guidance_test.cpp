@@ -112,7 +112,7 @@ TEST(GuidanceTest, ResolvingFromTheOptimumReproducesTheRemainingOptimum) {
       EXPECT_NEAR(a.thrust_n, b.thrust_n, 10.0) << "segment " << k + at;
     }
     EXPECT_NEAR(warm.result.touchdown_time_s, plan.result.touchdown_time_s, 5.0);
-    EXPECT_LE(warm.result.vertical_speed_ms, plan.options.max_vertical_speed_ms);
+    EXPECT_LE(warm.result.vertical_speed_ms, plan.options.touchdown.max_vertical_speed_ms);
   }
 }
 
@@ -143,8 +143,8 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   EXPECT_EQ(adopted, static_cast<int>(guided.replans.size()));
   EXPECT_NEAR(guided.run.integrals.heat_load, replay.integrals.heat_load, 1e-3 * replay.integrals.heat_load);
   EXPECT_NEAR(guided.run.t_s, replay.t_s, 10.0);
-  EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.max_vertical_speed_ms);
-  EXPECT_LE(std::fabs(guided.run.horizontal_speed_ms()), plan.options.max_horizontal_speed_ms);
+  EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
+  EXPECT_LE(std::fabs(guided.run.horizontal_speed_ms()), plan.options.touchdown.max_horizontal_speed_ms);
   EXPECT_DOUBLE_EQ(guided.density_scale, 1.0);
 }
 
@@ -162,7 +162,7 @@ TEST(GuidanceTest, DensityEstimateConvergesToTheTruth) {
   ASSERT_FALSE(guided.replans.empty());
   // the same table, scaled: the ratio of the accelerations is the scale itself
   EXPECT_NEAR(guided.replans.back().density_scale, 1.05, 1e-3);
-  EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.max_vertical_speed_ms);
+  EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
 }
 
 TEST(GuidanceTest, ValidateNamesTheField) {

@@ -93,17 +93,17 @@ TEST(LanderEnvTest, LandingTaskTouchdownTermsByHand) {
   o.touchdown_speed_penalty = 10.0;
   o.soft_landing_bonus = 10.0;
   for (const double vz_max : {1.5, 1000.0}) {  // a hard landing, then the same judged soft
-    o.max_vertical_speed_ms = vz_max;
-    o.max_horizontal_speed_ms = 2.0 * vz_max;
+    o.touchdown.max_vertical_speed_ms = vz_max;
+    o.touchdown.max_horizontal_speed_ms = 2.0 * vz_max;
     LanderEnv env(Model(), IntegratorOptions{}, o);
     env.Reset(0);
     StepResult r;
     while (!r.done()) r = env.Step({0.7, 400.0});
     ASSERT_EQ(r.end, EpisodeEnd::kTouchdown);
-    const double a = r.touchdown_vertical_ms / o.max_vertical_speed_ms;
-    const double b = r.touchdown_horizontal_ms / o.max_horizontal_speed_ms;
-    const bool soft = r.touchdown_vertical_ms <= o.max_vertical_speed_ms &&
-                      std::fabs(r.touchdown_horizontal_ms) <= o.max_horizontal_speed_ms;
+    const double a = r.touchdown_vertical_ms / o.touchdown.max_vertical_speed_ms;
+    const double b = r.touchdown_horizontal_ms / o.touchdown.max_horizontal_speed_ms;
+    const bool soft = r.touchdown_vertical_ms <= o.touchdown.max_vertical_speed_ms &&
+                      std::fabs(r.touchdown_horizontal_ms) <= o.touchdown.max_horizontal_speed_ms;
     EXPECT_EQ(soft, vz_max > 100.0);
     EXPECT_EQ(r.soft_landing, soft);
     EXPECT_NEAR(r.reward, -r.heat / 1e9 - 10.0 * std::log(1.0 + a * a + b * b) + (soft ? 10.0 : 0.0), 1e-12);

@@ -1,0 +1,299 @@
+#include "app/learning_commands.h"
+
+#include <fcntl.h>
+#include <spdlog/spdlog.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <optional>
+#include <iomanip>
+#include <iostream>
+#include <limits>
+
+#include "app/cli_options.h"
+#include "app/config.h"
+#include "app/solution_file.h"
+#include "eval/evaluator.h"
+#include "util/mpi_world.h"
+#include "eval/flight_outputs.h"
+#include "eval/report.h"
+#include "rl/policy_file.h"
+#include "rl/trainer.h"
+#include "util/error.h"
+#include "util/files.h"
+
+namespace titanrl {
+
+namespace {
+
+std::atomic<bool> g_stop_requested{false};
+
+extern "C" void OnStopSignal(int) { g_stop_requested.store(true); }
+
+// Installs SIGINT/SIGTERM handlers for the lifetime of a training run.
+class StopSignals {
+ public:
+  StopSignals() {
+    g_stop_requested.store(false);
+    struct sigaction action {};
+    action.sa_handler = OnStopSignal;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, &old_int_);
+    sigaction(SIGTERM, &action, &old_term_);
+  }
+  ~StopSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+
+ private:
+  struct sigaction old_int_ {}, old_term_ {};
+};
+
+std::string Duration(double s) {
+  const long total = static_cast<long>(s + 0.5);
+  std::ostringstream out;
+  if (total >= 3600) out << total / 3600 << "h";
+  if (total >= 60) out << (total / 60) % 60 << "m";
+  out << total % 60 << "s";
+  return out.str();
+}
+
+// The flags over the config's [training] values, each checked under its flag name.
+void ApplyTrainFlags(const TrainFlags& f, Config& config) {
+  if (f.seed) {
+    Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
+    config.training.seed = static_cast<std::uint64_t>(*f.seed);
+  }
+  if (f.episodes) {
+    Require(*f.episodes >= 1, "--episodes", *f.episodes, "must be >= 1");
+    config.training.max_episodes = *f.episodes;
+  }
+  if (f.budget_s) {
+    Require(std::isfinite(*f.budget_s) && *f.budget_s >= 0.0, "--budget-s", *f.budget_s,
+            "must be finite and >= 0 (0 = no budget)");
+    config.training.wall_budget_s = *f.budget_s;
+  }
+  if (f.num_envs) {
+    Require(*f.num_envs >= 1 && *f.num_envs <= 4096, "--num-envs", *f.num_envs, "must be in [1, 4096]");
+    config.training.num_envs = *f.num_envs;
+  }
+  if (f.threads) {
+    Require(*f.threads >= 1 && *f.threads <= 256, "--threads", *f.threads, "must be in [1, 256]");
+    config.training.threads = static_cast<int>(*f.threads);
+  }
+}
+
+// Checks and prepares the run directory: never another run's files or a shipped policy,
+// one training at a time (an advisory lock held until this process ends), the temporaries of
+// a killed run removed. Returns the directory.
+std::string PrepareRunDirectory(const TrainFlags& f) {
+  const std::string run_dir =
+      f.run_dir.empty() ? "runs/" + std::filesystem::path(f.config_path).stem().string() : f.run_dir;
+  if (!f.resume && std::filesystem::exists(run_dir + "/checkpoint.pt")) {
+    throw InputError(FieldMessage("--run", run_dir,
+                                  "already holds a checkpoint; pass --resume to continue it or choose another --run"));
+  }
+  for (const char* file : {"/policy.pt", "/best_policy.pt"}) {
+    if (!std::filesystem::exists(run_dir + "/checkpoint.pt") && std::filesystem::exists(run_dir + file)) {
+      throw InputError(FieldMessage("--run", run_dir,
+                                    std::string("holds ") + (file + 1) +
+                                        " but no checkpoint.pt (a shipped or copied policy?): training would "
+                                        "overwrite it; choose another --run"));
+    }
+  }
+  {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    if (fs::exists(fs::symlink_status(run_dir, ec))) {
+      Require(fs::is_directory(run_dir, ec), "--run", run_dir, "exists and is not a directory");
+      // a run directory is empty or holds a titanrl training (its lock file)
+      Require(fs::is_empty(run_dir, ec) || fs::exists(run_dir + "/.titanrl-train.lock", ec), "--run", run_dir,
+              "holds files that no titanrl train wrote (no .titanrl-train.lock): choose another --run");
+    }
+  }
+  EnsureDirectory(run_dir, "--run");
+  // one training per run directory at a time: an advisory lock held until this process ends
+  const int lock_fd = ::open((run_dir + "/.titanrl-train.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (lock_fd < 0 || ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    throw InputError(FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
+  }
+  // checkpoint and plot temporaries of a run that was killed
+  if (const int stale = RemoveStaleTemporaries(run_dir); stale > 0) {
+    spdlog::info("removed {} temporary file(s) that a killed run left in {}", stale, run_dir);
+  }
+  if (!f.resume) {  // a run that never reached a checkpoint leaves nothing to keep
+    for (const char* file : {"/metrics.csv", "/evaluations.csv"}) {
+      std::error_code ec;
+      std::filesystem::remove(run_dir + file, ec);
+    }
+  }
+
+  return run_dir;
+}
+
+// What the trainer needs from a config, its demonstrations read and checked.
+TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bool plots) {
+  TrainerSetup setup;
+  setup.model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
+  setup.integrator = config.integrator;
+  setup.environment = config.environment;
+  setup.ddpg = config.ddpg;
+  setup.noise = config.noise;
+  setup.training = config.training;
+  setup.dispersions = config.evaluation.dispersions;
+  setup.nominal_case = NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
+  setup.density_interpolation = config.atmosphere.density_interpolation;
+  for (const std::string& path : config.training.demonstrations) {
+    const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
+    const double h0 = solution["initial_altitude_km"].get<double>();
+    Require(std::fabs(h0 - config.environment.initial_altitude_km) <= 1e-9,
+            "training.demonstrations " + path + " initial_altitude_km", h0,
+            "must equal environment.initial_altitude_km (" + Fixed(config.environment.initial_altitude_km, 3) +
+                "): a demonstration is flown from the environment's start");
+    Demonstration demo;
+    demo.schedule = SolutionSchedule(solution, path, "training.demonstrations");
+    const nlohmann::json& segments = solution["segments"];
+    if (segments.size() >= 2 && segments.back().value("ends", "") == "ground" &&
+        segments[segments.size() - 2].value("ends", "") == "flare_altitude" && solution.contains("flare_altitude_m") &&
+        solution["flare_altitude_m"].is_number()) {
+      demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / kMetersPerKm;
+    }
+    setup.demonstrations.push_back(demo);
+  }
+  setup.config_toml = ToToml(config);
+  setup.config_source = config.source;
+  setup.run_dir = run_dir;
+  setup.plots = plots;
+  return setup;
+}
+
+// The final deterministic rollout (Figure 15.13): trajectory.csv, the figure and summary.json.
+void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::string& run_dir, StopReason reason,
+                       Trainer& trainer) {
+  TrajectoryRecorder recorder(config.simulation.sample_interval_s);
+  const auto rollout_start = std::chrono::steady_clock::now();
+  const RolloutResult rollout = trainer.Rollout(&recorder);
+  const double rollout_wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - rollout_start).count();
+  const Simulator& sim = trainer.rollout_simulator();
+  const SimStatus status = rollout.end == EpisodeEnd::kTouchdown ? SimStatus::kTouchdown
+                           : rollout.end == EpisodeEnd::kIntegratorFailure ? SimStatus::kIntegratorFailure
+                                                                           : SimStatus::kTimeLimit;
+  RunResult flown = ResultOf(sim, status);
+  flown.wall_time_s = rollout_wall_s;  // policy inference included
+  nlohmann::json summary = FlightSummary(flown, 0.0, config.environment.initial_altitude_km);
+  // an episode that ended in the air ended by the environment's rule, not the simulator's
+  if (rollout.end == EpisodeEnd::kOutOfBounds || rollout.end == EpisodeEnd::kStepLimit) {
+    summary["status"] = ToString(rollout.end);
+  }
+  summary["episode_end"] = ToString(rollout.end);
+  summary["episode_reward"] = rollout.reward;
+  summary["episode_steps"] = rollout.steps;
+  summary["soft_landing"] = rollout.soft;
+  summary["training"] = {{"stop_reason", ToString(reason)},
+                         {"episodes", trainer.episodes()},
+                         {"environment_steps", trainer.total_steps()},
+                         {"gradient_updates", trainer.total_updates()},
+                         {"wall_time_s", trainer.wall_s()},
+                         {"seed", config.training.seed},
+                         {"last_average_reward", trainer.history().empty() ? 0.0 : trainer.history().back().average_reward},
+                         {"policy", trainer.policy_path()},
+                         {"best_policy", trainer.best_policy_path()},
+                         {"best_policy_episode", trainer.best_episode()},
+                         {"best_policy_return", trainer.best_return()},
+                         {"checkpoint", trainer.checkpoint_path()}};
+  summary["config_source"] = config.source;
+  WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());
+  if (f.plot_format != "none") {
+    WriteTrajectoryPlot(run_dir + "/trajectory." + f.plot_format, recorder.samples(),
+                        "trained policy (" + run_dir + ", episode " + std::to_string(trainer.episodes()) +
+                            "): " + OutcomeTitle(summary));
+  }
+  WriteJson(run_dir + "/summary.json", summary);
+  PrintSummary("policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")", summary);
+}
+
+}  // namespace
+
+CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
+  CLI::App* cmd = app.add_subcommand(
+      "train", "Train a DDPG landing policy (chapter 15.7); checkpoints and exports TorchScript");
+  cmd->add_option("--config", f.config_path, "training config ([environment], [ddpg], [noise], [training])")
+      ->capture_default_str();
+  AddSetOption(cmd, &f.overrides);
+  cmd->add_option("--run", f.run_dir,
+                  "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default runs/<config name>)");
+  cmd->add_option("--seed", f.seed, "training seed: networks, noise, sampling, starts (default: the config's training.seed)");
+  cmd->add_option("--episodes", f.episodes,
+                  "episodes in all, counting those before a --resume (default: the config's training.max_episodes)");
+  cmd->add_option("--budget-s", f.budget_s, "stop after this many seconds of training, 0 = no budget (default: the config's training.wall_budget_s)");
+  cmd->add_option("--num-envs", f.num_envs, "environments stepped together (default: the config's training.num_envs)");
+  cmd->add_option("--threads", f.threads, "libtorch threads, 1 = reproducible (default: the config's training.threads)");
+  cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
+  AddPlotFormatOption(cmd, &f.plot_format, "the training curve at each checkpoint and the final rollout's trajectory");
+  return cmd;
+}
+
+int RunTrain(const TrainFlags& f, bool* interrupted) {
+  Config config = LoadConfig(f.config_path, f.overrides);
+  ApplyTrainFlags(f, config);
+  Validate(config);
+  const std::string run_dir = PrepareRunDirectory(f);
+  const TrainerSetup setup = TrainerSetupOf(config, run_dir, f.plot_format != "none");
+  Trainer trainer(setup);
+  if (f.resume) {
+    trainer.Resume();
+    spdlog::info("resumed {} at episode {} ({} environment steps, {} updates)", run_dir,
+                 trainer.episodes(), trainer.total_steps(), trainer.total_updates());
+  }
+  WriteTextAtomic(run_dir + "/config.toml", setup.config_toml);
+  const TrainingOptions& t = config.training;
+  spdlog::info("training {} from {}: up to {} episodes{}{}, {} environment(s), seed {}, {} thread(s)",
+               run_dir, config.source, t.max_episodes,
+               t.wall_budget_s > 0.0 ? ", budget " + Duration(t.wall_budget_s) : "",
+               t.stop_on_average_reward ? ", stop at average reward " + Fixed(t.stop_average_reward, 1) : "",
+               t.num_envs, t.seed, t.threads);
+
+  const bool tty = f.progress_line && ::isatty(STDERR_FILENO) != 0;
+  auto progress = [&](const EpisodeMetrics& m, double remaining_s) {
+    if (tty) std::cerr << "\r\033[K";
+    spdlog::info("episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
+                 "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s",
+                 m.episode, m.steps, m.reward, m.average_reward, m.q0, m.outcome,
+                 m.touchdown_vertical_ms, m.touchdown_horizontal_ms, m.noise_sigma, m.updates_per_s,
+                 m.env_steps_per_s);
+    if (tty) {
+      double left = remaining_s;
+      if (t.wall_budget_s > 0.0) left = std::min(left, t.wall_budget_s - m.wall_s);
+      std::cerr << "[train] episode " << m.episode << "/" << t.max_episodes << "  "
+                << Fixed(m.env_steps_per_s, 0) << " steps/s  " << Fixed(m.updates_per_s, 0)
+                << " upd/s  elapsed " << Duration(m.wall_s) << "  left ~" << Duration(std::max(left, 0.0))
+                << std::flush;
+    }
+  };
+  StopReason reason;
+  {
+    StopSignals signals;
+    reason = trainer.Train(&g_stop_requested, progress);
+  }
+  if (interrupted != nullptr) *interrupted = reason == StopReason::kInterrupted;
+  if (tty) std::cerr << "\r\033[K";
+  spdlog::info("stopped: {} after {} episodes, {} environment steps, {} updates, {}", ToString(reason),
+               trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
+               Duration(trainer.wall_s()));
+
+  WriteFinalRollout(f, config, run_dir, reason, trainer);
+  std::cout << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
+            << Duration(trainer.wall_s()) << "; best deterministic return " << Fixed(trainer.best_return(), 3)
+            << " at episode " << trainer.best_episode() << " (best_policy.pt)\n  wrote " << run_dir
+            << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,training_curve.png,"
+               "trajectory.csv,summary.json,config.toml}\n";
+  return 0;
+}
+
+}  // namespace titanrl
