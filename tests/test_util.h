@@ -64,6 +64,16 @@ inline CommandOutput RunTitanrl(const std::string& args, const std::string& dire
   return RunCommand((directory.empty() ? "" : "cd " + directory + " && ") + Titanrl(args));
 }
 
+/// While one lives, spdlog warnings and errors do not fail the running test (tests/log_guard.cpp
+/// fails a test on any it did not expect).
+class ExpectLogWarnings {
+ public:
+  ExpectLogWarnings();
+  ~ExpectLogWarnings();
+  ExpectLogWarnings(const ExpectLogWarnings&) = delete;
+  ExpectLogWarnings& operator=(const ExpectLogWarnings&) = delete;
+};
+
 /// Reads a whole file ("" when missing).
 inline std::string ReadFile(const std::string& path) {
   std::ifstream in(path);
