@@ -5,7 +5,6 @@
 #include <unistd.h>
 
 #include <array>
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -56,7 +55,9 @@ inline CommandOutput RunCommand(const std::string& command) {
 }
 
 /// The command line of the built titanrl binary with `args`.
-inline std::string Titanrl(const std::string& args) { return std::string(TITANRL_BINARY) + " " + args; }
+inline std::string Titanrl(const std::string& args) {
+  return std::string(TITANRL_BINARY) + " " + args;
+}
 
 /// Runs titanrl with `args`; from `directory` when given (the shipped configs are named
 /// relative to the source tree), else from the test's working directory.

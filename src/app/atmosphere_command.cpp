@@ -20,15 +20,17 @@
 namespace titanrl {
 
 CLI::App* AddAtmosphereCommand(CLI::App& app, AtmosphereFlags& flags) {
-  CLI::App* cmd = app.add_subcommand("atmosphere", "Titan atmosphere tables: values and Figure 15.3");
+  CLI::App* cmd =
+      app.add_subcommand("atmosphere", "Titan atmosphere tables: values and Figure 15.3");
   cmd->add_option("--table", flags.table,
-                      "table name (justus_braun_2007, yelle1997_min/avg/max), a CSV path, or all")
+                  "table name (justus_braun_2007, yelle1997_min/avg/max), a CSV path, or all")
       ->capture_default_str();
   cmd->add_option("--interpolation", flags.interpolation, "density interpolation: log or linear")
       ->capture_default_str();
   cmd->add_option("--altitude-km", flags.altitudes_km,
-                      "altitudes to print, km (default: 0 to 1400 km at a few points)");
-  cmd->add_option("--csv", flags.csv, "write values to this CSV (grid of --step-km, or --altitude-km)");
+                  "altitudes to print, km (default: 0 to 1400 km at a few points)");
+  cmd->add_option("--csv", flags.csv,
+                  "write values to this CSV (grid of --step-km, or --altitude-km)");
   cmd->add_option("--plot", flags.plot, "write Figure 15.3 to this .png or .svg");
   cmd->add_option("--step-km", flags.step_km, "grid spacing for --csv and --plot, km")
       ->capture_default_str();
@@ -57,13 +59,13 @@ int RunAtmosphere(const AtmosphereFlags& f) {
   }
   std::vector<double> grid;
   for (double h = 0.0; h <= f.max_altitude_km + 1e-9; h += f.step_km) grid.push_back(h);
-  const std::vector<double>& print_at = f.altitudes_km.empty()
-                                            ? std::vector<double>{0, 10, 50, 100, 200, 300, 500, 900, 1400}
-                                            : f.altitudes_km;
-  std::cout << std::left << std::setw(20) << "table" << std::right << std::setw(12)
-            << "altitude_km" << std::setw(15) << "density_kgm3" << std::setw(15)
-            << "temperature_K" << std::setw(19) << "speed_of_sound_ms" << std::setw(17)
-            << "scale_height_km" << "\n";
+  const std::vector<double>& print_at =
+      f.altitudes_km.empty() ? std::vector<double>{0, 10, 50, 100, 200, 300, 500, 900, 1400}
+                             : f.altitudes_km;
+  std::cout << std::left << std::setw(20) << "table" << std::right << std::setw(12) << "altitude_km"
+            << std::setw(15) << "density_kgm3" << std::setw(15) << "temperature_K" << std::setw(19)
+            << "speed_of_sound_ms" << std::setw(17) << "scale_height_km"
+            << "\n";
   for (const Atmosphere& atm : atmospheres) {
     for (double h : print_at) {
       const AtmosphereSample s = atm.At(h);
@@ -95,10 +97,16 @@ int RunAtmosphere(const AtmosphereFlags& f) {
     fig.columns = 1;
     fig.width_px = 1000;
     fig.height_px = 900;
-    PlotPanel top{"Density and temperature", "altitude (km)", "density (kg/m^3)",
-                  "temperature (K)", false, true, false, {}};
-    PlotPanel bottom{"Speed of sound", "altitude (km)", "speed of sound (m/s)", "", false, false,
-                     false, {}};
+    PlotPanel top{"Density and temperature",
+                  "altitude (km)",
+                  "density (kg/m^3)",
+                  "temperature (K)",
+                  false,
+                  true,
+                  false,
+                  {}};
+    PlotPanel bottom{
+        "Speed of sound", "altitude (km)", "speed of sound (m/s)", "", false, false, false, {}};
     // one colour per table in both panels, one line style per quantity; legends beside the data
     const char* colours[] = {"#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"};
     top.key = "outside right top vertical box";
@@ -107,7 +115,8 @@ int RunAtmosphere(const AtmosphereFlags& f) {
     for (const Atmosphere& atm : atmospheres) {
       const std::string colour = std::string(" lc rgb '") + colours[k++ % 6] + "'";
       PlotSeries rho{"density, " + atm.table().name(), grid, {}, false, "lines lw 2" + colour};
-      PlotSeries temp{"temperature, " + atm.table().name(), grid, {}, true, "lines lw 1 dt 2" + colour};
+      PlotSeries temp{
+          "temperature, " + atm.table().name(), grid, {}, true, "lines lw 1 dt 2" + colour};
       PlotSeries sound{atm.table().name(), grid, {}, false, "lines lw 2" + colour};
       for (double h : grid) {
         const AtmosphereSample s = atm.At(h);

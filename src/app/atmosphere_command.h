@@ -2,7 +2,6 @@
 // `titanrl atmosphere`: the Titan atmosphere tables' values and Figure 15.3.
 
 #include <CLI/CLI.hpp>
-
 #include <optional>
 #include <string>
 #include <vector>

@@ -80,14 +80,16 @@ void CheckFlagValues(CLI::App* app) {
             long long value = 0;
             const char* end = text.data() + text.size();
             const auto [ptr, ec] = std::from_chars(text.data() + (text[0] == '+'), end, value);
-            if (ec == std::errc::result_out_of_range) return "value " + text + " must be an integer in 64 bits";
+            if (ec == std::errc::result_out_of_range)
+              return "value " + text + " must be an integer in 64 bits";
             if (ec != std::errc() || ptr != end) return "value " + text + " must be an integer";
           } else if (type == "FLOAT") {
             errno = 0;
             char* end = nullptr;
             const double value = std::strtod(text.c_str(), &end);
             if (end == text.c_str() || *end != '\0') return "value " + text + " must be a number";
-            if (errno == ERANGE && std::fabs(value) > 1.0) return "value " + text + " must be within a double's range";
+            if (errno == ERANGE && std::fabs(value) > 1.0)
+              return "value " + text + " must be within a double's range";
           }
           return {};
         },
@@ -102,7 +104,8 @@ int RunCli(int argc, char** argv) {
   CLI::App app{"titanrl: learn to land on Titan. Simulate, optimize, train and evaluate.",
                "titanrl"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", std::string("titanrl ") + TITANRL_VERSION + " (commit " + TITANRL_GIT_COMMIT +
+  app.set_version_flag("--version", std::string("titanrl ") + TITANRL_VERSION + " (commit " +
+                                        TITANRL_GIT_COMMIT +
                                         ")\nshipped configs, data and models: " + ShippedRoot());
   std::string log_level = "info";
   app.add_option("--log-level", log_level, "log level: trace, debug, info, warn, error, off")

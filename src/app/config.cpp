@@ -1,13 +1,14 @@
 #include "app/config.h"
 
+#include <toml++/toml.h>
+
 #include <algorithm>
 #include <charconv>
-#include <type_traits>
 #include <cmath>
 #include <cstdio>
 #include <set>
 #include <sstream>
-#include <toml++/toml.h>
+#include <type_traits>
 
 #include "util/error.h"
 #include "util/files.h"
@@ -71,10 +72,12 @@ class Section {
     const toml::node* node = Find(key);
     if (node == nullptr) return;
     const toml::array* array = node->as_array();
-    if (array == nullptr) throw InputError(FieldMessage(Key(key), Render(*node), "must be an array of strings"));
+    if (array == nullptr)
+      throw InputError(FieldMessage(Key(key), Render(*node), "must be an array of strings"));
     std::vector<std::string> values;
     for (const auto& item : *array) {
-      if (!item.is_string()) throw InputError(FieldMessage(Key(key), Render(item), "must be a string"));
+      if (!item.is_string())
+        throw InputError(FieldMessage(Key(key), Render(item), "must be a string"));
       values.push_back(*item.value<std::string>());
     }
     out = values;
@@ -83,7 +86,8 @@ class Section {
     const toml::node* node = Find(key);
     if (node == nullptr) return;
     const toml::array* array = node->as_array();
-    if (array == nullptr) throw InputError(FieldMessage(Key(key), Render(*node), "must be an array of numbers"));
+    if (array == nullptr)
+      throw InputError(FieldMessage(Key(key), Render(*node), "must be an array of numbers"));
     std::vector<double> values;
     for (const auto& item : *array) {
       if (!(item.is_floating_point() || item.is_integer())) {
@@ -118,7 +122,8 @@ class Section {
   Section Sub(const std::string& key) {
     const toml::node* node = Find(key);
     if (node == nullptr) return Section(nullptr, Key(key));
-    if (!node->is_table()) throw InputError(FieldMessage(Key(key), Render(*node), "must be a table"));
+    if (!node->is_table())
+      throw InputError(FieldMessage(Key(key), Render(*node), "must be a table"));
     return Section(node->as_table(), Key(key));
   }
 
@@ -230,7 +235,8 @@ void ForEachSection(Config& c, const Visit& visit) {
 void ReadIpoptOptions(Section& root, OptimalControlOptions& q) {
   if (const toml::node* node = root_table_for_ipopt(root, "optimal_control")) {
     const toml::table* ipopt = node->as_table();
-    Require(ipopt != nullptr, "optimal_control.ipopt", "(not a table)", "must be a table of IPOPT options");
+    Require(ipopt != nullptr, "optimal_control.ipopt", "(not a table)",
+            "must be a table of IPOPT options");
     for (const auto& [key, value] : *ipopt) {
       OptimalControlOptions::SolverOption opt;
       opt.name = std::string(key.str());
@@ -247,7 +253,8 @@ void ReadIpoptOptions(Section& root, OptimalControlOptions& q) {
         opt.type = OptimalControlOptions::SolverOption::Type::kString;
         opt.text = *value.value<std::string>();
       } else {
-        throw InputError(FieldMessage(field, "(value)", "must be an integer, a number or a string"));
+        throw InputError(
+            FieldMessage(field, "(value)", "must be an integer, a number or a string"));
       }
       q.ipopt_options.push_back(opt);
     }
@@ -269,20 +276,22 @@ void ReadModel(Section& root, Config& c) {
 }  // namespace
 
 void Validate(const SimulationOptions& s) {
-  Require(std::isfinite(s.initial_altitude_km) && s.initial_altitude_km >= 0.0 && s.initial_altitude_km <= 1e5,
+  Require(std::isfinite(s.initial_altitude_km) && s.initial_altitude_km >= 0.0 &&
+              s.initial_altitude_km <= 1e5,
           "simulation.initial_altitude_km", s.initial_altitude_km, "must be in [0, 1e5] km");
   Require(std::isfinite(s.alpha_deg) && s.alpha_deg >= -90.0 && s.alpha_deg <= 90.0,
           "simulation.alpha_deg", s.alpha_deg, "must be in [-90, 90] deg");
-  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0 && s.thrust_n <= 1e6, "simulation.thrust_n",
-          s.thrust_n, "must be in [0, 1e6] N");
+  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0 && s.thrust_n <= 1e6,
+          "simulation.thrust_n", s.thrust_n, "must be in [0, 1e6] N");
   Require(std::isfinite(s.t_end_s) && s.t_end_s > 0.0, "simulation.t_end_s", s.t_end_s,
           "must be finite and > 0");
   Require(std::isfinite(s.sample_interval_s) && s.sample_interval_s >= 0.0,
           "simulation.sample_interval_s", s.sample_interval_s,
           "must be finite and >= 0 (0 = endpoints only)");
   // trajectory.csv and the figures hold one row per sample
-  Require(s.sample_interval_s == 0.0 || s.t_end_s / s.sample_interval_s <= 1e7, "simulation.sample_interval_s",
-          s.sample_interval_s, "must leave at most 1e7 samples over simulation.t_end_s");
+  Require(s.sample_interval_s == 0.0 || s.t_end_s / s.sample_interval_s <= 1e7,
+          "simulation.sample_interval_s", s.sample_interval_s,
+          "must leave at most 1e7 samples over simulation.t_end_s");
 }
 
 void Validate(const Config& c) {
@@ -293,7 +302,8 @@ void Validate(const Config& c) {
   Validate(c.evaluation);
   Validate(c.guidance);
   Require(c.environment.initial_altitude_km > c.evaluation.dispersions.initial_altitude_spread_km,
-          "evaluation.initial_altitude_spread_km", c.evaluation.dispersions.initial_altitude_spread_km,
+          "evaluation.initial_altitude_spread_km",
+          c.evaluation.dispersions.initial_altitude_spread_km,
           "must be below environment.initial_altitude_km");
   Validate(c.planet);
   Validate(c.vehicle);
@@ -371,11 +381,14 @@ void ApplyOverride(const std::string& item, toml::table& root) {
     start = dot + 1;
   }
   for (const std::string& key : keys) {
-    Require(!key.empty() && key.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") == std::string::npos,
+    Require(!key.empty() &&
+                key.find_first_not_of("abcdefghijklmnopqrstuvwxyz0123456789_") == std::string::npos,
             "override " + item, path, "must be SECTION.KEY in lower-case letters, digits and _");
   }
-  Require(keys.size() >= 2, "override " + item, path, "must name a section and a key (SECTION.KEY)");
-  Require(!value.empty() && value.size() <= 4096, "override " + path, value, "must be a value of at most 4096 characters");
+  Require(keys.size() >= 2, "override " + item, path,
+          "must name a section and a key (SECTION.KEY)");
+  Require(!value.empty() && value.size() <= 4096, "override " + path, value,
+          "must be a value of at most 4096 characters");
   toml::table parsed;
   try {
     parsed = toml::parse("v = " + value);
@@ -394,20 +407,22 @@ void ApplyOverride(const std::string& item, toml::table& root) {
 
 }  // namespace
 
-Config ParseConfig(const std::string& text, const std::string& source, const std::vector<std::string>& overrides) {
+Config ParseConfig(const std::string& text, const std::string& source,
+                   const std::vector<std::string>& overrides) {
   Require(text.size() <= kMaxConfigBytes, source + " size", text.size(),
           "must be at most " + std::to_string(kMaxConfigBytes) + " bytes");
   const int nesting = ConfigNesting(text);
   Require(nesting <= kMaxConfigNesting, source + " nesting depth", nesting,
-          "must be at most " + std::to_string(kMaxConfigNesting) + " (arrays, inline tables and dotted names)");
+          "must be at most " + std::to_string(kMaxConfigNesting) +
+              " (arrays, inline tables and dotted names)");
   toml::table root_table;
   try {
     root_table = toml::parse(text, source);
   } catch (const toml::parse_error& e) {
     const auto& where = e.source().begin;
     throw InputError(source + ":" + std::to_string(where.line) + ":" +
-                     std::to_string(where.column) + ": TOML syntax error: " +
-                     std::string(e.description()));
+                     std::to_string(where.column) +
+                     ": TOML syntax error: " + std::string(e.description()));
   }
   for (const std::string& item : overrides) ApplyOverride(item, root_table);
   Config c;
@@ -445,8 +460,9 @@ Config LoadConfig(const std::string& path, const std::vector<std::string>& overr
 }
 
 Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::string>& overrides) {
-  return path.empty() ? (overrides.empty() ? Config{} : ParseConfig("", "(built-in defaults)", overrides))
-                      : LoadConfig(path, overrides);
+  return path.empty()
+             ? (overrides.empty() ? Config{} : ParseConfig("", "(built-in defaults)", overrides))
+             : LoadConfig(path, overrides);
 }
 
 namespace {
@@ -545,11 +561,12 @@ std::string ToToml(const Config& config) {
   if (!q.ipopt_options.empty()) {
     out += "\n[optimal_control.ipopt]\n";
     for (const auto& opt : q.ipopt_options) {
-      out += opt.name + " = " +
-             (opt.type == OptimalControlOptions::SolverOption::Type::kString   ? TomlString(opt.text)
-              : opt.type == OptimalControlOptions::SolverOption::Type::kNumber ? TomlNumber(opt.number)
-                                                                              : opt.text) +
-             "\n";
+      out +=
+          opt.name + " = " +
+          (opt.type == OptimalControlOptions::SolverOption::Type::kString   ? TomlString(opt.text)
+           : opt.type == OptimalControlOptions::SolverOption::Type::kNumber ? TomlNumber(opt.number)
+                                                                            : opt.text) +
+          "\n";
     }
   }
   return out;

@@ -4,14 +4,14 @@
 // are InputErrors naming the key, the value and the rule. configs/default.toml spells out the
 // defaults; configs/book.toml reproduces the book's released code.
 
-#include <memory>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "control/guidance.h"
-#include "eval/evaluator.h"
 #include "control/optimal_control.h"
+#include "eval/evaluator.h"
 #include "rl/lander_env.h"
 #include "rl/training_options.h"
 #include "sim/atmosphere.h"
@@ -65,7 +65,8 @@ Config LoadConfig(const std::string& path, const std::vector<std::string>& overr
 Config ParseConfig(const std::string& text, const std::string& source,
                    const std::vector<std::string>& overrides = {});
 /// LoadConfig, or the built-in defaults (with `overrides`) when `path` is empty.
-Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::string>& overrides = {});
+Config LoadConfigOrDefaults(const std::string& path,
+                            const std::vector<std::string>& overrides = {});
 /// True when `key` ("SECTION.KEY", sub-tables dotted) is a key a config file may set.
 bool IsConfigKey(const std::string& key);
 /// Validates every section.

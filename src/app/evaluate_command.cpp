@@ -1,5 +1,3 @@
-#include "app/learning_commands.h"
-
 #include <fcntl.h>
 #include <spdlog/spdlog.h>
 #include <sys/file.h>
@@ -9,56 +7,65 @@
 #include <chrono>
 #include <csignal>
 #include <filesystem>
-#include <optional>
 #include <iomanip>
 #include <iostream>
 #include <limits>
+#include <optional>
 
 #include "app/cli_options.h"
 #include "app/config.h"
+#include "app/learning_commands.h"
 #include "app/solution_file.h"
 #include "eval/evaluator.h"
-#include "util/mpi_world.h"
 #include "eval/flight_outputs.h"
 #include "eval/report.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
 #include "util/error.h"
 #include "util/files.h"
+#include "util/mpi_world.h"
 
 namespace titanrl {
 
 CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
-  CLI::App* cmd = app.add_subcommand(
-      "evaluate",
-      "Fly a policy, re-planning optimal guidance and the optimal-control plan on nominal and Monte-Carlo cases "
-      "(optionally against a per-case oracle); write a report");
+  CLI::App* cmd = app.add_subcommand("evaluate",
+                                     "Fly a policy, re-planning optimal guidance and the "
+                                     "optimal-control plan on nominal and Monte-Carlo cases "
+                                     "(optionally against a per-case oracle); write a report");
   cmd->add_option("--policy", f.policy_path,
-                  "exported TorchScript policy (.pt), e.g. models/ddpg_landing/policy.pt (without it the guidance "
+                  "exported TorchScript policy (.pt), e.g. models/ddpg_landing/policy.pt (without "
+                  "it the guidance "
                   "contenders fly alone)");
   cmd->add_option("--baseline", f.baseline_path,
-                  "optimize solution.json: the plan replayed open-loop, and the problem the re-planning guidance and "
+                  "optimize solution.json: the plan replayed open-loop, and the problem the "
+                  "re-planning guidance and "
                   "the oracle solve")
       ->capture_default_str();
   cmd->add_option("--contenders", f.contenders,
-                  "comma-separated: policy, replanning, open_loop (default evaluation.contenders: policy,open_loop; the "
+                  "comma-separated: policy, replanning, open_loop (default evaluation.contenders: "
+                  "policy,open_loop; the "
                   "re-planning guidance takes about 20 s per case)");
-  cmd->add_flag("--oracle", f.oracle,
-                "also solve every case with its own true model: which cases can land softly at all, and each "
-                "contender's heat-load regret (default evaluation.oracle = false)");
+  cmd->add_flag(
+      "--oracle", f.oracle,
+      "also solve every case with its own true model: which cases can land softly at all, and each "
+      "contender's heat-load regret (default evaluation.oracle = false)");
   cmd->add_flag("--no-oracle", f.no_oracle, "no oracle, whatever evaluation.oracle says");
-  cmd->add_option("--config", f.config_path,
-                  "config for the model, environment and [evaluation] (default: the one stored in the policy, "
-                  "else the built-in defaults)");
+  cmd->add_option(
+      "--config", f.config_path,
+      "config for the model, environment and [evaluation] (default: the one stored in the policy, "
+      "else the built-in defaults)");
   AddSetOption(cmd, &f.overrides);
-  cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")->capture_default_str();
-  cmd->add_option("--cases,--episodes", f.episodes,
-                  "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
+  cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")
+      ->capture_default_str();
+  cmd->add_option(
+      "--cases,--episodes", f.episodes,
+      "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
   cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
   cmd->add_option("--threads", f.threads, "worker threads (default evaluation.threads = 2)");
-  cmd->add_option("--method", f.method,
-                  "integrator of every flight: adams, bdf or erk (default: the config's integrator.method; "
-                  "erk is about twice as fast here, see BENCHMARKS.md for its effect on outcomes)");
+  cmd->add_option(
+      "--method", f.method,
+      "integrator of every flight: adams, bdf or erk (default: the config's integrator.method; "
+      "erk is about twice as fast here, see BENCHMARKS.md for its effect on outcomes)");
   cmd->add_option("--out", f.out_dir, "report directory (replaced when the new report is complete)")
       ->capture_default_str();
   cmd->add_flag("--trajectories", f.trajectories, "also write every flight's trajectory CSV");
@@ -74,7 +81,8 @@ bool run_policy_reported(const nlohmann::json& summary) {
 // The config: --config, else the one the policy was trained with, else the defaults.
 Config EvaluationConfig(const EvaluateFlags& f) {
   Config config;
-  Require(!(f.oracle && f.no_oracle), "--oracle", "--no-oracle", "can not be given with --no-oracle");
+  Require(!(f.oracle && f.no_oracle), "--oracle", "--no-oracle",
+          "can not be given with --no-oracle");
   if (!f.config_path.empty()) {
     config = LoadConfig(f.config_path, f.overrides);
   } else if (f.policy_path.empty()) {
@@ -82,8 +90,8 @@ Config EvaluationConfig(const EvaluateFlags& f) {
   } else {
     const Policy probe = Policy::Load(f.policy_path, "--policy");
     if (probe.metadata.contains("config_toml") && probe.metadata["config_toml"].is_string()) {
-      config = ParseConfig(probe.metadata["config_toml"].get<std::string>(), f.policy_path + " (metadata config_toml)",
-                           f.overrides);
+      config = ParseConfig(probe.metadata["config_toml"].get<std::string>(),
+                           f.policy_path + " (metadata config_toml)", f.overrides);
     } else {
       config = LoadConfigOrDefaults("", f.overrides);
     }
@@ -100,44 +108,53 @@ void PrintEvaluation(const nlohmann::json& summary, const std::vector<std::strin
       const nlohmann::json& g = agg[scenario][contender];
       const nlohmann::json& metrics = g["metrics"];
       const long touchdowns = g["touchdowns"].get<long>();
-      std::cout << scenario << " " << contender << ": success " << Fixed(100.0 * g["success_rate"].get<double>(), 1)
-                << " % of " << g["flights"].get<long>();
+      std::cout << scenario << " " << contender << ": success "
+                << Fixed(100.0 * g["success_rate"].get<double>(), 1) << " % of "
+                << g["flights"].get<long>();
       if (touchdowns > 0) {
-        std::cout << ", touchdown " << Fixed(Statistic(metrics["touchdown_vertical_ms"], "mean"), 4) << " m/s down / "
-                  << Fixed(Statistic(metrics["touchdown_horizontal_ms"], "mean"), 4) << " m/s along (mean of "
-                  << touchdowns << " touchdown" << (touchdowns == 1 ? "" : "s") << ")";
+        std::cout << ", touchdown " << Fixed(Statistic(metrics["touchdown_vertical_ms"], "mean"), 4)
+                  << " m/s down / "
+                  << Fixed(Statistic(metrics["touchdown_horizontal_ms"], "mean"), 4)
+                  << " m/s along (mean of " << touchdowns << " touchdown"
+                  << (touchdowns == 1 ? "" : "s") << ")";
       } else {
         std::cout << ", no touchdown";
       }
       std::cout << ", heat load " << std::setprecision(4) << Statistic(metrics["heat_load"], "mean")
-                << " sqrt(kg/m^3) (m/s)^3 s, flight " << Fixed(Statistic(metrics["flight_time_s"], "mean"), 1) << " s";
+                << " sqrt(kg/m^3) (m/s)^3 s, flight "
+                << Fixed(Statistic(metrics["flight_time_s"], "mean"), 1) << " s";
       std::cout << " (" << Outcomes(g["outcomes"]) << ")\n";
     }
   }
   const nlohmann::json& perf = summary["performance"];
-  std::cout << "  " << perf["flights"].get<long>() << " flights in " << Fixed(perf["wall_s"].get<double>(), 2) << " s ("
+  std::cout << "  " << perf["flights"].get<long>() << " flights in "
+            << Fixed(perf["wall_s"].get<double>(), 2) << " s ("
             << Fixed(perf["flights_per_s"].get<double>(), 1) << " flights/s)";
   if (run_policy_reported(summary)) {
-    std::cout << ", policy inference " << Fixed(perf["inference_us_per_action"].get<double>(), 1) << " us/action";
+    std::cout << ", policy inference " << Fixed(perf["inference_us_per_action"].get<double>(), 1)
+              << " us/action";
   }
   if (summary["compute"].contains("replanning")) {
     const nlohmann::json& g = summary["compute"]["replanning"];
-    std::cout << ", re-plans " << Fixed(g["replans_per_flight"]["mean"].get<double>(), 1) << " per flight ("
-              << g["failed_replans"].get<long>() << " not adopted), " << Fixed(g["replan_wall_s"]["p50"].get<double>(), 3)
-              << " / " << Fixed(g["replan_wall_s"]["p95"].get<double>(), 3) << " s p50 / p95";
+    std::cout << ", re-plans " << Fixed(g["replans_per_flight"]["mean"].get<double>(), 1)
+              << " per flight (" << g["failed_replans"].get<long>() << " not adopted), "
+              << Fixed(g["replan_wall_s"]["p50"].get<double>(), 3) << " / "
+              << Fixed(g["replan_wall_s"]["p95"].get<double>(), 3) << " s p50 / p95";
   }
   std::cout << "\n";
   if (summary.contains("oracle")) {
     for (const auto& [scenario, o] : summary["oracle"].items()) {
-      std::cout << "  oracle, " << scenario << ": " << o["landable_cases"].get<long>() << " of " << o["cases"].get<long>()
-                << " case(s) can land softly";
+      std::cout << "  oracle, " << scenario << ": " << o["landable_cases"].get<long>() << " of "
+                << o["cases"].get<long>() << " case(s) can land softly";
       for (const auto& [contender, g] : o["contenders"].items()) {
         std::cout << "; " << contender << " lands "
-                  << (g["success_rate_over_landable"].is_number() ? Fixed(100.0 * g["success_rate_over_landable"].get<double>(), 1) + " %"
-                                                                  : std::string("-"))
+                  << (g["success_rate_over_landable"].is_number()
+                          ? Fixed(100.0 * g["success_rate_over_landable"].get<double>(), 1) + " %"
+                          : std::string("-"))
                   << " of them, heat regret "
-                  << (g["heat_regret"]["mean"].is_number() ? Fixed(100.0 * g["heat_regret"]["mean"].get<double>(), 2) + " %"
-                                                           : std::string("-"))
+                  << (g["heat_regret"]["mean"].is_number()
+                          ? Fixed(100.0 * g["heat_regret"]["mean"].get<double>(), 2) + " %"
+                          : std::string("-"))
                   << " (mean)";
       }
       std::cout << "\n";
@@ -158,12 +175,14 @@ int RunEvaluate(const EvaluateFlags& f) {
     for (std::string s; std::getline(in, s, ',');) {
       Require(s == "nominal" || s == "dispersed", "--scenarios", f.scenarios,
               "must list nominal and/or dispersed, comma-separated");
-      if (std::find(scenarios.begin(), scenarios.end(), s) == scenarios.end()) scenarios.push_back(s);
+      if (std::find(scenarios.begin(), scenarios.end(), s) == scenarios.end())
+        scenarios.push_back(s);
     }
     Require(!scenarios.empty(), "--scenarios", f.scenarios, "must name at least one scenario");
   }
   if (f.episodes) {
-    Require(*f.episodes >= 1 && *f.episodes <= 1000000, "--cases", *f.episodes, "must be in [1, 1e6]");
+    Require(*f.episodes >= 1 && *f.episodes <= 1000000, "--cases", *f.episodes,
+            "must be in [1, 1e6]");
     config.evaluation.episodes = *f.episodes;
   }
   if (f.seed) {
@@ -181,7 +200,8 @@ int RunEvaluate(const EvaluateFlags& f) {
     for (std::string s; std::getline(in, s, ',');) {
       Require(s == "policy" || s == "replanning" || s == "open_loop", "--contenders", f.contenders,
               "must list policy, replanning and/or open_loop, comma-separated");
-      if (std::find(contenders.begin(), contenders.end(), s) == contenders.end()) contenders.push_back(s);
+      if (std::find(contenders.begin(), contenders.end(), s) == contenders.end())
+        contenders.push_back(s);
     }
     Require(!contenders.empty(), "--contenders", f.contenders, "must name at least one contender");
     config.evaluation.contenders = contenders;
@@ -198,15 +218,18 @@ int RunEvaluate(const EvaluateFlags& f) {
     for (const std::string& c : config.evaluation.contenders) {
       if (c != "policy" || !f.policy_path.empty()) names.push_back(c);
     }
-    Require(!names.empty(), "evaluation.contenders", "[\"policy\"]", "names only the policy, and --policy is missing");
+    Require(!names.empty(), "evaluation.contenders", "[\"policy\"]",
+            "names only the policy, and --policy is missing");
   }
   EvaluationRequest request;
   request.setup = EvaluatorSetupOf(config);
   request.contenders = SelectContenders(names, !f.policy_path.empty(), config.evaluation.oracle);
   request.policy_path = f.policy_path;
-  request.baseline = LoadBaseline(f.baseline_path, request.contenders.replanning || request.contenders.oracle);
+  request.baseline =
+      LoadBaseline(f.baseline_path, request.contenders.replanning || request.contenders.oracle);
   request.nominal = std::find(scenarios.begin(), scenarios.end(), "nominal") != scenarios.end();
-  const bool dispersed = std::find(scenarios.begin(), scenarios.end(), "dispersed") != scenarios.end();
+  const bool dispersed =
+      std::find(scenarios.begin(), scenarios.end(), "dispersed") != scenarios.end();
   request.dispersed = dispersed ? config.evaluation.episodes : 0;
   request.seed = config.evaluation.seed;
   request.keep_trajectories = f.trajectories;
@@ -225,7 +248,8 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.seed = request.seed;
   context.touchdown = config.evaluation.touchdown;
   if (!f.policy_path.empty()) {
-    const std::string metrics = (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();
+    const std::string metrics =
+        (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();
     if (std::filesystem::exists(metrics)) context.training_metrics_csv = metrics;
   }
   context.write_trajectories = f.trajectories;
@@ -236,7 +260,8 @@ int RunEvaluate(const EvaluateFlags& f) {
   const nlohmann::json summary = WriteEvaluationReport(context, result);
 
   PrintEvaluation(summary, scenarios);
-  std::cout << "  report: " << f.out_dir << "/report.html (also report.md, summary.json, flights.csv)\n";
+  std::cout << "  report: " << f.out_dir
+            << "/report.html (also report.md, summary.json, flights.csv)\n";
   return 0;
 }
 

@@ -18,7 +18,6 @@ namespace titanrl {
 
 namespace {
 
-
 void ApplyFlags(const FlightFlags& f, Config& c) {
   if (f.altitude_km) c.simulation.initial_altitude_km = *f.altitude_km;
   if (f.alpha_deg) c.simulation.alpha_deg = *f.alpha_deg;
@@ -33,7 +32,8 @@ void ApplyFlags(const FlightFlags& f, Config& c) {
           "--altitude-km", c.simulation.initial_altitude_km, "must be finite and >= 0");
   Require(std::isfinite(c.simulation.alpha_deg) && std::fabs(c.simulation.alpha_deg) <= 90.0,
           "--alpha-deg", c.simulation.alpha_deg, "must be in [-90, 90] deg");
-  Require(std::isfinite(c.simulation.thrust_n) && c.simulation.thrust_n >= 0.0 && c.simulation.thrust_n <= 1e6,
+  Require(std::isfinite(c.simulation.thrust_n) && c.simulation.thrust_n >= 0.0 &&
+              c.simulation.thrust_n <= 1e6,
           "--thrust-n", c.simulation.thrust_n, "must be in [0, 1e6] N");
   Require(std::isfinite(c.simulation.t_end_s) && c.simulation.t_end_s > 0.0, "--t-end-s",
           c.simulation.t_end_s, "must be finite and > 0");
@@ -46,9 +46,10 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_no
   AddSetOption(cmd, &f.overrides);
   cmd->add_option("--altitude-km", f.altitude_km,
                   "initial circular-orbit altitude, km (default " + default_note + ")");
-  cmd->add_option("--alpha-deg", f.alpha_deg,
-                  "constant angle of attack, deg, in [-90, 90] (default config simulation.alpha_deg "
-                  "= 15; land: 0)");
+  cmd->add_option(
+      "--alpha-deg", f.alpha_deg,
+      "constant angle of attack, deg, in [-90, 90] (default config simulation.alpha_deg "
+      "= 15; land: 0)");
   cmd->add_option("--thrust-n", f.thrust_n,
                   "constant thrust, N, >= 0 (default config simulation.thrust_n = 0)");
   cmd->add_option("--controls", f.controls_csv,
@@ -62,8 +63,8 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_no
                   "trajectory.csv sample spacing, s (config simulation.sample_interval_s)");
   cmd->add_option("--rtol", f.rtol, "integrator relative tolerance (config integrator.rtol)");
   cmd->add_option("--method", f.method,
-                 "integrator: adams (CVODES, default), bdf (CVODES) or erk (ARKODE explicit "
-                 "Runge-Kutta, Dormand-Prince 5(4): fastest with frequent control changes)");
+                  "integrator: adams (CVODES, default), bdf (CVODES) or erk (ARKODE explicit "
+                  "Runge-Kutta, Dormand-Prince 5(4): fastest with frequent control changes)");
   cmd->add_option("--table", f.table, "atmosphere table name or CSV path");
   cmd->add_option("--out", f.out_dir, "output directory (created)")->required();
   AddPlotFormatOption(cmd, &f.plot_format, "the trajectory figure");
@@ -90,7 +91,8 @@ ControlSchedule ReadControlsCsv(const std::string& path) {
     row >> rest;
     Require(!row.bad() && c1 == ',' && c2 == ',' && rest.empty() && std::isfinite(t) &&
                 std::isfinite(a) && std::isfinite(f),
-            path + ":" + std::to_string(number), line, "must be three finite numbers t_s,alpha_rad,thrust_n");
+            path + ":" + std::to_string(number), line,
+            "must be three finite numbers t_s,alpha_rad,thrust_n");
     Require(std::fabs(a) <= M_PI / 2, path + ":" + std::to_string(number) + " alpha_rad", a,
             "must be in [-pi/2, pi/2]");
     schedule.start_s.push_back(t);
@@ -101,7 +103,6 @@ ControlSchedule ReadControlsCsv(const std::string& path) {
           schedule.start_s.front(), "the first control must start at t_s <= 0");
   return schedule;
 }
-
 
 int RunFlight(const FlightFlags& flags, const std::string& label, Config config) {
   ApplyFlags(flags, config);
@@ -128,8 +129,8 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   WriteTextAtomic(out.File("config.toml"), ToToml(config));
   if (flags.plot_format != "none") {
     WriteTrajectoryPlot(out.File("trajectory." + flags.plot_format), recorder.samples(),
-                        label + " from " + Fixed(config.simulation.initial_altitude_km, 1) + " km: " +
-                            OutcomeTitle(summary));
+                        label + " from " + Fixed(config.simulation.initial_altitude_km, 1) +
+                            " km: " + OutcomeTitle(summary));
   }
   WriteJson(out.File("summary.json"), summary);
   out.Commit();
@@ -137,10 +138,11 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
   PrintSummary(label, summary);
   std::cout << "  wrote " << dir << "/{trajectory.csv,summary.json,config.toml"
             << (flags.plot_format != "none" ? ",trajectory." + flags.plot_format : "") << "}\n";
-  const bool failed = result.status != SimStatus::kTouchdown && result.status != SimStatus::kTimeLimit;
+  const bool failed =
+      result.status != SimStatus::kTouchdown && result.status != SimStatus::kTimeLimit;
   if (failed) {
-    std::cerr << "titanrl: failure: the " << label << " flight ended in " << ToString(result.status) << " at t = "
-              << Fixed(result.t_s, 3) << " s (its outputs are written)\n";
+    std::cerr << "titanrl: failure: the " << label << " flight ended in " << ToString(result.status)
+              << " at t = " << Fixed(result.t_s, 3) << " s (its outputs are written)\n";
   }
   return failed ? 1 : 0;
 }
@@ -166,9 +168,9 @@ int RunSimulate(const FlightFlags& flags) {
     Require(flags.controls_csv.empty(), "--controls-from", flags.controls_from,
             "cannot be combined with --controls");
     const nlohmann::json j = ReadSolutionJson(flags.controls_from, "--controls-from");
-    Config config = flags.config_path.empty()
-                        ? ParseConfig(j["config_toml"].get<std::string>(), flags.controls_from, flags.overrides)
-                        : LoadConfig(flags.config_path, flags.overrides);
+    Config config = flags.config_path.empty() ? ParseConfig(j["config_toml"].get<std::string>(),
+                                                            flags.controls_from, flags.overrides)
+                                              : LoadConfig(flags.config_path, flags.overrides);
     config.simulation.initial_altitude_km = j["initial_altitude_km"].get<double>();
     return RunFlight(flags, "replay", config);
   }

@@ -3,7 +3,6 @@
 // `titanrl land` (the chapter's ballistic landing).
 
 #include <CLI/CLI.hpp>
-
 #include <optional>
 #include <string>
 #include <vector>

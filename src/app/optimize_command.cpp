@@ -7,8 +7,8 @@
 #include <iomanip>
 #include <iostream>
 #include <optional>
-#include <utility>
 #include <sstream>
+#include <utility>
 
 #include "app/cli_options.h"
 #include "app/config.h"
@@ -26,16 +26,23 @@ namespace {
 // The optimum over the initial guess: the whole flight, then its last two minutes (from replays
 // sampled every 0.1 s: the flare lasts seconds) against the time to touchdown.
 void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
-                      const std::vector<TrajectorySample>& guess, const std::vector<TrajectorySample>& best_dense,
+                      const std::vector<TrajectorySample>& guess,
+                      const std::vector<TrajectorySample>& best_dense,
                       const std::vector<TrajectorySample>& guess_dense, const std::string& title) {
   auto value = [](const TrajectorySample& p, int what) {
     switch (what) {
-      case 0: return p.x[0];
-      case 1: return -kMetersPerKm * p.x[1];
-      case 2: return kMetersPerKm * p.x[2];
-      case 3: return p.u.alpha_rad * kRadToDeg;
-      case 4: return p.u.thrust_n;
-      default: return kMetersPerKm * p.x[0];  // altitude in metres
+      case 0:
+        return p.x[0];
+      case 1:
+        return -kMetersPerKm * p.x[1];
+      case 2:
+        return kMetersPerKm * p.x[2];
+      case 3:
+        return p.u.alpha_rad * kRadToDeg;
+      case 4:
+        return p.u.thrust_n;
+      default:
+        return kMetersPerKm * p.x[0];  // altitude in metres
     }
   };
   auto series = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
@@ -48,8 +55,8 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
     return s;
   };
   // the last two minutes, against time to touchdown
-  auto final_approach = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
-                            const std::string& style, bool right = false) {
+  auto final_approach = [&](const std::vector<TrajectorySample>& v, const std::string& name,
+                            int what, const std::string& style, bool right = false) {
     PlotSeries s{name, {}, {}, right, style};
     if (v.empty()) return s;
     const double t_end = v.back().t_s;
@@ -67,78 +74,88 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
       for (const auto& p : *v) values.push_back(value(p, what));
     }
     if (values.empty()) return;
-    std::tie(right ? panel->y2_min : panel->y_min, right ? panel->y2_max : panel->y_max) = PaddedRange(values);
+    std::tie(right ? panel->y2_min : panel->y_min, right ? panel->y2_max : panel->y_max) =
+        PaddedRange(values);
   };
+  // a linear panel of time histories
+  auto panel = [](const char* name, const char* x_label, const char* y_label, const char* y2_label,
+                  std::vector<PlotSeries> lines) {
+    return PlotPanel{name, x_label, y_label, y2_label, false, false, false, std::move(lines)};
+  };
+  const std::string opt = "lines lw 2", ini = "lines dt 2";
+  PlotPanel alpha = panel(
+      "Angle of attack", "time (s)", "alpha (deg)", "",
+      {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")});
+  pad(&alpha, 3, false);
+  PlotPanel thrust = panel(
+      "Thrust", "time (s)", "thrust (N)", "",
+      {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")});
+  pad(&thrust, 4, false);
+  PlotPanel approach_controls =
+      panel("Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
+            {final_approach(best_dense, "alpha, optimum", 3, "steps lw 2"),
+             final_approach(guess_dense, "alpha, initial guess", 3, "steps dt 2"),
+             final_approach(best_dense, "thrust, optimum", 4, "steps lw 2", true),
+             final_approach(guess_dense, "thrust, initial guess", 4, "steps dt 2", true)});
+  pad(&approach_controls, 3, false);
+  pad(&approach_controls, 4, true);
+  approach_controls.key = "center left box opaque";
+  PlotPanel altitude =
+      panel("Altitude", "time (s)", "altitude (km)", "",
+            {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)});
+  altitude.y_min = 0.0;
+  PlotPanel approach_altitude =
+      panel("Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "",
+            {final_approach(best_dense, "optimum", 5, opt),
+             final_approach(guess_dense, "initial guess", 5, ini)});
+  approach_altitude.y_min = 0.0;
+  PlotPanel approach_speeds =
+      panel("Final two minutes: speeds", "time to touchdown (s)", "m/s", "",
+            {final_approach(best_dense, "down, optimum", 1, opt),
+             final_approach(guess_dense, "down, initial guess", 1, ini),
+             final_approach(best_dense, "along, optimum", 2, "lines lw 2 lc 3"),
+             final_approach(guess_dense, "along, initial guess", 2, "lines dt 2 lc 3")});
+  approach_speeds.key = "center left box opaque";
   Figure fig;
   fig.title = title;
   fig.columns = 2;
   fig.height_px = 1500;
-  const std::string opt = "lines lw 2", ini = "lines dt 2";
-  PlotPanel alpha{"Angle of attack", "time (s)", "alpha (deg)", "", false, false, false,
-                  {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")}};
-  pad(&alpha, 3, false);
-  PlotPanel thrust{"Thrust", "time (s)", "thrust (N)", "", false, false, false,
-                   {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")}};
-  pad(&thrust, 4, false);
-  PlotPanel approach_controls{"Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
-                              false, false, false,
-                              {final_approach(best_dense, "alpha, optimum", 3, "steps lw 2"),
-                               final_approach(guess_dense, "alpha, initial guess", 3, "steps dt 2"),
-                               final_approach(best_dense, "thrust, optimum", 4, "steps lw 2", true),
-                               final_approach(guess_dense, "thrust, initial guess", 4, "steps dt 2", true)}};
-  pad(&approach_controls, 3, false);
-  pad(&approach_controls, 4, true);
-  approach_controls.key = "center left box opaque";
-  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false,
-                     {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)}};
-  altitude.y_min = 0.0;
-  PlotPanel approach_altitude{"Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "", false,
-                              false, false,
-                              {final_approach(best_dense, "optimum", 5, opt),
-                               final_approach(guess_dense, "initial guess", 5, ini)}};
-  approach_altitude.y_min = 0.0;
-  PlotPanel approach_speeds{"Final two minutes: speeds", "time to touchdown (s)", "m/s", "", false, false, false,
-                            {final_approach(best_dense, "down, optimum", 1, opt),
-                             final_approach(guess_dense, "down, initial guess", 1, ini),
-                             final_approach(best_dense, "along, optimum", 2, "lines lw 2 lc 3"),
-                             final_approach(guess_dense, "along, initial guess", 2, "lines dt 2 lc 3")}};
-  approach_speeds.key = "center left box opaque";
-  fig.panels = {
-      altitude,
-      approach_altitude,
-      {"Vertical speed (down)", "time (s)", "m/s", "", false, false, false,
-       {series(best, "optimum", 1, opt), series(guess, "initial guess", 1, ini)}},
-      approach_speeds,
-      {"Horizontal speed", "time (s)", "m/s", "", false, false, false,
-       {series(best, "optimum", 2, opt), series(guess, "initial guess", 2, ini)}},
-      approach_controls,
-      alpha,
-      thrust,
-  };
+  fig.panels = {altitude,
+                approach_altitude,
+                panel("Vertical speed (down)", "time (s)", "m/s", "",
+                      {series(best, "optimum", 1, opt), series(guess, "initial guess", 1, ini)}),
+                approach_speeds,
+                panel("Horizontal speed", "time (s)", "m/s", "",
+                      {series(best, "optimum", 2, opt), series(guess, "initial guess", 2, ini)}),
+                approach_controls,
+                alpha,
+                thrust};
   WriteFigure(path, fig);
 }
 
 // replays segments with the ordinary simulator, sampled every interval_s
-RunResult Replay(const std::shared_ptr<const FlightModel>& model, const IntegratorOptions& integrator,
-                 double t0_s, const State& x0, const std::vector<SolutionSegment>& segments,
-                 TrajectoryRecorder* recorder) {
+RunResult Replay(const std::shared_ptr<const FlightModel>& model,
+                 const IntegratorOptions& integrator, double t0_s, const State& x0,
+                 const std::vector<SolutionSegment>& segments, TrajectoryRecorder* recorder) {
   Simulator sim(model, integrator);
   double t_end = t0_s;
   for (const auto& s : segments) t_end = std::max(t_end, s.start_s + s.duration_s);
   const double length_s = t_end - t0_s;
-  return Fly(sim, t0_s, x0, MakeScheduleLaw(ScheduleOf(segments)), t0_s + std::max(2.0 * length_s, length_s + 3600.0),
-             recorder);
+  return Fly(sim, t0_s, x0, MakeScheduleLaw(ScheduleOf(segments)),
+             t0_s + std::max(2.0 * length_s, length_s + 3600.0), recorder);
 }
 
 // --replan-from: what remains of an earlier plan from --start-time, from --initial-state or
 // else the plan's own state then (its replay); sets config.optimal_control to that problem
 // (this command's solver settings) and returns the plan and how many gridded segments passed.
-std::pair<LandingPlan, int> RemainingOfPlan(const OptimizeFlags& f, const std::shared_ptr<const FlightModel>& model,
-                                           Config& config) {
+std::pair<LandingPlan, int> RemainingOfPlan(const OptimizeFlags& f,
+                                            const std::shared_ptr<const FlightModel>& model,
+                                            Config& config) {
   OptimalControlOptions& o = config.optimal_control;
   int dropped = 0;
   std::optional<LandingPlan> previous;
-  Require(o.warm_start.empty(), "--warm-start", o.warm_start, "can not be given with --replan-from");
+  Require(o.warm_start.empty(), "--warm-start", o.warm_start,
+          "can not be given with --replan-from");
   Require(f.start_time_s.has_value(), "--start-time", "(missing)", "is needed with --replan-from");
   const nlohmann::json j = ReadSolutionJson(*f.replan_from, "--replan-from");
   previous = LandingPlanFromSolution(j, *f.replan_from, "--replan-from");
@@ -154,23 +171,29 @@ std::pair<LandingPlan, int> RemainingOfPlan(const OptimizeFlags& f, const std::s
                           previous->options.initial_state[1], previous->options.initial_state[2]});
     const ControlSchedule schedule = ScheduleOf(previous->result.segments);
     for (std::size_t k = 0; k < schedule.start_s.size() && sim.time_s() < o.start_time_s; ++k) {
-      const double end = k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], o.start_time_s) : o.start_time_s;
-      if (end > sim.time_s() && sim.Advance(schedule.controls[k], end) != SimStatus::kRunning) break;
+      const double end = k + 1 < schedule.start_s.size()
+                             ? std::min(schedule.start_s[k + 1], o.start_time_s)
+                             : o.start_time_s;
+      if (end > sim.time_s() && sim.Advance(schedule.controls[k], end) != SimStatus::kRunning)
+        break;
     }
     Require(std::fabs(sim.time_s() - o.start_time_s) < 1e-9, "--start-time", o.start_time_s,
-            "must lie before the plan's touchdown (its replay ended at " + std::to_string(sim.time_s()) + " s)");
+            "must lie before the plan's touchdown (its replay ended at " +
+                std::to_string(sim.time_s()) + " s)");
     x = sim.state();
   }
   OptimalControlOptions remaining;
-  Require(RemainingProblem(*previous, o.start_time_s, x, model->planet().radius_km, &remaining, &dropped),
-          "--start-time", o.start_time_s, "must lie before the plan's flare (nothing of it remains to re-plan)");
+  Require(RemainingProblem(*previous, o.start_time_s, x, model->planet().radius_km, &remaining,
+                           &dropped),
+          "--start-time", o.start_time_s,
+          "must lie before the plan's flare (nothing of it remains to re-plan)");
   // the plan's problem from the new start; this command's solver settings
   remaining.max_iterations = o.max_iterations;
   remaining.threads = o.threads;
   remaining.max_wall_s = o.max_wall_s;
   o = remaining;
-  spdlog::info("re-plan of {} from {} s: {} segments remain ({} gridded segments passed)", *f.replan_from,
-               o.start_time_s, o.segments, dropped);
+  spdlog::info("re-plan of {} from {} s: {} segments remain ({} gridded segments passed)",
+               *f.replan_from, o.start_time_s, o.segments, dropped);
   return {*previous, dropped};
 }
 
@@ -179,50 +202,28 @@ std::pair<LandingPlan, int> RemainingOfPlan(const OptimizeFlags& f, const std::s
 void WarmStartFromFile(const OptimalControlOptions& o, OptimalLandingProblem& problem) {
   const nlohmann::json j = ReadSolutionJson(o.warm_start, "optimal_control.warm_start");
   std::vector<Controls> controls;
-  for (const auto& s : SolutionSegments(j, "optimal_control.warm_start")) controls.push_back(s.controls);
+  for (const auto& s : SolutionSegments(j, "optimal_control.warm_start"))
+    controls.push_back(s.controls);
   problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
   if (j.contains("solver_point")) {
-    const SolverPoint point = SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
+    const SolverPoint point =
+        SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
     if (problem.SetWarmStartPoint(point)) {
-      spdlog::info("warm start: the earlier run's point{}", point.has_multipliers() ? " and IPOPT multipliers" : "");
+      spdlog::info("warm start: the earlier run's point{}",
+                   point.has_multipliers() ? " and IPOPT multipliers" : "");
     } else {
-      spdlog::info("warm start: the earlier run's point has {} variables, this problem {}: its controls only",
-                   point.x.size(), problem.num_variables());
+      spdlog::info(
+          "warm start: the earlier run's point has {} variables, this problem {}: its controls "
+          "only",
+          point.x.size(), problem.num_variables());
     }
   }
 }
 
 // The result in a few lines: status, cost, touchdown (or the horizon's end), the work done.
-void PrintOptimizeResult(const OptimizeFlags& f, const OptimalControlOptions& o, const OptimalControlResult& r) {
-  std::cout << "optimize: " << ToString(r.status) << " (" << r.message << ") after " << r.iterations
-            << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
-  std::cout << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
-            << r.initial_cost << "), max constraint violation " << std::scientific
-            << std::setprecision(2) << r.max_violation << std::defaultfloat << "\n";
-  if (o.terminal == TerminalCondition::kTouchdown) {
-    std::cout << "  touchdown " << (r.touchdown ? "at " : "NOT reached, end at ")
-              << Fixed(r.touchdown_time_s, 2) << " s: " << Fixed(r.vertical_speed_ms, 4)
-              << " m/s down, " << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
-              << Fixed(r.flare_altitude_m, 3) << " m\n";
-  } else {
-    // the three terminal rows, by name (continuity rows come before them, peak rows after)
-    auto row = [&r](const std::string& name) {
-      for (std::size_t i = 0; i < r.constraint_names.size(); ++i) {
-        if (r.constraint_names[i] == name) return r.constraint_values[i];
-      }
-      return std::nan("");
-    };
-    const std::string speeds = "radial speed " + Fixed(row("final_radial_speed_ms"), 4) +
-                               " m/s, tangential speed " + Fixed(row("final_tangential_speed_ms"), 4) + " m/s";
-    if (r.touchdown) {
-      std::cout << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2)
-                << " s, before the end of the horizon: " << speeds << "\n";
-    } else {
-      std::cout << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds << "\n";
-    }
-  }
-  std::cout << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
-            << " gradient evaluations\n  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
+void PrintOptimizeResult(const OptimizeFlags& f, const OptimalControlOptions& o,
+                         const OptimalControlResult& r) {
+  std::cout << BriefReport(r, o) << "  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
             << (f.plot_format != "none" ? ",optimum." + f.plot_format : "") << "}\n";
 }
 
@@ -237,26 +238,30 @@ CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
   cmd->add_option("--out", flags.out_dir, "output directory")->capture_default_str();
   cmd->add_option("--solver", flags.solver, "ipopt or slsqp (NLopt cross-check)");
   cmd->add_option("--gradients", flags.gradients,
-                      "exact (CVODES sensitivities) or finite-difference (forward differences)");
+                  "exact (CVODES sensitivities) or finite-difference (forward differences)");
   cmd->add_option("--transcription", flags.transcription, "single_shooting or multiple_shooting");
   cmd->add_option("--segments", flags.segments, "override optimal_control.segments");
-  cmd->add_option("--max-iterations", flags.max_iterations, "override optimal_control.max_iterations");
+  cmd->add_option("--max-iterations", flags.max_iterations,
+                  "override optimal_control.max_iterations");
   cmd->add_option("--threads", flags.threads,
-                      "threads for a gradient's segment sensitivity runs (override "
-                      "optimal_control.threads, default 2; results do not depend on it)");
+                  "threads for a gradient's segment sensitivity runs (override "
+                  "optimal_control.threads, default 2; results do not depend on it)");
   cmd->add_option("--method", flags.method,
-                      "integrator of the segments and their sensitivities: adams, bdf or erk "
-                      "(override integrator.method)");
+                  "integrator of the segments and their sensitivities: adams, bdf or erk "
+                  "(override integrator.method)");
   cmd->add_option("--warm-start", flags.warm_start, "start from this solution.json");
   cmd->add_option("--initial-state", flags.initial_state,
-                      "start from this state instead of the circular orbit: r km, ur km/s, ut km/s "
-                      "(optimal_control.initial_state)")
+                  "start from this state instead of the circular orbit: r km, ur km/s, ut km/s "
+                  "(optimal_control.initial_state)")
       ->delimiter(',')
       ->expected(3);
-  cmd->add_option("--start-time", flags.start_time_s, "time of the start, s (optimal_control.start_time_s)");
+  cmd->add_option("--start-time", flags.start_time_s,
+                  "time of the start, s (optimal_control.start_time_s)");
   cmd->add_option("--replan-from", flags.replan_from,
-                      "solve what remains of this solution.json from --start-time (its remaining grid, the approach "
-                      "and the flare), from --initial-state or else the plan's own state then, warm-started from it");
+                  "solve what remains of this solution.json from --start-time (its remaining grid, "
+                  "the approach "
+                  "and the flare), from --initial-state or else the plan's own state then, "
+                  "warm-started from it");
   AddPlotFormatOption(cmd, &flags.plot_format, "the optimum figure");
   return cmd;
 }
@@ -291,8 +296,9 @@ int RunOptimize(const OptimizeFlags& f) {
   OptimalLandingProblem problem(model, config.integrator, o);
   if (previous) {
     if (WarmStartFromPlan(problem, previous->result, dropped)) {
-      spdlog::info("warm start: the plan's point shifted to the new start{}",
-                   previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
+      spdlog::info(
+          "warm start: the plan's point shifted to the new start{}",
+          previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
     }
   }
   if (!o.warm_start.empty()) WarmStartFromFile(o, problem);
@@ -304,7 +310,7 @@ int RunOptimize(const OptimizeFlags& f) {
   spdlog::debug("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step");
   const OptimalControlResult r = SolveOptimalLanding(problem, [](const IterationRecord& it) {
     spdlog::debug("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective, it.violation,
-                 it.step);
+                  it.step);
   });
   // replay the optimum and the guess with the ordinary simulator (what evaluate will do)
   TrajectoryRecorder best(10.0), guess(10.0);
@@ -318,8 +324,9 @@ int RunOptimize(const OptimizeFlags& f) {
     TrajectoryRecorder best_dense(0.1), guess_dense(0.1);
     Replay(model, config.integrator, o.start_time_s, x0, r.segments, &best_dense);
     Replay(model, config.integrator, o.start_time_s, x0, r.initial_segments, &guess_dense);
-    WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(), best_dense.samples(),
-                     guess_dense.samples(), "Optimal landing (" + ToString(o.cost) + ", " + ToString(r.status) + ")");
+    WriteOptimumPlot(out.File("optimum." + f.plot_format), best.samples(), guess.samples(),
+                     best_dense.samples(), guess_dense.samples(),
+                     "Optimal landing (" + ToString(o.cost) + ", " + ToString(r.status) + ")");
   }
   WriteJson(out.File("solution.json"), j);
   out.Commit();

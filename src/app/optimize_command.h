@@ -3,7 +3,6 @@
 // re-planned from an earlier plan or warm-started from one; writes solution.json.
 
 #include <CLI/CLI.hpp>
-
 #include <optional>
 #include <string>
 #include <vector>

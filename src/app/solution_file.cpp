@@ -15,9 +15,12 @@ namespace {
 nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments) {
   nlohmann::json a = nlohmann::json::array();
   for (const auto& s : segments) {
-    a.push_back({{"start_s", s.start_s}, {"duration_s", s.duration_s},
-                 {"alpha_rad", s.controls.alpha_rad}, {"alpha_deg", s.controls.alpha_rad * kRadToDeg},
-                 {"thrust_n", s.controls.thrust_n}, {"ends", s.ends}});
+    a.push_back({{"start_s", s.start_s},
+                 {"duration_s", s.duration_s},
+                 {"alpha_rad", s.controls.alpha_rad},
+                 {"alpha_deg", s.controls.alpha_rad * kRadToDeg},
+                 {"thrust_n", s.controls.thrust_n},
+                 {"ends", ToString(s.ends)}});
   }
   return a;
 }
@@ -55,7 +58,8 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalC
   j["start_time_s"] = o.start_time_s;
   j["horizon_scale"] = r.horizon_scale;
   j["flare_altitude_m"] = r.flare_altitude_m;
-  j["touchdown"] = {{"reached", r.touchdown}, {"time_s", r.touchdown_time_s},
+  j["touchdown"] = {{"reached", r.touchdown},
+                    {"time_s", r.touchdown_time_s},
                     {"vertical_speed_ms", r.vertical_speed_ms},
                     {"horizontal_speed_ms", r.horizontal_speed_ms}};
   j["replay"] = FlightSummary(replay, o.start_time_s, x0[0]);
@@ -63,8 +67,11 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalC
   j["initial_segments"] = SegmentsJson(r.initial_segments);
   nlohmann::json constraints = nlohmann::json::array();
   for (std::size_t i = 0; i < r.constraint_names.size() && i < r.constraint_values.size(); ++i) {
-    auto bound = [](double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); };
-    constraints.push_back({{"name", r.constraint_names[i]}, {"value", r.constraint_values[i]},
+    auto bound = [](double v) {
+      return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+    };
+    constraints.push_back({{"name", r.constraint_names[i]},
+                           {"value", r.constraint_values[i]},
                            {"lower", bound(problem.constraint_lower()[i])},
                            {"upper", bound(problem.constraint_upper()[i])}});
   }
@@ -72,8 +79,10 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalC
   j["solver_point"] = SolverPointJson(r.final_point);
   nlohmann::json log = nlohmann::json::array();
   for (const auto& it : r.iterations_log) {
-    log.push_back({{"iteration", it.iteration}, {"objective", it.objective},
-                   {"violation", it.violation}, {"step", it.step}});
+    log.push_back({{"iteration", it.iteration},
+                   {"objective", it.objective},
+                   {"violation", it.violation},
+                   {"step", it.step}});
   }
   j["iteration_log"] = log;
   j["config_source"] = config.source;
@@ -89,16 +98,20 @@ nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag
   } catch (const std::exception& e) {
     throw InputError(FieldMessage(flag, path, std::string("is not valid JSON (") + e.what() + ")"));
   }
-  Require(j.is_object() && j.contains("segments") && j["segments"].is_array() &&
-              !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),
-          flag, path, "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
+  Require(
+      j.is_object() && j.contains("segments") && j["segments"].is_array() &&
+          !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),
+      flag, path,
+      "is not a titanrl optimize solution.json (needs segments, config_toml, initial_altitude_km)");
   const nlohmann::json& h0 = j["initial_altitude_km"];
-  Require(h0.is_number() && std::isfinite(h0.get<double>()) && h0.get<double>() > 0.0 && h0.get<double>() <= 1e5,
-          flag + " " + path + " initial_altitude_km", h0.dump(), "must be a number > 0 (at most 1e5 km)");
+  Require(h0.is_number() && std::isfinite(h0.get<double>()) && h0.get<double>() > 0.0 &&
+              h0.get<double>() <= 1e5,
+          flag + " " + path + " initial_altitude_km", h0.dump(),
+          "must be a number > 0 (at most 1e5 km)");
   Require(j["segments"].size() <= 100000, flag + " " + path + " segments", j["segments"].size(),
           "must hold at most 100000 segments");
-  Require(j["config_toml"].is_string(), flag + " " + path + " config_toml", "(" + std::string(j["config_toml"].type_name()) + ")",
-          "must be a string");
+  Require(j["config_toml"].is_string(), flag + " " + path + " config_toml",
+          "(" + std::string(j["config_toml"].type_name()) + ")", "must be a string");
   return j;
 }
 
@@ -124,8 +137,8 @@ std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std
         Require(!required, where + "." + key, "(missing)", "must be a number");
         return 0.0;
       }
-      Require(s[key].is_number() && std::isfinite(s[key].get<double>()), where + "." + key, Brief(s[key]),
-              "must be a finite number");
+      Require(s[key].is_number() && std::isfinite(s[key].get<double>()), where + "." + key,
+              Brief(s[key]), "must be a finite number");
       return s[key].get<double>();
     };
     SolutionSegment seg;
@@ -135,15 +148,13 @@ std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std
     Require(seg.start_s >= previous_start_s, where + ".start_s", seg.start_s,
             "must not be before the previous segment's start");
     Require(seg.duration_s >= 0.0, where + ".duration_s", seg.duration_s, "must be >= 0");
-    Require(std::fabs(seg.controls.alpha_rad) <= 0.5 * M_PI, where + ".alpha_rad", seg.controls.alpha_rad,
-            "must be within +-pi/2 rad");
-    Require(seg.controls.thrust_n >= 0.0, where + ".thrust_n", seg.controls.thrust_n, "must be >= 0");
-    seg.ends = "time";
+    Require(std::fabs(seg.controls.alpha_rad) <= 0.5 * M_PI, where + ".alpha_rad",
+            seg.controls.alpha_rad, "must be within +-pi/2 rad");
+    Require(seg.controls.thrust_n >= 0.0, where + ".thrust_n", seg.controls.thrust_n,
+            "must be >= 0");
     if (s.contains("ends")) {
       Require(s["ends"].is_string(), where + ".ends", Brief(s["ends"]), "must be a string");
-      seg.ends = s["ends"].get<std::string>();
-      Require(seg.ends == "time" || seg.ends == "flare_altitude" || seg.ends == "ground", where + ".ends",
-              Brief(s["ends"]), "must be \"time\", \"flare_altitude\" or \"ground\"");
+      seg.ends = ParseSegmentEnding(s["ends"].get<std::string>(), where + ".ends");
     }
     previous_start_s = seg.start_s;
     segments.push_back(seg);
@@ -164,7 +175,8 @@ nlohmann::json SolverPointJson(const SolverPoint& point) {
 }
 
 SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag) {
-  auto numbers = [&](const nlohmann::json& parent, const std::string& key, const std::string& field) {
+  auto numbers = [&](const nlohmann::json& parent, const std::string& key,
+                     const std::string& field) {
     Require(parent.contains(key) && parent[key].is_array(), flag + " " + field,
             parent.contains(key) ? parent[key].dump() : "(missing)", "must be an array of numbers");
     std::vector<double> v;
@@ -189,26 +201,33 @@ SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag
   if (j.contains("multipliers")) {
     const nlohmann::json& m = j["multipliers"];
     Require(m.is_object(), flag + " solver_point.multipliers", m.dump(), "must be an object");
-    point.constraint_multipliers = numbers(m, "constraints", "solver_point.multipliers.constraints");
-    point.lower_bound_multipliers = numbers(m, "lower_bounds", "solver_point.multipliers.lower_bounds");
-    point.upper_bound_multipliers = numbers(m, "upper_bounds", "solver_point.multipliers.upper_bounds");
+    point.constraint_multipliers =
+        numbers(m, "constraints", "solver_point.multipliers.constraints");
+    point.lower_bound_multipliers =
+        numbers(m, "lower_bounds", "solver_point.multipliers.lower_bounds");
+    point.upper_bound_multipliers =
+        numbers(m, "upper_bounds", "solver_point.multipliers.upper_bounds");
   }
   return point;
 }
 
-LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::string& path, const std::string& flag) {
+LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::string& path,
+                                    const std::string& flag) {
   LandingPlan plan;
-  const Config plan_config = ParseConfig(solution["config_toml"].get<std::string>(), path + " config_toml");
+  const Config plan_config =
+      ParseConfig(solution["config_toml"].get<std::string>(), path + " config_toml");
   plan.options = plan_config.optimal_control;
   plan.integrator = plan_config.integrator;
   plan.options.warm_start.clear();
-  Require(plan.options.terminal == TerminalCondition::kTouchdown && plan.options.solver == NlpSolver::kIpopt,
+  Require(plan.options.terminal == TerminalCondition::kTouchdown &&
+              plan.options.solver == NlpSolver::kIpopt,
           flag + " " + path + " optimal_control.terminal", ToString(plan.options.terminal),
           "must be touchdown, solved with ipopt (the problem re-solved from later states)");
   plan.result.segments = SolutionSegments(solution, flag);
-  Require(static_cast<int>(plan.result.segments.size()) == plan.options.segments, flag + " " + path + " segments",
-          plan.result.segments.size(),
-          "must number optimal_control.segments (" + std::to_string(plan.options.segments) + ") of its config");
+  Require(static_cast<int>(plan.result.segments.size()) == plan.options.segments,
+          flag + " " + path + " segments", plan.result.segments.size(),
+          "must number optimal_control.segments (" + std::to_string(plan.options.segments) +
+              ") of its config");
   plan.result.success = solution.value("success", false);
   plan.result.touchdown = true;
   plan.result.horizon_scale = solution.value("horizon_scale", 1.0);
@@ -224,7 +243,8 @@ ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string&
   return SolutionSchedule(ReadSolutionJson(path, flag), path, flag);
 }
 
-ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path, const std::string& flag) {
+ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path,
+                                 const std::string& flag) {
   ControlSchedule schedule = ScheduleOf(SolutionSegments(solution, flag));
   schedule.Validate(flag + " " + path);
   return schedule;

@@ -5,7 +5,6 @@
 // the value and the rule).
 
 #include <nlohmann/json.hpp>
-
 #include <string>
 #include <vector>
 
@@ -20,12 +19,14 @@ struct Config;
 
 /// What solution.json records of a solve: the result, the problem it solved (`config`'s
 /// sections, its TOML and source), the replay of its optimum and the solver's point.
-nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalControlResult& result,
-                            const Config& config, const RunResult& replay);
+nlohmann::json SolutionJson(const OptimalLandingProblem& problem,
+                            const OptimalControlResult& result, const Config& config,
+                            const RunResult& replay);
 
 /// Reads an optimize solution.json (InputError naming `flag` when it is not one).
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);
-std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution, const std::string& flag);
+std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution,
+                                              const std::string& flag);
 /// The solver's point in solution.json ("solver_point"), and back (InputError naming `flag`
 /// for a malformed one).
 nlohmann::json SolverPointJson(const SolverPoint& point);
@@ -33,11 +34,13 @@ SolverPoint SolverPointFromJson(const nlohmann::json& j, const std::string& flag
 /// The plan of a solution read by ReadSolutionJson: its problem (the optimal_control and
 /// integrator sections of its config_toml), segments, flare altitude, horizon scale and solver
 /// point. InputError unless it is an IPOPT touchdown plan whose segments match its config.
-LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::string& path, const std::string& flag);
+LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::string& path,
+                                    const std::string& flag);
 /// The solution's controls as a schedule (open-loop replay).
 ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string& flag);
 /// The same from a solution already read (ReadSolutionJson of `path`).
-ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path, const std::string& flag);
+ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path,
+                                 const std::string& flag);
 
 /// The baseline of an evaluation read from `path` (flag "--baseline"): its schedule, summary
 /// and, when `with_plan`, its plan (LandingPlanFromSolution).

@@ -21,19 +21,19 @@
 
 #include "app/cli_options.h"
 #include "app/config.h"
-#include "app/solution_file.h"
-#include "eval/evaluator.h"
 #include "app/learning_commands.h"
-#include "util/mpi_world.h"
+#include "app/solution_file.h"
+#include "app/sweep_report.h"
+#include "eval/evaluator.h"
 #include "eval/flight_outputs.h"
 #include "eval/report.h"
-#include "util/error.h"
 #include "util/csv.h"
+#include "util/error.h"
 #include "util/files.h"
 #include "util/html.h"
+#include "util/mpi_world.h"
 #include "util/parse.h"
 #include "util/plot.h"
-#include "app/sweep_report.h"
 
 namespace titanrl {
 
@@ -46,13 +46,14 @@ using Clock = std::chrono::steady_clock;
 // Lines of the sweep itself on the console (the trials' own output goes to their log.txt).
 class Console {
  public:
-  explicit Console(std::streambuf* buffer, int rank, int ranks) : out_(buffer), rank_(rank), ranks_(ranks) {}
+  explicit Console(std::streambuf* buffer, int rank, int ranks)
+      : out_(buffer), rank_(rank), ranks_(ranks) {}
   void Say(const std::string& line) {
     const std::time_t now = std::time(nullptr);
     std::tm tm{};
     localtime_r(&now, &tm);
-    out_ << "[" << std::put_time(&tm, "%H:%M:%S") << "] " << (ranks_ > 1 ? "rank " + std::to_string(rank_) + ": " : "")
-         << line << std::endl;
+    out_ << "[" << std::put_time(&tm, "%H:%M:%S") << "] "
+         << (ranks_ > 1 ? "rank " + std::to_string(rank_) + ": " : "") << line << std::endl;
   }
 
  private:
@@ -65,7 +66,8 @@ class TrialLog {
  public:
   explicit TrialLog(const std::string& path) {
     previous_ = spdlog::default_logger();
-    logger_ = spdlog::basic_logger_mt("trial-" + std::to_string(::getpid()) + "-" + std::to_string(counter_++), path);
+    logger_ = spdlog::basic_logger_mt(
+        "trial-" + std::to_string(::getpid()) + "-" + std::to_string(counter_++), path);
     logger_->set_pattern("[%H:%M:%S.%e] [%l] %v");
     logger_->set_level(previous_ ? previous_->level() : spdlog::level::info);
     logger_->flush_on(spdlog::level::info);
@@ -103,8 +105,9 @@ struct TrialOutcome {
   bool kept = false;      ///< finished by an earlier run of the sweep
 };
 
-
-nlohmann::json NumberOrNull(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(); }
+nlohmann::json NumberOrNull(double v) {
+  return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
+}
 
 // The first checkpoint of a run whose selection flights meet the threshold: the nominal
 // flight soft and within `heat_ratio` of the baseline's nominal heat load, and at least
@@ -117,10 +120,12 @@ std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, co
   const auto& h = rows[0];
   const long c_outcome = CsvColumn(h, "outcome"), c_v = CsvColumn(h, "touchdown_vertical_ms"),
              c_h = CsvColumn(h, "touchdown_horizontal_ms"), c_heat = CsvColumn(h, "heat_load"),
-             c_cases = CsvColumn(h, "selection_cases"), c_soft = CsvColumn(h, "selection_successes"),
-             c_wall = CsvColumn(h, "wall_s"), c_episode = CsvColumn(h, "episode");
+             c_cases = CsvColumn(h, "selection_cases"),
+             c_soft = CsvColumn(h, "selection_successes"), c_wall = CsvColumn(h, "wall_s"),
+             c_episode = CsvColumn(h, "episode");
   for (long c : {c_outcome, c_v, c_h, c_heat, c_cases, c_soft, c_wall, c_episode}) {
-    if (c < 0) throw InputError(FieldMessage(evaluations_csv, "(header)", "lacks a column the sweep reads"));
+    if (c < 0)
+      throw InputError(FieldMessage(evaluations_csv, "(header)", "lacks a column the sweep reads"));
   }
   for (std::size_t r = 1; r < rows.size(); ++r) {
     const auto& row = rows[r];
@@ -128,10 +133,13 @@ std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, co
     const std::string where = evaluations_csv + " row " + std::to_string(r + 1);
     const double v = ParseNumberCell(row[c_v], where), hz = ParseNumberCell(row[c_h], where);
     const double heat = ParseNumberCell(row[c_heat], where);
-    const long cases = ParseIntegerCell(row[c_cases], where), soft = ParseIntegerCell(row[c_soft], where);
-    const bool nominal_soft = row[c_outcome] == "touchdown" && v <= max_vertical_ms && std::fabs(hz) <= max_horizontal_ms;
+    const long cases = ParseIntegerCell(row[c_cases], where),
+               soft = ParseIntegerCell(row[c_soft], where);
+    const bool nominal_soft =
+        row[c_outcome] == "touchdown" && v <= max_vertical_ms && std::fabs(hz) <= max_horizontal_ms;
     const bool cool = heat <= spec.threshold_heat_ratio * baseline_nominal_heat;
-    const bool robust = cases == 0 || static_cast<double>(soft) >= spec.threshold_success * static_cast<double>(cases);
+    const bool robust = cases == 0 || static_cast<double>(soft) >=
+                                          spec.threshold_success * static_cast<double>(cases);
     if (nominal_soft && cool && robust) {
       return {ParseNumberCell(row[c_wall], where), ParseNumberCell(row[c_episode], where)};
     }
@@ -142,7 +150,9 @@ std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, co
 class Sweep {
  public:
   Sweep(SweepSpec spec, std::string out_dir, const MpiWorld& world)
-      : spec_(std::move(spec)), out_(std::move(out_dir)), world_(world),
+      : spec_(std::move(spec)),
+        out_(std::move(out_dir)),
+        world_(world),
         console_(std::cout.rdbuf(), world.rank(), world.size()) {
     long index = 0;
     for (const SweepConfiguration& c : spec_.configurations) {
@@ -169,8 +179,9 @@ class Sweep {
       throw std::runtime_error(verdict.substr(1));
     }
     if (world_.root()) {
-      console_.Say("sweep " + spec_.source + ": " + std::to_string(spec_.configurations.size()) + " configuration(s) x " +
-                   std::to_string(spec_.seeds.size()) + " seed(s) = " + std::to_string(trials_.size()) + " trial(s) on " +
+      console_.Say("sweep " + spec_.source + ": " + std::to_string(spec_.configurations.size()) +
+                   " configuration(s) x " + std::to_string(spec_.seeds.size()) +
+                   " seed(s) = " + std::to_string(trials_.size()) + " trial(s) on " +
                    std::to_string(world_.size()) + " rank(s), into " + out_);
     }
 
@@ -186,12 +197,18 @@ class Sweep {
         outcome = RunTrial(trial);
         interrupted = outcome.status == "interrupted";
       }
-      mine.push_back({{"index", trial.index}, {"status", outcome.status}, {"input_error", outcome.input_error},
-                      {"error", outcome.error}, {"record", outcome.record}, {"kept", outcome.kept}});
+      mine.push_back({{"index", trial.index},
+                      {"status", outcome.status},
+                      {"input_error", outcome.input_error},
+                      {"error", outcome.error},
+                      {"record", outcome.record},
+                      {"kept", outcome.kept}});
     }
     const std::vector<std::string> parts = world_.Gather(mine.dump());
     std::string code = "0";
-    if (world_.root()) code = std::to_string(Finish(parts, std::chrono::duration<double>(Clock::now() - start).count()));
+    if (world_.root())
+      code = std::to_string(
+          Finish(parts, std::chrono::duration<double>(Clock::now() - start).count()));
     code = world_.Broadcast(code);
     return std::stoi(code);
   }
@@ -216,32 +233,39 @@ class Sweep {
               {"baseline", spec_.baseline},
               {"policy", spec_.policy},
               {"contenders", spec_.contenders}}},
-            {"threshold", {{"heat_ratio", spec_.threshold_heat_ratio}, {"selection_success", spec_.threshold_success}}}};
+            {"threshold",
+             {{"heat_ratio", spec_.threshold_heat_ratio},
+              {"selection_success", spec_.threshold_success}}}};
   }
 
   // Creates the sweep directory, or checks that it holds this sweep.
   void Prepare() {
-    Require(!out_.empty() && out_ != "/" && out_ != ".", "--out", out_, "must name a directory to create or resume");
+    Require(!out_.empty() && out_ != "/" && out_ != ".", "--out", out_,
+            "must name a directory to create or resume");
     std::error_code ec;
     const std::string marker = out_ + "/" + StagedDirectory::Marker("sweep");
     const nlohmann::json plan = Plan();
     if (fs::exists(fs::symlink_status(out_, ec))) {
-      Require(fs::is_directory(fs::symlink_status(out_, ec)), "--out", out_, "exists and is not a directory");
+      Require(fs::is_directory(fs::symlink_status(out_, ec)), "--out", out_,
+              "exists and is not a directory");
       if (fs::exists(marker)) {
         nlohmann::json before;
         try {
           before = nlohmann::json::parse(ReadTextFile(out_ + "/sweep.json", "--out"));
         } catch (const nlohmann::json::exception&) {
-          throw InputError(FieldMessage("--out", out_, "holds a sweep whose sweep.json cannot be read"));
+          throw InputError(
+              FieldMessage("--out", out_, "holds a sweep whose sweep.json cannot be read"));
         }
         if (before != plan) {
-          throw InputError(FieldMessage("--out", out_,
-                                        "holds another sweep (its sweep.json differs from " + spec_.source +
-                                            "): run that sweep file again to resume it, or choose another --out"));
+          throw InputError(FieldMessage(
+              "--out", out_,
+              "holds another sweep (its sweep.json differs from " + spec_.source +
+                  "): run that sweep file again to resume it, or choose another --out"));
         }
       } else {
-        Require(fs::is_empty(out_, ec), "--out", out_,
-                "holds files that no titanrl sweep wrote (no .titanrl-sweep): choose another --out");
+        Require(
+            fs::is_empty(out_, ec), "--out", out_,
+            "holds files that no titanrl sweep wrote (no .titanrl-sweep): choose another --out");
       }
     }
     EnsureDirectory(out_ + "/trials", "--out");
@@ -249,6 +273,49 @@ class Sweep {
     WriteJson(out_ + "/sweep.json", plan);
     WriteTextAtomic(out_ + "/sweep.toml", ReadTextFile(spec_.source, "--spec"));
     WriteTextAtomic(marker, "titanrl sweep\n");
+  }
+
+  // Evaluates a trained trial's policy against the baseline into DIR/evaluation; returns the
+  // report's summary.
+  nlohmann::json EvaluateTrial(const Trial& trial, Config config, const std::string& dir,
+                               const std::string& run_dir) {
+    const std::string name = trial.Name();
+    config.evaluation.episodes = spec_.evaluation_cases;
+    config.evaluation.seed = spec_.evaluation_seed;
+    config.evaluation.threads = spec_.evaluation_threads > 0 ? spec_.evaluation_threads
+                                : world_.size() > 1          ? 1
+                                                             : config.evaluation.threads;
+    Validate(config);
+    EvaluationRequest request;
+    request.setup = EvaluatorSetupOf(config);
+    request.policy_path = run_dir + (spec_.policy == "best" ? "/best_policy.pt" : "/policy.pt");
+    std::vector<std::string> names;
+    for (const std::string& c : spec_.contenders)
+      names.push_back(c == "baseline" ? "open_loop" : c);
+    request.contenders = SelectContenders(names, true, false);
+    request.baseline = LoadBaseline(spec_.baseline, request.contenders.replanning);
+    request.nominal = true;
+    request.dispersed = spec_.evaluation_cases;
+    request.seed = spec_.evaluation_seed;
+    request.threads = config.evaluation.threads;
+    request.across_ranks = false;
+    const EvaluationResult result = RunEvaluation(request);
+    ReportContext context;
+    context.out_dir = dir + "/evaluation";
+    context.policy_path = request.policy_path;
+    context.baseline_path = request.baseline.path;
+    context.config_source = config.source;
+    context.config_toml = ToToml(config);
+    context.scenarios = {"nominal", "dispersed"};
+    context.dispersed = request.dispersed;
+    context.seed = request.seed;
+    context.touchdown = config.evaluation.touchdown;
+    context.training_metrics_csv = run_dir + "/metrics.csv";
+    context.command_line =
+        "titanrl sweep --spec " + spec_.source + " --out " + out_ + " (trial " + name + ")";
+    context.plot_format = GnuplotAvailable() ? "png" : "none";
+    context.threads = request.threads;
+    return WriteEvaluationReport(context, result);
   }
 
   TrialOutcome RunTrial(const Trial& trial) {
@@ -269,8 +336,9 @@ class Sweep {
     const auto start = Clock::now();
     std::vector<std::string> overrides;
     for (const auto& [k, v] : trial.configuration->overrides) overrides.push_back(k + "=" + v);
-    const std::string label = trial.configuration->OverridesText().empty() ? "base config"
-                                                                            : trial.configuration->OverridesText();
+    const std::string label = trial.configuration->OverridesText().empty()
+                                  ? "base config"
+                                  : trial.configuration->OverridesText();
     try {
       EnsureDirectory(dir, "trial " + name);
       TrialLog log(dir + "/log.txt");
@@ -290,7 +358,8 @@ class Sweep {
         train.plot_format = GnuplotAvailable() ? "png" : "none";
         train.progress_line = false;
         {
-          ConsoleLine(trial, std::string(train.resume ? "resuming" : "training") + " (" + label + ")");
+          ConsoleLine(trial,
+                      std::string(train.resume ? "resuming" : "training") + " (" + label + ")");
         }
         bool interrupted = false;
         RunTrain(train, &interrupted);
@@ -301,59 +370,31 @@ class Sweep {
         }
         WriteJson(dir + "/trained.json", {{"trained", true}});
       }
-      const nlohmann::json training = nlohmann::json::parse(ReadTextFile(run_dir + "/summary.json", "trial run"))["training"];
-      ConsoleLine(trial, "trained " + std::to_string(training["episodes"].get<long>()) + " episodes in " +
-                             Fixed(training["wall_time_s"].get<double>(), 1) + " s; evaluating " +
-                             std::to_string(spec_.evaluation_cases) + " dispersed cases");
+      const nlohmann::json training =
+          nlohmann::json::parse(ReadTextFile(run_dir + "/summary.json", "trial run"))["training"];
+      ConsoleLine(trial, "trained " + std::to_string(training["episodes"].get<long>()) +
+                             " episodes in " + Fixed(training["wall_time_s"].get<double>(), 1) +
+                             " s; evaluating " + std::to_string(spec_.evaluation_cases) +
+                             " dispersed cases");
 
-      config.evaluation.episodes = spec_.evaluation_cases;
-      config.evaluation.seed = spec_.evaluation_seed;
-      config.evaluation.threads = spec_.evaluation_threads > 0 ? spec_.evaluation_threads
-                                  : world_.size() > 1     ? 1
-                                                          : config.evaluation.threads;
-      Validate(config);
-      EvaluationRequest request;
-      request.setup = EvaluatorSetupOf(config);
-      request.policy_path = run_dir + (spec_.policy == "best" ? "/best_policy.pt" : "/policy.pt");
-      std::vector<std::string> names;
-      for (const std::string& c : spec_.contenders) names.push_back(c == "baseline" ? "open_loop" : c);
-      request.contenders = SelectContenders(names, true, false);
-      request.baseline = LoadBaseline(spec_.baseline, request.contenders.replanning);
-      request.nominal = true;
-      request.dispersed = spec_.evaluation_cases;
-      request.seed = spec_.evaluation_seed;
-      request.threads = config.evaluation.threads;
-      request.across_ranks = false;
       const auto evaluation_start = Clock::now();
-      const EvaluationResult result = RunEvaluation(request);
-      ReportContext context;
-      context.out_dir = dir + "/evaluation";
-      context.policy_path = request.policy_path;
-      context.baseline_path = request.baseline.path;
-      context.config_source = config.source;
-      context.config_toml = ToToml(config);
-      context.scenarios = {"nominal", "dispersed"};
-      context.dispersed = request.dispersed;
-      context.seed = request.seed;
-      context.touchdown = config.evaluation.touchdown;
-      context.training_metrics_csv = run_dir + "/metrics.csv";
-      context.command_line = "titanrl sweep --spec " + spec_.source + " --out " + out_ + " (trial " + name + ")";
-      context.plot_format = GnuplotAvailable() ? "png" : "none";
-      context.threads = request.threads;
-      const nlohmann::json summary = WriteEvaluationReport(context, result);
-      const double evaluation_wall_s = std::chrono::duration<double>(Clock::now() - evaluation_start).count();
+      const nlohmann::json summary = EvaluateTrial(trial, config, dir, run_dir);
+      const double evaluation_wall_s =
+          std::chrono::duration<double>(Clock::now() - evaluation_start).count();
 
       outcome.record = Record(trial, training, summary, config, run_dir, evaluation_wall_s);
       outcome.record["trial_wall_s"] = std::chrono::duration<double>(Clock::now() - start).count();
       WriteJson(record_path, outcome.record);
       outcome.status = "finished";
       const nlohmann::json& r = outcome.record;
-      ConsoleLine(trial, "done: dispersed success " + Fixed(100.0 * r["dispersed_success"].get<double>(), 1) +
-                             " %, nominal " + (r["nominal_soft"].get<bool>() ? "soft" : "hard") + ", heat " +
-                             Fixed(JsonNumber(r["nominal_heat_ratio"]), 3) + "x the baseline's" +
-                             (r["time_to_threshold_s"].is_number()
-                                  ? ", threshold at " + Fixed(r["time_to_threshold_s"].get<double>(), 1) + " s"
-                                  : std::string(", threshold not reached")));
+      ConsoleLine(
+          trial,
+          "done: dispersed success " + Fixed(100.0 * r["dispersed_success"].get<double>(), 1) +
+              " %, nominal " + (r["nominal_soft"].get<bool>() ? "soft" : "hard") + ", heat " +
+              Fixed(JsonNumber(r["nominal_heat_ratio"]), 3) + "x the baseline's" +
+              (r["time_to_threshold_s"].is_number()
+                   ? ", threshold at " + Fixed(r["time_to_threshold_s"].get<double>(), 1) + " s"
+                   : std::string(", threshold not reached")));
     } catch (const InputError& e) {
       outcome.status = "failed";
       outcome.input_error = true;
@@ -371,8 +412,9 @@ class Sweep {
                  std::to_string(trials_.size()) + "): " + text);
   }
 
-  nlohmann::json Record(const Trial& trial, const nlohmann::json& training, const nlohmann::json& summary,
-                        const Config& config, const std::string& run_dir, double evaluation_wall_s) const {
+  nlohmann::json Record(const Trial& trial, const nlohmann::json& training,
+                        const nlohmann::json& summary, const Config& config,
+                        const std::string& run_dir, double evaluation_wall_s) const {
     const nlohmann::json& agg = summary["aggregates"];
     const nlohmann::json& np = agg["nominal"]["policy"];
     const nlohmann::json& nb = agg["nominal"]["baseline"];
@@ -383,10 +425,12 @@ class Sweep {
     const double dispersed_heat = Statistic(dp["metrics"]["heat_load"], "mean");
     const double baseline_dispersed_heat = Statistic(db["metrics"]["heat_load"], "mean");
     const auto [threshold_s, threshold_episode] =
-        TimeToThreshold(run_dir + "/evaluations.csv", spec_, baseline_heat, config.evaluation.touchdown.max_vertical_speed_ms,
+        TimeToThreshold(run_dir + "/evaluations.csv", spec_, baseline_heat,
+                        config.evaluation.touchdown.max_vertical_speed_ms,
                         config.evaluation.touchdown.max_horizontal_speed_ms);
     const long cases = dp["flights"].get<long>();
-    const double low = dp["success_rate_ci95"][0].get<double>(), high = dp["success_rate_ci95"][1].get<double>();
+    const double low = dp["success_rate_ci95"][0].get<double>(),
+                 high = dp["success_rate_ci95"][1].get<double>();
     return {{"configuration", trial.configuration->name},
             {"overrides", trial.configuration->OverridesText()},
             {"seed", trial.seed},
@@ -399,21 +443,27 @@ class Sweep {
             {"time_to_threshold_s", NumberOrNull(threshold_s)},
             {"threshold_episode", NumberOrNull(threshold_episode)},
             {"policy", spec_.policy == "best" ? "best_policy.pt" : "policy.pt"},
-            {"policy_episode", spec_.policy == "best" ? training["best_policy_episode"] : training["episodes"]},
+            {"policy_episode",
+             spec_.policy == "best" ? training["best_policy_episode"] : training["episodes"]},
             {"nominal_soft", np["success_rate"].get<double>() > 0.5},
-            {"nominal_touchdown_vertical_ms", NumberOrNull(Statistic(np["metrics"]["touchdown_vertical_ms"], "mean"))},
-            {"nominal_touchdown_horizontal_ms", NumberOrNull(Statistic(np["metrics"]["touchdown_horizontal_ms"], "mean"))},
+            {"nominal_touchdown_vertical_ms",
+             NumberOrNull(Statistic(np["metrics"]["touchdown_vertical_ms"], "mean"))},
+            {"nominal_touchdown_horizontal_ms",
+             NumberOrNull(Statistic(np["metrics"]["touchdown_horizontal_ms"], "mean"))},
             {"nominal_heat_load", NumberOrNull(nominal_heat)},
             {"nominal_heat_ratio", NumberOrNull(nominal_heat / baseline_heat)},
             {"dispersed_cases", cases},
             {"dispersed_success", dp["success_rate"]},
             {"dispersed_success_ci95_low", low},
             {"dispersed_success_ci95_high", high},
-            {"dispersed_touchdown_vertical_ms_mean", NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "mean"))},
-            {"dispersed_touchdown_vertical_ms_p95", NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "p95"))},
+            {"dispersed_touchdown_vertical_ms_mean",
+             NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "mean"))},
+            {"dispersed_touchdown_vertical_ms_p95",
+             NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "p95"))},
             {"dispersed_touchdown_horizontal_ms_mean",
              NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "mean"))},
-            {"dispersed_touchdown_horizontal_ms_p95", NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "p95"))},
+            {"dispersed_touchdown_horizontal_ms_p95",
+             NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "p95"))},
             {"dispersed_heat_ratio", NumberOrNull(dispersed_heat / baseline_dispersed_heat)},
             {"baseline_dispersed_success", db["success_rate"]},
             {"evaluation_wall_s", evaluation_wall_s},
@@ -443,7 +493,8 @@ int Sweep::Finish(const std::vector<std::string>& parts, double wall_s) {
   }
   // trials.csv: every trial, finished or not
   std::ostringstream csv;
-  for (std::size_t c = 0; c < TrialColumns().size(); ++c) csv << (c ? "," : "") << TrialColumns()[c];
+  for (std::size_t c = 0; c < TrialColumns().size(); ++c)
+    csv << (c ? "," : "") << TrialColumns()[c];
   csv << "\n";
   std::vector<nlohmann::json> records;
   long finished = 0, kept = 0, failed = 0, unfinished = 0;
@@ -473,27 +524,30 @@ int Sweep::Finish(const std::vector<std::string>& parts, double wall_s) {
       ++failed;
       only_input_errors &= o.input_error;
       failures.push_back("trial " + trial.Name() + " (" +
-                         (trial.configuration->OverridesText().empty() ? "base config"
-                                                                       : trial.configuration->OverridesText()) +
+                         (trial.configuration->OverridesText().empty()
+                              ? "base config"
+                              : trial.configuration->OverridesText()) +
                          "): " + o.error);
     } else {
       ++unfinished;
     }
   }
   WriteTextAtomic(out_ + "/trials.csv", csv.str());
-  console_.Say(std::to_string(finished) + " of " + std::to_string(trials_.size()) + " trial(s) finished (" +
-               std::to_string(kept) + " kept from an earlier run), " + std::to_string(failed) + " failed, " +
-               std::to_string(unfinished) + " unfinished; wrote " + out_ + "/trials.csv");
+  console_.Say(std::to_string(finished) + " of " + std::to_string(trials_.size()) +
+               " trial(s) finished (" + std::to_string(kept) + " kept from an earlier run), " +
+               std::to_string(failed) + " failed, " + std::to_string(unfinished) +
+               " unfinished; wrote " + out_ + "/trials.csv");
   if (failed > 0 || unfinished > 0) {
     // one line per trial that failed (or one for an interruption)
     const std::string wait = "no summary.csv or report.html until every trial has finished";
     for (const std::string& f : failures) {
-      std::cerr << "titanrl: error: " << f << " (" << failed << " of " << trials_.size() << " trials failed; " << wait
-                << ")\n";
+      std::cerr << "titanrl: error: " << f << " (" << failed << " of " << trials_.size()
+                << " trials failed; " << wait << ")\n";
     }
     if (unfinished > 0) {
       std::cerr << "titanrl: sweep interrupted: " << unfinished << " of " << trials_.size()
-                << " trials unfinished; the same command resumes them from their checkpoints (" << wait << ")\n";
+                << " trials unfinished; the same command resumes them from their checkpoints ("
+                << wait << ")\n";
       return 130;
     }
     return only_input_errors ? 2 : 1;
@@ -506,11 +560,14 @@ int Sweep::Finish(const std::vector<std::string>& parts, double wall_s) {
 }  // namespace
 
 CLI::App* AddSweepCommand(CLI::App& app, SweepFlags& f) {
-  CLI::App* cmd = app.add_subcommand(
-      "sweep", "Train and evaluate every configuration x seed of a sweep file (trials spread over MPI ranks); "
-               "run again to resume");
+  CLI::App* cmd = app.add_subcommand("sweep",
+                                     "Train and evaluate every configuration x seed of a sweep "
+                                     "file (trials spread over MPI ranks); "
+                                     "run again to resume");
   cmd->add_option("--spec", f.spec_path, "sweep file (TOML; see docs/sweeps.md)")->required();
-  cmd->add_option("--out", f.out_dir, "sweep directory: trials/, trials.csv, summary.csv, report.html")->required();
+  cmd->add_option("--out", f.out_dir,
+                  "sweep directory: trials/, trials.csv, summary.csv, report.html")
+      ->required();
   return cmd;
 }
 
@@ -519,11 +576,11 @@ int RunSweep(const SweepFlags& f) {
   SweepSpec spec = ParseSweepSpec(ReadTextFile(f.spec_path, "--spec"), f.spec_path);
   // the base config must read before any work (the overrides are read by each trial)
   std::error_code ec;
-  Require(fs::is_regular_file(ShippedPath(spec.base_config), ec), f.spec_path + " config", spec.base_config,
-          "no such file (paths are relative to the working directory)");
+  Require(fs::is_regular_file(ShippedPath(spec.base_config), ec), f.spec_path + " config",
+          spec.base_config, "no such file (paths are relative to the working directory)");
   LoadConfig(spec.base_config);
-  Require(fs::is_regular_file(ShippedPath(spec.baseline), ec), f.spec_path + " evaluation.baseline", spec.baseline,
-          "no such file (paths are relative to the working directory)");
+  Require(fs::is_regular_file(ShippedPath(spec.baseline), ec), f.spec_path + " evaluation.baseline",
+          spec.baseline, "no such file (paths are relative to the working directory)");
   ReadSolutionJson(spec.baseline, f.spec_path + " evaluation.baseline");
   Sweep sweep(std::move(spec), f.out_dir, world);
   return sweep.Run();

@@ -22,21 +22,21 @@ struct SweepConfiguration {
 };
 
 struct SweepSpec {
-  std::string source;        ///< the sweep file
-  std::string base_config;   ///< path of the base config (relative to the working directory)
+  std::string source;       ///< the sweep file
+  std::string base_config;  ///< path of the base config (relative to the working directory)
   std::vector<std::uint64_t> seeds;
   std::vector<SweepConfiguration> configurations;
-  long budget_episodes = 0;  ///< training.max_episodes of every trial (0 = no episode limit)
+  long budget_episodes = 0;    ///< training.max_episodes of every trial (0 = no episode limit)
   double budget_wall_s = 0.0;  ///< training.wall_budget_s of every trial (0 = none)
   long evaluation_cases = 100;
   std::uint64_t evaluation_seed = 7;
   std::vector<std::string> contenders{"policy", "baseline"};
   std::string baseline = "models/optimal_landing/solution.json";
-  std::string policy = "best";  ///< "best" (best_policy.pt) or "final" (policy.pt)
-  long evaluation_threads = 0;  ///< 0: the config's evaluation.threads alone, 1 under mpirun
-  long training_threads = 0;    ///< 0: the config's training.threads
-  double threshold_heat_ratio = 1.3;   ///< time to threshold: nominal heat / the baseline's ...
-  double threshold_success = 0.95;     ///< ... and the selection cases' soft share
+  std::string policy = "best";        ///< "best" (best_policy.pt) or "final" (policy.pt)
+  long evaluation_threads = 0;        ///< 0: the config's evaluation.threads alone, 1 under mpirun
+  long training_threads = 0;          ///< 0: the config's training.threads
+  double threshold_heat_ratio = 1.3;  ///< time to threshold: nominal heat / the baseline's ...
+  double threshold_success = 0.95;    ///< ... and the selection cases' soft share
 };
 
 /// Parses and checks a sweep file (InputError naming the file's key on any problem, before any

@@ -19,7 +19,7 @@ const std::vector<std::string>& TrialColumns();
 std::string CsvCell(const nlohmann::json& value);
 
 /// Writes OUT/summary.csv and OUT/report.html for the finished trials `records` of `spec`.
-void WriteSweepReport(const SweepSpec& spec, const std::string& out, const std::vector<nlohmann::json>& records,
-                      int ranks, double wall_s);
+void WriteSweepReport(const SweepSpec& spec, const std::string& out,
+                      const std::vector<nlohmann::json>& records, int ranks, double wall_s);
 
 }  // namespace titanrl

@@ -37,7 +37,8 @@ std::string TomlText(const toml::node& node) {
   }
   if (node.is_array()) {
     std::string text = "[";
-    for (const toml::node& element : *node.as_array()) text += (text.size() > 1 ? ", " : "") + TomlText(element);
+    for (const toml::node& element : *node.as_array())
+      text += (text.size() > 1 ? ", " : "") + TomlText(element);
     return text + "]";
   }
   toml::table t;
@@ -55,7 +56,8 @@ std::string TomlText(const toml::node& node) {
 void Flatten(const toml::table& table, const std::string& prefix, const std::string& where,
              std::vector<std::pair<std::string, const toml::node*>>* leaves, int depth = 0) {
   for (const auto& [k, node] : table) {
-    const std::string path = prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
+    const std::string path =
+        prefix.empty() ? std::string(k.str()) : prefix + "." + std::string(k.str());
     if (node.is_table()) {
       Require(depth < 4, where + "." + path.substr(0, 200), "(a table)",
               "nests deeper than any config key (SECTION.SUBSECTION.KEY at most)");
@@ -78,7 +80,9 @@ class SpecTable {
     used_.insert(key);
     return table_ == nullptr ? nullptr : table_->get(key);
   }
-  bool Has(const std::string& key) const { return table_ != nullptr && table_->get(key) != nullptr; }
+  bool Has(const std::string& key) const {
+    return table_ != nullptr && table_->get(key) != nullptr;
+  }
   std::string String(const std::string& key, const std::string& fallback) {
     const toml::node* n = Get(key);
     if (n == nullptr) return fallback;
@@ -90,7 +94,8 @@ class SpecTable {
     if (n == nullptr) return fallback;
     Require(n->is_integer(), Field(key), Render(*n), "must be an integer");
     const long v = static_cast<long>(*n->value<int64_t>());
-    Require(v >= low && v <= high, Field(key), v, "must be in [" + std::to_string(low) + ", " + std::to_string(high) + "]");
+    Require(v >= low && v <= high, Field(key), v,
+            "must be in [" + std::to_string(low) + ", " + std::to_string(high) + "]");
     return v;
   }
   double Number(const std::string& key, double fallback, double low, double high, bool open_low) {
@@ -100,7 +105,8 @@ class SpecTable {
     const double v = *n->value<double>();
     std::ostringstream rule;
     rule << "must be finite and in " << (open_low ? "(" : "[") << low << ", " << high << "]";
-    Require(std::isfinite(v) && (open_low ? v > low : v >= low) && v <= high, Field(key), v, rule.str());
+    Require(std::isfinite(v) && (open_low ? v > low : v >= low) && v <= high, Field(key), v,
+            rule.str());
     return v;
   }
   const toml::table* Table(const std::string& key) {
@@ -113,7 +119,8 @@ class SpecTable {
     if (table_ == nullptr) return;
     for (const auto& [k, node] : *table_) {
       const std::string key(k.str());
-      if (used_.count(key) == 0) throw InputError(FieldMessage(Field(key), Render(node), "unknown key"));
+      if (used_.count(key) == 0)
+        throw InputError(FieldMessage(Field(key), Render(node), "unknown key"));
     }
   }
   static std::string Render(const toml::node& node) {
@@ -132,19 +139,24 @@ class SpecTable {
 
 bool SafeName(const std::string& name) {
   return !name.empty() && name.size() <= 64 &&
-         name.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") == std::string::npos;
+         name.find_first_not_of(
+             "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-") ==
+             std::string::npos;
 }
 
 // An override's key: a config key, not one the sweep itself sets.
 void CheckOverrideKey(const std::string& field, const std::string& key, const std::string& value) {
   if (key == "training.seed") {
-    throw InputError(FieldMessage(field, value, "training.seed is set by the sweep's seeds list; remove it"));
+    throw InputError(
+        FieldMessage(field, value, "training.seed is set by the sweep's seeds list; remove it"));
   }
   if (key == "training.max_episodes" || key == "training.wall_budget_s") {
-    throw InputError(FieldMessage(field, value, key + " is set by the sweep's [budget]; remove it"));
+    throw InputError(
+        FieldMessage(field, value, key + " is set by the sweep's [budget]; remove it"));
   }
   if (!IsConfigKey(key)) {
-    throw InputError(FieldMessage(field, value, key + " is not a config key (configs/default.toml lists them)"));
+    throw InputError(
+        FieldMessage(field, value, key + " is not a config key (configs/default.toml lists them)"));
   }
 }
 
@@ -163,23 +175,29 @@ void ParseSweepEvaluation(SpecTable& root, const std::string& source, SweepSpec*
   SweepSpec& spec = *out;
   SpecTable ev(root.Table("evaluation"), source, "evaluation");
   spec.evaluation_cases = ev.Integer("cases", spec.evaluation_cases, 1, 1000000);
-  spec.evaluation_seed = static_cast<std::uint64_t>(ev.Integer("seed", 7, 0, std::numeric_limits<long>::max()));
+  spec.evaluation_seed =
+      static_cast<std::uint64_t>(ev.Integer("seed", 7, 0, std::numeric_limits<long>::max()));
   spec.baseline = ev.String("baseline", spec.baseline);
-  Require(!spec.baseline.empty(), ev.Field("baseline"), "\"\"", "must name an optimize solution.json");
+  Require(!spec.baseline.empty(), ev.Field("baseline"), "\"\"",
+          "must name an optimize solution.json");
   spec.policy = ev.String("policy", spec.policy);
   Require(spec.policy == "best" || spec.policy == "final", ev.Field("policy"), spec.policy,
           "must be best (best_policy.pt, the training's selection) or final (policy.pt)");
   if (const toml::node* n = ev.Get("contenders")) {
-    Require(n->is_array(), ev.Field("contenders"), SpecTable::Render(*n), "must be an array of strings");
+    Require(n->is_array(), ev.Field("contenders"), SpecTable::Render(*n),
+            "must be an array of strings");
     spec.contenders.clear();
     for (const toml::node& c : *n->as_array()) {
-      Require(c.is_string() && (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline" ||
-                                *c.value<std::string>() == "replanning"),
-              ev.Field("contenders"), SpecTable::Render(c), "must list policy, baseline and optionally replanning");
+      Require(c.is_string() &&
+                  (*c.value<std::string>() == "policy" || *c.value<std::string>() == "baseline" ||
+                   *c.value<std::string>() == "replanning"),
+              ev.Field("contenders"), SpecTable::Render(c),
+              "must list policy, baseline and optionally replanning");
       spec.contenders.push_back(*c.value<std::string>());
     }
     for (const char* needed : {"policy", "baseline"}) {
-      Require(std::find(spec.contenders.begin(), spec.contenders.end(), needed) != spec.contenders.end(),
+      Require(std::find(spec.contenders.begin(), spec.contenders.end(), needed) !=
+                  spec.contenders.end(),
               ev.Field("contenders"), SpecTable::Render(*n),
               std::string("must include ") + needed +
                   " (the trial's policy is judged by its heat load against the baseline's)");
@@ -201,13 +219,15 @@ void ParseSweepGrid(SpecTable& root, const std::string& source, SweepSpec* out) 
   for (const auto& [key, node] : leaves) {
     const std::string field = source + " grid." + key;
     CheckOverrideKey(field, key, SpecTable::Render(*node));
-    Require(node->is_array(), field, SpecTable::Render(*node), "must be an array of the values to try");
+    Require(node->is_array(), field, SpecTable::Render(*node),
+            "must be an array of the values to try");
     const toml::array& array = *node->as_array();
-    Require(!array.empty(), field, "[]", "must list at least one value (an empty grid has no trials)");
+    Require(!array.empty(), field, "[]",
+            "must list at least one value (an empty grid has no trials)");
     std::vector<std::string> texts;
     for (const toml::node& v : array) texts.push_back(TomlText(v));
-    Require(combinations <= kMaxConfigurations / static_cast<long>(texts.size()), source + " grid", "(a table)",
-            "must have at most 10000 configurations");
+    Require(combinations <= kMaxConfigurations / static_cast<long>(texts.size()), source + " grid",
+            "(a table)", "must have at most 10000 configurations");
     combinations *= static_cast<long>(texts.size());
     values.push_back(texts);
   }
@@ -233,8 +253,8 @@ void ParseSweepTrials(SpecTable& root, const std::string& source, SweepSpec* out
   Require(n->is_array_of_tables(), source + " trials", SpecTable::Render(*n),
           "must be an array of tables ([[trials]] sections)");
   const toml::array& list = *n->as_array();
-  Require(!list.empty() && static_cast<long>(list.size()) <= kMaxConfigurations, source + " trials", list.size(),
-          "must list 1 to 10000 trials");
+  Require(!list.empty() && static_cast<long>(list.size()) <= kMaxConfigurations, source + " trials",
+          list.size(), "must list 1 to 10000 trials");
   std::set<std::string> names;
   for (std::size_t i = 0; i < list.size(); ++i) {
     const std::string prefix = source + " trials[" + std::to_string(i + 1) + "]";
@@ -245,7 +265,8 @@ void ParseSweepTrials(SpecTable& root, const std::string& source, SweepSpec* out
     for (const auto& [key, node] : leaves) {
       if (key == "name") {
         Require(node->is_string() && SafeName(*node->value<std::string>()), prefix + ".name",
-                SpecTable::Render(*node), "must be 1-64 letters, digits, '_' or '-' (it names directories)");
+                SpecTable::Render(*node),
+                "must be 1-64 letters, digits, '_' or '-' (it names directories)");
         configuration.name = *node->value<std::string>();
         continue;
       }
@@ -267,7 +288,8 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
     root_table = toml::parse(text, source);
   } catch (const toml::parse_error& e) {
     const auto& where = e.source().begin;
-    throw InputError(source + ":" + std::to_string(where.line) + ":" + std::to_string(where.column) +
+    throw InputError(source + ":" + std::to_string(where.line) + ":" +
+                     std::to_string(where.column) +
                      ": TOML syntax error: " + std::string(e.description()));
   }
   SweepSpec spec;
@@ -277,13 +299,16 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
   spec.base_config = root.String("config", "");
   Require(!spec.base_config.empty(), source + " config", "\"\"", "must name the base config file");
 
-  Require(root.Has("seeds"), source + " seeds", "(missing)", "must list the training seeds, e.g. seeds = [1, 2, 3]");
+  Require(root.Has("seeds"), source + " seeds", "(missing)",
+          "must list the training seeds, e.g. seeds = [1, 2, 3]");
   {
     const toml::node* n = root.Get("seeds");
-    Require(n->is_array(), root.Field("seeds"), SpecTable::Render(*n), "must be an array of integers");
+    Require(n->is_array(), root.Field("seeds"), SpecTable::Render(*n),
+            "must be an array of integers");
     const toml::array& seeds = *n->as_array();
     Require(!seeds.empty(), root.Field("seeds"), "[]", "must list at least one seed");
-    Require(static_cast<long>(seeds.size()) <= kMaxSeeds, root.Field("seeds"), seeds.size(), "must list at most 1000 seeds");
+    Require(static_cast<long>(seeds.size()) <= kMaxSeeds, root.Field("seeds"), seeds.size(),
+            "must list at most 1000 seeds");
     std::set<std::uint64_t> seen;
     for (const toml::node& s : seeds) {
       Require(s.is_integer() && *s.value<int64_t>() >= 0, root.Field("seeds"), SpecTable::Render(s),
@@ -308,7 +333,8 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
   {
     SpecTable th(root.Table("threshold"), source, "threshold");
     spec.threshold_heat_ratio = th.Number("heat_ratio", spec.threshold_heat_ratio, 0.0, 1e6, true);
-    spec.threshold_success = th.Number("selection_success", spec.threshold_success, 0.0, 1.0, false);
+    spec.threshold_success =
+        th.Number("selection_success", spec.threshold_success, 0.0, 1.0, false);
     th.Finish();
   }
   spec.training_threads = root.Integer("training_threads", 0, 1, 256);

@@ -1,5 +1,3 @@
-#include "app/learning_commands.h"
-
 #include <fcntl.h>
 #include <spdlog/spdlog.h>
 #include <sys/file.h>
@@ -9,22 +7,23 @@
 #include <chrono>
 #include <csignal>
 #include <filesystem>
-#include <optional>
 #include <iomanip>
 #include <iostream>
 #include <limits>
+#include <optional>
 
 #include "app/cli_options.h"
 #include "app/config.h"
+#include "app/learning_commands.h"
 #include "app/solution_file.h"
 #include "eval/evaluator.h"
-#include "util/mpi_world.h"
 #include "eval/flight_outputs.h"
 #include "eval/report.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
 #include "util/error.h"
 #include "util/files.h"
+#include "util/mpi_world.h"
 
 namespace titanrl {
 
@@ -51,7 +50,8 @@ class StopSignals {
   }
 
  private:
-  struct sigaction old_int_ {}, old_term_ {};
+  struct sigaction old_int_ {
+  }, old_term_{};
 };
 
 std::string Duration(double s) {
@@ -79,7 +79,8 @@ void ApplyTrainFlags(const TrainFlags& f, Config& config) {
     config.training.wall_budget_s = *f.budget_s;
   }
   if (f.num_envs) {
-    Require(*f.num_envs >= 1 && *f.num_envs <= 4096, "--num-envs", *f.num_envs, "must be in [1, 4096]");
+    Require(*f.num_envs >= 1 && *f.num_envs <= 4096, "--num-envs", *f.num_envs,
+            "must be in [1, 4096]");
     config.training.num_envs = *f.num_envs;
   }
   if (f.threads) {
@@ -92,18 +93,22 @@ void ApplyTrainFlags(const TrainFlags& f, Config& config) {
 // one training at a time (an advisory lock held until this process ends), the temporaries of
 // a killed run removed. Returns the directory.
 std::string PrepareRunDirectory(const TrainFlags& f) {
-  const std::string run_dir =
-      f.run_dir.empty() ? "runs/" + std::filesystem::path(f.config_path).stem().string() : f.run_dir;
+  const std::string run_dir = f.run_dir.empty()
+                                  ? "runs/" + std::filesystem::path(f.config_path).stem().string()
+                                  : f.run_dir;
   if (!f.resume && std::filesystem::exists(run_dir + "/checkpoint.pt")) {
-    throw InputError(FieldMessage("--run", run_dir,
-                                  "already holds a checkpoint; pass --resume to continue it or choose another --run"));
+    throw InputError(FieldMessage(
+        "--run", run_dir,
+        "already holds a checkpoint; pass --resume to continue it or choose another --run"));
   }
   for (const char* file : {"/policy.pt", "/best_policy.pt"}) {
-    if (!std::filesystem::exists(run_dir + "/checkpoint.pt") && std::filesystem::exists(run_dir + file)) {
-      throw InputError(FieldMessage("--run", run_dir,
-                                    std::string("holds ") + (file + 1) +
-                                        " but no checkpoint.pt (a shipped or copied policy?): training would "
-                                        "overwrite it; choose another --run"));
+    if (!std::filesystem::exists(run_dir + "/checkpoint.pt") &&
+        std::filesystem::exists(run_dir + file)) {
+      throw InputError(
+          FieldMessage("--run", run_dir,
+                       std::string("holds ") + (file + 1) +
+                           " but no checkpoint.pt (a shipped or copied policy?): training would "
+                           "overwrite it; choose another --run"));
     }
   }
   {
@@ -112,15 +117,19 @@ std::string PrepareRunDirectory(const TrainFlags& f) {
     if (fs::exists(fs::symlink_status(run_dir, ec))) {
       Require(fs::is_directory(run_dir, ec), "--run", run_dir, "exists and is not a directory");
       // a run directory is empty or holds a titanrl training (its lock file)
-      Require(fs::is_empty(run_dir, ec) || fs::exists(run_dir + "/.titanrl-train.lock", ec), "--run", run_dir,
-              "holds files that no titanrl train wrote (no .titanrl-train.lock): choose another --run");
+      Require(
+          fs::is_empty(run_dir, ec) || fs::exists(run_dir + "/.titanrl-train.lock", ec), "--run",
+          run_dir,
+          "holds files that no titanrl train wrote (no .titanrl-train.lock): choose another --run");
     }
   }
   EnsureDirectory(run_dir, "--run");
   // one training per run directory at a time: an advisory lock held until this process ends
-  const int lock_fd = ::open((run_dir + "/.titanrl-train.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  const int lock_fd =
+      ::open((run_dir + "/.titanrl-train.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (lock_fd < 0 || ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
-    throw InputError(FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
+    throw InputError(
+        FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
   }
   // checkpoint and plot temporaries of a run that was killed
   if (const int stale = RemoveStaleTemporaries(run_dir); stale > 0) {
@@ -146,21 +155,23 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
   setup.noise = config.noise;
   setup.training = config.training;
   setup.dispersions = config.evaluation.dispersions;
-  setup.nominal_case = NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
+  setup.nominal_case =
+      NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
   setup.density_interpolation = config.atmosphere.density_interpolation;
   for (const std::string& path : config.training.demonstrations) {
     const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
     const double h0 = solution["initial_altitude_km"].get<double>();
     Require(std::fabs(h0 - config.environment.initial_altitude_km) <= 1e-9,
             "training.demonstrations " + path + " initial_altitude_km", h0,
-            "must equal environment.initial_altitude_km (" + Fixed(config.environment.initial_altitude_km, 3) +
+            "must equal environment.initial_altitude_km (" +
+                Fixed(config.environment.initial_altitude_km, 3) +
                 "): a demonstration is flown from the environment's start");
     Demonstration demo;
     demo.schedule = SolutionSchedule(solution, path, "training.demonstrations");
     const nlohmann::json& segments = solution["segments"];
     if (segments.size() >= 2 && segments.back().value("ends", "") == "ground" &&
-        segments[segments.size() - 2].value("ends", "") == "flare_altitude" && solution.contains("flare_altitude_m") &&
-        solution["flare_altitude_m"].is_number()) {
+        segments[segments.size() - 2].value("ends", "") == "flare_altitude" &&
+        solution.contains("flare_altitude_m") && solution["flare_altitude_m"].is_number()) {
       demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / kMetersPerKm;
     }
     setup.demonstrations.push_back(demo);
@@ -173,8 +184,8 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
 }
 
 // The final deterministic rollout (Figure 15.13): trajectory.csv, the figure and summary.json.
-void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::string& run_dir, StopReason reason,
-                       Trainer& trainer) {
+void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::string& run_dir,
+                       StopReason reason, Trainer& trainer) {
   TrajectoryRecorder recorder(config.simulation.sample_interval_s);
   const auto rollout_start = std::chrono::steady_clock::now();
   const RolloutResult rollout = trainer.Rollout(&recorder);
@@ -182,8 +193,9 @@ void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::str
       std::chrono::duration<double>(std::chrono::steady_clock::now() - rollout_start).count();
   const Simulator& sim = trainer.rollout_simulator();
   const SimStatus status = rollout.end == EpisodeEnd::kTouchdown ? SimStatus::kTouchdown
-                           : rollout.end == EpisodeEnd::kIntegratorFailure ? SimStatus::kIntegratorFailure
-                                                                           : SimStatus::kTimeLimit;
+                           : rollout.end == EpisodeEnd::kIntegratorFailure
+                               ? SimStatus::kIntegratorFailure
+                               : SimStatus::kTimeLimit;
   RunResult flown = ResultOf(sim, status);
   flown.wall_time_s = rollout_wall_s;  // policy inference included
   nlohmann::json summary = FlightSummary(flown, 0.0, config.environment.initial_altitude_km);
@@ -195,27 +207,31 @@ void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::str
   summary["episode_reward"] = rollout.reward;
   summary["episode_steps"] = rollout.steps;
   summary["soft_landing"] = rollout.soft;
-  summary["training"] = {{"stop_reason", ToString(reason)},
-                         {"episodes", trainer.episodes()},
-                         {"environment_steps", trainer.total_steps()},
-                         {"gradient_updates", trainer.total_updates()},
-                         {"wall_time_s", trainer.wall_s()},
-                         {"seed", config.training.seed},
-                         {"last_average_reward", trainer.history().empty() ? 0.0 : trainer.history().back().average_reward},
-                         {"policy", trainer.policy_path()},
-                         {"best_policy", trainer.best_policy_path()},
-                         {"best_policy_episode", trainer.best_episode()},
-                         {"best_policy_return", trainer.best_return()},
-                         {"checkpoint", trainer.checkpoint_path()}};
+  summary["training"] = {
+      {"stop_reason", ToString(reason)},
+      {"episodes", trainer.episodes()},
+      {"environment_steps", trainer.total_steps()},
+      {"gradient_updates", trainer.total_updates()},
+      {"wall_time_s", trainer.wall_s()},
+      {"seed", config.training.seed},
+      {"last_average_reward",
+       trainer.history().empty() ? 0.0 : trainer.history().back().average_reward},
+      {"policy", trainer.policy_path()},
+      {"best_policy", trainer.best_policy_path()},
+      {"best_policy_episode", trainer.best_episode()},
+      {"best_policy_return", trainer.best_return()},
+      {"checkpoint", trainer.checkpoint_path()}};
   summary["config_source"] = config.source;
   WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());
   if (f.plot_format != "none") {
     WriteTrajectoryPlot(run_dir + "/trajectory." + f.plot_format, recorder.samples(),
-                        "trained policy (" + run_dir + ", episode " + std::to_string(trainer.episodes()) +
-                            "): " + OutcomeTitle(summary));
+                        "trained policy (" + run_dir + ", episode " +
+                            std::to_string(trainer.episodes()) + "): " + OutcomeTitle(summary));
   }
   WriteJson(run_dir + "/summary.json", summary);
-  PrintSummary("policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")", summary);
+  PrintSummary(
+      "policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")",
+      summary);
 }
 
 }  // namespace
@@ -223,19 +239,29 @@ void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::str
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   CLI::App* cmd = app.add_subcommand(
       "train", "Train a DDPG landing policy (chapter 15.7); checkpoints and exports TorchScript");
-  cmd->add_option("--config", f.config_path, "training config ([environment], [ddpg], [noise], [training])")
+  cmd->add_option("--config", f.config_path,
+                  "training config ([environment], [ddpg], [noise], [training])")
       ->capture_default_str();
   AddSetOption(cmd, &f.overrides);
   cmd->add_option("--run", f.run_dir,
-                  "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default runs/<config name>)");
-  cmd->add_option("--seed", f.seed, "training seed: networks, noise, sampling, starts (default: the config's training.seed)");
+                  "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default "
+                  "runs/<config name>)");
+  cmd->add_option(
+      "--seed", f.seed,
+      "training seed: networks, noise, sampling, starts (default: the config's training.seed)");
   cmd->add_option("--episodes", f.episodes,
-                  "episodes in all, counting those before a --resume (default: the config's training.max_episodes)");
-  cmd->add_option("--budget-s", f.budget_s, "stop after this many seconds of training, 0 = no budget (default: the config's training.wall_budget_s)");
-  cmd->add_option("--num-envs", f.num_envs, "environments stepped together (default: the config's training.num_envs)");
-  cmd->add_option("--threads", f.threads, "libtorch threads, 1 = reproducible (default: the config's training.threads)");
+                  "episodes in all, counting those before a --resume (default: the config's "
+                  "training.max_episodes)");
+  cmd->add_option("--budget-s", f.budget_s,
+                  "stop after this many seconds of training, 0 = no budget (default: the config's "
+                  "training.wall_budget_s)");
+  cmd->add_option("--num-envs", f.num_envs,
+                  "environments stepped together (default: the config's training.num_envs)");
+  cmd->add_option("--threads", f.threads,
+                  "libtorch threads, 1 = reproducible (default: the config's training.threads)");
   cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
-  AddPlotFormatOption(cmd, &f.plot_format, "the training curve at each checkpoint and the final rollout's trajectory");
+  AddPlotFormatOption(cmd, &f.plot_format,
+                      "the training curve at each checkpoint and the final rollout's trajectory");
   return cmd;
 }
 
@@ -253,27 +279,28 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
   }
   WriteTextAtomic(run_dir + "/config.toml", setup.config_toml);
   const TrainingOptions& t = config.training;
-  spdlog::info("training {} from {}: up to {} episodes{}{}, {} environment(s), seed {}, {} thread(s)",
-               run_dir, config.source, t.max_episodes,
-               t.wall_budget_s > 0.0 ? ", budget " + Duration(t.wall_budget_s) : "",
-               t.stop_on_average_reward ? ", stop at average reward " + Fixed(t.stop_average_reward, 1) : "",
-               t.num_envs, t.seed, t.threads);
+  spdlog::info(
+      "training {} from {}: up to {} episodes{}{}, {} environment(s), seed {}, {} thread(s)",
+      run_dir, config.source, t.max_episodes,
+      t.wall_budget_s > 0.0 ? ", budget " + Duration(t.wall_budget_s) : "",
+      t.stop_on_average_reward ? ", stop at average reward " + Fixed(t.stop_average_reward, 1) : "",
+      t.num_envs, t.seed, t.threads);
 
   const bool tty = f.progress_line && ::isatty(STDERR_FILENO) != 0;
   auto progress = [&](const EpisodeMetrics& m, double remaining_s) {
     if (tty) std::cerr << "\r\033[K";
-    spdlog::info("episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
-                 "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s",
-                 m.episode, m.steps, m.reward, m.average_reward, m.q0, m.outcome,
-                 m.touchdown_vertical_ms, m.touchdown_horizontal_ms, m.noise_sigma, m.updates_per_s,
-                 m.env_steps_per_s);
+    spdlog::info(
+        "episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
+        "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s",
+        m.episode, m.steps, m.reward, m.average_reward, m.q0, m.outcome, m.touchdown_vertical_ms,
+        m.touchdown_horizontal_ms, m.noise_sigma, m.updates_per_s, m.env_steps_per_s);
     if (tty) {
       double left = remaining_s;
       if (t.wall_budget_s > 0.0) left = std::min(left, t.wall_budget_s - m.wall_s);
       std::cerr << "[train] episode " << m.episode << "/" << t.max_episodes << "  "
                 << Fixed(m.env_steps_per_s, 0) << " steps/s  " << Fixed(m.updates_per_s, 0)
-                << " upd/s  elapsed " << Duration(m.wall_s) << "  left ~" << Duration(std::max(left, 0.0))
-                << std::flush;
+                << " upd/s  elapsed " << Duration(m.wall_s) << "  left ~"
+                << Duration(std::max(left, 0.0)) << std::flush;
     }
   };
   StopReason reason;
@@ -283,16 +310,18 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
   }
   if (interrupted != nullptr) *interrupted = reason == StopReason::kInterrupted;
   if (tty) std::cerr << "\r\033[K";
-  spdlog::info("stopped: {} after {} episodes, {} environment steps, {} updates, {}", ToString(reason),
-               trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
+  spdlog::info("stopped: {} after {} episodes, {} environment steps, {} updates, {}",
+               ToString(reason), trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
                Duration(trainer.wall_s()));
 
   WriteFinalRollout(f, config, run_dir, reason, trainer);
-  std::cout << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
-            << Duration(trainer.wall_s()) << "; best deterministic return " << Fixed(trainer.best_return(), 3)
-            << " at episode " << trainer.best_episode() << " (best_policy.pt)\n  wrote " << run_dir
-            << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,training_curve.png,"
-               "trajectory.csv,summary.json,config.toml}\n";
+  std::cout
+      << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
+      << Duration(trainer.wall_s()) << "; best deterministic return "
+      << Fixed(trainer.best_return(), 3) << " at episode " << trainer.best_episode()
+      << " (best_policy.pt)\n  wrote " << run_dir
+      << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,training_curve.png,"
+         "trajectory.csv,summary.json,config.toml}\n";
   return 0;
 }
 

@@ -20,16 +20,16 @@
 namespace titanrl {
 
 CLI::App* AddTrimCommand(CLI::App& app, TrimFlags& flags) {
-  CLI::App* cmd =
-      app.add_subcommand("trim", "Level-flight equilibrium (chapter 15.5) and an hour of flight from it");
+  CLI::App* cmd = app.add_subcommand(
+      "trim", "Level-flight equilibrium (chapter 15.5) and an hour of flight from it");
   cmd->add_option("--config", flags.config_path, "TOML config file (default: built-in)");
   AddSetOption(cmd, &flags.overrides);
-  cmd->add_option("--altitude-km", flags.altitudes_km, "trim altitudes, km")
-      ->capture_default_str();
+  cmd->add_option("--altitude-km", flags.altitudes_km, "trim altitudes, km")->capture_default_str();
   cmd->add_option("--wetted-area-m2", flags.wetted_area_m2,
-                       "override vehicle.wetted_area_m2 (the book's level-flight script uses 20)");
-  cmd->add_option("--method", flags.method,
-                       "max-lift-to-drag (alpha at equation 15.11, exact) or nelder-mead (the book's search)")
+                  "override vehicle.wetted_area_m2 (the book's level-flight script uses 20)");
+  cmd->add_option(
+         "--method", flags.method,
+         "max-lift-to-drag (alpha at equation 15.11, exact) or nelder-mead (the book's search)")
       ->capture_default_str();
   cmd->add_option("--duration-s", flags.duration_s, "simulated time from the trim, s")
       ->capture_default_str();
@@ -70,7 +70,8 @@ int RunTrim(const TrimFlags& f) {
     const RunResult run =
         Fly(sim, 0.0, x0, MakeConstantLaw({trim.alpha_rad, trim.thrust_n}), f.duration_s, &rec);
     double max_drift_m = 0.0;
-    for (const auto& s : rec.samples()) max_drift_m = std::max(max_drift_m, std::fabs(s.x[0] - h) * kMetersPerKm);
+    for (const auto& s : rec.samples())
+      max_drift_m = std::max(max_drift_m, std::fabs(s.x[0] - h) * kMetersPerKm);
     const double final_drift_m = (run.x[0] - h) * kMetersPerKm;
     std::cout << "trim at " << h << " km (" << ToString(method) << "): alpha "
               << Fixed(trim.alpha_rad * kRadToDeg, 4) << " deg, speed " << Fixed(trim.speed_ms, 4)
@@ -100,12 +101,23 @@ int RunTrim(const TrimFlags& f) {
       dh.push_back((s.x[0] - h) * kMetersPerKm);
       v.push_back(kMetersPerKm * std::hypot(s.x[1], s.x[2]) - trim.speed_ms);
     }
-    fig.panels.push_back({"Altitude change at " + Fixed(h, 1) + " km", "time (s)",
-                          "altitude - trim altitude (m)", "", false, false, false,
+    fig.panels.push_back({"Altitude change at " + Fixed(h, 1) + " km",
+                          "time (s)",
+                          "altitude - trim altitude (m)",
+                          "",
+                          false,
+                          false,
+                          false,
                           {{"altitude change", t, dh}}});
-    fig.panels.push_back({"Speed change at " + Fixed(h, 1) + " km (trim " + Fixed(trim.speed_ms, 3) + " m/s)",
-                          "time (s)", "speed - trim speed (m/s)", "", false, false, false,
-                          {{"speed change", t, v}}});
+    fig.panels.push_back(
+        {"Speed change at " + Fixed(h, 1) + " km (trim " + Fixed(trim.speed_ms, 3) + " m/s)",
+         "time (s)",
+         "speed - trim speed (m/s)",
+         "",
+         false,
+         false,
+         false,
+         {{"speed change", t, v}}});
   }
   if (out) {
     WriteJson(out->File("trim.json"), all);

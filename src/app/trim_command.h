@@ -2,7 +2,6 @@
 // `titanrl trim`: the level-flight equilibrium of chapter 15.5 and an hour of flight from it.
 
 #include <CLI/CLI.hpp>
-
 #include <optional>
 #include <string>
 #include <vector>

@@ -13,7 +13,8 @@ namespace titanrl {
 namespace {
 
 int GriddedCount(const OptimalControlOptions& o) {
-  return o.terminal == TerminalCondition::kBook ? o.segments : (o.flare ? o.segments - 2 : o.segments - 1);
+  return o.terminal == TerminalCondition::kBook ? o.segments
+                                                : (o.flare ? o.segments - 2 : o.segments - 1);
 }
 
 // Magnitude of the aerodynamic specific force (m/s^2) at x: the force without thrust over
@@ -35,11 +36,13 @@ bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, doubl
   if (static_cast<int>(segments.size()) != o.segments) return false;
   const int gridded = GriddedCount(o);
   int passed = 0;
-  while (passed < gridded && segments[passed].start_s + segments[passed].duration_s - t_s < min_remaining_s) {
+  while (passed < gridded &&
+         segments[passed].start_s + segments[passed].duration_s - t_s < min_remaining_s) {
     ++passed;
   }
   // in the flare (below its altitude once the grid has passed) the plan is held to the ground
-  if (passed == gridded && o.flare && kMetersPerKm * x[0] <= plan.result.flare_altitude_m) return false;
+  if (passed == gridded && o.flare && kMetersPerKm * x[0] <= plan.result.flare_altitude_m)
+    return false;
   if (passed == gridded && !o.flare) return false;
   OptimalControlOptions next = o;
   next.segments = o.segments - passed;
@@ -58,7 +61,8 @@ bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, doubl
   return true;
 }
 
-bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan, int dropped) {
+bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan,
+                       int dropped) {
   if (problem.SetShiftedWarmStartPoint(plan.final_point, dropped)) return true;
   std::vector<Controls> controls;
   for (std::size_t k = static_cast<std::size_t>(dropped); k < plan.segments.size(); ++k) {
@@ -90,14 +94,15 @@ void Validate(const GuidanceOptions& o) {
     Require(std::isfinite(h) && h > 0.0, p + "replan_altitudes_m[" + std::to_string(i) + "]", h,
             "must be finite and > 0");
     if (i > 0) {
-      Require(h < o.replan_altitudes_m[i - 1], p + "replan_altitudes_m[" + std::to_string(i) + "]", h,
-              "must be below the altitude before it (the list descends)");
+      Require(h < o.replan_altitudes_m[i - 1], p + "replan_altitudes_m[" + std::to_string(i) + "]",
+              h, "must be below the altitude before it (the list descends)");
     }
   }
-  Require(std::isfinite(o.density_filter_time_s) && o.density_filter_time_s > 0.0, p + "density_filter_time_s",
-          o.density_filter_time_s, "must be finite and > 0");
+  Require(std::isfinite(o.density_filter_time_s) && o.density_filter_time_s > 0.0,
+          p + "density_filter_time_s", o.density_filter_time_s, "must be finite and > 0");
   Require(std::isfinite(o.min_measured_acceleration_ms2) && o.min_measured_acceleration_ms2 >= 0.0,
-          p + "min_measured_acceleration_ms2", o.min_measured_acceleration_ms2, "must be finite and >= 0");
+          p + "min_measured_acceleration_ms2", o.min_measured_acceleration_ms2,
+          "must be finite and >= 0");
   Require(o.max_iterations > 0, p + "max_iterations", o.max_iterations, "must be > 0");
   Require(std::isfinite(o.max_replan_s) && o.max_replan_s > 0.0, p + "max_replan_s", o.max_replan_s,
           "must be finite and > 0");
@@ -109,8 +114,8 @@ namespace {
 // approach to the flare altitude and the flare held to the ground (entering it sets
 // *in_flare). Sets when gridded controls end (*until_s) and the plan's next altitude event
 // (*target_m, the flare altitude during the approach).
-Controls PlanControls(const LandingPlan& plan, double t, double h_m, bool* in_flare, double* until_s,
-                      double* target_m) {
+Controls PlanControls(const LandingPlan& plan, double t, double h_m, bool* in_flare,
+                      double* until_s, double* target_m) {
   const OptimalControlOptions& o = plan.options;
   const std::vector<SolutionSegment>& segs = plan.result.segments;
   const int gridded = GriddedCount(o);
@@ -130,8 +135,9 @@ Controls PlanControls(const LandingPlan& plan, double t, double h_m, bool* in_fl
 
 }  // namespace
 
-GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const GuidanceModel& guidance_model,
-                       const LandingPlan& reference, const GuidanceOptions& options, double t_end_s,
+GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
+                       const GuidanceModel& guidance_model, const LandingPlan& reference,
+                       const GuidanceOptions& options, double t_end_s,
                        TrajectoryObserver* observer) {
   using Clock = std::chrono::steady_clock;
   const auto flight_start = Clock::now();
@@ -142,7 +148,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
   plan.options.max_wall_s = options.max_replan_s;
   const std::vector<double>& altitudes = options.replan_altitudes_m;
   std::size_t next_altitude = 0;
-  while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0]) ++next_altitude;
+  while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0])
+    ++next_altitude;
   double next_replan_s = t0_s;  // the first re-plan: at the start, from the true state
   double density_factor = 1.0;
   const std::shared_ptr<const FlightModel> nominal = guidance_model(1.0);
@@ -158,7 +165,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
     const auto start = Clock::now();
     bool attempted = true;
     try {
-      attempted = Replan(options.estimate_density ? guidance_model(density_factor) : nominal, plan, t_s, x, &next);
+      attempted = Replan(options.estimate_density ? guidance_model(density_factor) : nominal, plan,
+                         t_s, x, &next);
     } catch (const std::exception& e) {
       next.result.success = false;
       next.result.status = SolveStatus::kError;
@@ -166,8 +174,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
     }
     if (!attempted) return;
     // the solve's own time, without waiting for another thread's solve (one IPOPT at a time)
-    record.wall_time_s = next.result.wall_time_s > 0.0 ? next.result.wall_time_s
-                                                       : std::chrono::duration<double>(Clock::now() - start).count();
+    record.wall_time_s = next.result.wall_time_s > 0.0
+                             ? next.result.wall_time_s
+                             : std::chrono::duration<double>(Clock::now() - start).count();
     record.status = next.result.status;
     record.iterations = next.result.iterations;
     record.planned_cost = next.result.cost;
@@ -200,7 +209,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
     double until_s = std::numeric_limits<double>::infinity();
     double target_m = -std::numeric_limits<double>::infinity();  // the next altitude event
     const Controls u = PlanControls(plan, t, h_m, &in_flare, &until_s, &target_m);
-    if (!in_flare && next_altitude < altitudes.size()) target_m = std::max(target_m, altitudes[next_altitude]);
+    if (!in_flare && next_altitude < altitudes.size())
+      target_m = std::max(target_m, altitudes[next_altitude]);
     // the guidance cycle: up to 10 s, closing on the next altitude event a quarter of the
     // remaining time at a time (a millimetre at the event)
     double step_s = 10.0;
@@ -210,8 +220,10 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const Guida
     }
     double stop_s = std::min({t + step_s, until_s, t_end_s});
     if (high) stop_s = std::min(stop_s, std::max(next_replan_s, t + 1e-3));
-    if (std::isfinite(last_alpha) && u.alpha_rad != last_alpha) flight.alpha_variation_rad += std::fabs(u.alpha_rad - last_alpha);
-    if (!(u.alpha_rad == last_alpha && u.thrust_n == sim.controls().thrust_n)) ++flight.control_changes;
+    if (std::isfinite(last_alpha) && u.alpha_rad != last_alpha)
+      flight.alpha_variation_rad += std::fabs(u.alpha_rad - last_alpha);
+    if (!(u.alpha_rad == last_alpha && u.thrust_n == sim.controls().thrust_n))
+      ++flight.control_changes;
     last_alpha = u.alpha_rad;
     status = sim.Advance(u, stop_s, observer);
     flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);

@@ -32,7 +32,8 @@ bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, doubl
 /// Warm-starts `problem` (what remains of `plan` after `dropped` gridded segments) from the
 /// plan's solver point shifted to the new start, else from its remaining controls; returns
 /// whether the point (with its multipliers, when it has them) was used.
-bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan, int dropped);
+bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan,
+                       int dropped);
 
 /// Solves what remains of `plan` from (t_s, x) with `model`, warm-started from the plan's own
 /// point shifted to the new start; the new plan is in *replanned. Returns false when there is
@@ -76,17 +77,17 @@ struct ReplanRecord {
   double altitude_m = 0.0;
   double density_scale = 1.0;  ///< the guidance model's density factor at this re-plan
   SolveStatus status = SolveStatus::kError;  ///< the solver's status
-  bool adopted = false;        ///< the new plan replaced the previous one
+  bool adopted = false;                      ///< the new plan replaced the previous one
   int iterations = 0;
   double wall_time_s = 0.0;
-  double planned_cost = 0.0;   ///< the re-plan's remaining cost
+  double planned_cost = 0.0;  ///< the re-plan's remaining cost
 };
 
 /// A flight under re-planning guidance.
 struct GuidedFlight {
   RunResult run;
   std::vector<ReplanRecord> replans;
-  double density_scale = 1.0;   ///< the final estimate (1 without estimation)
+  double density_scale = 1.0;  ///< the final estimate (1 without estimation)
   double thrust_impulse_ns = 0.0;
   double alpha_variation_rad = 0.0;
   long control_changes = 0;
@@ -98,8 +99,9 @@ using GuidanceModel = std::function<std::shared_ptr<const FlightModel>(double de
 /// Flies from (t0_s, x0) on the simulator's (true) model under re-planning guidance, starting
 /// with a re-plan of `reference` (the baseline plan) from the true start. Stops at touchdown,
 /// t_end_s or an integrator failure.
-GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0, const GuidanceModel& guidance_model,
-                       const LandingPlan& reference, const GuidanceOptions& options, double t_end_s,
+GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
+                       const GuidanceModel& guidance_model, const LandingPlan& reference,
+                       const GuidanceOptions& options, double t_end_s,
                        TrajectoryObserver* observer = nullptr);
 
 }  // namespace titanrl

@@ -1,16 +1,14 @@
-#include "control/nlp_drivers.h"
-
-#include <coin/IpIpoptApplication.hpp>
-#include <coin/IpTNLP.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <coin/IpIpoptApplication.hpp>
+#include <coin/IpTNLP.hpp>
 #include <limits>
 #include <map>
 #include <mutex>
 #include <string>
 
+#include "control/nlp_drivers.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -47,21 +45,28 @@ const std::map<Ipopt::ApplicationReturnStatus, std::pair<SolveStatus, bool>>& Ip
 const char* IpoptMessage(Ipopt::ApplicationReturnStatus s) {
   using namespace Ipopt;
   switch (s) {
-    case Solve_Succeeded: return "optimal solution found";
-    case Solved_To_Acceptable_Level: return "solved to acceptable level";
-    case Infeasible_Problem_Detected: return "converged to a point of local infeasibility: the constraints cannot be met";
-    case Maximum_Iterations_Exceeded: return "maximum number of iterations exceeded";
-    case Restoration_Failed: return "restoration phase failed (likely infeasible)";
-    case Search_Direction_Becomes_Too_Small: return "search direction became too small";
-    default: return "IPOPT stopped";
+    case Solve_Succeeded:
+      return "optimal solution found";
+    case Solved_To_Acceptable_Level:
+      return "solved to acceptable level";
+    case Infeasible_Problem_Detected:
+      return "converged to a point of local infeasibility: the constraints cannot be met";
+    case Maximum_Iterations_Exceeded:
+      return "maximum number of iterations exceeded";
+    case Restoration_Failed:
+      return "restoration phase failed (likely infeasible)";
+    case Search_Direction_Becomes_Too_Small:
+      return "search direction became too small";
+    default:
+      return "IPOPT stopped";
   }
 }
 
 // Whether a point (violation, objective) is better than another: a feasible point (to the
 // tolerance) beats an infeasible one, feasible points compare by objective, infeasible ones
 // by violation.
-bool BetterPoint(double violation, double objective, double other_violation,
-                 double other_objective, double tolerance) {
+bool BetterPoint(double violation, double objective, double other_violation, double other_objective,
+                 double tolerance) {
   if (violation > tolerance) return violation < other_violation;
   return other_violation > tolerance || objective < other_objective;
 }
@@ -116,8 +121,10 @@ class LandingTnlp : public Ipopt::TNLP {
     // them to warm_start_mult_bound_push)
     const SolverPoint* known = warm != nullptr && warm->has_multipliers() ? warm : nullptr;
     auto fill = [](const std::vector<double>* from, int count, Ipopt::Number* to) {
-      if (from != nullptr) std::copy(from->begin(), from->end(), to);
-      else std::fill(to, to + count, 0.0);
+      if (from != nullptr)
+        std::copy(from->begin(), from->end(), to);
+      else
+        std::fill(to, to + count, 0.0);
     };
     const int n = problem_.num_variables(), m = problem_.num_constraints();
     if (init_z) {
@@ -230,7 +237,8 @@ class LandingTnlp : public Ipopt::TNLP {
 
 }  // namespace
 
-double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const IterationRecord&)>& log,
+double RunIpopt(OptimalLandingProblem& problem,
+                const std::function<void(const IterationRecord&)>& log,
                 const std::vector<double>& x0, double initial_violation, double initial_objective,
                 std::vector<double>* x, OptimalControlResult* result) {
   const OptimalControlOptions& o = problem.options();
@@ -240,9 +248,11 @@ double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const I
   static std::mutex ipopt_mutex;
   const auto wait_start = std::chrono::steady_clock::now();
   std::lock_guard<std::mutex> ipopt_lock(ipopt_mutex);
-  const double waited_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - wait_start).count();
+  const double waited_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wait_start).count();
   // no console journal: IPOPT would print option documentation on stdout for a rejected option
-  Ipopt::SmartPtr<Ipopt::IpoptApplication> app = new Ipopt::IpoptApplication(/*create_console_out=*/false);
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app =
+      new Ipopt::IpoptApplication(/*create_console_out=*/false);
   app->Options()->SetIntegerValue("print_level", 0);
   app->Options()->SetStringValue("sb", "yes");
   app->Options()->SetStringValue("hessian_approximation", "limited-memory");
@@ -259,8 +269,9 @@ double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const I
     // none), the point left where it is instead of pushed 1 % into the bounds (IPOPT's
     // warm-start settings; the config's [optimal_control.ipopt] table may override them)
     app->Options()->SetStringValue("warm_start_init_point", "yes");
-    for (const char* name : {"warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
-                             "warm_start_slack_bound_frac", "warm_start_mult_bound_push"}) {
+    for (const char* name :
+         {"warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
+          "warm_start_slack_bound_frac", "warm_start_mult_bound_push"}) {
       app->Options()->SetNumericValue(name, 1e-9);
     }
     app->Options()->SetNumericValue("mu_init", 1e-6);
@@ -278,7 +289,8 @@ double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const I
         ok = app->Options()->SetStringValue(opt.name, opt.text);
         break;
     }
-    Require(ok, "optimal_control.ipopt." + opt.name, opt.text, "IPOPT rejected this option or value");
+    Require(ok, "optimal_control.ipopt." + opt.name, opt.text,
+            "IPOPT rejected this option or value");
   }
   if (app->Initialize() != Ipopt::Solve_Succeeded) {
     throw std::runtime_error("IPOPT failed to initialise");
@@ -286,7 +298,8 @@ double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const I
   Ipopt::SmartPtr<LandingTnlp> nlp = new LandingTnlp(problem, x0, log, &result->iterations_log);
   if (o.max_wall_s > 0.0) {
     nlp->SetDeadline(std::chrono::steady_clock::now() +
-                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(o.max_wall_s)));
+                     std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                         std::chrono::duration<double>(o.max_wall_s)));
   }
   nlp->Consider(x0, initial_violation, initial_objective);
   const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(nlp);
@@ -294,12 +307,14 @@ double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const I
   bool last_iterate = true;  // whether x is IPOPT's own last iterate (its multipliers' point)
   result->iterations = static_cast<int>(result->iterations_log.size()) - 1;
   const auto it = IpoptStatusTable().find(status);
-  result->status = it != IpoptStatusTable().end() ? it->second.first : SolveStatus::kUnknownIpoptStatus;
+  result->status =
+      it != IpoptStatusTable().end() ? it->second.first : SolveStatus::kUnknownIpoptStatus;
   result->success = it != IpoptStatusTable().end() && it->second.second;
   result->message = std::string("IPOPT: ") + IpoptMessage(status);
   if (nlp->deadline_hit()) {
     result->status = SolveStatus::kMaxWallTime;
-    result->message = "IPOPT: stopped at optimal_control.max_wall_s (" + std::to_string(o.max_wall_s) + " s)";
+    result->message =
+        "IPOPT: stopped at optimal_control.max_wall_s (" + std::to_string(o.max_wall_s) + " s)";
   }
   // a run without success reports the best point it evaluated (the feasible one of least
   // cost, else the least violation it reached) when that is better than its last iterate
@@ -310,9 +325,10 @@ double RunIpopt(OptimalLandingProblem& problem, const std::function<void(const I
       *x = nlp->best_x();
       last_iterate = false;
       result->best_evaluated_point = true;
-      result->message += nlp->best_violation() <= o.constraint_tolerance
-                            ? "; the solution reported is the feasible point of least cost evaluated"
-                            : "; the solution reported is the point of least constraint violation";
+      result->message +=
+          nlp->best_violation() <= o.constraint_tolerance
+              ? "; the solution reported is the feasible point of least cost evaluated"
+              : "; the solution reported is the point of least constraint violation";
     }
   }
   if (last_iterate && nlp->lambda().size() == static_cast<std::size_t>(problem.num_constraints())) {

@@ -1,9 +1,8 @@
-#include "control/optimal_control.h"
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
 
+#include "control/optimal_control.h"
 #include "control/problem_scales.h"
 #include "util/error.h"
 #include "util/parallel.h"
@@ -44,18 +43,19 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
   } else {
     x0_ = {o.initial_state[0] - model_->planet().radius_km, o.initial_state[1], o.initial_state[2]};
     Require(x0_[0] >= 0.0, "optimal_control.initial_state[0]", o.initial_state[0],
-            "must be at least the planet's radius (" + std::to_string(model_->planet().radius_km) + " km)");
+            "must be at least the planet's radius (" + std::to_string(model_->planet().radius_km) +
+                " km)");
   }
 
   // decision vector
   n_controls_ = o.controls == ControlSet::kAlphaThrust ? 2 : 1;
-  thrust_scale_n_ = std::max(o.thrust_max_n, 1.0);
+  thrust_scale_n_ = std::max(o.bounds.thrust_max_n, 1.0);
   for (int k = 0; k < N; ++k) {
-    x_lower_.push_back(o.alpha_min_deg * kDegToRad);
-    x_upper_.push_back(o.alpha_max_deg * kDegToRad);
+    x_lower_.push_back(o.bounds.alpha_min_deg * kDegToRad);
+    x_upper_.push_back(o.bounds.alpha_max_deg * kDegToRad);
     if (n_controls_ == 2) {
-      x_lower_.push_back(o.thrust_min_n / thrust_scale_n_);
-      x_upper_.push_back(o.thrust_max_n / thrust_scale_n_);
+      x_lower_.push_back(o.bounds.thrust_min_n / thrust_scale_n_);
+      x_upper_.push_back(o.bounds.thrust_max_n / thrust_scale_n_);
     }
   }
   if (o.free_horizon) {
@@ -93,7 +93,16 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
     }
   }
 
-  // the constraint rows, block by block (RowLayout); EvaluateExact fills each block
+  LayOutConstraints();
+}
+
+// The constraint rows, block by block (RowLayout), with their names and bounds; EvaluateExact
+// fills each block.
+void OptimalLandingProblem::LayOutConstraints() {
+  const OptimalControlOptions& o = options_;
+  const int N = o.segments;
+  const bool book = o.terminal == TerminalCondition::kBook;
+  const bool flare = !book && o.flare;
   int* block = nullptr;
   auto add = [&](const std::string& name, double lo, double hi) {
     ++*block;
@@ -104,7 +113,8 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
   block = &layout_.continuity;
   if (index_nodes_ >= 0) {
     for (int k = 0; k + 1 < N; ++k) {
-      for (const char* c : {"h", "ur", "ut"}) add("continuity[" + std::to_string(k) + "]." + c, 0.0, 0.0);
+      for (const char* c : {"h", "ur", "ut"})
+        add("continuity[" + std::to_string(k) + "]." + c, 0.0, 0.0);
     }
   }
   block = &layout_.terminal;
@@ -124,7 +134,8 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
     // an inequality with room, not a degenerate equality with a zero gradient
     add("touchdown_altitude_m", -kInf, 0.01);
     add("touchdown_vertical_speed_ms", -kInf, o.touchdown.max_vertical_speed_ms);
-    add("touchdown_horizontal_speed_ms", -o.touchdown.max_horizontal_speed_ms, o.touchdown.max_horizontal_speed_ms);
+    add("touchdown_horizontal_speed_ms", -o.touchdown.max_horizontal_speed_ms,
+        o.touchdown.max_horizontal_speed_ms);
   }
   block = &layout_.peak;
   if (index_peak_ >= 0) {
@@ -144,14 +155,16 @@ double OptimalLandingProblem::FlareAltitudeM(const std::vector<double>& x) const
 Controls OptimalLandingProblem::SegmentControls(const std::vector<double>& x, int k) const {
   Controls u;
   u.alpha_rad = x[k * n_controls_];
-  u.thrust_n = n_controls_ == 2 ? x[k * n_controls_ + 1] * thrust_scale_n_ : options_.fixed_thrust_n;
+  u.thrust_n =
+      n_controls_ == 2 ? x[k * n_controls_ + 1] * thrust_scale_n_ : options_.bounds.fixed_thrust_n;
   return u;
 }
 
 void OptimalLandingProblem::SetWarmStart(const std::vector<Controls>& controls,
                                          double horizon_scale, double flare_altitude_m) {
-  Require(static_cast<int>(controls.size()) == options_.segments, "optimal_control.warm_start segments",
-          controls.size(), "must equal optimal_control.segments (" + std::to_string(options_.segments) + ")");
+  Require(static_cast<int>(controls.size()) == options_.segments,
+          "optimal_control.warm_start segments", controls.size(),
+          "must equal optimal_control.segments (" + std::to_string(options_.segments) + ")");
   warm_controls_ = controls;
   warm_scale_ = horizon_scale;
   warm_flare_m_ = flare_altitude_m;
@@ -159,7 +172,8 @@ void OptimalLandingProblem::SetWarmStart(const std::vector<Controls>& controls,
 
 bool OptimalLandingProblem::SetWarmStartPoint(const SolverPoint& point) {
   const std::size_t n = static_cast<std::size_t>(n_), m = static_cast<std::size_t>(m_);
-  if (point.x.size() != n || !(point.cost_reference > 0.0) || !(point.peak_reference > 0.0)) return false;
+  if (point.x.size() != n || !(point.cost_reference > 0.0) || !(point.peak_reference > 0.0))
+    return false;
   if (point.has_multipliers() &&
       (point.constraint_multipliers.size() != m || point.lower_bound_multipliers.size() != n ||
        point.upper_bound_multipliers.size() != n)) {
@@ -179,7 +193,8 @@ bool OptimalLandingProblem::SetShiftedWarmStartPoint(const SolverPoint& point, i
   // variables; nodes 1..N-1 of the old problem, whose first `dropped` are gone
   SolverPoint shifted = point;
   auto shift_x = [&](const std::vector<double>& v) {
-    std::vector<double> out(v.begin() + dropped * n_controls_, v.begin() + (N + dropped) * n_controls_);
+    std::vector<double> out(v.begin() + dropped * n_controls_,
+                            v.begin() + (N + dropped) * n_controls_);
     const int scalars_end = index_nodes_ >= 0 ? index_nodes_ : n_;
     const int scalars = scalars_end - N * n_controls_;
     const auto scalars_begin = v.begin() + (N + dropped) * n_controls_;
@@ -189,7 +204,8 @@ bool OptimalLandingProblem::SetShiftedWarmStartPoint(const SolverPoint& point, i
   };
   shifted.x = shift_x(point.x);
   if (point.has_multipliers()) {
-    const int old_m = m_ + dropped * ((index_nodes_ >= 0 ? 3 : 0) + (options_.terminal == TerminalCondition::kTouchdown ? 1 : 0) +
+    const int old_m = m_ + dropped * ((index_nodes_ >= 0 ? 3 : 0) +
+                                      (options_.terminal == TerminalCondition::kTouchdown ? 1 : 0) +
                                       (index_peak_ >= 0 ? 1 : 0));
     if (static_cast<int>(point.constraint_multipliers.size()) != old_m ||
         static_cast<int>(point.lower_bound_multipliers.size()) != old_n ||
@@ -279,7 +295,8 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
   if (index_peak_ >= 0) {
     // the guess's peak over segment ends, through a fresh pass
     Simulator sim(model_, IntegratorOptions{});
-    const RunResult r = Fly(sim, o.start_time_s, x0_, MakeScheduleLaw(ScheduleOf(e.segments)), o.start_time_s + 1e7);
+    const RunResult r = Fly(sim, o.start_time_s, x0_, MakeScheduleLaw(ScheduleOf(e.segments)),
+                            o.start_time_s + 1e7);
     peak_reference_ = std::max(r.peaks.heating_rate, 1e-300);
     x[index_peak_] = 1.0;
   }
@@ -301,12 +318,14 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
 
 double OptimalLandingProblem::solver_lower(int i) const {
   const bool inequality = g_lower_[i] != g_upper_[i];
-  return inequality && std::isfinite(g_lower_[i]) ? g_lower_[i] + options_.constraint_margin : g_lower_[i];
+  return inequality && std::isfinite(g_lower_[i]) ? g_lower_[i] + options_.constraint_margin
+                                                  : g_lower_[i];
 }
 
 double OptimalLandingProblem::solver_upper(int i) const {
   const bool inequality = g_lower_[i] != g_upper_[i];
-  return inequality && std::isfinite(g_upper_[i]) ? g_upper_[i] - options_.constraint_margin : g_upper_[i];
+  return inequality && std::isfinite(g_upper_[i]) ? g_upper_[i] - options_.constraint_margin
+                                                  : g_upper_[i];
 }
 
 double OptimalLandingProblem::MaxViolation(const std::vector<double>& g) const {
@@ -368,7 +387,7 @@ const OptimalLandingProblem::Evaluation& OptimalLandingProblem::Evaluate(
 }
 
 OptimalLandingProblem::Evaluation OptimalLandingProblem::DifferenceAt(const std::vector<double>& x,
-                                                                     Evaluation e) {
+                                                                      Evaluation e) {
   e.gradient.assign(n_, 0.0);
   e.jacobian.assign(static_cast<std::size_t>(m_) * n_, 0.0);
   std::vector<double> xp = x;
@@ -390,8 +409,8 @@ OptimalLandingProblem::Evaluation OptimalLandingProblem::DifferenceAt(const std:
   return e;
 }
 
-OptimalLandingProblem::SegmentArgs OptimalLandingProblem::ArgsOf(const std::vector<double>& x, int k,
-                                                                 int grid_index) const {
+OptimalLandingProblem::SegmentArgs OptimalLandingProblem::ArgsOf(const std::vector<double>& x,
+                                                                 int k, int grid_index) const {
   SegmentArgs a;
   a.u = SegmentControls(x, k);
   if (kinds_[k] == Kind::kGridded) {
@@ -405,7 +424,8 @@ OptimalLandingProblem::SegmentArgs OptimalLandingProblem::ArgsOf(const std::vect
     a.end = SegmentEnd::kGround;
   }
   // an approach or flare that never reaches its event (controls that cruise) stops here
-  a.cap_s = kinds_[k] == Kind::kLast && index_flare_ >= 0 ? options_.max_flare_s : options_.max_approach_s;
+  a.cap_s = kinds_[k] == Kind::kLast && index_flare_ >= 0 ? options_.max_flare_s
+                                                          : options_.max_approach_s;
   return a;
 }
 

@@ -44,16 +44,16 @@ struct OptimalLandingProblem::Chain {
     d_duration.assign(n, 0.0);
     d_grid_end_altitude.assign(n, 0.0);
   }
-  State start{};                  ///< the current segment's start
-  std::array<Row, 3> d_start;     ///< d start / dx
-  std::array<Row, 6> d_end;       ///< d end z / dx of the segment just flown
+  State start{};                          ///< the current segment's start
+  std::array<Row, 3> d_start;             ///< d start / dx
+  std::array<Row, 6> d_end;               ///< d end z / dx of the segment just flown
   double integrals[3] = {0.0, 0.0, 0.0};  ///< heat load, dynamic pressure and temperature integrals
   std::array<Row, 3> d_integrals;
-  double duration_s = 0.0;        ///< flight time so far
+  double duration_s = 0.0;  ///< flight time so far
   Row d_duration;
-  State grid_end{};               ///< end of the last gridded segment (the start when none)
+  State grid_end{};  ///< end of the last gridded segment (the start when none)
   Row d_grid_end_altitude;
-  SegmentResult last;             ///< the last segment flown
+  SegmentResult last;  ///< the last segment flown
 };
 
 // One constraint row: its value and, with derivatives, its gradient.
@@ -67,9 +67,8 @@ struct OptimalLandingProblem::ConstraintRows {
   std::vector<ConstraintRow> continuity, clearance, flare, terminal, peak;
 };
 
-std::vector<SegmentResult> OptimalLandingProblem::RunSegmentsInParallel(const std::vector<SegmentArgs>& args,
-                                                                        double flare_km,
-                                                                        const std::vector<State>& starts) {
+std::vector<SegmentResult> OptimalLandingProblem::RunSegmentsInParallel(
+    const std::vector<SegmentArgs>& args, double flare_km, const std::vector<State>& starts) {
   const int N = static_cast<int>(args.size());
   std::vector<SegmentResult> results(N);
   const int workers = 1 + static_cast<int>(helpers_.size());
@@ -108,8 +107,9 @@ void OptimalLandingProblem::ChainSegment(int k, int grid_index, const SegmentRes
   }
 }
 
-void OptimalLandingProblem::AppendSegmentRows(int k, const std::vector<double>& x, const SegmentResult& r,
-                                              bool derivatives, Chain* c, ConstraintRows* rows) const {
+void OptimalLandingProblem::AppendSegmentRows(int k, const std::vector<double>& x,
+                                              const SegmentResult& r, bool derivatives, Chain* c,
+                                              ConstraintRows* rows) const {
   const int n = n_;
   // multiple shooting: continuity with the next node
   if (index_nodes_ >= 0 && k + 1 < options_.segments) {
@@ -127,7 +127,8 @@ void OptimalLandingProblem::AppendSegmentRows(int k, const std::vector<double>& 
   }
   if (index_peak_ >= 0) {
     ConstraintRow row;
-    row.value = model_->Point(r.z.data()).heating_rate / peak_reference_;  // the peak variable subtracted last
+    row.value = model_->Point(r.z.data()).heating_rate /
+                peak_reference_;  // the peak variable subtracted last
     if (derivatives) {
       // gradient of the heating rate with respect to the end state by central differences
       row.grad.assign(n, 0.0);
@@ -136,8 +137,9 @@ void OptimalLandingProblem::AppendSegmentRows(int k, const std::vector<double>& 
         const double h = 1e-7 * std::max(std::fabs(r.z[i]), i == 0 ? 1.0 : 1e-3);
         zp[i] += h;
         zm[i] -= h;
-        const double dp = (model_->Point(zp.data()).heating_rate -
-                           model_->Point(zm.data()).heating_rate) / (2.0 * h) / peak_reference_;
+        const double dp =
+            (model_->Point(zp.data()).heating_rate - model_->Point(zm.data()).heating_rate) /
+            (2.0 * h) / peak_reference_;
         for (int j = 0; j < n; ++j) row.grad[j] += dp * c->d_end[i][j];
       }
       row.grad[index_peak_] -= 1.0;
@@ -166,8 +168,8 @@ void OptimalLandingProblem::AppendSegmentRows(int k, const std::vector<double>& 
   }
 }
 
-void OptimalLandingProblem::AppendTerminalRows(const std::vector<double>& x, bool derivatives, const Chain& c,
-                                               ConstraintRows* rows) const {
+void OptimalLandingProblem::AppendTerminalRows(const std::vector<double>& x, bool derivatives,
+                                               const Chain& c, ConstraintRows* rows) const {
   // a component of the final state times a unit factor, with its gradient
   auto final_row = [&](int component, double factor) {
     ConstraintRow row;
@@ -199,8 +201,8 @@ void OptimalLandingProblem::AppendTerminalRows(const std::vector<double>& x, boo
   final_row(2, kMetersPerKm);   // horizontal speed, m/s
 }
 
-void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool derivatives, const Chain& c,
-                                         Evaluation* e) const {
+void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool derivatives,
+                                         const Chain& c, Evaluation* e) const {
   const OptimalControlOptions& o = options_;
   const int n = n_;
   const double T = c.duration_s;
@@ -218,11 +220,13 @@ void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool deri
     case CostKind::kMeanHeatingRate:
     case CostKind::kMeanDynamicPressure:
     case CostKind::kMeanStagnationTemperature: {
-      const int i = o.cost == CostKind::kMeanHeatingRate ? 0
-                    : o.cost == CostKind::kMeanDynamicPressure ? 1 : 2;
+      const int i = o.cost == CostKind::kMeanHeatingRate       ? 0
+                    : o.cost == CostKind::kMeanDynamicPressure ? 1
+                                                               : 2;
       e->cost = Q[i] / T;
       if (derivatives) {
-        for (int j = 0; j < n; ++j) grad[j] = (c.d_integrals[i][j] * T - Q[i] * c.d_duration[j]) / (T * T);
+        for (int j = 0; j < n; ++j)
+          grad[j] = (c.d_integrals[i][j] * T - Q[i] * c.d_duration[j]) / (T * T);
       }
       break;
     }
@@ -241,9 +245,10 @@ void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool deri
     e->objective += o.touchdown_speed_weight * (a * a + b * b);
     if (derivatives) {
       for (int j = 0; j < n; ++j) {
-        e->gradient[j] += o.touchdown_speed_weight *
-                          (2.0 * a * (-kMetersPerKm * c.d_end[1][j]) / o.touchdown.max_vertical_speed_ms +
-                           2.0 * b * (kMetersPerKm * c.d_end[2][j]) / o.touchdown.max_horizontal_speed_ms);
+        e->gradient[j] +=
+            o.touchdown_speed_weight *
+            (2.0 * a * (-kMetersPerKm * c.d_end[1][j]) / o.touchdown.max_vertical_speed_ms +
+             2.0 * b * (kMetersPerKm * c.d_end[2][j]) / o.touchdown.max_horizontal_speed_ms);
       }
     }
   }
@@ -293,9 +298,9 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     }
     const SegmentArgs& a = args[k];
     e->segment_starts.push_back(c.start);
-    const SegmentResult r = parallel.empty()
-                                ? integrator_.Run(c.start, a.u, a.end, a.duration_s, flare_km, a.cap_s, derivatives)
-                                : std::move(parallel[k]);
+    const SegmentResult r = parallel.empty() ? integrator_.Run(c.start, a.u, a.end, a.duration_s,
+                                                               flare_km, a.cap_s, derivatives)
+                                             : std::move(parallel[k]);
     if (parallel.empty() && r.rhs_evaluations > 0) ++simulations_;
     if (!r.ok) {
       e->message = "segment " + std::to_string(k) + ": " + r.message;
@@ -308,8 +313,9 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     seg.start_s = o.start_time_s + c.duration_s;
     seg.duration_s = r.duration_s;
     seg.controls = a.u;
-    seg.ends = r.end == SegmentEnd::kGround || kinds_[k] == Kind::kLast ? "ground"
-               : kinds_[k] == Kind::kApproach ? "flare_altitude" : "time";
+    seg.ends = r.end == SegmentEnd::kGround || kinds_[k] == Kind::kLast ? SegmentEnding::kGround
+               : kinds_[k] == Kind::kApproach ? SegmentEnding::kFlareAltitude
+                                              : SegmentEnding::kTime;
     e->segments.push_back(seg);
     c.duration_s += r.duration_s;
     for (int i = 0; i < 3; ++i) c.integrals[i] += r.z[3 + i];
@@ -335,13 +341,15 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   // the rows in the layout's order, each block checked against the layout's count
   std::string mismatch;
   for (const auto& [block, name, count] :
-       {std::tuple{&rows.continuity, "continuity", layout_.continuity}, {&rows.clearance, "clearance", layout_.clearance},
-        {&rows.flare, "flare", layout_.flare}, {&rows.terminal, "terminal", layout_.terminal},
+       {std::tuple{&rows.continuity, "continuity", layout_.continuity},
+        {&rows.clearance, "clearance", layout_.clearance},
+        {&rows.flare, "flare", layout_.flare},
+        {&rows.terminal, "terminal", layout_.terminal},
         {&rows.peak, "peak", layout_.peak}}) {
     const bool skipped = initial_pass_ && block == &rows.continuity;  // single shooting: no nodes
     if (!skipped && static_cast<int>(block->size()) != count) {
-      mismatch += std::string(mismatch.empty() ? "" : ", ") + name + " " + std::to_string(block->size()) +
-                  " of " + std::to_string(count);
+      mismatch += std::string(mismatch.empty() ? "" : ", ") + name + " " +
+                  std::to_string(block->size()) + " of " + std::to_string(count);
     }
     for (ConstraintRow& row : *block) {
       if (derivatives && static_cast<int>(e->g.size()) < m_) {
@@ -353,7 +361,8 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     }
   }
   e->ok = mismatch.empty();
-  if (!e->ok) e->message = "internal error: constraint rows (" + mismatch + ") do not match the layout";
+  if (!e->ok)
+    e->message = "internal error: constraint rows (" + mismatch + ") do not match the layout";
 }
 
 }  // namespace titanrl

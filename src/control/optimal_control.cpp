@@ -1,6 +1,10 @@
 #include "control/optimal_control.h"
 
 #include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <sstream>
+#include <string>
 
 #include "control/nlp_drivers.h"
 
@@ -69,6 +73,51 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   result.wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() - waited_s;
   return result;
+}
+
+namespace {
+std::string Fixed(double v, int digits) {
+  if (std::isnan(v)) return "n/a";
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << v;
+  return out.str();
+}
+}  // namespace
+
+std::string BriefReport(const OptimalControlResult& r, const OptimalControlOptions& o) {
+  std::ostringstream out;
+  out << "optimize: " << ToString(r.status) << " (" << r.message << ") after " << r.iterations
+      << " iterations, " << Fixed(r.wall_time_s, 2) << " s\n";
+  out << "  " << ToString(o.cost) << " " << std::setprecision(7) << r.cost << " (initial guess "
+      << r.initial_cost << "), max constraint violation " << std::scientific << std::setprecision(2)
+      << r.max_violation << std::defaultfloat << "\n";
+  if (o.terminal == TerminalCondition::kTouchdown) {
+    out << "  touchdown " << (r.touchdown ? "at " : "NOT reached, end at ")
+        << Fixed(r.touchdown_time_s, 2) << " s: " << Fixed(r.vertical_speed_ms, 4) << " m/s down, "
+        << Fixed(r.horizontal_speed_ms, 4) << " m/s along; flare at "
+        << Fixed(r.flare_altitude_m, 3) << " m\n";
+  } else {
+    // the three terminal rows, by name (continuity rows come before them, peak rows after)
+    auto row = [&r](const std::string& name) {
+      for (std::size_t i = 0; i < r.constraint_names.size(); ++i) {
+        if (r.constraint_names[i] == name) return r.constraint_values[i];
+      }
+      return std::nan("");
+    };
+    const std::string speeds = "radial speed " + Fixed(row("final_radial_speed_ms"), 4) +
+                               " m/s, tangential speed " +
+                               Fixed(row("final_tangential_speed_ms"), 4) + " m/s";
+    if (r.touchdown) {
+      out << "  the flight met the ground at " << Fixed(r.touchdown_time_s, 2)
+          << " s, before the end of the horizon: " << speeds << "\n";
+    } else {
+      out << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds
+          << "\n";
+    }
+  }
+  out << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
+      << " gradient evaluations\n";
+  return out.str();
 }
 
 }  // namespace titanrl

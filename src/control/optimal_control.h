@@ -61,25 +61,21 @@ struct OptimalControlOptions {
   /// segments in the book formulation); empty: horizon_s spread by `grid`. A re-plan passes
   /// what remains of its plan here.
   std::vector<double> grid_durations_s;
-  int segments = 20;                   ///< control segments N
+  int segments = 20;  ///< control segments N
   ControlSet controls = ControlSet::kAlphaThrust;
-  double alpha_min_deg = 0.0;
-  double alpha_max_deg = 45.0;
-  double thrust_min_n = 0.0;
-  double thrust_max_n = 400.0;
-  double fixed_thrust_n = 0.0;  ///< thrust when controls = "alpha"
+  ControlBounds bounds;  ///< the control box; fixed_thrust_n when controls = "alpha"
   TimeGrid grid = TimeGrid::kExponential;
-  double grid_factor = 4.0;      ///< exponential grid: dt_k ~ exp(-f k / (n - 1))
-  double horizon_s = 17000.0;    ///< length of the time grid
-  bool free_horizon = false;     ///< a scale factor on the grid is a decision variable
+  double grid_factor = 4.0;    ///< exponential grid: dt_k ~ exp(-f k / (n - 1))
+  double horizon_s = 17000.0;  ///< length of the time grid
+  bool free_horizon = false;   ///< a scale factor on the grid is a decision variable
   double horizon_scale_min = 0.5;
   double horizon_scale_max = 1.5;
   CostKind cost = CostKind::kHeatLoad;
   double touchdown_speed_weight = 0.0;  ///< adds w ((vz/vz_max)^2 + (vx/vx_max)^2)
   TerminalCondition terminal = TerminalCondition::kTouchdown;
   TouchdownLimits touchdown;  ///< the touchdown constraints
-  double clearance_m = 0.1;  ///< every altitude minimum before touchdown at least this high
-  bool flare = true;         ///< last two segments: approach to a flare altitude, then flare
+  double clearance_m = 0.1;   ///< every altitude minimum before touchdown at least this high
+  bool flare = true;          ///< last two segments: approach to a flare altitude, then flare
   double flare_altitude_min_m = 0.2;
   double flare_altitude_max_m = 10.0;
   double flare_altitude_guess_m = 3.0;
@@ -91,7 +87,7 @@ struct OptimalControlOptions {
   Transcription transcription = Transcription::kSingleShooting;
   NlpSolver solver = NlpSolver::kIpopt;
   GradientMethod gradients = GradientMethod::kExact;
-  double tolerance = 1e-6;             ///< IPOPT tol (scaled optimality)
+  double tolerance = 1e-6;  ///< IPOPT tol (scaled optimality)
   /// NLopt SLSQP stops when an iteration changes the objective by less than this, relative.
   /// A criterion of another kind than IPOPT's: at 1e-6 SLSQP stopped after 5 iterations
   /// 7e-5 above the optimum; at 1e-10 it converges (BENCHMARKS.md).
@@ -136,11 +132,11 @@ struct OptimalControlOptions {
     a("initial_state", &initial_state);
     a("start_time_s", &start_time_s);
     a("grid_durations_s", &grid_durations_s);
-    a("alpha_min_deg", &alpha_min_deg);
-    a("alpha_max_deg", &alpha_max_deg);
-    a("thrust_min_n", &thrust_min_n);
-    a("thrust_max_n", &thrust_max_n);
-    a("fixed_thrust_n", &fixed_thrust_n);
+    a("alpha_min_deg", &bounds.alpha_min_deg);
+    a("alpha_max_deg", &bounds.alpha_max_deg);
+    a("thrust_min_n", &bounds.thrust_min_n);
+    a("thrust_max_n", &bounds.thrust_max_n);
+    a("fixed_thrust_n", &bounds.fixed_thrust_n);
     a("grid", &grid, ParseTimeGrid);
     a("grid_factor", &grid_factor);
     a("horizon_s", &horizon_s);
@@ -190,11 +186,16 @@ struct IterationRecord {
 };
 
 /// A realized control segment of a solution.
+/// How a segment of a solution ends: after its duration, at the flare altitude, or on the ground.
+enum class SegmentEnding { kTime, kFlareAltitude, kGround };
+SegmentEnding ParseSegmentEnding(const std::string& text, const std::string& field);
+std::string ToString(SegmentEnding ending);  ///< "time", "flare_altitude", "ground"
+
 struct SolutionSegment {
   double start_s = 0.0;
   double duration_s = 0.0;
   Controls controls;
-  std::string ends;  ///< "time", "flare_altitude", "ground"
+  SegmentEnding ends = SegmentEnding::kTime;
 };
 
 /// Where a solver run ended, in the problem's own variables: the decision vector with the
@@ -245,12 +246,12 @@ struct OptimalControlResult {
   long cost_evaluations = 0;
   long constraint_evaluations = 0;
   long gradient_evaluations = 0;
-  long simulations = 0;  ///< trajectory integrations, sensitivities or not
+  long simulations = 0;            ///< trajectory integrations, sensitivities or not
   long sensitivity_fallbacks = 0;  ///< gradients differenced because sensitivities failed
-  double cost = 0.0;          ///< physical cost (see cost_name) at the solution
-  double initial_cost = 0.0;  ///< the same at the initial guess
-  double objective = 0.0;     ///< scaled objective the solver minimised
-  double max_violation = 0.0; ///< largest constraint violation, constraint units
+  double cost = 0.0;               ///< physical cost (see cost_name) at the solution
+  double initial_cost = 0.0;       ///< the same at the initial guess
+  double objective = 0.0;          ///< scaled objective the solver minimised
+  double max_violation = 0.0;      ///< largest constraint violation, constraint units
   /// True when the solution is not the solver's last iterate but the best point it
   /// evaluated (a run that ended without success): the feasible point of least cost, else
   /// the point of least constraint violation
@@ -365,17 +366,22 @@ class OptimalLandingProblem {
     double duration_s = 0.0, cap_s = 0.0;
   };
   SegmentArgs ArgsOf(const std::vector<double>& x, int k, int grid_index) const;
+  void LayOutConstraints();
   // the steps of EvaluateExact (landing_problem_evaluation.cpp)
   struct Chain;
   struct ConstraintRow;
   struct ConstraintRows;
-  std::vector<SegmentResult> RunSegmentsInParallel(const std::vector<SegmentArgs>& args, double flare_km,
+  std::vector<SegmentResult> RunSegmentsInParallel(const std::vector<SegmentArgs>& args,
+                                                   double flare_km,
                                                    const std::vector<State>& starts);
-  void ChainSegment(int k, int grid_index, const SegmentResult& r, Chain* c, std::vector<double>* d_duration) const;
-  void AppendSegmentRows(int k, const std::vector<double>& x, const SegmentResult& r, bool derivatives, Chain* c,
-                         ConstraintRows* rows) const;
-  void AppendTerminalRows(const std::vector<double>& x, bool derivatives, const Chain& c, ConstraintRows* rows) const;
-  void EvaluateCost(const std::vector<double>& x, bool derivatives, const Chain& c, Evaluation* e) const;
+  void ChainSegment(int k, int grid_index, const SegmentResult& r, Chain* c,
+                    std::vector<double>* d_duration) const;
+  void AppendSegmentRows(int k, const std::vector<double>& x, const SegmentResult& r,
+                         bool derivatives, Chain* c, ConstraintRows* rows) const;
+  void AppendTerminalRows(const std::vector<double>& x, bool derivatives, const Chain& c,
+                          ConstraintRows* rows) const;
+  void EvaluateCost(const std::vector<double>& x, bool derivatives, const Chain& c,
+                    Evaluation* e) const;
   Evaluation DifferenceAt(const std::vector<double>& x, Evaluation values);
   Controls SegmentControls(const std::vector<double>& x, int k) const;
 
@@ -410,6 +416,11 @@ class OptimalLandingProblem {
   long sensitivity_fallbacks_ = 0;
   double bound_excess_ = 0.0;
 };
+
+/// The result in a few lines, as `titanrl optimize` prints it (Ceres's Summary::BriefReport):
+/// status and solver message, iterations and time, cost against the initial guess, the largest
+/// violation, the touchdown (or the end of the horizon) and the work done.
+std::string BriefReport(const OptimalControlResult& result, const OptimalControlOptions& options);
 
 /// Solves the problem; `log` receives one line per iteration (may be empty).
 OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,

@@ -1,9 +1,8 @@
-#include "control/optimal_control.h"
-
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "control/optimal_control.h"
 #include "util/enum_table.h"
 #include "util/error.h"
 
@@ -12,7 +11,8 @@ namespace titanrl {
 namespace {
 
 const std::vector<std::pair<const char*, TimeGrid>> kGrids = {
-    {"uniform", TimeGrid::kUniform}, {"linear", TimeGrid::kLinear},
+    {"uniform", TimeGrid::kUniform},
+    {"linear", TimeGrid::kLinear},
     {"exponential", TimeGrid::kExponential}};
 const std::vector<std::pair<const char*, CostKind>> kCosts = {
     {"heat_load", CostKind::kHeatLoad},
@@ -56,14 +56,34 @@ const EnumTable<SolveStatus> kSolveStatuses = {
     {"max_wall_time", SolveStatus::kMaxWallTime},
     {"error", SolveStatus::kError}};
 
+const EnumTable<SegmentEnding> kSegmentEndings = {{"time", SegmentEnding::kTime},
+                                                  {"flare_altitude", SegmentEnding::kFlareAltitude},
+                                                  {"ground", SegmentEnding::kGround}};
+
 }  // namespace
 
-TimeGrid ParseTimeGrid(const std::string& t, const std::string& f) { return ParseEnum(t, f, kGrids); }
-CostKind ParseCostKind(const std::string& t, const std::string& f) { return ParseEnum(t, f, kCosts); }
-TerminalCondition ParseTerminalCondition(const std::string& t, const std::string& f) { return ParseEnum(t, f, kTerminals); }
-Transcription ParseTranscription(const std::string& t, const std::string& f) { return ParseEnum(t, f, kTranscriptions); }
-NlpSolver ParseNlpSolver(const std::string& t, const std::string& f) { return ParseEnum(t, f, kSolvers); }
-GradientMethod ParseGradientMethod(const std::string& t, const std::string& f) { return ParseEnum(t, f, kGradients); }
+TimeGrid ParseTimeGrid(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kGrids);
+}
+CostKind ParseCostKind(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kCosts);
+}
+TerminalCondition ParseTerminalCondition(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kTerminals);
+}
+Transcription ParseTranscription(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kTranscriptions);
+}
+NlpSolver ParseNlpSolver(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kSolvers);
+}
+GradientMethod ParseGradientMethod(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kGradients);
+}
+SegmentEnding ParseSegmentEnding(const std::string& t, const std::string& f) {
+  return ParseEnum(t, f, kSegmentEndings);
+}
+std::string ToString(SegmentEnding v) { return EnumName(v, kSegmentEndings); }
 std::string ToString(SolveStatus v) { return EnumName(v, kSolveStatuses); }
 std::string ToString(TimeGrid v) { return EnumName(v, kGrids); }
 std::string ToString(CostKind v) { return EnumName(v, kCosts); }
@@ -83,19 +103,21 @@ void Validate(const OptimalControlOptions& o) {
   const int min_segments = o.terminal == TerminalCondition::kBook ? 1 : (o.flare ? 2 : 1);
   Require(o.segments >= min_segments && o.segments <= 500, p + "segments", o.segments,
           "must be in [" + std::to_string(min_segments) + ", 500] for this formulation");
-  for (auto [v, name] : {std::pair{o.alpha_min_deg, "alpha_min_deg"}, {o.alpha_max_deg, "alpha_max_deg"}}) {
+  for (auto [v, name] : {std::pair{o.bounds.alpha_min_deg, "alpha_min_deg"},
+                         {o.bounds.alpha_max_deg, "alpha_max_deg"}}) {
     finite(v, name);
     Require(std::fabs(v) <= 90.0, p + name, v, "must be in [-90, 90] deg");
   }
-  Require(o.alpha_min_deg <= o.alpha_max_deg, p + "alpha_min_deg", o.alpha_min_deg,
-          "must be <= alpha_max_deg (" + std::to_string(o.alpha_max_deg) + ")");
-  finite(o.thrust_min_n, "thrust_min_n");
-  finite(o.thrust_max_n, "thrust_max_n");
-  Require(o.thrust_min_n >= 0.0, p + "thrust_min_n", o.thrust_min_n, "must be >= 0");
-  Require(o.thrust_min_n <= o.thrust_max_n, p + "thrust_min_n", o.thrust_min_n,
-          "must be <= thrust_max_n (" + std::to_string(o.thrust_max_n) + ")");
-  Require(std::isfinite(o.fixed_thrust_n) && o.fixed_thrust_n >= 0.0, p + "fixed_thrust_n",
-          o.fixed_thrust_n, "must be finite and >= 0");
+  Require(o.bounds.alpha_min_deg <= o.bounds.alpha_max_deg, p + "alpha_min_deg",
+          o.bounds.alpha_min_deg,
+          "must be <= alpha_max_deg (" + std::to_string(o.bounds.alpha_max_deg) + ")");
+  finite(o.bounds.thrust_min_n, "thrust_min_n");
+  finite(o.bounds.thrust_max_n, "thrust_max_n");
+  Require(o.bounds.thrust_min_n >= 0.0, p + "thrust_min_n", o.bounds.thrust_min_n, "must be >= 0");
+  Require(o.bounds.thrust_min_n <= o.bounds.thrust_max_n, p + "thrust_min_n", o.bounds.thrust_min_n,
+          "must be <= thrust_max_n (" + std::to_string(o.bounds.thrust_max_n) + ")");
+  Require(std::isfinite(o.bounds.fixed_thrust_n) && o.bounds.fixed_thrust_n >= 0.0,
+          p + "fixed_thrust_n", o.bounds.fixed_thrust_n, "must be finite and >= 0");
   Require(std::isfinite(o.grid_factor) && o.grid_factor > 0.0, p + "grid_factor", o.grid_factor,
           "must be finite and > 0");
   Require(o.initial_state.empty() || o.initial_state.size() == 3, p + "initial_state",
@@ -106,13 +128,17 @@ void Validate(const OptimalControlOptions& o) {
   }
   Require(std::isfinite(o.start_time_s), p + "start_time_s", o.start_time_s, "must be finite");
   {
-    const int gridded = o.terminal == TerminalCondition::kBook ? o.segments : (o.flare ? o.segments - 2 : o.segments - 1);
+    const int gridded = o.terminal == TerminalCondition::kBook
+                            ? o.segments
+                            : (o.flare ? o.segments - 2 : o.segments - 1);
     Require(o.grid_durations_s.empty() || static_cast<int>(o.grid_durations_s.size()) == gridded,
             p + "grid_durations_s", o.grid_durations_s.size(),
-            "must be empty or hold one duration per gridded segment (" + std::to_string(gridded) + " here)");
+            "must be empty or hold one duration per gridded segment (" + std::to_string(gridded) +
+                " here)");
     for (std::size_t i = 0; i < o.grid_durations_s.size(); ++i) {
       Require(std::isfinite(o.grid_durations_s[i]) && o.grid_durations_s[i] > 0.0,
-              p + "grid_durations_s[" + std::to_string(i) + "]", o.grid_durations_s[i], "must be finite and > 0");
+              p + "grid_durations_s[" + std::to_string(i) + "]", o.grid_durations_s[i],
+              "must be finite and > 0");
     }
   }
   Require(std::isfinite(o.horizon_s) && o.horizon_s > 0.0, p + "horizon_s", o.horizon_s,
@@ -138,7 +164,8 @@ void Validate(const OptimalControlOptions& o) {
   finite(o.guess_thrust_n, "guess_thrust_n");
   finite(o.guess_approach_alpha_deg, "guess_approach_alpha_deg");
   finite(o.guess_flare_alpha_deg, "guess_flare_alpha_deg");
-  Require(std::isfinite(o.tolerance) && o.tolerance > 0.0, p + "tolerance", o.tolerance, "must be > 0");
+  Require(std::isfinite(o.tolerance) && o.tolerance > 0.0, p + "tolerance", o.tolerance,
+          "must be > 0");
   Require(std::isfinite(o.slsqp_ftol_rel) && o.slsqp_ftol_rel > 0.0, p + "slsqp_ftol_rel",
           o.slsqp_ftol_rel, "must be > 0");
   Require(std::isfinite(o.constraint_margin) && o.constraint_margin >= 0.0, p + "constraint_margin",
@@ -165,9 +192,15 @@ std::vector<double> GridWeights(TimeGrid grid, int count, double factor) {
   for (int k = 0; k < count; ++k) {
     const double frac = count > 1 ? static_cast<double>(k) / (count - 1) : 0.0;
     switch (grid) {
-      case TimeGrid::kUniform: w[k] = 1.0; break;
-      case TimeGrid::kLinear: w[k] = count > 1 ? 1.0 - frac * (1.0 - 1.0 / (1.0 + factor)) : 1.0; break;
-      case TimeGrid::kExponential: w[k] = std::exp(-factor * frac); break;
+      case TimeGrid::kUniform:
+        w[k] = 1.0;
+        break;
+      case TimeGrid::kLinear:
+        w[k] = count > 1 ? 1.0 - frac * (1.0 - 1.0 / (1.0 + factor)) : 1.0;
+        break;
+      case TimeGrid::kExponential:
+        w[k] = std::exp(-factor * frac);
+        break;
     }
   }
   double sum = 0.0;

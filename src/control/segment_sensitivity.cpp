@@ -24,7 +24,8 @@ SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, 
 namespace {
 constexpr int kValues = 6;                                       // z
 constexpr int kAugmented = kValues * (1 + kSensitivityColumns);  // z and dz/d(column)
-// scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1 km/s
+// scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1
+// km/s
 constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1};
 // a segment of a sane trajectory takes a few thousand steps at most; a wild trial point of
 // the optimizer fails fast instead of grinding (the solver then shortens its step)
@@ -77,7 +78,8 @@ struct SegmentCallbacks {
         up.thrust_n += step;
         um.thrust_n -= step;
       }
-      const SegmentState fp = SegmentDerivative(model, zp, up), fm = SegmentDerivative(model, zm, um);
+      const SegmentState fp = SegmentDerivative(model, zp, up),
+                         fm = SegmentDerivative(model, zm, um);
       self->rhs_evaluations_ += 2;
       for (int i = 0; i < 6; ++i) jac[i][c] = (fp[i] - fm[i]) / (2.0 * step);
     }
@@ -99,7 +101,8 @@ struct SegmentCallbacks {
     dz[5] = p.stagnation_temperature_k;
     if (N_VGetLength(y) == kValues) return 0;
     double jac[6][5];  // d(z_dot) / d(h, ur, ut, alpha, thrust)
-    if (!self->model_->Jacobian(z, u, jac, &self->hint_)) DifferenceJacobian(*self->model_, z, u, jac, self);
+    if (!self->model_->Jacobian(z, u, jac, &self->hint_))
+      DifferenceJacobian(*self->model_, z, u, jac, self);
     for (int c = 0; c < kSensitivityColumns; ++c) {
       const double* v = z + kValues * (1 + c);
       double* out = dz + kValues * (1 + c);
@@ -228,15 +231,14 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   while (true) {
     const int flag = system.Integrate(t_stop, system.y, &t);
     if (flag == CV_TOO_MUCH_WORK || system.NumSteps() - first_step > max_steps) {
-      r.message = "more than " + std::to_string(max_steps) + " integrator steps in one segment (t = " +
-                  std::to_string(t) + " s)";
+      r.message = "more than " + std::to_string(max_steps) +
+                  " integrator steps in one segment (t = " + std::to_string(t) + " s)";
       r.rhs_evaluations = rhs_evaluations_;
       return r;
     }
     if (flag < 0) {
-      r.message = std::string(system.Package()) + " failed with flag " +
-                  std::to_string(flag) + " at t = " + std::to_string(t) +
-                  (error_.empty() ? "" : ": " + error_);
+      r.message = std::string(system.Package()) + " failed with flag " + std::to_string(flag) +
+                  " at t = " + std::to_string(t) + (error_.empty() ? "" : ": " + error_);
       r.rhs_evaluations = rhs_evaluations_;
       return r;
     }

@@ -31,7 +31,7 @@ enum class SegmentEnd {
   /// whose flight also ends on the ground); a start at or below the ground is a contact of
   /// zero length
   kDurationOrGround,
-  kNone,      ///< internal: event not reached before the time cap
+  kNone,  ///< internal: event not reached before the time cap
 };
 
 struct SegmentResult {
@@ -42,8 +42,8 @@ struct SegmentResult {
   SegmentState z{};  ///< at the end
   /// dz/d(column): dz[column][component]
   std::array<SegmentState, kSensitivityColumns> dz{};
-  SegmentState dz_dduration{};  ///< for kDuration ends: f at the end
-  SegmentState dz_dtarget{};    ///< for kAltitude ends: per km of target altitude
+  SegmentState dz_dduration{};                 ///< for kDuration ends: f at the end
+  SegmentState dz_dtarget{};                   ///< for kAltitude ends: per km of target altitude
   double dduration[kSensitivityColumns] = {};  ///< d duration / d column (event ends)
   double dduration_dtarget = 0.0;
   /// the lowest interior altitude minimum (a root of ur), if any

@@ -1,15 +1,15 @@
-#include "control/nlp_drivers.h"
-
-#include <nlopt.hpp>
-
 #include <algorithm>
 #include <cmath>
+#include <nlopt.hpp>
 #include <string>
+
+#include "control/nlp_drivers.h"
 
 namespace titanrl {
 
-void RunSlsqp(OptimalLandingProblem& problem, const std::function<void(const IterationRecord&)>& log,
-              std::vector<double>& xs, OptimalControlResult* result) {
+void RunSlsqp(OptimalLandingProblem& problem,
+              const std::function<void(const IterationRecord&)>& log, std::vector<double>& xs,
+              OptimalControlResult* result) {
   const OptimalControlOptions& o = problem.options();
   // NLopt SLSQP on the same functions: bounds on g become one-sided inequalities
   const int n = problem.num_variables(), m = problem.num_constraints();
@@ -88,12 +88,14 @@ void RunSlsqp(OptimalLandingProblem& problem, const std::function<void(const Ite
   if (!ineq.rows.empty()) {
     // tolerances in the scaled rows' units: constraint_tolerance of the unscaled constraint
     std::vector<double> tol(ineq.rows.size());
-    for (std::size_t r = 0; r < tol.size(); ++r) tol[r] = 0.1 * o.constraint_tolerance * std::fabs(ineq.signs[r]);
+    for (std::size_t r = 0; r < tol.size(); ++r)
+      tol[r] = 0.1 * o.constraint_tolerance * std::fabs(ineq.signs[r]);
     opt.add_inequality_mconstraint(constraints, &ineq, tol);
   }
   if (!eq.rows.empty()) {
     std::vector<double> tol(eq.rows.size());
-    for (std::size_t r = 0; r < tol.size(); ++r) tol[r] = 0.1 * o.constraint_tolerance * std::fabs(eq.signs[r]);
+    for (std::size_t r = 0; r < tol.size(); ++r)
+      tol[r] = 0.1 * o.constraint_tolerance * std::fabs(eq.signs[r]);
     opt.add_equality_mconstraint(constraints, &eq, tol);
   }
   opt.set_ftol_rel(o.slsqp_ftol_rel);
@@ -101,7 +103,8 @@ void RunSlsqp(OptimalLandingProblem& problem, const std::function<void(const Ite
   double f = 0.0;
   try {
     const nlopt::result res = opt.optimize(xs, f);
-    result->status = res == nlopt::MAXEVAL_REACHED ? SolveStatus::kMaxIterations : SolveStatus::kSuccess;
+    result->status =
+        res == nlopt::MAXEVAL_REACHED ? SolveStatus::kMaxIterations : SolveStatus::kSuccess;
     result->message = "NLopt SLSQP finished with code " + std::to_string(static_cast<int>(res));
   } catch (const nlopt::forced_stop&) {
     result->status = SolveStatus::kSimulationFailed;

@@ -9,7 +9,8 @@
 namespace titanrl {
 
 namespace {
-const EnumTable<TrimMethod> kTrimMethods = {{"max-lift-to-drag", TrimMethod::kMaxLiftToDrag}, {"nelder-mead", TrimMethod::kNelderMead}};
+const EnumTable<TrimMethod> kTrimMethods = {{"max-lift-to-drag", TrimMethod::kMaxLiftToDrag},
+                                            {"nelder-mead", TrimMethod::kNelderMead}};
 }  // namespace
 
 TrimMethod ParseTrimMethod(const std::string& text, const std::string& field) {

@@ -17,7 +17,8 @@ struct EvaluationCase : FlightCase {
 
 /// The cases of a run: `nominal` first (when asked), then `dispersed` draws around it from the
 /// evaluation stream of `seed` (CaseStream::kEvaluation). The same seed gives the same cases.
-std::vector<EvaluationCase> MakeCases(const FlightCase& nominal, const DispersionOptions& dispersions,
-                                      bool with_nominal, long dispersed, std::uint64_t seed);
+std::vector<EvaluationCase> MakeCases(const FlightCase& nominal,
+                                      const DispersionOptions& dispersions, bool with_nominal,
+                                      long dispersed, std::uint64_t seed);
 
 }  // namespace titanrl

@@ -39,7 +39,8 @@ void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
 }
 
 void Judge(const EvaluationOptions& o, FlightRecord& r) {
-  r.success = r.outcome == "touchdown" && o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
+  r.success = r.outcome == "touchdown" &&
+              o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
 }
 
 const char* OutcomeOf(SimStatus status) {
@@ -90,19 +91,20 @@ void CheckPolicy(const Policy& policy, const EvaluationRequest& request) {
   const LanderEnvOptions& env = request.setup.environment;
   const std::size_t env_actions = env.actions == ControlSet::kAlphaThrust ? 2 : 1;
   if (policy.action_names.size() != env_actions) {
-    throw InputError(request.policy_path + ": the policy sets " + std::to_string(policy.action_names.size()) +
-                     " action(s) but environment.actions = \"" + ToString(env.actions) + "\" needs " +
-                     std::to_string(env_actions));
+    throw InputError(request.policy_path + ": the policy sets " +
+                     std::to_string(policy.action_names.size()) +
+                     " action(s) but environment.actions = \"" + ToString(env.actions) +
+                     "\" needs " + std::to_string(env_actions));
   }
-  const double env_low[] = {env.alpha_min_deg / kRadToDeg, env.thrust_min_n};
-  const double env_high[] = {env.alpha_max_deg / kRadToDeg, env.thrust_max_n};
+  const double env_low[] = {env.bounds.alpha_min_deg / kRadToDeg, env.bounds.thrust_min_n};
+  const double env_high[] = {env.bounds.alpha_max_deg / kRadToDeg, env.bounds.thrust_max_n};
   for (std::size_t j = 0; j < env_actions; ++j) {
     const double slack = 1e-6 * std::max(1.0, env_high[j] - env_low[j]);
     if (policy.action_low[j] < env_low[j] - slack || policy.action_high[j] > env_high[j] + slack) {
-      throw InputError(request.policy_path + ": metadata bounds of " + policy.action_names[j] + " [" +
-                       std::to_string(policy.action_low[j]) + ", " + std::to_string(policy.action_high[j]) +
-                       "] exceed the environment's [" + std::to_string(env_low[j]) + ", " +
-                       std::to_string(env_high[j]) + "]");
+      throw InputError(request.policy_path + ": metadata bounds of " + policy.action_names[j] +
+                       " [" + std::to_string(policy.action_low[j]) + ", " +
+                       std::to_string(policy.action_high[j]) + "] exceed the environment's [" +
+                       std::to_string(env_low[j]) + ", " + std::to_string(env_high[j]) + "]");
     }
   }
 }
@@ -112,7 +114,8 @@ double InferenceLatencyUs(Policy& policy, const CaseSet& set) {
   LanderEnvOptions options = set.setup().environment;
   options.observations = policy.observation_set;
   LanderEnv env(set.case_models[0], set.setup().integrator, options);
-  const Observation o = env.ResetAt(set.cases[0].initial_altitude_km, set.cases[0].along_track_scale);
+  const Observation o =
+      env.ResetAt(set.cases[0].initial_altitude_km, set.cases[0].along_track_scale);
   policy.Act(o);  // warm-up
   const int calls = 2000;
   const auto t0 = Clock::now();
@@ -141,7 +144,8 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
   for (std::size_t k = 0; k < set.size(); ++k) {
     PolicyFlight& f = flights[k];
     f.env = std::make_unique<LanderEnv>(set.case_models[k], setup.integrator, env_options);
-    f.observation = f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale);
+    f.observation =
+        f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale);
     f.recorder = set.Recorder(k);
     f.record = set.Record("policy", k);
   }
@@ -173,7 +177,8 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
       f.observation = r.observation;
       f.record.episode_return += r.reward;
       f.record.thrust_impulse_ns += r.controls.thrust_n * r.dt_s;
-      if (std::isfinite(f.last_alpha)) f.record.alpha_variation_rad += std::fabs(r.controls.alpha_rad - f.last_alpha);
+      if (std::isfinite(f.last_alpha))
+        f.record.alpha_variation_rad += std::fabs(r.controls.alpha_rad - f.last_alpha);
       f.last_alpha = r.controls.alpha_rad;
       ++f.record.control_steps;
       if (r.done()) {
@@ -206,8 +211,8 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
   ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     Simulator sim(set.case_models[k], setup.integrator);
     std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
-    const GuidedFlight g = FlyGuided(sim, 0.0, set.InitialState(k), guidance_model, reference, setup.guidance,
-                                     set.t_end_s, recorder.get());
+    const GuidedFlight g = FlyGuided(sim, 0.0, set.InitialState(k), guidance_model, reference,
+                                     setup.guidance, set.t_end_s, recorder.get());
     FlightRecord& r = records[k];
     r = set.Record("replanning", k);
     r.outcome = OutcomeOf(g.run.status);
@@ -229,7 +234,8 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
 
 // One case's problem solved with its true model from its own start, warm-started from the
 // reference plan (and cold from the constant guess before the case is called unlandable).
-OptimalControlResult SolveOracleCase(const CaseSet& set, std::size_t k, const LandingPlan& reference) {
+OptimalControlResult SolveOracleCase(const CaseSet& set, std::size_t k,
+                                     const LandingPlan& reference) {
   const EvaluationOptions& options = set.setup().evaluation;
   OptimalControlOptions o = reference.options;
   const State x0 = set.InitialState(k);
@@ -269,7 +275,8 @@ std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& refer
       FillFromSimulator(sim, r);
     } else {
       const ControlSchedule plan = ScheduleOf(solved.segments);
-      const RunResult run = Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(plan), set.t_end_s, recorder.get());
+      const RunResult run =
+          Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(plan), set.t_end_s, recorder.get());
       r.outcome = OutcomeOf(run.status);
       FillFromSimulator(sim, r);
       for (const SolutionSegment& seg : solved.segments) {
@@ -277,7 +284,8 @@ std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& refer
         ++r.control_steps;
       }
       for (std::size_t i = 1; i < solved.segments.size(); ++i) {
-        r.alpha_variation_rad += std::fabs(solved.segments[i].controls.alpha_rad - solved.segments[i - 1].controls.alpha_rad);
+        r.alpha_variation_rad += std::fabs(solved.segments[i].controls.alpha_rad -
+                                           solved.segments[i - 1].controls.alpha_rad);
       }
     }
     // landable: the solver met the touchdown limits (inside its constraint margin) in its own
@@ -298,7 +306,8 @@ std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
   ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     Simulator sim(set.case_models[k], setup.integrator);
     std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
-    const RunResult run = Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(schedule), set.t_end_s, recorder.get());
+    const RunResult run =
+        Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(schedule), set.t_end_s, recorder.get());
     FlightRecord& r = records[k];
     r = set.Record("baseline", k);
     r.outcome = OutcomeOf(run.status);
@@ -308,10 +317,12 @@ std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
     double last_alpha = NAN;
     for (std::size_t s = 0; s < schedule.start_s.size(); ++s) {
       const double begin = std::max(0.0, schedule.start_s[s]);
-      const double end = std::min(run.t_s, s + 1 < schedule.start_s.size() ? schedule.start_s[s + 1] : run.t_s);
+      const double end =
+          std::min(run.t_s, s + 1 < schedule.start_s.size() ? schedule.start_s[s + 1] : run.t_s);
       if (end <= begin) continue;
       r.thrust_impulse_ns += schedule.controls[s].thrust_n * (end - begin);
-      if (std::isfinite(last_alpha)) r.alpha_variation_rad += std::fabs(schedule.controls[s].alpha_rad - last_alpha);
+      if (std::isfinite(last_alpha))
+        r.alpha_variation_rad += std::fabs(schedule.controls[s].alpha_rad - last_alpha);
       last_alpha = schedule.controls[s].alpha_rad;
       ++r.control_steps;
     }
@@ -327,36 +338,47 @@ void Append(std::vector<FlightRecord>&& records, std::vector<FlightRecord>* all)
 }  // namespace
 
 void Validate(const EvaluationOptions& v) {
-  Require(v.episodes >= 1 && v.episodes <= 1000000, "evaluation.episodes", v.episodes, "must be in [1, 1e6]");
+  Require(v.episodes >= 1 && v.episodes <= 1000000, "evaluation.episodes", v.episodes,
+          "must be in [1, 1e6]");
   Validate(v.touchdown, "evaluation");
   Validate(v.dispersions, "evaluation");
-  Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads, "must be in [1, 256]");
-  Require(!v.contenders.empty(), "evaluation.contenders", "[]", "must name at least one of policy, replanning, open_loop");
+  Require(v.threads >= 1 && v.threads <= 256, "evaluation.threads", v.threads,
+          "must be in [1, 256]");
+  Require(!v.contenders.empty(), "evaluation.contenders", "[]",
+          "must name at least one of policy, replanning, open_loop");
   for (std::size_t i = 0; i < v.contenders.size(); ++i) {
     const std::string& name = v.contenders[i];
     Require(name == "policy" || name == "replanning" || name == "open_loop",
-            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must be policy, replanning or open_loop");
-    Require(std::find(v.contenders.begin(), v.contenders.begin() + static_cast<long>(i), name) == v.contenders.begin() + static_cast<long>(i),
-            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"", "must not repeat");
+            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"",
+            "must be policy, replanning or open_loop");
+    Require(std::find(v.contenders.begin(), v.contenders.begin() + static_cast<long>(i), name) ==
+                v.contenders.begin() + static_cast<long>(i),
+            "evaluation.contenders[" + std::to_string(i) + "]", "\"" + name + "\"",
+            "must not repeat");
   }
-  Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000, "evaluation.oracle_max_iterations",
-          v.oracle_max_iterations, "must be in [1, 100000]");
-  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0, "evaluation.oracle_max_solve_s",
-          v.oracle_max_solve_s, "must be finite and > 0");
+  Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000,
+          "evaluation.oracle_max_iterations", v.oracle_max_iterations, "must be in [1, 100000]");
+  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0,
+          "evaluation.oracle_max_solve_s", v.oracle_max_solve_s, "must be finite and > 0");
 }
 
 FlightCase NominalCase(const EvaluatorSetup& setup) {
   return NominalCase(setup.atmosphere, setup.vehicle, setup.environment.initial_altitude_km);
 }
 
-ContenderSelection SelectContenders(const std::vector<std::string>& names, bool have_policy, bool oracle) {
-  auto wants = [&](const char* name) { return std::find(names.begin(), names.end(), name) != names.end(); };
+ContenderSelection SelectContenders(const std::vector<std::string>& names, bool have_policy,
+                                    bool oracle) {
+  auto wants = [&](const char* name) {
+    return std::find(names.begin(), names.end(), name) != names.end();
+  };
   for (const std::string& name : names) {
     Require(name == "policy" || name == "replanning" || name == "open_loop", "--contenders", name,
             "must be policy, replanning or open_loop");
   }
   if (wants("policy") && !have_policy) {
-    throw InputError("--policy: (missing): the contender policy needs a policy file (or leave policy out of --contenders)");
+    throw InputError(
+        "--policy: (missing): the contender policy needs a policy file (or leave policy out of "
+        "--contenders)");
   }
   ContenderSelection selection;
   selection.policy = wants("policy");
@@ -371,8 +393,10 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   const ContenderSelection& run = request.contenders;
   const Baseline& baseline = request.baseline;
   EvaluationResult result;
-  for (const auto& [flies, name] : {std::pair{run.policy, "policy"}, {run.replanning, "replanning"},
-                                    {run.open_loop, "baseline"}, {run.oracle, "oracle"}}) {
+  for (const auto& [flies, name] : {std::pair{run.policy, "policy"},
+                                    {run.replanning, "replanning"},
+                                    {run.open_loop, "baseline"},
+                                    {run.oracle, "oracle"}}) {
     (flies ? result.contenders_run : result.contenders_not_run).push_back(name);
   }
   if ((run.replanning || run.oracle) && !baseline.plan) {
@@ -387,7 +411,8 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   Require(std::fabs(baseline.initial_altitude_km - setup.environment.initial_altitude_km) <= 1e-9,
           "--baseline " + baseline.path + " initial_altitude_km", baseline.initial_altitude_km,
           "must equal the environment's initial_altitude_km (" +
-              std::to_string(setup.environment.initial_altitude_km) + "): both must fly the same cases");
+              std::to_string(setup.environment.initial_altitude_km) +
+              "): both must fly the same cases");
   if (loaded) {
     CheckPolicy(*loaded, request);
     result.policy_metadata = loaded->metadata;
@@ -402,13 +427,14 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   }
   // the groups of cases are dealt to the MPI ranks in turn (rank 0 flies the nominal case)
   const MpiWorld& world = MpiWorld::Get();
-  const int ranks = request.across_ranks ? world.size() : 1, rank = request.across_ranks ? world.rank() : 0;
+  const int ranks = request.across_ranks ? world.size() : 1,
+            rank = request.across_ranks ? world.rank() : 0;
   CaseModels models(setup.planet, setup.atmosphere.density_interpolation, setup.vehicle);
   CaseSet set;
   set.request = &request;
   set.models = &models;
-  for (const EvaluationCase& c : MakeCases(NominalCase(setup), setup.evaluation.dispersions, request.nominal,
-                                           request.dispersed, request.seed)) {
+  for (const EvaluationCase& c : MakeCases(NominalCase(setup), setup.evaluation.dispersions,
+                                           request.nominal, request.dispersed, request.seed)) {
     const long g = GroupOf(c);
     if ((g < 0 ? 0 : g % ranks) == rank) set.cases.push_back(c);
   }

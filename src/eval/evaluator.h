@@ -6,9 +6,8 @@
 // each case with its own true model. All fly the same cases. No libtorch here: the policy is
 // behind rl/policy_file.h.
 
-#include <nlohmann/json.hpp>
-
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -25,12 +24,12 @@ namespace titanrl {
 
 /// The [evaluation] section: success limits and the Monte-Carlo dispersions of `titanrl evaluate`.
 struct EvaluationOptions {
-  long episodes = 100;                 ///< dispersed cases
-  std::uint64_t seed = 7;              ///< fixes the dispersed cases
-  TouchdownLimits touchdown;           ///< success: a soft touchdown
+  long episodes = 100;        ///< dispersed cases
+  std::uint64_t seed = 7;     ///< fixes the dispersed cases
+  TouchdownLimits touchdown;  ///< success: a soft touchdown
   /// the dispersed cases of `evaluate`, and of `train` when training.dispersed_fraction > 0
   DispersionOptions dispersions;
-  long threads = 2;                      ///< worker threads for the flights
+  long threads = 2;  ///< worker threads for the flights
   /// who flies: "policy" (needs --policy), "replanning" (optimal guidance re-planning closed
   /// loop: about 20 s per case here, so not by default), "open_loop" (the baseline's plan replayed)
   std::vector<std::string> contenders = {"policy", "open_loop"};
@@ -64,7 +63,8 @@ void Validate(const EvaluationOptions& options);
 /// The model and settings the evaluator flies with (the app fills it from a config).
 struct EvaluatorSetup {
   Planet planet;
-  AtmosphereOptions atmosphere;  ///< the nominal atmosphere (dispersed cases vary its table and scale)
+  AtmosphereOptions
+      atmosphere;  ///< the nominal atmosphere (dispersed cases vary its table and scale)
   VehicleParams vehicle;
   IntegratorOptions integrator;
   LanderEnvOptions environment;  ///< the policy's environment; its start is the nominal start
@@ -83,7 +83,7 @@ struct Baseline {
   ControlSchedule schedule;          ///< its controls, replayed open loop
   double initial_altitude_km = 0.0;  ///< its start (must be the environment's)
   nlohmann::json summary;            ///< its own touchdown and cost (summary.json "baseline")
-  std::optional<LandingPlan> plan;   ///< its problem and point: needed by re-planning and the oracle
+  std::optional<LandingPlan> plan;  ///< its problem and point: needed by re-planning and the oracle
 };
 
 /// Who flies.
@@ -92,7 +92,8 @@ struct ContenderSelection {
 };
 /// The contenders of a run from their names (policy, replanning, open_loop: InputError naming
 /// --contenders for another, and --policy when the policy is named without a policy file).
-ContenderSelection SelectContenders(const std::vector<std::string>& names, bool have_policy, bool oracle);
+ContenderSelection SelectContenders(const std::vector<std::string>& names, bool have_policy,
+                                    bool oracle);
 
 /// Dispersed cases fly in lockstep groups of this many consecutive indices (one batched
 /// forward per group and tick): a case's flight does not depend on how many ranks run.
@@ -101,12 +102,12 @@ inline constexpr long kLockstepGroup = 50;
 struct EvaluationRequest {
   EvaluatorSetup setup;
   ContenderSelection contenders;
-  std::string policy_path;        ///< needed when contenders.policy
-  Baseline baseline;              ///< its plan needed when contenders.replanning or .oracle
+  std::string policy_path;  ///< needed when contenders.policy
+  Baseline baseline;        ///< its plan needed when contenders.replanning or .oracle
   bool nominal = true;
-  long dispersed = 0;             ///< Monte-Carlo cases (0 = none)
+  long dispersed = 0;  ///< Monte-Carlo cases (0 = none)
   std::uint64_t seed = 7;
-  bool keep_trajectories = false; ///< keep every flight's trajectory (nominal always kept)
+  bool keep_trajectories = false;  ///< keep every flight's trajectory (nominal always kept)
   long threads = 2;
   /// Under mpirun the groups of cases are dealt to the ranks and gathered on rank 0; false: this
   /// process flies them all (a rank of a sweep evaluating its own trial)
@@ -116,7 +117,7 @@ struct EvaluationRequest {
 struct EvaluationResult {
   std::vector<FlightRecord> flights;
   nlohmann::json policy_metadata;
-  nlohmann::json baseline_summary;     ///< the solution's own touchdown and cost
+  nlohmann::json baseline_summary;       ///< the solution's own touchdown and cost
   double inference_us_per_action = 0.0;  ///< batch of one, mean of repeated calls
   double policy_wall_s = 0.0, baseline_wall_s = 0.0, replanning_wall_s = 0.0, oracle_wall_s = 0.0;
   long policy_actions = 0;

@@ -1,12 +1,10 @@
 #include "eval/flight_outputs.h"
 
 #include <algorithm>
-
-#include <limits>
-
 #include <cmath>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <sstream>
 #include <tuple>
 
@@ -73,16 +71,16 @@ void PrintSummary(const std::string& label, const nlohmann::json& s) {
   if (s["touchdown"].get<bool>()) {
     std::cout << " at t = " << Fixed(s["touchdown_time_s"].get<double>(), 3) << " s";
   } else {
-    std::cout << " at t = " << Fixed(s["final_time_s"].get<double>(), 3)
-              << " s, altitude " << Fixed(s["final_altitude_km"].get<double>(), 6) << " km";
+    std::cout << " at t = " << Fixed(s["final_time_s"].get<double>(), 3) << " s, altitude "
+              << Fixed(s["final_altitude_km"].get<double>(), 6) << " km";
   }
   std::cout << ", vertical " << Fixed(s["vertical_speed_ms"].get<double>(), 3)
             << " m/s (down), horizontal " << Fixed(s["horizontal_speed_ms"].get<double>(), 3)
             << " m/s, speed " << Fixed(s["speed_ms"].get<double>(), 3) << " m/s\n";
   std::cout << "  heat load " << std::setprecision(6) << s["heat_load"].get<double>()
             << ", mean heating rate " << s["mean_heating_rate"].get<double>()
-            << ", peak heating rate " << s["peak_heating_rate"].get<double>()
-            << ", mean q " << s["mean_dynamic_pressure_pa"].get<double>() << " Pa"
+            << ", peak heating rate " << s["peak_heating_rate"].get<double>() << ", mean q "
+            << s["mean_dynamic_pressure_pa"].get<double>() << " Pa"
             << ", peak q " << s["peak_dynamic_pressure_pa"].get<double>() << " Pa\n";
   std::cout << "  " << s["integrator_steps"].get<long>() << " steps, "
             << s["rhs_evaluations"].get<long>() << " rhs evaluations, wall "
@@ -92,25 +90,27 @@ void PrintSummary(const std::string& label, const nlohmann::json& s) {
   }
 }
 
-
 void WriteJson(const std::string& path, const nlohmann::json& json) {
   WriteTextAtomic(path, json.dump(2) + "\n");
 }
 
 std::string OutcomeTitle(const nlohmann::json& summary) {
   auto number = [&](const char* key) {
-    return summary.contains(key) && summary[key].is_number() ? summary[key].get<double>() : std::nan("");
+    return summary.contains(key) && summary[key].is_number() ? summary[key].get<double>()
+                                                             : std::nan("");
   };
-  const std::string status =
-      summary.contains("status") && summary["status"].is_string() ? summary["status"].get<std::string>() : "unknown";
+  const std::string status = summary.contains("status") && summary["status"].is_string()
+                                 ? summary["status"].get<std::string>()
+                                 : "unknown";
   if (status == "touchdown") {
-    return "touchdown after " + Fixed(number("touchdown_time_s"), 0) + " s at " + Fixed(number("vertical_speed_ms"), 2) +
-           " m/s down, " + Fixed(number("horizontal_speed_ms"), 2) + " m/s along";
+    return "touchdown after " + Fixed(number("touchdown_time_s"), 0) + " s at " +
+           Fixed(number("vertical_speed_ms"), 2) + " m/s down, " +
+           Fixed(number("horizontal_speed_ms"), 2) + " m/s along";
   }
   std::string text = status;
   std::replace(text.begin(), text.end(), '_', ' ');
-  return text + " at t = " + Fixed(number("final_time_s"), 0) + " s, " + Fixed(number("final_altitude_km"), 3) +
-         " km up";
+  return text + " at t = " + Fixed(number("final_time_s"), 0) + " s, " +
+         Fixed(number("final_altitude_km"), 3) + " km up";
 }
 
 void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
@@ -135,31 +135,50 @@ void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySa
   Figure fig;
   fig.title = title;
   fig.columns = 2;
-  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "", false, false, false, {{"altitude", t, h}}};
+  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "",
+                     false,      false,      false,           {{"altitude", t, h}}};
   altitude.y_min = 0.0;
   altitude.key = "off";
-  PlotPanel speeds{"Speeds (log scale)", "time (s)", "speed (m/s)", "", false, true, false,
+  PlotPanel speeds{"Speeds (log scale)",
+                   "time (s)",
+                   "speed (m/s)",
+                   "",
+                   false,
+                   true,
+                   false,
                    {{"total", t, speed, false, "lines lw 2"},
                     {"vertical (down)", t, vdown},
                     {"horizontal", t, valong}}};
   speeds.key = "bottom left box opaque";
-  PlotPanel heating{"Heating and dynamic pressure", "time (s)", "heating rate, sqrt(kg/m^3) (m/s)^3",
-                    "dynamic pressure (Pa)", false, false, false,
+  PlotPanel heating{"Heating and dynamic pressure",
+                    "time (s)",
+                    "heating rate, sqrt(kg/m^3) (m/s)^3",
+                    "dynamic pressure (Pa)",
+                    false,
+                    false,
+                    false,
                     {{"heating rate", t, heat}, {"dynamic pressure", t, q, true, "lines dt 2"}}};
   heating.key = "top left box opaque";
   if (constant(alpha) && constant(thrust)) {
     // constant controls: said in the title instead of a panel of flat lines
     if (!alpha.empty()) {
-      fig.title += " (alpha " + Fixed(alpha.front(), 1) + " deg, thrust " + Fixed(thrust.front(), 0) +
-                   " N throughout)";
+      fig.title += " (alpha " + Fixed(alpha.front(), 1) + " deg, thrust " +
+                   Fixed(thrust.front(), 0) + " N throughout)";
     }
     fig.columns = 3;
     fig.width_px = 1500;
     fig.height_px = 500;
     fig.panels = {altitude, speeds, heating};
   } else {
-    PlotPanel controls{"Controls", "time (s)", "alpha (deg)", "thrust (N)", false, false, false,
-                       {{"alpha", t, alpha, false, "steps lw 2"}, {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
+    PlotPanel controls{
+        "Controls",
+        "time (s)",
+        "alpha (deg)",
+        "thrust (N)",
+        false,
+        false,
+        false,
+        {{"alpha", t, alpha, false, "steps lw 2"}, {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
     std::tie(controls.y_min, controls.y_max) = PaddedRange(alpha);
     std::tie(controls.y2_min, controls.y2_max) = PaddedRange(thrust);
     fig.panels = {altitude, speeds, controls, heating};

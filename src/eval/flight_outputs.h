@@ -3,7 +3,6 @@
 // summary.json and the time-history plot.
 
 #include <nlohmann/json.hpp>
-
 #include <string>
 #include <vector>
 

@@ -17,18 +17,32 @@ std::string ContenderTitle(const std::string& contender) {
 
 const std::vector<MetricInfo>& FlightMetrics() {
   static const std::vector<MetricInfo> metrics = {
-      {"touchdown_vertical_ms", "m/s", "sink rate at touchdown (positive down); the final state when there was no touchdown", &FlightRecord::touchdown_vertical_ms},
-      {"touchdown_horizontal_ms", "m/s", "along-track speed at touchdown", &FlightRecord::touchdown_horizontal_ms},
+      {"touchdown_vertical_ms", "m/s",
+       "sink rate at touchdown (positive down); the final state when there was no touchdown",
+       &FlightRecord::touchdown_vertical_ms},
+      {"touchdown_horizontal_ms", "m/s", "along-track speed at touchdown",
+       &FlightRecord::touchdown_horizontal_ms},
       {"touchdown_speed_ms", "m/s", "total speed at touchdown", &FlightRecord::touchdown_speed_ms},
-      {"flight_time_s", "s", "time from the start to touchdown (or the end of the flight)", &FlightRecord::flight_time_s},
-      {"heat_load", "sqrt(kg/m^3) (m/s)^3 s", "time integral of the heating-rate indicator sqrt(rho) v^3: what the optimal control minimises", &FlightRecord::heat_load},
-      {"mean_heating_rate", "sqrt(kg/m^3) (m/s)^3", "heat load divided by flight time (the chapter's cost)", &FlightRecord::mean_heating_rate},
-      {"peak_heating_rate", "sqrt(kg/m^3) (m/s)^3", "largest heating-rate indicator along the flight", &FlightRecord::peak_heating_rate},
-      {"mean_dynamic_pressure_pa", "Pa", "time mean of the dynamic pressure rho v^2 / 2", &FlightRecord::mean_dynamic_pressure_pa},
-      {"peak_dynamic_pressure_pa", "Pa", "largest dynamic pressure", &FlightRecord::peak_dynamic_pressure_pa},
-      {"peak_stagnation_temperature_k", "K", "largest stagnation temperature", &FlightRecord::peak_stagnation_temperature_k},
-      {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time", &FlightRecord::thrust_impulse_ns},
-      {"alpha_variation_rad", "rad", "control activity: sum of |changes| of the angle of attack", &FlightRecord::alpha_variation_rad},
+      {"flight_time_s", "s", "time from the start to touchdown (or the end of the flight)",
+       &FlightRecord::flight_time_s},
+      {"heat_load", "sqrt(kg/m^3) (m/s)^3 s",
+       "time integral of the heating-rate indicator sqrt(rho) v^3: what the optimal control "
+       "minimises",
+       &FlightRecord::heat_load},
+      {"mean_heating_rate", "sqrt(kg/m^3) (m/s)^3",
+       "heat load divided by flight time (the chapter's cost)", &FlightRecord::mean_heating_rate},
+      {"peak_heating_rate", "sqrt(kg/m^3) (m/s)^3",
+       "largest heating-rate indicator along the flight", &FlightRecord::peak_heating_rate},
+      {"mean_dynamic_pressure_pa", "Pa", "time mean of the dynamic pressure rho v^2 / 2",
+       &FlightRecord::mean_dynamic_pressure_pa},
+      {"peak_dynamic_pressure_pa", "Pa", "largest dynamic pressure",
+       &FlightRecord::peak_dynamic_pressure_pa},
+      {"peak_stagnation_temperature_k", "K", "largest stagnation temperature",
+       &FlightRecord::peak_stagnation_temperature_k},
+      {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time",
+       &FlightRecord::thrust_impulse_ns},
+      {"alpha_variation_rad", "rad", "control activity: sum of |changes| of the angle of attack",
+       &FlightRecord::alpha_variation_rad},
   };
   return metrics;
 }
@@ -77,7 +91,8 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
     long soft = 0;
     for (const FlightRecord* f : members) soft += f->success ? 1 : 0;
     const long n = static_cast<long>(members.size());
-    return nlohmann::json{{"flights", n}, {"successes", soft},
+    return nlohmann::json{{"flights", n},
+                          {"successes", soft},
                           {"success_rate", n > 0 ? static_cast<double>(soft) / n : 0.0}};
   };
   // the atmosphere tables, in the order they first appear
@@ -98,7 +113,8 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
   std::map<std::string, std::pair<double, double>> bounds;
   for (const Parameter& p : parameters) {
     std::map<long, double> per_case;
-    for (const FlightRecord* f : dispersed) per_case[f->flight_case.index] = f->flight_case.*(p.field);
+    for (const FlightRecord* f : dispersed)
+      per_case[f->flight_case.index] = f->flight_case.*(p.field);
     std::vector<double> v;
     for (const auto& [index, value] : per_case) v.push_back(value);
     std::sort(v.begin(), v.end());
@@ -205,7 +221,9 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
     // how the flights ended: a touchdown is soft (a success) or hard
     nlohmann::json outcomes = nlohmann::json::object();
     for (const FlightRecord* f : group) {
-      const std::string key = f->outcome == "touchdown" ? (f->success ? "touchdown_soft" : "touchdown_hard") : f->outcome;
+      const std::string key = f->outcome == "touchdown"
+                                  ? (f->success ? "touchdown_soft" : "touchdown_hard")
+                                  : f->outcome;
       outcomes[key] = outcomes.value(key, 0L) + 1;
     }
     g["outcomes"] = outcomes;
@@ -217,8 +235,8 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
         if (!touchdown_metric || f->outcome == "touchdown") v.push_back(MetricValue(*f, m.name));
       }
       if (v.empty()) {
-        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"p5", nullptr}, {"p50", nullptr},
-                                {"p95", nullptr}, {"flights", 0}};
+        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"p5", nullptr},
+                                {"p50", nullptr},  {"p95", nullptr}, {"flights", 0}};
         continue;
       }
       double mean = 0.0;
@@ -227,8 +245,12 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
       double var = 0.0;
       for (double x : v) var += (x - mean) * (x - mean);
       const double std_dev = v.size() > 1 ? std::sqrt(var / (v.size() - 1)) : 0.0;
-      g["metrics"][m.name] = {{"mean", mean}, {"std", std_dev}, {"p5", Percentile(v, 5)},
-                              {"p50", Percentile(v, 50)}, {"p95", Percentile(v, 95)}, {"flights", v.size()}};
+      g["metrics"][m.name] = {{"mean", mean},
+                              {"std", std_dev},
+                              {"p5", Percentile(v, 5)},
+                              {"p50", Percentile(v, 50)},
+                              {"p95", Percentile(v, 95)},
+                              {"flights", v.size()}};
     }
     if (key.second == "policy") {
       double mean_return = 0.0;

@@ -2,9 +2,8 @@
 // What one flight of a contender measured, and the statistics of many: success rates with
 // Wilson intervals, per-metric distributions, success by dispersion and the worst flights.
 
-#include <nlohmann/json.hpp>
-
 #include <cmath>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
@@ -27,16 +26,16 @@ std::string ContenderTitle(const std::string& contender);
 struct FlightRecord {
   std::string contender;  ///< one of ContenderNames()
   EvaluationCase flight_case;
-  std::string outcome;    ///< touchdown, step_limit, out_of_bounds, time_limit, failure
-  bool success = false;   ///< touchdown within the speed limits
+  std::string outcome;   ///< touchdown, step_limit, out_of_bounds, time_limit, failure
+  bool success = false;  ///< touchdown within the speed limits
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0, touchdown_speed_ms = 0.0;
   double flight_time_s = 0.0;
   double heat_load = 0.0, mean_heating_rate = 0.0, peak_heating_rate = 0.0;
   double mean_dynamic_pressure_pa = 0.0, peak_dynamic_pressure_pa = 0.0;
   double peak_stagnation_temperature_k = 0.0;
-  double thrust_impulse_ns = 0.0;       ///< integral of thrust over time, N s
-  double alpha_variation_rad = 0.0;     ///< total variation of alpha, rad
-  double episode_return = 0.0;          ///< policy only: the environment's reward
+  double thrust_impulse_ns = 0.0;    ///< integral of thrust over time, N s
+  double alpha_variation_rad = 0.0;  ///< total variation of alpha, rad
+  double episode_return = 0.0;       ///< policy only: the environment's reward
   long control_steps = 0;
   /// re-planning guidance only: re-plans tried, those not adopted (the previous plan flown
   /// on), the wall time of each re-plan (s), the final density-scale estimate

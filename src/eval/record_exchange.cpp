@@ -35,7 +35,8 @@ class Unpacker {
   template <class T>
   T Get() {
     T value;
-    if (at_ + sizeof(T) > bytes_.size()) throw std::runtime_error("truncated flight records from a rank");
+    if (at_ + sizeof(T) > bytes_.size())
+      throw std::runtime_error("truncated flight records from a rank");
     std::memcpy(&value, bytes_.data() + at_, sizeof(T));
     at_ += sizeof(T);
     return value;
@@ -60,7 +61,8 @@ void Pack(const FlightRecord& f, Packer& p) {
   p.PutString(c.scenario);
   p.Put(c.index);
   p.PutString(c.atmosphere_table);
-  for (double v : {c.density_scale, c.mass_kg, c.cd0, c.initial_altitude_km, c.along_track_scale}) p.Put(v);
+  for (double v : {c.density_scale, c.mass_kg, c.cd0, c.initial_altitude_km, c.along_track_scale})
+    p.Put(v);
   p.PutString(f.outcome);
   p.Put(f.success);
   for (const MetricInfo& m : FlightMetrics()) p.Put(f.*m.field);
@@ -83,7 +85,8 @@ FlightRecord Unpack(Unpacker& u) {
   c.scenario = u.GetString();
   c.index = u.Get<long>();
   c.atmosphere_table = u.GetString();
-  for (double* v : {&c.density_scale, &c.mass_kg, &c.cd0, &c.initial_altitude_km, &c.along_track_scale}) {
+  for (double* v :
+       {&c.density_scale, &c.mass_kg, &c.cd0, &c.initial_altitude_km, &c.along_track_scale}) {
     *v = u.Get<double>();
   }
   f.outcome = u.GetString();
@@ -128,14 +131,16 @@ void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
     for (std::uint64_t k = 0; k < n; ++k) result->flights.push_back(Unpack(u));
     if (!u.done()) throw std::runtime_error("flight records from a rank have trailing bytes");
   }
-  std::stable_sort(result->flights.begin(), result->flights.end(), [](const FlightRecord& a, const FlightRecord& b) {
-    auto key = [](const FlightRecord& f) {
-      const auto& names = ContenderNames();
-      return std::make_tuple(std::find(names.begin(), names.end(), f.contender) - names.begin(),
-                             f.flight_case.scenario != "nominal", f.flight_case.index);
-    };
-    return key(a) < key(b);
-  });
+  std::stable_sort(result->flights.begin(), result->flights.end(),
+                   [](const FlightRecord& a, const FlightRecord& b) {
+                     auto key = [](const FlightRecord& f) {
+                       const auto& names = ContenderNames();
+                       return std::make_tuple(
+                           std::find(names.begin(), names.end(), f.contender) - names.begin(),
+                           f.flight_case.scenario != "nominal", f.flight_case.index);
+                     };
+                     return key(a) < key(b);
+                   });
 }
 
 }  // namespace titanrl

@@ -25,9 +25,12 @@ using report::Spread;
 namespace {
 
 constexpr const char* kOracleText =
-    "The oracle solves each case's landing problem with the case's own model (its dispersions known) from its "
-    "own start and flies its plan in that model: a case it cannot land softly is called not landable, and its "
-    "heat load is the floor for the case. The regret is a contender's heat load over the oracle's, minus one, "
+    "The oracle solves each case's landing problem with the case's own model (its dispersions "
+    "known) from its "
+    "own start and flies its plan in that model: a case it cannot land softly is called not "
+    "landable, and its "
+    "heat load is the floor for the case. The regret is a contender's heat load over the oracle's, "
+    "minus one, "
     "on the cases both landed softly.";
 
 std::string Timestamp() {
@@ -39,29 +42,43 @@ std::string Timestamp() {
 
 std::string MarkdownReport(const report::Sections& s, const ReportContext& c) {
   std::ostringstream md;
-  md << "# titanrl evaluation report\n\n" << s.intro << "\n\n" << s.limits << "\n\n## Headline\n\n"
-     << s.headline.Markdown() << "\n" << s.findings << "\n";
-  for (const auto& p : s.figures) md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
-  if (!s.against_oracle.rows.empty()) md << "## Against the oracle\n\n" << kOracleText << "\n\n" << s.against_oracle.Markdown() << "\n";
+  md << "# titanrl evaluation report\n\n"
+     << s.intro << "\n\n"
+     << s.limits << "\n\n## Headline\n\n"
+     << s.headline.Markdown() << "\n"
+     << s.findings << "\n";
+  for (const auto& p : s.figures)
+    md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
+  if (!s.against_oracle.rows.empty())
+    md << "## Against the oracle\n\n"
+       << kOracleText << "\n\n"
+       << s.against_oracle.Markdown() << "\n";
   if (!s.by_dispersion.rows.empty()) {
-    md << "## Success by dispersion\n\nSoft landings of the dispersed cases per atmosphere table and per third of "
+    md << "## Success by dispersion\n\nSoft landings of the dispersed cases per atmosphere table "
+          "and per third of "
           "each scaled parameter (the thirds split the cases by the parameter's value).\n\n"
        << s.by_dispersion.Markdown() << "\n";
   }
   if (!s.worst.rows.empty()) {
-    md << "## Worst failed flights\n\nUp to three per contender: flights that never touched down first, then the "
-          "hardest touchdowns. `titanrl evaluate --trajectories` writes every flight's trajectory.\n\n"
+    md << "## Worst failed flights\n\nUp to three per contender: flights that never touched down "
+          "first, then the "
+          "hardest touchdowns. `titanrl evaluate --trajectories` writes every flight's "
+          "trajectory.\n\n"
        << s.worst.Markdown() << "\n";
   }
   md << "## Distributions\n\n";
   for (const auto& [title, t] : s.details) md << "### " << title << "\n\n" << t.Markdown() << "\n";
-  md << "## What the numbers mean\n\n" << s.glossary.Markdown() << "\n## Performance\n\n" << s.performance.Markdown()
-     << "\n## Inputs\n\n" << s.inputs << "\n### Configuration\n\n```toml\n" << c.config_toml << "```\n";
+  md << "## What the numbers mean\n\n"
+     << s.glossary.Markdown() << "\n## Performance\n\n"
+     << s.performance.Markdown() << "\n## Inputs\n\n"
+     << s.inputs << "\n### Configuration\n\n```toml\n"
+     << c.config_toml << "```\n";
 
   return md.str();
 }
 
-std::string HtmlReport(const report::Sections& s, const ReportContext& c, const std::string& stage) {
+std::string HtmlReport(const report::Sections& s, const ReportContext& c,
+                       const std::string& stage) {
   auto md_inline = [](std::string text) {  // **bold** and `code` of the intro
     std::string out;
     bool bold = false, code = false;
@@ -80,45 +97,59 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c, const 
     return out;
   };
   std::ostringstream html;
-  html << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>titanrl evaluation report</title>"
-       << "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222;line-height:1.45}"
-       << "table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;padding:4px 8px;text-align:right}"
+  html << "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>titanrl "
+          "evaluation report</title>"
+       << "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 "
+          "1em;color:#222;line-height:1.45}"
+       << "table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;padding:4px "
+          "8px;text-align:right}"
        << "th:first-child,td:first-child,td:nth-child(2){text-align:left}th{background:#f0f0f0}"
        << "img{max-width:100%;border:1px solid #ddd}figcaption{font-style:italic;margin-bottom:2em}"
-       << "pre{background:#f6f6f6;padding:1em;overflow-x:auto}code{background:#f3f3f3}</style></head><body>\n"
-       << "<h1>titanrl evaluation report</h1>\n<p>" << md_inline(s.intro) << "</p>\n<p>" << md_inline(s.limits)
-       << "</p>\n<h2>Headline</h2>\n" << s.headline.HtmlTable() << "\n<ul>";
+       << "pre{background:#f6f6f6;padding:1em;overflow-x:auto}code{background:#f3f3f3}</style></"
+          "head><body>\n"
+       << "<h1>titanrl evaluation report</h1>\n<p>" << md_inline(s.intro) << "</p>\n<p>"
+       << md_inline(s.limits) << "</p>\n<h2>Headline</h2>\n"
+       << s.headline.HtmlTable() << "\n<ul>";
   {
     std::istringstream lines(s.findings);
-    for (std::string line; std::getline(lines, line);) html << "<li>" << Html(line.substr(2)) << "</li>";
+    for (std::string line; std::getline(lines, line);)
+      html << "<li>" << Html(line.substr(2)) << "</li>";
   }
   html << "</ul>\n";
   for (const auto& p : s.figures) {
     html << "<figure><img alt=\"" << Html(p.first) << "\" src=\"data:image/png;base64,"
-         << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>" << Html(p.second)
-         << "</figcaption></figure>\n";
+         << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>"
+         << Html(p.second) << "</figcaption></figure>\n";
   }
   if (!s.against_oracle.rows.empty()) {
-    html << "<h2>Against the oracle</h2>\n<p>" << Html(kOracleText) << "</p>\n" << s.against_oracle.HtmlTable() << "\n";
+    html << "<h2>Against the oracle</h2>\n<p>" << Html(kOracleText) << "</p>\n"
+         << s.against_oracle.HtmlTable() << "\n";
   }
   if (!s.by_dispersion.rows.empty()) {
-    html << "<h2>Success by dispersion</h2>\n<p>Soft landings of the dispersed cases per atmosphere table and per "
-            "third of each scaled parameter (the thirds split the cases by the parameter's value).</p>\n"
+    html << "<h2>Success by dispersion</h2>\n<p>Soft landings of the dispersed cases per "
+            "atmosphere table and per "
+            "third of each scaled parameter (the thirds split the cases by the parameter's "
+            "value).</p>\n"
          << s.by_dispersion.HtmlTable() << "\n";
   }
   if (!s.worst.rows.empty()) {
-    html << "<h2>Worst failed flights</h2>\n<p>Up to three per contender: flights that never touched down first, "
-            "then the hardest touchdowns. <code>titanrl evaluate --trajectories</code> writes every flight's "
+    html << "<h2>Worst failed flights</h2>\n<p>Up to three per contender: flights that never "
+            "touched down first, "
+            "then the hardest touchdowns. <code>titanrl evaluate --trajectories</code> writes "
+            "every flight's "
             "trajectory.</p>\n"
          << s.worst.HtmlTable() << "\n";
   }
   html << "<h2>Distributions</h2>\n";
-  for (const auto& [title, t] : s.details) html << "<h3>" << Html(title) << "</h3>\n" << t.HtmlTable() << "\n";
-  html << "<h2>What the numbers mean</h2>\n" << s.glossary.HtmlTable() << "\n<h2>Performance</h2>\n"
+  for (const auto& [title, t] : s.details)
+    html << "<h3>" << Html(title) << "</h3>\n" << t.HtmlTable() << "\n";
+  html << "<h2>What the numbers mean</h2>\n"
+       << s.glossary.HtmlTable() << "\n<h2>Performance</h2>\n"
        << s.performance.HtmlTable() << "\n<h2>Inputs</h2>\n<ul>";
   {
     std::istringstream lines(s.inputs);
-    for (std::string line; std::getline(lines, line);) html << "<li>" << md_inline(line.substr(2)) << "</li>";
+    for (std::string line; std::getline(lines, line);)
+      html << "<li>" << md_inline(line.substr(2)) << "</li>";
   }
   html << "</ul>\n<details><summary>Configuration (TOML)</summary><pre>" << Html(c.config_toml)
        << "</pre></details>\n</body></html>\n";
@@ -127,7 +158,8 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c, const 
 }
 
 bool Ran(const EvaluationResult& r, const char* contender) {
-  return std::find(r.contenders_run.begin(), r.contenders_run.end(), contender) != r.contenders_run.end();
+  return std::find(r.contenders_run.begin(), r.contenders_run.end(), contender) !=
+         r.contenders_run.end();
 }
 
 // The compute cost per flight of each contender that flew.
@@ -137,9 +169,11 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
   if (has("policy")) {
     long policy_flights = 0;
     for (const auto& f : r.flights) policy_flights += f.contender == "policy" ? 1 : 0;
-    compute["policy"] = {{"inference_us_per_action", r.inference_us_per_action},
-                         {"actions_per_flight", policy_flights > 0 ? static_cast<double>(r.policy_actions) / policy_flights : 0.0},
-                         {"wall_s", r.policy_wall_s}};
+    compute["policy"] = {
+        {"inference_us_per_action", r.inference_us_per_action},
+        {"actions_per_flight",
+         policy_flights > 0 ? static_cast<double>(r.policy_actions) / policy_flights : 0.0},
+        {"wall_s", r.policy_wall_s}};
   }
   if (has("replanning")) {
     std::vector<double> per_flight, walls, flight_max;
@@ -148,7 +182,8 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
       if (f.contender != "replanning") continue;
       per_flight.push_back(static_cast<double>(f.replans));
       walls.insert(walls.end(), f.replan_wall_s.begin(), f.replan_wall_s.end());
-      if (!f.replan_wall_s.empty()) flight_max.push_back(*std::max_element(f.replan_wall_s.begin(), f.replan_wall_s.end()));
+      if (!f.replan_wall_s.empty())
+        flight_max.push_back(*std::max_element(f.replan_wall_s.begin(), f.replan_wall_s.end()));
       failed += f.failed_replans;
       flights_with_failures += f.failed_replans > 0 ? 1 : 0;
     }
@@ -171,7 +206,8 @@ nlohmann::json OracleSummary(const EvaluationResult& r) {
   for (const char* scenario : {"nominal", "dispersed"}) {
     std::map<long, const FlightRecord*> truth;
     for (const auto& f : r.flights) {
-      if (f.contender == "oracle" && f.flight_case.scenario == scenario) truth[f.flight_case.index] = &f;
+      if (f.contender == "oracle" && f.flight_case.scenario == scenario)
+        truth[f.flight_case.index] = &f;
     }
     if (truth.empty()) continue;
     long landable = 0;
@@ -181,9 +217,11 @@ nlohmann::json OracleSummary(const EvaluationResult& r) {
       ++landable;
       oracle_heat.push_back(f->heat_load);
     }
-    nlohmann::json o = {{"cases", truth.size()}, {"landable_cases", landable},
-                        {"landable_rate", static_cast<double>(landable) / static_cast<double>(truth.size())},
-                        {"heat_load", Spread(oracle_heat)}};
+    nlohmann::json o = {
+        {"cases", truth.size()},
+        {"landable_cases", landable},
+        {"landable_rate", static_cast<double>(landable) / static_cast<double>(truth.size())},
+        {"heat_load", Spread(oracle_heat)}};
     nlohmann::json per = nlohmann::json::object();
     for (const std::string& contender : r.contenders_run) {
       if (contender == "oracle") continue;
@@ -201,14 +239,16 @@ nlohmann::json OracleSummary(const EvaluationResult& r) {
         ++successes_on_landable;
         regret.push_back(f.heat_load / std::max(1e-300, it->second->heat_load) - 1.0);
       }
-      per[contender] = {{"flights", flown},
-                        {"success_rate", flown > 0 ? static_cast<double>(successes) / flown : 0.0},
-                        {"landable_flights", on_landable},
-                        {"successes_on_landable", successes_on_landable},
-                        {"success_rate_over_landable",
-                         on_landable > 0 ? nlohmann::json(static_cast<double>(successes_on_landable) / on_landable)
-                                         : nlohmann::json(nullptr)},
-                        {"heat_regret", Spread(regret)}};
+      per[contender] = {
+          {"flights", flown},
+          {"success_rate", flown > 0 ? static_cast<double>(successes) / flown : 0.0},
+          {"landable_flights", on_landable},
+          {"successes_on_landable", successes_on_landable},
+          {"success_rate_over_landable",
+           on_landable > 0
+               ? nlohmann::json(static_cast<double>(successes_on_landable) / on_landable)
+               : nlohmann::json(nullptr)},
+          {"heat_regret", Spread(regret)}};
     }
     o["contenders"] = per;
     oracle[scenario] = o;
@@ -222,15 +262,17 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   nlohmann::json j;
   nlohmann::json metadata = r.policy_metadata;
   if (metadata.is_object()) metadata.erase("config_toml");
-  j["inputs"] = {{"policy", c.policy_path}, {"baseline", c.baseline_path},
+  j["inputs"] = {{"policy", c.policy_path},          {"baseline", c.baseline_path},
                  {"config_source", c.config_source}, {"scenarios", c.scenarios},
-                 {"dispersed_cases", c.dispersed}, {"seed", c.seed},
-                 {"command", c.command_line}, {"threads", c.threads}};
+                 {"dispersed_cases", c.dispersed},   {"seed", c.seed},
+                 {"command", c.command_line},        {"threads", c.threads}};
   j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
-  j["versions"] = {{"titanrl", TITANRL_VERSION}, {"git_commit", TITANRL_GIT_COMMIT},
+  j["versions"] = {{"titanrl", TITANRL_VERSION},
+                   {"git_commit", TITANRL_GIT_COMMIT},
                    {"libtorch", Policy::LibtorchVersion()},
-                   {"sundials", SUNDIALS_VERSION}, {"generated", Timestamp()}};
+                   {"sundials", SUNDIALS_VERSION},
+                   {"generated", Timestamp()}};
   j["policy_metadata"] = metadata;
   j["baseline"] = r.baseline_summary;
   j["aggregates"] = Aggregate(r.flights);
@@ -274,7 +316,9 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
 std::string Outcomes(const nlohmann::json& outcomes) {
   std::string text;
   for (const auto& [outcome, count] : outcomes.items()) {
-    std::string name = outcome == "touchdown_soft" ? "soft" : outcome == "touchdown_hard" ? "hard" : outcome;
+    std::string name = outcome == "touchdown_soft"   ? "soft"
+                       : outcome == "touchdown_hard" ? "hard"
+                                                     : outcome;
     std::replace(name.begin(), name.end(), '_', ' ');
     text += (text.empty() ? "" : ", ") + std::to_string(count.get<long>()) + " " + name;
   }
@@ -293,14 +337,14 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
   for (const auto& p : sections.figures) summary["plots"].push_back(p.first);
   WriteTextAtomic(stage + "/report.md", MarkdownReport(sections, c));
   WriteTextAtomic(stage + "/report.html", HtmlReport(sections, c, stage));
-    WriteJson(stage + "/summary.json", summary);
+  WriteJson(stage + "/summary.json", summary);
   report::WriteFlightsCsv(stage + "/flights.csv", r);
   if (c.write_trajectories) {
     fs::create_directories(stage + "/trajectories");
     for (const auto& f : r.flights) {
       if (f.trajectory.empty()) continue;
-      WriteTrajectoryCsv(stage + "/trajectories/" + f.contender + "_" + f.flight_case.scenario + "_" +
-                             std::to_string(f.flight_case.index) + ".csv",
+      WriteTrajectoryCsv(stage + "/trajectories/" + f.contender + "_" + f.flight_case.scenario +
+                             "_" + std::to_string(f.flight_case.index) + ".csv",
                          f.trajectory);
     }
   }

@@ -19,7 +19,7 @@ struct ReportContext {
   std::vector<std::string> scenarios;
   long dispersed = 0;
   std::uint64_t seed = 0;
-  TouchdownLimits touchdown;  ///< the success limits
+  TouchdownLimits touchdown;         ///< the success limits
   std::string training_metrics_csv;  ///< the policy's run metrics.csv, "" when absent
   bool write_trajectories = false;
   std::string command_line;

@@ -2,11 +2,10 @@
 // The pieces of the evaluation report, shared by its files: number formats, a table that
 // renders as Markdown and HTML, the figures, and each section built from summary.json.
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <iomanip>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -69,26 +68,34 @@ struct Table {
   }
 };
 
-inline const char* kColours[] = {"#1f77b4", "#2ca02c", "#ff7f0e", "#7f7f7f"};  // by ContenderNames()
+inline const char* kColours[] = {"#1f77b4", "#2ca02c", "#ff7f0e",
+                                 "#7f7f7f"};  // by ContenderNames()
 
 inline std::string ContenderColour(const std::string& contender) {
   const auto& names = ContenderNames();
-  const std::size_t k = static_cast<std::size_t>(std::find(names.begin(), names.end(), contender) - names.begin());
+  const std::size_t k =
+      static_cast<std::size_t>(std::find(names.begin(), names.end(), contender) - names.begin());
   return k < names.size() ? kColours[k] : "#000000";
 }
 
 // p50 / p95 / max and the mean of a list (NaN when empty)
 inline nlohmann::json Spread(std::vector<double> v) {
-  if (v.empty()) return {{"count", 0}, {"mean", nullptr}, {"p50", nullptr}, {"p95", nullptr}, {"max", nullptr}};
+  if (v.empty())
+    return {{"count", 0}, {"mean", nullptr}, {"p50", nullptr}, {"p95", nullptr}, {"max", nullptr}};
   std::sort(v.begin(), v.end());
   auto q = [&](double f) {
     const double at = f * static_cast<double>(v.size() - 1);
-    const std::size_t lo = static_cast<std::size_t>(std::floor(at)), hi = std::min(v.size() - 1, lo + 1);
+    const std::size_t lo = static_cast<std::size_t>(std::floor(at)),
+                      hi = std::min(v.size() - 1, lo + 1);
     return v[lo] + (at - static_cast<double>(lo)) * (v[hi] - v[lo]);
   };
   double sum = 0.0;
   for (double x : v) sum += x;
-  return {{"count", v.size()}, {"mean", sum / static_cast<double>(v.size())}, {"p50", q(0.5)}, {"p95", q(0.95)}, {"max", v.back()}};
+  return {{"count", v.size()},
+          {"mean", sum / static_cast<double>(v.size())},
+          {"p50", q(0.5)},
+          {"p95", q(0.95)},
+          {"max", v.back()}};
 }
 
 inline double JsonNumber(const nlohmann::json& j) { return j.is_number() ? j.get<double>() : NAN; }
@@ -107,11 +114,12 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r);
 struct Sections {
   std::vector<ReportFigure> figures;
   Table headline, against_oracle, by_dispersion, worst, glossary, performance;
-  std::string findings;  ///< "- ..." lines
+  std::string findings;                                ///< "- ..." lines
   std::vector<std::pair<std::string, Table>> details;  ///< per scenario and contender
   std::string intro, limits, inputs;
 };
-Sections BuildSections(const ReportContext& c, const EvaluationResult& r, const nlohmann::json& summary);
+Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
+                       const nlohmann::json& summary);
 
 }  // namespace report
 }  // namespace titanrl

@@ -13,23 +13,31 @@ namespace {
 Table HeadlineTable(const nlohmann::json& agg) {
   // headline table
   Table headline;
-  headline.header = {"scenario", "contender", "flights", "success rate (95 % Wilson interval)", "vertical speed (m/s, mean)",
-                     "horizontal speed (m/s, mean)", "total speed (m/s, mean)", "mean heating rate (mean)",
-                     "heat load (mean)", "flight time (s, mean)", "how the flights ended"};
+  headline.header = {"scenario",
+                     "contender",
+                     "flights",
+                     "success rate (95 % Wilson interval)",
+                     "vertical speed (m/s, mean)",
+                     "horizontal speed (m/s, mean)",
+                     "total speed (m/s, mean)",
+                     "mean heating rate (mean)",
+                     "heat load (mean)",
+                     "flight time (s, mean)",
+                     "how the flights ended"};
   for (const char* scenario : {"nominal", "dispersed"}) {
     if (!agg.contains(scenario)) continue;
     for (const std::string& contender : ContenderNames()) {
       if (!agg[scenario].contains(contender)) continue;
       const nlohmann::json& g = agg[scenario][contender];
       auto mean = [&](const char* m) { return Statistic(g["metrics"][m], "mean"); };
-      headline.rows.push_back({scenario, ContenderTitle(contender), std::to_string(g["flights"].get<long>()),
-                               Percent(g["success_rate"].get<double>()) + " (" +
-                                   Percent(g["success_rate_ci95"][0].get<double>()) + " - " +
-                                   Percent(g["success_rate_ci95"][1].get<double>()) + ")",
-                               Fixed(mean("touchdown_vertical_ms"), 4),
-                               Fixed(mean("touchdown_horizontal_ms"), 4), Fixed(mean("touchdown_speed_ms"), 4),
-                               Num(mean("mean_heating_rate")), Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0),
-                               Outcomes(g["outcomes"])});
+      headline.rows.push_back(
+          {scenario, ContenderTitle(contender), std::to_string(g["flights"].get<long>()),
+           Percent(g["success_rate"].get<double>()) + " (" +
+               Percent(g["success_rate_ci95"][0].get<double>()) + " - " +
+               Percent(g["success_rate_ci95"][1].get<double>()) + ")",
+           Fixed(mean("touchdown_vertical_ms"), 4), Fixed(mean("touchdown_horizontal_ms"), 4),
+           Fixed(mean("touchdown_speed_ms"), 4), Num(mean("mean_heating_rate")),
+           Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0), Outcomes(g["outcomes"])});
     }
   }
   return headline;
@@ -41,7 +49,9 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
   std::ostringstream findings;
   for (const char* scenario : {"nominal", "dispersed"}) {
     if (!agg.contains(scenario)) continue;
-    auto m = [](const nlohmann::json& g, const char* name) { return Statistic(g["metrics"][name], "mean"); };
+    auto m = [](const nlohmann::json& g, const char* name) {
+      return Statistic(g["metrics"][name], "mean");
+    };
     const bool open_loop = agg[scenario].contains("baseline");
     std::string line;
     long cases = 0;
@@ -49,27 +59,37 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
       if (!agg[scenario].contains(contender)) continue;
       const nlohmann::json& g = agg[scenario][contender];
       cases = g["flights"].get<long>();
-      line += std::string(line.empty() ? "" : "; ") + "the " + ContenderTitle(contender) + " lands softly in " +
-              Percent(g["success_rate"].get<double>()) + " (mean touchdown " + Fixed(m(g, "touchdown_vertical_ms"), 3) +
-              " / " + Fixed(m(g, "touchdown_horizontal_ms"), 3) + " m/s down / along, heat load " + Num(m(g, "heat_load"));
+      line += std::string(line.empty() ? "" : "; ") + "the " + ContenderTitle(contender) +
+              " lands softly in " + Percent(g["success_rate"].get<double>()) + " (mean touchdown " +
+              Fixed(m(g, "touchdown_vertical_ms"), 3) + " / " +
+              Fixed(m(g, "touchdown_horizontal_ms"), 3) + " m/s down / along, heat load " +
+              Num(m(g, "heat_load"));
       if (open_loop && contender != "baseline") {
-        line += ", " + Fixed(m(g, "heat_load") / std::max(1e-300, m(agg[scenario]["baseline"], "heat_load")), 2) +
-                " x the open-loop plan's";
+        line +=
+            ", " +
+            Fixed(m(g, "heat_load") / std::max(1e-300, m(agg[scenario]["baseline"], "heat_load")),
+                  2) +
+            " x the open-loop plan's";
       }
       line += ")";
     }
-    findings << "- " << scenario << " (" << cases << (cases == 1 ? " flight" : " cases") << "): " << line << ".\n";
+    findings << "- " << scenario << " (" << cases << (cases == 1 ? " flight" : " cases")
+             << "): " << line << ".\n";
   }
   if (summary.contains("oracle")) {
     for (const auto& [scenario, o] : summary["oracle"].items()) {
-      findings << "- Oracle, " << scenario << ": " << o["landable_cases"].get<long>() << " of " << o["cases"].get<long>()
+      findings << "- Oracle, " << scenario << ": " << o["landable_cases"].get<long>() << " of "
+               << o["cases"].get<long>()
                << " cases can land softly with their own true model known.";
       for (const auto& [contender, g] : o["contenders"].items()) {
         findings << " The " << ContenderTitle(contender) << " lands "
-                 << (g["success_rate_over_landable"].is_number() ? Percent(g["success_rate_over_landable"].get<double>()) : std::string("-"))
+                 << (g["success_rate_over_landable"].is_number()
+                         ? Percent(g["success_rate_over_landable"].get<double>())
+                         : std::string("-"))
                  << " of those";
         if (g["heat_regret"]["mean"].is_number()) {
-          findings << " with " << Percent(g["heat_regret"]["mean"].get<double>()) << " more heat load than the oracle (mean)";
+          findings << " with " << Percent(g["heat_regret"]["mean"].get<double>())
+                   << " more heat load than the oracle (mean)";
         }
         findings << ".";
       }
@@ -85,12 +105,16 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
   }
   if (r.policy_metadata.contains("episode") && r.policy_metadata["episode"].is_number()) {
     findings << "- The policy is from episode " << r.policy_metadata["episode"].dump()
-             << " of its training. A training's best_policy.pt is the checkpoint that flew best on the nominal "
-                "case and the training's own selection cases, a stream disjoint from these dispersed cases: "
+             << " of its training. A training's best_policy.pt is the checkpoint that flew best on "
+                "the nominal "
+                "case and the training's own selection cases, a stream disjoint from these "
+                "dispersed cases: "
                 "the dispersed numbers here are independent evidence, the nominal one is not.\n";
   }
-  findings << "- Success is judged on the speeds flown, without tolerance. The baseline is replayed by the ordinary "
-              "simulator, which can differ from the optimizer's own integration by fractions of a mm/s: an optimum "
+  findings << "- Success is judged on the speeds flown, without tolerance. The baseline is "
+              "replayed by the ordinary "
+              "simulator, which can differ from the optimizer's own integration by fractions of a "
+              "mm/s: an optimum "
               "that sits on a limit can then miss it by that much.\n";
   return findings.str();
 }
@@ -108,7 +132,8 @@ std::vector<std::pair<std::string, Table>> DistributionTables(const nlohmann::js
       for (const MetricInfo& m : FlightMetrics()) {
         const nlohmann::json& s = g["metrics"][m.name];
         t.rows.push_back({m.name, m.unit, Num(Statistic(s, "mean")), Num(Statistic(s, "std")),
-                          Num(Statistic(s, "p5")), Num(Statistic(s, "p50")), Num(Statistic(s, "p95"))});
+                          Num(Statistic(s, "p5")), Num(Statistic(s, "p50")),
+                          Num(Statistic(s, "p95"))});
       }
       details.push_back({std::string(scenario) + ": " + ContenderTitle(contender) + " (" +
                              std::to_string(g["flights"].get<long>()) + " flights, " +
@@ -130,10 +155,14 @@ Table DispersionTable(const nlohmann::json& summary) {
       if (bd.contains(contender)) contenders.push_back(contender);
     }
     by_dispersion.header = {"dispersion", "cases"};
-    for (const std::string& contender : contenders) by_dispersion.header.push_back(std::string(ContenderTitle(contender)) + ": soft landings");
+    for (const std::string& contender : contenders)
+      by_dispersion.header.push_back(std::string(ContenderTitle(contender)) + ": soft landings");
     const nlohmann::json& first = bd[contenders.front()];
     const std::vector<std::pair<std::string, std::string>> parameters{
-        {"atmosphere_table", "atmosphere"}, {"density_scale", "density scale"}, {"mass_kg", "mass (kg)"}, {"cd0", "cD0"}};
+        {"atmosphere_table", "atmosphere"},
+        {"density_scale", "density scale"},
+        {"mass_kg", "mass (kg)"},
+        {"cd0", "cD0"}};
     for (const auto& [key, title] : parameters) {
       for (std::size_t k = 0; k < first[key].size(); ++k) {
         const nlohmann::json& g = first[key][k];
@@ -144,7 +173,8 @@ Table DispersionTable(const nlohmann::json& summary) {
         std::vector<std::string> row{label, std::to_string(g["flights"].get<long>())};
         for (const std::string& contender : contenders) {
           const nlohmann::json& h = bd[contender][key][k];
-          row.push_back(std::to_string(h["successes"].get<long>()) + " (" + Percent(h["success_rate"].get<double>()) + ")");
+          row.push_back(std::to_string(h["successes"].get<long>()) + " (" +
+                        Percent(h["success_rate"].get<double>()) + ")");
         }
         by_dispersion.rows.push_back(row);
       }
@@ -156,17 +186,20 @@ Table DispersionTable(const nlohmann::json& summary) {
 Table WorstTable(const nlohmann::json& summary) {
   // the worst failed flights of each contender, with their cases
   Table worst;
-  worst.header = {"contender", "case", "how it ended", "touchdown down / along (m/s)", "atmosphere", "density scale",
-                  "mass (kg)", "cD0", "start altitude (km)"};
+  worst.header = {
+      "contender",     "case",      "how it ended", "touchdown down / along (m/s)", "atmosphere",
+      "density scale", "mass (kg)", "cD0",          "start altitude (km)"};
   for (const std::string& contender : ContenderNames()) {
     if (!summary["worst_flights"].contains(contender)) continue;
     for (const nlohmann::json& w : summary["worst_flights"][contender]) {
-      worst.rows.push_back({ContenderTitle(contender), std::to_string(w["case"].get<long>()), w["outcome"].get<std::string>(),
+      worst.rows.push_back({ContenderTitle(contender), std::to_string(w["case"].get<long>()),
+                            w["outcome"].get<std::string>(),
                             w.contains("touchdown_vertical_ms")
                                 ? Fixed(w["touchdown_vertical_ms"].get<double>(), 3) + " / " +
                                       Fixed(w["touchdown_horizontal_ms"].get<double>(), 3)
                                 : std::string("-"),
-                            w["atmosphere_table"].get<std::string>(), Fixed(w["density_scale"].get<double>(), 4),
+                            w["atmosphere_table"].get<std::string>(),
+                            Fixed(w["density_scale"].get<double>(), 4),
                             Fixed(w["mass_kg"].get<double>(), 1), Num(w["cd0"].get<double>()),
                             Fixed(w["initial_altitude_km"].get<double>(), 2)});
     }
@@ -187,52 +220,72 @@ Table PerformanceTable(const nlohmann::json& summary) {
   performance.header = {"quantity", "value"};
   const nlohmann::json& compute = summary["compute"];
   if (compute.contains("policy")) {
-    performance.rows.push_back({"policy inference per action, batch of one (us)", Num(perf["inference_us_per_action"].get<double>())});
-    performance.rows.push_back({"policy actions per flight", Num(compute["policy"]["actions_per_flight"].get<double>())});
-    performance.rows.push_back({"policy flights, wall time (s)", Num(perf["policy_wall_s"].get<double>())});
+    performance.rows.push_back({"policy inference per action, batch of one (us)",
+                                Num(perf["inference_us_per_action"].get<double>())});
+    performance.rows.push_back(
+        {"policy actions per flight", Num(compute["policy"]["actions_per_flight"].get<double>())});
+    performance.rows.push_back(
+        {"policy flights, wall time (s)", Num(perf["policy_wall_s"].get<double>())});
   }
   if (compute.contains("replanning")) {
     const nlohmann::json& g = compute["replanning"];
-    performance.rows.push_back({"re-plans per flight (mean / max)", Num(JsonNumber(g["replans_per_flight"]["mean"])) + " / " +
-                                                                         Num(JsonNumber(g["replans_per_flight"]["max"]))});
-    performance.rows.push_back({"re-plan wall time (s, p50 / p95 / max)", Num(JsonNumber(g["replan_wall_s"]["p50"])) + " / " +
-                                                                              Num(JsonNumber(g["replan_wall_s"]["p95"])) + " / " +
-                                                                              Num(JsonNumber(g["replan_wall_s"]["max"]))});
-    performance.rows.push_back({"re-plans not adopted (the previous plan flown on) / flights with any",
-                                std::to_string(g["failed_replans"].get<long>()) + " / " +
-                                    std::to_string(g["flights_with_failed_replans"].get<long>())});
-    performance.rows.push_back({"re-planning guidance flights, wall time (s)", Num(perf["replanning_wall_s"].get<double>())});
+    performance.rows.push_back({"re-plans per flight (mean / max)",
+                                Num(JsonNumber(g["replans_per_flight"]["mean"])) + " / " +
+                                    Num(JsonNumber(g["replans_per_flight"]["max"]))});
+    performance.rows.push_back({"re-plan wall time (s, p50 / p95 / max)",
+                                Num(JsonNumber(g["replan_wall_s"]["p50"])) + " / " +
+                                    Num(JsonNumber(g["replan_wall_s"]["p95"])) + " / " +
+                                    Num(JsonNumber(g["replan_wall_s"]["max"]))});
+    performance.rows.push_back(
+        {"re-plans not adopted (the previous plan flown on) / flights with any",
+         std::to_string(g["failed_replans"].get<long>()) + " / " +
+             std::to_string(g["flights_with_failed_replans"].get<long>())});
+    performance.rows.push_back({"re-planning guidance flights, wall time (s)",
+                                Num(perf["replanning_wall_s"].get<double>())});
   }
   if (compute.contains("baseline")) {
-    performance.rows.push_back({"open-loop plan flights, wall time (s)", Num(perf["baseline_wall_s"].get<double>())});
+    performance.rows.push_back(
+        {"open-loop plan flights, wall time (s)", Num(perf["baseline_wall_s"].get<double>())});
   }
   if (compute.contains("oracle")) {
-    performance.rows.push_back({"oracle solves and flights, wall time (s)", Num(perf["oracle_wall_s"].get<double>())});
+    performance.rows.push_back(
+        {"oracle solves and flights, wall time (s)", Num(perf["oracle_wall_s"].get<double>())});
   }
-  performance.rows.push_back({"flights per second (all contenders)", Num(perf["flights_per_s"].get<double>())});
+  performance.rows.push_back(
+      {"flights per second (all contenders)", Num(perf["flights_per_s"].get<double>())});
   return performance;
 }
 
 Table OracleTable(const nlohmann::json& summary) {
   // against the oracle
   Table against_oracle;
-  against_oracle.header = {"scenario", "contender", "success (all cases)", "success over landable cases",
-                           "heat regret vs oracle (mean / p50 / p95)", "flights in the regret"};
+  against_oracle.header = {"scenario",
+                           "contender",
+                           "success (all cases)",
+                           "success over landable cases",
+                           "heat regret vs oracle (mean / p50 / p95)",
+                           "flights in the regret"};
   if (summary.contains("oracle")) {
     for (const auto& [scenario, o] : summary["oracle"].items()) {
-      against_oracle.rows.push_back({scenario, ContenderTitle("oracle") + ": " + std::to_string(o["landable_cases"].get<long>()) +
-                                                   " of " + std::to_string(o["cases"].get<long>()) + " landable",
-                                     Percent(o["landable_rate"].get<double>()), "-",
-                                     "heat load " + Num(JsonNumber(o["heat_load"]["mean"])) + " (mean)", "-"});
+      against_oracle.rows.push_back(
+          {scenario,
+           ContenderTitle("oracle") + ": " + std::to_string(o["landable_cases"].get<long>()) +
+               " of " + std::to_string(o["cases"].get<long>()) + " landable",
+           Percent(o["landable_rate"].get<double>()), "-",
+           "heat load " + Num(JsonNumber(o["heat_load"]["mean"])) + " (mean)", "-"});
       for (const std::string& contender : ContenderNames()) {
         if (!o["contenders"].contains(contender)) continue;
         const nlohmann::json& g = o["contenders"][contender];
-        auto pct = [](const nlohmann::json& v) { return v.is_number() ? Percent(v.get<double>()) : std::string("-"); };
+        auto pct = [](const nlohmann::json& v) {
+          return v.is_number() ? Percent(v.get<double>()) : std::string("-");
+        };
         against_oracle.rows.push_back(
             {scenario, ContenderTitle(contender), pct(g["success_rate"]),
-             pct(g["success_rate_over_landable"]) + " (" + std::to_string(g["successes_on_landable"].get<long>()) + " of " +
+             pct(g["success_rate_over_landable"]) + " (" +
+                 std::to_string(g["successes_on_landable"].get<long>()) + " of " +
                  std::to_string(g["landable_flights"].get<long>()) + ")",
-             pct(g["heat_regret"]["mean"]) + " / " + pct(g["heat_regret"]["p50"]) + " / " + pct(g["heat_regret"]["p95"]),
+             pct(g["heat_regret"]["mean"]) + " / " + pct(g["heat_regret"]["p50"]) + " / " +
+                 pct(g["heat_regret"]["p95"]),
              std::to_string(g["heat_regret"]["count"].get<long>())});
       }
     }
@@ -243,19 +296,32 @@ Table OracleTable(const nlohmann::json& summary) {
 
 std::string Intro() {
   const std::string intro =
-      "A point-mass vehicle starts in a circular orbit around Titan and must reach the ground as slowly as "
-      "possible while collecting little aerodynamic heating. Up to three controllers fly it here. The **learned "
-      "policy** is a neural network that reads the state (radius, radial and along-track speed) every "
-      "control interval and sets the angle of attack alpha and the thrust (closed loop). **Optimal guidance "
-      "(re-planning)** re-solves the optimal landing from the true state at re-plan points (every [guidance] "
-      "replan_interval_s high up, then at a list of altitudes) with its own model of the world (the nominal one, "
-      "its density optionally scaled by an estimate from the measured aerodynamic acceleration) and flies each "
-      "plan until the next re-plan point. The **optimal-control plan (open loop)** is the trajectory that "
-      "minimises the heat load subject to the touchdown limits, computed once for the nominal model and "
-      "replayed as a fixed schedule of controls: optimal when the world matches the model, blind when it does "
-      "not. With --oracle, the **oracle** solves each case with its own true model. `nominal` is the model of "
-      "the config; `dispersed` are seeded Monte-Carlo cases that change the atmosphere profile (Yelle 1997 "
-      "min/avg/max), scale the density, and perturb mass, cD0, the start altitude and the along-track speed; "
+      "A point-mass vehicle starts in a circular orbit around Titan and must reach the ground as "
+      "slowly as "
+      "possible while collecting little aerodynamic heating. Up to three controllers fly it here. "
+      "The **learned "
+      "policy** is a neural network that reads the state (radius, radial and along-track speed) "
+      "every "
+      "control interval and sets the angle of attack alpha and the thrust (closed loop). **Optimal "
+      "guidance "
+      "(re-planning)** re-solves the optimal landing from the true state at re-plan points (every "
+      "[guidance] "
+      "replan_interval_s high up, then at a list of altitudes) with its own model of the world "
+      "(the nominal one, "
+      "its density optionally scaled by an estimate from the measured aerodynamic acceleration) "
+      "and flies each "
+      "plan until the next re-plan point. The **optimal-control plan (open loop)** is the "
+      "trajectory that "
+      "minimises the heat load subject to the touchdown limits, computed once for the nominal "
+      "model and "
+      "replayed as a fixed schedule of controls: optimal when the world matches the model, blind "
+      "when it does "
+      "not. With --oracle, the **oracle** solves each case with its own true model. `nominal` is "
+      "the model of "
+      "the config; `dispersed` are seeded Monte-Carlo cases that change the atmosphere profile "
+      "(Yelle 1997 "
+      "min/avg/max), scale the density, and perturb mass, cD0, the start altitude and the "
+      "along-track speed; "
       "every contender flies the same cases.";
   return intro;
 }
@@ -264,31 +330,34 @@ std::string Limits(const ReportContext& c) {
   std::ostringstream limits;
   limits << "A flight **succeeds** when it touches down with a vertical speed of at most "
          << Num(c.touchdown.max_vertical_speed_ms) << " m/s and a horizontal speed of at most "
-         << Num(c.touchdown.max_horizontal_speed_ms) << " m/s. Speeds are in m/s (vertical positive down); the heating "
-         << "rate is the indicator sqrt(rho) v^3 with rho in kg/m^3 and v in m/s; the heat load is its time "
+         << Num(c.touchdown.max_horizontal_speed_ms)
+         << " m/s. Speeds are in m/s (vertical positive down); the heating "
+         << "rate is the indicator sqrt(rho) v^3 with rho in kg/m^3 and v in m/s; the heat load is "
+            "its time "
          << "integral; percentiles p5/p50/p95 are over the cases of a scenario.";
   return limits.str();
 }
 
 std::string Inputs(const ReportContext& c, const nlohmann::json& summary) {
-  const std::string versions = "titanrl " + summary["versions"]["titanrl"].get<std::string>() + " (commit " +
-                               summary["versions"]["git_commit"].get<std::string>() + "), libtorch " +
-                               summary["versions"]["libtorch"].get<std::string>() + ", SUNDIALS " +
-                               summary["versions"]["sundials"].get<std::string>() + "; generated " +
-                               summary["versions"]["generated"].get<std::string>();
+  const std::string versions = "titanrl " + summary["versions"]["titanrl"].get<std::string>() +
+                               " (commit " + summary["versions"]["git_commit"].get<std::string>() +
+                               "), libtorch " + summary["versions"]["libtorch"].get<std::string>() +
+                               ", SUNDIALS " + summary["versions"]["sundials"].get<std::string>() +
+                               "; generated " + summary["versions"]["generated"].get<std::string>();
   std::ostringstream inputs;
-  inputs << "- policy: `" << c.policy_path << "`\n- baseline: `" << c.baseline_path << "`\n- config: `"
-         << c.config_source << "`\n- scenarios: ";
+  inputs << "- policy: `" << c.policy_path << "`\n- baseline: `" << c.baseline_path
+         << "`\n- config: `" << c.config_source << "`\n- scenarios: ";
   for (std::size_t i = 0; i < c.scenarios.size(); ++i) inputs << (i ? ", " : "") << c.scenarios[i];
-  inputs << " (" << c.dispersed << " dispersed cases, seed " << c.seed << ")\n- command: `" << c.command_line
-         << "`\n- versions: " << versions << "\n";
+  inputs << " (" << c.dispersed << " dispersed cases, seed " << c.seed << ")\n- command: `"
+         << c.command_line << "`\n- versions: " << versions << "\n";
 
   return inputs.str();
 }
 
 }  // namespace
 
-Sections BuildSections(const ReportContext& c, const EvaluationResult& r, const nlohmann::json& summary) {
+Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
+                       const nlohmann::json& summary) {
   const nlohmann::json& agg = summary["aggregates"];
   Sections s;
   s.headline = HeadlineTable(agg);

@@ -8,10 +8,10 @@
 #include <pybind11/stl.h>
 
 #include <chrono>
-#include <functional>
-#include <optional>
 #include <cmath>
+#include <functional>
 #include <memory>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -53,7 +53,8 @@ FlightCase CaseFromDict(const py::dict& d, const FlightCase& nominal) {
     *value = py::cast<double>(d[key]);
     Require(std::isfinite(*value), std::string("case.") + key, *value, "must be finite");
   };
-  if (d.contains("atmosphere_table")) c.atmosphere_table = py::cast<std::string>(d["atmosphere_table"]);
+  if (d.contains("atmosphere_table"))
+    c.atmosphere_table = py::cast<std::string>(d["atmosphere_table"]);
   number("density_scale", &c.density_scale);
   number("mass_kg", &c.mass_kg);
   number("cd0", &c.cd0);
@@ -164,7 +165,8 @@ class VectorEnv {
     py::array_t<double> obs({n, width});
     auto o = obs.mutable_unchecked<2>();
     for (std::size_t k = 0; k < n; ++k) {
-      const Observation x = envs_[k]->Reset(seed ? std::optional<std::uint64_t>(*seed + k) : std::nullopt, std::nullopt);
+      const Observation x = envs_[k]->Reset(
+          seed ? std::optional<std::uint64_t>(*seed + k) : std::nullopt, std::nullopt);
       for (std::size_t j = 0; j < width; ++j) o(k, j) = x[j];
     }
     return obs;
@@ -175,8 +177,10 @@ class VectorEnv {
     const std::size_t na = envs_[0]->env().action_spec().size();
     Require(actions.ndim() == 2 && static_cast<std::size_t>(actions.shape(0)) == n &&
                 static_cast<std::size_t>(actions.shape(1)) == na,
-            "actions shape", actions.ndim() == 2 ? std::to_string(actions.shape(0)) + "x" + std::to_string(actions.shape(1))
-                                                 : std::to_string(actions.ndim()) + " dimensions",
+            "actions shape",
+            actions.ndim() == 2
+                ? std::to_string(actions.shape(0)) + "x" + std::to_string(actions.shape(1))
+                : std::to_string(actions.ndim()) + " dimensions",
             "must be (" + std::to_string(n) + ", " + std::to_string(na) + ")");
     py::array_t<double> obs({n, width}), final_obs({n, width});
     py::array_t<double> rewards(n);
@@ -193,7 +197,8 @@ class VectorEnv {
         results[k] = envs_[k]->Step(action);
         const Observation& x = results[k].observation;
         for (std::size_t j = 0; j < width; ++j) fo[k * width + j] = x[j];
-        const Observation next = results[k].done() ? envs_[k]->Reset(std::nullopt, std::nullopt) : x;
+        const Observation next =
+            results[k].done() ? envs_[k]->Reset(std::nullopt, std::nullopt) : x;
         for (std::size_t j = 0; j < width; ++j) o[k * width + j] = next[j];
       }
     }
@@ -204,8 +209,10 @@ class VectorEnv {
       terminated.mutable_at(k) = results[k].terminated;
       truncated.mutable_at(k) = results[k].truncated;
       ends[k] = results[k].done() ? ToString(results[k].end) : "";
-      vertical.mutable_at(k) = results[k].end == EpisodeEnd::kTouchdown ? results[k].touchdown_vertical_ms : NAN;
-      horizontal.mutable_at(k) = results[k].end == EpisodeEnd::kTouchdown ? results[k].touchdown_horizontal_ms : NAN;
+      vertical.mutable_at(k) =
+          results[k].end == EpisodeEnd::kTouchdown ? results[k].touchdown_vertical_ms : NAN;
+      horizontal.mutable_at(k) =
+          results[k].end == EpisodeEnd::kTouchdown ? results[k].touchdown_horizontal_ms : NAN;
     }
     py::dict info;
     info["end"] = ends;
@@ -230,7 +237,9 @@ py::dict Spec(const BoxSpec& spec) {
   return d;
 }
 
-py::object Json(const nlohmann::json& j) { return py::module_::import("json").attr("loads")(j.dump()); }
+py::object Json(const nlohmann::json& j) {
+  return py::module_::import("json").attr("loads")(j.dump());
+}
 
 py::dict Simulate(const std::string& config_path, const std::vector<std::string>& overrides,
                   const std::optional<Array>& controls, double sample_interval_s) {
@@ -252,8 +261,10 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
   } else {
     law = MakeConstantLaw({config.simulation.alpha_deg / kRadToDeg, config.simulation.thrust_n});
   }
-  const double interval = sample_interval_s > 0.0 ? sample_interval_s : config.simulation.sample_interval_s;
-  Require(std::isfinite(interval) && interval >= 0.0 && (interval == 0.0 || config.simulation.t_end_s / interval <= 1e7),
+  const double interval =
+      sample_interval_s > 0.0 ? sample_interval_s : config.simulation.sample_interval_s;
+  Require(std::isfinite(interval) && interval >= 0.0 &&
+              (interval == 0.0 || config.simulation.t_end_s / interval <= 1e7),
           "sample_interval_s", interval, "must be >= 0 and leave at most 1e7 samples");
   const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   Simulator sim(model, config.integrator);
@@ -279,9 +290,11 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
       {"density_kgm3", [](const TrajectorySample& s) { return s.point.density_kgm3; }},
       {"speed_ms", [](const TrajectorySample& s) { return s.point.speed_ms; }},
       {"mach", [](const TrajectorySample& s) { return s.point.mach; }},
-      {"dynamic_pressure_pa", [](const TrajectorySample& s) { return s.point.dynamic_pressure_pa; }},
+      {"dynamic_pressure_pa",
+       [](const TrajectorySample& s) { return s.point.dynamic_pressure_pa; }},
       {"heating_rate", [](const TrajectorySample& s) { return s.point.heating_rate; }},
-      {"stagnation_temperature_k", [](const TrajectorySample& s) { return s.point.stagnation_temperature_k; }},
+      {"stagnation_temperature_k",
+       [](const TrajectorySample& s) { return s.point.stagnation_temperature_k; }},
   };
   py::dict trajectory;
   for (const auto& [name, get] : columns) {
@@ -295,7 +308,8 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
   return out;
 }
 
-py::dict AtmosphereAt(const std::string& table, const Array& altitudes_km, const std::string& interpolation) {
+py::dict AtmosphereAt(const std::string& table, const Array& altitudes_km,
+                      const std::string& interpolation) {
   const Atmosphere atm(std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(table)),
                        ParseDensityInterpolation(interpolation, "interpolation"));
   const py::ssize_t n = altitudes_km.size();
@@ -323,8 +337,9 @@ py::list EvaluationCases(const std::string& config_path, const std::vector<std::
   const long count = n ? *n : config.evaluation.episodes;
   Require(count >= 0 && count <= 10000000, "n", count, "must be in [0, 1e7]");
   py::list list;
-  for (const EvaluationCase& c : MakeCases(NominalCase(EvaluatorSetupOf(config)), config.evaluation.dispersions, nominal, count,
-                                                  seed ? *seed : config.evaluation.seed)) {
+  for (const EvaluationCase& c :
+       MakeCases(NominalCase(EvaluatorSetupOf(config)), config.evaluation.dispersions, nominal,
+                 count, seed ? *seed : config.evaluation.seed)) {
     list.append(CaseDict(c));
   }
   return list;
@@ -354,35 +369,43 @@ PYBIND11_MODULE(_titanrl, m) {
   py::register_exception<InputError>(m, "InputError", PyExc_ValueError);
 
   py::class_<Env>(m, "Env")
-      .def(py::init<const std::string&, const std::vector<std::string>&>(), py::arg("config"), py::arg("overrides"))
-      .def("reset",
-           [](Env& e, std::optional<std::uint64_t> seed, std::optional<py::dict> flight_case) {
-             return ToArray(e.Reset(seed, flight_case));
-           },
-           py::arg("seed") = py::none(), py::arg("case") = py::none())
+      .def(py::init<const std::string&, const std::vector<std::string>&>(), py::arg("config"),
+           py::arg("overrides"))
+      .def(
+          "reset",
+          [](Env& e, std::optional<std::uint64_t> seed, std::optional<py::dict> flight_case) {
+            return ToArray(e.Reset(seed, flight_case));
+          },
+          py::arg("seed") = py::none(), py::arg("case") = py::none())
       .def("step",
            [](Env& e, const Array& action) {
              const StepResult r = e.Step(ActionVector(action, e.env().action_spec().size()));
-             return py::make_tuple(ToArray(r.observation), r.reward, r.terminated, r.truncated, StepInfo(r, e.env()));
+             return py::make_tuple(ToArray(r.observation), r.reward, r.terminated, r.truncated,
+                                   StepInfo(r, e.env()));
            })
-      .def_property_readonly("observation_spec", [](Env& e) { return Spec(e.env().observation_spec()); })
+      .def_property_readonly("observation_spec",
+                             [](Env& e) { return Spec(e.env().observation_spec()); })
       .def_property_readonly("action_spec", [](Env& e) { return Spec(e.env().action_spec()); })
-      .def_property_readonly("observation_names",
-                             [](Env& e) { return ObservationNames(e.config().environment.observations); })
+      .def_property_readonly(
+          "observation_names",
+          [](Env& e) { return ObservationNames(e.config().environment.observations); })
       .def_property_readonly("config_toml", [](Env& e) { return ToToml(e.config()); })
       .def_property_readonly("done", &Env::done);
 
   py::class_<VectorEnv>(m, "VectorEnv")
-      .def(py::init<int, const std::string&, const std::vector<std::string>&>(), py::arg("n"), py::arg("config"),
-           py::arg("overrides"))
+      .def(py::init<int, const std::string&, const std::vector<std::string>&>(), py::arg("n"),
+           py::arg("config"), py::arg("overrides"))
       .def("reset", &VectorEnv::Reset, py::arg("seed") = py::none())
       .def("step", &VectorEnv::Step)
       .def("__len__", &VectorEnv::size)
-      .def_property_readonly("observation_spec", [](VectorEnv& v) { return Spec(v.at(0).env().observation_spec()); })
-      .def_property_readonly("action_spec", [](VectorEnv& v) { return Spec(v.at(0).env().action_spec()); });
+      .def_property_readonly("observation_spec",
+                             [](VectorEnv& v) { return Spec(v.at(0).env().observation_spec()); })
+      .def_property_readonly("action_spec",
+                             [](VectorEnv& v) { return Spec(v.at(0).env().action_spec()); });
 
   py::class_<Policy>(m, "Policy")
-      .def(py::init([](const std::string& path) { return Policy::Load(path, "path"); }), py::arg("path"))
+      .def(py::init([](const std::string& path) { return Policy::Load(path, "path"); }),
+           py::arg("path"))
       .def("__call__",
            [](Policy& p, const Array& observation) {
              if (observation.ndim() == 1) {
@@ -393,12 +416,13 @@ PYBIND11_MODULE(_titanrl, m) {
                for (int j = 0; j < o.size; ++j) o[j] = observation.data()[j];
                return py::array_t<double>(py::cast(p.Act(o)));
              }
-             Require(observation.ndim() == 2, "observation dimensions", observation.ndim(), "must be 1 or 2");
+             Require(observation.ndim() == 2, "observation dimensions", observation.ndim(),
+                     "must be 1 or 2");
              std::vector<Observation> batch(static_cast<std::size_t>(observation.shape(0)));
              for (std::size_t k = 0; k < batch.size(); ++k) {
                batch[k].size = static_cast<int>(observation.shape(1));
-               Require(batch[k].size >= 1 && batch[k].size <= kMaxObservations, "observation width", batch[k].size,
-                       "must be in [1, " + std::to_string(kMaxObservations) + "]");
+               Require(batch[k].size >= 1 && batch[k].size <= kMaxObservations, "observation width",
+                       batch[k].size, "must be in [1, " + std::to_string(kMaxObservations) + "]");
                for (int j = 0; j < batch[k].size; ++j) batch[k][j] = observation.at(k, j);
              }
              std::vector<double> out;
@@ -409,15 +433,17 @@ PYBIND11_MODULE(_titanrl, m) {
            })
       .def_property_readonly("metadata", [](const Policy& p) { return Json(p.metadata); })
       .def_property_readonly("action_names", [](const Policy& p) { return p.action_names; })
-      .def_property_readonly("observation_names", [](const Policy& p) { return ObservationNames(p.observation_set); })
+      .def_property_readonly("observation_names",
+                             [](const Policy& p) { return ObservationNames(p.observation_set); })
       .def_readonly("path", &Policy::path);
 
-  m.def("simulate", &Simulate, py::arg("config"), py::arg("overrides"), py::arg("controls") = py::none(),
-        py::arg("sample_interval_s") = 0.0);
-  m.def("atmosphere", &AtmosphereAt, py::arg("table"), py::arg("altitudes_km"), py::arg("interpolation") = "log");
-  m.def("evaluation_cases", &EvaluationCases, py::arg("config"), py::arg("overrides"), py::arg("seed") = py::none(),
-        py::arg("n") = py::none(), py::arg("nominal") = false);
+  m.def("simulate", &Simulate, py::arg("config"), py::arg("overrides"),
+        py::arg("controls") = py::none(), py::arg("sample_interval_s") = 0.0);
+  m.def("atmosphere", &AtmosphereAt, py::arg("table"), py::arg("altitudes_km"),
+        py::arg("interpolation") = "log");
+  m.def("evaluation_cases", &EvaluationCases, py::arg("config"), py::arg("overrides"),
+        py::arg("seed") = py::none(), py::arg("n") = py::none(), py::arg("nominal") = false);
   m.def("builtin_tables", &BuiltinAtmosphereTables);
-  m.def("cpp_steps_per_second", &CppStepsPerSecond, py::arg("config"), py::arg("overrides"), py::arg("action"),
-        py::arg("steps"));
+  m.def("cpp_steps_per_second", &CppStepsPerSecond, py::arg("config"), py::arg("overrides"),
+        py::arg("action"), py::arg("steps"));
 }

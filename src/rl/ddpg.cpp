@@ -21,7 +21,8 @@ void ReplayBuffer::Add(const float* observation, const float* action, float rewa
   std::copy(observation, observation + no, observation_.data_ptr<float>() + next_ * no);
   std::copy(action, action + na, action_.data_ptr<float>() + next_ * na);
   reward_.data_ptr<float>()[next_] = reward;
-  std::copy(next_observation, next_observation + no, next_observation_.data_ptr<float>() + next_ * no);
+  std::copy(next_observation, next_observation + no,
+            next_observation_.data_ptr<float>() + next_ * no);
   done_.data_ptr<float>()[next_] = done ? 1.0f : 0.0f;
   if (discount_.defined()) discount_.data_ptr<float>()[next_] = discount;
   next_ = (next_ + 1) % capacity_;
@@ -31,8 +32,8 @@ void ReplayBuffer::Add(const float* observation, const float* action, float rewa
 Batch ReplayBuffer::Sample(std::int64_t count, torch::Generator& generator) const {
   const torch::Tensor index = torch::randint(0, size_, {count}, generator, torch::kLong);
   Batch b{observation_.index_select(0, index), action_.index_select(0, index),
-          reward_.index_select(0, index), next_observation_.index_select(0, index),
-          done_.index_select(0, index), torch::Tensor()};
+          reward_.index_select(0, index),      next_observation_.index_select(0, index),
+          done_.index_select(0, index),        torch::Tensor()};
   if (discount_.defined()) b.discount = discount_.index_select(0, index);
   return b;
 }
@@ -63,7 +64,8 @@ void ReplayBuffer::Load(torch::serialize::InputArchive& a) {
     if (t.dim() != 2 || t.size(0) != size || t.size(1) != into.size(1)) {
       throw std::invalid_argument(std::string(key) + " has the wrong shape");
     }
-    if (!torch::isfinite(t).all().item<bool>()) throw std::invalid_argument(std::string(key) + " holds non-finite values");
+    if (!torch::isfinite(t).all().item<bool>())
+      throw std::invalid_argument(std::string(key) + " holds non-finite values");
     into.narrow(0, 0, size).copy_(t);
   };
   read("replay.observation", observation_);
@@ -85,7 +87,8 @@ std::vector<double> OrnsteinUhlenbeck::Sample(std::mt19937_64& rng) {
 
 namespace {
 // Views of `flat` with the shapes of `like`, in order.
-std::vector<torch::Tensor> ViewsLike(const torch::Tensor& flat, const std::vector<torch::Tensor>& like) {
+std::vector<torch::Tensor> ViewsLike(const torch::Tensor& flat,
+                                     const std::vector<torch::Tensor>& like) {
   std::vector<torch::Tensor> views;
   std::int64_t offset = 0;
   for (const auto& t : like) {
@@ -107,7 +110,8 @@ torch::Tensor FlattenParameters(const std::vector<torch::Tensor>& parameters) {
     flat.narrow(0, offset, n).copy_(p.reshape({-1}));
     const std::vector<std::int64_t> sizes = p.sizes().vec();
     std::vector<std::int64_t> strides(sizes.size(), 1);
-    for (int i = static_cast<int>(sizes.size()) - 2; i >= 0; --i) strides[i] = strides[i + 1] * sizes[i + 1];
+    for (int i = static_cast<int>(sizes.size()) - 2; i >= 0; --i)
+      strides[i] = strides[i + 1] * sizes[i + 1];
     p.set_(flat.storage(), offset, sizes, strides);
     offset += n;
   }
@@ -148,7 +152,8 @@ void FusedAdam::step() {
 
 void FusedAdam::step(const std::vector<torch::Tensor>& grads) {
   torch::NoGradGuard no_grad;
-  for (std::size_t i = 0; i < params_.size(); ++i) grad_views_[i].copy_(grads.at(i).view(params_[i].sizes()));
+  for (std::size_t i = 0; i < params_.size(); ++i)
+    grad_views_[i].copy_(grads.at(i).view(params_[i].sizes()));
   StepWithGradientBuffer();
 }
 
@@ -181,9 +186,11 @@ void FusedAdam::Load(torch::serialize::InputArchive& a, const std::string& prefi
     torch::Tensor m, v;
     a.read(prefix + ".m" + std::to_string(i), m);
     a.read(prefix + ".v" + std::to_string(i), v);
-    if (m.sizes() != m_[i].sizes() || v.sizes() != v_[i].sizes() || !torch::isfinite(m).all().item<bool>() ||
-        !torch::isfinite(v).all().item<bool>() || (v < 0).any().item<bool>()) {
-      throw std::invalid_argument(prefix + " moment " + std::to_string(i) + " has the wrong shape or values");
+    if (m.sizes() != m_[i].sizes() || v.sizes() != v_[i].sizes() ||
+        !torch::isfinite(m).all().item<bool>() || !torch::isfinite(v).all().item<bool>() ||
+        (v < 0).any().item<bool>()) {
+      throw std::invalid_argument(prefix + " moment " + std::to_string(i) +
+                                  " has the wrong shape or values");
     }
     m_[i].copy_(m);
     v_[i].copy_(v);
@@ -193,7 +200,8 @@ void FusedAdam::Load(torch::serialize::InputArchive& a, const std::string& prefi
   step_ = step[0].item<std::int64_t>();
 }
 
-DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling, DdpgOptions options)
+DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling,
+                     DdpgOptions options)
     : options_(options) {
   actor = Actor(observations, actions, options.hidden, scaling);
   actor_target = Actor(observations, actions, options.hidden, scaling);
@@ -221,7 +229,8 @@ DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling
 // buffers), so the scaled observation of a batch is computed once, with the actor's buffers.
 torch::Tensor DdpgAgent::ScaledObservation(const torch::Tensor& observation) const {
   const ActorImpl& a = *actor;
-  return a.observation_gain * torch::asinh((observation - a.observation_offset) / a.observation_scale);
+  return a.observation_gain *
+         torch::asinh((observation - a.observation_offset) / a.observation_scale);
 }
 
 torch::Tensor DdpgAgent::Target(const Batch& b, torch::Generator* generator) {
@@ -232,14 +241,17 @@ torch::Tensor DdpgAgent::Target(const Batch& b, torch::Generator* generator) {
 namespace {
 // A critic's forward pass on a scaled observation, as its module computes it (Linear is addmm).
 torch::Tensor CriticScaled(CriticImpl& c, const torch::Tensor& x, const torch::Tensor& act) {
-  const torch::Tensor h1 = (at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t()) +
-                            at::addmm(c.action_branch->bias, act, c.action_branch->weight.t())).relu_();
+  const torch::Tensor h1 =
+      (at::addmm(c.observation_branch->bias, x, c.observation_branch->weight.t()) +
+       at::addmm(c.action_branch->bias, act, c.action_branch->weight.t()))
+          .relu_();
   const torch::Tensor h2 = (at::addmm(c.l2->bias, h1, c.l2->weight.t())).relu_();
   return at::addmm(c.l3->bias, h2, c.l3->weight.t());
 }
 }  // namespace
 
-torch::Tensor DdpgAgent::TargetScaled(const torch::Tensor& xn, const Batch& b, torch::Generator* generator) {
+torch::Tensor DdpgAgent::TargetScaled(const torch::Tensor& xn, const Batch& b,
+                                      torch::Generator* generator) {
   torch::NoGradGuard no_grad;
   ActorImpl& a = *actor_target;
   const torch::Tensor a1 = (at::addmm(a.l1->bias, xn, a.l1->weight.t())).relu_();
@@ -247,10 +259,12 @@ torch::Tensor DdpgAgent::TargetScaled(const torch::Tensor& xn, const Batch& b, t
   torch::Tensor act = (at::addmm(a.l3->bias, a2, a.l3->weight.t())).tanh_();
   torch::Tensor q;
   if (twin()) {
-    if (generator == nullptr) throw std::logic_error("TD3's target needs a generator for its noise");
+    if (generator == nullptr)
+      throw std::logic_error("TD3's target needs a generator for its noise");
     if (options_.target_noise > 0.0) {
       const double c = options_.target_noise_clip;
-      const torch::Tensor noise = at::normal(0.0, options_.target_noise, act.sizes(), *generator).clamp_(-c, c);
+      const torch::Tensor noise =
+          at::normal(0.0, options_.target_noise, act.sizes(), *generator).clamp_(-c, c);
       act = (act + noise).clamp_(-1.0, 1.0);
     }
     q = at::min(CriticScaled(*critic_target, xn, act), CriticScaled(*critic2_target, xn, act));
@@ -280,12 +294,13 @@ void ClipGradients(std::vector<torch::Tensor>& grads, double max_norm) {
 const std::vector<torch::Tensor>& DdpgAgent::CriticGradients(const Batch& b, const torch::Tensor& y,
                                                              double* loss) {
   torch::NoGradGuard no_grad;
-  return CriticGradientsScaled(*critic, *critic_optimizer, ScaledObservation(b.observation), b, y, loss);
+  return CriticGradientsScaled(*critic, *critic_optimizer, ScaledObservation(b.observation), b, y,
+                               loss);
 }
 
-const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(CriticImpl& c, FusedAdam& optimizer,
-                                                                   const torch::Tensor& x, const Batch& b,
-                                                                   const torch::Tensor& y, double* loss) {
+const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(
+    CriticImpl& c, FusedAdam& optimizer, const torch::Tensor& x, const Batch& b,
+    const torch::Tensor& y, double* loss) {
   // z1 = Wo x + bo + Wa a + ba, h1 = relu(z1), h2 = relu(W2 h1 + b2), q = W3 h2 + b3;
   // loss = mean((q - y)^2)
   torch::NoGradGuard no_grad;
@@ -314,30 +329,34 @@ const std::vector<torch::Tensor>& DdpgAgent::CriticGradientsScaled(CriticImpl& c
 
 const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, double* loss) {
   torch::NoGradGuard no_grad;
-  return ActorGradientsScaled(ScaledObservation(b.observation), loss, torch::Tensor(), torch::Tensor());
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss, torch::Tensor(),
+                              torch::Tensor());
 }
 
-const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, const torch::Tensor& demo_observation,
-                                                            const torch::Tensor& demo_action, double* loss) {
-  torch::NoGradGuard no_grad;
-  return ActorGradientsScaled(ScaledObservation(b.observation), loss, ScaledObservation(demo_observation),
-                              demo_action);
-}
-
-const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b, const torch::Tensor& noisy_observation,
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b,
+                                                            const torch::Tensor& demo_observation,
+                                                            const torch::Tensor& demo_action,
                                                             double* loss) {
   torch::NoGradGuard no_grad;
-  const bool temporal = options_.smoothness_temporal_weight > 0.0, spatial = options_.smoothness_spatial_weight > 0.0;
-  return ActorGradientsScaled(ScaledObservation(b.observation), loss, torch::Tensor(), torch::Tensor(),
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss,
+                              ScaledObservation(demo_observation), demo_action);
+}
+
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradients(const Batch& b,
+                                                            const torch::Tensor& noisy_observation,
+                                                            double* loss) {
+  torch::NoGradGuard no_grad;
+  const bool temporal = options_.smoothness_temporal_weight > 0.0,
+             spatial = options_.smoothness_spatial_weight > 0.0;
+  return ActorGradientsScaled(ScaledObservation(b.observation), loss, torch::Tensor(),
+                              torch::Tensor(),
                               temporal ? ScaledObservation(b.next_observation) : torch::Tensor(),
                               spatial ? ScaledObservation(noisy_observation) : torch::Tensor());
 }
 
-const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::Tensor& x, double* loss,
-                                                                  const torch::Tensor& demo_x,
-                                                                  const torch::Tensor& demo_action,
-                                                                  const torch::Tensor& next_x,
-                                                                  const torch::Tensor& noisy_x) {
+const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(
+    const torch::Tensor& x, double* loss, const torch::Tensor& demo_x,
+    const torch::Tensor& demo_action, const torch::Tensor& next_x, const torch::Tensor& noisy_x) {
   // a1 = relu(W1 x + b1), a2 = relu(W2 a1 + b2), pre = W3 a2 + b3, act = tanh(pre);
   // loss = -mean(Q(x, act)) + penalty mean(pre^2) [+ w mean((act_d - a_d)^2) on demonstration
   // rows x_d, stacked below x so that one pass through the actor serves both]
@@ -369,10 +388,12 @@ const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::T
   const double penalty = options_.preactivation_penalty;
   if (loss != nullptr) {
     const torch::Tensor q = at::addmm(c.l3->bias, h2, c.l3->weight.t());
-    *loss = -q.mean().item<double>() + (penalty > 0.0 ? penalty * pre.pow(2).mean().item<double>() : 0.0);
+    *loss = -q.mean().item<double>() +
+            (penalty > 0.0 ? penalty * pre.pow(2).mean().item<double>() : 0.0);
   }
   // dLoss/dq = -1 / rows on every row
-  const torch::Tensor dh2 = c.l3->weight.expand({rows, c.l3->weight.size(1)}) * (-1.0 / static_cast<double>(rows));
+  const torch::Tensor dh2 =
+      c.l3->weight.expand({rows, c.l3->weight.size(1)}) * (-1.0 / static_cast<double>(rows));
   const torch::Tensor dz2 = at::threshold_backward(dh2, h2, 0);
   const torch::Tensor dz1 = at::threshold_backward(dz2.mm(c.l2->weight), h1, 0);
   torch::Tensor dpre = dz1.mm(c.action_branch->weight) * (1.0 - act * act);
@@ -382,7 +403,8 @@ const std::vector<torch::Tensor>& DdpgAgent::ActorGradientsScaled(const torch::T
     const torch::Tensor act_d = act_all.narrow(0, rows, demo_x.size(0));
     const torch::Tensor diff = act_d - demo_action;
     if (loss != nullptr) *loss += demo_weight_ * diff.pow(2).mean().item<double>();
-    dpre_rows.push_back(diff * (2.0 * demo_weight_ / static_cast<double>(diff.numel())) * (1.0 - act_d * act_d));
+    dpre_rows.push_back(diff * (2.0 * demo_weight_ / static_cast<double>(diff.numel())) *
+                        (1.0 - act_d * act_d));
   }
   // a smoothness term w mean((act - act_o)^2) pulls both rows together
   auto smoothness = [&](std::int64_t first_row, double weight) {
@@ -416,12 +438,14 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
   UpdateStats stats;
   const torch::Tensor x = ScaledObservation(b.observation);
   const torch::Tensor y = TargetScaled(ScaledObservation(b.next_observation), b, generator);
-  std::vector<torch::Tensor> critic_grads = CriticGradientsScaled(*critic, *critic_optimizer, x, b, y, &stats.critic_loss);
+  std::vector<torch::Tensor> critic_grads =
+      CriticGradientsScaled(*critic, *critic_optimizer, x, b, y, &stats.critic_loss);
   ClipGradients(critic_grads, options_.grad_clip_norm);
   critic_optimizer->StepWithGradientBuffer();
   if (twin()) {
     double loss2 = 0.0;
-    std::vector<torch::Tensor> grads2 = CriticGradientsScaled(*critic2, *critic2_optimizer, x, b, y, &loss2);
+    std::vector<torch::Tensor> grads2 =
+        CriticGradientsScaled(*critic2, *critic2_optimizer, x, b, y, &loss2);
     ClipGradients(grads2, options_.grad_clip_norm);
     critic2_optimizer->StepWithGradientBuffer();
     stats.critic_loss = 0.5 * (stats.critic_loss + loss2);
@@ -436,11 +460,12 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
   // the actor follows the critic just updated
   torch::Tensor demo_x, demo_action;
   if (demo_half_life_ > 0.0) {
-    demo_weight_ = demo_initial_weight_ * std::exp2(-static_cast<double>(update_index) / demo_half_life_);
+    demo_weight_ =
+        demo_initial_weight_ * std::exp2(-static_cast<double>(update_index) / demo_half_life_);
   }
   if (demo_weight_ > 0.0 && generator != nullptr) {
-    const torch::Tensor index =
-        torch::randint(0, demo_observations_.size(0), {b.observation.size(0)}, *generator, torch::kLong);
+    const torch::Tensor index = torch::randint(0, demo_observations_.size(0),
+                                               {b.observation.size(0)}, *generator, torch::kLong);
     demo_x = ScaledObservation(demo_observations_.index_select(0, index));
     demo_action = demo_actions_.index_select(0, index);
   }
@@ -448,7 +473,8 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
   torch::Tensor next_x, noisy_x;
   if (options_.smoothness_temporal_weight > 0.0) next_x = ScaledObservation(b.next_observation);
   if (options_.smoothness_spatial_weight > 0.0 && generator != nullptr) {
-    noisy_x = x + options_.smoothness_spatial_sigma * torch::randn(x.sizes(), *generator, x.options());
+    noisy_x =
+        x + options_.smoothness_spatial_sigma * torch::randn(x.sizes(), *generator, x.options());
   }
   std::vector<torch::Tensor> actor_grads =
       ActorGradientsScaled(x, &stats.actor_loss, demo_x, demo_action, next_x, noisy_x);
@@ -462,7 +488,8 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
 UpdateStats DdpgAgent::UpdateWithAutograd(const Batch& b) {
   UpdateStats stats;
   const torch::Tensor target = Target(b);
-  const torch::Tensor critic_loss = torch::mse_loss(critic->forward(b.observation, b.action), target);
+  const torch::Tensor critic_loss =
+      torch::mse_loss(critic->forward(b.observation, b.action), target);
   critic_optimizer->zero_grad();
   critic_loss.backward();
   if (options_.grad_clip_norm > 0.0) {
@@ -493,7 +520,8 @@ void DdpgAgent::SetDemonstrations(torch::Tensor observations, torch::Tensor acti
                                   double half_life_updates) {
   demo_observations_ = std::move(observations);
   demo_actions_ = std::move(actions);
-  demo_initial_weight_ = demo_weight_ = demo_observations_.defined() && demo_observations_.size(0) > 0 ? weight : 0.0;
+  demo_initial_weight_ = demo_weight_ =
+      demo_observations_.defined() && demo_observations_.size(0) > 0 ? weight : 0.0;
   demo_half_life_ = half_life_updates;
 }
 

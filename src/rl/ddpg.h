@@ -105,20 +105,24 @@ class DdpgAgent {
   /// autograd without its graph bookkeeping, which dominates at these sizes.
   /// TD3: both critics step; the actor and the targets step when update_index % policy_delay
   /// == policy_delay - 1; `generator` draws the target-policy noise (required for TD3).
-  UpdateStats Update(const Batch& batch, torch::Generator* generator = nullptr, long update_index = 0);
+  UpdateStats Update(const Batch& batch, torch::Generator* generator = nullptr,
+                     long update_index = 0);
   /// Hand-written gradients of the critic loss (targets y) and of the actor loss, in the order
   /// of parameters(), written into the optimizers' gradient buffers (the returned views);
   /// `loss` (optional) receives the loss.
-  const std::vector<torch::Tensor>& CriticGradients(const Batch& batch, const torch::Tensor& y, double* loss);
+  const std::vector<torch::Tensor>& CriticGradients(const Batch& batch, const torch::Tensor& y,
+                                                    double* loss);
   const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, double* loss);
   /// The same with the behaviour-cloning term on demonstration rows (SetDemonstrations' weight).
-  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, const torch::Tensor& demo_observation,
+  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch,
+                                                   const torch::Tensor& demo_observation,
                                                    const torch::Tensor& demo_action, double* loss);
   /// The same with the action-smoothness terms (CAPS, Mysore et al. 2021) of the options:
   /// smoothness_temporal_weight x mean (pi(s) - pi(s'))^2 over the batch's next observations
   /// and smoothness_spatial_weight x mean (pi(s) - pi(s~))^2 over `noisy_observation` (raw
   /// observations; Update draws them around s in the networks' scaled coordinates).
-  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch, const torch::Tensor& noisy_observation,
+  const std::vector<torch::Tensor>& ActorGradients(const Batch& batch,
+                                                   const torch::Tensor& noisy_observation,
                                                    double* loss);
   /// The critics' regression target: reward + discount (1 - done) Q'(s', a'), with TD3's
   /// smoothed target action and the smaller of the twin target critics.
@@ -147,13 +151,15 @@ class DdpgAgent {
   /// The observation scaling the networks share (they are built from one PolicyScaling).
   torch::Tensor ScaledObservation(const torch::Tensor& observation) const;
   const std::vector<torch::Tensor>& CriticGradientsScaled(CriticImpl& c, FusedAdam& optimizer,
-                                                          const torch::Tensor& x, const Batch& batch,
+                                                          const torch::Tensor& x,
+                                                          const Batch& batch,
                                                           const torch::Tensor& y, double* loss);
-  const std::vector<torch::Tensor>& ActorGradientsScaled(const torch::Tensor& x, double* loss,
-                                                         const torch::Tensor& demo_x, const torch::Tensor& demo_action,
-                                                         const torch::Tensor& next_x = torch::Tensor(),
-                                                         const torch::Tensor& noisy_x = torch::Tensor());
-  torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch, torch::Generator* generator);
+  const std::vector<torch::Tensor>& ActorGradientsScaled(
+      const torch::Tensor& x, double* loss, const torch::Tensor& demo_x,
+      const torch::Tensor& demo_action, const torch::Tensor& next_x = torch::Tensor(),
+      const torch::Tensor& noisy_x = torch::Tensor());
+  torch::Tensor TargetScaled(const torch::Tensor& x_next, const Batch& batch,
+                             torch::Generator* generator);
   DdpgOptions options_;
   torch::Tensor demo_observations_, demo_actions_;
   double demo_weight_ = 0.0, demo_initial_weight_ = 0.0, demo_half_life_ = 0.0;

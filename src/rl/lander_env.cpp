@@ -24,24 +24,31 @@ std::vector<std::string> ObservationNames(ObservationSet set) {
   return names;
 }
 
-ObservationSet ObservationSetFromNames(const std::vector<std::string>& names, const std::string& field) {
+ObservationSet ObservationSetFromNames(const std::vector<std::string>& names,
+                                       const std::string& field) {
   for (ObservationSet set : {ObservationSet::kState, ObservationSet::kStateAero}) {
     if (names == ObservationNames(set)) return set;
   }
   std::string text = "[";
   for (std::size_t i = 0; i < names.size(); ++i) text += (i ? ", \"" : "\"") + names[i] + "\"";
-  throw InputError(FieldMessage(field, text + "]",
-                                "must be [\"r_km\", \"ur_kms\", \"ut_kms\"] with \"aero_acceleration_ms2\" "
-                                "as an optional fourth"));
+  throw InputError(
+      FieldMessage(field, text + "]",
+                   "must be [\"r_km\", \"ur_kms\", \"ut_kms\"] with \"aero_acceleration_ms2\" "
+                   "as an optional fourth"));
 }
 
 std::string ToString(EpisodeEnd end) {
   switch (end) {
-    case EpisodeEnd::kNone: return "running";
-    case EpisodeEnd::kTouchdown: return "touchdown";
-    case EpisodeEnd::kStepLimit: return "step_limit";
-    case EpisodeEnd::kOutOfBounds: return "out_of_bounds";
-    case EpisodeEnd::kIntegratorFailure: return "integrator_failure";
+    case EpisodeEnd::kNone:
+      return "running";
+    case EpisodeEnd::kTouchdown:
+      return "touchdown";
+    case EpisodeEnd::kStepLimit:
+      return "step_limit";
+    case EpisodeEnd::kOutOfBounds:
+      return "out_of_bounds";
+    case EpisodeEnd::kIntegratorFailure:
+      return "integrator_failure";
   }
   return "unknown";
 }
@@ -62,27 +69,31 @@ void Validate(const LanderEnvOptions& o) {
   Require(std::isfinite(o.along_track_speed_spread) && o.along_track_speed_spread >= 0.0 &&
               o.along_track_speed_spread < 0.5,
           p + "along_track_speed_spread", o.along_track_speed_spread, "must be in [0, 0.5)");
-  for (auto [v, name] : {std::pair{o.alpha_min_deg, "alpha_min_deg"}, {o.alpha_max_deg, "alpha_max_deg"}}) {
+  for (auto [v, name] : {std::pair{o.bounds.alpha_min_deg, "alpha_min_deg"},
+                         {o.bounds.alpha_max_deg, "alpha_max_deg"}}) {
     Require(std::isfinite(v) && std::fabs(v) <= 90.0, p + name, v, "must be in [-90, 90] deg");
   }
-  Require(o.alpha_min_deg < o.alpha_max_deg, p + "alpha_min_deg", o.alpha_min_deg,
-          "must be < alpha_max_deg");
-  nonneg(o.thrust_min_n, "thrust_min_n");
-  Require(std::isfinite(o.thrust_max_n) && o.thrust_max_n > o.thrust_min_n, p + "thrust_max_n",
-          o.thrust_max_n, "must be finite and > thrust_min_n");
-  nonneg(o.fixed_thrust_n, "fixed_thrust_n");
+  Require(o.bounds.alpha_min_deg < o.bounds.alpha_max_deg, p + "alpha_min_deg",
+          o.bounds.alpha_min_deg, "must be < alpha_max_deg");
+  nonneg(o.bounds.thrust_min_n, "thrust_min_n");
+  Require(std::isfinite(o.bounds.thrust_max_n) && o.bounds.thrust_max_n > o.bounds.thrust_min_n,
+          p + "thrust_max_n", o.bounds.thrust_max_n, "must be finite and > thrust_min_n");
+  nonneg(o.bounds.fixed_thrust_n, "fixed_thrust_n");
   positive(o.interval_s, "interval_s");
   nonneg(o.shrink_below_km, "shrink_below_km");
   positive(o.min_interval_s, "min_interval_s");
   Require(o.min_interval_s <= o.interval_s, p + "min_interval_s", o.min_interval_s,
           "must be <= interval_s");
   nonneg(o.grow_above_km, "grow_above_km");
-  Require(o.grow_above_km == 0.0 || o.grow_above_km >= o.shrink_below_km, p + "grow_above_km", o.grow_above_km,
-          "must be 0 or >= shrink_below_km");
-  Require(std::isfinite(o.max_interval_s) && o.max_interval_s >= o.interval_s && o.max_interval_s <= 3600.0,
+  Require(o.grow_above_km == 0.0 || o.grow_above_km >= o.shrink_below_km, p + "grow_above_km",
+          o.grow_above_km, "must be 0 or >= shrink_below_km");
+  Require(std::isfinite(o.max_interval_s) && o.max_interval_s >= o.interval_s &&
+              o.max_interval_s <= 3600.0,
           p + "max_interval_s", o.max_interval_s, "must be in [interval_s, 3600] s");
-  Require(o.max_steps > 0 && o.max_steps <= 10000000, p + "max_steps", o.max_steps, "must be in [1, 1e7]");
-  Require(std::isfinite(o.max_altitude_km) && o.max_altitude_km > o.initial_altitude_km + o.initial_altitude_spread_km,
+  Require(o.max_steps > 0 && o.max_steps <= 10000000, p + "max_steps", o.max_steps,
+          "must be in [1, 1e7]");
+  Require(std::isfinite(o.max_altitude_km) &&
+              o.max_altitude_km > o.initial_altitude_km + o.initial_altitude_spread_km,
           p + "max_altitude_km", o.max_altitude_km, "must be above the highest start");
   nonneg(o.heat_weight, "heat_weight");
   positive(o.heat_reference, "heat_reference");
@@ -107,11 +118,11 @@ LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions
     observation_spec_.low.push_back(0.0);
     observation_spec_.high.push_back(1000.0);  // m/s^2: far above any glide's deceleration
   }
-  action_spec_.low = {options_.alpha_min_deg * kDegToRad};
-  action_spec_.high = {options_.alpha_max_deg * kDegToRad};
+  action_spec_.low = {options_.bounds.alpha_min_deg * kDegToRad};
+  action_spec_.high = {options_.bounds.alpha_max_deg * kDegToRad};
   if (options_.actions == ControlSet::kAlphaThrust) {
-    action_spec_.low.push_back(options_.thrust_min_n);
-    action_spec_.high.push_back(options_.thrust_max_n);
+    action_spec_.low.push_back(options_.bounds.thrust_min_n);
+    action_spec_.high.push_back(options_.bounds.thrust_max_n);
   }
 }
 
@@ -171,7 +182,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   u.alpha_rad = std::clamp(action[0], action_spec_.low[0], action_spec_.high[0]);
   u.thrust_n = o.actions == ControlSet::kAlphaThrust
                    ? std::clamp(action[1], action_spec_.low[1], action_spec_.high[1])
-                   : o.fixed_thrust_n;
+                   : o.bounds.fixed_thrust_n;
   if (!std::isfinite(action[0]) || (action.size() > 1 && !std::isfinite(action[1]))) {
     u = sim_.controls();  // a non-finite action holds the previous controls
   }

@@ -9,8 +9,8 @@
 
 #include <algorithm>
 #include <array>
-#include <initializer_list>
 #include <cstdint>
+#include <initializer_list>
 #include <memory>
 #include <random>
 #include <string>
@@ -30,7 +30,8 @@ std::string ToString(ObservationSet set);
 /// The observation names of a set, as policy metadata lists them.
 std::vector<std::string> ObservationNames(ObservationSet set);
 /// The set whose names are `names` (policy metadata); throws InputError naming `field`.
-ObservationSet ObservationSetFromNames(const std::vector<std::string>& names, const std::string& field);
+ObservationSet ObservationSetFromNames(const std::vector<std::string>& names,
+                                       const std::string& field);
 
 inline constexpr int kMaxObservations = 4;
 
@@ -58,30 +59,26 @@ struct LanderEnvOptions {
   double initial_altitude_spread_km = 0.0;  ///< reset draws h0 uniformly in +- this
   double along_track_speed_spread = 0.0;    ///< reset scales ut0 by 1 + U(-x, x)
   ControlSet actions = ControlSet::kAlphaThrust;
-  double alpha_min_deg = 0.0;
-  double alpha_max_deg = 45.0;
-  double thrust_min_n = 0.0;
-  double thrust_max_n = 400.0;
-  double fixed_thrust_n = 0.0;  ///< thrust when actions = "alpha"
-  double interval_s = 10.0;     ///< control interval high up
+  ControlBounds bounds;      ///< the control box; fixed_thrust_n when actions = "alpha"
+  double interval_s = 10.0;  ///< control interval high up
   /// Below this altitude the interval shrinks in proportion to altitude (0 = never)
   double shrink_below_km = 1.0;
   double min_interval_s = 0.05;  ///< the shortest interval
   /// Above this altitude the interval grows in proportion to altitude (0 = never) ...
   double grow_above_km = 0.0;
-  double max_interval_s = 10.0;  ///< ... up to this
-  long max_steps = 5000;         ///< step limit of an episode
+  double max_interval_s = 10.0;     ///< ... up to this
+  long max_steps = 5000;            ///< step limit of an episode
   double max_altitude_km = 1000.0;  ///< out of bounds above this
   // reward terms (see docs/training.md, "Reward"):
-  double heat_weight = 0.0;          ///< - heat_weight * interval heat integral / heat_reference
-  double heat_reference = 1e9;       ///< heat-load scale of the heat term
-  double heat_rate_weight = 0.0;     ///< - heat_rate_weight * interval mean heating rate / 6e7 (book)
-  double touchdown_exp_weight = 0.0; ///< + w exp(-touchdown_exp_rate |v| km/s) at touchdown (book)
+  double heat_weight = 0.0;       ///< - heat_weight * interval heat integral / heat_reference
+  double heat_reference = 1e9;    ///< heat-load scale of the heat term
+  double heat_rate_weight = 0.0;  ///< - heat_rate_weight * interval mean heating rate / 6e7 (book)
+  double touchdown_exp_weight = 0.0;  ///< + w exp(-touchdown_exp_rate |v| km/s) at touchdown (book)
   double touchdown_exp_rate = 13.0;
-  double soft_landing_bonus = 0.0;   ///< + bonus when vertical and horizontal limits hold
+  double soft_landing_bonus = 0.0;       ///< + bonus when vertical and horizontal limits hold
   double touchdown_speed_penalty = 0.0;  ///< - w ln(1 + (vz/vz_max)^2 + (vx/vx_max)^2) at touchdown
-  TouchdownLimits touchdown;  ///< a soft landing (the bonus, the speed penalty's scales)
-  double failure_penalty = 0.0;      ///< - this when the episode ends out of bounds or failed
+  TouchdownLimits touchdown;             ///< a soft landing (the bonus, the speed penalty's scales)
+  double failure_penalty = 0.0;          ///< - this when the episode ends out of bounds or failed
   /// - this when the step limit ends an episode in the air; > 0 also makes the step limit a
   /// terminal state for learning (otherwise it truncates and bootstraps). Without it a policy
   /// can skim the ground at a few decimetres until the limit and never pay for a touchdown.
@@ -95,11 +92,11 @@ struct LanderEnvOptions {
     a("along_track_speed_spread", &along_track_speed_spread);
     a("actions", &actions, ParseControlSet);
     a("observations", &observations, ParseObservationSet);
-    a("alpha_min_deg", &alpha_min_deg);
-    a("alpha_max_deg", &alpha_max_deg);
-    a("thrust_min_n", &thrust_min_n);
-    a("thrust_max_n", &thrust_max_n);
-    a("fixed_thrust_n", &fixed_thrust_n);
+    a("alpha_min_deg", &bounds.alpha_min_deg);
+    a("alpha_max_deg", &bounds.alpha_max_deg);
+    a("thrust_min_n", &bounds.thrust_min_n);
+    a("thrust_max_n", &bounds.thrust_max_n);
+    a("fixed_thrust_n", &bounds.fixed_thrust_n);
     a("interval_s", &interval_s);
     a("shrink_below_km", &shrink_below_km);
     a("min_interval_s", &min_interval_s);
@@ -134,13 +131,13 @@ struct BoxSpec {
 
 /// The named terms of one step's reward (their sum is StepResult::reward).
 struct RewardTerms {
-  double heat = 0.0;               ///< - heat_weight * interval heat / heat_reference
-  double heat_rate = 0.0;          ///< - heat_rate_weight * mean heating rate / 6e7
-  double touchdown_exp = 0.0;      ///< + touchdown_exp_weight * exp(-rate |v|)
-  double touchdown_speed = 0.0;    ///< - touchdown_speed_penalty * ln(1 + ...)
-  double soft_landing_bonus = 0.0; ///< + soft_landing_bonus
-  double failure = 0.0;            ///< - failure_penalty
-  double step_limit = 0.0;         ///< - step_limit_penalty
+  double heat = 0.0;                ///< - heat_weight * interval heat / heat_reference
+  double heat_rate = 0.0;           ///< - heat_rate_weight * mean heating rate / 6e7
+  double touchdown_exp = 0.0;       ///< + touchdown_exp_weight * exp(-rate |v|)
+  double touchdown_speed = 0.0;     ///< - touchdown_speed_penalty * ln(1 + ...)
+  double soft_landing_bonus = 0.0;  ///< + soft_landing_bonus
+  double failure = 0.0;             ///< - failure_penalty
+  double step_limit = 0.0;          ///< - step_limit_penalty
 };
 
 /// One step's outcome.
@@ -155,9 +152,9 @@ struct StepResult {
   bool terminated = false;
   /// The step limit cut the episode short without a penalty: the state is not terminal.
   bool truncated = false;
-  double dt_s = 0.0;              ///< the interval actually flown (shorter at touchdown)
-  double heat = 0.0;              ///< heat integral over the interval
-  Controls controls;              ///< the controls held (after clipping)
+  double dt_s = 0.0;  ///< the interval actually flown (shorter at touchdown)
+  double heat = 0.0;  ///< heat integral over the interval
+  Controls controls;  ///< the controls held (after clipping)
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
   bool soft_landing = false;  ///< touchdown within the environment's touchdown limits
 };

@@ -1,9 +1,8 @@
 #include "rl/networks.h"
 
-#include <cstdio>
-
 #include <torch/script.h>
 
+#include <cstdio>
 
 #include "util/files.h"
 
@@ -11,7 +10,8 @@ namespace titanrl {
 
 namespace {
 torch::Tensor Row(const std::vector<double>& v) {
-  return torch::tensor(std::vector<float>(v.begin(), v.end())).reshape({1, static_cast<long>(v.size())});
+  return torch::tensor(std::vector<float>(v.begin(), v.end()))
+      .reshape({1, static_cast<long>(v.size())});
 }
 }  // namespace
 
@@ -19,11 +19,11 @@ PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
                              std::vector<double> action_high, int observations) {
   PolicyScaling s;
   s.observation_offset = {radius_km, 0.0, 0.0};
-  s.observation_scale = {1e-4, 1e-3, 1e-3};  // 0.1 m, 1 m/s, 1 m/s
+  s.observation_scale = {1e-4, 1e-3, 1e-3};                // 0.1 m, 1 m/s, 1 m/s
   s.observation_gain = {1.0 / 8.0, 1.0 / 4.0, 1.0 / 4.0};  // asinh(3e6) = 15.6, asinh(1700) = 8.1
   if (observations == 4) {
     s.observation_offset.push_back(0.0);
-    s.observation_scale.push_back(1e-3);  // m/s^2
+    s.observation_scale.push_back(1e-3);      // m/s^2
     s.observation_gain.push_back(1.0 / 4.0);  // asinh(1350) = 7.9
   }
   s.action_low = std::move(action_low);
@@ -43,7 +43,8 @@ ActorImpl::ActorImpl(int observations, int actions, int hidden, const PolicyScal
 }
 
 torch::Tensor ActorImpl::PreActivation(const torch::Tensor& observation) {
-  const torch::Tensor x = observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
+  const torch::Tensor x =
+      observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
   return l3(torch::relu(l2(torch::relu(l1(x)))));
 }
 
@@ -56,7 +57,8 @@ torch::Tensor ActorImpl::ToPhysical(const torch::Tensor& normalised) const {
 }
 
 CriticImpl::CriticImpl(int observations, int actions, int hidden, const PolicyScaling& scaling)
-    : observation_branch(register_module("observation_branch", torch::nn::Linear(observations, hidden))),
+    : observation_branch(
+          register_module("observation_branch", torch::nn::Linear(observations, hidden))),
       action_branch(register_module("action_branch", torch::nn::Linear(actions, hidden))),
       l2(register_module("l2", torch::nn::Linear(hidden, hidden))),
       l3(register_module("l3", torch::nn::Linear(hidden, 1))) {
@@ -66,7 +68,8 @@ CriticImpl::CriticImpl(int observations, int actions, int hidden, const PolicySc
 }
 
 torch::Tensor CriticImpl::forward(const torch::Tensor& observation, const torch::Tensor& action) {
-  const torch::Tensor x = observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
+  const torch::Tensor x =
+      observation_gain * torch::asinh((observation - observation_offset) / observation_scale);
   return l3(torch::relu(l2(torch::relu(observation_branch(x) + action_branch(action)))));
 }
 
@@ -93,7 +96,8 @@ std::string WeightsDigest(const torch::jit::Module& module) {
   auto add = [&](const std::string& name, const torch::Tensor& value) {
     mix(reinterpret_cast<const unsigned char*>(name.data()), name.size());
     const torch::Tensor t = value.detach().to(torch::kFloat32).contiguous();
-    mix(reinterpret_cast<const unsigned char*>(t.data_ptr<float>()), static_cast<std::size_t>(t.numel()) * sizeof(float));
+    mix(reinterpret_cast<const unsigned char*>(t.data_ptr<float>()),
+        static_cast<std::size_t>(t.numel()) * sizeof(float));
   };
   for (const auto& p : module.named_parameters(false)) add(p.name, p.value);
   for (const auto& b : module.named_buffers(false)) add(b.name, b.value);
@@ -135,7 +139,9 @@ def metadata(self) -> str:
 )JIT");
   // libtorch's archive writer throws from its destructor when its stream fails: it writes to a
   // stream that never fails, whose error is reported afterwards
-  ReplaceAtomically(path, [&](const std::string& tmp) { WriteGuarded(tmp, [&](std::ostream& out) { m.save(out); }); });
+  ReplaceAtomically(path, [&](const std::string& tmp) {
+    WriteGuarded(tmp, [&](std::ostream& out) { m.save(out); });
+  });
 }
 
 }  // namespace titanrl

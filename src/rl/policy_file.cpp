@@ -1,9 +1,8 @@
 #include "rl/policy_file.h"
-#include "util/files.h"
 
+#include <ATen/Parallel.h>
 #include <torch/script.h>
 #include <torch/version.h>
-#include <ATen/Parallel.h>
 
 #include <cmath>
 #include <filesystem>
@@ -11,6 +10,7 @@
 
 #include "rl/networks.h"
 #include "util/error.h"
+#include "util/files.h"
 #include "util/zip_archive.h"
 
 namespace titanrl {
@@ -27,7 +27,8 @@ std::string FirstLine(const std::string& text) {
   return line.size() > 300 ? line.substr(0, 300) + "..." : line;
 }
 
-void CheckBounds(const Policy& p, const float* action, std::int64_t rows, const std::string& where) {
+void CheckBounds(const Policy& p, const float* action, std::int64_t rows,
+                 const std::string& where) {
   const std::size_t n = p.action_names.size();
   for (std::int64_t r = 0; r < rows; ++r) {
     for (std::size_t j = 0; j < n; ++j) {
@@ -35,8 +36,9 @@ void CheckBounds(const Policy& p, const float* action, std::int64_t rows, const 
       const double slack = 1e-6 * std::max(1.0, std::fabs(p.action_high[j] - p.action_low[j]));
       if (!std::isfinite(a) || a < p.action_low[j] - slack || a > p.action_high[j] + slack) {
         std::ostringstream msg;
-        msg << p.path << ": action outside bounds" << where << ": " << p.action_names[j] << " = " << a
-            << ", the metadata bounds it to [" << p.action_low[j] << ", " << p.action_high[j] << "]";
+        msg << p.path << ": action outside bounds" << where << ": " << p.action_names[j] << " = "
+            << a << ", the metadata bounds it to [" << p.action_low[j] << ", " << p.action_high[j]
+            << "]";
         throw InputError(msg.str());
       }
     }
@@ -55,7 +57,8 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
   try {
     VerifyZipArchive(path, std::size_t{1} << 30);
   } catch (const std::exception& e) {
-    throw InputError(path + ": not a TorchScript module (its zip archive: " + FirstLine(e.what()) + ")");
+    throw InputError(path + ": not a TorchScript module (its zip archive: " + FirstLine(e.what()) +
+                     ")");
   }
   try {
     p.module_ = std::make_shared<Module>(Module{torch::jit::load(path)});
@@ -66,12 +69,14 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
   if (p.module_->module.hasattr("weights_digest")) {
     const c10::IValue stored = p.module_->module.attr("weights_digest");
     if (!stored.isString() || stored.toStringRef() != WeightsDigest(p.module_->module)) {
-      throw InputError(path + ": weights do not match the digest stored with them (a corrupted file?)");
+      throw InputError(path +
+                       ": weights do not match the digest stored with them (a corrupted file?)");
     }
   }
   const auto method = p.module_->module.find_method("metadata");
   if (!method) {
-    throw InputError(path + ": missing metadata: the module has no metadata() method returning the "
+    throw InputError(path +
+                     ": missing metadata: the module has no metadata() method returning the "
                      "JSON contract (see docs/training.md, \"Policy files\")");
   }
   try {
@@ -87,7 +92,8 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
   if (!m.is_object() || m.value("format", "") != "titanrl-policy") {
     throw InputError(path + ": metadata.format must be \"titanrl-policy\"");
   }
-  if (!m.contains("actions") || !m["actions"].is_array() || m["actions"].empty() || m["actions"].size() > 2) {
+  if (!m.contains("actions") || !m["actions"].is_array() || m["actions"].empty() ||
+      m["actions"].size() > 2) {
     throw InputError(path + ": metadata.actions must list 1 or 2 actions with name, low and high");
   }
   const char* expected[] = {"alpha_rad", "thrust_n"};
@@ -95,7 +101,8 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
     const nlohmann::json& a = m["actions"][j];
     if (!a.is_object() || !a.contains("name") || !a["name"].is_string() || !a.contains("low") ||
         !a["low"].is_number() || !a.contains("high") || !a["high"].is_number()) {
-      throw InputError(path + ": metadata.actions[" + std::to_string(j) + "] needs name, low and high");
+      throw InputError(path + ": metadata.actions[" + std::to_string(j) +
+                       "] needs name, low and high");
     }
     const std::string name = a["name"].get<std::string>();
     if (name != expected[j]) {
@@ -104,7 +111,8 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
     }
     const double low = a["low"].get<double>(), high = a["high"].get<double>();
     if (!(std::isfinite(low) && std::isfinite(high) && low < high)) {
-      throw InputError(path + ": metadata.actions[" + std::to_string(j) + "] bounds must be finite with low < high");
+      throw InputError(path + ": metadata.actions[" + std::to_string(j) +
+                       "] bounds must be finite with low < high");
     }
     p.action_names.push_back(name);
     p.action_low.push_back(low);
@@ -117,17 +125,21 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
     }
     p.fixed_thrust_n = m["fixed_thrust_n"].get<double>();
   }
-  if (m.contains("observation") && m["observation"].is_object() && m["observation"].contains("names")) {
+  if (m.contains("observation") && m["observation"].is_object() &&
+      m["observation"].contains("names")) {
     const nlohmann::json& names = m["observation"]["names"];
     std::vector<std::string> list;
     if (names.is_array()) {
-      for (const auto& name : names) list.push_back(name.is_string() ? name.get<std::string>() : name.dump());
+      for (const auto& name : names)
+        list.push_back(name.is_string() ? name.get<std::string>() : name.dump());
     }
     p.observation_set = ObservationSetFromNames(list, path + ": metadata.observation.names");
   }
   // probe: a batch of states from orbit to the ground must give [B, n] actions inside the bounds
-  torch::Tensor probe = torch::tensor({{2875.0f, 0.0f, 1.7675f}, {2675.0f, -0.05f, 1.2f},
-                                       {2576.0f, -0.01f, 0.1f}, {2575.001f, -0.0015f, 0.003f}});
+  torch::Tensor probe = torch::tensor({{2875.0f, 0.0f, 1.7675f},
+                                       {2675.0f, -0.05f, 1.2f},
+                                       {2576.0f, -0.01f, 0.1f},
+                                       {2575.001f, -0.0015f, 0.003f}});
   if (p.observation_set == ObservationSet::kStateAero) {
     probe = torch::cat({probe, torch::tensor({{0.0f}, {0.5f}, {1.3f}, {0.2f}})}, 1);
   }
@@ -138,14 +150,15 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
     out = p.module_->module.forward({probe}).toTensor();
   } catch (const std::exception& e) {
     throw InputError(path + ": forward() fails on a float32 batch of observations [4, " + width +
-                     "] (metadata.observation.names): wrong input width? (" + FirstLine(e.what()) + ")");
+                     "] (metadata.observation.names): wrong input width? (" + FirstLine(e.what()) +
+                     ")");
   }
   const std::int64_t n = static_cast<std::int64_t>(p.action_names.size());
   if (out.dim() != 2 || out.size(0) != 4 || out.size(1) != n) {
     std::ostringstream shape;
     shape << out.sizes();
-    throw InputError(path + ": forward() on a [4, " + width + "] batch returned shape " + shape.str() +
-                     ", the metadata promises [4, " + std::to_string(n) + "]");
+    throw InputError(path + ": forward() on a [4, " + width + "] batch returned shape " +
+                     shape.str() + ", the metadata promises [4, " + std::to_string(n) + "]");
   }
   out = out.to(torch::kFloat32).contiguous();
   CheckBounds(p, out.data_ptr<float>(), 4, " on the probe states");
@@ -183,8 +196,8 @@ std::vector<double> Policy::Act(const Observation& o) {
   const torch::Tensor out = Forward(module_->module, in, path, where);
   const std::size_t n = action_names.size();
   if (out.numel() != static_cast<std::int64_t>(n)) {
-    throw InputError(path + ": forward() returned " + std::to_string(out.numel()) + " values, expected " +
-                     std::to_string(n));
+    throw InputError(path + ": forward() returned " + std::to_string(out.numel()) +
+                     " values, expected " + std::to_string(n));
   }
   CheckBounds(*this, out.data_ptr<float>(), 1, where());
   return std::vector<double>(out.data_ptr<float>(), out.data_ptr<float>() + n);
@@ -206,7 +219,8 @@ void Policy::ActBatch(const std::vector<Observation>& observations, std::vector<
   const std::int64_t n = static_cast<std::int64_t>(action_names.size());
   if (a.dim() != 2 || a.size(0) != rows || a.size(1) != n) {
     throw InputError(path + ": forward() on a batch of " + std::to_string(rows) +
-                     " states did not return [" + std::to_string(rows) + ", " + std::to_string(n) + "]");
+                     " states did not return [" + std::to_string(rows) + ", " + std::to_string(n) +
+                     "]");
   }
   CheckBounds(*this, a.data_ptr<float>(), rows, "");
   out.assign(a.data_ptr<float>(), a.data_ptr<float>() + rows * n);
@@ -216,7 +230,8 @@ void Policy::RequireWidth(const Observation& o) const {
   const std::size_t width = ObservationNames(observation_set).size();
   if (static_cast<std::size_t>(o.size) != width) {
     throw InputError(path + ": the policy observes " + std::to_string(width) + " values (" +
-                     ToString(observation_set) + "), the environment gave " + std::to_string(o.size));
+                     ToString(observation_set) + "), the environment gave " +
+                     std::to_string(o.size));
   }
 }
 

@@ -1,5 +1,4 @@
 #include "rl/trainer.h"
-#include "rl/training_curve.h"
 
 #include <spdlog/spdlog.h>
 
@@ -12,22 +11,28 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rl/tensor_rows.h"
+#include "rl/training_curve.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/parse.h"
-#include "util/zip_archive.h"
 #include "util/plot.h"
-#include "rl/tensor_rows.h"
+#include "util/zip_archive.h"
 
 namespace titanrl {
 
 std::string ToString(StopReason reason) {
   switch (reason) {
-    case StopReason::kNone: return "none";
-    case StopReason::kMaxEpisodes: return "max_episodes";
-    case StopReason::kAverageReward: return "average_reward";
-    case StopReason::kWallBudget: return "wall_budget";
-    case StopReason::kInterrupted: return "interrupted";
+    case StopReason::kNone:
+      return "none";
+    case StopReason::kMaxEpisodes:
+      return "max_episodes";
+    case StopReason::kAverageReward:
+      return "average_reward";
+    case StopReason::kWallBudget:
+      return "wall_budget";
+    case StopReason::kInterrupted:
+      return "interrupted";
   }
   return "unknown";
 }
@@ -35,7 +40,8 @@ std::string ToString(StopReason reason) {
 std::string MetricsCsvHeader() {
   return "episode,steps,total_steps,total_updates,episode_reward,average_reward,episode_q0,outcome,"
          "touchdown_vertical_ms,touchdown_horizontal_ms,touchdown_speed_ms,flight_time_s,"
-         "mean_heating_rate,actor_loss,critic_loss,noise_sigma,updates_per_s,env_steps_per_s,wall_s";
+         "mean_heating_rate,actor_loss,critic_loss,noise_sigma,updates_per_s,env_steps_per_s,wall_"
+         "s";
 }
 
 std::string MetricsCsvRow(const EpisodeMetrics& m) {
@@ -44,20 +50,22 @@ std::string MetricsCsvRow(const EpisodeMetrics& m) {
       << m.total_updates << ',' << m.reward << ',' << m.average_reward << ',' << m.q0 << ','
       << m.outcome << ',' << m.touchdown_vertical_ms << ',' << m.touchdown_horizontal_ms << ','
       << m.touchdown_speed_ms << ',' << m.flight_time_s << ',' << m.mean_heating_rate << ','
-      << m.actor_loss << ',' << m.critic_loss << ',' << m.noise_sigma << ','
-      << std::setprecision(6) << m.updates_per_s << ',' << m.env_steps_per_s << ',' << m.wall_s;
+      << m.actor_loss << ',' << m.critic_loss << ',' << m.noise_sigma << ',' << std::setprecision(6)
+      << m.updates_per_s << ',' << m.env_steps_per_s << ',' << m.wall_s;
   return out.str();
 }
 
 Trainer::Trainer(TrainerSetup setup)
-    : setup_(std::move(setup)), rng_(setup_.training.seed),
+    : setup_(std::move(setup)),
+      rng_(setup_.training.seed),
       sample_generator_(at::make_generator<at::CPUGeneratorImpl>(setup_.training.seed)) {
   Validate(setup_.ddpg);
   Validate(setup_.noise);
   Validate(setup_.training);
   torch::set_num_threads(setup_.training.threads);
   for (long i = 0; i < setup_.training.num_envs; ++i) {
-    envs_.push_back(std::make_unique<LanderEnv>(setup_.model, setup_.integrator, setup_.environment));
+    envs_.push_back(
+        std::make_unique<LanderEnv>(setup_.model, setup_.integrator, setup_.environment));
   }
   LanderEnvOptions nominal = setup_.environment;
   nominal.initial_altitude_spread_km = 0.0;
@@ -67,29 +75,34 @@ Trainer::Trainer(TrainerSetup setup)
   const TrainingOptions& t = setup_.training;
   if (t.dispersed_fraction > 0.0 || t.selection_cases > 0) {
     Validate(setup_.dispersions, "evaluation");
-    case_models_ = std::make_unique<CaseModels>(setup_.model->planet(), setup_.density_interpolation,
-                                                setup_.model->vehicle());
+    case_models_ = std::make_unique<CaseModels>(
+        setup_.model->planet(), setup_.density_interpolation, setup_.model->vehicle());
     case_rng_ = CaseRng(t.seed, CaseStream::kTraining);
     std::mt19937_64 selection = CaseRng(t.seed, CaseStream::kSelection);
     for (long k = 0; k < t.selection_cases; ++k) {
       selection_cases_.push_back(DrawCase(setup_.dispersions, setup_.nominal_case, selection));
       selection_models_.push_back(case_models_->For(selection_cases_.back()));
-      selection_envs_.push_back(std::make_unique<LanderEnv>(selection_models_.back(), setup_.integrator, nominal));
+      selection_envs_.push_back(
+          std::make_unique<LanderEnv>(selection_models_.back(), setup_.integrator, nominal));
     }
   }
   const BoxSpec& actions = envs_[0]->action_spec();
   torch::manual_seed(setup_.training.seed);
   agent_ = std::make_unique<DdpgAgent>(
       observations_, static_cast<int>(actions.size()),
-      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_), setup_.ddpg);
-  replay_ = std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, observations_,
-                                           static_cast<int>(actions.size()), setup_.ddpg.n_step > 1);
+      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_),
+      setup_.ddpg);
+  replay_ =
+      std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, observations_,
+                                     static_cast<int>(actions.size()), setup_.ddpg.n_step > 1);
   pending_.resize(setup_.training.num_envs);
   if (t.mode == TrainingMode::kConcurrent) {
     const PolicyScaling scaling =
         LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_);
-    acting_actor_ = Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
-    selection_actor_ = Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
+    acting_actor_ =
+        Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
+    selection_actor_ =
+        Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
     acting_flat_ = FlattenParameters(acting_actor_->parameters());
     selection_flat_ = FlattenParameters(selection_actor_->parameters());
     learner_ = std::make_unique<Learner>();
@@ -218,7 +231,6 @@ double Trainer::wall_s() const {
          std::chrono::duration<double>(std::chrono::steady_clock::now() - session_start_).count();
 }
 
-
 double Trainer::Q0(const Observation& o) {
   torch::NoGradGuard no_grad;
   std::unique_lock<std::mutex> lock;
@@ -240,8 +252,9 @@ void Trainer::AppendMetrics(const EpisodeMetrics& m) {
 
 void Trainer::WriteTrainingCurve() {
   if (history_.empty() || !setup_.plots) return;
-  titanrl::WriteTrainingCurve(setup_.run_dir + "/training_curve.png", setup_.run_dir + "/metrics.csv",
-                              setup_.run_dir + "/evaluations.csv", "titanrl train: " + setup_.run_dir);
+  titanrl::WriteTrainingCurve(setup_.run_dir + "/training_curve.png",
+                              setup_.run_dir + "/metrics.csv", setup_.run_dir + "/evaluations.csv",
+                              "titanrl train: " + setup_.run_dir);
 }
 
 StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCallback& progress) {
@@ -266,7 +279,8 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
     }
     bool interrupted = false;
     const long before = episodes_;
-    RunRound(std::min<long>(t.num_envs, t.max_episodes - episodes_), interrupt, progress, &interrupted);
+    RunRound(std::min<long>(t.num_envs, t.max_episodes - episodes_), interrupt, progress,
+             &interrupted);
     since_checkpoint += episodes_ - before;
     if (interrupted) {
       reason = StopReason::kInterrupted;
@@ -279,7 +293,8 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   }
   StopLearner();
   // the end: unless the last round was just saved (a stop inside a round learned since)
-  if (since_checkpoint > 0 || reason == StopReason::kInterrupted || !std::filesystem::exists(checkpoint_path())) {
+  if (since_checkpoint > 0 || reason == StopReason::kInterrupted ||
+      !std::filesystem::exists(checkpoint_path())) {
     SaveCheckpoint();
   }
   return reason;
@@ -315,24 +330,27 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
       std::vector<float> normalised(na);
       for (std::size_t j = 0; j < na; ++j) {
         action[j] = std::clamp(physical[j], spec.low[j], spec.high[j]);
-        normalised[j] = static_cast<float>(2.0 * (action[j] - spec.low[j]) / (spec.high[j] - spec.low[j]) - 1.0);
+        normalised[j] = static_cast<float>(
+            2.0 * (action[j] - spec.low[j]) / (spec.high[j] - spec.low[j]) - 1.0);
       }
       const std::vector<float> row(o.begin(), o.end());
       const StepResult r = env.Step(action);
       for (int j = 0; j < observations_; ++j) next[j] = static_cast<float>(r.observation[j]);
       const bool terminal = r.terminated;
       if (seed_replay) {
-        Store(0, row.data(), normalised.data(), static_cast<float>(r.reward), next.data(), terminal, r.done());
+        Store(0, row.data(), normalised.data(), static_cast<float>(r.reward), next.data(), terminal,
+              r.done());
       }
       demo_obs.insert(demo_obs.end(), row.begin(), row.end());
       demo_actions.insert(demo_actions.end(), normalised.begin(), normalised.end());
       ++transitions;
       o = r.observation;
       if (r.done() && seed_replay) {
-        spdlog::info("demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
-                     "heat load {:.4g}", d + 1, env.steps(), ToString(r.end), env.time_s(),
-                     r.touchdown_vertical_ms, r.touchdown_horizontal_ms,
-                     env.simulator().integrals().heat_load);
+        spdlog::info(
+            "demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
+            "heat load {:.4g}",
+            d + 1, env.steps(), ToString(r.end), env.time_s(), r.touchdown_vertical_ms,
+            r.touchdown_horizontal_ms, env.simulator().integrals().heat_load);
       }
       if (r.done()) break;
     }
@@ -343,7 +361,8 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
                             setup_.training.behaviour_cloning_half_life_updates);
   const long steps = setup_.training.behaviour_cloning_steps;
   if (!seed_replay || steps == 0) return;
-  torch::optim::Adam adam(agent_->actor->parameters(), torch::optim::AdamOptions(setup_.training.behaviour_cloning_lr));
+  torch::optim::Adam adam(agent_->actor->parameters(),
+                          torch::optim::AdamOptions(setup_.training.behaviour_cloning_lr));
   double loss = 0.0;
   for (long k = 0; k < steps; ++k) {
     adam.zero_grad();
@@ -354,8 +373,10 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
   }
   for (auto& p : agent_->actor->parameters()) p.mutable_grad() = torch::Tensor();
   HardUpdate(*agent_->actor_target, *agent_->actor);
-  spdlog::info("behaviour cloning: {} Adam steps on {} demonstration transitions, final mean squared error {:.3g}",
-               steps, transitions, loss);
+  spdlog::info(
+      "behaviour cloning: {} Adam steps on {} demonstration transitions, final mean squared error "
+      "{:.3g}",
+      steps, transitions, loss);
 }
 
 Observation Trainer::ResetEpisode(long i) {
@@ -396,8 +417,8 @@ void Trainer::Store(long i, const float* observation, const float* action, float
       ret += factor * p.reward;
       factor *= setup_.ddpg.discount;
     }
-    replay_->Add(queue.front().observation.data(), queue.front().action.data(), static_cast<float>(ret),
-                 next_observation, terminal, static_cast<float>(factor));
+    replay_->Add(queue.front().observation.data(), queue.front().action.data(),
+                 static_cast<float>(ret), next_observation, terminal, static_cast<float>(factor));
     queue.erase(queue.begin());
   };
   if (static_cast<int>(queue.size()) == n) emit();
@@ -453,7 +474,9 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       torch::NoGradGuard no_grad;
       std::unique_lock<std::mutex> lock;
       if (learner_) lock = std::unique_lock<std::mutex>(learner_->acting_mutex);
-      actions = ActingActor()->forward(RowTensor(obs_flat, static_cast<long>(active.size()), no)).contiguous();
+      actions = ActingActor()
+                    ->forward(RowTensor(obs_flat, static_cast<long>(active.size()), no))
+                    .contiguous();
     }
     const float* a = actions.data_ptr<float>();
     for (std::size_t k = 0; k < active.size(); ++k) {
@@ -473,8 +496,8 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
       {
         std::unique_lock<std::mutex> lock;
         if (learner_) lock = std::unique_lock<std::mutex>(learner_->replay_mutex);
-        Store(i, obs_flat.data() + no * k, action_flat.data(), static_cast<float>(r.reward), next_flat.data(),
-              terminal, r.done());
+        Store(i, obs_flat.data() + no * k, action_flat.data(), static_cast<float>(r.reward),
+              next_flat.data(), terminal, r.done());
       }
       reward[i] += r.reward;
       heat[i] += r.heat;
@@ -519,7 +542,8 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
     m.env_steps_per_s = (total_steps_ - steps_before) / round_s;
     m.wall_s = wall_s();
     history_.push_back(m);
-    const long window = std::min<long>(setup_.training.average_window, static_cast<long>(history_.size()));
+    const long window =
+        std::min<long>(setup_.training.average_window, static_cast<long>(history_.size()));
     double sum = 0.0;
     for (long k = 0; k < window; ++k) sum += history_[history_.size() - 1 - k].reward;
     history_.back().average_reward = sum / window;

@@ -67,9 +67,9 @@ struct TrainerSetup {
 
 /// One row of metrics.csv.
 struct EpisodeMetrics {
-  long episode = 0;         ///< 1-based
-  long steps = 0;           ///< environment steps of this episode
-  long total_steps = 0;     ///< environment steps so far, all environments
+  long episode = 0;      ///< 1-based
+  long steps = 0;        ///< environment steps of this episode
+  long total_steps = 0;  ///< environment steps so far, all environments
   long total_updates = 0;
   double reward = 0.0;
   double average_reward = 0.0;  ///< over the last average_window episodes
@@ -77,7 +77,7 @@ struct EpisodeMetrics {
   std::string outcome;
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0, touchdown_speed_ms = 0.0;
   double flight_time_s = 0.0;
-  double mean_heating_rate = 0.0;  ///< heat integral / flight time
+  double mean_heating_rate = 0.0;              ///< heat integral / flight time
   double actor_loss = 0.0, critic_loss = 0.0;  ///< means over the round's updates
   double noise_sigma = 0.0;
   double updates_per_s = 0.0, env_steps_per_s = 0.0;  ///< over the round
@@ -103,8 +103,8 @@ struct RolloutResult {
 /// The deterministic policy on the checkpoint-selection cases (the nominal flight first).
 struct SelectionResult {
   RolloutResult nominal;
-  long cases = 0;      ///< dispersed selection cases flown
-  long successes = 0;  ///< soft touchdowns among them
+  long cases = 0;                                  ///< dispersed selection cases flown
+  long successes = 0;                              ///< soft touchdowns among them
   double mean_return = 0.0, mean_heat_load = 0.0;  ///< over the dispersed cases
   /// What checkpoints are ranked by: the nominal return without selection cases; with them,
   /// cases + 1 for a soft nominal landing (it comes first), plus the soft dispersed landings,
@@ -196,16 +196,17 @@ class Trainer {
     std::condition_variable wake;
     bool stop = false;
     std::exception_ptr error;
-    LossTotals losses;  ///< of the updates since the stepping thread last took them
-    std::mutex agent_mutex;    ///< held by an update; by the stepping thread to read the agent
-    std::mutex replay_mutex;   ///< Add and Sample
-    std::mutex acting_mutex;   ///< the acting copy of the actor
+    LossTotals losses;        ///< of the updates since the stepping thread last took them
+    std::mutex agent_mutex;   ///< held by an update; by the stepping thread to read the agent
+    std::mutex replay_mutex;  ///< Add and Sample
+    std::mutex acting_mutex;  ///< the acting copy of the actor
   };
   std::unique_ptr<Learner> learner_;
   Actor acting_actor_{nullptr}, selection_actor_{nullptr};
   torch::Tensor acting_flat_, selection_flat_;
   /// Flies the deterministic actor from each env's reset state to the end, in lockstep.
-  std::vector<RolloutResult> FlyDeterministic(Actor& actor, std::vector<std::unique_ptr<LanderEnv>>& envs,
+  std::vector<RolloutResult> FlyDeterministic(Actor& actor,
+                                              std::vector<std::unique_ptr<LanderEnv>>& envs,
                                               const std::vector<Observation>& starts);
   SelectionResult EvaluateForSelection(Actor& actor);
   RolloutResult RolloutWith(Actor& actor, TrajectoryObserver* observer);

@@ -1,6 +1,3 @@
-#include "rl/trainer.h"
-#include "rl/training_curve.h"
-
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -12,12 +9,14 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rl/tensor_rows.h"
+#include "rl/trainer.h"
+#include "rl/training_curve.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/parse.h"
-#include "util/zip_archive.h"
 #include "util/plot.h"
-#include "rl/tensor_rows.h"
+#include "util/zip_archive.h"
 
 namespace titanrl {
 
@@ -34,8 +33,8 @@ bool ResumableChange(const std::string& key) {
   }
   return key == "training.max_episodes" || key == "training.wall_budget_s" ||
          key == "training.stop_on_average_reward" || key == "training.stop_average_reward" ||
-         key == "training.checkpoint_every" || key == "training.threads" || key == "training.mode" ||
-         key == "training.keep_best_policies" ||
+         key == "training.checkpoint_every" || key == "training.threads" ||
+         key == "training.mode" || key == "training.keep_best_policies" ||
          key == "evaluation.episodes" || key == "evaluation.seed" || key == "evaluation.threads";
 }
 
@@ -65,7 +64,8 @@ void RequireSameConfig(const std::string& saved, const std::string& now, const s
     const std::string current = it == b.end() ? "(absent)" : it->second;
     if (current != value) {
       throw InputError(path + ": checkpoint was made with " + key + " = " + value +
-                       ", the config now has " + current + "; resume needs the same config "
+                       ", the config now has " + current +
+                       "; resume needs the same config "
                        "(only [training] stop rules, checkpoint_every and threads may change)");
     }
   }
@@ -95,7 +95,8 @@ void WriteModule(torch::serialize::OutputArchive& a, const std::string& prefix,
   for (const auto& b : m.named_buffers(true)) a.write(prefix + "." + b.key(), b.value(), true);
 }
 
-void ReadModule(torch::serialize::InputArchive& a, const std::string& prefix, torch::nn::Module& m) {
+void ReadModule(torch::serialize::InputArchive& a, const std::string& prefix,
+                torch::nn::Module& m) {
   torch::NoGradGuard no_grad;
   for (auto& p : m.named_parameters(true)) {
     torch::Tensor t;
@@ -128,16 +129,20 @@ std::string Trainer::PolicyMetadata() const {
   nlohmann::json j = {
       {"format", "titanrl-policy"},
       {"format_version", 1},
-      {"observation", {{"names", ObservationNames(e.observations)},
-                       {"dtype", "float32 or float64"},
-                       {"shape", {-1, observations_}}}},
+      {"observation",
+       {{"names", ObservationNames(e.observations)},
+        {"dtype", "float32 or float64"},
+        {"shape", {-1, observations_}}}},
       {"algorithm", ToString(setup_.ddpg.algorithm)},
       {"actions", actions},
       {"action_set", ToString(e.actions)},
-      {"fixed_thrust_n", e.fixed_thrust_n},
-      {"control_interval", {{"interval_s", e.interval_s}, {"shrink_below_km", e.shrink_below_km},
-                            {"min_interval_s", e.min_interval_s}, {"grow_above_km", e.grow_above_km},
-                            {"max_interval_s", e.max_interval_s}}},
+      {"fixed_thrust_n", e.bounds.fixed_thrust_n},
+      {"control_interval",
+       {{"interval_s", e.interval_s},
+        {"shrink_below_km", e.shrink_below_km},
+        {"min_interval_s", e.min_interval_s},
+        {"grow_above_km", e.grow_above_km},
+        {"max_interval_s", e.max_interval_s}}},
       {"config_hash", Hex(Fnv1a(setup_.config_toml))},
       {"config_source", setup_.config_source},
       {"config_toml", setup_.config_toml},
@@ -172,14 +177,16 @@ void Trainer::SaveCheckpoint() {
     const bool fresh = !std::filesystem::exists(path);
     std::ofstream out(path, std::ios::app);
     if (fresh) {
-      out << "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_horizontal_ms,"
+      out << "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_"
+             "horizontal_ms,"
              "flight_time_s,heat_load,selection_cases,selection_successes,selection_mean_return,"
              "selection_mean_heat_load,score,wall_s\n";
     }
-    out << std::setprecision(10) << episodes_ << ',' << total_steps_ << ',' << r.reward << ',' << ToString(r.end)
-        << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms << ',' << r.flight_time_s << ','
-        << r.heat_load << ',' << e.cases << ',' << e.successes << ',' << e.mean_return << ','
-        << e.mean_heat_load << ',' << e.score << ',' << wall_s() << '\n';
+    out << std::setprecision(10) << episodes_ << ',' << total_steps_ << ',' << r.reward << ','
+        << ToString(r.end) << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms
+        << ',' << r.flight_time_s << ',' << r.heat_load << ',' << e.cases << ',' << e.successes
+        << ',' << e.mean_return << ',' << e.mean_heat_load << ',' << e.score << ',' << wall_s()
+        << '\n';
     out.flush();
     if (!out) throw std::runtime_error("write to " + path + " failed");
     if (e.score > best_return_) {
@@ -187,8 +194,9 @@ void Trainer::SaveCheckpoint() {
       best_episode_ = episodes_;
       titanrl::ExportPolicy(evaluated, best_policy_path(), PolicyMetadata());
       if (setup_.training.keep_best_policies) {
-        titanrl::ExportPolicy(evaluated, setup_.run_dir + "/best_policy_episode" + std::to_string(episodes_) + ".pt",
-                              PolicyMetadata());
+        titanrl::ExportPolicy(
+            evaluated, setup_.run_dir + "/best_policy_episode" + std::to_string(episodes_) + ".pt",
+            PolicyMetadata());
       }
     }
   }
@@ -215,7 +223,8 @@ void Trainer::SaveCheckpoint() {
     noise_state.insert(noise_state.end(), n.state.begin(), n.state.end());
     noise_sigma.push_back(n.sigma);
   }
-  a.write("noise.state", torch::tensor(noise_state, torch::kFloat64).reshape({-1, static_cast<long>(na)}));
+  a.write("noise.state",
+          torch::tensor(noise_state, torch::kFloat64).reshape({-1, static_cast<long>(na)}));
   a.write("noise.sigma", torch::tensor(noise_sigma, torch::kFloat64));
   std::ostringstream rng;
   rng << rng_;
@@ -224,7 +233,8 @@ void Trainer::SaveCheckpoint() {
   case_rng << case_rng_;
   a.write("rng.cases", c10::IValue(case_rng.str()));
   a.write("rng.sample_generator", sample_generator_.get_state());
-  a.write("counters", torch::tensor({episodes_, total_steps_, total_updates_.load()}, torch::kLong));
+  a.write("counters",
+          torch::tensor({episodes_, total_steps_, total_updates_.load()}, torch::kLong));
   double credit = update_credit_;
   if (learner_) {
     std::lock_guard<std::mutex> lock(learner_->mutex);
@@ -259,7 +269,8 @@ torch::serialize::InputArchive OpenCheckpoint(const std::string& path) {
   try {
     VerifyZipArchive(path);
   } catch (const std::exception& e) {
-    throw InputError(path + ": not a readable titanrl checkpoint (corrupt or truncated file: " + std::string(e.what()) + ")");
+    throw InputError(path + ": not a readable titanrl checkpoint (corrupt or truncated file: " +
+                     std::string(e.what()) + ")");
   }
   torch::serialize::InputArchive a;
   try {
@@ -268,10 +279,61 @@ torch::serialize::InputArchive OpenCheckpoint(const std::string& path) {
     throw InputError(path + ": not a readable titanrl checkpoint (corrupt or truncated file)");
   }
   torch::Tensor format;
-  if (!a.try_read("format", format) || format.numel() != 1 || format.item<std::int64_t>() != kCheckpointFormat) {
-    throw InputError(path + ": not a titanrl checkpoint of format " + std::to_string(kCheckpointFormat));
+  if (!a.try_read("format", format) || format.numel() != 1 ||
+      format.item<std::int64_t>() != kCheckpointFormat) {
+    throw InputError(path + ": not a titanrl checkpoint of format " +
+                     std::to_string(kCheckpointFormat));
   }
   return a;
+}
+
+// The metrics rows of a checkpoint (the rows up to it are the run's history; later rows,
+// written after the checkpoint by a run that was then killed, are not in it); *text is
+// metrics.csv as it stood at the checkpoint.
+std::vector<EpisodeMetrics> ParseHistory(const std::string& metrics_csv, const std::string& path,
+                                         std::string* text) {
+  std::vector<EpisodeMetrics> history;
+  std::istringstream in(metrics_csv);
+  std::string line;
+  *text = MetricsCsvHeader() + "\n";
+  while (std::getline(in, line)) {
+    *text += line + "\n";
+    std::istringstream row(line);
+    EpisodeMetrics m;
+    std::string cell;
+    std::vector<std::string> cells;
+    while (std::getline(row, cell, ',')) cells.push_back(cell);
+    const std::string where =
+        path + " history.metrics_csv row " + std::to_string(history.size() + 1);
+    Require(cells.size() >= 8, where, line, "must have at least 8 columns");
+    m.episode = ParseIntegerCell(cells[0], where + " episode");
+    m.steps = ParseIntegerCell(cells[1], where + " steps");
+    m.total_steps = ParseIntegerCell(cells[2], where + " total_steps");
+    m.total_updates = ParseIntegerCell(cells[3], where + " total_updates");
+    m.reward = ParseNumberCell(cells[4], where + " reward");
+    m.average_reward = ParseNumberCell(cells[5], where + " average_reward");
+    m.q0 = ParseNumberCell(cells[6], where + " q0");
+    m.outcome = cells.at(7);
+    history.push_back(m);
+  }
+  return history;
+}
+
+// Drops the rows of evaluations.csv after episode `episodes` (written after the checkpoint).
+void DropEvaluationsAfter(const std::string& evaluations, long episodes) {
+  if (std::filesystem::exists(evaluations)) {
+    std::ifstream in_eval(evaluations);
+    std::string kept, row;
+    if (std::getline(in_eval, row)) kept = row + "\n";
+    for (int number = 2; std::getline(in_eval, row); ++number) {
+      if (row.empty()) continue;
+      const long episode =
+          ParseIntegerCell(row.substr(0, row.find(',')),
+                           evaluations + " row " + std::to_string(number) + " episode");
+      if (episode <= episodes) kept += row + "\n";
+    }
+    WriteTextAtomic(evaluations, kept);
+  }
 }
 
 }  // namespace
@@ -333,13 +395,17 @@ void Trainer::Resume() {
     update_credit_ = credit[0].item<double>();
     a.read("counters.wall_s", wall);
     wall_before_s_ = wall[0].item<double>();
-    for (auto [value, name] : {std::pair{episodes_, "episodes"}, {total_steps_, "environment steps"},
+    for (auto [value, name] : {std::pair{episodes_, "episodes"},
+                               {total_steps_, "environment steps"},
                                {total_updates_.load(), "updates"}}) {
-      if (value < 0) throw InputError(path + ": checkpoint counter " + name + " = " + std::to_string(value) + ": must be >= 0");
+      if (value < 0)
+        throw InputError(path + ": checkpoint counter " + name + " = " + std::to_string(value) +
+                         ": must be >= 0");
     }
     if (!std::isfinite(update_credit_) || update_credit_ < 0.0 || update_credit_ > 1e6 ||
         !std::isfinite(wall_before_s_) || wall_before_s_ < 0.0) {
-      throw InputError(path + ": checkpoint counters update_credit / wall_s must be finite and >= 0");
+      throw InputError(path +
+                       ": checkpoint counters update_credit / wall_s must be finite and >= 0");
     }
     session_start_ = std::chrono::steady_clock::now();
     c10::IValue metrics;
@@ -352,59 +418,27 @@ void Trainer::Resume() {
     evaluated_updates_ = best_episode[1].item<long>();
     // the metrics rows up to the checkpoint are the run's history; later rows (written after
     // the checkpoint by a run that was then killed) are dropped
-    history_.clear();
-    std::istringstream in(metrics.toStringRef());
-    std::string line;
-    std::string text = MetricsCsvHeader() + "\n";
-    while (std::getline(in, line)) {
-      text += line + "\n";
-      std::istringstream row(line);
-      EpisodeMetrics m;
-      std::string cell;
-      std::vector<std::string> cells;
-      while (std::getline(row, cell, ',')) cells.push_back(cell);
-      const std::string where = path + " history.metrics_csv row " + std::to_string(history_.size() + 1);
-      Require(cells.size() >= 8, where, line, "must have at least 8 columns");
-      m.episode = ParseIntegerCell(cells[0], where + " episode");
-      m.steps = ParseIntegerCell(cells[1], where + " steps");
-      m.total_steps = ParseIntegerCell(cells[2], where + " total_steps");
-      m.total_updates = ParseIntegerCell(cells[3], where + " total_updates");
-      m.reward = ParseNumberCell(cells[4], where + " reward");
-      m.average_reward = ParseNumberCell(cells[5], where + " average_reward");
-      m.q0 = ParseNumberCell(cells[6], where + " q0");
-      m.outcome = cells.at(7);
-      history_.push_back(m);
-    }
+    std::string text;
+    history_ = ParseHistory(metrics.toStringRef(), path, &text);
     // the exact rewards (the CSV rows hold 10 digits), so that running averages repeat
     a.read("history.reward", rewards);
     if (rewards.numel() != static_cast<std::int64_t>(history_.size())) {
-      throw InputError(path + ": history.reward has " + std::to_string(rewards.numel()) + " rewards for " +
-                       std::to_string(history_.size()) + " metrics rows");
+      throw InputError(path + ": history.reward has " + std::to_string(rewards.numel()) +
+                       " rewards for " + std::to_string(history_.size()) + " metrics rows");
     }
     for (std::size_t k = 0; k < history_.size(); ++k) {
       history_[k].reward = rewards[static_cast<std::int64_t>(k)].item<double>();
     }
     WriteTextAtomic(metrics_path(), text);
     // evaluations written after the checkpoint are dropped too
-    const std::string evaluations = setup_.run_dir + "/evaluations.csv";
-    if (std::filesystem::exists(evaluations)) {
-      std::ifstream in_eval(evaluations);
-      std::string kept, row;
-      if (std::getline(in_eval, row)) kept = row + "\n";
-      for (int number = 2; std::getline(in_eval, row); ++number) {
-        if (row.empty()) continue;
-        const long episode = ParseIntegerCell(row.substr(0, row.find(',')),
-                                        evaluations + " row " + std::to_string(number) + " episode");
-        if (episode <= episodes_) kept += row + "\n";
-      }
-      WriteTextAtomic(evaluations, kept);
-    }
+    DropEvaluationsAfter(setup_.run_dir + "/evaluations.csv", episodes_);
   } catch (const InputError&) {
     throw;
   } catch (const std::exception& e) {
     std::string what = e.what();
     what = what.substr(0, what.find('\n'));
-    throw InputError(path + ": checkpoint is incomplete or does not match this config (" + what + ")");
+    throw InputError(path + ": checkpoint is incomplete or does not match this config (" + what +
+                     ")");
   }
 }
 

@@ -1,6 +1,3 @@
-#include "rl/trainer.h"
-#include "rl/training_curve.h"
-
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -12,12 +9,14 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rl/tensor_rows.h"
+#include "rl/trainer.h"
+#include "rl/training_curve.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/parse.h"
-#include "util/zip_archive.h"
 #include "util/plot.h"
-#include "rl/tensor_rows.h"
+#include "util/zip_archive.h"
 
 namespace titanrl {
 
@@ -35,7 +34,8 @@ void FinishRollout(const LanderEnv& env, const StepResult& last, RolloutResult* 
 }
 }  // namespace
 
-std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor, std::vector<std::unique_ptr<LanderEnv>>& envs,
+std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor,
+                                                     std::vector<std::unique_ptr<LanderEnv>>& envs,
                                                      const std::vector<Observation>& starts) {
   const std::size_t count = envs.size();
   std::vector<RolloutResult> out(count);
@@ -55,10 +55,11 @@ std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor, std::vector<s
       for (double v : obs[k]) flat.push_back(static_cast<float>(v));
     }
     if (active.empty()) break;
-    const torch::Tensor a =
-        actor->ToPhysical(actor->forward(RowTensor(flat, static_cast<long>(active.size()), observations_)))
-            .to(torch::kFloat64)
-            .contiguous();
+    const torch::Tensor a = actor
+                                ->ToPhysical(actor->forward(RowTensor(
+                                    flat, static_cast<long>(active.size()), observations_)))
+                                .to(torch::kFloat64)
+                                .contiguous();
     const double* act = a.data_ptr<double>();
     for (std::size_t i = 0; i < active.size(); ++i) {
       const std::size_t k = active[i];
@@ -97,11 +98,14 @@ SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
   }
   const double all_return = (e.nominal.reward + e.mean_return * e.cases) / (e.cases + 1);
   // a soft nominal landing first (it outweighs every dispersed case), then the dispersed ones
-  e.score = static_cast<double>(e.successes + (e.nominal.soft ? e.cases + 1 : 0)) + all_return / 1000.0;
+  e.score =
+      static_cast<double>(e.successes + (e.nominal.soft ? e.cases + 1 : 0)) + all_return / 1000.0;
   return e;
 }
 
-RolloutResult Trainer::Rollout(TrajectoryObserver* observer) { return RolloutWith(agent_->actor, observer); }
+RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
+  return RolloutWith(agent_->actor, observer);
+}
 
 RolloutResult Trainer::RolloutWith(Actor& actor, TrajectoryObserver* observer) {
   RolloutResult out;

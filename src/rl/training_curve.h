@@ -9,7 +9,7 @@ namespace titanrl {
 
 /// Writes the figure to `path` (.png or .svg) from the run's `metrics_csv` and, when it exists,
 /// `evaluations_csv`. Returns false (and writes nothing) when the metrics hold no episode.
-bool WriteTrainingCurve(const std::string& path, const std::string& metrics_csv, const std::string& evaluations_csv,
-                        const std::string& title);
+bool WriteTrainingCurve(const std::string& path, const std::string& metrics_csv,
+                        const std::string& evaluations_csv, const std::string& title);
 
 }  // namespace titanrl

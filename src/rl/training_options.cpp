@@ -20,7 +20,8 @@ void Validate(const DdpgOptions& o) {
   Require(o.hidden >= 1 && o.hidden <= 4096, "ddpg.hidden", o.hidden, "must be in [1, 4096]");
   Require(std::isfinite(o.discount) && o.discount > 0.0 && o.discount <= 1.0, "ddpg.discount",
           o.discount, "must be in (0, 1]");
-  Require(std::isfinite(o.tau) && o.tau > 0.0 && o.tau <= 1.0, "ddpg.tau", o.tau, "must be in (0, 1]");
+  Require(std::isfinite(o.tau) && o.tau > 0.0 && o.tau <= 1.0, "ddpg.tau", o.tau,
+          "must be in (0, 1]");
   Positive(o.actor_lr, "ddpg.actor_lr");
   Positive(o.critic_lr, "ddpg.critic_lr");
   Require(o.minibatch >= 1 && o.minibatch <= 65536, "ddpg.minibatch", o.minibatch,
@@ -32,8 +33,8 @@ void Validate(const DdpgOptions& o) {
   NonNegative(o.target_noise, "ddpg.target_noise");
   NonNegative(o.target_noise_clip, "ddpg.target_noise_clip");
   Require(o.n_step >= 1 && o.n_step <= 100, "ddpg.n_step", o.n_step, "must be in [1, 100]");
-  Require(o.actor_start_updates >= 0 && o.actor_start_updates <= 100000000, "ddpg.actor_start_updates",
-          o.actor_start_updates, "must be in [0, 1e8]");
+  Require(o.actor_start_updates >= 0 && o.actor_start_updates <= 100000000,
+          "ddpg.actor_start_updates", o.actor_start_updates, "must be in [0, 1e8]");
   Require(std::isfinite(o.smoothness_temporal_weight) && o.smoothness_temporal_weight >= 0.0 &&
               o.smoothness_temporal_weight <= 1e6,
           "ddpg.smoothness_temporal_weight", o.smoothness_temporal_weight, "must be in [0, 1e6]");
@@ -81,8 +82,8 @@ void Validate(const NoiseOptions& o) {
 }
 
 void Validate(const TrainingOptions& o) {
-  Require(o.max_episodes >= 1 && o.max_episodes <= 1000000000, "training.max_episodes", o.max_episodes,
-          "must be in [1, 1e9]");
+  Require(o.max_episodes >= 1 && o.max_episodes <= 1000000000, "training.max_episodes",
+          o.max_episodes, "must be in [1, 1e9]");
   Require(std::isfinite(o.stop_average_reward), "training.stop_average_reward",
           o.stop_average_reward, "must be finite");
   Require(o.average_window >= 1, "training.average_window", o.average_window, "must be >= 1");
@@ -90,29 +91,34 @@ void Validate(const TrainingOptions& o) {
           "training.wall_budget_s", o.wall_budget_s, "must be in [0, 3.2e7] s (a year; 0: none)");
   Require(o.checkpoint_every >= 1 && o.checkpoint_every <= 1000000000, "training.checkpoint_every",
           o.checkpoint_every, "must be in [1, 1e9]");
-  Require(o.warmup_steps >= 0 && o.warmup_steps <= 1000000000, "training.warmup_steps", o.warmup_steps,
-          "must be in [0, 1e9]");
-  Require(std::isfinite(o.updates_per_step) && o.updates_per_step >= 0.0 && o.updates_per_step <= 64.0,
-          "training.updates_per_step", o.updates_per_step, "must be in [0, 64]");
+  Require(o.warmup_steps >= 0 && o.warmup_steps <= 1000000000, "training.warmup_steps",
+          o.warmup_steps, "must be in [0, 1e9]");
+  Require(
+      std::isfinite(o.updates_per_step) && o.updates_per_step >= 0.0 && o.updates_per_step <= 64.0,
+      "training.updates_per_step", o.updates_per_step, "must be in [0, 64]");
   Require(o.num_envs >= 1 && o.num_envs <= 4096, "training.num_envs", o.num_envs,
           "must be in [1, 4096]");
   // preallocated: 1e7 transitions of the landing task are about 0.5 GB
   Require(o.replay_capacity >= 1 && o.replay_capacity <= 10000000, "training.replay_capacity",
           o.replay_capacity, "must be in [1, 1e7]");
   Require(o.threads >= 1 && o.threads <= 256, "training.threads", o.threads, "must be in [1, 256]");
-  Require(std::isfinite(o.dispersed_fraction) && o.dispersed_fraction >= 0.0 && o.dispersed_fraction <= 1.0,
+  Require(std::isfinite(o.dispersed_fraction) && o.dispersed_fraction >= 0.0 &&
+              o.dispersed_fraction <= 1.0,
           "training.dispersed_fraction", o.dispersed_fraction, "must be in [0, 1]");
   Require(o.selection_cases >= 0 && o.selection_cases <= 10000, "training.selection_cases",
           o.selection_cases, "must be in [0, 10000]");
   Require(o.behaviour_cloning_steps >= 0 && o.behaviour_cloning_steps <= 1000000,
           "training.behaviour_cloning_steps", o.behaviour_cloning_steps, "must be in [0, 1e6]");
-  Require(o.behaviour_cloning_steps == 0 || !o.demonstrations.empty(), "training.behaviour_cloning_steps",
-          o.behaviour_cloning_steps, "needs training.demonstrations");
+  Require(o.behaviour_cloning_steps == 0 || !o.demonstrations.empty(),
+          "training.behaviour_cloning_steps", o.behaviour_cloning_steps,
+          "needs training.demonstrations");
   Positive(o.behaviour_cloning_lr, "training.behaviour_cloning_lr");
   NonNegative(o.behaviour_cloning_weight, "training.behaviour_cloning_weight");
-  NonNegative(o.behaviour_cloning_half_life_updates, "training.behaviour_cloning_half_life_updates");
-  Require(o.behaviour_cloning_weight == 0.0 || !o.demonstrations.empty(), "training.behaviour_cloning_weight",
-          o.behaviour_cloning_weight, "needs training.demonstrations");
+  NonNegative(o.behaviour_cloning_half_life_updates,
+              "training.behaviour_cloning_half_life_updates");
+  Require(o.behaviour_cloning_weight == 0.0 || !o.demonstrations.empty(),
+          "training.behaviour_cloning_weight", o.behaviour_cloning_weight,
+          "needs training.demonstrations");
 }
 
 }  // namespace titanrl

@@ -77,7 +77,7 @@ std::string ToString(NoiseType type);
 /// Exploration noise on the normalised action in [-1, 1].
 struct NoiseOptions {
   NoiseType type = NoiseType::kOrnsteinUhlenbeck;
-  double theta = 0.15;        ///< OU mean attraction (toolbox default)
+  double theta = 0.15;  ///< OU mean attraction (toolbox default)
   double mean = 0.0;
   double sigma = 0.3;         ///< initial standard deviation (toolbox default)
   double sigma_decay = 1e-5;  ///< per sample: sigma *= 1 - decay (the chapter's script)
@@ -107,18 +107,18 @@ std::string ToString(TrainingMode mode);
 
 /// The trainer's loop, stop rules and bookkeeping.
 struct TrainingOptions {
-  long max_episodes = 5000;           ///< the chapter's MaxEpisodes
+  long max_episodes = 5000;  ///< the chapter's MaxEpisodes
   bool stop_on_average_reward = false;
-  double stop_average_reward = 595.0; ///< the chapter's StopTrainingValue
-  long average_window = 5;            ///< episodes in the average reward (toolbox default)
-  double wall_budget_s = 0.0;         ///< stop after this much training time; 0 = none
-  long checkpoint_every = 10;         ///< episodes between checkpoints
-  long warmup_steps = 1000;           ///< transitions stored before the first update
-  double updates_per_step = 1.0;      ///< gradient updates per environment step
-  long num_envs = 1;                  ///< environments stepped together
-  long replay_capacity = 1000000;     ///< transitions kept
-  std::uint64_t seed = 1;             ///< fixes networks, noise, sampling and starts
-  int threads = 1;                    ///< libtorch intra-op threads
+  double stop_average_reward = 595.0;  ///< the chapter's StopTrainingValue
+  long average_window = 5;             ///< episodes in the average reward (toolbox default)
+  double wall_budget_s = 0.0;          ///< stop after this much training time; 0 = none
+  long checkpoint_every = 10;          ///< episodes between checkpoints
+  long warmup_steps = 1000;            ///< transitions stored before the first update
+  double updates_per_step = 1.0;       ///< gradient updates per environment step
+  long num_envs = 1;                   ///< environments stepped together
+  long replay_capacity = 1000000;      ///< transitions kept
+  std::uint64_t seed = 1;              ///< fixes networks, noise, sampling and starts
+  int threads = 1;                     ///< libtorch intra-op threads
   TrainingMode mode = TrainingMode::kDeterministic;
   /// Share of episodes flown on a dispersed case ([evaluation] ranges, the training stream of
   /// the seed); the others fly the nominal model

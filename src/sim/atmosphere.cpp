@@ -7,14 +7,14 @@
 
 #include "util/enum_table.h"
 #include "util/error.h"
-#include "util/parse.h"
 #include "util/files.h"
-
+#include "util/parse.h"
 
 namespace titanrl {
 
 namespace {
-const EnumTable<DensityInterpolation> kDensityInterpolations = {{"log", DensityInterpolation::kLogLinear}, {"linear", DensityInterpolation::kLinear}};
+const EnumTable<DensityInterpolation> kDensityInterpolations = {
+    {"log", DensityInterpolation::kLogLinear}, {"linear", DensityInterpolation::kLinear}};
 }  // namespace
 
 DensityInterpolation ParseDensityInterpolation(const std::string& text, const std::string& field) {
@@ -38,7 +38,6 @@ std::vector<std::string> SplitCsvLine(const std::string& line) {
   if (!line.empty() && line.back() == ',') fields.push_back("");
   return fields;
 }
-
 
 }  // namespace
 
@@ -69,8 +68,8 @@ AtmosphereTable AtmosphereTable::FromCsv(const std::string& path, const std::str
     const std::vector<std::string> fields = SplitCsvLine(line);
     if (fields.size() != header.size()) {
       throw InputError(FieldMessage(path + ":" + std::to_string(line_number), line,
-                                    "has " + std::to_string(fields.size()) + " fields, header has " +
-                                        std::to_string(header.size())));
+                                    "has " + std::to_string(fields.size()) +
+                                        " fields, header has " + std::to_string(header.size())));
     }
     const std::string where = path + ":" + std::to_string(line_number) + " ";
     alt.push_back(ParseNumberCell(fields[c_alt], where + "altitude_km"));
@@ -161,10 +160,10 @@ AtmosphereTable LoadAtmosphereTable(const std::string& name_or_path) {
                                     name_or_path);
   }
   std::error_code ec;
-  const bool looks_like_file = name_or_path.find('/') != std::string::npos ||
-                               (name_or_path.size() > 4 &&
-                                name_or_path.compare(name_or_path.size() - 4, 4, ".csv") == 0) ||
-                               std::filesystem::exists(name_or_path, ec);
+  const bool looks_like_file =
+      name_or_path.find('/') != std::string::npos ||
+      (name_or_path.size() > 4 && name_or_path.compare(name_or_path.size() - 4, 4, ".csv") == 0) ||
+      std::filesystem::exists(name_or_path, ec);
   if (!looks_like_file) {
     std::string names;
     for (const auto& n : builtin) names += (names.empty() ? "" : ", ") + n;
@@ -190,14 +189,14 @@ AtmosphereSample Atmosphere::At(double altitude_km, std::size_t* hint,
   const AtmosphereTable& t = *table_;
   const std::size_t n = t.altitude_km_.size();
   AtmosphereSample s;
-  AtmosphereSlopes d;  // zero below the table
+  AtmosphereSlopes d;                        // zero below the table
   if (!(altitude_km > t.altitude_km_[0])) {  // below the table (or NaN input): surface values
     s.density_kgm3 = t.density_kgm3_[0];
     s.temperature_k = t.temperature_k_[0];
     s.speed_of_sound_ms = t.speed_of_sound_ms_[0];
   } else if (altitude_km >= t.altitude_km_[n - 1]) {  // above: exponential density, held T, a
-    s.density_kgm3 =
-        t.density_kgm3_[n - 1] * std::exp(-(altitude_km - t.altitude_km_[n - 1]) / t.top_scale_height_km_);
+    s.density_kgm3 = t.density_kgm3_[n - 1] *
+                     std::exp(-(altitude_km - t.altitude_km_[n - 1]) / t.top_scale_height_km_);
     s.temperature_k = t.temperature_k_[n - 1];
     s.speed_of_sound_ms = t.speed_of_sound_ms_[n - 1];
     d.density_kgm3_per_km = -s.density_kgm3 / t.top_scale_height_km_;

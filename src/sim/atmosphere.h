@@ -68,11 +68,11 @@ class AtmosphereTable {
   friend class Atmosphere;
   std::string name_;
   std::vector<double> altitude_km_, density_kgm3_, temperature_k_, speed_of_sound_ms_;
-  std::vector<double> log_density_;            // ln(density) at the nodes
-  std::vector<double> log_density_slope_;      // per interval, d ln(rho) / dh  (1/km)
-  std::vector<double> density_slope_;          // per interval, d rho / dh
-  std::vector<double> temperature_slope_;      // per interval
-  std::vector<double> sound_slope_;            // per interval
+  std::vector<double> log_density_;        // ln(density) at the nodes
+  std::vector<double> log_density_slope_;  // per interval, d ln(rho) / dh  (1/km)
+  std::vector<double> density_slope_;      // per interval, d rho / dh
+  std::vector<double> temperature_slope_;  // per interval
+  std::vector<double> sound_slope_;        // per interval
   double top_scale_height_km_ = 0.0;
 };
 

@@ -9,7 +9,8 @@ namespace titanrl {
 
 void Validate(const DispersionOptions& v, const std::string& section) {
   const std::string p = section + ".";
-  Require(!v.atmosphere_tables.empty(), p + "atmosphere_tables", "[]", "must name at least one table");
+  Require(!v.atmosphere_tables.empty(), p + "atmosphere_tables", "[]",
+          "must name at least one table");
   Require(v.atmosphere_tables.size() <= 64, p + "atmosphere_tables", v.atmosphere_tables.size(),
           "must name at most 64 tables");
   for (std::size_t k = 0; k < v.atmosphere_tables.size(); ++k) {
@@ -24,12 +25,14 @@ void Validate(const DispersionOptions& v, const std::string& section) {
           v.density_scale_min, "must be finite and > 0");
   Require(std::isfinite(v.density_scale_max) && v.density_scale_max >= v.density_scale_min,
           p + "density_scale_max", v.density_scale_max, "must be finite and >= density_scale_min");
-  for (auto [x, name] : {std::pair{v.mass_spread, "mass_spread"}, {v.cd0_spread, "cd0_spread"},
+  for (auto [x, name] : {std::pair{v.mass_spread, "mass_spread"},
+                         {v.cd0_spread, "cd0_spread"},
                          {v.along_track_speed_spread, "along_track_speed_spread"}}) {
     Require(std::isfinite(x) && x >= 0.0 && x < 0.5, p + name, x, "must be in [0, 0.5)");
   }
   Require(std::isfinite(v.initial_altitude_spread_km) && v.initial_altitude_spread_km >= 0.0,
-          p + "initial_altitude_spread_km", v.initial_altitude_spread_km, "must be finite and >= 0");
+          p + "initial_altitude_spread_km", v.initial_altitude_spread_km,
+          "must be finite and >= 0");
 }
 
 FlightCase NominalCase(const AtmosphereOptions& atmosphere, const VehicleParams& vehicle,
@@ -46,9 +49,11 @@ FlightCase NominalCase(const AtmosphereOptions& atmosphere, const VehicleParams&
 FlightCase DrawCase(const DispersionOptions& e, const FlightCase& base, std::mt19937_64& rng) {
   std::uniform_real_distribution<double> unit(-1.0, 1.0), zero_one(0.0, 1.0);
   FlightCase c = base;
-  c.atmosphere_table = e.atmosphere_tables[static_cast<std::size_t>(zero_one(rng) * e.atmosphere_tables.size()) %
-                                           e.atmosphere_tables.size()];
-  c.density_scale = e.density_scale_min + (e.density_scale_max - e.density_scale_min) * zero_one(rng);
+  c.atmosphere_table =
+      e.atmosphere_tables[static_cast<std::size_t>(zero_one(rng) * e.atmosphere_tables.size()) %
+                          e.atmosphere_tables.size()];
+  c.density_scale =
+      e.density_scale_min + (e.density_scale_max - e.density_scale_min) * zero_one(rng);
   c.mass_kg = base.mass_kg * (1.0 + e.mass_spread * unit(rng));
   c.cd0 = base.cd0 * (1.0 + e.cd0_spread * unit(rng));
   c.initial_altitude_km = base.initial_altitude_km + e.initial_altitude_spread_km * unit(rng);
@@ -70,7 +75,8 @@ CaseModels::CaseModels(Planet planet, DensityInterpolation interpolation, Vehicl
 
 std::shared_ptr<const FlightModel> CaseModels::For(const FlightCase& c) {
   auto& table = tables_[c.atmosphere_table];
-  if (!table) table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(c.atmosphere_table));
+  if (!table)
+    table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(c.atmosphere_table));
   auto atmosphere = std::make_shared<const Atmosphere>(table, interpolation_, c.density_scale);
   VehicleParams vehicle = vehicle_;
   vehicle.mass_kg = c.mass_kg;

@@ -22,10 +22,10 @@ struct DispersionOptions {
   /// atmosphere tables drawn uniformly
   std::vector<std::string> atmosphere_tables = {"yelle1997_min", "yelle1997_avg", "yelle1997_max"};
   double density_scale_min = 0.9, density_scale_max = 1.1;  ///< uniform factor on density
-  double mass_spread = 0.05;                ///< mass scaled by 1 + U(-x, x)
-  double cd0_spread = 0.1;                  ///< cD0 scaled by 1 + U(-x, x)
-  double initial_altitude_spread_km = 5.0;  ///< start altitude + U(-x, x)
-  double along_track_speed_spread = 0.001;  ///< start ut scaled by 1 + U(-x, x)
+  double mass_spread = 0.05;                                ///< mass scaled by 1 + U(-x, x)
+  double cd0_spread = 0.1;                                  ///< cD0 scaled by 1 + U(-x, x)
+  double initial_altitude_spread_km = 5.0;                  ///< start altitude + U(-x, x)
+  double along_track_speed_spread = 0.001;                  ///< start ut scaled by 1 + U(-x, x)
 };
 /// Throws InputError naming `section`.KEY.
 void Validate(const DispersionOptions& options, const std::string& section);
@@ -45,7 +45,8 @@ FlightCase NominalCase(const AtmosphereOptions& atmosphere, const VehicleParams&
                        double initial_altitude_km);
 
 /// A case drawn around `nominal`: six draws from `rng` in a fixed order.
-FlightCase DrawCase(const DispersionOptions& options, const FlightCase& nominal, std::mt19937_64& rng);
+FlightCase DrawCase(const DispersionOptions& options, const FlightCase& nominal,
+                    std::mt19937_64& rng);
 
 /// Independent streams of cases from one seed. The evaluator's stream is mt19937_64(seed);
 /// the others are seeded through SplitMix64 of the seed and the stream's tag, so that

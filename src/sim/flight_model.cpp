@@ -19,7 +19,8 @@ double NitrogenViscosityPas(double temperature_k) {
 }  // namespace
 
 namespace {
-const EnumTable<ControlSet> kControlSets = {{"alpha", ControlSet::kAlpha}, {"alpha_thrust", ControlSet::kAlphaThrust}};
+const EnumTable<ControlSet> kControlSets = {{"alpha", ControlSet::kAlpha},
+                                            {"alpha_thrust", ControlSet::kAlphaThrust}};
 }  // namespace
 
 ControlSet ParseControlSet(const std::string& text, const std::string& field) {
@@ -29,7 +30,8 @@ ControlSet ParseControlSet(const std::string& text, const std::string& field) {
 std::string ToString(ControlSet set) { return EnumName(set, kControlSets); }
 
 namespace {
-const EnumTable<ThrustDirection> kThrustDirections = {{"body_axis", ThrustDirection::kBodyAxis}, {"book_code", ThrustDirection::kBookCode}};
+const EnumTable<ThrustDirection> kThrustDirections = {{"body_axis", ThrustDirection::kBodyAxis},
+                                                      {"book_code", ThrustDirection::kBookCode}};
 }  // namespace
 
 ThrustDirection ParseThrustDirection(const std::string& text, const std::string& field) {
@@ -40,9 +42,11 @@ std::string ToString(ThrustDirection direction) { return EnumName(direction, kTh
 
 void Validate(const TouchdownLimits& limits, const std::string& section) {
   Require(std::isfinite(limits.max_vertical_speed_ms) && limits.max_vertical_speed_ms > 0.0,
-          section + ".max_vertical_speed_ms", limits.max_vertical_speed_ms, "must be finite and > 0");
+          section + ".max_vertical_speed_ms", limits.max_vertical_speed_ms,
+          "must be finite and > 0");
   Require(std::isfinite(limits.max_horizontal_speed_ms) && limits.max_horizontal_speed_ms > 0.0,
-          section + ".max_horizontal_speed_ms", limits.max_horizontal_speed_ms, "must be finite and > 0");
+          section + ".max_horizontal_speed_ms", limits.max_horizontal_speed_ms,
+          "must be finite and > 0");
 }
 
 void Validate(const Planet& planet) {
@@ -60,9 +64,9 @@ void Validate(const VehicleParams& v) {
   positive(v.wetted_area_m2, "vehicle.wetted_area_m2");
   Require(std::isfinite(v.cd0) && v.cd0 >= 0.0, "vehicle.cd0", v.cd0, "must be finite and >= 0");
   positive(v.aspect_ratio, "vehicle.aspect_ratio");
-  Require(std::isfinite(v.oswald_efficiency) && v.oswald_efficiency > 0.0 &&
-              v.oswald_efficiency <= 1.0,
-          "vehicle.oswald_efficiency", v.oswald_efficiency, "must be in (0, 1]");
+  Require(
+      std::isfinite(v.oswald_efficiency) && v.oswald_efficiency > 0.0 && v.oswald_efficiency <= 1.0,
+      "vehicle.oswald_efficiency", v.oswald_efficiency, "must be in (0, 1]");
   positive(v.cl_alpha_per_rad, "vehicle.cl_alpha_per_rad");
   const HypersonicOptions& h = v.hypersonic;
   positive(h.blend_mach, "vehicle.hypersonic.blend_mach");

@@ -91,11 +91,22 @@ struct TouchdownLimits {
   double max_horizontal_speed_ms = 3.0;  ///< along-track speed at touchdown at most this, m/s
   /// Whether a touchdown at these speeds (vertical positive down) is soft.
   bool Soft(double vertical_ms, double horizontal_ms) const {
-    return vertical_ms <= max_vertical_speed_ms && std::fabs(horizontal_ms) <= max_horizontal_speed_ms;
+    return vertical_ms <= max_vertical_speed_ms &&
+           std::fabs(horizontal_ms) <= max_horizontal_speed_ms;
   }
 };
 /// Throws InputError naming `section`.max_vertical_speed_ms or .max_horizontal_speed_ms.
 void Validate(const TouchdownLimits& limits, const std::string& section);
+
+/// The box of the controls a controller may set, and the thrust when it sets alpha alone
+/// (the optimizer's [optimal_control] and the environment's [environment] keys).
+struct ControlBounds {
+  double alpha_min_deg = 0.0;
+  double alpha_max_deg = 45.0;
+  double thrust_min_n = 0.0;
+  double thrust_max_n = 400.0;
+  double fixed_thrust_n = 0.0;  ///< thrust when only alpha is set
+};
 
 /// The controls a controller sets: alpha alone (thrust held fixed) or alpha and
 /// thrust (the optimizer's controls and the policy's actions).
@@ -145,8 +156,8 @@ class FlightModel {
   /// respect to h km, ur km/s, ut km/s, alpha rad and thrust N (columns), at state x.
   /// The atmosphere's derivative is one-sided at table nodes. Returns false (and leaves
   /// `jacobian` untouched) when the hypersonic blend is enabled: callers difference then.
-  bool Jacobian(const double* x, const Controls& u, double jacobian[kJacobianRows][kJacobianColumns],
-                std::size_t* hint) const;
+  bool Jacobian(const double* x, const Controls& u,
+                double jacobian[kJacobianRows][kJacobianColumns], std::size_t* hint) const;
 
   /// Aerodynamic and thrust force in N, radial and tangential components, at state x.
   void Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
@@ -169,8 +180,8 @@ class FlightModel {
   Planet planet_;
   std::shared_ptr<const Atmosphere> atmosphere_;
   VehicleParams vehicle_;
-  double k0_;                   // 1 / (pi e AR)
-  double reference_length_m_;   // for the hypersonic Reynolds number
+  double k0_;                  // 1 / (pi e AR)
+  double reference_length_m_;  // for the hypersonic Reynolds number
 };
 
 /// The [atmosphere] section of a config: which table, how density is interpolated, and a

@@ -15,7 +15,9 @@
 namespace titanrl {
 
 namespace {
-const EnumTable<IntegratorMethod> kIntegratorMethods = {{"adams", IntegratorMethod::kAdams}, {"bdf", IntegratorMethod::kBdf}, {"erk", IntegratorMethod::kErk}};
+const EnumTable<IntegratorMethod> kIntegratorMethods = {{"adams", IntegratorMethod::kAdams},
+                                                        {"bdf", IntegratorMethod::kBdf},
+                                                        {"erk", IntegratorMethod::kErk}};
 }  // namespace
 
 IntegratorMethod ParseIntegratorMethod(const std::string& text, const std::string& field) {
@@ -32,8 +34,8 @@ void Validate(const IntegratorOptions& o) {
   Require(std::isfinite(o.atol_speed_kms) && o.atol_speed_kms > 0.0, "integrator.atol_speed_kms",
           o.atol_speed_kms, "must be finite and > 0");
   Require(o.max_steps > 0, "integrator.max_steps", o.max_steps, "must be > 0");
-  Require(std::isfinite(o.max_step_s) && o.max_step_s >= 0.0, "integrator.max_step_s",
-          o.max_step_s, "must be finite and >= 0 (0 = unlimited)");
+  Require(std::isfinite(o.max_step_s) && o.max_step_s >= 0.0, "integrator.max_step_s", o.max_step_s,
+          "must be finite and >= 0 (0 = unlimited)");
 }
 
 void FlightStateErrorWeights(const IntegratorOptions& o, const double* x, double* w) {
@@ -51,12 +53,18 @@ State CircularOrbit(const FlightModel& model, double altitude_km) {
 
 std::string ToString(SimStatus status) {
   switch (status) {
-    case SimStatus::kRunning: return "running";
-    case SimStatus::kTouchdown: return "touchdown";
-    case SimStatus::kTimeLimit: return "time_limit";
-    case SimStatus::kStepLimit: return "step_limit";
-    case SimStatus::kNonFinite: return "non_finite_state";
-    case SimStatus::kIntegratorFailure: return "integrator_failure";
+    case SimStatus::kRunning:
+      return "running";
+    case SimStatus::kTouchdown:
+      return "touchdown";
+    case SimStatus::kTimeLimit:
+      return "time_limit";
+    case SimStatus::kStepLimit:
+      return "step_limit";
+    case SimStatus::kNonFinite:
+      return "non_finite_state";
+    case SimStatus::kIntegratorFailure:
+      return "integrator_failure";
   }
   return "unknown";
 }
@@ -275,9 +283,8 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     }
     if (flag < 0) {
       return Fail(SimStatus::kIntegratorFailure,
-                  std::string(s.Package()) + " flag " +
-                      std::to_string(flag) + (cvode_error_.empty() ? "" : ": ") +
-                      cvode_error_);
+                  std::string(s.Package()) + " flag " + std::to_string(flag) +
+                      (cvode_error_.empty() ? "" : ": ") + cvode_error_);
     }
     if (!std::isfinite(y[0]) || !std::isfinite(y[1]) || !std::isfinite(y[2])) {
       return Fail(SimStatus::kNonFinite, "state became non-finite at t = " + std::to_string(t_ret));

@@ -23,13 +23,15 @@ void SundialsStepper::Create(const StepperSetup& setup, SUNContext ctx, N_Vector
     if (erk == nullptr) throw std::runtime_error("ERKStepCreate failed");
     Check(ERKStepSetTableNum(erk, ARKODE_DORMAND_PRINCE_7_4_5), "ERKStepSetTableNum");
     Check(ERKStepSetUserData(erk, setup.user_data), "ERKStepSetUserData");
-    Check(ERKStepSetErrHandlerFn(erk, setup.error_handler, setup.user_data), "ERKStepSetErrHandlerFn");
+    Check(ERKStepSetErrHandlerFn(erk, setup.error_handler, setup.user_data),
+          "ERKStepSetErrHandlerFn");
     Check(ERKStepWFtolerances(erk, setup.error_weights), "ERKStepWFtolerances");
     Check(ERKStepRootInit(erk, 2, setup.roots), "ERKStepRootInit");
     Check(ERKStepSetRootDirection(erk, directions), "ERKStepSetRootDirection");
     Check(ERKStepSetNoInactiveRootWarn(erk), "ERKStepSetNoInactiveRootWarn");
     Check(ERKStepSetMaxNumSteps(erk, setup.max_steps), "ERKStepSetMaxNumSteps");
-    if (setup.max_step_s > 0.0) Check(ERKStepSetMaxStep(erk, setup.max_step_s), "ERKStepSetMaxStep");
+    if (setup.max_step_s > 0.0)
+      Check(ERKStepSetMaxStep(erk, setup.max_step_s), "ERKStepSetMaxStep");
     return;
   }
   const bool adams = setup.method == IntegratorMethod::kAdams;

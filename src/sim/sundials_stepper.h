@@ -21,8 +21,8 @@ struct StepperSetup {
   int root_directions[2] = {0, 0};
   ARKErrHandlerFn error_handler = nullptr;
   void* user_data = nullptr;
-  long max_steps = -1;       ///< per integrator call; -1: unlimited
-  double max_step_s = 0.0;   ///< largest step; 0: unlimited
+  long max_steps = -1;      ///< per integrator call; -1: unlimited
+  double max_step_s = 0.0;  ///< largest step; 0: unlimited
 };
 
 struct SundialsStepper {
@@ -58,41 +58,55 @@ struct SundialsStepper {
   }
   long NumSteps() const {
     long n = 0;
-    if (cvode != nullptr) CVodeGetNumSteps(cvode, &n);
-    else ERKStepGetNumSteps(erk, &n);
+    if (cvode != nullptr)
+      CVodeGetNumSteps(cvode, &n);
+    else
+      ERKStepGetNumSteps(erk, &n);
     return n;
   }
   void SetStopTime(double t) {
-    if (cvode != nullptr) CVodeSetStopTime(cvode, t);
-    else ERKStepSetStopTime(erk, t);
+    if (cvode != nullptr)
+      CVodeSetStopTime(cvode, t);
+    else
+      ERKStepSetStopTime(erk, t);
   }
   void SetMaxNumSteps(long n) {
-    if (cvode != nullptr) CVodeSetMaxNumSteps(cvode, n);
-    else ERKStepSetMaxNumSteps(erk, n);
+    if (cvode != nullptr)
+      CVodeSetMaxNumSteps(cvode, n);
+    else
+      ERKStepSetMaxNumSteps(erk, n);
   }
   int Integrate(double t_out, N_Vector yout, double* t_ret) {
     if (cvode != nullptr) return CVode(cvode, t_out, yout, t_ret, CV_NORMAL);
     return ERKStepEvolve(erk, t_out, yout, t_ret, ARK_NORMAL);
   }
   void RootInfo(int* roots) {
-    if (cvode != nullptr) CVodeGetRootInfo(cvode, roots);
-    else ERKStepGetRootInfo(erk, roots);
+    if (cvode != nullptr)
+      CVodeGetRootInfo(cvode, roots);
+    else
+      ERKStepGetRootInfo(erk, roots);
   }
   // the dense output of the last step
   void Interpolate(double t, N_Vector out) {
-    if (cvode != nullptr) CVodeGetDky(cvode, t, 0, out);
-    else ERKStepGetDky(erk, t, 0, out);
+    if (cvode != nullptr)
+      CVodeGetDky(cvode, t, 0, out);
+    else
+      ERKStepGetDky(erk, t, 0, out);
   }
   double CurrentTime() const {
     double t = 0.0;
-    if (cvode != nullptr) CVodeGetCurrentTime(cvode, &t);
-    else ERKStepGetCurrentTime(erk, &t);
+    if (cvode != nullptr)
+      CVodeGetCurrentTime(cvode, &t);
+    else
+      ERKStepGetCurrentTime(erk, &t);
     return t;
   }
   double LastStep() const {
     double h = 0.0;
-    if (cvode != nullptr) CVodeGetLastStep(cvode, &h);
-    else ERKStepGetLastStep(erk, &h);
+    if (cvode != nullptr)
+      CVodeGetLastStep(cvode, &h);
+    else
+      ERKStepGetLastStep(erk, &h);
     return h;
   }
   const char* Package() const { return cvode != nullptr ? "CVODES" : "ARKODE"; }

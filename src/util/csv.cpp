@@ -24,7 +24,8 @@ long CsvColumn(const std::vector<std::string>& header, const std::string& name) 
   return it == header.end() ? -1 : static_cast<long>(it - header.begin());
 }
 
-std::vector<std::vector<double>> ReadCsvNumbers(const std::string& path, const std::vector<std::string>& names) {
+std::vector<std::vector<double>> ReadCsvNumbers(const std::string& path,
+                                                const std::vector<std::string>& names) {
   std::vector<std::vector<double>> out(names.size());
   const auto rows = ReadCsvRows(path);
   if (rows.empty()) return out;

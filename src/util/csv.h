@@ -16,6 +16,7 @@ long CsvColumn(const std::vector<std::string>& header, const std::string& name);
 /// The numeric columns `names`, one vector each, over the rows whose cells in those columns
 /// are all whole numbers (other rows are left out: a history read for a figure, not validated).
 /// All empty when the file or a column is missing.
-std::vector<std::vector<double>> ReadCsvNumbers(const std::string& path, const std::vector<std::string>& names);
+std::vector<std::vector<double>> ReadCsvNumbers(const std::string& path,
+                                                const std::vector<std::string>& names);
 
 }  // namespace titanrl

@@ -4,16 +4,15 @@
 #include <signal.h>
 #include <unistd.h>
 
-#include <cerrno>
-#include <cstring>
-#include <regex>
-#include <streambuf>
-
 #include <atomic>
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 #include <sstream>
+#include <streambuf>
 
 #include "util/error.h"
 
@@ -32,7 +31,10 @@ class GuardedFileBuf : public std::streambuf {
  public:
   explicit GuardedFileBuf(int fd) : fd_(fd) { setp(buffer_, buffer_ + sizeof(buffer_)); }
   int error() const { return error_; }
-  void Flush() { Drain(pbase(), pptr() - pbase()); setp(buffer_, buffer_ + sizeof(buffer_)); }
+  void Flush() {
+    Drain(pbase(), pptr() - pbase());
+    setp(buffer_, buffer_ + sizeof(buffer_));
+  }
 
  protected:
   int_type overflow(int_type ch) override {
@@ -74,13 +76,16 @@ class GuardedFileBuf : public std::streambuf {
   char buffer_[1 << 16];
 };
 
-bool ProcessRuns(long pid) { return pid == ::getpid() || ::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH; }
+bool ProcessRuns(long pid) {
+  return pid == ::getpid() || ::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH;
+}
 
 }  // namespace
 
 void WriteGuarded(const std::string& path, const std::function<void(std::ostream&)>& writer) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw std::runtime_error("cannot open " + path + " for writing: " + std::strerror(errno));
+  if (fd < 0)
+    throw std::runtime_error("cannot open " + path + " for writing: " + std::strerror(errno));
   GuardedFileBuf buf(fd);
   std::ostream out(&buf);
   try {
@@ -101,7 +106,8 @@ void WriteFileAtomic(const std::string& path, const std::function<void(std::ostr
 
 void RequireParentDirectory(const std::string& path, const std::string& flag) {
   const std::filesystem::path p(path);
-  const std::filesystem::path parent = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
+  const std::filesystem::path parent =
+      p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
   std::error_code ec;
   Require(!path.empty() && p.has_filename(), flag, path, "must name a file");
   Require(std::filesystem::is_directory(parent, ec), flag, path,
@@ -114,7 +120,8 @@ int RemoveStaleTemporaries(const std::string& dir, const std::string& prefix) {
   static const std::regex kPlot(R"(^\.titanrl-plot-([0-9]+)-[0-9]+\..*$)");
   int removed = 0;
   std::error_code ec;
-  for (fs::directory_iterator it(dir.empty() ? "." : dir, ec), end; !ec && it != end; it.increment(ec)) {
+  for (fs::directory_iterator it(dir.empty() ? "." : dir, ec), end; !ec && it != end;
+       it.increment(ec)) {
     const std::string name = it->path().filename().string();
     std::smatch m;
     long pid = 0;
@@ -139,34 +146,44 @@ void StagedDirectory::RequireReplaceable(const std::string& target, const std::s
   std::error_code ec;
   if (!fs::exists(fs::symlink_status(target, ec))) return;
   if (fs::is_symlink(fs::symlink_status(target, ec)) || !fs::is_directory(target, ec)) {
-    throw InputError(FieldMessage(flag, target, "exists and is not a directory: an output directory never replaces a file"));
+    throw InputError(FieldMessage(
+        flag, target, "exists and is not a directory: an output directory never replaces a file"));
   }
-  for (const char* precious : {"policy.pt", "best_policy.pt", "checkpoint.pt", ".titanrl-train.lock"}) {
+  for (const char* precious :
+       {"policy.pt", "best_policy.pt", "checkpoint.pt", ".titanrl-train.lock"}) {
     if (fs::exists(fs::path(target) / precious, ec)) {
-      throw InputError(FieldMessage(flag, target, std::string("holds ") + precious +
-                                                      " (a policy or a training run): it is never replaced; choose another directory"));
+      throw InputError(FieldMessage(
+          flag, target,
+          std::string("holds ") + precious +
+              " (a policy or a training run): it is never replaced; choose another directory"));
     }
   }
   if (fs::is_empty(target, ec) || fs::exists(fs::path(target) / Marker(command), ec)) return;
-  throw InputError(FieldMessage(flag, target, "holds files that no titanrl " + command + " wrote (no " +
-                                                  Marker(command) + "): choose another directory"));
+  throw InputError(FieldMessage(flag, target,
+                                "holds files that no titanrl " + command + " wrote (no " +
+                                    Marker(command) + "): choose another directory"));
 }
 
 StagedDirectory::StagedDirectory(std::string target, std::string command, std::string flag)
     : target_(std::move(target)), command_(std::move(command)) {
   namespace fs = std::filesystem;
   while (target_.size() > 1 && target_.back() == '/') target_.pop_back();
-  Require(!target_.empty() && target_ != "." && target_ != "/" && fs::path(target_).filename() != "..",
-          flag, target_, "must name a directory to create or replace (not . , .. or /)");
+  Require(
+      !target_.empty() && target_ != "." && target_ != "/" && fs::path(target_).filename() != "..",
+      flag, target_, "must name a directory to create or replace (not . , .. or /)");
   RequireReplaceable(target_, command_, flag);
-  const fs::path parent = fs::path(target_).has_parent_path() ? fs::path(target_).parent_path() : fs::path(".");
+  const fs::path parent =
+      fs::path(target_).has_parent_path() ? fs::path(target_).parent_path() : fs::path(".");
   EnsureDirectory(parent.string(), flag);
   RemoveStaleTemporaries(parent.string(), fs::path(target_).filename().string());
   stage_ = target_ + ".partial-" + std::to_string(::getpid());
   std::error_code ec;
   fs::remove_all(stage_, ec);
   fs::create_directory(stage_, ec);
-  if (ec) throw InputError(FieldMessage(flag, target_, "cannot create its staging directory " + stage_ + " (" + ec.message() + ")"));
+  if (ec)
+    throw InputError(
+        FieldMessage(flag, target_,
+                     "cannot create its staging directory " + stage_ + " (" + ec.message() + ")"));
 }
 
 StagedDirectory::~StagedDirectory() {
@@ -195,7 +212,8 @@ void StagedDirectory::Commit() {
   fs::remove_all(old, ec);
 }
 
-void ReplaceAtomically(const std::string& path, const std::function<void(const std::string&)>& write) {
+void ReplaceAtomically(const std::string& path,
+                       const std::function<void(const std::string&)>& write) {
   const std::string tmp = TemporarySibling(path);
   try {
     write(tmp);
@@ -234,7 +252,8 @@ std::string ShippedRoot() {
 std::string ShippedPath(const std::string& path) {
   namespace fs = std::filesystem;
   std::error_code ec;
-  if (path.empty() || fs::path(path).is_absolute() || fs::exists(fs::symlink_status(path, ec))) return path;
+  if (path.empty() || fs::path(path).is_absolute() || fs::exists(fs::symlink_status(path, ec)))
+    return path;
   const fs::path shipped = fs::path(ShippedRoot()) / path;
   return fs::exists(shipped, ec) ? shipped.string() : path;
 }

@@ -14,7 +14,8 @@ void WriteFileAtomic(const std::string& path, const std::function<void(std::ostr
 
 /// The same for writers that take a file name (libtorch archives): `write` fills the
 /// temporary path, which then replaces `path`; on failure it is removed.
-void ReplaceAtomically(const std::string& path, const std::function<void(const std::string&)>& write);
+void ReplaceAtomically(const std::string& path,
+                       const std::function<void(const std::string&)>& write);
 
 /// Writes `text` atomically to `path`.
 void WriteTextAtomic(const std::string& path, const std::string& text);

@@ -56,17 +56,19 @@ std::vector<std::string> MpiWorld::Gather(const std::string& mine) const {
   if (root()) {
     long long total = 0;
     for (long long l : lengths) {
-      if (l > (1LL << 30) || total > (1LL << 31) - 1 - l) throw std::runtime_error("MPI gather beyond 2 GB");
+      if (l > (1LL << 30) || total > (1LL << 31) - 1 - l)
+        throw std::runtime_error("MPI gather beyond 2 GB");
       counts.push_back(static_cast<int>(l));
       offsets.push_back(static_cast<int>(total));
       total += l;
     }
     all.resize(static_cast<std::size_t>(total));
   }
-  PMPI_Gatherv(mine.data(), static_cast<int>(mine.size()), MPI_CHAR, all.data(), counts.data(), offsets.data(),
-              MPI_CHAR, 0, MPI_COMM_WORLD);
+  PMPI_Gatherv(mine.data(), static_cast<int>(mine.size()), MPI_CHAR, all.data(), counts.data(),
+               offsets.data(), MPI_CHAR, 0, MPI_COMM_WORLD);
   std::vector<std::string> parts;
-  for (int r = 0; r < static_cast<int>(counts.size()); ++r) parts.push_back(all.substr(offsets[r], counts[r]));
+  for (int r = 0; r < static_cast<int>(counts.size()); ++r)
+    parts.push_back(all.substr(offsets[r], counts[r]));
   return parts;
 }
 

@@ -26,14 +26,16 @@ T ParseCell(const std::string& text, const std::string& where, Convert convert, 
 
 /// The double in a cell.
 inline double ParseNumberCell(const std::string& text, const std::string& where) {
-  return ParseCell<double>(text, where, [](const std::string& t, std::size_t* used) { return std::stod(t, used); },
-                           "must be a number");
+  return ParseCell<double>(
+      text, where, [](const std::string& t, std::size_t* used) { return std::stod(t, used); },
+      "must be a number");
 }
 
 /// The integer in a cell.
 inline long ParseIntegerCell(const std::string& text, const std::string& where) {
-  return ParseCell<long>(text, where, [](const std::string& t, std::size_t* used) { return std::stol(t, used); },
-                         "must be an integer");
+  return ParseCell<long>(
+      text, where, [](const std::string& t, std::size_t* used) { return std::stol(t, used); },
+      "must be an integer");
 }
 
 }  // namespace titanrl

@@ -1,13 +1,12 @@
 #include "util/plot.h"
 
-#include <algorithm>
-
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cmath>
@@ -142,7 +141,8 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   const std::filesystem::path target(path);
   const std::string dir = target.has_parent_path() ? target.parent_path().string() : ".";
   static std::atomic<unsigned> counter{0};
-  const std::string stem = ".titanrl-plot-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  const std::string stem =
+      ".titanrl-plot-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
   const std::string tmp_name = stem + ext;
   const std::string tmp = dir + "/" + tmp_name;
   gp << "set output " << Quote(tmp_name) << "\n";
@@ -163,7 +163,8 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   gp << "\nset grid\nset key top right box opaque\n";
   block = 0;
   for (const PlotPanel& panel : fig.panels) {
-    gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\nset yrange [*:*]\nset y2range [*:*]\n";
+    gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\nset yrange [*:*]\nset "
+          "y2range [*:*]\n";
     gp << "set title " << Quote(panel.title) << "\nset xlabel " << Quote(panel.x_label)
        << "\nset ylabel " << Quote(panel.y_label) << "\n";
     bool any_right = false;
@@ -183,7 +184,8 @@ void WriteFigure(const std::string& path, const Figure& fig) {
     };
     range("y", panel.y_min, panel.y_max);
     range("y2", panel.y2_min, panel.y2_max);
-    gp << "set key default\nset key " << (panel.key.empty() ? "top right box opaque" : panel.key) << "\n";
+    gp << "set key default\nset key " << (panel.key.empty() ? "top right box opaque" : panel.key)
+       << "\n";
     if (panel.log_x) gp << "set logscale x\n";
     if (panel.log_y) gp << "set logscale y\n";
     if (panel.log_y2) gp << "set logscale y2\n";
@@ -219,7 +221,8 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   if (rc != 0 || !written) {
     std::filesystem::remove(tmp, ec);
     const std::string why = rc == 0 ? "the image it wrote is incomplete (a full disk?)"
-                                    : "exit status " + std::to_string(rc) + (log.empty() ? "" : ": " + log.substr(0, 400));
+                                    : "exit status " + std::to_string(rc) +
+                                          (log.empty() ? "" : ": " + log.substr(0, 400));
     throw std::runtime_error("gnuplot failed writing " + path + ": " + why);
   }
   std::filesystem::rename(tmp, path, ec);

@@ -17,7 +17,8 @@ class Bytes {
   explicit Bytes(std::vector<unsigned char> data) : data_(std::move(data)) {}
   std::size_t size() const { return data_.size(); }
   const unsigned char* at(std::uint64_t offset, std::uint64_t length) const {
-    if (offset > data_.size() || length > data_.size() - offset) throw std::runtime_error("truncated zip archive");
+    if (offset > data_.size() || length > data_.size() - offset)
+      throw std::runtime_error("truncated zip archive");
     return data_.data() + offset;
   }
   std::uint64_t Read(std::uint64_t offset, int width) const {
@@ -48,7 +49,8 @@ std::uint32_t Crc32(const unsigned char* data, std::uint64_t n) {
   return static_cast<std::uint32_t>(crc);
 }
 
-std::uint32_t InflatedCrc32(const unsigned char* data, std::uint64_t n, std::uint64_t expected_size) {
+std::uint32_t InflatedCrc32(const unsigned char* data, std::uint64_t n,
+                            std::uint64_t expected_size) {
   z_stream z{};
   if (inflateInit2(&z, -MAX_WBITS) != Z_OK) throw std::runtime_error("cannot start inflate");
   std::vector<unsigned char> out(1 << 16);
@@ -71,7 +73,8 @@ std::uint32_t InflatedCrc32(const unsigned char* data, std::uint64_t n, std::uin
     if (got == 0 && rc != Z_STREAM_END && z.avail_in == 0) break;
   }
   inflateEnd(&z);
-  if (produced != expected_size) throw std::runtime_error("inflated size differs from the recorded size");
+  if (produced != expected_size)
+    throw std::runtime_error("inflated size differs from the recorded size");
   return static_cast<std::uint32_t>(crc);
 }
 
@@ -81,7 +84,8 @@ void VerifyZipArchive(const std::string& path, std::size_t max_bytes) {
   std::error_code ec;
   const auto file_size = std::filesystem::file_size(path, ec);
   if (ec) throw std::runtime_error("cannot read " + path);
-  if (file_size > max_bytes) throw std::runtime_error("larger than " + std::to_string(max_bytes) + " bytes");
+  if (file_size > max_bytes)
+    throw std::runtime_error("larger than " + std::to_string(max_bytes) + " bytes");
   std::vector<unsigned char> data(static_cast<std::size_t>(file_size));
   std::ifstream in(path, std::ios::binary);
   in.read(reinterpret_cast<char*>(data.data()), static_cast<std::streamsize>(data.size()));
@@ -93,14 +97,16 @@ void VerifyZipArchive(const std::string& path, std::size_t max_bytes) {
   std::uint64_t eocd = z.size() - 22;
   const std::uint64_t lowest = z.size() > 22 + 65535 ? z.size() - 22 - 65535 : 0;
   while (z.Read(eocd, 4) != kEndOfCentralDirectory) {
-    if (eocd == lowest) throw std::runtime_error("no end of central directory (a truncated archive?)");
+    if (eocd == lowest)
+      throw std::runtime_error("no end of central directory (a truncated archive?)");
     --eocd;
   }
   std::uint64_t entries = z.Read(eocd + 10, 2);
   std::uint64_t directory_offset = z.Read(eocd + 16, 4);
   if (eocd >= 20 && z.Read(eocd - 20, 4) == kZip64Locator) {
     const std::uint64_t end64 = z.Read(eocd - 20 + 8, 8);
-    if (z.Read(end64, 4) != kZip64End) throw std::runtime_error("bad zip64 end of central directory");
+    if (z.Read(end64, 4) != kZip64End)
+      throw std::runtime_error("bad zip64 end of central directory");
     entries = z.Read(end64 + 32, 8);
     directory_offset = z.Read(end64 + 48, 8);
   }
@@ -111,7 +117,8 @@ void VerifyZipArchive(const std::string& path, std::size_t max_bytes) {
     if (z.Read(p, 4) != kCentralEntry) throw std::runtime_error("corrupt central directory");
     const std::uint64_t method = z.Read(p + 10, 2);
     const std::uint32_t crc = static_cast<std::uint32_t>(z.Read(p + 16, 4));
-    std::uint64_t compressed = z.Read(p + 20, 4), size = z.Read(p + 24, 4), local = z.Read(p + 42, 4);
+    std::uint64_t compressed = z.Read(p + 20, 4), size = z.Read(p + 24, 4),
+                  local = z.Read(p + 42, 4);
     const std::uint64_t name_length = z.Read(p + 28, 2), extra_length = z.Read(p + 30, 2);
     const std::uint64_t comment_length = z.Read(p + 32, 2);
     const std::string name(reinterpret_cast<const char*>(z.at(p + 46, name_length)), name_length);

@@ -1,19 +1,16 @@
 // End-to-end tests of the titanrl executable: exit codes, one-line errors, outputs.
 #include <gtest/gtest.h>
-
-#include <algorithm>
-
-#include <chrono>
-
-#include <vector>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <vector>
 
 #include "../test_util.h"
 #include "eval/flight_outputs.h"
@@ -36,8 +33,8 @@ void ExpectBadInput(const std::string& args, const std::string& fragment) {
 TEST(CliTest, HelpExplainsEverySubcommand) {
   const Output out = RunTitanrl("--help");
   EXPECT_EQ(out.exit_code, 0);
-  for (const char* sub : {"atmosphere", "simulate", "land", "trim", "optimize", "train", "evaluate", "constant-grid",
-                          "policy", "sweep"}) {
+  for (const char* sub : {"atmosphere", "simulate", "land", "trim", "optimize", "train", "evaluate",
+                          "constant-grid", "policy", "sweep"}) {
     EXPECT_NE(out.text.find(sub), std::string::npos) << sub;
   }
   const Output sim = RunTitanrl("simulate --help");
@@ -56,15 +53,18 @@ TEST(CliTest, BadInputsGiveOneLineAndExitCode2) {
   ExpectBadInput("simulate --config " + dir.Write("m.toml", "[vehicle]\nmass_kg = -5\n") + out,
                  "vehicle.mass_kg = -5: must be finite and > 0");
   const std::string header = "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n";
-  ExpectBadInput("simulate --table " + dir.Write("nan.csv", header + "0,5,90,190\n10,nan,80,180\n") + out,
-                 "density_kgm3 = nan: must be finite and > 0");
-  ExpectBadInput("simulate --table " + dir.Write("uns.csv", header + "0,5,90,190\n20,3,80,180\n10,4,80,180\n") + out,
+  ExpectBadInput(
+      "simulate --table " + dir.Write("nan.csv", header + "0,5,90,190\n10,nan,80,180\n") + out,
+      "density_kgm3 = nan: must be finite and > 0");
+  ExpectBadInput("simulate --table " +
+                     dir.Write("uns.csv", header + "0,5,90,190\n20,3,80,180\n10,4,80,180\n") + out,
                  "strictly increasing");
   ExpectBadInput("simulate --alpha-deg 95" + out, "--alpha-deg = 95: must be in [-90, 90] deg");
   ExpectBadInput("simulate --t-end-s 0" + out, "--t-end-s = 0: must be finite and > 0");
   ExpectBadInput("simulate --t-end-s -3" + out, "--t-end-s = -3: must be finite and > 0");
   ExpectBadInput("simulate --altitude-km abc" + out, "--altitude-km");
-  ExpectBadInput("simulate --method rk4" + out, "--method = \"rk4\": must be \"adams\", \"bdf\" or \"erk\"");
+  ExpectBadInput("simulate --method rk4" + out,
+                 "--method = \"rk4\": must be \"adams\", \"bdf\" or \"erk\"");
   ExpectBadInput("simulate --controls " + dir.Write("c.csv", "t,a,f\n0,0,0\n") + out,
                  "must be exactly t_s,alpha_rad,thrust_n");
   ExpectBadInput("atmosphere --table jupiter", "atmosphere.table = \"jupiter\"");
@@ -90,18 +90,19 @@ TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
   EXPECT_EQ(s["status"], "touchdown");
   EXPECT_GT(s["touchdown_time_s"].get<double>(), 900.0);
   EXPECT_LT(s["touchdown_time_s"].get<double>(), 1000.0);
-  for (const char* key : {"vertical_speed_ms", "horizontal_speed_ms", "speed_ms", "mean_heating_rate",
-                          "mean_dynamic_pressure_pa", "mean_stagnation_temperature_k",
-                          "peak_heating_rate", "peak_dynamic_pressure_pa", "rhs_evaluations",
-                          "wall_time_s", "heat_load"}) {
+  for (const char* key :
+       {"vertical_speed_ms", "horizontal_speed_ms", "speed_ms", "mean_heating_rate",
+        "mean_dynamic_pressure_pa", "mean_stagnation_temperature_k", "peak_heating_rate",
+        "peak_dynamic_pressure_pa", "rhs_evaluations", "wall_time_s", "heat_load"}) {
     EXPECT_TRUE(s.contains(key)) << key;
   }
   EXPECT_TRUE(std::filesystem::exists(dir.path() + "/trajectory.svg"));
   std::ifstream csv(dir.path() + "/trajectory.csv");
   std::string line, last;
   std::getline(csv, line);
-  EXPECT_EQ(line, "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
-                  "stagnation_temperature_k,alpha_rad,thrust_n");
+  EXPECT_EQ(line,
+            "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
+            "stagnation_temperature_k,alpha_rad,thrust_n");
   while (std::getline(csv, line)) last = line;
   std::istringstream fields(last);
   double t = 0.0, h = 1.0;
@@ -114,8 +115,8 @@ TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
 TEST(CliTest, ControlsCsvReplaysASchedule) {
   testing::TempDir dir;
   const std::string csv = dir.Write("c.csv", "t_s,alpha_rad,thrust_n\n0,0,0\n200,0.2,100\n");
-  const Output out =
-      RunTitanrl("simulate --altitude-km 100 --controls " + csv + " --out " + dir.path() + "/r --plot-format none");
+  const Output out = RunTitanrl("simulate --altitude-km 100 --controls " + csv + " --out " +
+                                dir.path() + "/r --plot-format none");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   std::ifstream in(dir.path() + "/r/summary.json");
   const nlohmann::json s = nlohmann::json::parse(in);
@@ -136,7 +137,8 @@ TEST(CliTest, ExplicitRungeKuttaMethodLandsWhereAdamsDoes) {
   ASSERT_EQ(erk["status"], "touchdown");
   // the two integrators agree to their integration error at rtol 1e-8
   EXPECT_NEAR(erk["touchdown_time_s"].get<double>(), adams["touchdown_time_s"].get<double>(), 1e-2);
-  EXPECT_NEAR(erk["vertical_speed_ms"].get<double>(), adams["vertical_speed_ms"].get<double>(), 1e-4);
+  EXPECT_NEAR(erk["vertical_speed_ms"].get<double>(), adams["vertical_speed_ms"].get<double>(),
+              1e-4);
   EXPECT_NEAR(erk["heat_load"].get<double>() / adams["heat_load"].get<double>(), 1.0, 1e-6);
 }
 
@@ -153,11 +155,17 @@ std::string ShellWord(const std::string& text) {
 TEST(CliTest, OutputPathsThatLookLikeCommandsAreOnlyPaths) {
   testing::TempDir dir;
   const std::string marker = dir.path() + "/executed";
-  const std::vector<std::string> names = {
-      "inj_$(touch " + marker + "1)",  "inj_`touch " + marker + "2`", "semi;touch " + marker + "3",
-      "pipe|touch " + marker + "4",    "amp&touch " + marker + "5",   "quote'\"x",
-      "back\\slash\\n",                "new\nline",                   "unicode_\xc3\xa9\xe2\x82\xac",
-      "at@macro",                      "gp'`touch " + marker + "6`'"};
+  const std::vector<std::string> names = {"inj_$(touch " + marker + "1)",
+                                          "inj_`touch " + marker + "2`",
+                                          "semi;touch " + marker + "3",
+                                          "pipe|touch " + marker + "4",
+                                          "amp&touch " + marker + "5",
+                                          "quote'\"x",
+                                          "back\\slash\\n",
+                                          "new\nline",
+                                          "unicode_\xc3\xa9\xe2\x82\xac",
+                                          "at@macro",
+                                          "gp'`touch " + marker + "6`'"};
   for (const std::string& name : names) {
     const std::string out = dir.path() + "/" + name;
     const Output run = RunTitanrl("land --out " + ShellWord(out));
@@ -166,11 +174,13 @@ TEST(CliTest, OutputPathsThatLookLikeCommandsAreOnlyPaths) {
     EXPECT_TRUE(std::filesystem::exists(out + "/summary.json")) << name;
   }
   for (int k = 1; k <= 6; ++k) {
-    EXPECT_FALSE(std::filesystem::exists(marker + std::to_string(k))) << "command " << k << " was executed";
+    EXPECT_FALSE(std::filesystem::exists(marker + std::to_string(k)))
+        << "command " << k << " was executed";
   }
   // no temporary file of the figure writer is left behind
   for (const auto& entry : std::filesystem::recursive_directory_iterator(dir.path())) {
-    EXPECT_EQ(entry.path().filename().string().rfind(".titanrl-plot-", 0), std::string::npos) << entry.path();
+    EXPECT_EQ(entry.path().filename().string().rfind(".titanrl-plot-", 0), std::string::npos)
+        << entry.path();
   }
 }
 
@@ -183,8 +193,10 @@ TEST(CliTest, AllocationSizesAreBoundedBeforeAnyWork) {
       {"constant-grid --config " + config + " --alpha-step-deg 1e-9", "--alpha-step-deg"},
       {"atmosphere --step-km 1e-9 --csv " + dir.path() + "/a.csv", "--step-km"},
       {"atmosphere --max-altitude-km 1e300 --csv " + dir.path() + "/a.csv", "--max-altitude-km"},
-      {"simulate --sample-interval-s 1e-7 --out " + dir.path() + "/s", "simulation.sample_interval_s"},
-      {"simulate --t-end-s 1e308 --thrust-n 400 --out " + dir.path() + "/s", "simulation.sample_interval_s"},
+      {"simulate --sample-interval-s 1e-7 --out " + dir.path() + "/s",
+       "simulation.sample_interval_s"},
+      {"simulate --t-end-s 1e308 --thrust-n 400 --out " + dir.path() + "/s",
+       "simulation.sample_interval_s"},
   };
   for (const auto& [args, field] : cases) ExpectBadInput(args, field);
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/a.csv"));
@@ -193,19 +205,23 @@ TEST(CliTest, AllocationSizesAreBoundedBeforeAnyWork) {
 
 TEST(CliTest, SetOverridesAConfigKeyWithTheFilesRules) {
   testing::TempDir dir;
-  const Output run = RunTitanrl("--log-level warn simulate --set simulation.alpha_deg=20 --set "
-                                "atmosphere.table=yelle1997_min --set 'vehicle.mass_kg = 2100.5' --plot-format none "
-                                "--t-end-s 2000 --out " + dir.path() + "/s");
+  const Output run = RunTitanrl(
+      "--log-level warn simulate --set simulation.alpha_deg=20 --set "
+      "atmosphere.table=yelle1997_min --set 'vehicle.mass_kg = 2100.5' --plot-format none "
+      "--t-end-s 2000 --out " +
+      dir.path() + "/s");
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const std::string effective = testing::ReadFile(dir.path() + "/s/config.toml");
   EXPECT_NE(effective.find("alpha_deg = 20.0\n"), std::string::npos) << effective;
   EXPECT_NE(effective.find("table = \"yelle1997_min\""), std::string::npos) << effective;
   EXPECT_NE(effective.find("mass_kg = 2100.5"), std::string::npos) << effective;
-  ExpectBadInput("simulate --set vehicle.masss=3 --out " + dir.path() + "/x", "vehicle.masss = 3: unknown key");
+  ExpectBadInput("simulate --set vehicle.masss=3 --out " + dir.path() + "/x",
+                 "vehicle.masss = 3: unknown key");
   ExpectBadInput("simulate --set vehicle.mass_kg=-1 --out " + dir.path() + "/x", "vehicle.mass_kg");
-  ExpectBadInput("simulate --set vehicle --out " + dir.path() + "/x", "must read SECTION.KEY=VALUE");
-  ExpectBadInput("train --config " + testing::SourcePath("configs/ddpg_book.toml") + " --set ddpg.minibatch_size=abc --run " +
-                     dir.path() + "/r",
+  ExpectBadInput("simulate --set vehicle --out " + dir.path() + "/x",
+                 "must read SECTION.KEY=VALUE");
+  ExpectBadInput("train --config " + testing::SourcePath("configs/ddpg_book.toml") +
+                     " --set ddpg.minibatch_size=abc --run " + dir.path() + "/r",
                  "ddpg.minibatch_size");
 }
 
@@ -220,10 +236,14 @@ TEST(CliTest, AMistypedFlagSuggestsTheNearestOne) {
 // a figure's title says how the flight ended, also for a flight that never touched down
 // (touchdown_time_s is null there)
 TEST(CliTest, OutcomeTitleNamesTheEnd) {
-  EXPECT_EQ(OutcomeTitle({{"status", "touchdown"}, {"touchdown_time_s", 16550.2}, {"vertical_speed_ms", 2.764},
+  EXPECT_EQ(OutcomeTitle({{"status", "touchdown"},
+                          {"touchdown_time_s", 16550.2},
+                          {"vertical_speed_ms", 2.764},
                           {"horizontal_speed_ms", 7.106}}),
             "touchdown after 16550 s at 2.76 m/s down, 7.11 m/s along");
-  EXPECT_EQ(OutcomeTitle({{"status", "step_limit"}, {"touchdown_time_s", nullptr}, {"final_time_s", 3490.4},
+  EXPECT_EQ(OutcomeTitle({{"status", "step_limit"},
+                          {"touchdown_time_s", nullptr},
+                          {"final_time_s", 3490.4},
                           {"final_altitude_km", 0.0125}}),
             "step limit at t = 3490 s, 0.013 km up");
 }
@@ -233,13 +253,15 @@ TEST(CliTest, OutcomeTitleNamesTheEnd) {
 TEST(CliTest, InstalledTitanrlRunsFromAnyDirectory) {
   testing::TempDir dir;
   const std::string prefix = dir.path() + "/prefix";
-  const auto install = testing::RunCommand(std::string(TITANRL_CMAKE) + " --install " + TITANRL_BUILD_DIR +
-                                           " --prefix " + prefix + " > /dev/null");
+  const auto install =
+      testing::RunCommand(std::string(TITANRL_CMAKE) + " --install " + TITANRL_BUILD_DIR +
+                          " --prefix " + prefix + " > /dev/null");
   ASSERT_EQ(install.exit_code, 0) << install.text;
   const std::string bin = prefix + "/bin/titanrl";
   ASSERT_TRUE(std::filesystem::exists(bin));
-  for (const char* shipped : {"share/titanrl/configs/ddpg_landing.toml", "share/titanrl/data/README.md",
-                              "share/titanrl/models/ddpg_landing/policy.pt", "share/doc/titanrl/README.md"}) {
+  for (const char* shipped :
+       {"share/titanrl/configs/ddpg_landing.toml", "share/titanrl/data/README.md",
+        "share/titanrl/models/ddpg_landing/policy.pt", "share/doc/titanrl/README.md"}) {
     EXPECT_TRUE(std::filesystem::exists(prefix + "/" + shipped)) << shipped;
   }
   const std::string work = dir.path() + "/elsewhere";
@@ -247,23 +269,31 @@ TEST(CliTest, InstalledTitanrlRunsFromAnyDirectory) {
   const std::string cd = "cd " + work + " && " + bin + " ";
   const auto version = testing::RunCommand(cd + "--version");
   EXPECT_NE(version.text.find(prefix + "/share/titanrl"), std::string::npos) << version.text;
-  const auto glide = testing::RunCommand(cd + "--log-level warn simulate --config configs/default.toml --out glide");
+  const auto glide = testing::RunCommand(
+      cd + "--log-level warn simulate --config configs/default.toml --out glide");
   ASSERT_EQ(glide.exit_code, 0) << glide.text;
   EXPECT_TRUE(std::filesystem::exists(work + "/glide/summary.json"));
-  const auto optimum = testing::RunCommand(cd + "--log-level warn optimize --config configs/optimal_landing.toml "
-                                                "--plot-format none --out optimize");
+  const auto optimum =
+      testing::RunCommand(cd +
+                          "--log-level warn optimize --config configs/optimal_landing.toml "
+                          "--plot-format none --out optimize");
   ASSERT_EQ(optimum.exit_code, 0) << optimum.text;
-  const auto report = testing::RunCommand(cd + "--log-level warn evaluate --policy models/ddpg_landing/policy.pt "
-                                               "--cases 2 --plot-format none --out evaluation");
+  const auto report =
+      testing::RunCommand(cd +
+                          "--log-level warn evaluate --policy models/ddpg_landing/policy.pt "
+                          "--cases 2 --plot-format none --out evaluation");
   ASSERT_EQ(report.exit_code, 0) << report.text;
-  const nlohmann::json summary = nlohmann::json::parse(testing::ReadFile(work + "/evaluation/summary.json"));
+  const nlohmann::json summary =
+      nlohmann::json::parse(testing::ReadFile(work + "/evaluation/summary.json"));
   EXPECT_EQ(summary["inputs"]["baseline"], "models/optimal_landing/solution.json");
   // a file of the same name in the working directory comes first
   std::filesystem::create_directories(work + "/configs");
   std::ofstream(work + "/configs/default.toml") << "[simulation]\nalpha_deg = 20.0\n";
-  const auto local = testing::RunCommand(cd + "--log-level warn simulate --config configs/default.toml --out local");
+  const auto local = testing::RunCommand(
+      cd + "--log-level warn simulate --config configs/default.toml --out local");
   ASSERT_EQ(local.exit_code, 0) << local.text;
-  EXPECT_NE(testing::ReadFile(work + "/local/config.toml").find("alpha_deg = 20"), std::string::npos);
+  EXPECT_NE(testing::ReadFile(work + "/local/config.toml").find("alpha_deg = 20"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -59,14 +59,18 @@ TEST(ConfigTest, ErrorsNameKeyValueAndRule) {
   EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = -5.0\n"), "vehicle.mass_kg = -5: must be finite and > 0");
   EXPECT_EQ(ErrorOf("[vehicle]\nmas_kg = 5.0\n"), "vehicle.mas_kg = 5.0: unknown key");
   EXPECT_EQ(ErrorOf("[vehicel]\nmass_kg = 5.0\n").rfind("vehicel = ", 0), 0u);
-  EXPECT_NE(ErrorOf("[simulation]\nalpha_deg = 95.0\n").find("simulation.alpha_deg = 95: must be in [-90, 90] deg"),
+  EXPECT_NE(ErrorOf("[simulation]\nalpha_deg = 95.0\n")
+                .find("simulation.alpha_deg = 95: must be in [-90, 90] deg"),
             std::string::npos);
-  EXPECT_EQ(ErrorOf("[simulation]\nt_end_s = 0\n"), "simulation.t_end_s = 0: must be finite and > 0");
-  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = \"heavy\"\n"), "vehicle.mass_kg = \"heavy\": must be a number");
+  EXPECT_EQ(ErrorOf("[simulation]\nt_end_s = 0\n"),
+            "simulation.t_end_s = 0: must be finite and > 0");
+  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = \"heavy\"\n"),
+            "vehicle.mass_kg = \"heavy\": must be a number");
   EXPECT_EQ(ErrorOf("[atmosphere]\ndensity_interpolation = \"cubic\"\n"),
             "atmosphere.density_interpolation = \"cubic\": must be \"log\" or \"linear\"");
   EXPECT_EQ(ErrorOf("[integrator]\nrtol = 2.0\n"), "integrator.rtol = 2: must be in (0, 1)");
-  EXPECT_EQ(ErrorOf("[integrator]\nmax_steps = 1.5\n"), "integrator.max_steps = 1.5: must be an integer");
+  EXPECT_EQ(ErrorOf("[integrator]\nmax_steps = 1.5\n"),
+            "integrator.max_steps = 1.5: must be an integer");
   EXPECT_NE(ErrorOf("[vehicle\nmass = 1").find("TOML syntax error"), std::string::npos);
   EXPECT_NE(ErrorOf("[vehicle.hypersonic]\nenabled = 1\n").find("must be true or false"),
             std::string::npos);
@@ -90,14 +94,18 @@ TEST(ConfigTest, DeepNestingHugeFilesAndTableValuedUnknownKeysGiveOneLine) {
   std::string header = "[a";
   for (int i = 0; i < 30000; ++i) header += ".a";
   EXPECT_NE(ErrorOf(header + "]\n").find("nesting depth = 30001"), std::string::npos);
-  EXPECT_NE(ErrorOf("x = " + std::string(5000, '[') + std::string(5000, ']') + "\n").find("nesting depth"),
+  EXPECT_NE(ErrorOf("x = " + std::string(5000, '[') + std::string(5000, ']') + "\n")
+                .find("nesting depth"),
             std::string::npos);
   EXPECT_NE(ErrorOf("# " + std::string(2 << 20, 'x') + "\n").find("size"), std::string::npos);
   // brackets inside strings and comments do not count
-  EXPECT_EQ(ErrorOf("[atmosphere]\ntable = \"[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[\" # {{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{\n")
-                .find("nesting"), std::string::npos);
+  EXPECT_EQ(ErrorOf("[atmosphere]\ntable = \"[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[\" # "
+                    "{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{{\n")
+                .find("nesting"),
+            std::string::npos);
   std::string wide = "[vehicle.extra]\n";
-  for (int i = 0; i < 20000; ++i) wide += "k" + std::to_string(i) + " = " + std::to_string(i) + "\n";
+  for (int i = 0; i < 20000; ++i)
+    wide += "k" + std::to_string(i) + " = " + std::to_string(i) + "\n";
   const std::string error = ErrorOf(wide);
   EXPECT_EQ(error, "vehicle.extra = (a table): unknown key");
 }

@@ -5,8 +5,8 @@
 #include <torch/script.h>
 
 #include <filesystem>
-#include <nlohmann/json.hpp>
 #include <iomanip>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "../test_util.h"
@@ -39,14 +39,15 @@ using testing::Titanrl;
 
 std::string Metadata(double alpha_high = 0.785398, double thrust_high = 400.0) {
   nlohmann::json m = {{"format", "titanrl-policy"},
-                      {"actions", {{{"name", "alpha_rad"}, {"low", 0.0}, {"high", alpha_high}},
-                                   {{"name", "thrust_n"}, {"low", 0.0}, {"high", thrust_high}}}}};
+                      {"actions",
+                       {{{"name", "alpha_rad"}, {"low", 0.0}, {"high", alpha_high}},
+                        {{"name", "thrust_n"}, {"low", 0.0}, {"high", thrust_high}}}}};
   return m.dump();
 }
 
 // forward returns `action` for every state (a float32 [1, 2] buffer, broadcast)
-void SaveConstantPolicy(const std::string& path, float alpha, float thrust, const std::string& metadata,
-                        int input_width = 3) {
+void SaveConstantPolicy(const std::string& path, float alpha, float thrust,
+                        const std::string& metadata, int input_width = 3) {
   torch::jit::Module m("ConstantPolicy");
   m.register_buffer("action", torch::tensor({{alpha, thrust}}));
   m.register_buffer("w", torch::zeros({input_width, 2}));
@@ -66,8 +67,9 @@ std::string WriteSolution(const TempDir& dir, const std::string& config_toml) {
                       {"initial_altitude_km", 40.0},
                       {"cost_name", "heat_load"},
                       {"cost", 1.0},
-                      {"segments", {{{"start_s", 0.0}, {"alpha_rad", 0.6}, {"thrust_n", 350.0}},
-                                    {{"start_s", 500.0}, {"alpha_rad", 0.7}, {"thrust_n", 400.0}}}}};
+                      {"segments",
+                       {{{"start_s", 0.0}, {"alpha_rad", 0.6}, {"thrust_n", 350.0}},
+                        {{"start_s", 500.0}, {"alpha_rad", 0.7}, {"thrust_n", 400.0}}}}};
   return dir.Write("solution.json", j.dump());
 }
 
@@ -79,8 +81,9 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
   SaveConstantPolicy(policy, alpha, thrust, Metadata());
   const std::string baseline = WriteSolution(dir, kConfig);
   const std::string out = dir.path() + "/report";
-  const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + baseline + " --config " +
-                                      config + " --contenders policy,open_loop --out " + out + " --trajectories"));
+  const auto run = RunCommand(
+      Titanrl("evaluate --policy " + policy + " --baseline " + baseline + " --config " + config +
+              " --contenders policy,open_loop --out " + out + " --trajectories"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
 
   // the same flight by hand: a Simulator advanced over the environment's control intervals
@@ -102,7 +105,8 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
   EXPECT_EQ(p["touchdown_horizontal_ms"].get<double>(), 1000.0 * sim.state()[2]);
   EXPECT_EQ(p["flight_time_s"].get<double>(), sim.time_s());
   EXPECT_EQ(p["heat_load"].get<double>(), sim.integrals().heat_load);
-  EXPECT_NEAR(p["thrust_impulse_ns"].get<double>(), thrust * sim.time_s(), 1e-9 * thrust * sim.time_s());
+  EXPECT_NEAR(p["thrust_impulse_ns"].get<double>(), thrust * sim.time_s(),
+              1e-9 * thrust * sim.time_s());
 
   // the baseline replays its schedule with the ordinary simulator
   Simulator replay(model, c.integrator);
@@ -110,15 +114,19 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
   schedule.start_s = {0.0, 500.0};
   schedule.controls = {{0.6, 350.0}, {0.7, 400.0}};
   TrajectoryRecorder recorder(c.simulation.sample_interval_s);
-  const RunResult r = Fly(replay, 0.0, CircularOrbit(*model, 40.0), MakeScheduleLaw(schedule), c.simulation.t_end_s, &recorder);
+  const RunResult r = Fly(replay, 0.0, CircularOrbit(*model, 40.0), MakeScheduleLaw(schedule),
+                          c.simulation.t_end_s, &recorder);
   const nlohmann::json& b = summary["nominal"]["baseline"];
-  EXPECT_EQ(b["touchdown_vertical_ms"].get<double>(), r.vertical_speed_ms()) << std::setprecision(17) << b["touchdown_vertical_ms"].get<double>() - r.vertical_speed_ms() << " " << r.steps << " " << b.dump();
+  EXPECT_EQ(b["touchdown_vertical_ms"].get<double>(), r.vertical_speed_ms())
+      << std::setprecision(17) << b["touchdown_vertical_ms"].get<double>() - r.vertical_speed_ms()
+      << " " << r.steps << " " << b.dump();
   EXPECT_EQ(b["flight_time_s"].get<double>(), r.t_s);
 
   // every file; summary.json holds every number of the headline and the distributions
-  for (const char* f : {"report.html", "report.md", "summary.json", "flights.csv", "plots/nominal.png",
-                        "plots/touchdown_scatter.png", "trajectories/policy_nominal_0.csv",
-                        "trajectories/baseline_dispersed_5.csv"}) {
+  for (const char* f :
+       {"report.html", "report.md", "summary.json", "flights.csv", "plots/nominal.png",
+        "plots/touchdown_scatter.png", "trajectories/policy_nominal_0.csv",
+        "trajectories/baseline_dispersed_5.csv"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
   }
   for (const char* scenario : {"nominal", "dispersed"}) {
@@ -128,7 +136,8 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
       EXPECT_EQ(g["flights"], std::string(scenario) == "nominal" ? 1 : 5);
       for (const nlohmann::json& m : summary["metrics"]) {
         for (const char* stat : {"mean", "std", "p5", "p50", "p95"}) {
-          EXPECT_TRUE(g["metrics"][m["name"].get<std::string>()].contains(stat)) << m["name"] << stat;
+          EXPECT_TRUE(g["metrics"][m["name"].get<std::string>()].contains(stat))
+              << m["name"] << stat;
         }
       }
     }
@@ -140,17 +149,34 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
   for (std::string line; std::getline(csv, line);) rows.push_back(line);
   ASSERT_EQ(rows.size(), 1u + 2u * 6u);
   auto case_columns = [](const std::string& row) {  // scenario .. along_track_scale
-    const auto a = row.find(','), z = row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", row.find(",", a + 1) + 1) + 1) + 1) + 1) + 1) + 1) + 1);
+    const auto a = row.find(','),
+               z = row.find(
+                   ",",
+                   row.find(
+                       ",",
+                       row.find(
+                           ",",
+                           row.find(
+                               ",",
+                               row.find(
+                                   ",",
+                                   row.find(",", row.find(",", row.find(",", a + 1) + 1) + 1) + 1) +
+                                   1) +
+                               1) +
+                           1) +
+                       1);
     return row.substr(a, z - a);
   };
-  for (std::size_t k = 1; k <= 6; ++k) EXPECT_EQ(case_columns(rows[k]), case_columns(rows[k + 6])) << rows[k];
+  for (std::size_t k = 1; k <= 6; ++k)
+    EXPECT_EQ(case_columns(rows[k]), case_columns(rows[k + 6])) << rows[k];
 
   // self-contained HTML: no network, no external files
   const std::string html = ReadFile(out + "/report.html");
   EXPECT_EQ(html.find("http"), std::string::npos);
   EXPECT_EQ(html.find("<link"), std::string::npos);
   EXPECT_EQ(html.find("<script"), std::string::npos);
-  for (std::size_t at = html.find("src=\""); at != std::string::npos; at = html.find("src=\"", at + 1)) {
+  for (std::size_t at = html.find("src=\""); at != std::string::npos;
+       at = html.find("src=\"", at + 1)) {
     EXPECT_EQ(html.compare(at + 5, 5, "data:"), 0) << html.substr(at, 60);
   }
   EXPECT_NE(html.find("m/s"), std::string::npos);
@@ -168,22 +194,27 @@ TEST(EvaluateCliTest, ShippedBaselineReplaysToItsSolutionTouchdown) {
   const std::size_t begin = used.find("[integrator]");
   ASSERT_NE(begin, std::string::npos) << used;
   const std::size_t end = used.find("\n[", begin);
-  const std::string config =
-      dir.Write("eval.toml", ReadFile(testing::SourcePath("configs/ddpg_landing.toml")) + "\n" +
-                                 used.substr(begin, end == std::string::npos ? end : end - begin + 1));
+  const std::string config = dir.Write(
+      "eval.toml", ReadFile(testing::SourcePath("configs/ddpg_landing.toml")) + "\n" +
+                       used.substr(begin, end == std::string::npos ? end : end - begin + 1));
   const std::string out = dir.path() + "/report";
-  const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + solution +
-                                      " --config " + config +
-                                      " --scenarios nominal --plot-format none --out " + out));
+  const auto run =
+      RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + solution + " --config " +
+                         config + " --scenarios nominal --plot-format none --out " + out));
   ASSERT_EQ(run.exit_code, 0) << run.text;
-  const nlohmann::json b = nlohmann::json::parse(ReadFile(out + "/summary.json"))["nominal"]["baseline"];
+  const nlohmann::json b =
+      nlohmann::json::parse(ReadFile(out + "/summary.json"))["nominal"]["baseline"];
   // exactly the replay stored by `titanrl optimize` (the same simulator and schedule) ...
-  EXPECT_EQ(b["touchdown_vertical_ms"].get<double>(), j["replay"]["vertical_speed_ms"].get<double>());
-  EXPECT_EQ(b["touchdown_horizontal_ms"].get<double>(), j["replay"]["horizontal_speed_ms"].get<double>());
+  EXPECT_EQ(b["touchdown_vertical_ms"].get<double>(),
+            j["replay"]["vertical_speed_ms"].get<double>());
+  EXPECT_EQ(b["touchdown_horizontal_ms"].get<double>(),
+            j["replay"]["horizontal_speed_ms"].get<double>());
   EXPECT_EQ(b["flight_time_s"].get<double>(), j["replay"]["touchdown_time_s"].get<double>());
   // ... and the optimizer's own touchdown to the integrators' agreement
-  EXPECT_NEAR(b["touchdown_vertical_ms"].get<double>(), j["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
-  EXPECT_NEAR(b["touchdown_horizontal_ms"].get<double>(), j["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(b["touchdown_vertical_ms"].get<double>(),
+              j["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(b["touchdown_horizontal_ms"].get<double>(),
+              j["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
   EXPECT_NEAR(b["flight_time_s"].get<double>(), j["touchdown"]["time_s"].get<double>(), 0.01);
 }
 
@@ -193,20 +224,22 @@ TEST(EvaluateCliTest, PolicyScriptedInPythonIsEvaluated) {
     GTEST_SKIP() << "Debian's python3-torch is not installed";
   }
   TempDir dir;
-  const std::string script = dir.Write("constant.py",
-      "import json, sys, torch\n"
-      "class Constant(torch.nn.Module):\n"
-      "    def __init__(self):\n"
-      "        super().__init__()\n"
-      "        self.register_buffer('action', torch.tensor([[0.55, 330.0]]))\n"
-      "        self.meta = json.dumps({'format': 'titanrl-policy', 'actions': [\n"
-      "            {'name': 'alpha_rad', 'low': 0.0, 'high': 0.785398}, {'name': 'thrust_n', 'low': 0.0, 'high': 400.0}]})\n"
-      "    def forward(self, observation: torch.Tensor) -> torch.Tensor:\n"
-      "        return self.action.expand(observation.shape[0], 2).clone()\n"
-      "    @torch.jit.export\n"
-      "    def metadata(self) -> str:\n"
-      "        return self.meta\n"
-      "torch.jit.script(Constant()).save(sys.argv[1])\n");
+  const std::string script =
+      dir.Write("constant.py",
+                "import json, sys, torch\n"
+                "class Constant(torch.nn.Module):\n"
+                "    def __init__(self):\n"
+                "        super().__init__()\n"
+                "        self.register_buffer('action', torch.tensor([[0.55, 330.0]]))\n"
+                "        self.meta = json.dumps({'format': 'titanrl-policy', 'actions': [\n"
+                "            {'name': 'alpha_rad', 'low': 0.0, 'high': 0.785398}, {'name': "
+                "'thrust_n', 'low': 0.0, 'high': 400.0}]})\n"
+                "    def forward(self, observation: torch.Tensor) -> torch.Tensor:\n"
+                "        return self.action.expand(observation.shape[0], 2).clone()\n"
+                "    @torch.jit.export\n"
+                "    def metadata(self) -> str:\n"
+                "        return self.meta\n"
+                "torch.jit.script(Constant()).save(sys.argv[1])\n");
   const std::string python_policy = dir.path() + "/python.pt", cpp_policy = dir.path() + "/cpp.pt";
   const auto made = RunCommand("/usr/bin/python3 " + script + " " + python_policy);
   ASSERT_EQ(made.exit_code, 0) << made.text;
@@ -217,8 +250,9 @@ TEST(EvaluateCliTest, PolicyScriptedInPythonIsEvaluated) {
   int k = 0;
   for (const std::string& policy : {python_policy, cpp_policy}) {
     const std::string out = dir.path() + "/report" + std::to_string(k);
-    const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + baseline + " --config " +
-                                        config + " --scenarios nominal --plot-format none --out " + out));
+    const auto run = RunCommand(Titanrl("evaluate --policy " + policy + " --baseline " + baseline +
+                                        " --config " + config +
+                                        " --scenarios nominal --plot-format none --out " + out));
     ASSERT_EQ(run.exit_code, 0) << run.text;
     nominal[k++] = nlohmann::json::parse(ReadFile(out + "/summary.json"))["nominal"]["policy"];
   }
@@ -234,7 +268,8 @@ void ExpectRejected(const std::string& args, const std::string& out, const std::
   EXPECT_NE(run.text.find(fragment), std::string::npos) << run.text;
   EXPECT_EQ(std::count(run.text.begin(), run.text.end(), '\n'), 1) << run.text;
   EXPECT_FALSE(std::filesystem::exists(out)) << "partial report left at " << out;
-  for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(out).parent_path())) {
+  for (const auto& e :
+       std::filesystem::directory_iterator(std::filesystem::path(out).parent_path())) {
     EXPECT_EQ(e.path().filename().string().find("partial"), std::string::npos) << e.path();
   }
 }
@@ -259,12 +294,14 @@ TEST(EvaluateCliTest, BadPoliciesAndAMissingBaselineGiveOneLineErrorsAndNoReport
 
   const std::string outside = dir.path() + "/outside.pt";
   SaveConstantPolicy(outside, 0.5f, 500.0f, Metadata());
-  ExpectRejected("--policy " + outside + common, out, "action outside bounds on the probe states: thrust_n = 500");
+  ExpectRejected("--policy " + outside + common, out,
+                 "action outside bounds on the probe states: thrust_n = 500");
 
   const std::string good = dir.path() + "/good.pt";
   SaveConstantPolicy(good, 0.5f, 100.0f, Metadata());
-  ExpectRejected("--policy " + good + " --config " + config + " --baseline " + dir.path() + "/missing.json", out,
-                 "--baseline");
+  ExpectRejected(
+      "--policy " + good + " --config " + config + " --baseline " + dir.path() + "/missing.json",
+      out, "--baseline");
   ExpectRejected("--policy " + dir.path() + "/missing.pt" + common, out, "--policy");
 }
 
@@ -276,8 +313,8 @@ TEST(EvaluateCliTest, OutNeverReplacesWhatEvaluateDidNotWrite) {
   const std::string baseline = WriteSolution(dir, kConfig);
   const std::string good = dir.path() + "/good.pt";
   SaveConstantPolicy(good, 0.5f, 100.0f, Metadata());
-  const std::string common = "evaluate --policy " + good + " --config " + config + " --baseline " + baseline +
-                             " --scenarios nominal --plot-format none --out ";
+  const std::string common = "evaluate --policy " + good + " --config " + config + " --baseline " +
+                             baseline + " --scenarios nominal --plot-format none --out ";
   const std::string file = dir.Write("notes.txt", "keep me\n");
   const std::string run = dir.path() + "/run";
   std::filesystem::create_directories(run);
@@ -305,15 +342,20 @@ TEST(EvaluateCliTest, OutNeverReplacesWhatEvaluateDidNotWrite) {
 // the same flights on 1 and 3 MPI ranks (shared memory and loopback only): flights.csv byte
 // for byte, summary.json but for its timings, the command line and the rank count
 TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
-  if (std::system("command -v mpirun > /dev/null 2>&1") != 0) GTEST_SKIP() << "mpirun is not installed";
+  if (std::system("command -v mpirun > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "mpirun is not installed";
   TempDir dir;
-  const std::string args = "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
-                           " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
-                           " --scenarios nominal,dispersed --episodes 110 --threads 1 --contenders policy,open_loop --plot-format none --out ";
+  const std::string args = "--log-level warn evaluate --policy " +
+                           testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
+                           testing::SourcePath("models/optimal_landing/solution.json") +
+                           " --scenarios nominal,dispersed --episodes 110 --threads 1 --contenders "
+                           "policy,open_loop --plot-format none --out ";
   const auto one = RunCommand(Titanrl(args + dir.path() + "/one"));
   ASSERT_EQ(one.exit_code, 0) << one.text;
-  const auto three = RunCommand("mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
-                                "--allow-run-as-root -np 3 " + Titanrl(args + dir.path() + "/three"));
+  const auto three = RunCommand(
+      "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
+      "--allow-run-as-root -np 3 " +
+      Titanrl(args + dir.path() + "/three"));
   ASSERT_EQ(three.exit_code, 0) << three.text;
   EXPECT_EQ(ReadFile(dir.path() + "/one/flights.csv"), ReadFile(dir.path() + "/three/flights.csv"));
   nlohmann::json a = nlohmann::json::parse(ReadFile(dir.path() + "/one/summary.json"));
@@ -334,14 +376,17 @@ TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
 // touchdown speeds are over the flights that touched down; every aggregate counts its outcomes
 TEST(EvaluateCliTest, TouchdownMetricsLeaveOutFlightsThatDidNotTouchDown) {
   TempDir dir;
-  const auto run = RunCommand(Titanrl("--log-level warn evaluate --policy " +
-                                      testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
-                                      testing::SourcePath("models/optimal_landing/solution.json") +
-                                      " --cases 2 --set environment.max_steps=5 --contenders policy,open_loop --plot-format none --out " +
-                                      dir.path() + "/e"));
+  const auto run = RunCommand(Titanrl(
+      "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+      " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+      " --cases 2 --set environment.max_steps=5 --contenders policy,open_loop --plot-format none "
+      "--out " +
+      dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
-  EXPECT_NE(run.text.find("dispersed policy: success 0.0 % of 2, no touchdown"), std::string::npos) << run.text;
-  const nlohmann::json agg = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"))["aggregates"];
+  EXPECT_NE(run.text.find("dispersed policy: success 0.0 % of 2, no touchdown"), std::string::npos)
+      << run.text;
+  const nlohmann::json agg =
+      nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"))["aggregates"];
   const nlohmann::json& policy = agg["dispersed"]["policy"];
   EXPECT_EQ(policy["outcomes"], nlohmann::json({{"step_limit", 2}}));
   EXPECT_EQ(policy["metrics"]["touchdown_vertical_ms"]["flights"], 0);
@@ -377,10 +422,11 @@ namespace {
 // per atmosphere table and per third of each parameter, recomputed here from the rows.
 TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
   TempDir dir;
-  const auto run = RunCommand(Titanrl("--log-level warn evaluate --policy " +
-                                      testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
-                                      testing::SourcePath("models/optimal_landing/solution.json") +
-                                      " --scenarios dispersed --cases 30 --contenders policy,open_loop --plot-format none --out " + dir.path() + "/e"));
+  const auto run = RunCommand(Titanrl(
+      "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+      " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+      " --scenarios dispersed --cases 30 --contenders policy,open_loop --plot-format none --out " +
+      dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_TRUE(summary["versions"]["git_commit"].is_string());
@@ -393,13 +439,14 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
   std::vector<Row> rows;
   std::istringstream csv(ReadFile(dir.path() + "/e/flights.csv"));
   std::string line;
-  std::getline(csv, line);  // header: contender,scenario,case,atmosphere_table,density_scale,mass_kg,cd0,...
+  std::getline(
+      csv, line);  // header: contender,scenario,case,atmosphere_table,density_scale,mass_kg,cd0,...
   while (std::getline(csv, line)) {
     std::vector<std::string> cells;
     std::istringstream in(line);
     for (std::string cell; std::getline(in, cell, ',');) cells.push_back(cell);
-    rows.push_back({cells[0], cells[3], std::stod(cells[4]), std::stod(cells[5]), std::stod(cells[6]),
-                    cells[10] == "1", cells[9]});
+    rows.push_back({cells[0], cells[3], std::stod(cells[4]), std::stod(cells[5]),
+                    std::stod(cells[6]), cells[10] == "1", cells[9]});
   }
   ASSERT_EQ(rows.size(), 60u);
   for (const char* contender : {"policy", "baseline"}) {
@@ -419,7 +466,8 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
     }
     EXPECT_EQ(total, 30);
     for (const std::pair<const char*, double Row::*>& p :
-         {std::pair<const char*, double Row::*>{"density_scale", &Row::density_scale}, {"mass_kg", &Row::mass_kg},
+         {std::pair<const char*, double Row::*>{"density_scale", &Row::density_scale},
+          {"mass_kg", &Row::mass_kg},
           {"cd0", &Row::cd0}}) {
       ASSERT_EQ(c[p.first].size(), 3u);
       long covered = 0;
@@ -428,14 +476,16 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
         for (const Row& r : rows) {
           // the CSV holds 10 significant digits: a range test with that slack
           const double v = r.*(p.second), slack = 1e-9 * std::fabs(v);
-          if (r.contender == contender && v >= g["low"].get<double>() - slack && v <= g["high"].get<double>() + slack) {
+          if (r.contender == contender && v >= g["low"].get<double>() - slack &&
+              v <= g["high"].get<double>() + slack) {
             ++flights;
             soft += r.success;
           }
         }
         EXPECT_EQ(g["flights"].get<long>(), flights) << p.first << " " << g.dump();
         EXPECT_EQ(g["successes"].get<long>(), soft) << p.first << " " << g.dump();
-        EXPECT_EQ(g["flights"].get<long>(), 10) << p.first << " " << g.dump();  // 30 distinct values in thirds
+        EXPECT_EQ(g["flights"].get<long>(), 10)
+            << p.first << " " << g.dump();  // 30 distinct values in thirds
         covered += flights;
       }
       EXPECT_EQ(covered, 30) << p.first;
@@ -443,12 +493,15 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
     // the worst flights are failed ones, at most three, worst first
     long failed = 0;
     for (const Row& r : rows) failed += r.contender == contender && !r.success;
-    const nlohmann::json& worst = summary["worst_flights"].value(contender, nlohmann::json::array());
+    const nlohmann::json& worst =
+        summary["worst_flights"].value(contender, nlohmann::json::array());
     EXPECT_EQ(static_cast<long>(worst.size()), std::min(3L, failed)) << contender;
     for (std::size_t k = 1; k < worst.size(); ++k) {
       if (worst[k - 1]["outcome"] == "touchdown" && worst[k]["outcome"] == "touchdown") {
-        EXPECT_GE(std::hypot(worst[k - 1]["touchdown_vertical_ms"].get<double>(), worst[k - 1]["touchdown_horizontal_ms"].get<double>()),
-                  std::hypot(worst[k]["touchdown_vertical_ms"].get<double>(), worst[k]["touchdown_horizontal_ms"].get<double>()));
+        EXPECT_GE(std::hypot(worst[k - 1]["touchdown_vertical_ms"].get<double>(),
+                             worst[k - 1]["touchdown_horizontal_ms"].get<double>()),
+                  std::hypot(worst[k]["touchdown_vertical_ms"].get<double>(),
+                             worst[k]["touchdown_horizontal_ms"].get<double>()));
       }
     }
   }
@@ -470,9 +523,11 @@ namespace {
 TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   TempDir dir;
   const std::string solution = testing::SourcePath("models/optimal_landing/solution.json");
-  const auto run = RunCommand(Titanrl("--log-level warn evaluate --baseline " + solution +
-                                      " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0.5"
-                                      " --set evaluation.oracle_max_solve_s=5 --out " + dir.path() + "/e"));
+  const auto run = RunCommand(Titanrl(
+      "--log-level warn evaluate --baseline " + solution +
+      " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0.5"
+      " --set evaluation.oracle_max_solve_s=5 --out " +
+      dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_EQ(summary["contenders"]["run"], nlohmann::json({"replanning", "baseline", "oracle"}));
@@ -480,15 +535,19 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   const nlohmann::json& nominal = summary["nominal"];
   const double heat = nominal["baseline"]["heat_load"].get<double>();
   EXPECT_NEAR(nominal["replanning"]["heat_load"].get<double>(), heat, 1e-3 * heat);
-  EXPECT_NEAR(nominal["replanning"]["touchdown_vertical_ms"].get<double>(), nominal["baseline"]["touchdown_vertical_ms"].get<double>(), 0.01);
-  EXPECT_NEAR(nominal["replanning"]["flight_time_s"].get<double>(), nominal["baseline"]["flight_time_s"].get<double>(), 10.0);
+  EXPECT_NEAR(nominal["replanning"]["touchdown_vertical_ms"].get<double>(),
+              nominal["baseline"]["touchdown_vertical_ms"].get<double>(), 0.01);
+  EXPECT_NEAR(nominal["replanning"]["flight_time_s"].get<double>(),
+              nominal["baseline"]["flight_time_s"].get<double>(), 10.0);
   // the oracle on the nominal case is the shipped optimum
   const nlohmann::json shipped = nlohmann::json::parse(ReadFile(solution));
-  EXPECT_NEAR(nominal["oracle"]["heat_load"].get<double>(), shipped["cost"].get<double>(), 1e-4 * shipped["cost"].get<double>());
+  EXPECT_NEAR(nominal["oracle"]["heat_load"].get<double>(), shipped["cost"].get<double>(),
+              1e-4 * shipped["cost"].get<double>());
   EXPECT_TRUE(nominal["oracle"]["success"].get<bool>());
   const nlohmann::json& compute = summary["compute"]["replanning"];
   for (const char* key : {"replans_per_flight", "replan_wall_s", "slowest_replan_per_flight_s"}) {
-    for (const char* stat : {"count", "mean", "p50", "p95", "max"}) EXPECT_TRUE(compute[key].contains(stat)) << key << stat;
+    for (const char* stat : {"count", "mean", "p50", "p95", "max"})
+      EXPECT_TRUE(compute[key].contains(stat)) << key << stat;
   }
   EXPECT_GE(compute["replans_per_flight"]["max"].get<double>(), 20.0);
   EXPECT_TRUE(compute.contains("failed_replans"));
@@ -496,16 +555,20 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   for (const char* scenario : {"nominal", "dispersed"}) {
     const nlohmann::json& o = summary["oracle"][scenario];
     EXPECT_EQ(o["cases"], 1) << scenario;
-    for (const char* key : {"landable_cases", "landable_rate", "heat_load"}) EXPECT_TRUE(o.contains(key)) << key;
+    for (const char* key : {"landable_cases", "landable_rate", "heat_load"})
+      EXPECT_TRUE(o.contains(key)) << key;
     for (const char* contender : {"replanning", "baseline"}) {
       const nlohmann::json& g = o["contenders"][contender];
-      for (const char* key : {"success_rate", "success_rate_over_landable", "successes_on_landable", "heat_regret"}) {
+      for (const char* key :
+           {"success_rate", "success_rate_over_landable", "successes_on_landable", "heat_regret"}) {
         EXPECT_TRUE(g.contains(key)) << scenario << " " << contender << " " << key;
       }
     }
   }
   EXPECT_EQ(summary["oracle"]["nominal"]["landable_cases"], 1);
-  EXPECT_NEAR(summary["oracle"]["nominal"]["contenders"]["replanning"]["heat_regret"]["mean"].get<double>(), 0.0, 1e-3);
+  EXPECT_NEAR(
+      summary["oracle"]["nominal"]["contenders"]["replanning"]["heat_regret"]["mean"].get<double>(),
+      0.0, 1e-3);
   for (const char* key : {"replanning_wall_s", "oracle_wall_s", "baseline_wall_s", "wall_s"}) {
     EXPECT_TRUE(summary["performance"].contains(key)) << key;
   }
@@ -513,40 +576,51 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   std::istringstream csv(ReadFile(dir.path() + "/e/flights.csv"));
   std::string header;
   std::getline(csv, header);
-  EXPECT_NE(header.find(",replans,failed_replans,replan_wall_max_s,density_estimate,solver_status"), std::string::npos);
+  EXPECT_NE(header.find(",replans,failed_replans,replan_wall_max_s,density_estimate,solver_status"),
+            std::string::npos);
   long rows = 0, guided = 0;
-  for (std::string line; std::getline(csv, line); ++rows) guided += line.rfind("replanning,", 0) == 0 ? 1 : 0;
+  for (std::string line; std::getline(csv, line); ++rows)
+    guided += line.rfind("replanning,", 0) == 0 ? 1 : 0;
   EXPECT_EQ(rows, 6);
   EXPECT_EQ(guided, 2);
   const std::string html = ReadFile(dir.path() + "/e/report.html");
-  for (const char* text : {"Against the oracle", "optimal guidance (re-planning)", "re-plan wall time", "Not run here"}) {
+  for (const char* text : {"Against the oracle", "optimal guidance (re-planning)",
+                           "re-plan wall time", "Not run here"}) {
     EXPECT_NE(html.find(text), std::string::npos) << text;
   }
   EXPECT_EQ(html.find("http"), std::string::npos);
-  for (std::size_t at = html.find("src=\""); at != std::string::npos; at = html.find("src=\"", at + 1)) {
+  for (std::size_t at = html.find("src=\""); at != std::string::npos;
+       at = html.find("src=\"", at + 1)) {
     EXPECT_EQ(html.compare(at + 5, 5, "data:"), 0) << html.substr(at, 60);
   }
 }
 
 TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
   TempDir dir;
-  const std::string common = "evaluate --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+  const std::string common = "evaluate --baseline " +
+                             testing::SourcePath("models/optimal_landing/solution.json") +
                              " --scenarios nominal --out " + dir.path() + "/e ";
   const auto bogus = RunCommand(Titanrl(common + "--contenders policy,fuzzy"));
   EXPECT_EQ(bogus.exit_code, 2) << bogus.text;
-  EXPECT_NE(bogus.text.find("--contenders = policy,fuzzy: must list policy, replanning and/or open_loop"), std::string::npos)
+  EXPECT_NE(
+      bogus.text.find("--contenders = policy,fuzzy: must list policy, replanning and/or open_loop"),
+      std::string::npos)
       << bogus.text;
   const auto no_policy = RunCommand(Titanrl(common + "--contenders policy"));
   EXPECT_EQ(no_policy.exit_code, 2) << no_policy.text;
   EXPECT_NE(no_policy.text.find("--policy"), std::string::npos) << no_policy.text;
   const auto both = RunCommand(Titanrl(common + "--oracle --no-oracle"));
   EXPECT_EQ(both.exit_code, 2) << both.text;
-  const auto config = RunCommand(Titanrl(common + "--set 'evaluation.contenders=[\"open_loop\",\"open_loop\"]'"));
+  const auto config =
+      RunCommand(Titanrl(common + "--set 'evaluation.contenders=[\"open_loop\",\"open_loop\"]'"));
   EXPECT_EQ(config.exit_code, 2) << config.text;
-  EXPECT_NE(config.text.find("evaluation.contenders[1] = \"open_loop\": must not repeat"), std::string::npos) << config.text;
+  EXPECT_NE(config.text.find("evaluation.contenders[1] = \"open_loop\": must not repeat"),
+            std::string::npos)
+      << config.text;
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/e"));
   // the open-loop plan alone, without a policy: quick
-  const auto quick = RunCommand(Titanrl("--log-level warn " + common + "--contenders open_loop --plot-format none"));
+  const auto quick = RunCommand(
+      Titanrl("--log-level warn " + common + "--contenders open_loop --plot-format none"));
   ASSERT_EQ(quick.exit_code, 0) << quick.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_EQ(summary["contenders"]["not_run"], nlohmann::json({"policy", "replanning", "oracle"}));

@@ -4,14 +4,14 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
-#include <array>
-#include <vector>
 #include <algorithm>
-#include <filesystem>
-#include <functional>
+#include <array>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
+#include <vector>
 
 #include "../test_util.h"
 
@@ -50,32 +50,39 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   EXPECT_LE(s["touchdown"]["horizontal_speed_ms"].get<double>(), 3.0 + 1e-6);
   // golden file (tools/regenerate_golden): same machine class, same build, same answer; one
   // entry per CPU vendor (BLAS rounding steers IPOPT to optima equal in cost, not in time)
-  const nlohmann::json machines = ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"))["machines"];
+  const nlohmann::json machines =
+      ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"))["machines"];
   const std::string vendor = CpuVendor();
-  if (!machines.contains(vendor)) GTEST_SKIP() << "no golden entry for CPU vendor " << vendor << " (tools/regenerate_golden)";
+  if (!machines.contains(vendor))
+    GTEST_SKIP() << "no golden entry for CPU vendor " << vendor << " (tools/regenerate_golden)";
   const nlohmann::json& golden = machines[vendor];
   EXPECT_NEAR(s["cost"].get<double>() / golden["cost"].get<double>(), 1.0, 1e-4);
-  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), golden["touchdown_time_s"].get<double>(), 1.0);
+  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), golden["touchdown_time_s"].get<double>(),
+              1.0);
   EXPECT_NEAR(s["touchdown"]["vertical_speed_ms"].get<double>(),
               golden["vertical_speed_ms"].get<double>(), 1e-3);
   EXPECT_NEAR(s["touchdown"]["horizontal_speed_ms"].get<double>(),
               golden["horizontal_speed_ms"].get<double>(), 1e-3);
   // the replay by the ordinary simulator lands where the optimizer said
-  const Output replay = RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " +
-                                   dir.path() + "/replay --plot-format none");
+  const Output replay =
+      RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " + dir.path() +
+                 "/replay --plot-format none");
   ASSERT_EQ(replay.exit_code, 0) << replay.text;
   const nlohmann::json r = ReadJson(dir.path() + "/replay/summary.json");
   EXPECT_EQ(r["status"], "touchdown");
   EXPECT_NEAR(r["touchdown_time_s"].get<double>(), s["touchdown"]["time_s"].get<double>(), 1e-2);
-  EXPECT_NEAR(r["vertical_speed_ms"].get<double>(), s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
-  EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(), s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(r["vertical_speed_ms"].get<double>(),
+              s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(),
+              s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
   // a warm start from the solution resumes at its point with IPOPT's multipliers: it is
   // optimal already (measured: 2 iterations, against 55 from the constant guess)
   ASSERT_TRUE(s["solver_point"]["multipliers"].is_object());
-  const Output warm = RunTitanrl("optimize --warm-start " + dir.path() + "/solution.json --out " + dir.path() +
-                                 "/warm --plot-format none");
+  const Output warm = RunTitanrl("optimize --warm-start " + dir.path() + "/solution.json --out " +
+                                 dir.path() + "/warm --plot-format none");
   ASSERT_EQ(warm.exit_code, 0) << warm.text;
-  EXPECT_NE(warm.text.find("warm start: the earlier run's point and IPOPT multipliers"), std::string::npos)
+  EXPECT_NE(warm.text.find("warm start: the earlier run's point and IPOPT multipliers"),
+            std::string::npos)
       << warm.text;
   const nlohmann::json w = ReadJson(dir.path() + "/warm/solution.json");
   EXPECT_EQ(w["status"], "success");
@@ -99,14 +106,17 @@ TEST(OptimizeCliTest, BookFormulationEndsInfeasibleAndSaysSo) {
   // the last part of this flight skims the ground at a few m/s for minutes, so the two
   // integrations' step sequences move its contact by centimetres)
   ASSERT_TRUE(s["touchdown"]["reached"].get<bool>()) << out.text;
-  const Output replay = RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " +
-                                   dir.path() + "/replay --plot-format none");
+  const Output replay =
+      RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " + dir.path() +
+                 "/replay --plot-format none");
   ASSERT_EQ(replay.exit_code, 0) << replay.text;
   const nlohmann::json r = ReadJson(dir.path() + "/replay/summary.json");
   EXPECT_EQ(r["status"], "touchdown");
   EXPECT_NEAR(r["touchdown_time_s"].get<double>(), s["touchdown"]["time_s"].get<double>(), 0.1);
-  EXPECT_NEAR(r["vertical_speed_ms"].get<double>(), s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-2);
-  EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(), s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-2);
+  EXPECT_NEAR(r["vertical_speed_ms"].get<double>(),
+              s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-2);
+  EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(),
+              s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-2);
 }
 
 TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
@@ -134,12 +144,15 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
                 ", \"alpha_rad\": 0.5, \"thrust_n\": 300}";
   }
   const std::string warm = dir.Write(
-      "warm.json", "{\"segments\": [" + segments +
-                       "], \"config_toml\": \"\", \"initial_altitude_km\": 300, \"solver_point\": "
-                       "{\"decision_vector\": [0.5, \"x\"], \"cost_reference\": 1, \"peak_reference\": 1}}");
-  const Output bad_warm = RunTitanrl("optimize --warm-start " + warm + " --out " + dir.path() + "/w");
+      "warm.json",
+      "{\"segments\": [" + segments +
+          "], \"config_toml\": \"\", \"initial_altitude_km\": 300, \"solver_point\": "
+          "{\"decision_vector\": [0.5, \"x\"], \"cost_reference\": 1, \"peak_reference\": 1}}");
+  const Output bad_warm =
+      RunTitanrl("optimize --warm-start " + warm + " --out " + dir.path() + "/w");
   EXPECT_EQ(bad_warm.exit_code, 2) << bad_warm.text;
-  EXPECT_NE(bad_warm.text.find("solver_point.decision_vector = \"x\": must be a finite number"), std::string::npos)
+  EXPECT_NE(bad_warm.text.find("solver_point.decision_vector = \"x\": must be a finite number"),
+            std::string::npos)
       << bad_warm.text;
   const Output method = RunTitanrl("optimize --method rk4 --out " + dir.path() + "/m");
   EXPECT_EQ(method.exit_code, 2) << method.text;
@@ -171,7 +184,8 @@ TEST(OptimizeCliTest, BadSolutionFilesNameTheFieldAndFlyNothing) {
        "segments[0].thrust_n = -1: must be >= 0"},
       {"missing_alpha", [](nlohmann::json& j) { j["segments"][5].erase("alpha_rad"); },
        "segments[5].alpha_rad = (missing): must be a number"},
-      {"bad_end", [](nlohmann::json& j) { j["segments"][0]["ends"] = 7; }, "segments[0].ends = 7: must be a string"},
+      {"bad_end", [](nlohmann::json& j) { j["segments"][0]["ends"] = 7; },
+       "segments[0].ends = 7: must be a string"},
       {"string_altitude", [](nlohmann::json& j) { j["initial_altitude_km"] = "high"; },
        "initial_altitude_km = \"high\": must be a number > 0"},
   };
@@ -179,7 +193,8 @@ TEST(OptimizeCliTest, BadSolutionFilesNameTheFieldAndFlyNothing) {
     nlohmann::json j = good;
     c.edit(j);
     const std::string path = dir.Write(c.name + ".json", j.dump());
-    const Output out = RunTitanrl("simulate --controls-from " + path + " --out " + dir.path() + "/" + c.name);
+    const Output out =
+        RunTitanrl("simulate --controls-from " + path + " --out " + dir.path() + "/" + c.name);
     EXPECT_EQ(out.exit_code, 2) << c.name << ": " << out.text;
     EXPECT_NE(out.text.find(c.expected), std::string::npos) << c.name << ": " << out.text;
     EXPECT_EQ(std::count(out.text.begin(), out.text.end(), '\n'), 1) << c.name << ": " << out.text;
@@ -198,8 +213,8 @@ namespace {
 TEST(OptimizeCliTest, ReplanFromAPlanSolvesWhatRemains) {
   testing::TempDir dir;
   const std::string plan = testing::SourcePath("models/optimal_landing/solution.json");
-  const Output out = RunTitanrl("optimize --replan-from " + plan + " --start-time 16333 --out " + dir.path() +
-                                "/r --plot-format none");
+  const Output out = RunTitanrl("optimize --replan-from " + plan + " --start-time 16333 --out " +
+                                dir.path() + "/r --plot-format none");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   const nlohmann::json s = ReadJson(dir.path() + "/r/solution.json");
   const nlohmann::json shipped = ReadJson(plan);
@@ -209,26 +224,32 @@ TEST(OptimizeCliTest, ReplanFromAPlanSolvesWhatRemains) {
   EXPECT_LT(s["segments"].size(), shipped["segments"].size());
   EXPECT_LT(s["cost"].get<double>(), 0.01 * shipped["cost"].get<double>());
   EXPECT_LE(s["iterations"].get<int>(), 30) << "warm start from the shifted plan";
-  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), shipped["touchdown"]["time_s"].get<double>(), 5.0);
+  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), shipped["touchdown"]["time_s"].get<double>(),
+              5.0);
   EXPECT_TRUE(s.contains("initial_state"));
   // and the same from an explicit state
   const nlohmann::json& x = s["initial_state"];
-  const std::string state = std::to_string(x["r_km"].get<double>()) + "," + std::to_string(x["ur_kms"].get<double>()) + "," +
+  const std::string state = std::to_string(x["r_km"].get<double>()) + "," +
+                            std::to_string(x["ur_kms"].get<double>()) + "," +
                             std::to_string(x["ut_kms"].get<double>());
-  const Output again = RunTitanrl("optimize --replan-from " + plan + " --start-time 16333 --initial-state " + state +
-                                  " --out " + dir.path() + "/s --plot-format none");
+  const Output again =
+      RunTitanrl("optimize --replan-from " + plan + " --start-time 16333 --initial-state " + state +
+                 " --out " + dir.path() + "/s --plot-format none");
   ASSERT_EQ(again.exit_code, 0) << again.text;
-  EXPECT_NEAR(ReadJson(dir.path() + "/s/solution.json")["cost"].get<double>(), s["cost"].get<double>(),
-              1e-3 * s["cost"].get<double>());
-  const Output bad = RunTitanrl("optimize --initial-state 2600,0.1 --out " + dir.path() + "/b --plot-format none");
+  EXPECT_NEAR(ReadJson(dir.path() + "/s/solution.json")["cost"].get<double>(),
+              s["cost"].get<double>(), 1e-3 * s["cost"].get<double>());
+  const Output bad =
+      RunTitanrl("optimize --initial-state 2600,0.1 --out " + dir.path() + "/b --plot-format none");
   EXPECT_EQ(bad.exit_code, 2) << bad.text;
-  const Output late = RunTitanrl("optimize --replan-from " + plan + " --start-time 90000 --out " + dir.path() +
-                                 "/l --plot-format none");
+  const Output late = RunTitanrl("optimize --replan-from " + plan + " --start-time 90000 --out " +
+                                 dir.path() + "/l --plot-format none");
   EXPECT_EQ(late.exit_code, 2) << late.text;
   EXPECT_NE(late.text.find("--start-time = 90000"), std::string::npos) << late.text;
-  const Output below = RunTitanrl("optimize --initial-state 2000,0,1 --out " + dir.path() + "/g --plot-format none");
+  const Output below =
+      RunTitanrl("optimize --initial-state 2000,0,1 --out " + dir.path() + "/g --plot-format none");
   EXPECT_EQ(below.exit_code, 2) << below.text;
-  EXPECT_NE(below.text.find("optimal_control.initial_state[0] = 2000"), std::string::npos) << below.text;
+  EXPECT_NE(below.text.find("optimal_control.initial_state[0] = 2000"), std::string::npos)
+      << below.text;
 }
 
 }  // namespace

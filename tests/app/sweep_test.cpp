@@ -3,8 +3,8 @@
 // trial with an invalid override that fails alone.
 #include "app/sweep.h"
 
-#include <gtest/gtest.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <signal.h>
 #include <sys/file.h>
 #include <sys/wait.h>
@@ -30,14 +30,16 @@ namespace fs = std::filesystem;
 
 using testing::Titanrl;
 
-const char* kMpirun = "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe --allow-run-as-root";
+const char* kMpirun =
+    "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe --allow-run-as-root";
 
 bool HaveMpirun() { return std::system("command -v mpirun > /dev/null 2>&1") == 0; }
 
 // The head of a sweep file on the shipped config and baseline.
 std::string Head(const std::string& seeds = "[1, 2]", long episodes = 4) {
   return "config = \"" + SourcePath("configs/ddpg_landing.toml") + "\"\nseeds = " + seeds +
-         "\n[budget]\nepisodes = " + std::to_string(episodes) + "\n[evaluation]\ncases = 3\nbaseline = \"" +
+         "\n[budget]\nepisodes = " + std::to_string(episodes) +
+         "\n[evaluation]\ncases = 3\nbaseline = \"" +
          SourcePath("models/optimal_landing/solution.json") + "\"\n";
 }
 
@@ -47,8 +49,8 @@ const char* kSmall =
     "training.selection_cases = 2\n";
 
 std::string TwoConfigurations(long episodes) {
-  return Head("[1, 2]", episodes) + "[[trials]]\nname = \"ddpg\"\n" + kSmall + "[[trials]]\nname = \"td3\"\n" +
-         "ddpg.algorithm = \"td3\"\n" + kSmall;
+  return Head("[1, 2]", episodes) + "[[trials]]\nname = \"ddpg\"\n" + kSmall +
+         "[[trials]]\nname = \"td3\"\n" + "ddpg.algorithm = \"td3\"\n" + kSmall;
 }
 
 std::vector<std::vector<std::string>> CsvRows(const std::string& path) {
@@ -78,17 +80,19 @@ std::vector<std::vector<std::string>> CsvRows(const std::string& path) {
   return rows;
 }
 
-std::string Cell(const std::vector<std::vector<std::string>>& rows, std::size_t row, const std::string& column) {
+std::string Cell(const std::vector<std::vector<std::string>>& rows, std::size_t row,
+                 const std::string& column) {
   const auto it = std::find(rows[0].begin(), rows[0].end(), column);
   if (it == rows[0].end()) return "(no column " + column + ")";
   return rows.at(row).at(static_cast<std::size_t>(it - rows[0].begin()));
 }
 
 TEST(SweepSpecTest, GridIsEveryCombinationInKeyOrder) {
-  const SweepSpec spec = ParseSweepSpec(Head("[3, 1]") +
-                                            "[grid]\nddpg.algorithm = [\"ddpg\", \"td3\"]\n"
-                                            "training.dispersed_fraction = [0.0, 0.75, 1]\nddpg.tau = [0.05]\n",
-                                        "s.toml");
+  const SweepSpec spec =
+      ParseSweepSpec(Head("[3, 1]") +
+                         "[grid]\nddpg.algorithm = [\"ddpg\", \"td3\"]\n"
+                         "training.dispersed_fraction = [0.0, 0.75, 1]\nddpg.tau = [0.05]\n",
+                     "s.toml");
   EXPECT_EQ(spec.seeds, (std::vector<std::uint64_t>{3, 1}));
   EXPECT_EQ(spec.budget_episodes, 4);
   EXPECT_EQ(spec.budget_wall_s, 0.0);
@@ -106,12 +110,13 @@ TEST(SweepSpecTest, GridIsEveryCombinationInKeyOrder) {
 }
 
 TEST(SweepSpecTest, TrialListKeepsNamesAndAnySubTable) {
-  const SweepSpec spec = ParseSweepSpec(Head() +
-                                            "[threshold]\nheat_ratio = 1.5\n"
-                                            "[[trials]]\nname = \"base\"\n"
-                                            "[[trials]]\nname = \"thin-air\"\noptimal_control.ipopt.tol = 0.5\n"
-                                            "training.demonstrations = [\"a.json\", \"b.json\"]\n",
-                                        "s.toml");
+  const SweepSpec spec =
+      ParseSweepSpec(Head() +
+                         "[threshold]\nheat_ratio = 1.5\n"
+                         "[[trials]]\nname = \"base\"\n"
+                         "[[trials]]\nname = \"thin-air\"\noptimal_control.ipopt.tol = 0.5\n"
+                         "training.demonstrations = [\"a.json\", \"b.json\"]\n",
+                     "s.toml");
   ASSERT_EQ(spec.configurations.size(), 2u);
   EXPECT_EQ(spec.configurations[0].name, "base");
   EXPECT_TRUE(spec.configurations[0].overrides.empty());
@@ -135,15 +140,23 @@ TEST(SweepSpecTest, BadFilesNameTheKey) {
       {Head("[-1]"), "must be integers >= 0"},
       {Head() + "colour = 3\n", "s.toml evaluation.colour = 3: unknown key"},
       {Head() + "[grid]\n", "s.toml grid = {}"},
-      {Head() + "[grid]\nddpg.algorithm = []\n", "s.toml grid.ddpg.algorithm = []: must list at least one value"},
-      {Head() + "[grid]\nddpg.algorithm = \"td3\"\n", "grid.ddpg.algorithm = \"td3\": must be an array"},
-      {Head() + "[grid]\nddpg.algorythm = [\"td3\"]\n", "grid.ddpg.algorythm = [\"td3\"]: ddpg.algorythm is not a config key"},
-      {Head() + "[[trials]]\nddpg.nope = 1\n", "s.toml trials[1].ddpg.nope = 1: ddpg.nope is not a config key"},
-      {Head() + "[[trials]]\ntraining.seed = 4\n", "training.seed is set by the sweep's seeds list"},
-      {Head() + "[[trials]]\ntraining.max_episodes = 4\n", "training.max_episodes is set by the sweep's [budget]"},
+      {Head() + "[grid]\nddpg.algorithm = []\n",
+       "s.toml grid.ddpg.algorithm = []: must list at least one value"},
+      {Head() + "[grid]\nddpg.algorithm = \"td3\"\n",
+       "grid.ddpg.algorithm = \"td3\": must be an array"},
+      {Head() + "[grid]\nddpg.algorythm = [\"td3\"]\n",
+       "grid.ddpg.algorythm = [\"td3\"]: ddpg.algorythm is not a config key"},
+      {Head() + "[[trials]]\nddpg.nope = 1\n",
+       "s.toml trials[1].ddpg.nope = 1: ddpg.nope is not a config key"},
+      {Head() + "[[trials]]\ntraining.seed = 4\n",
+       "training.seed is set by the sweep's seeds list"},
+      {Head() + "[[trials]]\ntraining.max_episodes = 4\n",
+       "training.max_episodes is set by the sweep's [budget]"},
       {Head() + "[[trials]]\nname = \"a/b\"\n", "s.toml trials[1].name = \"a/b\""},
-      {Head() + "[[trials]]\nname = \"a\"\n[[trials]]\nname = \"a\"\n", "names another trial already"},
-      {Head() + "[grid]\nddpg.tau = [0.1]\n[[trials]]\nname = \"a\"\n", "give [grid] or [[trials]], not both"},
+      {Head() + "[[trials]]\nname = \"a\"\n[[trials]]\nname = \"a\"\n",
+       "names another trial already"},
+      {Head() + "[grid]\nddpg.tau = [0.1]\n[[trials]]\nname = \"a\"\n",
+       "give [grid] or [[trials]], not both"},
       {"config = \"c.toml\"\nseeds = [1]\n", "s.toml budget = (missing)"},
       {"config = \"c.toml\"\nseeds = [1]\n[budget]\n", "must give episodes or wall_s"},
       {"config = \"c.toml\"\nseeds = [1]\n[budget]\nepisodes = 0\n", "s.toml budget.episodes = 0"},
@@ -157,7 +170,8 @@ TEST(SweepSpecTest, BadFilesNameTheKey) {
       ParseSweepSpec(text, "s.toml");
       ADD_FAILURE() << "accepted:\n" << text;
     } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what() << "\nexpected: " << expected;
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos)
+          << e.what() << "\nexpected: " << expected;
       EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
     }
   }
@@ -180,14 +194,16 @@ TEST(SweepCliTest, BadInputIsOneLineAndExitTwoBeforeAnyWork) {
   const std::string spec = dir.Write("good.toml", Head("[1]", 1));
   fs::create_directories(dir.path() + "/foreign");
   dir.Write("foreign/notes.txt", "mine\n");
-  const auto foreign = RunCommand(Titanrl("sweep --spec " + spec + " --out " + dir.path() + "/foreign"));
+  const auto foreign =
+      RunCommand(Titanrl("sweep --spec " + spec + " --out " + dir.path() + "/foreign"));
   EXPECT_EQ(foreign.exit_code, 2) << foreign.text;
   EXPECT_NE(foreign.text.find("no .titanrl-sweep"), std::string::npos) << foreign.text;
   EXPECT_EQ(ReadFile(dir.path() + "/foreign/notes.txt"), "mine\n");
   fs::create_directories(dir.path() + "/other");
   dir.Write("other/.titanrl-sweep", "titanrl sweep\n");
   dir.Write("other/sweep.json", "{\"seeds\": [9]}");
-  const auto other = RunCommand(Titanrl("sweep --spec " + spec + " --out " + dir.path() + "/other"));
+  const auto other =
+      RunCommand(Titanrl("sweep --spec " + spec + " --out " + dir.path() + "/other"));
   EXPECT_EQ(other.exit_code, 2) << other.text;
   EXPECT_NE(other.text.find("holds another sweep"), std::string::npos) << other.text;
 }
@@ -198,7 +214,8 @@ TEST(SweepCliTest, TinySweepOnTwoRanksWritesEveryOutput) {
   TempDir dir;
   const std::string spec = dir.Write("sweep.toml", TwoConfigurations(4));
   const std::string out = dir.path() + "/out";
-  const auto run = RunCommand(std::string(kMpirun) + " -np 2 " + Titanrl("sweep --spec " + spec + " --out " + out));
+  const auto run = RunCommand(std::string(kMpirun) + " -np 2 " +
+                              Titanrl("sweep --spec " + spec + " --out " + out));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   EXPECT_NE(run.text.find("rank 1: trial ddpg-seed2"), std::string::npos) << run.text;
   const auto trials = CsvRows(out + "/trials.csv");
@@ -211,15 +228,19 @@ TEST(SweepCliTest, TinySweepOnTwoRanksWritesEveryOutput) {
   }
   EXPECT_EQ(Cell(trials, 1, "configuration") + Cell(trials, 1, "seed"), "ddpg1");
   EXPECT_EQ(Cell(trials, 4, "configuration") + Cell(trials, 4, "seed"), "td32");
-  EXPECT_EQ(Cell(trials, 3, "overrides").rfind("ddpg.algorithm=\"td3\"; ", 0), 0u) << Cell(trials, 3, "overrides");
+  EXPECT_EQ(Cell(trials, 3, "overrides").rfind("ddpg.algorithm=\"td3\"; ", 0), 0u)
+      << Cell(trials, 3, "overrides");
   const auto summary = CsvRows(out + "/summary.csv");
   ASSERT_EQ(summary.size(), 3u);
   EXPECT_EQ(Cell(summary, 1, "configuration"), "ddpg");
   EXPECT_EQ(Cell(summary, 1, "seeds"), "2");
   // the mean over the seeds is the mean of the trials' values
-  const double a = std::stod(Cell(trials, 1, "nominal_heat_ratio")), b = std::stod(Cell(trials, 2, "nominal_heat_ratio"));
-  EXPECT_NEAR(std::stod(Cell(summary, 1, "nominal_heat_ratio_mean")), 0.5 * (a + b), 1e-6 * (a + b));
-  EXPECT_NEAR(std::stod(Cell(summary, 1, "nominal_heat_ratio_min")), std::min(a, b), 1e-6 * (a + b));
+  const double a = std::stod(Cell(trials, 1, "nominal_heat_ratio")),
+               b = std::stod(Cell(trials, 2, "nominal_heat_ratio"));
+  EXPECT_NEAR(std::stod(Cell(summary, 1, "nominal_heat_ratio_mean")), 0.5 * (a + b),
+              1e-6 * (a + b));
+  EXPECT_NEAR(std::stod(Cell(summary, 1, "nominal_heat_ratio_min")), std::min(a, b),
+              1e-6 * (a + b));
   const std::string html = ReadFile(out + "/report.html");
   EXPECT_NE(html.find("Best configuration"), std::string::npos);
   if (std::system("command -v gnuplot > /dev/null 2>&1") == 0) {
@@ -236,12 +257,13 @@ TEST(SweepCliTest, TinySweepOnTwoRanksWritesEveryOutput) {
   }
   // the same trials on one process (deterministic training, evaluation on one rank per trial)
   const std::string single = dir.path() + "/single";
-  const auto alone = RunCommand(Titanrl("--log-level warn sweep --spec " + spec + " --out " + single));
+  const auto alone =
+      RunCommand(Titanrl("--log-level warn sweep --spec " + spec + " --out " + single));
   ASSERT_EQ(alone.exit_code, 0) << alone.text;
   const auto one = CsvRows(single + "/trials.csv");
   for (std::size_t r = 1; r < trials.size(); ++r) {
-    for (const char* column : {"environment_steps", "gradient_updates", "nominal_heat_load", "dispersed_success",
-                               "dispersed_touchdown_vertical_ms_mean"}) {
+    for (const char* column : {"environment_steps", "gradient_updates", "nominal_heat_load",
+                               "dispersed_success", "dispersed_touchdown_vertical_ms_mean"}) {
       EXPECT_EQ(Cell(one, r, column), Cell(trials, r, column)) << column << " row " << r;
     }
   }
@@ -256,8 +278,8 @@ TEST(SweepCliTest, KilledSweepResumesWithoutRedoingFinishedTrials) {
   const std::string out = dir.path() + "/out";
   // exec: the child is mpirun itself, which forwards SIGTERM to the ranks and waits for them
   const std::string command = "exec " + std::string(kMpirun) + " -np 2 " +
-                              Titanrl("sweep --spec " + spec + " --out " + out) + " > " + dir.path() +
-                              "/first.log 2>&1";
+                              Titanrl("sweep --spec " + spec + " --out " + out) + " > " +
+                              dir.path() + "/first.log 2>&1";
   const pid_t child = fork();
   if (child == 0) {
     ::setpgid(0, 0);
@@ -299,17 +321,20 @@ TEST(SweepCliTest, KilledSweepResumesWithoutRedoingFinishedTrials) {
   }
   const std::vector<std::string> before = finished();
   ASSERT_FALSE(before.empty()) << ReadFile(dir.path() + "/first.log");
-  ASSERT_LT(before.size(), 4u) << "the sweep finished before it was killed: " << ReadFile(dir.path() + "/first.log");
+  ASSERT_LT(before.size(), 4u) << "the sweep finished before it was killed: "
+                               << ReadFile(dir.path() + "/first.log");
   EXPECT_FALSE(fs::exists(out + "/report.html"));
   std::map<std::string, std::string> records;
   for (const std::string& t : before) records[t] = ReadFile(out + "/trials/" + t + "/trial.json");
 
-  const auto again = RunCommand(std::string(kMpirun) + " -np 2 " + Titanrl("sweep --spec " + spec + " --out " + out));
+  const auto again = RunCommand(std::string(kMpirun) + " -np 2 " +
+                                Titanrl("sweep --spec " + spec + " --out " + out));
   ASSERT_EQ(again.exit_code, 0) << again.text;
   EXPECT_EQ(finished().size(), 4u);
   for (const auto& [t, record] : records) {
     EXPECT_EQ(ReadFile(out + "/trials/" + t + "/trial.json"), record) << t;
-    EXPECT_NE(again.text.find("trial " + t + ": finished earlier, kept"), std::string::npos) << again.text;
+    EXPECT_NE(again.text.find("trial " + t + ": finished earlier, kept"), std::string::npos)
+        << again.text;
   }
   const auto trials = CsvRows(out + "/trials.csv");
   ASSERT_EQ(trials.size(), 5u);
@@ -321,19 +346,23 @@ TEST(SweepCliTest, KilledSweepResumesWithoutRedoingFinishedTrials) {
 // a trial whose override is invalid fails alone, with one line naming the trial and the key
 TEST(SweepCliTest, TrialWithAnInvalidOverrideFailsAlone) {
   TempDir dir;
-  const std::string spec = dir.Write("sweep.toml", Head("[1]", 2) + "[[trials]]\nname = \"good\"\n" + kSmall +
-                                                       "[[trials]]\nname = \"bad\"\nddpg.tau = 5.0\n");
+  const std::string spec =
+      dir.Write("sweep.toml", Head("[1]", 2) + "[[trials]]\nname = \"good\"\n" + kSmall +
+                                  "[[trials]]\nname = \"bad\"\nddpg.tau = 5.0\n");
   const std::string out = dir.path() + "/out";
   const auto run = RunCommand(Titanrl("sweep --spec " + spec + " --out " + out));
   EXPECT_EQ(run.exit_code, 2) << run.text;
-  EXPECT_NE(run.text.find("titanrl: error: trial bad-seed1 (ddpg.tau=5.0): ddpg.tau = 5: must be in (0, 1] (1 of 2 "
-                          "trials failed; no summary.csv or report.html until every trial has finished)\n"),
-            std::string::npos)
+  EXPECT_NE(
+      run.text.find(
+          "titanrl: error: trial bad-seed1 (ddpg.tau=5.0): ddpg.tau = 5: must be in (0, 1] (1 of 2 "
+          "trials failed; no summary.csv or report.html until every trial has finished)\n"),
+      std::string::npos)
       << run.text;
   // one message line; the rest is the sweep's own progress
   long messages = 0;
   std::istringstream lines(run.text);
-  for (std::string line; std::getline(lines, line);) messages += line.rfind("titanrl: ", 0) == 0 ? 1 : 0;
+  for (std::string line; std::getline(lines, line);)
+    messages += line.rfind("titanrl: ", 0) == 0 ? 1 : 0;
   EXPECT_EQ(messages, 1) << run.text;
   const auto trials = CsvRows(out + "/trials.csv");
   ASSERT_EQ(trials.size(), 3u);

@@ -57,7 +57,8 @@ using testing::Titanrl;
 
 // Trains `config` into `run` with `extra` flags and no figures; the run must succeed.
 void TrainOk(const std::string& config, const std::string& run, const std::string& extra) {
-  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none " + extra));
+  const auto out = RunCommand(
+      Titanrl("train --config " + config + " --run " + run + " --plot-format none " + extra));
   ASSERT_EQ(out.exit_code, 0) << out.text;
 }
 
@@ -83,7 +84,8 @@ TEST(TrainCliTest, ShortRunWritesMetricsCheckpointAndAPolicyThatLoadsElsewhere) 
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);
   const std::string run = dir.path() + "/run";
-  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format png"));
+  const auto out =
+      RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format png"));
   ASSERT_EQ(out.exit_code, 0) << out.text;
   for (const char* file : {"metrics.csv", "checkpoint.pt", "policy.pt", "training_curve.png",
                            "trajectory.csv", "summary.json", "config.toml", "trajectory.png"}) {
@@ -91,14 +93,19 @@ TEST(TrainCliTest, ShortRunWritesMetricsCheckpointAndAPolicyThatLoadsElsewhere) 
   }
   // --plot-format none draws no figure at all
   const std::string quiet = dir.path() + "/quiet";
-  ASSERT_EQ(RunCommand(Titanrl("train --config " + config + " --run " + quiet + " --episodes 2 --plot-format none")).exit_code, 0);
+  ASSERT_EQ(RunCommand(Titanrl("train --config " + config + " --run " + quiet +
+                               " --episodes 2 --plot-format none"))
+                .exit_code,
+            0);
   EXPECT_FALSE(std::filesystem::exists(quiet + "/training_curve.png"));
   EXPECT_FALSE(std::filesystem::exists(quiet + "/trajectory.png"));
-  // a directory with a policy but no checkpoint (a copy of models/ddpg_landing) is never trained over
+  // a directory with a policy but no checkpoint (a copy of models/ddpg_landing) is never trained
+  // over
   const std::string copy = dir.path() + "/copy";
   std::filesystem::create_directories(copy);
   std::filesystem::copy_file(run + "/policy.pt", copy + "/policy.pt");
-  const auto refused = RunCommand(Titanrl("train --config " + config + " --run " + copy + " --plot-format none"));
+  const auto refused =
+      RunCommand(Titanrl("train --config " + config + " --run " + copy + " --plot-format none"));
   EXPECT_EQ(refused.exit_code, 2) << refused.text;
   EXPECT_NE(refused.text.find("policy.pt but no checkpoint.pt"), std::string::npos) << refused.text;
   EXPECT_TRUE(std::filesystem::exists(copy + "/policy.pt"));
@@ -128,12 +135,13 @@ TEST(TrainCliTest, ShortRunWritesMetricsCheckpointAndAPolicyThatLoadsElsewhere) 
   if (RunCommand("/usr/bin/python3 -c 'import torch'").exit_code != 0) {
     GTEST_SKIP() << "Debian's python3-torch is not installed: the Python check is skipped";
   }
-  const std::string script = dir.Write("load.py",
-      "import json, sys, torch\n"
-      "m = torch.jit.load(sys.argv[1])\n"
-      "meta = json.loads(m.metadata())\n"
-      "a = m(torch.tensor([[2595.0, -0.02, 0.9]], dtype=torch.float32))\n"
-      "print(meta['format'], '%.9g %.9g' % (a[0, 0].item(), a[0, 1].item()))\n");
+  const std::string script =
+      dir.Write("load.py",
+                "import json, sys, torch\n"
+                "m = torch.jit.load(sys.argv[1])\n"
+                "meta = json.loads(m.metadata())\n"
+                "a = m(torch.tensor([[2595.0, -0.02, 0.9]], dtype=torch.float32))\n"
+                "print(meta['format'], '%.9g %.9g' % (a[0, 0].item(), a[0, 1].item()))\n");
   const auto py = RunCommand("/usr/bin/python3 " + script + " " + run + "/policy.pt");
   ASSERT_EQ(py.exit_code, 0) << py.text;
   std::istringstream pin(py.text);
@@ -148,7 +156,9 @@ TEST(TrainCliTest, StoppedAndResumedRunRepeatsAnUninterruptedRun) {
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);
   const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
-  auto train = [&](const std::string& run, const std::string& extra) { TrainOk(config, run, extra); };
+  auto train = [&](const std::string& run, const std::string& extra) {
+    TrainOk(config, run, extra);
+  };
   train(whole, "--episodes 6");
   train(split, "--episodes 2");
   EXPECT_EQ(InspectCheckpoint(split + "/checkpoint.pt"), 2);
@@ -171,12 +181,17 @@ TEST(TrainCliTest, StoppedAndResumedRunRepeatsAnUninterruptedRun) {
 TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy) {
   TempDir dir;
   std::string text = kSmallConfig;
-  text.replace(text.find("[ddpg]\n"), 7, "[ddpg]\nalgorithm = \"td3\"\nn_step = 3\npolicy_delay = 2\n");
+  text.replace(text.find("[ddpg]\n"), 7,
+               "[ddpg]\nalgorithm = \"td3\"\nn_step = 3\npolicy_delay = 2\n");
   text.replace(text.find("[environment]\n"), 14, "[environment]\nobservations = \"state_aero\"\n");
-  text += "dispersed_fraction = 0.5\nselection_cases = 2\n[evaluation]\ninitial_altitude_spread_km = 2.0\n";
+  text +=
+      "dispersed_fraction = 0.5\nselection_cases = 2\n[evaluation]\ninitial_altitude_spread_km = "
+      "2.0\n";
   const std::string config = dir.Write("td3.toml", text);
   const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
-  auto train = [&](const std::string& run, const std::string& extra) { TrainOk(config, run, extra); };
+  auto train = [&](const std::string& run, const std::string& extra) {
+    TrainOk(config, run, extra);
+  };
   train(whole, "--episodes 6");
   train(split, "--episodes 2");
   train(split, "--episodes 6 --resume");
@@ -200,9 +215,11 @@ TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy)
     EXPECT_NE(std::string(e.what()).find("observes 4"), std::string::npos) << e.what();
   }
   // the CLI takes the fourth value
-  const auto printed = RunCommand(Titanrl("policy " + whole + "/policy.pt --state 2600 -0.01 1.0 0.3"));
+  const auto printed =
+      RunCommand(Titanrl("policy " + whole + "/policy.pt --state 2600 -0.01 1.0 0.3"));
   EXPECT_EQ(printed.exit_code, 0) << printed.text;
-  const auto short_state = RunCommand(Titanrl("policy " + whole + "/policy.pt --state 2600 -0.01 1.0"));
+  const auto short_state =
+      RunCommand(Titanrl("policy " + whole + "/policy.pt --state 2600 -0.01 1.0"));
   EXPECT_EQ(short_state.exit_code, 2) << short_state.text;
 }
 
@@ -215,11 +232,12 @@ TEST(TrainCliTest, ConcurrentModeTrainsCheckpointsResumesAndExports) {
   text += "mode = \"concurrent\"\nupdates_per_step = 0.5\nselection_cases = 2\n";
   const std::string config = dir.Write("concurrent.toml", text);
   const std::string run = dir.path() + "/run";
-  const auto first = RunCommand(Titanrl("train --config " + config + " --run " + run + " --episodes 4 --plot-format none"));
+  const auto first = RunCommand(
+      Titanrl("train --config " + config + " --run " + run + " --episodes 4 --plot-format none"));
   ASSERT_EQ(first.exit_code, 0) << first.text;
   EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 4);
-  const auto resumed =
-      RunCommand(Titanrl("train --config " + config + " --run " + run + " --episodes 6 --resume --plot-format none"));
+  const auto resumed = RunCommand(Titanrl("train --config " + config + " --run " + run +
+                                          " --episodes 6 --resume --plot-format none"));
   ASSERT_EQ(resumed.exit_code, 0) << resumed.text;
   EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 6);
   const auto rows = Lines(ReadFile(run + "/metrics.csv"));
@@ -245,7 +263,8 @@ TEST(TrainCliTest, ConcurrentModeTrainsCheckpointsResumesAndExports) {
 // here: the warm-up is never reached).
 TEST(TrainCliTest, DemonstrationsSeedTheReplayAndTheActorIsClonedFromThem) {
   TempDir dir;
-  const std::string config = dir.Write("demo.toml", R"TOML(
+  const std::string config = dir.Write(
+      "demo.toml", R"TOML(
 [ddpg]
 hidden = 32
 [training]
@@ -257,9 +276,11 @@ checkpoint_every = 2
 behaviour_cloning_steps = 400
 behaviour_cloning_weight = 1.0
 seed = 3
-)TOML" + std::string("demonstrations = [\"") + testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n");
+)TOML" + std::string("demonstrations = [\"") +
+                       testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n");
   const std::string run = dir.path() + "/run";
-  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none"));
+  const auto out =
+      RunCommand(Titanrl("train --config " + config + " --run " + run + " --plot-format none"));
   ASSERT_EQ(out.exit_code, 0) << out.text;
   EXPECT_NE(out.text.find("demonstration 1:"), std::string::npos) << out.text;
   EXPECT_NE(out.text.find("behaviour cloning: 400 Adam steps"), std::string::npos) << out.text;
@@ -270,8 +291,10 @@ seed = 3
   EXPECT_NEAR(a[0], 0.7853981633974483, 0.05 * 0.785);
   EXPECT_NEAR(a[1], 0.0, 0.05 * 400.0);
   // a start that is not the plan's is refused before training
-  const std::string elsewhere = dir.Write("elsewhere.toml", ReadFile(config) + "[environment]\ninitial_altitude_km = 200.0\n");
-  const auto refused = RunCommand(Titanrl("train --config " + elsewhere + " --run " + dir.path() + "/other"));
+  const std::string elsewhere = dir.Write(
+      "elsewhere.toml", ReadFile(config) + "[environment]\ninitial_altitude_km = 200.0\n");
+  const auto refused =
+      RunCommand(Titanrl("train --config " + elsewhere + " --run " + dir.path() + "/other"));
   EXPECT_EQ(refused.exit_code, 2) << refused.text;
   EXPECT_NE(refused.text.find("training.demonstrations"), std::string::npos) << refused.text;
 }
@@ -281,21 +304,28 @@ TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   const std::string config = dir.Write("small.toml", kSmallConfig);
   const std::string run = dir.path() + "/run";
   auto resume = [&](const std::string& cfg) {
-    return RunCommand(Titanrl("train --config " + cfg + " --run " + run + " --resume --plot-format none"));
+    return RunCommand(
+        Titanrl("train --config " + cfg + " --run " + run + " --resume --plot-format none"));
   };
   auto missing = resume(config);
   EXPECT_EQ(missing.exit_code, 2) << missing.text;
   EXPECT_NE(missing.text.find("no checkpoint"), std::string::npos) << missing.text;
 
-  ASSERT_EQ(RunCommand(Titanrl("train --config " + config + " --run " + run + " --episodes 2 --plot-format none")).exit_code, 0);
-  const std::string changed = dir.Write("changed.toml", std::string(kSmallConfig) + "[noise]\nsigma = 0.2\n");
+  ASSERT_EQ(RunCommand(Titanrl("train --config " + config + " --run " + run +
+                               " --episodes 2 --plot-format none"))
+                .exit_code,
+            0);
+  const std::string changed =
+      dir.Write("changed.toml", std::string(kSmallConfig) + "[noise]\nsigma = 0.2\n");
   auto mismatched = resume(changed);
   EXPECT_EQ(mismatched.exit_code, 2) << mismatched.text;
-  EXPECT_NE(mismatched.text.find("noise.sigma = 0.3, the config now has 0.2"), std::string::npos) << mismatched.text;
+  EXPECT_NE(mismatched.text.find("noise.sigma = 0.3, the config now has 0.2"), std::string::npos)
+      << mismatched.text;
   EXPECT_EQ(std::count(mismatched.text.begin(), mismatched.text.end(), '\n'), 1) << mismatched.text;
 
   const std::string bytes = ReadFile(run + "/checkpoint.pt");
-  std::ofstream(run + "/checkpoint.pt", std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 2);
+  std::ofstream(run + "/checkpoint.pt", std::ios::binary | std::ios::trunc)
+      << bytes.substr(0, bytes.size() / 2);
   auto corrupt = resume(config);
   EXPECT_EQ(corrupt.exit_code, 2) << corrupt.text;
   EXPECT_NE(corrupt.text.find("corrupt"), std::string::npos) << corrupt.text;
@@ -328,7 +358,8 @@ TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   }
   auto nan = resume(config);
   EXPECT_EQ(nan.exit_code, 2) << nan.text;
-  EXPECT_NE(nan.text.find("actor.l1.weight holds non-finite values"), std::string::npos) << nan.text;
+  EXPECT_NE(nan.text.find("actor.l1.weight holds non-finite values"), std::string::npos)
+      << nan.text;
   std::ofstream(run + "/checkpoint.pt", std::ios::binary | std::ios::trunc) << bytes;
   rewrite("counters", torch::tensor({-5L, 10L, 10L}, torch::kLong));
   auto negative = resume(config);
@@ -350,9 +381,9 @@ TEST(TrainCliTest, KillDuringACheckpointWriteLeavesThePreviousCheckpointIntact) 
   const pid_t child = fork();
   if (child == 0) {
     const std::string binary = TITANRL_BINARY;
-    ::execl(binary.c_str(), binary.c_str(), "--log-level", "off", "train", "--config", config.c_str(),
-            "--run", run.c_str(), "--episodes", "40", "--num-envs", "1", "--plot-format", "none",
-            static_cast<char*>(nullptr));
+    ::execl(binary.c_str(), binary.c_str(), "--log-level", "off", "train", "--config",
+            config.c_str(), "--run", run.c_str(), "--episodes", "40", "--num-envs", "1",
+            "--plot-format", "none", static_cast<char*>(nullptr));
     _exit(127);
   }
   int temporaries = 0;
@@ -385,8 +416,9 @@ TEST(TrainCliTest, KillDuringACheckpointWriteLeavesThePreviousCheckpointIntact) 
   // the first checkpoint (or, if the rename won the race, the second) is intact
   const long episodes = InspectCheckpoint(run + "/checkpoint.pt");
   EXPECT_TRUE(episodes == 1 || episodes == 2) << episodes;
-  const auto resumed = RunCommand(Titanrl("train --config " + config + " --run " + run +
-                                          " --episodes 3 --num-envs 1 --resume --plot-format none"));
+  const auto resumed =
+      RunCommand(Titanrl("train --config " + config + " --run " + run +
+                         " --episodes 3 --num-envs 1 --resume --plot-format none"));
   ASSERT_EQ(resumed.exit_code, 0) << resumed.text;
   // rows written after the surviving checkpoint were dropped and then flown again
   const auto lines = Lines(ReadFile(run + "/metrics.csv"));

@@ -26,10 +26,14 @@ void BM_DdpgUpdate(benchmark::State& state) {
   torch::Generator gen = at::detail::createCPUGenerator(1);
   for (int i = 0; i < 200; ++i) agent.Update(buffer.Sample(state.range(0), gen));
   for (auto _ : state) agent.Update(buffer.Sample(state.range(0), gen));
-  state.counters["updates_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()),
-                                                       benchmark::Counter::kIsRate);
+  state.counters["updates_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_DdpgUpdate)->Args({64, 1})->Args({256, 1})->Unit(benchmark::kMicrosecond)->MinTime(3.0);
+BENCHMARK(BM_DdpgUpdate)
+    ->Args({64, 1})
+    ->Args({256, 1})
+    ->Unit(benchmark::kMicrosecond)
+    ->MinTime(3.0);
 
 // Environment steps per second of N landing environments stepped together the way the
 // trainer does it: one batched actor forward for all of them, then one Step each, episodes
@@ -41,7 +45,8 @@ void BM_EnvironmentSteps(benchmark::State& state) {
   const long n = state.range(0);
   auto table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007"));
   auto model = std::make_shared<const FlightModel>(
-      Planet{}, std::make_shared<const Atmosphere>(table, DensityInterpolation::kLogLinear, 1.0), VehicleParams{});
+      Planet{}, std::make_shared<const Atmosphere>(table, DensityInterpolation::kLogLinear, 1.0),
+      VehicleParams{});
   LanderEnvOptions options;
   IntegratorOptions integrator;
   integrator.method = state.range(1) == 1 ? IntegratorMethod::kErk : IntegratorMethod::kAdams;
@@ -62,7 +67,8 @@ void BM_EnvironmentSteps(benchmark::State& state) {
     torch::Tensor a;
     {
       torch::NoGradGuard no_grad;
-      a = agent.actor->ToPhysical(agent.actor->forward(torch::from_blob(flat.data(), {n, 3}))).contiguous();
+      a = agent.actor->ToPhysical(agent.actor->forward(torch::from_blob(flat.data(), {n, 3})))
+              .contiguous();
     }
     const float* p = a.data_ptr<float>();
     for (long i = 0; i < n; ++i) {
@@ -71,11 +77,18 @@ void BM_EnvironmentSteps(benchmark::State& state) {
     }
     steps += n;
   }
-  state.counters["env_steps_per_s"] = benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
+  state.counters["env_steps_per_s"] =
+      benchmark::Counter(static_cast<double>(steps), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_EnvironmentSteps)
-    ->Args({1, 0})->Args({8, 0})->Args({64, 0})->Args({1, 1})->Args({8, 1})->Args({64, 1})
-    ->Unit(benchmark::kMicrosecond)->MinTime(3.0);
+    ->Args({1, 0})
+    ->Args({8, 0})
+    ->Args({64, 0})
+    ->Args({1, 1})
+    ->Args({8, 1})
+    ->Args({64, 1})
+    ->Unit(benchmark::kMicrosecond)
+    ->MinTime(3.0);
 
 }  // namespace
 }  // namespace titanrl

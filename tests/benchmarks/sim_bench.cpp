@@ -75,7 +75,9 @@ void Glide(benchmark::State& state, const ControlLaw& law,
       std::fabs(r.integrals.heat_load / reference.integrals.heat_load - 1.0);
 }
 
-void BM_GlideToTouchdown(benchmark::State& state) { Glide(state, MakeConstantLaw({kAlphaRad, 0.0})); }
+void BM_GlideToTouchdown(benchmark::State& state) {
+  Glide(state, MakeConstantLaw({kAlphaRad, 0.0}));
+}
 BENCHMARK(BM_GlideToTouchdown)->Unit(benchmark::kMillisecond);
 
 void BM_GlideWith10sControlChanges(benchmark::State& state) { Glide(state, TenSecondLaw); }
@@ -187,8 +189,10 @@ void OptimalLanding(benchmark::State& state, bool derivatives, IntegratorMethod 
 void BM_OptimalLandingValues(benchmark::State& state, IntegratorMethod method) {
   OptimalLanding(state, false, method);
 }
-BENCHMARK_CAPTURE(BM_OptimalLandingValues, adams, IntegratorMethod::kAdams)->Unit(benchmark::kMillisecond);
-BENCHMARK_CAPTURE(BM_OptimalLandingValues, erk, IntegratorMethod::kErk)->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_OptimalLandingValues, adams, IntegratorMethod::kAdams)
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK_CAPTURE(BM_OptimalLandingValues, erk, IntegratorMethod::kErk)
+    ->Unit(benchmark::kMillisecond);
 
 void BM_OptimalLandingExactGradient(benchmark::State& state, IntegratorMethod method) {
   OptimalLanding(state, true, method);

@@ -45,7 +45,8 @@ State StateAt(const LandingPlan& plan, double t_s, double* heat_load) {
   sim.Reset(0.0, CircularOrbit(sim.model(), plan.options.initial_altitude_km));
   const ControlSchedule schedule = ScheduleOf(plan.result.segments);
   for (std::size_t k = 0; k < schedule.start_s.size(); ++k) {
-    const double end = k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], t_s) : t_s;
+    const double end =
+        k + 1 < schedule.start_s.size() ? std::min(schedule.start_s[k + 1], t_s) : t_s;
     if (end > sim.time_s()) sim.Advance(schedule.controls[k], end);
   }
   *heat_load = sim.integrals().heat_load;
@@ -90,14 +91,15 @@ TEST(GuidanceTest, ResolvingFromTheOptimumReproducesTheRemainingOptimum) {
     LandingPlan warm;
     ASSERT_TRUE(Replan(Model(), plan, t, x, &warm));
     ASSERT_TRUE(warm.result.success) << warm.result.message;
-    std::printf("re-plan at %.0f s (segment %d): warm start %d iterations %.3f s\n", t, at, warm.result.iterations,
-                warm.result.wall_time_s);
+    std::printf("re-plan at %.0f s (segment %d): warm start %d iterations %.3f s\n", t, at,
+                warm.result.iterations, warm.result.wall_time_s);
     if (at == 12) {
       // a cold start of the same problem (constant controls) for comparison; from segment 6
       // it takes 114 iterations and 22 s
       OptimalLandingProblem cold_problem(Model(), plan.integrator, warm.options);
       const OptimalControlResult cold = SolveOptimalLanding(cold_problem, {});
-      std::printf("  cold start: %d iterations %.3f s (%s)\n", cold.iterations, cold.wall_time_s, ToString(cold.status).c_str());
+      std::printf("  cold start: %d iterations %.3f s (%s)\n", cold.iterations, cold.wall_time_s,
+                  ToString(cold.status).c_str());
       EXPECT_TRUE(cold.success) << cold.message;
       EXPECT_NEAR(cold.cost, warm.result.cost, 1e-4 * plan.result.cost);
     }
@@ -123,11 +125,13 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   ASSERT_TRUE(plan.result.success) << plan.result.message;
   Simulator open_loop(Model(), plan.integrator);
   const State x0 = CircularOrbit(open_loop.model(), plan.options.initial_altitude_km);
-  const RunResult replay = Fly(open_loop, 0.0, x0, MakeScheduleLaw(ScheduleOf(plan.result.segments)), 1e5);
+  const RunResult replay =
+      Fly(open_loop, 0.0, x0, MakeScheduleLaw(ScheduleOf(plan.result.segments)), 1e5);
   ASSERT_EQ(replay.status, SimStatus::kTouchdown);
   Simulator truth(Model(), plan.integrator);
   GuidanceOptions options;
-  const GuidedFlight guided = FlyGuided(truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  const GuidedFlight guided = FlyGuided(
+      truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   int adopted = 0;
   double worst_s = 0.0;
@@ -135,16 +139,21 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
     adopted += r.adopted ? 1 : 0;
     worst_s = std::max(worst_s, r.wall_time_s);
   }
-  std::printf("guided nominal flight: %zu re-plans (%d adopted, slowest %.3f s); touchdown %.2f s %.4f m/s down "
-              "(open loop %.2f s %.4f m/s); heat load %.6g (open loop %.6g)\n",
-              guided.replans.size(), adopted, worst_s, guided.run.t_s, guided.run.vertical_speed_ms(), replay.t_s,
-              replay.vertical_speed_ms(), guided.run.integrals.heat_load, replay.integrals.heat_load);
+  std::printf(
+      "guided nominal flight: %zu re-plans (%d adopted, slowest %.3f s); touchdown %.2f s %.4f m/s "
+      "down "
+      "(open loop %.2f s %.4f m/s); heat load %.6g (open loop %.6g)\n",
+      guided.replans.size(), adopted, worst_s, guided.run.t_s, guided.run.vertical_speed_ms(),
+      replay.t_s, replay.vertical_speed_ms(), guided.run.integrals.heat_load,
+      replay.integrals.heat_load);
   EXPECT_GE(guided.replans.size(), 20u);  // 17 every 1000 s high up, 10 altitudes
   EXPECT_EQ(adopted, static_cast<int>(guided.replans.size()));
-  EXPECT_NEAR(guided.run.integrals.heat_load, replay.integrals.heat_load, 1e-3 * replay.integrals.heat_load);
+  EXPECT_NEAR(guided.run.integrals.heat_load, replay.integrals.heat_load,
+              1e-3 * replay.integrals.heat_load);
   EXPECT_NEAR(guided.run.t_s, replay.t_s, 10.0);
   EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
-  EXPECT_LE(std::fabs(guided.run.horizontal_speed_ms()), plan.options.touchdown.max_horizontal_speed_ms);
+  EXPECT_LE(std::fabs(guided.run.horizontal_speed_ms()),
+            plan.options.touchdown.max_horizontal_speed_ms);
   EXPECT_DOUBLE_EQ(guided.density_scale, 1.0);
 }
 
@@ -157,7 +166,8 @@ TEST(GuidanceTest, DensityEstimateConvergesToTheTruth) {
   const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
   GuidanceOptions options;
   options.estimate_density = true;
-  const GuidedFlight guided = FlyGuided(truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  const GuidedFlight guided = FlyGuided(
+      truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   ASSERT_FALSE(guided.replans.empty());
   // the same table, scaled: the ratio of the accelerations is the scale itself
@@ -172,7 +182,8 @@ TEST(GuidanceTest, ValidateNamesTheField) {
     Validate(o);
     FAIL() << "accepted ascending altitudes";
   } catch (const InputError& e) {
-    EXPECT_EQ(std::string(e.what()).rfind("guidance.replan_altitudes_m[1] = 200", 0), 0u) << e.what();
+    EXPECT_EQ(std::string(e.what()).rfind("guidance.replan_altitudes_m[1] = 200", 0), 0u)
+        << e.what();
   }
 }
 

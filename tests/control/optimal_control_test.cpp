@@ -139,7 +139,7 @@ TEST(OptimalControlTest, GradientsMultipleShootingAlphaThrustErk) {
 TEST(OptimalControlTest, GradientsSingleShootingAlphaOnly) {
   OptimalControlOptions o = Small();
   o.controls = ControlSet::kAlpha;
-  o.fixed_thrust_n = 0.0;
+  o.bounds.fixed_thrust_n = 0.0;
   o.horizon_s = 14000.0;  // an unpowered 45-degree glide lands after about 15,200 s
   CheckGradients(o);
 }
@@ -154,7 +154,7 @@ TEST(OptimalControlTest, GradientsMultipleShootingAlphaOnly) {
   OptimalControlOptions o = Small();
   o.transcription = Transcription::kMultipleShooting;
   o.controls = ControlSet::kAlpha;
-  o.fixed_thrust_n = 0.0;
+  o.bounds.fixed_thrust_n = 0.0;
   o.horizon_s = 14000.0;
   CheckGradients(o);
 }
@@ -173,7 +173,7 @@ OptimalControlOptions SmallBook() {
   o.segments = 8;
   o.terminal = TerminalCondition::kBook;
   o.controls = ControlSet::kAlpha;
-  o.alpha_max_deg = 15.0;
+  o.bounds.alpha_max_deg = 15.0;
   o.horizon_s = 3000.0;  // the end stays in the air (below ground the model is not smooth)
   o.cost = CostKind::kMeanHeatingRate;
   o.guess_alpha_deg = 5.0;
@@ -199,7 +199,7 @@ TEST(OptimalControlTest, GradientsBookFormulationEndingOnTheGround) {
   ASSERT_TRUE(e.touchdown);
   int contact = -1;
   for (int k = 0; k < o.segments; ++k) {
-    if (e.segments[k].ends == "ground" && contact < 0) contact = k;
+    if (e.segments[k].ends == SegmentEnding::kGround && contact < 0) contact = k;
   }
   // the contact lies well inside a middle segment, not at a boundary
   ASSERT_GT(contact, 0);
@@ -214,12 +214,14 @@ TEST(OptimalControlTest, GradientsBookFormulationEndingOnTheGround) {
 // The sensitivity runs of a gradient go in parallel from the values run's start states: the
 // numbers must not depend on the thread count.
 TEST(OptimalControlTest, GradientsDoNotDependOnTheThreadCount) {
-  for (Transcription transcription : {Transcription::kSingleShooting, Transcription::kMultipleShooting}) {
+  for (Transcription transcription :
+       {Transcription::kSingleShooting, Transcription::kMultipleShooting}) {
     OptimalControlOptions one = Small(), three = Small();
     one.transcription = three.transcription = transcription;
     one.threads = 1;
     three.threads = 3;
-    OptimalLandingProblem a(Model(), IntegratorOptions{}, one), b(Model(), IntegratorOptions{}, three);
+    OptimalLandingProblem a(Model(), IntegratorOptions{}, one),
+        b(Model(), IntegratorOptions{}, three);
     const std::vector<double> x = a.InitialPoint();
     b.InitialPoint();
     const auto ea = a.Evaluate(x, true);
@@ -279,8 +281,8 @@ TEST(OptimalControlTest, SegmentsEndAtTheFirstCrossingOfAGrazingDip) {
       const double big_e = 2.0 * M_PI - std::acos((1.0 - kRadius / a) / e);
       const double t_cross = (big_e - e * std::sin(big_e) - M_PI) / std::sqrt(kMu / (a * a * a));
       for (bool sensitivities : {false, true}) {
-        const SegmentResult r =
-            integrator.Run(State{10.0, 0.0, va}, Controls{}, end, 2.0 * t_cross, 0.0, 1e5, sensitivities);
+        const SegmentResult r = integrator.Run(State{10.0, 0.0, va}, Controls{}, end, 2.0 * t_cross,
+                                               0.0, 1e5, sensitivities);
         ASSERT_TRUE(r.ok) << r.message;
         EXPECT_EQ(r.end, SegmentEnd::kGround) << dip_mm << " mm";
         EXPECT_NEAR(r.z[0], 0.0, 1e-9) << dip_mm;
@@ -289,8 +291,8 @@ TEST(OptimalControlTest, SegmentsEndAtTheFirstCrossingOfAGrazingDip) {
       }
     }
   }
-  const SegmentResult still =
-      integrator.Run(State{0.0, -0.01, 0.1}, Controls{}, SegmentEnd::kDurationOrGround, 10.0, 0.0, 1e5, true);
+  const SegmentResult still = integrator.Run(State{0.0, -0.01, 0.1}, Controls{},
+                                             SegmentEnd::kDurationOrGround, 10.0, 0.0, 1e5, true);
   ASSERT_TRUE(still.ok);
   EXPECT_EQ(still.end, SegmentEnd::kGround);
   EXPECT_EQ(still.duration_s, 0.0);
@@ -318,7 +320,8 @@ TEST(OptimalControlTest, IpoptEvaluatesOnlyInsideTheBounds) {
   int on_bounds = 0;
   for (int i = 0; i < problem.num_variables(); ++i) {
     const double v = r.final_point.x[i];
-    on_bounds += std::fabs(v - problem.lower()[i]) < 1e-7 || std::fabs(v - problem.upper()[i]) < 1e-7;
+    on_bounds +=
+        std::fabs(v - problem.lower()[i]) < 1e-7 || std::fabs(v - problem.upper()[i]) < 1e-7;
   }
   EXPECT_GT(on_bounds, 0);
 }
@@ -340,18 +343,20 @@ TEST(OptimalControlTest, WarmStartPointNeedsTheProblemsShape) {
   EXPECT_EQ(warm.cost_reference(), point.cost_reference);
   SolverPoint short_point = point;
   short_point.x.pop_back();
-  EXPECT_FALSE(OptimalLandingProblem(Model(), IntegratorOptions{}, o).SetWarmStartPoint(short_point));
+  EXPECT_FALSE(
+      OptimalLandingProblem(Model(), IntegratorOptions{}, o).SetWarmStartPoint(short_point));
   SolverPoint bad_multipliers = point;
   bad_multipliers.lower_bound_multipliers.assign(x.size(), 0.0);  // the others missing
-  EXPECT_FALSE(OptimalLandingProblem(Model(), IntegratorOptions{}, o).SetWarmStartPoint(bad_multipliers));
+  EXPECT_FALSE(
+      OptimalLandingProblem(Model(), IntegratorOptions{}, o).SetWarmStartPoint(bad_multipliers));
 }
 
 // A zero-length segment hands its start to the next one: the replay flies the later controls.
 TEST(OptimalControlTest, ScheduleSkipsZeroLengthSegments) {
   std::vector<SolutionSegment> segments(3);
-  segments[0] = {0.0, 100.0, Controls{0.1, 0.0}, "time"};
-  segments[1] = {100.0, 0.0, Controls{0.2, 100.0}, "flare_altitude"};
-  segments[2] = {100.0, 5.0, Controls{0.7, 400.0}, "ground"};
+  segments[0] = {0.0, 100.0, Controls{0.1, 0.0}, SegmentEnding::kTime};
+  segments[1] = {100.0, 0.0, Controls{0.2, 100.0}, SegmentEnding::kFlareAltitude};
+  segments[2] = {100.0, 5.0, Controls{0.7, 400.0}, SegmentEnding::kGround};
   const ControlSchedule s = ScheduleOf(segments);
   ASSERT_EQ(s.start_s.size(), 2u);
   EXPECT_EQ(s.start_s[1], 100.0);
@@ -398,15 +403,17 @@ TEST(OptimalControlTest, BadOptionsNameTheField) {
   o.segments = 0;
   EXPECT_EQ(error(o).rfind("optimal_control.segments = 0: must be in [2, 500]", 0), 0u) << error(o);
   o = {};
-  o.alpha_min_deg = 30.0;
-  o.alpha_max_deg = 10.0;
-  EXPECT_NE(error(o).find("optimal_control.alpha_min_deg = 30: must be <= alpha_max_deg"), std::string::npos);
+  o.bounds.alpha_min_deg = 30.0;
+  o.bounds.alpha_max_deg = 10.0;
+  EXPECT_NE(error(o).find("optimal_control.alpha_min_deg = 30: must be <= alpha_max_deg"),
+            std::string::npos);
   o = {};
   o.horizon_s = -5.0;
   EXPECT_EQ(error(o), "optimal_control.horizon_s = -5: must be finite and > 0");
   o = {};
-  o.thrust_min_n = 500.0;
-  EXPECT_NE(error(o).find("optimal_control.thrust_min_n = 500: must be <= thrust_max_n"), std::string::npos);
+  o.bounds.thrust_min_n = 500.0;
+  EXPECT_NE(error(o).find("optimal_control.thrust_min_n = 500: must be <= thrust_max_n"),
+            std::string::npos);
   o = {};
   o.threads = 0;
   EXPECT_EQ(error(o), "optimal_control.threads = 0: must be in [1, 64]");
@@ -414,7 +421,8 @@ TEST(OptimalControlTest, BadOptionsNameTheField) {
   try {
     ParseCostKind("fuel", "optimal_control.cost");
   } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("optimal_control.cost = \"fuel\": must be one of"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("optimal_control.cost = \"fuel\": must be one of"),
+              std::string::npos);
   }
   EXPECT_NO_THROW(Validate(OptimalControlOptions{}));
 }

@@ -13,12 +13,10 @@
 namespace titanrl {
 namespace {
 
-FlightCase Nominal() {
-  return NominalCase(AtmosphereOptions{}, VehicleParams{}, 300.0);
-}
+FlightCase Nominal() { return NominalCase(AtmosphereOptions{}, VehicleParams{}, 300.0); }
 
-FlightRecord Flight(const char* contender, long index, const char* outcome, bool success, double vertical_ms,
-                    double heat_load) {
+FlightRecord Flight(const char* contender, long index, const char* outcome, bool success,
+                    double vertical_ms, double heat_load) {
   FlightRecord f;
   f.contender = contender;
   f.flight_case.scenario = index == 0 ? "nominal" : "dispersed";
@@ -64,10 +62,12 @@ TEST(EvaluationCasesTest, NominalFirstThenSeededDrawsThatRepeat) {
 
 TEST(EvaluationMetricsTest, AggregateOfAKnownVector) {
   // five dispersed policy flights: heat loads 1..5; three touch down (one hard), two do not
-  std::vector<FlightRecord> flights = {
-      Flight("policy", 1, "touchdown", true, 1.0, 1.0), Flight("policy", 2, "touchdown", true, 1.4, 2.0),
-      Flight("policy", 3, "touchdown", false, 4.0, 3.0), Flight("policy", 4, "out_of_bounds", false, -400.0, 4.0),
-      Flight("policy", 5, "step_limit", false, 90.0, 5.0), Flight("baseline", 0, "touchdown", true, 0.5, 7.0)};
+  std::vector<FlightRecord> flights = {Flight("policy", 1, "touchdown", true, 1.0, 1.0),
+                                       Flight("policy", 2, "touchdown", true, 1.4, 2.0),
+                                       Flight("policy", 3, "touchdown", false, 4.0, 3.0),
+                                       Flight("policy", 4, "out_of_bounds", false, -400.0, 4.0),
+                                       Flight("policy", 5, "step_limit", false, 90.0, 5.0),
+                                       Flight("baseline", 0, "touchdown", true, 0.5, 7.0)};
   const nlohmann::json a = Aggregate(flights);
   const nlohmann::json& p = a["dispersed"]["policy"];
   EXPECT_EQ(p["flights"], 5);
@@ -98,7 +98,8 @@ TEST(EvaluationMetricsTest, AggregateOfAKnownVector) {
   const nlohmann::json none = Aggregate({Flight("policy", 1, "out_of_bounds", false, -400.0, 1.0)});
   EXPECT_TRUE(none["dispersed"]["policy"]["metrics"]["touchdown_vertical_ms"]["mean"].is_null());
   EXPECT_EQ(none["dispersed"]["policy"]["metrics"]["touchdown_vertical_ms"]["flights"], 0);
-  EXPECT_TRUE(std::isnan(Statistic(none["dispersed"]["policy"]["metrics"]["touchdown_vertical_ms"], "mean")));
+  EXPECT_TRUE(std::isnan(
+      Statistic(none["dispersed"]["policy"]["metrics"]["touchdown_vertical_ms"], "mean")));
 }
 
 TEST(EvaluationMetricsTest, WilsonIntervalsOfKnownCounts) {
@@ -150,8 +151,10 @@ TEST(EvaluationMetricsTest, DispersionBreakdownCountsPerTableAndTercile) {
 
 TEST(EvaluationMetricsTest, WorstFlightsAreThoseInTheAirThenTheHardestTouchdowns) {
   const std::vector<FlightRecord> flights = {
-      Flight("policy", 1, "touchdown", false, 2.0, 1.0), Flight("policy", 2, "touchdown", false, 8.0, 1.0),
-      Flight("policy", 3, "out_of_bounds", false, -400.0, 1.0), Flight("policy", 4, "touchdown", true, 1.0, 1.0),
+      Flight("policy", 1, "touchdown", false, 2.0, 1.0),
+      Flight("policy", 2, "touchdown", false, 8.0, 1.0),
+      Flight("policy", 3, "out_of_bounds", false, -400.0, 1.0),
+      Flight("policy", 4, "touchdown", true, 1.0, 1.0),
       Flight("policy", 5, "touchdown", false, 5.0, 1.0)};
   const nlohmann::json w = WorstFlights(flights, 3)["policy"];
   ASSERT_EQ(w.size(), 3u);

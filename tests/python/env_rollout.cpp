@@ -20,7 +20,8 @@ int main(int argc, char** argv) {
   }
   try {
     const Config config = LoadConfig(argv[1], std::vector<std::string>(argv + 3, argv + argc));
-    LanderEnv env(BuildFlightModel(config.planet, config.atmosphere, config.vehicle), config.integrator, config.environment);
+    LanderEnv env(BuildFlightModel(config.planet, config.atmosphere, config.vehicle),
+                  config.integrator, config.environment);
     Observation o = env.Reset(std::strtoull(argv[2], nullptr, 10));
     auto print = [](const Observation& x) {
       for (int j = 0; j < x.size; ++j) std::printf("%s%.17g", j ? " " : "", x[j]);
@@ -33,7 +34,8 @@ int main(int argc, char** argv) {
       std::vector<double> action;
       const long mult[] = {37, 53};
       for (std::size_t j = 0; j < a.size(); ++j) {
-        action.push_back(a.low[j] + (a.high[j] - a.low[j]) * static_cast<double>((mult[j] * k) % 101) / 100.0);
+        action.push_back(a.low[j] +
+                         (a.high[j] - a.low[j]) * static_cast<double>((mult[j] * k) % 101) / 100.0);
       }
       const StepResult r = env.Step(action);
       std::printf("step ");

@@ -101,8 +101,10 @@ TEST(DdpgTest, HandWrittenGradientsMatchAutograd) {
     torch::manual_seed(8);
     const long rows = 64;
     Batch batch;
-    batch.observation = torch::stack({2575.0 + 300.0 * torch::rand({rows}), -0.05 * torch::rand({rows}),
-                                      1.7 * torch::rand({rows})}, 1).to(torch::kFloat32);
+    batch.observation = torch::stack({2575.0 + 300.0 * torch::rand({rows}),
+                                      -0.05 * torch::rand({rows}), 1.7 * torch::rand({rows})},
+                                     1)
+                            .to(torch::kFloat32);
     batch.action = 2.0 * torch::rand({rows, 2}) - 1.0;
     batch.reward = -torch::rand({rows, 1});
     batch.next_observation = batch.observation.clone();
@@ -110,34 +112,40 @@ TEST(DdpgTest, HandWrittenGradientsMatchAutograd) {
     const torch::Tensor y = agent.Target(batch);
     double manual_loss = 0.0;
     const auto critic_grads = agent.CriticGradients(batch, y, &manual_loss);
-    const torch::Tensor loss = torch::mse_loss(agent.critic->forward(batch.observation, batch.action), y);
+    const torch::Tensor loss =
+        torch::mse_loss(agent.critic->forward(batch.observation, batch.action), y);
     loss.backward();
     EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * loss.item<double>());
     const auto cp = agent.critic->parameters();
     ASSERT_EQ(cp.size(), critic_grads.size());
     for (std::size_t i = 0; i < cp.size(); ++i) {
       const double scale = cp[i].grad().abs().max().item<double>();
-      EXPECT_LT((critic_grads[i].reshape(cp[i].sizes()) - cp[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-9)
+      EXPECT_LT((critic_grads[i].reshape(cp[i].sizes()) - cp[i].grad()).abs().max().item<double>(),
+                1e-5 * scale + 1e-9)
           << "critic parameter " << i;
     }
     double manual_actor_loss = 0.0;
     const auto actor_grads = agent.ActorGradients(batch, &manual_actor_loss);
     const torch::Tensor pre = agent.actor->PreActivation(batch.observation);
     const torch::Tensor actor_loss =
-        -agent.critic->forward(batch.observation, torch::tanh(pre)).mean() + penalty * pre.pow(2).mean();
+        -agent.critic->forward(batch.observation, torch::tanh(pre)).mean() +
+        penalty * pre.pow(2).mean();
     actor_loss.backward();
-    EXPECT_NEAR(manual_actor_loss, actor_loss.item<double>(), 1e-6 * std::fabs(actor_loss.item<double>()));
+    EXPECT_NEAR(manual_actor_loss, actor_loss.item<double>(),
+                1e-6 * std::fabs(actor_loss.item<double>()));
     const auto ap = agent.actor->parameters();
     ASSERT_EQ(ap.size(), actor_grads.size());
     for (std::size_t i = 0; i < ap.size(); ++i) {
       const double scale = ap[i].grad().abs().max().item<double>();
-      EXPECT_LT((actor_grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
+      EXPECT_LT((actor_grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(),
+                1e-5 * scale + 1e-12)
           << "actor parameter " << i << " penalty " << penalty;
     }
   }
   // clipping: the same scaling as clip_grad_norm_
   std::vector<torch::Tensor> grads = {torch::full({3}, 2.0), torch::full({2, 2}, -1.0)};
-  std::vector<torch::Tensor> params = {torch::zeros({3}, torch::requires_grad()), torch::zeros({2, 2}, torch::requires_grad())};
+  std::vector<torch::Tensor> params = {torch::zeros({3}, torch::requires_grad()),
+                                       torch::zeros({2, 2}, torch::requires_grad())};
   params[0].mutable_grad() = grads[0].clone();
   params[1].mutable_grad() = grads[1].clone();
   ClipGradients(grads, 1.5);
@@ -172,8 +180,10 @@ TEST(DdpgTest, FusedAdamMatchesTorchAdam) {
 
 // n random 4-input landing observations [r km, ur km/s, ut km/s, aero m/s^2] around the orbit.
 torch::Tensor LandingObservations(long n) {
-  return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}), 1.7 * torch::rand({n}),
-                       2.0 * torch::rand({n})}, 1).to(torch::kFloat32);
+  return torch::stack({2575.0 + 300.0 * torch::rand({n}), -0.05 * torch::rand({n}),
+                       1.7 * torch::rand({n}), 2.0 * torch::rand({n})},
+                      1)
+      .to(torch::kFloat32);
 }
 
 // Hand-written actor gradients against the .grad() autograd left on the actor's parameters.
@@ -182,13 +192,15 @@ void ExpectActorGradientsMatchAutograd(DdpgAgent& agent, const std::vector<torch
   ASSERT_EQ(ap.size(), grads.size());
   for (std::size_t i = 0; i < ap.size(); ++i) {
     const double scale = ap[i].grad().abs().max().item<double>();
-    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(), 1e-5 * scale + 1e-12)
+    EXPECT_LT((grads[i].reshape(ap[i].sizes()) - ap[i].grad()).abs().max().item<double>(),
+              1e-5 * scale + 1e-12)
         << "actor parameter " << i;
   }
 }
 
 // The behaviour-cloning term's hand-written gradient (demonstration rows stacked below the
-// minibatch in one actor pass) against autograd of -mean Q + penalty mean pre^2 + w mean (act_d - a_d)^2.
+// minibatch in one actor pass) against autograd of -mean Q + penalty mean pre^2 + w mean (act_d -
+// a_d)^2.
 TEST(DdpgTest, BehaviourCloningGradientMatchesAutograd) {
   DdpgOptions o;
   o.hidden = 32;
@@ -235,9 +247,10 @@ TEST(DdpgTest, SmoothnessGradientMatchesAutograd) {
   const auto grads = agent.ActorGradients(batch, noisy, &manual_loss);
   const torch::Tensor pre = agent.actor->PreActivation(batch.observation);
   const torch::Tensor act = torch::tanh(pre);
-  const torch::Tensor loss = -agent.critic->forward(batch.observation, act).mean() + 0.01 * pre.pow(2).mean() +
-                             2.0 * (act - agent.actor->forward(batch.next_observation)).pow(2).mean() +
-                             0.5 * (act - agent.actor->forward(noisy)).pow(2).mean();
+  const torch::Tensor loss =
+      -agent.critic->forward(batch.observation, act).mean() + 0.01 * pre.pow(2).mean() +
+      2.0 * (act - agent.actor->forward(batch.next_observation)).pow(2).mean() +
+      0.5 * (act - agent.actor->forward(noisy)).pow(2).mean();
   loss.backward();
   EXPECT_NEAR(manual_loss, loss.item<double>(), 1e-6 * std::fabs(loss.item<double>()));
   ExpectActorGradientsMatchAutograd(agent, grads);
@@ -263,7 +276,8 @@ TEST(Td3Test, TargetIsTheClippedMinimumOfTheTwinCriticsWithSmoothedActions) {
   torch::manual_seed(3);
   DdpgAgent agent(3, 2, LandingScaling(2575.0, {0.0, 0.0}, {0.785, 400.0}), o);
   Batch b;
-  b.observation = torch::tensor({{2600.0f, -0.01f, 1.0f}, {2580.0f, -0.002f, 0.1f}, {2576.0f, 0.0f, 0.01f}});
+  b.observation =
+      torch::tensor({{2600.0f, -0.01f, 1.0f}, {2580.0f, -0.002f, 0.1f}, {2576.0f, 0.0f, 0.01f}});
   b.next_observation = b.observation + 0.5;
   b.action = torch::zeros({3, 2});
   b.reward = torch::tensor({{1.0f}, {-2.0f}, {0.5f}});
@@ -273,12 +287,14 @@ TEST(Td3Test, TargetIsTheClippedMinimumOfTheTwinCriticsWithSmoothedActions) {
   const torch::Tensor y = agent.Target(b, &g1);
   torch::NoGradGuard no_grad;
   const torch::Tensor noise = at::normal(0.0, 0.3, {3, 2}, g2).clamp(-0.4, 0.4);
-  const torch::Tensor a = (agent.actor_target->forward(b.next_observation) + noise).clamp(-1.0, 1.0);
+  const torch::Tensor a =
+      (agent.actor_target->forward(b.next_observation) + noise).clamp(-1.0, 1.0);
   const torch::Tensor q1 = agent.critic_target->forward(b.next_observation, a);
   const torch::Tensor q2 = agent.critic2_target->forward(b.next_observation, a);
   for (int k = 0; k < 3; ++k) {
     const double q = std::min(q1[k][0].item<double>(), q2[k][0].item<double>());
-    const double expected = b.reward[k][0].item<double>() + 0.9 * (1.0 - b.done[k][0].item<double>()) * q;
+    const double expected =
+        b.reward[k][0].item<double>() + 0.9 * (1.0 - b.done[k][0].item<double>()) * q;
     EXPECT_NEAR(y[k][0].item<double>(), expected, 1e-5) << "row " << k;
   }
   // the twins were initialised independently: the minimum is a real choice
@@ -301,18 +317,23 @@ TEST(Td3Test, BothCriticsLearnAndTheActorUpdatesEveryPolicyDelay) {
   torch::Generator gen = at::detail::createCPUGenerator(5);
   std::vector<bool> updated;
   for (long k = 0; k < 9; ++k) {
-    const torch::Tensor c1 = agent.critic->l3->weight.clone(), c2 = agent.critic2->l3->weight.clone();
-    const torch::Tensor actor = agent.actor->l3->weight.clone(), target = agent.actor_target->l3->weight.clone();
+    const torch::Tensor c1 = agent.critic->l3->weight.clone(),
+                        c2 = agent.critic2->l3->weight.clone();
+    const torch::Tensor actor = agent.actor->l3->weight.clone(),
+                        target = agent.actor_target->l3->weight.clone();
     const torch::Tensor critic_target = agent.critic2_target->l3->weight.clone();
     const UpdateStats s = agent.Update(buffer.Sample(16, gen), &gen, k);
     EXPECT_FALSE(torch::equal(c1, agent.critic->l3->weight)) << "update " << k;
     EXPECT_FALSE(torch::equal(c2, agent.critic2->l3->weight)) << "update " << k;
     EXPECT_EQ(!torch::equal(actor, agent.actor->l3->weight), s.actor_updated) << "update " << k;
-    EXPECT_EQ(!torch::equal(target, agent.actor_target->l3->weight), s.actor_updated) << "update " << k;
-    EXPECT_EQ(!torch::equal(critic_target, agent.critic2_target->l3->weight), s.actor_updated) << "update " << k;
+    EXPECT_EQ(!torch::equal(target, agent.actor_target->l3->weight), s.actor_updated)
+        << "update " << k;
+    EXPECT_EQ(!torch::equal(critic_target, agent.critic2_target->l3->weight), s.actor_updated)
+        << "update " << k;
     updated.push_back(s.actor_updated);
   }
-  EXPECT_EQ(updated, (std::vector<bool>{false, false, true, false, false, true, false, false, true}));
+  EXPECT_EQ(updated,
+            (std::vector<bool>{false, false, true, false, false, true, false, false, true}));
   EXPECT_EQ(agent.actor_optimizer->steps(), 3);
   EXPECT_EQ(agent.critic2_optimizer->steps(), 9);
 }
@@ -333,7 +354,8 @@ TEST(ReplayBufferTest, NStepDiscountsBootstrapPerTransition) {
   b.discount = torch::tensor({{0.125f}, {0.0625f}});  // 0.5^3, 0.5^4
   const torch::Tensor n_step = agent.Target(b);
   torch::NoGradGuard no_grad;
-  const torch::Tensor q = agent.critic_target->forward(b.next_observation, agent.actor_target->forward(b.next_observation));
+  const torch::Tensor q = agent.critic_target->forward(
+      b.next_observation, agent.actor_target->forward(b.next_observation));
   EXPECT_NEAR(one_step[0][0].item<double>(), 1.0 + 0.5 * q[0][0].item<double>(), 1e-6);
   EXPECT_NEAR(n_step[0][0].item<double>(), 1.0 + 0.125 * q[0][0].item<double>(), 1e-6);
   EXPECT_NEAR(n_step[1][0].item<double>(), 2.0 + 0.0625 * q[1][0].item<double>(), 1e-6);

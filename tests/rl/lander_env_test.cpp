@@ -21,7 +21,7 @@ std::shared_ptr<const FlightModel> Model() {
 LanderEnvOptions BookLike() {
   LanderEnvOptions o;
   o.actions = ControlSet::kAlpha;
-  o.alpha_max_deg = 15.0;
+  o.bounds.alpha_max_deg = 15.0;
   o.heat_rate_weight = 1.0;
   o.touchdown_exp_weight = 1000.0;
   o.shrink_below_km = 0.0;
@@ -106,7 +106,8 @@ TEST(LanderEnvTest, LandingTaskTouchdownTermsByHand) {
                       std::fabs(r.touchdown_horizontal_ms) <= o.touchdown.max_horizontal_speed_ms;
     EXPECT_EQ(soft, vz_max > 100.0);
     EXPECT_EQ(r.soft_landing, soft);
-    EXPECT_NEAR(r.reward, -r.heat / 1e9 - 10.0 * std::log(1.0 + a * a + b * b) + (soft ? 10.0 : 0.0), 1e-12);
+    EXPECT_NEAR(r.reward,
+                -r.heat / 1e9 - 10.0 * std::log(1.0 + a * a + b * b) + (soft ? 10.0 : 0.0), 1e-12);
   }
 }
 
@@ -123,7 +124,8 @@ TEST(LanderEnvTest, StepLimitPenaltyEndsAnEpisodeInTheAir) {
 }
 
 TEST(LanderEnvTest, ActionsAreClippedToTheSpec) {
-  LanderEnv a(Model(), IntegratorOptions{}, LanderEnvOptions{}), b(Model(), IntegratorOptions{}, LanderEnvOptions{});
+  LanderEnv a(Model(), IntegratorOptions{}, LanderEnvOptions{}),
+      b(Model(), IntegratorOptions{}, LanderEnvOptions{});
   a.Reset(0);
   b.Reset(0);
   const StepResult ra = a.Step({10.0, 1e6});  // far outside: clipped to 45 deg, 400 N

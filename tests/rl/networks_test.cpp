@@ -1,29 +1,26 @@
 #include "rl/networks.h"
 
 #include <gtest/gtest.h>
-
-#include <iterator>
-
-#include <fstream>
 #include <torch/script.h>
 
+#include <fstream>
+#include <iterator>
+
 #include "../test_util.h"
-#include "util/error.h"
 #include "rl/policy_file.h"
+#include "util/error.h"
 
 namespace titanrl {
 namespace {
 
-PolicyScaling Scaling() {
-  return LandingScaling(2575.0, {0.0, 0.0}, {0.785398, 400.0});
-}
+PolicyScaling Scaling() { return LandingScaling(2575.0, {0.0, 0.0}, {0.785398, 400.0}); }
 
 TEST(NetworksTest, ShapesAndActionBoundsForExtremeInputs) {
   torch::manual_seed(0);
   Actor actor(3, 2, 128, Scaling());
   Critic critic(3, 2, 128, Scaling());
-  const torch::Tensor obs = torch::tensor({{2875.0f, 0.0f, 1.76f}, {2575.0f, -0.3f, 0.0f},
-                                           {1e6f, 1e6f, -1e6f}, {-1e6f, -1e6f, 1e6f}});
+  const torch::Tensor obs = torch::tensor(
+      {{2875.0f, 0.0f, 1.76f}, {2575.0f, -0.3f, 0.0f}, {1e6f, 1e6f, -1e6f}, {-1e6f, -1e6f, 1e6f}});
   const torch::Tensor a = actor->forward(obs);
   ASSERT_EQ(a.sizes(), (std::vector<int64_t>{4, 2}));
   EXPECT_LE(a.abs().max().item<float>(), 1.0f);
@@ -51,7 +48,8 @@ TEST(NetworksTest, GradientsFlowThroughActorAndCritic) {
 
 TEST(NetworksTest, SoftAndHardUpdates) {
   torch::manual_seed(2);
-  Actor a(3, 1, 16, LandingScaling(2575.0, {0.0}, {0.26})), b(3, 1, 16, LandingScaling(2575.0, {0.0}, {0.26}));
+  Actor a(3, 1, 16, LandingScaling(2575.0, {0.0}, {0.26})),
+      b(3, 1, 16, LandingScaling(2575.0, {0.0}, {0.26}));
   const torch::Tensor before = b->l1->weight.clone();
   SoftUpdate(*b, *a, 0.25);
   EXPECT_TRUE(torch::allclose(b->l1->weight, 0.75 * before + 0.25 * a->l1->weight));
@@ -81,7 +79,9 @@ TEST(NetworksTest, CorruptedWeightsAreRefusedAndFloat64InputIsAccepted) {
   Actor actor(3, 2, 128, Scaling());
   testing::TempDir dir;
   const std::string path = dir.path() + "/policy.pt";
-  ExportPolicy(actor, path, R"({"format": "titanrl-policy", "actions": [{"name": "alpha_rad", "low": 0.0, "high": 0.785}, {"name": "thrust_n", "low": 0.0, "high": 400.0}]})");
+  ExportPolicy(
+      actor, path,
+      R"({"format": "titanrl-policy", "actions": [{"name": "alpha_rad", "low": 0.0, "high": 0.785}, {"name": "thrust_n", "low": 0.0, "high": 400.0}]})");
   EXPECT_NO_THROW(Policy::Load(path, "policy"));
   torch::jit::Module loaded = torch::jit::load(path);
   const torch::Tensor obs = torch::tensor({{2800.0, -0.01, 1.2}}, torch::kFloat64);

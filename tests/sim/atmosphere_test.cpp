@@ -106,7 +106,8 @@ TEST(AtmosphereTest, HintGivesTheSameAnswerAsAFreshSearch) {
 
 TEST(AtmosphereTest, DensityScaleMultiplies) {
   auto table = BookTable();
-  Atmosphere a(table, DensityInterpolation::kLogLinear), b(table, DensityInterpolation::kLogLinear, 1.5);
+  Atmosphere a(table, DensityInterpolation::kLogLinear),
+      b(table, DensityInterpolation::kLogLinear, 1.5);
   EXPECT_NEAR(b.At(123.0).density_kgm3, 1.5 * a.At(123.0).density_kgm3, 1e-15);
 }
 
@@ -146,7 +147,9 @@ TEST_F(BadTableTest, RejectsEmptyField) {
 TEST_F(BadTableTest, RejectsText) {
   Expect(std::string(kHeader) + "0,5,90,190\n10,abc,80,180\n", "must be a number");
 }
-TEST_F(BadTableTest, RejectsTooFewRows) { Expect(std::string(kHeader) + "0,5,90,190\n", "two rows"); }
+TEST_F(BadTableTest, RejectsTooFewRows) {
+  Expect(std::string(kHeader) + "0,5,90,190\n", "two rows");
+}
 TEST_F(BadTableTest, RejectsRaggedRow) {
   Expect(std::string(kHeader) + "0,5,90,190\n10,4,80\n", "fields");
 }

@@ -28,7 +28,8 @@ std::vector<FlightCase> Draw(std::uint64_t seed, CaseStream stream, int n) {
 }
 
 TEST(DispersionsTest, CasesLieInTheirRangesAndRepeatWithTheSeed) {
-  const std::vector<FlightCase> a = Draw(7, CaseStream::kEvaluation, 300), b = Draw(7, CaseStream::kEvaluation, 300);
+  const std::vector<FlightCase> a = Draw(7, CaseStream::kEvaluation, 300),
+                                b = Draw(7, CaseStream::kEvaluation, 300);
   std::set<std::string> tables;
   for (std::size_t k = 0; k < a.size(); ++k) {
     EXPECT_EQ(a[k].atmosphere_table, b[k].atmosphere_table);
@@ -67,7 +68,8 @@ TEST(DispersionsTest, EvaluationStreamIsTheSeedsMersenneTwisterInAFixedOrder) {
 TEST(DispersionsTest, TrainingSelectionAndEvaluationStreamsAreDisjoint) {
   for (std::uint64_t seed : {1ull, 7ull, 12345ull}) {
     std::set<double> evaluation;
-    for (const FlightCase& c : Draw(seed, CaseStream::kEvaluation, 1000)) evaluation.insert(c.density_scale);
+    for (const FlightCase& c : Draw(seed, CaseStream::kEvaluation, 1000))
+      evaluation.insert(c.density_scale);
     std::set<double> training;
     for (const FlightCase& c : Draw(seed, CaseStream::kTraining, 1000)) {
       EXPECT_EQ(evaluation.count(c.density_scale), 0u);
@@ -79,7 +81,8 @@ TEST(DispersionsTest, TrainingSelectionAndEvaluationStreamsAreDisjoint) {
     }
   }
   // and the training stream depends on the seed
-  EXPECT_NE(Draw(1, CaseStream::kTraining, 1)[0].density_scale, Draw(2, CaseStream::kTraining, 1)[0].density_scale);
+  EXPECT_NE(Draw(1, CaseStream::kTraining, 1)[0].density_scale,
+            Draw(2, CaseStream::kTraining, 1)[0].density_scale);
 }
 
 TEST(DispersionsTest, CaseModelCarriesTheCasesTableScaleMassAndDrag) {
@@ -91,10 +94,12 @@ TEST(DispersionsTest, CaseModelCarriesTheCasesTableScaleMassAndDrag) {
   c.mass_kg = 1950.0;
   c.cd0 = 0.0065;
   const auto model = models.For(c);
-  const Atmosphere plain(std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("yelle1997_min")),
-                         DensityInterpolation::kLogLinear, 1.0);
+  const Atmosphere plain(
+      std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("yelle1997_min")),
+      DensityInterpolation::kLogLinear, 1.0);
   for (double h : {0.0, 42.0, 150.0, 290.0}) {
-    EXPECT_NEAR(model->atmosphere().At(h).density_kgm3 / plain.At(h).density_kgm3, 1.05, 1e-12) << h;
+    EXPECT_NEAR(model->atmosphere().At(h).density_kgm3 / plain.At(h).density_kgm3, 1.05, 1e-12)
+        << h;
   }
   EXPECT_EQ(model->vehicle().mass_kg, 1950.0);
   EXPECT_EQ(model->vehicle().cd0, 0.0065);

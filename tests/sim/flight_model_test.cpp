@@ -111,8 +111,8 @@ TEST(FlightModelTest, HypersonicBlendIsNewtonianAtHighMachAndPolarAtLow) {
   const double fast[3] = {300.0, 0.0, 2.6};
   on.Forces(fast, Controls{alpha, 0.0}, f_on, &p, nullptr);
   ASSERT_GT(p.mach, 8.0);
-  const double lift = p.density_kgm3 * 10.0 * p.speed_ms * p.speed_ms * std::pow(std::sin(alpha), 2) *
-                      std::cos(alpha);
+  const double lift = p.density_kgm3 * 10.0 * p.speed_ms * p.speed_ms *
+                      std::pow(std::sin(alpha), 2) * std::cos(alpha);
   EXPECT_NEAR(f_on[0] / lift, 1.0, 1e-6);
   EXPECT_LT(f_on[1], 0.0);
 }
@@ -128,20 +128,33 @@ TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
     DensityInterpolation mode;
   };
   const Case cases[] = {
-      {{301.3, -0.002, 1.73}, {0.3, 250.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
-      {{40.7, -0.05, 0.6}, {0.7, 400.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
-      {{0.0123, -0.0015, 0.003}, {0.5, 380.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
+      {{301.3, -0.002, 1.73},
+       {0.3, 250.0},
+       ThrustDirection::kBodyAxis,
+       DensityInterpolation::kLogLinear},
+      {{40.7, -0.05, 0.6},
+       {0.7, 400.0},
+       ThrustDirection::kBodyAxis,
+       DensityInterpolation::kLogLinear},
+      {{0.0123, -0.0015, 0.003},
+       {0.5, 380.0},
+       ThrustDirection::kBodyAxis,
+       DensityInterpolation::kLogLinear},
       {{12.3, 0.01, 0.25}, {0.2, 100.0}, ThrustDirection::kBookCode, DensityInterpolation::kLinear},
-      {{1502.0, -0.3, 1.2}, {0.0, 0.0}, ThrustDirection::kBodyAxis, DensityInterpolation::kLogLinear},
+      {{1502.0, -0.3, 1.2},
+       {0.0, 0.0},
+       ThrustDirection::kBodyAxis,
+       DensityInterpolation::kLogLinear},
   };
   for (const Case& k : cases) {
     VehicleParams vehicle;
     vehicle.thrust_direction = k.direction;
-    const FlightModel m(Planet{},
-                        std::make_shared<const Atmosphere>(
-                            std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
-                            k.mode),
-                        vehicle);
+    const FlightModel m(
+        Planet{},
+        std::make_shared<const Atmosphere>(
+            std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+            k.mode),
+        vehicle);
     auto rows = [&](const double* x, const Controls& u, double* out) {
       FlightPoint p;
       m.Derivatives(x, u, out, &p, nullptr);
@@ -174,7 +187,8 @@ TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
       rows(xm, um, fm);
       for (int i = 0; i < 6; ++i) {
         const double difference = (fp[i] - fm[i]) / (2.0 * step);
-        const double tolerance = 1e-6 * std::fabs(difference) + 1e-12 * (std::fabs(fp[i]) + 1e-9) / step;
+        const double tolerance =
+            1e-6 * std::fabs(difference) + 1e-12 * (std::fabs(fp[i]) + 1e-9) / step;
         EXPECT_NEAR(jac[i][c], difference, tolerance)
             << "row " << i << " column " << c << " at h " << k.x[0] << " km";
       }

@@ -85,8 +85,7 @@ TEST_P(SimulatorTest, EccentricOrbitPeriodMatchesKepler) {
 
 TEST_P(SimulatorTest, BallisticLandingFrom100km) {
   Simulator sim(Model(), Options());
-  const RunResult r =
-      Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5);
+  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5);
   ASSERT_EQ(r.status, SimStatus::kTouchdown);
   EXPECT_GT(r.t_s, 900.0);
   EXPECT_LT(r.t_s, 1000.0);
@@ -191,7 +190,8 @@ TEST_P(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
 TEST_P(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
   Simulator sim(Model(), Options());
   TrajectoryRecorder rec(0.01);
-  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5, &rec);
+  const RunResult r =
+      Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5, &rec);
   ASSERT_EQ(r.status, SimStatus::kTouchdown);
   double heat = 0.0, q = 0.0;
   const auto& s = rec.samples();
@@ -245,7 +245,8 @@ TEST_P(SimulatorTest, SwitchTimesAtRoundingDistanceAreNotIntervals) {
   s.start_s = {0.0, 16999.999999999993, 17000.0};
   s.controls = {{0.2, 0.0}, {0.3, 0.0}, {0.25, 0.0}};
   TrajectoryRecorder rec(10.0);  // a sample falls at 17000 s, a rounding error after a switch
-  const RunResult r = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeScheduleLaw(s), 1e5, &rec);
+  const RunResult r =
+      Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0), MakeScheduleLaw(s), 1e5, &rec);
   EXPECT_EQ(r.status, SimStatus::kTouchdown) << r.message;
 }
 
