@@ -10,6 +10,7 @@
 #include <sstream>
 #include <type_traits>
 
+#include "app/toml_writer.h"
 #include "util/error.h"
 #include "util/files.h"
 
@@ -465,84 +466,6 @@ Config LoadConfigOrDefaults(const std::string& path, const std::vector<std::stri
              : LoadConfig(path, overrides);
 }
 
-namespace {
-
-// A TOML basic string: quotes, backslashes and control characters escaped.
-std::string TomlString(const std::string& s) {
-  std::string out = "\"";
-  for (char ch : s) {
-    const unsigned char u = static_cast<unsigned char>(ch);
-    if (ch == '"' || ch == '\\') {
-      out += '\\';
-      out += ch;
-    } else if (ch == '\n') {
-      out += "\\n";
-    } else if (ch == '\t') {
-      out += "\\t";
-    } else if (u < 0x20 || u == 0x7f) {
-      char buffer[8];
-      std::snprintf(buffer, sizeof buffer, "\\u%04x", u);
-      out += buffer;
-    } else {
-      out += ch;
-    }
-  }
-  return out + "\"";
-}
-
-// The shortest text that reads back as the same double ("0.006", not 0.0060000000000000001),
-// with a decimal point so that TOML reads a float.
-std::string TomlNumber(double v) {
-  if (std::isnan(v)) return "nan";
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buffer[64];
-  const auto [end, error] = std::to_chars(buffer, buffer + sizeof buffer, v);
-  std::string text(buffer, error == std::errc() ? end : buffer);
-  if (text.find_first_of(".e") == std::string::npos) text += ".0";
-  return text;
-}
-
-std::string TomlValue(double v) { return TomlNumber(v); }
-std::string TomlValue(long v) { return std::to_string(v); }
-std::string TomlValue(int v) { return std::to_string(v); }
-std::string TomlValue(std::uint64_t v) { return std::to_string(v); }
-std::string TomlValue(bool v) { return v ? "true" : "false"; }
-std::string TomlValue(const std::string& v) { return TomlString(v); }
-template <typename T>
-std::string TomlValue(const std::vector<T>& values) {
-  std::string text = "[";
-  for (std::size_t i = 0; i < values.size(); ++i) text += (i ? ", " : "") + TomlValue(values[i]);
-  return text + "]";
-}
-
-// Writes one section's fields through its Serialize list: "[name]", its keys, then its
-// sub-tables.
-class TomlWriter {
- public:
-  explicit TomlWriter(std::string name) : name_(std::move(name)) {}
-  template <typename T>
-  void operator()(const char* key, T* value) {
-    body_ += std::string(key) + " = " + TomlValue(*value) + "\n";
-  }
-  template <typename Enum, typename Parser>
-  void operator()(const char* key, Enum* value, Parser) {
-    body_ += std::string(key) + " = " + TomlString(ToString(*value)) + "\n";
-  }
-  void Clamped(const char* key, int* value, long, long) { (*this)(key, value); }
-  template <typename Options>
-  void Table(const char* key, Options* options) {
-    TomlWriter sub(name_ + "." + key);
-    options->Serialize(sub);
-    tables_ += "\n" + sub.Text();
-  }
-  std::string Text() const { return "[" + name_ + "]\n" + body_ + tables_; }
-
- private:
-  std::string name_, body_, tables_;
-};
-
-}  // namespace
-
 std::string ToToml(const Config& config) {
   Config c = config;  // Serialize visits mutable fields
   std::string source = c.source;
@@ -570,6 +493,20 @@ std::string ToToml(const Config& config) {
     }
   }
   return out;
+}
+
+void ValidateWithFlags(const Config& config,
+                       const std::vector<std::pair<std::string, std::string>>& flag_fields) {
+  try {
+    Validate(config);
+  } catch (const InputError& e) {
+    const std::string message = e.what();
+    for (const auto& [field, flag] : flag_fields) {
+      if (message.rfind(field + " = ", 0) == 0)
+        throw InputError(flag + message.substr(field.size()));
+    }
+    throw;
+  }
 }
 
 EvaluatorSetup EvaluatorSetupOf(const Config& config) {

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "control/guidance.h"
@@ -71,6 +72,11 @@ Config LoadConfigOrDefaults(const std::string& path,
 bool IsConfigKey(const std::string& key);
 /// Validates every section.
 void Validate(const Config& config);
+/// Validates a config some of whose fields flags set (`flag_fields`: field, flag): an error in
+/// such a field names the flag that set it ("--threads = 0: must be in [1, 256]"), so each rule
+/// is written once, in its section's Validate.
+void ValidateWithFlags(const Config& config,
+                       const std::vector<std::pair<std::string, std::string>>& flag_fields);
 /// Renders the config back as TOML (written next to outputs so runs are self-describing).
 std::string ToToml(const Config& config);
 

@@ -180,18 +180,18 @@ int RunEvaluate(const EvaluateFlags& f) {
     }
     Require(!scenarios.empty(), "--scenarios", f.scenarios, "must name at least one scenario");
   }
+  std::vector<std::pair<std::string, std::string>> flag_fields;  // for ValidateWithFlags
   if (f.episodes) {
-    Require(*f.episodes >= 1 && *f.episodes <= 1000000, "--cases", *f.episodes,
-            "must be in [1, 1e6]");
     config.evaluation.episodes = *f.episodes;
+    flag_fields.push_back({"evaluation.episodes", "--cases"});
   }
   if (f.seed) {
     Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
     config.evaluation.seed = static_cast<std::uint64_t>(*f.seed);
   }
   if (f.threads) {
-    Require(*f.threads >= 1 && *f.threads <= 256, "--threads", *f.threads, "must be in [1, 256]");
     config.evaluation.threads = *f.threads;
+    flag_fields.push_back({"evaluation.threads", "--threads"});
   }
   if (!f.method.empty()) config.integrator.method = ParseIntegratorMethod(f.method, "--method");
   std::vector<std::string> contenders;
@@ -208,7 +208,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   }
   if (f.oracle) config.evaluation.oracle = true;
   if (f.no_oracle) config.evaluation.oracle = false;
-  Validate(config);
+  ValidateWithFlags(config, flag_fields);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
   StagedDirectory::RequireReplaceable(f.out_dir, "evaluate", "--out");
 

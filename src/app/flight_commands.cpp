@@ -18,26 +18,27 @@ namespace titanrl {
 
 namespace {
 
+// The flags over the config, then the config validated: an error in a field a flag set names
+// the flag.
 void ApplyFlags(const FlightFlags& f, Config& c) {
-  if (f.altitude_km) c.simulation.initial_altitude_km = *f.altitude_km;
-  if (f.alpha_deg) c.simulation.alpha_deg = *f.alpha_deg;
-  if (f.thrust_n) c.simulation.thrust_n = *f.thrust_n;
-  if (f.t_end_s) c.simulation.t_end_s = *f.t_end_s;
-  if (f.sample_interval_s) c.simulation.sample_interval_s = *f.sample_interval_s;
-  if (f.rtol) c.integrator.rtol = *f.rtol;
+  std::vector<std::pair<std::string, std::string>> set;
+  auto apply = [&set](const auto& flag, auto& field, const char* field_name,
+                      const char* flag_name) {
+    if (!flag) return;
+    field = *flag;
+    set.push_back({field_name, flag_name});
+  };
+  apply(f.altitude_km, c.simulation.initial_altitude_km, "simulation.initial_altitude_km",
+        "--altitude-km");
+  apply(f.alpha_deg, c.simulation.alpha_deg, "simulation.alpha_deg", "--alpha-deg");
+  apply(f.thrust_n, c.simulation.thrust_n, "simulation.thrust_n", "--thrust-n");
+  apply(f.t_end_s, c.simulation.t_end_s, "simulation.t_end_s", "--t-end-s");
+  apply(f.sample_interval_s, c.simulation.sample_interval_s, "simulation.sample_interval_s",
+        "--sample-interval-s");
+  apply(f.rtol, c.integrator.rtol, "integrator.rtol", "--rtol");
+  apply(f.table, c.atmosphere.table, "atmosphere.table", "--table");
   if (f.method) c.integrator.method = ParseIntegratorMethod(*f.method, "--method");
-  if (f.table) c.atmosphere.table = *f.table;
-  // flag values are checked under their flag names, then the whole config
-  Require(std::isfinite(c.simulation.initial_altitude_km) && c.simulation.initial_altitude_km >= 0,
-          "--altitude-km", c.simulation.initial_altitude_km, "must be finite and >= 0");
-  Require(std::isfinite(c.simulation.alpha_deg) && std::fabs(c.simulation.alpha_deg) <= 90.0,
-          "--alpha-deg", c.simulation.alpha_deg, "must be in [-90, 90] deg");
-  Require(std::isfinite(c.simulation.thrust_n) && c.simulation.thrust_n >= 0.0 &&
-              c.simulation.thrust_n <= 1e6,
-          "--thrust-n", c.simulation.thrust_n, "must be in [0, 1e6] N");
-  Require(std::isfinite(c.simulation.t_end_s) && c.simulation.t_end_s > 0.0, "--t-end-s",
-          c.simulation.t_end_s, "must be finite and > 0");
-  Validate(c);
+  ValidateWithFlags(c, set);
 }
 
 void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_note) {

@@ -63,30 +63,33 @@ std::string Duration(double s) {
   return out.str();
 }
 
-// The flags over the config's [training] values, each checked under its flag name.
-void ApplyTrainFlags(const TrainFlags& f, Config& config) {
+// The flags over the config's [training] values; returns the fields they set and their flags
+// (ValidateWithFlags names the flag in an error).
+std::vector<std::pair<std::string, std::string>> ApplyTrainFlags(const TrainFlags& f,
+                                                                 Config& config) {
+  std::vector<std::pair<std::string, std::string>> set;
   if (f.seed) {
     Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
     config.training.seed = static_cast<std::uint64_t>(*f.seed);
   }
   if (f.episodes) {
-    Require(*f.episodes >= 1, "--episodes", *f.episodes, "must be >= 1");
     config.training.max_episodes = *f.episodes;
+    set.push_back({"training.max_episodes", "--episodes"});
   }
   if (f.budget_s) {
-    Require(std::isfinite(*f.budget_s) && *f.budget_s >= 0.0, "--budget-s", *f.budget_s,
-            "must be finite and >= 0 (0 = no budget)");
     config.training.wall_budget_s = *f.budget_s;
+    set.push_back({"training.wall_budget_s", "--budget-s"});
   }
   if (f.num_envs) {
-    Require(*f.num_envs >= 1 && *f.num_envs <= 4096, "--num-envs", *f.num_envs,
-            "must be in [1, 4096]");
     config.training.num_envs = *f.num_envs;
+    set.push_back({"training.num_envs", "--num-envs"});
   }
   if (f.threads) {
-    Require(*f.threads >= 1 && *f.threads <= 256, "--threads", *f.threads, "must be in [1, 256]");
-    config.training.threads = static_cast<int>(*f.threads);
+    // an int field: a value beyond its range stays beyond the rule's range
+    config.training.threads = static_cast<int>(std::clamp(*f.threads, -1L, 1L << 20));
+    set.push_back({"training.threads", "--threads"});
   }
+  return set;
 }
 
 // Checks and prepares the run directory: never another run's files or a shipped policy,
@@ -267,8 +270,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
 
 int RunTrain(const TrainFlags& f, bool* interrupted) {
   Config config = LoadConfig(f.config_path, f.overrides);
-  ApplyTrainFlags(f, config);
-  Validate(config);
+  ValidateWithFlags(config, ApplyTrainFlags(f, config));
   const std::string run_dir = PrepareRunDirectory(f);
   const TrainerSetup setup = TrainerSetupOf(config, run_dir, f.plot_format != "none");
   Trainer trainer(setup);

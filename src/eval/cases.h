@@ -9,10 +9,14 @@
 
 namespace titanrl {
 
+/// The nominal case, or the seeded Monte-Carlo cases around it.
+enum class Scenario { kNominal, kDispersed };
+std::string ToString(Scenario scenario);  ///< "nominal", "dispersed"
+
 /// One flight condition of a run.
 struct EvaluationCase : FlightCase {
-  std::string scenario;  ///< "nominal" or "dispersed"
-  long index = 0;        ///< 0 for nominal, 1..N for dispersed
+  Scenario scenario = Scenario::kNominal;
+  long index = 0;  ///< 0 for nominal, 1..N for dispersed
 };
 
 /// The cases of a run: `nominal` first (when asked), then `dispersed` draws around it from the

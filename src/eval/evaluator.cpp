@@ -39,21 +39,35 @@ void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
 }
 
 void Judge(const EvaluationOptions& o, FlightRecord& r) {
-  r.success = r.outcome == "touchdown" &&
+  r.success = r.outcome == FlightOutcome::kTouchdown &&
               o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
 }
 
-const char* OutcomeOf(SimStatus status) {
-  return status == SimStatus::kTouchdown   ? "touchdown"
-         : status == SimStatus::kTimeLimit ? "time_limit"
-                                           : "failure";
+FlightOutcome OutcomeOf(SimStatus status) {
+  return status == SimStatus::kTouchdown   ? FlightOutcome::kTouchdown
+         : status == SimStatus::kTimeLimit ? FlightOutcome::kTimeLimit
+                                           : FlightOutcome::kFailure;
+}
+
+// How a policy's episode ended.
+FlightOutcome OutcomeOf(EpisodeEnd end) {
+  switch (end) {
+    case EpisodeEnd::kTouchdown:
+      return FlightOutcome::kTouchdown;
+    case EpisodeEnd::kStepLimit:
+      return FlightOutcome::kStepLimit;
+    case EpisodeEnd::kOutOfBounds:
+      return FlightOutcome::kOutOfBounds;
+    default:
+      return FlightOutcome::kFailure;
+  }
 }
 
 // Lockstep groups: the nominal case alone, the dispersed ones in groups of consecutive
 // indices. A batched forward can differ from another batch's in the last bits (BLAS
 // blocking), so a case's flight depends on its group only: the same on any number of ranks.
 long GroupOf(const EvaluationCase& c) {
-  return c.scenario == "nominal" ? -1L : (c.index - 1) / kLockstepGroup;
+  return c.scenario == Scenario::kNominal ? -1L : (c.index - 1) / kLockstepGroup;
 }
 
 // The cases this process flies (its MPI rank's groups), their true models and what every
@@ -75,10 +89,10 @@ struct CaseSet {
   }
   // a recorder for a flight whose trajectory is kept (nominal flights, or all on request)
   std::unique_ptr<TrajectoryRecorder> Recorder(std::size_t k) const {
-    if (!request->keep_trajectories && cases[k].scenario != "nominal") return nullptr;
+    if (!request->keep_trajectories && cases[k].scenario != Scenario::kNominal) return nullptr;
     return std::make_unique<TrajectoryRecorder>(sample_s);
   }
-  FlightRecord Record(const char* contender, std::size_t k) const {
+  FlightRecord Record(Contender contender, std::size_t k) const {
     FlightRecord r;
     r.contender = contender;
     r.flight_case = cases[k];
@@ -147,7 +161,7 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
     f.observation =
         f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale);
     f.recorder = set.Recorder(k);
-    f.record = set.Record("policy", k);
+    f.record = set.Record(Contender::kPolicy, k);
   }
   std::vector<std::size_t> active;
   std::vector<Observation> batch;
@@ -183,7 +197,7 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
       ++f.record.control_steps;
       if (r.done()) {
         f.done = true;
-        f.record.outcome = r.end == EpisodeEnd::kIntegratorFailure ? "failure" : ToString(r.end);
+        f.record.outcome = OutcomeOf(r.end);
         FillFromSimulator(f.env->simulator(), f.record);
         Judge(setup.evaluation, f.record);
         if (f.recorder) f.record.trajectory = f.recorder->samples();
@@ -214,7 +228,7 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
     const GuidedFlight g = FlyGuided(sim, 0.0, set.InitialState(k), guidance_model, reference,
                                      setup.guidance, set.t_end_s, recorder.get());
     FlightRecord& r = records[k];
-    r = set.Record("replanning", k);
+    r = set.Record(Contender::kReplanning, k);
     r.outcome = OutcomeOf(g.run.status);
     FillFromSimulator(sim, r);
     Judge(setup.evaluation, r);
@@ -266,12 +280,12 @@ std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& refer
   ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     const OptimalControlResult solved = SolveOracleCase(set, k, reference);
     FlightRecord& r = records[k];
-    r = set.Record("oracle", k);
+    r = set.Record(Contender::kOracle, k);
     r.solver_status = ToString(solved.status);
     Simulator sim(set.case_models[k], setup.integrator);
     std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
     if (solved.segments.empty()) {
-      r.outcome = "failure";
+      r.outcome = FlightOutcome::kFailure;
       FillFromSimulator(sim, r);
     } else {
       const ControlSchedule plan = ScheduleOf(solved.segments);
@@ -309,7 +323,7 @@ std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
     const RunResult run =
         Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(schedule), set.t_end_s, recorder.get());
     FlightRecord& r = records[k];
-    r = set.Record("baseline", k);
+    r = set.Record(Contender::kBaseline, k);
     r.outcome = OutcomeOf(run.status);
     FillFromSimulator(sim, r);
     Judge(setup.evaluation, r);

@@ -5,7 +5,33 @@
 #include <limits>
 #include <map>
 
+#include "util/enum_table.h"
+
 namespace titanrl {
+
+namespace {
+const EnumTable<Contender> kContenders = {{"policy", Contender::kPolicy},
+                                          {"replanning", Contender::kReplanning},
+                                          {"baseline", Contender::kBaseline},
+                                          {"oracle", Contender::kOracle}};
+const EnumTable<FlightOutcome> kOutcomes = {{"touchdown", FlightOutcome::kTouchdown},
+                                            {"step_limit", FlightOutcome::kStepLimit},
+                                            {"out_of_bounds", FlightOutcome::kOutOfBounds},
+                                            {"time_limit", FlightOutcome::kTimeLimit},
+                                            {"failure", FlightOutcome::kFailure}};
+}  // namespace
+
+std::string ToString(Contender contender) { return EnumName(contender, kContenders); }
+std::string ToString(FlightOutcome outcome) { return EnumName(outcome, kOutcomes); }
+
+const std::vector<std::string>& ContenderNames() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> all;
+    for (const auto& [name, value] : kContenders) all.push_back(name);
+    return all;
+  }();
+  return names;
+}
 
 std::string ContenderTitle(const std::string& contender) {
   if (contender == "policy") return "learned policy (closed loop)";
@@ -79,10 +105,11 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
   std::vector<const FlightRecord*> dispersed;
   std::vector<std::string> contenders;
   for (const FlightRecord& f : flights) {
-    if (f.flight_case.scenario != "dispersed") continue;
+    if (f.flight_case.scenario != Scenario::kDispersed) continue;
     dispersed.push_back(&f);
-    if (std::find(contenders.begin(), contenders.end(), f.contender) == contenders.end()) {
-      contenders.push_back(f.contender);
+    if (std::find(contenders.begin(), contenders.end(), ToString(f.contender)) ==
+        contenders.end()) {
+      contenders.push_back(ToString(f.contender));
     }
   }
   nlohmann::json out = nlohmann::json::object();
@@ -124,7 +151,7 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
   for (const std::string& contender : contenders) {
     std::vector<const FlightRecord*> mine;
     for (const FlightRecord* f : dispersed) {
-      if (f->contender == contender) mine.push_back(f);
+      if (ToString(f->contender) == contender) mine.push_back(f);
     }
     nlohmann::json c;
     c["atmosphere_table"] = nlohmann::json::array();
@@ -167,12 +194,14 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
 nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count) {
   std::map<std::string, std::vector<const FlightRecord*>> failed;
   for (const FlightRecord& f : flights) {
-    if (f.flight_case.scenario == "dispersed" && !f.success) failed[f.contender].push_back(&f);
+    if (f.flight_case.scenario == Scenario::kDispersed && !f.success)
+      failed[ToString(f.contender)].push_back(&f);
   }
   nlohmann::json out = nlohmann::json::object();
   for (auto& [contender, list] : failed) {
     std::stable_sort(list.begin(), list.end(), [](const FlightRecord* a, const FlightRecord* b) {
-      const bool air_a = a->outcome != "touchdown", air_b = b->outcome != "touchdown";
+      const bool air_a = a->outcome != FlightOutcome::kTouchdown,
+                 air_b = b->outcome != FlightOutcome::kTouchdown;
       if (air_a != air_b) return air_a;
       if (air_a) return a->flight_case.index < b->flight_case.index;
       return a->touchdown_speed_ms > b->touchdown_speed_ms;
@@ -181,7 +210,7 @@ nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_
     for (std::size_t k = 0; k < list.size() && k < count; ++k) {
       const FlightRecord& f = *list[k];
       nlohmann::json w{{"case", f.flight_case.index},
-                       {"outcome", f.outcome},
+                       {"outcome", ToString(f.outcome)},
                        {"atmosphere_table", f.flight_case.atmosphere_table},
                        {"density_scale", f.flight_case.density_scale},
                        {"mass_kg", f.flight_case.mass_kg},
@@ -190,7 +219,7 @@ nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_
                        {"along_track_scale", f.flight_case.along_track_scale},
                        {"flight_time_s", f.flight_time_s},
                        {"heat_load", f.heat_load}};
-      if (f.outcome == "touchdown") {
+      if (f.outcome == FlightOutcome::kTouchdown) {
         w["touchdown_vertical_ms"] = f.touchdown_vertical_ms;
         w["touchdown_horizontal_ms"] = f.touchdown_horizontal_ms;
       }
@@ -204,12 +233,13 @@ nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_
 nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
   nlohmann::json out = nlohmann::json::object();
   std::map<std::pair<std::string, std::string>, std::vector<const FlightRecord*>> groups;
-  for (const auto& f : flights) groups[{f.flight_case.scenario, f.contender}].push_back(&f);
+  for (const auto& f : flights)
+    groups[{ToString(f.flight_case.scenario), ToString(f.contender)}].push_back(&f);
   for (const auto& [key, group] : groups) {
     nlohmann::json g;
     long touchdowns = 0, successes = 0;
     for (const FlightRecord* f : group) {
-      touchdowns += f->outcome == "touchdown";
+      touchdowns += f->outcome == FlightOutcome::kTouchdown;
       successes += f->success;
     }
     g["flights"] = group.size();
@@ -221,9 +251,9 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
     // how the flights ended: a touchdown is soft (a success) or hard
     nlohmann::json outcomes = nlohmann::json::object();
     for (const FlightRecord* f : group) {
-      const std::string key = f->outcome == "touchdown"
+      const std::string key = f->outcome == FlightOutcome::kTouchdown
                                   ? (f->success ? "touchdown_soft" : "touchdown_hard")
-                                  : f->outcome;
+                                  : ToString(f->outcome);
       outcomes[key] = outcomes.value(key, 0L) + 1;
     }
     g["outcomes"] = outcomes;
@@ -232,7 +262,8 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
       const bool touchdown_metric = std::string(m.name).rfind("touchdown_", 0) == 0;
       std::vector<double> v;
       for (const FlightRecord* f : group) {
-        if (!touchdown_metric || f->outcome == "touchdown") v.push_back(MetricValue(*f, m.name));
+        if (!touchdown_metric || f->outcome == FlightOutcome::kTouchdown)
+          v.push_back(MetricValue(*f, m.name));
       }
       if (v.empty()) {
         g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"p5", nullptr},

@@ -15,18 +15,23 @@ namespace titanrl {
 
 /// The contenders, in report order: the learned policy, optimal guidance re-planning closed loop,
 /// the baseline's plan replayed open loop, and the oracle (each case solved with its true model).
-inline const std::vector<std::string>& ContenderNames() {
-  static const std::vector<std::string> names = {"policy", "replanning", "baseline", "oracle"};
-  return names;
-}
-/// How the report names a contender.
+enum class Contender { kPolicy, kReplanning, kBaseline, kOracle };
+std::string ToString(Contender contender);  ///< "policy", "replanning", "baseline", "oracle"
+/// Their record names (summary.json's keys), in report order.
+const std::vector<std::string>& ContenderNames();
+/// How the report names a contender (by its record name).
 std::string ContenderTitle(const std::string& contender);
+
+/// How a flight ended: on the ground, or in the air by the environment's step limit or bounds,
+/// the simulator's time limit, or an integrator failure.
+enum class FlightOutcome { kTouchdown, kStepLimit, kOutOfBounds, kTimeLimit, kFailure };
+std::string ToString(FlightOutcome outcome);  ///< "touchdown", "step_limit", ...
 
 /// Metrics of one flight (units in the names; see docs/evaluation.md).
 struct FlightRecord {
-  std::string contender;  ///< one of ContenderNames()
+  Contender contender = Contender::kPolicy;
   EvaluationCase flight_case;
-  std::string outcome;   ///< touchdown, step_limit, out_of_bounds, time_limit, failure
+  FlightOutcome outcome = FlightOutcome::kFailure;
   bool success = false;  ///< touchdown within the speed limits
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0, touchdown_speed_ms = 0.0;
   double flight_time_s = 0.0;

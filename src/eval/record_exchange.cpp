@@ -56,14 +56,14 @@ class Unpacker {
 };
 
 void Pack(const FlightRecord& f, Packer& p) {
-  p.PutString(f.contender);
+  p.Put(f.contender);
   const EvaluationCase& c = f.flight_case;
-  p.PutString(c.scenario);
+  p.Put(c.scenario);
   p.Put(c.index);
   p.PutString(c.atmosphere_table);
   for (double v : {c.density_scale, c.mass_kg, c.cd0, c.initial_altitude_km, c.along_track_scale})
     p.Put(v);
-  p.PutString(f.outcome);
+  p.Put(f.outcome);
   p.Put(f.success);
   for (const MetricInfo& m : FlightMetrics()) p.Put(f.*m.field);
   p.Put(f.episode_return);
@@ -80,16 +80,16 @@ void Pack(const FlightRecord& f, Packer& p) {
 
 FlightRecord Unpack(Unpacker& u) {
   FlightRecord f;
-  f.contender = u.GetString();
+  f.contender = u.Get<Contender>();
   EvaluationCase& c = f.flight_case;
-  c.scenario = u.GetString();
+  c.scenario = u.Get<Scenario>();
   c.index = u.Get<long>();
   c.atmosphere_table = u.GetString();
   for (double* v :
        {&c.density_scale, &c.mass_kg, &c.cd0, &c.initial_altitude_km, &c.along_track_scale}) {
     *v = u.Get<double>();
   }
-  f.outcome = u.GetString();
+  f.outcome = u.Get<FlightOutcome>();
   f.success = u.Get<bool>();
   for (const MetricInfo& m : FlightMetrics()) f.*m.field = u.Get<double>();
   f.episode_return = u.Get<double>();
@@ -134,10 +134,9 @@ void GatherOnRoot(const MpiWorld& world, EvaluationResult* result) {
   std::stable_sort(result->flights.begin(), result->flights.end(),
                    [](const FlightRecord& a, const FlightRecord& b) {
                      auto key = [](const FlightRecord& f) {
-                       const auto& names = ContenderNames();
-                       return std::make_tuple(
-                           std::find(names.begin(), names.end(), f.contender) - names.begin(),
-                           f.flight_case.scenario != "nominal", f.flight_case.index);
+                       return std::make_tuple(static_cast<int>(f.contender),
+                                              f.flight_case.scenario != Scenario::kNominal,
+                                              f.flight_case.index);
                      };
                      return key(a) < key(b);
                    });

@@ -168,7 +168,7 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
   nlohmann::json compute = nlohmann::json::object();
   if (has("policy")) {
     long policy_flights = 0;
-    for (const auto& f : r.flights) policy_flights += f.contender == "policy" ? 1 : 0;
+    for (const auto& f : r.flights) policy_flights += f.contender == Contender::kPolicy ? 1 : 0;
     compute["policy"] = {
         {"inference_us_per_action", r.inference_us_per_action},
         {"actions_per_flight",
@@ -179,7 +179,7 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
     std::vector<double> per_flight, walls, flight_max;
     long failed = 0, flights_with_failures = 0;
     for (const auto& f : r.flights) {
-      if (f.contender != "replanning") continue;
+      if (f.contender != Contender::kReplanning) continue;
       per_flight.push_back(static_cast<double>(f.replans));
       walls.insert(walls.end(), f.replan_wall_s.begin(), f.replan_wall_s.end());
       if (!f.replan_wall_s.empty())
@@ -206,7 +206,7 @@ nlohmann::json OracleSummary(const EvaluationResult& r) {
   for (const char* scenario : {"nominal", "dispersed"}) {
     std::map<long, const FlightRecord*> truth;
     for (const auto& f : r.flights) {
-      if (f.contender == "oracle" && f.flight_case.scenario == scenario)
+      if (f.contender == Contender::kOracle && ToString(f.flight_case.scenario) == scenario)
         truth[f.flight_case.index] = &f;
     }
     if (truth.empty()) continue;
@@ -228,7 +228,8 @@ nlohmann::json OracleSummary(const EvaluationResult& r) {
       long flown = 0, successes = 0, on_landable = 0, successes_on_landable = 0;
       std::vector<double> regret;
       for (const auto& f : r.flights) {
-        if (f.contender != contender || f.flight_case.scenario != scenario) continue;
+        if (ToString(f.contender) != contender || ToString(f.flight_case.scenario) != scenario)
+          continue;
         const auto it = truth.find(f.flight_case.index);
         if (it == truth.end()) continue;
         ++flown;
@@ -299,13 +300,13 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   if (Ran(r, "oracle")) j["oracle"] = OracleSummary(r);
   nlohmann::json nominal = nlohmann::json::object();
   for (const auto& f : r.flights) {
-    if (f.flight_case.scenario != "nominal") continue;
+    if (f.flight_case.scenario != Scenario::kNominal) continue;
     nlohmann::json n;
-    n["outcome"] = f.outcome;
+    n["outcome"] = ToString(f.outcome);
     n["success"] = f.success;
     for (const MetricInfo& m : FlightMetrics()) n[m.name] = MetricValue(f, m.name);
-    if (f.contender == "policy") n["episode_return"] = f.episode_return;
-    nominal[f.contender] = n;
+    if (f.contender == Contender::kPolicy) n["episode_return"] = f.episode_return;
+    nominal[ToString(f.contender)] = n;
   }
   j["nominal"] = nominal;
   j["files"] = {"report.html", "report.md", "summary.json", "flights.csv"};
@@ -343,8 +344,9 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
     fs::create_directories(stage + "/trajectories");
     for (const auto& f : r.flights) {
       if (f.trajectory.empty()) continue;
-      WriteTrajectoryCsv(stage + "/trajectories/" + f.contender + "_" + f.flight_case.scenario +
-                             "_" + std::to_string(f.flight_case.index) + ".csv",
+      WriteTrajectoryCsv(stage + "/trajectories/" + ToString(f.contender) + "_" +
+                             ToString(f.flight_case.scenario) + "_" +
+                             std::to_string(f.flight_case.index) + ".csv",
                          f.trajectory);
     }
   }

@@ -29,7 +29,8 @@ PlotSeries Series(const std::string& title, const std::vector<TrajectorySample>&
 
 const FlightRecord* Nominal(const EvaluationResult& r, const std::string& contender) {
   for (const auto& f : r.flights) {
-    if (f.contender == contender && f.flight_case.scenario == "nominal") return &f;
+    if (ToString(f.contender) == contender && f.flight_case.scenario == Scenario::kNominal)
+      return &f;
   }
   return nullptr;
 }
@@ -96,8 +97,8 @@ void WriteScatterPlot(const std::string& path, const EvaluationResult& r, double
                        false,
                        std::string("points pt 6 ps 3 lw 2 lc rgb '") + colour + "'"};
     for (const auto& f : r.flights) {
-      if (f.contender != contender || f.outcome != "touchdown") continue;
-      PlotSeries& s = f.flight_case.scenario == "nominal" ? nominal : dispersed;
+      if (ToString(f.contender) != contender || f.outcome != FlightOutcome::kTouchdown) continue;
+      PlotSeries& s = f.flight_case.scenario == Scenario::kNominal ? nominal : dispersed;
       s.x.push_back(f.touchdown_horizontal_ms);
       s.y.push_back(f.touchdown_vertical_ms);
     }
@@ -176,12 +177,14 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
         << std::setprecision(10);
     for (const auto& f : r.flights) {
       const EvaluationCase& c = f.flight_case;
-      out << f.contender << "," << c.scenario << "," << c.index << "," << c.atmosphere_table << ","
-          << c.density_scale << "," << c.mass_kg << "," << c.cd0 << "," << c.initial_altitude_km
-          << "," << c.along_track_scale << "," << f.outcome << "," << (f.success ? 1 : 0);
+      out << ToString(f.contender) << "," << ToString(c.scenario) << "," << c.index << ","
+          << c.atmosphere_table << "," << c.density_scale << "," << c.mass_kg << "," << c.cd0 << ","
+          << c.initial_altitude_km << "," << c.along_track_scale << "," << ToString(f.outcome)
+          << "," << (f.success ? 1 : 0);
       for (const MetricInfo& m : FlightMetrics()) out << "," << MetricValue(f, m.name);
-      out << "," << (f.contender == "policy" ? f.episode_return : NAN) << "," << f.control_steps;
-      const bool guided = f.contender == "replanning";
+      out << "," << (f.contender == Contender::kPolicy ? f.episode_return : NAN) << ","
+          << f.control_steps;
+      const bool guided = f.contender == Contender::kReplanning;
       const double slowest = f.replan_wall_s.empty() ? NAN
                                                      : *std::max_element(f.replan_wall_s.begin(),
                                                                          f.replan_wall_s.end());

@@ -35,7 +35,7 @@ using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
 py::dict CaseDict(const EvaluationCase& c) {
   py::dict d;
-  d["scenario"] = c.scenario;
+  d["scenario"] = ToString(c.scenario);
   d["index"] = c.index;
   d["atmosphere_table"] = c.atmosphere_table;
   d["density_scale"] = c.density_scale;

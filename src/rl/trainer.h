@@ -240,6 +240,13 @@ class Trainer {
   long evaluated_updates_ = -1;  ///< the weights last evaluated (by update count)
 };
 
+/// Throws InputError naming the first key whose value differs between a checkpoint's
+/// effective config `saved` and the config `now`, except the keys that do not change what is
+/// learned (stop rules, checkpoint_every, threads, mode, [simulation], [optimal_control] and
+/// the evaluation's count, seed and threads). Numbers compare by the double they read as, so
+/// a config written with more digits resumes.
+void RequireSameConfig(const std::string& saved, const std::string& now, const std::string& path);
+
 /// Loads and checks a checkpoint file without a trainer (tests, tools): returns its episodes.
 long InspectCheckpoint(const std::string& path);
 

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -53,28 +55,6 @@ std::map<std::string, std::string> TomlLines(const std::string& text) {
     out[(section.empty() ? "" : section + ".") + line.substr(0, eq)] = line.substr(eq + 3);
   }
   return out;
-}
-
-// Names the first key whose value differs between the checkpoint's config and this one.
-void RequireSameConfig(const std::string& saved, const std::string& now, const std::string& path) {
-  const auto a = TomlLines(saved), b = TomlLines(now);
-  for (const auto& [key, value] : a) {
-    if (ResumableChange(key)) continue;
-    auto it = b.find(key);
-    const std::string current = it == b.end() ? "(absent)" : it->second;
-    if (current != value) {
-      throw InputError(path + ": checkpoint was made with " + key + " = " + value +
-                       ", the config now has " + current +
-                       "; resume needs the same config "
-                       "(only [training] stop rules, checkpoint_every and threads may change)");
-    }
-  }
-  for (const auto& [key, value] : b) {
-    if (!ResumableChange(key) && a.count(key) == 0) {
-      throw InputError(path + ": checkpoint has no " + key + " (the config now sets " + value +
-                       "); resume needs the same config");
-    }
-  }
 }
 
 std::uint64_t Fnv1a(const std::string& text) {
@@ -337,6 +317,54 @@ void DropEvaluationsAfter(const std::string& evaluations, long episodes) {
 }
 
 }  // namespace
+
+// A config value as compared on resume: numbers by the double they read as (the effective
+// config of an earlier version wrote 0.29999999999999999 where this one writes 0.3), arrays
+// element by element, anything else as written.
+namespace {
+
+std::string ComparableValue(const std::string& value) {
+  auto number = [](const std::string& text) {
+    const char* begin = text.c_str();
+    char* end = nullptr;
+    const double v = std::strtod(begin, &end);
+    if (text.empty() || end != begin + text.size()) return text;
+    char buffer[32];
+    std::snprintf(buffer, sizeof buffer, "%.17g", v);
+    return std::string(buffer);
+  };
+  if (value.size() < 2 || value.front() != '[' || value.back() != ']') return number(value);
+  std::string out = "[", item;
+  std::istringstream in(value.substr(1, value.size() - 2));
+  while (std::getline(in, item, ',')) {
+    const auto first = item.find_first_not_of(' '), last = item.find_last_not_of(' ');
+    out += number(first == std::string::npos ? "" : item.substr(first, last - first + 1)) + ",";
+  }
+  return out + "]";
+}
+
+}  // namespace
+
+void RequireSameConfig(const std::string& saved, const std::string& now, const std::string& path) {
+  const auto a = TomlLines(saved), b = TomlLines(now);
+  for (const auto& [key, value] : a) {
+    if (ResumableChange(key)) continue;
+    auto it = b.find(key);
+    const std::string current = it == b.end() ? "(absent)" : it->second;
+    if (it == b.end() || ComparableValue(current) != ComparableValue(value)) {
+      throw InputError(path + ": checkpoint was made with " + key + " = " + value +
+                       ", the config now has " + current +
+                       "; resume needs the same config "
+                       "(only [training] stop rules, checkpoint_every and threads may change)");
+    }
+  }
+  for (const auto& [key, value] : b) {
+    if (!ResumableChange(key) && a.count(key) == 0) {
+      throw InputError(path + ": checkpoint has no " + key + " (the config now sets " + value +
+                       "); resume needs the same config");
+    }
+  }
+}
 
 long InspectCheckpoint(const std::string& path) {
   torch::serialize::InputArchive a = OpenCheckpoint(path);

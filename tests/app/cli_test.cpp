@@ -193,8 +193,7 @@ TEST(CliTest, AllocationSizesAreBoundedBeforeAnyWork) {
       {"constant-grid --config " + config + " --alpha-step-deg 1e-9", "--alpha-step-deg"},
       {"atmosphere --step-km 1e-9 --csv " + dir.path() + "/a.csv", "--step-km"},
       {"atmosphere --max-altitude-km 1e300 --csv " + dir.path() + "/a.csv", "--max-altitude-km"},
-      {"simulate --sample-interval-s 1e-7 --out " + dir.path() + "/s",
-       "simulation.sample_interval_s"},
+      {"simulate --sample-interval-s 1e-7 --out " + dir.path() + "/s", "--sample-interval-s = "},
       {"simulate --t-end-s 1e308 --thrust-n 400 --out " + dir.path() + "/s",
        "simulation.sample_interval_s"},
   };

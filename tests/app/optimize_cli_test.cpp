@@ -135,7 +135,7 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   expect("slsqp_ftol_rel = 0.0", "optimal_control.slsqp_ftol_rel = 0: must be > 0");
   const Output threads = RunTitanrl("optimize --threads 0 --out " + dir.path() + "/t");
   EXPECT_EQ(threads.exit_code, 2) << threads.text;
-  EXPECT_NE(threads.text.find("optimal_control.threads = 0: must be in [1, 64]"), std::string::npos)
+  EXPECT_NE(threads.text.find("--threads = 0: must be in [1, 64]"), std::string::npos)
       << threads.text;
   // a warm-start file whose saved point is malformed
   std::string segments;

@@ -15,11 +15,11 @@ namespace {
 
 FlightCase Nominal() { return NominalCase(AtmosphereOptions{}, VehicleParams{}, 300.0); }
 
-FlightRecord Flight(const char* contender, long index, const char* outcome, bool success,
+FlightRecord Flight(Contender contender, long index, FlightOutcome outcome, bool success,
                     double vertical_ms, double heat_load) {
   FlightRecord f;
   f.contender = contender;
-  f.flight_case.scenario = index == 0 ? "nominal" : "dispersed";
+  f.flight_case.scenario = index == 0 ? Scenario::kNominal : Scenario::kDispersed;
   f.flight_case.index = index;
   f.outcome = outcome;
   f.success = success;
@@ -34,13 +34,13 @@ TEST(EvaluationCasesTest, NominalFirstThenSeededDrawsThatRepeat) {
   const auto a = MakeCases(Nominal(), dispersions, true, 40, 7);
   const auto b = MakeCases(Nominal(), dispersions, true, 40, 7);
   ASSERT_EQ(a.size(), 41u);
-  EXPECT_EQ(a[0].scenario, "nominal");
+  EXPECT_EQ(a[0].scenario, Scenario::kNominal);
   EXPECT_EQ(a[0].index, 0);
   EXPECT_EQ(a[0].atmosphere_table, "justus_braun_2007");
   EXPECT_EQ(a[0].mass_kg, 2000.0);
   EXPECT_EQ(a[0].initial_altitude_km, 300.0);
   for (std::size_t k = 1; k < a.size(); ++k) {
-    EXPECT_EQ(a[k].scenario, "dispersed");
+    EXPECT_EQ(a[k].scenario, Scenario::kDispersed);
     EXPECT_EQ(a[k].index, static_cast<long>(k));
     EXPECT_EQ(a[k].atmosphere_table, b[k].atmosphere_table);
     EXPECT_EQ(a[k].density_scale, b[k].density_scale);
@@ -62,12 +62,13 @@ TEST(EvaluationCasesTest, NominalFirstThenSeededDrawsThatRepeat) {
 
 TEST(EvaluationMetricsTest, AggregateOfAKnownVector) {
   // five dispersed policy flights: heat loads 1..5; three touch down (one hard), two do not
-  std::vector<FlightRecord> flights = {Flight("policy", 1, "touchdown", true, 1.0, 1.0),
-                                       Flight("policy", 2, "touchdown", true, 1.4, 2.0),
-                                       Flight("policy", 3, "touchdown", false, 4.0, 3.0),
-                                       Flight("policy", 4, "out_of_bounds", false, -400.0, 4.0),
-                                       Flight("policy", 5, "step_limit", false, 90.0, 5.0),
-                                       Flight("baseline", 0, "touchdown", true, 0.5, 7.0)};
+  std::vector<FlightRecord> flights = {
+      Flight(Contender::kPolicy, 1, FlightOutcome::kTouchdown, true, 1.0, 1.0),
+      Flight(Contender::kPolicy, 2, FlightOutcome::kTouchdown, true, 1.4, 2.0),
+      Flight(Contender::kPolicy, 3, FlightOutcome::kTouchdown, false, 4.0, 3.0),
+      Flight(Contender::kPolicy, 4, FlightOutcome::kOutOfBounds, false, -400.0, 4.0),
+      Flight(Contender::kPolicy, 5, FlightOutcome::kStepLimit, false, 90.0, 5.0),
+      Flight(Contender::kBaseline, 0, FlightOutcome::kTouchdown, true, 0.5, 7.0)};
   const nlohmann::json a = Aggregate(flights);
   const nlohmann::json& p = a["dispersed"]["policy"];
   EXPECT_EQ(p["flights"], 5);
@@ -95,7 +96,8 @@ TEST(EvaluationMetricsTest, AggregateOfAKnownVector) {
   EXPECT_EQ(a["nominal"]["baseline"]["flights"], 1);
   EXPECT_EQ(a["nominal"]["baseline"]["metrics"]["heat_load"]["std"], 0.0);
   // a group without touchdowns has null touchdown statistics
-  const nlohmann::json none = Aggregate({Flight("policy", 1, "out_of_bounds", false, -400.0, 1.0)});
+  const nlohmann::json none =
+      Aggregate({Flight(Contender::kPolicy, 1, FlightOutcome::kOutOfBounds, false, -400.0, 1.0)});
   EXPECT_TRUE(none["dispersed"]["policy"]["metrics"]["touchdown_vertical_ms"]["mean"].is_null());
   EXPECT_EQ(none["dispersed"]["policy"]["metrics"]["touchdown_vertical_ms"]["flights"], 0);
   EXPECT_TRUE(std::isnan(
@@ -120,14 +122,15 @@ TEST(EvaluationMetricsTest, DispersionBreakdownCountsPerTableAndTercile) {
   for (long k = 1; k <= 9; ++k) {
     // successes: the max table always, the min table never, the avg table once
     const bool success = k % 3 == 0 || k == 2;
-    FlightRecord f = Flight("policy", k, "touchdown", success, 1.0, 1.0);
+    FlightRecord f = Flight(Contender::kPolicy, k, FlightOutcome::kTouchdown, success, 1.0, 1.0);
     f.flight_case.atmosphere_table = tables[(k - 1) % 3];
     f.flight_case.density_scale = 0.9 + 0.02 * k;
     f.flight_case.mass_kg = 2000.0 + k;
     f.flight_case.cd0 = 0.006;
     flights.push_back(f);
   }
-  flights.push_back(Flight("policy", 0, "touchdown", false, 9.0, 1.0));  // nominal: not counted
+  flights.push_back(Flight(Contender::kPolicy, 0, FlightOutcome::kTouchdown, false, 9.0,
+                           1.0));  // nominal: not counted
   const nlohmann::json b = DispersionBreakdown(flights)["policy"];
   const nlohmann::json& by_table = b["atmosphere_table"];
   ASSERT_EQ(by_table.size(), 3u);
@@ -151,11 +154,11 @@ TEST(EvaluationMetricsTest, DispersionBreakdownCountsPerTableAndTercile) {
 
 TEST(EvaluationMetricsTest, WorstFlightsAreThoseInTheAirThenTheHardestTouchdowns) {
   const std::vector<FlightRecord> flights = {
-      Flight("policy", 1, "touchdown", false, 2.0, 1.0),
-      Flight("policy", 2, "touchdown", false, 8.0, 1.0),
-      Flight("policy", 3, "out_of_bounds", false, -400.0, 1.0),
-      Flight("policy", 4, "touchdown", true, 1.0, 1.0),
-      Flight("policy", 5, "touchdown", false, 5.0, 1.0)};
+      Flight(Contender::kPolicy, 1, FlightOutcome::kTouchdown, false, 2.0, 1.0),
+      Flight(Contender::kPolicy, 2, FlightOutcome::kTouchdown, false, 8.0, 1.0),
+      Flight(Contender::kPolicy, 3, FlightOutcome::kOutOfBounds, false, -400.0, 1.0),
+      Flight(Contender::kPolicy, 4, FlightOutcome::kTouchdown, true, 1.0, 1.0),
+      Flight(Contender::kPolicy, 5, FlightOutcome::kTouchdown, false, 5.0, 1.0)};
   const nlohmann::json w = WorstFlights(flights, 3)["policy"];
   ASSERT_EQ(w.size(), 3u);
   EXPECT_EQ(w[0]["case"], 3);

@@ -5,6 +5,8 @@
 #include <filesystem>
 
 #include "../test_util.h"
+#include "rl/trainer.h"
+#include "util/error.h"
 
 namespace titanrl {
 namespace {
@@ -391,6 +393,30 @@ TEST(DdpgTest, OrnsteinUhlenbeckDecaysToItsFloor) {
   for (int i = 0; i < 200; ++i) noise.Sample(rng);
   EXPECT_DOUBLE_EQ(noise.sigma, noise.sigma_min);
   EXPECT_EQ(noise.state.size(), 2u);
+}
+
+// A checkpoint's config resumes when its numbers read as the same doubles, however many digits
+// they were written with; a changed value or key is named.
+TEST(TrainerCheckpointTest, ResumeComparesConfigNumbersByValue) {
+  const std::string saved =
+      "# effective configuration\n[noise]\nsigma = 0.29999999999999999\n[guidance]\n"
+      "replan_altitudes_m = [20000, 5000.5]\n[training]\nmax_episodes = 10\n";
+  const std::string now =
+      "# effective configuration\n[noise]\nsigma = 0.3\n[guidance]\n"
+      "replan_altitudes_m = [20000.0, 5000.5]\n[training]\nmax_episodes = 99\n";
+  EXPECT_NO_THROW(RequireSameConfig(saved, now, "c.pt"));
+  std::string changed = now;
+  changed.replace(changed.find("0.3"), 3, "0.2");
+  try {
+    RequireSameConfig(saved, changed, "c.pt");
+    ADD_FAILURE() << "a changed sigma resumed";
+  } catch (const InputError& e) {
+    EXPECT_NE(
+        std::string(e.what()).find("noise.sigma = 0.29999999999999999, the config now has 0.2"),
+        std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(RequireSameConfig(saved, now + "[ddpg]\nhidden = 64\n", "c.pt"), InputError);
 }
 
 }  // namespace
