@@ -280,14 +280,7 @@ std::string Spread(const Stats& st, const std::function<std::string(double)>& fo
 
 void HtmlHead(std::ostream& html, const SweepSpec& spec, int ranks, double wall_s) {
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>titanrl sweep report</title>"
-       << "<style>body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 "
-          "1em;color:#222;line-height:1.45}"
-       << "table{border-collapse:collapse;margin:1em 0}th,td{border:1px solid #ccc;padding:4px "
-          "8px;text-align:right}"
-       << "th:first-child,td:first-child,td:nth-child(2){text-align:left}th{background:#f0f0f0}"
-       << "img{max-width:100%;border:1px solid #ddd}figcaption{font-style:italic;margin-bottom:2em}"
-       << "pre{background:#f6f6f6;padding:1em;overflow-x:auto}code{background:#f3f3f3}</style></"
-          "head><body>\n"
+       << kReportStyle << "</head><body>\n"
        << "<h1>titanrl sweep report</h1>\n<p>Sweep <code>" << Html(spec.source)
        << "</code> on <code>" << Html(spec.base_config) << "</code>: " << spec.configurations.size()
        << " configuration(s) x " << spec.seeds.size() << " seed(s); training budget "
