@@ -77,6 +77,27 @@ void Validate(const Config& config);
 /// is written once, in its section's Validate.
 void ValidateWithFlags(const Config& config,
                        const std::vector<std::pair<std::string, std::string>>& flag_fields);
+
+/// The flags a command applied to its config, for ValidateWithFlags.
+class FlagFields {
+ public:
+  /// Sets `field` (config name `field_name`) from `flag` when the flag was given.
+  template <typename Flag, typename Field>
+  void Apply(const Flag& flag, Field& field, const char* field_name, const char* flag_name) {
+    if (!flag) return;
+    field = *flag;
+    Set(field_name, flag_name);
+  }
+  /// Records that the flag set the field (a command that converts the value itself).
+  void Set(const char* field_name, const char* flag_name) {
+    set_.push_back({field_name, flag_name});
+  }
+  /// Validates the config, naming the flag in an error of a field it set.
+  void Validate(const Config& config) const { ValidateWithFlags(config, set_); }
+
+ private:
+  std::vector<std::pair<std::string, std::string>> set_;
+};
 /// Renders the config back as TOML (written next to outputs so runs are self-describing).
 std::string ToToml(const Config& config);
 

@@ -180,19 +180,13 @@ int RunEvaluate(const EvaluateFlags& f) {
     }
     Require(!scenarios.empty(), "--scenarios", f.scenarios, "must name at least one scenario");
   }
-  std::vector<std::pair<std::string, std::string>> flag_fields;  // for ValidateWithFlags
-  if (f.episodes) {
-    config.evaluation.episodes = *f.episodes;
-    flag_fields.push_back({"evaluation.episodes", "--cases"});
-  }
+  FlagFields flags;
+  flags.Apply(f.episodes, config.evaluation.episodes, "evaluation.episodes", "--cases");
   if (f.seed) {
     Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
     config.evaluation.seed = static_cast<std::uint64_t>(*f.seed);
   }
-  if (f.threads) {
-    config.evaluation.threads = *f.threads;
-    flag_fields.push_back({"evaluation.threads", "--threads"});
-  }
+  flags.Apply(f.threads, config.evaluation.threads, "evaluation.threads", "--threads");
   if (!f.method.empty()) config.integrator.method = ParseIntegratorMethod(f.method, "--method");
   std::vector<std::string> contenders;
   if (!f.contenders.empty()) {
@@ -208,7 +202,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   }
   if (f.oracle) config.evaluation.oracle = true;
   if (f.no_oracle) config.evaluation.oracle = false;
-  ValidateWithFlags(config, flag_fields);
+  flags.Validate(config);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
   StagedDirectory::RequireReplaceable(f.out_dir, "evaluate", "--out");
 

@@ -21,24 +21,18 @@ namespace {
 // The flags over the config, then the config validated: an error in a field a flag set names
 // the flag.
 void ApplyFlags(const FlightFlags& f, Config& c) {
-  std::vector<std::pair<std::string, std::string>> set;
-  auto apply = [&set](const auto& flag, auto& field, const char* field_name,
-                      const char* flag_name) {
-    if (!flag) return;
-    field = *flag;
-    set.push_back({field_name, flag_name});
-  };
-  apply(f.altitude_km, c.simulation.initial_altitude_km, "simulation.initial_altitude_km",
-        "--altitude-km");
-  apply(f.alpha_deg, c.simulation.alpha_deg, "simulation.alpha_deg", "--alpha-deg");
-  apply(f.thrust_n, c.simulation.thrust_n, "simulation.thrust_n", "--thrust-n");
-  apply(f.t_end_s, c.simulation.t_end_s, "simulation.t_end_s", "--t-end-s");
-  apply(f.sample_interval_s, c.simulation.sample_interval_s, "simulation.sample_interval_s",
-        "--sample-interval-s");
-  apply(f.rtol, c.integrator.rtol, "integrator.rtol", "--rtol");
-  apply(f.table, c.atmosphere.table, "atmosphere.table", "--table");
+  FlagFields flags;
+  flags.Apply(f.altitude_km, c.simulation.initial_altitude_km, "simulation.initial_altitude_km",
+              "--altitude-km");
+  flags.Apply(f.alpha_deg, c.simulation.alpha_deg, "simulation.alpha_deg", "--alpha-deg");
+  flags.Apply(f.thrust_n, c.simulation.thrust_n, "simulation.thrust_n", "--thrust-n");
+  flags.Apply(f.t_end_s, c.simulation.t_end_s, "simulation.t_end_s", "--t-end-s");
+  flags.Apply(f.sample_interval_s, c.simulation.sample_interval_s, "simulation.sample_interval_s",
+              "--sample-interval-s");
+  flags.Apply(f.rtol, c.integrator.rtol, "integrator.rtol", "--rtol");
+  flags.Apply(f.table, c.atmosphere.table, "atmosphere.table", "--table");
   if (f.method) c.integrator.method = ParseIntegratorMethod(*f.method, "--method");
-  ValidateWithFlags(c, set);
+  flags.Validate(c);
 }
 
 void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_note) {

@@ -272,17 +272,12 @@ int RunOptimize(const OptimizeFlags& f) {
   if (f.solver) o.solver = ParseNlpSolver(*f.solver, "--solver");
   if (f.gradients) o.gradients = ParseGradientMethod(*f.gradients, "--gradients");
   if (f.transcription) o.transcription = ParseTranscription(*f.transcription, "--transcription");
-  std::vector<std::pair<std::string, std::string>> set;  // for ValidateWithFlags
-  auto apply = [&set](const auto& flag, auto& field, const char* field_name,
-                      const char* flag_name) {
-    if (!flag) return;
-    field = *flag;
-    set.push_back({field_name, flag_name});
-  };
-  apply(f.segments, o.segments, "optimal_control.segments", "--segments");
-  apply(f.max_iterations, o.max_iterations, "optimal_control.max_iterations", "--max-iterations");
-  apply(f.threads, o.threads, "optimal_control.threads", "--threads");
-  apply(f.start_time_s, o.start_time_s, "optimal_control.start_time_s", "--start-time");
+  FlagFields flags;
+  flags.Apply(f.segments, o.segments, "optimal_control.segments", "--segments");
+  flags.Apply(f.max_iterations, o.max_iterations, "optimal_control.max_iterations",
+              "--max-iterations");
+  flags.Apply(f.threads, o.threads, "optimal_control.threads", "--threads");
+  flags.Apply(f.start_time_s, o.start_time_s, "optimal_control.start_time_s", "--start-time");
   if (f.warm_start) o.warm_start = *f.warm_start;
   if (f.method) config.integrator.method = ParseIntegratorMethod(*f.method, "--method");
   if (!f.initial_state.empty()) {
@@ -290,8 +285,8 @@ int RunOptimize(const OptimizeFlags& f) {
             "must give 3 numbers: r km, ur km/s, ut km/s");
     o.initial_state = f.initial_state;
   }
-  if (!f.initial_state.empty()) set.push_back({"optimal_control.initial_state", "--initial-state"});
-  ValidateWithFlags(config, set);
+  if (!f.initial_state.empty()) flags.Set("optimal_control.initial_state", "--initial-state");
+  flags.Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
   const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   std::optional<LandingPlan> previous;

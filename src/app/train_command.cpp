@@ -63,33 +63,23 @@ std::string Duration(double s) {
   return out.str();
 }
 
-// The flags over the config's [training] values; returns the fields they set and their flags
-// (ValidateWithFlags names the flag in an error).
-std::vector<std::pair<std::string, std::string>> ApplyTrainFlags(const TrainFlags& f,
-                                                                 Config& config) {
-  std::vector<std::pair<std::string, std::string>> set;
+// The flags over the config's [training] values; returns the fields they set (FlagFields names
+// the flag in an error).
+FlagFields ApplyTrainFlags(const TrainFlags& f, Config& config) {
+  FlagFields flags;
   if (f.seed) {
     Require(*f.seed >= 0, "--seed", *f.seed, "must be >= 0");
     config.training.seed = static_cast<std::uint64_t>(*f.seed);
   }
-  if (f.episodes) {
-    config.training.max_episodes = *f.episodes;
-    set.push_back({"training.max_episodes", "--episodes"});
-  }
-  if (f.budget_s) {
-    config.training.wall_budget_s = *f.budget_s;
-    set.push_back({"training.wall_budget_s", "--budget-s"});
-  }
-  if (f.num_envs) {
-    config.training.num_envs = *f.num_envs;
-    set.push_back({"training.num_envs", "--num-envs"});
-  }
+  flags.Apply(f.episodes, config.training.max_episodes, "training.max_episodes", "--episodes");
+  flags.Apply(f.budget_s, config.training.wall_budget_s, "training.wall_budget_s", "--budget-s");
+  flags.Apply(f.num_envs, config.training.num_envs, "training.num_envs", "--num-envs");
   if (f.threads) {
     // an int field: a value beyond its range stays beyond the rule's range
     config.training.threads = static_cast<int>(std::clamp(*f.threads, -1L, 1L << 20));
-    set.push_back({"training.threads", "--threads"});
+    flags.Set("training.threads", "--threads");
   }
-  return set;
+  return flags;
 }
 
 // Checks and prepares the run directory: never another run's files or a shipped policy,
@@ -270,7 +260,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
 
 int RunTrain(const TrainFlags& f, bool* interrupted) {
   Config config = LoadConfig(f.config_path, f.overrides);
-  ValidateWithFlags(config, ApplyTrainFlags(f, config));
+  ApplyTrainFlags(f, config).Validate(config);
   const std::string run_dir = PrepareRunDirectory(f);
   const TrainerSetup setup = TrainerSetupOf(config, run_dir, f.plot_format != "none");
   Trainer trainer(setup);

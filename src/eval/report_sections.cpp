@@ -11,7 +11,6 @@ namespace report {
 namespace {
 
 Table HeadlineTable(const nlohmann::json& agg) {
-  // headline table
   Table headline;
   headline.header = {"scenario",
                      "contender",
@@ -120,7 +119,6 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
 }
 
 std::vector<std::pair<std::string, Table>> DistributionTables(const nlohmann::json& agg) {
-  // distribution tables
   std::vector<std::pair<std::string, Table>> details;
   for (const char* scenario : {"nominal", "dispersed"}) {
     if (!agg.contains(scenario)) continue;
@@ -257,7 +255,6 @@ Table PerformanceTable(const nlohmann::json& summary) {
 }
 
 Table OracleTable(const nlohmann::json& summary) {
-  // against the oracle
   Table against_oracle;
   against_oracle.header = {"scenario",
                            "contender",
