@@ -72,7 +72,7 @@ add_custom_target(titanrl_git_version
 # eval: evaluation cases, the contenders' flights, metrics, the flight outputs and the report
 titanrl_library(titanrl_eval src/eval/cases.cpp src/eval/metrics.cpp src/eval/evaluator.cpp
                 src/eval/record_exchange.cpp src/eval/flight_outputs.cpp src/eval/report.cpp
-                src/eval/report_sections.cpp src/eval/report_figures.cpp)
+                src/eval/report_sections.cpp src/eval/report_figures.cpp src/eval/figures.cpp)
 add_dependencies(titanrl_eval titanrl_git_version)
 target_compile_definitions(titanrl_eval PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")
 target_include_directories(titanrl_eval PRIVATE ${CMAKE_BINARY_DIR}/generated)

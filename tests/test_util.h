@@ -16,6 +16,21 @@ inline std::string SourcePath(const std::string& relative) {
   return std::string(TITANRL_SOURCE_DIR) + "/" + relative;
 }
 
+/// A small landing task (a 40 km orbit lands in a few hundred steps) for the CLI tests, which
+/// append the sections they need.
+inline const std::string kSmallLandingToml = R"TOML(
+[environment]
+initial_altitude_km = 40.0
+actions = "alpha_thrust"
+heat_weight = 1.0
+touchdown_speed_penalty = 10.0
+soft_landing_bonus = 10.0
+failure_penalty = 100.0
+interval_s = 10.0
+shrink_below_km = 0.2
+min_interval_s = 0.5
+)TOML";
+
 /// A scratch directory removed at the end of the test.
 class TempDir {
  public:

@@ -12,6 +12,7 @@
 #include "app/cli_options.h"
 #include "app/config.h"
 #include "app/solution_file.h"
+#include "eval/figures.h"
 #include "eval/flight_outputs.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -91,45 +92,8 @@ int RunAtmosphere(const AtmosphereFlags& f) {
     std::cout << "wrote " << f.csv << "\n";
   }
   if (!f.plot.empty()) {
-    // Figure 15.3: density (log) and temperature on a double y-axis, and speed of sound
-    Figure fig;
-    fig.title = "Titan atmosphere (" + f.interpolation + " density interpolation)";
-    fig.columns = 1;
-    fig.width_px = 1000;
-    fig.height_px = 900;
-    PlotPanel top{"Density and temperature",
-                  "altitude (km)",
-                  "density (kg/m^3)",
-                  "temperature (K)",
-                  false,
-                  true,
-                  false,
-                  {}};
-    PlotPanel bottom{
-        "Speed of sound", "altitude (km)", "speed of sound (m/s)", "", false, false, false, {}};
-    // one colour per table in both panels, one line style per quantity; legends beside the data
-    const char* colours[] = {"#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"};
-    top.key = "outside right top vertical box";
-    bottom.key = "outside right top vertical box";
-    int k = 0;
-    for (const Atmosphere& atm : atmospheres) {
-      const std::string colour = std::string(" lc rgb '") + colours[k++ % 6] + "'";
-      PlotSeries rho{"density, " + atm.table().name(), grid, {}, false, "lines lw 2" + colour};
-      PlotSeries temp{
-          "temperature, " + atm.table().name(), grid, {}, true, "lines lw 1 dt 2" + colour};
-      PlotSeries sound{atm.table().name(), grid, {}, false, "lines lw 2" + colour};
-      for (double h : grid) {
-        const AtmosphereSample s = atm.At(h);
-        rho.y.push_back(s.density_kgm3);
-        temp.y.push_back(s.temperature_k);
-        sound.y.push_back(s.speed_of_sound_ms);
-      }
-      top.series.push_back(rho);
-      top.series.push_back(temp);
-      bottom.series.push_back(sound);
-    }
-    fig.panels = {top, bottom};
-    WriteFigure(f.plot, fig);
+    WriteAtmospherePlot(f.plot, atmospheres, grid,
+                        "Titan atmosphere (" + f.interpolation + " density interpolation)");
     std::cout << "wrote " << f.plot << "\n";
   }
   return 0;

@@ -10,6 +10,7 @@
 #include "app/cli_options.h"
 #include "app/config.h"
 #include "app/solution_file.h"
+#include "eval/figures.h"
 #include "eval/flight_outputs.h"
 #include "util/error.h"
 #include "util/files.h"

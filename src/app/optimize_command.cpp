@@ -14,6 +14,7 @@
 #include "app/config.h"
 #include "app/solution_file.h"
 #include "control/guidance.h"
+#include "eval/figures.h"
 #include "eval/flight_outputs.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -22,116 +23,6 @@
 namespace titanrl {
 
 namespace {
-
-// The optimum over the initial guess: the whole flight, then its last two minutes (from replays
-// sampled every 0.1 s: the flare lasts seconds) against the time to touchdown.
-void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
-                      const std::vector<TrajectorySample>& guess,
-                      const std::vector<TrajectorySample>& best_dense,
-                      const std::vector<TrajectorySample>& guess_dense, const std::string& title) {
-  auto value = [](const TrajectorySample& p, int what) {
-    switch (what) {
-      case 0:
-        return p.x[0];
-      case 1:
-        return -kMetersPerKm * p.x[1];
-      case 2:
-        return kMetersPerKm * p.x[2];
-      case 3:
-        return p.u.alpha_rad * kRadToDeg;
-      case 4:
-        return p.u.thrust_n;
-      default:
-        return kMetersPerKm * p.x[0];  // altitude in metres
-    }
-  };
-  auto series = [&](const std::vector<TrajectorySample>& v, const std::string& name, int what,
-                    const std::string& style, bool right = false) {
-    PlotSeries s{name, {}, {}, right, style};
-    for (const auto& p : v) {
-      s.x.push_back(p.t_s);
-      s.y.push_back(value(p, what));
-    }
-    return s;
-  };
-  // the last two minutes, against time to touchdown
-  auto final_approach = [&](const std::vector<TrajectorySample>& v, const std::string& name,
-                            int what, const std::string& style, bool right = false) {
-    PlotSeries s{name, {}, {}, right, style};
-    if (v.empty()) return s;
-    const double t_end = v.back().t_s;
-    for (const auto& p : v) {
-      if (t_end - p.t_s > 120.0) continue;
-      s.x.push_back(p.t_s - t_end);
-      s.y.push_back(value(p, what));
-    }
-    return s;
-  };
-  // a padded axis, so that a control held at its bound does not lie on the frame
-  auto pad = [&](PlotPanel* panel, int what, bool right) {
-    std::vector<double> values;
-    for (const auto* v : {&best, &guess}) {
-      for (const auto& p : *v) values.push_back(value(p, what));
-    }
-    if (values.empty()) return;
-    std::tie(right ? panel->y2_min : panel->y_min, right ? panel->y2_max : panel->y_max) =
-        PaddedRange(values);
-  };
-  // a linear panel of time histories
-  auto panel = [](const char* name, const char* x_label, const char* y_label, const char* y2_label,
-                  std::vector<PlotSeries> lines) {
-    return PlotPanel{name, x_label, y_label, y2_label, false, false, false, std::move(lines)};
-  };
-  const std::string opt = "lines lw 2", ini = "lines dt 2";
-  PlotPanel alpha = panel(
-      "Angle of attack", "time (s)", "alpha (deg)", "",
-      {series(best, "optimum", 3, "steps lw 2"), series(guess, "initial guess", 3, "steps dt 2")});
-  pad(&alpha, 3, false);
-  PlotPanel thrust = panel(
-      "Thrust", "time (s)", "thrust (N)", "",
-      {series(best, "optimum", 4, "steps lw 2"), series(guess, "initial guess", 4, "steps dt 2")});
-  pad(&thrust, 4, false);
-  PlotPanel approach_controls =
-      panel("Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
-            {final_approach(best_dense, "alpha, optimum", 3, "steps lw 2"),
-             final_approach(guess_dense, "alpha, initial guess", 3, "steps dt 2"),
-             final_approach(best_dense, "thrust, optimum", 4, "steps lw 2", true),
-             final_approach(guess_dense, "thrust, initial guess", 4, "steps dt 2", true)});
-  pad(&approach_controls, 3, false);
-  pad(&approach_controls, 4, true);
-  approach_controls.key = "center left box opaque";
-  PlotPanel altitude =
-      panel("Altitude", "time (s)", "altitude (km)", "",
-            {series(best, "optimum", 0, opt), series(guess, "initial guess", 0, ini)});
-  altitude.y_min = 0.0;
-  PlotPanel approach_altitude =
-      panel("Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "",
-            {final_approach(best_dense, "optimum", 5, opt),
-             final_approach(guess_dense, "initial guess", 5, ini)});
-  approach_altitude.y_min = 0.0;
-  PlotPanel approach_speeds =
-      panel("Final two minutes: speeds", "time to touchdown (s)", "m/s", "",
-            {final_approach(best_dense, "down, optimum", 1, opt),
-             final_approach(guess_dense, "down, initial guess", 1, ini),
-             final_approach(best_dense, "along, optimum", 2, "lines lw 2 lc 3"),
-             final_approach(guess_dense, "along, initial guess", 2, "lines dt 2 lc 3")});
-  approach_speeds.key = "center left box opaque";
-  Figure fig;
-  fig.title = title;
-  fig.columns = 2;
-  fig.height_px = 1500;
-  fig.panels = {altitude,
-                approach_altitude,
-                panel("Vertical speed (down)", "time (s)", "m/s", "",
-                      {series(best, "optimum", 1, opt), series(guess, "initial guess", 1, ini)}),
-                approach_speeds,
-                panel("Horizontal speed", "time (s)", "m/s", "",
-                      {series(best, "optimum", 2, opt), series(guess, "initial guess", 2, ini)}),
-                approach_controls,
-                alpha,
-                thrust};
-  WriteFigure(path, fig);
-}
 
 // replays segments with the ordinary simulator, sampled every interval_s
 RunResult Replay(const std::shared_ptr<const FlightModel>& model,

@@ -17,6 +17,7 @@
 #include "app/learning_commands.h"
 #include "app/solution_file.h"
 #include "eval/evaluator.h"
+#include "eval/figures.h"
 #include "eval/flight_outputs.h"
 #include "eval/report.h"
 #include "rl/policy_file.h"

@@ -12,10 +12,10 @@
 #include "app/cli_options.h"
 #include "app/config.h"
 #include "control/trim.h"
+#include "eval/figures.h"
 #include "eval/flight_outputs.h"
 #include "util/error.h"
 #include "util/files.h"
-#include "util/plot.h"
 
 namespace titanrl {
 
@@ -33,7 +33,7 @@ CLI::App* AddTrimCommand(CLI::App& app, TrimFlags& flags) {
       ->capture_default_str();
   cmd->add_option("--duration-s", flags.duration_s, "simulated time from the trim, s")
       ->capture_default_str();
-  cmd->add_option("--out", flags.out_dir, "write flags.json and the Figure 15.5 plot here");
+  cmd->add_option("--out", flags.out_dir, "write trim.json and the Figure 15.5 plot here");
   AddPlotFormatOption(cmd, &flags.plot_format, "the Figure 15.5 plot");
   return cmd;
 }
@@ -57,10 +57,7 @@ int RunTrim(const TrimFlags& f) {
   const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   Simulator sim(model, config.integrator);
   nlohmann::json all = nlohmann::json::array();
-  Figure fig;
-  fig.title = "Level flight from the trim (" + f.method + "), wetted area " +
-              Fixed(config.vehicle.wetted_area_m2, 1) + " m^2";
-  fig.columns = 2;
+  std::vector<LevelFlight> flights;
   bool all_ok = true;
   for (double h : f.altitudes_km) {
     const TrimResult trim = TrimLevelFlight(*model, h, method);
@@ -95,33 +92,15 @@ int RunTrim(const TrimFlags& f) {
                    {"status", ToString(run.status)},
                    {"final_altitude_drift_m", final_drift_m},
                    {"max_altitude_drift_m", max_drift_m}});
-    std::vector<double> t, dh, v;
-    for (const auto& s : rec.samples()) {
-      t.push_back(s.t_s);
-      dh.push_back((s.x[0] - h) * kMetersPerKm);
-      v.push_back(kMetersPerKm * std::hypot(s.x[1], s.x[2]) - trim.speed_ms);
-    }
-    fig.panels.push_back({"Altitude change at " + Fixed(h, 1) + " km",
-                          "time (s)",
-                          "altitude - trim altitude (m)",
-                          "",
-                          false,
-                          false,
-                          false,
-                          {{"altitude change", t, dh}}});
-    fig.panels.push_back(
-        {"Speed change at " + Fixed(h, 1) + " km (trim " + Fixed(trim.speed_ms, 3) + " m/s)",
-         "time (s)",
-         "speed - trim speed (m/s)",
-         "",
-         false,
-         false,
-         false,
-         {{"speed change", t, v}}});
+    flights.push_back({h, trim.speed_ms, rec.samples()});
   }
   if (out) {
     WriteJson(out->File("trim.json"), all);
-    if (f.plot_format != "none") WriteFigure(out->File("level_flight." + f.plot_format), fig);
+    if (f.plot_format != "none") {
+      WriteLevelFlightPlot(out->File("level_flight." + f.plot_format), flights,
+                           "Level flight from the trim (" + f.method + "), wetted area " +
+                               Fixed(config.vehicle.wetted_area_m2, 1) + " m^2");
+    }
     out->Commit();
     std::cout << "  wrote " << f.out_dir << "/trim.json"
               << (f.plot_format != "none" ? " and level_flight." + f.plot_format : "") << "\n";

@@ -10,7 +10,6 @@
 
 #include "util/error.h"
 #include "util/files.h"
-#include "util/plot.h"
 
 namespace titanrl {
 
@@ -111,79 +110,6 @@ std::string OutcomeTitle(const nlohmann::json& summary) {
   std::replace(text.begin(), text.end(), '_', ' ');
   return text + " at t = " + Fixed(number("final_time_s"), 0) + " s, " +
          Fixed(number("final_altitude_km"), 3) + " km up";
-}
-
-void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
-                         const std::string& title) {
-  std::vector<double> t, h, speed, vdown, valong, alpha, thrust, heat, q;
-  // speeds on a log axis (the last metres per second show), floored at 1 mm/s
-  auto positive = [](double v) { return std::max(std::fabs(v), 1e-3); };
-  for (const TrajectorySample& s : samples) {
-    t.push_back(s.t_s);
-    h.push_back(s.x[0]);
-    speed.push_back(positive(kMetersPerKm * std::hypot(s.x[1], s.x[2])));
-    vdown.push_back(positive(-kMetersPerKm * s.x[1]));
-    valong.push_back(positive(kMetersPerKm * s.x[2]));
-    alpha.push_back(s.u.alpha_rad * kRadToDeg);
-    thrust.push_back(s.u.thrust_n);
-    heat.push_back(s.point.heating_rate);
-    q.push_back(s.point.dynamic_pressure_pa);
-  }
-  auto constant = [](const std::vector<double>& v) {
-    return v.empty() || std::all_of(v.begin(), v.end(), [&](double x) { return x == v.front(); });
-  };
-  Figure fig;
-  fig.title = title;
-  fig.columns = 2;
-  PlotPanel altitude{"Altitude", "time (s)", "altitude (km)", "",
-                     false,      false,      false,           {{"altitude", t, h}}};
-  altitude.y_min = 0.0;
-  altitude.key = "off";
-  PlotPanel speeds{"Speeds (log scale)",
-                   "time (s)",
-                   "speed (m/s)",
-                   "",
-                   false,
-                   true,
-                   false,
-                   {{"total", t, speed, false, "lines lw 2"},
-                    {"vertical (down)", t, vdown},
-                    {"horizontal", t, valong}}};
-  speeds.key = "bottom left box opaque";
-  PlotPanel heating{"Heating and dynamic pressure",
-                    "time (s)",
-                    "heating rate, sqrt(kg/m^3) (m/s)^3",
-                    "dynamic pressure (Pa)",
-                    false,
-                    false,
-                    false,
-                    {{"heating rate", t, heat}, {"dynamic pressure", t, q, true, "lines dt 2"}}};
-  heating.key = "top left box opaque";
-  if (constant(alpha) && constant(thrust)) {
-    // constant controls: said in the title instead of a panel of flat lines
-    if (!alpha.empty()) {
-      fig.title += " (alpha " + Fixed(alpha.front(), 1) + " deg, thrust " +
-                   Fixed(thrust.front(), 0) + " N throughout)";
-    }
-    fig.columns = 3;
-    fig.width_px = 1500;
-    fig.height_px = 500;
-    fig.panels = {altitude, speeds, heating};
-  } else {
-    PlotPanel controls{
-        "Controls",
-        "time (s)",
-        "alpha (deg)",
-        "thrust (N)",
-        false,
-        false,
-        false,
-        {{"alpha", t, alpha, false, "steps lw 2"}, {"thrust", t, thrust, true, "steps lw 1 dt 2"}}};
-    std::tie(controls.y_min, controls.y_max) = PaddedRange(alpha);
-    std::tie(controls.y2_min, controls.y2_max) = PaddedRange(thrust);
-    fig.panels = {altitude, speeds, controls, heating};
-  }
-  WriteFigure(path, fig);
 }
 
 }  // namespace titanrl

@@ -1,6 +1,6 @@
 #pragma once
 // Files every flight writes (simulate, land, optimize, evaluate): trajectory.csv, its
-// summary.json and the time-history plot.
+// summary.json (the time-history figure is in eval/figures.h).
 
 #include <nlohmann/json.hpp>
 #include <string>
@@ -29,12 +29,8 @@ std::string Fixed(double v, int digits);
 /// Writes JSON atomically, pretty-printed.
 void WriteJson(const std::string& path, const nlohmann::json& json);
 
-/// Time histories (altitude, speeds, controls, heating and dynamic pressure) as a 2x2 figure.
 /// "touchdown after 16550 s at 2.80 m/s down, 7.10 m/s along" (or how the flight ended) of a
 /// flight summary (FlightSummary): what a trajectory figure's title says.
 std::string OutcomeTitle(const nlohmann::json& summary);
-
-void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
-                         const std::string& title);
 
 }  // namespace titanrl

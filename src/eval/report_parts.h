@@ -68,16 +68,6 @@ struct Table {
   }
 };
 
-inline const char* kColours[] = {"#1f77b4", "#2ca02c", "#ff7f0e",
-                                 "#7f7f7f"};  // by ContenderNames()
-
-inline std::string ContenderColour(const std::string& contender) {
-  const auto& names = ContenderNames();
-  const std::size_t k =
-      static_cast<std::size_t>(std::find(names.begin(), names.end(), contender) - names.begin());
-  return k < names.size() ? kColours[k] : "#000000";
-}
-
 // p50 / p95 / max and the mean of a list (NaN when empty)
 inline nlohmann::json Spread(std::vector<double> v) {
   if (v.empty())

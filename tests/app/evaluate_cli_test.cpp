@@ -21,15 +21,7 @@ using testing::ReadFile;
 using testing::RunCommand;
 using testing::TempDir;
 
-const char* kConfig = R"TOML(
-[environment]
-initial_altitude_km = 40.0
-actions = "alpha_thrust"
-heat_weight = 1.0
-touchdown_speed_penalty = 10.0
-interval_s = 10.0
-shrink_below_km = 0.5
-min_interval_s = 0.05
+const std::string kConfig = testing::kSmallLandingToml + R"TOML(
 [evaluation]
 episodes = 5
 threads = 2

@@ -28,18 +28,7 @@ using testing::ReadFile;
 using testing::RunCommand;
 using testing::TempDir;
 
-// A small task: a 40 km orbit lands in a few hundred steps.
-const char* kSmallConfig = R"TOML(
-[environment]
-initial_altitude_km = 40.0
-actions = "alpha_thrust"
-heat_weight = 1.0
-touchdown_speed_penalty = 10.0
-soft_landing_bonus = 10.0
-failure_penalty = 100.0
-interval_s = 10.0
-shrink_below_km = 0.2
-min_interval_s = 0.5
+const std::string kSmallConfig = testing::kSmallLandingToml + R"TOML(
 [ddpg]
 hidden = 32
 minibatch = 16
@@ -315,8 +304,7 @@ TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
                                " --episodes 2 --plot-format none"))
                 .exit_code,
             0);
-  const std::string changed =
-      dir.Write("changed.toml", std::string(kSmallConfig) + "[noise]\nsigma = 0.2\n");
+  const std::string changed = dir.Write("changed.toml", kSmallConfig + "[noise]\nsigma = 0.2\n");
   auto mismatched = resume(changed);
   EXPECT_EQ(mismatched.exit_code, 2) << mismatched.text;
   EXPECT_NE(mismatched.text.find("noise.sigma = 0.3, the config now has 0.2"), std::string::npos)
@@ -372,7 +360,7 @@ TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
 // must still load, and a resume from it must work.
 TEST(TrainCliTest, KillDuringACheckpointWriteLeavesThePreviousCheckpointIntact) {
   TempDir dir;
-  const std::string config = dir.Write("small.toml", std::string(kSmallConfig));
+  const std::string config = dir.Write("small.toml", kSmallConfig);
   const std::string run = dir.path() + "/run";
   std::filesystem::create_directories(run);
   const int fd = inotify_init1(IN_NONBLOCK);

@@ -1,0 +1,363 @@
+#include "eval/figures.h"
+
+#include <algorithm>
+#include <cmath>
+#include <tuple>
+#include <utility>
+
+#include "eval/evaluator.h"
+#include "eval/flight_outputs.h"
+#include "eval/metrics.h"
+#include "sim/units.h"
+
+namespace titanrl {
+
+namespace sample_value {
+double TimeS(const TrajectorySample& s) { return s.t_s; }
+double AltitudeKm(const TrajectorySample& s) { return s.x[0]; }
+double AltitudeM(const TrajectorySample& s) { return kMetersPerKm * s.x[0]; }
+double DownSpeedMs(const TrajectorySample& s) { return -kMetersPerKm * s.x[1]; }
+double AlongSpeedMs(const TrajectorySample& s) { return kMetersPerKm * s.x[2]; }
+double SpeedMs(const TrajectorySample& s) { return s.point.speed_ms; }
+double AlphaDeg(const TrajectorySample& s) { return s.u.alpha_rad * kRadToDeg; }
+double ThrustN(const TrajectorySample& s) { return s.u.thrust_n; }
+double HeatingRate(const TrajectorySample& s) { return s.point.heating_rate; }
+double DynamicPressurePa(const TrajectorySample& s) { return s.point.dynamic_pressure_pa; }
+}  // namespace sample_value
+
+namespace {
+
+namespace sv = sample_value;
+
+// speeds on a log axis (the last metres per second show), floored at 1 mm/s
+void FloorForLogAxis(PlotSeries* s) {
+  for (double& y : s->y) y = std::max(std::fabs(y), 1e-3);
+}
+
+bool Constant(const std::vector<double>& v) {
+  return v.empty() || std::all_of(v.begin(), v.end(), [&](double x) { return x == v.front(); });
+}
+
+// A linear panel of time histories.
+PlotPanel LinearPanel(const std::string& name, const char* x_label, const char* y_label,
+                      const char* y2_label, std::vector<PlotSeries> lines) {
+  PlotPanel panel;
+  panel.title = name;
+  panel.x_label = x_label;
+  panel.y_label = y_label;
+  panel.y2_label = y2_label;
+  panel.series = std::move(lines);
+  return panel;
+}
+
+// The range of y(sample) over the trajectories, padded, into the panel's left or right axis,
+// so that a control held at its bound does not lie on the frame.
+void PadAxis(PlotPanel* panel, const std::vector<const std::vector<TrajectorySample>*>& flights,
+             SampleValue y, bool right) {
+  std::vector<double> values;
+  for (const auto* flight : flights) {
+    for (const auto& p : *flight) values.push_back(y(p));
+  }
+  if (values.empty()) return;
+  std::tie(right ? panel->y2_min : panel->y_min, right ? panel->y2_max : panel->y_max) =
+      PaddedRange(values);
+}
+
+PlotSeries OnRightAxis(PlotSeries s) {
+  s.right_axis = true;
+  return s;
+}
+
+const FlightRecord* NominalFlight(const EvaluationResult& r, const std::string& contender) {
+  for (const auto& f : r.flights) {
+    if (ToString(f.contender) == contender && f.flight_case.scenario == Scenario::kNominal)
+      return &f;
+  }
+  return nullptr;
+}
+
+}  // namespace
+
+PlotSeries SampleSeries(const std::string& title, const std::vector<TrajectorySample>& samples,
+                        SampleValue x, SampleValue y, const std::string& style) {
+  PlotSeries s{title, {}, {}, false, style};
+  for (const auto& p : samples) {
+    s.x.push_back(x(p));
+    s.y.push_back(y(p));
+  }
+  return s;
+}
+
+PlotSeries FinalApproachSeries(const std::string& title,
+                               const std::vector<TrajectorySample>& samples, SampleValue y,
+                               double window_s, const std::string& style) {
+  PlotSeries s{title, {}, {}, false, style};
+  if (samples.empty()) return s;
+  const double t_end = samples.back().t_s;
+  for (const auto& p : samples) {
+    if (t_end - p.t_s > window_s) continue;
+    s.x.push_back(p.t_s - t_end);
+    s.y.push_back(y(p));
+  }
+  return s;
+}
+
+void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
+                         const std::string& title) {
+  auto series = [&](const char* name, SampleValue y, const std::string& style = "lines") {
+    return SampleSeries(name, samples, sv::TimeS, y, style);
+  };
+  auto speed = [](const TrajectorySample& s) { return kMetersPerKm * std::hypot(s.x[1], s.x[2]); };
+  PlotSeries total = series("total", speed, "lines lw 2"),
+             down = series("vertical (down)", sv::DownSpeedMs),
+             along = series("horizontal", sv::AlongSpeedMs);
+  for (PlotSeries* s : {&total, &down, &along}) FloorForLogAxis(s);
+  const PlotSeries alpha = series("alpha", sv::AlphaDeg, "steps lw 2"),
+                   thrust = OnRightAxis(series("thrust", sv::ThrustN, "steps lw 1 dt 2"));
+
+  Figure fig;
+  fig.title = title;
+  fig.columns = 2;
+  PlotPanel altitude = LinearPanel("Altitude", "time (s)", "altitude (km)", "",
+                                   {series("altitude", sv::AltitudeKm)});
+  altitude.y_min = 0.0;
+  altitude.key = "off";
+  PlotPanel speeds =
+      LinearPanel("Speeds (log scale)", "time (s)", "speed (m/s)", "", {total, down, along});
+  speeds.log_y = true;
+  speeds.key = "bottom left box opaque";
+  PlotPanel heating =
+      LinearPanel("Heating and dynamic pressure", "time (s)", "heating rate, sqrt(kg/m^3) (m/s)^3",
+                  "dynamic pressure (Pa)",
+                  {series("heating rate", sv::HeatingRate),
+                   OnRightAxis(series("dynamic pressure", sv::DynamicPressurePa, "lines dt 2"))});
+  heating.key = "top left box opaque";
+  if (Constant(alpha.y) && Constant(thrust.y)) {
+    // constant controls: said in the title instead of a panel of flat lines
+    if (!alpha.y.empty()) {
+      fig.title += " (alpha " + Fixed(alpha.y.front(), 1) + " deg, thrust " +
+                   Fixed(thrust.y.front(), 0) + " N throughout)";
+    }
+    fig.columns = 3;
+    fig.width_px = 1500;
+    fig.height_px = 500;
+    fig.panels = {altitude, speeds, heating};
+  } else {
+    PlotPanel controls =
+        LinearPanel("Controls", "time (s)", "alpha (deg)", "thrust (N)", {alpha, thrust});
+    std::tie(controls.y_min, controls.y_max) = PaddedRange(alpha.y);
+    std::tie(controls.y2_min, controls.y2_max) = PaddedRange(thrust.y);
+    fig.panels = {altitude, speeds, controls, heating};
+  }
+  WriteFigure(path, fig);
+}
+
+void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
+                      const std::vector<TrajectorySample>& guess,
+                      const std::vector<TrajectorySample>& best_dense,
+                      const std::vector<TrajectorySample>& guess_dense, const std::string& title) {
+  constexpr double kWindowS = 120.0;
+  auto series = [](const std::vector<TrajectorySample>& v, const std::string& name, SampleValue y,
+                   const std::string& style) { return SampleSeries(name, v, sv::TimeS, y, style); };
+  auto approach = [&](const std::vector<TrajectorySample>& v, const std::string& name,
+                      SampleValue y, const std::string& style) {
+    return FinalApproachSeries(name, v, y, kWindowS, style);
+  };
+  auto both = [&](SampleValue y, const std::string& best_style, const std::string& guess_style) {
+    return std::vector<PlotSeries>{series(best, "optimum", y, best_style),
+                                   series(guess, "initial guess", y, guess_style)};
+  };
+  const std::vector<const std::vector<TrajectorySample>*> coarse{&best, &guess};
+  const std::string opt = "lines lw 2", ini = "lines dt 2";
+  PlotPanel alpha = LinearPanel("Angle of attack", "time (s)", "alpha (deg)", "",
+                                both(sv::AlphaDeg, "steps lw 2", "steps dt 2"));
+  PadAxis(&alpha, coarse, sv::AlphaDeg, false);
+  PlotPanel thrust = LinearPanel("Thrust", "time (s)", "thrust (N)", "",
+                                 both(sv::ThrustN, "steps lw 2", "steps dt 2"));
+  PadAxis(&thrust, coarse, sv::ThrustN, false);
+  PlotPanel approach_controls = LinearPanel(
+      "Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
+      {approach(best_dense, "alpha, optimum", sv::AlphaDeg, "steps lw 2"),
+       approach(guess_dense, "alpha, initial guess", sv::AlphaDeg, "steps dt 2"),
+       OnRightAxis(approach(best_dense, "thrust, optimum", sv::ThrustN, "steps lw 2")),
+       OnRightAxis(approach(guess_dense, "thrust, initial guess", sv::ThrustN, "steps dt 2"))});
+  PadAxis(&approach_controls, coarse, sv::AlphaDeg, false);
+  PadAxis(&approach_controls, coarse, sv::ThrustN, true);
+  approach_controls.key = "center left box opaque";
+  PlotPanel altitude =
+      LinearPanel("Altitude", "time (s)", "altitude (km)", "", both(sv::AltitudeKm, opt, ini));
+  altitude.y_min = 0.0;
+  PlotPanel approach_altitude =
+      LinearPanel("Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "",
+                  {approach(best_dense, "optimum", sv::AltitudeM, opt),
+                   approach(guess_dense, "initial guess", sv::AltitudeM, ini)});
+  approach_altitude.y_min = 0.0;
+  PlotPanel approach_speeds = LinearPanel(
+      "Final two minutes: speeds", "time to touchdown (s)", "m/s", "",
+      {approach(best_dense, "down, optimum", sv::DownSpeedMs, opt),
+       approach(guess_dense, "down, initial guess", sv::DownSpeedMs, ini),
+       approach(best_dense, "along, optimum", sv::AlongSpeedMs, "lines lw 2 lc 3"),
+       approach(guess_dense, "along, initial guess", sv::AlongSpeedMs, "lines dt 2 lc 3")});
+  approach_speeds.key = "center left box opaque";
+  Figure fig;
+  fig.title = title;
+  fig.columns = 2;
+  fig.height_px = 1500;
+  fig.panels = {
+      altitude,
+      approach_altitude,
+      LinearPanel("Vertical speed (down)", "time (s)", "m/s", "", both(sv::DownSpeedMs, opt, ini)),
+      approach_speeds,
+      LinearPanel("Horizontal speed", "time (s)", "m/s", "", both(sv::AlongSpeedMs, opt, ini)),
+      approach_controls,
+      alpha,
+      thrust};
+  WriteFigure(path, fig);
+}
+
+void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
+  Figure fig;
+  fig.title = "Nominal landing of every contender (Figures 15.8 and 15.13)";
+  fig.columns = 2;
+  fig.width_px = 1400;
+  fig.height_px = 1000;
+  PlotPanel altitude = LinearPanel("Altitude", "time (s)", "altitude (km)", "", {});
+  PlotPanel speed =
+      LinearPanel("Speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", {});
+  speed.log_x = speed.log_y = true;
+  PlotPanel controls = LinearPanel("Controls", "time (s)", "alpha (deg)", "thrust (N)", {});
+  PlotPanel heating =
+      LinearPanel("Heating rate", "time (s)", "sqrt(rho) v^3 (sqrt(kg/m^3) (m/s)^3, log)", "", {});
+  heating.log_y = true;
+  for (const std::string& name : ContenderNames()) {
+    const FlightRecord* rec = NominalFlight(r, name);
+    if (rec == nullptr) continue;
+    const auto& s = rec->trajectory;
+    std::vector<TrajectorySample> airborne;
+    std::copy_if(s.begin(), s.end(), std::back_inserter(airborne),
+                 [](const TrajectorySample& p) { return p.x[0] > 1e-7; });
+    altitude.series.push_back(SampleSeries(name, s, sv::TimeS, sv::AltitudeKm));
+    speed.series.push_back(SampleSeries(name, airborne, sv::AltitudeKm, sv::SpeedMs));
+    controls.series.push_back(SampleSeries(name + " alpha", s, sv::TimeS, sv::AlphaDeg));
+    controls.series.push_back(
+        OnRightAxis(SampleSeries(name + " thrust", s, sv::TimeS, sv::ThrustN)));
+    PlotSeries hs = SampleSeries(name, s, sv::TimeS, sv::HeatingRate);
+    for (double& y : hs.y) y = std::max(y, 1e-3);  // log axis
+    heating.series.push_back(hs);
+  }
+  fig.panels = {altitude, speed, controls, heating};
+  WriteFigure(path, fig);
+}
+
+void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& r,
+                               const TouchdownLimits& limits) {
+  const double vz_max = limits.max_vertical_speed_ms, vx_max = limits.max_horizontal_speed_ms;
+  PlotPanel panel = LinearPanel("Touchdown speeds (every touchdown; the box is the success region)",
+                                "horizontal speed (m/s)", "vertical speed, down (m/s)", "", {});
+  panel.key = "outside right top vertical box";
+  // each contender keeps its colour whichever of them touched down; the nominal flights ringed
+  for (const std::string& contender : ContenderNames()) {
+    const std::string colour = ContenderColour(contender);
+    PlotSeries dispersed{contender + ", dispersed",
+                         {},
+                         {},
+                         false,
+                         std::string("points pt 7 ps 0.8 lc rgb '") + colour + "'"};
+    PlotSeries nominal{contender + ", nominal",
+                       {},
+                       {},
+                       false,
+                       std::string("points pt 6 ps 3 lw 2 lc rgb '") + colour + "'"};
+    for (const auto& f : r.flights) {
+      if (ToString(f.contender) != contender || f.outcome != FlightOutcome::kTouchdown) continue;
+      PlotSeries& s = f.flight_case.scenario == Scenario::kNominal ? nominal : dispersed;
+      s.x.push_back(f.touchdown_horizontal_ms);
+      s.y.push_back(f.touchdown_vertical_ms);
+    }
+    for (PlotSeries* s : {&dispersed, &nominal}) {
+      if (!s->x.empty()) panel.series.push_back(*s);
+    }
+  }
+  panel.series.push_back({"success limits",
+                          {0.0, vx_max, vx_max},
+                          {vz_max, vz_max, 0.0},
+                          false,
+                          "lines dt 2 lw 2 lc rgb '#333333'"});
+  panel.y_min = 0.0;
+  Figure fig;
+  fig.title = "Monte-Carlo touchdowns";
+  fig.columns = 1;
+  fig.width_px = 1100;
+  fig.height_px = 750;
+  fig.panels = {panel};
+  WriteFigure(path, fig);
+}
+
+void WriteLevelFlightPlot(const std::string& path, const std::vector<LevelFlight>& flights,
+                          const std::string& title) {
+  Figure fig;
+  fig.title = title;
+  fig.columns = 2;
+  for (const LevelFlight& flight : flights) {
+    std::vector<double> t, dh, v;
+    for (const auto& s : flight.samples) {
+      t.push_back(s.t_s);
+      dh.push_back((s.x[0] - flight.altitude_km) * kMetersPerKm);
+      v.push_back(kMetersPerKm * std::hypot(s.x[1], s.x[2]) - flight.speed_ms);
+    }
+    fig.panels.push_back(LinearPanel("Altitude change at " + Fixed(flight.altitude_km, 1) + " km",
+                                     "time (s)", "altitude - trim altitude (m)", "",
+                                     {{"altitude change", t, dh}}));
+    fig.panels.push_back(LinearPanel("Speed change at " + Fixed(flight.altitude_km, 1) +
+                                         " km (trim " + Fixed(flight.speed_ms, 3) + " m/s)",
+                                     "time (s)", "speed - trim speed (m/s)", "",
+                                     {{"speed change", t, v}}));
+  }
+  WriteFigure(path, fig);
+}
+
+void WriteAtmospherePlot(const std::string& path, const std::vector<Atmosphere>& atmospheres,
+                         const std::vector<double>& grid_km, const std::string& title) {
+  Figure fig;
+  fig.title = title;
+  fig.columns = 1;
+  fig.width_px = 1000;
+  fig.height_px = 900;
+  PlotPanel top = LinearPanel("Density and temperature", "altitude (km)", "density (kg/m^3)",
+                              "temperature (K)", {});
+  top.log_y = true;
+  PlotPanel bottom = LinearPanel("Speed of sound", "altitude (km)", "speed of sound (m/s)", "", {});
+  // one colour per table in both panels, one line style per quantity; legends beside the data
+  const char* colours[] = {"#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02"};
+  top.key = "outside right top vertical box";
+  bottom.key = "outside right top vertical box";
+  int k = 0;
+  for (const Atmosphere& atm : atmospheres) {
+    const std::string colour = std::string(" lc rgb '") + colours[k++ % 6] + "'";
+    PlotSeries rho{"density, " + atm.table().name(), grid_km, {}, false, "lines lw 2" + colour};
+    PlotSeries temp{
+        "temperature, " + atm.table().name(), grid_km, {}, true, "lines lw 1 dt 2" + colour};
+    PlotSeries sound{atm.table().name(), grid_km, {}, false, "lines lw 2" + colour};
+    for (double h : grid_km) {
+      const AtmosphereSample s = atm.At(h);
+      rho.y.push_back(s.density_kgm3);
+      temp.y.push_back(s.temperature_k);
+      sound.y.push_back(s.speed_of_sound_ms);
+    }
+    top.series.push_back(rho);
+    top.series.push_back(temp);
+    bottom.series.push_back(sound);
+  }
+  fig.panels = {top, bottom};
+  WriteFigure(path, fig);
+}
+
+std::string ContenderColour(const std::string& contender) {
+  static const char* kColours[] = {"#1f77b4", "#2ca02c", "#ff7f0e", "#7f7f7f"};
+  const auto& names = ContenderNames();
+  const std::size_t k =
+      static_cast<std::size_t>(std::find(names.begin(), names.end(), contender) - names.begin());
+  return k < names.size() && k < std::size(kColours) ? kColours[k] : "#000000";
+}
+
+}  // namespace titanrl

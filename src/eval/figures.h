@@ -1,0 +1,86 @@
+#pragma once
+// The flight figures, every one built here on util/plot: a flight's time histories (simulate,
+// land, train's final flight), the level flights from a trim (trim), the optimum against its
+// initial guess (optimize), the evaluation's nominal flights and touchdown scatter, and the
+// atmosphere profiles (atmosphere). The training curve is drawn by rl/training_curve, because the
+// trainer writes it while it runs (rl sits below this layer), and a sweep's figures by
+// app/sweep_report, from the sweep's own records.
+
+#include <string>
+#include <vector>
+
+#include "sim/atmosphere.h"
+#include "sim/simulator.h"
+#include "util/plot.h"
+
+namespace titanrl {
+
+struct EvaluationResult;
+struct TouchdownLimits;
+
+/// One quantity of a trajectory sample, in the unit a figure shows it in.
+using SampleValue = double (*)(const TrajectorySample&);
+
+namespace sample_value {
+double TimeS(const TrajectorySample& s);
+double AltitudeKm(const TrajectorySample& s);
+double AltitudeM(const TrajectorySample& s);
+double DownSpeedMs(const TrajectorySample& s);   ///< vertical speed, positive downwards
+double AlongSpeedMs(const TrajectorySample& s);  ///< horizontal speed
+double SpeedMs(const TrajectorySample& s);       ///< airspeed
+double AlphaDeg(const TrajectorySample& s);
+double ThrustN(const TrajectorySample& s);
+double HeatingRate(const TrajectorySample& s);  ///< sqrt(rho) v^3, sqrt(kg/m^3) (m/s)^3
+double DynamicPressurePa(const TrajectorySample& s);
+}  // namespace sample_value
+
+/// y(sample) against x(sample), every sample.
+PlotSeries SampleSeries(const std::string& title, const std::vector<TrajectorySample>& samples,
+                        SampleValue x, SampleValue y, const std::string& style = "lines");
+
+/// y(sample) against the time to touchdown (seconds, negative) over the flight's last
+/// window_s seconds.
+PlotSeries FinalApproachSeries(const std::string& title,
+                               const std::vector<TrajectorySample>& samples, SampleValue y,
+                               double window_s, const std::string& style = "lines");
+
+/// A flight's time histories: altitude, speeds (log), the controls, heating rate and dynamic
+/// pressure; a flight at constant controls says them in the title instead of a controls panel.
+void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySample>& samples,
+                         const std::string& title);
+
+/// The optimum against its initial guess: the whole flight (from replays sampled coarsely)
+/// and its last two minutes against the time to touchdown (from replays sampled densely: the
+/// flare lasts seconds).
+void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySample>& best,
+                      const std::vector<TrajectorySample>& guess,
+                      const std::vector<TrajectorySample>& best_dense,
+                      const std::vector<TrajectorySample>& guess_dense, const std::string& title);
+
+/// The nominal flight of every contender that flew (Figures 15.8 and 15.13).
+void WriteNominalPlot(const std::string& path, const EvaluationResult& result);
+
+/// Every touchdown's speeds, vertical against horizontal, with the success box of `limits`.
+void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& result,
+                               const TouchdownLimits& limits);
+
+/// A level flight from a trim (trim): the trim's altitude and speed and the flight's samples.
+struct LevelFlight {
+  double altitude_km = 0.0;
+  double speed_ms = 0.0;
+  std::vector<TrajectorySample> samples;
+};
+
+/// Figure 15.5: the altitude and speed change of each level flight from its trim.
+void WriteLevelFlightPlot(const std::string& path, const std::vector<LevelFlight>& flights,
+                          const std::string& title);
+
+/// Figure 15.3: density (log) and temperature, and the speed of sound, of each atmosphere on
+/// the altitude grid.
+void WriteAtmospherePlot(const std::string& path, const std::vector<Atmosphere>& atmospheres,
+                         const std::vector<double>& grid_km, const std::string& title);
+
+/// The colour a contender (a ContenderNames() entry) has in every figure.
+std::string ContenderColour(const std::string& contender);
+
+}  // namespace titanrl
