@@ -10,6 +10,7 @@
 #include <sstream>
 #include <type_traits>
 
+#include "app/toml_document.h"
 #include "app/toml_writer.h"
 #include "util/error.h"
 #include "util/files.h"
@@ -408,23 +409,26 @@ void ApplyOverride(const std::string& item, toml::table& root) {
 
 }  // namespace
 
-Config ParseConfig(const std::string& text, const std::string& source,
-                   const std::vector<std::string>& overrides) {
+toml::table ParseTomlDocument(const std::string& text, const std::string& source) {
   Require(text.size() <= kMaxConfigBytes, source + " size", text.size(),
           "must be at most " + std::to_string(kMaxConfigBytes) + " bytes");
   const int nesting = ConfigNesting(text);
   Require(nesting <= kMaxConfigNesting, source + " nesting depth", nesting,
           "must be at most " + std::to_string(kMaxConfigNesting) +
               " (arrays, inline tables and dotted names)");
-  toml::table root_table;
   try {
-    root_table = toml::parse(text, source);
+    return toml::parse(text, source);
   } catch (const toml::parse_error& e) {
     const auto& where = e.source().begin;
     throw InputError(source + ":" + std::to_string(where.line) + ":" +
                      std::to_string(where.column) +
                      ": TOML syntax error: " + std::string(e.description()));
   }
+}
+
+Config ParseConfig(const std::string& text, const std::string& source,
+                   const std::vector<std::string>& overrides) {
+  toml::table root_table = ParseTomlDocument(text, source);
   for (const std::string& item : overrides) ApplyOverride(item, root_table);
   Config c;
   c.source = source;

@@ -9,6 +9,7 @@
 
 #include "app/config.h"
 #include "app/sweep.h"
+#include "app/toml_document.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -282,16 +283,7 @@ void ParseSweepTrials(SpecTable& root, const std::string& source, SweepSpec* out
 }  // namespace
 
 SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
-  Require(text.size() <= (1 << 20), source + " size", text.size(), "must be at most 1048576 bytes");
-  toml::table root_table;
-  try {
-    root_table = toml::parse(text, source);
-  } catch (const toml::parse_error& e) {
-    const auto& where = e.source().begin;
-    throw InputError(source + ":" + std::to_string(where.line) + ":" +
-                     std::to_string(where.column) +
-                     ": TOML syntax error: " + std::string(e.description()));
-  }
+  const toml::table root_table = ParseTomlDocument(text, source);
   SweepSpec spec;
   spec.source = source;
   SpecTable root(&root_table, source, "");

@@ -164,6 +164,9 @@ TEST(SweepSpecTest, BadFilesNameTheKey) {
       {Head() + "contenders = [\"policy\"]\n", "must include baseline"},
       {Head() + "policy = \"latest\"\n", "s.toml evaluation.policy = latest"},
       {"config = [1\n", "s.toml:1:"},
+      // toml++ recurses per level: a deep file is refused before it is parsed
+      {"seeds = " + std::string(30000, '[') + std::string(30000, ']') + "\n",
+       "s.toml nesting depth = 30000: must be at most 32"},
   };
   for (const auto& [text, expected] : cases) {
     try {
