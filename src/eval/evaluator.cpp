@@ -78,6 +78,7 @@ struct CaseSet {
   std::vector<EvaluationCase> cases;
   std::vector<std::shared_ptr<const FlightModel>> case_models;
   double sample_s = 10.0;
+  double final_approach_sample_s = 0.5, final_approach_below_km = 1.0;
   double t_end_s = 0.0;
 
   std::size_t size() const { return cases.size(); }
@@ -90,7 +91,8 @@ struct CaseSet {
   // a recorder for a flight whose trajectory is kept (nominal flights, or all on request)
   std::unique_ptr<TrajectoryRecorder> Recorder(std::size_t k) const {
     if (!request->keep_trajectories && cases[k].scenario != Scenario::kNominal) return nullptr;
-    return std::make_unique<TrajectoryRecorder>(sample_s);
+    return std::make_unique<TrajectoryRecorder>(sample_s, final_approach_sample_s,
+                                                final_approach_below_km);
   }
   FlightRecord Record(Contender contender, std::size_t k) const {
     FlightRecord r;
@@ -374,6 +376,15 @@ void Validate(const EvaluationOptions& v) {
           "evaluation.oracle_max_iterations", v.oracle_max_iterations, "must be in [1, 100000]");
   Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0,
           "evaluation.oracle_max_solve_s", v.oracle_max_solve_s, "must be finite and > 0");
+  Require(std::isfinite(v.final_approach_below_km) && v.final_approach_below_km >= 0.0 &&
+              v.final_approach_below_km <= 1e4,
+          "evaluation.final_approach_below_km", v.final_approach_below_km,
+          "must be in [0, 1e4] km (0: no finer sampling)");
+  Require(std::isfinite(v.final_approach_sample_interval_s) &&
+              v.final_approach_sample_interval_s >= 0.01 &&
+              v.final_approach_sample_interval_s <= 1e4,
+          "evaluation.final_approach_sample_interval_s", v.final_approach_sample_interval_s,
+          "must be in [0.01, 1e4] s");
 }
 
 FlightCase NominalCase(const EvaluatorSetup& setup) {
@@ -454,6 +465,8 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   }
   for (const auto& c : set.cases) set.case_models.push_back(models.For(c));
   set.sample_s = setup.sample_interval_s > 0.0 ? setup.sample_interval_s : 10.0;
+  set.final_approach_sample_s = setup.evaluation.final_approach_sample_interval_s;
+  set.final_approach_below_km = setup.evaluation.final_approach_below_km;
   set.t_end_s = std::max(setup.t_end_s, 4.0 * baseline.schedule.start_s.back());
 
   std::vector<FlightRecord> policy, replanning, open_loop, oracle;

@@ -36,6 +36,10 @@ struct EvaluationOptions {
   bool oracle = false;               ///< also solve each case with its own true model
   int oracle_max_iterations = 300;   ///< IPOPT iterations of an oracle solve
   double oracle_max_solve_s = 20.0;  ///< wall seconds of an oracle solve
+  /// kept trajectories (nominal flights, all with --trajectories) are sampled every
+  /// final_approach_sample_interval_s below final_approach_below_km
+  double final_approach_below_km = 1.0;
+  double final_approach_sample_interval_s = 0.5;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -56,6 +60,8 @@ struct EvaluationOptions {
     a("oracle", &oracle);
     a("oracle_max_iterations", &oracle_max_iterations);
     a("oracle_max_solve_s", &oracle_max_solve_s);
+    a("final_approach_below_km", &final_approach_below_km);
+    a("final_approach_sample_interval_s", &final_approach_sample_interval_s);
   }
 };
 void Validate(const EvaluationOptions& options);

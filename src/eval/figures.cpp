@@ -215,37 +215,87 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
   WriteFigure(path, fig);
 }
 
-void WriteNominalPlot(const std::string& path, const EvaluationResult& r) {
+void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
+                      const TouchdownLimits& limits) {
+  constexpr double kWindowS = 120.0;
   Figure fig;
   fig.title = "Nominal landing of every contender (Figures 15.8 and 15.13)";
   fig.columns = 2;
   fig.width_px = 1400;
-  fig.height_px = 1000;
+  fig.height_px = 1800;
   PlotPanel altitude = LinearPanel("Altitude", "time (s)", "altitude (km)", "", {});
+  altitude.y_min = 0.0;
   PlotPanel speed =
       LinearPanel("Speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", {});
   speed.log_x = speed.log_y = true;
-  PlotPanel controls = LinearPanel("Controls", "time (s)", "alpha (deg)", "thrust (N)", {});
+  PlotPanel controls = LinearPanel("Controls (alpha solid, thrust dashed)", "time (s)",
+                                   "alpha (deg)", "thrust (N)", {});
   PlotPanel heating =
       LinearPanel("Heating rate", "time (s)", "sqrt(rho) v^3 (sqrt(kg/m^3) (m/s)^3, log)", "", {});
   heating.log_y = true;
+  // the last two minutes against the time to touchdown: where success is decided
+  PlotPanel approach_altitude =
+      LinearPanel("Final two minutes: altitude", "time to touchdown (s)", "altitude (m)", "", {});
+  approach_altitude.y_min = 0.0;
+  PlotPanel approach_down = LinearPanel("Final two minutes: vertical speed (down)",
+                                        "time to touchdown (s)", "m/s", "", {});
+  PlotPanel approach_along =
+      LinearPanel("Final two minutes: horizontal speed", "time to touchdown (s)", "m/s", "", {});
+  PlotPanel approach_controls =
+      LinearPanel("Final two minutes: controls (alpha solid, thrust dashed)",
+                  "time to touchdown (s)", "alpha (deg)", "thrust (N)", {});
+  std::vector<const std::vector<TrajectorySample>*> flown;
   for (const std::string& name : ContenderNames()) {
     const FlightRecord* rec = NominalFlight(r, name);
     if (rec == nullptr) continue;
     const auto& s = rec->trajectory;
+    flown.push_back(&s);
+    const std::string colour = " lc rgb '" + ContenderColour(name) + "'";
+    const std::string solid = "lines lw 2" + colour, dashed = "lines lw 2 dt 2" + colour;
+    const std::string steps = "steps lw 2" + colour, dashed_steps = "steps lw 2 dt 2" + colour;
     std::vector<TrajectorySample> airborne;
     std::copy_if(s.begin(), s.end(), std::back_inserter(airborne),
                  [](const TrajectorySample& p) { return p.x[0] > 1e-7; });
-    altitude.series.push_back(SampleSeries(name, s, sv::TimeS, sv::AltitudeKm));
-    speed.series.push_back(SampleSeries(name, airborne, sv::AltitudeKm, sv::SpeedMs));
-    controls.series.push_back(SampleSeries(name + " alpha", s, sv::TimeS, sv::AlphaDeg));
+    altitude.series.push_back(SampleSeries(name, s, sv::TimeS, sv::AltitudeKm, solid));
+    speed.series.push_back(SampleSeries(name, airborne, sv::AltitudeKm, sv::SpeedMs, solid));
+    controls.series.push_back(SampleSeries(name + " alpha", s, sv::TimeS, sv::AlphaDeg, steps));
     controls.series.push_back(
-        OnRightAxis(SampleSeries(name + " thrust", s, sv::TimeS, sv::ThrustN)));
-    PlotSeries hs = SampleSeries(name, s, sv::TimeS, sv::HeatingRate);
+        OnRightAxis(SampleSeries(name + " thrust", s, sv::TimeS, sv::ThrustN, dashed_steps)));
+    PlotSeries hs = SampleSeries(name, s, sv::TimeS, sv::HeatingRate, solid);
     for (double& y : hs.y) y = std::max(y, 1e-3);  // log axis
     heating.series.push_back(hs);
+    if (rec->outcome != FlightOutcome::kTouchdown) continue;  // no time to touchdown
+    approach_altitude.series.push_back(
+        FinalApproachSeries(name, s, sv::AltitudeM, kWindowS, solid));
+    approach_down.series.push_back(FinalApproachSeries(name, s, sv::DownSpeedMs, kWindowS, solid));
+    approach_along.series.push_back(
+        FinalApproachSeries(name, s, sv::AlongSpeedMs, kWindowS, solid));
+    approach_controls.series.push_back(
+        FinalApproachSeries(name + " alpha", s, sv::AlphaDeg, kWindowS, steps));
+    approach_controls.series.push_back(
+        OnRightAxis(FinalApproachSeries(name + " thrust", s, sv::ThrustN, kWindowS, dashed_steps)));
   }
-  fig.panels = {altitude, speed, controls, heating};
+  // the success limits, over the window
+  const std::string limit_style = "lines dt 3 lw 2 lc rgb '#333333'";
+  approach_down.series.push_back({"limit",
+                                  {-kWindowS, 0.0},
+                                  {limits.max_vertical_speed_ms, limits.max_vertical_speed_ms},
+                                  false,
+                                  limit_style});
+  approach_along.series.push_back({"limit",
+                                   {-kWindowS, 0.0},
+                                   {limits.max_horizontal_speed_ms, limits.max_horizontal_speed_ms},
+                                   false,
+                                   limit_style});
+  PadAxis(&controls, flown, sv::AlphaDeg, false);
+  PadAxis(&controls, flown, sv::ThrustN, true);
+  PadAxis(&approach_controls, flown, sv::AlphaDeg, false);
+  PadAxis(&approach_controls, flown, sv::ThrustN, true);
+  for (PlotPanel* p : {&approach_altitude, &approach_down, &approach_along, &approach_controls}) {
+    p->key = "top left box opaque";
+  }
+  fig.panels = {altitude,          speed,         controls,       heating,
+                approach_altitude, approach_down, approach_along, approach_controls};
   WriteFigure(path, fig);
 }
 

@@ -57,8 +57,10 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
                       const std::vector<TrajectorySample>& best_dense,
                       const std::vector<TrajectorySample>& guess_dense, const std::string& title);
 
-/// The nominal flight of every contender that flew (Figures 15.8 and 15.13).
-void WriteNominalPlot(const std::string& path, const EvaluationResult& result);
+/// The nominal flight of every contender that flew (Figures 15.8 and 15.13), and the last two
+/// minutes of those that touched down against the time to touchdown, with the success limits.
+void WriteNominalPlot(const std::string& path, const EvaluationResult& result,
+                      const TouchdownLimits& limits);
 
 /// Every touchdown's speeds, vertical against horizontal, with the success box of `limits`.
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& result,

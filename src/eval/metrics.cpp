@@ -266,8 +266,9 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
           v.push_back(MetricValue(*f, m.name));
       }
       if (v.empty()) {
-        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"p5", nullptr},
-                                {"p50", nullptr},  {"p95", nullptr}, {"flights", 0}};
+        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"min", nullptr},
+                                {"p5", nullptr},   {"p50", nullptr}, {"p95", nullptr},
+                                {"max", nullptr},  {"flights", 0}};
         continue;
       }
       double mean = 0.0;
@@ -278,9 +279,11 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
       const double std_dev = v.size() > 1 ? std::sqrt(var / (v.size() - 1)) : 0.0;
       g["metrics"][m.name] = {{"mean", mean},
                               {"std", std_dev},
+                              {"min", *std::min_element(v.begin(), v.end())},
                               {"p5", Percentile(v, 5)},
                               {"p50", Percentile(v, 50)},
                               {"p95", Percentile(v, 95)},
+                              {"max", *std::max_element(v.begin(), v.end())},
                               {"flights", v.size()}};
     }
     if (key.second == "policy") {

@@ -42,11 +42,10 @@ std::string Timestamp() {
 
 std::string MarkdownReport(const report::Sections& s, const ReportContext& c) {
   std::ostringstream md;
-  md << "# titanrl evaluation report\n\n"
-     << s.intro << "\n\n"
-     << s.limits << "\n\n## Headline\n\n"
-     << s.headline.Markdown() << "\n"
-     << s.findings << "\n";
+  md << "# titanrl evaluation report\n\n" << s.intro << "\n\n" << s.limits << "\n\n## Headline\n\n";
+  for (const auto& [title, t] : s.headlines)
+    md << "**" << title << "**\n\n" << t.Markdown() << "\n";
+  md << s.findings << "\n";
   for (const auto& p : s.figures)
     md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
   if (!s.against_oracle.rows.empty())
@@ -101,8 +100,11 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c,
           "evaluation report</title>"
        << kReportStyle << "</head><body>\n"
        << "<h1>titanrl evaluation report</h1>\n<p>" << md_inline(s.intro) << "</p>\n<p>"
-       << md_inline(s.limits) << "</p>\n<h2>Headline</h2>\n"
-       << s.headline.HtmlTable() << "\n<ul>";
+       << md_inline(s.limits) << "</p>\n<h2>Headline</h2>\n";
+  for (const auto& [title, t] : s.headlines) {
+    html << "<h3>" << Html(title) << "</h3>\n" << t.HtmlTable() << "\n";
+  }
+  html << "<ul>";
   {
     std::istringstream lines(s.findings);
     for (std::string line; std::getline(lines, line);)

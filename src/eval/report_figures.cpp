@@ -18,13 +18,16 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
   std::vector<ReportFigure> plots;
   if (c.plot_format != "none") {
     if (agg.contains("nominal")) {
-      WriteNominalPlot(stage + "/plots/nominal.png", r);
+      WriteNominalPlot(stage + "/plots/nominal.png", r, c.touchdown);
       plots.push_back(
           {"plots/nominal.png",
-           "Nominal flight. Altitude against time; speed against altitude (both log scales, so "
-           "the last metres show); the controls (alpha on the left axis, thrust on the right); "
-           "the heating-rate indicator. One line per contender that flew (policy, re-planning "
-           "guidance, open-loop plan, oracle)."});
+           "Nominal flight, one colour per contender that flew (policy, re-planning guidance, "
+           "open-loop plan, oracle). Altitude against time; speed against altitude (both log "
+           "scales, so the last metres show); the controls (alpha solid on the left axis, "
+           "thrust dashed on the right); the heating-rate indicator. Below, the last two "
+           "minutes of each flight that touched down against the time to touchdown, where "
+           "success is decided: altitude, vertical and horizontal speed with the success limit "
+           "dotted, and the controls."});
     }
     if (agg.contains("dispersed")) {
       WriteTouchdownScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.touchdown);

@@ -3,6 +3,7 @@
 // renders as Markdown and HTML, the figures, and each section built from summary.json.
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <iomanip>
 #include <nlohmann/json.hpp>
@@ -17,15 +18,34 @@
 namespace titanrl {
 namespace report {
 
-inline std::string Num(double v, int significant = 4) {
+// v in fixed notation with `decimals` decimals and thousands separators: 10,494 and 2,000.0.
+inline std::string Grouped(double v, int decimals) {
   if (!std::isfinite(v)) return "n/a";
   std::ostringstream out;
+  out << std::fixed << std::setprecision(decimals) << std::fabs(v);
+  std::string text = out.str();
+  const std::size_t point = std::min(text.find('.'), text.size());
+  for (std::size_t at = point; at > 3; at -= 3) text.insert(at - 3, ",");
+  const bool negative = v < 0.0 && text.find_first_not_of("0.,") != std::string::npos;
+  return negative ? "-" + text : text;
+}
+
+// `significant` digits: plain with thousands separators from 0.001 up to 1e7 (663,300, 7,355,
+// 1.189), scientific beyond (4.878e+09, 2.5e-05).
+inline std::string Num(double v, int significant = 4) {
+  if (!std::isfinite(v)) return "n/a";
   const double a = std::fabs(v);
-  if (a != 0.0 && (a >= 1e6 || a < 1e-3)) {
+  std::ostringstream out;
+  if (a != 0.0 && (a >= 1e7 || a < 1e-3)) {
     out << std::scientific << std::setprecision(significant - 1) << v;
-  } else {
-    out << std::setprecision(significant) << v;
+    return out.str();
   }
+  if (a >= 1000.0) {
+    // round to the significant digits, then write the integer grouped
+    const double scale = std::pow(10.0, std::floor(std::log10(a)) + 1 - significant);
+    return Grouped(std::round(v / scale) * scale, 0);
+  }
+  out << std::setprecision(significant) << v;
   return out.str();
 }
 
@@ -35,16 +55,29 @@ inline std::string Percent(double v) {
   return out.str();
 }
 
-// a table in both formats
+// A table in both formats. A column whose every entry is a number (or "-", "n/a") is
+// right-aligned, any other left-aligned.
 struct Table {
   std::vector<std::string> header;
   std::vector<std::vector<std::string>> rows;
+
+  bool NumericColumn(std::size_t column) const {
+    auto numeric = [](const std::string& c) {
+      if (c.empty() || c == "-" || c == "n/a") return true;
+      const std::size_t at = (c[0] == '-' || c[0] == '+') ? 1 : 0;
+      return at < c.size() && std::isdigit(static_cast<unsigned char>(c[at])) != 0;
+    };
+    return std::all_of(rows.begin(), rows.end(), [&](const std::vector<std::string>& r) {
+      return column >= r.size() || numeric(r[column]);
+    });
+  }
   std::string Markdown() const {
     std::ostringstream out;
     out << "|";
     for (const auto& h : header) out << " " << h << " |";
     out << "\n|";
-    for (std::size_t i = 0; i < header.size(); ++i) out << (i == 0 ? " --- |" : " ---: |");
+    for (std::size_t i = 0; i < header.size(); ++i)
+      out << (NumericColumn(i) ? " ---: |" : " --- |");
     out << "\n";
     for (const auto& r : rows) {
       out << "|";
@@ -54,16 +87,22 @@ struct Table {
     return out.str();
   }
   std::string HtmlTable() const {
+    std::vector<const char*> align;
+    for (std::size_t i = 0; i < header.size(); ++i) align.push_back(NumericColumn(i) ? "n" : "t");
+    auto cell = [&](const char* tag, std::size_t i, const std::string& text) {
+      return std::string("<") + tag + " class=\"" + (i < align.size() ? align[i] : "t") + "\">" +
+             Html(text) + "</" + tag + ">";
+    };
     std::ostringstream out;
-    out << "<table><thead><tr>";
-    for (const auto& h : header) out << "<th>" << Html(h) << "</th>";
+    out << "<div class=\"table\"><table><thead><tr>";
+    for (std::size_t i = 0; i < header.size(); ++i) out << cell("th", i, header[i]);
     out << "</tr></thead><tbody>";
     for (const auto& r : rows) {
       out << "<tr>";
-      for (const auto& c : r) out << "<td>" << Html(c) << "</td>";
+      for (std::size_t i = 0; i < r.size(); ++i) out << cell("td", i, r[i]);
       out << "</tr>";
     }
-    out << "</tbody></table>";
+    out << "</tbody></table></div>";
     return out.str();
   }
 };
@@ -103,9 +142,10 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r);
 /// The sections, from summary.json's numbers.
 struct Sections {
   std::vector<ReportFigure> figures;
-  Table headline, against_oracle, by_dispersion, worst, glossary, performance;
+  std::vector<std::pair<std::string, Table>> headlines;  ///< per scenario
+  Table against_oracle, by_dispersion, worst, glossary, performance;
   std::string findings;                                ///< "- ..." lines
-  std::vector<std::pair<std::string, Table>> details;  ///< per scenario and contender
+  std::vector<std::pair<std::string, Table>> details;  ///< per scenario
   std::string intro, limits, inputs;
 };
 Sections BuildSections(const ReportContext& c, const EvaluationResult& r,

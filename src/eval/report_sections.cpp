@@ -10,36 +10,69 @@ namespace report {
 
 namespace {
 
-Table HeadlineTable(const nlohmann::json& agg) {
-  Table headline;
-  headline.header = {"scenario",
-                     "contender",
-                     "flights",
-                     "success rate (95 % Wilson interval)",
-                     "vertical speed (m/s, mean)",
-                     "horizontal speed (m/s, mean)",
-                     "total speed (m/s, mean)",
-                     "mean heating rate (mean)",
-                     "heat load (mean)",
-                     "flight time (s, mean)",
-                     "how the flights ended"};
+// The contenders that flew a scenario, in ContenderNames() order.
+std::vector<std::string> FlownContenders(const nlohmann::json& scenario) {
+  std::vector<std::string> flown;
+  for (const std::string& contender : ContenderNames()) {
+    if (scenario.contains(contender)) flown.push_back(contender);
+  }
+  return flown;
+}
+
+std::string ScenarioTitle(const std::string& scenario, long flights) {
+  return scenario + " (" + Grouped(static_cast<double>(flights), 0) +
+         (scenario == "nominal" ? (flights == 1 ? " flight)" : " flights)") : " cases)");
+}
+
+// One table per scenario: a row per quantity, a column per contender (narrow enough for a
+// phone-width page whatever the number of contenders).
+std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& agg) {
+  std::vector<std::pair<std::string, Table>> tables;
   for (const char* scenario : {"nominal", "dispersed"}) {
     if (!agg.contains(scenario)) continue;
-    for (const std::string& contender : ContenderNames()) {
-      if (!agg[scenario].contains(contender)) continue;
-      const nlohmann::json& g = agg[scenario][contender];
-      auto mean = [&](const char* m) { return Statistic(g["metrics"][m], "mean"); };
-      headline.rows.push_back(
-          {scenario, ContenderTitle(contender), std::to_string(g["flights"].get<long>()),
-           Percent(g["success_rate"].get<double>()) + " (" +
-               Percent(g["success_rate_ci95"][0].get<double>()) + " - " +
-               Percent(g["success_rate_ci95"][1].get<double>()) + ")",
-           Fixed(mean("touchdown_vertical_ms"), 4), Fixed(mean("touchdown_horizontal_ms"), 4),
-           Fixed(mean("touchdown_speed_ms"), 4), Num(mean("mean_heating_rate")),
-           Num(mean("heat_load")), Fixed(mean("flight_time_s"), 0), Outcomes(g["outcomes"])});
-    }
+    const nlohmann::json& by_contender = agg[scenario];
+    const std::vector<std::string> flown = FlownContenders(by_contender);
+    Table t;
+    t.header = {"quantity"};
+    for (const std::string& contender : flown) t.header.push_back(ContenderTitle(contender));
+    auto row = [&](const std::string& quantity, auto cell) {
+      std::vector<std::string> r{quantity};
+      for (const std::string& contender : flown) r.push_back(cell(by_contender[contender]));
+      t.rows.push_back(r);
+    };
+    row("soft landings (95 % CI)", [](const nlohmann::json& g) {
+      auto bound = [&](int k) { return Fixed(100.0 * g["success_rate_ci95"][k].get<double>(), 1); };
+      return Percent(g["success_rate"].get<double>()) + " (" + bound(0) + "-" + bound(1) + " %)";
+    });
+    row("how the flights ended", [](const nlohmann::json& g) { return Outcomes(g["outcomes"]); });
+    // touchdown speeds: the mean, and the spread where there is one
+    auto speed = [](const char* metric) {
+      return [metric](const nlohmann::json& g) {
+        const nlohmann::json& m = g["metrics"][metric];
+        if (m["flights"].get<long>() <= 1) return Fixed(Statistic(m, "mean"), 3);
+        return Fixed(Statistic(m, "mean"), 3) + " / " + Fixed(Statistic(m, "p95"), 3) + " / " +
+               Fixed(Statistic(m, "max"), 3);
+      };
+    };
+    row("touchdown vertical speed, m/s (mean / p95 / max)", speed("touchdown_vertical_ms"));
+    row("touchdown horizontal speed, m/s (mean / p95 / max)", speed("touchdown_horizontal_ms"));
+    const bool plan = by_contender.contains("baseline");
+    row("heat load, mean", [&](const nlohmann::json& g) {
+      const double heat = Statistic(g["metrics"]["heat_load"], "mean");
+      if (!plan || &g == &by_contender["baseline"]) return Num(heat);
+      const double plan_heat = Statistic(by_contender["baseline"]["metrics"]["heat_load"], "mean");
+      return Num(heat) + " (" + Fixed(heat / std::max(1e-300, plan_heat), 2) + " x plan)";
+    });
+    row("mean heating rate, mean", [](const nlohmann::json& g) {
+      return Num(Statistic(g["metrics"]["mean_heating_rate"], "mean"));
+    });
+    row("flight time, mean (s)", [](const nlohmann::json& g) {
+      return Grouped(Statistic(g["metrics"]["flight_time_s"], "mean"), 0);
+    });
+    const long flights = by_contender[flown.front()]["flights"].get<long>();
+    tables.push_back({ScenarioTitle(scenario, flights), t});
   }
-  return headline;
+  return tables;
 }
 
 std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
@@ -118,27 +151,48 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
   return findings.str();
 }
 
+// Per scenario, every metric of the contenders side by side (mean and p5-p95), with each
+// contender's difference from the open-loop plan's mean.
 std::vector<std::pair<std::string, Table>> DistributionTables(const nlohmann::json& agg) {
   std::vector<std::pair<std::string, Table>> details;
   for (const char* scenario : {"nominal", "dispersed"}) {
     if (!agg.contains(scenario)) continue;
-    for (const std::string& contender : ContenderNames()) {
-      if (!agg[scenario].contains(contender)) continue;
-      const nlohmann::json& g = agg[scenario][contender];
-      Table t;
-      t.header = {"metric", "unit", "mean", "std", "p5", "p50", "p95"};
-      for (const MetricInfo& m : FlightMetrics()) {
-        const nlohmann::json& s = g["metrics"][m.name];
-        t.rows.push_back({m.name, m.unit, Num(Statistic(s, "mean")), Num(Statistic(s, "std")),
-                          Num(Statistic(s, "p5")), Num(Statistic(s, "p50")),
-                          Num(Statistic(s, "p95"))});
-      }
-      details.push_back({std::string(scenario) + ": " + ContenderTitle(contender) + " (" +
-                             std::to_string(g["flights"].get<long>()) + " flights, " +
-                             std::to_string(g["touchdowns"].get<long>()) + " touchdowns, " +
-                             std::to_string(g["successes"].get<long>()) + " successes)",
-                         t});
+    const nlohmann::json& by_contender = agg[scenario];
+    const std::vector<std::string> flown = FlownContenders(by_contender);
+    const bool plan = by_contender.contains("baseline");
+    Table t;
+    t.header = {"metric", "unit"};
+    for (const std::string& contender : flown) {
+      t.header.push_back(ContenderTitle(contender) + ": mean (p5 - p95)");
     }
+    for (const std::string& contender : flown) {
+      if (plan && contender != "baseline") t.header.push_back(contender + " - plan (mean)");
+    }
+    for (const MetricInfo& m : FlightMetrics()) {
+      std::vector<std::string> r{m.name, m.unit};
+      for (const std::string& contender : flown) {
+        const nlohmann::json& s = by_contender[contender]["metrics"][m.name];
+        const bool spread = s["flights"].get<long>() > 1;
+        r.push_back(Num(Statistic(s, "mean")) + (spread ? " (" + Num(Statistic(s, "p5")) + " - " +
+                                                              Num(Statistic(s, "p95")) + ")"
+                                                        : std::string()));
+      }
+      for (const std::string& contender : flown) {
+        if (!plan || contender == "baseline") continue;
+        r.push_back(Num(Statistic(by_contender[contender]["metrics"][m.name], "mean") -
+                        Statistic(by_contender["baseline"]["metrics"][m.name], "mean")));
+      }
+      t.rows.push_back(r);
+    }
+    std::string title = ScenarioTitle(scenario, by_contender[flown.front()]["flights"].get<long>());
+    for (const std::string& contender : flown) {
+      const nlohmann::json& g = by_contender[contender];
+      title += std::string(contender == flown.front() ? ": " : "; ") + ContenderTitle(contender) +
+               " " + std::to_string(g["touchdowns"].get<long>()) +
+               (g["touchdowns"].get<long>() == 1 ? " touchdown, " : " touchdowns, ") +
+               std::to_string(g["successes"].get<long>()) + " soft";
+    }
+    details.push_back({title, t});
   }
   return details;
 }
@@ -198,7 +252,7 @@ Table WorstTable(const nlohmann::json& summary) {
                                 : std::string("-"),
                             w["atmosphere_table"].get<std::string>(),
                             Fixed(w["density_scale"].get<double>(), 4),
-                            Fixed(w["mass_kg"].get<double>(), 1), Num(w["cd0"].get<double>()),
+                            Grouped(w["mass_kg"].get<double>(), 1), Num(w["cd0"].get<double>()),
                             Fixed(w["initial_altitude_km"].get<double>(), 2)});
     }
   }
@@ -331,7 +385,8 @@ std::string Limits(const ReportContext& c) {
          << " m/s. Speeds are in m/s (vertical positive down); the heating "
          << "rate is the indicator sqrt(rho) v^3 with rho in kg/m^3 and v in m/s; the heat load is "
             "its time "
-         << "integral; percentiles p5/p50/p95 are over the cases of a scenario.";
+         << "integral; percentiles p5/p50/p95 are over the cases of a scenario. The touchdown "
+            "speeds are over the flights that touched down, every other quantity over all.";
   return limits.str();
 }
 
@@ -357,7 +412,7 @@ Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
                        const nlohmann::json& summary) {
   const nlohmann::json& agg = summary["aggregates"];
   Sections s;
-  s.headline = HeadlineTable(agg);
+  s.headlines = HeadlineTables(agg);
   s.findings = Findings(summary, r);
   s.details = DistributionTables(agg);
   s.by_dispersion = DispersionTable(summary);

@@ -71,7 +71,8 @@ std::string ToString(SimStatus status) {
 
 double TrajectoryRecorder::NextSampleTime() const {
   if (interval_s_ <= 0.0) return std::numeric_limits<double>::infinity();
-  return static_cast<double>(next_index_) * interval_s_;
+  const double next = static_cast<double>(next_index_) * interval_s_;
+  return fine_ ? std::min(next, static_cast<double>(next_fine_index_) * fine_interval_s_) : next;
 }
 
 void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
@@ -81,6 +82,12 @@ void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
   samples_.push_back({t_s, x, u, point});
   if (interval_s_ > 0.0) {
     while (static_cast<double>(next_index_) * interval_s_ <= t_s) ++next_index_;
+  }
+  fine_ = fine_ || (fine_interval_s_ > 0.0 && x[0] < fine_below_km_);
+  if (fine_) {
+    next_fine_index_ =
+        std::max(next_fine_index_, static_cast<long>(std::floor(t_s / fine_interval_s_)));
+    while (static_cast<double>(next_fine_index_) * fine_interval_s_ <= t_s) ++next_fine_index_;
   }
 }
 
@@ -264,18 +271,36 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   fresh_ = false;
   s.SetStopTime(t_stop_s);
   SimStatus status = SimStatus::kRunning;
-  while (true) {
-    // integrate to the next sample time or the stop time; CVODES interpolates to it
-    const double next_sample = observer != nullptr ? observer->NextSampleTime() : t_stop_s;
-    if (observer != nullptr && next_sample < t_stop_s && negligible(next_sample - t_s_)) {
-      observer->Sample(next_sample, x_, u_, model_->Point(x_.data()), false);  // here already
-      continue;
+  // Samples are interpolated inside each internal step, never asked of the integrator as
+  // output times: an output time would split the root search of its step, and the flight
+  // would depend on what is recorded.
+  const bool sampling = observer != nullptr && std::isfinite(observer->NextSampleTime());
+  // the samples in (t_s_, t], or in (t_s_, t) when the trajectory ends at t
+  auto sample_up_to = [&](double t, bool inclusive) {
+    while (sampling) {
+      const double ts = observer->NextSampleTime();
+      if (!(ts > t_s_) || ts > t || (!inclusive && ts == t)) break;
+      s.Interpolate(ts, s.scratch);
+      const double* v = N_VGetArrayPointer(s.scratch);
+      const State xs = {v[0], v[1], v[2]};
+      observer->Sample(ts, xs, u_, model_->Point(xs.data()), false);
     }
-    const double t_out = next_sample > t_s_ ? std::min(next_sample, t_stop_s) : t_stop_s;
-    s.SetMaxNumSteps(std::max(1L, options_.max_steps - steps_));
+  };
+  while (true) {
     double t_ret = t_s_;
     cvode_error_.clear();
-    const int flag = s.Integrate(t_out, s.y, &t_ret);
+    int flag = 0;
+    if (sampling) {
+      if (steps_ >= options_.max_steps) {
+        return Fail(SimStatus::kStepLimit,
+                    "integrator step limit " + std::to_string(options_.max_steps) + " reached");
+      }
+      s.SetMaxNumSteps(1);
+      flag = s.Step(t_stop_s, s.y, &t_ret);
+    } else {
+      s.SetMaxNumSteps(std::max(1L, options_.max_steps - steps_));
+      flag = s.Integrate(t_stop_s, s.y, &t_ret);
+    }
     steps_ = steps_offset_ + s.NumSteps();
     if (flag == CV_TOO_MUCH_WORK) {
       return Fail(SimStatus::kStepLimit,
@@ -308,16 +333,13 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
         grazing_contact_ = N_VGetArrayPointer(s.scratch)[0] > 0.0;
       }
     }
+    sample_up_to(t_ret, !contact);
     t_s_ = t_ret;
     x_ = {y[0], y[1], y[2]};
     if (contact) {
       status = SimStatus::kTouchdown;
       needs_reinit_ = true;
       break;
-    }
-    if (flag == CV_ROOT_RETURN) continue;  // an altitude minimum in the air
-    if (observer != nullptr && t_ret == next_sample) {
-      observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), false);
     }
     if (t_ret >= t_stop_s) break;
   }

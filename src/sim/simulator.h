@@ -105,7 +105,13 @@ struct TrajectorySample {
 /// Records samples every interval_s (0 = every call of Sample with a final point only).
 class TrajectoryRecorder : public TrajectoryObserver {
  public:
+  /// Samples every interval_s (<= 0: only the points the simulator always reports).
   explicit TrajectoryRecorder(double interval_s) : interval_s_(interval_s) {}
+  /// Samples every interval_s, and every fine_interval_s from the first sample below
+  /// fine_below_km on: the final approach, where a landing is decided, at a resolution a figure
+  /// can show. The samples are interpolated by the integrator, so the flight is the same.
+  TrajectoryRecorder(double interval_s, double fine_interval_s, double fine_below_km)
+      : interval_s_(interval_s), fine_interval_s_(fine_interval_s), fine_below_km_(fine_below_km) {}
   double NextSampleTime() const override;
   void Sample(double t_s, const State& x, const Controls& u, const FlightPoint& point,
               bool final) override;
@@ -113,7 +119,10 @@ class TrajectoryRecorder : public TrajectoryObserver {
 
  private:
   double interval_s_;
-  long next_index_ = 0;
+  double fine_interval_s_ = 0.0;
+  double fine_below_km_ = 0.0;
+  bool fine_ = false;  ///< a sample was below fine_below_km
+  long next_index_ = 0, next_fine_index_ = 0;
   std::vector<TrajectorySample> samples_;
 };
 

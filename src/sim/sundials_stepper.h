@@ -80,6 +80,12 @@ struct SundialsStepper {
     if (cvode != nullptr) return CVode(cvode, t_out, yout, t_ret, CV_NORMAL);
     return ERKStepEvolve(erk, t_out, yout, t_ret, ARK_NORMAL);
   }
+  // One internal step towards t_out (or the rest of the last step after a root return): the
+  // same steps and root searches as Integrate(t_out), returned one at a time.
+  int Step(double t_out, N_Vector yout, double* t_ret) {
+    if (cvode != nullptr) return CVode(cvode, t_out, yout, t_ret, CV_ONE_STEP);
+    return ERKStepEvolve(erk, t_out, yout, t_ret, ARK_ONE_STEP);
+  }
   void RootInfo(int* roots) {
     if (cvode != nullptr)
       CVodeGetRootInfo(cvode, roots);

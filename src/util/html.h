@@ -18,6 +18,9 @@ inline constexpr const char* kReportStyle =
     "solid #ccc;padding:4px 8px;text-align:right}th:first-child,td:first-child,td:nth-child(2)"
     "{text-align:left}th{background:#f0f0f0}img{max-width:100%;border:1px solid #ddd}"
     "figcaption{font-style:italic;margin-bottom:2em}pre{background:#f6f6f6;padding:1em;"
-    "overflow-x:auto}code{background:#f3f3f3}</style>";
+    "overflow-x:auto}code{background:#f3f3f3}div.table{overflow-x:auto}th{vertical-align:bottom}"
+    "td{vertical-align:top}th.t,td.t{text-align:left}th.n,td.n{text-align:right}"
+    "@media (max-width:1000px){body{padding:0 0.5em;margin:1em auto}table{font-size:0.85em}"
+    "th,td{padding:3px 5px}}</style>";
 
 }  // namespace titanrl

@@ -164,7 +164,7 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   block = 0;
   for (const PlotPanel& panel : fig.panels) {
     gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\nset yrange [*:*]\nset "
-          "y2range [*:*]\n";
+          "y2range [*:*]\nset format x\nset format y\nset format y2\n";
     gp << "set title " << Quote(panel.title) << "\nset xlabel " << Quote(panel.x_label)
        << "\nset ylabel " << Quote(panel.y_label) << "\n";
     bool any_right = false;
@@ -186,9 +186,11 @@ void WriteFigure(const std::string& path, const Figure& fig) {
     range("y2", panel.y2_min, panel.y2_max);
     gp << "set key default\nset key " << (panel.key.empty() ? "top right box opaque" : panel.key)
        << "\n";
-    if (panel.log_x) gp << "set logscale x\n";
-    if (panel.log_y) gp << "set logscale y\n";
-    if (panel.log_y2) gp << "set logscale y2\n";
+    // log axes label their decades as 1e-05 ... 0.01 ... 1000 (gnuplot's default pads them to
+    // one width, 0.000010 ... 1000.0000, and they overlap)
+    if (panel.log_x) gp << "set logscale x\nset format x '%g'\n";
+    if (panel.log_y) gp << "set logscale y\nset format y '%g'\n";
+    if (panel.log_y2) gp << "set logscale y2\nset format y2 '%g'\n";
     gp << "plot ";
     if (panel.series.empty()) gp << "NaN notitle";
     for (std::size_t i = 0; i < panel.series.size(); ++i) {

@@ -187,6 +187,47 @@ TEST_P(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
   EXPECT_NEAR(heat / whole.integrals.heat_load, 1.0, heat_tolerance);
 }
 
+// Samples are interpolated, never integrator output times: a flight is the same bit for bit
+// whatever is recorded, and the final approach is sampled at its own spacing.
+TEST_P(SimulatorTest, RecordingDoesNotChangeTheFlight) {
+  const auto model = Model();
+  const State x0 = CircularOrbit(*model, 100.0);
+  ControlSchedule schedule;
+  schedule.start_s = {0.0, 120.0, 300.0};
+  schedule.controls = {{0.0, 0.0}, {0.3, 0.0}, {0.2, 150.0}};
+  Simulator sim(model, Options());
+  const RunResult bare = Fly(sim, 0.0, x0, MakeScheduleLaw(schedule), 1e5);
+  ASSERT_EQ(bare.status, SimStatus::kTouchdown);
+  TrajectoryRecorder coarse(10.0), dense(0.1), final_approach(10.0, 0.5, 2.0);
+  for (TrajectoryRecorder* recorder : {&coarse, &dense, &final_approach}) {
+    const RunResult r = Fly(sim, 0.0, x0, MakeScheduleLaw(schedule), 1e5, recorder);
+    EXPECT_EQ(r.t_s, bare.t_s);
+    EXPECT_EQ(r.x, bare.x);
+    EXPECT_EQ(r.integrals.heat_load, bare.integrals.heat_load);
+    EXPECT_EQ(r.steps, bare.steps);
+    // the last sample is the touchdown itself
+    ASSERT_FALSE(recorder->samples().empty());
+    EXPECT_EQ(recorder->samples().back().t_s, bare.t_s);
+    EXPECT_EQ(recorder->samples().back().x, bare.x);
+  }
+  // the samples lie on the flight: each one where a flight stopped there would be
+  const TrajectorySample& probe = coarse.samples()[5];
+  Simulator stop(model, Options());
+  stop.Reset(0.0, x0);
+  ASSERT_EQ(stop.Advance(schedule.controls[0], probe.t_s), SimStatus::kRunning);
+  EXPECT_NEAR(probe.x[0], stop.state()[0], 1e-6);
+  EXPECT_NEAR(probe.x[1], stop.state()[1], 1e-9);
+  // every 10 s above 2 km, every 0.5 s from the first sample below it
+  const auto& fa = final_approach.samples();
+  std::size_t below = 0;
+  while (below < fa.size() && fa[below].x[0] >= 2.0) ++below;
+  ASSERT_LT(below + 3, fa.size());
+  for (std::size_t k = 1; k < below; ++k) EXPECT_NEAR(fa[k].t_s - fa[k - 1].t_s, 10.0, 1e-9);
+  for (std::size_t k = below + 2; k + 1 < fa.size(); ++k) {
+    EXPECT_NEAR(fa[k].t_s - fa[k - 1].t_s, 0.5, 1e-9) << k;
+  }
+}
+
 TEST_P(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
   Simulator sim(Model(), Options());
   TrajectoryRecorder rec(0.01);
