@@ -114,7 +114,8 @@ void WarmStartFromFile(const OptimalControlOptions& o, OptimalLandingProblem& pr
 // The result in a few lines: status, cost, touchdown (or the horizon's end), the work done.
 void PrintOptimizeResult(const OptimizeFlags& f, const OptimalControlOptions& o,
                          const OptimalControlResult& r) {
-  std::cout << BriefReport(r, o) << "  wrote " << f.out_dir << "/{solution.json,trajectory.csv"
+  std::cout << BriefReport(r, o) << "  wrote " << f.out_dir
+            << "/{solution.json,solver.log,trajectory.csv"
             << (f.plot_format != "none" ? ",optimum." + f.plot_format : "") << "}\n";
 }
 
@@ -197,15 +198,23 @@ int RunOptimize(const OptimizeFlags& f) {
   }
   if (!o.warm_start.empty()) WarmStartFromFile(o, problem);
   StagedDirectory out(f.out_dir, "optimize", "--out");
-  spdlog::info("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
-               problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
-               ToString(o.solver), ToString(o.gradients), ToString(o.cost));
-  // the iteration log: on the console with --log-level debug, always in solution.json
-  spdlog::debug("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step");
-  const OptimalControlResult r = SolveOptimalLanding(problem, [](const IterationRecord& it) {
-    spdlog::debug("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective, it.violation,
-                  it.step);
+  const std::string headline =
+      fmt::format("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
+                  problem.num_variables(), problem.num_constraints(), ToString(o.transcription),
+                  ToString(o.solver), ToString(o.gradients), ToString(o.cost));
+  spdlog::info("{}", headline);
+  // the iteration log: in solver.log and solution.json, on the console with --log-level debug
+  std::string solver_log = headline + "\n";
+  auto log_line = [&](const std::string& line) {
+    spdlog::debug("{}", line);
+    solver_log += line + "\n";
+  };
+  log_line(fmt::format("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step"));
+  const OptimalControlResult r = SolveOptimalLanding(problem, [&](const IterationRecord& it) {
+    log_line(fmt::format("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective,
+                         it.violation, it.step));
   });
+  solver_log += BriefReport(r, o);
   // replay the optimum and the guess with the ordinary simulator (what evaluate will do)
   TrajectoryRecorder best(10.0), guess(10.0);
   const State x0 = problem.initial_state();
@@ -223,6 +232,7 @@ int RunOptimize(const OptimizeFlags& f) {
                      "Optimal landing (" + ToString(o.cost) + ", " + ToString(r.status) + ")");
   }
   WriteJson(out.File("solution.json"), j);
+  WriteFileAtomic(out.File("solver.log"), [&](std::ostream& os) { os << solver_log; });
   out.Commit();
   PrintOptimizeResult(f, o, r);
   return r.success ? 0 : 1;  // the solution files are written either way

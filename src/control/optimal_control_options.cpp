@@ -94,6 +94,22 @@ std::string ToString(GradientMethod v) { return EnumName(v, kGradients); }
 
 void Validate(const OptimalControlOptions& o) {
   const std::string p = "optimal_control.";
+  // IPOPT options that name a file to write or read, or a library to load, would let a config
+  // overwrite any file or run any code: a config may not set them (the iteration log is in
+  // the output directory's solver.log)
+  for (const auto& opt : o.ipopt_options) {
+    const std::string& n = opt.name;
+    auto ends_with = [&](const std::string& tail) {
+      return n.size() >= tail.size() && n.compare(n.size() - tail.size(), tail.size(), tail) == 0;
+    };
+    Require(!(ends_with("file") || ends_with("file_name") || ends_with("lib") ||
+              n.rfind("print_options", 0) == 0),
+            p + "ipopt." + n,
+            opt.type == OptimalControlOptions::SolverOption::Type::kString ? "\"" + opt.text + "\""
+                                                                           : opt.text,
+            "names a file or a library, which a config may not set (the iteration log is the "
+            "output directory's solver.log)");
+  }
   auto finite = [&](double v, const char* name) {
     Require(std::isfinite(v), p + name, v, "must be finite");
   };

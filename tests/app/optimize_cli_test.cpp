@@ -48,6 +48,13 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   EXPECT_TRUE(s["touchdown"]["reached"].get<bool>());
   EXPECT_LE(s["touchdown"]["vertical_speed_ms"].get<double>(), 1.5 + 1e-6);
   EXPECT_LE(s["touchdown"]["horizontal_speed_ms"].get<double>(), 3.0 + 1e-6);
+  // the iteration log is in solver.log, one line per iteration of solution.json's log, and
+  // not on the console (only with --log-level debug)
+  const std::string log = testing::ReadFile(dir.path() + "/solver.log");
+  EXPECT_NE(log.find("optimize: success"), std::string::npos) << log;
+  const long log_lines = std::count(log.begin(), log.end(), '\n');
+  EXPECT_GE(log_lines, static_cast<long>(s["iteration_log"].size()) + 2) << log;
+  EXPECT_EQ(out.text.find("violation         step"), std::string::npos) << out.text;
   // golden file (tools/regenerate_golden): same machine class, same build, same answer; one
   // entry per CPU vendor (BLAS rounding steers IPOPT to optima equal in cost, not in time)
   const nlohmann::json machines =
@@ -133,6 +140,15 @@ TEST(OptimizeCliTest, BadProblemConfigsAreRejected) {
   expect("horizon_s = -100.0", "optimal_control.horizon_s = -100: must be finite and > 0");
   expect("segmnets = 10", "optimal_control.segmnets = 10: unknown key");
   expect("slsqp_ftol_rel = 0.0", "optimal_control.slsqp_ftol_rel = 0: must be > 0");
+  // IPOPT options that write or read a file or load a library: nothing is created
+  const std::string victim = dir.Write("victim.txt", "keep me\n");
+  expect("[optimal_control.ipopt]\noutput_file = \"" + victim + "\"",
+         "optimal_control.ipopt.output_file = \"" + victim + "\": names a file or a library");
+  EXPECT_EQ(testing::ReadFile(victim), "keep me\n");
+  expect("[optimal_control.ipopt]\nhsllib = \"/tmp/libevil.so\"",
+         "optimal_control.ipopt.hsllib = \"/tmp/libevil.so\": names a file or a library");
+  expect("[optimal_control.ipopt]\noption_file_name = \"/etc/passwd\"",
+         "optimal_control.ipopt.option_file_name");
   const Output threads = RunTitanrl("optimize --threads 0 --out " + dir.path() + "/t");
   EXPECT_EQ(threads.exit_code, 2) << threads.text;
   EXPECT_NE(threads.text.find("--threads = 0: must be in [1, 64]"), std::string::npos)
