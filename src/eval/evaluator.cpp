@@ -351,6 +351,48 @@ void Append(std::vector<FlightRecord>&& records, std::vector<FlightRecord>* all)
   for (FlightRecord& r : records) all->push_back(std::move(r));
 }
 
+// The worst failed flights of the policy and the open-loop plan (WorstFailedFlights) flown
+// again with their trajectories kept, for the report's figure of them: these flights are
+// deterministic and recording does not change them, so the second flight is the first one
+// (checked). Re-planning and the oracle are not flown again: their solves are bounded in wall
+// time, so a second flight could differ.
+void KeepWorstTrajectories(Policy* policy, const EvaluationRequest& request, const CaseSet& flown,
+                           EvaluationResult* result) {
+  EvaluationRequest keep = request;
+  keep.keep_trajectories = true;
+  for (const auto& [name, worst] : WorstFailedFlights(result->flights)) {
+    const bool is_policy = name == ToString(Contender::kPolicy);
+    if (!(is_policy && policy != nullptr) && name != ToString(Contender::kBaseline)) continue;
+    CaseSet again;
+    again.request = &keep;
+    again.models = flown.models;
+    again.sample_s = flown.sample_s;
+    again.final_approach_sample_s = flown.final_approach_sample_s;
+    again.final_approach_below_km = flown.final_approach_below_km;
+    again.t_end_s = flown.t_end_s;
+    for (const FlightRecord* f : worst) {
+      if (!f->trajectory.empty()) continue;
+      again.cases.push_back(f->flight_case);
+      again.case_models.push_back(flown.models->For(f->flight_case));
+    }
+    if (again.cases.empty()) continue;
+    long actions = 0;
+    std::vector<FlightRecord> records =
+        is_policy ? FlyPolicy(*policy, again, &actions) : FlyOpenLoop(again);
+    for (FlightRecord& r : records) {
+      for (FlightRecord& f : result->flights) {
+        if (f.contender != r.contender || f.flight_case.scenario != r.flight_case.scenario ||
+            f.flight_case.index != r.flight_case.index)
+          continue;
+        if (f.outcome == r.outcome && f.flight_time_s == r.flight_time_s &&
+            f.heat_load == r.heat_load) {
+          f.trajectory = std::move(r.trajectory);
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
 
 void Validate(const EvaluationOptions& v) {
@@ -496,6 +538,9 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   Append(std::move(open_loop), &result.flights);
   Append(std::move(oracle), &result.flights);
   if (ranks > 1) GatherOnRoot(world, &result);
+  if (world.root() || ranks == 1) {
+    KeepWorstTrajectories(loaded ? &*loaded : nullptr, request, set, &result);
+  }
   return result;
 }
 

@@ -299,6 +299,68 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   WriteFigure(path, fig);
 }
 
+bool WriteWorstFlightsPlot(const std::string& path, const EvaluationResult& r,
+                           const TouchdownLimits& limits) {
+  constexpr double kWindowS = 120.0;
+  const char* kWorstStyles[] = {"lines lw 1.5 dt 2 lc rgb '#d62728'",
+                                "lines lw 1.5 dt 4 lc rgb '#9467bd'",
+                                "lines lw 1.5 dt 5 lc rgb '#8c564b'"};
+  Figure fig;
+  fig.title = "The worst failed flights of each contender over its nominal flight";
+  fig.columns = 3;
+  fig.width_px = 1500;
+  const auto worst_by_contender = WorstFailedFlights(r.flights);
+  for (const std::string& name : ContenderNames()) {
+    const auto worst = worst_by_contender.find(name);
+    if (worst == worst_by_contender.end()) continue;
+    std::vector<const FlightRecord*> shown;
+    for (const FlightRecord* f : worst->second) {
+      if (!f->trajectory.empty()) shown.push_back(f);
+    }
+    if (shown.empty()) continue;
+    const std::string who = ContenderTitle(name);
+    PlotPanel altitude = LinearPanel(who + ": altitude", "time (s)", "altitude (km)", "", {});
+    altitude.y_min = 0.0;
+    PlotPanel speed =
+        LinearPanel(who + ": speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", {});
+    speed.log_x = speed.log_y = true;
+    PlotPanel approach = LinearPanel(who + ": final two minutes, vertical speed",
+                                     "time to touchdown (s)", "m/s (down)", "", {});
+    auto add = [&](const std::string& title, const std::vector<TrajectorySample>& s,
+                   const std::string& style, bool touched_down) {
+      std::vector<TrajectorySample> airborne;
+      std::copy_if(s.begin(), s.end(), std::back_inserter(airborne),
+                   [](const TrajectorySample& p) { return p.x[0] > 1e-7; });
+      altitude.series.push_back(SampleSeries(title, s, sv::TimeS, sv::AltitudeKm, style));
+      speed.series.push_back(SampleSeries(title, airborne, sv::AltitudeKm, sv::SpeedMs, style));
+      if (touched_down) {
+        approach.series.push_back(FinalApproachSeries(title, s, sv::DownSpeedMs, kWindowS, style));
+      }
+    };
+    if (const FlightRecord* nominal = NominalFlight(r, name)) {
+      add("nominal", nominal->trajectory, "lines lw 2 lc rgb '" + ContenderColour(name) + "'",
+          nominal->outcome == FlightOutcome::kTouchdown);
+    }
+    for (std::size_t k = 0; k < shown.size(); ++k) {
+      const FlightRecord& f = *shown[k];
+      add("case " + std::to_string(f.flight_case.index) + " (" + f.flight_case.atmosphere_table +
+              ", " + ToString(f.outcome) + ")",
+          f.trajectory, kWorstStyles[k % 3], f.outcome == FlightOutcome::kTouchdown);
+    }
+    approach.series.push_back({"limit",
+                               {-kWindowS, 0.0},
+                               {limits.max_vertical_speed_ms, limits.max_vertical_speed_ms},
+                               false,
+                               "lines dt 3 lw 2 lc rgb '#333333'"});
+    approach.key = "top left box opaque";
+    for (PlotPanel* p : {&altitude, &speed, &approach}) fig.panels.push_back(*p);
+  }
+  if (fig.panels.empty()) return false;
+  fig.height_px = 80 + 450 * static_cast<int>(fig.panels.size() / 3);
+  WriteFigure(path, fig);
+  return true;
+}
+
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& r,
                                const TouchdownLimits& limits) {
   const double vz_max = limits.max_vertical_speed_ms, vx_max = limits.max_horizontal_speed_ms;

@@ -62,6 +62,12 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
 void WriteNominalPlot(const std::string& path, const EvaluationResult& result,
                       const TouchdownLimits& limits);
 
+/// The worst failed flights of each contender (WorstFailedFlights) whose trajectories were kept,
+/// over its nominal flight: altitude, speed vs altitude, and the last two minutes' vertical
+/// speed of those that touched down. False (and no file) when there is none to show.
+bool WriteWorstFlightsPlot(const std::string& path, const EvaluationResult& result,
+                           const TouchdownLimits& limits);
+
 /// Every touchdown's speeds, vertical against horizontal, with the success box of `limits`.
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& result,
                                const TouchdownLimits& limits);

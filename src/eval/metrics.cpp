@@ -191,13 +191,13 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights) {
   return out;
 }
 
-nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count) {
+std::map<std::string, std::vector<const FlightRecord*>> WorstFailedFlights(
+    const std::vector<FlightRecord>& flights, std::size_t count) {
   std::map<std::string, std::vector<const FlightRecord*>> failed;
   for (const FlightRecord& f : flights) {
     if (f.flight_case.scenario == Scenario::kDispersed && !f.success)
       failed[ToString(f.contender)].push_back(&f);
   }
-  nlohmann::json out = nlohmann::json::object();
   for (auto& [contender, list] : failed) {
     std::stable_sort(list.begin(), list.end(), [](const FlightRecord* a, const FlightRecord* b) {
       const bool air_a = a->outcome != FlightOutcome::kTouchdown,
@@ -206,9 +206,17 @@ nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_
       if (air_a) return a->flight_case.index < b->flight_case.index;
       return a->touchdown_speed_ms > b->touchdown_speed_ms;
     });
+    if (list.size() > count) list.resize(count);
+  }
+  return failed;
+}
+
+nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [contender, list] : WorstFailedFlights(flights, count)) {
     nlohmann::json worst = nlohmann::json::array();
-    for (std::size_t k = 0; k < list.size() && k < count; ++k) {
-      const FlightRecord& f = *list[k];
+    for (const FlightRecord* worst_flight : list) {
+      const FlightRecord& f = *worst_flight;
       nlohmann::json w{{"case", f.flight_case.index},
                        {"outcome", ToString(f.outcome)},
                        {"atmosphere_table", f.flight_case.atmosphere_table},

@@ -3,6 +3,7 @@
 // Wilson intervals, per-metric distributions, success by dispersion and the worst flights.
 
 #include <cmath>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
@@ -65,6 +66,10 @@ nlohmann::json DispersionBreakdown(const std::vector<FlightRecord>& flights);
 /// Up to `count` failed dispersed flights of each contender, worst first: flights that never
 /// touched down (by index), then the hardest touchdowns by total speed; each with its case.
 nlohmann::json WorstFlights(const std::vector<FlightRecord>& flights, std::size_t count = 3);
+/// The same flights: per contender name, up to `count` failed dispersed flights, never-landed
+/// first (by case), then the hardest touchdowns.
+std::map<std::string, std::vector<const FlightRecord*>> WorstFailedFlights(
+    const std::vector<FlightRecord>& flights, std::size_t count = 3);
 
 /// The 95 % Wilson score interval of a success rate (the interval the report gives).
 std::pair<double, double> WilsonInterval(long successes, long trials);

@@ -29,6 +29,17 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
            "success is decided: altitude, vertical and horizontal speed with the success limit "
            "dotted, and the controls."});
     }
+    if (agg.contains("dispersed") &&
+        WriteWorstFlightsPlot(stage + "/plots/worst_flights.png", r, c.touchdown)) {
+      plots.push_back(
+          {"plots/worst_flights.png",
+           "The worst failed flights (the table \"Worst failed flights\") of the policy and the "
+           "open-loop plan, flown again with their trajectories kept (the same flights: they "
+           "are deterministic; with --trajectories every contender's), each over its "
+           "contender's nominal flight: altitude against time, "
+           "speed against altitude (log scales), and the last two minutes' vertical speed of "
+           "those that touched down, with the success limit dotted."});
+    }
     if (agg.contains("dispersed")) {
       WriteTouchdownScatterPlot(stage + "/plots/touchdown_scatter.png", r, c.touchdown);
       plots.push_back(

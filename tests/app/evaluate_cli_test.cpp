@@ -502,6 +502,23 @@ TEST(EvaluateCliTest, DispersionBreakdownCountsMatchFlightsCsv) {
   EXPECT_NE(html.find("Worst failed flights"), std::string::npos);
 }
 
+// The worst failed flights are flown again with their trajectories kept, for their figure; the
+// figure is drawn only from flights that repeated exactly (same outcome, time and heat load).
+TEST(EvaluateCliTest, WorstFailedFlightsAreFlownAgainForTheirFigure) {
+  TempDir dir;
+  const auto run = RunCommand(Titanrl(
+      "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+      " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+      " --scenarios nominal,dispersed --cases 6 --contenders policy,open_loop --out " + dir.path() +
+      "/e"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
+  ASSERT_FALSE(summary["worst_flights"]["baseline"].empty());  // the plan misses every case
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/e/plots/worst_flights.png"));
+  EXPECT_NE(ReadFile(dir.path() + "/e/report.md").find("plots/worst_flights.png"),
+            std::string::npos);
+}
+
 }  // namespace
 }  // namespace titanrl
 
