@@ -36,16 +36,17 @@ void ApplyFlags(const FlightFlags& f, Config& c) {
   flags.Validate(c);
 }
 
-void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& default_note) {
+// altitude_default and alpha_default: the defaults the command's help states (simulate's come
+// from the config, land's are its own)
+void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& altitude_default,
+                    const std::string& alpha_default) {
   cmd->add_option("--config", f.config_path,
                   "TOML config file (default: built-in MODEL.md values = configs/default.toml)");
   AddSetOption(cmd, &f.overrides);
   cmd->add_option("--altitude-km", f.altitude_km,
-                  "initial circular-orbit altitude, km (default " + default_note + ")");
-  cmd->add_option(
-      "--alpha-deg", f.alpha_deg,
-      "constant angle of attack, deg, in [-90, 90] (default config simulation.alpha_deg "
-      "= 15; land: 0)");
+                  "initial circular-orbit altitude, km (default " + altitude_default + ")");
+  cmd->add_option("--alpha-deg", f.alpha_deg,
+                  "constant angle of attack, deg, in [-90, 90] (default " + alpha_default + ")");
   cmd->add_option("--thrust-n", f.thrust_n,
                   "constant thrust, N, >= 0 (default config simulation.thrust_n = 0)");
   cmd->add_option("--controls", f.controls_csv,
@@ -148,14 +149,15 @@ int RunFlight(const FlightFlags& flags, const std::string& label, Config config)
 CLI::App* AddSimulateCommand(CLI::App& app, FlightFlags& flags) {
   CLI::App* cmd = app.add_subcommand(
       "simulate", "Fly from a circular orbit with constant or scheduled controls to touchdown");
-  AddFlightFlags(cmd, flags, "config simulation.initial_altitude_km = 300");
+  AddFlightFlags(cmd, flags, "config simulation.initial_altitude_km = 300",
+                 "config simulation.alpha_deg = 15");
   return cmd;
 }
 
 CLI::App* AddLandCommand(CLI::App& app, FlightFlags& flags) {
   CLI::App* cmd = app.add_subcommand(
       "land", "The chapter's ballistic landing: 100 km orbit, alpha 0, no thrust (Figure 15.6)");
-  AddFlightFlags(cmd, flags, "100");
+  AddFlightFlags(cmd, flags, "100", "0");
   return cmd;
 }
 
