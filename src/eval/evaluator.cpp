@@ -492,24 +492,32 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
                  run.policy ? request.policy_path : "no policy", names, baseline.path,
                  request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
   }
-  // the groups of cases are dealt to the MPI ranks in turn (rank 0 flies the nominal case)
+  // The cases are dealt to the MPI ranks (rank 0 flies the nominal case): the policy's in
+  // lockstep groups, in turn; the other contenders fly each case alone, so their cases are
+  // dealt one by one (a re-planning or oracle case costs seconds: a campaign of a few dozen
+  // cases still spreads over every rank).
   const MpiWorld& world = MpiWorld::Get();
   const int ranks = request.across_ranks ? world.size() : 1,
             rank = request.across_ranks ? world.rank() : 0;
   CaseModels models(setup.planet, setup.atmosphere.density_interpolation, setup.vehicle);
-  CaseSet set;
-  set.request = &request;
-  set.models = &models;
+  CaseSet set, per_case;
   for (const EvaluationCase& c : MakeCases(NominalCase(setup), setup.evaluation.dispersions,
                                            request.nominal, request.dispersed, request.seed)) {
     const long g = GroupOf(c);
     if ((g < 0 ? 0 : g % ranks) == rank) set.cases.push_back(c);
+    if ((c.scenario == Scenario::kNominal ? 0 : c.index % ranks) == rank) {
+      per_case.cases.push_back(c);
+    }
   }
-  for (const auto& c : set.cases) set.case_models.push_back(models.For(c));
-  set.sample_s = setup.sample_interval_s > 0.0 ? setup.sample_interval_s : 10.0;
-  set.final_approach_sample_s = setup.evaluation.final_approach_sample_interval_s;
-  set.final_approach_below_km = setup.evaluation.final_approach_below_km;
-  set.t_end_s = std::max(setup.t_end_s, 4.0 * baseline.schedule.start_s.back());
+  for (CaseSet* s : {&set, &per_case}) {
+    s->request = &request;
+    s->models = &models;
+    for (const auto& c : s->cases) s->case_models.push_back(models.For(c));
+    s->sample_s = setup.sample_interval_s > 0.0 ? setup.sample_interval_s : 10.0;
+    s->final_approach_sample_s = setup.evaluation.final_approach_sample_interval_s;
+    s->final_approach_below_km = setup.evaluation.final_approach_below_km;
+    s->t_end_s = std::max(setup.t_end_s, 4.0 * baseline.schedule.start_s.back());
+  }
 
   std::vector<FlightRecord> policy, replanning, open_loop, oracle;
   if (run.policy) {
@@ -520,17 +528,17 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   }
   if (run.replanning) {
     const auto start = Clock::now();
-    replanning = FlyReplanning(set, *baseline.plan);
+    replanning = FlyReplanning(per_case, *baseline.plan);
     result.replanning_wall_s = Seconds(start);
   }
   if (run.oracle) {
     const auto start = Clock::now();
-    oracle = FlyOracle(set, *baseline.plan);
+    oracle = FlyOracle(per_case, *baseline.plan);
     result.oracle_wall_s = Seconds(start);
   }
   if (run.open_loop) {
     const auto start = Clock::now();
-    open_loop = FlyOpenLoop(set);
+    open_loop = FlyOpenLoop(per_case);
     result.baseline_wall_s = Seconds(start);
   }
   Append(std::move(policy), &result.flights);
