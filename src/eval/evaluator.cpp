@@ -363,13 +363,10 @@ void KeepWorstTrajectories(Policy* policy, const EvaluationRequest& request, con
   for (const auto& [name, worst] : WorstFailedFlights(result->flights)) {
     const bool is_policy = name == ToString(Contender::kPolicy);
     if (!(is_policy && policy != nullptr) && name != ToString(Contender::kBaseline)) continue;
-    CaseSet again;
+    CaseSet again = flown;  // its settings, with these cases
     again.request = &keep;
-    again.models = flown.models;
-    again.sample_s = flown.sample_s;
-    again.final_approach_sample_s = flown.final_approach_sample_s;
-    again.final_approach_below_km = flown.final_approach_below_km;
-    again.t_end_s = flown.t_end_s;
+    again.cases.clear();
+    again.case_models.clear();
     for (const FlightRecord* f : worst) {
       if (!f->trajectory.empty()) continue;
       again.cases.push_back(f->flight_case);
