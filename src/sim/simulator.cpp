@@ -272,8 +272,8 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   s.SetStopTime(t_stop_s);
   SimStatus status = SimStatus::kRunning;
   // Samples are interpolated inside each internal step, never asked of the integrator as
-  // output times: an output time would split the root search of its step, and the flight
-  // would depend on what is recorded.
+  // output times: with output times the flight changed (at the tolerance's level) with what
+  // was recorded.
   const bool sampling = observer != nullptr && std::isfinite(observer->NextSampleTime());
   // the samples in (t_s_, t], or in (t_s_, t) when the trajectory ends at t
   auto sample_up_to = [&](double t, bool inclusive) {
