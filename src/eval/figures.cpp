@@ -68,6 +68,20 @@ PlotSeries OnRightAxis(PlotSeries s) {
   return s;
 }
 
+// speed against altitude (log-log) over the airborne samples (the ground point has no log)
+PlotSeries SpeedVsAltitude(const std::string& title, const std::vector<TrajectorySample>& s,
+                           const std::string& style) {
+  std::vector<TrajectorySample> airborne;
+  std::copy_if(s.begin(), s.end(), std::back_inserter(airborne),
+               [](const TrajectorySample& p) { return p.x[0] > 1e-7; });
+  return SampleSeries(title, airborne, sample_value::AltitudeKm, sample_value::SpeedMs, style);
+}
+
+// a success limit over a final-approach window
+PlotSeries LimitLine(double window_s, double limit) {
+  return {"limit", {-window_s, 0.0}, {limit, limit}, false, "lines dt 3 lw 2 lc rgb '#333333'"};
+}
+
 const FlightRecord* NominalFlight(const EvaluationResult& r, const std::string& contender) {
   for (const auto& f : r.flights) {
     if (ToString(f.contender) == contender && f.flight_case.scenario == Scenario::kNominal)
@@ -253,11 +267,8 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
     const std::string colour = " lc rgb '" + ContenderColour(name) + "'";
     const std::string solid = "lines lw 2" + colour, dashed = "lines lw 2 dt 2" + colour;
     const std::string steps = "steps lw 2" + colour, dashed_steps = "steps lw 2 dt 2" + colour;
-    std::vector<TrajectorySample> airborne;
-    std::copy_if(s.begin(), s.end(), std::back_inserter(airborne),
-                 [](const TrajectorySample& p) { return p.x[0] > 1e-7; });
     altitude.series.push_back(SampleSeries(name, s, sv::TimeS, sv::AltitudeKm, solid));
-    speed.series.push_back(SampleSeries(name, airborne, sv::AltitudeKm, sv::SpeedMs, solid));
+    speed.series.push_back(SpeedVsAltitude(name, s, solid));
     controls.series.push_back(SampleSeries(name + " alpha", s, sv::TimeS, sv::AlphaDeg, steps));
     controls.series.push_back(
         OnRightAxis(SampleSeries(name + " thrust", s, sv::TimeS, sv::ThrustN, dashed_steps)));
@@ -276,17 +287,8 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
         OnRightAxis(FinalApproachSeries(name + " thrust", s, sv::ThrustN, kWindowS, dashed_steps)));
   }
   // the success limits, over the window
-  const std::string limit_style = "lines dt 3 lw 2 lc rgb '#333333'";
-  approach_down.series.push_back({"limit",
-                                  {-kWindowS, 0.0},
-                                  {limits.max_vertical_speed_ms, limits.max_vertical_speed_ms},
-                                  false,
-                                  limit_style});
-  approach_along.series.push_back({"limit",
-                                   {-kWindowS, 0.0},
-                                   {limits.max_horizontal_speed_ms, limits.max_horizontal_speed_ms},
-                                   false,
-                                   limit_style});
+  approach_down.series.push_back(LimitLine(kWindowS, limits.max_vertical_speed_ms));
+  approach_along.series.push_back(LimitLine(kWindowS, limits.max_horizontal_speed_ms));
   PadAxis(&controls, flown, sv::AlphaDeg, false);
   PadAxis(&controls, flown, sv::ThrustN, true);
   PadAxis(&approach_controls, flown, sv::AlphaDeg, false);
@@ -328,11 +330,8 @@ bool WriteWorstFlightsPlot(const std::string& path, const EvaluationResult& r,
                                      "time to touchdown (s)", "m/s (down)", "", {});
     auto add = [&](const std::string& title, const std::vector<TrajectorySample>& s,
                    const std::string& style, bool touched_down) {
-      std::vector<TrajectorySample> airborne;
-      std::copy_if(s.begin(), s.end(), std::back_inserter(airborne),
-                   [](const TrajectorySample& p) { return p.x[0] > 1e-7; });
       altitude.series.push_back(SampleSeries(title, s, sv::TimeS, sv::AltitudeKm, style));
-      speed.series.push_back(SampleSeries(title, airborne, sv::AltitudeKm, sv::SpeedMs, style));
+      speed.series.push_back(SpeedVsAltitude(title, s, style));
       if (touched_down) {
         approach.series.push_back(FinalApproachSeries(title, s, sv::DownSpeedMs, kWindowS, style));
       }
@@ -347,11 +346,7 @@ bool WriteWorstFlightsPlot(const std::string& path, const EvaluationResult& r,
               ", " + ToString(f.outcome) + ")",
           f.trajectory, kWorstStyles[k % 3], f.outcome == FlightOutcome::kTouchdown);
     }
-    approach.series.push_back({"limit",
-                               {-kWindowS, 0.0},
-                               {limits.max_vertical_speed_ms, limits.max_vertical_speed_ms},
-                               false,
-                               "lines dt 3 lw 2 lc rgb '#333333'"});
+    approach.series.push_back(LimitLine(kWindowS, limits.max_vertical_speed_ms));
     approach.key = "top left box opaque";
     for (PlotPanel* p : {&altitude, &speed, &approach}) fig.panels.push_back(*p);
   }
