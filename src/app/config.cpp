@@ -303,6 +303,9 @@ void Validate(const Config& c) {
   Validate(c.training);
   Validate(c.evaluation);
   Validate(c.guidance);
+  Require(TouchdownMarginFits(c.guidance, c.evaluation.touchdown), "guidance.touchdown_margin_ms",
+          c.guidance.touchdown_margin_ms,
+          "must be below evaluation.max_vertical_speed_ms and max_horizontal_speed_ms");
   Require(c.environment.initial_altitude_km > c.evaluation.dispersions.initial_altitude_spread_km,
           "evaluation.initial_altitude_spread_km",
           c.evaluation.dispersions.initial_altitude_spread_km,

@@ -6,6 +6,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "util/enum_table.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -26,7 +27,17 @@ double AeroAccelerationMs2(const FlightModel& model, const State& x, Controls u)
   return std::hypot(force_n[0], force_n[1]) / model.vehicle().mass_kg;
 }
 
+const std::vector<std::pair<const char*, ReplanAdoption>> kAdoptions = {
+    {"converged", ReplanAdoption::kConverged},
+    {"feasible", ReplanAdoption::kFeasible},
+    {"improved", ReplanAdoption::kImproved}};
+
 }  // namespace
+
+ReplanAdoption ParseReplanAdoption(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kAdoptions);
+}
+std::string ToString(ReplanAdoption v) { return EnumName(v, kAdoptions); }
 
 bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, double planet_radius_km,
                       OptimalControlOptions* options, int* dropped, double min_remaining_s) {
@@ -106,6 +117,13 @@ void Validate(const GuidanceOptions& o) {
   Require(o.max_iterations > 0, p + "max_iterations", o.max_iterations, "must be > 0");
   Require(std::isfinite(o.max_replan_s) && o.max_replan_s > 0.0, p + "max_replan_s", o.max_replan_s,
           "must be finite and > 0");
+  Require(std::isfinite(o.touchdown_margin_ms) && o.touchdown_margin_ms >= 0.0,
+          p + "touchdown_margin_ms", o.touchdown_margin_ms, "must be finite and >= 0");
+}
+
+bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits) {
+  return o.touchdown_margin_ms < limits.max_vertical_speed_ms &&
+         o.touchdown_margin_ms < limits.max_horizontal_speed_ms;
 }
 
 namespace {
@@ -146,6 +164,11 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   LandingPlan plan = reference;
   plan.options.max_iterations = options.max_iterations;
   plan.options.max_wall_s = options.max_replan_s;
+  Require(TouchdownMarginFits(options, plan.options.touchdown), "guidance.touchdown_margin_ms",
+          options.touchdown_margin_ms, "must be below the plan's touchdown limits");
+  plan.options.touchdown.max_vertical_speed_ms -= options.touchdown_margin_ms;
+  plan.options.free_horizon = plan.options.free_horizon || options.free_horizon;
+  plan.options.touchdown.max_horizontal_speed_ms -= options.touchdown_margin_ms;
   const std::vector<double>& altitudes = options.replan_altitudes_m;
   std::size_t next_altitude = 0;
   while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0])
@@ -180,7 +203,27 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     record.status = next.result.status;
     record.iterations = next.result.iterations;
     record.planned_cost = next.result.cost;
-    record.adopted = next.result.success && next.result.touchdown;
+    const OptimalControlResult& r = next.result;
+    record.converged = r.success;
+    record.touchdown = r.touchdown;
+    record.violation = r.max_violation;
+    record.initial_violation = r.initial_violation;
+    const bool flyable = r.touchdown && r.status != SolveStatus::kSimulationFailed &&
+                         r.status != SolveStatus::kError && std::isfinite(r.max_violation);
+    switch (options.adopt) {
+      case ReplanAdoption::kConverged:
+        record.adopted = r.success && r.touchdown;
+        break;
+      case ReplanAdoption::kFeasible:
+        record.adopted =
+            flyable && (r.success || r.max_violation <= plan.options.constraint_tolerance);
+        break;
+      case ReplanAdoption::kImproved:
+        record.adopted =
+            flyable && (r.success || r.max_violation <= plan.options.constraint_tolerance ||
+                        r.max_violation < r.initial_violation);
+        break;
+    }
     if (record.adopted) plan = std::move(next);
     flight.replans.push_back(record);
   };

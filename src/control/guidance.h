@@ -41,6 +41,17 @@ bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResul
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned);
 
+/// Which re-plans the guidance flies. A re-plan that stops at its budget reports the best point
+/// it evaluated (ipopt_driver.cpp: the feasible point of least cost, else the least violation;
+/// the shifted previous plan is among the points considered).
+enum class ReplanAdoption {
+  kConverged,  ///< only a converged solve; otherwise the previous plan flies on
+  kFeasible,   ///< also a point that lands within the (tightened) limits on the guidance's model
+  kImproved,   ///< any touchdown point with less violation than the previous plan from here
+};
+ReplanAdoption ParseReplanAdoption(const std::string& text, const std::string& field);
+std::string ToString(ReplanAdoption v);
+
 /// The [guidance] section: the re-planning contender of `titanrl evaluate`.
 struct GuidanceOptions {
   double replan_interval_s = 1000.0;  ///< time between re-plans above the highest altitude below
@@ -56,6 +67,13 @@ struct GuidanceOptions {
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
   /// wall-clock budget of a re-plan (s): the guidance's compute budget
   double max_replan_s = 1.0;
+  ReplanAdoption adopt = ReplanAdoption::kImproved;
+  /// The guidance plans to touchdown limits this much inside the success limits (m/s, both
+  /// speeds), so that its model's errors over the last re-planned stretch leave room
+  double touchdown_margin_ms = 0.2;
+  /// Re-plans may scale what remains of the time grid (optimal_control.free_horizon, within
+  /// its horizon_scale_min..max of the plan's grid): a thinner atmosphere comes down sooner
+  bool free_horizon = false;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -67,9 +85,14 @@ struct GuidanceOptions {
     a("min_measured_acceleration_ms2", &min_measured_acceleration_ms2);
     a("max_iterations", &max_iterations);
     a("max_replan_s", &max_replan_s);
+    a("adopt", &adopt, ParseReplanAdoption);
+    a("touchdown_margin_ms", &touchdown_margin_ms);
+    a("free_horizon", &free_horizon);
   }
 };
 void Validate(const GuidanceOptions& options);
+/// Whether the margin leaves positive touchdown limits inside `limits`.
+bool TouchdownMarginFits(const GuidanceOptions& options, const TouchdownLimits& limits);
 
 /// One re-plan of a guided flight.
 struct ReplanRecord {
@@ -77,7 +100,11 @@ struct ReplanRecord {
   double altitude_m = 0.0;
   double density_scale = 1.0;  ///< the guidance model's density factor at this re-plan
   SolveStatus status = SolveStatus::kError;  ///< the solver's status
-  bool adopted = false;                      ///< the new plan replaced the previous one
+  bool converged = false;                    ///< the solver succeeded
+  bool touchdown = false;  ///< the new plan ends on the ground on the guidance's model
+  bool adopted = false;    ///< the new plan replaced the previous one (see ReplanAdoption)
+  double violation = 0.0;  ///< the new plan's largest constraint violation on the guidance model
+  double initial_violation = 0.0;  ///< the same of the previous plan flown from here
   int iterations = 0;
   double wall_time_s = 0.0;
   double planned_cost = 0.0;  ///< the re-plan's remaining cost

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <iomanip>
+#include <limits>
 #include <sstream>
 #include <string>
 
@@ -24,6 +25,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
     result.initial_segments = e0.segments;
     initial_violation = problem.MaxViolation(e0.g);
     initial_objective = e0.objective;
+    result.initial_violation = e0.ok ? initial_violation : std::numeric_limits<double>::infinity();
   }
   std::vector<double> x = x0;
   if (o.solver == NlpSolver::kIpopt) {

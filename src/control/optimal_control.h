@@ -252,6 +252,7 @@ struct OptimalControlResult {
   double initial_cost = 0.0;       ///< the same at the initial guess
   double objective = 0.0;          ///< scaled objective the solver minimised
   double max_violation = 0.0;      ///< largest constraint violation, constraint units
+  double initial_violation = 0.0;  ///< the same at the initial guess (infinite: not flyable)
   /// True when the solution is not the solver's last iterate but the best point it
   /// evaluated (a run that ended without success): the feasible point of least cost, else
   /// the point of least constraint violation

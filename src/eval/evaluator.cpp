@@ -240,8 +240,10 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
     r.replans = static_cast<long>(g.replans.size());
     for (const ReplanRecord& rp : g.replans) {
       r.failed_replans += rp.adopted ? 0 : 1;
+      r.unconverged_replans += rp.converged ? 0 : 1;
       r.replan_wall_s.push_back(rp.wall_time_s);
     }
+    r.replan_log = g.replans;
     r.density_estimate = g.density_scale;
     if (recorder) r.trajectory = recorder->samples();
   });

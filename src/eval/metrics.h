@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include "control/guidance.h"
 #include "eval/cases.h"
 #include "sim/simulator.h"
 
@@ -44,9 +45,11 @@ struct FlightRecord {
   double episode_return = 0.0;       ///< policy only: the environment's reward
   long control_steps = 0;
   /// re-planning guidance only: re-plans tried, those not adopted (the previous plan flown
-  /// on), the wall time of each re-plan (s), the final density-scale estimate
-  long replans = 0, failed_replans = 0;
+  /// on), those whose solve did not converge (adopted or not, by guidance.adopt), the wall
+  /// time of each re-plan (s), the final density-scale estimate
+  long replans = 0, failed_replans = 0, unconverged_replans = 0;
   std::vector<double> replan_wall_s;
+  std::vector<ReplanRecord> replan_log;  ///< every re-plan of the flight (replans.csv)
   double density_estimate = 1.0;
   std::string solver_status;  ///< oracle only: the solver's status of the case's solve
   std::vector<TrajectorySample> trajectory;  ///< kept for nominal flights or on request

@@ -70,8 +70,11 @@ void Pack(const FlightRecord& f, Packer& p) {
   p.Put(f.control_steps);
   p.Put(f.replans);
   p.Put(f.failed_replans);
+  p.Put(f.unconverged_replans);
   p.Put<std::uint64_t>(f.replan_wall_s.size());
   for (double v : f.replan_wall_s) p.Put(v);
+  p.Put<std::uint64_t>(f.replan_log.size());
+  for (const ReplanRecord& r : f.replan_log) p.Put(r);
   p.Put(f.density_estimate);
   p.PutString(f.solver_status);
   p.Put<std::uint64_t>(f.trajectory.size());
@@ -96,8 +99,11 @@ FlightRecord Unpack(Unpacker& u) {
   f.control_steps = u.Get<long>();
   f.replans = u.Get<long>();
   f.failed_replans = u.Get<long>();
+  f.unconverged_replans = u.Get<long>();
   f.replan_wall_s.resize(u.Get<std::uint64_t>());
   for (double& v : f.replan_wall_s) v = u.Get<double>();
+  f.replan_log.resize(u.Get<std::uint64_t>());
+  for (ReplanRecord& r : f.replan_log) r = u.Get<ReplanRecord>();
   f.density_estimate = u.Get<double>();
   f.solver_status = u.GetString();
   f.trajectory.resize(u.Get<std::uint64_t>());

@@ -172,7 +172,7 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
   }
   if (has("replanning")) {
     std::vector<double> per_flight, walls, flight_max;
-    long failed = 0, flights_with_failures = 0;
+    long failed = 0, flights_with_failures = 0, unconverged = 0;
     for (const auto& f : r.flights) {
       if (f.contender != Contender::kReplanning) continue;
       per_flight.push_back(static_cast<double>(f.replans));
@@ -180,6 +180,7 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
       if (!f.replan_wall_s.empty())
         flight_max.push_back(*std::max_element(f.replan_wall_s.begin(), f.replan_wall_s.end()));
       failed += f.failed_replans;
+      unconverged += f.unconverged_replans;
       flights_with_failures += f.failed_replans > 0 ? 1 : 0;
     }
     compute["replanning"] = {{"replans_per_flight", Spread(per_flight)},
@@ -187,6 +188,7 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
                              {"slowest_replan_per_flight_s", Spread(flight_max)},
                              {"failed_replans", failed},
                              {"flights_with_failed_replans", flights_with_failures},
+                             {"unconverged_replans", unconverged},
                              {"wall_s", r.replanning_wall_s}};
   }
   if (has("baseline")) compute["baseline"] = {{"wall_s", r.baseline_wall_s}};
@@ -335,6 +337,7 @@ nlohmann::json WriteEvaluationReport(const ReportContext& c, const EvaluationRes
   WriteTextAtomic(stage + "/report.html", HtmlReport(sections, c, stage));
   WriteJson(stage + "/summary.json", summary);
   report::WriteFlightsCsv(stage + "/flights.csv", r);
+  report::WriteReplansCsv(stage + "/replans.csv", r);
   if (c.write_trajectories) {
     fs::create_directories(stage + "/trajectories");
     for (const auto& f : r.flights) {

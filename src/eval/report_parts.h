@@ -138,6 +138,9 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
                                              const EvaluationResult& r, nlohmann::json* summary);
 /// flights.csv: one row per flight and contender.
 void WriteFlightsCsv(const std::string& path, const EvaluationResult& r);
+/// replans.csv: one row per re-plan of the re-planning guidance's flights (a header only
+/// when the guidance did not fly).
+void WriteReplansCsv(const std::string& path, const EvaluationResult& r);
 
 /// The sections, from summary.json's numbers.
 struct Sections {

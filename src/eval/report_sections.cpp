@@ -292,6 +292,8 @@ Table PerformanceTable(const nlohmann::json& summary) {
         {"re-plans not adopted (the previous plan flown on) / flights with any",
          std::to_string(g["failed_replans"].get<long>()) + " / " +
              std::to_string(g["flights_with_failed_replans"].get<long>())});
+    performance.rows.push_back({"re-plans whose solve did not converge (adopted by guidance.adopt)",
+                                std::to_string(g["unconverged_replans"].get<long>())});
     performance.rows.push_back({"re-planning guidance flights, wall time (s)",
                                 Num(perf["replanning_wall_s"].get<double>())});
   }

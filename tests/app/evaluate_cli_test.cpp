@@ -116,8 +116,8 @@ TEST(EvaluateCliTest, ConstantPolicyReproducesTheSimulatorAndTheReportIsComplete
 
   // every file; summary.json holds every number of the headline and the distributions
   for (const char* f :
-       {"report.html", "report.md", "summary.json", "flights.csv", "plots/nominal.png",
-        "plots/touchdown_scatter.png", "trajectories/policy_nominal_0.csv",
+       {"report.html", "report.md", "summary.json", "flights.csv", "replans.csv",
+        "plots/nominal.png", "plots/touchdown_scatter.png", "trajectories/policy_nominal_0.csv",
         "trajectories/baseline_dispersed_5.csv"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
   }
@@ -526,16 +526,16 @@ namespace titanrl {
 namespace {
 
 // Without a policy: the re-planning guidance, the open-loop plan and the oracle on the nominal
-// case and one dispersed case. On the nominal case re-planning changes nothing and the oracle
-// is the shipped optimum; every new summary.json field is there and the HTML stays
-// self-contained.
+// case and one dispersed case. On the nominal case re-planning to the success limits themselves
+// (no touchdown margin) changes nothing and the oracle is the shipped optimum; every new
+// summary.json field is there and the HTML stays self-contained.
 TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   TempDir dir;
   const std::string solution = testing::SourcePath("models/optimal_landing/solution.json");
   const auto run = RunCommand(Titanrl(
       "--log-level warn evaluate --baseline " + solution +
       " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0.5"
-      " --set evaluation.oracle_max_solve_s=5 --out " +
+      " --set guidance.touchdown_margin_ms=0 --set evaluation.oracle_max_solve_s=5 --out " +
       dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
@@ -560,6 +560,7 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   }
   EXPECT_GE(compute["replans_per_flight"]["max"].get<double>(), 20.0);
   EXPECT_TRUE(compute.contains("failed_replans"));
+  EXPECT_TRUE(compute.contains("unconverged_replans"));
   EXPECT_FALSE(summary["compute"].contains("policy"));
   for (const char* scenario : {"nominal", "dispersed"}) {
     const nlohmann::json& o = summary["oracle"][scenario];
@@ -585,13 +586,31 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   std::istringstream csv(ReadFile(dir.path() + "/e/flights.csv"));
   std::string header;
   std::getline(csv, header);
-  EXPECT_NE(header.find(",replans,failed_replans,replan_wall_max_s,density_estimate,solver_status"),
+  EXPECT_NE(header.find(",replans,failed_replans,unconverged_replans,replan_wall_max_s,density_"
+                        "estimate,solver_status"),
             std::string::npos);
   long rows = 0, guided = 0;
   for (std::string line; std::getline(csv, line); ++rows)
     guided += line.rfind("replanning,", 0) == 0 ? 1 : 0;
   EXPECT_EQ(rows, 6);
   EXPECT_EQ(guided, 2);
+  // replans.csv: a row per re-plan of the guidance's flights, as many as summary.json counts
+  std::istringstream replans(ReadFile(dir.path() + "/e/replans.csv"));
+  std::getline(replans, header);
+  EXPECT_EQ(header.rfind("scenario,case,atmosphere_table,t_s,altitude_m,density_scale,status,", 0),
+            0u)
+      << header;
+  long replan_rows = 0, adopted = 0;
+  for (std::string line; std::getline(replans, line); ++replan_rows) {
+    std::vector<std::string> fields;
+    std::istringstream row(line);
+    for (std::string field; std::getline(row, field, ',');) fields.push_back(field);
+    ASSERT_EQ(fields.size(), 15u) << line;
+    adopted += fields[9] == "1" ? 1 : 0;  // the adopted column
+  }
+  EXPECT_EQ(static_cast<double>(replan_rows),
+            compute["replans_per_flight"]["mean"].get<double>() * 2.0);
+  EXPECT_EQ(replan_rows - adopted, compute["failed_replans"].get<long>());
   const std::string html = ReadFile(dir.path() + "/e/report.html");
   for (const char* text : {"Against the oracle", "optimal guidance (re-planning)",
                            "re-plan wall time", "Not run here"}) {

@@ -118,8 +118,8 @@ TEST(GuidanceTest, ResolvingFromTheOptimumReproducesTheRemainingOptimum) {
   }
 }
 
-// With the true model equal to the guidance's, re-planning changes nothing: the guided flight
-// lands where the open-loop optimum lands.
+// With the true model equal to the guidance's and the success limits planned to (no margin),
+// re-planning changes nothing: the guided flight lands where the open-loop optimum lands.
 TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   const LandingPlan& plan = Optimum();
   ASSERT_TRUE(plan.result.success) << plan.result.message;
@@ -130,6 +130,7 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   ASSERT_EQ(replay.status, SimStatus::kTouchdown);
   Simulator truth(Model(), plan.integrator);
   GuidanceOptions options;
+  options.touchdown_margin_ms = 0.0;
   const GuidedFlight guided = FlyGuided(
       truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
@@ -175,6 +176,64 @@ TEST(GuidanceTest, DensityEstimateConvergesToTheTruth) {
   EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
 }
 
+// Re-plans stopped after one iteration in a thinner atmosphere than the guidance's model: each
+// adoption rule flies exactly the re-plans it names.
+TEST(GuidanceTest, AdoptionRulesFlyTheRePlansTheyName) {
+  const LandingPlan& plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  const double tolerance = plan.options.constraint_tolerance;
+  for (ReplanAdoption rule :
+       {ReplanAdoption::kConverged, ReplanAdoption::kFeasible, ReplanAdoption::kImproved}) {
+    Simulator truth(Model(0.8), plan.integrator);
+    const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
+    GuidanceOptions options;
+    options.adopt = rule;
+    options.max_iterations = 1;
+    options.max_replan_s = 30.0;
+    const GuidedFlight guided = FlyGuided(
+        truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+    ASSERT_FALSE(guided.replans.empty());
+    int adopted = 0, unconverged = 0;
+    for (const ReplanRecord& r : guided.replans) {
+      const bool feasible = r.converged || r.violation <= tolerance;
+      bool expected = r.converged && r.touchdown;
+      if (rule == ReplanAdoption::kFeasible) expected = r.touchdown && feasible;
+      if (rule == ReplanAdoption::kImproved)
+        expected = r.touchdown && (feasible || r.violation < r.initial_violation);
+      EXPECT_EQ(r.adopted, expected) << ToString(rule) << " at " << r.t_s << " s: violation "
+                                     << r.violation << ", before " << r.initial_violation;
+      adopted += r.adopted ? 1 : 0;
+      unconverged += r.converged ? 0 : 1;
+    }
+    std::printf("%s: %zu re-plans, %d not converged, %d adopted; touchdown %.3f m/s down\n",
+                ToString(rule).c_str(), guided.replans.size(), unconverged, adopted,
+                guided.run.vertical_speed_ms());
+    EXPECT_GT(unconverged, 0) << "one iteration should leave re-plans unconverged";
+  }
+}
+
+// A touchdown margin makes the guidance plan inside the limits: on the nominal model it lands
+// below the tightened sink rate.
+TEST(GuidanceTest, TouchdownMarginTightensThePlannedLimits) {
+  const LandingPlan& plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  Simulator truth(Model(), plan.integrator);
+  const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
+  GuidanceOptions options;
+  options.touchdown_margin_ms = 0.3;
+  options.max_replan_s = 30.0;
+  const GuidedFlight guided = FlyGuided(
+      truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
+  EXPECT_LE(guided.run.vertical_speed_ms(), 1.2 + 1e-3);
+  EXPECT_LE(std::fabs(guided.run.horizontal_speed_ms()), 2.7 + 1e-3);
+  options.touchdown_margin_ms = 1.5;
+  EXPECT_FALSE(TouchdownMarginFits(options, plan.options.touchdown));
+  EXPECT_THROW(FlyGuided(
+                   truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5),
+               InputError);
+}
+
 TEST(GuidanceTest, ValidateNamesTheField) {
   GuidanceOptions o;
   o.replan_altitudes_m = {100.0, 200.0};
@@ -184,6 +243,16 @@ TEST(GuidanceTest, ValidateNamesTheField) {
   } catch (const InputError& e) {
     EXPECT_EQ(std::string(e.what()).rfind("guidance.replan_altitudes_m[1] = 200", 0), 0u)
         << e.what();
+  }
+  o = GuidanceOptions{};
+  o.touchdown_margin_ms = -0.1;
+  EXPECT_THROW(Validate(o), InputError);
+  EXPECT_EQ(ParseReplanAdoption("improved", "guidance.adopt"), ReplanAdoption::kImproved);
+  try {
+    ParseReplanAdoption("always", "guidance.adopt");
+    FAIL() << "accepted an unknown rule";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("guidance.adopt"), std::string::npos) << e.what();
   }
 }
 
