@@ -83,11 +83,39 @@ bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResul
   return false;
 }
 
+double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan,
+                        int dropped, double t_s, const State& x,
+                        const OptimalControlOptions& options, double min_factor) {
+  const std::vector<SolutionSegment>& segments = plan.result.segments;
+  const int gridded = GriddedCount(plan.options);
+  const double scale = plan.result.horizon_scale > 0.0 ? plan.result.horizon_scale : 1.0;
+  double grid_s = 0.0;
+  for (double d : options.grid_durations_s) grid_s += d * scale;
+  double after_grid_s = 0.0;  // the plan's approach and flare
+  for (int k = gridded; k < static_cast<int>(segments.size()); ++k)
+    after_grid_s += segments[k].duration_s;
+  Simulator sim(model, plan.integrator);
+  sim.Reset(t_s, x);
+  double end_s = t_s;
+  for (int k = dropped; k < gridded; ++k) {
+    end_s += options.grid_durations_s[k - dropped] * scale;
+    if (sim.Advance(segments[k].controls, end_s) == SimStatus::kTouchdown) {
+      const double flown_s = sim.time_s() - t_s;
+      return std::clamp(flown_s / (grid_s + after_grid_s), min_factor, 1.0);
+    }
+  }
+  return 1.0;
+}
+
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
-            const State& x, LandingPlan* replanned) {
+            const State& x, LandingPlan* replanned, bool fit_grid) {
   OptimalControlOptions o;
   int dropped = 0;
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
+  if (fit_grid) {
+    const double factor = FittedGridFactor(model, plan, dropped, t_s, x, o, 0.2);
+    for (double& d : o.grid_durations_s) d *= factor;
+  }
   OptimalLandingProblem problem(model, plan.integrator, o);
   WarmStartFromPlan(problem, plan.result, dropped);
   replanned->options = o;
@@ -189,7 +217,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     bool attempted = true;
     try {
       attempted = Replan(options.estimate_density ? guidance_model(density_factor) : nominal, plan,
-                         t_s, x, &next);
+                         t_s, x, &next, options.fit_grid);
     } catch (const std::exception& e) {
       next.result.success = false;
       next.result.status = SolveStatus::kError;

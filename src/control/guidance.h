@@ -35,11 +35,20 @@ bool RemainingProblem(const LandingPlan& plan, double t_s, const State& x, doubl
 bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResult& plan,
                        int dropped);
 
+/// The factor (at most 1, at least `min_factor`) by which what remains of the grid in `options`
+/// shrinks so that it ends where the plan's controls, flown from (t_s, x) on `model`, leave
+/// time for its approach and flare before they reach the ground: 1 when they do not reach it
+/// within the grid.
+double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan,
+                        int dropped, double t_s, const State& x,
+                        const OptimalControlOptions& options, double min_factor);
+
 /// Solves what remains of `plan` from (t_s, x) with `model`, warm-started from the plan's own
-/// point shifted to the new start; the new plan is in *replanned. Returns false when there is
-/// nothing to re-plan (RemainingProblem); the solver's verdict is in replanned->result.
+/// point shifted to the new start; the new plan is in *replanned. With `fit_grid` the remaining
+/// grid first shrinks by FittedGridFactor (at least to 0.2 of itself). Returns false when there
+/// is nothing to re-plan (RemainingProblem); the solver's verdict is in replanned->result.
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
-            const State& x, LandingPlan* replanned);
+            const State& x, LandingPlan* replanned, bool fit_grid = false);
 
 /// Which re-plans the guidance flies. A re-plan that stops at its budget reports the best point
 /// it evaluated (ipopt_driver.cpp: the feasible point of least cost, else the least violation;
@@ -66,7 +75,7 @@ struct GuidanceOptions {
   double min_measured_acceleration_ms2 = 1e-3;
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
   /// wall-clock budget of a re-plan (s): the guidance's compute budget
-  double max_replan_s = 1.0;
+  double max_replan_s = 0.5;
   ReplanAdoption adopt = ReplanAdoption::kImproved;
   /// The guidance plans to touchdown limits this much inside the success limits (m/s, both
   /// speeds), so that its model's errors over the last re-planned stretch leave room
@@ -74,6 +83,9 @@ struct GuidanceOptions {
   /// Re-plans may scale what remains of the time grid (optimal_control.free_horizon, within
   /// its horizon_scale_min..max of the plan's grid): a thinner atmosphere comes down sooner
   bool free_horizon = false;
+  /// Before a re-plan, shrink what remains of the grid when the previous plan's controls, flown
+  /// from the true state on the guidance's model, would reach the ground before it ends
+  bool fit_grid = true;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -88,6 +100,7 @@ struct GuidanceOptions {
     a("adopt", &adopt, ParseReplanAdoption);
     a("touchdown_margin_ms", &touchdown_margin_ms);
     a("free_horizon", &free_horizon);
+    a("fit_grid", &fit_grid);
   }
 };
 void Validate(const GuidanceOptions& options);

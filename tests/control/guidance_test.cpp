@@ -176,6 +176,24 @@ TEST(GuidanceTest, DensityEstimateConvergesToTheTruth) {
   EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
 }
 
+// The remaining grid is kept where the plan's controls stay aloft through it (the true model is
+// the plan's) and shrinks where a thinner atmosphere brings them down before it ends.
+TEST(GuidanceTest, FittedGridShrinksWhereThePlanWouldComeDownEarly) {
+  const LandingPlan& plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  const double t = 3000.0;
+  double heat = 0.0;
+  const State x = StateAt(plan, t, &heat);
+  OptimalControlOptions o;
+  int dropped = 0;
+  ASSERT_TRUE(RemainingProblem(plan, t, x, Model()->planet().radius_km, &o, &dropped));
+  EXPECT_DOUBLE_EQ(FittedGridFactor(Model(), plan, dropped, t, x, o, 0.2), 1.0);
+  const double thin = FittedGridFactor(Model(0.5), plan, dropped, t, x, o, 0.2);
+  std::printf("grid factor in half the density from %.0f s: %.3f\n", t, thin);
+  EXPECT_LT(thin, 0.9);
+  EXPECT_GE(thin, 0.2);
+}
+
 // Re-plans stopped after one iteration in a thinner atmosphere than the guidance's model: each
 // adoption rule flies exactly the re-plans it names.
 TEST(GuidanceTest, AdoptionRulesFlyTheRePlansTheyName) {
