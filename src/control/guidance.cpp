@@ -156,6 +156,35 @@ bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits
 
 namespace {
 
+// Whether `rule` flies a re-plan's result; `tolerance` is the problem's constraint tolerance.
+bool Adopts(ReplanAdoption rule, const OptimalControlResult& r, double tolerance) {
+  const bool flyable = r.touchdown && r.status != SolveStatus::kSimulationFailed &&
+                       r.status != SolveStatus::kError && std::isfinite(r.max_violation);
+  switch (rule) {
+    case ReplanAdoption::kConverged:
+      return r.success && r.touchdown;
+    case ReplanAdoption::kFeasible:
+      return flyable && (r.success || r.max_violation <= tolerance);
+    case ReplanAdoption::kImproved:
+      return flyable &&
+             (r.success || r.max_violation <= tolerance || r.max_violation < r.initial_violation);
+  }
+  return false;
+}
+
+// The solver's verdict on a re-plan into its record, and whether `rule` adopts it.
+void JudgeReplan(ReplanAdoption rule, const OptimalControlResult& r, double tolerance,
+                 ReplanRecord* record) {
+  record->status = r.status;
+  record->iterations = r.iterations;
+  record->planned_cost = r.cost;
+  record->converged = r.success;
+  record->touchdown = r.touchdown;
+  record->violation = r.max_violation;
+  record->initial_violation = r.initial_violation;
+  record->adopted = Adopts(rule, r, tolerance);
+}
+
 // The plan's controls at time t and altitude h_m: its gridded segments by time, then the
 // approach to the flare altitude and the flare held to the ground (entering it sets
 // *in_flare). Sets when gridded controls end (*until_s) and the plan's next altitude event
@@ -228,30 +257,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     record.wall_time_s = next.result.wall_time_s > 0.0
                              ? next.result.wall_time_s
                              : std::chrono::duration<double>(Clock::now() - start).count();
-    record.status = next.result.status;
-    record.iterations = next.result.iterations;
-    record.planned_cost = next.result.cost;
-    const OptimalControlResult& r = next.result;
-    record.converged = r.success;
-    record.touchdown = r.touchdown;
-    record.violation = r.max_violation;
-    record.initial_violation = r.initial_violation;
-    const bool flyable = r.touchdown && r.status != SolveStatus::kSimulationFailed &&
-                         r.status != SolveStatus::kError && std::isfinite(r.max_violation);
-    switch (options.adopt) {
-      case ReplanAdoption::kConverged:
-        record.adopted = r.success && r.touchdown;
-        break;
-      case ReplanAdoption::kFeasible:
-        record.adopted =
-            flyable && (r.success || r.max_violation <= plan.options.constraint_tolerance);
-        break;
-      case ReplanAdoption::kImproved:
-        record.adopted =
-            flyable && (r.success || r.max_violation <= plan.options.constraint_tolerance ||
-                        r.max_violation < r.initial_violation);
-        break;
-    }
+    JudgeReplan(options.adopt, next.result, plan.options.constraint_tolerance, &record);
     if (record.adopted) plan = std::move(next);
     flight.replans.push_back(record);
   };
