@@ -224,8 +224,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   Require(TouchdownMarginFits(options, plan.options.touchdown), "guidance.touchdown_margin_ms",
           options.touchdown_margin_ms, "must be below the plan's touchdown limits");
   plan.options.touchdown.max_vertical_speed_ms -= options.touchdown_margin_ms;
-  plan.options.free_horizon = plan.options.free_horizon || options.free_horizon;
   plan.options.touchdown.max_horizontal_speed_ms -= options.touchdown_margin_ms;
+  plan.options.free_horizon = plan.options.free_horizon || options.free_horizon;
   const std::vector<double>& altitudes = options.replan_altitudes_m;
   std::size_t next_altitude = 0;
   while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0])
