@@ -44,7 +44,7 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   cmd->add_option("--contenders", f.contenders,
                   "comma-separated: policy, replanning, open_loop (default evaluation.contenders: "
                   "policy,open_loop; the "
-                  "re-planning guidance takes about 20 s per case)");
+                  "re-planning guidance takes about 7 s per case on one core)");
   cmd->add_flag(
       "--oracle", f.oracle,
       "also solve every case with its own true model: which cases can land softly at all, and each "

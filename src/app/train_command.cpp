@@ -11,11 +11,13 @@
 #include <iostream>
 #include <limits>
 #include <optional>
+#include <thread>
 
 #include "app/cli_options.h"
 #include "app/config.h"
 #include "app/learning_commands.h"
 #include "app/solution_file.h"
+#include "control/guidance.h"
 #include "eval/evaluator.h"
 #include "eval/figures.h"
 #include "eval/flight_outputs.h"
@@ -25,6 +27,7 @@
 #include "util/error.h"
 #include "util/files.h"
 #include "util/mpi_world.h"
+#include "util/parallel.h"
 
 namespace titanrl {
 
@@ -139,6 +142,65 @@ std::string PrepareRunDirectory(const TrainFlags& f) {
   return run_dir;
 }
 
+// The demonstration of a solved plan: its schedule, and the flare altitude where the plan
+// ends with an approach to the flare altitude and a flare to the ground.
+Demonstration DemonstrationOf(const std::vector<SolutionSegment>& segments,
+                              double flare_altitude_m) {
+  Demonstration demo;
+  demo.schedule = ScheduleOf(segments);
+  const std::size_t n = segments.size();
+  if (n >= 2 && segments[n - 1].ends == SegmentEnding::kGround &&
+      segments[n - 2].ends == SegmentEnding::kFlareAltitude) {
+    demo.flare_altitude_km = flare_altitude_m / kMetersPerKm;
+  }
+  return demo;
+}
+
+// training.demonstration_cases: cases of the demonstration stream, each one's optimum solved
+// from `reference` with the case's model on both cores; a case whose solve does not succeed is
+// left out (logged).
+void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
+                           TrainerSetup* setup) {
+  const TrainingOptions& t = config.training;
+  Validate(setup->dispersions, "evaluation");
+  std::mt19937_64 rng = CaseRng(t.seed, CaseStream::kDemonstration);
+  CaseModels models(setup->model->planet(), setup->density_interpolation, setup->model->vehicle());
+  std::vector<FlightCase> cases;
+  std::vector<std::shared_ptr<const FlightModel>> case_models;
+  for (long k = 0; k < t.demonstration_cases; ++k) {
+    cases.push_back(DrawCase(setup->dispersions, setup->nominal_case, rng));
+    case_models.push_back(models.For(cases.back()));
+  }
+  std::vector<OptimalControlResult> solved(cases.size());
+  std::vector<double> wall_s(cases.size(), 0.0);
+  const long threads = std::max(1u, std::thread::hardware_concurrency());
+  ParallelFor(t.demonstration_cases, threads, [&](long k) {
+    State x0 = CircularOrbit(*case_models[k], cases[k].initial_altitude_km);
+    x0[2] *= cases[k].along_track_scale;
+    const auto start = std::chrono::steady_clock::now();
+    solved[k] = SolveCaseOptimum(case_models[k], reference, x0,
+                                 static_cast<int>(t.demonstration_max_iterations), 0.0,
+                                 CaseSolves::kFittedFirst);
+    wall_s[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  });
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const OptimalControlResult& r = solved[k];
+    spdlog::info(
+        "demonstration case {}: {} x{:.3f}, start {:.2f} km: {} after {} iterations, heat load "
+        "{:.4g}, touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along ({:.1f} s)",
+        k + 1, cases[k].atmosphere_table, cases[k].density_scale, cases[k].initial_altitude_km,
+        ToString(r.status), r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms,
+        r.horizontal_speed_ms, wall_s[k]);
+    if (!r.success || r.segments.empty()) {
+      spdlog::warn("demonstration case {}: not solved ({}), left out", k + 1, ToString(r.status));
+      continue;
+    }
+    Demonstration demo = DemonstrationOf(r.segments, r.flare_altitude_m);
+    demo.flight_case = cases[k];
+    setup->demonstrations.push_back(demo);
+  }
+}
+
 // What the trainer needs from a config, its demonstrations read and checked.
 TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bool plots) {
   TrainerSetup setup;
@@ -152,6 +214,7 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
   setup.nominal_case =
       NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
   setup.density_interpolation = config.atmosphere.density_interpolation;
+  std::optional<LandingPlan> reference;  // training.demonstration_cases' plan
   for (const std::string& path : config.training.demonstrations) {
     const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
     const double h0 = solution["initial_altitude_km"].get<double>();
@@ -169,6 +232,15 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
       demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / kMetersPerKm;
     }
     setup.demonstrations.push_back(demo);
+    if (setup.demonstrations.size() == 1 && config.training.demonstration_cases > 0) {
+      reference = LandingPlanFromSolution(solution, path, "training.demonstrations");
+    }
+  }
+  if (reference) {
+    const auto start = std::chrono::steady_clock::now();
+    AddDemonstrationCases(config, *reference, &setup);
+    setup.preparation_wall_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   setup.config_toml = ToToml(config);
   setup.config_source = config.source;

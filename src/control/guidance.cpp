@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 
 #include "util/enum_table.h"
@@ -120,8 +121,80 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
   WarmStartFromPlan(problem, plan.result, dropped);
   replanned->options = o;
   replanned->integrator = plan.integrator;
+  if (!problem.Evaluate(problem.InitialPoint(), false).touchdown) {
+    // the previous plan no longer reaches the ground from here on this model (its approach
+    // levels off above the flare altitude): start from the problem's constant guess where
+    // that one does
+    OptimalLandingProblem cold(model, plan.integrator, o);
+    if (cold.Evaluate(cold.InitialPoint(), false).touchdown) {
+      replanned->result = SolveOptimalLanding(cold, {});
+      return true;
+    }
+  }
   replanned->result = SolveOptimalLanding(problem, {});
   return true;
+}
+
+namespace {
+
+// Whether a solve is better than another: a success first, then the lower cost.
+bool BetterSolve(const OptimalControlResult& a, const OptimalControlResult& b) {
+  if (a.success != b.success) return a.success;
+  return a.success && a.cost < b.cost;
+}
+
+}  // namespace
+
+OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& model,
+                                      const LandingPlan& reference, const State& x0,
+                                      int max_iterations, double max_wall_s, CaseSolves solves) {
+  OptimalControlOptions o = reference.options;
+  o.initial_state = {x0[0] + model->planet().radius_km, x0[1], x0[2]};
+  o.max_iterations = max_iterations;
+  o.max_wall_s = max_wall_s;
+  const auto plain = [&] {
+    OptimalLandingProblem problem(model, reference.integrator, o);
+    WarmStartFromPlan(problem, reference.result, 0);
+    OptimalControlResult first = SolveOptimalLanding(problem, {});
+    if (!first.success && first.status != SolveStatus::kMaxWallTime) {
+      OptimalLandingProblem cold(model, reference.integrator, o);
+      const OptimalControlResult second = SolveOptimalLanding(cold, {});
+      if (second.success || !first.touchdown) first = second;
+    }
+    return first;
+  };
+  // the fitted-grid solve, where the reference's controls come down before the grid ends
+  const auto fitted = [&]() -> std::optional<OptimalControlResult> {
+    OptimalControlOptions f;
+    int dropped = 0;
+    if (!RemainingProblem(reference, 0.0, x0, model->planet().radius_km, &f, &dropped)) return {};
+    const double factor = FittedGridFactor(model, reference, dropped, 0.0, x0, f, 0.2);
+    if (factor >= 1.0) return {};
+    for (double& d : f.grid_durations_s) d *= factor;
+    f.max_iterations = o.max_iterations;
+    f.max_wall_s = o.max_wall_s;
+    OptimalLandingProblem shrunk(model, reference.integrator, f);
+    WarmStartFromPlan(shrunk, reference.result, dropped);
+    return SolveOptimalLanding(shrunk, {});
+  };
+  OptimalControlResult solved;
+  try {
+    if (solves == CaseSolves::kFittedFirst) {
+      const std::optional<OptimalControlResult> first = fitted();
+      if (first && first->success) return *first;
+      solved = plain();
+      if (first && BetterSolve(*first, solved)) solved = *first;
+    } else {
+      solved = plain();
+      const std::optional<OptimalControlResult> second = fitted();
+      if (second && BetterSolve(*second, solved)) solved = *second;
+    }
+  } catch (const std::exception& e) {
+    solved.success = false;
+    solved.status = SolveStatus::kError;
+    solved.message = e.what();
+  }
+  return solved;
 }
 
 void Validate(const GuidanceOptions& o) {

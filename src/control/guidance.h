@@ -45,10 +45,30 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
 
 /// Solves what remains of `plan` from (t_s, x) with `model`, warm-started from the plan's own
 /// point shifted to the new start; the new plan is in *replanned. With `fit_grid` the remaining
-/// grid first shrinks by FittedGridFactor (at least to 0.2 of itself). Returns false when there
-/// is nothing to re-plan (RemainingProblem); the solver's verdict is in replanned->result.
+/// grid first shrinks by FittedGridFactor (at least to 0.2 of itself). Where the shifted plan
+/// no longer reaches the ground on `model` and the problem's constant guess does, the solve
+/// starts from the guess. Returns false when there is nothing to re-plan (RemainingProblem);
+/// the solver's verdict is in replanned->result.
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned, bool fit_grid = false);
+
+/// Which solves SolveCaseOptimum runs.
+enum class CaseSolves {
+  kAll,          ///< the plain solve and, where the grid is fitted, the fitted one: the better
+  kFittedFirst,  ///< the fitted-grid solve where there is one; the plain solve where it fails
+};
+
+/// The optimum of `reference`'s problem from x0 [h km, ur km/s, ut km/s] at t = 0 on `model` (a
+/// case's own model, its dispersions known). The plain solve is warm-started from the
+/// reference's point, and cold from the constant guess where that fails short of its budget;
+/// where the reference's controls would reach the ground before its grid ends, the problem is
+/// also solved on the grid shrunk to fit (FittedGridFactor, at least 0.2 of it), warm-started
+/// from the reference. `solves` says which of them run; of two, the better (a success, then the
+/// lower cost). Solver errors are a result with status kError. `max_wall_s` 0: no wall limit.
+OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& model,
+                                      const LandingPlan& reference, const State& x0,
+                                      int max_iterations, double max_wall_s,
+                                      CaseSolves solves = CaseSolves::kAll);
 
 /// Which re-plans the guidance flies. A re-plan that stops at its budget reports the best point
 /// it evaluated (ipopt_driver.cpp: the feasible point of least cost, else the least violation;
@@ -75,7 +95,7 @@ struct GuidanceOptions {
   double min_measured_acceleration_ms2 = 1e-3;
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
   /// wall-clock budget of a re-plan (s): the guidance's compute budget
-  double max_replan_s = 0.5;
+  double max_replan_s = 0.45;
   ReplanAdoption adopt = ReplanAdoption::kImproved;
   /// The guidance plans to touchdown limits this much inside the success limits (m/s, both
   /// speeds), so that its model's errors over the last re-planned stretch leave room
@@ -117,7 +137,9 @@ struct ReplanRecord {
   bool touchdown = false;  ///< the new plan ends on the ground on the guidance's model
   bool adopted = false;    ///< the new plan replaced the previous one (see ReplanAdoption)
   double violation = 0.0;  ///< the new plan's largest constraint violation on the guidance model
-  double initial_violation = 0.0;  ///< the same of the previous plan flown from here
+  /// the same of the point the re-plan started from: the previous plan flown from here, or
+  /// the problem's constant guess where that plan no longer reaches the ground (Replan)
+  double initial_violation = 0.0;
   int iterations = 0;
   double wall_time_s = 0.0;
   double planned_cost = 0.0;  ///< the re-plan's remaining cost

@@ -85,6 +85,7 @@ class LandingTnlp : public Ipopt::TNLP {
   void SetDeadline(std::chrono::steady_clock::time_point deadline) {
     deadline_ = deadline;
     has_deadline_ = true;
+    last_callback_ = std::chrono::steady_clock::now();
   }
   bool deadline_hit() const { return deadline_hit_; }
   double best_violation() const { return best_violation_; }
@@ -215,16 +216,22 @@ class LandingTnlp : public Ipopt::TNLP {
     IterationRecord rec{static_cast<int>(iter), obj, inf_pr, d_norm};
     records_->push_back(rec);
     if (log_) log_(rec);
-    if (has_deadline_ && std::chrono::steady_clock::now() > deadline_) {
-      deadline_hit_ = true;
-      return false;
+    if (has_deadline_) {
+      // stop where another iteration as long as the last would end past the deadline
+      const auto now = std::chrono::steady_clock::now();
+      const auto last = now - last_callback_;
+      last_callback_ = now;
+      if (now + last > deadline_) {
+        deadline_hit_ = true;
+        return false;
+      }
     }
     return true;
   }
   const std::vector<double>& x() const { return x_; }
 
  private:
-  std::chrono::steady_clock::time_point deadline_{};
+  std::chrono::steady_clock::time_point deadline_{}, last_callback_{};
   bool has_deadline_ = false, deadline_hit_ = false;
   OptimalLandingProblem& problem_;
   std::vector<double> x_, z_lower_, z_upper_, lambda_, in_bounds_;

@@ -100,7 +100,8 @@ struct OptimalControlOptions {
   double constraint_margin = 5e-4;
   double constraint_tolerance = 1e-6;  ///< IPOPT constr_viol_tol (constraint units below)
   int max_iterations = 500;
-  /// Wall-clock budget of an IPOPT solve (s; 0: none): it stops at the first iteration past it
+  /// Wall-clock budget of an IPOPT solve (s; 0: none): it stops at the end of the iteration
+  /// after which another one as long would end past it
   double max_wall_s = 0.0;
   double lbfgs_initial_hessian = 1000.0;  ///< IPOPT limited_memory_init_val
   /// Further IPOPT options ([optimal_control.ipopt] table): name -> value as text; integers,

@@ -250,55 +250,12 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
   return records;
 }
 
-// Whether a solve is better than another: a success first, then the lower cost.
-bool BetterSolve(const OptimalControlResult& a, const OptimalControlResult& b) {
-  if (a.success != b.success) return a.success;
-  return a.success && a.cost < b.cost;
-}
-
-// One case's problem solved with its true model from its own start, warm-started from the
-// reference plan (and cold from the constant guess before the case is called unlandable).
-// Where the reference's controls would reach the ground before its grid ends in the case's
-// model, the problem is also solved on the grid shrunk to fit (FittedGridFactor), and the
-// better of the two solves is the oracle's.
+// One case's problem solved with its true model from its own start (SolveCaseOptimum).
 OptimalControlResult SolveOracleCase(const CaseSet& set, std::size_t k,
                                      const LandingPlan& reference) {
   const EvaluationOptions& options = set.setup().evaluation;
-  const std::shared_ptr<const FlightModel>& model = set.case_models[k];
-  OptimalControlOptions o = reference.options;
-  const State x0 = set.InitialState(k);
-  o.initial_state = {x0[0] + model->planet().radius_km, x0[1], x0[2]};
-  o.max_iterations = options.oracle_max_iterations;
-  o.max_wall_s = options.oracle_max_solve_s;
-  OptimalControlResult solved;
-  try {
-    OptimalLandingProblem problem(model, reference.integrator, o);
-    WarmStartFromPlan(problem, reference.result, 0);
-    solved = SolveOptimalLanding(problem, {});
-    if (!solved.success && solved.status != SolveStatus::kMaxWallTime) {
-      OptimalLandingProblem cold(model, reference.integrator, o);
-      const OptimalControlResult second = SolveOptimalLanding(cold, {});
-      if (second.success || !solved.touchdown) solved = second;
-    }
-    OptimalControlOptions fitted;
-    int dropped = 0;
-    if (RemainingProblem(reference, 0.0, x0, model->planet().radius_km, &fitted, &dropped)) {
-      const double factor = FittedGridFactor(model, reference, dropped, 0.0, x0, fitted, 0.2);
-      if (factor < 1.0) {
-        for (double& d : fitted.grid_durations_s) d *= factor;
-        fitted.max_iterations = o.max_iterations;
-        fitted.max_wall_s = o.max_wall_s;
-        OptimalLandingProblem shrunk(model, reference.integrator, fitted);
-        WarmStartFromPlan(shrunk, reference.result, dropped);
-        const OptimalControlResult third = SolveOptimalLanding(shrunk, {});
-        if (BetterSolve(third, solved)) solved = third;
-      }
-    }
-  } catch (const std::exception& e) {
-    solved.success = false;
-    solved.status = SolveStatus::kError;
-  }
-  return solved;
+  return SolveCaseOptimum(set.case_models[k], reference, set.InitialState(k),
+                          options.oracle_max_iterations, options.oracle_max_solve_s);
 }
 
 // The oracle: each case's own optimum, its plan flown open loop in the case's model.

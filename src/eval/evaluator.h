@@ -31,7 +31,8 @@ struct EvaluationOptions {
   DispersionOptions dispersions;
   long threads = 2;  ///< worker threads for the flights
   /// who flies: "policy" (needs --policy), "replanning" (optimal guidance re-planning closed
-  /// loop: about 20 s per case here, so not by default), "open_loop" (the baseline's plan replayed)
+  /// loop: about 7 s per case and core here, so not by default), "open_loop" (the baseline's plan
+  /// replayed)
   std::vector<std::string> contenders = {"policy", "open_loop"};
   bool oracle = false;               ///< also solve each case with its own true model
   int oracle_max_iterations = 300;   ///< IPOPT iterations of an oracle solve

@@ -118,6 +118,7 @@ Trainer::Trainer(TrainerSetup setup)
     noise_.push_back(n);
   }
   EnsureDirectory(setup_.run_dir, "--run");
+  wall_before_s_ = setup_.preparation_wall_s;  // a resume replaces it with the run's own time
   session_start_ = std::chrono::steady_clock::now();
 }
 
@@ -305,12 +306,20 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
   const std::size_t na = spec.size();
   std::vector<float> demo_obs, demo_actions, next(observations_);
   long transitions = 0;
+  CaseModels models(setup_.model->planet(), setup_.density_interpolation, setup_.model->vehicle());
   for (std::size_t d = 0; d < setup_.demonstrations.size(); ++d) {
     const Demonstration& demo = setup_.demonstrations[d];
     const ControlSchedule& plan = demo.schedule;
     const std::size_t flare = plan.controls.size() - 1;
     LanderEnv& env = *eval_env_;
-    Observation o = env.Reset(0);
+    Observation o;
+    if (demo.flight_case) {
+      env.SetModel(models.For(*demo.flight_case));
+      o = env.ResetAt(demo.flight_case->initial_altitude_km, demo.flight_case->along_track_scale);
+    } else {
+      env.SetModel(setup_.model);
+      o = env.Reset(0);
+    }
     pending_[0].clear();
     bool flaring = false;
     while (true) {
@@ -355,6 +364,7 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
       if (r.done()) break;
     }
   }
+  eval_env_->SetModel(setup_.model);
   const torch::Tensor x = RowTensor(demo_obs, transitions, observations_);
   const torch::Tensor y = RowTensor(demo_actions, transitions, static_cast<std::int64_t>(na));
   agent_->SetDemonstrations(x, y, setup_.training.behaviour_cloning_weight,
@@ -364,9 +374,17 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
   torch::optim::Adam adam(agent_->actor->parameters(),
                           torch::optim::AdamOptions(setup_.training.behaviour_cloning_lr));
   double loss = 0.0;
+  const long batch = setup_.training.behaviour_cloning_minibatch;
   for (long k = 0; k < steps; ++k) {
     adam.zero_grad();
-    const torch::Tensor l = torch::mse_loss(agent_->actor->forward(x), y);
+    torch::Tensor l;
+    if (batch > 0 && batch < transitions) {
+      const torch::Tensor rows = torch::randint(transitions, {batch}, sample_generator_,
+                                                torch::TensorOptions().dtype(torch::kLong));
+      l = torch::mse_loss(agent_->actor->forward(x.index_select(0, rows)), y.index_select(0, rows));
+    } else {
+      l = torch::mse_loss(agent_->actor->forward(x), y);
+    }
     l.backward();
     adam.step();
     loss = l.item<double>();

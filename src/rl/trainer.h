@@ -24,6 +24,7 @@
 #include <limits>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <string>
 #include <thread>
@@ -42,6 +43,8 @@ namespace titanrl {
 struct Demonstration {
   ControlSchedule schedule;
   double flare_altitude_km = -1.0;  ///< < 0: the schedule alone
+  /// The case it is flown in (its model and start); none: the nominal case
+  std::optional<FlightCase> flight_case;
 };
 
 /// Everything a trainer needs.
@@ -59,6 +62,9 @@ struct TrainerSetup {
   DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
   /// The plans of training.demonstrations (same order)
   std::vector<Demonstration> demonstrations;
+  /// Wall time spent preparing a fresh run before the trainer (solving demonstration cases):
+  /// counted as training time, so that wall budgets and times to threshold include it
+  double preparation_wall_s = 0.0;
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;

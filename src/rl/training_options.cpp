@@ -112,7 +112,18 @@ void Validate(const TrainingOptions& o) {
   Require(o.behaviour_cloning_steps == 0 || !o.demonstrations.empty(),
           "training.behaviour_cloning_steps", o.behaviour_cloning_steps,
           "needs training.demonstrations");
+  Require(o.demonstration_cases >= 0 && o.demonstration_cases <= 1000,
+          "training.demonstration_cases", o.demonstration_cases, "must be in [0, 1000]");
+  Require(o.demonstration_cases == 0 || !o.demonstrations.empty(), "training.demonstration_cases",
+          o.demonstration_cases,
+          "needs training.demonstrations (the first is the plan its cases are solved from)");
+  Require(o.demonstration_max_iterations >= 1 && o.demonstration_max_iterations <= 100000,
+          "training.demonstration_max_iterations", o.demonstration_max_iterations,
+          "must be in [1, 100000]");
   Positive(o.behaviour_cloning_lr, "training.behaviour_cloning_lr");
+  Require(o.behaviour_cloning_minibatch >= 0 && o.behaviour_cloning_minibatch <= 10000000,
+          "training.behaviour_cloning_minibatch", o.behaviour_cloning_minibatch,
+          "must be in [0, 1e7]");
   NonNegative(o.behaviour_cloning_weight, "training.behaviour_cloning_weight");
   NonNegative(o.behaviour_cloning_half_life_updates,
               "training.behaviour_cloning_half_life_updates");

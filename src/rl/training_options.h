@@ -132,8 +132,16 @@ struct TrainingOptions {
   /// first episode: their transitions seed the replay buffer, and the actor is first fitted to
   /// their actions by this many full-batch Adam steps (behaviour cloning; 0 = none)
   std::vector<std::string> demonstrations;
+  /// Also this many dispersed cases (the demonstration stream of the run's seed), each case's
+  /// own optimum (its dispersions known) solved from the first demonstration's plan and flown
+  /// open loop in the case's model: demonstrations of the glide in other atmospheres
+  long demonstration_cases = 0;
+  /// IPOPT iterations of each such solve (no wall limit: a run repeats, resume included)
+  long demonstration_max_iterations = 300;
   long behaviour_cloning_steps = 0;
   double behaviour_cloning_lr = 1e-3;
+  /// Rows per cloning step, drawn from the demonstrations (0: all of them, full batch)
+  long behaviour_cloning_minibatch = 0;
   /// Weight of the demonstrations' behaviour-cloning term in every actor update (0 = none)
   double behaviour_cloning_weight = 0.0;
   /// The weight halves every this many gradient updates (0 = constant)
@@ -159,8 +167,11 @@ struct TrainingOptions {
     a("selection_cases", &selection_cases);
     a("keep_best_policies", &keep_best_policies);
     a("demonstrations", &demonstrations);
+    a("demonstration_cases", &demonstration_cases);
+    a("demonstration_max_iterations", &demonstration_max_iterations);
     a("behaviour_cloning_steps", &behaviour_cloning_steps);
     a("behaviour_cloning_lr", &behaviour_cloning_lr);
+    a("behaviour_cloning_minibatch", &behaviour_cloning_minibatch);
     a("behaviour_cloning_weight", &behaviour_cloning_weight);
     a("behaviour_cloning_half_life_updates", &behaviour_cloning_half_life_updates);
   }

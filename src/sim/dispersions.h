@@ -50,8 +50,13 @@ FlightCase DrawCase(const DispersionOptions& options, const FlightCase& nominal,
 
 /// Independent streams of cases from one seed. The evaluator's stream is mt19937_64(seed);
 /// the others are seeded through SplitMix64 of the seed and the stream's tag, so that
-/// training and checkpoint selection never fly the report's cases.
-enum class CaseStream : std::uint64_t { kEvaluation = 0, kTraining = 1, kSelection = 2 };
+/// training, its demonstrations and checkpoint selection never fly the report's cases.
+enum class CaseStream : std::uint64_t {
+  kEvaluation = 0,
+  kTraining = 1,
+  kSelection = 2,
+  kDemonstration = 3,  ///< the trainer's solved demonstration cases
+};
 std::mt19937_64 CaseRng(std::uint64_t seed, CaseStream stream);
 
 /// Flight models of cases: the base model's planet, interpolation and vehicle with the case's

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <sstream>
 #include <thread>
 
@@ -286,6 +287,55 @@ seed = 3
       RunCommand(Titanrl("train --config " + elsewhere + " --run " + dir.path() + "/other"));
   EXPECT_EQ(refused.exit_code, 2) << refused.text;
   EXPECT_NE(refused.text.find("training.demonstrations"), std::string::npos) << refused.text;
+}
+
+// The first number after `key` in `text` at or after `from`.
+double NumberAfter(const std::string& text, const std::string& key, std::size_t from = 0) {
+  const std::size_t at = text.find(key, from);
+  if (at == std::string::npos) return std::nan("");
+  return std::stod(text.substr(at + key.size()));
+}
+
+// training.demonstration_cases: a case of the demonstration stream is solved with its own
+// model, and its plan flown open loop in that model lands when the solve said it would.
+TEST(TrainCliTest, DemonstrationCasesAreSolvedAndFlownInTheirOwnModels) {
+  TempDir dir;
+  const std::string config = dir.Write(
+      "cases.toml", R"TOML(
+[ddpg]
+hidden = 32
+[training]
+max_episodes = 1
+num_envs = 1
+warmup_steps = 100000000
+replay_capacity = 20000
+checkpoint_every = 1
+demonstration_cases = 1
+demonstration_max_iterations = 300
+seed = 3
+)TOML" + std::string("demonstrations = [\"") +
+                        testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n");
+  const auto out = RunCommand(
+      Titanrl("train --config " + config + " --run " + dir.path() + "/run --plot-format none"));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  std::mt19937_64 rng = CaseRng(3, CaseStream::kDemonstration);
+  const FlightCase drawn = DrawCase(
+      DispersionOptions{}, FlightCase{"yelle1997_avg", 1.0, 2000.0, 0.006, 300.0, 1.0}, rng);
+  const std::size_t solved = out.text.find("demonstration case 1: " + drawn.atmosphere_table);
+  ASSERT_NE(solved, std::string::npos) << out.text;
+  const double planned_s = NumberAfter(out.text, "touchdown at t = ", solved);
+  const std::size_t flown = out.text.find("demonstration 2: ");
+  ASSERT_NE(flown, std::string::npos) << out.text;
+  ASSERT_NE(out.text.find("touchdown at t = ", flown), std::string::npos) << out.text;
+  const double landed_s = NumberAfter(out.text, "touchdown at t = ", flown);
+  EXPECT_NEAR(landed_s, planned_s, 0.01 * planned_s) << out.text;
+  // a case needs a plan to be solved from
+  const std::string alone =
+      dir.Write("alone.toml", "[training]\ndemonstration_cases = 2\nmax_episodes = 1\n");
+  const auto refused =
+      RunCommand(Titanrl("train --config " + alone + " --run " + dir.path() + "/other"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("training.demonstration_cases"), std::string::npos) << refused.text;
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {

@@ -381,6 +381,20 @@ TEST(OptimalControlTest, UnsuccessfulRunReportsTheLeastViolationReached) {
   }
 }
 
+// A wall budget stops IPOPT at an iteration's end, before its iteration limit, with status
+// max_wall_time and the best point it evaluated (a cold start of the default problem needs
+// about 114 iterations and 20 s here).
+TEST(OptimalControlTest, WallBudgetStopsTheSolveWithItsOwnStatus) {
+  OptimalControlOptions o;
+  o.max_wall_s = 0.5;
+  OptimalLandingProblem problem(Model(), IntegratorOptions{}, o);
+  const OptimalControlResult r = SolveOptimalLanding(problem, nullptr);
+  EXPECT_EQ(ToString(r.status), "max_wall_time") << r.message;
+  EXPECT_FALSE(r.success);
+  EXPECT_LT(r.iterations, o.max_iterations);
+  EXPECT_NE(r.message.find("max_wall_s"), std::string::npos) << r.message;
+}
+
 TEST(OptimalControlTest, ExponentialGridMatchesTheBook) {
   const std::vector<double> w = GridWeights(TimeGrid::kExponential, 5, 4.0);
   double sum = 0.0;

@@ -63,9 +63,9 @@ TEST(DispersionsTest, EvaluationStreamIsTheSeedsMersenneTwisterInAFixedOrder) {
   EXPECT_DOUBLE_EQ(c.along_track_scale, 1.0 + 0.001 * ut);
 }
 
-// Training and checkpoint selection never fly the report's cases: their streams share no
-// draw with the evaluation stream of the same seed, nor with each other.
-TEST(DispersionsTest, TrainingSelectionAndEvaluationStreamsAreDisjoint) {
+// Training, its demonstrations and checkpoint selection never fly the report's cases: their
+// streams share no draw with the evaluation stream of the same seed, nor with each other.
+TEST(DispersionsTest, TrainingDemonstrationSelectionAndEvaluationStreamsAreDisjoint) {
   for (std::uint64_t seed : {1ull, 7ull, 12345ull}) {
     std::set<double> evaluation;
     for (const FlightCase& c : Draw(seed, CaseStream::kEvaluation, 1000))
@@ -75,9 +75,16 @@ TEST(DispersionsTest, TrainingSelectionAndEvaluationStreamsAreDisjoint) {
       EXPECT_EQ(evaluation.count(c.density_scale), 0u);
       training.insert(c.density_scale);
     }
+    std::set<double> selection;
     for (const FlightCase& c : Draw(seed, CaseStream::kSelection, 200)) {
       EXPECT_EQ(evaluation.count(c.density_scale), 0u);
       EXPECT_EQ(training.count(c.density_scale), 0u);
+      selection.insert(c.density_scale);
+    }
+    for (const FlightCase& c : Draw(seed, CaseStream::kDemonstration, 100)) {
+      EXPECT_EQ(evaluation.count(c.density_scale), 0u);
+      EXPECT_EQ(training.count(c.density_scale), 0u);
+      EXPECT_EQ(selection.count(c.density_scale), 0u);
     }
   }
   // and the training stream depends on the seed
