@@ -142,14 +142,14 @@ std::string PrepareRunDirectory(const TrainFlags& f) {
   return run_dir;
 }
 
-// The demonstration of a solved plan: its schedule, and the flare altitude where the plan
-// ends with an approach to the flare altitude and a flare to the ground.
+// The demonstration of a solved plan: its schedule, and the flare altitude (when >= 0) where
+// the plan ends with an approach to the flare altitude and a flare to the ground.
 Demonstration DemonstrationOf(const std::vector<SolutionSegment>& segments,
                               double flare_altitude_m) {
   Demonstration demo;
   demo.schedule = ScheduleOf(segments);
   const std::size_t n = segments.size();
-  if (n >= 2 && segments[n - 1].ends == SegmentEnding::kGround &&
+  if (flare_altitude_m >= 0.0 && n >= 2 && segments[n - 1].ends == SegmentEnding::kGround &&
       segments[n - 2].ends == SegmentEnding::kFlareAltitude) {
     demo.flare_altitude_km = flare_altitude_m / kMetersPerKm;
   }
@@ -223,14 +223,12 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
             "must equal environment.initial_altitude_km (" +
                 Fixed(config.environment.initial_altitude_km, 3) +
                 "): a demonstration is flown from the environment's start");
-    Demonstration demo;
-    demo.schedule = SolutionSchedule(solution, path, "training.demonstrations");
-    const nlohmann::json& segments = solution["segments"];
-    if (segments.size() >= 2 && segments.back().value("ends", "") == "ground" &&
-        segments[segments.size() - 2].value("ends", "") == "flare_altitude" &&
-        solution.contains("flare_altitude_m") && solution["flare_altitude_m"].is_number()) {
-      demo.flare_altitude_km = solution["flare_altitude_m"].get<double>() / kMetersPerKm;
-    }
+    const bool has_flare =
+        solution.contains("flare_altitude_m") && solution["flare_altitude_m"].is_number();
+    Demonstration demo =
+        DemonstrationOf(SolutionSegments(solution, "training.demonstrations"),
+                        has_flare ? solution["flare_altitude_m"].get<double>() : -1.0);
+    demo.schedule.Validate("training.demonstrations " + path);
     setup.demonstrations.push_back(demo);
     if (setup.demonstrations.size() == 1 && config.training.demonstration_cases > 0) {
       reference = LandingPlanFromSolution(solution, path, "training.demonstrations");
