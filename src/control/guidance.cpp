@@ -216,8 +216,8 @@ void Validate(const GuidanceOptions& o) {
           p + "min_measured_acceleration_ms2", o.min_measured_acceleration_ms2,
           "must be finite and >= 0");
   Require(o.max_iterations > 0, p + "max_iterations", o.max_iterations, "must be > 0");
-  Require(std::isfinite(o.max_replan_s) && o.max_replan_s > 0.0, p + "max_replan_s", o.max_replan_s,
-          "must be finite and > 0");
+  Require(std::isfinite(o.max_replan_s) && o.max_replan_s >= 0.0, p + "max_replan_s",
+          o.max_replan_s, "must be finite and >= 0 (0: no wall budget)");
   Require(std::isfinite(o.touchdown_margin_ms) && o.touchdown_margin_ms >= 0.0,
           p + "touchdown_margin_ms", o.touchdown_margin_ms, "must be finite and >= 0");
 }

@@ -94,7 +94,8 @@ struct GuidanceOptions {
   /// aerodynamic accelerations below this (m/s^2) are not measured (thin air high up)
   double min_measured_acceleration_ms2 = 1e-3;
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
-  /// wall-clock budget of a re-plan (s): the guidance's compute budget
+  /// wall-clock budget of a re-plan (s): the guidance's compute budget; 0: none (max_iterations
+  /// alone, so that guided flights repeat exactly)
   double max_replan_s = 0.45;
   ReplanAdoption adopt = ReplanAdoption::kImproved;
   /// The guidance plans to touchdown limits this much inside the success limits (m/s, both

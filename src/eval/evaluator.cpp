@@ -396,8 +396,9 @@ void Validate(const EvaluationOptions& v) {
   }
   Require(v.oracle_max_iterations >= 1 && v.oracle_max_iterations <= 100000,
           "evaluation.oracle_max_iterations", v.oracle_max_iterations, "must be in [1, 100000]");
-  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s > 0.0,
-          "evaluation.oracle_max_solve_s", v.oracle_max_solve_s, "must be finite and > 0");
+  Require(std::isfinite(v.oracle_max_solve_s) && v.oracle_max_solve_s >= 0.0,
+          "evaluation.oracle_max_solve_s", v.oracle_max_solve_s,
+          "must be finite and >= 0 (0: no wall budget)");
   Require(std::isfinite(v.final_approach_below_km) && v.final_approach_below_km >= 0.0 &&
               v.final_approach_below_km <= 1e4,
           "evaluation.final_approach_below_km", v.final_approach_below_km,

@@ -34,9 +34,10 @@ struct EvaluationOptions {
   /// loop: about 7 s per case and core here, so not by default), "open_loop" (the baseline's plan
   /// replayed)
   std::vector<std::string> contenders = {"policy", "open_loop"};
-  bool oracle = false;               ///< also solve each case with its own true model
-  int oracle_max_iterations = 300;   ///< IPOPT iterations of an oracle solve
-  double oracle_max_solve_s = 20.0;  ///< wall seconds of an oracle solve
+  bool oracle = false;              ///< also solve each case with its own true model
+  int oracle_max_iterations = 300;  ///< IPOPT iterations of an oracle solve
+  /// wall seconds of an oracle solve (0: none, oracle_max_iterations alone: solves repeat)
+  double oracle_max_solve_s = 20.0;
   /// kept trajectories (nominal flights, all with --trajectories) are sampled every
   /// final_approach_sample_interval_s below final_approach_below_km
   double final_approach_below_km = 1.0;

@@ -230,6 +230,39 @@ TEST(GuidanceTest, AdoptionRulesFlyTheRePlansTheyName) {
   }
 }
 
+// Without a wall budget a re-plan stops at its iteration limit alone, so a guided flight in a
+// model other than the guidance's repeats exactly (with a budget, where it stops depends on
+// the machine's load).
+TEST(GuidanceTest, WithoutAWallBudgetGuidedFlightsRepeatExactly) {
+  const LandingPlan& plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  GuidanceOptions options;
+  options.max_iterations = 3;
+  options.max_replan_s = 0.0;
+  options.estimate_density = true;
+  Validate(options);
+  auto fly = [&] {
+    Simulator truth(Model(0.8), plan.integrator);
+    const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
+    return FlyGuided(
+        truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  };
+  const GuidedFlight a = fly(), b = fly();
+  ASSERT_FALSE(a.replans.empty());
+  ASSERT_EQ(a.replans.size(), b.replans.size());
+  for (std::size_t k = 0; k < a.replans.size(); ++k) {
+    EXPECT_EQ(a.replans[k].t_s, b.replans[k].t_s);
+    EXPECT_EQ(a.replans[k].iterations, b.replans[k].iterations);
+    EXPECT_EQ(a.replans[k].violation, b.replans[k].violation);
+    EXPECT_EQ(a.replans[k].planned_cost, b.replans[k].planned_cost);
+    EXPECT_EQ(a.replans[k].adopted, b.replans[k].adopted);
+  }
+  EXPECT_EQ(a.run.status, b.run.status);
+  EXPECT_EQ(a.run.vertical_speed_ms(), b.run.vertical_speed_ms());
+  EXPECT_EQ(a.run.horizontal_speed_ms(), b.run.horizontal_speed_ms());
+  EXPECT_EQ(a.density_scale, b.density_scale);
+}
+
 // A touchdown margin makes the guidance plan inside the limits: on the nominal model it lands
 // below the tightened sink rate.
 TEST(GuidanceTest, TouchdownMarginTightensThePlannedLimits) {
