@@ -142,23 +142,68 @@ std::string PrepareRunDirectory(const TrainFlags& f) {
   return run_dir;
 }
 
-// The demonstration of a solved plan: its schedule, and the flare altitude (when >= 0) where
-// the plan ends with an approach to the flare altitude and a flare to the ground.
-Demonstration DemonstrationOf(const std::vector<SolutionSegment>& segments,
-                              double flare_altitude_m) {
-  Demonstration demo;
-  demo.schedule = ScheduleOf(segments);
+// A solved plan as a demonstration flies it: its schedule, and the flare altitude (when >= 0)
+// where the plan ends with an approach to the flare altitude and a flare to the ground.
+DemonstrationPlan DemonstrationPlanOf(const std::vector<SolutionSegment>& segments,
+                                      double flare_altitude_m) {
+  DemonstrationPlan plan;
+  plan.schedule = ScheduleOf(segments);
   const std::size_t n = segments.size();
   if (flare_altitude_m >= 0.0 && n >= 2 && segments[n - 1].ends == SegmentEnding::kGround &&
       segments[n - 2].ends == SegmentEnding::kFlareAltitude) {
-    demo.flare_altitude_km = flare_altitude_m / kMetersPerKm;
+    plan.flare_altitude_km = flare_altitude_m / kMetersPerKm;
   }
-  return demo;
+  return plan;
+}
+
+// training.demonstration_replanning: `plan` re-solved from the flight's state with `model` (the
+// one the demonstration flies in) at the guidance's re-plan points, with its iterations and no
+// wall limit; a converged re-plan is flown on, anything else keeps the current plan.
+void FlyClosedLoop(const GuidanceOptions& guidance, std::shared_ptr<const FlightModel> model,
+                   LandingPlan plan, Demonstration* demo) {
+  plan.options.max_iterations = guidance.max_iterations;
+  plan.options.max_wall_s = 0.0;
+  const bool fit_grid = guidance.fit_grid;
+  demo->replanner = [model, plan, fit_grid]() -> DemonstrationReplanner {
+    auto current = std::make_shared<LandingPlan>(plan);
+    return
+        [model, current, fit_grid](double t_s, const State& x) -> std::optional<DemonstrationPlan> {
+          LandingPlan next;
+          try {
+            if (!Replan(model, *current, t_s, x, &next, fit_grid) || !next.result.success)
+              return {};
+          } catch (const std::exception& e) {
+            spdlog::debug("demonstration re-plan at t = {:.1f} s failed: {}", t_s, e.what());
+            return {};
+          }
+          *current = std::move(next);
+          return DemonstrationPlanOf(current->result.segments, current->result.flare_altitude_m);
+        };
+  };
+  demo->replan_interval_s = guidance.replan_interval_s;
+  demo->replan_altitudes_km.clear();
+  for (double h_m : guidance.replan_altitudes_m) {
+    demo->replan_altitudes_km.push_back(h_m / kMetersPerKm);
+  }
+}
+
+// `plan` with its touchdown limits tightened by training.demonstration_touchdown_margin_ms.
+LandingPlan WithDemonstrationMargin(const TrainingOptions& t, LandingPlan plan) {
+  TouchdownLimits& limits = plan.options.touchdown;
+  const double margin_ms = t.demonstration_touchdown_margin_ms;
+  Require(margin_ms < limits.max_vertical_speed_ms && margin_ms < limits.max_horizontal_speed_ms,
+          "training.demonstration_touchdown_margin_ms", margin_ms,
+          "must be below the first demonstration's touchdown limits (" +
+              Fixed(limits.max_vertical_speed_ms, 3) + " m/s down, " +
+              Fixed(limits.max_horizontal_speed_ms, 3) + " m/s along)");
+  limits.max_vertical_speed_ms -= margin_ms;
+  limits.max_horizontal_speed_ms -= margin_ms;
+  return plan;
 }
 
 // training.demonstration_cases: cases of the demonstration stream, each one's optimum solved
-// from `reference` with the case's model on both cores; a case whose solve does not succeed is
-// left out (logged).
+// from `reference` (to its touchdown limits, which WithDemonstrationMargin tightened) with the
+// case's model on both cores; a case whose solve does not succeed is left out (logged).
 void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
                            TrainerSetup* setup) {
   const TrainingOptions& t = config.training;
@@ -172,6 +217,7 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
     case_models.push_back(models.For(cases.back()));
   }
   std::vector<OptimalControlResult> solved(cases.size());
+  std::vector<OptimalControlOptions> solved_options(cases.size());
   std::vector<double> wall_s(cases.size(), 0.0);
   const long threads = std::max(1u, std::thread::hardware_concurrency());
   ParallelFor(t.demonstration_cases, threads, [&](long k) {
@@ -180,7 +226,7 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
     const auto start = std::chrono::steady_clock::now();
     solved[k] = SolveCaseOptimum(case_models[k], reference, x0,
                                  static_cast<int>(t.demonstration_max_iterations), 0.0,
-                                 CaseSolves::kFittedFirst);
+                                 CaseSolves::kFittedFirst, &solved_options[k]);
     wall_s[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   });
   for (std::size_t k = 0; k < cases.size(); ++k) {
@@ -195,8 +241,13 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
       spdlog::warn("demonstration case {}: not solved ({}), left out", k + 1, ToString(r.status));
       continue;
     }
-    Demonstration demo = DemonstrationOf(r.segments, r.flare_altitude_m);
+    Demonstration demo;
+    demo.plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);
     demo.flight_case = cases[k];
+    if (t.demonstration_replanning) {
+      FlyClosedLoop(config.guidance, case_models[k], {solved_options[k], reference.integrator, r},
+                    &demo);
+    }
     setup->demonstrations.push_back(demo);
   }
 }
@@ -214,7 +265,8 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
   setup.nominal_case =
       NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
   setup.density_interpolation = config.atmosphere.density_interpolation;
-  std::optional<LandingPlan> reference;  // training.demonstration_cases' plan
+  // the first demonstration's plan, for the demonstration cases and closed-loop re-plans
+  std::optional<LandingPlan> reference;
   for (const std::string& path : config.training.demonstrations) {
     const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
     const double h0 = solution["initial_altitude_km"].get<double>();
@@ -225,16 +277,22 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
                 "): a demonstration is flown from the environment's start");
     const bool has_flare =
         solution.contains("flare_altitude_m") && solution["flare_altitude_m"].is_number();
-    Demonstration demo =
-        DemonstrationOf(SolutionSegments(solution, "training.demonstrations"),
-                        has_flare ? solution["flare_altitude_m"].get<double>() : -1.0);
-    demo.schedule.Validate("training.demonstrations " + path);
-    setup.demonstrations.push_back(demo);
-    if (setup.demonstrations.size() == 1 && config.training.demonstration_cases > 0) {
-      reference = LandingPlanFromSolution(solution, path, "training.demonstrations");
+    Demonstration demo;
+    demo.plan = DemonstrationPlanOf(SolutionSegments(solution, "training.demonstrations"),
+                                    has_flare ? solution["flare_altitude_m"].get<double>() : -1.0);
+    demo.plan.schedule.Validate("training.demonstrations " + path);
+    const bool first = setup.demonstrations.empty();
+    if (first &&
+        (config.training.demonstration_cases > 0 || config.training.demonstration_replanning)) {
+      reference = WithDemonstrationMargin(
+          config.training, LandingPlanFromSolution(solution, path, "training.demonstrations"));
+      if (config.training.demonstration_replanning) {
+        FlyClosedLoop(config.guidance, setup.model, *reference, &demo);
+      }
     }
+    setup.demonstrations.push_back(demo);
   }
-  if (reference) {
+  if (reference && config.training.demonstration_cases > 0) {
     const auto start = std::chrono::steady_clock::now();
     AddDemonstrationCases(config, *reference, &setup);
     setup.preparation_wall_s =

@@ -147,7 +147,8 @@ bool BetterSolve(const OptimalControlResult& a, const OptimalControlResult& b) {
 
 OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& model,
                                       const LandingPlan& reference, const State& x0,
-                                      int max_iterations, double max_wall_s, CaseSolves solves) {
+                                      int max_iterations, double max_wall_s, CaseSolves solves,
+                                      OptimalControlOptions* solved_options) {
   OptimalControlOptions o = reference.options;
   o.initial_state = {x0[0] + model->planet().radius_km, x0[1], x0[2]};
   o.max_iterations = max_iterations;
@@ -164,8 +165,8 @@ OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& 
     return first;
   };
   // the fitted-grid solve, where the reference's controls come down before the grid ends
+  OptimalControlOptions f;  // the fitted grid's problem
   const auto fitted = [&]() -> std::optional<OptimalControlResult> {
-    OptimalControlOptions f;
     int dropped = 0;
     if (!RemainingProblem(reference, 0.0, x0, model->planet().radius_km, &f, &dropped)) return {};
     const double factor = FittedGridFactor(model, reference, dropped, 0.0, x0, f, 0.2);
@@ -178,16 +179,23 @@ OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& 
     return SolveOptimalLanding(shrunk, {});
   };
   OptimalControlResult solved;
+  const auto keep = [&](const OptimalControlResult& r, const OptimalControlOptions& options) {
+    solved = r;
+    if (solved_options != nullptr) *solved_options = options;
+  };
   try {
     if (solves == CaseSolves::kFittedFirst) {
       const std::optional<OptimalControlResult> first = fitted();
-      if (first && first->success) return *first;
-      solved = plain();
-      if (first && BetterSolve(*first, solved)) solved = *first;
+      if (first && first->success) {
+        keep(*first, f);
+        return solved;
+      }
+      keep(plain(), o);
+      if (first && BetterSolve(*first, solved)) keep(*first, f);
     } else {
-      solved = plain();
+      keep(plain(), o);
       const std::optional<OptimalControlResult> second = fitted();
-      if (second && BetterSolve(*second, solved)) solved = *second;
+      if (second && BetterSolve(*second, solved)) keep(*second, f);
     }
   } catch (const std::exception& e) {
     solved.success = false;

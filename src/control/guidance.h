@@ -65,10 +65,13 @@ enum class CaseSolves {
 /// also solved on the grid shrunk to fit (FittedGridFactor, at least 0.2 of it), warm-started
 /// from the reference. `solves` says which of them run; of two, the better (a success, then the
 /// lower cost). Solver errors are a result with status kError. `max_wall_s` 0: no wall limit.
+/// `solved_options`, when given, receives the options of the problem the result solves (its
+/// grid), so that the result and they make a LandingPlan to re-plan from.
 OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& model,
                                       const LandingPlan& reference, const State& x0,
                                       int max_iterations, double max_wall_s,
-                                      CaseSolves solves = CaseSolves::kAll);
+                                      CaseSolves solves = CaseSolves::kAll,
+                                      OptimalControlOptions* solved_options = nullptr);
 
 /// Which re-plans the guidance flies. A re-plan that stops at its budget reports the best point
 /// it evaluated (ipopt_driver.cpp: the feasible point of least cost, else the least violation;

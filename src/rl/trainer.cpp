@@ -309,8 +309,11 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
   CaseModels models(setup_.model->planet(), setup_.density_interpolation, setup_.model->vehicle());
   for (std::size_t d = 0; d < setup_.demonstrations.size(); ++d) {
     const Demonstration& demo = setup_.demonstrations[d];
-    const ControlSchedule& plan = demo.schedule;
-    const std::size_t flare = plan.controls.size() - 1;
+    DemonstrationPlan current = demo.plan;
+    const DemonstrationReplanner replan = demo.replanner ? demo.replanner() : nullptr;
+    const std::vector<double>& altitudes_km = demo.replan_altitudes_km;
+    std::size_t next_altitude = 0;
+    double next_replan_s = demo.replan_interval_s;  // the plan holds from the start
     LanderEnv& env = *eval_env_;
     Observation o;
     if (demo.flight_case) {
@@ -323,10 +326,26 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
     pending_[0].clear();
     bool flaring = false;
     while (true) {
+      const State& x = env.simulator().state();
+      if (replan && !flaring) {
+        // re-plan points: every interval above the first listed altitude, then each altitude
+        const bool high = altitudes_km.empty() || x[0] > altitudes_km.front();
+        bool due = high && env.time_s() >= next_replan_s;
+        while (next_altitude < altitudes_km.size() && x[0] <= altitudes_km[next_altitude]) {
+          due = true;
+          ++next_altitude;
+        }
+        if (due) {
+          if (std::optional<DemonstrationPlan> next = replan(env.time_s(), x)) current = *next;
+          next_replan_s = env.time_s() + demo.replan_interval_s;
+        }
+      }
       // the plan's controls at the start of the interval, as a normalised action
+      const ControlSchedule& plan = current.schedule;
+      const std::size_t flare = plan.controls.size() - 1;
       Controls u = plan.At(env.time_s()).controls;
-      if (demo.flare_altitude_km >= 0.0) {
-        flaring = flaring || env.simulator().state()[0] <= demo.flare_altitude_km;
+      if (current.flare_altitude_km >= 0.0) {
+        flaring = flaring || x[0] <= current.flare_altitude_km;
         const ControlSegment held = plan.At(env.time_s());
         if (flaring) {
           u = plan.controls[flare];
@@ -357,9 +376,10 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
       if (r.done() && seed_replay) {
         spdlog::info(
             "demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
-            "heat load {:.4g}",
+            "heat load {:.4g}{}",
             d + 1, env.steps(), ToString(r.end), env.time_s(), r.touchdown_vertical_ms,
-            r.touchdown_horizontal_ms, env.simulator().integrals().heat_load);
+            r.touchdown_horizontal_ms, env.simulator().integrals().heat_load,
+            replan ? " (closed loop)" : "");
       }
       if (r.done()) break;
     }

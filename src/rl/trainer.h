@@ -37,14 +37,30 @@
 
 namespace titanrl {
 
-/// An optimal-control plan flown open loop as a demonstration: its time schedule, except that
-/// a flare that the plan starts at an altitude (the default problem's last segment) starts
-/// when the flight reaches that altitude.
-struct Demonstration {
+/// A plan as a demonstration flies it: its time schedule, except that a flare that the plan
+/// starts at an altitude (the default problem's last segment) starts when the flight reaches
+/// that altitude.
+struct DemonstrationPlan {
   ControlSchedule schedule;
   double flare_altitude_km = -1.0;  ///< < 0: the schedule alone
+};
+
+/// Re-solves a demonstration's plan from the environment's time and state [h km, ur km/s,
+/// ut km/s]: the plan to fly on, or none to keep flying the current one.
+using DemonstrationReplanner =
+    std::function<std::optional<DemonstrationPlan>(double t_s, const State& x)>;
+
+/// An optimal-control plan flown as a demonstration: open loop, or closed loop when it has a
+/// re-planner (re-planned every replan_interval_s above the first of replan_altitudes_km, then
+/// as the altitude falls through each of them, until the flare).
+struct Demonstration {
+  DemonstrationPlan plan;
   /// The case it is flown in (its model and start); none: the nominal case
   std::optional<FlightCase> flight_case;
+  /// Makes a fresh re-planner for each flight of the demonstration; empty: open loop
+  std::function<DemonstrationReplanner()> replanner;
+  double replan_interval_s = 1000.0;
+  std::vector<double> replan_altitudes_km;  ///< descending
 };
 
 /// Everything a trainer needs.

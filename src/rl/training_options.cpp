@@ -120,6 +120,14 @@ void Validate(const TrainingOptions& o) {
   Require(o.demonstration_max_iterations >= 1 && o.demonstration_max_iterations <= 100000,
           "training.demonstration_max_iterations", o.demonstration_max_iterations,
           "must be in [1, 100000]");
+  NonNegative(o.demonstration_touchdown_margin_ms, "training.demonstration_touchdown_margin_ms");
+  Require(o.demonstration_touchdown_margin_ms == 0.0 || o.demonstration_cases > 0 ||
+              o.demonstration_replanning,
+          "training.demonstration_touchdown_margin_ms", o.demonstration_touchdown_margin_ms,
+          "needs training.demonstration_cases > 0 or demonstration_replanning (what it tightens)");
+  Require(!o.demonstration_replanning || !o.demonstrations.empty(),
+          "training.demonstration_replanning", o.demonstration_replanning ? "true" : "false",
+          "needs training.demonstrations (the first is the plan it re-solves)");
   Positive(o.behaviour_cloning_lr, "training.behaviour_cloning_lr");
   Require(o.behaviour_cloning_minibatch >= 0 && o.behaviour_cloning_minibatch <= 10000000,
           "training.behaviour_cloning_minibatch", o.behaviour_cloning_minibatch,

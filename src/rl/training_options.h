@@ -138,6 +138,14 @@ struct TrainingOptions {
   long demonstration_cases = 0;
   /// IPOPT iterations of each such solve (no wall limit: a run repeats, resume included)
   long demonstration_max_iterations = 300;
+  /// Those solves land this much below the plan's touchdown limits (both speeds, m/s), so that
+  /// their flights, and a policy that imitates them, stay soft in spite of small errors
+  double demonstration_touchdown_margin_ms = 0.0;
+  /// Fly the first demonstration and the cases closed loop: their plans re-solved from the
+  /// flight's state with the model they fly in at the [guidance] re-plan points (its interval,
+  /// altitudes, iterations and grid fitting; no wall limit, so that runs repeat), a converged
+  /// re-plan flown on
+  bool demonstration_replanning = false;
   long behaviour_cloning_steps = 0;
   double behaviour_cloning_lr = 1e-3;
   /// Rows per cloning step, drawn from the demonstrations (0: all of them, full batch)
@@ -169,6 +177,8 @@ struct TrainingOptions {
     a("demonstrations", &demonstrations);
     a("demonstration_cases", &demonstration_cases);
     a("demonstration_max_iterations", &demonstration_max_iterations);
+    a("demonstration_touchdown_margin_ms", &demonstration_touchdown_margin_ms);
+    a("demonstration_replanning", &demonstration_replanning);
     a("behaviour_cloning_steps", &behaviour_cloning_steps);
     a("behaviour_cloning_lr", &behaviour_cloning_lr);
     a("behaviour_cloning_minibatch", &behaviour_cloning_minibatch);

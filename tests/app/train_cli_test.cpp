@@ -15,6 +15,7 @@
 #include <random>
 #include <sstream>
 #include <thread>
+#include <utility>
 
 #include "../test_util.h"
 #include "app/config.h"
@@ -336,6 +337,62 @@ seed = 3
       RunCommand(Titanrl("train --config " + alone + " --run " + dir.path() + "/other"));
   EXPECT_EQ(refused.exit_code, 2) << refused.text;
   EXPECT_NE(refused.text.find("training.demonstration_cases"), std::string::npos) << refused.text;
+}
+
+// The touchdown speeds of the flown demonstration `n` in a train log.
+std::pair<double, double> DemonstrationTouchdown(const std::string& text, int n) {
+  const std::size_t at = text.find("demonstration " + std::to_string(n) + ": ");
+  if (at == std::string::npos) return {std::nan(""), std::nan("")};
+  const std::size_t down = text.find(" m/s down", at);
+  const std::size_t comma = text.rfind(", ", down);
+  return {std::stod(text.substr(comma + 2)), NumberAfter(text, "m/s down, ", at)};
+}
+
+// training.demonstration_replanning: the shipped plan flown open loop on the environment's
+// control intervals touches down just outside the soft-landing limits (it was solved to
+// them); re-planned from the flight's state at the guidance's points, with a touchdown margin,
+// it lands inside them.
+TEST(TrainCliTest, ClosedLoopDemonstrationsLandInsideTheLimits) {
+  TempDir dir;
+  const std::string base = R"TOML(
+[ddpg]
+hidden = 32
+[training]
+max_episodes = 1
+num_envs = 1
+warmup_steps = 100000000
+replay_capacity = 20000
+checkpoint_every = 1
+seed = 3
+)TOML" + std::string("demonstrations = [\"") +
+                           testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n";
+  const auto train = [&](const std::string& name, const std::string& extra) {
+    const std::string config = dir.Write(name + ".toml", base + extra);
+    return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
+                              " --plot-format none"));
+  };
+  const auto open = train("open", "");
+  ASSERT_EQ(open.exit_code, 0) << open.text;
+  const auto [open_down_ms, open_along_ms] = DemonstrationTouchdown(open.text, 1);
+  EXPECT_TRUE(open_down_ms > 1.5 || open_along_ms > 3.0) << open.text;
+  const auto closed =
+      train("closed", "demonstration_replanning = true\ndemonstration_touchdown_margin_ms = 0.3\n");
+  ASSERT_EQ(closed.exit_code, 0) << closed.text;
+  ASSERT_NE(closed.text.find("(closed loop)"), std::string::npos) << closed.text;
+  const auto [down_ms, along_ms] = DemonstrationTouchdown(closed.text, 1);
+  EXPECT_LE(down_ms, 1.5) << closed.text;
+  EXPECT_LE(along_ms, 3.0) << closed.text;
+  // a margin must leave positive limits
+  const auto wide =
+      train("wide", "demonstration_replanning = true\ndemonstration_touchdown_margin_ms = 1.75\n");
+  EXPECT_EQ(wide.exit_code, 2) << wide.text;
+  EXPECT_NE(wide.text.find("training.demonstration_touchdown_margin_ms = 1.75"), std::string::npos)
+      << wide.text;
+  // and tightens something: the cases' solves or the re-plans
+  const auto idle = train("idle", "demonstration_touchdown_margin_ms = 0.25\n");
+  EXPECT_EQ(idle.exit_code, 2) << idle.text;
+  EXPECT_NE(idle.text.find("training.demonstration_touchdown_margin_ms = 0.25"), std::string::npos)
+      << idle.text;
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
