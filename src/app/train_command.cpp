@@ -221,8 +221,8 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
   std::vector<double> wall_s(cases.size(), 0.0);
   const long threads = std::max(1u, std::thread::hardware_concurrency());
   ParallelFor(t.demonstration_cases, threads, [&](long k) {
-    State x0 = CircularOrbit(*case_models[k], cases[k].initial_altitude_km);
-    x0[2] *= cases[k].along_track_scale;
+    const State x0 =
+        DispersedStart(*case_models[k], cases[k].initial_altitude_km, cases[k].along_track_scale);
     const auto start = std::chrono::steady_clock::now();
     solved[k] = SolveCaseOptimum(case_models[k], reference, x0,
                                  static_cast<int>(t.demonstration_max_iterations), 0.0,

@@ -84,9 +84,8 @@ struct CaseSet {
   std::size_t size() const { return cases.size(); }
   const EvaluatorSetup& setup() const { return request->setup; }
   State InitialState(std::size_t k) const {
-    State x0 = CircularOrbit(*case_models[k], cases[k].initial_altitude_km);
-    x0[2] *= cases[k].along_track_scale;
-    return x0;
+    return DispersedStart(*case_models[k], cases[k].initial_altitude_km,
+                          cases[k].along_track_scale);
   }
   // a recorder for a flight whose trajectory is kept (nominal flights, or all on request)
   std::unique_ptr<TrajectoryRecorder> Recorder(std::size_t k) const {

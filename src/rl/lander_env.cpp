@@ -165,9 +165,7 @@ Observation LanderEnv::ResetAt(double altitude_km, double along_track_scale) {
           "initial altitude_km", altitude_km, "must be in (0, environment.max_altitude_km)");
   Require(std::isfinite(along_track_scale) && along_track_scale > 0.0, "along-track speed scale",
           along_track_scale, "must be finite and > 0");
-  State x0 = CircularOrbit(sim_.model(), altitude_km);
-  x0[2] *= along_track_scale;
-  sim_.Reset(0.0, x0);
+  sim_.Reset(0.0, DispersedStart(sim_.model(), altitude_km, along_track_scale));
   steps_ = 0;
   done_ = false;
   return Observe();

@@ -51,6 +51,12 @@ State CircularOrbit(const FlightModel& model, double altitude_km) {
   return {altitude_km, 0.0, model.CircularSpeedKms(altitude_km)};
 }
 
+State DispersedStart(const FlightModel& model, double altitude_km, double along_track_scale) {
+  State x0 = CircularOrbit(model, altitude_km);
+  x0[2] *= along_track_scale;
+  return x0;
+}
+
 std::string ToString(SimStatus status) {
   switch (status) {
     case SimStatus::kRunning:

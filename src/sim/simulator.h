@@ -57,6 +57,9 @@ using State = std::array<double, 3>;
 
 /// Circular orbit at altitude_km: ur = 0, ut = sqrt(mu / r).
 State CircularOrbit(const FlightModel& model, double altitude_km);
+/// A dispersed start: the circular orbit at altitude_km, its along-track speed x
+/// along_track_scale (every flight of a case starts here: training, demonstrations, evaluation).
+State DispersedStart(const FlightModel& model, double altitude_km, double along_track_scale);
 
 /// How an integration ended.
 enum class SimStatus {
