@@ -297,12 +297,10 @@ double NumberAfter(const std::string& text, const std::string& key, std::size_t 
   return std::stod(text.substr(at + key.size()));
 }
 
-// training.demonstration_cases: a case of the demonstration stream is solved with its own
-// model, and its plan flown open loop in that model lands when the solve said it would.
-TEST(TrainCliTest, DemonstrationCasesAreSolvedAndFlownInTheirOwnModels) {
-  TempDir dir;
-  const std::string config = dir.Write(
-      "cases.toml", R"TOML(
+// A one-episode training without learning from the shipped plan as its demonstration, seed 3;
+// `training_keys` are added to its [training] section.
+std::string DemonstrationConfig(const std::string& training_keys) {
+  return R"TOML(
 [ddpg]
 hidden = 32
 [training]
@@ -311,11 +309,18 @@ num_envs = 1
 warmup_steps = 100000000
 replay_capacity = 20000
 checkpoint_every = 1
-demonstration_cases = 1
-demonstration_max_iterations = 300
 seed = 3
 )TOML" + std::string("demonstrations = [\"") +
-                        testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n");
+         testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n" + training_keys;
+}
+
+// training.demonstration_cases: a case of the demonstration stream is solved with its own
+// model, and its plan flown open loop in that model lands when the solve said it would.
+TEST(TrainCliTest, DemonstrationCasesAreSolvedAndFlownInTheirOwnModels) {
+  TempDir dir;
+  const std::string config = dir.Write(
+      "cases.toml",
+      DemonstrationConfig("demonstration_cases = 1\ndemonstration_max_iterations = 300\n"));
   const auto out = RunCommand(
       Titanrl("train --config " + config + " --run " + dir.path() + "/run --plot-format none"));
   ASSERT_EQ(out.exit_code, 0) << out.text;
@@ -354,20 +359,8 @@ std::pair<double, double> DemonstrationTouchdown(const std::string& text, int n)
 // it lands inside them.
 TEST(TrainCliTest, ClosedLoopDemonstrationsLandInsideTheLimits) {
   TempDir dir;
-  const std::string base = R"TOML(
-[ddpg]
-hidden = 32
-[training]
-max_episodes = 1
-num_envs = 1
-warmup_steps = 100000000
-replay_capacity = 20000
-checkpoint_every = 1
-seed = 3
-)TOML" + std::string("demonstrations = [\"") +
-                           testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n";
   const auto train = [&](const std::string& name, const std::string& extra) {
-    const std::string config = dir.Write(name + ".toml", base + extra);
+    const std::string config = dir.Write(name + ".toml", DemonstrationConfig(extra));
     return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
                               " --plot-format none"));
   };
