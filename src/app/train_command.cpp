@@ -201,6 +201,35 @@ LandingPlan WithDemonstrationMargin(const TrainingOptions& t, LandingPlan plan) 
   return plan;
 }
 
+// The first demonstration's plan re-solved (nominal model, from the plan itself) to the limits
+// that WithDemonstrationMargin tightened, so that it lands inside them as the cases do; the
+// solved plan becomes `reference` (what the cases and re-plans start from) and `demo`'s plan.
+// A solve that does not succeed keeps the plan as it is (logged).
+void ResolveInsideMargin(const TrainingOptions& t, const std::shared_ptr<const FlightModel>& model,
+                         double initial_altitude_km, LandingPlan* reference, Demonstration* demo) {
+  const auto start = std::chrono::steady_clock::now();
+  OptimalControlOptions solved_options;
+  const OptimalControlResult r =
+      SolveCaseOptimum(model, *reference, DispersedStart(*model, initial_altitude_km, 1.0),
+                       static_cast<int>(t.demonstration_max_iterations), 0.0,
+                       CaseSolves::kFittedFirst, &solved_options);
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!r.success || r.segments.empty()) {
+    spdlog::warn(
+        "first demonstration: not re-solved inside the margin ({} after {} iterations, {:.1f} "
+        "s); its plan flies as it is",
+        ToString(r.status), r.iterations, wall_s);
+    return;
+  }
+  spdlog::info(
+      "first demonstration: re-solved inside the margin after {} iterations, heat load {:.4g}, "
+      "touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along ({:.1f} s)",
+      r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms, r.horizontal_speed_ms, wall_s);
+  demo->plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);
+  *reference = LandingPlan{solved_options, reference->integrator, r};
+}
+
 // training.demonstration_cases: cases of the demonstration stream, each one's optimum solved
 // from `reference` (to its touchdown limits, which WithDemonstrationMargin tightened) with the
 // case's model on both cores; a case whose solve does not succeed is left out (logged).
@@ -267,6 +296,7 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
   setup.density_interpolation = config.atmosphere.density_interpolation;
   // the first demonstration's plan, for the demonstration cases and closed-loop re-plans
   std::optional<LandingPlan> reference;
+  const auto start = std::chrono::steady_clock::now();
   for (const std::string& path : config.training.demonstrations) {
     const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
     const double h0 = solution["initial_altitude_km"].get<double>();
@@ -286,6 +316,9 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
         (config.training.demonstration_cases > 0 || config.training.demonstration_replanning)) {
       reference = WithDemonstrationMargin(
           config.training, LandingPlanFromSolution(solution, path, "training.demonstrations"));
+      if (config.training.demonstration_touchdown_margin_ms > 0.0) {
+        ResolveInsideMargin(config.training, setup.model, h0, &*reference, &demo);
+      }
       if (config.training.demonstration_replanning) {
         FlyClosedLoop(config.guidance, setup.model, *reference, &demo);
       }
@@ -293,8 +326,9 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
     setup.demonstrations.push_back(demo);
   }
   if (reference && config.training.demonstration_cases > 0) {
-    const auto start = std::chrono::steady_clock::now();
     AddDemonstrationCases(config, *reference, &setup);
+  }
+  if (reference) {  // the solves count as training time
     setup.preparation_wall_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }

@@ -184,6 +184,13 @@ class Trainer {
   /// behaviour-cloning term); `seed_replay` (before the first episode) also stores their
   /// transitions in the replay buffer and fits the actor to them.
   void LearnFromDemonstrations(bool seed_replay);
+  /// Flies demonstration d (its plan, re-planned where it has a re-planner; a case in its model
+  /// from `models`), appending its observations and normalised actions; returns whether it
+  /// landed softly.
+  bool FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& models,
+                        std::vector<float>* observations, std::vector<float>* actions);
+  /// Fits the actor to demonstration actions y at observations x (training.behaviour_cloning_*).
+  void CloneActor(const torch::Tensor& x, const torch::Tensor& y);
   /// Resets environment i for a new episode: a dispersed case or the nominal start.
   Observation ResetEpisode(long i);
   /// Stores a transition of environment i through its n-step queue; `end` flushes the queue.

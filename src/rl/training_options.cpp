@@ -138,6 +138,10 @@ void Validate(const TrainingOptions& o) {
   Require(o.behaviour_cloning_weight == 0.0 || !o.demonstrations.empty(),
           "training.behaviour_cloning_weight", o.behaviour_cloning_weight,
           "needs training.demonstrations");
+  Require(!o.behaviour_cloning_soft_only ||
+              (o.behaviour_cloning_steps > 0 || o.behaviour_cloning_weight > 0.0),
+          "training.behaviour_cloning_soft_only", "true",
+          "needs behaviour_cloning_steps > 0 or behaviour_cloning_weight > 0 (what it filters)");
 }
 
 }  // namespace titanrl

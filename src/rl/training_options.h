@@ -138,8 +138,9 @@ struct TrainingOptions {
   long demonstration_cases = 0;
   /// IPOPT iterations of each such solve (no wall limit: a run repeats, resume included)
   long demonstration_max_iterations = 300;
-  /// Those solves land this much below the plan's touchdown limits (both speeds, m/s), so that
-  /// their flights, and a policy that imitates them, stay soft in spite of small errors
+  /// Those solves, and the first demonstration re-solved from its own plan, land this much
+  /// below the plan's touchdown limits (both speeds, m/s), so that their flights, and a policy
+  /// that imitates them, stay soft in spite of small errors
   double demonstration_touchdown_margin_ms = 0.0;
   /// Fly the first demonstration and the cases closed loop: their plans re-solved from the
   /// flight's state with the model they fly in at the [guidance] re-plan points (its interval,
@@ -154,6 +155,8 @@ struct TrainingOptions {
   double behaviour_cloning_weight = 0.0;
   /// The weight halves every this many gradient updates (0 = constant)
   double behaviour_cloning_half_life_updates = 0.0;
+  /// Clone only the demonstrations whose flights land softly (the replay keeps them all)
+  bool behaviour_cloning_soft_only = false;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -184,6 +187,7 @@ struct TrainingOptions {
     a("behaviour_cloning_minibatch", &behaviour_cloning_minibatch);
     a("behaviour_cloning_weight", &behaviour_cloning_weight);
     a("behaviour_cloning_half_life_updates", &behaviour_cloning_half_life_updates);
+    a("behaviour_cloning_soft_only", &behaviour_cloning_soft_only);
   }
 };
 void Validate(const TrainingOptions& options);

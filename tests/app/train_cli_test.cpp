@@ -388,6 +388,52 @@ TEST(TrainCliTest, ClosedLoopDemonstrationsLandInsideTheLimits) {
       << idle.text;
 }
 
+// training.demonstration_touchdown_margin_ms also re-solves the first demonstration inside the
+// margin; training.behaviour_cloning_soft_only clones only the flights that land softly.
+TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlights) {
+  TempDir dir;
+  const std::string config =
+      dir.Write("soft.toml", DemonstrationConfig("demonstration_cases = 1\n"
+                                                 "demonstration_touchdown_margin_ms = 0.25\n"
+                                                 "behaviour_cloning_steps = 10\n"
+                                                 "behaviour_cloning_soft_only = true\n"));
+  const auto out = RunCommand(
+      Titanrl("train --config " + config + " --run " + dir.path() + "/run --plot-format none"));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const std::size_t resolved = out.text.find("first demonstration: re-solved inside the margin");
+  ASSERT_NE(resolved, std::string::npos) << out.text;
+  const std::size_t down = out.text.find(" m/s down", resolved);
+  EXPECT_LE(std::stod(out.text.substr(out.text.rfind(", ", down) + 2)), 1.5 - 0.25 + 1e-3)
+      << out.text;
+  EXPECT_LE(NumberAfter(out.text, "m/s down, ", resolved), 3.0 - 0.25 + 1e-3) << out.text;
+  // the cloned rows are the steps of the soft flights
+  double cloned_steps = 0.0;
+  int soft = 0;
+  for (int n = 1; n <= 2; ++n) {
+    const std::string key = "demonstration " + std::to_string(n) + ": ";
+    const double steps = NumberAfter(out.text, key);
+    ASSERT_FALSE(std::isnan(steps)) << out.text;
+    const auto [down_ms, along_ms] = DemonstrationTouchdown(out.text, n);
+    const bool landed_soft = down_ms <= 1.5 && along_ms <= 3.0;
+    EXPECT_EQ(out.text.find(key + "not soft, not cloned") == std::string::npos, landed_soft)
+        << out.text;
+    if (landed_soft) {
+      cloned_steps += steps;
+      ++soft;
+    }
+  }
+  ASSERT_GT(soft, 0) << out.text;
+  EXPECT_EQ(NumberAfter(out.text, "Adam steps on "), cloned_steps) << out.text;
+  // a filter with nothing to filter is refused
+  const std::string idle =
+      dir.Write("idle.toml", DemonstrationConfig("behaviour_cloning_soft_only = true\n"));
+  const auto refused =
+      RunCommand(Titanrl("train --config " + idle + " --run " + dir.path() + "/other"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("training.behaviour_cloning_soft_only"), std::string::npos)
+      << refused.text;
+}
+
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);
