@@ -422,7 +422,8 @@ TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlig
       ++soft;
     }
   }
-  ASSERT_GT(soft, 0) << out.text;
+  // seed 3: the first demonstration lands softly, the case's flight does not (3.27 m/s along)
+  ASSERT_EQ(soft, 1) << out.text;
   EXPECT_EQ(NumberAfter(out.text, "Adam steps on "), cloned_steps) << out.text;
   // a filter with nothing to filter is refused
   const std::string idle =
