@@ -201,6 +201,15 @@ LandingPlan WithDemonstrationMargin(const TrainingOptions& t, LandingPlan plan) 
   return plan;
 }
 
+// Whether a demonstration solve is flown: a success, or with
+// training.demonstration_keep_feasible a flyable point within the constraint tolerance.
+bool Usable(const TrainingOptions& t, const OptimalControlResult& r,
+            const OptimalControlOptions& solved_options) {
+  if (r.segments.empty()) return false;
+  return r.success || (t.demonstration_keep_feasible &&
+                       Adopts(ReplanAdoption::kFeasible, r, solved_options.constraint_tolerance));
+}
+
 // The first demonstration's plan re-solved (nominal model, from the plan itself) to the limits
 // that WithDemonstrationMargin tightened, so that it lands inside them as the cases do; the
 // solved plan becomes `reference` (what the cases and re-plans start from) and `demo`'s plan.
@@ -215,7 +224,7 @@ void ResolveInsideMargin(const TrainingOptions& t, const std::shared_ptr<const F
                        CaseSolves::kFittedFirst, &solved_options);
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  if (!r.success || r.segments.empty()) {
+  if (!Usable(t, r, solved_options)) {
     spdlog::warn(
         "first demonstration: not re-solved inside the margin ({} after {} iterations, {:.1f} "
         "s); its plan flies as it is",
@@ -223,9 +232,10 @@ void ResolveInsideMargin(const TrainingOptions& t, const std::shared_ptr<const F
     return;
   }
   spdlog::info(
-      "first demonstration: re-solved inside the margin after {} iterations, heat load {:.4g}, "
-      "touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along ({:.1f} s)",
-      r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms, r.horizontal_speed_ms, wall_s);
+      "first demonstration: re-solved inside the margin ({} after {} iterations), heat load "
+      "{:.4g}, touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along ({:.1f} s)",
+      ToString(r.status), r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms,
+      r.horizontal_speed_ms, wall_s);
   demo->plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);
   *reference = LandingPlan{solved_options, reference->integrator, r};
 }
@@ -266,9 +276,12 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
         k + 1, cases[k].atmosphere_table, cases[k].density_scale, cases[k].initial_altitude_km,
         ToString(r.status), r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms,
         r.horizontal_speed_ms, wall_s[k]);
-    if (!r.success || r.segments.empty()) {
+    if (!Usable(t, r, solved_options[k])) {
       spdlog::warn("demonstration case {}: not solved ({}), left out", k + 1, ToString(r.status));
       continue;
+    }
+    if (!r.success) {
+      spdlog::info("demonstration case {}: kept, feasible at the iteration cap", k + 1);
     }
     Demonstration demo;
     demo.plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);

@@ -1,5 +1,7 @@
 #include "control/guidance.h"
 
+#include <spdlog/spdlog.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -135,12 +137,31 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
   return true;
 }
 
+bool Adopts(ReplanAdoption rule, const OptimalControlResult& r, double tolerance) {
+  const bool flyable = r.touchdown && r.status != SolveStatus::kSimulationFailed &&
+                       r.status != SolveStatus::kError && std::isfinite(r.max_violation);
+  switch (rule) {
+    case ReplanAdoption::kConverged:
+      return r.success && r.touchdown;
+    case ReplanAdoption::kFeasible:
+      return flyable && (r.success || r.max_violation <= tolerance);
+    case ReplanAdoption::kImproved:
+      return flyable &&
+             (r.success || r.max_violation <= tolerance || r.max_violation < r.initial_violation);
+  }
+  return false;
+}
+
 namespace {
 
-// Whether a solve is better than another: a success first, then the lower cost.
-bool BetterSolve(const OptimalControlResult& a, const OptimalControlResult& b) {
+// Whether a solve is better than another: a success first, then a flyable point within the
+// constraint `tolerance` (a solve stopped at its budget), then the lower cost.
+bool BetterSolve(const OptimalControlResult& a, const OptimalControlResult& b, double tolerance) {
   if (a.success != b.success) return a.success;
-  return a.success && a.cost < b.cost;
+  const bool a_feasible = Adopts(ReplanAdoption::kFeasible, a, tolerance);
+  const bool b_feasible = Adopts(ReplanAdoption::kFeasible, b, tolerance);
+  if (a_feasible != b_feasible) return a_feasible;
+  return a_feasible && a.cost < b.cost;
 }
 
 }  // namespace
@@ -153,13 +174,24 @@ OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& 
   o.initial_state = {x0[0] + model->planet().radius_km, x0[1], x0[2]};
   o.max_iterations = max_iterations;
   o.max_wall_s = max_wall_s;
+  // one solve, logged at debug level with its wall time
+  const auto attempt = [](const char* name, OptimalLandingProblem& problem) {
+    const auto start = std::chrono::steady_clock::now();
+    OptimalControlResult r = SolveOptimalLanding(problem, {});
+    spdlog::debug(
+        "case optimum, {} solve: {} after {} iterations, cost {:.4g}, largest violation {:.3g} "
+        "({:.1f} s)",
+        name, ToString(r.status), r.iterations, r.cost, r.max_violation,
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+    return r;
+  };
   const auto plain = [&] {
     OptimalLandingProblem problem(model, reference.integrator, o);
     WarmStartFromPlan(problem, reference.result, 0);
-    OptimalControlResult first = SolveOptimalLanding(problem, {});
+    OptimalControlResult first = attempt("warm-started", problem);
     if (!first.success && first.status != SolveStatus::kMaxWallTime) {
       OptimalLandingProblem cold(model, reference.integrator, o);
-      const OptimalControlResult second = SolveOptimalLanding(cold, {});
+      const OptimalControlResult second = attempt("cold", cold);
       if (second.success || !first.touchdown) first = second;
     }
     return first;
@@ -176,7 +208,7 @@ OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& 
     f.max_wall_s = o.max_wall_s;
     OptimalLandingProblem shrunk(model, reference.integrator, f);
     WarmStartFromPlan(shrunk, reference.result, dropped);
-    return SolveOptimalLanding(shrunk, {});
+    return attempt("fitted-grid", shrunk);
   };
   OptimalControlResult solved;
   const auto keep = [&](const OptimalControlResult& r, const OptimalControlOptions& options) {
@@ -191,11 +223,11 @@ OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& 
         return solved;
       }
       keep(plain(), o);
-      if (first && BetterSolve(*first, solved)) keep(*first, f);
+      if (first && BetterSolve(*first, solved, o.constraint_tolerance)) keep(*first, f);
     } else {
       keep(plain(), o);
       const std::optional<OptimalControlResult> second = fitted();
-      if (second && BetterSolve(*second, solved)) keep(*second, f);
+      if (second && BetterSolve(*second, solved, o.constraint_tolerance)) keep(*second, f);
     }
   } catch (const std::exception& e) {
     solved.success = false;
@@ -236,22 +268,6 @@ bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits
 }
 
 namespace {
-
-// Whether `rule` flies a re-plan's result; `tolerance` is the problem's constraint tolerance.
-bool Adopts(ReplanAdoption rule, const OptimalControlResult& r, double tolerance) {
-  const bool flyable = r.touchdown && r.status != SolveStatus::kSimulationFailed &&
-                       r.status != SolveStatus::kError && std::isfinite(r.max_violation);
-  switch (rule) {
-    case ReplanAdoption::kConverged:
-      return r.success && r.touchdown;
-    case ReplanAdoption::kFeasible:
-      return flyable && (r.success || r.max_violation <= tolerance);
-    case ReplanAdoption::kImproved:
-      return flyable &&
-             (r.success || r.max_violation <= tolerance || r.max_violation < r.initial_violation);
-  }
-  return false;
-}
 
 // The solver's verdict on a re-plan into its record, and whether `rule` adopts it.
 void JudgeReplan(ReplanAdoption rule, const OptimalControlResult& r, double tolerance,

@@ -63,10 +63,11 @@ enum class CaseSolves {
 /// reference's point, and cold from the constant guess where that fails short of its budget;
 /// where the reference's controls would reach the ground before its grid ends, the problem is
 /// also solved on the grid shrunk to fit (FittedGridFactor, at least 0.2 of it), warm-started
-/// from the reference. `solves` says which of them run; of two, the better (a success, then the
-/// lower cost). Solver errors are a result with status kError. `max_wall_s` 0: no wall limit.
-/// `solved_options`, when given, receives the options of the problem the result solves (its
-/// grid), so that the result and they make a LandingPlan to re-plan from.
+/// from the reference. `solves` says which of them run; of two, the better (a success, then a
+/// flyable point within the constraint tolerance, then the lower cost). Solver errors are a result
+/// with status kError. `max_wall_s` 0: no wall limit. `solved_options`, when given, receives the
+/// options of the problem the result solves (its grid), so that the result and they make a
+/// LandingPlan to re-plan from.
 OptimalControlResult SolveCaseOptimum(const std::shared_ptr<const FlightModel>& model,
                                       const LandingPlan& reference, const State& x0,
                                       int max_iterations, double max_wall_s,
@@ -83,6 +84,9 @@ enum class ReplanAdoption {
 };
 ReplanAdoption ParseReplanAdoption(const std::string& text, const std::string& field);
 std::string ToString(ReplanAdoption v);
+
+/// Whether `rule` accepts the solve `r`; `tolerance` is its problem's constraint tolerance.
+bool Adopts(ReplanAdoption rule, const OptimalControlResult& r, double tolerance);
 
 /// The [guidance] section: the re-planning contender of `titanrl evaluate`.
 struct GuidanceOptions {

@@ -142,6 +142,11 @@ void Validate(const TrainingOptions& o) {
               (o.behaviour_cloning_steps > 0 || o.behaviour_cloning_weight > 0.0),
           "training.behaviour_cloning_soft_only", "true",
           "needs behaviour_cloning_steps > 0 or behaviour_cloning_weight > 0 (what it filters)");
+  Require(!o.demonstration_keep_feasible || o.demonstration_cases > 0 ||
+              o.demonstration_touchdown_margin_ms > 0.0,
+          "training.demonstration_keep_feasible", "true",
+          "needs demonstration_cases > 0 or demonstration_touchdown_margin_ms > 0 (the solves it "
+          "judges)");
 }
 
 }  // namespace titanrl

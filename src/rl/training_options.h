@@ -142,6 +142,10 @@ struct TrainingOptions {
   /// below the plan's touchdown limits (both speeds, m/s), so that their flights, and a policy
   /// that imitates them, stay soft in spite of small errors
   double demonstration_touchdown_margin_ms = 0.0;
+  /// Also keep a solve that stopped at demonstration_max_iterations where the point it reports
+  /// lands and meets every constraint (ReplanAdoption::kFeasible: a soft landing inside the
+  /// margin, not proven optimal); otherwise such a case is left out
+  bool demonstration_keep_feasible = false;
   /// Fly the first demonstration and the cases closed loop: their plans re-solved from the
   /// flight's state with the model they fly in at the [guidance] re-plan points (its interval,
   /// altitudes, iterations and grid fitting; no wall limit, so that runs repeat), a converged
@@ -181,6 +185,7 @@ struct TrainingOptions {
     a("demonstration_cases", &demonstration_cases);
     a("demonstration_max_iterations", &demonstration_max_iterations);
     a("demonstration_touchdown_margin_ms", &demonstration_touchdown_margin_ms);
+    a("demonstration_keep_feasible", &demonstration_keep_feasible);
     a("demonstration_replanning", &demonstration_replanning);
     a("behaviour_cloning_steps", &behaviour_cloning_steps);
     a("behaviour_cloning_lr", &behaviour_cloning_lr);

@@ -435,6 +435,55 @@ TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlig
       << refused.text;
 }
 
+// training.demonstration_keep_feasible: a case's solve stopped at its iteration cap flies when
+// the point it reports lands within the limits and meets every constraint; without the option
+// such a case is left out.
+TEST(TrainCliTest, FeasibleCappedDemonstrationSolvesAreKeptOnRequest) {
+  TempDir dir;
+  const auto train = [&](const std::string& name, const std::string& extra) {
+    const std::string config =
+        dir.Write(name + ".toml",
+                  DemonstrationConfig(
+                      "demonstration_cases = 1\ndemonstration_max_iterations = 10\n" + extra));
+    return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
+                              " --plot-format none"));
+  };
+  // seed 3's case stops at 10 iterations on every grid; its fitted-grid point is feasible
+  const auto strict = train("strict", "");
+  ASSERT_EQ(strict.exit_code, 0) << strict.text;
+  EXPECT_NE(strict.text.find("demonstration case 1: not solved (max_iterations), left out"),
+            std::string::npos)
+      << strict.text;
+  EXPECT_EQ(strict.text.find("demonstration 2: "), std::string::npos) << strict.text;
+  const auto kept = train("kept", "demonstration_keep_feasible = true\n");
+  ASSERT_EQ(kept.exit_code, 0) << kept.text;
+  const std::size_t solved = kept.text.find("demonstration case 1: ");
+  ASSERT_NE(solved, std::string::npos) << kept.text;
+  const std::string line = kept.text.substr(solved, kept.text.find('\n', solved) - solved);
+  EXPECT_NE(line.find(": max_iterations after"), std::string::npos) << kept.text;
+  ASSERT_NE(kept.text.find("demonstration case 1: kept, feasible at the iteration cap"),
+            std::string::npos)
+      << kept.text;
+  const std::size_t down = kept.text.find(" m/s down", solved);
+  ASSERT_NE(down, std::string::npos) << kept.text;
+  EXPECT_LE(std::stod(kept.text.substr(kept.text.rfind(", ", down) + 2)), 1.5 + 1e-3) << kept.text;
+  EXPECT_LE(NumberAfter(kept.text, "m/s down, ", solved), 3.0 + 1e-3) << kept.text;
+  // the kept plan is flown as the second demonstration and lands where it planned to
+  const double planned_s = NumberAfter(kept.text, "touchdown at t = ", solved);
+  const std::size_t flown = kept.text.find("demonstration 2: ");
+  ASSERT_NE(flown, std::string::npos) << kept.text;
+  EXPECT_NEAR(NumberAfter(kept.text, "touchdown at t = ", flown), planned_s, 0.01 * planned_s)
+      << kept.text;
+  // the option needs solves to judge
+  const std::string idle =
+      dir.Write("idle.toml", DemonstrationConfig("demonstration_keep_feasible = true\n"));
+  const auto refused =
+      RunCommand(Titanrl("train --config " + idle + " --run " + dir.path() + "/other"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("training.demonstration_keep_feasible"), std::string::npos)
+      << refused.text;
+}
+
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
   TempDir dir;
   const std::string config = dir.Write("small.toml", kSmallConfig);
