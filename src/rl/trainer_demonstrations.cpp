@@ -24,6 +24,46 @@ Controls PlanControls(const DemonstrationPlan& current, double t_s, double h_km,
   if (std::isinf(held.until_s)) return plan.controls[flare - 1];  // the approach holds
   return held.controls;
 }
+
+// The time-weighted mean of the controls a demonstration's plan holds over [t_s, t_s + dt_s],
+// its flare (where the plan has one) from the time the altitude, falling at ur_kms, crosses the
+// flare altitude; that crossing latches *flaring once it falls inside the interval.
+Controls MeanPlanControls(const DemonstrationPlan& current, double t_s, double dt_s, double h_km,
+                          double ur_kms, bool* flaring) {
+  const ControlSchedule& plan = current.schedule;
+  const bool has_flare = current.flare_altitude_km >= 0.0;
+  if (has_flare && (*flaring || h_km <= current.flare_altitude_km)) {
+    *flaring = true;
+    return plan.controls.back();
+  }
+  const double end_s = t_s + dt_s;
+  double flare_s = end_s;  // where the flare starts inside the interval
+  if (has_flare && ur_kms < 0.0) {
+    flare_s = std::min(end_s, t_s + (h_km - current.flare_altitude_km) / -ur_kms);
+  }
+  Controls mean{0.0, 0.0};
+  const auto add = [&](const Controls& u, double w) {
+    mean.alpha_rad += w * u.alpha_rad;
+    mean.thrust_n += w * u.thrust_n;
+  };
+  double t = t_s;
+  while (t < flare_s) {
+    const ControlSegment held = plan.At(t);
+    double until = std::min(held.until_s, flare_s);
+    if (!(until > t)) until = flare_s;  // a switch at t itself: the segment holds on
+    // where the plan ends with an approach and a flare, the approach holds until the flare
+    const Controls& u = has_flare && std::isinf(held.until_s)
+                            ? plan.controls[plan.controls.size() - 2]
+                            : held.controls;
+    add(u, (until - t) / dt_s);
+    t = until;
+  }
+  if (flare_s < end_s) {
+    add(plan.controls.back(), (end_s - flare_s) / dt_s);
+    *flaring = true;
+  }
+  return mean;
+}
 }  // namespace
 
 bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& models,
@@ -63,8 +103,11 @@ bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& mode
         next_replan_s = env.time_s() + demo.replan_interval_s;
       }
     }
-    // the plan's controls at the start of the interval, as a normalised action
-    const Controls u = PlanControls(current, env.time_s(), x[0], &flaring);
+    // the plan's controls over the interval (training.demonstration_hold), as a normalised action
+    const Controls u =
+        setup_.training.demonstration_hold == DemonstrationHold::kMean
+            ? MeanPlanControls(current, env.time_s(), env.IntervalAt(x[0]), x[0], x[1], &flaring)
+            : PlanControls(current, env.time_s(), x[0], &flaring);
     const double physical[2] = {u.alpha_rad, u.thrust_n};
     std::vector<double> action(na);
     std::vector<float> normalised(na);

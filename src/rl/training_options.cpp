@@ -50,6 +50,8 @@ namespace {
 const EnumTable<Algorithm> kAlgorithms = {{"ddpg", Algorithm::kDdpg}, {"td3", Algorithm::kTd3}};
 const EnumTable<TrainingMode> kModes = {{"deterministic", TrainingMode::kDeterministic},
                                         {"concurrent", TrainingMode::kConcurrent}};
+const EnumTable<DemonstrationHold> kHolds = {{"start", DemonstrationHold::kStart},
+                                             {"mean", DemonstrationHold::kMean}};
 const EnumTable<NoiseType> kNoiseTypes = {{"ornstein_uhlenbeck", NoiseType::kOrnsteinUhlenbeck},
                                           {"gaussian", NoiseType::kGaussian}};
 }  // namespace
@@ -63,6 +65,11 @@ TrainingMode ParseTrainingMode(const std::string& text, const std::string& field
   return ParseEnum(text, field, kModes);
 }
 std::string ToString(TrainingMode mode) { return EnumName(mode, kModes); }
+
+DemonstrationHold ParseDemonstrationHold(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kHolds);
+}
+std::string ToString(DemonstrationHold hold) { return EnumName(hold, kHolds); }
 
 NoiseType ParseNoiseType(const std::string& text, const std::string& field) {
   return ParseEnum(text, field, kNoiseTypes);

@@ -105,6 +105,14 @@ enum class TrainingMode {
 TrainingMode ParseTrainingMode(const std::string& text, const std::string& field);
 std::string ToString(TrainingMode mode);
 
+/// The controls a flown demonstration holds over each control interval of the environment.
+enum class DemonstrationHold {
+  kStart,  ///< the plan's at the interval's start
+  kMean,   ///< their time-weighted mean over the interval, the flare from its predicted start
+};
+DemonstrationHold ParseDemonstrationHold(const std::string& text, const std::string& field);
+std::string ToString(DemonstrationHold hold);
+
 /// The trainer's loop, stop rules and bookkeeping.
 struct TrainingOptions {
   long max_episodes = 5000;  ///< the chapter's MaxEpisodes
@@ -151,6 +159,9 @@ struct TrainingOptions {
   /// altitudes, iterations and grid fitting; no wall limit, so that runs repeat), a converged
   /// re-plan flown on
   bool demonstration_replanning = false;
+  /// What a flown demonstration holds over an interval: the plan's controls at its start (the
+  /// plan's switches and its flare fall late by up to an interval), or their mean over it
+  DemonstrationHold demonstration_hold = DemonstrationHold::kStart;
   long behaviour_cloning_steps = 0;
   double behaviour_cloning_lr = 1e-3;
   /// Rows per cloning step, drawn from the demonstrations (0: all of them, full batch)
@@ -187,6 +198,7 @@ struct TrainingOptions {
     a("demonstration_touchdown_margin_ms", &demonstration_touchdown_margin_ms);
     a("demonstration_keep_feasible", &demonstration_keep_feasible);
     a("demonstration_replanning", &demonstration_replanning);
+    a("demonstration_hold", &demonstration_hold, ParseDemonstrationHold);
     a("behaviour_cloning_steps", &behaviour_cloning_steps);
     a("behaviour_cloning_lr", &behaviour_cloning_lr);
     a("behaviour_cloning_minibatch", &behaviour_cloning_minibatch);

@@ -388,6 +388,34 @@ TEST(TrainCliTest, ClosedLoopDemonstrationsLandInsideTheLimits) {
       << idle.text;
 }
 
+// training.demonstration_hold = "mean": the shipped plan, flown on the environment's intervals
+// with each interval's mean controls, lands where the plan does (solution.json's touchdown:
+// 1.4995 m/s down, 2.9995 along at t = 17011.2 s); holding each interval's first controls
+// ("start") lands it 0.12 m/s faster along. Measured: 1.500 / 2.997 at 17011.2 s.
+TEST(TrainCliTest, MeanHeldDemonstrationsLandWhereTheirPlansDo) {
+  TempDir dir;
+  const auto train = [&](const std::string& name, const std::string& hold) {
+    const std::string config =
+        dir.Write(name + ".toml", DemonstrationConfig("demonstration_hold = \"" + hold + "\"\n"));
+    return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
+                              " --plot-format none"));
+  };
+  const auto mean = train("mean", "mean");
+  ASSERT_EQ(mean.exit_code, 0) << mean.text;
+  const auto [down_ms, along_ms] = DemonstrationTouchdown(mean.text, 1);
+  EXPECT_NEAR(down_ms, 1.4995, 0.01) << mean.text;
+  EXPECT_NEAR(along_ms, 2.9995, 0.01) << mean.text;
+  EXPECT_NEAR(NumberAfter(mean.text, "touchdown at t = ", mean.text.find("demonstration 1: ")),
+              17011.2, 2.0)
+      << mean.text;
+  const auto start = train("start", "start");
+  ASSERT_EQ(start.exit_code, 0) << start.text;
+  EXPECT_GT(DemonstrationTouchdown(start.text, 1).second, 3.1) << start.text;
+  const auto bad = train("bad", "midpoint");
+  EXPECT_EQ(bad.exit_code, 2) << bad.text;
+  EXPECT_NE(bad.text.find("training.demonstration_hold"), std::string::npos) << bad.text;
+}
+
 // training.demonstration_touchdown_margin_ms also re-solves the first demonstration inside the
 // margin; training.behaviour_cloning_soft_only clones only the flights that land softly.
 TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlights) {
