@@ -314,6 +314,15 @@ seed = 3
          testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n" + training_keys;
 }
 
+// A demonstration training with `training_keys` is refused (exit 2) naming `field`.
+void ExpectRefused(const TempDir& dir, const std::string& training_keys, const std::string& field) {
+  const std::string config = dir.Write("refused.toml", DemonstrationConfig(training_keys));
+  const auto refused =
+      RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/refused"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find(field), std::string::npos) << refused.text;
+}
+
 // training.demonstration_cases: a case of the demonstration stream is solved with its own
 // model, and its plan flown open loop in that model lands when the solve said it would.
 TEST(TrainCliTest, DemonstrationCasesAreSolvedAndFlownInTheirOwnModels) {
@@ -454,13 +463,8 @@ TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlig
   ASSERT_EQ(soft, 1) << out.text;
   EXPECT_EQ(NumberAfter(out.text, "Adam steps on "), cloned_steps) << out.text;
   // a filter with nothing to filter is refused
-  const std::string idle =
-      dir.Write("idle.toml", DemonstrationConfig("behaviour_cloning_soft_only = true\n"));
-  const auto refused =
-      RunCommand(Titanrl("train --config " + idle + " --run " + dir.path() + "/other"));
-  EXPECT_EQ(refused.exit_code, 2) << refused.text;
-  EXPECT_NE(refused.text.find("training.behaviour_cloning_soft_only"), std::string::npos)
-      << refused.text;
+  ExpectRefused(dir, "behaviour_cloning_soft_only = true\n",
+                "training.behaviour_cloning_soft_only");
 }
 
 // training.demonstration_keep_feasible: a case's solve stopped at its iteration cap flies when
@@ -503,13 +507,8 @@ TEST(TrainCliTest, FeasibleCappedDemonstrationSolvesAreKeptOnRequest) {
   EXPECT_NEAR(NumberAfter(kept.text, "touchdown at t = ", flown), planned_s, 0.01 * planned_s)
       << kept.text;
   // the option needs solves to judge
-  const std::string idle =
-      dir.Write("idle.toml", DemonstrationConfig("demonstration_keep_feasible = true\n"));
-  const auto refused =
-      RunCommand(Titanrl("train --config " + idle + " --run " + dir.path() + "/other"));
-  EXPECT_EQ(refused.exit_code, 2) << refused.text;
-  EXPECT_NE(refused.text.find("training.demonstration_keep_feasible"), std::string::npos)
-      << refused.text;
+  ExpectRefused(dir, "demonstration_keep_feasible = true\n",
+                "training.demonstration_keep_feasible");
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
