@@ -11,18 +11,26 @@
 namespace titanrl {
 
 namespace {
+// The controls of `held` (a segment of current's schedule) before the flare: its own, except
+// that where the plan ends with an approach and a flare, the last (open) segment is the
+// flare's and the approach holds until the flare altitude.
+Controls BeforeFlare(const DemonstrationPlan& current, const ControlSegment& held) {
+  const std::vector<Controls>& controls = current.schedule.controls;
+  if (current.flare_altitude_km >= 0.0 && std::isinf(held.until_s)) {
+    return controls[controls.size() - 2];
+  }
+  return held.controls;
+}
+
 // The controls a demonstration's plan holds over the interval that starts at t_s at altitude
 // h_km: its segment's, or, where the plan ends with an approach and a flare, the approach's
 // until the flare altitude and the flare's from there on (*flaring latches).
 Controls PlanControls(const DemonstrationPlan& current, double t_s, double h_km, bool* flaring) {
-  const ControlSchedule& plan = current.schedule;
-  const std::size_t flare = plan.controls.size() - 1;
-  const ControlSegment held = plan.At(t_s);
-  if (current.flare_altitude_km < 0.0) return held.controls;
-  *flaring = *flaring || h_km <= current.flare_altitude_km;
-  if (*flaring) return plan.controls[flare];
-  if (std::isinf(held.until_s)) return plan.controls[flare - 1];  // the approach holds
-  return held.controls;
+  if (current.flare_altitude_km >= 0.0) {
+    *flaring = *flaring || h_km <= current.flare_altitude_km;
+    if (*flaring) return current.schedule.controls.back();
+  }
+  return BeforeFlare(current, current.schedule.At(t_s));
 }
 
 // The time-weighted mean of the controls a demonstration's plan holds over [t_s, t_s + dt_s],
@@ -51,11 +59,7 @@ Controls MeanPlanControls(const DemonstrationPlan& current, double t_s, double d
     const ControlSegment held = plan.At(t);
     double until = std::min(held.until_s, flare_s);
     if (!(until > t)) until = flare_s;  // a switch at t itself: the segment holds on
-    // where the plan ends with an approach and a flare, the approach holds until the flare
-    const Controls& u = has_flare && std::isinf(held.until_s)
-                            ? plan.controls[plan.controls.size() - 2]
-                            : held.controls;
-    add(u, (until - t) / dt_s);
+    add(BeforeFlare(current, held), (until - t) / dt_s);
     t = until;
   }
   if (flare_s < end_s) {

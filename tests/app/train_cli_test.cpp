@@ -314,11 +314,18 @@ seed = 3
          testing::SourcePath("models/optimal_landing/solution.json") + "\"]\n" + training_keys;
 }
 
+// `titanrl train` of DemonstrationConfig(training_keys), written as dir/name.toml, into the run
+// dir/name.
+testing::CommandOutput TrainDemonstrationConfig(const TempDir& dir, const std::string& name,
+                                                const std::string& training_keys) {
+  const std::string config = dir.Write(name + ".toml", DemonstrationConfig(training_keys));
+  return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
+                            " --plot-format none"));
+}
+
 // A demonstration training with `training_keys` is refused (exit 2) naming `field`.
 void ExpectRefused(const TempDir& dir, const std::string& training_keys, const std::string& field) {
-  const std::string config = dir.Write("refused.toml", DemonstrationConfig(training_keys));
-  const auto refused =
-      RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/refused"));
+  const auto refused = TrainDemonstrationConfig(dir, "refused", training_keys);
   EXPECT_EQ(refused.exit_code, 2) << refused.text;
   EXPECT_NE(refused.text.find(field), std::string::npos) << refused.text;
 }
@@ -369,9 +376,7 @@ std::pair<double, double> DemonstrationTouchdown(const std::string& text, int n)
 TEST(TrainCliTest, ClosedLoopDemonstrationsLandInsideTheLimits) {
   TempDir dir;
   const auto train = [&](const std::string& name, const std::string& extra) {
-    const std::string config = dir.Write(name + ".toml", DemonstrationConfig(extra));
-    return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
-                              " --plot-format none"));
+    return TrainDemonstrationConfig(dir, name, extra);
   };
   const auto open = train("open", "");
   ASSERT_EQ(open.exit_code, 0) << open.text;
@@ -404,10 +409,7 @@ TEST(TrainCliTest, ClosedLoopDemonstrationsLandInsideTheLimits) {
 TEST(TrainCliTest, MeanHeldDemonstrationsLandWhereTheirPlansDo) {
   TempDir dir;
   const auto train = [&](const std::string& name, const std::string& hold) {
-    const std::string config =
-        dir.Write(name + ".toml", DemonstrationConfig("demonstration_hold = \"" + hold + "\"\n"));
-    return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
-                              " --plot-format none"));
+    return TrainDemonstrationConfig(dir, name, "demonstration_hold = \"" + hold + "\"\n");
   };
   const auto mean = train("mean", "mean");
   ASSERT_EQ(mean.exit_code, 0) << mean.text;
@@ -473,12 +475,8 @@ TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlig
 TEST(TrainCliTest, FeasibleCappedDemonstrationSolvesAreKeptOnRequest) {
   TempDir dir;
   const auto train = [&](const std::string& name, const std::string& extra) {
-    const std::string config =
-        dir.Write(name + ".toml",
-                  DemonstrationConfig(
-                      "demonstration_cases = 1\ndemonstration_max_iterations = 10\n" + extra));
-    return RunCommand(Titanrl("train --config " + config + " --run " + dir.path() + "/" + name +
-                              " --plot-format none"));
+    return TrainDemonstrationConfig(
+        dir, name, "demonstration_cases = 1\ndemonstration_max_iterations = 10\n" + extra);
   };
   // seed 3's case stops at 10 iterations on every grid; its fitted-grid point is feasible
   const auto strict = train("strict", "");
