@@ -18,6 +18,8 @@ struct TrainFlags {
   std::string plot_format = "png";
   std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
   bool progress_line = true;           ///< the live progress line on a terminal's stderr
+  /// Solve the config's demonstrations and write them here (a demonstration library), no training
+  std::string write_demonstrations;
 };
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& flags);
 /// Trains; `interrupted` (when given) says whether SIGINT or SIGTERM stopped the training.

@@ -10,8 +10,6 @@
 
 namespace titanrl {
 
-namespace {
-
 nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments) {
   nlohmann::json a = nlohmann::json::array();
   for (const auto& s : segments) {
@@ -24,8 +22,6 @@ nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments) {
   }
   return a;
 }
-
-}  // namespace
 
 nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalControlResult& r,
                             const Config& config, const RunResult& replay) {

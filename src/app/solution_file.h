@@ -23,6 +23,9 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem,
                             const OptimalControlResult& result, const Config& config,
                             const RunResult& replay);
 
+/// Segments as solution.json records them (read back by SolutionSegments).
+nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments);
+
 /// Reads an optimize solution.json (InputError naming `flag` when it is not one).
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);
 std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution,

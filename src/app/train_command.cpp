@@ -15,6 +15,7 @@
 
 #include "app/cli_options.h"
 #include "app/config.h"
+#include "app/demonstration_library.h"
 #include "app/learning_commands.h"
 #include "app/solution_file.h"
 #include "control/guidance.h"
@@ -213,9 +214,11 @@ bool Usable(const TrainingOptions& t, const OptimalControlResult& r,
 // The first demonstration's plan re-solved (nominal model, from the plan itself) to the limits
 // that WithDemonstrationMargin tightened, so that it lands inside them as the cases do; the
 // solved plan becomes `reference` (what the cases and re-plans start from) and `demo`'s plan.
-// A solve that does not succeed keeps the plan as it is (logged).
+// A solve that does not succeed keeps the plan as it is (logged). `solved` records the solve.
 void ResolveInsideMargin(const TrainingOptions& t, const std::shared_ptr<const FlightModel>& model,
-                         double initial_altitude_km, LandingPlan* reference, Demonstration* demo) {
+                         double initial_altitude_km, const FlightCase& nominal,
+                         LandingPlan* reference, Demonstration* demo,
+                         DemonstrationLibrary* solved) {
   const auto start = std::chrono::steady_clock::now();
   OptimalControlOptions solved_options;
   const OptimalControlResult r =
@@ -238,13 +241,15 @@ void ResolveInsideMargin(const TrainingOptions& t, const std::shared_ptr<const F
       r.horizontal_speed_ms, wall_s);
   demo->plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);
   *reference = LandingPlan{solved_options, reference->integrator, r};
+  solved->first = SolvedDemonstrationOf(nominal, r);
 }
 
 // training.demonstration_cases: cases of the demonstration stream, each one's optimum solved
 // from `reference` (to its touchdown limits, which WithDemonstrationMargin tightened) with the
 // case's model on both cores; a case whose solve does not succeed is left out (logged).
-void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
-                           TrainerSetup* setup) {
+// `library` records the solves kept.
+void AddDemonstrationCases(const Config& config, const LandingPlan& reference, TrainerSetup* setup,
+                           DemonstrationLibrary* library) {
   const TrainingOptions& t = config.training;
   Validate(setup->dispersions, "evaluation");
   std::mt19937_64 rng = CaseRng(t.seed, CaseStream::kDemonstration);
@@ -278,6 +283,7 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
         r.horizontal_speed_ms, wall_s[k]);
     if (!Usable(t, r, solved_options[k])) {
       spdlog::warn("demonstration case {}: not solved ({}), left out", k + 1, ToString(r.status));
+      ++library->left_out;
       continue;
     }
     if (!r.success) {
@@ -291,11 +297,34 @@ void AddDemonstrationCases(const Config& config, const LandingPlan& reference,
                     &demo);
     }
     setup->demonstrations.push_back(demo);
+    library->cases.push_back(SolvedDemonstrationOf(cases[k], r));
   }
 }
 
-// What the trainer needs from a config, its demonstrations read and checked.
-TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bool plots) {
+// The demonstration cases of a library (training.demonstration_library), flown as the solves
+// that wrote it would be.
+void AddLibraryCases(const DemonstrationLibrary& library, TrainerSetup* setup) {
+  for (std::size_t k = 0; k < library.cases.size(); ++k) {
+    const SolvedDemonstration& d = library.cases[k];
+    spdlog::info(
+        "demonstration case {} (library, seed {}): {} x{:.3f}, start {:.2f} km: {} after {} "
+        "iterations, heat load {:.4g}, touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s "
+        "along",
+        k + 1, library.seed, d.flight_case.atmosphere_table, d.flight_case.density_scale,
+        d.flight_case.initial_altitude_km, d.status, d.iterations, d.cost, d.touchdown_time_s,
+        d.vertical_speed_ms, d.horizontal_speed_ms);
+    Demonstration demo;
+    demo.plan = DemonstrationPlanOf(d.segments, d.flare_altitude_m);
+    demo.flight_case = d.flight_case;
+    setup->demonstrations.push_back(demo);
+  }
+}
+
+// What the trainer needs from a config, its demonstrations read and checked. Their solves are
+// read from training.demonstration_library when it is set, unless `written` asks for them to be
+// solved (and recorded there).
+TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bool plots,
+                            DemonstrationLibrary* written = nullptr) {
   TrainerSetup setup;
   setup.model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   setup.integrator = config.integrator;
@@ -310,6 +339,11 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
   // the first demonstration's plan, for the demonstration cases and closed-loop re-plans
   std::optional<LandingPlan> reference;
   const auto start = std::chrono::steady_clock::now();
+  std::optional<DemonstrationLibrary> library;
+  if (!config.training.demonstration_library.empty() && written == nullptr) {
+    library = ReadDemonstrationLibrary(config.training.demonstration_library, config);
+  }
+  DemonstrationLibrary solved;
   for (const std::string& path : config.training.demonstrations) {
     const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
     const double h0 = solution["initial_altitude_km"].get<double>();
@@ -329,8 +363,14 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
         (config.training.demonstration_cases > 0 || config.training.demonstration_replanning)) {
       reference = WithDemonstrationMargin(
           config.training, LandingPlanFromSolution(solution, path, "training.demonstrations"));
-      if (config.training.demonstration_touchdown_margin_ms > 0.0) {
-        ResolveInsideMargin(config.training, setup.model, h0, &*reference, &demo);
+      if (library) {
+        if (library->first) {
+          demo.plan =
+              DemonstrationPlanOf(library->first->segments, library->first->flare_altitude_m);
+        }
+      } else if (config.training.demonstration_touchdown_margin_ms > 0.0) {
+        ResolveInsideMargin(config.training, setup.model, h0, setup.nominal_case, &*reference,
+                            &demo, &solved);
       }
       if (config.training.demonstration_replanning) {
         FlyClosedLoop(config.guidance, setup.model, *reference, &demo);
@@ -338,8 +378,15 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
     }
     setup.demonstrations.push_back(demo);
   }
-  if (reference && config.training.demonstration_cases > 0) {
-    AddDemonstrationCases(config, *reference, &setup);
+  if (library) {
+    AddLibraryCases(*library, &setup);
+  } else if (reference && config.training.demonstration_cases > 0) {
+    AddDemonstrationCases(config, *reference, &setup, &solved);
+  }
+  if (written != nullptr) {
+    solved.key = DemonstrationKey(config);
+    solved.seed = config.training.seed;
+    *written = std::move(solved);
   }
   if (reference) {  // the solves count as training time
     setup.preparation_wall_s =
@@ -403,6 +450,28 @@ void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::str
       summary);
 }
 
+// --write-demonstrations: the config's demonstration solves written as a library.
+int WriteDemonstrations(const TrainFlags& f, const Config& config) {
+  const TrainingOptions& t = config.training;
+  Require(t.demonstration_cases > 0 || t.demonstration_touchdown_margin_ms > 0.0,
+          "--write-demonstrations", f.write_demonstrations,
+          "needs training.demonstration_cases > 0 or demonstration_touchdown_margin_ms > 0 (the "
+          "solves it writes)");
+  Require(!t.demonstration_replanning, "--write-demonstrations", f.write_demonstrations,
+          "cannot be used with training.demonstration_replanning (re-plans solve along the "
+          "flights)");
+  RequireParentDirectory(f.write_demonstrations, "--write-demonstrations");
+  DemonstrationLibrary library;
+  const TrainerSetup setup = TrainerSetupOf(config, "", false, &library);
+  WriteDemonstrationLibrary(f.write_demonstrations, library, config);
+  std::cout << "  demonstrations: the first "
+            << (library.first ? "re-solved" : "as its file has it") << ", " << library.cases.size()
+            << " case(s) kept, " << library.left_out << " left out (seed " << library.seed
+            << ", key " << library.key << ", " << Duration(setup.preparation_wall_s)
+            << ")\n  wrote " << f.write_demonstrations << "\n";
+  return 0;
+}
+
 }  // namespace
 
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
@@ -428,7 +497,13 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
                   "environments stepped together (default: the config's training.num_envs)");
   cmd->add_option("--threads", f.threads,
                   "libtorch threads, 1 = reproducible (default: the config's training.threads)");
-  cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
+  CLI::Option* resume =
+      cmd->add_flag("--resume", f.resume, "continue the run from its checkpoint.pt");
+  cmd->add_option(
+         "--write-demonstrations", f.write_demonstrations,
+         "solve the config's demonstrations (the cases of --seed's demonstration stream), "
+         "write them to this file for training.demonstration_library and stop: no training")
+      ->excludes(resume);
   AddPlotFormatOption(cmd, &f.plot_format,
                       "the training curve at each checkpoint and the final rollout's trajectory");
   return cmd;
@@ -437,6 +512,7 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
 int RunTrain(const TrainFlags& f, bool* interrupted) {
   Config config = LoadConfig(f.config_path, f.overrides);
   ApplyTrainFlags(f, config).Validate(config);
+  if (!f.write_demonstrations.empty()) return WriteDemonstrations(f, config);
   const std::string run_dir = PrepareRunDirectory(f);
   const TrainerSetup setup = TrainerSetupOf(config, run_dir, f.plot_format != "none");
   Trainer trainer(setup);

@@ -16,6 +16,7 @@
 #include "rl/training_curve.h"
 #include "util/error.h"
 #include "util/files.h"
+#include "util/hash.h"
 #include "util/parse.h"
 #include "util/plot.h"
 #include "util/zip_archive.h"
@@ -55,18 +56,6 @@ std::map<std::string, std::string> TomlLines(const std::string& text) {
     out[(section.empty() ? "" : section + ".") + line.substr(0, eq)] = line.substr(eq + 3);
   }
   return out;
-}
-
-std::uint64_t Fnv1a(const std::string& text) {
-  std::uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : text) h = (h ^ c) * 1099511628211ull;
-  return h;
-}
-
-std::string Hex(std::uint64_t v) {
-  std::ostringstream out;
-  out << std::hex << std::setw(16) << std::setfill('0') << v;
-  return out.str();
 }
 
 void WriteModule(torch::serialize::OutputArchive& a, const std::string& prefix,

@@ -154,6 +154,14 @@ void Validate(const TrainingOptions& o) {
           "training.demonstration_keep_feasible", "true",
           "needs demonstration_cases > 0 or demonstration_touchdown_margin_ms > 0 (the solves it "
           "judges)");
+  Require(o.demonstration_library.empty() || o.demonstration_cases > 0 ||
+              o.demonstration_touchdown_margin_ms > 0.0,
+          "training.demonstration_library", o.demonstration_library,
+          "needs demonstration_cases > 0 or demonstration_touchdown_margin_ms > 0 (the solves it "
+          "holds)");
+  Require(o.demonstration_library.empty() || !o.demonstration_replanning,
+          "training.demonstration_library", o.demonstration_library,
+          "cannot be used with demonstration_replanning (re-plans solve along the flights)");
 }
 
 }  // namespace titanrl

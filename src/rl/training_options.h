@@ -162,6 +162,11 @@ struct TrainingOptions {
   /// What a flown demonstration holds over an interval: the plan's controls at its start (the
   /// plan's switches and its flare fall late by up to an interval), or their mean over it
   DemonstrationHold demonstration_hold = DemonstrationHold::kStart;
+  /// A file of these solves, written by `titanrl train --write-demonstrations FILE` for this
+  /// config (its key says for which): read instead of solving, so that a run starts at once.
+  /// Its cases are those of the demonstration stream of the seed that wrote it ("": solve them
+  /// in the run, from the run's seed)
+  std::string demonstration_library;
   long behaviour_cloning_steps = 0;
   double behaviour_cloning_lr = 1e-3;
   /// Rows per cloning step, drawn from the demonstrations (0: all of them, full batch)
@@ -199,6 +204,7 @@ struct TrainingOptions {
     a("demonstration_keep_feasible", &demonstration_keep_feasible);
     a("demonstration_replanning", &demonstration_replanning);
     a("demonstration_hold", &demonstration_hold, ParseDemonstrationHold);
+    a("demonstration_library", &demonstration_library);
     a("behaviour_cloning_steps", &behaviour_cloning_steps);
     a("behaviour_cloning_lr", &behaviour_cloning_lr);
     a("behaviour_cloning_minibatch", &behaviour_cloning_minibatch);

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <sstream>
@@ -507,6 +508,116 @@ TEST(TrainCliTest, FeasibleCappedDemonstrationSolvesAreKeptOnRequest) {
   // the option needs solves to judge
   ExpectRefused(dir, "demonstration_keep_feasible = true\n",
                 "training.demonstration_keep_feasible");
+}
+
+// The lines of a train log that start with `prefix` (after the log's time and level).
+std::vector<std::string> LogLines(const std::string& text, const std::string& prefix) {
+  std::vector<std::string> found;
+  for (const std::string& line : Lines(text)) {
+    const std::size_t at = line.find(prefix);
+    if (at != std::string::npos) found.push_back(line.substr(at));
+  }
+  return found;
+}
+
+// training.demonstration_library: `titanrl train --write-demonstrations FILE` writes the
+// config's solves (the first demonstration re-solved inside the margin, the cases of the
+// seed's demonstration stream), and a run that reads them flies and clones the same
+// demonstrations as the run that solves them: the same flights, metrics and weights. A
+// library is refused for a config whose solves would differ, and when it is malformed.
+TEST(TrainCliTest, DemonstrationLibraryRepeatsTheRunThatSolvesItsDemonstrations) {
+  TempDir dir;
+  const std::string solves =
+      "demonstration_cases = 1\ndemonstration_touchdown_margin_ms = 0.25\n"
+      "behaviour_cloning_steps = 10\n";
+  const auto solved = TrainDemonstrationConfig(dir, "solved", solves);
+  ASSERT_EQ(solved.exit_code, 0) << solved.text;
+  ASSERT_NE(solved.text.find("first demonstration: re-solved inside the margin"), std::string::npos)
+      << solved.text;
+  const std::string config = dir.path() + "/solved.toml";
+  const std::string library = dir.path() + "/library.json";
+  const auto written =
+      RunCommand(Titanrl("train --config " + config + " --write-demonstrations " + library));
+  ASSERT_EQ(written.exit_code, 0) << written.text;
+  EXPECT_NE(written.text.find("the first re-solved, 1 case(s) kept, 0 left out (seed 3"),
+            std::string::npos)
+      << written.text;
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/runs")) << "no run directory is made";
+  const std::string uses = solves + "demonstration_library = \"" + library + "\"\n";
+  const auto read = TrainDemonstrationConfig(dir, "read", uses);
+  ASSERT_EQ(read.exit_code, 0) << read.text;
+  EXPECT_EQ(read.text.find("re-solved inside the margin"), std::string::npos) << read.text;
+  EXPECT_NE(read.text.find("demonstration case 1 (library, seed 3): "), std::string::npos)
+      << read.text;
+  const auto flights = LogLines(solved.text, "demonstration ");
+  std::vector<std::string> flown;
+  for (const std::string& line : flights) {
+    if (line.rfind("demonstration 1: ", 0) == 0 || line.rfind("demonstration 2: ", 0) == 0) {
+      flown.push_back(line.substr(0, line.find(", wall")));
+    }
+  }
+  ASSERT_EQ(flown.size(), 2u) << solved.text;
+  for (const std::string& line : flown) {
+    EXPECT_NE(read.text.find(line), std::string::npos) << line << "\n" << read.text;
+  }
+  EXPECT_EQ(MetricsWithoutTimes(dir.path() + "/solved/metrics.csv"),
+            MetricsWithoutTimes(dir.path() + "/read/metrics.csv"));
+  Policy a = Policy::Load(dir.path() + "/solved/policy.pt", "a");
+  Policy b = Policy::Load(dir.path() + "/read/policy.pt", "b");
+  EXPECT_EQ(a.Act({2600.0, -0.01, 1.0}), b.Act({2600.0, -0.01, 1.0}));
+
+  // other solves (a wider margin) refuse it, naming the key
+  const auto other =
+      TrainDemonstrationConfig(dir, "other",
+                               "demonstration_cases = 1\ndemonstration_touchdown_margin_ms = 0.3\n"
+                               "demonstration_library = \"" +
+                                   library + "\"\n");
+  EXPECT_EQ(other.exit_code, 2) << other.text;
+  EXPECT_NE(other.text.find("training.demonstration_library " + library + ".key = "),
+            std::string::npos)
+      << other.text;
+  // malformed libraries: each refusal names the field
+  const std::string text = ReadFile(library);
+  const auto refuses = [&](const std::string& name, const std::string& broken,
+                           const std::string& field) {
+    const std::string path = dir.Write(name + ".json", broken);
+    std::string keys = solves + "demonstration_library = \"" + path + "\"\n";
+    const auto out = TrainDemonstrationConfig(dir, name, keys);
+    EXPECT_EQ(out.exit_code, 2) << name << ": " << out.text;
+    EXPECT_NE(out.text.find(field), std::string::npos) << name << ": " << out.text;
+  };
+  refuses("truncated", text.substr(0, text.size() / 2), "is not valid JSON");
+  refuses("solution", ReadFile(testing::SourcePath("models/optimal_landing/solution.json")),
+          "is not a demonstration library");
+  auto edited = [&](const std::function<void(nlohmann::json&)>& edit) {
+    nlohmann::json j = nlohmann::json::parse(text);
+    edit(j);
+    return j.dump();
+  };
+  refuses("table", edited([](nlohmann::json& j) {
+            j["cases"][0]["case"]["atmosphere_table"] = "/etc/passwd";
+          }),
+          "cases[0].case.atmosphere_table = /etc/passwd");
+  refuses("alpha",
+          edited([](nlohmann::json& j) { j["cases"][0]["segments"][1]["alpha_rad"] = 9.0; }),
+          "cases[0] segments[1].alpha_rad = 9");
+  refuses("scale", edited([](nlohmann::json& j) { j["cases"][0]["case"]["density_scale"] = -1.0; }),
+          "cases[0].case.density_scale = -1");
+  refuses("count", edited([](nlohmann::json& j) { j["cases"] = nlohmann::json::array(); }),
+          ".cases = 0");
+  refuses("missing", edited([](nlohmann::json& j) { j.erase("first_demonstration"); }),
+          ".first_demonstration = (missing)");
+  // nothing to write, and re-plans, are refused
+  const std::string plain = dir.Write("plain.toml", DemonstrationConfig(""));
+  const auto nothing =
+      RunCommand(Titanrl("train --config " + plain + " --write-demonstrations " + library));
+  EXPECT_EQ(nothing.exit_code, 2) << nothing.text;
+  EXPECT_NE(nothing.text.find("--write-demonstrations = " + library), std::string::npos)
+      << nothing.text;
+  ExpectRefused(
+      dir,
+      solves + "demonstration_replanning = true\ndemonstration_library = \"" + library + "\"\n",
+      "training.demonstration_library");
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
