@@ -481,20 +481,24 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
                   "training config ([environment], [ddpg], [noise], [training])")
       ->capture_default_str();
   AddSetOption(cmd, &f.overrides);
-  cmd->add_option("--run", f.run_dir,
-                  "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default "
-                  "runs/<config name>)");
+  CLI::Option* run =
+      cmd->add_option("--run", f.run_dir,
+                      "run directory for metrics.csv, checkpoint.pt, policy.pt, plots (default "
+                      "runs/<config name>)");
   cmd->add_option(
       "--seed", f.seed,
       "training seed: networks, noise, sampling, starts (default: the config's training.seed)");
-  cmd->add_option("--episodes", f.episodes,
-                  "episodes in all, counting those before a --resume (default: the config's "
-                  "training.max_episodes)");
-  cmd->add_option("--budget-s", f.budget_s,
-                  "stop after this many seconds of training, 0 = no budget (default: the config's "
-                  "training.wall_budget_s)");
-  cmd->add_option("--num-envs", f.num_envs,
-                  "environments stepped together (default: the config's training.num_envs)");
+  CLI::Option* episodes =
+      cmd->add_option("--episodes", f.episodes,
+                      "episodes in all, counting those before a --resume (default: the config's "
+                      "training.max_episodes)");
+  CLI::Option* budget = cmd->add_option(
+      "--budget-s", f.budget_s,
+      "stop after this many seconds of training, 0 = no budget (default: the config's "
+      "training.wall_budget_s)");
+  CLI::Option* num_envs =
+      cmd->add_option("--num-envs", f.num_envs,
+                      "environments stepped together (default: the config's training.num_envs)");
   cmd->add_option("--threads", f.threads,
                   "libtorch threads, 1 = reproducible (default: the config's training.threads)");
   CLI::Option* resume =
@@ -503,7 +507,11 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
          "--write-demonstrations", f.write_demonstrations,
          "solve the config's demonstrations (the cases of --seed's demonstration stream), "
          "write them to this file for training.demonstration_library and stop: no training")
-      ->excludes(resume);
+      ->excludes(resume)
+      ->excludes(run)
+      ->excludes(episodes)
+      ->excludes(budget)
+      ->excludes(num_envs);
   AddPlotFormatOption(cmd, &f.plot_format,
                       "the training curve at each checkpoint and the final rollout's trajectory");
   return cmd;

@@ -607,6 +607,11 @@ TEST(TrainCliTest, DemonstrationLibraryRepeatsTheRunThatSolvesItsDemonstrations)
           ".cases = 0");
   refuses("missing", edited([](nlohmann::json& j) { j.erase("first_demonstration"); }),
           ".first_demonstration = (missing)");
+  // training flags mean nothing to it
+  const auto with_run = RunCommand(Titanrl("train --config " + config + " --write-demonstrations " +
+                                           library + " --run " + dir.path() + "/x"));
+  EXPECT_EQ(with_run.exit_code, 2) << with_run.text;
+  EXPECT_NE(with_run.text.find("--run"), std::string::npos) << with_run.text;
   // nothing to write, and re-plans, are refused
   const std::string plain = dir.Write("plain.toml", DemonstrationConfig(""));
   const auto nothing =
@@ -618,6 +623,24 @@ TEST(TrainCliTest, DemonstrationLibraryRepeatsTheRunThatSolvesItsDemonstrations)
       dir,
       solves + "demonstration_replanning = true\ndemonstration_library = \"" + library + "\"\n",
       "training.demonstration_library");
+}
+
+// The shipped landing config reads its shipped demonstration library: the library's key is
+// the config's (tools/train_models writes it again when the baseline or the config changes).
+TEST(TrainCliTest, ShippedConfigReadsItsShippedDemonstrationLibrary) {
+  TempDir dir;
+  const auto out = RunCommand(Titanrl("train --config " +
+                                      testing::SourcePath("configs/ddpg_landing_optimal.toml") +
+                                      " --run " + dir.path() +
+                                      "/run --episodes 1 --budget-s 0 --plot-format none --set "
+                                      "training.behaviour_cloning_steps=1"));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  for (int k = 1; k <= 8; ++k) {
+    EXPECT_NE(out.text.find("demonstration case " + std::to_string(k) + " (library, seed 3): "),
+              std::string::npos)
+        << out.text;
+  }
+  EXPECT_EQ(out.text.find("re-solved inside the margin"), std::string::npos) << out.text;
 }
 
 TEST(TrainCliTest, ResumeRejectsCorruptMissingAndMismatchedCheckpoints) {
