@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "app/config.h"
 #include "app/solution_file.h"
@@ -169,18 +170,12 @@ void WriteDemonstrationLibrary(const std::string& path, const DemonstrationLibra
 
 DemonstrationLibrary ReadDemonstrationLibrary(const std::string& path, const Config& config) {
   const std::string flag = "training.demonstration_library";
-  const std::string text = ReadTextFile(path, flag);
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const std::exception& e) {
-    throw InputError(FieldMessage(flag, path, std::string("is not valid JSON (") + e.what() + ")"));
-  }
+  nlohmann::json j = ReadJsonFile(path, flag);
   Require(j.is_object() && j.value("format", "") == kFormat, flag, path,
           std::string("is not a demonstration library (format \"") + kFormat +
               "\", written by titanrl train --write-demonstrations)");
   const EntryReader r(j, flag + " " + path);
-  Require(j["version"] == kVersion, r.field() + ".version", j.value("version", nlohmann::json()),
+  Require(r.At("version") == kVersion, r.field() + ".version", r.At("version").dump(),
           "must be " + std::to_string(kVersion));
   DemonstrationLibrary library;
   library.key = r.String("key");

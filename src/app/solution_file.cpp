@@ -86,14 +86,17 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalC
   return j;
 }
 
-nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
+nlohmann::json ReadJsonFile(const std::string& path, const std::string& flag) {
   const std::string text = ReadTextFile(path, flag);
-  nlohmann::json j;
   try {
-    j = nlohmann::json::parse(text);
+    return nlohmann::json::parse(text);
   } catch (const std::exception& e) {
     throw InputError(FieldMessage(flag, path, std::string("is not valid JSON (") + e.what() + ")"));
   }
+}
+
+nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
+  nlohmann::json j = ReadJsonFile(path, flag);
   Require(
       j.is_object() && j.contains("segments") && j["segments"].is_array() &&
           !j["segments"].empty() && j.contains("config_toml") && j.contains("initial_altitude_km"),

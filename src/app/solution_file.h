@@ -26,6 +26,9 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem,
 /// Segments as solution.json records them (read back by SolutionSegments).
 nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments);
 
+/// Reads a JSON file (InputError naming `flag` and the path when it cannot be read or parsed).
+nlohmann::json ReadJsonFile(const std::string& path, const std::string& flag);
+
 /// Reads an optimize solution.json (InputError naming `flag` when it is not one).
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);
 std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution,

@@ -605,6 +605,7 @@ TEST(TrainCliTest, DemonstrationLibraryRepeatsTheRunThatSolvesItsDemonstrations)
           "cases[0].case.density_scale = -1");
   refuses("count", edited([](nlohmann::json& j) { j["cases"] = nlohmann::json::array(); }),
           ".cases = 0");
+  refuses("version", edited([](nlohmann::json& j) { j["version"] = 2; }), ".version = 2");
   refuses("missing", edited([](nlohmann::json& j) { j.erase("first_demonstration"); }),
           ".first_demonstration = (missing)");
   // training flags mean nothing to it
