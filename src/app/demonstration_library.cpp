@@ -171,7 +171,9 @@ void WriteDemonstrationLibrary(const std::string& path, const DemonstrationLibra
 DemonstrationLibrary ReadDemonstrationLibrary(const std::string& path, const Config& config) {
   const std::string flag = "training.demonstration_library";
   nlohmann::json j = ReadJsonFile(path, flag);
-  Require(j.is_object() && j.value("format", "") == kFormat, flag, path,
+  Require(j.is_object() && j.contains("format") && j["format"].is_string() &&
+              j["format"].get<std::string>() == kFormat,
+          flag, path,
           std::string("is not a demonstration library (format \"") + kFormat +
               "\", written by titanrl train --write-demonstrations)");
   const EntryReader r(j, flag + " " + path);

@@ -606,6 +606,8 @@ TEST(TrainCliTest, DemonstrationLibraryRepeatsTheRunThatSolvesItsDemonstrations)
   refuses("count", edited([](nlohmann::json& j) { j["cases"] = nlohmann::json::array(); }),
           ".cases = 0");
   refuses("version", edited([](nlohmann::json& j) { j["version"] = 2; }), ".version = 2");
+  refuses("format", edited([](nlohmann::json& j) { j["format"] = 5; }),
+          "is not a demonstration library");
   refuses("missing", edited([](nlohmann::json& j) { j.erase("first_demonstration"); }),
           ".first_demonstration = (missing)");
   // training flags mean nothing to it
