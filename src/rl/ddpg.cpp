@@ -223,6 +223,16 @@ DdpgAgent::DdpgAgent(int observations, int actions, const PolicyScaling& scaling
     critic2_flat_ = critic2_optimizer->flat_parameters();
     critic2_target_flat_ = FlattenParameters(critic2_target->parameters());
   }
+  if (options.policy_average_tau > 0.0) {  // built last: the others' initial weights do not change
+    actor_average = Actor(observations, actions, options.hidden, scaling);
+    actor_average_flat_ = FlattenParameters(actor_average->parameters());
+    ResetPolicyAverage();
+  }
+}
+
+void DdpgAgent::ResetPolicyAverage() {
+  if (!actor_average) return;
+  HardUpdate(*actor_average, *actor);
 }
 
 // All four networks are built from one PolicyScaling (and checkpoints restore the same
@@ -481,6 +491,10 @@ UpdateStats DdpgAgent::Update(const Batch& b, torch::Generator* generator, long 
   ClipGradients(actor_grads, options_.grad_clip_norm);
   actor_optimizer->StepWithGradientBuffer();
   SoftUpdateTargets();
+  if (actor_average) {
+    const double t = options_.policy_average_tau;
+    actor_average_flat_.mul_(1.0 - t).add_(actor_flat_, t);
+  }
   stats.actor_updated = true;
   return stats;
 }

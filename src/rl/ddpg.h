@@ -139,7 +139,13 @@ class DdpgAgent {
                          double half_life_updates = 0.0);
   /// Normalised deterministic action for one observation.
   std::vector<double> Act(const std::vector<double>& observation);
+  /// The policy that is judged and exported: the Polyak average of the actor with
+  /// options().policy_average_tau > 0, the actor itself otherwise.
+  Actor& policy() { return actor_average ? actor_average : actor; }
+  /// Sets the average to the actor (after behaviour cloning moved the actor).
+  void ResetPolicyAverage();
   Actor actor{nullptr}, actor_target{nullptr};
+  Actor actor_average{nullptr};  ///< null unless options().policy_average_tau > 0
   Critic critic{nullptr}, critic_target{nullptr};
   Critic critic2{nullptr}, critic2_target{nullptr};  ///< TD3's second critic (null for DDPG)
   std::unique_ptr<FusedAdam> actor_optimizer, critic_optimizer, critic2_optimizer;
@@ -163,7 +169,8 @@ class DdpgAgent {
   DdpgOptions options_;
   torch::Tensor demo_observations_, demo_actions_;
   double demo_weight_ = 0.0, demo_initial_weight_ = 0.0, demo_half_life_ = 0.0;
-  torch::Tensor actor_flat_, actor_target_flat_, critic_flat_, critic_target_flat_;
+  torch::Tensor actor_flat_, actor_target_flat_, actor_average_flat_, critic_flat_,
+      critic_target_flat_;
   torch::Tensor critic2_flat_, critic2_target_flat_;
 };
 

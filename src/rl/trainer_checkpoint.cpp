@@ -124,7 +124,7 @@ std::string Trainer::PolicyMetadata() const {
 }
 
 void Trainer::ExportPolicy(const std::string& path) {
-  titanrl::ExportPolicy(agent_->actor, path, PolicyMetadata());
+  titanrl::ExportPolicy(agent_->policy(), path, PolicyMetadata());
 }
 
 void Trainer::SaveCheckpoint() {
@@ -132,13 +132,17 @@ void Trainer::SaveCheckpoint() {
     // the deterministic policy on the nominal start (and the selection cases): the best one
     // is kept as best_policy.pt. The concurrent mode flies a copy while the learner goes on.
     long updates = total_updates_;
-    if (learner_) {
+    if (learner_ && agent_->actor_average) {
+      std::lock_guard<std::mutex> lock(learner_->agent_mutex);
+      HardUpdate(*selection_actor_, *agent_->actor_average);
+      updates = total_updates_;
+    } else if (learner_) {
       std::lock_guard<std::mutex> lock(learner_->acting_mutex);
       torch::NoGradGuard no_grad;
       selection_flat_.copy_(acting_flat_);
       updates = total_updates_;
     }
-    Actor& evaluated = learner_ ? selection_actor_ : agent_->actor;
+    Actor& evaluated = learner_ ? selection_actor_ : agent_->policy();
     const SelectionResult e = EvaluateForSelection(evaluated);
     const RolloutResult& r = e.nominal;
     evaluated_updates_ = updates;
@@ -176,6 +180,7 @@ void Trainer::SaveCheckpoint() {
   a.write("config_toml", c10::IValue(setup_.config_toml));
   WriteModule(a, "actor", *agent_->actor);
   WriteModule(a, "actor_target", *agent_->actor_target);
+  if (agent_->actor_average) WriteModule(a, "actor_average", *agent_->actor_average);
   WriteModule(a, "critic", *agent_->critic);
   WriteModule(a, "critic_target", *agent_->critic_target);
   agent_->actor_optimizer->Save(a, "actor_optimizer");
@@ -375,6 +380,7 @@ void Trainer::Resume() {
     RequireSameConfig(config.toStringRef(), setup_.config_toml, path);
     ReadModule(a, "actor", *agent_->actor);
     ReadModule(a, "actor_target", *agent_->actor_target);
+    if (agent_->actor_average) ReadModule(a, "actor_average", *agent_->actor_average);
     ReadModule(a, "critic", *agent_->critic);
     ReadModule(a, "critic_target", *agent_->critic_target);
     agent_->actor_optimizer->Load(a, "actor_optimizer");

@@ -195,6 +195,7 @@ void Trainer::CloneActor(const torch::Tensor& x, const torch::Tensor& y) {
   }
   for (auto& p : agent_->actor->parameters()) p.mutable_grad() = torch::Tensor();
   HardUpdate(*agent_->actor_target, *agent_->actor);
+  agent_->ResetPolicyAverage();
   spdlog::info(
       "behaviour cloning: {} Adam steps on {} demonstration transitions, final mean squared error "
       "{:.3g}",

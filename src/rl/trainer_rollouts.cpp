@@ -75,7 +75,7 @@ std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor,
   return out;
 }
 
-SelectionResult Trainer::EvaluateForSelection() { return EvaluateForSelection(agent_->actor); }
+SelectionResult Trainer::EvaluateForSelection() { return EvaluateForSelection(agent_->policy()); }
 
 SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
   SelectionResult e;
@@ -104,7 +104,7 @@ SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
 }
 
 RolloutResult Trainer::Rollout(TrajectoryObserver* observer) {
-  return RolloutWith(agent_->actor, observer);
+  return RolloutWith(agent_->policy(), observer);
 }
 
 RolloutResult Trainer::RolloutWith(Actor& actor, TrajectoryObserver* observer) {

@@ -44,6 +44,9 @@ void Validate(const DdpgOptions& o) {
   Require(std::isfinite(o.smoothness_spatial_sigma) && o.smoothness_spatial_sigma > 0.0 &&
               o.smoothness_spatial_sigma <= 10.0,
           "ddpg.smoothness_spatial_sigma", o.smoothness_spatial_sigma, "must be in (0, 10]");
+  Require(std::isfinite(o.policy_average_tau) && o.policy_average_tau >= 0.0 &&
+              o.policy_average_tau <= 1.0,
+          "ddpg.policy_average_tau", o.policy_average_tau, "must be in [0, 1]");
 }
 
 namespace {

@@ -45,6 +45,10 @@ struct DdpgOptions {
   /// networks' scaled coordinates plus Gaussian noise of this standard deviation
   double smoothness_spatial_weight = 0.0;
   double smoothness_spatial_sigma = 0.05;
+  /// > 0: the policy that the checkpoint-selection flights fly and that is exported is a
+  /// Polyak average of the actor, average = (1 - x) average + x actor after every actor
+  /// update (the exploring actor is unchanged); 0: the actor itself
+  double policy_average_tau = 0.0;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -66,6 +70,7 @@ struct DdpgOptions {
     a("smoothness_temporal_weight", &smoothness_temporal_weight);
     a("smoothness_spatial_weight", &smoothness_spatial_weight);
     a("smoothness_spatial_sigma", &smoothness_spatial_sigma);
+    a("policy_average_tau", &policy_average_tau);
   }
 };
 void Validate(const DdpgOptions& options);

@@ -215,39 +215,90 @@ TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy)
   EXPECT_EQ(short_state.exit_code, 2) << short_state.text;
 }
 
+// ddpg.policy_average_tau: the checkpoints judge and export a Polyak average of the actor. The
+// learning is the same as without it (the same metrics.csv: the environments fly the actor),
+// the exported policy is another one, and a stopped and resumed run repeats the whole one.
+TEST(TrainCliTest, PolicyAverageIsJudgedAndExportedWithoutChangingTheLearning) {
+  TempDir dir;
+  std::string averaged = kSmallConfig;
+  averaged.replace(averaged.find("[ddpg]\n"), 7, "[ddpg]\npolicy_average_tau = 0.05\n");
+  averaged += "selection_cases = 2\n";
+  const std::string plain_config = dir.Write("plain.toml", kSmallConfig + "selection_cases = 2\n");
+  const std::string config = dir.Write("averaged.toml", averaged);
+  const std::string plain = dir.path() + "/plain", whole = dir.path() + "/whole",
+                    split = dir.path() + "/split";
+  TrainOk(plain_config, plain, "--episodes 6");
+  TrainOk(config, whole, "--episodes 6");
+  TrainOk(config, split, "--episodes 2");
+  TrainOk(config, split, "--episodes 6 --resume");
+  const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
+  ASSERT_EQ(a.size(), 7u);
+  EXPECT_EQ(a, MetricsWithoutTimes(plain + "/metrics.csv"));
+  EXPECT_EQ(a, MetricsWithoutTimes(split + "/metrics.csv"));
+  // evaluations.csv without its wall_s column: the same checkpoints judged the same way
+  auto without_wall = [](const std::string& path) {
+    std::vector<std::string> out;
+    for (const std::string& line : Lines(ReadFile(path)))
+      out.push_back(line.substr(0, line.rfind(',')));
+    return out;
+  };
+  const auto judged = without_wall(whole + "/evaluations.csv");
+  ASSERT_EQ(judged.size(), 4u);  // the header and a checkpoint per round of two episodes
+  EXPECT_EQ(judged, without_wall(split + "/evaluations.csv"));
+  EXPECT_NE(judged, without_wall(plain + "/evaluations.csv"));
+  const Observation o{2600.0, -0.01, 1.0};
+  Policy pw = Policy::Load(whole + "/policy.pt", "w"), ps = Policy::Load(split + "/policy.pt", "s"),
+         pp = Policy::Load(plain + "/policy.pt", "p");
+  EXPECT_EQ(pw.Act(o), ps.Act(o));
+  EXPECT_NE(pw.Act(o), pp.Act(o));
+  // out of range is bad input naming the key
+  const std::string bad = kSmallConfig.substr(0, kSmallConfig.find("[ddpg]\n")) +
+                          "[ddpg]\npolicy_average_tau = 1.5\n" +
+                          kSmallConfig.substr(kSmallConfig.find("[ddpg]\n") + 7);
+  const auto refused = RunCommand(
+      Titanrl("train --config " + dir.Write("bad.toml", bad) + " --run " + dir.path() + "/bad"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("ddpg.policy_average_tau"), std::string::npos) << refused.text;
+}
+
 // The concurrent mode (a learner thread beside the stepping thread): it trains, checkpoints,
 // resumes and exports, and makes the updates updates_per_step asks for; what it does not
 // promise is to repeat a run exactly.
 TEST(TrainCliTest, ConcurrentModeTrainsCheckpointsResumesAndExports) {
-  TempDir dir;
-  std::string text = kSmallConfig;
-  text += "mode = \"concurrent\"\nupdates_per_step = 0.5\nselection_cases = 2\n";
-  const std::string config = dir.Write("concurrent.toml", text);
-  const std::string run = dir.path() + "/run";
-  const auto first = RunCommand(
-      Titanrl("train --config " + config + " --run " + run + " --episodes 4 --plot-format none"));
-  ASSERT_EQ(first.exit_code, 0) << first.text;
-  EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 4);
-  const auto resumed = RunCommand(Titanrl("train --config " + config + " --run " + run +
-                                          " --episodes 6 --resume --plot-format none"));
-  ASSERT_EQ(resumed.exit_code, 0) << resumed.text;
-  EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 6);
-  const auto rows = Lines(ReadFile(run + "/metrics.csv"));
-  ASSERT_EQ(rows.size(), 7u);
-  // the last row's counters: every update earned by the steps after the warm-up is made, less
-  // the learner's allowed lag (64) and the fraction carried over
-  std::vector<std::string> cells;
-  {
-    std::istringstream row(rows.back());
-    for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
+  // the actor itself, then the Polyak average, judged and exported
+  for (const std::string average : {"", "policy_average_tau = 0.05\n"}) {
+    SCOPED_TRACE(average);
+    TempDir dir;
+    std::string text = kSmallConfig;
+    text.replace(text.find("[ddpg]\n"), 7, "[ddpg]\n" + average);
+    text += "mode = \"concurrent\"\nupdates_per_step = 0.5\nselection_cases = 2\n";
+    const std::string config = dir.Write("concurrent.toml", text);
+    const std::string run = dir.path() + "/run";
+    const auto first = RunCommand(
+        Titanrl("train --config " + config + " --run " + run + " --episodes 4 --plot-format none"));
+    ASSERT_EQ(first.exit_code, 0) << first.text;
+    EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 4);
+    const auto resumed = RunCommand(Titanrl("train --config " + config + " --run " + run +
+                                            " --episodes 6 --resume --plot-format none"));
+    ASSERT_EQ(resumed.exit_code, 0) << resumed.text;
+    EXPECT_EQ(InspectCheckpoint(run + "/checkpoint.pt"), 6);
+    const auto rows = Lines(ReadFile(run + "/metrics.csv"));
+    ASSERT_EQ(rows.size(), 7u);
+    // the last row's counters: every update earned by the steps after the warm-up is made,
+    // less the learner's allowed lag (64) and the fraction carried over
+    std::vector<std::string> cells;
+    {
+      std::istringstream row(rows.back());
+      for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
+    }
+    const long steps = std::stol(cells.at(2)), updates = std::stol(cells.at(3));
+    EXPECT_GT(updates, 0);
+    EXPECT_LE(updates, static_cast<long>(0.5 * (steps - 50)) + 1);
+    EXPECT_GE(updates, static_cast<long>(0.5 * (steps - 50)) - 66);
+    Policy policy = Policy::Load(run + "/policy.pt", "policy");
+    EXPECT_EQ(policy.metadata["episode"], 6);
+    EXPECT_TRUE(std::filesystem::exists(run + "/best_policy.pt"));
   }
-  const long steps = std::stol(cells.at(2)), updates = std::stol(cells.at(3));
-  EXPECT_GT(updates, 0);
-  EXPECT_LE(updates, static_cast<long>(0.5 * (steps - 50)) + 1);
-  EXPECT_GE(updates, static_cast<long>(0.5 * (steps - 50)) - 66);
-  Policy policy = Policy::Load(run + "/policy.pt", "policy");
-  EXPECT_EQ(policy.metadata["episode"], 6);
-  EXPECT_TRUE(std::filesystem::exists(run + "/best_policy.pt"));
 }
 
 // Demonstrations: the shipped optimal landing flown open loop seeds the replay buffer, and

@@ -340,6 +340,47 @@ TEST(Td3Test, BothCriticsLearnAndTheActorUpdatesEveryPolicyDelay) {
   EXPECT_EQ(agent.critic2_optimizer->steps(), 9);
 }
 
+// The averaged policy: after each actor update it moves by policy_average_tau towards the
+// actor (checked against the arithmetic on one weight), it stays put while TD3 delays the
+// actor, and building it changes none of the other networks' initial weights.
+TEST(DdpgTest, PolicyAverageFollowsTheActorByPolyakSteps) {
+  DdpgOptions o;
+  o.hidden = 16;
+  o.algorithm = Algorithm::kTd3;
+  o.policy_delay = 2;
+  torch::manual_seed(4);
+  DdpgAgent plain(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
+  EXPECT_FALSE(plain.actor_average);
+  EXPECT_EQ(plain.policy().get(), plain.actor.get());
+  o.policy_average_tau = 0.25;
+  torch::manual_seed(4);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
+  ASSERT_TRUE(agent.actor_average);
+  EXPECT_EQ(agent.policy().get(), agent.actor_average.get());
+  EXPECT_TRUE(torch::equal(agent.actor->l3->weight, plain.actor->l3->weight));
+  EXPECT_TRUE(torch::equal(agent.critic2->l3->weight, plain.critic2->l3->weight));
+  EXPECT_TRUE(torch::equal(agent.actor_average->l1->weight, agent.actor->l1->weight));
+  ReplayBuffer buffer(64, 3, 1);
+  for (int i = 0; i < 64; ++i) {
+    const float obs[3] = {2600.0f + i, -0.01f, 1.0f};
+    const float act[1] = {0.1f};
+    buffer.Add(obs, act, 1.0f, obs, i % 4 == 0);
+  }
+  torch::Generator gen = at::detail::createCPUGenerator(5);
+  for (long k = 0; k < 6; ++k) {
+    const torch::Tensor before = agent.actor_average->l1->weight.clone();
+    const UpdateStats s = agent.Update(buffer.Sample(16, gen), &gen, k);
+    const torch::Tensor expected =
+        s.actor_updated ? 0.75 * before + 0.25 * agent.actor->l1->weight : before;
+    EXPECT_TRUE(torch::allclose(agent.actor_average->l1->weight, expected, 1e-6, 1e-7))
+        << "update " << k;
+    EXPECT_EQ(s.actor_updated, k % 2 == 1) << "update " << k;
+  }
+  EXPECT_FALSE(torch::equal(agent.actor_average->l1->weight, agent.actor->l1->weight));
+  agent.ResetPolicyAverage();
+  EXPECT_TRUE(torch::equal(agent.actor_average->l1->weight, agent.actor->l1->weight));
+}
+
 TEST(ReplayBufferTest, NStepDiscountsBootstrapPerTransition) {
   DdpgOptions o;
   o.hidden = 8;
