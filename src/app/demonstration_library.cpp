@@ -7,6 +7,7 @@
 
 #include "app/config.h"
 #include "app/solution_file.h"
+#include "app/toml_writer.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/hash.h"
@@ -118,19 +119,33 @@ SolvedDemonstration ReadSolved(const nlohmann::json& j, const std::string& field
 }  // namespace
 
 std::string DemonstrationKey(const Config& config) {
-  Config k;  // the built-in defaults, then what the solves read
-  k.source = "";
-  k.planet = config.planet;
-  k.atmosphere = config.atmosphere;
-  k.vehicle = config.vehicle;
-  k.evaluation.dispersions = config.evaluation.dispersions;
-  k.environment.initial_altitude_km = config.environment.initial_altitude_km;
-  const TrainingOptions& t = config.training;
-  k.training.demonstration_cases = t.demonstration_cases;
-  k.training.demonstration_max_iterations = t.demonstration_max_iterations;
-  k.training.demonstration_touchdown_margin_ms = t.demonstration_touchdown_margin_ms;
-  k.training.demonstration_keep_feasible = t.demonstration_keep_feasible;
-  std::string text = ToToml(k);
+  // what the solves read, section by section (other sections' keys may come and go freely)
+  Config c = config;  // Serialize visits mutable fields
+  std::string text;
+  const auto section = [&](const char* name, auto* options) {
+    TomlWriter writer(name);
+    options->Serialize(writer);
+    text += writer.Text();
+  };
+  section("planet", &c.planet);
+  section("atmosphere", &c.atmosphere);
+  section("vehicle", &c.vehicle);
+  DispersionOptions& d = c.evaluation.dispersions;
+  TrainingOptions& t = c.training;
+  TomlWriter keys("demonstrations");
+  keys("atmosphere_tables", &d.atmosphere_tables);
+  keys("density_scale_min", &d.density_scale_min);
+  keys("density_scale_max", &d.density_scale_max);
+  keys("mass_spread", &d.mass_spread);
+  keys("cd0_spread", &d.cd0_spread);
+  keys("initial_altitude_spread_km", &d.initial_altitude_spread_km);
+  keys("along_track_speed_spread", &d.along_track_speed_spread);
+  keys("initial_altitude_km", &c.environment.initial_altitude_km);
+  keys("demonstration_cases", &t.demonstration_cases);
+  keys("demonstration_max_iterations", &t.demonstration_max_iterations);
+  keys("demonstration_touchdown_margin_ms", &t.demonstration_touchdown_margin_ms);
+  keys("demonstration_keep_feasible", &t.demonstration_keep_feasible);
+  text += keys.Text();
   if (!t.demonstrations.empty()) {
     text += "\nfirst_demonstration = " +
             Hex(Fnv1a(ReadTextFile(t.demonstrations.front(), "training.demonstrations")));

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <functional>
+
 #include "../test_util.h"
+#include "app/demonstration_library.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -108,6 +111,38 @@ TEST(ConfigTest, DeepNestingHugeFilesAndTableValuedUnknownKeysGiveOneLine) {
     wide += "k" + std::to_string(i) + " = " + std::to_string(i) + "\n";
   const std::string error = ErrorOf(wide);
   EXPECT_EQ(error, "vehicle.extra = (a table): unknown key");
+}
+
+// A demonstration library's key follows what its solves read (the flight model, the
+// dispersions, the start, the demonstration solve keys) and nothing else, so that keys added
+// to other sections leave shipped libraries valid.
+TEST(ConfigTest, DemonstrationKeyFollowsOnlyWhatTheSolvesRead) {
+  const Config base;
+  const std::string key = DemonstrationKey(base);
+  Config other = base;
+  other.ddpg.actor_lr *= 2.0;
+  other.guidance.max_replan_s = 0.1;
+  other.training.seed = 9;
+  other.training.behaviour_cloning_weight = 1.0;
+  other.optimal_control.segments += 1;  // the solves read the first demonstration's own
+  EXPECT_EQ(DemonstrationKey(other), key);
+  const std::vector<std::function<void(Config&)>> changes = {
+      [](Config& c) { c.vehicle.mass_kg += 1.0; },
+      [](Config& c) { c.planet.radius_km += 1.0; },
+      [](Config& c) { c.evaluation.dispersions.cd0_spread = 0.2; },
+      [](Config& c) { c.evaluation.dispersions.atmosphere_tables.pop_back(); },
+      [](Config& c) { c.environment.initial_altitude_km = 250.0; },
+      [](Config& c) { c.training.demonstration_cases += 1; },
+      [](Config& c) { c.training.demonstration_touchdown_margin_ms = 0.1; },
+      [](Config& c) {
+        c.training.demonstration_keep_feasible = !c.training.demonstration_keep_feasible;
+      },
+  };
+  for (std::size_t i = 0; i < changes.size(); ++i) {
+    Config changed = base;
+    changes[i](changed);
+    EXPECT_NE(DemonstrationKey(changed), key) << "change " << i;
+  }
 }
 
 TEST(ConfigTest, MissingFile) {
