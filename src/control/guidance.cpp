@@ -112,6 +112,7 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
 
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned, bool fit_grid) {
+  const auto start = std::chrono::steady_clock::now();
   OptimalControlOptions o;
   int dropped = 0;
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
@@ -119,21 +120,28 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
     const double factor = FittedGridFactor(model, plan, dropped, t_s, x, o, 0.2);
     for (double& d : o.grid_durations_s) d *= factor;
   }
-  OptimalLandingProblem problem(model, plan.integrator, o);
-  WarmStartFromPlan(problem, plan.result, dropped);
+  // the point the solve starts from: the shifted plan, or the constant guess where the plan no
+  // longer reaches the ground from here on this model (its approach levels off above the flare
+  // altitude) and the guess does
+  const auto make = [&](bool shifted, const OptimalControlOptions& options) {
+    auto p = std::make_unique<OptimalLandingProblem>(model, plan.integrator, options);
+    if (shifted) WarmStartFromPlan(*p, plan.result, dropped);
+    return p;
+  };
+  const auto lands = [&](bool shifted) {
+    auto p = make(shifted, o);
+    return p->Evaluate(p->InitialPoint(), false).touchdown;
+  };
+  const bool shifted = lands(true) || !lands(false);
+  // preparing the solve counts against the re-plan's wall budget
+  const double tries_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  OptimalControlOptions solved = o;
+  if (solved.max_wall_s > 0.0) solved.max_wall_s = std::max(1e-3, o.max_wall_s - tries_s);
   replanned->options = o;
   replanned->integrator = plan.integrator;
-  if (!problem.Evaluate(problem.InitialPoint(), false).touchdown) {
-    // the previous plan no longer reaches the ground from here on this model (its approach
-    // levels off above the flare altitude): start from the problem's constant guess where
-    // that one does
-    OptimalLandingProblem cold(model, plan.integrator, o);
-    if (cold.Evaluate(cold.InitialPoint(), false).touchdown) {
-      replanned->result = SolveOptimalLanding(cold, {});
-      return true;
-    }
-  }
-  replanned->result = SolveOptimalLanding(problem, {});
+  replanned->result = SolveOptimalLanding(*make(shifted, solved), {});
+  replanned->result.wall_time_s += tries_s;
   return true;
 }
 

@@ -48,7 +48,9 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
 /// grid first shrinks by FittedGridFactor (at least to 0.2 of itself). Where the shifted plan
 /// no longer reaches the ground on `model` and the problem's constant guess does, the solve
 /// starts from the guess. Returns false when there is nothing to re-plan (RemainingProblem);
-/// the solver's verdict is in replanned->result.
+/// the solver's verdict is in replanned->result. Preparing the solve (fitting the grid, trying
+/// the starting points) counts against the plan's wall budget (optimal_control.max_wall_s) and
+/// in the result's wall time.
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned, bool fit_grid = false);
 
