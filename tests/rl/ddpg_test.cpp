@@ -303,6 +303,17 @@ TEST(Td3Test, TargetIsTheClippedMinimumOfTheTwinCriticsWithSmoothedActions) {
   EXPECT_FALSE(torch::equal(q1, q2));
 }
 
+// 64 transitions of a 3-value observation and one action, every fourth terminal.
+ReplayBuffer SmallBuffer() {
+  ReplayBuffer buffer(64, 3, 1);
+  for (int i = 0; i < 64; ++i) {
+    const float obs[3] = {2600.0f + i, -0.01f, 1.0f};
+    const float act[1] = {0.1f};
+    buffer.Add(obs, act, 1.0f, obs, i % 4 == 0);
+  }
+  return buffer;
+}
+
 TEST(Td3Test, BothCriticsLearnAndTheActorUpdatesEveryPolicyDelay) {
   DdpgOptions o;
   o.hidden = 16;
@@ -310,12 +321,7 @@ TEST(Td3Test, BothCriticsLearnAndTheActorUpdatesEveryPolicyDelay) {
   o.policy_delay = 3;
   torch::manual_seed(4);
   DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
-  ReplayBuffer buffer(64, 3, 1);
-  for (int i = 0; i < 64; ++i) {
-    const float obs[3] = {2600.0f + i, -0.01f, 1.0f};
-    const float act[1] = {0.1f};
-    buffer.Add(obs, act, 1.0f, obs, i % 4 == 0);
-  }
+  const ReplayBuffer buffer = SmallBuffer();
   torch::Generator gen = at::detail::createCPUGenerator(5);
   std::vector<bool> updated;
   for (long k = 0; k < 9; ++k) {
@@ -360,12 +366,7 @@ TEST(DdpgTest, PolicyAverageFollowsTheActorByPolyakSteps) {
   EXPECT_TRUE(torch::equal(agent.actor->l3->weight, plain.actor->l3->weight));
   EXPECT_TRUE(torch::equal(agent.critic2->l3->weight, plain.critic2->l3->weight));
   EXPECT_TRUE(torch::equal(agent.actor_average->l1->weight, agent.actor->l1->weight));
-  ReplayBuffer buffer(64, 3, 1);
-  for (int i = 0; i < 64; ++i) {
-    const float obs[3] = {2600.0f + i, -0.01f, 1.0f};
-    const float act[1] = {0.1f};
-    buffer.Add(obs, act, 1.0f, obs, i % 4 == 0);
-  }
+  const ReplayBuffer buffer = SmallBuffer();
   torch::Generator gen = at::detail::createCPUGenerator(5);
   for (long k = 0; k < 6; ++k) {
     const torch::Tensor before = agent.actor_average->l1->weight.clone();
