@@ -122,26 +122,21 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
   }
   // the point the solve starts from: the shifted plan, or the constant guess where the plan no
   // longer reaches the ground from here on this model (its approach levels off above the flare
-  // altitude) and the guess does
-  const auto make = [&](bool shifted, const OptimalControlOptions& options) {
-    auto p = std::make_unique<OptimalLandingProblem>(model, plan.integrator, options);
-    if (shifted) WarmStartFromPlan(*p, plan.result, dropped);
-    return p;
-  };
-  const auto lands = [&](bool shifted) {
-    auto p = make(shifted, o);
-    return p->Evaluate(p->InitialPoint(), false).touchdown;
-  };
-  const bool shifted = lands(true) || !lands(false);
+  // altitude) and the guess does; the solve reuses the evaluation of its starting point
+  auto problem = std::make_unique<OptimalLandingProblem>(model, plan.integrator, o);
+  WarmStartFromPlan(*problem, plan.result, dropped);
+  if (!problem->Evaluate(problem->InitialPoint(), false).touchdown) {
+    auto cold = std::make_unique<OptimalLandingProblem>(model, plan.integrator, o);
+    if (cold->Evaluate(cold->InitialPoint(), false).touchdown) problem = std::move(cold);
+  }
   // preparing the solve counts against the re-plan's wall budget
-  const double tries_s =
+  const double prepared_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  OptimalControlOptions solved = o;
-  if (solved.max_wall_s > 0.0) solved.max_wall_s = std::max(1e-3, o.max_wall_s - tries_s);
+  if (o.max_wall_s > 0.0) problem->set_max_wall_s(std::max(1e-3, o.max_wall_s - prepared_s));
   replanned->options = o;
   replanned->integrator = plan.integrator;
-  replanned->result = SolveOptimalLanding(*make(shifted, solved), {});
-  replanned->result.wall_time_s += tries_s;
+  replanned->result = SolveOptimalLanding(*problem, {});
+  replanned->result.wall_time_s += prepared_s;
   return true;
 }
 

@@ -295,6 +295,9 @@ class OptimalLandingProblem {
   /// Index of the horizon variable (percent change of the grid), or -1.
   int horizon_index() const { return index_scale_; }
   const OptimalControlOptions& options() const { return options_; }
+  /// The wall-clock budget of the next solve (options().max_wall_s), which nothing else in the
+  /// problem reads: a caller that has already spent time on it sets what is left.
+  void set_max_wall_s(double seconds) { options_.max_wall_s = seconds; }
 
   /// The initial guess (constant controls or the warm start; nodes from its simulation).
   std::vector<double> InitialPoint();
