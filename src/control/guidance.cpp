@@ -21,21 +21,100 @@ int GriddedCount(const OptimalControlOptions& o) {
                                                 : (o.flare ? o.segments - 2 : o.segments - 1);
 }
 
-// Magnitude of the aerodynamic specific force (m/s^2) at x: the force without thrust over
-// the vehicle's mass, as an accelerometer with the commanded thrust removed reads it.
-double AeroAccelerationMs2(const FlightModel& model, const State& x, Controls u) {
-  u.thrust_n = 0.0;
-  double force_n[2];
-  model.Forces(x.data(), u, force_n, nullptr, nullptr);
-  return std::hypot(force_n[0], force_n[1]) / model.vehicle().mass_kg;
-}
-
 const std::vector<std::pair<const char*, ReplanAdoption>> kAdoptions = {
     {"converged", ReplanAdoption::kConverged},
     {"feasible", ReplanAdoption::kFeasible},
     {"improved", ReplanAdoption::kImproved}};
 
 }  // namespace
+
+SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u) {
+  double total_n[2], aero_n[2];
+  model.Forces(x.data(), u, total_n, nullptr, nullptr);
+  u.thrust_n = 0.0;
+  model.Forces(x.data(), u, aero_n, nullptr, nullptr);
+  const double v_kms = std::hypot(x[1], x[2]);
+  if (!(v_kms > 0.0)) return {};
+  const double ur_hat = x[1] / v_kms, ut_hat = x[2] / v_kms, mass_kg = model.vehicle().mass_kg;
+  auto frame = [&](double fr, double ft) {
+    return SpecificForce{-(fr * ur_hat + ft * ut_hat) / mass_kg,
+                         (fr * ut_hat - ft * ur_hat) / mass_kg};
+  };
+  return {frame(aero_n[0], aero_n[1]), frame(total_n[0] - aero_n[0], total_n[1] - aero_n[1])};
+}
+
+namespace {
+
+double Norm(const SpecificForce& f) { return std::hypot(f.drag_ms2, f.lift_ms2); }
+
+// The air's factor and the inverse mass factor (sigma, mu) that explain the accelerometer's
+// whole reading `total` as sigma `aero` + mu `thrust` (the nominal model's, per its mass);
+// false where the two directions are too close to tell apart (under about 6 degrees).
+bool SolveAeroAndMass(const SpecificForce& total, const SpecificForce& aero,
+                      const SpecificForce& thrust, double* sigma, double* mu) {
+  const double det = aero.lift_ms2 * thrust.drag_ms2 - thrust.lift_ms2 * aero.drag_ms2;
+  if (!(std::fabs(det) >= 0.1 * Norm(aero) * Norm(thrust)) || det == 0.0) return false;
+  *sigma = (total.lift_ms2 * thrust.drag_ms2 - thrust.lift_ms2 * total.drag_ms2) / det;
+  *mu = (aero.lift_ms2 * total.drag_ms2 - aero.drag_ms2 * total.lift_ms2) / det;
+  return *sigma > 0.0 && *mu > 0.0;
+}
+
+}  // namespace
+
+void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
+                    const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
+                    Controls u, double dt_s, ModelEstimate* estimate) {
+  const double gain = 1.0 - std::exp(-dt_s / options.density_filter_time_s);
+  const double least = options.min_measured_acceleration_ms2;
+  const SpecificForces predicted = SpecificForcesOf(nominal, x, u);
+  if (!options.estimate_drag) {
+    const double p = Norm(predicted.aero);
+    if (p >= least && p > 0.0) {
+      estimate->density_factor += gain * (Norm(measured.aero) / p - estimate->density_factor);
+    }
+    return;
+  }
+  // the air's factor sigma (density over mass, against the nominal model's) and the drag's
+  // part that scales with cD0: the drag is affine in cD0, per unit of the factor it grows by
+  // twice what halving takes
+  double sigma = estimate->density_factor / estimate->mass_factor;
+  const double per_factor_ms2 =
+      2.0 * (predicted.aero.drag_ms2 - SpecificForcesOf(*half_cd0, x, u).aero.drag_ms2);
+  SpecificForce air = measured.aero;
+  if (options.estimate_mass) {
+    const SpecificForce total{measured.aero.drag_ms2 + measured.thrust.drag_ms2,
+                              measured.aero.lift_ms2 + measured.thrust.lift_ms2};
+    SpecificForce aero = predicted.aero;
+    aero.drag_ms2 += (estimate->cd0_factor - 1.0) * per_factor_ms2;
+    double sigma_now = 0.0, mu_now = 0.0;
+    if (Norm(predicted.thrust) >= least && Norm(aero) >= least &&
+        SolveAeroAndMass(total, aero, predicted.thrust, &sigma_now, &mu_now)) {
+      sigma += gain * (sigma_now - sigma);
+      estimate->mass_factor += gain * (std::clamp(1.0 / mu_now, 0.5, 2.0) - estimate->mass_factor);
+      estimate->density_factor = sigma * estimate->mass_factor;
+      return;
+    }
+    // no thrust to weigh the vehicle by: the thrust the mass estimate implies is removed
+    const double mu = 1.0 / estimate->mass_factor;
+    air = {total.drag_ms2 - mu * predicted.thrust.drag_ms2,
+           total.lift_ms2 - mu * predicted.thrust.lift_ms2};
+  }
+  // every aerodynamic force scales with the density; the lift alone does not depend on cD0
+  if (std::fabs(predicted.aero.lift_ms2) < least || predicted.aero.lift_ms2 == 0.0) return;
+  const double sigma_now = air.lift_ms2 / predicted.aero.lift_ms2;
+  sigma += gain * (sigma_now - sigma);
+  estimate->density_factor = sigma * estimate->mass_factor;
+  // cD0 is read only where it makes at least a tenth of the drag: at high alpha it makes a
+  // thousandth, and in the hypersonic blend the drag does not scale with the lift's factor.
+  // The drag is divided by this instant's factor, not the filtered one, whose lag would read
+  // as cD0.
+  if (predicted.aero.drag_ms2 >= least && per_factor_ms2 >= 0.1 * predicted.aero.drag_ms2 &&
+      sigma_now > 0.0) {
+    const double unexplained_ms2 = air.drag_ms2 / sigma_now - predicted.aero.drag_ms2;
+    const double factor = std::clamp(1.0 + unexplained_ms2 / per_factor_ms2, 0.2, 5.0);
+    estimate->cd0_factor += gain * (factor - estimate->cd0_factor);
+  }
+}
 
 ReplanAdoption ParseReplanAdoption(const std::string& text, const std::string& field) {
   return ParseEnum(text, field, kAdoptions);
@@ -263,6 +342,10 @@ void Validate(const GuidanceOptions& o) {
           o.max_replan_s, "must be finite and >= 0 (0: no wall budget)");
   Require(std::isfinite(o.touchdown_margin_ms) && o.touchdown_margin_ms >= 0.0,
           p + "touchdown_margin_ms", o.touchdown_margin_ms, "must be finite and >= 0");
+  Require(!o.estimate_drag || o.estimate_density, p + "estimate_drag", "true",
+          "needs guidance.estimate_density = true");
+  Require(!o.estimate_mass || o.estimate_drag, p + "estimate_mass", "true",
+          "needs guidance.estimate_drag = true");
 }
 
 bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits) {
@@ -331,8 +414,10 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0])
     ++next_altitude;
   double next_replan_s = t0_s;  // the first re-plan: at the start, from the true state
-  double density_factor = 1.0;
-  const std::shared_ptr<const FlightModel> nominal = guidance_model(1.0);
+  ModelEstimate estimate;
+  const std::shared_ptr<const FlightModel> nominal = guidance_model(ModelEstimate{});
+  const std::shared_ptr<const FlightModel> half_cd0 =
+      options.estimate_drag ? guidance_model(ModelEstimate{1.0, 0.5, 1.0}) : nullptr;
   bool in_flare = false;
   double last_alpha = std::numeric_limits<double>::quiet_NaN();
 
@@ -340,13 +425,15 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     ReplanRecord record;
     record.t_s = t_s;
     record.altitude_m = kMetersPerKm * x[0];
-    record.density_scale = density_factor;
+    record.density_scale = estimate.density_factor;
+    record.cd0_scale = estimate.cd0_factor;
+    record.mass_scale = estimate.mass_factor;
     LandingPlan next;
     const auto start = Clock::now();
     bool attempted = true;
     try {
-      attempted = Replan(options.estimate_density ? guidance_model(density_factor) : nominal, plan,
-                         t_s, x, &next, options.fit_grid);
+      attempted = Replan(options.estimate_density ? guidance_model(estimate) : nominal, plan, t_s,
+                         x, &next, options.fit_grid);
     } catch (const std::exception& e) {
       next.result.success = false;
       next.result.status = SolveStatus::kError;
@@ -406,12 +493,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);
     if (options.estimate_density && status == SimStatus::kRunning) {
       // the measured aerodynamic acceleration against the nominal model's at the same state
-      const double predicted = AeroAccelerationMs2(*nominal, sim.state(), u);
-      if (predicted >= options.min_measured_acceleration_ms2 && predicted > 0.0) {
-        const double measured = AeroAccelerationMs2(sim.model(), sim.state(), u);
-        const double gain = 1.0 - std::exp(-(sim.time_s() - t) / options.density_filter_time_s);
-        density_factor += gain * (measured / predicted - density_factor);
-      }
+      UpdateEstimate(options, *nominal, half_cd0.get(),
+                     SpecificForcesOf(sim.model(), sim.state(), u), sim.state(), u,
+                     sim.time_s() - t, &estimate);
     }
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
@@ -420,7 +504,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   flight.run = ResultOf(sim, status);
   flight.run.control_changes = flight.control_changes;
   flight.run.wall_time_s = std::chrono::duration<double>(Clock::now() - flight_start).count();
-  flight.density_scale = density_factor;
+  flight.density_scale = estimate.density_factor;
+  flight.cd0_scale = estimate.cd0_factor;
+  flight.mass_scale = estimate.mass_factor;
   return flight;
 }
 

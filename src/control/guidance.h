@@ -97,6 +97,15 @@ struct GuidanceOptions {
   std::vector<double> replan_altitudes_m = {20000, 10000, 5000, 2000, 1000, 500, 200, 100, 50, 20};
   /// estimate the density scale from the measured aerodynamic acceleration before each re-plan
   bool estimate_density = false;
+  /// with estimate_density: compare the measured lift and drag apart, the density factor from
+  /// the lift and a factor on the zero-lift drag coefficient from the drag the lift leaves
+  /// unexplained (otherwise: the density factor from the acceleration's magnitude)
+  bool estimate_drag = false;
+  /// with estimate_drag: read the accelerometer whole, the thrust's acceleration included (its
+  /// force is the commanded one). While the engine thrusts, the reading's two components give
+  /// the air's factor and the vehicle's mass together (cD0's factor held); without thrust the
+  /// mass estimate is held and the thrust it implies is removed from the reading
+  bool estimate_mass = false;
   /// time constant of the estimate's first-order filter: over dt it moves by
   /// (1 - exp(-dt / this)) of the way to the measured / predicted acceleration ratio
   double density_filter_time_s = 100.0;
@@ -123,6 +132,8 @@ struct GuidanceOptions {
     a("replan_interval_s", &replan_interval_s);
     a("replan_altitudes_m", &replan_altitudes_m);
     a("estimate_density", &estimate_density);
+    a("estimate_drag", &estimate_drag);
+    a("estimate_mass", &estimate_mass);
     a("density_filter_time_s", &density_filter_time_s);
     a("min_measured_acceleration_ms2", &min_measured_acceleration_ms2);
     a("max_iterations", &max_iterations);
@@ -142,6 +153,8 @@ struct ReplanRecord {
   double t_s = 0.0;
   double altitude_m = 0.0;
   double density_scale = 1.0;  ///< the guidance model's density factor at this re-plan
+  double cd0_scale = 1.0;      ///< the guidance model's factor on cD0 at this re-plan
+  double mass_scale = 1.0;     ///< the guidance model's factor on the mass at this re-plan
   SolveStatus status = SolveStatus::kError;  ///< the solver's status
   bool converged = false;                    ///< the solver succeeded
   bool touchdown = false;  ///< the new plan ends on the ground on the guidance's model
@@ -160,13 +173,46 @@ struct GuidedFlight {
   RunResult run;
   std::vector<ReplanRecord> replans;
   double density_scale = 1.0;  ///< the final estimate (1 without estimation)
+  double cd0_scale = 1.0;      ///< the final estimate of the cD0 factor (1 without it)
+  double mass_scale = 1.0;     ///< the final estimate of the mass factor (1 without it)
   double thrust_impulse_ns = 0.0;
   double alpha_variation_rad = 0.0;
   long control_changes = 0;
 };
 
-/// The guidance's model of the atmosphere scaled by a density factor (1: its nominal model).
-using GuidanceModel = std::function<std::shared_ptr<const FlightModel>(double density_factor)>;
+/// What the guidance estimates of the world: factors on its nominal model's density,
+/// zero-lift drag coefficient and mass (all 1: the nominal model).
+struct ModelEstimate {
+  double density_factor = 1.0;
+  double cd0_factor = 1.0;
+  double mass_factor = 1.0;
+};
+
+/// The guidance's model of the world for an estimate.
+using GuidanceModel = std::function<std::shared_ptr<const FlightModel>(const ModelEstimate&)>;
+
+/// A specific force (m/s^2) in the velocity's frame: drag against the velocity, lift normal to
+/// it (positive for positive alpha).
+struct SpecificForce {
+  double drag_ms2 = 0.0;
+  double lift_ms2 = 0.0;
+};
+
+/// The specific forces at (x, u) on `model`, per its mass: the air's and the thrust's. An
+/// accelerometer on the vehicle reads their sum; with the commanded thrust removed, the air's.
+struct SpecificForces {
+  SpecificForce aero, thrust;
+};
+SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u);
+
+/// One step of the guidance's estimate over dt_s from the specific forces `measured` at (x, u)
+/// (GuidanceOptions: what is estimated, the filter's time constant, the smallest acceleration
+/// measured). `nominal` is the guidance's model at the nominal estimate and `half_cd0` the same
+/// with half its cD0 (the drag's part that scales with cD0; read with estimate_drag only).
+/// The cD0 factor stays within 0.2..5 and the mass factor within 0.5..2.
+void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
+                    const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
+                    Controls u, double dt_s, ModelEstimate* estimate);
 
 /// Flies from (t0_s, x0) on the simulator's (true) model under re-planning guidance, starting
 /// with a re-plan of `reference` (the baseline plan) from the true start. Stops at touchdown,

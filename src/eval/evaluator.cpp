@@ -211,15 +211,18 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
 }
 
 // The re-planning guidance: each case flown closed loop, re-solved from its true state with
-// the guidance's model (the nominal one, its density scaled by the estimate when asked).
+// the guidance's model (the nominal one, its density, cD0 and mass scaled by the estimate when
+// asked).
 std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& reference) {
   const EvaluatorSetup& setup = set.setup();
   std::vector<FlightRecord> records(set.size());
   const FlightCase nominal_case = NominalCase(setup);
   std::mutex models_mutex;
-  const GuidanceModel guidance_model = [&](double factor) {
+  const GuidanceModel guidance_model = [&](const ModelEstimate& estimate) {
     FlightCase c = nominal_case;
-    c.density_scale *= factor;
+    c.density_scale *= estimate.density_factor;
+    c.cd0 *= estimate.cd0_factor;
+    c.mass_kg *= estimate.mass_factor;
     std::lock_guard<std::mutex> lock(models_mutex);
     return set.models->For(c);
   };
@@ -244,6 +247,8 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
     }
     r.replan_log = g.replans;
     r.density_estimate = g.density_scale;
+    r.cd0_estimate = g.cd0_scale;
+    r.mass_estimate = g.mass_scale;
     if (recorder) r.trajectory = recorder->samples();
   });
   return records;

@@ -51,6 +51,8 @@ struct FlightRecord {
   std::vector<double> replan_wall_s;
   std::vector<ReplanRecord> replan_log;  ///< every re-plan of the flight (replans.csv)
   double density_estimate = 1.0;
+  double cd0_estimate = 1.0;
+  double mass_estimate = 1.0;
   std::string solver_status;  ///< oracle only: the solver's status of the case's solve
   std::vector<TrajectorySample> trajectory;  ///< kept for nominal flights or on request
 };

@@ -76,6 +76,8 @@ void Pack(const FlightRecord& f, Packer& p) {
   p.Put<std::uint64_t>(f.replan_log.size());
   for (const ReplanRecord& r : f.replan_log) p.Put(r);
   p.Put(f.density_estimate);
+  p.Put(f.cd0_estimate);
+  p.Put(f.mass_estimate);
   p.PutString(f.solver_status);
   p.Put<std::uint64_t>(f.trajectory.size());
   for (const TrajectorySample& s : f.trajectory) p.Put(s);
@@ -105,6 +107,8 @@ FlightRecord Unpack(Unpacker& u) {
   f.replan_log.resize(u.Get<std::uint64_t>());
   for (ReplanRecord& r : f.replan_log) r = u.Get<ReplanRecord>();
   f.density_estimate = u.Get<double>();
+  f.cd0_estimate = u.Get<double>();
+  f.mass_estimate = u.Get<double>();
   f.solver_status = u.GetString();
   f.trajectory.resize(u.Get<std::uint64_t>());
   for (TrajectorySample& s : f.trajectory) s = u.Get<TrajectorySample>();

@@ -74,9 +74,8 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
     out << "contender,scenario,case,atmosphere_table,density_scale,mass_kg,cd0,initial_altitude_km,"
            "along_track_scale,outcome,success";
     for (const MetricInfo& m : FlightMetrics()) out << "," << m.name;
-    out << ",episode_return,control_steps,replans,failed_replans,unconverged_replans,replan_wall_"
-           "max_s,density_"
-           "estimate,solver_status\n"
+    out << ",episode_return,control_steps,replans,failed_replans,unconverged_replans,"
+           "replan_wall_max_s,density_estimate,cd0_estimate,mass_estimate,solver_status\n"
         << std::setprecision(10);
     for (const auto& f : r.flights) {
       const EvaluationCase& c = f.flight_case;
@@ -95,6 +94,7 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
           << (guided ? std::to_string(f.failed_replans) : "") << ","
           << (guided ? std::to_string(f.unconverged_replans) : "") << ","
           << (guided ? slowest : NAN) << "," << (guided ? f.density_estimate : NAN) << ","
+          << (guided ? f.cd0_estimate : NAN) << "," << (guided ? f.mass_estimate : NAN) << ","
           << f.solver_status << "\n";
     }
   });
@@ -102,18 +102,20 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
 
 void WriteReplansCsv(const std::string& path, const EvaluationResult& r) {
   WriteFileAtomic(path, [&](std::ostream& out) {
-    out << "scenario,case,atmosphere_table,t_s,altitude_m,density_scale,status,converged,touchdown,"
-           "adopted,iterations,wall_time_s,violation,initial_violation,planned_cost\n"
+    out << "scenario,case,atmosphere_table,t_s,altitude_m,density_scale,cd0_scale,mass_scale,"
+           "status,converged,touchdown,adopted,iterations,wall_time_s,violation,initial_violation,"
+           "planned_cost\n"
         << std::setprecision(10);
     for (const auto& f : r.flights) {
       if (f.contender != Contender::kReplanning) continue;
       const EvaluationCase& c = f.flight_case;
       for (const ReplanRecord& p : f.replan_log) {
         out << ToString(c.scenario) << "," << c.index << "," << c.atmosphere_table << "," << p.t_s
-            << "," << p.altitude_m << "," << p.density_scale << "," << ToString(p.status) << ","
-            << (p.converged ? 1 : 0) << "," << (p.touchdown ? 1 : 0) << "," << (p.adopted ? 1 : 0)
-            << "," << p.iterations << "," << p.wall_time_s << "," << p.violation << ","
-            << p.initial_violation << "," << p.planned_cost << "\n";
+            << "," << p.altitude_m << "," << p.density_scale << "," << p.cd0_scale << ","
+            << p.mass_scale << "," << ToString(p.status) << "," << (p.converged ? 1 : 0) << ","
+            << (p.touchdown ? 1 : 0) << "," << (p.adopted ? 1 : 0) << "," << p.iterations << ","
+            << p.wall_time_s << "," << p.violation << "," << p.initial_violation << ","
+            << p.planned_cost << "\n";
       }
     }
   });

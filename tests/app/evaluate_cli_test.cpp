@@ -587,7 +587,7 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   std::string header;
   std::getline(csv, header);
   EXPECT_NE(header.find(",replans,failed_replans,unconverged_replans,replan_wall_max_s,density_"
-                        "estimate,solver_status"),
+                        "estimate,cd0_estimate,mass_estimate,solver_status"),
             std::string::npos);
   long rows = 0, guided = 0;
   for (std::string line; std::getline(csv, line); ++rows)
@@ -597,7 +597,9 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   // replans.csv: a row per re-plan of the guidance's flights, as many as summary.json counts
   std::istringstream replans(ReadFile(dir.path() + "/e/replans.csv"));
   std::getline(replans, header);
-  EXPECT_EQ(header.rfind("scenario,case,atmosphere_table,t_s,altitude_m,density_scale,status,", 0),
+  EXPECT_EQ(header.rfind("scenario,case,atmosphere_table,t_s,altitude_m,density_scale,cd0_scale,"
+                         "mass_scale,status,",
+                         0),
             0u)
       << header;
   long replan_rows = 0, adopted = 0;
@@ -605,8 +607,8 @@ TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
     std::vector<std::string> fields;
     std::istringstream row(line);
     for (std::string field; std::getline(row, field, ',');) fields.push_back(field);
-    ASSERT_EQ(fields.size(), 15u) << line;
-    adopted += fields[9] == "1" ? 1 : 0;  // the adopted column
+    ASSERT_EQ(fields.size(), 17u) << line;
+    adopted += fields[11] == "1" ? 1 : 0;  // the adopted column
   }
   EXPECT_EQ(static_cast<double>(replan_rows),
             compute["replans_per_flight"]["mean"].get<double>() * 2.0);
@@ -645,6 +647,12 @@ TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
   EXPECT_NE(config.text.find("evaluation.contenders[1] = \"open_loop\": must not repeat"),
             std::string::npos)
       << config.text;
+  const auto estimate = RunCommand(Titanrl(common + "--set guidance.estimate_mass=true"));
+  EXPECT_EQ(estimate.exit_code, 2) << estimate.text;
+  EXPECT_NE(
+      estimate.text.find("guidance.estimate_mass = true: needs guidance.estimate_drag = true"),
+      std::string::npos)
+      << estimate.text;
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/e"));
   // the open-loop plan alone, without a policy: quick
   const auto quick = RunCommand(

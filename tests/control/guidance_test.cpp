@@ -10,11 +10,20 @@
 namespace titanrl {
 namespace {
 
-std::shared_ptr<const FlightModel> Model(double density_scale = 1.0) {
+std::shared_ptr<const FlightModel> Model(double density_scale = 1.0, double cd0_scale = 1.0,
+                                         double mass_scale = 1.0) {
   auto atm = std::make_shared<const Atmosphere>(
       std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
       DensityInterpolation::kLogLinear, density_scale);
-  return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+  VehicleParams vehicle;
+  vehicle.cd0 *= cd0_scale;
+  vehicle.mass_kg *= mass_scale;
+  return std::make_shared<const FlightModel>(Planet{}, atm, vehicle);
+}
+
+// The guidance's model of an estimate: the nominal model scaled by it.
+std::shared_ptr<const FlightModel> EstimateModel(const ModelEstimate& e) {
+  return Model(e.density_factor, e.cd0_factor, e.mass_factor);
 }
 
 // The problem of configs/optimal_landing.toml: the defaults, IPOPT's probing oracle and gradient
@@ -131,8 +140,7 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   Simulator truth(Model(), plan.integrator);
   GuidanceOptions options;
   options.touchdown_margin_ms = 0.0;
-  const GuidedFlight guided = FlyGuided(
-      truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   int adopted = 0;
   double worst_s = 0.0;
@@ -167,13 +175,137 @@ TEST(GuidanceTest, DensityEstimateConvergesToTheTruth) {
   const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
   GuidanceOptions options;
   options.estimate_density = true;
-  const GuidedFlight guided = FlyGuided(
-      truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   ASSERT_FALSE(guided.replans.empty());
   // the same table, scaled: the ratio of the accelerations is the scale itself
   EXPECT_NEAR(guided.replans.back().density_scale, 1.05, 1e-3);
   EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
+}
+
+// The accelerometer's split at a subsonic point: lift q S CL / m normal to the velocity, drag
+// q S (cD0 + k CL^2) / m against it, and the body-axis thrust T (cos a, sin a) / m (along the
+// velocity, which is negative drag, and normal to it).
+TEST(GuidanceTest, SpecificForcesSplitLiftDragAndThrustByHand) {
+  const std::shared_ptr<const FlightModel> model = Model();
+  const State x = {5.0, -0.004, 0.05};  // 5 km, 50 m/s, sinking at 4 m/s
+  const Controls u{0.2, 300.0};
+  const FlightPoint p = model->Point(x.data());
+  ASSERT_LT(p.mach, 1.0);
+  const VehicleParams& v = model->vehicle();
+  const double cl = v.cl_alpha_per_rad * u.alpha_rad;
+  const double lift_ms2 = p.dynamic_pressure_pa * v.wetted_area_m2 * cl / v.mass_kg;
+  const double drag_ms2 = p.dynamic_pressure_pa * v.wetted_area_m2 *
+                          (v.cd0 + model->InducedDragFactor(p.mach) * cl * cl) / v.mass_kg;
+  const SpecificForces f = SpecificForcesOf(*model, x, u);
+  EXPECT_NEAR(f.aero.lift_ms2, lift_ms2, 1e-12 * lift_ms2);
+  EXPECT_NEAR(f.aero.drag_ms2, drag_ms2, 1e-12 * drag_ms2);
+  EXPECT_NEAR(f.thrust.drag_ms2, -300.0 * std::cos(0.2) / v.mass_kg, 1e-12);
+  EXPECT_NEAR(f.thrust.lift_ms2, 300.0 * std::sin(0.2) / v.mass_kg, 1e-12);
+}
+
+// One step of the filter with a gain of one recovers a world 5 % denser with a cD0 10 % higher:
+// the lift gives the density, the drag it leaves unexplained gives cD0. The magnitude alone
+// reads the two as one density factor, and its model misses the drag (at a low alpha, where
+// cD0 makes about 60 % of it).
+TEST(GuidanceTest, DragEstimateSeparatesCd0FromTheDensity) {
+  const State x = {2.0, -0.003, 0.06};
+  const Controls u{0.02, 0.0};
+  const SpecificForces measured = SpecificForcesOf(*Model(1.05, 1.1), x, u);
+  GuidanceOptions options;
+  options.estimate_density = true;
+  options.estimate_drag = true;
+  options.density_filter_time_s = 1e-6;  // gain 1 - exp(-1e6)
+  ModelEstimate estimate;
+  UpdateEstimate(options, *Model(), Model(1.0, 0.5).get(), measured, x, u, 1.0, &estimate);
+  EXPECT_NEAR(estimate.density_factor, 1.05, 1e-12);
+  EXPECT_NEAR(estimate.cd0_factor, 1.1, 1e-9);
+  EXPECT_EQ(estimate.mass_factor, 1.0);
+  // half way with a gain of one half
+  options.density_filter_time_s = 1.0 / std::log(2.0);
+  ModelEstimate half;
+  UpdateEstimate(options, *Model(), Model(1.0, 0.5).get(), measured, x, u, 1.0, &half);
+  EXPECT_NEAR(half.density_factor, 1.025, 1e-12);
+  options.estimate_drag = false;
+  options.density_filter_time_s = 1e-6;
+  ModelEstimate lumped;
+  UpdateEstimate(options, *Model(), nullptr, measured, x, u, 1.0, &lumped);
+  EXPECT_DOUBLE_EQ(lumped.cd0_factor, 1.0);
+  const double drag_ms2 = measured.aero.drag_ms2;
+  const double split_error =
+      SpecificForcesOf(*EstimateModel(estimate), x, u).aero.drag_ms2 / drag_ms2 - 1.0;
+  const double lumped_error =
+      SpecificForcesOf(*EstimateModel(lumped), x, u).aero.drag_ms2 / drag_ms2 - 1.0;
+  std::printf("model drag against the measured: split %+.2e, lumped %+.2e (density %.5f)\n",
+              split_error, lumped_error, lumped.density_factor);
+  EXPECT_NEAR(split_error, 0.0, 1e-9);
+  EXPECT_GT(std::fabs(lumped_error), 0.01);
+  // an unmeasurably small acceleration changes nothing
+  options.estimate_drag = true;
+  options.min_measured_acceleration_ms2 = 1e3;
+  ModelEstimate unchanged;
+  UpdateEstimate(options, *Model(), Model(1.0, 0.5).get(), measured, x, u, 1.0, &unchanged);
+  EXPECT_EQ(unchanged.density_factor, 1.0);
+  EXPECT_EQ(unchanged.cd0_factor, 1.0);
+}
+
+// A vehicle 4 % heavier in air 5 % denser: while it thrusts, the accelerometer's two components
+// give the air's factor and the mass at once; without thrust the mass estimate is held and the
+// air's factor follows the lift.
+TEST(GuidanceTest, MassEstimateWeighsTheVehicleByItsThrust) {
+  const State x = {1.0, -0.004, 0.04};
+  const Controls thrusting{0.7, 400.0};
+  const SpecificForces measured = SpecificForcesOf(*Model(1.05, 1.0, 1.04), x, thrusting);
+  GuidanceOptions options;
+  options.estimate_density = options.estimate_drag = options.estimate_mass = true;
+  options.density_filter_time_s = 1e-6;
+  ModelEstimate estimate;
+  UpdateEstimate(options, *Model(), Model(1.0, 0.5).get(), measured, x, thrusting, 1.0, &estimate);
+  EXPECT_NEAR(estimate.mass_factor, 1.04, 1e-9);
+  EXPECT_NEAR(estimate.density_factor, 1.05, 1e-9);
+  EXPECT_EQ(estimate.cd0_factor, 1.0);
+  // the estimate's model then predicts the accelerometer's whole reading
+  const SpecificForces model = SpecificForcesOf(*EstimateModel(estimate), x, thrusting);
+  EXPECT_NEAR(model.aero.lift_ms2 + model.thrust.lift_ms2,
+              measured.aero.lift_ms2 + measured.thrust.lift_ms2, 1e-9);
+  EXPECT_NEAR(model.aero.drag_ms2 + model.thrust.drag_ms2,
+              measured.aero.drag_ms2 + measured.thrust.drag_ms2, 1e-9);
+  // gliding in air 10 % thinner: the mass is held, the density follows the lift
+  const Controls gliding{0.1, 0.0};
+  const SpecificForces glide = SpecificForcesOf(*Model(0.9, 1.0, 1.04), x, gliding);
+  UpdateEstimate(options, *Model(), Model(1.0, 0.5).get(), glide, x, gliding, 1.0, &estimate);
+  EXPECT_NEAR(estimate.mass_factor, 1.04, 1e-9);
+  EXPECT_NEAR(estimate.density_factor, 0.9, 1e-9);
+  EXPECT_NEAR(estimate.cd0_factor, 1.0, 1e-9);
+}
+
+// In flight the guidance's factors converge to a truth 5 % denser and, with the mass estimated
+// too, a vehicle 3 % heavier. The truth's cD0 is 10 % higher, but the optimum flies at alphas
+// where cD0 makes under a tenth of the drag, so its factor is not read and stays nominal.
+TEST(GuidanceTest, DensityAndMassEstimatesConvergeToTheTruth) {
+  const LandingPlan& plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  for (bool mass : {false, true}) {
+    Simulator truth(Model(1.05, 1.1, mass ? 1.03 : 1.0), plan.integrator);
+    const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
+    GuidanceOptions options;
+    options.estimate_density = true;
+    options.estimate_drag = true;
+    options.estimate_mass = mass;
+    const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
+    ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
+    ASSERT_FALSE(guided.replans.empty());
+    const ReplanRecord& last = guided.replans.back();
+    std::printf(
+        "last re-plan at %.0f m: density factor %.5f, cD0 %.5f, mass %.5f; touchdown %.3f m/s\n",
+        last.altitude_m, last.density_scale, last.cd0_scale, last.mass_scale,
+        guided.run.vertical_speed_ms());
+    EXPECT_NEAR(last.density_scale, 1.05, 1e-3);
+    EXPECT_EQ(last.cd0_scale, 1.0);
+    EXPECT_NEAR(last.mass_scale, mass ? 1.03 : 1.0, 1e-3);
+    EXPECT_NEAR(guided.mass_scale, last.mass_scale, 1e-3);
+    EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
+  }
 }
 
 // The remaining grid is kept where the plan's controls stay aloft through it (the true model is
@@ -208,8 +340,7 @@ TEST(GuidanceTest, AdoptionRulesFlyTheRePlansTheyName) {
     options.adopt = rule;
     options.max_iterations = 1;
     options.max_replan_s = 30.0;
-    const GuidedFlight guided = FlyGuided(
-        truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+    const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
     ASSERT_FALSE(guided.replans.empty());
     int adopted = 0, unconverged = 0;
     for (const ReplanRecord& r : guided.replans) {
@@ -244,8 +375,7 @@ TEST(GuidanceTest, WithoutAWallBudgetGuidedFlightsRepeatExactly) {
   auto fly = [&] {
     Simulator truth(Model(0.8), plan.integrator);
     const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
-    return FlyGuided(
-        truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+    return FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   };
   const GuidedFlight a = fly(), b = fly();
   ASSERT_FALSE(a.replans.empty());
@@ -273,16 +403,13 @@ TEST(GuidanceTest, TouchdownMarginTightensThePlannedLimits) {
   GuidanceOptions options;
   options.touchdown_margin_ms = 0.3;
   options.max_replan_s = 30.0;
-  const GuidedFlight guided = FlyGuided(
-      truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5);
+  const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   EXPECT_LE(guided.run.vertical_speed_ms(), 1.2 + 1e-3);
   EXPECT_LE(std::fabs(guided.run.horizontal_speed_ms()), 2.7 + 1e-3);
   options.touchdown_margin_ms = 1.5;
   EXPECT_FALSE(TouchdownMarginFits(options, plan.options.touchdown));
-  EXPECT_THROW(FlyGuided(
-                   truth, 0.0, x0, [](double f) { return Model(f); }, plan, options, 1e5),
-               InputError);
+  EXPECT_THROW(FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5), InputError);
 }
 
 TEST(GuidanceTest, ValidateNamesTheField) {
@@ -297,6 +424,19 @@ TEST(GuidanceTest, ValidateNamesTheField) {
   }
   o = GuidanceOptions{};
   o.touchdown_margin_ms = -0.1;
+  EXPECT_THROW(Validate(o), InputError);
+  o = GuidanceOptions{};
+  o.estimate_drag = true;  // without estimate_density
+  try {
+    Validate(o);
+    FAIL() << "accepted estimate_drag without estimate_density";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("guidance.estimate_drag = true", 0), 0u) << e.what();
+  }
+  o.estimate_density = true;
+  o.estimate_mass = true;
+  Validate(o);
+  o.estimate_drag = false;
   EXPECT_THROW(Validate(o), InputError);
   EXPECT_EQ(ParseReplanAdoption("improved", "guidance.adopt"), ReplanAdoption::kImproved);
   try {
