@@ -116,6 +116,36 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
   }
 }
 
+std::shared_ptr<const FlightModel> WithDensityProfile(const FlightModel& model,
+                                                      const DensityProfile& profile) {
+  const Atmosphere& air = model.atmosphere();
+  const AtmosphereTable& table = air.table();
+  const double top_km = profile.altitude_km;
+  const double lowest_km = table.altitude_km().front();
+  std::vector<double> nodes = table.altitude_km();
+  for (int k = 0; k <= 20; ++k) nodes.push_back(top_km - profile.fade_km * k / 4.0);
+  std::sort(nodes.begin(), nodes.end());
+  // the factor on the model's density at h
+  auto factor = [&](double h) {
+    if (h >= top_km || profile.fade_km <= 0.0) return 1.0;
+    const double fading = std::exp(-(top_km - h) / profile.fade_km);
+    return (1.0 + (profile.factor - 1.0) * fading) / profile.factor;
+  };
+  std::vector<double> h_km, density, temperature, sound;
+  for (double h : nodes) {
+    if (h < lowest_km || (!h_km.empty() && h - h_km.back() < 1e-9)) continue;
+    const AtmosphereSample s = air.At(h);
+    h_km.push_back(h);
+    density.push_back(s.density_kgm3 * factor(h));
+    temperature.push_back(s.temperature_k);
+    sound.push_back(s.speed_of_sound_ms);
+  }
+  auto shaped = std::make_shared<const AtmosphereTable>(table.name() + " with a density profile",
+                                                        h_km, density, temperature, sound);
+  return std::make_shared<const FlightModel>(
+      model.planet(), std::make_shared<const Atmosphere>(shaped, air.mode()), model.vehicle());
+}
+
 ReplanAdoption ParseReplanAdoption(const std::string& text, const std::string& field) {
   return ParseEnum(text, field, kAdoptions);
 }
@@ -346,6 +376,8 @@ void Validate(const GuidanceOptions& o) {
           "needs guidance.estimate_density = true");
   Require(!o.estimate_mass || o.estimate_drag, p + "estimate_mass", "true",
           "needs guidance.estimate_drag = true");
+  Require(std::isfinite(o.density_fade_km) && o.density_fade_km >= 0.0, p + "density_fade_km",
+          o.density_fade_km, "must be finite and >= 0 (0: the factor holds at every altitude)");
 }
 
 bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits) {
@@ -391,6 +423,47 @@ Controls PlanControls(const LandingPlan& plan, double t, double h_m, bool* in_fl
   return segs[o.segments - 1].controls;
 }
 
+// The guidance's estimate of the world along a flight (GuidanceOptions) and the models it makes.
+class WorldEstimate {
+ public:
+  WorldEstimate(const GuidanceModel& guidance_model, const GuidanceOptions& options)
+      : guidance_model_(guidance_model),
+        options_(options),
+        nominal_(guidance_model(ModelEstimate{})),
+        half_cd0_(options.estimate_drag ? guidance_model(ModelEstimate{1.0, 0.5, 1.0}) : nullptr) {}
+
+  // The guidance's model for a re-plan at altitude_km; the factors it carries go to *record.
+  std::shared_ptr<const FlightModel> ModelAt(double altitude_km, ReplanRecord* record) const {
+    record->density_scale = estimate_.density_factor;
+    record->cd0_scale = estimate_.cd0_factor;
+    record->mass_scale = estimate_.mass_factor;
+    if (!options_.estimate_density) return nominal_;
+    std::shared_ptr<const FlightModel> model = guidance_model_(estimate_);
+    if (options_.density_fade_km == 0.0) return model;
+    DensityProfile profile;
+    profile.altitude_km = altitude_km;
+    profile.factor = estimate_.density_factor;
+    profile.fade_km = options_.density_fade_km;
+    return WithDensityProfile(*model, profile);
+  }
+
+  // One measurement after a step of dt_s flown with u: the accelerometer at the simulator's
+  // (true) state against the nominal model's forces there.
+  void Measure(const Simulator& sim, Controls u, double dt_s) {
+    if (!options_.estimate_density) return;
+    UpdateEstimate(options_, *nominal_, half_cd0_.get(),
+                   SpecificForcesOf(sim.model(), sim.state(), u), sim.state(), u, dt_s, &estimate_);
+  }
+
+  const ModelEstimate& estimate() const { return estimate_; }
+
+ private:
+  const GuidanceModel& guidance_model_;
+  const GuidanceOptions& options_;
+  std::shared_ptr<const FlightModel> nominal_, half_cd0_;
+  ModelEstimate estimate_;
+};
+
 }  // namespace
 
 GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
@@ -414,10 +487,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0])
     ++next_altitude;
   double next_replan_s = t0_s;  // the first re-plan: at the start, from the true state
-  ModelEstimate estimate;
-  const std::shared_ptr<const FlightModel> nominal = guidance_model(ModelEstimate{});
-  const std::shared_ptr<const FlightModel> half_cd0 =
-      options.estimate_drag ? guidance_model(ModelEstimate{1.0, 0.5, 1.0}) : nullptr;
+  WorldEstimate world(guidance_model, options);
   bool in_flare = false;
   double last_alpha = std::numeric_limits<double>::quiet_NaN();
 
@@ -425,15 +495,11 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     ReplanRecord record;
     record.t_s = t_s;
     record.altitude_m = kMetersPerKm * x[0];
-    record.density_scale = estimate.density_factor;
-    record.cd0_scale = estimate.cd0_factor;
-    record.mass_scale = estimate.mass_factor;
     LandingPlan next;
     const auto start = Clock::now();
     bool attempted = true;
     try {
-      attempted = Replan(options.estimate_density ? guidance_model(estimate) : nominal, plan, t_s,
-                         x, &next, options.fit_grid);
+      attempted = Replan(world.ModelAt(x[0], &record), plan, t_s, x, &next, options.fit_grid);
     } catch (const std::exception& e) {
       next.result.success = false;
       next.result.status = SolveStatus::kError;
@@ -491,12 +557,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     last_alpha = u.alpha_rad;
     status = sim.Advance(u, stop_s, observer);
     flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);
-    if (options.estimate_density && status == SimStatus::kRunning) {
-      // the measured aerodynamic acceleration against the nominal model's at the same state
-      UpdateEstimate(options, *nominal, half_cd0.get(),
-                     SpecificForcesOf(sim.model(), sim.state(), u), sim.state(), u,
-                     sim.time_s() - t, &estimate);
-    }
+    if (status == SimStatus::kRunning) world.Measure(sim, u, sim.time_s() - t);
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
     observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
@@ -504,9 +565,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   flight.run = ResultOf(sim, status);
   flight.run.control_changes = flight.control_changes;
   flight.run.wall_time_s = std::chrono::duration<double>(Clock::now() - flight_start).count();
-  flight.density_scale = estimate.density_factor;
-  flight.cd0_scale = estimate.cd0_factor;
-  flight.mass_scale = estimate.mass_factor;
+  flight.density_scale = world.estimate().density_factor;
+  flight.cd0_scale = world.estimate().cd0_factor;
+  flight.mass_scale = world.estimate().mass_factor;
   return flight;
 }
 

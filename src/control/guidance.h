@@ -106,6 +106,10 @@ struct GuidanceOptions {
   /// the air's factor and the vehicle's mass together (cD0's factor held); without thrust the
   /// mass estimate is held and the thrust it implies is removed from the reading
   bool estimate_mass = false;
+  /// with estimate_density: 0, the density factor measured at the current altitude holds at
+  /// every altitude below it; else it fades back to the nominal density over this scale below
+  /// (the ratio of the Yelle tables to the nominal one at 200 km says little about it at 20 km)
+  double density_fade_km = 0.0;
   /// time constant of the estimate's first-order filter: over dt it moves by
   /// (1 - exp(-dt / this)) of the way to the measured / predicted acceleration ratio
   double density_filter_time_s = 100.0;
@@ -134,6 +138,7 @@ struct GuidanceOptions {
     a("estimate_density", &estimate_density);
     a("estimate_drag", &estimate_drag);
     a("estimate_mass", &estimate_mass);
+    a("density_fade_km", &density_fade_km);
     a("density_filter_time_s", &density_filter_time_s);
     a("min_measured_acceleration_ms2", &min_measured_acceleration_ms2);
     a("max_iterations", &max_iterations);
@@ -213,6 +218,21 @@ SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Contro
 void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
                     const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
                     Controls u, double dt_s, ModelEstimate* estimate);
+
+/// How the guidance's model departs below the altitude where its density factor was measured.
+struct DensityProfile {
+  double altitude_km = 0.0;  ///< where the factor was measured; the model is unchanged above
+  double factor = 1.0;       ///< the model's density factor
+  /// 0: the factor holds at every altitude below; else it fades back towards the nominal
+  /// density, to 1 + (factor - 1) exp(-(altitude_km - h) / fade_km)
+  double fade_km = 0.0;
+};
+
+/// `model` (its density already scaled by profile.factor) with the profile applied below
+/// profile.altitude_km: a new table whose nodes are the model's plus 21 every fade_km / 4 below
+/// it, so that the model is unchanged above the altitude.
+std::shared_ptr<const FlightModel> WithDensityProfile(const FlightModel& model,
+                                                      const DensityProfile& profile);
 
 /// Flies from (t0_s, x0) on the simulator's (true) model under re-planning guidance, starting
 /// with a re-plan of `reference` (the baseline plan) from the true start. Stops at touchdown,

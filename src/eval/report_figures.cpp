@@ -103,7 +103,8 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
 void WriteReplansCsv(const std::string& path, const EvaluationResult& r) {
   WriteFileAtomic(path, [&](std::ostream& out) {
     out << "scenario,case,atmosphere_table,t_s,altitude_m,density_scale,cd0_scale,mass_scale,"
-           "status,converged,touchdown,adopted,iterations,wall_time_s,violation,initial_violation,"
+           "status,converged,touchdown,adopted,iterations,wall_time_s,"
+           "violation,initial_violation,"
            "planned_cost\n"
         << std::setprecision(10);
     for (const auto& f : r.flights) {
@@ -112,10 +113,10 @@ void WriteReplansCsv(const std::string& path, const EvaluationResult& r) {
       for (const ReplanRecord& p : f.replan_log) {
         out << ToString(c.scenario) << "," << c.index << "," << c.atmosphere_table << "," << p.t_s
             << "," << p.altitude_m << "," << p.density_scale << "," << p.cd0_scale << ","
-            << p.mass_scale << "," << ToString(p.status) << "," << (p.converged ? 1 : 0) << ","
-            << (p.touchdown ? 1 : 0) << "," << (p.adopted ? 1 : 0) << "," << p.iterations << ","
-            << p.wall_time_s << "," << p.violation << "," << p.initial_violation << ","
-            << p.planned_cost << "\n";
+            << p.mass_scale << "," << ToString(p.status) << ","
+            << (p.converged ? 1 : 0) << "," << (p.touchdown ? 1 : 0) << "," << (p.adopted ? 1 : 0)
+            << "," << p.iterations << "," << p.wall_time_s << "," << p.violation << ","
+            << p.initial_violation << "," << p.planned_cost << "\n";
       }
     }
   });

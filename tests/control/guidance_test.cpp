@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "util/error.h"
 
@@ -279,6 +280,28 @@ TEST(GuidanceTest, MassEstimateWeighsTheVehicleByItsThrust) {
   EXPECT_NEAR(estimate.cd0_factor, 1.0, 1e-9);
 }
 
+// A factor of 1.5 measured at 100 km fading over 20 km: below, the model's density is the
+// nominal one times 1 + 0.5 exp(-(100 - h) / 20) (at the new nodes, every 5 km, exactly);
+// unchanged above.
+TEST(GuidanceTest, DensityFadeReturnsTowardsTheNominalBelow) {
+  const std::shared_ptr<const FlightModel> nominal = Model(), scaled = Model(1.5);
+  DensityProfile profile;
+  profile.altitude_km = 100.0;
+  profile.factor = 1.5;
+  profile.fade_km = 20.0;
+  const std::shared_ptr<const FlightModel> faded = WithDensityProfile(*scaled, profile);
+  auto density = [](const FlightModel& m, double h_km) {
+    return m.atmosphere().At(h_km).density_kgm3;
+  };
+  for (double h : {100.0, 150.0, 300.0}) {
+    EXPECT_NEAR(density(*faded, h), density(*scaled, h), 1e-12 * density(*scaled, h)) << h;
+  }
+  for (double h : {95.0, 80.0, 40.0, 0.0}) {
+    const double expected = density(*nominal, h) * (1.0 + 0.5 * std::exp(-(100.0 - h) / 20.0));
+    EXPECT_NEAR(density(*faded, h), expected, 1e-12 * expected) << h;
+  }
+}
+
 // In flight the guidance's factors converge to a truth 5 % denser and, with the mass estimated
 // too, a vehicle 3 % heavier. The truth's cD0 is 10 % higher, but the optimum flies at alphas
 // where cD0 makes under a tenth of the drag, so its factor is not read and stays nominal.
@@ -437,6 +460,9 @@ TEST(GuidanceTest, ValidateNamesTheField) {
   o.estimate_mass = true;
   Validate(o);
   o.estimate_drag = false;
+  EXPECT_THROW(Validate(o), InputError);
+  o = GuidanceOptions{};
+  o.density_fade_km = -1.0;
   EXPECT_THROW(Validate(o), InputError);
   EXPECT_EQ(ParseReplanAdoption("improved", "guidance.adopt"), ReplanAdoption::kImproved);
   try {
