@@ -647,12 +647,10 @@ TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
   EXPECT_NE(config.text.find("evaluation.contenders[1] = \"open_loop\": must not repeat"),
             std::string::npos)
       << config.text;
-  const auto estimate = RunCommand(Titanrl(common + "--set guidance.estimate_mass=true"));
-  EXPECT_EQ(estimate.exit_code, 2) << estimate.text;
-  EXPECT_NE(
-      estimate.text.find("guidance.estimate_mass = true: needs guidance.estimate_drag = true"),
-      std::string::npos)
-      << estimate.text;
+  ExpectRejected("--baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+                     " --scenarios nominal --set guidance.estimate_mass=true",
+                 dir.path() + "/e",
+                 "guidance.estimate_mass = true: needs guidance.estimate_drag = true");
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/e"));
   // the open-loop plan alone, without a policy: quick
   const auto quick = RunCommand(
