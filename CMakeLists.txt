@@ -48,7 +48,8 @@ target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes S
 titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensitivity.cpp
                 src/control/optimal_control_options.cpp src/control/landing_problem.cpp
                 src/control/landing_problem_evaluation.cpp src/control/ipopt_driver.cpp
-                src/control/slsqp_driver.cpp src/control/optimal_control.cpp src/control/guidance.cpp)
+                src/control/slsqp_driver.cpp src/control/optimal_control.cpp src/control/guidance.cpp
+                src/control/guidance_estimate.cpp)
 target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
                       SUNDIALS::cvodes SUNDIALS::arkode)
 

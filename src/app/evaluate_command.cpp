@@ -61,6 +61,9 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
       "--cases,--episodes", f.episodes,
       "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
   cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
+  cmd->add_option("--only-cases", f.only_cases,
+                  "comma-separated dispersed case numbers (1 to --cases) to fly, of the cases "
+                  "drawn: a report's failures re-flown alone, the same cases (default: all)");
   cmd->add_option("--threads", f.threads, "worker threads (default evaluation.threads = 2)");
   cmd->add_option(
       "--method", f.method,
@@ -97,6 +100,31 @@ Config EvaluationConfig(const EvaluateFlags& f) {
     }
   }
   return config;
+}
+
+// --only-cases: case numbers 1..dispersed, each once (empty: all of them).
+std::vector<long> OnlyCases(const std::string& text, long dispersed) {
+  std::vector<long> cases;
+  if (text.empty()) return cases;
+  Require(dispersed > 0, "--only-cases", text, "needs the dispersed scenario and --cases > 0");
+  const std::string rule = "must list case numbers 1 to " + std::to_string(dispersed) +
+                           " (--cases), comma-separated, each once";
+  std::istringstream in(text);
+  for (std::string s; std::getline(in, s, ',');) {
+    std::size_t used = 0;
+    long k = 0;
+    try {
+      k = std::stol(s, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    Require(used == s.size() && !s.empty() && k >= 1 && k <= dispersed &&
+                std::find(cases.begin(), cases.end(), k) == cases.end(),
+            "--only-cases", text, rule);
+    cases.push_back(k);
+  }
+  Require(!cases.empty() && text.back() != ',', "--only-cases", text, rule);
+  return cases;
 }
 
 // The console's headline: per scenario and contender, then the compute and the oracle.
@@ -225,6 +253,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   const bool dispersed =
       std::find(scenarios.begin(), scenarios.end(), "dispersed") != scenarios.end();
   request.dispersed = dispersed ? config.evaluation.episodes : 0;
+  request.only_cases = OnlyCases(f.only_cases, request.dispersed);
   request.seed = config.evaluation.seed;
   request.keep_trajectories = f.trajectories;
   request.threads = config.evaluation.threads;
@@ -239,6 +268,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.config_toml = ToToml(config);
   context.scenarios = scenarios;
   context.dispersed = request.dispersed;
+  context.only_cases = request.only_cases;
   context.seed = request.seed;
   context.touchdown = config.evaluation.touchdown;
   if (!f.policy_path.empty()) {

@@ -50,7 +50,8 @@ struct EvaluateFlags {
   bool oracle = false, no_oracle = false;
   std::optional<long> episodes, threads;
   std::optional<long> seed;
-  std::string method;  ///< integrator of the flights (default: the config's integrator.method)
+  std::string only_cases;  ///< comma-separated dispersed case numbers to fly (empty: all)
+  std::string method;      ///< integrator of the flights (default: the config's integrator.method)
   std::string out_dir = "runs/evaluation";
   bool trajectories = false;
   std::string plot_format = "png";

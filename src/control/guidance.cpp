@@ -28,124 +28,6 @@ const std::vector<std::pair<const char*, ReplanAdoption>> kAdoptions = {
 
 }  // namespace
 
-SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u) {
-  double total_n[2], aero_n[2];
-  model.Forces(x.data(), u, total_n, nullptr, nullptr);
-  u.thrust_n = 0.0;
-  model.Forces(x.data(), u, aero_n, nullptr, nullptr);
-  const double v_kms = std::hypot(x[1], x[2]);
-  if (!(v_kms > 0.0)) return {};
-  const double ur_hat = x[1] / v_kms, ut_hat = x[2] / v_kms, mass_kg = model.vehicle().mass_kg;
-  auto frame = [&](double fr, double ft) {
-    return SpecificForce{-(fr * ur_hat + ft * ut_hat) / mass_kg,
-                         (fr * ut_hat - ft * ur_hat) / mass_kg};
-  };
-  return {frame(aero_n[0], aero_n[1]), frame(total_n[0] - aero_n[0], total_n[1] - aero_n[1])};
-}
-
-namespace {
-
-double Norm(const SpecificForce& f) { return std::hypot(f.drag_ms2, f.lift_ms2); }
-
-// The air's factor and the inverse mass factor (sigma, mu) that explain the accelerometer's
-// whole reading `total` as sigma `aero` + mu `thrust` (the nominal model's, per its mass);
-// false where the two directions are too close to tell apart (under about 6 degrees).
-bool SolveAeroAndMass(const SpecificForce& total, const SpecificForce& aero,
-                      const SpecificForce& thrust, double* sigma, double* mu) {
-  const double det = aero.lift_ms2 * thrust.drag_ms2 - thrust.lift_ms2 * aero.drag_ms2;
-  if (!(std::fabs(det) >= 0.1 * Norm(aero) * Norm(thrust)) || det == 0.0) return false;
-  *sigma = (total.lift_ms2 * thrust.drag_ms2 - thrust.lift_ms2 * total.drag_ms2) / det;
-  *mu = (aero.lift_ms2 * total.drag_ms2 - aero.drag_ms2 * total.lift_ms2) / det;
-  return *sigma > 0.0 && *mu > 0.0;
-}
-
-}  // namespace
-
-void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
-                    const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
-                    Controls u, double dt_s, ModelEstimate* estimate) {
-  const double gain = 1.0 - std::exp(-dt_s / options.density_filter_time_s);
-  const double least = options.min_measured_acceleration_ms2;
-  const SpecificForces predicted = SpecificForcesOf(nominal, x, u);
-  if (!options.estimate_drag) {
-    const double p = Norm(predicted.aero);
-    if (p >= least && p > 0.0) {
-      estimate->density_factor += gain * (Norm(measured.aero) / p - estimate->density_factor);
-    }
-    return;
-  }
-  // the air's factor sigma (density over mass, against the nominal model's) and the drag's
-  // part that scales with cD0: the drag is affine in cD0, per unit of the factor it grows by
-  // twice what halving takes
-  double sigma = estimate->density_factor / estimate->mass_factor;
-  const double per_factor_ms2 =
-      2.0 * (predicted.aero.drag_ms2 - SpecificForcesOf(*half_cd0, x, u).aero.drag_ms2);
-  SpecificForce air = measured.aero;
-  if (options.estimate_mass) {
-    const SpecificForce total{measured.aero.drag_ms2 + measured.thrust.drag_ms2,
-                              measured.aero.lift_ms2 + measured.thrust.lift_ms2};
-    SpecificForce aero = predicted.aero;
-    aero.drag_ms2 += (estimate->cd0_factor - 1.0) * per_factor_ms2;
-    double sigma_now = 0.0, mu_now = 0.0;
-    if (Norm(predicted.thrust) >= least && Norm(aero) >= least &&
-        SolveAeroAndMass(total, aero, predicted.thrust, &sigma_now, &mu_now)) {
-      sigma += gain * (sigma_now - sigma);
-      estimate->mass_factor += gain * (std::clamp(1.0 / mu_now, 0.5, 2.0) - estimate->mass_factor);
-      estimate->density_factor = sigma * estimate->mass_factor;
-      return;
-    }
-    // no thrust to weigh the vehicle by: the thrust the mass estimate implies is removed
-    const double mu = 1.0 / estimate->mass_factor;
-    air = {total.drag_ms2 - mu * predicted.thrust.drag_ms2,
-           total.lift_ms2 - mu * predicted.thrust.lift_ms2};
-  }
-  // every aerodynamic force scales with the density; the lift alone does not depend on cD0
-  if (std::fabs(predicted.aero.lift_ms2) < least || predicted.aero.lift_ms2 == 0.0) return;
-  const double sigma_now = air.lift_ms2 / predicted.aero.lift_ms2;
-  sigma += gain * (sigma_now - sigma);
-  estimate->density_factor = sigma * estimate->mass_factor;
-  // cD0 is read only where it makes at least a tenth of the drag: at high alpha it makes a
-  // thousandth, and in the hypersonic blend the drag does not scale with the lift's factor.
-  // The drag is divided by this instant's factor, not the filtered one, whose lag would read
-  // as cD0.
-  if (predicted.aero.drag_ms2 >= least && per_factor_ms2 >= 0.1 * predicted.aero.drag_ms2 &&
-      sigma_now > 0.0) {
-    const double unexplained_ms2 = air.drag_ms2 / sigma_now - predicted.aero.drag_ms2;
-    const double factor = std::clamp(1.0 + unexplained_ms2 / per_factor_ms2, 0.2, 5.0);
-    estimate->cd0_factor += gain * (factor - estimate->cd0_factor);
-  }
-}
-
-std::shared_ptr<const FlightModel> WithDensityProfile(const FlightModel& model,
-                                                      const DensityProfile& profile) {
-  const Atmosphere& air = model.atmosphere();
-  const AtmosphereTable& table = air.table();
-  const double top_km = profile.altitude_km;
-  const double lowest_km = table.altitude_km().front();
-  std::vector<double> nodes = table.altitude_km();
-  for (int k = 0; k <= 20; ++k) nodes.push_back(top_km - profile.fade_km * k / 4.0);
-  std::sort(nodes.begin(), nodes.end());
-  // the factor on the model's density at h
-  auto factor = [&](double h) {
-    if (h >= top_km || profile.fade_km <= 0.0) return 1.0;
-    const double fading = std::exp(-(top_km - h) / profile.fade_km);
-    return (1.0 + (profile.factor - 1.0) * fading) / profile.factor;
-  };
-  std::vector<double> h_km, density, temperature, sound;
-  for (double h : nodes) {
-    if (h < lowest_km || (!h_km.empty() && h - h_km.back() < 1e-9)) continue;
-    const AtmosphereSample s = air.At(h);
-    h_km.push_back(h);
-    density.push_back(s.density_kgm3 * factor(h));
-    temperature.push_back(s.temperature_k);
-    sound.push_back(s.speed_of_sound_ms);
-  }
-  auto shaped = std::make_shared<const AtmosphereTable>(table.name() + " with a density profile",
-                                                        h_km, density, temperature, sound);
-  return std::make_shared<const FlightModel>(
-      model.planet(), std::make_shared<const Atmosphere>(shaped, air.mode()), model.vehicle());
-}
-
 ReplanAdoption ParseReplanAdoption(const std::string& text, const std::string& field) {
   return ParseEnum(text, field, kAdoptions);
 }
@@ -206,12 +88,30 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
   double after_grid_s = 0.0;  // the plan's approach and flare
   for (int k = gridded; k < static_cast<int>(segments.size()); ++k)
     after_grid_s += segments[k].duration_s;
+  const double target_km = plan.grid_end_altitude_m / kMetersPerKm;  // NaN: not known
   Simulator sim(model, plan.integrator);
   sim.Reset(t_s, x);
   double end_s = t_s;
   for (int k = dropped; k < gridded; ++k) {
+    const double start_s = sim.time_s();
+    const State start = sim.state();
     end_s += options.grid_durations_s[k - dropped] * scale;
-    if (sim.Advance(segments[k].controls, end_s) == SimStatus::kTouchdown) {
+    const SimStatus status = sim.Advance(segments[k].controls, end_s);
+    if (target_km >= 0.0 && start[0] > target_km && sim.state()[0] <= target_km) {
+      // the first fall through the target in this segment, stepped and interpolated
+      sim.Reset(start_s, start);
+      double t = start_s, h_km = start[0];
+      while (sim.time_s() < end_s && sim.state()[0] > target_km) {
+        t = sim.time_s();
+        h_km = sim.state()[0];
+        if (sim.Advance(segments[k].controls, std::min(end_s, t + 0.5)) != SimStatus::kRunning)
+          break;
+      }
+      const double w = (h_km - target_km) / std::max(h_km - sim.state()[0], 1e-12);
+      const double crossed_s = t + std::clamp(w, 0.0, 1.0) * (sim.time_s() - t);
+      return std::clamp((crossed_s - t_s) / grid_s, min_factor, 1.0);
+    }
+    if (status == SimStatus::kTouchdown) {
       const double flown_s = sim.time_s() - t_s;
       return std::clamp(flown_s / (grid_s + after_grid_s), min_factor, 1.0);
     }
@@ -219,14 +119,58 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
   return 1.0;
 }
 
+namespace {
+
+// A re-plan at debug level: its grid, where its starting point and its result leave the grid
+// (the approach's start) and how they touch down.
+void LogReplan(OptimalLandingProblem& problem, const OptimalControlOptions& o, double radius_km,
+               double factor, const LandingPlan& replanned) {
+  double grid_s = 0.0;
+  for (double d : o.grid_durations_s) grid_s += d;
+  const auto& start = problem.Evaluate(problem.InitialPoint(), false);
+  const OptimalControlResult& r = replanned.result;
+  const int gridded = GriddedCount(o);
+  const auto grid_end_m = [&](const std::vector<State>& starts) {
+    return static_cast<int>(starts.size()) > gridded ? kMetersPerKm * starts[gridded][0] : NAN;
+  };
+  std::string worst = "none";  // the result's most violated constraint
+  double worst_by = 0.0;
+  for (std::size_t i = 0; i < r.constraint_values.size() && i < r.constraint_names.size(); ++i) {
+    const double v = r.constraint_values[i];
+    const double by =
+        std::max(problem.constraint_lower()[i] - v, v - problem.constraint_upper()[i]);
+    if (by > worst_by) {
+      worst_by = by;
+      worst = r.constraint_names[i];
+    }
+  }
+  std::string tail;
+  for (int k = std::max(0, gridded - 2); k < static_cast<int>(r.segments.size()); ++k) {
+    const SolutionSegment& s = r.segments[k];
+    tail += fmt::format(" [{:.1f} s {:.1f} deg {:.0f} N]", s.duration_s,
+                        s.controls.alpha_rad / kDegToRad, s.controls.thrust_n);
+  }
+  spdlog::debug(
+      "re-plan from {:.1f} s, {:.1f} m: grid {:.1f} s (fit x{:.3f}); start point: grid ends at "
+      "{:.1f} m, touchdown {} at {:.3f} / {:.3f} m/s; result {}: touchdown {} at {:.3f} / {:.3f} "
+      "m/s, most violated {} by {:.3g}, flare at {:.2f} m, last segments{}",
+      o.start_time_s, kMetersPerKm * (o.initial_state[0] - radius_km), grid_s, factor,
+      grid_end_m(start.segment_starts), start.touchdown, start.vertical_speed_ms,
+      start.horizontal_speed_ms, ToString(r.status), r.touchdown, r.vertical_speed_ms,
+      r.horizontal_speed_ms, worst, worst_by, r.flare_altitude_m, tail);
+}
+
+}  // namespace
+
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned, bool fit_grid) {
   const auto start = std::chrono::steady_clock::now();
   OptimalControlOptions o;
   int dropped = 0;
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
+  double factor = 1.0;
   if (fit_grid) {
-    const double factor = FittedGridFactor(model, plan, dropped, t_s, x, o, 0.2);
+    factor = FittedGridFactor(model, plan, dropped, t_s, x, o, 0.2);
     for (double& d : o.grid_durations_s) d *= factor;
   }
   // the point the solve starts from: the shifted plan, or the constant guess where the plan no
@@ -246,6 +190,20 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
   replanned->integrator = plan.integrator;
   replanned->result = SolveOptimalLanding(*problem, {});
   replanned->result.wall_time_s += prepared_s;
+  // where the new plan's grid ends, from a plan that lands within its limits on this model (an
+  // evaluation the solve has usually cached; its time counts in the re-plan's)
+  const auto solved = std::chrono::steady_clock::now();
+  replanned->grid_end_altitude_m = plan.grid_end_altitude_m;
+  OptimalControlResult& r = replanned->result;
+  if (r.touchdown && r.max_violation <= o.constraint_tolerance && !r.final_point.x.empty()) {
+    const auto& e = problem->Evaluate(r.final_point.x, false);
+    const int gridded = GriddedCount(o);
+    if (e.ok && static_cast<int>(e.segment_starts.size()) > gridded)
+      replanned->grid_end_altitude_m = kMetersPerKm * e.segment_starts[gridded][0];
+  }
+  r.wall_time_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - solved).count();
+  if (spdlog::should_log(spdlog::level::debug))
+    LogReplan(*problem, o, model->planet().radius_km, factor, *replanned);
   return true;
 }
 
@@ -378,11 +336,21 @@ void Validate(const GuidanceOptions& o) {
           "needs guidance.estimate_drag = true");
   Require(std::isfinite(o.density_fade_km) && o.density_fade_km >= 0.0, p + "density_fade_km",
           o.density_fade_km, "must be finite and >= 0 (0: the factor holds at every altitude)");
+  Require(std::isfinite(o.max_approach_s) && o.max_approach_s > 0.0, p + "max_approach_s",
+          o.max_approach_s, "must be finite and > 0");
 }
 
 bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits) {
   return o.touchdown_margin_ms < limits.max_vertical_speed_ms &&
          o.touchdown_margin_ms < limits.max_horizontal_speed_ms;
+}
+
+double ReplanApproachCap(const LandingPlan& plan, double min_s, double limit_s) {
+  const std::vector<SolutionSegment>& segments = plan.result.segments;
+  double planned_s = 0.0;
+  for (int k = GriddedCount(plan.options); k < static_cast<int>(segments.size()); ++k)
+    planned_s += segments[k].duration_s;
+  return std::min(std::max(min_s, 3.0 * planned_s), limit_s);
 }
 
 namespace {
@@ -482,6 +450,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   plan.options.touchdown.max_vertical_speed_ms -= options.touchdown_margin_ms;
   plan.options.touchdown.max_horizontal_speed_ms -= options.touchdown_margin_ms;
   plan.options.free_horizon = plan.options.free_horizon || options.free_horizon;
+  const double limit_s = std::min(reference.options.max_approach_s, reference.options.max_flare_s);
   const std::vector<double>& altitudes = options.replan_altitudes_m;
   std::size_t next_altitude = 0;
   while (next_altitude < altitudes.size() && altitudes[next_altitude] >= kMetersPerKm * x0[0])
@@ -498,9 +467,13 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     LandingPlan next;
     const auto start = Clock::now();
     bool attempted = true;
+    const double cap_s = ReplanApproachCap(plan, options.max_approach_s, limit_s);
+    plan.options.max_approach_s = cap_s;
+    plan.options.max_flare_s = cap_s;
     try {
       attempted = Replan(world.ModelAt(x[0], &record), plan, t_s, x, &next, options.fit_grid);
     } catch (const std::exception& e) {
+      spdlog::warn("re-plan at {:.1f} s, {:.1f} m: {}", t_s, record.altitude_m, e.what());
       next.result.success = false;
       next.result.status = SolveStatus::kError;
       next.result.message = e.what();

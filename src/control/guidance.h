@@ -6,6 +6,7 @@
 // aerodynamic acceleration, as predictor-corrector entry guidance does.
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -19,6 +20,9 @@ struct LandingPlan {
   OptimalControlOptions options;
   IntegratorOptions integrator;  ///< the problem's integrator (re-plans use it too)
   OptimalControlResult result;
+  /// where its gridded segments end (the approach's start) on the model it was solved with,
+  /// m; NaN where not known
+  double grid_end_altitude_m = std::numeric_limits<double>::quiet_NaN();
 };
 
 /// What remains of `plan` from time t_s and state x [h km, ur km/s, ut km/s]: the problem's
@@ -36,9 +40,11 @@ bool WarmStartFromPlan(OptimalLandingProblem& problem, const OptimalControlResul
                        int dropped);
 
 /// The factor (at most 1, at least `min_factor`) by which what remains of the grid in `options`
-/// shrinks so that it ends where the plan's controls, flown from (t_s, x) on `model`, leave
-/// time for its approach and flare before they reach the ground: 1 when they do not reach it
-/// within the grid.
+/// shrinks so that it ends where the plan's controls, flown from (t_s, x) on `model`, fall to
+/// the altitude where the plan's grid ends (plan.grid_end_altitude_m: its approach starts as
+/// high as planned); where that is not known, so that it leaves time for the plan's approach
+/// and flare before the controls reach the ground. 1 when the controls stay above that
+/// altitude (or aloft) through the grid.
 double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan,
                         int dropped, double t_s, const State& x,
                         const OptimalControlOptions& options, double min_factor);
@@ -50,9 +56,15 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
 /// starts from the guess. Returns false when there is nothing to re-plan (RemainingProblem);
 /// the solver's verdict is in replanned->result. Preparing the solve (fitting the grid, trying
 /// the starting points) counts against the plan's wall budget (optimal_control.max_wall_s) and
-/// in the result's wall time.
+/// in the result's wall time. The new plan's grid_end_altitude_m is its own where it lands
+/// within its limits on `model`, else the previous plan's.
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, LandingPlan* replanned, bool fit_grid = false);
+
+/// How long a re-plan of `plan` simulates its approach and its flare, each (s): `min_s`, or
+/// three times the plan's own approach and flare where that is longer (the guidance's model is
+/// not so far off that a re-plan's approach grows more), never more than `limit_s`.
+double ReplanApproachCap(const LandingPlan& plan, double min_s, double limit_s);
 
 /// Which solves SolveCaseOptimum runs.
 enum class CaseSolves {
@@ -126,6 +138,13 @@ struct GuidanceOptions {
   /// Re-plans may scale what remains of the time grid (optimal_control.free_horizon, within
   /// its horizon_scale_min..max of the plan's grid): a thinner atmosphere comes down sooner
   bool free_horizon = false;
+  /// A re-plan simulates its approach and its flare for at most this long each (s), or three
+  /// times the previous plan's approach and flare where that is longer (ReplanApproachCap): an
+  /// approach that cruises above its flare altitude on the guidance's model (thrust and lift
+  /// can hold the vehicle up) ends there short of the ground, a violation the solver works
+  /// on, instead of after optimal_control.max_approach_s of cruise in every evaluation. Plans
+  /// in dense air fly approaches of minutes: 60 s cost them heat (BENCHMARKS.md)
+  double max_approach_s = 1000.0;
   /// Before a re-plan, shrink what remains of the grid when the previous plan's controls, flown
   /// from the true state on the guidance's model, would reach the ground before it ends
   bool fit_grid = true;
@@ -147,6 +166,7 @@ struct GuidanceOptions {
     a("touchdown_margin_ms", &touchdown_margin_ms);
     a("free_horizon", &free_horizon);
     a("fit_grid", &fit_grid);
+    a("max_approach_s", &max_approach_s);
   }
 };
 void Validate(const GuidanceOptions& options);

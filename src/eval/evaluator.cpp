@@ -488,6 +488,10 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   CaseSet set, per_case;
   for (const EvaluationCase& c : MakeCases(NominalCase(setup), setup.evaluation.dispersions,
                                            request.nominal, request.dispersed, request.seed)) {
+    const std::vector<long>& only = request.only_cases;
+    if (c.scenario == Scenario::kDispersed && !only.empty() &&
+        std::find(only.begin(), only.end(), c.index) == only.end())
+      continue;
     const long g = GroupOf(c);
     if ((g < 0 ? 0 : g % ranks) == rank) set.cases.push_back(c);
     if ((c.scenario == Scenario::kNominal ? 0 : c.index % ranks) == rank) {

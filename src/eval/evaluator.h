@@ -114,6 +114,9 @@ struct EvaluationRequest {
   Baseline baseline;        ///< its plan needed when contenders.replanning or .oracle
   bool nominal = true;
   long dispersed = 0;  ///< Monte-Carlo cases (0 = none)
+  /// the numbers (1..dispersed) of the dispersed cases to fly, of the `dispersed` drawn; empty:
+  /// all of them
+  std::vector<long> only_cases;
   std::uint64_t seed = 7;
   bool keep_trajectories = false;  ///< keep every flight's trajectory (nominal always kept)
   long threads = 2;

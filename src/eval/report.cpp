@@ -260,10 +260,15 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   nlohmann::json j;
   nlohmann::json metadata = r.policy_metadata;
   if (metadata.is_object()) metadata.erase("config_toml");
-  j["inputs"] = {{"policy", c.policy_path},          {"baseline", c.baseline_path},
-                 {"config_source", c.config_source}, {"scenarios", c.scenarios},
-                 {"dispersed_cases", c.dispersed},   {"seed", c.seed},
-                 {"command", c.command_line},        {"threads", c.threads}};
+  j["inputs"] = {{"policy", c.policy_path},
+                 {"baseline", c.baseline_path},
+                 {"config_source", c.config_source},
+                 {"scenarios", c.scenarios},
+                 {"dispersed_cases", c.dispersed},
+                 {"only_cases", c.only_cases},
+                 {"seed", c.seed},
+                 {"command", c.command_line},
+                 {"threads", c.threads}};
   j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
   j["versions"] = {{"titanrl", TITANRL_VERSION},

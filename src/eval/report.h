@@ -18,6 +18,7 @@ struct ReportContext {
   std::string config_source, config_toml;
   std::vector<std::string> scenarios;
   long dispersed = 0;
+  std::vector<long> only_cases;  ///< the dispersed cases flown, when not all of them
   std::uint64_t seed = 0;
   TouchdownLimits touchdown;         ///< the success limits
   std::string training_metrics_csv;  ///< the policy's run metrics.csv, "" when absent

@@ -402,8 +402,13 @@ std::string Inputs(const ReportContext& c, const nlohmann::json& summary) {
   inputs << "- policy: `" << c.policy_path << "`\n- baseline: `" << c.baseline_path
          << "`\n- config: `" << c.config_source << "`\n- scenarios: ";
   for (std::size_t i = 0; i < c.scenarios.size(); ++i) inputs << (i ? ", " : "") << c.scenarios[i];
-  inputs << " (" << c.dispersed << " dispersed cases, seed " << c.seed << ")\n- command: `"
-         << c.command_line << "`\n- versions: " << versions << "\n";
+  inputs << " (" << c.dispersed << " dispersed cases, seed " << c.seed;
+  if (!c.only_cases.empty()) {
+    inputs << "; flown: case";
+    for (std::size_t i = 0; i < c.only_cases.size(); ++i)
+      inputs << (i ? ", " : " ") << c.only_cases[i];
+  }
+  inputs << ")\n- command: `" << c.command_line << "`\n- versions: " << versions << "\n";
 
   return inputs.str();
 }

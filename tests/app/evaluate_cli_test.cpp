@@ -6,6 +6,7 @@
 
 #include <filesystem>
 #include <iomanip>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -658,6 +659,50 @@ TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
   ASSERT_EQ(quick.exit_code, 0) << quick.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_EQ(summary["contenders"]["not_run"], nlohmann::json({"policy", "replanning", "oracle"}));
+}
+
+// --only-cases flies the named cases of those drawn, as the whole campaign flies them.
+TEST(EvaluateCliTest, OnlyCasesFlyTheCampaignsOwnCasesAlone) {
+  TempDir dir;
+  const std::string args = "--baseline " +
+                           testing::SourcePath("models/optimal_landing/solution.json") +
+                           " --contenders open_loop --scenarios dispersed --cases 10 "
+                           "--plot-format none",
+                    common = "--log-level warn evaluate " + args + " --out ";
+  const auto all = RunCommand(Titanrl(common + dir.path() + "/all"));
+  ASSERT_EQ(all.exit_code, 0) << all.text;
+  const auto some = RunCommand(Titanrl(common + dir.path() + "/some --only-cases 7,3"));
+  ASSERT_EQ(some.exit_code, 0) << some.text;
+  // the rows by case number (flights.csv's third column)
+  const auto rows = [](const std::string& path) {
+    std::map<std::string, std::string> by_case;
+    std::istringstream csv(ReadFile(path));
+    std::string line;
+    std::getline(csv, line);
+    while (std::getline(csv, line)) {
+      const std::size_t a = line.find(',', line.find(',') + 1), b = line.find(',', a + 1);
+      by_case[line.substr(a + 1, b - a - 1)] = line;
+    }
+    return by_case;
+  };
+  const auto whole = rows(dir.path() + "/all/flights.csv");
+  const auto alone = rows(dir.path() + "/some/flights.csv");
+  ASSERT_EQ(whole.size(), 10u);
+  ASSERT_EQ(alone.size(), 2u);
+  EXPECT_EQ(alone.at("3"), whole.at("3"));
+  EXPECT_EQ(alone.at("7"), whole.at("7"));
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/some/summary.json"));
+  EXPECT_EQ(summary["inputs"]["only_cases"], nlohmann::json({7, 3}));
+  EXPECT_EQ(summary["inputs"]["dispersed_cases"], 10);
+  EXPECT_NE(ReadFile(dir.path() + "/some/report.md").find("flown: case 7, 3"), std::string::npos);
+  const std::string rule = "must list case numbers 1 to 10 (--cases), comma-separated, each once";
+  for (const char* bad : {"0", "11", "3,3", "x", "3,", "2.5"}) {
+    ExpectRejected(args + " --only-cases '" + bad + "'", dir.path() + "/bad",
+                   "--only-cases = " + std::string(bad) + ": " + rule);
+  }
+  ExpectRejected("--baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+                     " --contenders open_loop --scenarios nominal --only-cases 1",
+                 dir.path() + "/bad", "--only-cases = 1: needs the dispersed scenario");
 }
 
 }  // namespace

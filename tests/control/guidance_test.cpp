@@ -315,6 +315,7 @@ TEST(GuidanceTest, DensityAndMassEstimatesConvergeToTheTruth) {
     options.estimate_density = true;
     options.estimate_drag = true;
     options.estimate_mass = mass;
+    options.max_replan_s = 0.0;  // no wall budget: the same flight however loaded the machine
     const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
     ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
     ASSERT_FALSE(guided.replans.empty());
@@ -323,9 +324,10 @@ TEST(GuidanceTest, DensityAndMassEstimatesConvergeToTheTruth) {
         "last re-plan at %.0f m: density factor %.5f, cD0 %.5f, mass %.5f; touchdown %.3f m/s\n",
         last.altitude_m, last.density_scale, last.cd0_scale, last.mass_scale,
         guided.run.vertical_speed_ms());
-    EXPECT_NEAR(last.density_scale, 1.05, 1e-3);
+    // within 0.2 %: the filter lags where the reading's split between air and mass moves
+    EXPECT_NEAR(last.density_scale, 1.05, 2e-3);
     EXPECT_EQ(last.cd0_scale, 1.0);
-    EXPECT_NEAR(last.mass_scale, mass ? 1.03 : 1.0, 1e-3);
+    EXPECT_NEAR(last.mass_scale, mass ? 1.03 : 1.0, 2e-3);
     EXPECT_NEAR(guided.mass_scale, last.mass_scale, 1e-3);
     EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
   }
@@ -347,6 +349,61 @@ TEST(GuidanceTest, FittedGridShrinksWhereThePlanWouldComeDownEarly) {
   std::printf("grid factor in half the density from %.0f s: %.3f\n", t, thin);
   EXPECT_LT(thin, 0.9);
   EXPECT_GE(thin, 0.2);
+}
+
+// A re-plan's approach and flare are cut at the option's time, or at three times the plan's
+// own where that is longer, within the problem's own cap.
+TEST(GuidanceTest, ReplanApproachCapFollowsThePlansApproach) {
+  const LandingPlan& plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  const int gridded = plan.options.segments - 2;
+  const double planned_s =
+      plan.result.segments[gridded].duration_s + plan.result.segments[gridded + 1].duration_s;
+  EXPECT_GT(planned_s, 5.0);
+  EXPECT_DOUBLE_EQ(ReplanApproachCap(plan, 1000.0, 1e5), 1000.0);
+  EXPECT_DOUBLE_EQ(ReplanApproachCap(plan, 1.0, 1e5), 3.0 * planned_s);
+  EXPECT_DOUBLE_EQ(ReplanApproachCap(plan, 1000.0, 500.0), 500.0);
+}
+
+// Where the plan's grid-end altitude is known, the grid shrinks so that the plan's controls end
+// it there: unchanged on the plan's own model, and sooner in a thinner atmosphere, where the
+// shrunk grid flown ends near that altitude instead of below it.
+TEST(GuidanceTest, FittedGridEndsAtThePlansApproachAltitude) {
+  LandingPlan plan = Optimum();
+  ASSERT_TRUE(plan.result.success) << plan.result.message;
+  const int gridded = plan.options.segments - 2;
+  const double grid_end_s = plan.result.segments[gridded].start_s;
+  double heat = 0.0;
+  plan.grid_end_altitude_m = kMetersPerKm * StateAt(plan, grid_end_s, &heat)[0] + 1.0;
+  const double t = grid_end_s - 400.0;  // about 1.2 km up, in the last gridded segments
+  const State x = StateAt(plan, t, &heat);
+  OptimalControlOptions o;
+  int dropped = 0;
+  ASSERT_TRUE(RemainingProblem(plan, t, x, Model()->planet().radius_km, &o, &dropped));
+  const double own = FittedGridFactor(Model(), plan, dropped, t, x, o, 0.2);
+  EXPECT_LT(own, 1.0);  // a metre above the grid's end: a second or so sooner
+  EXPECT_NEAR(own, 1.0, 2e-3);
+  const auto thin = Model(0.97);
+  const double factor = FittedGridFactor(thin, plan, dropped, t, x, o, 0.2);
+  // the shrunk grid flown on the thin model, and the plain one
+  const auto end_altitude_m = [&](double f) {
+    Simulator sim(thin, plan.integrator);
+    sim.Reset(t, x);
+    double end_s = t;
+    for (int k = dropped; k < gridded; ++k) {
+      end_s += f * o.grid_durations_s[k - dropped];
+      if (sim.Advance(plan.result.segments[k].controls, end_s) != SimStatus::kRunning) break;
+    }
+    return kMetersPerKm * sim.state()[0];
+  };
+  std::printf(
+      "grid factor in 3 %% thinner air from %.0f m: %.4f; the grid ends at %.1f m "
+      "(%.1f m unshrunk) for a target of %.1f m\n",
+      kMetersPerKm * x[0], factor, end_altitude_m(factor), end_altitude_m(1.0),
+      plan.grid_end_altitude_m);
+  EXPECT_LT(factor, own);
+  EXPECT_LT(end_altitude_m(1.0), plan.grid_end_altitude_m - 10.0);
+  EXPECT_NEAR(end_altitude_m(factor), plan.grid_end_altitude_m, 2.0);
 }
 
 // Re-plans stopped after one iteration in a thinner atmosphere than the guidance's model: each
