@@ -24,6 +24,7 @@
 #include "util/error.h"
 #include "util/files.h"
 #include "util/mpi_world.h"
+#include "util/parse.h"
 
 namespace titanrl {
 
@@ -111,15 +112,8 @@ std::vector<long> OnlyCases(const std::string& text, long dispersed) {
                            " (--cases), comma-separated, each once";
   std::istringstream in(text);
   for (std::string s; std::getline(in, s, ',');) {
-    std::size_t used = 0;
-    long k = 0;
-    try {
-      k = std::stol(s, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    Require(used == s.size() && !s.empty() && k >= 1 && k <= dispersed &&
-                std::find(cases.begin(), cases.end(), k) == cases.end(),
+    const long k = ParseIntegerCell(s, "--only-cases");
+    Require(k >= 1 && k <= dispersed && std::find(cases.begin(), cases.end(), k) == cases.end(),
             "--only-cases", text, rule);
     cases.push_back(k);
   }

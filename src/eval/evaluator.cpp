@@ -475,7 +475,10 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
     for (const std::string& c : result.contenders_run) names += (names.empty() ? "" : ", ") + c;
     spdlog::info("evaluate {} ({}) against {}: {}{} dispersed flights each, {} thread(s)",
                  run.policy ? request.policy_path : "no policy", names, baseline.path,
-                 request.nominal ? "1 nominal + " : "", request.dispersed, request.threads);
+                 request.nominal ? "1 nominal + " : "",
+                 request.only_cases.empty() ? request.dispersed
+                                            : static_cast<long>(request.only_cases.size()),
+                 request.threads);
   }
   // The cases are dealt to the MPI ranks (rank 0 flies the nominal case): the policy's in
   // lockstep groups, in turn; the other contenders fly each case alone, so their cases are

@@ -696,10 +696,17 @@ TEST(EvaluateCliTest, OnlyCasesFlyTheCampaignsOwnCasesAlone) {
   EXPECT_EQ(summary["inputs"]["dispersed_cases"], 10);
   EXPECT_NE(ReadFile(dir.path() + "/some/report.md").find("flown: case 7, 3"), std::string::npos);
   const std::string rule = "must list case numbers 1 to 10 (--cases), comma-separated, each once";
-  for (const char* bad : {"0", "11", "3,3", "x", "3,", "2.5"}) {
+  for (const char* bad : {"0", "11", "3,3", "3,"}) {
     ExpectRejected(args + " --only-cases '" + bad + "'", dir.path() + "/bad",
                    "--only-cases = " + std::string(bad) + ": " + rule);
   }
+  // a cell that is not an integer is named alone
+  for (const char* bad : {"x", "2.5"}) {
+    ExpectRejected(args + " --only-cases '3," + bad + "'", dir.path() + "/bad",
+                   "--only-cases = \"" + std::string(bad) + "\": must be an integer");
+  }
+  ExpectRejected(args + " --only-cases '3,,4'", dir.path() + "/bad",
+                 "--only-cases = \"\": value is missing");
   ExpectRejected("--baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
                      " --contenders open_loop --scenarios nominal --only-cases 1",
                  dir.path() + "/bad", "--only-cases = 1: needs the dispersed scenario");
