@@ -21,6 +21,23 @@ int GriddedCount(const OptimalControlOptions& o) {
                                                 : (o.flare ? o.segments - 2 : o.segments - 1);
 }
 
+// The time a plan flies after its grid: its approach and flare (s).
+double AfterGridS(const LandingPlan& plan) {
+  const std::vector<SolutionSegment>& segments = plan.result.segments;
+  double after_s = 0.0;
+  for (int k = GriddedCount(plan.options); k < static_cast<int>(segments.size()); ++k)
+    after_s += segments[k].duration_s;
+  return after_s;
+}
+
+// Where an evaluation of a problem with `gridded` gridded segments leaves its grid (m); NaN
+// where its flight did not get there.
+double GridEndAltitudeM(const OptimalLandingProblem::Evaluation& e, int gridded) {
+  return e.ok && static_cast<int>(e.segment_starts.size()) > gridded
+             ? kMetersPerKm * e.segment_starts[gridded][0]
+             : std::numeric_limits<double>::quiet_NaN();
+}
+
 const std::vector<std::pair<const char*, ReplanAdoption>> kAdoptions = {
     {"converged", ReplanAdoption::kConverged},
     {"feasible", ReplanAdoption::kFeasible},
@@ -85,9 +102,7 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
   const double scale = plan.result.horizon_scale > 0.0 ? plan.result.horizon_scale : 1.0;
   double grid_s = 0.0;
   for (double d : options.grid_durations_s) grid_s += d * scale;
-  double after_grid_s = 0.0;  // the plan's approach and flare
-  for (int k = gridded; k < static_cast<int>(segments.size()); ++k)
-    after_grid_s += segments[k].duration_s;
+  const double after_grid_s = AfterGridS(plan);
   const double target_km = plan.grid_end_altitude_m / kMetersPerKm;  // NaN: not known
   Simulator sim(model, plan.integrator);
   sim.Reset(t_s, x);
@@ -130,9 +145,6 @@ void LogReplan(OptimalLandingProblem& problem, const OptimalControlOptions& o, d
   const auto& start = problem.Evaluate(problem.InitialPoint(), false);
   const OptimalControlResult& r = replanned.result;
   const int gridded = GriddedCount(o);
-  const auto grid_end_m = [&](const std::vector<State>& starts) {
-    return static_cast<int>(starts.size()) > gridded ? kMetersPerKm * starts[gridded][0] : NAN;
-  };
   std::string worst = "none";  // the result's most violated constraint
   double worst_by = 0.0;
   for (std::size_t i = 0; i < r.constraint_values.size() && i < r.constraint_names.size(); ++i) {
@@ -155,7 +167,7 @@ void LogReplan(OptimalLandingProblem& problem, const OptimalControlOptions& o, d
       "{:.1f} m, touchdown {} at {:.3f} / {:.3f} m/s; result {}: touchdown {} at {:.3f} / {:.3f} "
       "m/s, most violated {} by {:.3g}, flare at {:.2f} m, last segments{}",
       o.start_time_s, kMetersPerKm * (o.initial_state[0] - radius_km), grid_s, factor,
-      grid_end_m(start.segment_starts), start.touchdown, start.vertical_speed_ms,
+      GridEndAltitudeM(start, gridded), start.touchdown, start.vertical_speed_ms,
       start.horizontal_speed_ms, ToString(r.status), r.touchdown, r.vertical_speed_ms,
       r.horizontal_speed_ms, worst, worst_by, r.flare_altitude_m, tail);
 }
@@ -196,10 +208,8 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
   replanned->grid_end_altitude_m = plan.grid_end_altitude_m;
   OptimalControlResult& r = replanned->result;
   if (r.touchdown && r.max_violation <= o.constraint_tolerance && !r.final_point.x.empty()) {
-    const auto& e = problem->Evaluate(r.final_point.x, false);
-    const int gridded = GriddedCount(o);
-    if (e.ok && static_cast<int>(e.segment_starts.size()) > gridded)
-      replanned->grid_end_altitude_m = kMetersPerKm * e.segment_starts[gridded][0];
+    const double h_m = GridEndAltitudeM(problem->Evaluate(r.final_point.x, false), GriddedCount(o));
+    if (std::isfinite(h_m)) replanned->grid_end_altitude_m = h_m;
   }
   r.wall_time_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - solved).count();
   if (spdlog::should_log(spdlog::level::debug))
@@ -346,11 +356,7 @@ bool TouchdownMarginFits(const GuidanceOptions& o, const TouchdownLimits& limits
 }
 
 double ReplanApproachCap(const LandingPlan& plan, double min_s, double limit_s) {
-  const std::vector<SolutionSegment>& segments = plan.result.segments;
-  double planned_s = 0.0;
-  for (int k = GriddedCount(plan.options); k < static_cast<int>(segments.size()); ++k)
-    planned_s += segments[k].duration_s;
-  return std::min(std::max(min_s, 3.0 * planned_s), limit_s);
+  return std::min(std::max(min_s, 3.0 * AfterGridS(plan)), limit_s);
 }
 
 namespace {
