@@ -6,10 +6,14 @@
 #include <algorithm>
 #include <chrono>
 #include <csignal>
+#include <exception>
 #include <filesystem>
+#include <fstream>
+#include <functional>
 #include <iomanip>
 #include <iostream>
 #include <limits>
+#include <mutex>
 #include <optional>
 #include <thread>
 
@@ -18,6 +22,7 @@
 #include "app/demonstration_library.h"
 #include "app/learning_commands.h"
 #include "app/solution_file.h"
+#include "app/train_setup.h"
 #include "control/guidance.h"
 #include "eval/evaluator.h"
 #include "eval/figures.h"
@@ -90,18 +95,32 @@ FlagFields ApplyTrainFlags(const TrainFlags& f, Config& config) {
 // Checks and prepares the run directory: never another run's files or a shipped policy,
 // one training at a time (an advisory lock held until this process ends), the temporaries of
 // a killed run removed. Returns the directory.
-std::string PrepareRunDirectory(const TrainFlags& f) {
+std::string MemberDir(const std::string& run_dir, long k) {
+  return run_dir + "/member" + std::to_string(k);
+}
+
+// The run directory's own directory and those of its members (training.members > 1).
+std::vector<std::string> TrainerDirs(const std::string& run_dir, long members) {
+  if (members == 1) return {run_dir};
+  std::vector<std::string> dirs;
+  for (long k = 1; k <= members; ++k) dirs.push_back(MemberDir(run_dir, k));
+  return dirs;
+}
+
+std::string PrepareRunDirectory(const TrainFlags& f, long members) {
   const std::string run_dir = f.run_dir.empty()
                                   ? "runs/" + std::filesystem::path(f.config_path).stem().string()
                                   : f.run_dir;
-  if (!f.resume && std::filesystem::exists(run_dir + "/checkpoint.pt")) {
+  // a single learner's checkpoint, or the first member's
+  const bool has_checkpoint = std::filesystem::exists(run_dir + "/checkpoint.pt") ||
+                              std::filesystem::exists(MemberDir(run_dir, 1) + "/checkpoint.pt");
+  if (!f.resume && has_checkpoint) {
     throw InputError(FieldMessage(
         "--run", run_dir,
         "already holds a checkpoint; pass --resume to continue it or choose another --run"));
   }
   for (const char* file : {"/policy.pt", "/best_policy.pt"}) {
-    if (!std::filesystem::exists(run_dir + "/checkpoint.pt") &&
-        std::filesystem::exists(run_dir + file)) {
+    if (!has_checkpoint && std::filesystem::exists(run_dir + file)) {
       throw InputError(
           FieldMessage("--run", run_dir,
                        std::string("holds ") + (file + 1) +
@@ -129,279 +148,28 @@ std::string PrepareRunDirectory(const TrainFlags& f) {
     throw InputError(
         FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
   }
-  // checkpoint and plot temporaries of a run that was killed
-  if (const int stale = RemoveStaleTemporaries(run_dir); stale > 0) {
-    spdlog::info("removed {} temporary file(s) that a killed run left in {}", stale, run_dir);
-  }
-  if (!f.resume) {  // a run that never reached a checkpoint leaves nothing to keep
-    for (const char* file : {"/metrics.csv", "/evaluations.csv"}) {
-      std::error_code ec;
-      std::filesystem::remove(run_dir + file, ec);
+  for (const std::string& dir : TrainerDirs(run_dir, members)) {
+    if (!std::filesystem::is_directory(dir)) continue;
+    // checkpoint and plot temporaries of a run that was killed
+    if (const int stale = RemoveStaleTemporaries(dir); stale > 0) {
+      spdlog::info("removed {} temporary file(s) that a killed run left in {}", stale, dir);
+    }
+    if (!f.resume) {  // a run that never reached a checkpoint leaves nothing to keep
+      for (const char* file : {"/metrics.csv", "/evaluations.csv"}) {
+        std::error_code ec;
+        std::filesystem::remove(dir + file, ec);
+      }
     }
   }
 
   return run_dir;
 }
 
-// A solved plan as a demonstration flies it: its schedule, and the flare altitude (when >= 0)
-// where the plan ends with an approach to the flare altitude and a flare to the ground.
-DemonstrationPlan DemonstrationPlanOf(const std::vector<SolutionSegment>& segments,
-                                      double flare_altitude_m) {
-  DemonstrationPlan plan;
-  plan.schedule = ScheduleOf(segments);
-  const std::size_t n = segments.size();
-  if (flare_altitude_m >= 0.0 && n >= 2 && segments[n - 1].ends == SegmentEnding::kGround &&
-      segments[n - 2].ends == SegmentEnding::kFlareAltitude) {
-    plan.flare_altitude_km = flare_altitude_m / kMetersPerKm;
-  }
-  return plan;
-}
-
-// training.demonstration_replanning: `plan` re-solved from the flight's state with `model` (the
-// one the demonstration flies in) at the guidance's re-plan points, with its iterations and no
-// wall limit; a converged re-plan is flown on, anything else keeps the current plan.
-void FlyClosedLoop(const GuidanceOptions& guidance, std::shared_ptr<const FlightModel> model,
-                   LandingPlan plan, Demonstration* demo) {
-  plan.options.max_iterations = guidance.max_iterations;
-  plan.options.max_wall_s = 0.0;
-  const bool fit_grid = guidance.fit_grid;
-  demo->replanner = [model, plan, fit_grid]() -> DemonstrationReplanner {
-    auto current = std::make_shared<LandingPlan>(plan);
-    return
-        [model, current, fit_grid](double t_s, const State& x) -> std::optional<DemonstrationPlan> {
-          LandingPlan next;
-          try {
-            if (!Replan(model, *current, t_s, x, &next, fit_grid) || !next.result.success)
-              return {};
-          } catch (const std::exception& e) {
-            spdlog::debug("demonstration re-plan at t = {:.1f} s failed: {}", t_s, e.what());
-            return {};
-          }
-          *current = std::move(next);
-          return DemonstrationPlanOf(current->result.segments, current->result.flare_altitude_m);
-        };
-  };
-  demo->replan_interval_s = guidance.replan_interval_s;
-  demo->replan_altitudes_km.clear();
-  for (double h_m : guidance.replan_altitudes_m) {
-    demo->replan_altitudes_km.push_back(h_m / kMetersPerKm);
-  }
-}
-
-// `plan` with its touchdown limits tightened by training.demonstration_touchdown_margin_ms.
-LandingPlan WithDemonstrationMargin(const TrainingOptions& t, LandingPlan plan) {
-  TouchdownLimits& limits = plan.options.touchdown;
-  const double margin_ms = t.demonstration_touchdown_margin_ms;
-  Require(margin_ms < limits.max_vertical_speed_ms && margin_ms < limits.max_horizontal_speed_ms,
-          "training.demonstration_touchdown_margin_ms", margin_ms,
-          "must be below the first demonstration's touchdown limits (" +
-              Fixed(limits.max_vertical_speed_ms, 3) + " m/s down, " +
-              Fixed(limits.max_horizontal_speed_ms, 3) + " m/s along)");
-  limits.max_vertical_speed_ms -= margin_ms;
-  limits.max_horizontal_speed_ms -= margin_ms;
-  return plan;
-}
-
-// Whether a demonstration solve is flown: a success, or with
-// training.demonstration_keep_feasible a flyable point within the constraint tolerance.
-bool Usable(const TrainingOptions& t, const OptimalControlResult& r,
-            const OptimalControlOptions& solved_options) {
-  if (r.segments.empty()) return false;
-  return r.success || (t.demonstration_keep_feasible &&
-                       Adopts(ReplanAdoption::kFeasible, r, solved_options.constraint_tolerance));
-}
-
-// The first demonstration's plan re-solved (nominal model, from the plan itself) to the limits
-// that WithDemonstrationMargin tightened, so that it lands inside them as the cases do; the
-// solved plan becomes `reference` (what the cases and re-plans start from) and `demo`'s plan.
-// A solve that does not succeed keeps the plan as it is (logged). `solved` records the solve.
-void ResolveInsideMargin(const TrainingOptions& t, const std::shared_ptr<const FlightModel>& model,
-                         double initial_altitude_km, const FlightCase& nominal,
-                         LandingPlan* reference, Demonstration* demo,
-                         DemonstrationLibrary* solved) {
-  const auto start = std::chrono::steady_clock::now();
-  OptimalControlOptions solved_options;
-  const OptimalControlResult r =
-      SolveCaseOptimum(model, *reference, DispersedStart(*model, initial_altitude_km, 1.0),
-                       static_cast<int>(t.demonstration_max_iterations), 0.0,
-                       CaseSolves::kFittedFirst, &solved_options);
-  const double wall_s =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  if (!Usable(t, r, solved_options)) {
-    spdlog::warn(
-        "first demonstration: not re-solved inside the margin ({} after {} iterations, {:.1f} "
-        "s); its plan flies as it is",
-        ToString(r.status), r.iterations, wall_s);
-    return;
-  }
-  spdlog::info(
-      "first demonstration: re-solved inside the margin ({} after {} iterations), heat load "
-      "{:.4g}, touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along ({:.1f} s)",
-      ToString(r.status), r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms,
-      r.horizontal_speed_ms, wall_s);
-  demo->plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);
-  *reference = LandingPlan{solved_options, reference->integrator, r};
-  solved->first = SolvedDemonstrationOf(nominal, r);
-}
-
-// training.demonstration_cases: cases of the demonstration stream, each one's optimum solved
-// from `reference` (to its touchdown limits, which WithDemonstrationMargin tightened) with the
-// case's model on both cores; a case whose solve does not succeed is left out (logged).
-// `library` records the solves kept.
-void AddDemonstrationCases(const Config& config, const LandingPlan& reference, TrainerSetup* setup,
-                           DemonstrationLibrary* library) {
-  const TrainingOptions& t = config.training;
-  Validate(setup->dispersions, "evaluation");
-  std::mt19937_64 rng = CaseRng(t.seed, CaseStream::kDemonstration);
-  CaseModels models(setup->model->planet(), setup->density_interpolation, setup->model->vehicle());
-  std::vector<FlightCase> cases;
-  std::vector<std::shared_ptr<const FlightModel>> case_models;
-  for (long k = 0; k < t.demonstration_cases; ++k) {
-    cases.push_back(DrawCase(setup->dispersions, setup->nominal_case, rng));
-    case_models.push_back(models.For(cases.back()));
-  }
-  std::vector<OptimalControlResult> solved(cases.size());
-  std::vector<OptimalControlOptions> solved_options(cases.size());
-  std::vector<double> wall_s(cases.size(), 0.0);
-  const long threads = std::max(1u, std::thread::hardware_concurrency());
-  ParallelFor(t.demonstration_cases, threads, [&](long k) {
-    const State x0 =
-        DispersedStart(*case_models[k], cases[k].initial_altitude_km, cases[k].along_track_scale);
-    const auto start = std::chrono::steady_clock::now();
-    solved[k] = SolveCaseOptimum(case_models[k], reference, x0,
-                                 static_cast<int>(t.demonstration_max_iterations), 0.0,
-                                 CaseSolves::kFittedFirst, &solved_options[k]);
-    wall_s[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  });
-  for (std::size_t k = 0; k < cases.size(); ++k) {
-    const OptimalControlResult& r = solved[k];
-    spdlog::info(
-        "demonstration case {}: {} x{:.3f}, start {:.2f} km: {} after {} iterations, heat load "
-        "{:.4g}, touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along ({:.1f} s)",
-        k + 1, cases[k].atmosphere_table, cases[k].density_scale, cases[k].initial_altitude_km,
-        ToString(r.status), r.iterations, r.cost, r.touchdown_time_s, r.vertical_speed_ms,
-        r.horizontal_speed_ms, wall_s[k]);
-    if (!Usable(t, r, solved_options[k])) {
-      spdlog::warn("demonstration case {}: not solved ({}), left out", k + 1, ToString(r.status));
-      ++library->left_out;
-      continue;
-    }
-    if (!r.success) {
-      spdlog::info("demonstration case {}: kept, feasible at the iteration cap", k + 1);
-    }
-    Demonstration demo;
-    demo.plan = DemonstrationPlanOf(r.segments, r.flare_altitude_m);
-    demo.flight_case = cases[k];
-    if (t.demonstration_replanning) {
-      FlyClosedLoop(config.guidance, case_models[k], {solved_options[k], reference.integrator, r},
-                    &demo);
-    }
-    setup->demonstrations.push_back(demo);
-    library->cases.push_back(SolvedDemonstrationOf(cases[k], r));
-  }
-}
-
-// The demonstration cases of a library (training.demonstration_library), flown as the solves
-// that wrote it would be.
-void AddLibraryCases(const DemonstrationLibrary& library, TrainerSetup* setup) {
-  for (std::size_t k = 0; k < library.cases.size(); ++k) {
-    const SolvedDemonstration& d = library.cases[k];
-    spdlog::info(
-        "demonstration case {} (library, seed {}): {} x{:.3f}, start {:.2f} km: {} after {} "
-        "iterations, heat load {:.4g}, touchdown at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s "
-        "along",
-        k + 1, library.seed, d.flight_case.atmosphere_table, d.flight_case.density_scale,
-        d.flight_case.initial_altitude_km, d.status, d.iterations, d.cost, d.touchdown_time_s,
-        d.vertical_speed_ms, d.horizontal_speed_ms);
-    Demonstration demo;
-    demo.plan = DemonstrationPlanOf(d.segments, d.flare_altitude_m);
-    demo.flight_case = d.flight_case;
-    setup->demonstrations.push_back(demo);
-  }
-}
-
-// What the trainer needs from a config, its demonstrations read and checked. Their solves are
-// read from training.demonstration_library when it is set, unless `written` asks for them to be
-// solved (and recorded there).
-TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bool plots,
-                            DemonstrationLibrary* written = nullptr) {
-  TrainerSetup setup;
-  setup.model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
-  setup.integrator = config.integrator;
-  setup.environment = config.environment;
-  setup.ddpg = config.ddpg;
-  setup.noise = config.noise;
-  setup.training = config.training;
-  setup.dispersions = config.evaluation.dispersions;
-  setup.nominal_case =
-      NominalCase(config.atmosphere, config.vehicle, config.environment.initial_altitude_km);
-  setup.density_interpolation = config.atmosphere.density_interpolation;
-  // the first demonstration's plan, for the demonstration cases and closed-loop re-plans
-  std::optional<LandingPlan> reference;
-  const auto start = std::chrono::steady_clock::now();
-  std::optional<DemonstrationLibrary> library;
-  if (!config.training.demonstration_library.empty() && written == nullptr) {
-    library = ReadDemonstrationLibrary(config.training.demonstration_library, config);
-  }
-  DemonstrationLibrary solved;
-  for (const std::string& path : config.training.demonstrations) {
-    const nlohmann::json solution = ReadSolutionJson(path, "training.demonstrations");
-    const double h0 = solution["initial_altitude_km"].get<double>();
-    Require(std::fabs(h0 - config.environment.initial_altitude_km) <= 1e-9,
-            "training.demonstrations " + path + " initial_altitude_km", h0,
-            "must equal environment.initial_altitude_km (" +
-                Fixed(config.environment.initial_altitude_km, 3) +
-                "): a demonstration is flown from the environment's start");
-    const bool has_flare =
-        solution.contains("flare_altitude_m") && solution["flare_altitude_m"].is_number();
-    Demonstration demo;
-    demo.plan = DemonstrationPlanOf(SolutionSegments(solution, "training.demonstrations"),
-                                    has_flare ? solution["flare_altitude_m"].get<double>() : -1.0);
-    demo.plan.schedule.Validate("training.demonstrations " + path);
-    const bool first = setup.demonstrations.empty();
-    if (first &&
-        (config.training.demonstration_cases > 0 || config.training.demonstration_replanning)) {
-      reference = WithDemonstrationMargin(
-          config.training, LandingPlanFromSolution(solution, path, "training.demonstrations"));
-      if (library) {
-        if (library->first) {
-          demo.plan =
-              DemonstrationPlanOf(library->first->segments, library->first->flare_altitude_m);
-        }
-      } else if (config.training.demonstration_touchdown_margin_ms > 0.0) {
-        ResolveInsideMargin(config.training, setup.model, h0, setup.nominal_case, &*reference,
-                            &demo, &solved);
-      }
-      if (config.training.demonstration_replanning) {
-        FlyClosedLoop(config.guidance, setup.model, *reference, &demo);
-      }
-    }
-    setup.demonstrations.push_back(demo);
-  }
-  if (library) {
-    AddLibraryCases(*library, &setup);
-  } else if (reference && config.training.demonstration_cases > 0) {
-    AddDemonstrationCases(config, *reference, &setup, &solved);
-  }
-  if (written != nullptr) {
-    solved.key = DemonstrationKey(config);
-    solved.seed = config.training.seed;
-    *written = std::move(solved);
-  }
-  if (reference) {  // the solves count as training time
-    setup.preparation_wall_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  }
-  setup.config_toml = ToToml(config);
-  setup.config_source = config.source;
-  setup.run_dir = run_dir;
-  setup.plots = plots;
-  return setup;
-}
-
-// The final deterministic rollout (Figure 15.13): trajectory.csv, the figure and summary.json.
-void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::string& run_dir,
-                       StopReason reason, Trainer& trainer) {
+// The final deterministic rollout (Figure 15.13) into the trainer's run directory:
+// trajectory.csv, the figure and summary.json (returned; printed with `print`).
+nlohmann::json WriteFinalRollout(const TrainFlags& f, const Config& config, StopReason reason,
+                                 Trainer& trainer, bool print) {
+  const std::string& run_dir = trainer.run_dir();
   TrajectoryRecorder recorder(config.simulation.sample_interval_s);
   const auto rollout_start = std::chrono::steady_clock::now();
   const RolloutResult rollout = trainer.Rollout(&recorder);
@@ -429,13 +197,15 @@ void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::str
       {"environment_steps", trainer.total_steps()},
       {"gradient_updates", trainer.total_updates()},
       {"wall_time_s", trainer.wall_s()},
-      {"seed", config.training.seed},
+      {"seed", trainer.seed()},
       {"last_average_reward",
        trainer.history().empty() ? 0.0 : trainer.history().back().average_reward},
       {"policy", trainer.policy_path()},
       {"best_policy", trainer.best_policy_path()},
       {"best_policy_episode", trainer.best_episode()},
       {"best_policy_return", trainer.best_return()},
+      {"reverts", trainer.reverts()},
+      {"attempts", trainer.attempts()},
       {"checkpoint", trainer.checkpoint_path()}};
   summary["config_source"] = config.source;
   WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());
@@ -445,9 +215,12 @@ void WriteFinalRollout(const TrainFlags& f, const Config& config, const std::str
                             std::to_string(trainer.episodes()) + "): " + OutcomeTitle(summary));
   }
   WriteJson(run_dir + "/summary.json", summary);
-  PrintSummary(
-      "policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")",
-      summary);
+  if (print) {
+    PrintSummary(
+        "policy rollout (" + ToString(rollout.end) + ", reward " + Fixed(rollout.reward, 3) + ")",
+        summary);
+  }
+  return summary;
 }
 
 // --write-demonstrations: the config's demonstration solves written as a library.
@@ -470,6 +243,95 @@ int WriteDemonstrations(const TrainFlags& f, const Config& config) {
             << ", key " << library.key << ", " << Duration(setup.preparation_wall_s)
             << ")\n  wrote " << f.write_demonstrations << "\n";
   return 0;
+}
+
+// Member k's seed: the run's for the first, a hash of the run's and k for the others (below
+// 2^53, so that it reads back from TOML and JSON exactly).
+std::uint64_t MemberSeed(std::uint64_t seed, long k) {
+  if (k == 1) return seed;
+  std::uint64_t z = seed + 0x9E3779B97F4A7C15ull * static_cast<std::uint64_t>(k);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return (z ^ (z >> 31)) >> 11;
+}
+
+using MemberProgress = std::function<void(long k, const EpisodeMetrics&, double remaining_s)>;
+
+// Trains the members, each on its own thread (a single learner on this one). The first error
+// stops the others at their next round and is rethrown once all have stopped.
+std::vector<StopReason> TrainMembers(std::vector<std::unique_ptr<Trainer>>& trainers, int threads,
+                                     const MemberProgress& progress) {
+  std::vector<StopReason> reasons(trainers.size(), StopReason::kNone);
+  auto train = [&](std::size_t k) {
+    return trainers[k]->Train(&g_stop_requested, [&, k](const EpisodeMetrics& m, double left) {
+      progress(static_cast<long>(k) + 1, m, left);
+    });
+  };
+  if (trainers.size() == 1) {
+    reasons[0] = train(0);
+    return reasons;
+  }
+  std::vector<std::exception_ptr> errors(trainers.size());
+  std::vector<std::thread> workers;
+  for (std::size_t k = 0; k < trainers.size(); ++k) {
+    workers.emplace_back([&, k] {
+      try {
+        torch::set_num_threads(threads);  // this thread's own BLAS and intra-op threads
+        reasons[k] = train(k);
+      } catch (...) {
+        errors[k] = std::current_exception();
+        g_stop_requested.store(true);
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  for (const auto& e : errors) {
+    if (e) std::rethrow_exception(e);
+  }
+  return reasons;
+}
+
+// A file copied whole to `to` (replaced atomically).
+void CopyFileAtomic(const std::string& from, const std::string& to) {
+  std::ifstream in(from, std::ios::binary);
+  if (!in) throw std::runtime_error("cannot read " + from);
+  WriteFileAtomic(to, [&](std::ostream& out) { out << in.rdbuf(); });
+}
+
+// training.members > 1: the best member's policies as the run's own (the best checkpoint
+// score, the first member on a tie), and summary.json with every member's numbers.
+void WriteBestMember(const std::string& run_dir,
+                     const std::vector<std::unique_ptr<Trainer>>& trainers,
+                     const std::vector<StopReason>& reasons,
+                     std::vector<nlohmann::json> summaries) {
+  std::size_t best = 0;
+  nlohmann::json members = nlohmann::json::array();
+  for (std::size_t k = 0; k < trainers.size(); ++k) {
+    const Trainer& t = *trainers[k];
+    if (t.best_return() > trainers[best]->best_return()) best = k;
+    members.push_back({{"member", k + 1},
+                       {"run", t.run_dir()},
+                       {"seed", t.seed()},
+                       {"stop_reason", ToString(reasons[k])},
+                       {"episodes", t.episodes()},
+                       {"wall_time_s", t.wall_s()},
+                       {"best_policy_episode", t.best_episode()},
+                       {"best_policy_return", t.best_return()}});
+    std::cout << "  member " << k + 1 << " (seed " << t.seed() << "): " << ToString(reasons[k])
+              << " after " << t.episodes() << " episodes; best score " << Fixed(t.best_return(), 3)
+              << " at episode " << t.best_episode() << "\n";
+  }
+  const Trainer& chosen = *trainers[best];
+  CopyFileAtomic(chosen.best_policy_path(), run_dir + "/best_policy.pt");
+  CopyFileAtomic(chosen.policy_path(), run_dir + "/policy.pt");
+  nlohmann::json summary = std::move(summaries[best]);
+  summary["training"]["best_member"] = best + 1;
+  summary["training"]["members"] = members;
+  summary["training"]["best_policy"] = run_dir + "/best_policy.pt";
+  summary["training"]["policy"] = run_dir + "/policy.pt";
+  WriteJson(run_dir + "/summary.json", summary);
+  std::cout << "  best: member " << best + 1 << " (" << chosen.run_dir()
+            << "): its best_policy.pt and policy.pt copied to " << run_dir << "\n";
 }
 
 }  // namespace
@@ -521,59 +383,82 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
   Config config = LoadConfig(f.config_path, f.overrides);
   ApplyTrainFlags(f, config).Validate(config);
   if (!f.write_demonstrations.empty()) return WriteDemonstrations(f, config);
-  const std::string run_dir = PrepareRunDirectory(f);
+  const TrainingOptions& t = config.training;
+  const std::string run_dir = PrepareRunDirectory(f, t.members);
   const TrainerSetup setup = TrainerSetupOf(config, run_dir, f.plot_format != "none");
-  Trainer trainer(setup);
-  if (f.resume) {
-    trainer.Resume();
-    spdlog::info("resumed {} at episode {} ({} environment steps, {} updates)", run_dir,
-                 trainer.episodes(), trainer.total_steps(), trainer.total_updates());
+  std::vector<std::unique_ptr<Trainer>> trainers;
+  for (long k = 1; k <= t.members; ++k) {
+    TrainerSetup member = setup;
+    if (t.members > 1) {
+      member.run_dir = MemberDir(run_dir, k);
+      member.training.seed = MemberSeed(t.seed, k);
+      member.selection_seed = t.seed;
+    }
+    trainers.push_back(std::make_unique<Trainer>(member));
+    if (f.resume) {
+      trainers.back()->Resume();
+      spdlog::info("resumed {} at episode {} ({} environment steps, {} updates)", member.run_dir,
+                   trainers.back()->episodes(), trainers.back()->total_steps(),
+                   trainers.back()->total_updates());
+    }
   }
   WriteTextAtomic(run_dir + "/config.toml", setup.config_toml);
-  const TrainingOptions& t = config.training;
   spdlog::info(
-      "training {} from {}: up to {} episodes{}{}, {} environment(s), seed {}, {} thread(s)",
+      "training {} from {}: up to {} episodes{}{}, {} environment(s), seed {}, {} thread(s){}",
       run_dir, config.source, t.max_episodes,
       t.wall_budget_s > 0.0 ? ", budget " + Duration(t.wall_budget_s) : "",
       t.stop_on_average_reward ? ", stop at average reward " + Fixed(t.stop_average_reward, 1) : "",
-      t.num_envs, t.seed, t.threads);
+      t.num_envs, t.seed, t.threads,
+      t.members > 1 ? ", " + std::to_string(t.members) + " members on their own threads" : "");
 
   const bool tty = f.progress_line && ::isatty(STDERR_FILENO) != 0;
-  auto progress = [&](const EpisodeMetrics& m, double remaining_s) {
+  std::mutex print_mutex;
+  auto progress = [&](long k, const EpisodeMetrics& m, double remaining_s) {
+    std::lock_guard<std::mutex> lock(print_mutex);
     if (tty) std::cerr << "\r\033[K";
     spdlog::info(
-        "episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
+        "{}episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
         "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s",
-        m.episode, m.steps, m.reward, m.average_reward, m.q0, m.outcome, m.touchdown_vertical_ms,
-        m.touchdown_horizontal_ms, m.noise_sigma, m.updates_per_s, m.env_steps_per_s);
+        t.members > 1 ? "member " + std::to_string(k) + " " : "", m.episode, m.steps, m.reward,
+        m.average_reward, m.q0, m.outcome, m.touchdown_vertical_ms, m.touchdown_horizontal_ms,
+        m.noise_sigma, m.updates_per_s, m.env_steps_per_s);
     if (tty) {
       double left = remaining_s;
       if (t.wall_budget_s > 0.0) left = std::min(left, t.wall_budget_s - m.wall_s);
-      std::cerr << "[train] episode " << m.episode << "/" << t.max_episodes << "  "
+      std::cerr << "[train] " << (t.members > 1 ? "member " + std::to_string(k) + " " : "")
+                << "episode " << m.episode << "/" << t.max_episodes << "  "
                 << Fixed(m.env_steps_per_s, 0) << " steps/s  " << Fixed(m.updates_per_s, 0)
                 << " upd/s  elapsed " << Duration(m.wall_s) << "  left ~"
                 << Duration(std::max(left, 0.0)) << std::flush;
     }
   };
-  StopReason reason;
+  std::vector<StopReason> reasons;
   {
     StopSignals signals;
-    reason = trainer.Train(&g_stop_requested, progress);
+    reasons = TrainMembers(trainers, t.threads, progress);
   }
-  if (interrupted != nullptr) *interrupted = reason == StopReason::kInterrupted;
+  if (interrupted != nullptr) {
+    *interrupted = std::count(reasons.begin(), reasons.end(), StopReason::kInterrupted) > 0;
+  }
   if (tty) std::cerr << "\r\033[K";
-  spdlog::info("stopped: {} after {} episodes, {} environment steps, {} updates, {}",
-               ToString(reason), trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
-               Duration(trainer.wall_s()));
-
-  WriteFinalRollout(f, config, run_dir, reason, trainer);
-  std::cout
-      << "  training: " << ToString(reason) << " after " << trainer.episodes() << " episodes in "
-      << Duration(trainer.wall_s()) << "; best deterministic return "
-      << Fixed(trainer.best_return(), 3) << " at episode " << trainer.best_episode()
-      << " (best_policy.pt)\n  wrote " << run_dir
-      << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,training_curve.png,"
-         "trajectory.csv,summary.json,config.toml}\n";
+  std::vector<nlohmann::json> summaries;
+  for (std::size_t k = 0; k < trainers.size(); ++k) {
+    Trainer& trainer = *trainers[k];
+    spdlog::info("{}stopped: {} after {} episodes, {} environment steps, {} updates, {}",
+                 t.members > 1 ? "member " + std::to_string(k + 1) + " " : "", ToString(reasons[k]),
+                 trainer.episodes(), trainer.total_steps(), trainer.total_updates(),
+                 Duration(trainer.wall_s()));
+    summaries.push_back(WriteFinalRollout(f, config, reasons[k], trainer, t.members == 1));
+    std::cout << "  training" << (t.members > 1 ? " member " + std::to_string(k + 1) : "") << ": "
+              << ToString(reasons[k]) << " after " << trainer.episodes() << " episodes in "
+              << Duration(trainer.wall_s()) << "; best deterministic return "
+              << Fixed(trainer.best_return(), 3) << " at episode " << trainer.best_episode()
+              << " (best_policy.pt)\n  wrote " << trainer.run_dir()
+              << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,"
+                 "training_curve.png,trajectory.csv,summary.json"
+              << (t.members == 1 ? ",config.toml}\n" : "}\n");
+  }
+  if (t.members > 1) WriteBestMember(run_dir, trainers, reasons, std::move(summaries));
   return 0;
 }
 

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rl/agent_archive.h"
 #include "rl/tensor_rows.h"
 #include "rl/training_curve.h"
 #include "util/error.h"
@@ -78,7 +79,8 @@ Trainer::Trainer(TrainerSetup setup)
     case_models_ = std::make_unique<CaseModels>(
         setup_.model->planet(), setup_.density_interpolation, setup_.model->vehicle());
     case_rng_ = CaseRng(t.seed, CaseStream::kTraining);
-    std::mt19937_64 selection = CaseRng(t.seed, CaseStream::kSelection);
+    std::mt19937_64 selection =
+        CaseRng(setup_.selection_seed.value_or(t.seed), CaseStream::kSelection);
     for (long k = 0; k < t.selection_cases; ++k) {
       selection_cases_.push_back(DrawCase(setup_.dispersions, setup_.nominal_case, selection));
       selection_models_.push_back(case_models_->For(selection_cases_.back()));
@@ -87,11 +89,7 @@ Trainer::Trainer(TrainerSetup setup)
     }
   }
   const BoxSpec& actions = envs_[0]->action_spec();
-  torch::manual_seed(setup_.training.seed);
-  agent_ = std::make_unique<DdpgAgent>(
-      observations_, static_cast<int>(actions.size()),
-      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_),
-      setup_.ddpg);
+  agent_ = MakeAgent(setup_.training.seed);
   replay_ =
       std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, observations_,
                                      static_cast<int>(actions.size()), setup_.ddpg.n_step > 1);
@@ -123,6 +121,19 @@ Trainer::Trainer(TrainerSetup setup)
 }
 
 Trainer::~Trainer() { StopLearner(); }
+
+std::unique_ptr<DdpgAgent> Trainer::MakeAgent(std::uint64_t seed) const {
+  // the initial weights come from libtorch's global generator, which the trainers of a run's
+  // members share: seeding it and drawing from it is one step
+  static std::mutex global_generator;
+  std::lock_guard<std::mutex> lock(global_generator);
+  torch::manual_seed(seed);
+  const BoxSpec& actions = envs_[0]->action_spec();
+  return std::make_unique<DdpgAgent>(
+      observations_, static_cast<int>(actions.size()),
+      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_),
+      setup_.ddpg);
+}
 
 Actor& Trainer::ActingActor() { return learner_ ? acting_actor_ : agent_->actor; }
 
@@ -262,7 +273,13 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
   const TrainingOptions& t = setup_.training;
   StopReason reason = StopReason::kNone;
   long since_checkpoint = 0;
-  if (!setup_.demonstrations.empty()) LearnFromDemonstrations(episodes_ == 0 && total_steps_ == 0);
+  const bool fresh = episodes_ == 0 && total_steps_ == 0;
+  if (!setup_.demonstrations.empty()) LearnFromDemonstrations(fresh, fresh);
+  if (fresh && t.attempt_episodes > 0) {  // the replay buffer every attempt starts from
+    torch::serialize::OutputArchive start;
+    replay_->Save(start);
+    attempt_start_ = ArchiveBytes(start);
+  }
   StartLearner();
   while (reason == StopReason::kNone) {
     if (episodes_ >= t.max_episodes) {
@@ -278,6 +295,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
       reason = StopReason::kAverageReward;
       break;
     }
+    if (AttemptDue()) StartAttempt();
     bool interrupted = false;
     const long before = episodes_;
     RunRound(std::min<long>(t.num_envs, t.max_episodes - episodes_), interrupt, progress,
@@ -287,7 +305,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
       reason = StopReason::kInterrupted;
       break;
     }
-    if (since_checkpoint >= t.checkpoint_every) {
+    if (since_checkpoint >= t.checkpoint_every || AttemptDue()) {
       SaveCheckpoint();
       since_checkpoint = 0;
     }
@@ -351,7 +369,7 @@ void Trainer::Store(long i, const float* observation, const float* action, float
 
 UpdateStats Trainer::UpdateOnce() {
   const UpdateStats s = agent_->Update(replay_->Sample(setup_.ddpg.minibatch, sample_generator_),
-                                       &sample_generator_, total_updates_);
+                                       &sample_generator_, total_updates_ - attempt_first_update_);
   ++total_updates_;
   return s;
 }

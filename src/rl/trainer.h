@@ -81,6 +81,9 @@ struct TrainerSetup {
   /// Wall time spent preparing a fresh run before the trainer (solving demonstration cases):
   /// counted as training time, so that wall budgets and times to threshold include it
   double preparation_wall_s = 0.0;
+  /// The seed whose selection stream the checkpoints are judged on (none: training.seed): a
+  /// run's members share the run seed's, so that their scores compare
+  std::optional<std::uint64_t> selection_seed;
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;
@@ -161,6 +164,8 @@ class Trainer {
   const Simulator& rollout_simulator() const { return eval_env_->simulator(); }
 
   long episodes() const { return episodes_; }
+  std::uint64_t seed() const { return setup_.training.seed; }
+  const std::string& run_dir() const { return setup_.run_dir; }
   long total_steps() const { return total_steps_; }
   long total_updates() const { return total_updates_.load(); }
   double wall_s() const;
@@ -174,6 +179,10 @@ class Trainer {
   std::string best_policy_path() const { return setup_.run_dir + "/best_policy.pt"; }
   double best_return() const { return best_return_; }
   long best_episode() const { return best_episode_; }
+  /// Checkpoints that put the agent back to the best one (training.revert_margin_flights).
+  long reverts() const { return reverts_; }
+  /// Attempts made so far, the first included (training.attempt_episodes).
+  long attempts() const { return attempts_; }
   /// The JSON metadata stored in exported policies.
   std::string PolicyMetadata() const;
 
@@ -182,8 +191,10 @@ class Trainer {
                 bool* interrupted);
   /// Flies the demonstrations: their observations and normalised actions (for the agent's
   /// behaviour-cloning term); `seed_replay` (before the first episode) also stores their
-  /// transitions in the replay buffer and fits the actor to them.
-  void LearnFromDemonstrations(bool seed_replay);
+  /// transitions in the replay buffer, `clone` fits the actor to them.
+  void LearnFromDemonstrations(bool seed_replay, bool clone);
+  /// A fresh agent whose initial weights are drawn after seeding libtorch with `seed`.
+  std::unique_ptr<DdpgAgent> MakeAgent(std::uint64_t seed) const;
   /// Flies demonstration d (its plan, re-planned where it has a re-planner; a case in its model
   /// from `models`), appending its observations and normalised actions; returns whether it
   /// landed softly.
@@ -239,6 +250,20 @@ class Trainer {
                                               const std::vector<Observation>& starts);
   SelectionResult EvaluateForSelection(Actor& actor);
   RolloutResult RolloutWith(Actor& actor, TrajectoryObserver* observer);
+  /// The agent's networks, targets and optimizer moments as bytes, and back.
+  std::string AgentSnapshot() const;
+  void RestoreAgent(const std::string& snapshot);
+  /// After a checkpoint's judgement `score`: keeps the agent as the best one's, or puts it back
+  /// to the best one's (training.revert_margin_flights).
+  void KeepOrRevert(bool best, double score);
+  /// training.attempt_episodes: whether the current attempt has flown its episodes; a new
+  /// attempt: a fresh agent (its weights seeded from the run's stream, cloned from the
+  /// demonstrations), the replay buffer as it was before the first episode, fresh noise.
+  bool AttemptDue() const;
+  void StartAttempt();
+  /// The best agent and the attempts' start in a checkpoint, and back (checked on reading).
+  void WriteSnapshots(torch::serialize::OutputArchive& a) const;
+  void ReadSnapshots(torch::serialize::InputArchive& a, const std::string& path);
   void AppendMetrics(const EpisodeMetrics& m);
   void WriteTrainingCurve();
   double Q0(const Observation& observation);
@@ -267,6 +292,12 @@ class Trainer {
   double best_return_ = -std::numeric_limits<double>::infinity();
   long best_episode_ = -1;
   long evaluated_updates_ = -1;  ///< the weights last evaluated (by update count)
+  std::string best_agent_;       ///< AgentSnapshot of the best checkpoint (revert_margin_flights)
+  long reverts_ = 0;
+  /// training.attempt_episodes: the replay buffer before the first episode, and where the
+  /// current attempt started
+  std::string attempt_start_;
+  long attempts_ = 1, attempt_first_episode_ = 0, attempt_first_update_ = 0;
 };
 
 /// Throws InputError naming the first key whose value differs between a checkpoint's

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "rl/agent_archive.h"
 #include "rl/tensor_rows.h"
 #include "rl/trainer.h"
 #include "rl/training_curve.h"
@@ -56,33 +57,6 @@ std::map<std::string, std::string> TomlLines(const std::string& text) {
     out[(section.empty() ? "" : section + ".") + line.substr(0, eq)] = line.substr(eq + 3);
   }
   return out;
-}
-
-void WriteModule(torch::serialize::OutputArchive& a, const std::string& prefix,
-                 const torch::nn::Module& m) {
-  for (const auto& p : m.named_parameters(true)) a.write(prefix + "." + p.key(), p.value());
-  for (const auto& b : m.named_buffers(true)) a.write(prefix + "." + b.key(), b.value(), true);
-}
-
-void ReadModule(torch::serialize::InputArchive& a, const std::string& prefix,
-                torch::nn::Module& m) {
-  torch::NoGradGuard no_grad;
-  for (auto& p : m.named_parameters(true)) {
-    torch::Tensor t;
-    a.read(prefix + "." + p.key(), t);
-    if (t.sizes() != p.value().sizes()) {
-      throw InputError("checkpoint: " + prefix + "." + p.key() + " has the wrong shape");
-    }
-    if (!torch::isfinite(t).all().item<bool>()) {
-      throw InputError("checkpoint: " + prefix + "." + p.key() + " holds non-finite values");
-    }
-    p.value().copy_(t);
-  }
-  for (auto& b : m.named_buffers(true)) {
-    torch::Tensor t;
-    a.read(prefix + "." + b.key(), t, true);
-    b.value().copy_(t);
-  }
 }
 
 }  // namespace
@@ -162,7 +136,8 @@ void Trainer::SaveCheckpoint() {
         << '\n';
     out.flush();
     if (!out) throw std::runtime_error("write to " + path + " failed");
-    if (e.score > best_return_) {
+    const bool best = e.score > best_return_;
+    if (best) {
       best_return_ = e.score;
       best_episode_ = episodes_;
       titanrl::ExportPolicy(evaluated, best_policy_path(), PolicyMetadata());
@@ -172,24 +147,14 @@ void Trainer::SaveCheckpoint() {
             PolicyMetadata());
       }
     }
+    KeepOrRevert(best, e.score);
   }
   std::unique_lock<std::mutex> agent_lock;
   if (learner_) agent_lock = std::unique_lock<std::mutex>(learner_->agent_mutex);
   torch::serialize::OutputArchive a;
   a.write("format", torch::tensor({kCheckpointFormat}, torch::kLong));
   a.write("config_toml", c10::IValue(setup_.config_toml));
-  WriteModule(a, "actor", *agent_->actor);
-  WriteModule(a, "actor_target", *agent_->actor_target);
-  if (agent_->actor_average) WriteModule(a, "actor_average", *agent_->actor_average);
-  WriteModule(a, "critic", *agent_->critic);
-  WriteModule(a, "critic_target", *agent_->critic_target);
-  agent_->actor_optimizer->Save(a, "actor_optimizer");
-  agent_->critic_optimizer->Save(a, "critic_optimizer");
-  if (agent_->twin()) {
-    WriteModule(a, "critic2", *agent_->critic2);
-    WriteModule(a, "critic2_target", *agent_->critic2_target);
-    agent_->critic2_optimizer->Save(a, "critic2_optimizer");
-  }
+  WriteAgent(a, *agent_);
   replay_->Save(a);
   const std::size_t na = noise_[0].state.size();
   std::vector<double> noise_state, noise_sigma;
@@ -224,6 +189,7 @@ void Trainer::SaveCheckpoint() {
   a.write("history.metrics_csv", c10::IValue(metrics.str()));
   a.write("best.return", torch::tensor({best_return_}, torch::kFloat64));
   a.write("best.episode", torch::tensor({best_episode_, evaluated_updates_}, torch::kLong));
+  WriteSnapshots(a);
 
   // a stream that never fails towards libtorch's writer (which throws from its destructor when
   // its stream fails); a failed write is reported once the archive is complete
@@ -378,18 +344,7 @@ void Trainer::Resume() {
     c10::IValue config;
     a.read("config_toml", config);
     RequireSameConfig(config.toStringRef(), setup_.config_toml, path);
-    ReadModule(a, "actor", *agent_->actor);
-    ReadModule(a, "actor_target", *agent_->actor_target);
-    if (agent_->actor_average) ReadModule(a, "actor_average", *agent_->actor_average);
-    ReadModule(a, "critic", *agent_->critic);
-    ReadModule(a, "critic_target", *agent_->critic_target);
-    agent_->actor_optimizer->Load(a, "actor_optimizer");
-    agent_->critic_optimizer->Load(a, "critic_optimizer");
-    if (agent_->twin()) {
-      ReadModule(a, "critic2", *agent_->critic2);
-      ReadModule(a, "critic2_target", *agent_->critic2_target);
-      agent_->critic2_optimizer->Load(a, "critic2_optimizer");
-    }
+    ReadAgent(a, *agent_);
     replay_->Load(a);
     torch::Tensor noise_state, noise_sigma, counters, credit, wall, rewards;
     a.read("noise.state", noise_state);
@@ -439,6 +394,7 @@ void Trainer::Resume() {
     best_return_ = best_return[0].item<double>();
     best_episode_ = best_episode[0].item<long>();
     evaluated_updates_ = best_episode[1].item<long>();
+    ReadSnapshots(a, path);
     // the metrics rows up to the checkpoint are the run's history; later rows (written after
     // the checkpoint by a run that was then killed) are dropped
     std::string text;

@@ -144,7 +144,7 @@ bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& mode
   }
 }
 
-void Trainer::LearnFromDemonstrations(bool seed_replay) {
+void Trainer::LearnFromDemonstrations(bool seed_replay, bool clone) {
   const std::size_t na = envs_[0]->action_spec().size();
   const bool soft_only = setup_.training.behaviour_cloning_soft_only;
   std::vector<float> demo_obs, demo_actions;
@@ -169,7 +169,7 @@ void Trainer::LearnFromDemonstrations(bool seed_replay) {
   const torch::Tensor y = RowTensor(demo_actions, transitions, static_cast<std::int64_t>(na));
   agent_->SetDemonstrations(x, y, setup_.training.behaviour_cloning_weight,
                             setup_.training.behaviour_cloning_half_life_updates);
-  if (seed_replay && setup_.training.behaviour_cloning_steps > 0) CloneActor(x, y);
+  if (clone && setup_.training.behaviour_cloning_steps > 0) CloneActor(x, y);
 }
 
 void Trainer::CloneActor(const torch::Tensor& x, const torch::Tensor& y) {

@@ -117,6 +117,25 @@ void Validate(const TrainingOptions& o) {
           "training.dispersed_fraction", o.dispersed_fraction, "must be in [0, 1]");
   Require(o.selection_cases >= 0 && o.selection_cases <= 10000, "training.selection_cases",
           o.selection_cases, "must be in [0, 10000]");
+  Require(std::isfinite(o.revert_margin_flights) && o.revert_margin_flights >= 0.0 &&
+              o.revert_margin_flights <= 10001.0,
+          "training.revert_margin_flights", o.revert_margin_flights,
+          "must be in [0, 10001] (0: off)");
+  Require(o.revert_margin_flights == 0.0 || o.mode == TrainingMode::kDeterministic,
+          "training.revert_margin_flights", o.revert_margin_flights,
+          "needs training.mode = \"deterministic\" (the concurrent learner moves the agent "
+          "while a checkpoint is judged)");
+  Require(o.members >= 1 && o.members <= 64, "training.members", o.members, "must be in [1, 64]");
+  Require(o.attempt_episodes >= 0 && o.attempt_episodes <= 1000000000, "training.attempt_episodes",
+          o.attempt_episodes, "must be in [0, 1e9] (0: off)");
+  Require(o.attempt_episodes == 0 || o.mode == TrainingMode::kDeterministic,
+          "training.attempt_episodes", o.attempt_episodes,
+          "needs training.mode = \"deterministic\" (an attempt starts between the learner's "
+          "updates)");
+  Require(o.attempt_episodes == 0 || o.revert_margin_flights == 0.0, "training.attempt_episodes",
+          o.attempt_episodes,
+          "cannot be used with training.revert_margin_flights (a new attempt would go back to "
+          "the last one's best)");
   Require(o.behaviour_cloning_steps >= 0 && o.behaviour_cloning_steps <= 1000000,
           "training.behaviour_cloning_steps", o.behaviour_cloning_steps, "must be in [0, 1e6]");
   Require(o.behaviour_cloning_steps == 0 || !o.demonstrations.empty(),

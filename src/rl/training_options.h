@@ -141,6 +141,20 @@ struct TrainingOptions {
   long selection_cases = 0;
   /// Also keeps every best policy as best_policy_episodeN.pt (benchmarks of time to threshold)
   bool keep_best_policies = false;
+  /// > 0: a checkpoint whose selection score is more than this many flights below the best
+  /// checkpoint's puts the agent (networks, targets and optimizer moments) back to the best
+  /// checkpoint's; the replay, the noise and the case streams go on (0 = off; deterministic
+  /// mode only)
+  double revert_margin_flights = 0.0;
+  /// > 0: every this many episodes a new attempt starts from the state before the first
+  /// episode (the agent after behaviour cloning, the replay buffer holding the demonstrations
+  /// only, fresh exploration noise); the random streams go on, and the best checkpoint is kept
+  /// over all attempts (0 = off; deterministic mode only)
+  long attempt_episodes = 0;
+  /// Learners trained at once, one thread each: member k in run/memberK with its own seed
+  /// (member 1 the run's), all judged on the run seed's selection cases; the run's
+  /// best_policy.pt is the best member's (1: a single learner in the run directory itself)
+  long members = 1;
   /// Optimal-control solutions (solution.json) flown open loop on the nominal model before the
   /// first episode: their transitions seed the replay buffer, and the actor is first fitted to
   /// their actions by this many full-batch Adam steps (behaviour cloning; 0 = none)
@@ -202,6 +216,9 @@ struct TrainingOptions {
     a("dispersed_fraction", &dispersed_fraction);
     a("selection_cases", &selection_cases);
     a("keep_best_policies", &keep_best_policies);
+    a("revert_margin_flights", &revert_margin_flights);
+    a("attempt_episodes", &attempt_episodes);
+    a("members", &members);
     a("demonstrations", &demonstrations);
     a("demonstration_cases", &demonstration_cases);
     a("demonstration_max_iterations", &demonstration_max_iterations);

@@ -261,6 +261,142 @@ TEST(TrainCliTest, PolicyAverageIsJudgedAndExportedWithoutChangingTheLearning) {
   EXPECT_NE(refused.text.find("ddpg.policy_average_tau"), std::string::npos) << refused.text;
 }
 
+// training.revert_margin_flights: a checkpoint judged worse than the best one by more than
+// the margin puts the agent back to the best checkpoint's. With a margin of almost nothing
+// every checkpoint is either a new best or goes back to the best, so the run ends with the
+// best policy as its policy.pt; the learning differs from the same run without the margin, and
+// a stopped and resumed run repeats the whole one.
+TEST(TrainCliTest, RevertMarginPutsTheAgentBackToTheBestCheckpointAndResumesExactly) {
+  TempDir dir;
+  const std::string base = kSmallConfig + "selection_cases = 2\n";
+  const std::string plain_config = dir.Write("plain.toml", base);
+  const std::string config = dir.Write("revert.toml", base + "revert_margin_flights = 1e-9\n");
+  const std::string plain = dir.path() + "/plain", whole = dir.path() + "/whole",
+                    split = dir.path() + "/split";
+  TrainOk(plain_config, plain, "--episodes 10");
+  TrainOk(config, whole, "--episodes 10");
+  TrainOk(config, split, "--episodes 4");
+  TrainOk(config, split, "--episodes 10 --resume");
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(whole + "/summary.json"));
+  const long reverts = summary["training"]["reverts"].get<long>();
+  EXPECT_GE(reverts, 1) << ReadFile(whole + "/evaluations.csv");
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(plain + "/summary.json"))["training"]["reverts"], 0);
+  const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
+  ASSERT_EQ(a.size(), 11u);
+  EXPECT_EQ(a, MetricsWithoutTimes(split + "/metrics.csv"));
+  EXPECT_NE(a, MetricsWithoutTimes(plain + "/metrics.csv"));
+  EXPECT_EQ(nlohmann::json::parse(ReadFile(split + "/summary.json"))["training"]["reverts"],
+            reverts);
+  const Observation o{2600.0, -0.01, 1.0};
+  Policy last = Policy::Load(whole + "/policy.pt", "last"),
+         best = Policy::Load(whole + "/best_policy.pt", "best"),
+         resumed = Policy::Load(split + "/policy.pt", "resumed");
+  EXPECT_EQ(last.Act(o), best.Act(o));
+  EXPECT_EQ(last.Act(o), resumed.Act(o));
+  // the concurrent learner moves the agent while a checkpoint is judged: refused
+  const auto refused =
+      RunCommand(Titanrl("train --config " + config + " --run " + dir.path() +
+                         "/concurrent --set training.mode=concurrent --plot-format none"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("training.revert_margin_flights"), std::string::npos) << refused.text;
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/concurrent/checkpoint.pt"));
+}
+
+// training.attempt_episodes: every 4 episodes a new attempt starts with a fresh agent (its
+// weights seeded from the run's stream) and the replay buffer as it was before the first
+// episode. Its first episodes' critic value of the start (q0, taken as an episode starts) is
+// neither the last attempt's nor the first episode's; the random streams go on, so the attempts
+// fly other episodes; a stopped and resumed run (stopped inside an attempt) repeats the whole
+// one.
+TEST(TrainCliTest, AttemptsStartWithAFreshAgentAndTheFirstReplayAndResumeExactly) {
+  TempDir dir;
+  const std::string config =
+      dir.Write("attempts.toml", kSmallConfig + "selection_cases = 2\nattempt_episodes = 4\n");
+  const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
+  TrainOk(config, whole, "--episodes 10");
+  TrainOk(config, split, "--episodes 6");
+  TrainOk(config, split, "--episodes 10 --resume");
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(whole + "/summary.json"));
+  EXPECT_EQ(summary["training"]["attempts"], 3);  // from episodes 1, 5 and 9
+  const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
+  ASSERT_EQ(a.size(), 11u);
+  EXPECT_EQ(a, MetricsWithoutTimes(split + "/metrics.csv"));
+  // metrics.csv:
+  // episode,steps,total_steps,total_updates,episode_reward,average_reward,episode_q0,...
+  auto cell = [&](std::size_t row, int column) {
+    std::istringstream in(a.at(row));
+    std::string c;
+    for (int k = 0; k <= column; ++k) std::getline(in, c, ',');
+    return c;
+  };
+  ASSERT_EQ(cell(0, 6), "episode_q0") << a[0];
+  EXPECT_GT(std::stol(cell(4, 3)), 0) << "no update before the second attempt";
+  EXPECT_EQ(cell(5, 6), cell(6, 6));  // both start the attempt
+  EXPECT_NE(cell(5, 6), cell(1, 6));
+  EXPECT_NE(cell(5, 6), cell(4, 6));
+  EXPECT_NE(cell(9, 6), cell(5, 6));
+  EXPECT_NE(cell(5, 4), cell(1, 4));  // another episode: the noise and starts go on
+  const Observation o{2600.0, -0.01, 1.0};
+  EXPECT_EQ(Policy::Load(whole + "/policy.pt", "whole").Act(o),
+            Policy::Load(split + "/policy.pt", "split").Act(o));
+  // refused with the concurrent mode and with going back to the best checkpoint
+  for (const std::string set : {"training.mode=concurrent", "training.revert_margin_flights=2"}) {
+    const auto refused = RunCommand(Titanrl("train --config " + config + " --run " + dir.path() +
+                                            "/refused --set " + set + " --plot-format none"));
+    EXPECT_EQ(refused.exit_code, 2) << refused.text;
+    EXPECT_NE(refused.text.find("training.attempt_episodes"), std::string::npos) << refused.text;
+  }
+}
+
+// training.members = 2: two learners on their own threads, in run/member1 and run/member2.
+// Member 1 is the run's seed, judged on the run seed's selection cases: the same run as a
+// single learner of that seed, step for step, however the threads interleave; member 2 is
+// another one and repeats too. The run's best_policy.pt is the best member's, and a stopped and
+// resumed run repeats the whole one.
+TEST(TrainCliTest, MembersTrainOnTheirOwnThreadsAndTheRunKeepsTheBestMembersPolicy) {
+  TempDir dir;
+  const std::string base = kSmallConfig + "selection_cases = 2\n";
+  const std::string single_config = dir.Write("single.toml", base);
+  const std::string config = dir.Write("members.toml", base + "members = 2\n");
+  const std::string single = dir.path() + "/single", whole = dir.path() + "/whole",
+                    again = dir.path() + "/again", split = dir.path() + "/split";
+  TrainOk(single_config, single, "--episodes 6");
+  TrainOk(config, whole, "--episodes 6");
+  TrainOk(config, again, "--episodes 6");
+  TrainOk(config, split, "--episodes 2");
+  TrainOk(config, split, "--episodes 6 --resume");
+  const auto one = MetricsWithoutTimes(whole + "/member1/metrics.csv");
+  const auto two = MetricsWithoutTimes(whole + "/member2/metrics.csv");
+  ASSERT_EQ(one.size(), 7u);
+  EXPECT_EQ(one, MetricsWithoutTimes(single + "/metrics.csv"));
+  EXPECT_NE(one, two);
+  EXPECT_EQ(two, MetricsWithoutTimes(again + "/member2/metrics.csv"));
+  EXPECT_EQ(one, MetricsWithoutTimes(split + "/member1/metrics.csv"));
+  EXPECT_EQ(two, MetricsWithoutTimes(split + "/member2/metrics.csv"));
+  EXPECT_FALSE(std::filesystem::exists(whole + "/metrics.csv"));
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(whole + "/summary.json"));
+  const nlohmann::json& members = summary["training"]["members"];
+  ASSERT_EQ(members.size(), 2u) << summary.dump();
+  EXPECT_EQ(members[0]["seed"], 5);
+  EXPECT_NE(members[1]["seed"], 5);
+  const long best = summary["training"]["best_member"].get<long>();
+  ASSERT_TRUE(best == 1 || best == 2) << summary.dump();
+  EXPECT_GE(members[best - 1]["best_policy_return"].get<double>(),
+            members[2 - best]["best_policy_return"].get<double>());
+  const Observation o{2600.0, -0.01, 1.0};
+  const std::string chosen = whole + "/member" + std::to_string(best);
+  EXPECT_EQ(Policy::Load(whole + "/best_policy.pt", "run").Act(o),
+            Policy::Load(chosen + "/best_policy.pt", "member").Act(o));
+  EXPECT_EQ(Policy::Load(whole + "/policy.pt", "run").Act(o),
+            Policy::Load(chosen + "/policy.pt", "member").Act(o));
+  EXPECT_EQ(Policy::Load(whole + "/best_policy.pt", "run").Act(o),
+            Policy::Load(split + "/best_policy.pt", "resumed").Act(o));
+  // an existing members run is never overwritten without --resume
+  const auto refused = RunCommand(Titanrl("train --config " + config + " --run " + whole));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("--resume"), std::string::npos) << refused.text;
+}
+
 // The concurrent mode (a learner thread beside the stepping thread): it trains, checkpoints,
 // resumes and exports, and makes the updates updates_per_step asks for; what it does not
 // promise is to repeat a run exactly.
