@@ -298,8 +298,8 @@ void CopyFileAtomic(const std::string& from, const std::string& to) {
   WriteFileAtomic(to, [&](std::ostream& out) { out << in.rdbuf(); });
 }
 
-// training.members > 1: the best member's policies as the run's own (the best checkpoint
-// score, the first member on a tie), and summary.json with every member's numbers.
+// training.members > 1: the best member's files as the run's own (the best checkpoint score,
+// the first member on a tie), and summary.json with every member's numbers.
 void WriteBestMember(const std::string& run_dir,
                      const std::vector<std::unique_ptr<Trainer>>& trainers,
                      const std::vector<StopReason>& reasons,
@@ -322,8 +322,12 @@ void WriteBestMember(const std::string& run_dir,
               << " at episode " << t.best_episode() << "\n";
   }
   const Trainer& chosen = *trainers[best];
-  CopyFileAtomic(chosen.best_policy_path(), run_dir + "/best_policy.pt");
-  CopyFileAtomic(chosen.policy_path(), run_dir + "/policy.pt");
+  // its policies, and what a report or a reader of the run looks for beside them
+  for (const char* file : {"best_policy.pt", "policy.pt", "metrics.csv", "evaluations.csv",
+                           "trajectory.csv", "training_curve.png"}) {
+    const std::string from = chosen.run_dir() + "/" + file;
+    if (std::filesystem::exists(from)) CopyFileAtomic(from, run_dir + "/" + file);
+  }
   nlohmann::json summary = std::move(summaries[best]);
   summary["training"]["best_member"] = best + 1;
   summary["training"]["members"] = members;
@@ -331,7 +335,8 @@ void WriteBestMember(const std::string& run_dir,
   summary["training"]["policy"] = run_dir + "/policy.pt";
   WriteJson(run_dir + "/summary.json", summary);
   std::cout << "  best: member " << best + 1 << " (" << chosen.run_dir()
-            << "): its best_policy.pt and policy.pt copied to " << run_dir << "\n";
+            << "): its policies, metrics, evaluations, trajectory and training curve copied to "
+            << run_dir << "\n";
 }
 
 }  // namespace

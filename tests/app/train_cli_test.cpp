@@ -351,8 +351,8 @@ TEST(TrainCliTest, AttemptsStartWithAFreshAgentAndTheFirstReplayAndResumeExactly
 // training.members = 2: two learners on their own threads, in run/member1 and run/member2.
 // Member 1 is the run's seed, judged on the run seed's selection cases: the same run as a
 // single learner of that seed, step for step, however the threads interleave; member 2 is
-// another one and repeats too. The run's best_policy.pt is the best member's, and a stopped and
-// resumed run repeats the whole one.
+// another one and repeats too. The run's best_policy.pt, policy.pt, metrics and evaluations
+// are the best member's, and a stopped and resumed run repeats the whole one.
 TEST(TrainCliTest, MembersTrainOnTheirOwnThreadsAndTheRunKeepsTheBestMembersPolicy) {
   TempDir dir;
   const std::string base = kSmallConfig + "selection_cases = 2\n";
@@ -373,7 +373,6 @@ TEST(TrainCliTest, MembersTrainOnTheirOwnThreadsAndTheRunKeepsTheBestMembersPoli
   EXPECT_EQ(two, MetricsWithoutTimes(again + "/member2/metrics.csv"));
   EXPECT_EQ(one, MetricsWithoutTimes(split + "/member1/metrics.csv"));
   EXPECT_EQ(two, MetricsWithoutTimes(split + "/member2/metrics.csv"));
-  EXPECT_FALSE(std::filesystem::exists(whole + "/metrics.csv"));
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(whole + "/summary.json"));
   const nlohmann::json& members = summary["training"]["members"];
   ASSERT_EQ(members.size(), 2u) << summary.dump();
@@ -385,6 +384,8 @@ TEST(TrainCliTest, MembersTrainOnTheirOwnThreadsAndTheRunKeepsTheBestMembersPoli
             members[2 - best]["best_policy_return"].get<double>());
   const Observation o{2600.0, -0.01, 1.0};
   const std::string chosen = whole + "/member" + std::to_string(best);
+  EXPECT_EQ(ReadFile(whole + "/metrics.csv"), ReadFile(chosen + "/metrics.csv"));
+  EXPECT_EQ(ReadFile(whole + "/evaluations.csv"), ReadFile(chosen + "/evaluations.csv"));
   EXPECT_EQ(Policy::Load(whole + "/best_policy.pt", "run").Act(o),
             Policy::Load(chosen + "/best_policy.pt", "member").Act(o));
   EXPECT_EQ(Policy::Load(whole + "/policy.pt", "run").Act(o),
