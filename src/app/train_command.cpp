@@ -392,10 +392,11 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
   const std::string run_dir = PrepareRunDirectory(f, t.members);
   const TrainerSetup setup = TrainerSetupOf(config, run_dir, f.plot_format != "none");
   std::vector<std::unique_ptr<Trainer>> trainers;
+  const std::vector<std::string> dirs = TrainerDirs(run_dir, t.members);
   for (long k = 1; k <= t.members; ++k) {
     TrainerSetup member = setup;
     if (t.members > 1) {
-      member.run_dir = MemberDir(run_dir, k);
+      member.run_dir = dirs[k - 1];
       member.training.seed = MemberSeed(t.seed, k);
       member.selection_seed = t.seed;
     }

@@ -76,7 +76,8 @@ void Trainer::WriteSnapshots(torch::serialize::OutputArchive& a) const {
 
 void Trainer::ReadSnapshots(torch::serialize::InputArchive& a, const std::string& path) {
   const TrainingOptions& t = setup_.training;
-  const std::string own = AgentSnapshot();
+  if (t.revert_margin_flights <= 0.0 && t.attempt_episodes == 0) return;
+  const std::string own = AgentSnapshot();  // the checks below overwrite the agent
   if (t.revert_margin_flights > 0.0) {
     torch::Tensor agent, reverts;
     a.read("best.agent", agent);
