@@ -76,8 +76,6 @@ void Trainer::WriteSnapshots(torch::serialize::OutputArchive& a) const {
 
 void Trainer::ReadSnapshots(torch::serialize::InputArchive& a, const std::string& path) {
   const TrainingOptions& t = setup_.training;
-  if (t.revert_margin_flights <= 0.0 && t.attempt_episodes == 0) return;
-  const std::string own = AgentSnapshot();  // the checks below overwrite the agent
   if (t.revert_margin_flights > 0.0) {
     torch::Tensor agent, reverts;
     a.read("best.agent", agent);
@@ -87,7 +85,11 @@ void Trainer::ReadSnapshots(torch::serialize::InputArchive& a, const std::string
     }
     best_agent_ = TensorBytes(agent, "best.agent");
     reverts_ = reverts[0].item<long>();
-    if (!best_agent_.empty()) RestoreAgent(best_agent_);  // a bad snapshot fails now
+    if (!best_agent_.empty()) {  // a bad snapshot fails now, not at the first revert
+      const std::string own = AgentSnapshot();
+      RestoreAgent(best_agent_);
+      RestoreAgent(own);
+    }
   }
   if (t.attempt_episodes > 0) {
     torch::Tensor start, counters;
@@ -109,7 +111,6 @@ void Trainer::ReadSnapshots(torch::serialize::InputArchive& a, const std::string
                        static_cast<int>(envs_[0]->action_spec().size()), setup_.ddpg.n_step > 1);
     probe.Load(snapshot);
   }
-  RestoreAgent(own);
 }
 
 }  // namespace titanrl
