@@ -109,44 +109,6 @@ nlohmann::json NumberOrNull(double v) {
   return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json();
 }
 
-// The first checkpoint of a run whose selection flights meet the threshold: the nominal
-// flight soft and within `heat_ratio` of the baseline's nominal heat load, and at least
-// `success` of its selection cases soft. Returns {wall_s, episode} or NaNs.
-std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, const SweepSpec& spec,
-                                          double baseline_nominal_heat, double max_vertical_ms,
-                                          double max_horizontal_ms) {
-  const auto rows = ReadCsvRows(evaluations_csv);
-  if (rows.size() < 2) return {std::nan(""), std::nan("")};
-  const auto& h = rows[0];
-  const long c_outcome = CsvColumn(h, "outcome"), c_v = CsvColumn(h, "touchdown_vertical_ms"),
-             c_h = CsvColumn(h, "touchdown_horizontal_ms"), c_heat = CsvColumn(h, "heat_load"),
-             c_cases = CsvColumn(h, "selection_cases"),
-             c_soft = CsvColumn(h, "selection_successes"), c_wall = CsvColumn(h, "wall_s"),
-             c_episode = CsvColumn(h, "episode");
-  for (long c : {c_outcome, c_v, c_h, c_heat, c_cases, c_soft, c_wall, c_episode}) {
-    if (c < 0)
-      throw InputError(FieldMessage(evaluations_csv, "(header)", "lacks a column the sweep reads"));
-  }
-  for (std::size_t r = 1; r < rows.size(); ++r) {
-    const auto& row = rows[r];
-    if (static_cast<long>(row.size()) != static_cast<long>(h.size())) continue;
-    const std::string where = evaluations_csv + " row " + std::to_string(r + 1);
-    const double v = ParseNumberCell(row[c_v], where), hz = ParseNumberCell(row[c_h], where);
-    const double heat = ParseNumberCell(row[c_heat], where);
-    const long cases = ParseIntegerCell(row[c_cases], where),
-               soft = ParseIntegerCell(row[c_soft], where);
-    const bool nominal_soft =
-        row[c_outcome] == "touchdown" && v <= max_vertical_ms && std::fabs(hz) <= max_horizontal_ms;
-    const bool cool = heat <= spec.threshold_heat_ratio * baseline_nominal_heat;
-    const bool robust = cases == 0 || static_cast<double>(soft) >=
-                                          spec.threshold_success * static_cast<double>(cases);
-    if (nominal_soft && cool && robust) {
-      return {ParseNumberCell(row[c_wall], where), ParseNumberCell(row[c_episode], where)};
-    }
-  }
-  return {std::nan(""), std::nan("")};
-}
-
 class Sweep {
  public:
   Sweep(SweepSpec spec, std::string out_dir, const MpiWorld& world)
@@ -424,50 +386,50 @@ class Sweep {
     const double baseline_heat = Statistic(nb["metrics"]["heat_load"], "mean");
     const double dispersed_heat = Statistic(dp["metrics"]["heat_load"], "mean");
     const double baseline_dispersed_heat = Statistic(db["metrics"]["heat_load"], "mean");
-    const auto [threshold_s, threshold_episode] =
-        TimeToThreshold(run_dir + "/evaluations.csv", spec_, baseline_heat,
-                        config.evaluation.touchdown.max_vertical_speed_ms,
-                        config.evaluation.touchdown.max_horizontal_speed_ms);
+    const auto [threshold_s, threshold_episode, threshold_member] =
+        RunTimeToThreshold(run_dir, training, spec_, baseline_heat, config.evaluation.touchdown);
     const long cases = dp["flights"].get<long>();
     const double low = dp["success_rate_ci95"][0].get<double>(),
                  high = dp["success_rate_ci95"][1].get<double>();
-    return {{"configuration", trial.configuration->name},
-            {"overrides", trial.configuration->OverridesText()},
-            {"seed", trial.seed},
-            {"status", "finished"},
-            {"episodes", training["episodes"]},
-            {"environment_steps", training["environment_steps"]},
-            {"gradient_updates", training["gradient_updates"]},
-            {"training_wall_s", training["wall_time_s"]},
-            {"stop_reason", training["stop_reason"]},
-            {"time_to_threshold_s", NumberOrNull(threshold_s)},
-            {"threshold_episode", NumberOrNull(threshold_episode)},
-            {"policy", spec_.policy == "best" ? "best_policy.pt" : "policy.pt"},
-            {"policy_episode",
-             spec_.policy == "best" ? training["best_policy_episode"] : training["episodes"]},
-            {"nominal_soft", np["success_rate"].get<double>() > 0.5},
-            {"nominal_touchdown_vertical_ms",
-             NumberOrNull(Statistic(np["metrics"]["touchdown_vertical_ms"], "mean"))},
-            {"nominal_touchdown_horizontal_ms",
-             NumberOrNull(Statistic(np["metrics"]["touchdown_horizontal_ms"], "mean"))},
-            {"nominal_heat_load", NumberOrNull(nominal_heat)},
-            {"nominal_heat_ratio", NumberOrNull(nominal_heat / baseline_heat)},
-            {"dispersed_cases", cases},
-            {"dispersed_success", dp["success_rate"]},
-            {"dispersed_success_ci95_low", low},
-            {"dispersed_success_ci95_high", high},
-            {"dispersed_touchdown_vertical_ms_mean",
-             NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "mean"))},
-            {"dispersed_touchdown_vertical_ms_p95",
-             NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "p95"))},
-            {"dispersed_touchdown_horizontal_ms_mean",
-             NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "mean"))},
-            {"dispersed_touchdown_horizontal_ms_p95",
-             NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "p95"))},
-            {"dispersed_heat_ratio", NumberOrNull(dispersed_heat / baseline_dispersed_heat)},
-            {"baseline_dispersed_success", db["success_rate"]},
-            {"evaluation_wall_s", evaluation_wall_s},
-            {"run_dir", fs::relative(run_dir, out_).string()}};
+    return {
+        {"configuration", trial.configuration->name},
+        {"overrides", trial.configuration->OverridesText()},
+        {"seed", trial.seed},
+        {"status", "finished"},
+        {"episodes", training["episodes"]},
+        {"environment_steps", training["environment_steps"]},
+        {"gradient_updates", training["gradient_updates"]},
+        {"training_wall_s", training["wall_time_s"]},
+        {"stop_reason", training["stop_reason"]},
+        {"time_to_threshold_s", NumberOrNull(threshold_s)},
+        {"threshold_episode", NumberOrNull(threshold_episode)},
+        {"threshold_member", NumberOrNull(threshold_member > 0 ? threshold_member : std::nan(""))},
+        {"policy", spec_.policy == "best" ? "best_policy.pt" : "policy.pt"},
+        {"policy_episode",
+         spec_.policy == "best" ? training["best_policy_episode"] : training["episodes"]},
+        {"nominal_soft", np["success_rate"].get<double>() > 0.5},
+        {"nominal_touchdown_vertical_ms",
+         NumberOrNull(Statistic(np["metrics"]["touchdown_vertical_ms"], "mean"))},
+        {"nominal_touchdown_horizontal_ms",
+         NumberOrNull(Statistic(np["metrics"]["touchdown_horizontal_ms"], "mean"))},
+        {"nominal_heat_load", NumberOrNull(nominal_heat)},
+        {"nominal_heat_ratio", NumberOrNull(nominal_heat / baseline_heat)},
+        {"dispersed_cases", cases},
+        {"dispersed_success", dp["success_rate"]},
+        {"dispersed_success_ci95_low", low},
+        {"dispersed_success_ci95_high", high},
+        {"dispersed_touchdown_vertical_ms_mean",
+         NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "mean"))},
+        {"dispersed_touchdown_vertical_ms_p95",
+         NumberOrNull(Statistic(dp["metrics"]["touchdown_vertical_ms"], "p95"))},
+        {"dispersed_touchdown_horizontal_ms_mean",
+         NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "mean"))},
+        {"dispersed_touchdown_horizontal_ms_p95",
+         NumberOrNull(Statistic(dp["metrics"]["touchdown_horizontal_ms"], "p95"))},
+        {"dispersed_heat_ratio", NumberOrNull(dispersed_heat / baseline_dispersed_heat)},
+        {"baseline_dispersed_success", db["success_rate"]},
+        {"evaluation_wall_s", evaluation_wall_s},
+        {"run_dir", fs::relative(run_dir, out_).string()}};
   }
 
   int Finish(const std::vector<std::string>& parts, double wall_s);

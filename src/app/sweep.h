@@ -7,10 +7,14 @@
 // checkpoints. See docs/sweeps.md.
 
 #include <CLI/CLI.hpp>
+#include <array>
 #include <cstdint>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "sim/flight_model.h"
 
 namespace titanrl {
 
@@ -42,6 +46,16 @@ struct SweepSpec {
 /// Parses and checks a sweep file (InputError naming the file's key on any problem, before any
 /// work): unknown keys, empty grids, missing seeds, overrides of keys no config has.
 SweepSpec ParseSweepSpec(const std::string& text, const std::string& source);
+
+/// The time to threshold of a trained run by its selection flights: the first checkpoint whose
+/// nominal flight is soft by `limits` and within spec.threshold_heat_ratio of
+/// `baseline_nominal_heat`, with at least spec.threshold_success of its selection cases soft.
+/// With training.members > 1 (`training`, the run summary's section, lists them) the earliest
+/// over the members' evaluations.csv, all judged on one clock and the run seed's selection
+/// cases. Returns {wall_s, episode, member (0: a single learner)}, NaNs when none passes.
+std::array<double, 3> RunTimeToThreshold(const std::string& run_dir, const nlohmann::json& training,
+                                         const SweepSpec& spec, double baseline_nominal_heat,
+                                         const TouchdownLimits& limits);
 
 struct SweepFlags {
   std::string spec_path;

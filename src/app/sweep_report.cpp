@@ -38,6 +38,7 @@ const std::vector<std::string>& TrialColumns() {
                                                 "stop_reason",
                                                 "time_to_threshold_s",
                                                 "threshold_episode",
+                                                "threshold_member",
                                                 "policy",
                                                 "policy_episode",
                                                 "nominal_soft",

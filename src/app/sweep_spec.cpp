@@ -10,7 +10,9 @@
 #include "app/config.h"
 #include "app/sweep.h"
 #include "app/toml_document.h"
+#include "util/csv.h"
 #include "util/error.h"
+#include "util/parse.h"
 
 namespace titanrl {
 
@@ -342,6 +344,70 @@ SweepSpec ParseSweepSpec(const std::string& text, const std::string& source) {
   }
   root.Finish();
   return spec;
+}
+
+namespace {
+
+// The first checkpoint in `evaluations_csv` whose selection flights meet the threshold: the
+// nominal flight soft and within `heat_ratio` of the baseline's nominal heat load, and at least
+// `success` of its selection cases soft. Returns {wall_s, episode} or NaNs.
+std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, const SweepSpec& spec,
+                                          double baseline_nominal_heat, double max_vertical_ms,
+                                          double max_horizontal_ms) {
+  const auto rows = ReadCsvRows(evaluations_csv);
+  if (rows.size() < 2) return {std::nan(""), std::nan("")};
+  const auto& h = rows[0];
+  const long c_outcome = CsvColumn(h, "outcome"), c_v = CsvColumn(h, "touchdown_vertical_ms"),
+             c_h = CsvColumn(h, "touchdown_horizontal_ms"), c_heat = CsvColumn(h, "heat_load"),
+             c_cases = CsvColumn(h, "selection_cases"),
+             c_soft = CsvColumn(h, "selection_successes"), c_wall = CsvColumn(h, "wall_s"),
+             c_episode = CsvColumn(h, "episode");
+  for (long c : {c_outcome, c_v, c_h, c_heat, c_cases, c_soft, c_wall, c_episode}) {
+    if (c < 0)
+      throw InputError(FieldMessage(evaluations_csv, "(header)", "lacks a column the sweep reads"));
+  }
+  for (std::size_t r = 1; r < rows.size(); ++r) {
+    const auto& row = rows[r];
+    if (static_cast<long>(row.size()) != static_cast<long>(h.size())) continue;
+    const std::string where = evaluations_csv + " row " + std::to_string(r + 1);
+    const double v = ParseNumberCell(row[c_v], where), hz = ParseNumberCell(row[c_h], where);
+    const double heat = ParseNumberCell(row[c_heat], where);
+    const long cases = ParseIntegerCell(row[c_cases], where),
+               soft = ParseIntegerCell(row[c_soft], where);
+    const bool nominal_soft =
+        row[c_outcome] == "touchdown" && v <= max_vertical_ms && std::fabs(hz) <= max_horizontal_ms;
+    const bool cool = heat <= spec.threshold_heat_ratio * baseline_nominal_heat;
+    const bool robust = cases == 0 || static_cast<double>(soft) >=
+                                          spec.threshold_success * static_cast<double>(cases);
+    if (nominal_soft && cool && robust) {
+      return {ParseNumberCell(row[c_wall], where), ParseNumberCell(row[c_episode], where)};
+    }
+  }
+  return {std::nan(""), std::nan("")};
+}
+
+}  // namespace
+
+// The same for a run: with training.members > 1 (its summary's `training` lists them), the
+// earliest over the members' own evaluations.csv, all judged on one clock and the run seed's
+// selection cases. Returns {wall_s, episode, member (0: a single learner)} or NaNs.
+std::array<double, 3> RunTimeToThreshold(const std::string& run_dir, const nlohmann::json& training,
+                                         const SweepSpec& spec, double baseline_nominal_heat,
+                                         const TouchdownLimits& l) {
+  const std::size_t members = training.contains("members") && training["members"].is_array()
+                                  ? training["members"].size()
+                                  : 0;
+  std::array<double, 3> first{std::nan(""), std::nan(""), std::nan("")};
+  for (std::size_t k = members > 0 ? 1 : 0; k <= members; ++k) {
+    const std::string dir = k == 0 ? run_dir : run_dir + "/member" + std::to_string(k);
+    const auto [wall_s, episode] =
+        TimeToThreshold(dir + "/evaluations.csv", spec, baseline_nominal_heat,
+                        l.max_vertical_speed_ms, l.max_horizontal_speed_ms);
+    if (std::isfinite(wall_s) && (std::isnan(first[0]) || wall_s < first[0])) {
+      first = {wall_s, episode, static_cast<double>(k)};
+    }
+  }
+  return first;
 }
 
 }  // namespace titanrl

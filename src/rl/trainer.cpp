@@ -81,12 +81,18 @@ Trainer::Trainer(TrainerSetup setup)
     case_rng_ = CaseRng(t.seed, CaseStream::kTraining);
     std::mt19937_64 selection =
         CaseRng(setup_.selection_seed.value_or(t.seed), CaseStream::kSelection);
-    for (long k = 0; k < t.selection_cases; ++k) {
-      selection_cases_.push_back(DrawCase(setup_.dispersions, setup_.nominal_case, selection));
-      selection_models_.push_back(case_models_->For(selection_cases_.back()));
-      selection_envs_.push_back(
-          std::make_unique<LanderEnv>(selection_models_.back(), setup_.integrator, nominal));
-    }
+    // the selection cases, then (from the same stream) the tie-break ones
+    auto draw = [&](long count, std::vector<FlightCase>* cases,
+                    std::vector<std::shared_ptr<const FlightModel>>* models,
+                    std::vector<std::unique_ptr<LanderEnv>>* envs) {
+      for (long k = 0; k < count; ++k) {
+        cases->push_back(DrawCase(setup_.dispersions, setup_.nominal_case, selection));
+        models->push_back(case_models_->For(cases->back()));
+        envs->push_back(std::make_unique<LanderEnv>(models->back(), setup_.integrator, nominal));
+      }
+    };
+    draw(t.selection_cases, &selection_cases_, &selection_models_, &selection_envs_);
+    draw(t.selection_tiebreak_cases, &tiebreak_cases_, &tiebreak_models_, &tiebreak_envs_);
   }
   const BoxSpec& actions = envs_[0]->action_spec();
   agent_ = MakeAgent(setup_.training.seed);

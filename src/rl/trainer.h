@@ -131,9 +131,13 @@ struct SelectionResult {
   long cases = 0;                                  ///< dispersed selection cases flown
   long successes = 0;                              ///< soft touchdowns among them
   double mean_return = 0.0, mean_heat_load = 0.0;  ///< over the dispersed cases
+  /// training.selection_tiebreak_cases flown (0 unless the nominal flight and every selection
+  /// case landed softly) and the soft landings among them
+  long tiebreak_cases = 0, tiebreak_successes = 0;
   /// What checkpoints are ranked by: the nominal return without selection cases; with them,
   /// cases + 1 for a soft nominal landing (it comes first), plus the soft dispersed landings,
-  /// plus the mean return over all flights / 1000 (a tie-break: returns lie within +-1000)
+  /// plus the soft tie-break landings, plus the mean return over the nominal and selection
+  /// flights / 1000 (the last tie-break: returns lie within +-1000)
   double score = 0.0;
 };
 
@@ -244,10 +248,10 @@ class Trainer {
   std::unique_ptr<Learner> learner_;
   Actor acting_actor_{nullptr}, selection_actor_{nullptr};
   torch::Tensor acting_flat_, selection_flat_;
-  /// Flies the deterministic actor from each env's reset state to the end, in lockstep.
+  /// Flies the deterministic actor in each env from its case's start to the end, in lockstep.
   std::vector<RolloutResult> FlyDeterministic(Actor& actor,
                                               std::vector<std::unique_ptr<LanderEnv>>& envs,
-                                              const std::vector<Observation>& starts);
+                                              const std::vector<FlightCase>& cases);
   SelectionResult EvaluateForSelection(Actor& actor);
   RolloutResult RolloutWith(Actor& actor, TrajectoryObserver* observer);
   /// The agent's networks, targets and optimizer moments as bytes, and back.
@@ -274,9 +278,9 @@ class Trainer {
   int observations_ = 3;  ///< observation width
   std::unique_ptr<CaseModels> case_models_;
   std::mt19937_64 case_rng_;  ///< the training stream of dispersed cases
-  std::vector<FlightCase> episode_cases_, selection_cases_;
-  std::vector<std::shared_ptr<const FlightModel>> selection_models_;
-  std::vector<std::unique_ptr<LanderEnv>> selection_envs_;
+  std::vector<FlightCase> episode_cases_, selection_cases_, tiebreak_cases_;
+  std::vector<std::shared_ptr<const FlightModel>> selection_models_, tiebreak_models_;
+  std::vector<std::unique_ptr<LanderEnv>> selection_envs_, tiebreak_envs_;
   std::vector<std::vector<Pending>> pending_;  ///< n-step queues, one per environment
   std::unique_ptr<DdpgAgent> agent_;
   std::unique_ptr<ReplayBuffer> replay_;

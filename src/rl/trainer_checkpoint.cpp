@@ -127,13 +127,13 @@ void Trainer::SaveCheckpoint() {
       out << "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_"
              "horizontal_ms,"
              "flight_time_s,heat_load,selection_cases,selection_successes,selection_mean_return,"
-             "selection_mean_heat_load,score,wall_s\n";
+             "selection_mean_heat_load,tiebreak_cases,tiebreak_successes,score,wall_s\n";
     }
     out << std::setprecision(10) << episodes_ << ',' << total_steps_ << ',' << r.reward << ','
         << ToString(r.end) << ',' << r.touchdown_vertical_ms << ',' << r.touchdown_horizontal_ms
         << ',' << r.flight_time_s << ',' << r.heat_load << ',' << e.cases << ',' << e.successes
-        << ',' << e.mean_return << ',' << e.mean_heat_load << ',' << e.score << ',' << wall_s()
-        << '\n';
+        << ',' << e.mean_return << ',' << e.mean_heat_load << ',' << e.tiebreak_cases << ','
+        << e.tiebreak_successes << ',' << e.score << ',' << wall_s() << '\n';
     out.flush();
     if (!out) throw std::runtime_error("write to " + path + " failed");
     const bool best = e.score > best_return_;

@@ -36,10 +36,13 @@ void FinishRollout(const LanderEnv& env, const StepResult& last, RolloutResult* 
 
 std::vector<RolloutResult> Trainer::FlyDeterministic(Actor& actor,
                                                      std::vector<std::unique_ptr<LanderEnv>>& envs,
-                                                     const std::vector<Observation>& starts) {
+                                                     const std::vector<FlightCase>& cases) {
   const std::size_t count = envs.size();
   std::vector<RolloutResult> out(count);
-  std::vector<Observation> obs = starts;
+  std::vector<Observation> obs;
+  for (std::size_t k = 0; k < count; ++k) {
+    obs.push_back(envs[k]->ResetAt(cases[k].initial_altitude_km, cases[k].along_track_scale));
+  }
   std::vector<bool> done(count, false);
   std::vector<std::size_t> active;
   std::vector<float> flat;
@@ -85,21 +88,23 @@ SelectionResult Trainer::EvaluateForSelection(Actor& actor) {
     e.score = e.nominal.reward;
     return e;
   }
-  std::vector<Observation> starts;
-  for (std::size_t k = 0; k < selection_envs_.size(); ++k) {
-    starts.push_back(selection_envs_[k]->ResetAt(selection_cases_[k].initial_altitude_km,
-                                                 selection_cases_[k].along_track_scale));
-  }
-  const std::vector<RolloutResult> flown = FlyDeterministic(actor, selection_envs_, starts);
-  for (const RolloutResult& r : flown) {
+  for (const RolloutResult& r : FlyDeterministic(actor, selection_envs_, selection_cases_)) {
     e.successes += r.soft;
     e.mean_return += r.reward / e.cases;
     e.mean_heat_load += r.heat_load / e.cases;
   }
+  if (e.nominal.soft && e.successes == e.cases && !tiebreak_envs_.empty()) {
+    e.tiebreak_cases = static_cast<long>(tiebreak_envs_.size());
+    for (const RolloutResult& r : FlyDeterministic(actor, tiebreak_envs_, tiebreak_cases_)) {
+      e.tiebreak_successes += r.soft;
+    }
+  }
   const double all_return = (e.nominal.reward + e.mean_return * e.cases) / (e.cases + 1);
-  // a soft nominal landing first (it outweighs every dispersed case), then the dispersed ones
+  // a soft nominal landing first (it outweighs every dispersed case), then the dispersed ones,
+  // then the tie-break cases that only a checkpoint landing all of those flies
   e.score =
-      static_cast<double>(e.successes + (e.nominal.soft ? e.cases + 1 : 0)) + all_return / 1000.0;
+      static_cast<double>(e.successes + (e.nominal.soft ? e.cases + 1 : 0) + e.tiebreak_successes) +
+      all_return / 1000.0;
   return e;
 }
 

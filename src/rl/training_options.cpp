@@ -117,6 +117,13 @@ void Validate(const TrainingOptions& o) {
           "training.dispersed_fraction", o.dispersed_fraction, "must be in [0, 1]");
   Require(o.selection_cases >= 0 && o.selection_cases <= 10000, "training.selection_cases",
           o.selection_cases, "must be in [0, 10000]");
+  Require(o.selection_tiebreak_cases >= 0 && o.selection_tiebreak_cases <= 10000,
+          "training.selection_tiebreak_cases", o.selection_tiebreak_cases,
+          "must be in [0, 10000] (0: off)");
+  Require(o.selection_tiebreak_cases == 0 || o.selection_cases > 0,
+          "training.selection_tiebreak_cases", o.selection_tiebreak_cases,
+          "needs training.selection_cases > 0 (it breaks the ties of checkpoints that land them "
+          "all)");
   Require(std::isfinite(o.revert_margin_flights) && o.revert_margin_flights >= 0.0 &&
               o.revert_margin_flights <= 10001.0,
           "training.revert_margin_flights", o.revert_margin_flights,

@@ -139,6 +139,10 @@ struct TrainingOptions {
   /// Checkpoints are judged on the nominal flight and this many dispersed cases of the
   /// selection stream (0: the nominal flight's return alone)
   long selection_cases = 0;
+  /// > 0: a checkpoint that lands the nominal flight and every selection case softly also flies
+  /// this many further cases of the selection stream, and its score gains their soft landings
+  /// (the checkpoints that pass the selection cases are ranked on more flights; 0 = off)
+  long selection_tiebreak_cases = 0;
   /// Also keeps every best policy as best_policy_episodeN.pt (benchmarks of time to threshold)
   bool keep_best_policies = false;
   /// > 0: a checkpoint whose selection score is more than this many flights below the best
@@ -215,6 +219,7 @@ struct TrainingOptions {
     a("mode", &mode, ParseTrainingMode);
     a("dispersed_fraction", &dispersed_fraction);
     a("selection_cases", &selection_cases);
+    a("selection_tiebreak_cases", &selection_tiebreak_cases);
     a("keep_best_policies", &keep_best_policies);
     a("revert_margin_flights", &revert_margin_flights);
     a("attempt_episodes", &attempt_episodes);

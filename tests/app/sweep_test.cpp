@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -376,6 +377,62 @@ TEST(SweepCliTest, TrialWithAnInvalidOverrideFailsAlone) {
   // no report over a part of the trials
   EXPECT_FALSE(fs::exists(out + "/report.html"));
   EXPECT_FALSE(fs::exists(out + "/summary.csv"));
+}
+
+// The time to threshold from the checkpoints' own judgements (evaluations.csv): the first row
+// whose nominal flight is soft and cool enough and whose selection cases are soft enough; for a
+// members run the earliest over the members, naming the member.
+TEST(SweepThresholdTest, FirstPassingCheckpointOfTheRunOrOfAnyMember) {
+  TempDir dir;
+  const std::string header =
+      "episode,total_steps,episode_return,outcome,touchdown_vertical_ms,touchdown_horizontal_ms,"
+      "flight_time_s,heat_load,selection_cases,selection_successes,selection_mean_return,"
+      "selection_mean_heat_load,tiebreak_cases,tiebreak_successes,score,wall_s\n";
+  // (episode, outcome, vertical m/s, heat, soft of 16, wall s)
+  auto row = [](int episode, const char* outcome, double v, double heat, int soft, double wall) {
+    std::ostringstream o;
+    o << episode << ",1000,30," << outcome << "," << v << ",1.0,17000," << heat << ",16," << soft
+      << ",30,2.6e9,0,0,40," << wall << "\n";
+    return o.str();
+  };
+  SweepSpec spec;  // 1.3x the baseline's heat, 95 % of the selection cases
+  TouchdownLimits limits;
+  limits.max_vertical_speed_ms = 1.5;
+  limits.max_horizontal_speed_ms = 3.0;
+  const double baseline_heat = 2.5e9;
+  // a single learner: hard, too hot, 15 of 16 (< 95 %), then the first that passes
+  fs::create_directories(dir.path() + "/single");
+  dir.Write("single/evaluations.csv", header + row(20, "touchdown", 2.0, 2.6e9, 16, 10.0) +
+                                          row(40, "touchdown", 1.0, 3.3e9, 16, 20.0) +
+                                          row(60, "touchdown", 1.0, 2.6e9, 15, 30.0) +
+                                          row(80, "touchdown", 1.0, 2.6e9, 16, 40.0) +
+                                          row(100, "touchdown", 1.0, 2.6e9, 16, 50.0));
+  const auto single =
+      RunTimeToThreshold(dir.path() + "/single", {{"episodes", 100}}, spec, baseline_heat, limits);
+  EXPECT_EQ(single[0], 40.0);
+  EXPECT_EQ(single[1], 80.0);
+  EXPECT_EQ(single[2], 0.0);
+  // two members: member 2 passes first; the run directory's own copy (member 1's) is not read
+  fs::create_directories(dir.path() + "/members/member1");
+  fs::create_directories(dir.path() + "/members/member2");
+  dir.Write("members/member1/evaluations.csv", header + row(40, "touchdown", 1.0, 2.6e9, 16, 35.0));
+  dir.Write("members/member2/evaluations.csv", header +
+                                                   row(20, "out_of_bounds", 0.0, 2.6e9, 16, 12.0) +
+                                                   row(40, "touchdown", 1.0, 2.6e9, 16, 25.0));
+  dir.Write("members/evaluations.csv", header + row(40, "touchdown", 1.0, 2.6e9, 16, 35.0));
+  const nlohmann::json members = {
+      {"members", nlohmann::json::array({{{"member", 1}}, {{"member", 2}}})}};
+  const auto first =
+      RunTimeToThreshold(dir.path() + "/members", members, spec, baseline_heat, limits);
+  EXPECT_EQ(first[0], 25.0);
+  EXPECT_EQ(first[1], 40.0);
+  EXPECT_EQ(first[2], 2.0);
+  // none passes
+  fs::create_directories(dir.path() + "/none");
+  dir.Write("none/evaluations.csv", header + row(20, "touchdown", 1.0, 2.6e9, 10, 10.0));
+  const auto none = RunTimeToThreshold(dir.path() + "/none", nlohmann::json::object(), spec,
+                                       baseline_heat, limits);
+  EXPECT_TRUE(std::isnan(none[0]) && std::isnan(none[1]) && std::isnan(none[2]));
 }
 
 }  // namespace

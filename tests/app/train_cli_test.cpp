@@ -22,6 +22,7 @@
 #include "app/config.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
+#include "util/csv.h"
 #include "util/error.h"
 
 namespace titanrl {
@@ -259,6 +260,76 @@ TEST(TrainCliTest, PolicyAverageIsJudgedAndExportedWithoutChangingTheLearning) {
       Titanrl("train --config " + dir.Write("bad.toml", bad) + " --run " + dir.path() + "/bad"));
   EXPECT_EQ(refused.exit_code, 2) << refused.text;
   EXPECT_NE(refused.text.find("ddpg.policy_average_tau"), std::string::npos) << refused.text;
+}
+
+// training.selection_tiebreak_cases: a checkpoint that lands the nominal flight and every
+// selection case softly flies the next cases of the selection stream, and its score gains
+// their soft landings; the learning and the first cases' flights are the same as without it.
+// With touchdown limits no flight misses, every checkpoint lands them all.
+TEST(TrainCliTest, TiebreakCasesAreFlownByCheckpointsThatLandEverySelectionCase) {
+  TempDir dir;
+  std::string base = kSmallConfig + "selection_cases = 2\n";
+  base.replace(base.find("[environment]\n"), 14,
+               "[environment]\nmax_vertical_speed_ms = 1000.0\nmax_horizontal_speed_ms = 1000.0\n");
+  const std::string plain_config = dir.Write("plain.toml", base);
+  const std::string config = dir.Write("tiebreak.toml", base + "selection_tiebreak_cases = 3\n");
+  const std::string plain = dir.path() + "/plain", whole = dir.path() + "/whole",
+                    split = dir.path() + "/split";
+  TrainOk(plain_config, plain, "--episodes 4");
+  TrainOk(config, whole, "--episodes 4");
+  TrainOk(config, split, "--episodes 2");
+  TrainOk(config, split, "--episodes 4 --resume");
+  EXPECT_EQ(MetricsWithoutTimes(whole + "/metrics.csv"),
+            MetricsWithoutTimes(plain + "/metrics.csv"));
+  const auto rows = ReadCsvRows(whole + "/evaluations.csv"),
+             plain_rows = ReadCsvRows(plain + "/evaluations.csv");
+  ASSERT_EQ(rows.size(), 3u);  // the header and a checkpoint per round of two episodes
+  ASSERT_EQ(plain_rows.size(), rows.size());
+  const auto& h = rows[0];
+  const long successes = CsvColumn(h, "selection_successes"),
+             cases = CsvColumn(h, "tiebreak_cases"), soft = CsvColumn(h, "tiebreak_successes"),
+             score = CsvColumn(h, "score"), mean_return = CsvColumn(h, "selection_mean_return");
+  ASSERT_TRUE(successes >= 0 && cases >= 0 && soft >= 0 && score >= 0 && mean_return >= 0);
+  for (std::size_t r = 1; r < rows.size(); ++r) {
+    const auto& row = rows[r];
+    SCOPED_TRACE("checkpoint " + std::to_string(r));
+    // the nominal flight and the two selection cases as without the tie-break
+    EXPECT_EQ(row[successes], "2");
+    EXPECT_EQ(row[successes], plain_rows[r][CsvColumn(plain_rows[0], "selection_successes")]);
+    EXPECT_EQ(row[mean_return], plain_rows[r][CsvColumn(plain_rows[0], "selection_mean_return")]);
+    EXPECT_EQ(row[cases], "3");
+    EXPECT_EQ(row[soft], "3");
+    EXPECT_NEAR(std::stod(row[score]),
+                std::stod(plain_rows[r][CsvColumn(plain_rows[0], "score")]) + 3.0, 1e-6);
+    EXPECT_EQ(plain_rows[r][CsvColumn(plain_rows[0], "tiebreak_cases")], "0");
+  }
+  // resumed: the same judgements
+  const auto split_rows = ReadCsvRows(split + "/evaluations.csv");
+  ASSERT_EQ(split_rows.size(), rows.size());
+  for (std::size_t r = 1; r < rows.size(); ++r) {
+    EXPECT_EQ(std::vector<std::string>(rows[r].begin(), rows[r].end() - 1),
+              std::vector<std::string>(split_rows[r].begin(), split_rows[r].end() - 1));
+  }
+  // with touchdown limits no flight meets, no checkpoint lands them all: no tie-break flights
+  std::string hard_config = kSmallConfig + "selection_cases = 2\nselection_tiebreak_cases = 3\n";
+  hard_config.replace(hard_config.find("[environment]\n"), 14,
+                      "[environment]\nmax_vertical_speed_ms = 1e-6\n");
+  const std::string hard = dir.path() + "/hard";
+  TrainOk(dir.Write("hard.toml", hard_config), hard, "--episodes 4");
+  const auto hard_rows = ReadCsvRows(hard + "/evaluations.csv");
+  ASSERT_EQ(hard_rows.size(), 3u);
+  for (std::size_t r = 1; r < hard_rows.size(); ++r) {
+    EXPECT_EQ(hard_rows[r][CsvColumn(hard_rows[0], "selection_successes")], "0");
+    EXPECT_EQ(hard_rows[r][CsvColumn(hard_rows[0], "tiebreak_cases")], "0");
+    EXPECT_EQ(hard_rows[r][CsvColumn(hard_rows[0], "tiebreak_successes")], "0");
+  }
+  // without selection cases there is nothing to break a tie of: refused, naming the key
+  const auto refused = RunCommand(Titanrl(
+      "train --config " + dir.Write("bad.toml", kSmallConfig + "selection_tiebreak_cases = 3\n") +
+      " --run " + dir.path() + "/bad"));
+  EXPECT_EQ(refused.exit_code, 2) << refused.text;
+  EXPECT_NE(refused.text.find("training.selection_tiebreak_cases"), std::string::npos)
+      << refused.text;
 }
 
 // training.revert_margin_flights: a checkpoint judged worse than the best one by more than
