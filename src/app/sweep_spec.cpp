@@ -388,9 +388,6 @@ std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, co
 
 }  // namespace
 
-// The same for a run: with training.members > 1 (its summary's `training` lists them), the
-// earliest over the members' own evaluations.csv, all judged on one clock and the run seed's
-// selection cases. Returns {wall_s, episode, member (0: a single learner)} or NaNs.
 std::array<double, 3> RunTimeToThreshold(const std::string& run_dir, const nlohmann::json& training,
                                          const SweepSpec& spec, double baseline_nominal_heat,
                                          const TouchdownLimits& l) {
