@@ -55,6 +55,20 @@ void TrainOk(const std::string& config, const std::string& run, const std::strin
   ASSERT_EQ(out.exit_code, 0) << out.text;
 }
 
+// One config trained into `whole` in one go and into `split` stopped after `first` episodes
+// and resumed to `episodes`.
+struct WholeAndSplit {
+  std::string whole, split;
+};
+WholeAndSplit TrainWholeAndSplit(const TempDir& dir, const std::string& config, long episodes,
+                                 long first) {
+  WholeAndSplit runs{dir.path() + "/whole", dir.path() + "/split"};
+  TrainOk(config, runs.whole, "--episodes " + std::to_string(episodes));
+  TrainOk(config, runs.split, "--episodes " + std::to_string(first));
+  TrainOk(config, runs.split, "--episodes " + std::to_string(episodes) + " --resume");
+  return runs;
+}
+
 std::vector<std::string> Lines(const std::string& text) {
   std::vector<std::string> lines;
   std::istringstream in(text);
@@ -181,13 +195,7 @@ TEST(TrainCliTest, Td3NStepDispersedRunResumesExactlyAndExportsAFourInputPolicy)
       "dispersed_fraction = 0.5\nselection_cases = 2\n[evaluation]\ninitial_altitude_spread_km = "
       "2.0\n";
   const std::string config = dir.Write("td3.toml", text);
-  const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
-  auto train = [&](const std::string& run, const std::string& extra) {
-    TrainOk(config, run, extra);
-  };
-  train(whole, "--episodes 6");
-  train(split, "--episodes 2");
-  train(split, "--episodes 6 --resume");
+  const auto [whole, split] = TrainWholeAndSplit(dir, config, 6, 2);
   const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
   ASSERT_EQ(a.size(), 7u);
   EXPECT_EQ(a, MetricsWithoutTimes(split + "/metrics.csv"));
@@ -226,12 +234,9 @@ TEST(TrainCliTest, PolicyAverageIsJudgedAndExportedWithoutChangingTheLearning) {
   averaged += "selection_cases = 2\n";
   const std::string plain_config = dir.Write("plain.toml", kSmallConfig + "selection_cases = 2\n");
   const std::string config = dir.Write("averaged.toml", averaged);
-  const std::string plain = dir.path() + "/plain", whole = dir.path() + "/whole",
-                    split = dir.path() + "/split";
+  const std::string plain = dir.path() + "/plain";
   TrainOk(plain_config, plain, "--episodes 6");
-  TrainOk(config, whole, "--episodes 6");
-  TrainOk(config, split, "--episodes 2");
-  TrainOk(config, split, "--episodes 6 --resume");
+  const auto [whole, split] = TrainWholeAndSplit(dir, config, 6, 2);
   const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
   ASSERT_EQ(a.size(), 7u);
   EXPECT_EQ(a, MetricsWithoutTimes(plain + "/metrics.csv"));
@@ -273,12 +278,9 @@ TEST(TrainCliTest, TiebreakCasesAreFlownByCheckpointsThatLandEverySelectionCase)
                "[environment]\nmax_vertical_speed_ms = 1000.0\nmax_horizontal_speed_ms = 1000.0\n");
   const std::string plain_config = dir.Write("plain.toml", base);
   const std::string config = dir.Write("tiebreak.toml", base + "selection_tiebreak_cases = 3\n");
-  const std::string plain = dir.path() + "/plain", whole = dir.path() + "/whole",
-                    split = dir.path() + "/split";
+  const std::string plain = dir.path() + "/plain";
   TrainOk(plain_config, plain, "--episodes 4");
-  TrainOk(config, whole, "--episodes 4");
-  TrainOk(config, split, "--episodes 2");
-  TrainOk(config, split, "--episodes 4 --resume");
+  const auto [whole, split] = TrainWholeAndSplit(dir, config, 4, 2);
   EXPECT_EQ(MetricsWithoutTimes(whole + "/metrics.csv"),
             MetricsWithoutTimes(plain + "/metrics.csv"));
   const auto rows = ReadCsvRows(whole + "/evaluations.csv"),
@@ -342,12 +344,9 @@ TEST(TrainCliTest, RevertMarginPutsTheAgentBackToTheBestCheckpointAndResumesExac
   const std::string base = kSmallConfig + "selection_cases = 2\n";
   const std::string plain_config = dir.Write("plain.toml", base);
   const std::string config = dir.Write("revert.toml", base + "revert_margin_flights = 1e-9\n");
-  const std::string plain = dir.path() + "/plain", whole = dir.path() + "/whole",
-                    split = dir.path() + "/split";
+  const std::string plain = dir.path() + "/plain";
   TrainOk(plain_config, plain, "--episodes 10");
-  TrainOk(config, whole, "--episodes 10");
-  TrainOk(config, split, "--episodes 4");
-  TrainOk(config, split, "--episodes 10 --resume");
+  const auto [whole, split] = TrainWholeAndSplit(dir, config, 10, 4);
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(whole + "/summary.json"));
   const long reverts = summary["training"]["reverts"].get<long>();
   EXPECT_GE(reverts, 1) << ReadFile(whole + "/evaluations.csv");
@@ -383,10 +382,7 @@ TEST(TrainCliTest, AttemptsStartWithAFreshAgentAndTheFirstReplayAndResumeExactly
   TempDir dir;
   const std::string config =
       dir.Write("attempts.toml", kSmallConfig + "selection_cases = 2\nattempt_episodes = 4\n");
-  const std::string whole = dir.path() + "/whole", split = dir.path() + "/split";
-  TrainOk(config, whole, "--episodes 10");
-  TrainOk(config, split, "--episodes 6");
-  TrainOk(config, split, "--episodes 10 --resume");
+  const auto [whole, split] = TrainWholeAndSplit(dir, config, 10, 6);
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(whole + "/summary.json"));
   EXPECT_EQ(summary["training"]["attempts"], 3);  // from episodes 1, 5 and 9
   const auto a = MetricsWithoutTimes(whole + "/metrics.csv");
@@ -429,13 +425,10 @@ TEST(TrainCliTest, MembersTrainOnTheirOwnThreadsAndTheRunKeepsTheBestMembersPoli
   const std::string base = kSmallConfig + "selection_cases = 2\n";
   const std::string single_config = dir.Write("single.toml", base);
   const std::string config = dir.Write("members.toml", base + "members = 2\n");
-  const std::string single = dir.path() + "/single", whole = dir.path() + "/whole",
-                    again = dir.path() + "/again", split = dir.path() + "/split";
+  const std::string single = dir.path() + "/single", again = dir.path() + "/again";
   TrainOk(single_config, single, "--episodes 6");
-  TrainOk(config, whole, "--episodes 6");
+  const auto [whole, split] = TrainWholeAndSplit(dir, config, 6, 2);
   TrainOk(config, again, "--episodes 6");
-  TrainOk(config, split, "--episodes 2");
-  TrainOk(config, split, "--episodes 6 --resume");
   const auto one = MetricsWithoutTimes(whole + "/member1/metrics.csv");
   const auto two = MetricsWithoutTimes(whole + "/member2/metrics.csv");
   ASSERT_EQ(one.size(), 7u);
