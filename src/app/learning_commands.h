@@ -24,6 +24,9 @@ struct TrainFlags {
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& flags);
 /// Trains; `interrupted` (when given) says whether SIGINT or SIGTERM stopped the training.
 int RunTrain(const TrainFlags& flags, bool* interrupted = nullptr);
+/// The directories a run's learners train in: the run directory itself for one, run/member1 ...
+/// run/memberM for training.members = M > 1.
+std::vector<std::string> TrainerDirs(const std::string& run_dir, long members);
 
 struct PolicyFlags {
   std::string policy_path;

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "app/config.h"
+#include "app/learning_commands.h"
 #include "app/sweep.h"
 #include "app/toml_document.h"
 #include "util/csv.h"
@@ -391,17 +392,17 @@ std::pair<double, double> TimeToThreshold(const std::string& evaluations_csv, co
 std::array<double, 3> RunTimeToThreshold(const std::string& run_dir, const nlohmann::json& training,
                                          const SweepSpec& spec, double baseline_nominal_heat,
                                          const TouchdownLimits& l) {
-  const std::size_t members = training.contains("members") && training["members"].is_array()
-                                  ? training["members"].size()
-                                  : 0;
+  const long members = training.contains("members") && training["members"].is_array()
+                           ? static_cast<long>(training["members"].size())
+                           : 1;
+  const std::vector<std::string> dirs = TrainerDirs(run_dir, members);
   std::array<double, 3> first{std::nan(""), std::nan(""), std::nan("")};
-  for (std::size_t k = members > 0 ? 1 : 0; k <= members; ++k) {
-    const std::string dir = k == 0 ? run_dir : run_dir + "/member" + std::to_string(k);
+  for (std::size_t k = 0; k < dirs.size(); ++k) {
     const auto [wall_s, episode] =
-        TimeToThreshold(dir + "/evaluations.csv", spec, baseline_nominal_heat,
+        TimeToThreshold(dirs[k] + "/evaluations.csv", spec, baseline_nominal_heat,
                         l.max_vertical_speed_ms, l.max_horizontal_speed_ms);
     if (std::isfinite(wall_s) && (std::isnan(first[0]) || wall_s < first[0])) {
-      first = {wall_s, episode, static_cast<double>(k)};
+      first = {wall_s, episode, members > 1 ? static_cast<double>(k + 1) : 0.0};
     }
   }
   return first;

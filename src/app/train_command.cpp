@@ -99,14 +99,6 @@ std::string MemberDir(const std::string& run_dir, long k) {
   return run_dir + "/member" + std::to_string(k);
 }
 
-// The run directory's own directory and those of its members (training.members > 1).
-std::vector<std::string> TrainerDirs(const std::string& run_dir, long members) {
-  if (members == 1) return {run_dir};
-  std::vector<std::string> dirs;
-  for (long k = 1; k <= members; ++k) dirs.push_back(MemberDir(run_dir, k));
-  return dirs;
-}
-
 std::string PrepareRunDirectory(const TrainFlags& f, long members) {
   const std::string run_dir = f.run_dir.empty()
                                   ? "runs/" + std::filesystem::path(f.config_path).stem().string()
@@ -340,6 +332,13 @@ void WriteBestMember(const std::string& run_dir,
 }
 
 }  // namespace
+
+std::vector<std::string> TrainerDirs(const std::string& run_dir, long members) {
+  if (members == 1) return {run_dir};
+  std::vector<std::string> dirs;
+  for (long k = 1; k <= members; ++k) dirs.push_back(MemberDir(run_dir, k));
+  return dirs;
+}
 
 CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   CLI::App* cmd = app.add_subcommand(
