@@ -60,7 +60,7 @@ target_link_libraries(titanrl_rl PUBLIC titanrl_sim)
 # rl_torch: networks and DDPG (the only libtorch users)
 titanrl_library(titanrl_rl_torch src/rl/networks.cpp src/rl/ddpg.cpp src/rl/trainer.cpp
                 src/rl/trainer_checkpoint.cpp src/rl/trainer_demonstrations.cpp
-                src/rl/trainer_attempts.cpp src/rl/agent_archive.cpp
+                src/rl/trainer_attempts.cpp src/rl/trainer_labels.cpp src/rl/agent_archive.cpp
                 src/rl/trainer_rollouts.cpp
                 src/rl/policy_file.cpp)
 target_link_libraries(titanrl_rl_torch PUBLIC titanrl_rl "${TORCH_LIBRARIES}"

@@ -87,6 +87,31 @@ bool Usable(const TrainingOptions& t, const OptimalControlResult& r,
                        Adopts(ReplanAdoption::kFeasible, r, solved_options.constraint_tolerance));
 }
 
+// training.expert_label_flights: what remains of `reference` solved from a label flight's state
+// with the case's model, to the limits the margin tightened, with expert_label_max_iterations
+// and the guidance's grid fitting, and no wall limit (so that runs repeat); a usable solve
+// (Usable) is the plan the label flies.
+ExpertPlanner ExpertPlannerOf(const Config& config, LandingPlan reference) {
+  reference.options.max_iterations = static_cast<int>(config.training.expert_label_max_iterations);
+  reference.options.max_wall_s = 0.0;
+  const bool fit_grid = config.guidance.fit_grid;
+  const TrainingOptions t = config.training;
+  return [reference, fit_grid, t](const std::shared_ptr<const FlightModel>& model, double t_s,
+                                  const State& x) -> std::optional<DemonstrationPlan> {
+    LandingPlan next;
+    try {
+      if (!Replan(model, reference, t_s, x, &next, fit_grid)) return {};
+    } catch (const std::exception& e) {
+      spdlog::debug("expert label solve at t = {:.1f} s failed: {}", t_s, e.what());
+      return {};
+    }
+    spdlog::debug("expert label solve at t = {:.1f} s: {} after {} iterations", t_s,
+                  ToString(next.result.status), next.result.iterations);
+    if (!Usable(t, next.result, next.options)) return {};
+    return DemonstrationPlanOf(next.result.segments, next.result.flare_altitude_m);
+  };
+}
+
 // The first demonstration's plan re-solved (nominal model, from the plan itself) to the limits
 // that WithDemonstrationMargin tightened, so that it lands inside them as the cases do; the
 // solved plan becomes `reference` (what the cases and re-plans start from) and `demo`'s plan.
@@ -235,7 +260,8 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
     demo.plan.schedule.Validate("training.demonstrations " + path);
     const bool first = setup.demonstrations.empty();
     if (first &&
-        (config.training.demonstration_cases > 0 || config.training.demonstration_replanning)) {
+        (config.training.demonstration_cases > 0 || config.training.demonstration_replanning ||
+         config.training.expert_label_flights > 0)) {
       reference = WithDemonstrationMargin(
           config.training, LandingPlanFromSolution(solution, path, "training.demonstrations"));
       if (library) {
@@ -257,6 +283,9 @@ TrainerSetup TrainerSetupOf(const Config& config, const std::string& run_dir, bo
     AddLibraryCases(*library, &setup);
   } else if (reference && config.training.demonstration_cases > 0) {
     AddDemonstrationCases(config, *reference, &setup, &solved);
+  }
+  if (reference && config.training.expert_label_flights > 0) {
+    setup.expert_planner = ExpertPlannerOf(config, *reference);
   }
   if (written != nullptr) {
     solved.key = DemonstrationKey(config);

@@ -74,11 +74,12 @@ Trainer::Trainer(TrainerSetup setup)
   eval_env_ = std::make_unique<LanderEnv>(setup_.model, setup_.integrator, nominal);
   observations_ = static_cast<int>(envs_[0]->observation_spec().size());
   const TrainingOptions& t = setup_.training;
-  if (t.dispersed_fraction > 0.0 || t.selection_cases > 0) {
+  if (t.dispersed_fraction > 0.0 || t.selection_cases > 0 || t.expert_label_flights > 0) {
     Validate(setup_.dispersions, "evaluation");
     case_models_ = std::make_unique<CaseModels>(
         setup_.model->planet(), setup_.density_interpolation, setup_.model->vehicle());
     case_rng_ = CaseRng(t.seed, CaseStream::kTraining);
+    label_rng_ = CaseRng(t.seed, CaseStream::kLabel);
     std::mt19937_64 selection =
         CaseRng(setup_.selection_seed.value_or(t.seed), CaseStream::kSelection);
     // the selection cases, then (from the same stream) the tie-break ones
@@ -312,7 +313,7 @@ StopReason Trainer::Train(const std::atomic<bool>* interrupt, const ProgressCall
       break;
     }
     if (since_checkpoint >= t.checkpoint_every || AttemptDue()) {
-      SaveCheckpoint();
+      SaveCheckpoint(true);
       since_checkpoint = 0;
     }
   }

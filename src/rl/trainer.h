@@ -63,6 +63,11 @@ struct Demonstration {
   std::vector<double> replan_altitudes_km;  ///< descending
 };
 
+/// Solves a case's landing from a flight's time and state [h km, ur km/s, ut km/s] with the
+/// case's model: the plan to fly from there to the ground, or none where no usable solve came.
+using ExpertPlanner = std::function<std::optional<DemonstrationPlan>(
+    const std::shared_ptr<const FlightModel>& model, double t_s, const State& x)>;
+
 /// Everything a trainer needs.
 struct TrainerSetup {
   std::shared_ptr<const FlightModel> model;
@@ -78,6 +83,8 @@ struct TrainerSetup {
   DensityInterpolation density_interpolation = DensityInterpolation::kLogLinear;
   /// The plans of training.demonstrations (same order)
   std::vector<Demonstration> demonstrations;
+  /// What labels the states of training.expert_label_flights (needed when they are on)
+  ExpertPlanner expert_planner;
   /// Wall time spent preparing a fresh run before the trainer (solving demonstration cases):
   /// counted as training time, so that wall budgets and times to threshold include it
   double preparation_wall_s = 0.0;
@@ -157,7 +164,10 @@ class Trainer {
 
   /// Checkpoint, policy.pt and the training curve; first a deterministic evaluation flight
   /// whose return, if the best so far, also exports best_policy.pt (see evaluations.csv).
-  void SaveCheckpoint();
+  /// `periodic` (the training loop's checkpoints every training.checkpoint_every episodes, not
+  /// the one at a stop) also flies the expert labels (training.expert_label_flights), so that
+  /// where a run stops does not change what it learns.
+  void SaveCheckpoint(bool periodic = false);
   void ExportPolicy(const std::string& path);
   /// Flies the deterministic policy from the nominal start (no spreads, no noise).
   RolloutResult Rollout(TrajectoryObserver* observer = nullptr);
@@ -204,8 +214,21 @@ class Trainer {
   /// landed softly.
   bool FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& models,
                         std::vector<float>* observations, std::vector<float>* actions);
+  /// Flies demo's plan (re-planned where it has a re-planner) in `env` from observation o to the
+  /// end of the flight; `seed_replay` stores its transitions (environment 0's n-step queue),
+  /// and its observations and normalised actions are appended.
+  StepResult FlyPlan(const Demonstration& demo, LanderEnv& env, Observation o, bool seed_replay,
+                     std::vector<float>* observations, std::vector<float>* actions);
   /// Fits the actor to demonstration actions y at observations x (training.behaviour_cloning_*).
   void CloneActor(const torch::Tensor& x, const torch::Tensor& y);
+  /// Hands the demonstrations' rows and the expert labels' to the agent's cloning term.
+  void HoldToDemonstrations();
+  /// training.expert_label_flights: flies them with the deterministic policy, solves each from
+  /// its hand-over state and stores the plan's flight (replay and cloning rows).
+  void FlyExpertLabels();
+  /// The expert labels' rows and stream in a checkpoint, and back.
+  void WriteExpertLabels(torch::serialize::OutputArchive& a) const;
+  void ReadExpertLabels(torch::serialize::InputArchive& a, const std::string& path);
   /// Resets environment i for a new episode: a dispersed case or the nominal start.
   Observation ResetEpisode(long i);
   /// Stores a transition of environment i through its n-step queue; `end` flushes the queue.
@@ -277,7 +300,11 @@ class Trainer {
   std::unique_ptr<LanderEnv> eval_env_;
   int observations_ = 3;  ///< observation width
   std::unique_ptr<CaseModels> case_models_;
-  std::mt19937_64 case_rng_;  ///< the training stream of dispersed cases
+  std::mt19937_64 case_rng_;   ///< the training stream of dispersed cases
+  std::mt19937_64 label_rng_;  ///< the label stream: expert-label cases and hand-over altitudes
+  /// The flown demonstrations' observations and normalised actions, and the expert labels'
+  std::vector<float> demo_observations_, demo_actions_, label_observations_, label_actions_;
+  long label_flights_ = 0, label_plans_ = 0;  ///< expert-label flights flown, and cloned
   std::vector<FlightCase> episode_cases_, selection_cases_, tiebreak_cases_;
   std::vector<std::shared_ptr<const FlightModel>> selection_models_, tiebreak_models_;
   std::vector<std::unique_ptr<LanderEnv>> selection_envs_, tiebreak_envs_;

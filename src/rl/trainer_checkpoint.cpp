@@ -101,7 +101,7 @@ void Trainer::ExportPolicy(const std::string& path) {
   titanrl::ExportPolicy(agent_->policy(), path, PolicyMetadata());
 }
 
-void Trainer::SaveCheckpoint() {
+void Trainer::SaveCheckpoint(bool periodic) {
   if (evaluated_updates_ != total_updates_) {
     // the deterministic policy on the nominal start (and the selection cases): the best one
     // is kept as best_policy.pt. The concurrent mode flies a copy while the learner goes on.
@@ -148,6 +148,7 @@ void Trainer::SaveCheckpoint() {
       }
     }
     KeepOrRevert(best, e.score);
+    if (periodic) FlyExpertLabels();
   }
   std::unique_lock<std::mutex> agent_lock;
   if (learner_) agent_lock = std::unique_lock<std::mutex>(learner_->agent_mutex);
@@ -190,6 +191,7 @@ void Trainer::SaveCheckpoint() {
   a.write("best.return", torch::tensor({best_return_}, torch::kFloat64));
   a.write("best.episode", torch::tensor({best_episode_, evaluated_updates_}, torch::kLong));
   WriteSnapshots(a);
+  WriteExpertLabels(a);
 
   // a stream that never fails towards libtorch's writer (which throws from its destructor when
   // its stream fails); a failed write is reported once the archive is complete
@@ -395,6 +397,7 @@ void Trainer::Resume() {
     best_episode_ = best_episode[0].item<long>();
     evaluated_updates_ = best_episode[1].item<long>();
     ReadSnapshots(a, path);
+    ReadExpertLabels(a, path);
     // the metrics rows up to the checkpoint are the run's history; later rows (written after
     // the checkpoint by a run that was then killed) are dropped
     std::string text;

@@ -72,14 +72,7 @@ Controls MeanPlanControls(const DemonstrationPlan& current, double t_s, double d
 
 bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& models,
                                std::vector<float>* observations, std::vector<float>* actions) {
-  const BoxSpec& spec = envs_[0]->action_spec();
-  const std::size_t na = spec.size();
   const Demonstration& demo = setup_.demonstrations[d];
-  DemonstrationPlan current = demo.plan;
-  const DemonstrationReplanner replan = demo.replanner ? demo.replanner() : nullptr;
-  const std::vector<double>& altitudes_km = demo.replan_altitudes_km;
-  std::size_t next_altitude = 0;
-  double next_replan_s = demo.replan_interval_s;  // the plan holds from the start
   LanderEnv& env = *eval_env_;
   Observation o;
   if (demo.flight_case) {
@@ -89,6 +82,28 @@ bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& mode
     env.SetModel(setup_.model);
     o = env.Reset(0);
   }
+  const StepResult r = FlyPlan(demo, env, o, seed_replay, observations, actions);
+  if (seed_replay) {
+    spdlog::info(
+        "demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
+        "heat load {:.4g}{}",
+        d + 1, env.steps(), ToString(r.end), env.time_s(), r.touchdown_vertical_ms,
+        r.touchdown_horizontal_ms, env.simulator().integrals().heat_load,
+        demo.replanner ? " (closed loop)" : "");
+  }
+  return r.soft_landing;
+}
+
+StepResult Trainer::FlyPlan(const Demonstration& demo, LanderEnv& env, Observation o,
+                            bool seed_replay, std::vector<float>* observations,
+                            std::vector<float>* actions) {
+  const BoxSpec& spec = envs_[0]->action_spec();
+  const std::size_t na = spec.size();
+  DemonstrationPlan current = demo.plan;
+  const DemonstrationReplanner replan = demo.replanner ? demo.replanner() : nullptr;
+  const std::vector<double>& altitudes_km = demo.replan_altitudes_km;
+  std::size_t next_altitude = 0;
+  double next_replan_s = env.time_s() + demo.replan_interval_s;  // the plan holds from the start
   pending_[0].clear();
   bool flaring = false;
   std::vector<float> next(observations_);
@@ -130,17 +145,7 @@ bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& mode
     observations->insert(observations->end(), row.begin(), row.end());
     actions->insert(actions->end(), normalised.begin(), normalised.end());
     o = r.observation;
-    if (r.done()) {
-      if (seed_replay) {
-        spdlog::info(
-            "demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
-            "heat load {:.4g}{}",
-            d + 1, env.steps(), ToString(r.end), env.time_s(), r.touchdown_vertical_ms,
-            r.touchdown_horizontal_ms, env.simulator().integrals().heat_load,
-            replan ? " (closed loop)" : "");
-      }
-      return r.soft_landing;
-    }
+    if (r.done()) return r;
   }
 }
 
@@ -165,11 +170,25 @@ void Trainer::LearnFromDemonstrations(bool seed_replay, bool clone) {
                              std::to_string(setup_.demonstrations.size()) +
                              " demonstrations lands softly, so there is nothing to clone");
   }
-  const torch::Tensor x = RowTensor(demo_obs, transitions, observations_);
-  const torch::Tensor y = RowTensor(demo_actions, transitions, static_cast<std::int64_t>(na));
-  agent_->SetDemonstrations(x, y, setup_.training.behaviour_cloning_weight,
+  demo_observations_ = std::move(demo_obs);
+  demo_actions_ = std::move(demo_actions);
+  HoldToDemonstrations();
+  if (clone && setup_.training.behaviour_cloning_steps > 0) {
+    // the demonstrations alone: the expert labels join the cloning term only
+    CloneActor(RowTensor(demo_observations_, transitions, observations_),
+               RowTensor(demo_actions_, transitions, static_cast<std::int64_t>(na)));
+  }
+}
+
+void Trainer::HoldToDemonstrations() {
+  const auto na = static_cast<std::int64_t>(envs_[0]->action_spec().size());
+  std::vector<float> x = demo_observations_, y = demo_actions_;
+  x.insert(x.end(), label_observations_.begin(), label_observations_.end());
+  y.insert(y.end(), label_actions_.begin(), label_actions_.end());
+  const long rows = static_cast<long>(x.size() / observations_);
+  agent_->SetDemonstrations(RowTensor(x, rows, observations_), RowTensor(y, rows, na),
+                            setup_.training.behaviour_cloning_weight,
                             setup_.training.behaviour_cloning_half_life_updates);
-  if (clone && setup_.training.behaviour_cloning_steps > 0) CloneActor(x, y);
 }
 
 void Trainer::CloneActor(const torch::Tensor& x, const torch::Tensor& y) {

@@ -158,9 +158,10 @@ void Validate(const TrainingOptions& o) {
           "must be in [1, 100000]");
   NonNegative(o.demonstration_touchdown_margin_ms, "training.demonstration_touchdown_margin_ms");
   Require(o.demonstration_touchdown_margin_ms == 0.0 || o.demonstration_cases > 0 ||
-              o.demonstration_replanning,
+              o.demonstration_replanning || o.expert_label_flights > 0,
           "training.demonstration_touchdown_margin_ms", o.demonstration_touchdown_margin_ms,
-          "needs training.demonstration_cases > 0 or demonstration_replanning (what it tightens)");
+          "needs training.demonstration_cases > 0, demonstration_replanning or "
+          "expert_label_flights > 0 (what it tightens)");
   Require(!o.demonstration_replanning || !o.demonstrations.empty(),
           "training.demonstration_replanning", o.demonstration_replanning ? "true" : "false",
           "needs training.demonstrations (the first is the plan it re-solves)");
@@ -191,6 +192,26 @@ void Validate(const TrainingOptions& o) {
   Require(o.demonstration_library.empty() || !o.demonstration_replanning,
           "training.demonstration_library", o.demonstration_library,
           "cannot be used with demonstration_replanning (re-plans solve along the flights)");
+  Require(o.expert_label_flights >= 0 && o.expert_label_flights <= 1000,
+          "training.expert_label_flights", o.expert_label_flights, "must be in [0, 1000] (0: off)");
+  Require(o.expert_label_flights == 0 || !o.demonstrations.empty(), "training.expert_label_flights",
+          o.expert_label_flights,
+          "needs training.demonstrations (the first is the plan the labels are solved from)");
+  Require(o.expert_label_flights == 0 || o.mode == TrainingMode::kDeterministic,
+          "training.expert_label_flights", o.expert_label_flights,
+          "needs training.mode = \"deterministic\" (the labels join the agent between updates)");
+  Require(std::isfinite(o.expert_label_min_altitude_km) && o.expert_label_min_altitude_km > 0.0 &&
+              o.expert_label_min_altitude_km <= 1000.0,
+          "training.expert_label_min_altitude_km", o.expert_label_min_altitude_km,
+          "must be in (0, 1000] km");
+  Require(std::isfinite(o.expert_label_max_altitude_km) &&
+              o.expert_label_max_altitude_km >= o.expert_label_min_altitude_km &&
+              o.expert_label_max_altitude_km <= 1000.0,
+          "training.expert_label_max_altitude_km", o.expert_label_max_altitude_km,
+          "must be in [expert_label_min_altitude_km, 1000] km");
+  Require(o.expert_label_max_iterations >= 1 && o.expert_label_max_iterations <= 100000,
+          "training.expert_label_max_iterations", o.expert_label_max_iterations,
+          "must be in [1, 100000]");
 }
 
 }  // namespace titanrl

@@ -200,6 +200,20 @@ struct TrainingOptions {
   double behaviour_cloning_half_life_updates = 0.0;
   /// Clone only the demonstrations whose flights land softly (the replay keeps them all)
   bool behaviour_cloning_soft_only = false;
+  /// > 0: each checkpoint also flies this many cases of the label stream with the
+  /// deterministic policy down to an altitude drawn in [expert_label_min_altitude_km,
+  /// expert_label_max_altitude_km], solves the case's optimum from the state it reached there
+  /// (the case's own model, from the first demonstration's plan, to the margin's limits) and
+  /// flies that plan to the ground: its transitions go into the replay buffer and, where that
+  /// flight lands softly, its observations and actions join the demonstrations the cloning
+  /// term holds the actor to (expert labels on the states the policy visits, as DAgger; 0 =
+  /// off; deterministic mode)
+  long expert_label_flights = 0;
+  double expert_label_min_altitude_km = 1.0;
+  double expert_label_max_altitude_km = 30.0;
+  /// IPOPT iterations of each label's solve (a solve that stops there is judged as the
+  /// demonstration cases' are)
+  long expert_label_max_iterations = 150;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -238,6 +252,10 @@ struct TrainingOptions {
     a("behaviour_cloning_weight", &behaviour_cloning_weight);
     a("behaviour_cloning_half_life_updates", &behaviour_cloning_half_life_updates);
     a("behaviour_cloning_soft_only", &behaviour_cloning_soft_only);
+    a("expert_label_flights", &expert_label_flights);
+    a("expert_label_min_altitude_km", &expert_label_min_altitude_km);
+    a("expert_label_max_altitude_km", &expert_label_max_altitude_km);
+    a("expert_label_max_iterations", &expert_label_max_iterations);
   }
 };
 void Validate(const TrainingOptions& options);

@@ -56,6 +56,7 @@ enum class CaseStream : std::uint64_t {
   kTraining = 1,
   kSelection = 2,
   kDemonstration = 3,  ///< the trainer's solved demonstration cases
+  kLabel = 4,          ///< the trainer's expert-label flights
 };
 std::mt19937_64 CaseRng(std::uint64_t seed, CaseStream stream);
 

@@ -880,6 +880,93 @@ TEST(TrainCliTest, DemonstrationLibraryRepeatsTheRunThatSolvesItsDemonstrations)
       "training.demonstration_library");
 }
 
+// training.expert_label_flights: each checkpoint flies a case of the label stream with the
+// policy down to an altitude drawn from the same stream, solves the case from the state it
+// reached and flies that plan to the ground. Its transitions join the replay buffer and, where
+// it lands softly, its rows the cloning term's demonstrations (the checkpoint holds them), so the
+// learning differs
+// from the same run without labels, and a stopped and resumed run repeats the whole one.
+TEST(TrainCliTest, ExpertLabelsJoinTheReplayAndTheCloningTermAndResumeExactly) {
+  TempDir dir;
+  std::string base = DemonstrationConfig(
+      "behaviour_cloning_steps = 200\nbehaviour_cloning_weight = 1.0\n"
+      "dispersed_fraction = 0.5\n");
+  base.replace(base.find("warmup_steps = 100000000"), 24,
+               "warmup_steps = 500\nupdates_per_step = 0.05");
+  // the plans are solved to the shipped plan's limits and land on them: wider limits here make
+  // their flights soft, so that they are cloned
+  base = "[environment]\nmax_vertical_speed_ms = 2.0\nmax_horizontal_speed_ms = 4.0\n" + base;
+  const std::string labels =
+      "expert_label_flights = 1\nexpert_label_min_altitude_km = 8.0\n"
+      "expert_label_max_altitude_km = 10.0\n";
+  const std::string plain_config = dir.Write("plain.toml", base);
+  const std::string config = dir.Write("labels.toml", base + labels);
+  TrainOk(plain_config, dir.path() + "/plain", "--episodes 2");
+  const auto out = RunCommand(Titanrl("train --config " + config + " --run " + dir.path() +
+                                      "/whole --episodes 2 --plot-format none"));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  // the label stream: the case, then the hand-over altitude
+  std::mt19937_64 rng = CaseRng(3, CaseStream::kLabel);
+  const FlightCase drawn = DrawCase(
+      DispersionOptions{}, FlightCase{"yelle1997_avg", 1.0, 2000.0, 0.006, 300.0, 1.0}, rng);
+  const double handover_km = std::uniform_real_distribution<double>(8.0, 10.0)(rng);
+  char expected[160];
+  std::snprintf(expected, sizeof expected, "expert label 1 (%s x%.3f, hand-over at %.2f km, t = ",
+                drawn.atmosphere_table.c_str(), drawn.density_scale, handover_km);
+  const std::size_t first = out.text.find(expected);
+  ASSERT_NE(first, std::string::npos) << expected << "\n" << out.text;
+  // one label per checkpoint, each solved and flown to a touchdown
+  long label_steps = 0, cloned_steps = 0;  // a flight that misses is not cloned
+  for (int k = 1; k <= 2; ++k) {
+    const std::size_t at = out.text.find("expert label " + std::to_string(k) + " (");
+    ASSERT_NE(at, std::string::npos) << out.text;
+    const std::string line = out.text.substr(at, out.text.find('\n', at) - at);
+    ASSERT_NE(line.find("steps, touchdown at "), std::string::npos) << line;
+    const long steps = static_cast<long>(NumberAfter(line, "its plan flies "));
+    label_steps += steps;
+    if (line.find("not soft, not cloned") == std::string::npos) cloned_steps += steps;
+  }
+  EXPECT_GT(cloned_steps, 0) << out.text;
+  EXPECT_EQ(out.text.find("expert label 3 ("), std::string::npos) << out.text;
+  // the replay holds the episodes, the demonstration and the labels; the labels' rows are saved
+  const long demo_steps = static_cast<long>(NumberAfter(out.text, "demonstration 1: "));
+  const auto metrics = ReadCsvRows(dir.path() + "/whole/metrics.csv");
+  const long episode_steps = std::stol(metrics.back()[CsvColumn(metrics[0], "total_steps")]);
+  torch::serialize::InputArchive checkpoint;
+  checkpoint.load_from(dir.path() + "/whole/checkpoint.pt");
+  torch::Tensor replay, rows;
+  checkpoint.read("replay.counters", replay);
+  checkpoint.read("expert_labels.observations", rows);
+  EXPECT_EQ(replay[1].item<long>(), episode_steps + demo_steps + label_steps);
+  EXPECT_EQ(rows.size(0), cloned_steps);
+  // the first episode is the plain run's; the second learns from the first label
+  const auto plain = MetricsWithoutTimes(dir.path() + "/plain/metrics.csv"),
+             whole = MetricsWithoutTimes(dir.path() + "/whole/metrics.csv");
+  ASSERT_EQ(plain.size(), 3u);
+  ASSERT_EQ(whole.size(), 3u);
+  EXPECT_EQ(whole[1], plain[1]);
+  EXPECT_NE(whole[2], plain[2]);
+  // stopped after the first checkpoint and resumed: the same run
+  TrainOk(config, dir.path() + "/split", "--episodes 1");
+  TrainOk(config, dir.path() + "/split", "--episodes 2 --resume");
+  EXPECT_EQ(MetricsWithoutTimes(dir.path() + "/split/metrics.csv"), whole);
+  Policy a = Policy::Load(dir.path() + "/whole/policy.pt", "a");
+  Policy b = Policy::Load(dir.path() + "/split/policy.pt", "b");
+  EXPECT_EQ(a.Act({2600.0, -0.01, 1.0}), b.Act({2600.0, -0.01, 1.0}));
+  // refusals name the key
+  ExpectRefused(dir,
+                "expert_label_flights = 1\nexpert_label_min_altitude_km = 2.0\n"
+                "expert_label_max_altitude_km = 1.0\n",
+                "training.expert_label_max_altitude_km");
+  ExpectRefused(dir, "expert_label_flights = -1\n", "training.expert_label_flights");
+  ExpectRefused(dir, labels + "mode = \"concurrent\"\n", "training.expert_label_flights");
+  const auto alone = RunCommand(Titanrl(
+      "train --config " + dir.Write("alone.toml", kSmallConfig + "expert_label_flights = 1\n") +
+      " --run " + dir.path() + "/alone"));
+  EXPECT_EQ(alone.exit_code, 2) << alone.text;
+  EXPECT_NE(alone.text.find("training.expert_label_flights"), std::string::npos) << alone.text;
+}
+
 // The shipped landing config reads its shipped demonstration library: the library's key is
 // the config's (tools/train_models writes it again when the baseline or the config changes).
 TEST(TrainCliTest, ShippedConfigReadsItsShippedDemonstrationLibrary) {
