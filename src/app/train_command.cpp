@@ -198,6 +198,8 @@ nlohmann::json WriteFinalRollout(const TrainFlags& f, const Config& config, Stop
       {"best_policy_return", trainer.best_return()},
       {"reverts", trainer.reverts()},
       {"attempts", trainer.attempts()},
+      {"expert_label_flights", trainer.expert_label_flights()},
+      {"expert_labels_cloned", trainer.expert_labels_cloned()},
       {"checkpoint", trainer.checkpoint_path()}};
   summary["config_source"] = config.source;
   WriteTrajectoryCsv(run_dir + "/trajectory.csv", recorder.samples());

@@ -197,6 +197,10 @@ class Trainer {
   long reverts() const { return reverts_; }
   /// Attempts made so far, the first included (training.attempt_episodes).
   long attempts() const { return attempts_; }
+  /// Expert-label flights flown so far, and those whose plans landed softly and were cloned
+  /// (training.expert_label_flights).
+  long expert_label_flights() const { return label_flights_; }
+  long expert_labels_cloned() const { return labels_cloned_; }
   /// The JSON metadata stored in exported policies.
   std::string PolicyMetadata() const;
 
@@ -304,7 +308,7 @@ class Trainer {
   std::mt19937_64 label_rng_;  ///< the label stream: expert-label cases and hand-over altitudes
   /// The flown demonstrations' observations and normalised actions, and the expert labels'
   std::vector<float> demo_observations_, demo_actions_, label_observations_, label_actions_;
-  long label_flights_ = 0, label_plans_ = 0;  ///< expert-label flights flown, and cloned
+  long label_flights_ = 0, labels_cloned_ = 0;  ///< expert-label flights flown, and cloned
   std::vector<FlightCase> episode_cases_, selection_cases_, tiebreak_cases_;
   std::vector<std::shared_ptr<const FlightModel>> selection_models_, tiebreak_models_;
   std::vector<std::unique_ptr<LanderEnv>> selection_envs_, tiebreak_envs_;

@@ -1,8 +1,8 @@
 // Expert labels on the states the policy visits (training.expert_label_flights): at each
-// checkpoint the deterministic policy flies cases of the label stream down to a drawn hand-over
-// altitude, the case's optimum is solved from the state it reached, and that plan's flight
-// joins the replay buffer and, where it lands softly, the demonstrations that the cloning term
-// holds the actor to.
+// periodic checkpoint the deterministic policy flies cases of the label stream down to a drawn
+// hand-over altitude, the case's optimum is solved from the state it reached, and that plan's
+// flight joins the replay buffer and, where it lands softly, the demonstrations that the cloning
+// term holds the actor to.
 
 #include <spdlog/spdlog.h>
 
@@ -76,7 +76,7 @@ void Trainer::FlyExpertLabels() {
     const StepResult r = FlyPlan(label, env, o, true, &label_observations_, &label_actions_);
     const std::size_t steps = label_observations_.size() / observations_ - first_row;
     if (r.soft_landing) {
-      ++label_plans_;
+      ++labels_cloned_;
     } else {  // the replay keeps the flight; cloning leaves it out
       label_observations_.resize(first_row * observations_);
       label_actions_.resize(first_row * na);
@@ -97,7 +97,7 @@ void Trainer::WriteExpertLabels(torch::serialize::OutputArchive& a) const {
   const auto rows = static_cast<std::int64_t>(label_observations_.size() / observations_);
   a.write("expert_labels.observations", RowTensor(label_observations_, rows, observations_));
   a.write("expert_labels.actions", RowTensor(label_actions_, rows, na));
-  a.write("expert_labels.counters", torch::tensor({label_flights_, label_plans_}, torch::kLong));
+  a.write("expert_labels.counters", torch::tensor({label_flights_, labels_cloned_}, torch::kLong));
   std::ostringstream rng;
   rng << label_rng_;
   a.write("rng.labels", c10::IValue(rng.str()));
@@ -127,9 +127,9 @@ void Trainer::ReadExpertLabels(torch::serialize::InputArchive& a, const std::str
   label_observations_.assign(xc.data_ptr<float>(), xc.data_ptr<float>() + xc.numel());
   label_actions_.assign(yc.data_ptr<float>(), yc.data_ptr<float>() + yc.numel());
   label_flights_ = counters[0].item<long>();
-  label_plans_ = counters[1].item<long>();
-  if (label_plans_ < 0 || label_flights_ < label_plans_) {
-    throw InputError(path + ": expert_labels.counters must be flights >= plans >= 0");
+  labels_cloned_ = counters[1].item<long>();
+  if (labels_cloned_ < 0 || label_flights_ < labels_cloned_) {
+    throw InputError(path + ": expert_labels.counters must be flights >= cloned >= 0");
   }
   c10::IValue rng;
   a.read("rng.labels", rng);

@@ -91,6 +91,34 @@ void Validate(const NoiseOptions& o) {
   Require(o.sigma_min <= o.sigma, "noise.sigma_min", o.sigma_min, "must be <= noise.sigma");
 }
 
+namespace {
+
+// training.expert_label_*
+void ValidateExpertLabels(const TrainingOptions& o) {
+  Require(o.expert_label_flights >= 0 && o.expert_label_flights <= 1000,
+          "training.expert_label_flights", o.expert_label_flights, "must be in [0, 1000] (0: off)");
+  Require(o.expert_label_flights == 0 || !o.demonstrations.empty(), "training.expert_label_flights",
+          o.expert_label_flights,
+          "needs training.demonstrations (the first is the plan the labels are solved from)");
+  Require(o.expert_label_flights == 0 || o.mode == TrainingMode::kDeterministic,
+          "training.expert_label_flights", o.expert_label_flights,
+          "needs training.mode = \"deterministic\" (the labels join the agent between updates)");
+  Require(std::isfinite(o.expert_label_min_altitude_km) && o.expert_label_min_altitude_km > 0.0 &&
+              o.expert_label_min_altitude_km <= 1000.0,
+          "training.expert_label_min_altitude_km", o.expert_label_min_altitude_km,
+          "must be in (0, 1000] km");
+  Require(std::isfinite(o.expert_label_max_altitude_km) &&
+              o.expert_label_max_altitude_km >= o.expert_label_min_altitude_km &&
+              o.expert_label_max_altitude_km <= 1000.0,
+          "training.expert_label_max_altitude_km", o.expert_label_max_altitude_km,
+          "must be in [expert_label_min_altitude_km, 1000] km");
+  Require(o.expert_label_max_iterations >= 1 && o.expert_label_max_iterations <= 100000,
+          "training.expert_label_max_iterations", o.expert_label_max_iterations,
+          "must be in [1, 100000]");
+}
+
+}  // namespace
+
 void Validate(const TrainingOptions& o) {
   Require(o.max_episodes >= 1 && o.max_episodes <= 1000000000, "training.max_episodes",
           o.max_episodes, "must be in [1, 1e9]");
@@ -192,26 +220,7 @@ void Validate(const TrainingOptions& o) {
   Require(o.demonstration_library.empty() || !o.demonstration_replanning,
           "training.demonstration_library", o.demonstration_library,
           "cannot be used with demonstration_replanning (re-plans solve along the flights)");
-  Require(o.expert_label_flights >= 0 && o.expert_label_flights <= 1000,
-          "training.expert_label_flights", o.expert_label_flights, "must be in [0, 1000] (0: off)");
-  Require(o.expert_label_flights == 0 || !o.demonstrations.empty(), "training.expert_label_flights",
-          o.expert_label_flights,
-          "needs training.demonstrations (the first is the plan the labels are solved from)");
-  Require(o.expert_label_flights == 0 || o.mode == TrainingMode::kDeterministic,
-          "training.expert_label_flights", o.expert_label_flights,
-          "needs training.mode = \"deterministic\" (the labels join the agent between updates)");
-  Require(std::isfinite(o.expert_label_min_altitude_km) && o.expert_label_min_altitude_km > 0.0 &&
-              o.expert_label_min_altitude_km <= 1000.0,
-          "training.expert_label_min_altitude_km", o.expert_label_min_altitude_km,
-          "must be in (0, 1000] km");
-  Require(std::isfinite(o.expert_label_max_altitude_km) &&
-              o.expert_label_max_altitude_km >= o.expert_label_min_altitude_km &&
-              o.expert_label_max_altitude_km <= 1000.0,
-          "training.expert_label_max_altitude_km", o.expert_label_max_altitude_km,
-          "must be in [expert_label_min_altitude_km, 1000] km");
-  Require(o.expert_label_max_iterations >= 1 && o.expert_label_max_iterations <= 100000,
-          "training.expert_label_max_iterations", o.expert_label_max_iterations,
-          "must be in [1, 100000]");
+  ValidateExpertLabels(o);
 }
 
 }  // namespace titanrl

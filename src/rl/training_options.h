@@ -213,7 +213,7 @@ struct TrainingOptions {
   double expert_label_max_altitude_km = 30.0;
   /// IPOPT iterations of each label's solve (a solve that stops there is judged as the
   /// demonstration cases' are)
-  long expert_label_max_iterations = 150;
+  long expert_label_max_iterations = 60;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>

@@ -898,7 +898,7 @@ TEST(TrainCliTest, ExpertLabelsJoinTheReplayAndTheCloningTermAndResumeExactly) {
   base = "[environment]\nmax_vertical_speed_ms = 2.0\nmax_horizontal_speed_ms = 4.0\n" + base;
   const std::string labels =
       "expert_label_flights = 1\nexpert_label_min_altitude_km = 8.0\n"
-      "expert_label_max_altitude_km = 10.0\n";
+      "expert_label_max_altitude_km = 10.0\nexpert_label_max_iterations = 150\n";
   const std::string plain_config = dir.Write("plain.toml", base);
   const std::string config = dir.Write("labels.toml", base + labels);
   TrainOk(plain_config, dir.path() + "/plain", "--episodes 2");
@@ -916,7 +916,7 @@ TEST(TrainCliTest, ExpertLabelsJoinTheReplayAndTheCloningTermAndResumeExactly) {
   const std::size_t first = out.text.find(expected);
   ASSERT_NE(first, std::string::npos) << expected << "\n" << out.text;
   // one label per checkpoint, each solved and flown to a touchdown
-  long label_steps = 0, cloned_steps = 0;  // a flight that misses is not cloned
+  long label_steps = 0, cloned_steps = 0, cloned = 0;  // a flight that misses is not cloned
   for (int k = 1; k <= 2; ++k) {
     const std::size_t at = out.text.find("expert label " + std::to_string(k) + " (");
     ASSERT_NE(at, std::string::npos) << out.text;
@@ -924,9 +924,16 @@ TEST(TrainCliTest, ExpertLabelsJoinTheReplayAndTheCloningTermAndResumeExactly) {
     ASSERT_NE(line.find("steps, touchdown at "), std::string::npos) << line;
     const long steps = static_cast<long>(NumberAfter(line, "its plan flies "));
     label_steps += steps;
-    if (line.find("not soft, not cloned") == std::string::npos) cloned_steps += steps;
+    if (line.find("not soft, not cloned") == std::string::npos) {
+      cloned_steps += steps;
+      ++cloned;
+    }
   }
   EXPECT_GT(cloned_steps, 0) << out.text;
+  const nlohmann::json summary =
+      nlohmann::json::parse(ReadFile(dir.path() + "/whole/summary.json"))["training"];
+  EXPECT_EQ(summary["expert_label_flights"], 2);
+  EXPECT_EQ(summary["expert_labels_cloned"], cloned);
   EXPECT_EQ(out.text.find("expert label 3 ("), std::string::npos) << out.text;
   // the replay holds the episodes, the demonstration and the labels; the labels' rows are saved
   const long demo_steps = static_cast<long>(NumberAfter(out.text, "demonstration 1: "));
