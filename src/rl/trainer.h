@@ -281,6 +281,12 @@ class Trainer {
                                               const std::vector<FlightCase>& cases);
   SelectionResult EvaluateForSelection(Actor& actor);
   RolloutResult RolloutWith(Actor& actor, TrajectoryObserver* observer);
+  /// Flies `actor` deterministically in `env` from observation *o until the flight ends or its
+  /// altitude falls to stop_altitude_km (-inf: to the end); *o becomes the last observation and
+  /// the rewards add to *reward. Returns the last step (its end kNone where the altitude
+  /// stopped it, and where no step was flown).
+  StepResult FlyActor(Actor& actor, LanderEnv& env, Observation* o, double stop_altitude_km,
+                      double* reward, TrajectoryObserver* observer = nullptr);
   /// The agent's networks, targets and optimizer moments as bytes, and back.
   std::string AgentSnapshot() const;
   void RestoreAgent(const std::string& snapshot);

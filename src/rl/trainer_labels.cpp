@@ -36,21 +36,8 @@ void Trainer::FlyExpertLabels() {
     const std::shared_ptr<const FlightModel> model = case_models_->For(flight_case);
     env.SetModel(model);
     Observation o = env.ResetAt(flight_case.initial_altitude_km, flight_case.along_track_scale);
-    EpisodeEnd ended = EpisodeEnd::kNone;
-    {
-      torch::NoGradGuard no_grad;
-      while (env.simulator().state()[0] > handover_km) {
-        const torch::Tensor a =
-            actor->ToPhysical(actor->forward(ObservationRow(o))).to(torch::kFloat64).contiguous();
-        const StepResult r =
-            env.Step(std::vector<double>(a.data_ptr<double>(), a.data_ptr<double>() + na));
-        o = r.observation;
-        if (r.done()) {
-          ended = r.end;
-          break;
-        }
-      }
-    }
+    double reward = 0.0;
+    const EpisodeEnd ended = FlyActor(actor, env, &o, handover_km, &reward).end;
     const std::string what =
         fmt::format("{} x{:.3f}, hand-over at {:.2f} km", flight_case.atmosphere_table,
                     flight_case.density_scale, handover_km);

@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -116,21 +117,27 @@ RolloutResult Trainer::RolloutWith(Actor& actor, TrajectoryObserver* observer) {
   RolloutResult out;
   LanderEnv& env = *eval_env_;
   Observation o = env.Reset(0);
+  const StepResult last =
+      FlyActor(actor, env, &o, -std::numeric_limits<double>::infinity(), &out.reward, observer);
+  FinishRollout(env, last, &out);
+  return out;
+}
+
+StepResult Trainer::FlyActor(Actor& actor, LanderEnv& env, Observation* o, double stop_altitude_km,
+                             double* reward, TrajectoryObserver* observer) {
   const BoxSpec& spec = env.action_spec();
   torch::NoGradGuard no_grad;
-  while (true) {
-    const torch::Tensor obs = ObservationRow(o);
-    const torch::Tensor a = actor->ToPhysical(actor->forward(obs)).reshape({-1});
+  StepResult r;
+  while (!(env.simulator().state()[0] <= stop_altitude_km)) {
+    const torch::Tensor a = actor->ToPhysical(actor->forward(ObservationRow(*o))).reshape({-1});
     std::vector<double> physical(spec.size());
     for (std::size_t j = 0; j < spec.size(); ++j) physical[j] = a[j].item<double>();
-    const StepResult r = env.Step(physical, observer);
-    out.reward += r.reward;
-    o = r.observation;
-    if (r.done()) {
-      FinishRollout(env, r, &out);
-      return out;
-    }
+    r = env.Step(physical, observer);
+    *reward += r.reward;
+    *o = r.observation;
+    if (r.done()) break;
   }
+  return r;
 }
 
 }  // namespace titanrl
