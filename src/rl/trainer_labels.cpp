@@ -19,7 +19,7 @@ namespace titanrl {
 
 void Trainer::FlyExpertLabels() {
   const TrainingOptions& t = setup_.training;
-  if (t.expert_label_flights == 0) return;
+  if (t.expert_label_flights == 0 || episodes_ <= t.expert_label_start_episode) return;
   if (!setup_.expert_planner) {
     throw std::logic_error("training.expert_label_flights: the trainer has no expert planner");
   }

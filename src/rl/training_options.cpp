@@ -115,6 +115,8 @@ void ValidateExpertLabels(const TrainingOptions& o) {
   Require(o.expert_label_max_iterations >= 1 && o.expert_label_max_iterations <= 100000,
           "training.expert_label_max_iterations", o.expert_label_max_iterations,
           "must be in [1, 100000]");
+  Require(o.expert_label_start_episode >= 0, "training.expert_label_start_episode",
+          o.expert_label_start_episode, "must be >= 0 (0: from the first checkpoint)");
 }
 
 }  // namespace

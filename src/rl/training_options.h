@@ -214,6 +214,9 @@ struct TrainingOptions {
   /// IPOPT iterations of each label's solve (a solve that stops there is judged as the
   /// demonstration cases' are)
   long expert_label_max_iterations = 60;
+  /// The labels start at the first periodic checkpoint after this many episodes (the learner's
+  /// own; 0: at the first): what a run learns before then is the run without labels
+  long expert_label_start_episode = 0;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -256,6 +259,7 @@ struct TrainingOptions {
     a("expert_label_min_altitude_km", &expert_label_min_altitude_km);
     a("expert_label_max_altitude_km", &expert_label_max_altitude_km);
     a("expert_label_max_iterations", &expert_label_max_iterations);
+    a("expert_label_start_episode", &expert_label_start_episode);
   }
 };
 void Validate(const TrainingOptions& options);

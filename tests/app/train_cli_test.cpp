@@ -953,6 +953,16 @@ TEST(TrainCliTest, ExpertLabelsJoinTheReplayAndTheCloningTermAndResumeExactly) {
   ASSERT_EQ(whole.size(), 3u);
   EXPECT_EQ(whole[1], plain[1]);
   EXPECT_NE(whole[2], plain[2]);
+  // labels from a start episode on: the episodes before it are the plain run's, and the first
+  // label is the stream's first
+  const std::string late_config =
+      dir.Write("late.toml", base + labels + "expert_label_start_episode = 1\n");
+  const auto late = RunCommand(Titanrl("train --config " + late_config + " --run " + dir.path() +
+                                       "/late --episodes 2 --plot-format none"));
+  ASSERT_EQ(late.exit_code, 0) << late.text;
+  EXPECT_NE(late.text.find(expected), std::string::npos) << late.text;
+  EXPECT_EQ(late.text.find("expert label 2 ("), std::string::npos) << late.text;
+  EXPECT_EQ(MetricsWithoutTimes(dir.path() + "/late/metrics.csv"), plain);
   // stopped after the first checkpoint and resumed: the same run
   TrainOk(config, dir.path() + "/split", "--episodes 1");
   TrainOk(config, dir.path() + "/split", "--episodes 2 --resume");
@@ -966,6 +976,8 @@ TEST(TrainCliTest, ExpertLabelsJoinTheReplayAndTheCloningTermAndResumeExactly) {
                 "expert_label_max_altitude_km = 1.0\n",
                 "training.expert_label_max_altitude_km");
   ExpectRefused(dir, "expert_label_flights = -1\n", "training.expert_label_flights");
+  ExpectRefused(dir, labels + "expert_label_start_episode = -1\n",
+                "training.expert_label_start_episode");
   ExpectRefused(dir, labels + "mode = \"concurrent\"\n", "training.expert_label_flights");
   const auto alone = RunCommand(Titanrl(
       "train --config " + dir.Write("alone.toml", kSmallConfig + "expert_label_flights = 1\n") +
