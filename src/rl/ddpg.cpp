@@ -38,6 +38,27 @@ Batch ReplayBuffer::Sample(std::int64_t count, torch::Generator& generator) cons
   return b;
 }
 
+void NStepQueue::Push(ReplayBuffer& buffer, const float* observation, const float* action,
+                      float reward, const float* next_observation, bool terminal, bool end) {
+  held_.push_back({std::vector<float>(observation, observation + observations_),
+                   std::vector<float>(action, action + actions_), reward});
+  // the oldest held step: its return over the held rewards and the factor discount^m
+  auto write_oldest = [&] {
+    double ret = 0.0, factor = 1.0;
+    for (const Step& p : held_) {
+      ret += factor * p.reward;
+      factor *= discount_;
+    }
+    buffer.Add(held_.front().observation.data(), held_.front().action.data(),
+               static_cast<float>(ret), next_observation, terminal, static_cast<float>(factor));
+    held_.erase(held_.begin());
+  };
+  if (static_cast<int>(held_.size()) == n_) write_oldest();
+  if (end) {
+    while (!held_.empty()) write_oldest();
+  }
+}
+
 void ReplayBuffer::Save(torch::serialize::OutputArchive& a) const {
   a.write("replay.observation", observation_.narrow(0, 0, size_).clone());
   a.write("replay.action", action_.narrow(0, 0, size_).clone());

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <random>
 #include <string>
+#include <vector>
 
 #include "rl/networks.h"
 #include "rl/training_options.h"
@@ -41,6 +42,31 @@ class ReplayBuffer {
  private:
   std::int64_t capacity_, size_ = 0, next_ = 0;
   torch::Tensor observation_, action_, reward_, next_observation_, done_, discount_;
+};
+
+/// The n-step transitions of one environment (ddpg.n_step): holds the newest n steps and writes
+/// the oldest to a buffer as the return r_0 + g r_1 + ... + g^(n-1) r_(n-1), the observation n
+/// steps on and the bootstrap factor g^n; at an episode's end the rest are written with what
+/// remains of it (m < n rewards, g^m). n = 1 writes every step as it comes, factor g.
+class NStepQueue {
+ public:
+  NStepQueue(int n, double discount, int observations, int actions)
+      : n_(n), discount_(discount), observations_(observations), actions_(actions) {}
+  /// Adds one step; `end` (the episode's last step) writes all that is held.
+  void Push(ReplayBuffer& buffer, const float* observation, const float* action, float reward,
+            const float* next_observation, bool terminal, bool end);
+  /// Drops what is held (a new episode).
+  void Clear() { held_.clear(); }
+
+ private:
+  struct Step {
+    std::vector<float> observation, action;
+    float reward;
+  };
+  int n_;
+  double discount_;
+  int observations_, actions_;
+  std::vector<Step> held_;
 };
 
 /// Ornstein-Uhlenbeck noise on normalised actions: dx = theta (mu - x) + sigma N(0, 1), with

@@ -100,7 +100,9 @@ Trainer::Trainer(TrainerSetup setup)
   replay_ =
       std::make_unique<ReplayBuffer>(setup_.training.replay_capacity, observations_,
                                      static_cast<int>(actions.size()), setup_.ddpg.n_step > 1);
-  pending_.resize(setup_.training.num_envs);
+  pending_.assign(setup_.training.num_envs,
+                  NStepQueue(setup_.ddpg.n_step, setup_.ddpg.discount, observations_,
+                             static_cast<int>(actions.size())));
   if (t.mode == TrainingMode::kConcurrent) {
     const PolicyScaling scaling =
         LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_);
@@ -348,30 +350,11 @@ Observation Trainer::ResetEpisode(long i) {
 
 void Trainer::Store(long i, const float* observation, const float* action, float reward,
                     const float* next_observation, bool terminal, bool end) {
-  const int n = setup_.ddpg.n_step;
-  if (n == 1) {
+  if (setup_.ddpg.n_step == 1) {
     replay_->Add(observation, action, reward, next_observation, terminal);
     return;
   }
-  const std::size_t na = envs_[0]->action_spec().size();
-  std::vector<Pending>& queue = pending_[i];
-  queue.push_back({std::vector<float>(observation, observation + observations_),
-                   std::vector<float>(action, action + na), reward});
-  // the oldest pending transition: its n-step return and the bootstrap factor discount^m
-  auto emit = [&] {
-    double ret = 0.0, factor = 1.0;
-    for (const Pending& p : queue) {
-      ret += factor * p.reward;
-      factor *= setup_.ddpg.discount;
-    }
-    replay_->Add(queue.front().observation.data(), queue.front().action.data(),
-                 static_cast<float>(ret), next_observation, terminal, static_cast<float>(factor));
-    queue.erase(queue.begin());
-  };
-  if (static_cast<int>(queue.size()) == n) emit();
-  if (end) {
-    while (!queue.empty()) emit();
-  }
+  pending_[i].Push(*replay_, observation, action, reward, next_observation, terminal, end);
 }
 
 UpdateStats Trainer::UpdateOnce() {
@@ -395,7 +378,7 @@ void Trainer::RunRound(long count, const std::atomic<bool>* interrupt,
   std::vector<bool> done(count, false);
   const std::size_t first_case = episode_cases_.size();
   for (long i = 0; i < count; ++i) {
-    pending_[i].clear();
+    pending_[i].Clear();
     obs[i] = ResetEpisode(i);
     noise_[i].Reset(na);
     q0[i] = Q0(obs[i]);

@@ -236,10 +236,6 @@ class Trainer {
   /// Resets environment i for a new episode: a dispersed case or the nominal start.
   Observation ResetEpisode(long i);
   /// Stores a transition of environment i through its n-step queue; `end` flushes the queue.
-  struct Pending {
-    std::vector<float> observation, action;
-    float reward;
-  };
   void Store(long i, const float* observation, const float* action, float reward,
              const float* next_observation, bool terminal, bool end);
   /// One gradient update from the replay buffer.
@@ -318,7 +314,7 @@ class Trainer {
   std::vector<FlightCase> episode_cases_, selection_cases_, tiebreak_cases_;
   std::vector<std::shared_ptr<const FlightModel>> selection_models_, tiebreak_models_;
   std::vector<std::unique_ptr<LanderEnv>> selection_envs_, tiebreak_envs_;
-  std::vector<std::vector<Pending>> pending_;  ///< n-step queues, one per environment
+  std::vector<NStepQueue> pending_;  ///< n-step queues, one per environment
   std::unique_ptr<DdpgAgent> agent_;
   std::unique_ptr<ReplayBuffer> replay_;
   std::vector<OrnsteinUhlenbeck> noise_;

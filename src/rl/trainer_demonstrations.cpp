@@ -104,7 +104,7 @@ StepResult Trainer::FlyPlan(const Demonstration& demo, LanderEnv& env, Observati
   const std::vector<double>& altitudes_km = demo.replan_altitudes_km;
   std::size_t next_altitude = 0;
   double next_replan_s = env.time_s() + demo.replan_interval_s;  // the plan holds from the start
-  pending_[0].clear();
+  pending_[0].Clear();
   bool flaring = false;
   std::vector<float> next(observations_);
   while (true) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <sstream>
 
 #include "../test_util.h"
 #include "rl/trainer.h"
@@ -403,6 +404,46 @@ TEST(ReplayBufferTest, NStepDiscountsBootstrapPerTransition) {
   EXPECT_NEAR(one_step[0][0].item<double>(), 1.0 + 0.5 * q[0][0].item<double>(), 1e-6);
   EXPECT_NEAR(n_step[0][0].item<double>(), 1.0 + 0.125 * q[0][0].item<double>(), 1e-6);
   EXPECT_NEAR(n_step[1][0].item<double>(), 2.0 + 0.0625 * q[1][0].item<double>(), 1e-6);
+}
+
+// Rewards 1, 2, 3, 4 over a 4-step episode, n = 3, discount 0.5, observation k = {k}: by hand,
+// the first two rows sum three rewards (1 + 1 + 0.75 = 2.75, 2 + 1.5 + 1 = 4.5, factor 0.125)
+// and bootstrap from the observations 3 and 4 steps on; at the end the rest sum what remains
+// (3 + 2 = 5 at 0.25, then 4 at 0.5), from the last observation.
+TEST(ReplayBufferTest, NStepQueueSumsTheHeldRewardsAndFlushesAtTheEnd) {
+  ReplayBuffer buffer(10, 1, 1, true);
+  NStepQueue queue(3, 0.5, 1, 1);
+  for (int k = 0; k < 4; ++k) {
+    const float observation = static_cast<float>(k), next = static_cast<float>(k + 1);
+    const float action = 0.1f * static_cast<float>(k), reward = static_cast<float>(k + 1);
+    queue.Push(buffer, &observation, &action, reward, &next, k == 3, k == 3);
+    EXPECT_EQ(buffer.size(), k < 2 ? 0 : (k == 2 ? 1 : 4)) << "after step " << k;
+  }
+  torch::serialize::OutputArchive out;
+  buffer.Save(out);
+  std::ostringstream bytes;
+  out.save_to(bytes);
+  std::istringstream in_bytes(bytes.str());
+  torch::serialize::InputArchive in;
+  in.load_from(in_bytes);
+  auto column = [&](const char* key) {
+    torch::Tensor t;
+    in.read(key, t);
+    std::vector<float> v(t.data_ptr<float>(), t.data_ptr<float>() + t.numel());
+    return v;
+  };
+  EXPECT_EQ(column("replay.observation"), (std::vector<float>{0.0f, 1.0f, 2.0f, 3.0f}));
+  EXPECT_EQ(column("replay.action"), (std::vector<float>{0.0f, 0.1f, 0.2f, 0.3f}));
+  EXPECT_EQ(column("replay.reward"), (std::vector<float>{2.75f, 4.5f, 5.0f, 4.0f}));
+  EXPECT_EQ(column("replay.discount"), (std::vector<float>{0.125f, 0.125f, 0.25f, 0.5f}));
+  EXPECT_EQ(column("replay.next_observation"), (std::vector<float>{3.0f, 4.0f, 4.0f, 4.0f}));
+  EXPECT_EQ(column("replay.done"), (std::vector<float>{0.0f, 1.0f, 1.0f, 1.0f}));
+  // a new episode starts empty: a cleared queue writes nothing of the old one
+  const float o = 9.0f, a = 0.0f;
+  queue.Push(buffer, &o, &a, 1.0f, &o, false, false);
+  queue.Clear();
+  queue.Push(buffer, &o, &a, 1.0f, &o, true, true);
+  EXPECT_EQ(buffer.size(), 5);
 }
 
 TEST(ReplayBufferTest, CheckpointHoldsOnlyTheFilledRows) {
