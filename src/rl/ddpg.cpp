@@ -40,6 +40,11 @@ Batch ReplayBuffer::Sample(std::int64_t count, torch::Generator& generator) cons
 
 void NStepQueue::Push(ReplayBuffer& buffer, const float* observation, const float* action,
                       float reward, const float* next_observation, bool terminal, bool end) {
+  if (n_ == 1) {  // nothing to hold: the step is its own return
+    buffer.Add(observation, action, reward, next_observation, terminal,
+               static_cast<float>(discount_));
+    return;
+  }
   held_.push_back({std::vector<float>(observation, observation + observations_),
                    std::vector<float>(action, action + actions_), reward});
   // the oldest held step: its return over the held rewards and the factor discount^m

@@ -350,10 +350,6 @@ Observation Trainer::ResetEpisode(long i) {
 
 void Trainer::Store(long i, const float* observation, const float* action, float reward,
                     const float* next_observation, bool terminal, bool end) {
-  if (setup_.ddpg.n_step == 1) {
-    replay_->Add(observation, action, reward, next_observation, terminal);
-    return;
-  }
   pending_[i].Push(*replay_, observation, action, reward, next_observation, terminal, end);
 }
 

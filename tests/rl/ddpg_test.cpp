@@ -444,6 +444,15 @@ TEST(ReplayBufferTest, NStepQueueSumsTheHeldRewardsAndFlushesAtTheEnd) {
   queue.Clear();
   queue.Push(buffer, &o, &a, 1.0f, &o, true, true);
   EXPECT_EQ(buffer.size(), 5);
+  // n = 1 holds nothing: each step is written as it comes, with the factor 0.5
+  ReplayBuffer one_step(10, 1, 1, true);
+  NStepQueue plain(1, 0.5, 1, 1);
+  plain.Push(one_step, &o, &a, 7.0f, &o, false, false);
+  EXPECT_EQ(one_step.size(), 1);
+  torch::Generator generator = at::detail::createCPUGenerator(1);
+  const Batch row = one_step.Sample(1, generator);
+  EXPECT_EQ(row.reward.item<float>(), 7.0f);
+  EXPECT_EQ(row.discount.item<float>(), 0.5f);
 }
 
 TEST(ReplayBufferTest, CheckpointHoldsOnlyTheFilledRows) {
