@@ -177,12 +177,14 @@ class VectorLanderEnv:
         pass
 
 
-def simulate(config=None, overrides=None, controls=None, sample_interval_s=0.0):
+def simulate(config=None, overrides=None, controls=None, sample_interval_s=None):
     """Flies the config's simulation (constant [simulation] controls, or `controls` rows
-    t_s, alpha_rad, thrust_n) as `titanrl simulate` does. Returns {"trajectory": {column:
+    t_s, alpha_rad, thrust_n) as `titanrl simulate` does, recording every sample_interval_s
+    seconds (None: the config's simulation.sample_interval_s). Returns {"trajectory": {column:
     array}, "summary": dict} with the summary.json fields."""
     rows = None if controls is None else np.asarray(controls, dtype=np.float64)
-    return _titanrl.simulate(_resolve(config), _overrides(overrides), rows, float(sample_interval_s))
+    interval = None if sample_interval_s is None else float(sample_interval_s)
+    return _titanrl.simulate(_resolve(config), _overrides(overrides), rows, interval)
 
 
 def atmosphere(table, altitudes_km, interpolation="log"):

@@ -20,6 +20,17 @@
 
 namespace titanrl {
 
+namespace {
+
+constexpr const char* kCsvHeader =
+    "table,altitude_km,density_kgm3,temperature_k,speed_of_sound_ms,scale_height_km";
+constexpr const char* kCsvWhat = "an atmosphere CSV that titanrl atmosphere --csv wrote";
+constexpr const char* kFigureWhat = "a PNG or SVG image";
+
+bool IsAtmosphereCsv(const std::string& path) { return FileStartsWith(path, kCsvHeader); }
+
+}  // namespace
+
 CLI::App* AddAtmosphereCommand(CLI::App& app, AtmosphereFlags& flags) {
   CLI::App* cmd =
       app.add_subcommand("atmosphere", "Titan atmosphere tables: values and Figure 15.3");
@@ -49,8 +60,8 @@ int RunAtmosphere(const AtmosphereFlags& f) {
           "must leave at most 1e6 grid rows up to --max-altitude-km");
   for (double h : f.altitudes_km) Require(std::isfinite(h), "--altitude-km", h, "must be finite");
   if (!f.plot.empty()) ValidatePlotPath(f.plot, "--plot");
-  if (!f.plot.empty()) RequireParentDirectory(f.plot, "--plot");
-  if (!f.csv.empty()) RequireParentDirectory(f.csv, "--csv");
+  if (!f.plot.empty()) RequireReplaceableFile(f.plot, "--plot", kFigureWhat, IsFigureFile);
+  if (!f.csv.empty()) RequireReplaceableFile(f.csv, "--csv", kCsvWhat, IsAtmosphereCsv);
   std::vector<std::string> names =
       f.table == "all" ? BuiltinAtmosphereTables() : std::vector<std::string>{f.table};
   std::vector<Atmosphere> atmospheres;
@@ -78,8 +89,8 @@ int RunAtmosphere(const AtmosphereFlags& f) {
   }
   const std::vector<double>& csv_at = f.altitudes_km.empty() ? grid : f.altitudes_km;
   if (!f.csv.empty()) {
-    WriteFileAtomic(f.csv, [&](std::ostream& out) {
-      out << "table,altitude_km,density_kgm3,temperature_k,speed_of_sound_ms,scale_height_km\n"
+    WriteOutputFile(f.csv, "--csv", kCsvWhat, IsAtmosphereCsv, [&](std::ostream& out) {
+      out << kCsvHeader << "\n"
           << std::setprecision(10);
       for (const Atmosphere& atm : atmospheres) {
         for (double h : csv_at) {
@@ -92,6 +103,7 @@ int RunAtmosphere(const AtmosphereFlags& f) {
     std::cout << "wrote " << f.csv << "\n";
   }
   if (!f.plot.empty()) {
+    RequireReplaceableFile(f.plot, "--plot", kFigureWhat, IsFigureFile);
     WriteAtmospherePlot(f.plot, atmospheres, grid,
                         "Titan atmosphere (" + f.interpolation + " density interpolation)");
     std::cout << "wrote " << f.plot << "\n";

@@ -3,7 +3,13 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 #include <algorithm>
 #include <charconv>
 #include <iostream>
@@ -66,8 +72,8 @@ std::string SuggestFlag(CLI::App& app, const std::string& message) {
   return "";
 }
 
-// Every flag value is checked as text before CLI11 converts it: an empty value is an error
-// (never the default), and an integer beyond 64 bits or a number beyond a double's range is
+// Every flag value is checked as text before CLI11 converts it: an empty value or one that
+// is not UTF-8 is an error (never the default, never a failure after the work), and an integer beyond 64 bits or a number beyond a double's range is
 // rejected instead of saturated.
 void CheckFlagValues(CLI::App* app) {
   for (CLI::Option* option : app->get_options()) {
@@ -76,6 +82,8 @@ void CheckFlagValues(CLI::App* app) {
     option->check(CLI::Validator(
         [type](std::string& text) -> std::string {
           if (text.empty()) return "value '' must not be empty";
+          // paths and names are written into JSON, CSV and HTML, which hold UTF-8 only
+          if (!IsValidUtf8(text)) return "value " + PrintableText(text) + " must be valid UTF-8";
           if (type == "INT" || type == "UINT") {
             long long value = 0;
             const char* end = text.data() + text.size();
@@ -98,9 +106,38 @@ void CheckFlagValues(CLI::App* app) {
   for (CLI::App* sub : app->get_subcommands({})) CheckFlagValues(sub);
 }
 
+// A standard stream that the caller closed (`>&-`) is opened on /dev/null, so that no file the
+// command opens takes its descriptor (a report's CSV would receive the console's lines).
+// Returns whether standard output was closed.
+bool OpenClosedStandardStreams() {
+  bool stdout_closed = false;
+  for (int fd = 0; fd <= 2; ++fd) {
+    if (::fcntl(fd, F_GETFD) != -1 || errno != EBADF) continue;
+    const int opened = ::open("/dev/null", fd == 0 ? O_RDONLY : O_WRONLY);
+    if (opened != fd && opened >= 0) ::close(opened);
+    stdout_closed |= fd == 1;
+  }
+  return stdout_closed;
+}
+
+// What a command printed must have reached standard output: a full disk, a closed descriptor
+// or a broken pipe is a failure (exit 1), never a success.
+void RequireStandardOutputWritten(bool stdout_closed) {
+  errno = 0;
+  std::cout.flush();
+  const bool flushed = std::fflush(stdout) == 0 && !std::ferror(stdout);
+  const int error = errno;
+  if (stdout_closed) throw std::runtime_error("standard output is closed: what it printed is lost");
+  if (!std::cout || !flushed) {
+    throw std::runtime_error(std::string("writing standard output failed") +
+                             (error != 0 ? std::string(": ") + std::strerror(error) : ""));
+  }
+}
+
 }  // namespace
 
 int RunCli(int argc, char** argv) {
+  const bool stdout_closed = OpenClosedStandardStreams();
   CLI::App app{"titanrl: learn to land on Titan. Simulate, optimize, train and evaluate.",
                "titanrl"};
   app.require_subcommand(1);
@@ -141,8 +178,8 @@ int RunCli(int argc, char** argv) {
       names += (names.empty() ? "" : ", ") + sub->get_name();
     }
     if (!known) {
-      std::cerr << "titanrl: error: subcommand = " << argv[1] << ": must be one of " << names
-                << "\n";
+      std::cerr << "titanrl: error: "
+                << FieldMessage("subcommand", argv[1], "must be one of " + names) << "\n";
       return 2;
     }
   }
@@ -156,7 +193,7 @@ int RunCli(int argc, char** argv) {
   } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    std::cerr << "titanrl: " << e.what() << SuggestFlag(app, e.what()) << "\n";
+    std::cerr << "titanrl: " << PrintableText(e.what()) << SuggestFlag(app, e.what()) << "\n";
     return 2;
   }
 
@@ -166,27 +203,31 @@ int RunCli(int argc, char** argv) {
   spdlog::set_level(spdlog::level::from_str(log_level));
 
   try {
-    if (atm_cmd->parsed()) return RunAtmosphere(atm);
-    if (sim_cmd->parsed()) return RunSimulate(sim);
-    if (opt_cmd->parsed()) return RunOptimize(opt);
-    if (land_cmd->parsed()) return RunLand(land);
-    if (trim_cmd->parsed()) return RunTrim(trim);
-    if (train_cmd->parsed()) return RunTrain(train);
-    if (policy_cmd->parsed()) return RunPolicy(policy);
-    if (grid_cmd->parsed()) return RunConstantGrid(grid);
-    if (evaluate_cmd->parsed()) return RunEvaluate(evaluate);
-    if (sweep_cmd->parsed()) return RunSweep(sweep);
+    int rc = 0;
+    if (atm_cmd->parsed()) rc = RunAtmosphere(atm);
+    if (sim_cmd->parsed()) rc = RunSimulate(sim);
+    if (opt_cmd->parsed()) rc = RunOptimize(opt);
+    if (land_cmd->parsed()) rc = RunLand(land);
+    if (trim_cmd->parsed()) rc = RunTrim(trim);
+    if (train_cmd->parsed()) rc = RunTrain(train);
+    if (policy_cmd->parsed()) rc = RunPolicy(policy);
+    if (grid_cmd->parsed()) rc = RunConstantGrid(grid);
+    if (evaluate_cmd->parsed()) rc = RunEvaluate(evaluate);
+    if (sweep_cmd->parsed()) rc = RunSweep(sweep);
+    RequireStandardOutputWritten(stdout_closed);
+    return rc;
   } catch (const InputError& e) {
     // under MPI every rank read the same input: rank 0 says it once
-    if (CurrentMpiRank() == 0) std::cerr << "titanrl: error: " << e.what() << "\n";
+    if (CurrentMpiRank() == 0) std::cerr << "titanrl: error: " << PrintableText(e.what()) << "\n";
     return 2;
   } catch (const std::exception& e) {
     if (CurrentMpiRank() != 0 || MpiWorld::Get().size() > 1) {
       // a rank that fails while the others wait for it ends the whole job
-      std::cerr << "titanrl: failure on MPI rank " << CurrentMpiRank() << ": " << e.what() << "\n";
+      std::cerr << "titanrl: failure on MPI rank " << CurrentMpiRank() << ": "
+                << PrintableText(e.what()) << "\n";
       MpiWorld::Get().Abort(1);
     }
-    std::cerr << "titanrl: failure: " << e.what() << "\n";
+    std::cerr << "titanrl: failure: " << PrintableText(e.what()) << "\n";
     return 1;
   }
   return 0;

@@ -283,7 +283,7 @@ void Validate(const SimulationOptions& s) {
           "simulation.initial_altitude_km", s.initial_altitude_km, "must be in [0, 1e5] km");
   Require(std::isfinite(s.alpha_deg) && s.alpha_deg >= -90.0 && s.alpha_deg <= 90.0,
           "simulation.alpha_deg", s.alpha_deg, "must be in [-90, 90] deg");
-  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0 && s.thrust_n <= 1e6,
+  Require(std::isfinite(s.thrust_n) && s.thrust_n >= 0.0 && s.thrust_n <= kMaxThrustN,
           "simulation.thrust_n", s.thrust_n, "must be in [0, 1e6] N");
   Require(std::isfinite(s.t_end_s) && s.t_end_s > 0.0, "simulation.t_end_s", s.t_end_s,
           "must be finite and > 0");
@@ -315,8 +315,9 @@ void Validate(const Config& c) {
   Validate(c.integrator);
   Validate(c.simulation);
   Validate(c.optimal_control);
-  Require(std::isfinite(c.atmosphere.density_scale) && c.atmosphere.density_scale > 0.0,
-          "atmosphere.density_scale", c.atmosphere.density_scale, "must be finite and > 0");
+  Require(std::isfinite(c.atmosphere.density_scale) && c.atmosphere.density_scale > 0.0 &&
+              c.atmosphere.density_scale <= 100.0,
+          "atmosphere.density_scale", c.atmosphere.density_scale, "must be in (0, 100]");
   Require(!c.atmosphere.table.empty(), "atmosphere.table", "\"\"", "must name a table");
 }
 
@@ -394,12 +395,18 @@ void ApplyOverride(const std::string& item, toml::table& root) {
           "must name a section and a key (SECTION.KEY)");
   Require(!value.empty() && value.size() <= 4096, "override " + path, value,
           "must be a value of at most 4096 characters");
+  Require(std::none_of(value.begin(), value.end(),
+                       [](char c) { return static_cast<unsigned char>(c) < 0x20 || c == 0x7f; }),
+          "override " + path, value,
+          "must be one value on one line (no newline or other control character)");
   toml::table parsed;
   try {
     parsed = toml::parse("v = " + value);
   } catch (const toml::parse_error&) {
     parsed = toml::table{{"v", value}};  // a bare word: a string
   }
+  Require(parsed.size() == 1 && parsed.contains("v"), "override " + path, value,
+          "must be a single TOML value");
   toml::table* table = &root;
   for (std::size_t k = 0; k + 1 < keys.size(); ++k) {
     toml::node* child = table->get(keys[k]);

@@ -1,5 +1,7 @@
 #include "app/demonstration_library.h"
 
+#include <fstream>
+
 #include <algorithm>
 #include <cmath>
 #include <nlohmann/json.hpp>
@@ -168,8 +170,18 @@ SolvedDemonstration SolvedDemonstrationOf(const FlightCase& flight_case,
   return d;
 }
 
-void WriteDemonstrationLibrary(const std::string& path, const DemonstrationLibrary& library,
-                               const Config& config) {
+bool IsDemonstrationLibraryFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  const nlohmann::json j = nlohmann::json::parse(in, nullptr, false);
+  return j.is_object() && j.contains("format") && j["format"] == kFormat;
+}
+
+void RequireDemonstrationLibraryOutput(const std::string& path, const std::string& flag) {
+  RequireReplaceableFile(path, flag, "a demonstration library", IsDemonstrationLibraryFile);
+}
+
+void WriteDemonstrationLibrary(const std::string& path, const std::string& flag,
+                               const DemonstrationLibrary& library, const Config& config) {
   nlohmann::json j;
   j["format"] = kFormat;
   j["version"] = kVersion;
@@ -180,7 +192,8 @@ void WriteDemonstrationLibrary(const std::string& path, const DemonstrationLibra
   j["cases"] = nlohmann::json::array();
   for (const SolvedDemonstration& d : library.cases) j["cases"].push_back(SolvedJson(d));
   j["left_out"] = library.left_out;
-  WriteTextAtomic(path, j.dump(1) + "\n");
+  WriteOutputFile(path, flag, "a demonstration library", IsDemonstrationLibraryFile,
+                  [&](std::ostream& out) { out << j.dump(1) << "\n"; });
 }
 
 DemonstrationLibrary ReadDemonstrationLibrary(const std::string& path, const Config& config) {

@@ -50,9 +50,16 @@ std::string DemonstrationKey(const Config& config);
 SolvedDemonstration SolvedDemonstrationOf(const FlightCase& flight_case,
                                           const OptimalControlResult& result);
 
-/// Writes `library` to `path` atomically (JSON).
-void WriteDemonstrationLibrary(const std::string& path, const DemonstrationLibrary& library,
-                               const Config& config);
+/// True when `path` holds a demonstration library (its JSON names the library's format).
+bool IsDemonstrationLibraryFile(const std::string& path);
+
+/// Throws InputError naming `flag` unless `path` may receive a library: a missing or empty
+/// file, or a library (RequireReplaceableFile).
+void RequireDemonstrationLibraryOutput(const std::string& path, const std::string& flag);
+
+/// Writes `library` to `path` (JSON) under that rule, atomically.
+void WriteDemonstrationLibrary(const std::string& path, const std::string& flag,
+                               const DemonstrationLibrary& library, const Config& config);
 
 /// Reads the library at `path` (config.training.demonstration_library); InputError naming the
 /// field, the value and the rule for a file that is not a library, a malformed entry, a case

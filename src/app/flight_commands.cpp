@@ -14,6 +14,7 @@
 #include "eval/flight_outputs.h"
 #include "util/error.h"
 #include "util/files.h"
+#include "util/parse.h"
 
 namespace titanrl {
 
@@ -80,18 +81,21 @@ ControlSchedule ReadControlsCsv(const std::string& path) {
   while (std::getline(in, line)) {
     ++number;
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    if (line.back() == '\r') line.pop_back();
+    const std::string where = path + ":" + std::to_string(number);
+    std::vector<std::string> cells;
     std::istringstream row(line);
-    double t = NAN, a = NAN, f = NAN;
-    char c1 = 0, c2 = 0;
-    row >> t >> c1 >> a >> c2 >> f;
-    std::string rest;
-    row >> rest;
-    Require(!row.bad() && c1 == ',' && c2 == ',' && rest.empty() && std::isfinite(t) &&
-                std::isfinite(a) && std::isfinite(f),
-            path + ":" + std::to_string(number), line,
-            "must be three finite numbers t_s,alpha_rad,thrust_n");
-    Require(std::fabs(a) <= M_PI / 2, path + ":" + std::to_string(number) + " alpha_rad", a,
-            "must be in [-pi/2, pi/2]");
+    for (std::string cell; std::getline(row, cell, ',');) {
+      const std::size_t a = cell.find_first_not_of(" \t"), b = cell.find_last_not_of(" \t");
+      cells.push_back(a == std::string::npos ? std::string() : cell.substr(a, b - a + 1));
+    }
+    if (line.back() == ',') cells.emplace_back();
+    Require(cells.size() == 3, where, line, "must be three numbers t_s,alpha_rad,thrust_n");
+    const double t = ParseNumberCell(cells[0], where + " t_s");
+    const double a = ParseNumberCell(cells[1], where + " alpha_rad");
+    const double f = ParseNumberCell(cells[2], where + " thrust_n");
+    Require(std::isfinite(t), where + " t_s", t, "must be finite");
+    ValidateControls({a, f}, where + " ");
     schedule.start_s.push_back(t);
     schedule.controls.push_back({a, f});
   }

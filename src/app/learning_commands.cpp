@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <iomanip>
@@ -170,7 +171,13 @@ int RunPolicy(const PolicyFlags& f) {
   if (!f.state.empty()) {
     Observation o;
     o.size = static_cast<int>(f.state.size());
-    for (int j = 0; j < o.size; ++j) o[j] = f.state[j];
+    for (int j = 0; j < o.size; ++j) {
+      // the network computes in float32: a larger number would be infinite there
+      Require(std::isfinite(f.state[j]) && std::fabs(f.state[j]) <= 1e30,
+              "--state[" + std::to_string(j + 1) + "]", f.state[j],
+              "must be a finite number within +-1e30");
+      o[j] = f.state[j];
+    }
     const std::size_t width = ObservationNames(policy.observation_set).size();
     Require(f.state.size() == width, "--state", f.state.size(),
             "must give " + std::to_string(width) + " values: the policy observes " +

@@ -95,7 +95,10 @@ void WarmStartFromFile(const OptimalControlOptions& o, OptimalLandingProblem& pr
   std::vector<Controls> controls;
   for (const auto& s : SolutionSegments(j, "optimal_control.warm_start"))
     controls.push_back(s.controls);
-  problem.SetWarmStart(controls, j.value("horizon_scale", 1.0), j.value("flare_altitude_m", 0.0));
+  const std::string where = "optimal_control.warm_start " + o.warm_start;
+  const double horizon_scale = SolutionNumber(j, "horizon_scale", 1.0, where);
+  Require(horizon_scale > 0.0, where + " horizon_scale", horizon_scale, "must be > 0");
+  problem.SetWarmStart(controls, horizon_scale, SolutionNumber(j, "flare_altitude_m", 0.0, where));
   if (j.contains("solver_point")) {
     const SolverPoint point =
         SolverPointFromJson(j["solver_point"], "optimal_control.warm_start " + o.warm_start);
@@ -235,7 +238,11 @@ int RunOptimize(const OptimizeFlags& f) {
   WriteFileAtomic(out.File("solver.log"), [&](std::ostream& os) { os << solver_log; });
   out.Commit();
   PrintOptimizeResult(f, o, r);
-  return r.success ? 0 : 1;  // the solution files are written either way
+  if (!r.success) {  // the solution files are written either way
+    std::cerr << "titanrl: failure: the solve ended in " << ToString(r.status)
+              << ", not a solution (its files are written in " << f.out_dir << ")\n";
+  }
+  return r.success ? 0 : 1;
 }
 
 }  // namespace titanrl

@@ -95,6 +95,31 @@ nlohmann::json ReadJsonFile(const std::string& path, const std::string& flag) {
   }
 }
 
+double SolutionNumber(const nlohmann::json& solution, const std::string& key, double fallback,
+                      const std::string& flag) {
+  if (!solution.contains(key)) return fallback;
+  const nlohmann::json& v = solution[key];
+  Require(v.is_number() && std::isfinite(v.get<double>()), flag + " " + key,
+          v.dump().substr(0, 80), "must be a finite number");
+  return v.get<double>();
+}
+
+bool SolutionBool(const nlohmann::json& solution, const std::string& key, bool fallback,
+                  const std::string& flag) {
+  if (!solution.contains(key)) return fallback;
+  const nlohmann::json& v = solution[key];
+  Require(v.is_boolean(), flag + " " + key, v.dump().substr(0, 80), "must be true or false");
+  return v.get<bool>();
+}
+
+std::string SolutionText(const nlohmann::json& solution, const std::string& key,
+                         const std::string& fallback, const std::string& flag) {
+  if (!solution.contains(key)) return fallback;
+  const nlohmann::json& v = solution[key];
+  Require(v.is_string(), flag + " " + key, v.dump().substr(0, 80), "must be a string");
+  return v.get<std::string>();
+}
+
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag) {
   nlohmann::json j = ReadJsonFile(path, flag);
   Require(
@@ -129,8 +154,8 @@ std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std
     const nlohmann::json& s = j["segments"][k];
     const std::string where = flag + " segments[" + std::to_string(k) + "]";
     Require(s.is_object(), where, Brief(s), "must be an object");
-    // the same rules as a controls CSV: finite numbers, starts in order, alpha within +-90 deg,
-    // thrust >= 0
+    // the same rules as a controls CSV: finite numbers, starts in order, controls within
+    // ValidateControls' bounds
     auto number = [&](const char* key, bool required) {
       if (!s.contains(key)) {
         Require(!required, where + "." + key, "(missing)", "must be a number");
@@ -147,10 +172,7 @@ std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& j, const std
     Require(seg.start_s >= previous_start_s, where + ".start_s", seg.start_s,
             "must not be before the previous segment's start");
     Require(seg.duration_s >= 0.0, where + ".duration_s", seg.duration_s, "must be >= 0");
-    Require(std::fabs(seg.controls.alpha_rad) <= 0.5 * M_PI, where + ".alpha_rad",
-            seg.controls.alpha_rad, "must be within +-pi/2 rad");
-    Require(seg.controls.thrust_n >= 0.0, where + ".thrust_n", seg.controls.thrust_n,
-            "must be >= 0");
+    ValidateControls(seg.controls, where + ".");
     if (s.contains("ends")) {
       Require(s["ends"].is_string(), where + ".ends", Brief(s["ends"]), "must be a string");
       seg.ends = ParseSegmentEnding(s["ends"].get<std::string>(), where + ".ends");
@@ -227,11 +249,14 @@ LandingPlan LandingPlanFromSolution(const nlohmann::json& solution, const std::s
           flag + " " + path + " segments", plan.result.segments.size(),
           "must number optimal_control.segments (" + std::to_string(plan.options.segments) +
               ") of its config");
-  plan.result.success = solution.value("success", false);
+  const std::string where = flag + " " + path;
+  plan.result.success = SolutionBool(solution, "success", false, where);
   plan.result.touchdown = true;
-  plan.result.horizon_scale = solution.value("horizon_scale", 1.0);
-  plan.result.flare_altitude_m = solution.value("flare_altitude_m", 0.0);
-  plan.result.cost = solution.value("cost", 0.0);
+  plan.result.horizon_scale = SolutionNumber(solution, "horizon_scale", 1.0, where);
+  Require(plan.result.horizon_scale > 0.0, where + " horizon_scale", plan.result.horizon_scale,
+          "must be > 0");
+  plan.result.flare_altitude_m = SolutionNumber(solution, "flare_altitude_m", 0.0, where);
+  plan.result.cost = SolutionNumber(solution, "cost", 0.0, where);
   if (solution.contains("solver_point")) {
     plan.result.final_point = SolverPointFromJson(solution["solver_point"], flag + " " + path);
   }
@@ -249,17 +274,19 @@ ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::stri
   return schedule;
 }
 
-Baseline LoadBaseline(const std::string& path, bool with_plan) {
-  const std::string flag = "--baseline";
+Baseline LoadBaseline(const std::string& path, bool with_plan, const std::string& flag) {
   const nlohmann::json solution = ReadSolutionJson(path, flag);
   Baseline baseline;
   baseline.path = path;
   baseline.schedule = SolutionSchedule(solution, path, flag);
   baseline.initial_altitude_km = solution["initial_altitude_km"].get<double>();
+  Require(!solution.contains("touchdown") || solution["touchdown"].is_object(),
+          flag + " " + path + " touchdown", Brief(solution.value("touchdown", nlohmann::json())),
+          "must be an object");
   baseline.summary = {{"path", path},
-                      {"cost_name", solution.value("cost_name", "")},
-                      {"cost", solution.value("cost", 0.0)},
-                      {"success", solution.value("success", false)},
+                      {"cost_name", SolutionText(solution, "cost_name", "", flag + " " + path)},
+                      {"cost", SolutionNumber(solution, "cost", 0.0, flag + " " + path)},
+                      {"success", SolutionBool(solution, "success", false, flag + " " + path)},
                       {"touchdown", solution.value("touchdown", nlohmann::json())},
                       {"segments", solution["segments"].size()}};
   if (with_plan) baseline.plan = LandingPlanFromSolution(solution, path, flag);

@@ -29,6 +29,16 @@ nlohmann::json SegmentsJson(const std::vector<SolutionSegment>& segments);
 /// Reads a JSON file (InputError naming `flag` and the path when it cannot be read or parsed).
 nlohmann::json ReadJsonFile(const std::string& path, const std::string& flag);
 
+/// solution[key] as a finite number, `fallback` when it is missing; InputError naming `flag`,
+/// the key and the value for any other kind or a non-finite number.
+double SolutionNumber(const nlohmann::json& solution, const std::string& key, double fallback,
+                      const std::string& flag);
+/// The same for a true/false field and a text field.
+bool SolutionBool(const nlohmann::json& solution, const std::string& key, bool fallback,
+                  const std::string& flag);
+std::string SolutionText(const nlohmann::json& solution, const std::string& key,
+                         const std::string& fallback, const std::string& flag);
+
 /// Reads an optimize solution.json (InputError naming `flag` when it is not one).
 nlohmann::json ReadSolutionJson(const std::string& path, const std::string& flag);
 std::vector<SolutionSegment> SolutionSegments(const nlohmann::json& solution,
@@ -48,8 +58,9 @@ ControlSchedule ReadSolutionSchedule(const std::string& path, const std::string&
 ControlSchedule SolutionSchedule(const nlohmann::json& solution, const std::string& path,
                                  const std::string& flag);
 
-/// The baseline of an evaluation read from `path` (flag "--baseline"): its schedule, summary
+/// The baseline of an evaluation read from `path` (messages name `flag`): its schedule, summary
 /// and, when `with_plan`, its plan (LandingPlanFromSolution).
-Baseline LoadBaseline(const std::string& path, bool with_plan);
+Baseline LoadBaseline(const std::string& path, bool with_plan,
+                      const std::string& flag = "--baseline");
 
 }  // namespace titanrl

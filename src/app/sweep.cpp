@@ -285,15 +285,24 @@ class Sweep {
     const std::string dir = TrialDir(trial), name = trial.Name();
     const std::string record_path = dir + "/trial.json";
     if (fs::exists(record_path)) {
+      // a record that cannot be read or is not a finished trial's is redone (its training,
+      // when trained.json says it finished, is kept)
+      std::string problem;
       try {
         outcome.record = nlohmann::json::parse(ReadTextFile(record_path, "trial"));
+        problem = TrialRecordProblem(outcome.record, trial.configuration->name, trial.seed);
+      } catch (const std::exception& e) {
+        problem = "it cannot be read as JSON";
+      }
+      if (problem.empty()) {
         outcome.status = "finished";
         outcome.kept = true;
         console_.Say("trial " + name + ": finished earlier, kept");
         return outcome;
-      } catch (const std::exception&) {
-        // a record that cannot be read is redone
       }
+      console_.Say("trial " + name + ": its trial.json is not a finished trial's record (" +
+                   problem + "): done again");
+      outcome.record = nlohmann::json();
     }
     const auto start = Clock::now();
     std::vector<std::string> overrides;
@@ -543,7 +552,11 @@ int RunSweep(const SweepFlags& f) {
   LoadConfig(spec.base_config);
   Require(fs::is_regular_file(ShippedPath(spec.baseline), ec), f.spec_path + " evaluation.baseline",
           spec.baseline, "no such file (paths are relative to the working directory)");
-  ReadSolutionJson(spec.baseline, f.spec_path + " evaluation.baseline");
+  // the baseline as each trial's evaluation will read it, before any trial trains
+  LoadBaseline(spec.baseline,
+               std::find(spec.contenders.begin(), spec.contenders.end(), "replanning") !=
+                   spec.contenders.end(),
+               f.spec_path + " evaluation.baseline");
   Sweep sweep(std::move(spec), f.out_dir, world);
   return sweep.Run();
 }

@@ -62,6 +62,39 @@ const std::vector<std::string>& TrialColumns() {
   return columns;
 }
 
+std::string TrialRecordProblem(const nlohmann::json& record, const std::string& configuration,
+                               std::uint64_t seed) {
+  if (!record.is_object()) return "it is not a JSON object";
+  // the kind of each column's value in a finished record (Sweep::Record writes them)
+  static const std::vector<std::string> kText{"configuration", "overrides", "status",
+                                              "stop_reason", "policy", "run_dir"};
+  static const std::vector<std::string> kNumberOrNull{
+      "time_to_threshold_s", "threshold_episode", "threshold_member", "policy_episode",
+      "nominal_touchdown_vertical_ms", "nominal_touchdown_horizontal_ms", "nominal_heat_load",
+      "nominal_heat_ratio", "dispersed_touchdown_vertical_ms_mean",
+      "dispersed_touchdown_vertical_ms_p95", "dispersed_touchdown_horizontal_ms_mean",
+      "dispersed_touchdown_horizontal_ms_p95", "dispersed_heat_ratio"};
+  auto in = [](const std::vector<std::string>& list, const std::string& key) {
+    return std::find(list.begin(), list.end(), key) != list.end();
+  };
+  for (const std::string& key : TrialColumns()) {
+    if (key == "error") continue;
+    if (!record.contains(key)) return "it has no \"" + key + "\"";
+    const nlohmann::json& v = record[key];
+    const bool ok = in(kText, key)          ? v.is_string()
+                    : key == "nominal_soft" ? v.is_boolean()
+                    : in(kNumberOrNull, key) ? v.is_number() || v.is_null()
+                                             : v.is_number();
+    if (!ok) return "its \"" + key + "\" is " + v.dump().substr(0, 60) + ", of the wrong kind";
+  }
+  if (record["status"] != "finished") return "its status is not \"finished\"";
+  if (record["configuration"] != configuration || !record["seed"].is_number_unsigned() ||
+      record["seed"].get<std::uint64_t>() != seed) {
+    return "it is the record of another trial";
+  }
+  return "";
+}
+
 std::string CsvCell(const nlohmann::json& value) {
   std::string text;
   if (value.is_null()) return "";

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <csignal>
+#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <fstream>
@@ -136,7 +137,14 @@ std::string PrepareRunDirectory(const TrainFlags& f, long members) {
   // one training per run directory at a time: an advisory lock held until this process ends
   const int lock_fd =
       ::open((run_dir + "/.titanrl-train.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (lock_fd < 0 || ::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+  if (lock_fd < 0) {
+    throw InputError(FieldMessage("--run", run_dir,
+                                  std::string("its lock file .titanrl-train.lock cannot be opened "
+                                              "for writing (") +
+                                      std::strerror(errno) + "): a run is trained by a user who "
+                                      "may write to its directory"));
+  }
+  if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
     throw InputError(
         FieldMessage("--run", run_dir, "is in use by another titanrl train (its lock is held)"));
   }
@@ -227,10 +235,10 @@ int WriteDemonstrations(const TrainFlags& f, const Config& config) {
   Require(!t.demonstration_replanning, "--write-demonstrations", f.write_demonstrations,
           "cannot be used with training.demonstration_replanning (re-plans solve along the "
           "flights)");
-  RequireParentDirectory(f.write_demonstrations, "--write-demonstrations");
+  RequireDemonstrationLibraryOutput(f.write_demonstrations, "--write-demonstrations");
   DemonstrationLibrary library;
   const TrainerSetup setup = TrainerSetupOf(config, "", false, &library);
-  WriteDemonstrationLibrary(f.write_demonstrations, library, config);
+  WriteDemonstrationLibrary(f.write_demonstrations, "--write-demonstrations", library, config);
   std::cout << "  demonstrations: the first "
             << (library.first ? "re-solved" : "as its file has it") << ", " << library.cases.size()
             << " case(s) kept, " << library.left_out << " left out (seed " << library.seed

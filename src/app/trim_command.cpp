@@ -48,7 +48,8 @@ int RunTrim(const TrimFlags& f) {
   Require(std::isfinite(f.duration_s) && f.duration_s > 0.0 && f.duration_s <= 1e6, "--duration-s",
           f.duration_s, "must be in (0, 1e6] s");
   for (double h : f.altitudes_km) {
-    Require(std::isfinite(h) && h >= 0.0, "--altitude-km", h, "must be finite and >= 0");
+    Require(std::isfinite(h) && h >= 0.0 && h <= 1e5, "--altitude-km", h,
+            "must be finite and in [0, 1e5] km");
   }
   Validate(config);
   const TrimMethod method = ParseTrimMethod(f.method, "--method");
@@ -59,9 +60,11 @@ int RunTrim(const TrimFlags& f) {
   nlohmann::json all = nlohmann::json::array();
   std::vector<LevelFlight> flights;
   bool all_ok = true;
+  std::string unconverged;
   for (double h : f.altitudes_km) {
     const TrimResult trim = TrimLevelFlight(*model, h, method);
     all_ok &= trim.converged;
+    if (!trim.converged) unconverged += (unconverged.empty() ? "" : ", ") + Fixed(h, 3) + " km";
     TrajectoryRecorder rec(f.duration_s / 360.0);
     const State x0 = {h, 0.0, trim.speed_ms / kMetersPerKm};
     const RunResult run =
@@ -104,6 +107,10 @@ int RunTrim(const TrimFlags& f) {
     out->Commit();
     std::cout << "  wrote " << f.out_dir << "/trim.json"
               << (f.plot_format != "none" ? " and level_flight." + f.plot_format : "") << "\n";
+  }
+  if (!all_ok) {
+    std::cerr << "titanrl: failure: the trim did not converge at " << unconverged
+              << (out ? " (its outputs are written)" : "") << "\n";
   }
   return all_ok ? 0 : 1;
 }

@@ -142,7 +142,9 @@ void Validate(const OptimalControlOptions& o) {
     Require(std::isfinite(o.initial_state[i]), p + "initial_state[" + std::to_string(i) + "]",
             o.initial_state[i], "must be finite");
   }
-  Require(std::isfinite(o.start_time_s), p + "start_time_s", o.start_time_s, "must be finite");
+  // a clock far beyond a flight's hours would not advance by a control segment's seconds
+  Require(std::isfinite(o.start_time_s) && o.start_time_s >= 0.0 && o.start_time_s <= 1e9,
+          p + "start_time_s", o.start_time_s, "must be finite and in [0, 1e9] s");
   {
     const int gridded = o.terminal == TerminalCondition::kBook
                             ? o.segments

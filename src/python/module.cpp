@@ -11,6 +11,8 @@
 #include <cmath>
 #include <functional>
 #include <memory>
+#include <mutex>
+#include <algorithm>
 #include <optional>
 #include <random>
 #include <string>
@@ -46,15 +48,45 @@ py::dict CaseDict(const EvaluationCase& c) {
   return d;
 }
 
+// repr(value), for a message about a value of the wrong type
+std::string Repr(const py::handle& value) { return py::str(py::repr(value)).cast<std::string>(); }
+
+// `value` as a T, or InputError naming `field`, the value and `what` it must be
+template <typename T>
+T CastField(const py::handle& value, const std::string& field, const std::string& what) {
+  try {
+    return py::cast<T>(value);
+  } catch (const py::cast_error&) {
+    throw InputError(FieldMessage(field, Repr(value), "must be " + what));
+  }
+}
+
+// The keys a case dict may hold: those evaluation_cases() gives (scenario and index name the
+// case and do not change its model).
+constexpr const char* kCaseKeys[] = {"scenario",          "index",   "atmosphere_table",
+                                     "density_scale",     "mass_kg", "cd0",
+                                     "initial_altitude_km", "along_track_scale"};
+
 FlightCase CaseFromDict(const py::dict& d, const FlightCase& nominal) {
+  std::string known;
+  for (const char* key : kCaseKeys) known += (known.empty() ? "" : ", ") + std::string(key);
+  for (const auto& item : d) {
+    const std::string key = CastField<std::string>(item.first, "case key", "a string");
+    Require(std::find(std::begin(kCaseKeys), std::end(kCaseKeys), key) != std::end(kCaseKeys),
+            "case key", key, "must be one of " + known);
+  }
   FlightCase c = nominal;
   auto number = [&](const char* key, double* value) {
     if (!d.contains(key)) return;
-    *value = py::cast<double>(d[key]);
+    const py::handle v = d[key];
+    Require(!py::isinstance<py::bool_>(v) && !py::isinstance<py::str>(v),
+            std::string("case.") + key, Repr(v), "must be a number");
+    *value = CastField<double>(v, std::string("case.") + key, "a number");
     Require(std::isfinite(*value), std::string("case.") + key, *value, "must be finite");
   };
   if (d.contains("atmosphere_table"))
-    c.atmosphere_table = py::cast<std::string>(d["atmosphere_table"]);
+    c.atmosphere_table =
+        CastField<std::string>(d["atmosphere_table"], "case.atmosphere_table", "a string");
   number("density_scale", &c.density_scale);
   number("mass_kg", &c.mass_kg);
   number("cd0", &c.cd0);
@@ -98,10 +130,13 @@ py::dict StepInfo(const StepResult& r, const LanderEnv& env) {
   return info;
 }
 
-std::vector<double> ActionVector(const Array& action, std::size_t n) {
+std::vector<double> ActionVector(const Array& action, const LanderEnv& env) {
+  const std::size_t n = env.action_spec().size();
   Require(static_cast<std::size_t>(action.size()) == n, "action size", action.size(),
           "must be " + std::to_string(n) + " (the action space's shape)");
-  return std::vector<double>(action.data(), action.data() + n);
+  std::vector<double> a(action.data(), action.data() + n);
+  env.ValidateAction(a);
+  return a;
 }
 
 // One environment of a config with its own seed stream (Gymnasium's reset(seed) semantics)
@@ -163,11 +198,17 @@ class VectorEnv {
   py::array_t<double> Reset(std::optional<std::uint64_t> seed) {
     const std::size_t n = envs_.size(), width = observation_width();
     py::array_t<double> obs({n, width});
-    auto o = obs.mutable_unchecked<2>();
-    for (std::size_t k = 0; k < n; ++k) {
-      const Observation x = envs_[k]->Reset(
-          seed ? std::optional<std::uint64_t>(*seed + k) : std::nullopt, std::nullopt);
-      for (std::size_t j = 0; j < width; ++j) o(k, j) = x[j];
+    double* o = obs.mutable_data();
+    {
+      // the environments are this object's state: one thread at a time steps or resets them,
+      // and the lock is taken and given back while the GIL is released (never held across it)
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      for (std::size_t k = 0; k < n; ++k) {
+        const Observation x = envs_[k]->Reset(
+            seed ? std::optional<std::uint64_t>(*seed + k) : std::nullopt, std::nullopt);
+        for (std::size_t j = 0; j < width; ++j) o[k * width + j] = x[j];
+      }
     }
     return obs;
   }
@@ -189,12 +230,21 @@ class VectorEnv {
     const double* a = actions.data();
     double* o = obs.mutable_data();
     double* fo = final_obs.mutable_data();
+    // every row is checked before any environment steps: a bad row leaves all of them as they were
+    std::vector<std::vector<double>> rows(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      rows[k].assign(a + k * na, a + (k + 1) * na);
+      try {
+        envs_[k]->env().ValidateAction(rows[k]);
+      } catch (const InputError& e) {
+        throw InputError("actions row " + std::to_string(k) + ": " + e.what());
+      }
+    }
     {
       py::gil_scoped_release release;
-      std::vector<double> action(na);
+      std::lock_guard<std::mutex> lock(mutex_);
       for (std::size_t k = 0; k < n; ++k) {
-        action.assign(a + k * na, a + (k + 1) * na);
-        results[k] = envs_[k]->Step(action);
+        results[k] = envs_[k]->Step(rows[k]);
         const Observation& x = results[k].observation;
         for (std::size_t j = 0; j < width; ++j) fo[k * width + j] = x[j];
         const Observation next =
@@ -228,6 +278,7 @@ class VectorEnv {
  private:
   std::size_t observation_width() const { return envs_[0]->env().observation_spec().size(); }
   std::vector<std::unique_ptr<Env>> envs_;
+  std::mutex mutex_;
 };
 
 py::dict Spec(const BoxSpec& spec) {
@@ -242,7 +293,7 @@ py::object Json(const nlohmann::json& j) {
 }
 
 py::dict Simulate(const std::string& config_path, const std::vector<std::string>& overrides,
-                  const std::optional<Array>& controls, double sample_interval_s) {
+                  const std::optional<Array>& controls, std::optional<double> sample_interval_s) {
   const Config config = LoadConfigOrDefaults(config_path, overrides);
   ControlLaw law;
   if (controls) {
@@ -261,8 +312,12 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
   } else {
     law = MakeConstantLaw({config.simulation.alpha_deg / kRadToDeg, config.simulation.thrust_n});
   }
-  const double interval =
-      sample_interval_s > 0.0 ? sample_interval_s : config.simulation.sample_interval_s;
+  if (sample_interval_s) {
+    Require(std::isfinite(*sample_interval_s) && *sample_interval_s >= 0.0, "sample_interval_s",
+            *sample_interval_s,
+            "must be a finite number >= 0 s (0: the endpoints only; None: the config's)");
+  }
+  const double interval = sample_interval_s.value_or(config.simulation.sample_interval_s);
   Require(std::isfinite(interval) && interval >= 0.0 &&
               (interval == 0.0 || config.simulation.t_end_s / interval <= 1e7),
           "sample_interval_s", interval, "must be >= 0 and leave at most 1e7 samples");
@@ -349,7 +404,7 @@ py::list EvaluationCases(const std::string& config_path, const std::vector<std::
 double CppStepsPerSecond(const std::string& config_path, const std::vector<std::string>& overrides,
                          const Array& action, long steps) {
   Env env(config_path, overrides);
-  const std::vector<double> a = ActionVector(action, env.env().action_spec().size());
+  const std::vector<double> a = ActionVector(action, env.env());
   py::gil_scoped_release release;
   env.Reset(1, std::nullopt);
   const auto t0 = std::chrono::steady_clock::now();
@@ -379,7 +434,7 @@ PYBIND11_MODULE(_titanrl, m) {
           py::arg("seed") = py::none(), py::arg("case") = py::none())
       .def("step",
            [](Env& e, const Array& action) {
-             const StepResult r = e.Step(ActionVector(action, e.env().action_spec().size()));
+             const StepResult r = e.Step(ActionVector(action, e.env()));
              return py::make_tuple(ToArray(r.observation), r.reward, r.terminated, r.truncated,
                                    StepInfo(r, e.env()));
            })
@@ -438,7 +493,7 @@ PYBIND11_MODULE(_titanrl, m) {
       .def_readonly("path", &Policy::path);
 
   m.def("simulate", &Simulate, py::arg("config"), py::arg("overrides"),
-        py::arg("controls") = py::none(), py::arg("sample_interval_s") = 0.0);
+        py::arg("controls") = py::none(), py::arg("sample_interval_s") = py::none());
   m.def("atmosphere", &AtmosphereAt, py::arg("table"), py::arg("altitudes_km"),
         py::arg("interpolation") = "log");
   m.def("evaluation_cases", &EvaluationCases, py::arg("config"), py::arg("overrides"),

@@ -62,7 +62,9 @@ void Validate(const LanderEnvOptions& o) {
   auto positive = [&](double v, const char* name) {
     Require(std::isfinite(v) && v > 0.0, p + name, v, "must be finite and > 0");
   };
-  positive(o.initial_altitude_km, "initial_altitude_km");
+  Require(std::isfinite(o.initial_altitude_km) && o.initial_altitude_km > 0.0 &&
+              o.initial_altitude_km <= 1e5,
+          p + "initial_altitude_km", o.initial_altitude_km, "must be in (0, 1e5] km");
   nonneg(o.initial_altitude_spread_km, "initial_altitude_spread_km");
   Require(o.initial_altitude_spread_km < o.initial_altitude_km, p + "initial_altitude_spread_km",
           o.initial_altitude_spread_km, "must be below initial_altitude_km");
@@ -171,19 +173,25 @@ Observation LanderEnv::ResetAt(double altitude_km, double along_track_scale) {
   return Observe();
 }
 
+void LanderEnv::ValidateAction(const std::vector<double>& action) const {
+  Require(action.size() == action_spec_.size(), "action size", action.size(),
+          "must equal the action spec's size (" + std::to_string(action_spec_.size()) + ")");
+  static const char* kNames[] = {"alpha_rad", "thrust_n"};
+  for (std::size_t i = 0; i < action.size(); ++i) {
+    Require(std::isfinite(action[i]), std::string("action ") + kNames[i], action[i],
+            "must be finite");
+  }
+}
+
 StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver* observer) {
   const LanderEnvOptions& o = options_;
   Require(!done_, "LanderEnv::Step", "(episode over)", "call Reset before stepping again");
-  Require(action.size() == action_spec_.size(), "action size", action.size(),
-          "must equal the action spec's size (" + std::to_string(action_spec_.size()) + ")");
+  ValidateAction(action);
   Controls u;
   u.alpha_rad = std::clamp(action[0], action_spec_.low[0], action_spec_.high[0]);
   u.thrust_n = o.actions == ControlSet::kAlphaThrust
                    ? std::clamp(action[1], action_spec_.low[1], action_spec_.high[1])
                    : o.bounds.fixed_thrust_n;
-  if (!std::isfinite(action[0]) || (action.size() > 1 && !std::isfinite(action[1]))) {
-    u = sim_.controls();  // a non-finite action holds the previous controls
-  }
   const double t0 = sim_.time_s();
   const double heat0 = sim_.integrals().heat_load;
   const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]), observer);

@@ -172,8 +172,11 @@ class LanderEnv {
   /// Flies `model` from the next reset on (dispersed cases); the bounds stay those of the
   /// model the environment was built with.
   void SetModel(std::shared_ptr<const FlightModel> model) { sim_.SetModel(std::move(model)); }
+  /// Throws InputError unless `action` has the action spec's size and finite entries (a NaN
+  /// from a diverged network is an error, never a bound or the previous controls).
+  void ValidateAction(const std::vector<double>& action) const;
   /// Holds `action` (physical units: alpha rad[, thrust N], clipped to the bounds) for one
-  /// control interval.
+  /// control interval; ValidateAction first.
   /// `observer` (optional) receives trajectory samples of the interval.
   StepResult Step(const std::vector<double>& action, TrajectoryObserver* observer = nullptr);
 

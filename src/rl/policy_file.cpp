@@ -48,6 +48,7 @@ void CheckBounds(const Policy& p, const float* action, std::int64_t rows,
 }  // namespace
 
 Policy Policy::Load(const std::string& requested, const std::string& field) {
+  RequirePathText(requested, field);
   Policy p;
   const std::string path = ShippedPath(requested);
   p.path = path;

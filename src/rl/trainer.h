@@ -161,6 +161,8 @@ class Trainer {
   void Resume();
   /// Trains until a stop rule holds or *interrupt becomes true; checkpoints at the end.
   StopReason Train(const std::atomic<bool>* interrupt, const ProgressCallback& progress);
+  /// The transitions stored so far (what the updates sample).
+  const ReplayBuffer& replay() const { return *replay_; }
 
   /// Checkpoint, policy.pt and the training curve; first a deterministic evaluation flight
   /// whose return, if the best so far, also exports best_policy.pt (see evaluations.csv).

@@ -159,6 +159,7 @@ AtmosphereTable LoadAtmosphereTable(const std::string& name_or_path) {
     return AtmosphereTable::FromCsv(DataDirectory() + "/titan_atmosphere_" + name_or_path + ".csv",
                                     name_or_path);
   }
+  RequirePathText(name_or_path, "atmosphere.table");
   std::error_code ec;
   const bool looks_like_file =
       name_or_path.find('/') != std::string::npos ||

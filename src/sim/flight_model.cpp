@@ -1,6 +1,7 @@
 #include "sim/flight_model.h"
 
 #include <cmath>
+#include <sstream>
 
 #include "util/enum_table.h"
 #include "util/error.h"
@@ -50,32 +51,37 @@ void Validate(const TouchdownLimits& limits, const std::string& section) {
 }
 
 void Validate(const Planet& planet) {
-  Require(std::isfinite(planet.mu_km3_s2) && planet.mu_km3_s2 > 0.0, "planet.mu_km3_s2",
-          planet.mu_km3_s2, "must be finite and > 0");
-  Require(std::isfinite(planet.radius_km) && planet.radius_km > 0.0, "planet.radius_km",
-          planet.radius_km, "must be finite and > 0");
+  // Jupiter's mu is 1.3e8 km^3/s^2 and its radius 7e4 km: beyond 1e10 and 1e6 no body
+  // this model describes (the integrator cannot start an orbit whose period is below a step)
+  Require(std::isfinite(planet.mu_km3_s2) && planet.mu_km3_s2 > 0.0 && planet.mu_km3_s2 <= 1e10,
+          "planet.mu_km3_s2", planet.mu_km3_s2, "must be in (0, 1e10] km^3/s^2");
+  Require(std::isfinite(planet.radius_km) && planet.radius_km > 0.0 && planet.radius_km <= 1e6,
+          "planet.radius_km", planet.radius_km, "must be in (0, 1e6] km");
 }
 
 void Validate(const VehicleParams& v) {
-  auto positive = [](double x, const char* field) {
-    Require(std::isfinite(x) && x > 0.0, field, x, "must be finite and > 0");
+  // bounds far outside any vehicle this model flies, so that a typo (1e308) is an error and not
+  // an integrator failure at the first step
+  auto within = [](double x, bool zero_allowed, double high, const char* high_text,
+                   const char* field, const char* unit) {
+    Require(std::isfinite(x) && (zero_allowed ? x >= 0.0 : x > 0.0) && x <= high, field, x,
+            std::string("must be in ") + (zero_allowed ? "[0, " : "(0, ") + high_text + "]" +
+                unit);
   };
-  positive(v.mass_kg, "vehicle.mass_kg");
-  positive(v.wetted_area_m2, "vehicle.wetted_area_m2");
-  Require(std::isfinite(v.cd0) && v.cd0 >= 0.0, "vehicle.cd0", v.cd0, "must be finite and >= 0");
-  positive(v.aspect_ratio, "vehicle.aspect_ratio");
+  within(v.mass_kg, false, 1e7, "1e7", "vehicle.mass_kg", " kg");
+  within(v.wetted_area_m2, false, 1e4, "1e4", "vehicle.wetted_area_m2", " m^2");
+  within(v.cd0, true, 10.0, "10", "vehicle.cd0", "");
+  within(v.aspect_ratio, false, 100.0, "100", "vehicle.aspect_ratio", "");
   Require(
       std::isfinite(v.oswald_efficiency) && v.oswald_efficiency > 0.0 && v.oswald_efficiency <= 1.0,
       "vehicle.oswald_efficiency", v.oswald_efficiency, "must be in (0, 1]");
-  positive(v.cl_alpha_per_rad, "vehicle.cl_alpha_per_rad");
+  within(v.cl_alpha_per_rad, false, 100.0, "100", "vehicle.cl_alpha_per_rad", " per rad");
   const HypersonicOptions& h = v.hypersonic;
-  positive(h.blend_mach, "vehicle.hypersonic.blend_mach");
-  positive(h.blend_width_mach, "vehicle.hypersonic.blend_width_mach");
-  Require(std::isfinite(h.cd_pi) && h.cd_pi >= 0.0, "vehicle.hypersonic.cd_pi", h.cd_pi,
-          "must be finite and >= 0");
-  Require(std::isfinite(h.reference_length_m) && h.reference_length_m >= 0.0,
-          "vehicle.hypersonic.reference_length_m", h.reference_length_m,
-          "must be finite and >= 0 (0 = mean chord)");
+  within(h.blend_mach, false, 1e3, "1000", "vehicle.hypersonic.blend_mach", "");
+  within(h.blend_width_mach, false, 1e3, "1000", "vehicle.hypersonic.blend_width_mach", "");
+  within(h.cd_pi, true, 10.0, "10", "vehicle.hypersonic.cd_pi", "");
+  within(h.reference_length_m, true, 1e3, "1000", "vehicle.hypersonic.reference_length_m",
+         " m (0 = mean chord)");
 }
 
 FlightModel::FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere,
@@ -279,6 +285,13 @@ std::shared_ptr<const FlightModel> BuildFlightModel(const Planet& planet,
   auto model_atmosphere = std::make_shared<const Atmosphere>(
       table, atmosphere.density_interpolation, atmosphere.density_scale);
   return std::make_shared<const FlightModel>(planet, model_atmosphere, vehicle);
+}
+
+void ValidateControls(const Controls& u, const std::string& prefix) {
+  Require(std::isfinite(u.alpha_rad) && std::fabs(u.alpha_rad) <= kMaxAlphaRad,
+          prefix + "alpha_rad", u.alpha_rad, "must be finite and within +-pi/2 rad");
+  Require(std::isfinite(u.thrust_n) && u.thrust_n >= 0.0 && u.thrust_n <= kMaxThrustN,
+          prefix + "thrust_n", u.thrust_n, "must be finite and in [0, 1e6] N");
 }
 
 }  // namespace titanrl

@@ -120,6 +120,15 @@ struct Controls {
   double thrust_n = 0.0;   ///< thrust magnitude
 };
 
+/// The widest controls any flight accepts (a constant control, a schedule, a solution file):
+/// |alpha| <= pi/2 and thrust in [0, kMaxThrustN].
+constexpr double kMaxAlphaRad = 1.5707963267948966;
+constexpr double kMaxThrustN = 1e6;
+
+/// Throws InputError naming `prefix` + "alpha_rad" or `prefix` + "thrust_n" unless `u` is
+/// finite and within those bounds (`prefix` ends with its separator: "row 3 ", "segments[2].").
+void ValidateControls(const Controls& u, const std::string& prefix);
+
 /// Derived quantities at one state (the figures of merit of MODEL.md).
 struct FlightPoint {
   double density_kgm3 = 0.0;

@@ -29,10 +29,13 @@ std::string ToString(IntegratorMethod method) { return EnumName(method, kIntegra
 void Validate(const IntegratorOptions& o) {
   Require(std::isfinite(o.rtol) && o.rtol > 0.0 && o.rtol < 1.0, "integrator.rtol", o.rtol,
           "must be in (0, 1)");
-  Require(std::isfinite(o.atol_altitude_km) && o.atol_altitude_km > 0.0,
-          "integrator.atol_altitude_km", o.atol_altitude_km, "must be finite and > 0");
-  Require(std::isfinite(o.atol_speed_kms) && o.atol_speed_kms > 0.0, "integrator.atol_speed_kms",
-          o.atol_speed_kms, "must be finite and > 0");
+  // an absolute tolerance of a kilometre or a km/s would accept any step: the flight would be
+  // the integrator's noise
+  Require(std::isfinite(o.atol_altitude_km) && o.atol_altitude_km > 0.0 &&
+              o.atol_altitude_km < 1.0,
+          "integrator.atol_altitude_km", o.atol_altitude_km, "must be in (0, 1) km");
+  Require(std::isfinite(o.atol_speed_kms) && o.atol_speed_kms > 0.0 && o.atol_speed_kms < 1.0,
+          "integrator.atol_speed_kms", o.atol_speed_kms, "must be in (0, 1) km/s");
   Require(o.max_steps > 0, "integrator.max_steps", o.max_steps, "must be > 0");
   Require(std::isfinite(o.max_step_s) && o.max_step_s >= 0.0, "integrator.max_step_s", o.max_step_s,
           "must be finite and >= 0 (0 = unlimited)");
@@ -363,14 +366,15 @@ void ControlSchedule::Validate(const std::string& what) const {
   // messages are built only for a failing row (schedules can have thousands of rows)
   for (std::size_t k = 0; k < start_s.size(); ++k) {
     const bool time_ok = std::isfinite(start_s[k]) && (k == 0 || start_s[k] > start_s[k - 1]);
-    const bool alpha_ok = std::isfinite(controls[k].alpha_rad);
-    const bool thrust_ok = std::isfinite(controls[k].thrust_n) && controls[k].thrust_n >= 0.0;
-    if (time_ok && alpha_ok && thrust_ok) continue;
+    const Controls& u = controls[k];
+    const bool controls_ok = std::isfinite(u.alpha_rad) && std::fabs(u.alpha_rad) <= kMaxAlphaRad &&
+                             std::isfinite(u.thrust_n) && u.thrust_n >= 0.0 &&
+                             u.thrust_n <= kMaxThrustN;
+    if (time_ok && controls_ok) continue;
     const std::string row = what + " row " + std::to_string(k + 1);
     Require(std::isfinite(start_s[k]), row + " t_s", start_s[k], "must be finite");
     Require(k == 0 || start_s[k] > start_s[k - 1], row + " t_s", start_s[k], "times must increase");
-    Require(alpha_ok, row + " alpha_rad", controls[k].alpha_rad, "must be finite");
-    Require(thrust_ok, row + " thrust_n", controls[k].thrust_n, "must be finite and >= 0");
+    ValidateControls(u, row + " ");
   }
 }
 

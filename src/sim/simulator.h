@@ -205,7 +205,7 @@ using ControlLaw = std::function<ControlSegment(double t_s, const State& x)>;
 struct ControlSchedule {
   std::vector<double> start_s;
   std::vector<Controls> controls;
-  /// Throws InputError if empty, unsorted, or non-finite.
+  /// Throws InputError if empty, unsorted, non-finite or outside ValidateControls' bounds.
   void Validate(const std::string& what) const;
   ControlSegment At(double t_s) const;
 };

@@ -10,9 +10,12 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <regex>
 #include <sstream>
 #include <streambuf>
+
+#include <spdlog/spdlog.h>
 
 #include "util/error.h"
 
@@ -20,7 +23,7 @@ namespace titanrl {
 
 std::string TemporarySibling(const std::string& path) {
   static std::atomic<unsigned> counter{0};
-  return path + ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  return path + ".titanrl-tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
 }
 
 namespace {
@@ -114,30 +117,102 @@ void RequireParentDirectory(const std::string& path, const std::string& flag) {
           "its directory " + parent.string() + " does not exist");
 }
 
-int RemoveStaleTemporaries(const std::string& dir, const std::string& prefix) {
+std::optional<StaleTemporary> ParseTemporaryName(const std::string& name) {
+  // the names TemporarySibling, StagedDirectory and WriteFigure generate, and no others: a
+  // user's "x.tmp-1" or "x.old-2023" is never taken for one. PIDs have at most 9 digits here
+  // (Linux's pid_max is at most 2^22), so a longer number is not a PID of ours.
+  static const std::regex kTemporary(
+      R"(^(.+)\.titanrl-(tmp|partial|old)-([1-9][0-9]{0,8})(-[0-9]{1,9})?$)");
+  static const std::regex kPlot(R"(^\.titanrl-plot-([1-9][0-9]{0,8})-[0-9]{1,9}\.(png|svg|gp|log)$)");
+  std::smatch m;
+  StaleTemporary t;
+  if (std::regex_match(name, m, kTemporary)) {
+    const std::string kind = m[2].str();
+    // a file temporary has its counter, a staging or set-aside directory none
+    if ((kind == "tmp") != m[4].matched) return std::nullopt;
+    t.target = m[1].str();
+    t.kind = kind == "tmp" ? StaleTemporary::kFile
+                           : kind == "partial" ? StaleTemporary::kStage : StaleTemporary::kSetAside;
+    t.pid = std::stol(m[3].str());
+    return t;
+  }
+  if (std::regex_match(name, m, kPlot)) {
+    t.kind = StaleTemporary::kPlot;
+    t.pid = std::stol(m[1].str());
+    return t;
+  }
+  return std::nullopt;
+}
+
+int RemoveStaleTemporaries(const std::string& dir, const std::string& target) {
   namespace fs = std::filesystem;
-  static const std::regex kTemporary(R"(^(.*)\.(?:tmp|partial|old)-([0-9]+)(?:-[0-9]+)?$)");
-  static const std::regex kPlot(R"(^\.titanrl-plot-([0-9]+)-[0-9]+\..*$)");
   int removed = 0;
   std::error_code ec;
-  for (fs::directory_iterator it(dir.empty() ? "." : dir, ec), end; !ec && it != end;
-       it.increment(ec)) {
-    const std::string name = it->path().filename().string();
-    std::smatch m;
-    long pid = 0;
-    if (std::regex_match(name, m, kTemporary) && m[1].str().rfind(prefix, 0) == 0) {
-      pid = std::stol(m[2].str());
-    } else if (prefix.empty() && std::regex_match(name, m, kPlot)) {
-      pid = std::stol(m[1].str());
-    } else {
+  const fs::path base(dir.empty() ? "." : dir);
+  std::vector<fs::path> names;
+  for (fs::directory_iterator it(base, ec), end; !ec && it != end; it.increment(ec)) {
+    names.push_back(it->path());
+  }
+  for (const fs::path& path : names) {
+    const std::optional<StaleTemporary> t = ParseTemporaryName(path.filename().string());
+    if (!t) continue;
+    if (!target.empty() && (t->kind == StaleTemporary::kPlot || t->target != target)) continue;
+    if (ProcessRuns(t->pid)) continue;
+    std::error_code rm;
+    if (t->kind == StaleTemporary::kSetAside &&
+        !fs::exists(fs::symlink_status(base / t->target, rm))) {
+      // its owner was killed between moving the previous output aside and moving the new one
+      // in: this is the only copy of the previous output, so it goes back where it was
+      fs::rename(path, base / t->target, rm);
+      if (rm) {
+        throw std::runtime_error("cannot restore " + path.string() + " to " +
+                                 (base / t->target).string() + ": " + rm.message());
+      }
+      spdlog::warn("restored {} from {} (a killed titanrl left it set aside)",
+                   (base / t->target).string(), path.string());
       continue;
     }
-    if (ProcessRuns(pid)) continue;
-    std::error_code rm;
-    fs::remove_all(it->path(), rm);
+    fs::remove_all(path, rm);
     if (!rm) ++removed;
   }
   return removed;
+}
+
+bool FileStartsWith(const std::string& path, const std::string& prefix) {
+  std::ifstream in(path, std::ios::binary);
+  std::string head(prefix.size(), '\0');
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  return in.gcount() == static_cast<std::streamsize>(prefix.size()) && head == prefix;
+}
+
+void RequireReplaceableFile(const std::string& path, const std::string& flag,
+                            const std::string& what,
+                            const std::function<bool(const std::string& path)>& is_own) {
+  namespace fs = std::filesystem;
+  RequireParentDirectory(path, flag);
+  std::error_code ec;
+  const fs::file_status status = fs::symlink_status(path, ec);
+  if (!fs::exists(status)) return;
+  Require(!fs::is_symlink(status), flag, path,
+          "is a symbolic link: an output file never replaces a link");
+  Require(fs::is_regular_file(status), flag, path,
+          "exists and is not a regular file (a directory, device, FIFO or socket): an output "
+          "file replaces only " + what);
+  Require(fs::file_size(path, ec) == 0 || is_own(path), flag, path,
+          "holds a file that is not " + what + ": it is never replaced; choose another path");
+}
+
+void WriteOutputFile(const std::string& path, const std::string& flag, const std::string& what,
+                     const std::function<bool(const std::string& path)>& is_own,
+                     const std::function<void(std::ostream&)>& writer) {
+  const std::filesystem::path p(path);
+  RequireReplaceableFile(path, flag, what, is_own);
+  RemoveStaleTemporaries(p.has_parent_path() ? p.parent_path().string() : ".",
+                         p.filename().string());
+  ReplaceAtomically(path, [&](const std::string& tmp) {
+    WriteGuarded(tmp, writer);
+    RequireReplaceableFile(path, flag, what, is_own);
+  });
 }
 
 void StagedDirectory::RequireReplaceable(const std::string& target, const std::string& command,
@@ -171,12 +246,15 @@ StagedDirectory::StagedDirectory(std::string target, std::string command, std::s
   Require(
       !target_.empty() && target_ != "." && target_ != "/" && fs::path(target_).filename() != "..",
       flag, target_, "must name a directory to create or replace (not . , .. or /)");
-  RequireReplaceable(target_, command_, flag);
   const fs::path parent =
       fs::path(target_).has_parent_path() ? fs::path(target_).parent_path() : fs::path(".");
+  if (fs::is_directory(parent)) {
+    // first, so that a previous output that a killed run left set aside is back in place
+    RemoveStaleTemporaries(parent.string(), fs::path(target_).filename().string());
+  }
+  RequireReplaceable(target_, command_, flag);
   EnsureDirectory(parent.string(), flag);
-  RemoveStaleTemporaries(parent.string(), fs::path(target_).filename().string());
-  stage_ = target_ + ".partial-" + std::to_string(::getpid());
+  stage_ = target_ + ".titanrl-partial-" + std::to_string(::getpid());
   std::error_code ec;
   fs::remove_all(stage_, ec);
   fs::create_directory(stage_, ec);
@@ -195,7 +273,7 @@ StagedDirectory::~StagedDirectory() {
 void StagedDirectory::Commit() {
   namespace fs = std::filesystem;
   WriteTextAtomic(File(Marker(command_)), "titanrl " + command_ + "\n");
-  const std::string old = target_ + ".old-" + std::to_string(::getpid());
+  const std::string old = target_ + ".titanrl-old-" + std::to_string(::getpid());
   std::error_code ec;
   fs::remove_all(old, ec);
   if (fs::exists(fs::symlink_status(target_, ec))) {
@@ -258,7 +336,13 @@ std::string ShippedPath(const std::string& path) {
   return fs::exists(shipped, ec) ? shipped.string() : path;
 }
 
+void RequirePathText(const std::string& path, const std::string& field) {
+  Require(path.find('\0') == std::string::npos, field, path, "must not contain a NUL byte");
+  Require(IsValidUtf8(path), field, path, "must be valid UTF-8");
+}
+
 std::string ReadTextFile(const std::string& requested, const std::string& what) {
+  RequirePathText(requested, what);
   std::error_code ec;
   const std::string path = ShippedPath(requested);
   if (!std::filesystem::is_regular_file(path, ec)) {

@@ -96,6 +96,11 @@ void ValidatePlotPath(const std::string& path, const std::string& field) {
 
 bool GnuplotAvailable() { return !FindGnuplot().empty(); }
 
+bool IsFigureFile(const std::string& path) {
+  return FileStartsWith(path, std::string("\x89PNG\r\n\x1a\n", 8)) ||
+         FileStartsWith(path, "<?xml") || FileStartsWith(path, "<svg");
+}
+
 namespace {
 
 // gnuplot reports a failed write (a full disk) only on its standard error and may exit 0: an

@@ -49,6 +49,10 @@ void WriteFigure(const std::string& path, const Figure& figure);
 /// Throws InputError naming `field` unless path ends in .png or .svg.
 void ValidatePlotPath(const std::string& path, const std::string& field);
 
+/// True when `path` holds a PNG or an SVG image (its signature: what an image output such as
+/// `atmosphere --plot` may replace).
+bool IsFigureFile(const std::string& path);
+
 /// True when a gnuplot executable is on PATH.
 bool GnuplotAvailable();
 
