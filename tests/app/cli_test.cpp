@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iomanip>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <vector>
@@ -51,7 +53,7 @@ TEST(CliTest, BadInputsGiveOneLineAndExitCode2) {
   ExpectBadInput("simulate --config " + dir.Write("u.toml", "[vehicle]\nwingspan_m = 3\n") + out,
                  "vehicle.wingspan_m = 3: unknown key");
   ExpectBadInput("simulate --config " + dir.Write("m.toml", "[vehicle]\nmass_kg = -5\n") + out,
-                 "vehicle.mass_kg = -5: must be finite and > 0");
+                 "vehicle.mass_kg = -5: must be in (0, 1e7] kg");
   const std::string header = "altitude_km,density_kgm3,temperature_K,speed_of_sound_ms\n";
   ExpectBadInput(
       "simulate --table " + dir.Write("nan.csv", header + "0,5,90,190\n10,nan,80,180\n") + out,
@@ -110,6 +112,69 @@ TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
   fields >> t >> comma >> h;
   EXPECT_NEAR(t, s["touchdown_time_s"].get<double>(), 1e-6);
   EXPECT_NEAR(h, 0.0, 1e-9);
+}
+
+// constant-grid: grid.csv holds every constant action of the grid once, and best.json is the
+// row with the highest return (the bar a learned policy must clear).
+TEST(CliTest, ConstantGridWritesEveryActionAndTheBestOne) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("constant-grid --config configs/ddpg_book.toml --alpha-step-deg 5 --out " +
+                                dir.path() + "/g");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  std::ifstream csv(dir.path() + "/g/grid.csv");
+  std::string line;
+  std::getline(csv, line);
+  ASSERT_EQ(line.rfind("alpha_deg,thrust_n,episode_return,outcome,", 0), 0u) << line;
+  std::vector<double> alphas, returns;
+  while (std::getline(csv, line)) {
+    std::istringstream cells(line);
+    std::string alpha, thrust, ret;
+    std::getline(cells, alpha, ',');
+    std::getline(cells, thrust, ',');
+    std::getline(cells, ret, ',');
+    alphas.push_back(std::stod(alpha));
+    returns.push_back(std::stod(ret));
+    EXPECT_EQ(std::stod(thrust), 0.0) << line;  // the book's task has no thrust
+  }
+  // ddpg_book.toml: alpha in [0, 15] deg in steps of 5
+  EXPECT_EQ(alphas, (std::vector<double>{0.0, 5.0, 10.0, 15.0}));
+  std::ifstream in(dir.path() + "/g/best.json");
+  const nlohmann::json best = nlohmann::json::parse(in);
+  const auto top = std::max_element(returns.begin(), returns.end());
+  // grid.csv prints ten significant digits
+  EXPECT_NEAR(best["episode_return"].get<double>(), *top, 1e-9 * std::fabs(*top));
+  EXPECT_EQ(best["alpha_deg"].get<double>(), alphas[top - returns.begin()]);
+  EXPECT_EQ(best["grid"]["alpha_deg"].size(), 4u);
+  // alpha 0 and no thrust is the ballistic fall: it touches down hard
+  std::ifstream again(dir.path() + "/g/grid.csv");
+  std::getline(again, line);
+  std::getline(again, line);
+  EXPECT_NE(line.find(",touchdown,"), std::string::npos) << line;
+}
+
+// trim --out: trim.json has the console's numbers for every altitude, each converged, and the
+// flight from each trim holds its altitude (the level flight the trim claims).
+TEST(CliTest, TrimWritesConvergedTrimsThatHoldTheirAltitude) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("trim --altitude-km 50 100 --duration-s 600 --plot-format svg --out " +
+                                dir.path() + "/t");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  std::ifstream in(dir.path() + "/t/trim.json");
+  const nlohmann::json trims = nlohmann::json::parse(in);
+  ASSERT_EQ(trims.size(), 2u);
+  for (const nlohmann::json& t : trims) {
+    EXPECT_TRUE(t["converged"].get<bool>()) << t.dump();
+    EXPECT_LT(std::fabs(t["residual_ms2"].get<double>()), 1e-9) << t.dump();
+    EXPECT_LT(t["max_altitude_drift_m"].get<double>(), 1.0) << t.dump();
+    EXPECT_EQ(t["status"], "time_limit");
+    EXPECT_NEAR(t["alpha_deg"].get<double>(), t["alpha_rad"].get<double>() * 180.0 / M_PI, 1e-12);
+    std::ostringstream speed;
+    speed << std::fixed << std::setprecision(4) << t["speed_ms"].get<double>();
+    EXPECT_NE(out.text.find("speed " + speed.str() + " m/s"), std::string::npos) << out.text;
+  }
+  // lower, in denser air, a trim flies slower
+  EXPECT_LT(trims[0]["speed_ms"].get<double>(), trims[1]["speed_ms"].get<double>());
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/t/level_flight.svg"));
 }
 
 TEST(CliTest, ControlsCsvReplaysASchedule) {

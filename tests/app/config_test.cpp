@@ -59,7 +59,7 @@ TEST(ConfigTest, RoundTripThroughToml) {
 }
 
 TEST(ConfigTest, ErrorsNameKeyValueAndRule) {
-  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = -5.0\n"), "vehicle.mass_kg = -5: must be finite and > 0");
+  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = -5.0\n"), "vehicle.mass_kg = -5: must be in (0, 1e7] kg");
   EXPECT_EQ(ErrorOf("[vehicle]\nmas_kg = 5.0\n"), "vehicle.mas_kg = 5.0: unknown key");
   EXPECT_EQ(ErrorOf("[vehicel]\nmass_kg = 5.0\n").rfind("vehicel = ", 0), 0u);
   EXPECT_NE(ErrorOf("[simulation]\nalpha_deg = 95.0\n")

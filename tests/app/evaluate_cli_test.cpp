@@ -366,6 +366,64 @@ TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
   EXPECT_EQ(three.text.find("nominal policy"), three.text.rfind("nominal policy")) << three.text;
 }
 
+// The re-planning guidance's records and the trajectories gather from the ranks too: on one
+// process and on two ranks, flights.csv, replans.csv and every trajectory file are the same
+// bytes but for the re-plans' wall times (re-plans without a wall budget, so that they repeat;
+// three re-plans a flight).
+TEST(EvaluateCliTest, MpiRanksGatherRePlansAndTrajectories) {
+  if (std::system("command -v mpirun > /dev/null 2>&1") != 0)
+    GTEST_SKIP() << "mpirun is not installed";
+  TempDir dir;
+  const std::string args =
+      "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+      " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+      " --scenarios nominal,dispersed --cases 3 --threads 1 --contenders "
+      "policy,replanning,open_loop --trajectories --plot-format none --set guidance.max_replan_s=0"
+      " --set guidance.max_iterations=30 --set guidance.replan_interval_s=1e6"
+      " --set 'guidance.replan_altitudes_m=[5000, 500]' --out ";
+  const auto one = RunCommand(Titanrl(args + dir.path() + "/one"));
+  ASSERT_EQ(one.exit_code, 0) << one.text;
+  const auto two = RunCommand(
+      "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
+      "--allow-run-as-root -np 2 " +
+      Titanrl(args + dir.path() + "/two"));
+  ASSERT_EQ(two.exit_code, 0) << two.text;
+  // a CSV without its wall-time column (what a re-plan cost differs from run to run)
+  const auto without_wall_times = [](const std::string& text, const std::string& column) {
+    std::istringstream in(text);
+    std::string line, out;
+    long drop = -1;
+    while (std::getline(in, line)) {
+      std::vector<std::string> cells;
+      std::istringstream row(line);
+      for (std::string cell; std::getline(row, cell, ',');) cells.push_back(cell);
+      if (!line.empty() && line.back() == ',') cells.emplace_back();
+      if (drop < 0) drop = std::find(cells.begin(), cells.end(), column) - cells.begin();
+      for (std::size_t k = 0; k < cells.size(); ++k)
+        if (static_cast<long>(k) != drop) out += cells[k] + ",";
+      out += "\n";
+    }
+    return out;
+  };
+  for (const auto& [file, column] : {std::pair<std::string, std::string>{"flights.csv",
+                                                                         "replan_wall_max_s"},
+                                     {"replans.csv", "wall_time_s"}}) {
+    EXPECT_EQ(without_wall_times(ReadFile(dir.path() + "/one/" + file), column),
+              without_wall_times(ReadFile(dir.path() + "/two/" + file), column))
+        << file;
+  }
+  const std::string replans = ReadFile(dir.path() + "/one/replans.csv");
+  EXPECT_GE(std::count(replans.begin(), replans.end(), '\n'), 9);  // a header and 2 a flight
+  long trajectories = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir.path() + "/one/trajectories")) {
+    const std::string name = e.path().filename().string();
+    EXPECT_EQ(ReadFile(e.path().string()), ReadFile(dir.path() + "/two/trajectories/" + name))
+        << name;
+    ++trajectories;
+  }
+  EXPECT_EQ(trajectories, 12);  // three contenders, the nominal case and three dispersed ones
+}
+
 // touchdown speeds are over the flights that touched down; every aggregate counts its outcomes
 TEST(EvaluateCliTest, TouchdownMetricsLeaveOutFlightsThatDidNotTouchDown) {
   TempDir dir;
@@ -529,14 +587,16 @@ namespace {
 // Without a policy: the re-planning guidance, the open-loop plan and the oracle on the nominal
 // case and one dispersed case. On the nominal case re-planning to the success limits themselves
 // (no touchdown margin) changes nothing and the oracle is the shipped optimum; every new
-// summary.json field is there and the HTML stays self-contained.
+// summary.json field is there and the HTML stays self-contained. Re-plans and oracle solves have
+// no wall budget (their iteration limits alone), so the outcome does not depend on how fast or
+// loaded the machine is.
 TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   TempDir dir;
   const std::string solution = testing::SourcePath("models/optimal_landing/solution.json");
   const auto run = RunCommand(Titanrl(
       "--log-level warn evaluate --baseline " + solution +
-      " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0.5"
-      " --set guidance.touchdown_margin_ms=0 --set evaluation.oracle_max_solve_s=5 --out " +
+      " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0"
+      " --set guidance.touchdown_margin_ms=0 --set evaluation.oracle_max_solve_s=0 --out " +
       dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));

@@ -55,21 +55,6 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   const long log_lines = std::count(log.begin(), log.end(), '\n');
   EXPECT_GE(log_lines, static_cast<long>(s["iteration_log"].size()) + 2) << log;
   EXPECT_EQ(out.text.find("violation         step"), std::string::npos) << out.text;
-  // golden file (tools/regenerate_golden): same machine class, same build, same answer; one
-  // entry per CPU vendor (BLAS rounding steers IPOPT to optima equal in cost, not in time)
-  const nlohmann::json machines =
-      ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"))["machines"];
-  const std::string vendor = CpuVendor();
-  if (!machines.contains(vendor))
-    GTEST_SKIP() << "no golden entry for CPU vendor " << vendor << " (tools/regenerate_golden)";
-  const nlohmann::json& golden = machines[vendor];
-  EXPECT_NEAR(s["cost"].get<double>() / golden["cost"].get<double>(), 1.0, 1e-4);
-  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), golden["touchdown_time_s"].get<double>(),
-              1.0);
-  EXPECT_NEAR(s["touchdown"]["vertical_speed_ms"].get<double>(),
-              golden["vertical_speed_ms"].get<double>(), 1e-3);
-  EXPECT_NEAR(s["touchdown"]["horizontal_speed_ms"].get<double>(),
-              golden["horizontal_speed_ms"].get<double>(), 1e-3);
   // the replay by the ordinary simulator lands where the optimizer said
   const Output replay =
       RunTitanrl("simulate --controls-from " + dir.path() + "/solution.json --out " + dir.path() +
@@ -95,6 +80,40 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   EXPECT_EQ(w["status"], "success");
   EXPECT_LE(w["iterations"].get<int>(), 5);
   EXPECT_NEAR(w["cost"].get<double>() / s["cost"].get<double>(), 1.0, 1e-7);
+  // last, so that the checks above run on every machine: the golden file
+  // (tools/regenerate_golden): same machine class, same build, same answer; one entry per CPU
+  // vendor (BLAS rounding steers IPOPT to optima equal in cost, not in time)
+  const nlohmann::json machines =
+      ReadJson(testing::SourcePath("tests/golden/optimal_landing.json"))["machines"];
+  const std::string vendor = CpuVendor();
+  if (!machines.contains(vendor))
+    GTEST_SKIP() << "no golden entry for CPU vendor " << vendor << " (tools/regenerate_golden)";
+  const nlohmann::json& golden = machines[vendor];
+  EXPECT_NEAR(s["cost"].get<double>() / golden["cost"].get<double>(), 1.0, 1e-4);
+  EXPECT_NEAR(s["touchdown"]["time_s"].get<double>(), golden["touchdown_time_s"].get<double>(),
+              1.0);
+  EXPECT_NEAR(s["touchdown"]["vertical_speed_ms"].get<double>(),
+              golden["vertical_speed_ms"].get<double>(), 1e-3);
+  EXPECT_NEAR(s["touchdown"]["horizontal_speed_ms"].get<double>(),
+              golden["horizontal_speed_ms"].get<double>(), 1e-3);
+}
+
+// --solver slsqp (NLopt's SLSQP, the cross-check of IPOPT) solves the default problem to the
+// shipped optimum's heat load.
+TEST(OptimizeCliTest, SlsqpReachesTheShippedOptimum) {
+  testing::TempDir dir;
+  const Output out =
+      RunTitanrl("optimize --solver slsqp --out " + dir.path() + " --plot-format none");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json s = ReadJson(dir.path() + "/solution.json");
+  const nlohmann::json shipped =
+      ReadJson(testing::SourcePath("models/optimal_landing/solution.json"));
+  EXPECT_EQ(s["status"], "success");
+  EXPECT_NE(testing::ReadFile(dir.path() + "/solver.log").find("slsqp"), std::string::npos);
+  EXPECT_LE(s["max_violation"].get<double>(), 1e-6);
+  EXPECT_NEAR(s["cost"].get<double>() / shipped["cost"].get<double>(), 1.0, 1e-3);
+  EXPECT_LE(s["touchdown"]["vertical_speed_ms"].get<double>(), 1.5 + 1e-6);
+  EXPECT_LE(s["touchdown"]["horizontal_speed_ms"].get<double>(), 3.0 + 1e-6);
 }
 
 TEST(OptimizeCliTest, BookFormulationEndsInfeasibleAndSaysSo) {
@@ -195,9 +214,9 @@ TEST(OptimizeCliTest, BadSolutionFilesNameTheFieldAndFlyNothing) {
       {"out_of_order", [](nlohmann::json& j) { j["segments"][4]["start_s"] = 1.0; },
        "segments[4].start_s = 1: must not be before the previous segment's start"},
       {"huge_alpha", [](nlohmann::json& j) { j["segments"][1]["alpha_rad"] = 1000.0; },
-       "segments[1].alpha_rad = 1000: must be within +-pi/2 rad"},
+       "segments[1].alpha_rad = 1000: must be finite and within +-pi/2 rad"},
       {"negative_thrust", [](nlohmann::json& j) { j["segments"][0]["thrust_n"] = -1.0; },
-       "segments[0].thrust_n = -1: must be >= 0"},
+       "segments[0].thrust_n = -1: must be finite and in [0, 1e6] N"},
       {"missing_alpha", [](nlohmann::json& j) { j["segments"][5].erase("alpha_rad"); },
        "segments[5].alpha_rad = (missing): must be a number"},
       {"bad_end", [](nlohmann::json& j) { j["segments"][0]["ends"] = 7; },

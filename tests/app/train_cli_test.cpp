@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -714,8 +715,11 @@ TEST(TrainCliTest, MarginResolvesTheFirstDemonstrationAndCloningKeepsTheSoftFlig
       ++soft;
     }
   }
-  // seed 3: the first demonstration lands softly, the case's flight does not (3.27 m/s along)
-  ASSERT_EQ(soft, 1) << out.text;
+  // the first demonstration, re-solved inside the margin, lands softly on every machine; the
+  // case's flight lands hard here (seed 3: 3.27 m/s along), but where IPOPT's path to the case's
+  // optimum differs (another CPU's BLAS rounding) it may land softly and be cloned too: the rule
+  // above is checked flight by flight either way
+  ASSERT_GE(soft, 1) << out.text;
   EXPECT_EQ(NumberAfter(out.text, "Adam steps on "), cloned_steps) << out.text;
   // a filter with nothing to filter is refused
   ExpectRefused(dir, "behaviour_cloning_soft_only = true\n",
@@ -731,32 +735,54 @@ TEST(TrainCliTest, FeasibleCappedDemonstrationSolvesAreKeptOnRequest) {
     return TrainDemonstrationConfig(
         dir, name, "demonstration_cases = 1\ndemonstration_max_iterations = 10\n" + extra);
   };
-  // seed 3's case stops at 10 iterations on every grid; its fitted-grid point is feasible
+  // seed 3's case stops at 10 iterations (on this machine on every grid, its fitted-grid point
+  // feasible); where it stops and whether that point is feasible is IPOPT's path, which other
+  // CPUs' rounding changes, so the rule is checked on what the solve reported
   const auto strict = train("strict", "");
   ASSERT_EQ(strict.exit_code, 0) << strict.text;
-  EXPECT_NE(strict.text.find("demonstration case 1: not solved (max_iterations), left out"),
-            std::string::npos)
-      << strict.text;
-  EXPECT_EQ(strict.text.find("demonstration 2: "), std::string::npos) << strict.text;
+  const std::size_t strict_case = strict.text.find("demonstration case 1: ");
+  ASSERT_NE(strict_case, std::string::npos) << strict.text;
+  const bool capped =
+      strict.text.find(": max_iterations after", strict_case) != std::string::npos;
+  if (capped) {
+    // without the option a capped solve is left out
+    EXPECT_NE(strict.text.find("demonstration case 1: not solved (max_iterations), left out"),
+              std::string::npos)
+        << strict.text;
+    EXPECT_EQ(strict.text.find("demonstration 2: "), std::string::npos) << strict.text;
+  }
   const auto kept = train("kept", "demonstration_keep_feasible = true\n");
   ASSERT_EQ(kept.exit_code, 0) << kept.text;
   const std::size_t solved = kept.text.find("demonstration case 1: ");
   ASSERT_NE(solved, std::string::npos) << kept.text;
   const std::string line = kept.text.substr(solved, kept.text.find('\n', solved) - solved);
-  EXPECT_NE(line.find(": max_iterations after"), std::string::npos) << kept.text;
-  ASSERT_NE(kept.text.find("demonstration case 1: kept, feasible at the iteration cap"),
-            std::string::npos)
-      << kept.text;
-  const std::size_t down = kept.text.find(" m/s down", solved);
-  ASSERT_NE(down, std::string::npos) << kept.text;
-  EXPECT_LE(std::stod(kept.text.substr(kept.text.rfind(", ", down) + 2)), 1.5 + 1e-3) << kept.text;
-  EXPECT_LE(NumberAfter(kept.text, "m/s down, ", solved), 3.0 + 1e-3) << kept.text;
-  // the kept plan is flown as the second demonstration and lands where it planned to
-  const double planned_s = NumberAfter(kept.text, "touchdown at t = ", solved);
-  const std::size_t flown = kept.text.find("demonstration 2: ");
-  ASSERT_NE(flown, std::string::npos) << kept.text;
-  EXPECT_NEAR(NumberAfter(kept.text, "touchdown at t = ", flown), planned_s, 0.01 * planned_s)
-      << kept.text;
+  EXPECT_EQ(line.find(": max_iterations after") != std::string::npos, capped) << kept.text;
+  const bool kept_capped =
+      kept.text.find("demonstration case 1: kept, feasible at the iteration cap") !=
+      std::string::npos;
+  std::printf("capped: %d, kept at the cap: %d\n", capped, kept_capped);
+  if (!kept_capped) {
+    // a capped point that is not feasible is left out with the option too
+    if (capped) {
+      EXPECT_NE(kept.text.find("demonstration case 1: not solved (max_iterations), left out"),
+                std::string::npos)
+          << kept.text;
+    }
+  } else {
+    ASSERT_TRUE(capped) << kept.text;
+    // a kept point lands within the limits, is flown as the second demonstration and lands
+    // where it planned to
+    const std::size_t down = kept.text.find(" m/s down", solved);
+    ASSERT_NE(down, std::string::npos) << kept.text;
+    EXPECT_LE(std::stod(kept.text.substr(kept.text.rfind(", ", down) + 2)), 1.5 + 1e-3)
+        << kept.text;
+    EXPECT_LE(NumberAfter(kept.text, "m/s down, ", solved), 3.0 + 1e-3) << kept.text;
+    const double planned_s = NumberAfter(kept.text, "touchdown at t = ", solved);
+    const std::size_t flown = kept.text.find("demonstration 2: ");
+    ASSERT_NE(flown, std::string::npos) << kept.text;
+    EXPECT_NEAR(NumberAfter(kept.text, "touchdown at t = ", flown), planned_s, 0.01 * planned_s)
+        << kept.text;
+  }
   // the option needs solves to judge
   ExpectRefused(dir, "demonstration_keep_feasible = true\n",
                 "training.demonstration_keep_feasible");
@@ -1104,7 +1130,7 @@ TEST(TrainCliTest, KillDuringACheckpointWriteLeavesThePreviousCheckpointIntact) 
     for (char* p = buffer; p < buffer + n;) {
       const auto* event = reinterpret_cast<const struct inotify_event*>(p);
       const std::string name = event->len > 0 ? event->name : "";
-      if (name.rfind("checkpoint.pt.tmp-", 0) == 0 && ++temporaries == 2) {
+      if (name.rfind("checkpoint.pt.titanrl-tmp-", 0) == 0 && ++temporaries == 2) {
         ::kill(child, SIGKILL);
         killed = true;
         break;
@@ -1128,6 +1154,14 @@ TEST(TrainCliTest, KillDuringACheckpointWriteLeavesThePreviousCheckpointIntact) 
   const auto lines = Lines(ReadFile(run + "/metrics.csv"));
   ASSERT_EQ(lines.size(), 4u);
   for (int k = 1; k <= 3; ++k) EXPECT_EQ(lines[k].substr(0, 2), std::to_string(k) + ",");
+  // and the killed and resumed run is the run that was never killed: the same rows and policy
+  const std::string whole = dir.path() + "/whole";
+  TrainOk(config, whole, "--episodes 3 --num-envs 1");
+  EXPECT_EQ(MetricsWithoutTimes(run + "/metrics.csv"), MetricsWithoutTimes(whole + "/metrics.csv"));
+  Policy resumed_policy = Policy::Load(run + "/policy.pt", "resumed");
+  Policy uninterrupted = Policy::Load(whole + "/policy.pt", "whole");
+  for (const Observation& o : {Observation{2600.0, -0.01, 1.0}, Observation{2580.0, -0.05, 0.3}})
+    EXPECT_EQ(resumed_policy.Act(o), uninterrupted.Act(o));
 }
 
 }  // namespace

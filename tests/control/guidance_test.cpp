@@ -141,6 +141,7 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   Simulator truth(Model(), plan.integrator);
   GuidanceOptions options;
   options.touchdown_margin_ms = 0.0;
+  options.max_replan_s = 0.0;  // no wall budget: every re-plan is adopted however loaded the machine
   const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   int adopted = 0;
@@ -176,6 +177,7 @@ TEST(GuidanceTest, DensityEstimateConvergesToTheTruth) {
   const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
   GuidanceOptions options;
   options.estimate_density = true;
+  options.max_replan_s = 0.0;  // no wall budget: the same flight however fast the machine
   const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   ASSERT_FALSE(guided.replans.empty());

@@ -120,6 +120,44 @@ OptimalControlOptions Small() {
 
 TEST(OptimalControlTest, GradientsSingleShootingAlphaThrust) { CheckGradients(Small()); }
 
+// optimal_control.gradients = "finite-difference": forward differences of relative step
+// finite_difference_step agree with the exact sensitivities to their own first-order error;
+// a variable at its upper bound is differenced backwards, inside the bounds.
+TEST(OptimalControlTest, FiniteDifferenceGradientsAgreeWithTheSensitivities) {
+  OptimalControlOptions o = Small();
+  IntegratorOptions fine;
+  fine.rtol = 1e-12;
+  fine.atol_altitude_km = 1e-13;
+  fine.atol_speed_kms = 1e-13;
+  o.sensitivity_error_control = true;
+  OptimalLandingProblem exact(Model(), fine, o);
+  o.gradients = GradientMethod::kFiniteDifference;
+  o.finite_difference_step = 1e-5;
+  OptimalLandingProblem diff(Model(), fine, o);
+  std::vector<double> x = exact.InitialPoint();
+  diff.InitialPoint();
+  x[0] = exact.upper()[0];
+  const auto e = exact.Evaluate(x, true);
+  const auto d = diff.Evaluate(x, true);
+  ASSERT_TRUE(e.ok) << e.message;
+  ASSERT_TRUE(d.ok) << d.message;
+  const int n = exact.num_variables(), m = exact.num_constraints();
+  ASSERT_EQ(d.gradient.size(), static_cast<std::size_t>(n));
+  auto check_row = [&](const std::string& name, const double* a, const double* b) {
+    double row_max = 0.0;
+    for (int j = 0; j < n; ++j) row_max = std::max(row_max, std::fabs(a[j]));
+    for (int j = 0; j < n; ++j) {
+      EXPECT_LT(std::fabs(a[j] - b[j]), 1e-3 * row_max + 1e-6)
+          << name << " / x[" << j << "]: exact " << a[j] << " difference " << b[j];
+    }
+  };
+  check_row("objective", e.gradient.data(), d.gradient.data());
+  for (int i = 0; i < m; ++i) {
+    check_row(exact.constraint_names()[i], e.jacobian.data() + i * n, d.jacobian.data() + i * n);
+  }
+}
+
+
 // The segment integrator runs the Simulator's method: the sensitivities are as exact with
 // ARKODE's explicit Runge-Kutta pair and with CVODES BDF (Newton on the whole system).
 TEST(OptimalControlTest, GradientsSingleShootingAlphaThrustErk) {

@@ -5,6 +5,7 @@ import csv
 import json
 import os
 import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -103,6 +104,36 @@ class EnvironmentTest(unittest.TestCase):
         with self.assertRaisesRegex(ValueError, "case.mass_kg"):
             env.reset(options={"case": {"mass_kg": -1.0}})
 
+    def test_cases_with_unknown_keys_or_wrong_types_are_errors_naming_the_field(self):
+        env = titanrl.LanderEnv(LANDING)
+        with self.assertRaisesRegex(ValueError, "case key = densty_scale: must be one of .*density_scale"):
+            env.reset(options={"case": {"densty_scale": 1.1}})
+        for value in ("heavy", None, [1.0], True):
+            with self.assertRaisesRegex(ValueError, "case.mass_kg = .*must be a number"):
+                env.reset(options={"case": {"mass_kg": value}})
+        with self.assertRaisesRegex(ValueError, "case.atmosphere_table = 3: must be a string"):
+            env.reset(options={"case": {"atmosphere_table": 3}})
+        with self.assertRaisesRegex(ValueError, "case key = 1: must be a string"):
+            env.reset(options={"case": {1: 2.0}})
+        # a case from evaluation_cases() is accepted whole (its scenario and index included)
+        case = titanrl.evaluation_cases("ddpg_landing", n=1)[0]
+        obs, _ = env.reset(options={"case": case})
+        self.assertEqual(obs.shape, (4,))
+
+    def test_paths_with_a_nul_byte_are_refused(self):
+        with self.assertRaisesRegex(ValueError, "must not contain a NUL byte"):
+            titanrl.load_policy(POLICY + "\x00.txt")
+        with self.assertRaisesRegex(ValueError, "must not contain a NUL byte"):
+            titanrl.LanderEnv(LANDING + "\x00.bak")
+        with self.assertRaisesRegex(ValueError, "must not contain a NUL byte"):
+            titanrl.atmosphere("yelle1997_avg\x00", [0.0])
+
+    def test_an_override_holding_a_newline_is_one_string_value(self):
+        # a Python value is written as one TOML value: the newline is inside a string, never a
+        # second key, and a string is not a number
+        with self.assertRaisesRegex(ValueError, "simulation.t_end_s = .*must be a number"):
+            titanrl.simulate(None, {"simulation.t_end_s": "100\nvehicle.mass_kg=-5"})
+
     def test_gymnasium_registration_and_env_checker_where_gymnasium_is_installed(self):
         try:
             import gymnasium
@@ -141,28 +172,82 @@ class VectorTest(unittest.TestCase):
             vec.step(np.zeros((2, 2)))
 
     def test_the_gil_is_released_while_the_environments_step(self):
+        # with a switch interval of 60 s, a thread that holds the GIL keeps it until it blocks:
+        # this thread wakes while the stepper is inside step() only if step() released it
         vec = titanrl.VectorLanderEnv(1024, LANDING)
         vec.reset(seed=1)
         actions = np.tile([0.5, 100.0], (1024, 1))
-        inside = threading.Event()
-        finished = threading.Event()
+        inside, returned = threading.Event(), threading.Event()
 
         def stepper():
+            inside.set()
             for _ in range(3):
-                inside.set()
                 vec.step(actions)
-            inside.clear()
-            finished.set()
+            returned.set()
 
-        count = 0
-        thread = threading.Thread(target=stepper)
-        thread.start()
-        while not finished.is_set():
-            if inside.is_set():
-                count += 1
-        thread.join()
-        # while C++ steps 3 x 1024 environments, this thread kept running Python
-        self.assertGreater(count, 1000)
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(60.0)
+        try:
+            thread = threading.Thread(target=stepper)
+            thread.start()
+            inside.wait()
+            woke_inside_step = not returned.is_set()
+            thread.join()
+        finally:
+            sys.setswitchinterval(interval)
+        self.assertTrue(woke_inside_step)
+        self.assertTrue(returned.is_set())
+
+    def test_two_threads_stepping_and_resetting_one_vector_environment(self):
+        vec = titanrl.VectorLanderEnv(16, LANDING)
+        vec.reset(seed=1)
+        errors = []
+
+        def step():
+            try:
+                for _ in range(1500):
+                    obs, *_ = vec.step(np.tile([0.6, 150.0], (16, 1)))
+                    if not np.all(np.isfinite(obs)):
+                        errors.append("a non-finite observation")
+            except Exception as e:  # a failure inside the thread fails the test
+                errors.append(repr(e))
+
+        def reset():
+            try:
+                for k in range(300):
+                    vec.reset(seed=k)
+            except Exception as e:
+                errors.append(repr(e))
+
+        threads = [threading.Thread(target=f) for f in (step, step, reset)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        self.assertEqual(errors, [])
+        # the environment still steps as one that was never shared
+        obs, rewards, *_ = vec.step(np.tile([0.6, 150.0], (16, 1)))
+        self.assertEqual(obs.shape, (16, 4))
+
+    def test_non_finite_actions_are_errors_naming_the_action(self):
+        env = titanrl.LanderEnv(LANDING)
+        env.reset(seed=1)
+        for bad, name in (([np.nan, 100.0], "action alpha_rad"), ([0.5, np.inf], "action thrust_n"),
+                          ([-np.inf, 0.0], "action alpha_rad")):
+            with self.assertRaisesRegex(ValueError, name + " = .*must be finite"):
+                env.step(np.array(bad))
+        env.step(np.array([0.5, 100.0]))  # the episode goes on after a refused action
+        vec = titanrl.VectorLanderEnv(3, LANDING)
+        first, _ = vec.reset(seed=4)
+        actions = np.tile([0.5, 100.0], (3, 1))
+        actions[2, 1] = np.nan
+        with self.assertRaisesRegex(ValueError, "actions row 2: action thrust_n = nan"):
+            vec.step(actions)
+        # no environment stepped: the next step equals a fresh vector's first
+        fresh = titanrl.VectorLanderEnv(3, LANDING)
+        fresh.reset(seed=4)
+        actions[2, 1] = 100.0
+        self.assertTrue(np.array_equal(vec.step(actions)[0], fresh.step(actions)[0]))
 
 
 class SimulatorAndToolsTest(unittest.TestCase):
@@ -186,6 +271,19 @@ class SimulatorAndToolsTest(unittest.TestCase):
         self.assertEqual(out["summary"]["status"], "touchdown")
         with self.assertRaisesRegex(ValueError, "controls"):
             titanrl.simulate(None, controls=[[5.0, 0.0, 0.0]])
+        with self.assertRaisesRegex(ValueError, "controls row 1 alpha_rad = 3: must be finite and within"):
+            titanrl.simulate(None, controls=[[0.0, 3.0, 0.0]])
+        with self.assertRaisesRegex(ValueError, "controls row 2 thrust_n = 2000000: must be finite and in"):
+            titanrl.simulate(None, controls=[[0.0, 0.0, 0.0], [10.0, 0.0, 2e6]])
+
+    def test_sample_interval_must_be_positive_and_finite(self):
+        for bad in (-1.0, float("nan"), float("inf")):
+            with self.assertRaisesRegex(ValueError, "sample_interval_s = .*must be a finite number >= 0"):
+                titanrl.simulate(None, {"simulation.t_end_s": 100.0}, sample_interval_s=bad)
+        out = titanrl.simulate(None, {"simulation.t_end_s": 100.0}, sample_interval_s=50.0)
+        self.assertEqual(list(out["trajectory"]["t_s"]), [0.0, 50.0, 100.0])
+        out = titanrl.simulate(None, {"simulation.t_end_s": 100.0}, sample_interval_s=0.0)
+        self.assertEqual(list(out["trajectory"]["t_s"]), [0.0, 100.0])
 
     def test_atmosphere_matches_the_table_at_its_rows(self):
         a = titanrl.atmosphere("yelle1997_avg", [0.0, 100.0])

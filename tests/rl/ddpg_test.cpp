@@ -383,6 +383,75 @@ TEST(DdpgTest, PolicyAverageFollowsTheActorByPolyakSteps) {
   EXPECT_TRUE(torch::equal(agent.actor_average->l1->weight, agent.actor->l1->weight));
 }
 
+// Every parameter of `module` as one vector (the order of parameters()).
+torch::Tensor Flat(const torch::nn::Module& module) {
+  std::vector<torch::Tensor> parts;
+  for (const torch::Tensor& p : module.parameters()) parts.push_back(p.detach().flatten());
+  return torch::cat(parts).clone();
+}
+
+// Moves every parameter of `module` by a seeded perturbation, so that a target differs from
+// its online network before an update.
+void Perturb(torch::nn::Module& module, double scale) {
+  torch::NoGradGuard no_grad;
+  for (torch::Tensor& p : module.parameters()) p.add_(scale * torch::randn_like(p));
+}
+
+// target' = (1 - tau) target + tau online', on every parameter of the actor and the critic,
+// after one update past the warm-up; a swapped tau and 1 - tau gives other numbers.
+TEST(DdpgTest, SoftTargetUpdateIsThePolyakAverageWithTau) {
+  DdpgOptions o;
+  o.hidden = 16;
+  o.tau = 0.2;
+  o.actor_start_updates = 3;
+  torch::manual_seed(8);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
+  Perturb(*agent.actor_target, 0.1);
+  Perturb(*agent.critic_target, 0.1);
+  const ReplayBuffer buffer = SmallBuffer();
+  torch::Generator gen = at::detail::createCPUGenerator(5);
+  const torch::Tensor actor_target = Flat(*agent.actor_target);
+  const torch::Tensor critic_target = Flat(*agent.critic_target);
+  const UpdateStats s = agent.Update(buffer.Sample(16, gen), &gen, 3);
+  ASSERT_TRUE(s.actor_updated);
+  const torch::Tensor actor = Flat(*agent.actor), critic = Flat(*agent.critic);
+  EXPECT_TRUE(torch::allclose(Flat(*agent.actor_target), 0.8 * actor_target + 0.2 * actor, 1e-6,
+                              1e-7));
+  EXPECT_TRUE(torch::allclose(Flat(*agent.critic_target), 0.8 * critic_target + 0.2 * critic,
+                              1e-6, 1e-7));
+  EXPECT_FALSE(torch::allclose(Flat(*agent.actor_target), 0.2 * actor_target + 0.8 * actor, 1e-6,
+                               1e-7));
+}
+
+// The critics' warm-up (update_index < actor_start_updates): the critic learns and its target
+// follows it by Polyak steps; the actor and its target stay as they were.
+TEST(DdpgTest, CriticWarmUpLeavesTheActorAndItsTargetAlone) {
+  DdpgOptions o;
+  o.hidden = 16;
+  o.tau = 0.3;
+  o.actor_start_updates = 2;
+  torch::manual_seed(9);
+  DdpgAgent agent(3, 1, LandingScaling(2575.0, {0.0}, {0.26}), o);
+  Perturb(*agent.critic_target, 0.1);
+  const ReplayBuffer buffer = SmallBuffer();
+  torch::Generator gen = at::detail::createCPUGenerator(6);
+  const torch::Tensor actor = Flat(*agent.actor), actor_target = Flat(*agent.actor_target);
+  for (long k = 0; k < 2; ++k) {
+    const torch::Tensor critic = Flat(*agent.critic), critic_target = Flat(*agent.critic_target);
+    const UpdateStats s = agent.Update(buffer.Sample(16, gen), &gen, k);
+    EXPECT_FALSE(s.actor_updated) << "update " << k;
+    EXPECT_TRUE(torch::equal(Flat(*agent.actor), actor)) << "update " << k;
+    EXPECT_TRUE(torch::equal(Flat(*agent.actor_target), actor_target)) << "update " << k;
+    EXPECT_FALSE(torch::equal(Flat(*agent.critic), critic)) << "update " << k;
+    EXPECT_TRUE(torch::allclose(Flat(*agent.critic_target),
+                                0.7 * critic_target + 0.3 * Flat(*agent.critic), 1e-6, 1e-7))
+        << "update " << k;
+  }
+  // the first update past the warm-up moves the actor
+  EXPECT_TRUE(agent.Update(buffer.Sample(16, gen), &gen, 2).actor_updated);
+  EXPECT_FALSE(torch::equal(Flat(*agent.actor), actor));
+}
+
 TEST(ReplayBufferTest, NStepDiscountsBootstrapPerTransition) {
   DdpgOptions o;
   o.hidden = 8;
@@ -475,6 +544,42 @@ TEST(ReplayBufferTest, CheckpointHoldsOnlyTheFilledRows) {
   EXPECT_LT(small, 20000.0);
   EXPECT_GT(large, 350000.0);
   EXPECT_LT(large, 600000.0);
+}
+
+// A step-limit transition is stored as terminal (done = 1, no bootstrap) exactly when the task
+// penalises the step limit, else as a truncation (done = 0: its value bootstraps).
+TEST(TrainerTest, StepLimitTransitionsAreTerminalOnlyWhenPenalised) {
+  for (double penalty : {0.0, 25.0}) {
+    testing::TempDir dir;
+    TrainerSetup setup;
+    auto atm = std::make_shared<const Atmosphere>(
+        std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+        DensityInterpolation::kLogLinear);
+    setup.model = std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+    setup.environment.max_steps = 3;
+    setup.environment.step_limit_penalty = penalty;
+    setup.ddpg.hidden = 8;
+    setup.training.max_episodes = 2;
+    setup.training.warmup_steps = 1000;  // no update: the replay holds the flights as flown
+    setup.training.checkpoint_every = 100;
+    setup.run_dir = dir.path();
+    setup.plots = false;
+    Trainer trainer(std::move(setup));
+    trainer.Train(nullptr, {});
+    const ReplayBuffer& replay = trainer.replay();
+    ASSERT_EQ(replay.size(), 6) << "penalty " << penalty;
+    torch::Generator gen = at::detail::createCPUGenerator(1);
+    const Batch b = replay.Sample(200, gen);
+    // the penalised transitions are the episodes' last: they alone are terminal
+    const torch::Tensor last = b.reward.flatten() < -0.5 * penalty - 1e-9;
+    const torch::Tensor done = b.done.flatten() > 0.5;
+    if (penalty > 0.0) {
+      EXPECT_GT(last.sum().item<long>(), 0);
+      EXPECT_TRUE(torch::equal(done, last));
+    } else {
+      EXPECT_EQ(done.sum().item<long>(), 0);
+    }
+  }
 }
 
 TEST(DdpgTest, OrnsteinUhlenbeckDecaysToItsFloor) {

@@ -123,6 +123,76 @@ TEST(LanderEnvTest, StepLimitPenaltyEndsAnEpisodeInTheAir) {
   EXPECT_NEAR(r.reward, -100.0, 1e-9);  // no heat term configured
 }
 
+TEST(LanderEnvTest, StepLimitIsATruncationUnlessPenalised) {
+  for (double penalty : {0.0, 100.0}) {
+    LanderEnvOptions o;
+    o.max_steps = 2;
+    o.step_limit_penalty = penalty;
+    LanderEnv env(Model(), IntegratorOptions{}, o);
+    env.Reset(0);
+    EXPECT_FALSE(env.Step({0.2, 0.0}).done());
+    const StepResult r = env.Step({0.2, 0.0});
+    EXPECT_EQ(r.end, EpisodeEnd::kStepLimit);
+    EXPECT_EQ(r.truncated, penalty == 0.0);
+    EXPECT_EQ(r.terminated, penalty > 0.0);
+    EXPECT_EQ(r.terms.step_limit, -penalty);
+  }
+}
+
+// A climb above environment.max_altitude_km ends the episode out of bounds with the failure
+// penalty, terminated (a failure, not a truncation).
+TEST(LanderEnvTest, OutOfBoundsEndsWithTheFailurePenalty) {
+  LanderEnvOptions o;
+  o.initial_altitude_km = 290.0;
+  o.max_altitude_km = 300.0;
+  o.failure_penalty = 50.0;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  env.ResetAt(299.9, 1.05);  // 5 % above circular speed: it climbs
+  StepResult r;
+  for (int k = 0; k < 100 && !r.done(); ++k) r = env.Step({0.0, 0.0});
+  ASSERT_EQ(r.end, EpisodeEnd::kOutOfBounds);
+  EXPECT_GT(r.observation[0] - kRadius, 300.0);
+  EXPECT_EQ(r.terms.failure, -50.0);
+  EXPECT_NEAR(r.reward, -50.0, 1e-12);  // no heat term configured
+  EXPECT_TRUE(r.terminated);
+  EXPECT_FALSE(r.truncated);
+  EXPECT_THROW(env.Step({0.0, 0.0}), InputError);  // the episode is over
+}
+
+// An integrator that cannot finish the interval ends the episode as a failure with the
+// failure penalty.
+TEST(LanderEnvTest, IntegratorFailureEndsWithTheFailurePenalty) {
+  LanderEnvOptions o;
+  o.failure_penalty = 7.0;
+  IntegratorOptions integrator;
+  integrator.max_steps = 3;  // far too few steps for a 10 s interval at rtol 1e-8
+  LanderEnv env(Model(), integrator, o);
+  env.Reset(0);
+  const StepResult r = env.Step({0.2, 100.0});
+  ASSERT_EQ(r.end, EpisodeEnd::kIntegratorFailure);
+  EXPECT_EQ(r.terms.failure, -7.0);
+  EXPECT_NEAR(r.reward, -7.0, 1e-12);
+  EXPECT_TRUE(r.terminated);
+}
+
+TEST(LanderEnvTest, NonFiniteActionsAreErrorsNamingTheAction) {
+  LanderEnv env(Model(), IntegratorOptions{}, LanderEnvOptions{});
+  env.Reset(0);
+  for (const std::vector<double>& bad :
+       {std::vector<double>{NAN, 100.0}, {0.2, INFINITY}, {-INFINITY, 0.0}}) {
+    try {
+      env.Step(bad);
+      ADD_FAILURE() << "a non-finite action stepped";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(std::isfinite(bad[0]) ? "action thrust_n"
+                                                                 : "action alpha_rad"),
+                std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_FALSE(env.Step({0.2, 100.0}).done());  // the refused actions left the episode running
+}
+
 TEST(LanderEnvTest, ActionsAreClippedToTheSpec) {
   LanderEnv a(Model(), IntegratorOptions{}, LanderEnvOptions{}),
       b(Model(), IntegratorOptions{}, LanderEnvOptions{});

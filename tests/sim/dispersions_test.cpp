@@ -34,6 +34,9 @@ TEST(DispersionsTest, CasesLieInTheirRangesAndRepeatWithTheSeed) {
   for (std::size_t k = 0; k < a.size(); ++k) {
     EXPECT_EQ(a[k].atmosphere_table, b[k].atmosphere_table);
     EXPECT_EQ(a[k].density_scale, b[k].density_scale);
+    EXPECT_EQ(a[k].mass_kg, b[k].mass_kg);
+    EXPECT_EQ(a[k].cd0, b[k].cd0);
+    EXPECT_EQ(a[k].initial_altitude_km, b[k].initial_altitude_km);
     EXPECT_EQ(a[k].along_track_scale, b[k].along_track_scale);
     tables.insert(a[k].atmosphere_table);
     EXPECT_GE(a[k].density_scale, 0.9);
@@ -63,33 +66,38 @@ TEST(DispersionsTest, EvaluationStreamIsTheSeedsMersenneTwisterInAFixedOrder) {
   EXPECT_DOUBLE_EQ(c.along_track_scale, 1.0 + 0.001 * ut);
 }
 
-// Training, its demonstrations and checkpoint selection never fly the report's cases: their
-// streams share no draw with the evaluation stream of the same seed, nor with each other.
-TEST(DispersionsTest, TrainingDemonstrationSelectionAndEvaluationStreamsAreDisjoint) {
+// Every continuous draw of a case (density scale, mass, cD0, start altitude, along-track
+// scale), each as the unit number it was drawn from.
+std::vector<double> Draws(const FlightCase& c) {
+  return {c.density_scale, c.mass_kg / 2000.0, c.cd0 / 0.006, c.initial_altitude_km - 300.0,
+          c.along_track_scale - 1.0};
+}
+
+// Training, its demonstrations, expert labels and checkpoint selection never fly the report's
+// cases: no draw of any of a case's five continuous parameters in one stream appears in another
+// stream of the same seed.
+TEST(DispersionsTest, TrainingDemonstrationSelectionLabelAndEvaluationStreamsAreDisjoint) {
+  const std::vector<std::pair<CaseStream, int>> streams = {{CaseStream::kEvaluation, 1000},
+                                                           {CaseStream::kTraining, 1000},
+                                                           {CaseStream::kSelection, 200},
+                                                           {CaseStream::kDemonstration, 100},
+                                                           {CaseStream::kLabel, 100}};
   for (std::uint64_t seed : {1ull, 7ull, 12345ull}) {
-    std::set<double> evaluation;
-    for (const FlightCase& c : Draw(seed, CaseStream::kEvaluation, 1000))
-      evaluation.insert(c.density_scale);
-    std::set<double> training;
-    for (const FlightCase& c : Draw(seed, CaseStream::kTraining, 1000)) {
-      EXPECT_EQ(evaluation.count(c.density_scale), 0u);
-      training.insert(c.density_scale);
-    }
-    std::set<double> selection;
-    for (const FlightCase& c : Draw(seed, CaseStream::kSelection, 200)) {
-      EXPECT_EQ(evaluation.count(c.density_scale), 0u);
-      EXPECT_EQ(training.count(c.density_scale), 0u);
-      selection.insert(c.density_scale);
-    }
-    for (const FlightCase& c : Draw(seed, CaseStream::kDemonstration, 100)) {
-      EXPECT_EQ(evaluation.count(c.density_scale), 0u);
-      EXPECT_EQ(training.count(c.density_scale), 0u);
-      EXPECT_EQ(selection.count(c.density_scale), 0u);
+    std::vector<std::set<double>> seen(streams.size());
+    for (std::size_t i = 0; i < streams.size(); ++i) {
+      for (const FlightCase& c : Draw(seed, streams[i].first, streams[i].second)) {
+        for (double v : Draws(c)) {
+          for (std::size_t j = 0; j < i; ++j)
+            EXPECT_EQ(seen[j].count(v), 0u) << "seed " << seed << ": streams " << j << ", " << i;
+          seen[i].insert(v);
+        }
+      }
     }
   }
-  // and the training stream depends on the seed
-  EXPECT_NE(Draw(1, CaseStream::kTraining, 1)[0].density_scale,
-            Draw(2, CaseStream::kTraining, 1)[0].density_scale);
+  // and each stream depends on the seed
+  for (const auto& [stream, n] : streams) {
+    EXPECT_NE(Draws(Draw(1, stream, 1)[0]), Draws(Draw(2, stream, 1)[0]));
+  }
 }
 
 TEST(DispersionsTest, CaseModelCarriesTheCasesTableScaleMassAndDrag) {

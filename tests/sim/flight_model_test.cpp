@@ -208,7 +208,7 @@ TEST(FlightModelTest, ValidationNamesTheField) {
     Validate(v);
     FAIL();
   } catch (const InputError& e) {
-    EXPECT_STREQ(e.what(), "vehicle.mass_kg = -5: must be finite and > 0");
+    EXPECT_STREQ(e.what(), "vehicle.mass_kg = -5: must be in (0, 1e7] kg");
   }
   VehicleParams defaults;
   EXPECT_NO_THROW(Validate(defaults));
