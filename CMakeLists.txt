@@ -167,8 +167,8 @@ if(TITANRL_BUILD_TESTS)
     set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
       "PYTHONPATH=${TITANRL_PYTHON_DIR};TITANRL_BINARY=$<TARGET_FILE:titanrl>;TITANRL_ENV_ROLLOUT=$<TARGET_FILE:env_rollout>;TITANRL_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
   endif()
-  # the hostile-input campaign against the built binary (tests/fuzz/fuzz_cli.py: about 600
-  # inputs, under three minutes on two cores); Debian's interpreter, as tools/setup installs it
+  # the hostile-input campaign against the built binary (tests/fuzz/fuzz_cli.py: about 850
+  # inputs, about six minutes on two cores); Debian's interpreter, as tools/setup installs it
   find_program(TITANRL_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
   if(TITANRL_PYTHON3)
     add_test(NAME fuzz_cli COMMAND ${TITANRL_PYTHON3} ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_cli.py

@@ -331,7 +331,15 @@ TEST(EvaluateCliTest, OutNeverReplacesWhatEvaluateDidNotWrite) {
   EXPECT_EQ(RunCommand(Titanrl(common + empty)).exit_code, 0);
 }
 
+// mpirun on `ranks` ranks of this host, over shared memory and loopback only
+std::string Mpirun(int ranks) {
+  return "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
+         "--allow-run-as-root -np " +
+         std::to_string(ranks) + " ";
+}
+
 }  // namespace
+
 // the same flights on 1 and 3 MPI ranks (shared memory and loopback only): flights.csv byte
 // for byte, summary.json but for its timings, the command line and the rank count
 TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
@@ -345,10 +353,7 @@ TEST(EvaluateCliTest, MpiRanksFlyTheSameCasesAsOneProcess) {
                            "policy,open_loop --plot-format none --out ";
   const auto one = RunCommand(Titanrl(args + dir.path() + "/one"));
   ASSERT_EQ(one.exit_code, 0) << one.text;
-  const auto three = RunCommand(
-      "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
-      "--allow-run-as-root -np 3 " +
-      Titanrl(args + dir.path() + "/three"));
+  const auto three = RunCommand(Mpirun(3) + Titanrl(args + dir.path() + "/three"));
   ASSERT_EQ(three.exit_code, 0) << three.text;
   EXPECT_EQ(ReadFile(dir.path() + "/one/flights.csv"), ReadFile(dir.path() + "/three/flights.csv"));
   nlohmann::json a = nlohmann::json::parse(ReadFile(dir.path() + "/one/summary.json"));
@@ -383,10 +388,7 @@ TEST(EvaluateCliTest, MpiRanksGatherRePlansAndTrajectories) {
       " --set 'guidance.replan_altitudes_m=[5000, 500]' --out ";
   const auto one = RunCommand(Titanrl(args + dir.path() + "/one"));
   ASSERT_EQ(one.exit_code, 0) << one.text;
-  const auto two = RunCommand(
-      "mpirun --mca btl self,vader --mca oob_tcp_if_include lo --oversubscribe "
-      "--allow-run-as-root -np 2 " +
-      Titanrl(args + dir.path() + "/two"));
+  const auto two = RunCommand(Mpirun(2) + Titanrl(args + dir.path() + "/two"));
   ASSERT_EQ(two.exit_code, 0) << two.text;
   // a CSV without its wall-time column (what a re-plan cost differs from run to run)
   const auto without_wall_times = [](const std::string& text, const std::string& column) {
