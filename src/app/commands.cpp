@@ -1,17 +1,16 @@
 #include "app/commands.h"
 
+#include <fcntl.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
-
-#include <fcntl.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cerrno>
+#include <charconv>
 #include <cstdio>
 #include <cstring>
-#include <algorithm>
-#include <charconv>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -73,8 +72,8 @@ std::string SuggestFlag(CLI::App& app, const std::string& message) {
 }
 
 // Every flag value is checked as text before CLI11 converts it: an empty value or one that
-// is not UTF-8 is an error (never the default, never a failure after the work), and an integer beyond 64 bits or a number beyond a double's range is
-// rejected instead of saturated.
+// is not UTF-8 is an error (never the default, never a failure after the work), and an
+// integer beyond 64 bits or a number beyond a double's range is rejected instead of saturated.
 void CheckFlagValues(CLI::App* app) {
   for (CLI::Option* option : app->get_options()) {
     if (option->get_expected_min() == 0) continue;  // a flag without a value
@@ -214,7 +213,8 @@ int RunCli(int argc, char** argv) {
     if (grid_cmd->parsed()) rc = RunConstantGrid(grid);
     if (evaluate_cmd->parsed()) rc = RunEvaluate(evaluate);
     if (sweep_cmd->parsed()) rc = RunSweep(sweep);
-    RequireStandardOutputWritten(stdout_closed);
+    // a command that failed has said so in its one line
+    if (rc == 0) RequireStandardOutputWritten(stdout_closed);
     return rc;
   } catch (const InputError& e) {
     // under MPI every rank read the same input: rank 0 says it once

@@ -129,11 +129,15 @@ void Validate(const OptimalControlOptions& o) {
           "must be <= alpha_max_deg (" + std::to_string(o.bounds.alpha_max_deg) + ")");
   finite(o.bounds.thrust_min_n, "thrust_min_n");
   finite(o.bounds.thrust_max_n, "thrust_max_n");
+  // a solution's controls must read back (solution files hold thrust within kMaxThrustN)
+  Require(o.bounds.thrust_max_n <= kMaxThrustN, p + "thrust_max_n", o.bounds.thrust_max_n,
+          "must be at most 1e6 N");
   Require(o.bounds.thrust_min_n >= 0.0, p + "thrust_min_n", o.bounds.thrust_min_n, "must be >= 0");
   Require(o.bounds.thrust_min_n <= o.bounds.thrust_max_n, p + "thrust_min_n", o.bounds.thrust_min_n,
           "must be <= thrust_max_n (" + std::to_string(o.bounds.thrust_max_n) + ")");
-  Require(std::isfinite(o.bounds.fixed_thrust_n) && o.bounds.fixed_thrust_n >= 0.0,
-          p + "fixed_thrust_n", o.bounds.fixed_thrust_n, "must be finite and >= 0");
+  Require(std::isfinite(o.bounds.fixed_thrust_n) && o.bounds.fixed_thrust_n >= 0.0 &&
+              o.bounds.fixed_thrust_n <= kMaxThrustN,
+          p + "fixed_thrust_n", o.bounds.fixed_thrust_n, "must be in [0, 1e6] N");
   Require(std::isfinite(o.grid_factor) && o.grid_factor > 0.0, p + "grid_factor", o.grid_factor,
           "must be finite and > 0");
   Require(o.initial_state.empty() || o.initial_state.size() == 3, p + "initial_state",

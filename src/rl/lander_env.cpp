@@ -78,9 +78,12 @@ void Validate(const LanderEnvOptions& o) {
   Require(o.bounds.alpha_min_deg < o.bounds.alpha_max_deg, p + "alpha_min_deg",
           o.bounds.alpha_min_deg, "must be < alpha_max_deg");
   nonneg(o.bounds.thrust_min_n, "thrust_min_n");
-  Require(std::isfinite(o.bounds.thrust_max_n) && o.bounds.thrust_max_n > o.bounds.thrust_min_n,
-          p + "thrust_max_n", o.bounds.thrust_max_n, "must be finite and > thrust_min_n");
-  nonneg(o.bounds.fixed_thrust_n, "fixed_thrust_n");
+  Require(std::isfinite(o.bounds.thrust_max_n) && o.bounds.thrust_max_n > o.bounds.thrust_min_n &&
+              o.bounds.thrust_max_n <= kMaxThrustN,
+          p + "thrust_max_n", o.bounds.thrust_max_n, "must be > thrust_min_n and at most 1e6 N");
+  Require(std::isfinite(o.bounds.fixed_thrust_n) && o.bounds.fixed_thrust_n >= 0.0 &&
+              o.bounds.fixed_thrust_n <= kMaxThrustN,
+          p + "fixed_thrust_n", o.bounds.fixed_thrust_n, "must be in [0, 1e6] N");
   positive(o.interval_s, "interval_s");
   nonneg(o.shrink_below_km, "shrink_below_km");
   positive(o.min_interval_s, "min_interval_s");

@@ -1,6 +1,7 @@
 #include "util/files.h"
 
 #include <fcntl.h>
+#include <spdlog/spdlog.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -14,8 +15,6 @@
 #include <regex>
 #include <sstream>
 #include <streambuf>
-
-#include <spdlog/spdlog.h>
 
 #include "util/error.h"
 
