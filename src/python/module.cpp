@@ -130,13 +130,12 @@ py::dict StepInfo(const StepResult& r, const LanderEnv& env) {
   return info;
 }
 
+// The action's entries (LanderEnv::Step checks that they are finite).
 std::vector<double> ActionVector(const Array& action, const LanderEnv& env) {
   const std::size_t n = env.action_spec().size();
   Require(static_cast<std::size_t>(action.size()) == n, "action size", action.size(),
           "must be " + std::to_string(n) + " (the action space's shape)");
-  std::vector<double> a(action.data(), action.data() + n);
-  env.ValidateAction(a);
-  return a;
+  return std::vector<double>(action.data(), action.data() + n);
 }
 
 // One environment of a config with its own seed stream (Gymnasium's reset(seed) semantics)
