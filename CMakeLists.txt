@@ -85,7 +85,8 @@ target_link_libraries(titanrl_eval PUBLIC titanrl_control titanrl_rl_torch nlohm
 # app: config files, commands, CLI
 titanrl_library(titanrl_app src/app/config.cpp src/app/solution_file.cpp src/app/demonstration_library.cpp src/app/commands.cpp
                 src/app/atmosphere_command.cpp src/app/flight_commands.cpp src/app/trim_command.cpp
-                src/app/optimize_command.cpp src/app/train_command.cpp src/app/train_setup.cpp
+                src/app/optimize_command.cpp src/app/budget_sweep.cpp src/app/train_command.cpp
+                src/app/train_setup.cpp
                 src/app/evaluate_command.cpp
                 src/app/learning_commands.cpp src/app/sweep.cpp src/app/sweep_spec.cpp src/app/sweep_report.cpp)
 target_compile_definitions(titanrl_app PRIVATE TITANRL_VERSION="${PROJECT_VERSION}")

@@ -10,6 +10,7 @@
 #include <sstream>
 #include <utility>
 
+#include "app/budget_sweep.h"
 #include "app/cli_options.h"
 #include "app/config.h"
 #include "app/solution_file.h"
@@ -157,6 +158,14 @@ CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
                   "the approach "
                   "and the flare), from --initial-state or else the plan's own state then, "
                   "warm-started from it");
+  cmd->add_option("--budget-sweep", flags.budget_sweep_kg,
+                  "solve for each of these propellant budgets (kg, ascending; part of vehicle.mass_kg) "
+                  "and bracket the smallest that lands softly: budget_sweep.{csv,json} and a "
+                  "figure in --out")
+      ->delimiter(',');
+  cmd->add_option("--budget-resolution", flags.budget_resolution_kg,
+                  "how finely --budget-sweep brackets the smallest soft-landing budget (kg)")
+      ->capture_default_str();
   AddPlotFormatOption(cmd, &flags.plot_format, "the optimum figure");
   return cmd;
 }
@@ -183,6 +192,11 @@ int RunOptimize(const OptimizeFlags& f) {
   if (!f.initial_state.empty()) flags.Set("optimal_control.initial_state", "--initial-state");
   flags.Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
+  if (!f.budget_sweep_kg.empty()) {
+    Require(!f.replan_from, "--budget-sweep", "with --replan-from", "solves from the start only");
+    return RunBudgetSweep(config, {f.budget_sweep_kg, f.budget_resolution_kg, f.out_dir,
+                                   f.plot_format});
+  }
   const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   std::optional<LandingPlan> previous;
   int dropped = 0;

@@ -18,6 +18,8 @@ struct OptimizeFlags {
   std::optional<int> segments, max_iterations, threads;
   std::string plot_format = "png";
   std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
+  std::vector<double> budget_sweep_kg;  ///< --budget-sweep: propellant budgets (kg)
+  double budget_resolution_kg = 5.0;
 };
 CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags);
 int RunOptimize(const OptimizeFlags& flags);

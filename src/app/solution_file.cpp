@@ -58,6 +58,11 @@ nlohmann::json SolutionJson(const OptimalLandingProblem& problem, const OptimalC
                     {"time_s", r.touchdown_time_s},
                     {"vertical_speed_ms", r.vertical_speed_ms},
                     {"horizontal_speed_ms", r.horizontal_speed_ms}};
+  j["propellant"] = {{"model", r.depletes_mass ? "depleting" : "constant_mass"},
+                     {"initial_mass_kg", problem.initial_mass_kg()},
+                     {"dry_mass_kg", problem.dry_mass_kg()},
+                     {"used_kg", r.propellant_used_kg},
+                     {"left_kg", r.propellant_left_kg}};
   j["replay"] = FlightSummary(replay, o.start_time_s, x0[0]);
   j["segments"] = SegmentsJson(r.segments);
   j["initial_segments"] = SegmentsJson(r.initial_segments);

@@ -44,10 +44,12 @@ void FlyClosedLoop(const GuidanceOptions& guidance, std::shared_ptr<const Flight
   demo->replanner = [model, plan, fit_grid]() -> DemonstrationReplanner {
     auto current = std::make_shared<LandingPlan>(plan);
     return
-        [model, current, fit_grid](double t_s, const State& x) -> std::optional<DemonstrationPlan> {
+        [model, current, fit_grid](double t_s, const State& x,
+                                   double propellant_left_kg) -> std::optional<DemonstrationPlan> {
           LandingPlan next;
           try {
-            if (!Replan(model, *current, t_s, x, &next, fit_grid) || !next.result.success)
+            if (!Replan(model, *current, t_s, x, propellant_left_kg, &next, fit_grid) ||
+                !next.result.success)
               return {};
           } catch (const std::exception& e) {
             spdlog::debug("demonstration re-plan at t = {:.1f} s failed: {}", t_s, e.what());
@@ -97,10 +99,11 @@ ExpertPlanner ExpertPlannerOf(const Config& config, LandingPlan reference) {
   const bool fit_grid = config.guidance.fit_grid;
   const TrainingOptions t = config.training;
   return [reference, fit_grid, t](const std::shared_ptr<const FlightModel>& model, double t_s,
-                                  const State& x) -> std::optional<DemonstrationPlan> {
+                                  const State& x,
+                                  double propellant_left_kg) -> std::optional<DemonstrationPlan> {
     LandingPlan next;
     try {
-      if (!Replan(model, reference, t_s, x, &next, fit_grid)) return {};
+      if (!Replan(model, reference, t_s, x, propellant_left_kg, &next, fit_grid)) return {};
     } catch (const std::exception& e) {
       spdlog::debug("expert label solve at t = {:.1f} s failed: {}", t_s, e.what());
       return {};

@@ -105,16 +105,17 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
   const double after_grid_s = AfterGridS(plan);
   const double target_km = plan.grid_end_altitude_m / kMetersPerKm;  // NaN: not known
   Simulator sim(model, plan.integrator);
-  sim.Reset(t_s, x);
+  sim.Reset(t_s, x, StartMassKg(*model, options));
   double end_s = t_s;
   for (int k = dropped; k < gridded; ++k) {
     const double start_s = sim.time_s();
     const State start = sim.state();
+    const double start_mass_kg = sim.mass_kg();
     end_s += options.grid_durations_s[k - dropped] * scale;
     const SimStatus status = sim.Advance(segments[k].controls, end_s);
     if (target_km >= 0.0 && start[0] > target_km && sim.state()[0] <= target_km) {
       // the first fall through the target in this segment, stepped and interpolated
-      sim.Reset(start_s, start);
+      sim.Reset(start_s, start, start_mass_kg);
       double t = start_s, h_km = start[0];
       while (sim.time_s() < end_s && sim.state()[0] > target_km) {
         t = sim.time_s();
@@ -174,12 +175,22 @@ void LogReplan(OptimalLandingProblem& problem, const OptimalControlOptions& o, d
 
 }  // namespace
 
+double StartMassKg(const FlightModel& model, const OptimalControlOptions& options) {
+  const VehicleParams& v = model.vehicle();
+  if (!v.depletes_mass() || !(options.initial_mass_kg > 0.0)) return v.mass_kg;
+  return std::clamp(options.initial_mass_kg, v.dry_mass_kg(), v.mass_kg);
+}
+
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
-            const State& x, LandingPlan* replanned, bool fit_grid) {
+            const State& x, double propellant_left_kg, LandingPlan* replanned, bool fit_grid) {
   const auto start = std::chrono::steady_clock::now();
   OptimalControlOptions o;
   int dropped = 0;
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
+  if (model->vehicle().depletes_mass()) {
+    const VehicleParams& v = model->vehicle();
+    o.initial_mass_kg = std::clamp(v.dry_mass_kg() + propellant_left_kg, v.dry_mass_kg(), v.mass_kg);
+  }
   double factor = 1.0;
   if (fit_grid) {
     factor = FittedGridFactor(model, plan, dropped, t_s, x, o, 0.2);
@@ -425,8 +436,13 @@ class WorldEstimate {
   // (true) state against the nominal model's forces there.
   void Measure(const Simulator& sim, Controls u, double dt_s) {
     if (!options_.estimate_density) return;
+    // the accelerometer reads the forces over the true mass; the guidance knows what it burnt
+    const double burnt_kg = sim.initial_mass_kg() - sim.mass_kg();
+    Controls flown = u;
+    flown.thrust_n = sim.controls().thrust_n;  // none once the propellant is gone
     UpdateEstimate(options_, *nominal_, half_cd0_.get(),
-                   SpecificForcesOf(sim.model(), sim.state(), u), sim.state(), u, dt_s, &estimate_);
+                   SpecificForcesOf(sim.model(), sim.state(), flown, burnt_kg), sim.state(), flown,
+                   dt_s, &estimate_, burnt_kg);
   }
 
   const ModelEstimate& estimate() const { return estimate_; }
@@ -477,7 +493,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     plan.options.max_approach_s = cap_s;
     plan.options.max_flare_s = cap_s;
     try {
-      attempted = Replan(world.ModelAt(x[0], &record), plan, t_s, x, &next, options.fit_grid);
+      attempted = Replan(world.ModelAt(x[0], &record), plan, t_s, x, sim.propellant_left_kg(),
+                         &next, options.fit_grid);
     } catch (const std::exception& e) {
       spdlog::warn("re-plan at {:.1f} s, {:.1f} m: {}", t_s, record.altitude_m, e.what());
       next.result.success = false;
@@ -501,7 +518,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     const double h_m = kMetersPerKm * x[0];
     if (t >= t_end_s) {
       status = SimStatus::kTimeLimit;
-      if (observer != nullptr) observer->Sample(t, x, sim.controls(), sim.PointNow(), true);
+      if (observer != nullptr)
+        observer->Sample(t, x, sim.mass_kg(), sim.controls(), sim.PointNow(), true);
       break;
     }
     // re-plan points: every interval above the highest listed altitude, then each altitude
@@ -539,7 +557,8 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     if (status == SimStatus::kRunning) world.Measure(sim, u, sim.time_s() - t);
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
-    observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
+    observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
+                     true);
   }
   flight.run = ResultOf(sim, status);
   flight.run.control_changes = flight.control_changes;

@@ -58,8 +58,14 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
 /// the starting points) counts against the plan's wall budget (optimal_control.max_wall_s) and
 /// in the result's wall time. The new plan's grid_end_altitude_m is its own where it lands
 /// within its limits on `model`, else the previous plan's.
+/// The plan burns at most propellant_left_kg (what the vehicle has left: the re-plan starts
+/// from `model`'s dry mass plus it; ignored with constant mass).
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
-            const State& x, LandingPlan* replanned, bool fit_grid = false);
+            const State& x, double propellant_left_kg, LandingPlan* replanned,
+            bool fit_grid = false);
+/// The mass at the start of `options`' problem on `model` (optimal_control.initial_mass_kg, 0:
+/// the full mass).
+double StartMassKg(const FlightModel& model, const OptimalControlOptions& options);
 
 /// How long a re-plan of `plan` simulates its approach and its flare, each (s): `min_s`, or
 /// three times the plan's own approach and flare where that is longer (the guidance's model is
@@ -228,16 +234,20 @@ struct SpecificForce {
 struct SpecificForces {
   SpecificForce aero, thrust;
 };
-SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u);
+/// The vehicle's mass is `model`'s full mass less propellant_burnt_kg.
+SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u,
+                                double propellant_burnt_kg = 0.0);
 
 /// One step of the guidance's estimate over dt_s from the specific forces `measured` at (x, u)
 /// (GuidanceOptions: what is estimated, the filter's time constant, the smallest acceleration
 /// measured). `nominal` is the guidance's model at the nominal estimate and `half_cd0` the same
 /// with half its cD0 (the drag's part that scales with cD0; read with estimate_drag only).
-/// The cD0 factor stays within 0.2..5 and the mass factor within 0.5..2.
+/// The cD0 factor stays within 0.2..5 and the mass factor within 0.5..2. The predictions are
+/// for the nominal vehicle less the propellant burnt so far (propellant_burnt_kg, known).
 void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
                     const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
-                    Controls u, double dt_s, ModelEstimate* estimate);
+                    Controls u, double dt_s, ModelEstimate* estimate,
+                    double propellant_burnt_kg = 0.0);
 
 /// How the guidance's model departs below the altitude where its density factor was measured.
 struct DensityProfile {

@@ -6,14 +6,16 @@
 
 namespace titanrl {
 
-SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u) {
+SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Controls u,
+                                double propellant_burnt_kg) {
   double total_n[2], aero_n[2];
   model.Forces(x.data(), u, total_n, nullptr, nullptr);
   u.thrust_n = 0.0;
   model.Forces(x.data(), u, aero_n, nullptr, nullptr);
   const double v_kms = std::hypot(x[1], x[2]);
   if (!(v_kms > 0.0)) return {};
-  const double ur_hat = x[1] / v_kms, ut_hat = x[2] / v_kms, mass_kg = model.vehicle().mass_kg;
+  const double ur_hat = x[1] / v_kms, ut_hat = x[2] / v_kms;
+  const double mass_kg = model.vehicle().mass_kg - propellant_burnt_kg;
   auto frame = [&](double fr, double ft) {
     return SpecificForce{-(fr * ur_hat + ft * ut_hat) / mass_kg,
                          (fr * ut_hat - ft * ur_hat) / mass_kg};
@@ -41,10 +43,11 @@ bool SolveAeroAndMass(const SpecificForce& total, const SpecificForce& aero,
 
 void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
                     const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
-                    Controls u, double dt_s, ModelEstimate* estimate) {
+                    Controls u, double dt_s, ModelEstimate* estimate,
+                    double propellant_burnt_kg) {
   const double gain = 1.0 - std::exp(-dt_s / options.density_filter_time_s);
   const double least = options.min_measured_acceleration_ms2;
-  const SpecificForces predicted = SpecificForcesOf(nominal, x, u);
+  const SpecificForces predicted = SpecificForcesOf(nominal, x, u, propellant_burnt_kg);
   if (!options.estimate_drag) {
     const double p = Norm(predicted.aero);
     if (p >= least && p > 0.0) {
@@ -57,7 +60,7 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
   // twice what halving takes
   double sigma = estimate->density_factor / estimate->mass_factor;
   const double per_factor_ms2 =
-      2.0 * (predicted.aero.drag_ms2 - SpecificForcesOf(*half_cd0, x, u).aero.drag_ms2);
+      2.0 * (predicted.aero.drag_ms2 - SpecificForcesOf(*half_cd0, x, u, propellant_burnt_kg).aero.drag_ms2);
   SpecificForce air = measured.aero;
   if (options.estimate_mass) {
     const SpecificForce total{measured.aero.drag_ms2 + measured.thrust.drag_ms2,

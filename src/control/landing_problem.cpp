@@ -47,6 +47,17 @@ OptimalLandingProblem::OptimalLandingProblem(std::shared_ptr<const FlightModel> 
                 " km)");
   }
 
+  const VehicleParams& vehicle = model_->vehicle();
+  initial_mass_kg_ = o.initial_mass_kg > 0.0 ? o.initial_mass_kg : vehicle.mass_kg;
+  if (vehicle.depletes_mass()) {
+    Require(initial_mass_kg_ >= vehicle.dry_mass_kg() && initial_mass_kg_ <= vehicle.mass_kg,
+            "optimal_control.initial_mass_kg", o.initial_mass_kg,
+            "must be 0 (the vehicle's full mass) or within the dry mass (" +
+                std::to_string(vehicle.dry_mass_kg()) + " kg) and vehicle.mass_kg");
+  } else {
+    initial_mass_kg_ = vehicle.mass_kg;  // the chapter's constant mass
+  }
+
   // decision vector
   n_controls_ = o.controls == ControlSet::kAlphaThrust ? 2 : 1;
   thrust_scale_n_ = std::max(o.bounds.thrust_max_n, 1.0);
@@ -122,6 +133,8 @@ void OptimalLandingProblem::LayOutConstraints() {
     add("final_altitude_m", 0.0, 0.0);
     add("final_radial_speed_ms", 0.0, 0.0);
     add("final_tangential_speed_ms", 0.0, 0.0);
+    if (model_->vehicle().depletes_mass())
+      add("propellant_left_kg", o.propellant_reserve_kg, kInf);
   } else {
     block = &layout_.clearance;
     for (int k = 0; k < N; ++k) {
@@ -136,6 +149,8 @@ void OptimalLandingProblem::LayOutConstraints() {
     add("touchdown_vertical_speed_ms", -kInf, o.touchdown.max_vertical_speed_ms);
     add("touchdown_horizontal_speed_ms", -o.touchdown.max_horizontal_speed_ms,
         o.touchdown.max_horizontal_speed_ms);
+    if (model_->vehicle().depletes_mass())
+      add("propellant_left_kg", o.propellant_reserve_kg, kInf);
   }
   block = &layout_.peak;
   if (index_peak_ >= 0) {
@@ -296,19 +311,16 @@ std::vector<double> OptimalLandingProblem::InitialPoint() {
     // the guess's peak over segment ends, through a fresh pass
     Simulator sim(model_, IntegratorOptions{});
     const RunResult r = Fly(sim, o.start_time_s, x0_, MakeScheduleLaw(ScheduleOf(e.segments)),
-                            o.start_time_s + 1e7);
+                            o.start_time_s + 1e7, nullptr, initial_mass_kg_);
     peak_reference_ = std::max(r.peaks.heating_rate, 1e-300);
     x[index_peak_] = 1.0;
   }
   if (index_nodes_ >= 0) {
-    // node k is the state at the start of segment k of the single-shooting pass
-    Simulator sim(model_, IntegratorOptions{});
-    sim.Reset(o.start_time_s, x0_);
+    // node k is the state at the start of segment k of the single-shooting pass (the
+    // problem's own integration, so that the guess is continuous in it)
     for (int k = 1; k < o.segments; ++k) {
-      const SolutionSegment& prev = e.segments[k - 1];
-      sim.Advance(prev.controls, prev.start_s + prev.duration_s);
       for (int i = 0; i < 3; ++i) {
-        x[index_nodes_ + 3 * (k - 1) + i] = sim.state()[i] / kNodeScale[i];
+        x[index_nodes_ + 3 * (k - 1) + i] = e.segment_starts[k][i] / kNodeScale[i];
       }
     }
   }
@@ -362,7 +374,7 @@ const OptimalLandingProblem::Evaluation& OptimalLandingProblem::Evaluate(
     }
     if (e.ok) {
       Evaluation d;
-      EvaluateExact(x, true, &d, &e.segment_starts);
+      EvaluateExact(x, true, &d, &e.segment_starts, &e.segment_start_masses_kg);
       ++gradient_evaluations_;
       if (d.ok) {
         e.gradient = std::move(d.gradient);

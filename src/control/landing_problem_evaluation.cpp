@@ -17,9 +17,10 @@ using Row = std::vector<double>;
 
 // sum_c dcol[c] * d(column c)/dx: a segment's sensitivity to its columns (alpha, thrust and
 // the start state) chained into the decision vector. `alpha` and `thrust` are the segment's
-// control columns in x (thrust -1 when it has none), `d_start` the start state's gradients.
+// control columns in x (thrust -1 when it has none), `d_start` the gradients of the start
+// state and mass.
 void ColumnGradient(const double* dcol, int alpha, int thrust, double thrust_scale_n,
-                    const std::array<Row, 3>& d_start, Row& out) {
+                    const std::array<Row, 4>& d_start, Row& out) {
   std::fill(out.begin(), out.end(), 0.0);
   out[alpha] += dcol[0];
   if (thrust >= 0) out[thrust] += dcol[1] * thrust_scale_n;
@@ -37,16 +38,16 @@ void ColumnGradient(const double* dcol, int alpha, int thrust, double thrust_sca
 // the decision vector (empty rows without derivatives).
 struct OptimalLandingProblem::Chain {
   explicit Chain(int n) {
-    for (auto* rows : {&d_start, &d_integrals}) {
-      for (Row& r : *rows) r.assign(n, 0.0);
-    }
+    for (Row& r : d_start) r.assign(n, 0.0);
+    for (Row& r : d_integrals) r.assign(n, 0.0);
     for (Row& r : d_end) r.assign(n, 0.0);
     d_duration.assign(n, 0.0);
     d_grid_end_altitude.assign(n, 0.0);
   }
   State start{};                          ///< the current segment's start
-  std::array<Row, 3> d_start;             ///< d start / dx
-  std::array<Row, 6> d_end;               ///< d end z / dx of the segment just flown
+  double start_mass_kg = 0.0;             ///< and its mass
+  std::array<Row, 4> d_start;             ///< d (start, start mass) / dx
+  std::array<Row, 7> d_end;               ///< d end z / dx of the segment just flown
   double integrals[3] = {0.0, 0.0, 0.0};  ///< heat load, dynamic pressure and temperature integrals
   std::array<Row, 3> d_integrals;
   double duration_s = 0.0;  ///< flight time so far
@@ -68,7 +69,8 @@ struct OptimalLandingProblem::ConstraintRows {
 };
 
 std::vector<SegmentResult> OptimalLandingProblem::RunSegmentsInParallel(
-    const std::vector<SegmentArgs>& args, double flare_km, const std::vector<State>& starts) {
+    const std::vector<SegmentArgs>& args, double flare_km, const std::vector<State>& starts,
+    const std::vector<double>& start_masses_kg) {
   const int N = static_cast<int>(args.size());
   std::vector<SegmentResult> results(N);
   const int workers = 1 + static_cast<int>(helpers_.size());
@@ -76,7 +78,8 @@ std::vector<SegmentResult> OptimalLandingProblem::RunSegmentsInParallel(
     SegmentIntegrator& integrator = worker == 0 ? integrator_ : *helpers_[worker - 1];
     for (int k = worker; k < N; k += workers) {
       const SegmentArgs& a = args[k];
-      results[k] = integrator.Run(starts[k], a.u, a.end, a.duration_s, flare_km, a.cap_s, true);
+      results[k] = integrator.Run(starts[k], start_masses_kg[k], a.u, a.end, a.duration_s,
+                                  flare_km, a.cap_s, true);
     }
   });
   // segments of a flight that has ended (no right-hand side evaluated) are no simulations
@@ -87,7 +90,7 @@ std::vector<SegmentResult> OptimalLandingProblem::RunSegmentsInParallel(
 void OptimalLandingProblem::ChainSegment(int k, int grid_index, const SegmentResult& r, Chain* c,
                                          Row* d_duration) const {
   const int alpha = k * n_controls_, thrust = n_controls_ == 2 ? alpha + 1 : -1;
-  for (int i = 0; i < 6; ++i) {
+  for (int i = 0; i < static_cast<int>(c->d_end.size()); ++i) {
     double dcol[kSensitivityColumns];
     for (int col = 0; col < kSensitivityColumns; ++col) dcol[col] = r.dz[col][i];
     ColumnGradient(dcol, alpha, thrust, thrust_scale_n_, c->d_start, c->d_end[i]);
@@ -95,13 +98,15 @@ void OptimalLandingProblem::ChainSegment(int k, int grid_index, const SegmentRes
   if (kinds_[k] == Kind::kGridded && r.end == SegmentEnd::kDuration) {
     if (index_scale_ >= 0) {
       const double per_unit = grid_s_[grid_index] / kPercent;
-      for (int i = 0; i < 6; ++i) c->d_end[i][index_scale_] += r.dz_dduration[i] * per_unit;
+      for (int i = 0; i < static_cast<int>(c->d_end.size()); ++i)
+        c->d_end[i][index_scale_] += r.dz_dduration[i] * per_unit;
       (*d_duration)[index_scale_] = per_unit;
     }
   } else {
     ColumnGradient(r.dduration, alpha, thrust, thrust_scale_n_, c->d_start, *d_duration);
     if (kinds_[k] == Kind::kApproach && index_flare_ >= 0) {
-      for (int i = 0; i < 6; ++i) c->d_end[i][index_flare_] += r.dz_dtarget[i] / kMetersPerKm;
+      for (int i = 0; i < static_cast<int>(c->d_end.size()); ++i)
+        c->d_end[i][index_flare_] += r.dz_dtarget[i] / kMetersPerKm;
       (*d_duration)[index_flare_] += r.dduration_dtarget / kMetersPerKm;
     }
   }
@@ -184,6 +189,7 @@ void OptimalLandingProblem::AppendTerminalRows(const std::vector<double>& x, boo
     final_row(0, kMetersPerKm);  // altitude, m
     final_row(1, kMetersPerKm);  // radial speed, m/s
     final_row(2, kMetersPerKm);  // tangential speed, m/s
+    AppendPropellantRow(derivatives, c, rows);
     return;
   }
   if (index_flare_ >= 0) {
@@ -199,6 +205,17 @@ void OptimalLandingProblem::AppendTerminalRows(const std::vector<double>& x, boo
   final_row(0, kMetersPerKm);   // touchdown altitude, m
   final_row(1, -kMetersPerKm);  // vertical speed, m/s down
   final_row(2, kMetersPerKm);   // horizontal speed, m/s
+  AppendPropellantRow(derivatives, c, rows);
+}
+
+void OptimalLandingProblem::AppendPropellantRow(bool derivatives, const Chain& c,
+                                                ConstraintRows* rows) const {
+  if (!model_->vehicle().depletes_mass()) return;
+  // the flight burns at most what the vehicle carries: the final mass at least the dry mass
+  ConstraintRow row;
+  row.value = c.start_mass_kg - model_->vehicle().dry_mass_kg();
+  if (derivatives) row.grad = c.d_start[3];
+  rows->terminal.push_back(std::move(row));
 }
 
 void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool derivatives,
@@ -255,7 +272,8 @@ void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool deri
 }
 
 void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool derivatives,
-                                          Evaluation* e, const std::vector<State>* starts) {
+                                          Evaluation* e, const std::vector<State>* starts,
+                                          const std::vector<double>* start_masses_kg) {
   const OptimalControlOptions& o = options_;
   const int N = o.segments;
   const int n = n_;
@@ -263,6 +281,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   e->g.clear();
   e->segments.clear();
   e->segment_starts.clear();
+  e->segment_start_masses_kg.clear();
   if (derivatives) {
     e->gradient.assign(n, 0.0);
     e->jacobian.assign(static_cast<std::size_t>(m_) * n, 0.0);
@@ -270,6 +289,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   const double flare_km = FlareAltitudeM(x) / kMetersPerKm;
   Chain c(derivatives ? n : 0);
   c.start = x0_;
+  c.start_mass_kg = initial_mass_kg_;
   c.grid_end = x0_;  // the start when no segment is gridded (a re-plan of the approach)
   ConstraintRows rows;
 
@@ -280,8 +300,9 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
   }
   // sensitivity runs of all segments at once, from the values run's start states
   std::vector<SegmentResult> parallel;
-  if (derivatives && starts != nullptr && static_cast<int>(starts->size()) == N) {
-    parallel = RunSegmentsInParallel(args, flare_km, *starts);
+  if (derivatives && starts != nullptr && static_cast<int>(starts->size()) == N &&
+      start_masses_kg != nullptr && static_cast<int>(start_masses_kg->size()) == N) {
+    parallel = RunSegmentsInParallel(args, flare_km, *starts, *start_masses_kg);
   }
   int grid_index = 0;
   for (int k = 0; k < N; ++k) {
@@ -298,9 +319,11 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     }
     const SegmentArgs& a = args[k];
     e->segment_starts.push_back(c.start);
-    const SegmentResult r = parallel.empty() ? integrator_.Run(c.start, a.u, a.end, a.duration_s,
-                                                               flare_km, a.cap_s, derivatives)
-                                             : std::move(parallel[k]);
+    e->segment_start_masses_kg.push_back(c.start_mass_kg);
+    const SegmentResult r =
+        parallel.empty() ? integrator_.Run(c.start, c.start_mass_kg, a.u, a.end, a.duration_s,
+                                           flare_km, a.cap_s, derivatives)
+                         : std::move(parallel[k]);
     if (parallel.empty() && r.rhs_evaluations > 0) ++simulations_;
     if (!r.ok) {
       e->message = "segment " + std::to_string(k) + ": " + r.message;
@@ -330,10 +353,13 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     c.last = r;
     // the next segment starts where this one ended
     c.start = {r.z[0], r.z[1], r.z[2]};
+    c.start_mass_kg = r.z[kSegmentMass];
     if (derivatives) {
       for (int i = 0; i < 3; ++i) c.d_start[i] = c.d_end[i];
+      c.d_start[3] = c.d_end[kSegmentMass];
     }
   }
+  e->final_mass_kg = c.start_mass_kg;
   AppendTerminalRows(x, derivatives, c, &rows);
   for (ConstraintRow& row : rows.peak) row.value -= x[index_peak_];
   EvaluateCost(x, derivatives, c, e);

@@ -63,6 +63,11 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   result.touchdown_time_s = e.touchdown_time_s;
   result.vertical_speed_ms = e.vertical_speed_ms;
   result.horizontal_speed_ms = e.horizontal_speed_ms;
+  if (problem.depletes_mass()) {
+    result.depletes_mass = true;
+    result.propellant_used_kg = problem.initial_mass_kg() - e.final_mass_kg;
+    result.propellant_left_kg = e.final_mass_kg - problem.dry_mass_kg();
+  }
   result.horizon_scale = problem.HorizonScale(x);
   result.flare_altitude_m = problem.FlareAltitudeM(x);
   result.constraint_names = problem.constraint_names();
@@ -116,6 +121,10 @@ std::string BriefReport(const OptimalControlResult& r, const OptimalControlOptio
       out << "  end of horizon: altitude " << Fixed(row("final_altitude_m"), 3) << " m, " << speeds
           << "\n";
     }
+  }
+  if (r.depletes_mass) {
+    out << "  propellant " << Fixed(r.propellant_used_kg, 3) << " kg used, "
+        << Fixed(r.propellant_left_kg, 3) << " kg left\n";
   }
   out << "  " << r.simulations << " segment simulations, " << r.gradient_evaluations
       << " gradient evaluations\n";

@@ -57,6 +57,14 @@ struct OptimalControlOptions {
   /// speed); empty: the circular orbit at initial_altitude_km
   std::vector<double> initial_state;
   double start_time_s = 0.0;  ///< the time of the start (segment times count from it)
+  /// The mass at the start (kg; 0: the vehicle's full mass, vehicle.mass_kg): a re-plan passes
+  /// the mass it has left, and the plan burns at most the propellant above the dry mass.
+  double initial_mass_kg = 0.0;
+  /// The plan keeps at least this much propellant (kg) at touchdown: a flight that samples the
+  /// plan's controls on another grid (the policy's environment steps, a guidance cycle) burns
+  /// up to a step's thrust more at each switch, and a plan that empties the tank exactly then
+  /// runs dry short of the ground
+  double propellant_reserve_kg = 5.0;
   /// The gridded segments' durations (s), one per segment before the approach and flare (all
   /// segments in the book formulation); empty: horizon_s spread by `grid`. A re-plan passes
   /// what remains of its plan here.
@@ -132,6 +140,8 @@ struct OptimalControlOptions {
     a("controls", &controls, ParseControlSet);
     a("initial_state", &initial_state);
     a("start_time_s", &start_time_s);
+    a("initial_mass_kg", &initial_mass_kg);
+    a("propellant_reserve_kg", &propellant_reserve_kg);
     a("grid_durations_s", &grid_durations_s);
     a("alpha_min_deg", &bounds.alpha_min_deg);
     a("alpha_max_deg", &bounds.alpha_max_deg);
@@ -267,6 +277,9 @@ struct OptimalControlResult {
   double vertical_speed_ms = 0.0;
   double horizontal_speed_ms = 0.0;
   bool touchdown = false;
+  /// The propellant of the solution's flight (kg): burnt and left (both 0 with constant mass).
+  double propellant_used_kg = 0.0, propellant_left_kg = 0.0;
+  bool depletes_mass = false;  ///< the vehicle burns propellant (not the chapter's constant mass)
   std::vector<IterationRecord> iterations_log;
   std::vector<std::string> constraint_names;
   std::vector<double> constraint_values;
@@ -316,6 +329,10 @@ class OptimalLandingProblem {
   bool SetShiftedWarmStartPoint(const SolverPoint& point, int dropped);
   /// The start state [h km, ur km/s, ut km/s] and time.
   const State& initial_state() const { return x0_; }
+  /// The mass at the start (kg), the dry mass and whether the mass changes at all.
+  double initial_mass_kg() const { return initial_mass_kg_; }
+  double dry_mass_kg() const { return model_->vehicle().dry_mass_kg(); }
+  bool depletes_mass() const { return model_->vehicle().depletes_mass(); }
   /// The gridded segments' durations (s) before any horizon scaling.
   const std::vector<double>& grid_durations_s() const { return grid_s_; }
   /// Whether the initial point comes from an earlier solution (controls or point).
@@ -338,6 +355,8 @@ class OptimalLandingProblem {
     bool touchdown = false;
     double touchdown_time_s = 0.0, vertical_speed_ms = 0.0, horizontal_speed_ms = 0.0;
     std::vector<State> segment_starts;  ///< the state each segment started from
+    std::vector<double> segment_start_masses_kg;  ///< and its mass
+    double final_mass_kg = 0.0;                   ///< the mass at the end of the flight
   };
   /// Values (and, with derivatives, gradient and Jacobian: exact or by forward differences
   /// as configured). Cached on x.
@@ -364,7 +383,8 @@ class OptimalLandingProblem {
   /// With derivatives and `starts` (the values run's segment_starts), the segments'
   /// sensitivity runs start from those states and run in parallel (options.threads).
   void EvaluateExact(const std::vector<double>& x, bool derivatives, Evaluation* e,
-                     const std::vector<State>* starts = nullptr);
+                     const std::vector<State>* starts = nullptr,
+                     const std::vector<double>* start_masses_kg = nullptr);
   struct SegmentArgs {
     Controls u;
     SegmentEnd end = SegmentEnd::kDuration;
@@ -378,7 +398,9 @@ class OptimalLandingProblem {
   struct ConstraintRows;
   std::vector<SegmentResult> RunSegmentsInParallel(const std::vector<SegmentArgs>& args,
                                                    double flare_km,
-                                                   const std::vector<State>& starts);
+                                                   const std::vector<State>& starts,
+                                                   const std::vector<double>& start_masses_kg);
+  void AppendPropellantRow(bool derivatives, const Chain& c, ConstraintRows* rows) const;
   void ChainSegment(int k, int grid_index, const SegmentResult& r, Chain* c,
                     std::vector<double>* d_duration) const;
   void AppendSegmentRows(int k, const std::vector<double>& x, const SegmentResult& r,
@@ -409,6 +431,7 @@ class OptimalLandingProblem {
   double thrust_scale_n_ = 1.0;
   double cost_reference_ = 1.0, peak_reference_ = 1.0;
   State x0_{};
+  double initial_mass_kg_ = 0.0;
   bool rescale_warm_point_ = false;  ///< the warm point's scales are recomputed at the start
   std::vector<Controls> warm_controls_;
   double warm_scale_ = 1.0, warm_flare_m_ = 0.0;

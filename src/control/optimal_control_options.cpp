@@ -149,6 +149,12 @@ void Validate(const OptimalControlOptions& o) {
   // a clock far beyond a flight's hours would not advance by a control segment's seconds
   Require(std::isfinite(o.start_time_s) && o.start_time_s >= 0.0 && o.start_time_s <= 1e9,
           p + "start_time_s", o.start_time_s, "must be finite and in [0, 1e9] s");
+  Require(std::isfinite(o.initial_mass_kg) && o.initial_mass_kg >= 0.0 && o.initial_mass_kg <= 1e7,
+          p + "initial_mass_kg", o.initial_mass_kg,
+          "must be finite and in [0, 1e7] kg (0: the vehicle's full mass)");
+  Require(std::isfinite(o.propellant_reserve_kg) && o.propellant_reserve_kg >= 0.0 &&
+              o.propellant_reserve_kg <= 1e6,
+          p + "propellant_reserve_kg", o.propellant_reserve_kg, "must be finite and in [0, 1e6] kg");
   {
     const int gridded = o.terminal == TerminalCondition::kBook
                             ? o.segments

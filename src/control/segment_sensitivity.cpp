@@ -11,22 +11,38 @@
 
 namespace titanrl {
 
+namespace {
+// The mass the forces accelerate: the current mass, or the dry mass once a trial point has
+// burnt more than the vehicle carries (SegmentIntegrator::Run); the vehicle's mass when it is
+// constant.
+double ForceMassKg(const VehicleParams& v, double mass_kg) {
+  return v.depletes_mass() ? std::max(mass_kg, v.dry_mass_kg()) : v.mass_kg;
+}
+}  // namespace
+
 SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, const Controls& u) {
   SegmentState dz{};
   FlightPoint p;
-  model.Derivatives(z.data(), u, dz.data(), &p, nullptr);
+  model.Derivatives(z.data(), ForceMassKg(model.vehicle(), z[kSegmentMass]), u, dz.data(), &p,
+                    nullptr);
   dz[3] = p.heating_rate;
   dz[4] = p.dynamic_pressure_pa;
   dz[5] = p.stagnation_temperature_k;
+  dz[kSegmentMass] = model.MassRateKgS(u.thrust_n);
   return dz;
 }
 
 namespace {
-constexpr int kValues = 6;                                       // z
-constexpr int kAugmented = kValues * (1 + kSensitivityColumns);  // z and dz/d(column)
+// The integrated values: the flight states and the integrands. The mass is not among them: at
+// constant thrust it falls linearly, m(t) = m0 + mdot t, and is evaluated exactly.
+constexpr int kValues = 6;
 // scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1
-// km/s
-constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1};
+// km/s, mass ~ 100 kg
+constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1, 100.0};
+// the sensitivity columns integrated: with constant mass none for the mass
+int ColumnsOf(const FlightModel& model) {
+  return model.vehicle().depletes_mass() ? kSensitivityColumns : kSensitivityColumns - 1;
+}
 // a segment of a sane trajectory takes a few thousand steps at most; a wild trial point of
 // the optimizer fails fast instead of grinding (the solver then shortens its step)
 constexpr long kMaxSegmentSteps = 50000;
@@ -59,14 +75,25 @@ struct SegmentIntegrator::Sundials {
 };
 
 struct SegmentCallbacks {
-  static void DifferenceJacobian(const FlightModel& model, const double* z, const Controls& u,
-                                 double jac[6][5], SegmentIntegrator* self) {
-    constexpr double kTypical[5] = {1.0, 0.01, 0.01, 1.0, 100.0};  // h, ur, ut, alpha, thrust
-    for (int c = 0; c < 5; ++c) {
-      SegmentState zp{}, zm{};
-      for (int i = 0; i < 3; ++i) zp[i] = zm[i] = z[i];
+  static void DifferenceJacobian(const FlightModel& model, const double* z, double mass_kg,
+                                 const Controls& u,
+                                 double jac[FlightModel::kJacobianRows][FlightModel::kJacobianColumns],
+                                 SegmentIntegrator* self) {
+    // h, ur, ut, alpha, thrust, mass
+    constexpr double kTypical[6] = {1.0, 0.01, 0.01, 1.0, 100.0, 100.0};
+    auto f = [&](const double* x, double m, const Controls& c, double* out) {
+      FlightPoint p;
+      model.Derivatives(x, m, c, out, &p, nullptr);
+      out[3] = p.heating_rate;
+      out[4] = p.dynamic_pressure_pa;
+      out[5] = p.stagnation_temperature_k;
+    };
+    for (int c = 0; c < FlightModel::kJacobianColumns; ++c) {
+      double zp[3] = {z[0], z[1], z[2]}, zm[3] = {z[0], z[1], z[2]};
+      double mp = mass_kg, mm = mass_kg;
       Controls up = u, um = u;
-      const double base = c < 3 ? z[c] : (c == 3 ? u.alpha_rad : u.thrust_n);
+      const double base =
+          c < 3 ? z[c] : (c == 3 ? u.alpha_rad : (c == 4 ? u.thrust_n : mass_kg));
       const double step = 1e-5 * std::max(std::fabs(base), kTypical[c]);
       if (c < 3) {
         zp[c] += step;
@@ -74,12 +101,16 @@ struct SegmentCallbacks {
       } else if (c == 3) {
         up.alpha_rad += step;
         um.alpha_rad -= step;
-      } else {
+      } else if (c == 4) {
         up.thrust_n += step;
         um.thrust_n -= step;
+      } else {
+        mp += step;
+        mm -= step;
       }
-      const SegmentState fp = SegmentDerivative(model, zp, up),
-                         fm = SegmentDerivative(model, zm, um);
+      double fp[6], fm[6];
+      f(zp, mp, up, fp);
+      f(zm, mm, um, fm);
       self->rhs_evaluations_ += 2;
       for (int i = 0; i < 6; ++i) jac[i][c] = (fp[i] - fm[i]) / (2.0 * step);
     }
@@ -88,22 +119,31 @@ struct SegmentCallbacks {
   // control columns) with the model's exact Jacobian J. With the hypersonic blend (no exact
   // Jacobian) J comes from central differences, steps 1e-5 of a typical size (1 km,
   // 0.01 km/s, 1 rad, 100 N): truncation and rounding errors both near 1e-10 relative.
-  static int Rhs(realtype, N_Vector y, N_Vector ydot, void* data) {
+  // With a depleting mass m(t) = m0 + mdot t, the mass enters the columns of thrust
+  // (dm/dT = -t / (Isp g0)) and of the initial mass (dm/dm0 = 1) through df/dm, while the
+  // forces accelerate it (above the dry mass).
+  static int Rhs(realtype t, N_Vector y, N_Vector ydot, void* data) {
     auto* self = static_cast<SegmentIntegrator*>(data);
     ++self->rhs_evaluations_;
     const double* z = N_VGetArrayPointer(y);
     double* dz = N_VGetArrayPointer(ydot);
     const Controls& u = self->controls_;
+    const VehicleParams& vehicle = self->model_->vehicle();
+    const double mass_kg = self->mass0_kg_ + self->mass_rate_kgs_ * t;
+    const double force_mass_kg = ForceMassKg(vehicle, mass_kg);
     FlightPoint p;
-    self->model_->Derivatives(z, u, dz, &p, &self->hint_);
+    self->model_->Derivatives(z, force_mass_kg, u, dz, &p, &self->hint_);
     dz[3] = p.heating_rate;
     dz[4] = p.dynamic_pressure_pa;
     dz[5] = p.stagnation_temperature_k;
     if (N_VGetLength(y) == kValues) return 0;
-    double jac[6][5];  // d(z_dot) / d(h, ur, ut, alpha, thrust)
-    if (!self->model_->Jacobian(z, u, jac, &self->hint_))
-      DifferenceJacobian(*self->model_, z, u, jac, self);
-    for (int c = 0; c < kSensitivityColumns; ++c) {
+    // d(z_dot) / d(h, ur, ut, alpha, thrust, mass)
+    double jac[FlightModel::kJacobianRows][FlightModel::kJacobianColumns];
+    if (!self->model_->Jacobian(z, force_mass_kg, u, jac, &self->hint_))
+      DifferenceJacobian(*self->model_, z, force_mass_kg, u, jac, self);
+    const bool mass_acts = vehicle.depletes_mass() && mass_kg >= vehicle.dry_mass_kg();
+    const int columns = static_cast<int>(N_VGetLength(y) / kValues) - 1;
+    for (int c = 0; c < columns; ++c) {
       const double* v = z + kValues * (1 + c);
       double* out = dz + kValues * (1 + c);
       for (int i = 0; i < kValues; ++i) {
@@ -111,6 +151,10 @@ struct SegmentCallbacks {
       }
       if (c < 2) {  // columns 0 and 1: alpha and thrust
         for (int i = 0; i < kValues; ++i) out[i] += jac[i][3 + c];
+      }
+      if (mass_acts && (c == 1 || c == 5)) {
+        const double dmass = c == 1 ? -t / vehicle.exhaust_speed_ms() : 1.0;
+        for (int i = 0; i < kValues; ++i) out[i] += jac[i][5] * dmass;
       }
     }
     return 0;
@@ -125,8 +169,8 @@ struct SegmentCallbacks {
     const sunindextype n = N_VGetLength(y);
     for (sunindextype i = 0; i < n; ++i) w[i] = 0.0;
     FlightStateErrorWeights(self->options_, x, w);
-    if (n == kAugmented && self->sensitivity_error_control_) {
-      for (int c = 0; c < kSensitivityColumns; ++c) {
+    if (n > kValues && self->sensitivity_error_control_) {
+      for (int c = 0; c < n / kValues - 1; ++c) {
         // CVODES's estimated sensitivity weights: scale * w(scale * s)
         const double scale = kColumnScale[c];
         const double* column = x + kValues * (1 + c);
@@ -158,7 +202,8 @@ SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
   Validate(options_);
   Sundials& s = *sun_;
   Check(SUNContext_Create(nullptr, &s.ctx), "SUNContext_Create");
-  for (auto [system, size] : {std::pair{&s.values, kValues}, std::pair{&s.augmented, kAugmented}}) {
+  const int augmented = kValues * (1 + ColumnsOf(*model_));  // z and dz/d(column)
+  for (auto [system, size] : {std::pair{&s.values, kValues}, std::pair{&s.augmented, augmented}}) {
     system->y = N_VNew_Serial(size, s.ctx);
     N_VConst(0.0, system->y);
     StepperSetup setup;
@@ -184,14 +229,22 @@ SegmentIntegrator::~SegmentIntegrator() = default;
 
 void SegmentIntegrator::SetSensitivityErrorControl(bool on) { sensitivity_error_control_ = on; }
 
-SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, SegmentEnd end,
-                                     double duration_s, double target_km, double max_duration_s,
-                                     bool sensitivities) {
+SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Controls& u,
+                                     SegmentEnd end, double duration_s, double target_km,
+                                     double max_duration_s, bool sensitivities) {
   Sundials::System& system = sensitivities ? sun_->augmented : sun_->values;
+  const VehicleParams& vehicle = model_->vehicle();
+  const int columns = ColumnsOf(*model_);
   SegmentResult r;
   rhs_evaluations_ = 0;
   error_.clear();
   controls_ = u;
+  mass0_kg_ = vehicle.depletes_mass() ? mass0_kg : vehicle.mass_kg;
+  mass_rate_kgs_ = model_->MassRateKgS(u.thrust_n);
+  if (!std::isfinite(mass0_kg_)) {
+    r.message = "segment start mass is not finite";
+    return r;
+  }
   const bool ground = end == SegmentEnd::kGround || end == SegmentEnd::kDurationOrGround;
   const bool timed = end == SegmentEnd::kDuration || end == SegmentEnd::kDurationOrGround;
   // how the segment ends when the altitude event comes first
@@ -208,7 +261,9 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
     r.ok = true;
     r.end = SegmentEnd::kGround;
     for (int i = 0; i < 3; ++i) r.z[i] = x0[i];
-    for (int c = 2; c < kSensitivityColumns; ++c) r.dz[c][c - 2] = 1.0;
+    r.z[kSegmentMass] = mass0_kg_;
+    for (int c = 2; c < 5; ++c) r.dz[c][c - 2] = 1.0;
+    r.dz[5][kSegmentMass] = 1.0;
     return r;
   }
   double* y = N_VGetArrayPointer(system.y);
@@ -217,7 +272,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   y[1] = x0[1];
   y[2] = x0[2];
   if (sensitivities) {
-    for (int c = 2; c < kSensitivityColumns; ++c) y[kValues * (1 + c) + (c - 2)] = 1.0;
+    for (int c = 2; c < 5; ++c) y[kValues * (1 + c) + (c - 2)] = 1.0;
   }
   // every segment starts afresh (also the step-size estimate), so a segment's numbers do not
   // depend on which segments the same integrator ran before (threads = any count)
@@ -259,7 +314,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
         r.minimum_altitude_km = y[0];
         if (sensitivities) {
           // at a minimum ur = 0, so the time shift of the minimum drops out: dh_min = S_h
-          for (int c = 0; c < kSensitivityColumns; ++c) r.dminimum[c] = y[kValues * (1 + c)];
+          for (int c = 0; c < columns; ++c) r.dminimum[c] = y[kValues * (1 + c)];
         }
       }
       continue;
@@ -270,13 +325,18 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
   r.ok = true;
   r.duration_s = t;
   for (int i = 0; i < kValues; ++i) r.z[i] = y[i];
+  r.z[kSegmentMass] = mass0_kg_ + mass_rate_kgs_ * t;
   // the flight ends on the ground: exactly there (the root is found to ~1e-12 km), so that the
   // next segment sees a flight that has ended
   if (end == SegmentEnd::kDurationOrGround && r.end == SegmentEnd::kGround) r.z[0] = 0.0;
   r.rhs_evaluations = rhs_evaluations_;
   if (!sensitivities) return r;
-  for (int c = 0; c < kSensitivityColumns; ++c) {
+  for (int c = 0; c < columns; ++c) {
     for (int i = 0; i < kValues; ++i) r.dz[c][i] = y[kValues * (1 + c) + i];
+  }
+  if (vehicle.depletes_mass()) {  // m = m0 - T t / (Isp g0) at the segment's (fixed) end
+    r.dz[1][kSegmentMass] = -t / vehicle.exhaust_speed_ms();
+    r.dz[5][kSegmentMass] = 1.0;
   }
   const SegmentState f = SegmentDerivative(*model_, r.z, u);
   if (r.end == SegmentEnd::kDuration || r.end == SegmentEnd::kNone) {
@@ -288,11 +348,11 @@ SegmentResult SegmentIntegrator::Run(const State& x0, const Controls& u, Segment
     for (int c = 0; c < kSensitivityColumns; ++c) {
       const double dtau = -r.dz[c][0] / h_dot;
       r.dduration[c] = dtau;
-      for (int i = 0; i < 6; ++i) r.dz[c][i] += f[i] * dtau;
+      for (int i = 0; i < static_cast<int>(SegmentState{}.size()); ++i) r.dz[c][i] += f[i] * dtau;
     }
     if (r.end == SegmentEnd::kAltitude) {
       r.dduration_dtarget = 1.0 / h_dot;
-      for (int i = 0; i < 6; ++i) r.dz_dtarget[i] = f[i] / h_dot;
+      for (int i = 0; i < static_cast<int>(SegmentState{}.size()); ++i) r.dz_dtarget[i] = f[i] / h_dot;
     }
   }
   return r;

@@ -16,12 +16,14 @@
 
 namespace titanrl {
 
-/// z = [h km, ur km/s, ut km/s, heat load, q integral Pa s, T0 integral K s] of the segment
-/// (the integrals start at zero with each segment).
-using SegmentState = std::array<double, 6>;
+/// z = [h km, ur km/s, ut km/s, heat load, q integral Pa s, T0 integral K s, mass kg] of the
+/// segment (the integrals start at zero with each segment).
+using SegmentState = std::array<double, 7>;
+/// The index of the mass in z.
+inline constexpr int kSegmentMass = 6;
 
-/// Derivative columns: 0 alpha (rad), 1 thrust (N), 2..4 initial h, ur, ut.
-inline constexpr int kSensitivityColumns = 5;
+/// Derivative columns: 0 alpha (rad), 1 thrust (N), 2..4 initial h, ur, ut, 5 initial mass (kg).
+inline constexpr int kSensitivityColumns = 6;
 
 enum class SegmentEnd {
   kDuration,  ///< after a fixed time
@@ -68,8 +70,18 @@ class SegmentIntegrator {
   /// crossing: the altitude minimum (a root of ur) makes the root search look inside the
   /// step, where it watches h as well.
   /// With sensitivities, fills dz, dz_dduration / dz_dtarget and the minimum's derivatives.
+  /// The mass starts at mass0_kg and falls at the model's mass rate; the forces accelerate it,
+  /// or the dry mass once it is below that (a trial point that burns more than the vehicle
+  /// carries flies on, and the optimizer's propellant constraint sees the deficit).
+  SegmentResult Run(const State& x0, double mass0_kg, const Controls& u, SegmentEnd end,
+                    double duration_s, double target_km, double max_duration_s,
+                    bool sensitivities);
+  /// The same from the vehicle's full mass.
   SegmentResult Run(const State& x0, const Controls& u, SegmentEnd end, double duration_s,
-                    double target_km, double max_duration_s, bool sensitivities);
+                    double target_km, double max_duration_s, bool sensitivities) {
+    return Run(x0, model_->vehicle().mass_kg, u, end, duration_s, target_km, max_duration_s,
+               sensitivities);
+  }
 
   const FlightModel& model() const { return *model_; }
 
@@ -84,6 +96,7 @@ class SegmentIntegrator {
   struct Sundials;
   std::unique_ptr<Sundials> sun_;
   Controls controls_;
+  double mass0_kg_ = 0.0, mass_rate_kgs_ = 0.0;
   bool sensitivity_error_control_ = false;
   double target_km_ = 0.0;
   bool watch_altitude_ = false;
@@ -92,7 +105,7 @@ class SegmentIntegrator {
   std::string error_;
 };
 
-/// Right-hand side of z (flight states and integrands) at z with controls u.
+/// Right-hand side of z (flight states, integrands and mass) at z with controls u.
 SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, const Controls& u);
 
 }  // namespace titanrl

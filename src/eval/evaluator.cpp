@@ -36,9 +36,16 @@ void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
   r.touchdown_vertical_ms = -kMetersPerKm * sim.state()[1];
   r.touchdown_horizontal_ms = kMetersPerKm * sim.state()[2];
   r.touchdown_speed_ms = std::hypot(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
+  r.propellant_used_kg = sim.initial_mass_kg() - sim.mass_kg();
+  r.burnout_time_s = sim.burnout_time_s();
+  // the impulse of the thrust produced (the commanded thrust stops at burnout)
+  if (sim.model().vehicle().depletes_mass())
+    r.thrust_impulse_ns = r.propellant_used_kg * sim.model().vehicle().exhaust_speed_ms();
 }
 
 void Judge(const EvaluationOptions& o, FlightRecord& r) {
+  // a flight whose propellant ran out has failed, wherever it ended
+  if (!std::isnan(r.burnout_time_s)) r.outcome = FlightOutcome::kRanDry;
   r.success = r.outcome == FlightOutcome::kTouchdown &&
               o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
 }
@@ -191,7 +198,7 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
       const StepResult r = f.env->Step(action, f.recorder.get());
       f.observation = r.observation;
       f.record.episode_return += r.reward;
-      f.record.thrust_impulse_ns += r.controls.thrust_n * r.dt_s;
+      f.record.thrust_impulse_ns += r.controls.thrust_n * r.dt_s;  // depleting: from the mass
       if (std::isfinite(f.last_alpha))
         f.record.alpha_variation_rad += std::fabs(r.controls.alpha_rad - f.last_alpha);
       f.last_alpha = r.controls.alpha_rad;
@@ -236,7 +243,7 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
     r.outcome = OutcomeOf(g.run.status);
     FillFromSimulator(sim, r);
     Judge(setup.evaluation, r);
-    r.thrust_impulse_ns = g.thrust_impulse_ns;
+    if (!sim.model().vehicle().depletes_mass()) r.thrust_impulse_ns = g.thrust_impulse_ns;
     r.alpha_variation_rad = g.alpha_variation_rad;
     r.control_steps = g.control_changes;
     r.replans = static_cast<long>(g.replans.size());
@@ -282,10 +289,11 @@ std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& refer
           Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(plan), set.t_end_s, recorder.get());
       r.outcome = OutcomeOf(run.status);
       FillFromSimulator(sim, r);
-      for (const SolutionSegment& seg : solved.segments) {
-        r.thrust_impulse_ns += seg.controls.thrust_n * seg.duration_s;
-        ++r.control_steps;
+      if (!sim.model().vehicle().depletes_mass()) {
+        for (const SolutionSegment& seg : solved.segments)
+          r.thrust_impulse_ns += seg.controls.thrust_n * seg.duration_s;
       }
+      r.control_steps += static_cast<long>(solved.segments.size());
       for (std::size_t i = 1; i < solved.segments.size(); ++i) {
         r.alpha_variation_rad += std::fabs(solved.segments[i].controls.alpha_rad -
                                            solved.segments[i - 1].controls.alpha_rad);
@@ -323,7 +331,8 @@ std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
       const double end =
           std::min(run.t_s, s + 1 < schedule.start_s.size() ? schedule.start_s[s + 1] : run.t_s);
       if (end <= begin) continue;
-      r.thrust_impulse_ns += schedule.controls[s].thrust_n * (end - begin);
+      if (!sim.model().vehicle().depletes_mass())
+        r.thrust_impulse_ns += schedule.controls[s].thrust_n * (end - begin);
       if (std::isfinite(last_alpha))
         r.alpha_variation_rad += std::fabs(schedule.controls[s].alpha_rad - last_alpha);
       last_alpha = schedule.controls[s].alpha_rad;

@@ -21,6 +21,7 @@ double AlongSpeedMs(const TrajectorySample& s) { return kMetersPerKm * s.x[2]; }
 double SpeedMs(const TrajectorySample& s) { return s.point.speed_ms; }
 double AlphaDeg(const TrajectorySample& s) { return s.u.alpha_rad * kRadToDeg; }
 double ThrustN(const TrajectorySample& s) { return s.u.thrust_n; }
+double MassKg(const TrajectorySample& s) { return s.mass_kg; }
 double HeatingRate(const TrajectorySample& s) { return s.point.heating_rate; }
 double DynamicPressurePa(const TrajectorySample& s) { return s.point.dynamic_pressure_pa; }
 }  // namespace sample_value
@@ -163,6 +164,13 @@ void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySa
     std::tie(controls.y2_min, controls.y2_max) = PaddedRange(thrust.y);
     fig.panels = {altitude, speeds, controls, heating};
   }
+  const PlotSeries mass = series("mass", sv::MassKg, "lines lw 2");
+  if (!Constant(mass.y)) {
+    PlotPanel panel = LinearPanel("Mass (the propellant burnt)", "time (s)", "mass (kg)", "", {mass});
+    panel.key = "off";
+    fig.panels.push_back(panel);
+    fig.height_px = fig.columns == 3 ? 1000 : 1500;
+  }
   WriteFigure(path, fig);
 }
 
@@ -189,6 +197,16 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
   PlotPanel thrust = LinearPanel("Thrust", "time (s)", "thrust (N)", "",
                                  both(sv::ThrustN, "steps lw 2", "steps dt 2"));
   PadAxis(&thrust, coarse, sv::ThrustN, false);
+  const PlotSeries best_mass = series(best, "mass, optimum", sv::MassKg, "lines lw 2 lc 7");
+  if (!Constant(best_mass.y)) {
+    // the propellant left: the mass on the right axis (the guess may burn more than it has)
+    thrust.title = "Thrust and mass (the propellant left)";
+    thrust.y2_label = "mass (kg)";
+    thrust.series.push_back(OnRightAxis(best_mass));
+    thrust.series.push_back(
+        OnRightAxis(series(guess, "mass, initial guess", sv::MassKg, "lines dt 2 lc 7")));
+    thrust.key = "center left box opaque";
+  }
   PlotPanel approach_controls = LinearPanel(
       "Final two minutes: controls", "time to touchdown (s)", "alpha (deg)", "thrust (N)",
       {approach(best_dense, "alpha, optimum", sv::AlphaDeg, "steps lw 2"),
@@ -258,6 +276,8 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   PlotPanel approach_controls =
       LinearPanel("Final two minutes: controls (alpha solid, thrust dashed)",
                   "time to touchdown (s)", "alpha (deg)", "thrust (N)", {});
+  PlotPanel mass = LinearPanel("Mass (the propellant burnt)", "time (s)", "mass (kg)", "", {});
+  bool mass_varies = false;
   std::vector<const std::vector<TrajectorySample>*> flown;
   for (const std::string& name : ContenderNames()) {
     const FlightRecord* rec = NominalFlight(r, name);
@@ -272,6 +292,8 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
     controls.series.push_back(SampleSeries(name + " alpha", s, sv::TimeS, sv::AlphaDeg, steps));
     controls.series.push_back(
         OnRightAxis(SampleSeries(name + " thrust", s, sv::TimeS, sv::ThrustN, dashed_steps)));
+    mass.series.push_back(SampleSeries(name, s, sv::TimeS, sv::MassKg, solid));
+    mass_varies = mass_varies || !Constant(mass.series.back().y);
     PlotSeries hs = SampleSeries(name, s, sv::TimeS, sv::HeatingRate, solid);
     for (double& y : hs.y) y = std::max(y, 1e-3);  // log axis
     heating.series.push_back(hs);
@@ -298,6 +320,11 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   }
   fig.panels = {altitude,          speed,         controls,       heating,
                 approach_altitude, approach_down, approach_along, approach_controls};
+  if (mass_varies) {
+    mass.key = "top right box opaque";
+    fig.panels.push_back(mass);
+    fig.height_px = 2200;
+  }
   WriteFigure(path, fig);
 }
 

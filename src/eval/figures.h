@@ -30,6 +30,7 @@ double AlongSpeedMs(const TrajectorySample& s);  ///< horizontal speed
 double SpeedMs(const TrajectorySample& s);       ///< airspeed
 double AlphaDeg(const TrajectorySample& s);
 double ThrustN(const TrajectorySample& s);
+double MassKg(const TrajectorySample& s);
 double HeatingRate(const TrajectorySample& s);  ///< sqrt(rho) v^3, sqrt(kg/m^3) (m/s)^3
 double DynamicPressurePa(const TrajectorySample& s);
 }  // namespace sample_value

@@ -20,7 +20,8 @@ void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySam
       const FlightPoint& p = s.point;
       out << s.t_s << "," << s.x[0] << "," << s.x[1] << "," << s.x[2] << "," << p.speed_ms << ","
           << p.mach << "," << p.dynamic_pressure_pa << "," << p.heating_rate << ","
-          << p.stagnation_temperature_k << "," << s.u.alpha_rad << "," << s.u.thrust_n << "\n";
+          << p.stagnation_temperature_k << "," << s.u.alpha_rad << "," << s.u.thrust_n << ","
+          << s.mass_kg << "\n";
     }
   });
 }
@@ -45,6 +46,10 @@ nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_alt
   j["mean_heating_rate"] = mean(r.integrals.heat_load);
   j["mean_dynamic_pressure_pa"] = mean(r.integrals.dynamic_pressure_pa_s);
   j["mean_stagnation_temperature_k"] = mean(r.integrals.stagnation_temperature_k_s);
+  j["final_mass_kg"] = r.mass_kg;
+  j["propellant_used_kg"] = r.propellant_used_kg;
+  j["ran_dry"] = r.ran_dry();
+  j["burnout_time_s"] = r.ran_dry() ? nlohmann::json(r.burnout_time_s) : nullptr;
   j["peak_heating_rate"] = r.peaks.heating_rate;
   j["peak_dynamic_pressure_pa"] = r.peaks.dynamic_pressure_pa;
   j["peak_stagnation_temperature_k"] = r.peaks.stagnation_temperature_k;

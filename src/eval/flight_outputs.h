@@ -10,10 +10,11 @@
 
 namespace titanrl {
 
-/// Columns of trajectory.csv (shared by simulate, land, optimize, evaluate).
+/// Columns of trajectory.csv (shared by simulate, land, optimize, evaluate); thrust_n is the
+/// thrust produced (zero once the propellant is gone), mass_kg the mass then.
 inline constexpr const char* kTrajectoryCsvHeader =
     "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
-    "stagnation_temperature_k,alpha_rad,thrust_n";
+    "stagnation_temperature_k,alpha_rad,thrust_n,mass_kg";
 
 /// Writes samples to `path` atomically.
 void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySample>& samples);

@@ -18,7 +18,8 @@ const EnumTable<FlightOutcome> kOutcomes = {{"touchdown", FlightOutcome::kTouchd
                                             {"step_limit", FlightOutcome::kStepLimit},
                                             {"out_of_bounds", FlightOutcome::kOutOfBounds},
                                             {"time_limit", FlightOutcome::kTimeLimit},
-                                            {"failure", FlightOutcome::kFailure}};
+                                            {"failure", FlightOutcome::kFailure},
+                                            {"ran_dry", FlightOutcome::kRanDry}};
 }  // namespace
 
 std::string ToString(Contender contender) { return EnumName(contender, kContenders); }
@@ -67,6 +68,9 @@ const std::vector<MetricInfo>& FlightMetrics() {
        &FlightRecord::peak_stagnation_temperature_k},
       {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time",
        &FlightRecord::thrust_impulse_ns},
+      {"propellant_used_kg", "kg",
+       "propellant burnt: thrust impulse / (Isp g0); 0 with the chapter's constant mass",
+       &FlightRecord::propellant_used_kg},
       {"alpha_variation_rad", "rad", "control activity: sum of |changes| of the angle of attack",
        &FlightRecord::alpha_variation_rad},
   };

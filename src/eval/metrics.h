@@ -26,7 +26,9 @@ std::string ContenderTitle(const std::string& contender);
 
 /// How a flight ended: on the ground, or in the air by the environment's step limit or bounds,
 /// the simulator's time limit, or an integrator failure.
-enum class FlightOutcome { kTouchdown, kStepLimit, kOutOfBounds, kTimeLimit, kFailure };
+/// How a flight ended. kRanDry: the propellant ran out before the flight's end (wherever it
+/// ended: a contender that runs dry has failed).
+enum class FlightOutcome { kTouchdown, kStepLimit, kOutOfBounds, kTimeLimit, kFailure, kRanDry };
 std::string ToString(FlightOutcome outcome);  ///< "touchdown", "step_limit", ...
 
 /// Metrics of one flight (units in the names; see docs/evaluation.md).
@@ -40,7 +42,9 @@ struct FlightRecord {
   double heat_load = 0.0, mean_heating_rate = 0.0, peak_heating_rate = 0.0;
   double mean_dynamic_pressure_pa = 0.0, peak_dynamic_pressure_pa = 0.0;
   double peak_stagnation_temperature_k = 0.0;
-  double thrust_impulse_ns = 0.0;    ///< integral of thrust over time, N s
+  double thrust_impulse_ns = 0.0;    ///< integral of the thrust produced over time, N s
+  double propellant_used_kg = 0.0;   ///< mass burnt (0 with constant mass)
+  double burnout_time_s = NAN;       ///< when the propellant ran out (NaN: it did not)
   double alpha_variation_rad = 0.0;  ///< total variation of alpha, rad
   double episode_return = 0.0;       ///< policy only: the environment's reward
   long control_steps = 0;

@@ -114,13 +114,16 @@ py::dict StepInfo(const StepResult& r, const LanderEnv& env) {
   terms["soft_landing_bonus"] = r.terms.soft_landing_bonus;
   terms["failure"] = r.terms.failure;
   terms["step_limit"] = r.terms.step_limit;
+  terms["propellant"] = r.terms.propellant;
   info["reward_terms"] = terms;
   info["interval_s"] = r.dt_s;
   info["heat"] = r.heat;
   info["time_s"] = env.time_s();
   info["steps"] = env.steps();
   info["alpha_rad"] = r.controls.alpha_rad;
-  info["thrust_n"] = r.controls.thrust_n;
+  info["thrust_n"] = r.controls.thrust_n;  // commanded (produced while there is propellant)
+  info["mass_kg"] = env.simulator().mass_kg();
+  info["propellant_left_kg"] = env.simulator().propellant_left_kg();
   info["end"] = r.done() ? ToString(r.end) : std::string();
   if (r.end == EpisodeEnd::kTouchdown) {
     info["touchdown_vertical_ms"] = r.touchdown_vertical_ms;
@@ -341,6 +344,7 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
       {"ut_kms", [](const TrajectorySample& s) { return s.x[2]; }},
       {"alpha_rad", [](const TrajectorySample& s) { return s.u.alpha_rad; }},
       {"thrust_n", [](const TrajectorySample& s) { return s.u.thrust_n; }},
+      {"mass_kg", [](const TrajectorySample& s) { return s.mass_kg; }},
       {"density_kgm3", [](const TrajectorySample& s) { return s.point.density_kgm3; }},
       {"speed_ms", [](const TrajectorySample& s) { return s.point.speed_ms; }},
       {"mach", [](const TrajectorySample& s) { return s.point.mach; }},

@@ -9,9 +9,19 @@
 namespace titanrl {
 
 namespace {
-const EnumTable<ObservationSet> kObservationSets = {{"state", ObservationSet::kState},
-                                                    {"state_aero", ObservationSet::kStateAero}};
+const EnumTable<ObservationSet> kObservationSets = {
+    {"state", ObservationSet::kState},
+    {"state_aero", ObservationSet::kStateAero},
+    {"state_propellant", ObservationSet::kStatePropellant},
+    {"state_aero_propellant", ObservationSet::kStateAeroPropellant}};
 }  // namespace
+
+bool ObservesAero(ObservationSet set) {
+  return set == ObservationSet::kStateAero || set == ObservationSet::kStateAeroPropellant;
+}
+bool ObservesPropellant(ObservationSet set) {
+  return set == ObservationSet::kStatePropellant || set == ObservationSet::kStateAeroPropellant;
+}
 
 ObservationSet ParseObservationSet(const std::string& text, const std::string& field) {
   return ParseEnum(text, field, kObservationSets);
@@ -20,21 +30,24 @@ std::string ToString(ObservationSet set) { return EnumName(set, kObservationSets
 
 std::vector<std::string> ObservationNames(ObservationSet set) {
   std::vector<std::string> names = {"r_km", "ur_kms", "ut_kms"};
-  if (set == ObservationSet::kStateAero) names.push_back("aero_acceleration_ms2");
+  if (ObservesAero(set)) names.push_back("aero_acceleration_ms2");
+  if (ObservesPropellant(set)) names.push_back("propellant_left_fraction");
   return names;
 }
 
 ObservationSet ObservationSetFromNames(const std::vector<std::string>& names,
                                        const std::string& field) {
-  for (ObservationSet set : {ObservationSet::kState, ObservationSet::kStateAero}) {
+  for (ObservationSet set : {ObservationSet::kState, ObservationSet::kStateAero,
+                             ObservationSet::kStatePropellant,
+                             ObservationSet::kStateAeroPropellant}) {
     if (names == ObservationNames(set)) return set;
   }
   std::string text = "[";
   for (std::size_t i = 0; i < names.size(); ++i) text += (i ? ", \"" : "\"") + names[i] + "\"";
   throw InputError(
       FieldMessage(field, text + "]",
-                   "must be [\"r_km\", \"ur_kms\", \"ut_kms\"] with \"aero_acceleration_ms2\" "
-                   "as an optional fourth"));
+                   "must be [\"r_km\", \"ur_kms\", \"ut_kms\"], then optionally "
+                   "\"aero_acceleration_ms2\", then optionally \"propellant_left_fraction\""));
 }
 
 std::string ToString(EpisodeEnd end) {
@@ -49,6 +62,8 @@ std::string ToString(EpisodeEnd end) {
       return "out_of_bounds";
     case EpisodeEnd::kIntegratorFailure:
       return "integrator_failure";
+    case EpisodeEnd::kRanDry:
+      return "ran_dry";
   }
   return "unknown";
 }
@@ -84,6 +99,9 @@ void Validate(const LanderEnvOptions& o) {
   Require(std::isfinite(o.bounds.fixed_thrust_n) && o.bounds.fixed_thrust_n >= 0.0 &&
               o.bounds.fixed_thrust_n <= kMaxThrustN,
           p + "fixed_thrust_n", o.bounds.fixed_thrust_n, "must be in [0, 1e6] N");
+  Require(std::isfinite(o.engine_cutoff_n) && o.engine_cutoff_n >= 0.0 &&
+              o.engine_cutoff_n <= o.bounds.thrust_max_n,
+          p + "engine_cutoff_n", o.engine_cutoff_n, "must be finite and in [0, thrust_max_n]");
   positive(o.interval_s, "interval_s");
   nonneg(o.shrink_below_km, "shrink_below_km");
   positive(o.min_interval_s, "min_interval_s");
@@ -111,6 +129,7 @@ void Validate(const LanderEnvOptions& o) {
   positive(o.touchdown.max_horizontal_speed_ms, "max_horizontal_speed_ms");
   nonneg(o.failure_penalty, "failure_penalty");
   nonneg(o.step_limit_penalty, "step_limit_penalty");
+  nonneg(o.propellant_weight, "propellant_weight");
 }
 
 LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions integrator,
@@ -119,9 +138,13 @@ LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions
   Validate(options_);
   const double r_max = sim_.model().planet().radius_km + options_.max_altitude_km;
   observation_spec_ = {{sim_.model().planet().radius_km, -10.0, -10.0}, {r_max, 10.0, 10.0}};
-  if (options_.observations == ObservationSet::kStateAero) {
+  if (ObservesAero(options_.observations)) {
     observation_spec_.low.push_back(0.0);
     observation_spec_.high.push_back(1000.0);  // m/s^2: far above any glide's deceleration
+  }
+  if (ObservesPropellant(options_.observations)) {
+    observation_spec_.low.push_back(0.0);
+    observation_spec_.high.push_back(1.0);
   }
   action_spec_.low = {options_.bounds.alpha_min_deg * kDegToRad};
   action_spec_.high = {options_.bounds.alpha_max_deg * kDegToRad};
@@ -144,16 +167,23 @@ double LanderEnv::IntervalAt(double altitude_km) const {
 Observation LanderEnv::Observe() const {
   const State& x = sim_.state();
   Observation o{sim_.model().planet().radius_km + x[0], x[1], x[2]};
-  if (options_.observations == ObservationSet::kStateAero) {
+  if (ObservesAero(options_.observations)) {
     // the controls just held (none before the first step); thrust is known, so it is left out
     Controls aero = steps_ == 0 ? Controls{} : sim_.controls();
     aero.thrust_n = 0.0;
     double force_n[2];
     sim_.model().Forces(x.data(), aero, force_n, nullptr, nullptr);
-    o.values[3] = std::hypot(force_n[0], force_n[1]) / sim_.model().vehicle().mass_kg;
-    o.size = 4;
+    o.values[o.size++] = std::hypot(force_n[0], force_n[1]) / sim_.mass_kg();
   }
+  if (ObservesPropellant(options_.observations)) o.values[o.size++] = PropellantLeftFraction();
   return o;
+}
+
+double LanderEnv::PropellantLeftFraction() const {
+  const VehicleParams& v = sim_.model().vehicle();
+  if (!v.depletes_mass()) return 1.0;  // thrust is free: the tank never empties
+  if (!(v.propellant_kg > 0.0)) return 0.0;
+  return std::clamp(sim_.propellant_left_kg() / v.propellant_kg, 0.0, 1.0);
 }
 
 Observation LanderEnv::Reset(std::uint64_t seed) {
@@ -195,8 +225,10 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   u.thrust_n = o.actions == ControlSet::kAlphaThrust
                    ? std::clamp(action[1], action_spec_.low[1], action_spec_.high[1])
                    : o.bounds.fixed_thrust_n;
+  if (u.thrust_n < o.engine_cutoff_n) u.thrust_n = 0.0;
   const double t0 = sim_.time_s();
   const double heat0 = sim_.integrals().heat_load;
+  const double mass0_kg = sim_.mass_kg();
   const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]), observer);
   ++steps_;
   StepResult r;
@@ -209,6 +241,12 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   if (o.heat_weight > 0.0) {
     r.terms.heat = -(o.heat_weight * r.heat / o.heat_reference);
     r.reward += r.terms.heat;
+  }
+  const VehicleParams& vehicle = sim_.model().vehicle();
+  if (o.propellant_weight > 0.0 && vehicle.depletes_mass() && vehicle.propellant_kg > 0.0) {
+    const double burnt_kg = mass0_kg - sim_.mass_kg();
+    r.terms.propellant = -(o.propellant_weight * burnt_kg / vehicle.propellant_kg);
+    r.reward += r.terms.propellant;
   }
   if (o.heat_rate_weight > 0.0 && r.dt_s > 0.0) {
     r.terms.heat_rate = -(o.heat_rate_weight * (r.heat / r.dt_s) / 6e7);
@@ -231,6 +269,10 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
       r.terms.soft_landing_bonus = o.soft_landing_bonus;
       r.reward += r.terms.soft_landing_bonus;
     }
+  } else if (status == SimStatus::kRunning && !std::isnan(sim_.burnout_time_s())) {
+    r.end = EpisodeEnd::kRanDry;
+    r.terms.failure = -o.failure_penalty;
+    r.reward += r.terms.failure;
   } else if (status != SimStatus::kRunning) {
     r.end = EpisodeEnd::kIntegratorFailure;
     r.terms.failure = -o.failure_penalty;

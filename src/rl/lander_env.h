@@ -23,20 +23,25 @@ namespace titanrl {
 /// Which actions the agent sets.
 /// What the agent observes: the state alone, or the state and the aerodynamic acceleration
 /// an accelerometer measures (lift and drag over mass under the controls being held), which
-/// tells a thin atmosphere from a thick one before the trajectory does.
-enum class ObservationSet { kState, kStateAero };
+/// tells a thin atmosphere from a thick one before the trajectory does; either with the
+/// propellant left as a fraction of what the vehicle carried (the tank gauge,
+/// "propellant_left_fraction", in [0, 1]).
+enum class ObservationSet { kState, kStateAero, kStatePropellant, kStateAeroPropellant };
 ObservationSet ParseObservationSet(const std::string& text, const std::string& field);
 std::string ToString(ObservationSet set);
+/// Whether a set observes the aerodynamic acceleration, and the propellant left.
+bool ObservesAero(ObservationSet set);
+bool ObservesPropellant(ObservationSet set);
 /// The observation names of a set, as policy metadata lists them.
 std::vector<std::string> ObservationNames(ObservationSet set);
 /// The set whose names are `names` (policy metadata); throws InputError naming `field`.
 ObservationSet ObservationSetFromNames(const std::vector<std::string>& names,
                                        const std::string& field);
 
-inline constexpr int kMaxObservations = 4;
+inline constexpr int kMaxObservations = 5;
 
-/// [r km, ur km/s, ut km/s] and, with ObservationSet::kStateAero, the aerodynamic
-/// acceleration in m/s^2.
+/// [r km, ur km/s, ut km/s], with ObservesAero the aerodynamic acceleration in m/s^2, and with
+/// ObservesPropellant the propellant left as a fraction.
 struct Observation {
   std::array<double, kMaxObservations> values{};
   int size = 3;
@@ -60,6 +65,9 @@ struct LanderEnvOptions {
   double along_track_speed_spread = 0.0;    ///< reset scales ut0 by 1 + U(-x, x)
   ControlSet actions = ControlSet::kAlphaThrust;
   ControlBounds bounds;      ///< the control box; fixed_thrust_n when actions = "alpha"
+  /// A commanded thrust below this (N) is flown as none: the engine's lowest throttle setting,
+  /// and the way a tanh actor (which reaches its bound only asymptotically) shuts it off
+  double engine_cutoff_n = 0.0;
   double interval_s = 10.0;  ///< control interval high up
   /// Below this altitude the interval shrinks in proportion to altitude (0 = never)
   double shrink_below_km = 1.0;
@@ -78,11 +86,16 @@ struct LanderEnvOptions {
   double soft_landing_bonus = 0.0;       ///< + bonus when vertical and horizontal limits hold
   double touchdown_speed_penalty = 0.0;  ///< - w ln(1 + (vz/vz_max)^2 + (vx/vx_max)^2) at touchdown
   TouchdownLimits touchdown;             ///< a soft landing (the bonus, the speed penalty's scales)
-  double failure_penalty = 0.0;          ///< - this when the episode ends out of bounds or failed
+  /// - this when the episode ends out of bounds, failed, or with the propellant gone (the
+  /// episode ends when the engine runs dry: a landing that needs more than it carries fails)
+  double failure_penalty = 0.0;
   /// - this when the step limit ends an episode in the air; > 0 also makes the step limit a
   /// terminal state for learning (otherwise it truncates and bootstraps). Without it a policy
   /// can skim the ground at a few decimetres until the limit and never pay for a touchdown.
   double step_limit_penalty = 0.0;
+  /// - propellant_weight x (propellant burnt in the interval / the vehicle's propellant): the
+  /// tank's cost paid as it is spent, not only when it runs dry (0 with constant mass)
+  double propellant_weight = 0.0;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -97,6 +110,7 @@ struct LanderEnvOptions {
     a("thrust_min_n", &bounds.thrust_min_n);
     a("thrust_max_n", &bounds.thrust_max_n);
     a("fixed_thrust_n", &bounds.fixed_thrust_n);
+    a("engine_cutoff_n", &engine_cutoff_n);
     a("interval_s", &interval_s);
     a("shrink_below_km", &shrink_below_km);
     a("min_interval_s", &min_interval_s);
@@ -115,12 +129,13 @@ struct LanderEnvOptions {
     a("max_horizontal_speed_ms", &touchdown.max_horizontal_speed_ms);
     a("failure_penalty", &failure_penalty);
     a("step_limit_penalty", &step_limit_penalty);
+    a("propellant_weight", &propellant_weight);
   }
 };
 void Validate(const LanderEnvOptions& options);
 
 /// Why an episode ended.
-enum class EpisodeEnd { kNone, kTouchdown, kStepLimit, kOutOfBounds, kIntegratorFailure };
+enum class EpisodeEnd { kNone, kTouchdown, kStepLimit, kOutOfBounds, kIntegratorFailure, kRanDry };
 std::string ToString(EpisodeEnd end);
 
 /// Bounds of a box space.
@@ -138,6 +153,7 @@ struct RewardTerms {
   double soft_landing_bonus = 0.0;  ///< + soft_landing_bonus
   double failure = 0.0;             ///< - failure_penalty
   double step_limit = 0.0;          ///< - step_limit_penalty
+  double propellant = 0.0;          ///< - propellant_weight * burnt / propellant_kg
 };
 
 /// One step's outcome.
@@ -192,6 +208,8 @@ class LanderEnv {
 
  private:
   Observation Observe() const;
+  /// The propellant left as a fraction of what the vehicle carries (1 with constant mass).
+  double PropellantLeftFraction() const;
   LanderEnvOptions options_;
   Simulator sim_;
   BoxSpec observation_spec_, action_spec_;

@@ -16,15 +16,20 @@ torch::Tensor Row(const std::vector<double>& v) {
 }  // namespace
 
 PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
-                             std::vector<double> action_high, int observations) {
+                             std::vector<double> action_high, int observations, bool propellant) {
   PolicyScaling s;
   s.observation_offset = {radius_km, 0.0, 0.0};
   s.observation_scale = {1e-4, 1e-3, 1e-3};                // 0.1 m, 1 m/s, 1 m/s
   s.observation_gain = {1.0 / 8.0, 1.0 / 4.0, 1.0 / 4.0};  // asinh(3e6) = 15.6, asinh(1700) = 8.1
-  if (observations == 4) {
+  if (observations - (propellant ? 1 : 0) == 4) {
     s.observation_offset.push_back(0.0);
     s.observation_scale.push_back(1e-3);      // m/s^2
     s.observation_gain.push_back(1.0 / 4.0);  // asinh(1350) = 7.9
+  }
+  if (propellant) {  // the fraction left: asinh(10) = 3.0 when full
+    s.observation_offset.push_back(0.0);
+    s.observation_scale.push_back(0.1);
+    s.observation_gain.push_back(1.0 / 3.0);
   }
   s.action_low = std::move(action_low);
   s.action_high = std::move(action_high);

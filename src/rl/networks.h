@@ -30,7 +30,8 @@ struct PolicyScaling {
 /// orbit to about 2; a fourth observation (aerodynamic acceleration) over 1 mm/s^2, which
 /// maps Titan's gravity (1.35 m/s^2) to about 2.
 PolicyScaling LandingScaling(double radius_km, std::vector<double> action_low,
-                             std::vector<double> action_high, int observations = 3);
+                             std::vector<double> action_high, int observations = 3,
+                             bool propellant = false);
 
 class ActorImpl : public torch::nn::Module {
  public:

@@ -141,8 +141,11 @@ Policy Policy::Load(const std::string& requested, const std::string& field) {
                                        {2675.0f, -0.05f, 1.2f},
                                        {2576.0f, -0.01f, 0.1f},
                                        {2575.001f, -0.0015f, 0.003f}});
-  if (p.observation_set == ObservationSet::kStateAero) {
+  if (ObservesAero(p.observation_set)) {
     probe = torch::cat({probe, torch::tensor({{0.0f}, {0.5f}, {1.3f}, {0.2f}})}, 1);
+  }
+  if (ObservesPropellant(p.observation_set)) {
+    probe = torch::cat({probe, torch::tensor({{1.0f}, {0.7f}, {0.2f}, {0.0f}})}, 1);
   }
   const std::string width = std::to_string(probe.size(1));
   torch::Tensor out;

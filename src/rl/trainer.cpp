@@ -105,7 +105,8 @@ Trainer::Trainer(TrainerSetup setup)
                              static_cast<int>(actions.size())));
   if (t.mode == TrainingMode::kConcurrent) {
     const PolicyScaling scaling =
-        LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_);
+        LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_,
+                       ObservesPropellant(setup_.environment.observations));
     acting_actor_ =
         Actor(observations_, static_cast<int>(actions.size()), setup_.ddpg.hidden, scaling);
     selection_actor_ =
@@ -140,7 +141,8 @@ std::unique_ptr<DdpgAgent> Trainer::MakeAgent(std::uint64_t seed) const {
   const BoxSpec& actions = envs_[0]->action_spec();
   return std::make_unique<DdpgAgent>(
       observations_, static_cast<int>(actions.size()),
-      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_),
+      LandingScaling(setup_.model->planet().radius_km, actions.low, actions.high, observations_,
+                       ObservesPropellant(setup_.environment.observations)),
       setup_.ddpg);
 }
 

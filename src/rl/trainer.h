@@ -45,10 +45,10 @@ struct DemonstrationPlan {
   double flare_altitude_km = -1.0;  ///< < 0: the schedule alone
 };
 
-/// Re-solves a demonstration's plan from the environment's time and state [h km, ur km/s,
-/// ut km/s]: the plan to fly on, or none to keep flying the current one.
-using DemonstrationReplanner =
-    std::function<std::optional<DemonstrationPlan>(double t_s, const State& x)>;
+/// Re-solves a demonstration's plan from the environment's time, state [h km, ur km/s, ut km/s]
+/// and propellant left (kg): the plan to fly on, or none to keep flying the current one.
+using DemonstrationReplanner = std::function<std::optional<DemonstrationPlan>(
+    double t_s, const State& x, double propellant_left_kg)>;
 
 /// An optimal-control plan flown as a demonstration: open loop, or closed loop when it has a
 /// re-planner (re-planned every replan_interval_s above the first of replan_altitudes_km, then
@@ -63,10 +63,12 @@ struct Demonstration {
   std::vector<double> replan_altitudes_km;  ///< descending
 };
 
-/// Solves a case's landing from a flight's time and state [h km, ur km/s, ut km/s] with the
-/// case's model: the plan to fly from there to the ground, or none where no usable solve came.
+/// Solves a case's landing from a flight's time, state [h km, ur km/s, ut km/s] and propellant
+/// left (kg) with the case's model: the plan to fly from there to the ground, or none where no
+/// usable solve came.
 using ExpertPlanner = std::function<std::optional<DemonstrationPlan>(
-    const std::shared_ptr<const FlightModel>& model, double t_s, const State& x)>;
+    const std::shared_ptr<const FlightModel>& model, double t_s, const State& x,
+    double propellant_left_kg)>;
 
 /// Everything a trainer needs.
 struct TrainerSetup {

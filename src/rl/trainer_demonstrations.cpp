@@ -118,7 +118,7 @@ StepResult Trainer::FlyPlan(const Demonstration& demo, LanderEnv& env, Observati
         ++next_altitude;
       }
       if (due) {
-        if (std::optional<DemonstrationPlan> planned = replan(env.time_s(), x)) current = *planned;
+        if (std::optional<DemonstrationPlan> planned = replan(env.time_s(), x, env.simulator().propellant_left_kg())) current = *planned;
         next_replan_s = env.time_s() + demo.replan_interval_s;
       }
     }

@@ -49,7 +49,7 @@ void Trainer::FlyExpertLabels() {
     const double t_s = env.time_s();
     const State x = env.simulator().state();
     const auto start = std::chrono::steady_clock::now();
-    std::optional<DemonstrationPlan> plan = setup_.expert_planner(model, t_s, x);
+    std::optional<DemonstrationPlan> plan = setup_.expert_planner(model, t_s, x, env.simulator().propellant_left_kg());
     const double solve_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!plan) {

@@ -69,6 +69,15 @@ void Validate(const VehicleParams& v) {
                 unit);
   };
   within(v.mass_kg, false, 1e7, "1e7", "vehicle.mass_kg", " kg");
+  if (!v.constant_mass) {
+    Require(std::isfinite(v.propellant_kg) && v.propellant_kg >= 0.0 &&
+                v.propellant_kg < v.mass_kg,
+            "vehicle.propellant_kg", v.propellant_kg,
+            "must be finite, >= 0 and below vehicle.mass_kg (the mass at the start, propellant "
+            "included)");
+    Require(std::isfinite(v.isp_s) && v.isp_s > 0.0 && v.isp_s <= 1e4, "vehicle.isp_s", v.isp_s,
+            "must be in (0, 1e4] s");
+  }
   within(v.wetted_area_m2, false, 1e4, "1e4", "vehicle.wetted_area_m2", " m^2");
   within(v.cd0, true, 10.0, "10", "vehicle.cd0", "");
   within(v.aspect_ratio, false, 100.0, "100", "vehicle.aspect_ratio", "");
@@ -168,21 +177,21 @@ void FlightModel::Forces(const double* x, const Controls& u, double* force_n, Fl
   force_n[1] = ft + u.thrust_n * bt;
 }
 
-void FlightModel::Derivatives(const double* x, const Controls& u, double* dx, FlightPoint* point,
-                              std::size_t* hint) const {
+void FlightModel::Derivatives(const double* x, double mass_kg, const Controls& u, double* dx,
+                              FlightPoint* point, std::size_t* hint) const {
   double force_n[2];
   Forces(x, u, force_n, point, hint);
   const double r = planet_.radius_km + x[0];
-  const double to_kms2 = 1.0 / (kMetersPerKm * vehicle_.mass_kg);
+  const double to_kms2 = 1.0 / (kMetersPerKm * mass_kg);
   dx[0] = x[1];
   dx[1] = x[2] * x[2] / r - planet_.mu_km3_s2 / (r * r) + force_n[0] * to_kms2;
   dx[2] = -x[1] * x[2] / r + force_n[1] * to_kms2;
 }
 
-bool FlightModel::Jacobian(const double* x, const Controls& u,
+bool FlightModel::Jacobian(const double* x, double mass_kg, const Controls& u,
                            double jac[kJacobianRows][kJacobianColumns], std::size_t* hint) const {
   if (vehicle_.hypersonic.enabled) return false;
-  enum { kH, kUr, kUt, kAlpha, kThrust };
+  enum { kH, kUr, kUt, kAlpha, kThrust, kMass };
   for (int i = 0; i < kJacobianRows; ++i) {
     for (int c = 0; c < kJacobianColumns; ++c) jac[i][c] = 0.0;
   }
@@ -264,9 +273,9 @@ bool FlightModel::Jacobian(const double* x, const Controls& u,
   dfr[kThrust] = ur_hat * ca + sigma * ut_hat * sa;
   dft[kThrust] = ut_hat * ca - sigma * ur_hat * sa;
   const double r = planet_.radius_km + x[0];
-  const double to_kms2 = 1.0 / (kMetersPerKm * vehicle_.mass_kg);
+  const double to_kms2 = 1.0 / (kMetersPerKm * mass_kg);
   jac[0][kUr] = 1.0;
-  for (int c = 0; c < kJacobianColumns; ++c) {
+  for (int c = 0; c < kMass; ++c) {
     jac[1][c] = dfr[c] * to_kms2;
     jac[2][c] = dft[c] * to_kms2;
   }
@@ -275,6 +284,11 @@ bool FlightModel::Jacobian(const double* x, const Controls& u,
   jac[2][kH] += ur * ut / (r * r);
   jac[2][kUr] += -ut / r;
   jac[2][kUt] += -ur / r;
+  // the forces accelerate the current mass: d(F / m)/dm = -F / m^2
+  double force_n[2];
+  Forces(x, u, force_n, nullptr, hint);
+  jac[1][kMass] = -force_n[0] * to_kms2 / mass_kg;
+  jac[2][kMass] = -force_n[1] * to_kms2 / mass_kg;
   return true;
 }
 

@@ -55,9 +55,18 @@ struct HypersonicOptions {
   }
 };
 
-/// Vehicle parameters (MODEL.md defaults).
+/// Standard gravity of the rocket equation (m/s^2): exhaust speed = isp_s * kStandardGravityMs2.
+inline constexpr double kStandardGravityMs2 = 9.80665;
+
+/// Vehicle parameters. The mass is a state: the engine burns propellant at T / (Isp g0), and
+/// lift, drag and thrust accelerate the current mass; when the propellant is gone the engine
+/// produces no thrust. With constant_mass (the chapter's model) the mass never changes and
+/// thrust costs nothing.
 struct VehicleParams {
-  double mass_kg = 2000.0;
+  double mass_kg = 2000.0;  ///< mass at the start, propellant included
+  bool constant_mass = false;  ///< the chapter's model: no propellant, thrust is free
+  double propellant_kg = 200.0;  ///< propellant at the start (part of mass_kg)
+  double isp_s = 230.0;          ///< specific impulse (hydrazine monopropellant)
   double wetted_area_m2 = 10.0;
   double cd0 = 0.006;
   double aspect_ratio = 1.7;
@@ -70,6 +79,9 @@ struct VehicleParams {
   template <class Archive>
   void Serialize(Archive& a) {
     a("mass_kg", &mass_kg);
+    a("constant_mass", &constant_mass);
+    a("propellant_kg", &propellant_kg);
+    a("isp_s", &isp_s);
     a("wetted_area_m2", &wetted_area_m2);
     a("cd0", &cd0);
     a("aspect_ratio", &aspect_ratio);
@@ -78,6 +90,12 @@ struct VehicleParams {
     a("thrust_direction", &thrust_direction, ParseThrustDirection);
     a.Table("hypersonic", &hypersonic);
   }
+  /// Whether the mass changes with the thrust (the propellant model is on).
+  bool depletes_mass() const { return !constant_mass; }
+  /// The mass when the propellant is gone (the whole mass with constant_mass).
+  double dry_mass_kg() const { return constant_mass ? mass_kg : mass_kg - propellant_kg; }
+  /// Effective exhaust speed Isp g0 (m/s).
+  double exhaust_speed_ms() const { return isp_s * kStandardGravityMs2; }
 };
 
 /// Validates vehicle parameters; throws InputError naming the field.
@@ -151,21 +169,32 @@ class FlightModel {
   FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere, VehicleParams vehicle);
 
   /// State derivative of x = [h km, ur km/s, ut km/s] (altitude rather than radius, so that the
-  /// integrator's tolerances hold millimetres near the ground). Writes dx[3]; optionally the
-  /// flight point. `hint` caches the atmosphere interval (may be null).
+  /// integrator's tolerances hold millimetres near the ground) for a vehicle of mass_kg
+  /// producing u.thrust_n. Writes dx[3]; optionally the flight point. `hint` caches the
+  /// atmosphere interval (may be null).
+  void Derivatives(const double* x, double mass_kg, const Controls& u, double* dx,
+                   FlightPoint* point, std::size_t* hint) const;
+  /// The same at the vehicle's initial mass (vehicle().mass_kg).
   void Derivatives(const double* x, const Controls& u, double* dx, FlightPoint* point,
-                   std::size_t* hint) const;
+                   std::size_t* hint) const {
+    Derivatives(x, vehicle_.mass_kg, u, dx, point, hint);
+  }
+
+  /// Mass rate (kg/s, <= 0) while producing thrust_n: -T / (Isp g0), 0 with constant mass.
+  double MassRateKgS(double thrust_n) const {
+    return vehicle_.constant_mass ? 0.0 : -thrust_n / vehicle_.exhaust_speed_ms();
+  }
 
   /// Columns of Jacobian().
-  static constexpr int kJacobianColumns = 5;  ///< h, ur, ut, alpha, thrust
+  static constexpr int kJacobianColumns = 6;  ///< h, ur, ut, alpha, thrust, mass
   /// Rows: h_dot, ur_dot, ut_dot, heating rate, dynamic pressure, stagnation temperature.
   static constexpr int kJacobianRows = 6;
 
   /// Exact derivatives of the state derivative and of the three integrands (rows) with
-  /// respect to h km, ur km/s, ut km/s, alpha rad and thrust N (columns), at state x.
-  /// The atmosphere's derivative is one-sided at table nodes. Returns false (and leaves
-  /// `jacobian` untouched) when the hypersonic blend is enabled: callers difference then.
-  bool Jacobian(const double* x, const Controls& u,
+  /// respect to h km, ur km/s, ut km/s, alpha rad, thrust N and mass kg (columns), at state x
+  /// and mass_kg. The atmosphere's derivative is one-sided at table nodes. Returns false (and
+  /// leaves `jacobian` untouched) when the hypersonic blend is enabled: callers difference then.
+  bool Jacobian(const double* x, double mass_kg, const Controls& u,
                 double jacobian[kJacobianRows][kJacobianColumns], std::size_t* hint) const;
 
   /// Aerodynamic and thrust force in N, radial and tangential components, at state x.

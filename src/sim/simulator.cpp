@@ -84,11 +84,11 @@ double TrajectoryRecorder::NextSampleTime() const {
   return fine_ ? std::min(next, static_cast<double>(next_fine_index_) * fine_interval_s_) : next;
 }
 
-void TrajectoryRecorder::Sample(double t_s, const State& x, const Controls& u,
+void TrajectoryRecorder::Sample(double t_s, const State& x, double mass_kg, const Controls& u,
                                 const FlightPoint& point, bool final) {
   // avoid a duplicate when the final point coincides with the last sample
   if (final && !samples_.empty() && samples_.back().t_s == t_s) samples_.pop_back();
-  samples_.push_back({t_s, x, u, point});
+  samples_.push_back({t_s, x, u, point, mass_kg});
   if (interval_s_ > 0.0) {
     while (static_cast<double>(next_index_) * interval_s_ <= t_s) ++next_index_;
   }
@@ -118,12 +118,12 @@ struct Simulator::Sundials : SundialsStepper {
 
 struct SimulatorCallbacks {
   // the flight model plus the integrands of the three time integrals, from one evaluation
-  static int Rhs(realtype, N_Vector y, N_Vector ydot, void* user_data) {
+  static int Rhs(realtype t, N_Vector y, N_Vector ydot, void* user_data) {
     auto* sim = static_cast<Simulator*>(user_data);
     ++sim->rhs_evaluations_;
     double* dx = N_VGetArrayPointer(ydot);
     FlightPoint p;
-    sim->model_->Derivatives(N_VGetArrayPointer(y), sim->u_, dx, &p, &sim->hint_);
+    sim->model_->Derivatives(N_VGetArrayPointer(y), sim->MassAt(t), sim->u_, dx, &p, &sim->hint_);
     dx[3] = p.heating_rate;
     dx[4] = p.dynamic_pressure_pa;
     dx[5] = p.stagnation_temperature_k;
@@ -192,9 +192,19 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
 
 Simulator::~Simulator() = default;
 
-void Simulator::Reset(double t_s, const State& x) {
+void Simulator::Reset(double t_s, const State& x) { Reset(t_s, x, model_->vehicle().mass_kg); }
+
+void Simulator::Reset(double t_s, const State& x, double mass_kg) {
+  const VehicleParams& v = model_->vehicle();
+  Require(std::isfinite(mass_kg) && mass_kg >= v.dry_mass_kg() && mass_kg <= v.mass_kg,
+          "initial mass_kg", mass_kg, "must be within the vehicle's dry and full mass");
   t_s_ = t_s;
   x_ = x;
+  mass_kg_ = initial_mass_kg_ = mass_kg;
+  segment_t_s_ = t_s;
+  segment_mass_kg_ = mass_kg;
+  mass_rate_kgs_ = 0.0;
+  burnout_time_s_ = std::numeric_limits<double>::quiet_NaN();
   integrals_ = {};
   peaks_ = {};
   steps_ = 0;
@@ -246,8 +256,37 @@ bool Simulator::FindGrazingContact(double* t_contact) {
 }
 
 SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObserver* observer) {
+  if (!(t_stop_s > t_s_)) return SimStatus::kRunning;
+  if (!std::isfinite(u.alpha_rad) || !std::isfinite(u.thrust_n)) {
+    return Fail(SimStatus::kNonFinite, "controls are not finite");
+  }
+  const VehicleParams& v = model_->vehicle();
+  Controls flown = u;
+  if (!v.depletes_mass() || !(flown.thrust_n > 0.0)) return AdvanceFlown(flown, t_stop_s, observer);
+  const double dry_kg = v.dry_mass_kg();
+  const double burnout_s = t_s_ + (mass_kg_ - dry_kg) * v.exhaust_speed_ms() / flown.thrust_n;
+  const double negligible = 64.0 * std::numeric_limits<double>::epsilon() *
+                            std::max(1.0, std::fabs(t_s_));
+  if (burnout_s >= t_stop_s) return AdvanceFlown(flown, t_stop_s, observer);
+  if (burnout_s - t_s_ > negligible) {
+    const SimStatus status = AdvanceFlown(flown, burnout_s, observer);
+    if (status != SimStatus::kRunning) return status;
+  }
+  // the propellant is gone: the engine stops (a control switch) and the mass is the dry mass
+  if (std::isnan(burnout_time_s_)) burnout_time_s_ = t_s_;
+  mass_kg_ = dry_kg;
+  flown.thrust_n = 0.0;
+  return AdvanceFlown(flown, t_stop_s, observer);
+}
+
+SimStatus Simulator::AdvanceFlown(const Controls& commanded, double t_stop_s,
+                                  TrajectoryObserver* observer) {
   Sundials& s = *sun_;
   if (!(t_stop_s > t_s_)) return SimStatus::kRunning;
+  Controls u = commanded;
+  if (model_->vehicle().depletes_mass() && mass_kg_ <= model_->vehicle().dry_mass_kg()) {
+    u.thrust_n = 0.0;  // nothing left to burn
+  }
   // an interval at the rounding level of t (a switch time computed two ways) is no interval
   auto negligible = [this](double dt) {
     return dt <= 64.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(t_s_));
@@ -255,9 +294,6 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   if (negligible(t_stop_s - t_s_)) {
     t_s_ = t_stop_s;
     return SimStatus::kRunning;
-  }
-  if (!std::isfinite(u.alpha_rad) || !std::isfinite(u.thrust_n)) {
-    return Fail(SimStatus::kNonFinite, "controls are not finite");
   }
   // a control switch is a discontinuity of the right-hand side: restart the integrator there
   if (u.alpha_rad != u_.alpha_rad || u.thrust_n != u_.thrust_n) needs_reinit_ = true;
@@ -270,12 +306,15 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     y[3] = integrals_.heat_load;
     y[4] = integrals_.dynamic_pressure_pa_s;
     y[5] = integrals_.stagnation_temperature_k_s;
+    segment_t_s_ = t_s_;
+    segment_mass_kg_ = mass_kg_;
+    mass_rate_kgs_ = model_->MassRateKgS(u_.thrust_n);
     s.Restart(fresh_, t_s_, s.y, SimulatorCallbacks::Rhs);
     steps_offset_ = steps_ - s.NumSteps();
     needs_reinit_ = false;
   }
   if (fresh_ && observer != nullptr) {
-    observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), false);
+    observer->Sample(t_s_, x_, mass_kg_, u_, model_->Point(x_.data()), false);
   }
   fresh_ = false;
   s.SetStopTime(t_stop_s);
@@ -292,7 +331,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
       s.Interpolate(ts, s.scratch);
       const double* v = N_VGetArrayPointer(s.scratch);
       const State xs = {v[0], v[1], v[2]};
-      observer->Sample(ts, xs, u_, model_->Point(xs.data()), false);
+      observer->Sample(ts, xs, MassAt(ts), u_, model_->Point(xs.data()), false);
     }
   };
   while (true) {
@@ -345,6 +384,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
     sample_up_to(t_ret, !contact);
     t_s_ = t_ret;
     x_ = {y[0], y[1], y[2]};
+    mass_kg_ = MassAt(t_ret);
     if (contact) {
       status = SimStatus::kTouchdown;
       needs_reinit_ = true;
@@ -354,7 +394,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   }
   integrals_ = {y[3], y[4], y[5]};
   if (observer != nullptr && status == SimStatus::kTouchdown) {
-    observer->Sample(t_s_, x_, u_, model_->Point(x_.data()), true);
+    observer->Sample(t_s_, x_, mass_kg_, u_, model_->Point(x_.data()), true);
   }
   return status;
 }
@@ -401,6 +441,9 @@ RunResult ResultOf(const Simulator& sim, SimStatus status) {
   r.message = sim.message();
   r.t_s = sim.time_s();
   r.x = sim.state();
+  r.mass_kg = sim.mass_kg();
+  r.propellant_used_kg = sim.initial_mass_kg() - sim.mass_kg();
+  r.burnout_time_s = sim.burnout_time_s();
   r.integrals = sim.integrals();
   r.peaks = sim.peaks();
   r.steps = sim.steps();
@@ -410,16 +453,21 @@ RunResult ResultOf(const Simulator& sim, SimStatus status) {
 }
 
 RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& law, double t_end_s,
-              TrajectoryObserver* observer) {
+              TrajectoryObserver* observer, double mass0_kg) {
   const auto start = std::chrono::steady_clock::now();
-  sim.Reset(t0_s, x0);
+  if (std::isnan(mass0_kg)) {
+    sim.Reset(t0_s, x0);
+  } else {
+    sim.Reset(t0_s, x0, mass0_kg);
+  }
   RunResult result;
   SimStatus status = SimStatus::kRunning;
   while (status == SimStatus::kRunning) {
     if (sim.time_s() >= t_end_s) {
       status = SimStatus::kTimeLimit;
       if (observer != nullptr) {
-        observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
+        observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
+                         true);
       }
       break;
     }
@@ -434,7 +482,8 @@ RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& la
     status = sim.Advance(seg.controls, stop, observer);
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
-    observer->Sample(sim.time_s(), sim.state(), sim.controls(), sim.PointNow(), true);
+    observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
+                         true);
   }
   const long control_changes = result.control_changes;
   const std::string message = result.message;

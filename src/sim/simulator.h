@@ -92,9 +92,10 @@ class TrajectoryObserver {
   virtual ~TrajectoryObserver() = default;
   /// Next time at which a sample is wanted (+inf for none).
   virtual double NextSampleTime() const = 0;
-  /// A sample at time t_s; `final` marks the trajectory's last point.
-  virtual void Sample(double t_s, const State& x, const Controls& u, const FlightPoint& point,
-                      bool final) = 0;
+  /// A sample at time t_s of state x and mass mass_kg under the flown controls u (the thrust
+  /// produced: zero once the propellant is gone); `final` marks the trajectory's last point.
+  virtual void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
+                      const FlightPoint& point, bool final) = 0;
 };
 
 /// One sampled point.
@@ -103,6 +104,7 @@ struct TrajectorySample {
   State x;
   Controls u;
   FlightPoint point;
+  double mass_kg = 0.0;
 };
 
 /// Records samples every interval_s (0 = every call of Sample with a final point only).
@@ -116,8 +118,8 @@ class TrajectoryRecorder : public TrajectoryObserver {
   TrajectoryRecorder(double interval_s, double fine_interval_s, double fine_below_km)
       : interval_s_(interval_s), fine_interval_s_(fine_interval_s), fine_below_km_(fine_below_km) {}
   double NextSampleTime() const override;
-  void Sample(double t_s, const State& x, const Controls& u, const FlightPoint& point,
-              bool final) override;
+  void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
+              const FlightPoint& point, bool final) override;
   const std::vector<TrajectorySample>& samples() const { return samples_; }
 
  private:
@@ -137,21 +139,38 @@ class Simulator {
   Simulator(const Simulator&) = delete;
   Simulator& operator=(const Simulator&) = delete;
 
-  /// Starts a new trajectory at (t_s, x): integrals, peaks and counters are zeroed.
+  /// Starts a new trajectory at (t_s, x) with the vehicle's full mass (vehicle().mass_kg):
+  /// integrals, peaks and counters are zeroed.
   void Reset(double t_s, const State& x);
+  /// The same with mass_kg at the start (a flight resumed with part of its propellant burnt):
+  /// at least the dry mass, at most the vehicle's full mass.
+  void Reset(double t_s, const State& x, double mass_kg);
   /// Flies another model from the next Reset on (a dispersed case); the integrator's memory
   /// is kept.
   void SetModel(std::shared_ptr<const FlightModel> model);
 
-  /// Integrates with constant controls until t_stop_s or ground contact. Returns kRunning at
-  /// t_stop_s, kTouchdown at contact (time and state exactly there), or a failure status.
+  /// Integrates with constant commanded controls until t_stop_s or ground contact. Returns
+  /// kRunning at t_stop_s, kTouchdown at contact (time and state exactly there), or a failure
+  /// status. The engine produces the commanded thrust while there is propellant: the time the
+  /// propellant runs out is a stop of its own (burnout_time_s), and the thrust is zero after it.
   SimStatus Advance(const Controls& u, double t_stop_s, TrajectoryObserver* observer = nullptr);
 
   double time_s() const { return t_s_; }
   const State& state() const { return x_; }
   const Integrals& integrals() const { return integrals_; }
   const Peaks& peaks() const { return peaks_; }
+  /// The controls flown last: the commanded angle and the thrust produced.
   const Controls& controls() const { return u_; }
+  /// The current mass (kg) and the mass at the trajectory's start.
+  double mass_kg() const { return mass_kg_; }
+  double initial_mass_kg() const { return initial_mass_kg_; }
+  /// Propellant left (kg): the mass above the dry mass; 0 with constant mass.
+  double propellant_left_kg() const {
+    return model_->vehicle().depletes_mass() ? mass_kg_ - model_->vehicle().dry_mass_kg() : 0.0;
+  }
+  /// When the propellant ran out on this trajectory (NaN while there is some, or never with
+  /// constant mass).
+  double burnout_time_s() const { return burnout_time_s_; }
   /// True when the last touchdown was a grazing contact: the integrator step that holds it
   /// starts and ends above ground, so only the altitude-minimum root (ur = 0) revealed it.
   bool grazing_contact() const { return grazing_contact_; }
@@ -168,6 +187,9 @@ class Simulator {
  private:
   friend struct SimulatorCallbacks;
   bool FindGrazingContact(double* t_contact);
+  SimStatus AdvanceFlown(const Controls& flown, double t_stop_s, TrajectoryObserver* observer);
+  /// The mass at time t_s of the current integration (linear at constant thrust).
+  double MassAt(double t_s) const { return segment_mass_kg_ + mass_rate_kgs_ * (t_s - segment_t_s_); }
   void UpdatePeaks();
   SimStatus Fail(SimStatus status, const std::string& message);
 
@@ -179,6 +201,10 @@ class Simulator {
   double t_s_ = 0.0;
   State x_{};
   Controls u_{};
+  double mass_kg_ = 0.0, initial_mass_kg_ = 0.0;
+  // the mass is integrated exactly: at constant thrust it falls linearly from the restart
+  double segment_t_s_ = 0.0, segment_mass_kg_ = 0.0, mass_rate_kgs_ = 0.0;
+  double burnout_time_s_ = std::numeric_limits<double>::quiet_NaN();
   Integrals integrals_{};
   Peaks peaks_{};
   long steps_ = 0;
@@ -218,6 +244,11 @@ struct RunResult {
   std::string message;
   double t_s = 0.0;  ///< final time (touchdown time at contact)
   State x{};         ///< final state
+  double mass_kg = 0.0;             ///< final mass
+  double propellant_used_kg = 0.0;  ///< mass at the start minus the final mass
+  /// when the propellant ran out (NaN: it did not, or the mass is constant)
+  double burnout_time_s = std::numeric_limits<double>::quiet_NaN();
+  bool ran_dry() const { return !std::isnan(burnout_time_s); }
   Integrals integrals;
   Peaks peaks;
   long steps = 0;
@@ -234,8 +265,10 @@ struct RunResult {
 /// The RunResult of the simulator's current trajectory ending with `status` (wall time 0).
 RunResult ResultOf(const Simulator& sim, SimStatus status);
 
-/// Flies from (t0_s, x0) under `law` until touchdown, t_end_s or failure.
+/// Flies from (t0_s, x0) under `law` until touchdown, t_end_s or failure, from mass0_kg (NaN:
+/// the vehicle's full mass).
 RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& law, double t_end_s,
-              TrajectoryObserver* observer = nullptr);
+              TrajectoryObserver* observer = nullptr,
+              double mass0_kg = std::numeric_limits<double>::quiet_NaN());
 
 }  // namespace titanrl

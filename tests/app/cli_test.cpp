@@ -282,6 +282,15 @@ TEST(CliTest, SetOverridesAConfigKeyWithTheFilesRules) {
   ExpectBadInput("simulate --set vehicle.masss=3 --out " + dir.path() + "/x",
                  "vehicle.masss = 3: unknown key");
   ExpectBadInput("simulate --set vehicle.mass_kg=-1 --out " + dir.path() + "/x", "vehicle.mass_kg");
+  // the propellant model's bad values: one line, exit 2, from every command that flies
+  ExpectBadInput("simulate --set vehicle.propellant_kg=-1 --out " + dir.path() + "/x",
+                 "vehicle.propellant_kg = -1");
+  ExpectBadInput("optimize --set vehicle.isp_s=0 --out " + dir.path() + "/x",
+                 "vehicle.isp_s = 0: must be in (0, 1e4] s");
+  ExpectBadInput("optimize --set vehicle.propellant_kg=2500 --out " + dir.path() + "/x",
+                 "vehicle.propellant_kg = 2500: must be finite, >= 0 and below vehicle.mass_kg");
+  ExpectBadInput("optimize --budget-sweep 100,50 --out " + dir.path() + "/x",
+                 "--budget-sweep[1] = 50: budgets must increase");
   ExpectBadInput("simulate --set vehicle --out " + dir.path() + "/x",
                  "must read SECTION.KEY=VALUE");
   ExpectBadInput("train --config " + testing::SourcePath("configs/ddpg_book.toml") +

@@ -60,6 +60,17 @@ TEST(ConfigTest, RoundTripThroughToml) {
 
 TEST(ConfigTest, ErrorsNameKeyValueAndRule) {
   EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = -5.0\n"), "vehicle.mass_kg = -5: must be in (0, 1e7] kg");
+  // the propellant: none below zero, never all of the vehicle, a positive specific impulse
+  EXPECT_EQ(ErrorOf("[vehicle]\npropellant_kg = -1.0\n"),
+            "vehicle.propellant_kg = -1: must be finite, >= 0 and below vehicle.mass_kg (the mass "
+            "at the start, propellant included)");
+  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = 500.0\npropellant_kg = 500.0\n").rfind(
+                "vehicle.propellant_kg = 500: must be finite, >= 0 and below vehicle.mass_kg", 0),
+            0u);
+  EXPECT_EQ(ErrorOf("[vehicle]\nisp_s = 0.0\n"), "vehicle.isp_s = 0: must be in (0, 1e4] s");
+  EXPECT_EQ(ErrorOf("[vehicle]\nisp_s = -230.0\n"), "vehicle.isp_s = -230: must be in (0, 1e4] s");
+  EXPECT_EQ(ErrorOf("[vehicle]\nconstant_mass = 1\n"),
+            "vehicle.constant_mass = 1: must be true or false");
   EXPECT_EQ(ErrorOf("[vehicle]\nmas_kg = 5.0\n"), "vehicle.mas_kg = 5.0: unknown key");
   EXPECT_EQ(ErrorOf("[vehicel]\nmass_kg = 5.0\n").rfind("vehicel = ", 0), 0u);
   EXPECT_NE(ErrorOf("[simulation]\nalpha_deg = 95.0\n")

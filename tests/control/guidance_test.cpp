@@ -16,7 +16,10 @@ std::shared_ptr<const FlightModel> Model(double density_scale = 1.0, double cd0_
   auto atm = std::make_shared<const Atmosphere>(
       std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
       DensityInterpolation::kLogLinear, density_scale);
+  // the chapter's constant mass: these tests are of the re-planning and the estimate (the
+  // propellant budget's part is tested in optimal_control_test and the evaluate CLI tests)
   VehicleParams vehicle;
+  vehicle.constant_mass = true;
   vehicle.cd0 *= cd0_scale;
   vehicle.mass_kg *= mass_scale;
   return std::make_shared<const FlightModel>(Planet{}, atm, vehicle);
@@ -99,7 +102,7 @@ TEST(GuidanceTest, ResolvingFromTheOptimumReproducesTheRemainingOptimum) {
     double heat_so_far = 0.0;
     const State x = StateAt(plan, t, &heat_so_far);
     LandingPlan warm;
-    ASSERT_TRUE(Replan(Model(), plan, t, x, &warm));
+    ASSERT_TRUE(Replan(Model(), plan, t, x, 0.0, &warm));
     ASSERT_TRUE(warm.result.success) << warm.result.message;
     std::printf("re-plan at %.0f s (segment %d): warm start %d iterations %.3f s\n", t, at,
                 warm.result.iterations, warm.result.wall_time_s);

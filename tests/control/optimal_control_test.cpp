@@ -9,11 +9,18 @@
 namespace titanrl {
 namespace {
 
-std::shared_ptr<const FlightModel> Model() {
+// The vehicle burns its propellant: 1000 kg at 1000 s, so that the guesses' 400 N for
+// 17,000 s (690 kg) change the mass by a third and stay within the budget (the forces
+// accelerate the dry mass past it, a kink the differences would straddle).
+std::shared_ptr<const FlightModel> Model(bool constant_mass = false) {
   auto atm = std::make_shared<const Atmosphere>(
       std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
       DensityInterpolation::kLogLinear);
-  return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+  VehicleParams vehicle;
+  vehicle.constant_mass = constant_mass;
+  vehicle.propellant_kg = 1000.0;
+  vehicle.isp_s = 500.0;
+  return std::make_shared<const FlightModel>(Planet{}, atm, vehicle);
 }
 
 // Every gradient and Jacobian entry of the exact derivatives against central differences.

@@ -11,11 +11,13 @@ namespace {
 
 constexpr double kRadius = 2575.0;
 
-std::shared_ptr<const FlightModel> Model() {
+std::shared_ptr<const FlightModel> Model(bool constant_mass = false) {
   auto atm = std::make_shared<const Atmosphere>(
       std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
       DensityInterpolation::kLogLinear);
-  return std::make_shared<const FlightModel>(Planet{}, atm, VehicleParams{});
+  VehicleParams vehicle;
+  vehicle.constant_mass = constant_mass;
+  return std::make_shared<const FlightModel>(Planet{}, atm, vehicle);
 }
 
 LanderEnvOptions BookLike() {
@@ -86,6 +88,34 @@ TEST(LanderEnvTest, BookStepRewardIsTheIntervalMeanHeatingRate) {
 
 // The default task's terms by hand: the interval heat over 1e9, at touchdown
 // -10 ln(1 + (vz/1.5)^2 + (vx/3)^2) and the bonus only inside the limits.
+// The default vehicle carries 200 kg at 230 s: 400 N empties it in 1128 s, before a 45-degree
+// descent from 40 km reaches the ground. The episode ends there, with the failure penalty,
+// and the tank gauge (the last observation) reads empty.
+TEST(LanderEnvTest, RunningDryEndsTheEpisodeWithTheFailurePenalty) {
+  LanderEnvOptions o;
+  o.initial_altitude_km = 40.0;
+  o.observations = ObservationSet::kStateAeroPropellant;
+  o.failure_penalty = 7.0;
+  LanderEnv env(Model(), IntegratorOptions{}, o);
+  const Observation first = env.Reset(0);
+  ASSERT_EQ(first.size, 5);
+  EXPECT_EQ(first[4], 1.0);
+  StepResult r;
+  double last_fraction = 1.0;
+  while (!r.done()) {
+    r = env.Step({0.7, 400.0});
+    EXPECT_LE(r.observation[4], last_fraction);
+    last_fraction = r.observation[4];
+  }
+  ASSERT_EQ(r.end, EpisodeEnd::kRanDry);
+  EXPECT_TRUE(r.terminated);
+  EXPECT_EQ(r.terms.failure, -7.0);
+  EXPECT_EQ(r.observation[4], 0.0);
+  const double burn_s = 200.0 * 230.0 * 9.80665 / 400.0;
+  EXPECT_NEAR(env.simulator().burnout_time_s(), burn_s, 1e-9 * burn_s);
+  EXPECT_EQ(ObservationNames(o.observations).back(), "propellant_left_fraction");
+}
+
 TEST(LanderEnvTest, LandingTaskTouchdownTermsByHand) {
   LanderEnvOptions o;
   o.initial_altitude_km = 40.0;
@@ -95,7 +125,7 @@ TEST(LanderEnvTest, LandingTaskTouchdownTermsByHand) {
   for (const double vz_max : {1.5, 1000.0}) {  // a hard landing, then the same judged soft
     o.touchdown.max_vertical_speed_ms = vz_max;
     o.touchdown.max_horizontal_speed_ms = 2.0 * vz_max;
-    LanderEnv env(Model(), IntegratorOptions{}, o);
+    LanderEnv env(Model(true), IntegratorOptions{}, o);  // 400 N to the ground: free thrust
     env.Reset(0);
     StepResult r;
     while (!r.done()) r = env.Step({0.7, 400.0});
@@ -252,7 +282,9 @@ TEST(LanderEnvTest, AeroObservationIsTheMeasuredAerodynamicAcceleration) {
   const State x = env.simulator().state();
   double f[2];
   env.simulator().model().Forces(x.data(), Controls{0.2, 0.0}, f, nullptr, nullptr);
-  EXPECT_NEAR(r.observation[3], std::hypot(f[0], f[1]) / 2000.0, 1e-12);
+  // per the current mass: 300 N for 10 s burnt 1.3 kg
+  EXPECT_LT(env.simulator().mass_kg(), 2000.0);
+  EXPECT_NEAR(r.observation[3], std::hypot(f[0], f[1]) / env.simulator().mass_kg(), 1e-12);
   EXPECT_EQ(env.observation_spec().size(), 4u);
   // the thinner the air, the smaller the reading at the same state
   EXPECT_LT(LanderEnv(Model(), IntegratorOptions{}, o).ResetAt(120.0)[3], start[3]);

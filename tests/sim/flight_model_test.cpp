@@ -155,22 +155,24 @@ TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
             std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
             k.mode),
         vehicle);
-    auto rows = [&](const double* x, const Controls& u, double* out) {
+    const double mass_kg = 1850.0;  // part of the propellant burnt
+    auto rows = [&](const double* x, double mass, const Controls& u, double* out) {
       FlightPoint p;
-      m.Derivatives(x, u, out, &p, nullptr);
+      m.Derivatives(x, mass, u, out, &p, nullptr);
       out[3] = p.heating_rate;
       out[4] = p.dynamic_pressure_pa;
       out[5] = p.stagnation_temperature_k;
     };
-    double jac[6][5];
-    ASSERT_TRUE(m.Jacobian(k.x, k.u, jac, nullptr));
-    // steps well inside the local scales: altitude, speed, alpha and thrust
+    double jac[6][6];
+    ASSERT_TRUE(m.Jacobian(k.x, mass_kg, k.u, jac, nullptr));
+    // steps well inside the local scales: altitude, speed, alpha, thrust and mass
     const double speed = std::hypot(k.x[1], k.x[2]);
-    const double typical[5] = {1e-3 * std::min(1.0, std::max(k.x[0], 1e-3)), 1e-5 * speed,
-                               1e-5 * speed, 1e-4, 1e-2};
-    for (int c = 0; c < 5; ++c) {
+    const double typical[6] = {1e-3 * std::min(1.0, std::max(k.x[0], 1e-3)), 1e-5 * speed,
+                               1e-5 * speed, 1e-4, 1e-2, 1e-2};
+    for (int c = 0; c < 6; ++c) {
       double xp[3] = {k.x[0], k.x[1], k.x[2]}, xm[3] = {k.x[0], k.x[1], k.x[2]};
       Controls up = k.u, um = k.u;
+      double mp = mass_kg, mm = mass_kg;
       const double step = typical[c];
       if (c < 3) {
         xp[c] += step;
@@ -178,13 +180,16 @@ TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
       } else if (c == 3) {
         up.alpha_rad += step;
         um.alpha_rad -= step;
-      } else {
+      } else if (c == 4) {
         up.thrust_n += step;
         um.thrust_n -= step;
+      } else {
+        mp += step;
+        mm -= step;
       }
       double fp[6], fm[6];
-      rows(xp, up, fp);
-      rows(xm, um, fm);
+      rows(xp, mp, up, fp);
+      rows(xm, mm, um, fm);
       for (int i = 0; i < 6; ++i) {
         const double difference = (fp[i] - fm[i]) / (2.0 * step);
         const double tolerance =
@@ -196,9 +201,9 @@ TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
   }
   VehicleParams hypersonic;
   hypersonic.hypersonic.enabled = true;
-  double jac[6][5];
+  double jac[6][6];
   const double x[3] = {100.0, 0.0, 1.0};
-  EXPECT_FALSE(Model(hypersonic).Jacobian(x, Controls{}, jac, nullptr));
+  EXPECT_FALSE(Model(hypersonic).Jacobian(x, 2000.0, Controls{}, jac, nullptr));
 }
 
 TEST(FlightModelTest, ValidationNamesTheField) {

@@ -4,6 +4,8 @@
 
 #include <cmath>
 
+#include "util/error.h"
+
 namespace titanrl {
 namespace {
 
@@ -165,21 +167,23 @@ TEST_P(SimulatorTest, ScheduledControlsEqualARunSplitByHand) {
   EXPECT_EQ(whole.control_changes, 4);
   // by hand: a fresh integrator per segment, started from the previous end state
   State x = x0;
-  double t = 0.0, heat = 0.0;
+  double t = 0.0, heat = 0.0, mass_kg = model->vehicle().mass_kg;
   SimStatus status = SimStatus::kRunning;
   for (std::size_t k = 0; k < schedule.start_s.size() && status == SimStatus::kRunning; ++k) {
     Simulator piece(model, Options());
-    piece.Reset(t, x);
+    piece.Reset(t, x, mass_kg);
     const double stop = k + 1 < schedule.start_s.size() ? schedule.start_s[k + 1] : 1e5;
     status = piece.Advance(schedule.controls[k], stop);
     t = piece.time_s();
     x = piece.state();
+    mass_kg = piece.mass_kg();
     heat += piece.integrals().heat_load;
   }
   ASSERT_EQ(status, SimStatus::kTouchdown);
   EXPECT_NEAR(t, whole.t_s, 1e-6 * whole.t_s);
   EXPECT_NEAR(x[1], whole.x[1], 1e-9);
   EXPECT_NEAR(x[2], whole.x[2], 1e-9);
+  EXPECT_DOUBLE_EQ(mass_kg, whole.mass_kg);
   // Adams restarts from scratch at every switch, so the two runs take the same steps; the
   // explicit method keeps its step size across a switch and a fresh one does not, so the
   // two differ by integration error (3e-7 of the heat against an rtol-1e-12 reference)
@@ -296,6 +300,76 @@ INSTANTIATE_TEST_SUITE_P(Methods, SimulatorTest,
                          [](const ::testing::TestParamInfo<IntegratorMethod>& info) {
                            return ToString(info.param);
                          });
+
+// A rocket far from any mass and air: Titan's gravitational parameter scaled to nothing, the
+// density to nothing, the vehicle 10,000 km up moving radially with the thrust along its
+// velocity (alpha 0): the speed gained is the rocket equation's Isp g0 ln(m0 / m1), the
+// propellant is gone at exactly m_prop Isp g0 / T, and the thrust is zero after it.
+std::shared_ptr<const FlightModel> FreeSpace(bool constant_mass) {
+  auto atm = std::make_shared<const Atmosphere>(
+      std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
+      DensityInterpolation::kLogLinear, 1e-300);
+  Planet planet;
+  planet.mu_km3_s2 = 1e-12;
+  VehicleParams vehicle;  // 2000 kg with 200 kg of propellant at 230 s
+  vehicle.constant_mass = constant_mass;
+  return std::make_shared<const FlightModel>(planet, atm, vehicle);
+}
+
+TEST_P(SimulatorTest, ConstantThrustFollowsTheRocketEquationAndStopsWhenDry) {
+  Simulator sim(FreeSpace(false), Tight());
+  const VehicleParams& v = sim.model().vehicle();
+  const double thrust_n = 1000.0, c_ms = v.isp_s * 9.80665;
+  const double burn_s = v.propellant_kg * c_ms / thrust_n;  // 451.1 s
+  const State x0 = {10000.0, 1.0, 0.0};
+  sim.Reset(0.0, x0);
+  TrajectoryRecorder rec(10.0);
+  // halfway through the burn
+  ASSERT_EQ(sim.Advance(Controls{0.0, thrust_n}, 0.5 * burn_s, &rec), SimStatus::kRunning);
+  const double m_half = v.mass_kg - 0.5 * v.propellant_kg;
+  EXPECT_NEAR(sim.mass_kg(), m_half, 1e-9);
+  EXPECT_NEAR(1000.0 * (sim.state()[1] - x0[1]), c_ms * std::log(v.mass_kg / m_half), 1e-6);
+  EXPECT_TRUE(std::isnan(sim.burnout_time_s()));
+  // on past the burnout: the same command, no thrust left
+  ASSERT_EQ(sim.Advance(Controls{0.0, thrust_n}, 600.0, &rec), SimStatus::kRunning);
+  EXPECT_NEAR(sim.burnout_time_s(), burn_s, 1e-9 * burn_s);
+  EXPECT_DOUBLE_EQ(sim.mass_kg(), v.dry_mass_kg());
+  EXPECT_DOUBLE_EQ(sim.propellant_left_kg(), 0.0);
+  EXPECT_EQ(sim.controls().thrust_n, 0.0);
+  const double dv_ms = c_ms * std::log(v.mass_kg / v.dry_mass_kg());  // 237.6 m/s
+  EXPECT_NEAR(1000.0 * (sim.state()[1] - x0[1]), dv_ms, 1e-6);
+  EXPECT_NEAR(sim.state()[2], 0.0, 1e-15);
+  // the coast: every sample after the burnout has no thrust and the dry mass
+  for (const TrajectorySample& s : rec.samples()) {
+    if (s.t_s > burn_s + 1e-6) {
+      EXPECT_EQ(s.u.thrust_n, 0.0) << s.t_s;
+      EXPECT_DOUBLE_EQ(s.mass_kg, v.dry_mass_kg()) << s.t_s;
+    } else if (s.t_s < burn_s - 1e-6) {
+      EXPECT_EQ(s.u.thrust_n, thrust_n) << s.t_s;
+      EXPECT_NEAR(s.mass_kg, v.mass_kg - thrust_n * s.t_s / c_ms, 1e-9) << s.t_s;
+    }
+  }
+  // a dry engine stays dry, and Fly reports the burnout
+  const RunResult r = Fly(sim, 0.0, x0, MakeConstantLaw(Controls{0.0, thrust_n}), 600.0);
+  EXPECT_TRUE(r.ran_dry());
+  EXPECT_NEAR(r.burnout_time_s, burn_s, 1e-9 * burn_s);
+  EXPECT_NEAR(r.propellant_used_kg, v.propellant_kg, 1e-9);
+  // with the chapter's constant mass the same thrust never runs out and gains T t / m
+  Simulator free_thrust(FreeSpace(true), Tight());
+  const RunResult c = Fly(free_thrust, 0.0, x0, MakeConstantLaw(Controls{0.0, thrust_n}), 600.0);
+  EXPECT_FALSE(c.ran_dry());
+  EXPECT_EQ(c.mass_kg, 2000.0);
+  EXPECT_NEAR(1000.0 * (c.x[1] - x0[1]), thrust_n * 600.0 / 2000.0, 1e-6);
+}
+
+// A flight resumed with part of its propellant: the mass must lie within the dry and full mass.
+TEST_P(SimulatorTest, ResetTakesTheMassLeftWithinTheVehicle) {
+  Simulator sim(FreeSpace(false), Options());
+  sim.Reset(0.0, {10000.0, 1.0, 0.0}, 1900.0);
+  EXPECT_DOUBLE_EQ(sim.propellant_left_kg(), 100.0);
+  EXPECT_THROW(sim.Reset(0.0, {10000.0, 1.0, 0.0}, 1700.0), InputError);
+  EXPECT_THROW(sim.Reset(0.0, {10000.0, 1.0, 0.0}, 2100.0), InputError);
+}
 
 TEST(SimulatorMethodsTest, BdfAgreesWithAdams) {
   IntegratorOptions bdf;
