@@ -19,6 +19,8 @@ inline std::string SourcePath(const std::string& relative) {
 /// A small landing task (a 40 km orbit lands in a few hundred steps) for the CLI tests, which
 /// append the sections they need.
 inline const std::string kSmallLandingToml = R"TOML(
+[vehicle]
+constant_mass = true   # training's mechanics on free thrust (running dry: lander_env_test)
 [environment]
 initial_altitude_km = 40.0
 actions = "alpha_thrust"

@@ -90,8 +90,9 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
     Require(i == 0 || b > request.budgets_kg[i - 1], "--budget-sweep[" + std::to_string(i) + "]",
             b, "budgets must increase");
   }
-  Require(std::isfinite(request.resolution_kg) && request.resolution_kg > 0.0,
-          "--budget-resolution", request.resolution_kg, "must be finite and > 0 kg");
+  Require(std::isfinite(request.resolution_kg) && request.resolution_kg >= 0.01 &&
+              request.resolution_kg <= 1e4,
+          "--budget-resolution", request.resolution_kg, "must be in [0.01, 1e4] kg");
   if (request.plot_format != "none")
     ValidatePlotPath("x." + request.plot_format, "--plot-format");
   StagedDirectory out(request.out_dir, "optimize", "--out");
@@ -240,6 +241,11 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
     std::cout << "\n";
   } else {
     std::cout << "  no budget in the list lands softly\n";
+  }
+  if (!minimum_kg) {
+    std::cerr << "titanrl: failure: no budget of --budget-sweep lands softly (its files are "
+                 "written in "
+              << request.out_dir << ")\n";
   }
   std::cout << "  wrote " << request.out_dir << "/{budget_sweep.csv,budget_sweep.json"
             << (request.plot_format != "none" ? ",budget_sweep." + request.plot_format : "")

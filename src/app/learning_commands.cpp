@@ -148,9 +148,9 @@ CLI::App* AddPolicyCommand(CLI::App& app, PolicyFlags& f) {
   cmd->add_option("policy", f.policy_path, "TorchScript policy (.pt)")->required();
   cmd->add_option(
          "--state", f.state,
-         "evaluate at this observation: r_km ur_kms ut_kms (and aero_acceleration_ms2 for a "
-         "policy that observes it)")
-      ->expected(3, 4);
+         "evaluate at this observation: r_km ur_kms ut_kms, then aero_acceleration_ms2 and "
+         "propellant_left_fraction for a policy that observes them")
+      ->expected(3, kMaxObservations);
   return cmd;
 }
 

@@ -164,8 +164,8 @@ CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
                   "figure in --out")
       ->delimiter(',');
   cmd->add_option("--budget-resolution", flags.budget_resolution_kg,
-                  "how finely --budget-sweep brackets the smallest soft-landing budget (kg)")
-      ->capture_default_str();
+                  "how finely --budget-sweep brackets the smallest soft-landing budget (kg, "
+                  "0.01-1e4, default 5)");
   AddPlotFormatOption(cmd, &flags.plot_format, "the optimum figure");
   return cmd;
 }
@@ -192,10 +192,17 @@ int RunOptimize(const OptimizeFlags& f) {
   if (!f.initial_state.empty()) flags.Set("optimal_control.initial_state", "--initial-state");
   flags.Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
+  if (f.budget_resolution_kg) {
+    Require(!f.budget_sweep_kg.empty(), "--budget-resolution", *f.budget_resolution_kg,
+            "needs --budget-sweep");
+    Require(std::isfinite(*f.budget_resolution_kg) && *f.budget_resolution_kg >= 0.01 &&
+                *f.budget_resolution_kg <= 1e4,
+            "--budget-resolution", *f.budget_resolution_kg, "must be in [0.01, 1e4] kg");
+  }
   if (!f.budget_sweep_kg.empty()) {
     Require(!f.replan_from, "--budget-sweep", "with --replan-from", "solves from the start only");
-    return RunBudgetSweep(config, {f.budget_sweep_kg, f.budget_resolution_kg, f.out_dir,
-                                   f.plot_format});
+    return RunBudgetSweep(config, {f.budget_sweep_kg, f.budget_resolution_kg.value_or(5.0),
+                                   f.out_dir, f.plot_format});
   }
   const auto model = BuildFlightModel(config.planet, config.atmosphere, config.vehicle);
   std::optional<LandingPlan> previous;

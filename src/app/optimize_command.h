@@ -19,7 +19,7 @@ struct OptimizeFlags {
   std::string plot_format = "png";
   std::vector<std::string> overrides;  ///< --set SECTION.KEY=VALUE
   std::vector<double> budget_sweep_kg;  ///< --budget-sweep: propellant budgets (kg)
-  double budget_resolution_kg = 5.0;
+  std::optional<double> budget_resolution_kg;  ///< default 5 kg
 };
 CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags);
 int RunOptimize(const OptimizeFlags& flags);

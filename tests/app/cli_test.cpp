@@ -104,7 +104,7 @@ TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
   std::getline(csv, line);
   EXPECT_EQ(line,
             "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
-            "stagnation_temperature_k,alpha_rad,thrust_n");
+            "stagnation_temperature_k,alpha_rad,thrust_n,mass_kg");
   while (std::getline(csv, line)) last = line;
   std::istringstream fields(last);
   double t = 0.0, h = 1.0;
@@ -153,11 +153,15 @@ TEST(CliTest, ConstantGridWritesEveryActionAndTheBestOne) {
 }
 
 // trim --out: trim.json has the console's numbers for every altitude, each converged, and the
-// flight from each trim holds its altitude (the level flight the trim claims).
+// flight from each trim holds its altitude (the level flight the trim claims). A trim is a
+// steady state of a constant mass: with the propellant model the thrust lightens the vehicle
+// and the flight climbs away from it (116 m in 600 s at 50 km), so it is checked on the
+// chapter's constant mass.
 TEST(CliTest, TrimWritesConvergedTrimsThatHoldTheirAltitude) {
   testing::TempDir dir;
-  const Output out = RunTitanrl("trim --altitude-km 50 100 --duration-s 600 --plot-format svg --out " +
-                                dir.path() + "/t");
+  const Output out =
+      RunTitanrl("trim --set vehicle.constant_mass=true --altitude-km 50 100 --duration-s 600 "
+                 "--plot-format svg --out " + dir.path() + "/t");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   std::ifstream in(dir.path() + "/t/trim.json");
   const nlohmann::json trims = nlohmann::json::parse(in);

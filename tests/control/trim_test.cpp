@@ -14,6 +14,7 @@ std::shared_ptr<const FlightModel> Model(double wetted_area_m2 = 10.0) {
       std::make_shared<const AtmosphereTable>(LoadAtmosphereTable("justus_braun_2007")),
       DensityInterpolation::kLogLinear);
   VehicleParams v;
+  v.constant_mass = true;  // a trim is a steady state of a constant mass
   v.wetted_area_m2 = wetted_area_m2;
   return std::make_shared<const FlightModel>(Planet{}, atm, v);
 }

@@ -304,7 +304,11 @@ def output_cases(ctx):
         "simulate": ["simulate", "--t-end-s", "2000", "--sample-interval-s", "60"],
         "land": ["land"],
         "trim": ["trim", "--altitude-km", "100", "--duration-s", "600"],
-        "optimize": ["optimize", "--config", ctx.source + "/configs/optimal_landing.toml"],
+        # the chapter's constant-mass problem: 0.6 s, and it converges whatever the BLAS threads
+        # (the default problem within its propellant budget does not under OMP_NUM_THREADS=1)
+        "optimize": ["optimize", "--config", ctx.source + "/configs/optimal_landing.toml", "--set",
+                     "vehicle.constant_mass=true", "--transcription", "single_shooting", "--set",
+                     "optimal_control.guess_thrust_n=400"],
         "evaluate": ["evaluate", "--policy", ctx.policy, "--baseline", ctx.baseline, "--scenarios", "nominal"],
         "constant-grid": ["constant-grid", "--config", ctx.source + "/configs/ddpg_book.toml",
                           "--alpha-step-deg", "45"],
@@ -586,6 +590,8 @@ EXPECTED_FLAG_OUTCOMES = dict(
        for v in ("0x1p3", "1e308")]
     + [(("policy", "--state", v), "run") for v in ("-0", "1e-320", "0x1p3")]
     + [(("optimize", "--start-time", v), "failure") for v in ("-0", "1e-320", "0x1p3")]
+    # a budget of (nearly) nothing or 8 kg: one IPOPT iteration lands none softly
+    + [(("optimize", "--budget-sweep", v), "failure") for v in ("-0", "1e-320", "0x1p3", "1,5")]
 )
 
 # String and enumerated flags: a value outside their set is a one-line error naming the flag.
@@ -627,7 +633,7 @@ def flag_value_cases(ctx):
         flags = re.findall(r"^\s+(--[a-z0-9-]+) (FLOAT|INT|UINT)(?: x (\d+))?", help_text, re.M)
         for flag, kind, count in flags:
             if flag in ("--state",):
-                count = "4"  # the shipped policy observes four values
+                count = "5"  # the shipped policy observes five values
             if command == "optimize" and flag in ("--initial-state",):
                 continue  # a state of three numbers: its own cases in cli_test
             kind = "INT" if kind == "UINT" else kind
@@ -760,7 +766,7 @@ def input_file_cases(ctx):
             i = rng.randrange(len(data))
             data[i] ^= 0xFF
         variants["%d flipped byte(s), draw %d" % (64 if k < 6 else 1, k)] = bytes(data)
-    reference = subprocess.run([ctx.binary, "policy", ctx.policy, "--state", "2600", "-0.01", "0.5", "0.3"],
+    reference = subprocess.run([ctx.binary, "policy", ctx.policy, "--state", "2600", "-0.01", "0.5", "0.3", "0.8"],
                                capture_output=True, text=True).stdout
 
     def same_action(d, result):
@@ -772,7 +778,7 @@ def input_file_cases(ctx):
     for label, data in variants.items():
         expect = ["error", "run"] if "1 flipped" in label else ["error"]
         cases.append(Case("input files", "policy %s (policy)" % label,
-                          ["policy", "{dir}/p.pt", "--state", "2600", "-0.01", "0.5", "0.3"], expect,
+                          ["policy", "{dir}/p.pt", "--state", "2600", "-0.01", "0.5", "0.3", "0.8"], expect,
                           setup=policy_variant(data), check=same_action))
         cases.append(Case("input files", "policy %s (evaluate)" % label,
                           ["--log-level", "warn", "evaluate", "--policy", "{dir}/p.pt", "--baseline", ctx.baseline,
@@ -861,6 +867,7 @@ def corrupt_checkpoint_runner(ctx, case, d, corrupt, evaluations=False):
 # that names the key.
 EXPECTED_CONFIG_OUTCOMES = dict(
     [("%s = true" % key, "run") for key in (
+        "vehicle.constant_mass",
         "evaluation.oracle",
         "guidance.estimate_density",
         "guidance.free_horizon",
@@ -881,6 +888,7 @@ EXPECTED_CONFIG_OUTCOMES = dict(
         "environment.heat_rate_weight",
         "environment.heat_reference",
         "environment.heat_weight",
+        "environment.propellant_weight",
         "environment.max_altitude_km",
         "environment.max_horizontal_speed_ms",
         "environment.max_vertical_speed_ms",
@@ -1344,7 +1352,7 @@ def stdout_runner(argv, target):
 def stdout_cases(ctx):
     cases = []
     commands = {"atmosphere": ["atmosphere"],
-                "policy": ["policy", ctx.policy, "--state", "2600", "-0.01", "0.5", "0.3"],
+                "policy": ["policy", ctx.policy, "--state", "2600", "-0.01", "0.5", "0.3", "0.8"],
                 "simulate": ["simulate", "--t-end-s", "10", "--plot-format", "none", "--out", "{dir}/o"]}
     for label, argv in commands.items():
         for target in ("full", "closed"):

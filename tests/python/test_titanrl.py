@@ -33,13 +33,14 @@ def fixed_action(space, k):
 class EnvironmentTest(unittest.TestCase):
     def test_spaces_and_the_step_contract(self):
         env = titanrl.LanderEnv(LANDING)
-        self.assertEqual(env.observation_space.shape, (4,))
+        self.assertEqual(env.observation_space.shape, (5,))
         self.assertEqual(env.action_space.shape, (2,))
         self.assertEqual(env.observation_space.dtype, np.float64)
         np.testing.assert_allclose(env.action_space.high, [np.pi / 4, 400.0])
-        self.assertEqual(env.observation_names, ["r_km", "ur_kms", "ut_kms", "aero_acceleration_ms2"])
+        self.assertEqual(env.observation_names, ["r_km", "ur_kms", "ut_kms", "aero_acceleration_ms2",
+                                                 "propellant_left_fraction"])
         obs, info = env.reset(seed=3)
-        self.assertEqual(obs.shape, (4,))
+        self.assertEqual(obs.shape, (5,))
         self.assertEqual(obs.dtype, np.float64)
         self.assertEqual(info, {})
         obs, reward, terminated, truncated, info = env.step(np.array([0.5, 100.0]))
@@ -118,7 +119,7 @@ class EnvironmentTest(unittest.TestCase):
         # a case from evaluation_cases() is accepted whole (its scenario and index included)
         case = titanrl.evaluation_cases("ddpg_landing", n=1)[0]
         obs, _ = env.reset(options={"case": case})
-        self.assertEqual(obs.shape, (4,))
+        self.assertEqual(obs.shape, (5,))
 
     def test_paths_with_a_nul_byte_are_refused(self):
         with self.assertRaisesRegex(ValueError, "must not contain a NUL byte"):
@@ -153,7 +154,7 @@ class VectorTest(unittest.TestCase):
         vec = titanrl.VectorLanderEnv(3, LANDING, overrides)
         singles = [titanrl.LanderEnv(LANDING, overrides) for _ in range(3)]
         obs, _ = vec.reset(seed=20)
-        self.assertEqual(obs.shape, (3, 4))
+        self.assertEqual(obs.shape, (3, 5))
         for k, env in enumerate(singles):
             self.assertTrue(np.array_equal(obs[k], env.reset(seed=20 + k)[0]))
         actions = np.array([[0.2, 0.0], [0.4, 100.0], [0.7, 400.0]])
@@ -227,7 +228,7 @@ class VectorTest(unittest.TestCase):
         self.assertEqual(errors, [])
         # the environment still steps as one that was never shared
         obs, rewards, *_ = vec.step(np.tile([0.6, 150.0], (16, 1)))
-        self.assertEqual(obs.shape, (16, 4))
+        self.assertEqual(obs.shape, (16, 5))
 
     def test_non_finite_actions_are_errors_naming_the_action(self):
         env = titanrl.LanderEnv(LANDING)
@@ -295,14 +296,14 @@ class SimulatorAndToolsTest(unittest.TestCase):
     def test_policy_from_python_matches_the_cli(self):
         policy = titanrl.load_policy(POLICY)
         self.assertEqual(policy.action_names, ["alpha_rad", "thrust_n"])
-        state = np.array([2600.0, -0.01, 0.5, 0.3])
+        state = np.array([2600.0, -0.01, 0.5, 0.3, 0.8])
         action = policy(state)
         cli = subprocess.run([BINARY, "policy", POLICY, "--state"] + ["%r" % v for v in state],
                              capture_output=True, text=True, check=True).stdout
         self.assertIn("%.4f rad" % action[0], cli)
         batch = policy(np.stack([state, state]))
         self.assertEqual(batch.shape, (2, 2))
-        with self.assertRaisesRegex(ValueError, "observes 4 values"):
+        with self.assertRaisesRegex(ValueError, "observes 5 values"):
             policy(np.array([2600.0, -0.01, 0.5]))
 
     def test_evaluation_cases_are_the_reports_cases(self):
