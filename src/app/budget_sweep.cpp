@@ -234,7 +234,7 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
               << "  used " << p.result.propellant_used_kg << " kg  (" << ToString(p.result.status)
               << ")\n";
   }
-  std::cout << std::defaultfloat;
+  std::cout << std::setprecision(1);
   if (minimum_kg) {
     std::cout << "  smallest budget that lands softly: " << *minimum_kg << " kg";
     if (!std::isnan(bracket_low_kg)) std::cout << " (" << bracket_low_kg << " kg does not)";
@@ -247,7 +247,7 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
                  "written in "
               << request.out_dir << ")\n";
   }
-  std::cout << "  wrote " << request.out_dir << "/{budget_sweep.csv,budget_sweep.json"
+  std::cout << std::defaultfloat << std::setprecision(6) << "  wrote " << request.out_dir << "/{budget_sweep.csv,budget_sweep.json"
             << (request.plot_format != "none" ? ",budget_sweep." + request.plot_format : "")
             << "}\n";
   return minimum_kg ? 0 : 1;

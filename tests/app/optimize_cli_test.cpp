@@ -299,3 +299,39 @@ TEST(OptimizeCliTest, ReplanFromAPlanSolvesWhatRemains) {
 
 }  // namespace
 }  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// --budget-sweep with one budget, the default's 200 kg: the default problem's optimum without
+// its reserve, written as the table, the summary and the figure, its minimum that budget (no
+// smaller one was tried).
+TEST(OptimizeCliTest, BudgetSweepSolvesEachBudgetAndStatesTheSmallestSoftOne) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("optimize --budget-sweep 200 --plot-format svg --out " +
+                                dir.path() + "/sweep");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  EXPECT_NE(out.text.find("smallest budget that lands softly: 200.0 kg"), std::string::npos)
+      << out.text;
+  const nlohmann::json s = ReadJson(dir.path() + "/sweep/budget_sweep.json");
+  EXPECT_EQ(s["minimum_soft_budget_kg"].get<double>(), 200.0);
+  EXPECT_TRUE(s["largest_budget_not_soft_kg"].is_null());
+  ASSERT_EQ(s["budgets"].size(), 1u);
+  const nlohmann::json& b = s["budgets"][0];
+  EXPECT_TRUE(b["soft"].get<bool>());
+  // no reserve in the sweep: the whole budget may be burnt, and no more
+  EXPECT_LE(b["propellant_used_kg"].get<double>(), 200.0 + 1e-6);
+  EXPECT_GT(b["propellant_used_kg"].get<double>(), 150.0);
+  const std::string csv = testing::ReadFile(dir.path() + "/sweep/budget_sweep.csv");
+  EXPECT_EQ(csv.rfind("budget_kg,dry_mass_kg,status,soft,heat_load,propellant_used_kg,", 0), 0u)
+      << csv;
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/sweep/budget_sweep.svg"));
+  // a sweep needs a vehicle that burns propellant
+  const Output constant = RunTitanrl("optimize --budget-sweep 200 --set vehicle.constant_mass=true"
+                                     " --plot-format none --out " + dir.path() + "/c");
+  EXPECT_EQ(constant.exit_code, 2) << constant.text;
+  EXPECT_NE(constant.text.find("--budget-sweep"), std::string::npos) << constant.text;
+}
+
+}  // namespace
+}  // namespace titanrl
