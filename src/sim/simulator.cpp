@@ -279,14 +279,11 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   return AdvanceFlown(flown, t_stop_s, observer);
 }
 
-SimStatus Simulator::AdvanceFlown(const Controls& commanded, double t_stop_s,
+// Integrates with the controls flown (Advance has already cut the thrust of an empty tank).
+SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
                                   TrajectoryObserver* observer) {
   Sundials& s = *sun_;
   if (!(t_stop_s > t_s_)) return SimStatus::kRunning;
-  Controls u = commanded;
-  if (model_->vehicle().depletes_mass() && mass_kg_ <= model_->vehicle().dry_mass_kg()) {
-    u.thrust_n = 0.0;  // nothing left to burn
-  }
   // an interval at the rounding level of t (a switch time computed two ways) is no interval
   auto negligible = [this](double dt) {
     return dt <= 64.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(t_s_));
