@@ -67,8 +67,9 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
               s["touchdown"]["vertical_speed_ms"].get<double>(), 1e-3);
   EXPECT_NEAR(r["horizontal_speed_ms"].get<double>(),
               s["touchdown"]["horizontal_speed_ms"].get<double>(), 1e-3);
-  // a warm start from the solution resumes at its point with IPOPT's multipliers: it is
-  // optimal already (measured: 2 iterations, against 55 from the constant guess)
+  // a warm start from the solution resumes at its point with IPOPT's multipliers, and goes on
+  // from there: IPOPT's tolerance stops the cold solve where the heat load still falls by a
+  // few 1e-6 (measured: 26 iterations to 6e-6 less, against 76 from the constant guess)
   ASSERT_TRUE(s["solver_point"]["multipliers"].is_object());
   const Output warm = RunTitanrl("optimize --warm-start " + dir.path() + "/solution.json --out " +
                                  dir.path() + "/warm --plot-format none");
@@ -78,8 +79,9 @@ TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
       << warm.text;
   const nlohmann::json w = ReadJson(dir.path() + "/warm/solution.json");
   EXPECT_EQ(w["status"], "success");
-  EXPECT_LE(w["iterations"].get<int>(), 10);  // measured: 7 (multiple shooting, the budget)
-  EXPECT_NEAR(w["cost"].get<double>() / s["cost"].get<double>(), 1.0, 1e-7);
+  EXPECT_LT(2 * w["iterations"].get<int>(), s["iterations"].get<int>());
+  EXPECT_LE(w["cost"].get<double>(), s["cost"].get<double>() * (1.0 + 1e-9));  // never worse
+  EXPECT_NEAR(w["cost"].get<double>() / s["cost"].get<double>(), 1.0, 1e-5);
   // last, so that the checks above run on every machine: the golden file
   // (tools/regenerate_golden): same machine class, same build, same answer; one entry per CPU
   // vendor (BLAS rounding steers IPOPT to optima equal in cost, not in time)
@@ -308,8 +310,8 @@ namespace {
 // smaller one was tried).
 TEST(OptimizeCliTest, BudgetSweepSolvesEachBudgetAndStatesTheSmallestSoftOne) {
   testing::TempDir dir;
-  const Output out = RunTitanrl("optimize --budget-sweep 200 --plot-format svg --out " +
-                                dir.path() + "/sweep");
+  const Output out =
+      RunTitanrl("optimize --budget-sweep 200 --plot-format svg --out " + dir.path() + "/sweep");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   EXPECT_NE(out.text.find("smallest budget that lands softly: 200.0 kg"), std::string::npos)
       << out.text;
@@ -327,8 +329,10 @@ TEST(OptimizeCliTest, BudgetSweepSolvesEachBudgetAndStatesTheSmallestSoftOne) {
       << csv;
   EXPECT_TRUE(std::filesystem::exists(dir.path() + "/sweep/budget_sweep.svg"));
   // a sweep needs a vehicle that burns propellant
-  const Output constant = RunTitanrl("optimize --budget-sweep 200 --set vehicle.constant_mass=true"
-                                     " --plot-format none --out " + dir.path() + "/c");
+  const Output constant = RunTitanrl(
+      "optimize --budget-sweep 200 --set vehicle.constant_mass=true"
+      " --plot-format none --out " +
+      dir.path() + "/c");
   EXPECT_EQ(constant.exit_code, 2) << constant.text;
   EXPECT_NE(constant.text.find("--budget-sweep"), std::string::npos) << constant.text;
 }
