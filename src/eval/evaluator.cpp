@@ -71,10 +71,21 @@ FlightOutcome OutcomeOf(EpisodeEnd end) {
 }
 
 // Lockstep groups: the nominal case alone, the dispersed ones in groups of consecutive
-// indices. A batched forward can differ from another batch's in the last bits (BLAS
-// blocking), so a case's flight depends on its group only: the same on any number of ranks.
+// indices, each on the same ranks and threads.
 long GroupOf(const EvaluationCase& c) {
   return c.scenario == Scenario::kNominal ? -1L : (c.index - 1) / kLockstepGroup;
+}
+
+// A group's batched forward has a fixed shape, one row per case of the group (a batch of one
+// for the nominal case), each case always in its own row: a row's result depends on the
+// batch's shape and the row's place in it (BLAS blocking, vectorised tails), never on the
+// other rows, so that a flight is the same whatever is flown beside it (--only-cases, flights
+// that ended, other ranks).
+long BatchRowsOf(const EvaluationCase& c) {
+  return c.scenario == Scenario::kNominal ? 1L : kLockstepGroup;
+}
+long BatchRowOf(const EvaluationCase& c) {
+  return c.scenario == Scenario::kNominal ? 0L : (c.index - 1) % kLockstepGroup;
 }
 
 // The cases this process flies (its MPI rank's groups), their true models and what every
@@ -173,6 +184,7 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
   }
   std::vector<std::size_t> active;
   std::vector<Observation> batch;
+  std::vector<long> rows;
   std::vector<double> actions, group_actions;
   const std::size_t n = policy.action_names.size();
   while (true) {
@@ -180,15 +192,24 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
     actions.clear();
     for (std::size_t k = 0; k < flights.size();) {
       const long group = GroupOf(set.cases[k]);
-      batch.clear();
+      rows.clear();
+      const std::size_t first = active.size();
       for (; k < flights.size() && GroupOf(set.cases[k]) == group; ++k) {
         if (flights[k].done) continue;
         active.push_back(k);
-        batch.push_back(flights[k].observation);
+        rows.push_back(BatchRowOf(set.cases[k]));
       }
-      if (batch.empty()) continue;
+      if (rows.empty()) continue;
+      // rows without a flight repeat the first flight's observation (any valid input)
+      batch.assign(static_cast<std::size_t>(BatchRowsOf(set.cases[active[first]])),
+                   flights[active[first]].observation);
+      for (std::size_t i = 0; i < rows.size(); ++i)
+        batch[rows[i]] = flights[active[first + i]].observation;
       policy.ActBatch(batch, group_actions);
-      actions.insert(actions.end(), group_actions.begin(), group_actions.end());
+      for (const long row : rows) {
+        actions.insert(actions.end(), group_actions.begin() + row * n,
+                       group_actions.begin() + (row + 1) * n);
+      }
     }
     if (active.empty()) break;
     *actions_taken += static_cast<long>(active.size());

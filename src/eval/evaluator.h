@@ -104,7 +104,8 @@ ContenderSelection SelectContenders(const std::vector<std::string>& names, bool 
                                     bool oracle);
 
 /// Dispersed cases fly in lockstep groups of this many consecutive indices (one batched
-/// forward per group and tick): a case's flight does not depend on how many ranks run.
+/// forward of this many rows per group and tick, each case in its own row): a case's flight
+/// does not depend on how many ranks or threads run, nor on which other cases are flown.
 inline constexpr long kLockstepGroup = 50;
 
 struct EvaluationRequest {

@@ -407,9 +407,9 @@ TEST(EvaluateCliTest, MpiRanksGatherRePlansAndTrajectories) {
     }
     return out;
   };
-  for (const auto& [file, column] : {std::pair<std::string, std::string>{"flights.csv",
-                                                                         "replan_wall_max_s"},
-                                     {"replans.csv", "wall_time_s"}}) {
+  for (const auto& [file, column] :
+       {std::pair<std::string, std::string>{"flights.csv", "replan_wall_max_s"},
+        {"replans.csv", "wall_time_s"}}) {
     EXPECT_EQ(without_wall_times(ReadFile(dir.path() + "/one/" + file), column),
               without_wall_times(ReadFile(dir.path() + "/two/" + file), column))
         << file;
@@ -595,11 +595,11 @@ namespace {
 TEST(EvaluateCliTest, GuidanceContendersAndTheOracleWithoutAPolicy) {
   TempDir dir;
   const std::string solution = testing::SourcePath("models/optimal_landing/solution.json");
-  const auto run = RunCommand(Titanrl(
-      "--log-level warn evaluate --baseline " + solution +
-      " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0"
-      " --set guidance.touchdown_margin_ms=0 --set evaluation.oracle_max_solve_s=0 --out " +
-      dir.path() + "/e"));
+  const auto run = RunCommand(
+      Titanrl("--log-level warn evaluate --baseline " + solution +
+              " --contenders replanning,open_loop --oracle --cases 1 --set guidance.max_replan_s=0"
+              " --set guidance.touchdown_margin_ms=0 --set evaluation.oracle_max_solve_s=0 --out " +
+              dir.path() + "/e"));
   ASSERT_EQ(run.exit_code, 0) << run.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_EQ(summary["contenders"]["run"], nlohmann::json({"replanning", "baseline", "oracle"}));
@@ -774,6 +774,40 @@ TEST(EvaluateCliTest, OnlyCasesFlyTheCampaignsOwnCasesAlone) {
   ExpectRejected("--baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
                      " --contenders open_loop --scenarios nominal --only-cases 1",
                  dir.path() + "/bad", "--only-cases = 1: needs the dispersed scenario");
+}
+
+// A policy flight is the same flight whatever is flown beside it: case 5 and case 11 of a
+// 12-case run, flown alone on one thread, give the whole run's rows bit for bit (their
+// batched forwards keep their own rows while the other cases are absent or have landed).
+TEST(EvaluateCliTest, PolicyFlightsDoNotDependOnTheCasesBesideThem) {
+  TempDir dir;
+  const std::string common =
+      "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+      " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+      " --contenders policy --scenarios dispersed --cases 12 --plot-format none --out ";
+  const auto all = RunCommand(Titanrl(common + dir.path() + "/all --threads 2"));
+  ASSERT_EQ(all.exit_code, 0) << all.text;
+  const auto some =
+      RunCommand(Titanrl(common + dir.path() + "/some --threads 1 --only-cases 11,5"));
+  ASSERT_EQ(some.exit_code, 0) << some.text;
+  const auto policy_rows = [](const std::string& path) {
+    std::map<std::string, std::string> by_case;  // policy rows by case number (third column)
+    std::istringstream csv(ReadFile(path));
+    std::string line;
+    std::getline(csv, line);
+    while (std::getline(csv, line)) {
+      if (line.rfind("policy,", 0) != 0) continue;
+      const std::size_t a = line.find(',', line.find(',') + 1), b = line.find(',', a + 1);
+      by_case[line.substr(a + 1, b - a - 1)] = line;
+    }
+    return by_case;
+  };
+  const auto whole = policy_rows(dir.path() + "/all/flights.csv");
+  const auto alone = policy_rows(dir.path() + "/some/flights.csv");
+  ASSERT_EQ(whole.size(), 12u);
+  ASSERT_EQ(alone.size(), 2u);
+  EXPECT_EQ(alone.at("5"), whole.at("5"));
+  EXPECT_EQ(alone.at("11"), whole.at("11"));
 }
 
 }  // namespace
