@@ -1,6 +1,6 @@
 #pragma once
 // The configuration file (TOML): one section per component, mapped onto the components'
-// option structs. Every key has a default equal to MODEL.md; unknown keys and invalid values
+// option structs. Every key has a default equal to docs/model.md; unknown keys and invalid values
 // are InputErrors naming the key, the value and the rule. configs/default.toml spells out the
 // defaults; configs/book.toml reproduces the book's released code.
 

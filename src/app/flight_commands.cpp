@@ -41,8 +41,9 @@ void ApplyFlags(const FlightFlags& f, Config& c) {
 // from the config, land's are its own)
 void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& altitude_default,
                     const std::string& alpha_default) {
-  cmd->add_option("--config", f.config_path,
-                  "TOML config file (default: built-in MODEL.md values = configs/default.toml)");
+  cmd->add_option(
+      "--config", f.config_path,
+      "TOML config file (default: the built-in defaults of docs/model.md = configs/default.toml)");
   AddSetOption(cmd, &f.overrides);
   cmd->add_option("--altitude-km", f.altitude_km,
                   "initial circular-orbit altitude, km (default " + altitude_default + ")");

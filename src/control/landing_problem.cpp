@@ -133,8 +133,7 @@ void OptimalLandingProblem::LayOutConstraints() {
     add("final_altitude_m", 0.0, 0.0);
     add("final_radial_speed_ms", 0.0, 0.0);
     add("final_tangential_speed_ms", 0.0, 0.0);
-    if (model_->vehicle().depletes_mass())
-      add("propellant_left_kg", o.propellant_reserve_kg, kInf);
+    if (model_->vehicle().depletes_mass()) add("propellant_left_kg", o.propellant_reserve_kg, kInf);
   } else {
     block = &layout_.clearance;
     for (int k = 0; k < N; ++k) {
@@ -149,8 +148,7 @@ void OptimalLandingProblem::LayOutConstraints() {
     add("touchdown_vertical_speed_ms", -kInf, o.touchdown.max_vertical_speed_ms);
     add("touchdown_horizontal_speed_ms", -o.touchdown.max_horizontal_speed_ms,
         o.touchdown.max_horizontal_speed_ms);
-    if (model_->vehicle().depletes_mass())
-      add("propellant_left_kg", o.propellant_reserve_kg, kInf);
+    if (model_->vehicle().depletes_mass()) add("propellant_left_kg", o.propellant_reserve_kg, kInf);
   }
   block = &layout_.peak;
   if (index_peak_ >= 0) {
@@ -428,7 +426,7 @@ OptimalLandingProblem::SegmentArgs OptimalLandingProblem::ArgsOf(const std::vect
   if (kinds_[k] == Kind::kGridded) {
     a.duration_s = HorizonScale(x) * grid_s_[grid_index];
     // the book formulation has no touchdown segment: its flight ends wherever it meets the
-    // ground (MODEL.md), and the remaining segments have zero length
+    // ground (docs/model.md), and the remaining segments have zero length
     if (options_.terminal == TerminalCondition::kBook) a.end = SegmentEnd::kDurationOrGround;
   } else if (kinds_[k] == Kind::kApproach) {
     a.end = SegmentEnd::kAltitude;

@@ -10,7 +10,7 @@ namespace titanrl {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
-constexpr double kMinSpeedKms = 1e-9;  // below this aerodynamic forces vanish (MODEL.md)
+constexpr double kMinSpeedKms = 1e-9;  // below this aerodynamic forces vanish (docs/model.md)
 
 // Sutherland's law for nitrogen: dynamic viscosity in Pa s.
 double NitrogenViscosityPas(double temperature_k) {
@@ -65,13 +65,11 @@ void Validate(const VehicleParams& v) {
   auto within = [](double x, bool zero_allowed, double high, const char* high_text,
                    const char* field, const char* unit) {
     Require(std::isfinite(x) && (zero_allowed ? x >= 0.0 : x > 0.0) && x <= high, field, x,
-            std::string("must be in ") + (zero_allowed ? "[0, " : "(0, ") + high_text + "]" +
-                unit);
+            std::string("must be in ") + (zero_allowed ? "[0, " : "(0, ") + high_text + "]" + unit);
   };
   within(v.mass_kg, false, 1e7, "1e7", "vehicle.mass_kg", " kg");
   if (!v.constant_mass) {
-    Require(std::isfinite(v.propellant_kg) && v.propellant_kg >= 0.0 &&
-                v.propellant_kg < v.mass_kg,
+    Require(std::isfinite(v.propellant_kg) && v.propellant_kg >= 0.0 && v.propellant_kg < v.mass_kg,
             "vehicle.propellant_kg", v.propellant_kg,
             "must be finite, >= 0 and below vehicle.mass_kg (the mass at the start, propellant "
             "included)");

@@ -1,6 +1,6 @@
 #pragma once
 // The point-mass flight model of chapter 15.2 in polar coordinates (equations 15.1-15.18),
-// as specified by MODEL.md: lift and drag from a drag polar with Mach-dependent induced drag,
+// as specified by docs/model.md: lift and drag from a drag polar with Mach-dependent induced drag,
 // thrust on the body axis, inverse-square gravity. The optional Newtonian hypersonic model of
 // equation 15.9 is blended in around Mach 4. The model is immutable and shared; all mutable
 // state (integrator memory, table hints) lives with the caller.
@@ -30,7 +30,7 @@ struct Planet {
 
 /// Direction of the thrust vector.
 enum class ThrustDirection {
-  kBodyAxis,  ///< velocity direction rotated nose-up by alpha (MODEL.md, equation 15.18 level)
+  kBodyAxis,  ///< velocity direction rotated nose-up by alpha (docs/model.md, equation 15.18 level)
   kBookCode,  ///< the book's released code: rotated the other way (tilts down in level flight)
 };
 ThrustDirection ParseThrustDirection(const std::string& text, const std::string& field);
@@ -63,8 +63,8 @@ inline constexpr double kStandardGravityMs2 = 9.80665;
 /// produces no thrust. With constant_mass (the chapter's model) the mass never changes and
 /// thrust costs nothing.
 struct VehicleParams {
-  double mass_kg = 2000.0;  ///< mass at the start, propellant included
-  bool constant_mass = false;  ///< the chapter's model: no propellant, thrust is free
+  double mass_kg = 2000.0;       ///< mass at the start, propellant included
+  bool constant_mass = false;    ///< the chapter's model: no propellant, thrust is free
   double propellant_kg = 200.0;  ///< propellant at the start (part of mass_kg)
   double isp_s = 230.0;          ///< specific impulse (hydrazine monopropellant)
   double wetted_area_m2 = 10.0;
@@ -147,7 +147,7 @@ constexpr double kMaxThrustN = 1e6;
 /// finite and within those bounds (`prefix` ends with its separator: "row 3 ", "segments[2].").
 void ValidateControls(const Controls& u, const std::string& prefix);
 
-/// Derived quantities at one state (the figures of merit of MODEL.md).
+/// Derived quantities at one state (the figures of merit of docs/model.md).
 struct FlightPoint {
   double density_kgm3 = 0.0;
   double temperature_k = 0.0;
@@ -204,7 +204,7 @@ class FlightModel {
   /// Figures of merit at state x (no forces).
   FlightPoint Point(const double* x, std::size_t* hint = nullptr) const;
 
-  /// Induced-drag factor k(M) (MODEL.md).
+  /// Induced-drag factor k(M) (docs/model.md).
   double InducedDragFactor(double mach) const;
 
   /// Circular-orbit speed at altitude (km/s).

@@ -1,5 +1,5 @@
 #pragma once
-// Unit conversions used across the layers. The state is in km and km/s (MODEL.md); options,
+// Unit conversions used across the layers. The state is in km and km/s (docs/model.md); options,
 // outputs and limits are in m, m/s and degrees.
 
 namespace titanrl {

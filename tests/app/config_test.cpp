@@ -37,7 +37,7 @@ TEST(ConfigTest, BookConfigReproducesTheReleasedCode) {
 }
 
 TEST(ConfigTest, BookLandingMatchesTheReleasedCodesRun) {
-  // BOOK_FACTS.md: the released Landing script touches down after about 906 s at about
+  // docs/book_parity.md: the released Landing script touches down after about 906 s at about
   // 99 m/s down and 11 m/s along
   const Config book = LoadConfig(testing::SourcePath("configs/book.toml"));
   const auto model = BuildFlightModel(book.planet, book.atmosphere, book.vehicle);
@@ -64,9 +64,10 @@ TEST(ConfigTest, ErrorsNameKeyValueAndRule) {
   EXPECT_EQ(ErrorOf("[vehicle]\npropellant_kg = -1.0\n"),
             "vehicle.propellant_kg = -1: must be finite, >= 0 and below vehicle.mass_kg (the mass "
             "at the start, propellant included)");
-  EXPECT_EQ(ErrorOf("[vehicle]\nmass_kg = 500.0\npropellant_kg = 500.0\n").rfind(
-                "vehicle.propellant_kg = 500: must be finite, >= 0 and below vehicle.mass_kg", 0),
-            0u);
+  EXPECT_EQ(
+      ErrorOf("[vehicle]\nmass_kg = 500.0\npropellant_kg = 500.0\n")
+          .rfind("vehicle.propellant_kg = 500: must be finite, >= 0 and below vehicle.mass_kg", 0),
+      0u);
   EXPECT_EQ(ErrorOf("[vehicle]\nisp_s = 0.0\n"), "vehicle.isp_s = 0: must be in (0, 1e4] s");
   EXPECT_EQ(ErrorOf("[vehicle]\nisp_s = -230.0\n"), "vehicle.isp_s = -230: must be in (0, 1e4] s");
   EXPECT_EQ(ErrorOf("[vehicle]\nconstant_mass = 1\n"),

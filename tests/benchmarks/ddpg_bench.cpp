@@ -1,6 +1,6 @@
-// DDPG update throughput of the C++ agent on synthetic replay data, the setting of
-// ../shared/peers/ddpg_update_peer.py (same networks, Adam, tau 1e-3, gamma 0.99, 100,000
-// transitions). Run with tools/bench_ddpg, which runs the peer beside it.
+// DDPG update throughput of the C++ agent on synthetic replay data: the book's networks, Adam,
+// tau 1e-3, gamma 0.99, 100,000 transitions, the setting of the Python PyTorch peer that
+// tools/bench_ddpg runs beside it (PEER=script).
 #include <benchmark/benchmark.h>
 
 #include "rl/ddpg.h"

@@ -164,7 +164,6 @@ TEST(OptimalControlTest, FiniteDifferenceGradientsAgreeWithTheSensitivities) {
   }
 }
 
-
 // The segment integrator runs the Simulator's method: the sensitivities are as exact with
 // ARKODE's explicit Runge-Kutta pair and with CVODES BDF (Newton on the whole system).
 TEST(OptimalControlTest, GradientsSingleShootingAlphaThrustErk) {
@@ -227,7 +226,7 @@ OptimalControlOptions SmallBook() {
 
 TEST(OptimalControlTest, GradientsBookFormulation) { CheckGradients(SmallBook()); }
 
-// The book formulation's flight also ends on the ground (MODEL.md): here inside the grid, so
+// The book formulation's flight also ends on the ground (docs/model.md): here inside the grid, so
 // the contact segment carries the event-time correction and the later segments have zero
 // length (their controls act on nothing). A ballistic entry from 100 km (contact after about
 // 950 s, 134 m/s down): a short flight whose end is smooth in the controls. Its sensitivities
