@@ -167,6 +167,14 @@ if(TITANRL_BUILD_TESTS)
              WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/python)
     set_tests_properties(python_module PROPERTIES TIMEOUT 600 ENVIRONMENT
       "PYTHONPATH=${TITANRL_PYTHON_DIR};TITANRL_BINARY=$<TARGET_FILE:titanrl>;TITANRL_ENV_ROLLOUT=$<TARGET_FILE:env_rollout>;TITANRL_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    # the Python training example at a tiny size: train, export, evaluate
+    add_test(NAME python_td3_example
+             COMMAND ${Python_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tools/examples/train_td3.py
+                     --seconds 3 --envs 4 --cases 2 --out ${CMAKE_BINARY_DIR}/td3_example
+                     --binary $<TARGET_FILE:titanrl>
+             WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+    set_tests_properties(python_td3_example PROPERTIES TIMEOUT 300 ENVIRONMENT
+      "PYTHONPATH=${TITANRL_PYTHON_DIR}")
   endif()
   # the hostile-input campaign against the built binary (tests/fuzz/fuzz_cli.py: about 850
   # inputs, about six minutes on two cores); Debian's interpreter, as tools/setup installs it

@@ -105,8 +105,12 @@ class LanderEnv(_gym.Env if _gym is not None else object):
 
     config: a TOML config path or a shipped config's name (None: the built-in defaults);
     overrides: {"SECTION.KEY": value}, applied with the config file's rules.
-    reset(options={"case": case}) flies one of evaluation_cases(); otherwise the episode starts
-    from the config's orbit (with its start spreads, drawn from the seed).
+    reset(seed=k) draws the config's training dispersions as the C++ trainer does: with
+    training.dispersed_fraction > 0 that share of the episodes flies a case drawn from the
+    training stream of the seed (within the [evaluation] ranges, never the evaluation's own
+    cases), the others the nominal model from the config's orbit (with its start spreads).
+    reset(options={"case": case}) flies a given case, for example one of evaluation_cases()
+    (keep those for evaluation). info["case"] is the case flown, None for the nominal model.
     """
 
     metadata = {"render_modes": []}
@@ -132,7 +136,9 @@ class LanderEnv(_gym.Env if _gym is not None else object):
             if not isinstance(seed, (int, np.integer)) or seed < 0:
                 raise ValueError("seed = %r: must be an integer >= 0" % (seed,))
         obs = self._env.reset(None if seed is None else int(seed), case)
-        return obs, {}
+        # the case flown: options["case"], a training draw (training.dispersed_fraction), or
+        # None for the nominal model
+        return obs, {"case": self._env.episode_case}
 
     def step(self, action):
         return self._env.step(np.asarray(action, dtype=np.float64).reshape(-1))
@@ -149,7 +155,11 @@ class VectorLanderEnv:
 
     step(actions (N, n)) -> (obs (N, m), rewards (N,), terminated (N,), truncated (N,), info);
     an environment whose episode ended is reset in the same step (Gymnasium 0.29's autoreset:
-    obs holds the new episode's first observation, info["final_observation"] the last one).
+    obs holds the new episode's first observation, info["final_observation"] (N, m) the last
+    observation of every environment, a finished episode's in its row). For Stable-Baselines3's
+    VecEnv convention, info["terminal_observation"] is a list with, per environment, the last
+    observation of an episode that ended in this step and None for the others.
+    info["action_clipped"] (N,) says which actions lay outside the action space (clipped).
     reset(seed=s) seeds environment k with s + k.
     """
 
@@ -171,7 +181,11 @@ class VectorLanderEnv:
         return self._envs.reset(None if seed is None else int(seed)), {}
 
     def step(self, actions):
-        return self._envs.step(np.asarray(actions, dtype=np.float64))
+        obs, rewards, terminated, truncated, info = self._envs.step(np.asarray(actions, dtype=np.float64))
+        final = info["final_observation"]
+        info["terminal_observation"] = [final[k].copy() if terminated[k] or truncated[k] else None
+                                        for k in range(self.num_envs)]
+        return obs, rewards, terminated, truncated, info
 
     def close(self):
         pass

@@ -35,6 +35,17 @@ namespace {
 
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 
+py::dict FlightCaseDict(const FlightCase& c) {
+  py::dict d;
+  d["atmosphere_table"] = c.atmosphere_table;
+  d["density_scale"] = c.density_scale;
+  d["mass_kg"] = c.mass_kg;
+  d["cd0"] = c.cd0;
+  d["initial_altitude_km"] = c.initial_altitude_km;
+  d["along_track_scale"] = c.along_track_scale;
+  return d;
+}
+
 py::dict CaseDict(const EvaluationCase& c) {
   py::dict d;
   d["scenario"] = ToString(c.scenario);
@@ -63,9 +74,9 @@ T CastField(const py::handle& value, const std::string& field, const std::string
 
 // The keys a case dict may hold: those evaluation_cases() gives (scenario and index name the
 // case and do not change its model).
-constexpr const char* kCaseKeys[] = {"scenario",          "index",   "atmosphere_table",
-                                     "density_scale",     "mass_kg", "cd0",
-                                     "initial_altitude_km", "along_track_scale"};
+constexpr const char* kCaseKeys[] = {
+    "scenario", "index", "atmosphere_table",    "density_scale",
+    "mass_kg",  "cd0",   "initial_altitude_km", "along_track_scale"};
 
 FlightCase CaseFromDict(const py::dict& d, const FlightCase& nominal) {
   std::string known;
@@ -122,6 +133,7 @@ py::dict StepInfo(const StepResult& r, const LanderEnv& env) {
   info["steps"] = env.steps();
   info["alpha_rad"] = r.controls.alpha_rad;
   info["thrust_n"] = r.controls.thrust_n;  // commanded (produced while there is propellant)
+  info["action_clipped"] = r.action_clipped;
   info["mass_kg"] = env.simulator().mass_kg();
   info["propellant_left_kg"] = env.simulator().propellant_left_kg();
   info["end"] = r.done() ? ToString(r.end) : std::string();
@@ -141,7 +153,8 @@ std::vector<double> ActionVector(const Array& action, const LanderEnv& env) {
   return std::vector<double>(action.data(), action.data() + n);
 }
 
-// One environment of a config with its own seed stream (Gymnasium's reset(seed) semantics)
+// One environment of a config with its own seed streams (Gymnasium's reset(seed) semantics):
+// the starts, and the training dispersions as the C++ trainer draws them.
 class Env {
  public:
   Env(const std::string& config_path, const std::vector<std::string>& overrides)
@@ -149,23 +162,42 @@ class Env {
         nominal_model_(BuildFlightModel(config_.planet, config_.atmosphere, config_.vehicle)),
         models_(config_.planet, config_.atmosphere.density_interpolation, config_.vehicle),
         env_(nominal_model_, config_.integrator, config_.environment),
-        seeder_(std::random_device{}()) {}
+        seeder_(std::random_device{}()),
+        case_rng_(CaseRng(std::random_device{}(), CaseStream::kTraining)) {
+    if (config_.training.dispersed_fraction > 0.0)
+      Validate(config_.evaluation.dispersions, "evaluation");
+  }
 
+  // A seed starts the episode as LanderEnv::Reset(seed) does and seeds the streams that later
+  // resets without a seed draw from. With training.dispersed_fraction > 0 that share of the
+  // episodes flies a case drawn from the training stream (CaseStream::kTraining, never the
+  // evaluation's) within the [evaluation] ranges, as the trainer's episodes do.
   Observation Reset(std::optional<std::uint64_t> seed, const std::optional<py::dict>& flight_case) {
-    // a seed starts the episode as LanderEnv::Reset(seed) does and seeds the stream that
-    // later resets without a seed draw their seeds from
-    if (seed) seeder_.seed(*seed);
+    if (seed) {
+      seeder_.seed(*seed);
+      case_rng_ = CaseRng(*seed, CaseStream::kTraining);
+    }
     const std::uint64_t draw = seed ? *seed : seeder_();
+    done_ = false;
+    episode_case_.reset();
+    const FlightCase nominal = NominalCase(EvaluatorSetupOf(config_));
     if (flight_case) {
-      const FlightCase c = CaseFromDict(*flight_case, NominalCase(EvaluatorSetupOf(config_)));
-      env_.SetModel(models_.For(c));
-      done_ = false;
-      return env_.ResetAt(c.initial_altitude_km, c.along_track_scale);
+      episode_case_ = CaseFromDict(*flight_case, nominal);
+    } else if (config_.training.dispersed_fraction > 0.0) {
+      std::uniform_real_distribution<double> zero_one(0.0, 1.0);
+      if (zero_one(case_rng_) < config_.training.dispersed_fraction)
+        episode_case_ = DrawCase(config_.evaluation.dispersions, nominal, case_rng_);
+    }
+    if (episode_case_) {
+      env_.SetModel(models_.For(*episode_case_));
+      return env_.ResetAt(episode_case_->initial_altitude_km, episode_case_->along_track_scale);
     }
     env_.SetModel(nominal_model_);
-    done_ = false;
     return env_.Reset(draw);
   }
+
+  /// The case this episode flies (reset's `case` or a training draw); none for the nominal model.
+  const std::optional<FlightCase>& episode_case() const { return episode_case_; }
 
   StepResult Step(const std::vector<double>& action) {
     if (done_) throw std::logic_error("step() after the episode ended: call reset() first");
@@ -184,6 +216,8 @@ class Env {
   CaseModels models_;
   LanderEnv env_;
   std::mt19937_64 seeder_;
+  std::mt19937_64 case_rng_;
+  std::optional<FlightCase> episode_case_;
   bool done_ = true;
 };
 
@@ -256,7 +290,9 @@ class VectorEnv {
     }
     std::vector<std::string> ends(n);
     py::array_t<double> vertical(n), horizontal(n);
+    py::array_t<bool> clipped(n);
     for (std::size_t k = 0; k < n; ++k) {
+      clipped.mutable_at(k) = results[k].action_clipped;
       rewards.mutable_at(k) = results[k].reward;
       terminated.mutable_at(k) = results[k].terminated;
       truncated.mutable_at(k) = results[k].truncated;
@@ -271,6 +307,7 @@ class VectorEnv {
     info["final_observation"] = final_obs;
     info["touchdown_vertical_ms"] = vertical;
     info["touchdown_horizontal_ms"] = horizontal;
+    info["action_clipped"] = clipped;
     return py::make_tuple(obs, rewards, terminated, truncated, info);
   }
 
@@ -448,7 +485,11 @@ PYBIND11_MODULE(_titanrl, m) {
           "observation_names",
           [](Env& e) { return ObservationNames(e.config().environment.observations); })
       .def_property_readonly("config_toml", [](Env& e) { return ToToml(e.config()); })
-      .def_property_readonly("done", &Env::done);
+      .def_property_readonly("done", &Env::done)
+      .def_property_readonly("episode_case", [](Env& e) -> py::object {
+        if (!e.episode_case()) return py::none();
+        return FlightCaseDict(*e.episode_case());
+      });
 
   py::class_<VectorEnv>(m, "VectorEnv")
       .def(py::init<int, const std::string&, const std::vector<std::string>&>(), py::arg("n"),

@@ -37,9 +37,9 @@ std::vector<std::string> ObservationNames(ObservationSet set) {
 
 ObservationSet ObservationSetFromNames(const std::vector<std::string>& names,
                                        const std::string& field) {
-  for (ObservationSet set : {ObservationSet::kState, ObservationSet::kStateAero,
-                             ObservationSet::kStatePropellant,
-                             ObservationSet::kStateAeroPropellant}) {
+  for (ObservationSet set :
+       {ObservationSet::kState, ObservationSet::kStateAero, ObservationSet::kStatePropellant,
+        ObservationSet::kStateAeroPropellant}) {
     if (names == ObservationNames(set)) return set;
   }
   std::string text = "[";
@@ -137,7 +137,11 @@ LanderEnv::LanderEnv(std::shared_ptr<const FlightModel> model, IntegratorOptions
     : options_(options), sim_(std::move(model), integrator) {
   Validate(options_);
   const double r_max = sim_.model().planet().radius_km + options_.max_altitude_km;
-  observation_spec_ = {{sim_.model().planet().radius_km, -10.0, -10.0}, {r_max, 10.0, 10.0}};
+  // the ground less a micrometre: the touchdown state is a root found within the integrator's
+  // altitude tolerance, so the last observation's r may lie a rounding below the radius
+  constexpr double kBelowGroundKm = 1e-9;
+  observation_spec_ = {{sim_.model().planet().radius_km - kBelowGroundKm, -10.0, -10.0},
+                       {r_max, 10.0, 10.0}};
   if (ObservesAero(options_.observations)) {
     observation_spec_.low.push_back(0.0);
     observation_spec_.high.push_back(1000.0);  // m/s^2: far above any glide's deceleration
@@ -225,6 +229,8 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   u.thrust_n = o.actions == ControlSet::kAlphaThrust
                    ? std::clamp(action[1], action_spec_.low[1], action_spec_.high[1])
                    : o.bounds.fixed_thrust_n;
+  const bool clipped = u.alpha_rad != action[0] ||
+                       (o.actions == ControlSet::kAlphaThrust && u.thrust_n != action[1]);
   if (u.thrust_n < o.engine_cutoff_n) u.thrust_n = 0.0;
   const double t0 = sim_.time_s();
   const double heat0 = sim_.integrals().heat_load;
@@ -232,6 +238,7 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]), observer);
   ++steps_;
   StepResult r;
+  r.action_clipped = clipped;
   r.observation = Observe();
   r.dt_s = sim_.time_s() - t0;
   r.heat = sim_.integrals().heat_load - heat0;

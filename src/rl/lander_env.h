@@ -64,7 +64,7 @@ struct LanderEnvOptions {
   double initial_altitude_spread_km = 0.0;  ///< reset draws h0 uniformly in +- this
   double along_track_speed_spread = 0.0;    ///< reset scales ut0 by 1 + U(-x, x)
   ControlSet actions = ControlSet::kAlphaThrust;
-  ControlBounds bounds;      ///< the control box; fixed_thrust_n when actions = "alpha"
+  ControlBounds bounds;  ///< the control box; fixed_thrust_n when actions = "alpha"
   /// A commanded thrust below this (N) is flown as none: the engine's lowest throttle setting,
   /// and the way a tanh actor (which reaches its bound only asymptotically) shuts it off
   double engine_cutoff_n = 0.0;
@@ -168,9 +168,10 @@ struct StepResult {
   bool terminated = false;
   /// The step limit cut the episode short without a penalty: the state is not terminal.
   bool truncated = false;
-  double dt_s = 0.0;  ///< the interval actually flown (shorter at touchdown)
-  double heat = 0.0;  ///< heat integral over the interval
-  Controls controls;  ///< the controls held (after clipping)
+  double dt_s = 0.0;            ///< the interval actually flown (shorter at touchdown)
+  double heat = 0.0;            ///< heat integral over the interval
+  Controls controls;            ///< the controls held (after clipping)
+  bool action_clipped = false;  ///< the action lay outside the action space and was clipped to it
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0;
   bool soft_landing = false;  ///< touchdown within the environment's touchdown limits
 };

@@ -42,7 +42,7 @@ class EnvironmentTest(unittest.TestCase):
         obs, info = env.reset(seed=3)
         self.assertEqual(obs.shape, (5,))
         self.assertEqual(obs.dtype, np.float64)
-        self.assertEqual(info, {})
+        self.assertEqual(set(info), {"case"})
         obs, reward, terminated, truncated, info = env.step(np.array([0.5, 100.0]))
         self.assertIsInstance(reward, float)
         self.assertIsInstance(terminated, bool)
@@ -55,7 +55,9 @@ class EnvironmentTest(unittest.TestCase):
         self.assertIsNone(env.render())
 
     def test_rollout_equals_the_cpp_environment_bit_for_bit(self):
-        for config, overrides in ((LANDING, {}), (BOOK, {"environment.initial_altitude_spread_km": 4.0})):
+        # the nominal model on both sides (env_rollout flies LanderEnv::Reset(seed) alone)
+        for config, overrides in ((LANDING, {"training.dispersed_fraction": 0.0}),
+                                  (BOOK, {"environment.initial_altitude_spread_km": 4.0})):
             args = [ROLLOUT, config, "11"] + ["%s=%s" % (k, v) for k, v in overrides.items()]
             lines = subprocess.run(args, capture_output=True, text=True, check=True).stdout.splitlines()
             env = titanrl.LanderEnv(config, overrides=overrides)
@@ -83,6 +85,48 @@ class EnvironmentTest(unittest.TestCase):
         self.assertFalse(np.array_equal(first, second))
         b.reset(seed=9)
         self.assertTrue(np.array_equal(first, b.reset()[0]))
+
+    def test_every_observation_of_an_episode_lies_in_the_observation_space(self):
+        env = titanrl.LanderEnv(LANDING, overrides={"training.dispersed_fraction": 0.0})
+        obs, _ = env.reset(seed=2)
+        space = env.observation_space
+        terminated = truncated = False
+        while not (terminated or truncated):
+            self.assertTrue(np.all(obs >= space.low) and np.all(obs <= space.high), obs)
+            obs, _, terminated, truncated, info = env.step(np.array([0.7, 0.0]))
+            self.assertFalse(info["action_clipped"])
+        self.assertEqual(info["end"], "touchdown")
+        # the touchdown state, found within the integrator's altitude tolerance
+        self.assertTrue(np.all(obs >= space.low) and np.all(obs <= space.high), obs)
+
+    def test_a_seed_draws_the_training_dispersions_not_the_evaluation_cases(self):
+        env = titanrl.LanderEnv(LANDING)  # training.dispersed_fraction = 0.75
+        cases = [env.reset(seed=k)[1]["case"] for k in range(60)]
+        drawn = [c for c in cases if c is not None]
+        # 0.75 of 60 episodes: 45 expected; 30-57 holds with probability above 0.9999
+        self.assertGreaterEqual(len(drawn), 30)
+        self.assertLessEqual(len(drawn), 57)
+        tables = {c["atmosphere_table"] for c in drawn}
+        self.assertGreater(len(tables), 1)
+        for c in drawn:
+            self.assertGreaterEqual(c["density_scale"], 0.9)
+            self.assertLessEqual(c["density_scale"], 1.1)
+            self.assertLessEqual(abs(c["mass_kg"] / 2000.0 - 1.0), 0.05 + 1e-12)
+        # the episode flies its case: the same start as the case given explicitly
+        k = next(i for i, c in enumerate(cases) if c is not None)
+        obs, info = env.reset(seed=k)
+        again, _ = titanrl.LanderEnv(LANDING).reset(options={"case": info["case"]})
+        self.assertTrue(np.array_equal(obs, again))
+        # a seed repeats its draws; the stream goes on without one
+        other = titanrl.LanderEnv(LANDING)
+        self.assertEqual(other.reset(seed=k)[1]["case"], info["case"])
+        self.assertEqual(other.reset()[1]["case"], env.reset()[1]["case"])
+        # never the report's cases (the evaluation stream)
+        report = {(c["density_scale"], c["mass_kg"]) for c in titanrl.evaluation_cases(LANDING, n=200)}
+        self.assertFalse(report & {(c["density_scale"], c["mass_kg"]) for c in drawn})
+        # without dispersions every episode is nominal
+        nominal = titanrl.LanderEnv(LANDING, overrides={"training.dispersed_fraction": 0.0})
+        self.assertTrue(all(nominal.reset(seed=k)[1]["case"] is None for k in range(10)))
 
     def test_errors_are_value_errors_with_the_cli_message_and_a_finished_episode_refuses_a_step(self):
         with self.assertRaisesRegex(ValueError, r"environment.max_steps = -3: must be in \[1, 1e7\]"):
@@ -166,9 +210,17 @@ class VectorTest(unittest.TestCase):
                 self.assertTrue(np.array_equal(o, info["final_observation"][k]))
         self.assertTrue(truncated.all())
         self.assertEqual(info["end"], ["step_limit"] * 3)
+        # Stable-Baselines3's per-environment terminal observations, and no action clipped
+        for k in range(3):
+            self.assertTrue(np.array_equal(info["terminal_observation"][k], info["final_observation"][k]))
+        self.assertFalse(info["action_clipped"].any())
         # the returned observations start the next episodes (drawn from the continuing streams)
         self.assertTrue(np.all(np.abs(obs[:, 2] - 1.7671) < 0.01))
         self.assertFalse(np.array_equal(obs, info["final_observation"]))
+        # an environment still flying has no terminal observation; a clipped action is flagged
+        _, _, _, _, info = vec.step(np.array([[2.0, 0.0], [0.4, 100.0], [0.7, 900.0]]))
+        self.assertEqual(info["terminal_observation"], [None, None, None])
+        self.assertEqual(list(info["action_clipped"]), [True, False, True])
         with self.assertRaisesRegex(ValueError, "actions shape"):
             vec.step(np.zeros((2, 2)))
 
