@@ -42,10 +42,11 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
                   "re-planning guidance and "
                   "the oracle solve")
       ->capture_default_str();
-  cmd->add_option("--contenders", f.contenders,
-                  "comma-separated: policy, replanning, open_loop (default evaluation.contenders: "
-                  "policy,open_loop; the "
-                  "re-planning guidance takes about 7 s per case on one core)");
+  cmd->add_option(
+      "--contenders", f.contenders,
+      "comma-separated: policy, replanning, open_loop (default evaluation.contenders: "
+      "policy,open_loop; the "
+      "re-planning guidance takes about 15 s per case on one core, the oracle as long)");
   cmd->add_flag(
       "--oracle", f.oracle,
       "also solve every case with its own true model: which cases can land softly at all, and each "
@@ -265,6 +266,8 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.only_cases = request.only_cases;
   context.seed = request.seed;
   context.touchdown = config.evaluation.touchdown;
+  context.dispersions = config.evaluation.dispersions;
+  context.nominal_case = NominalCase(request.setup);
   if (!f.policy_path.empty()) {
     const std::string metrics =
         (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();

@@ -70,6 +70,16 @@ std::string Fixed(double v, int digits) {
   return out.str();
 }
 
+std::string FixedBeside(double v, double limit, int digits) {
+  if (!std::isfinite(v) || !std::isfinite(limit) || v == limit) return Fixed(v, digits);
+  for (; digits < 9; ++digits) {
+    const double shown = std::stod(Fixed(v, digits));
+    // the printed value must stand on v's side of the limit, not on it
+    if (shown != limit && (shown < limit) == (v < limit)) break;
+  }
+  return Fixed(v, digits);
+}
+
 void PrintSummary(const std::string& label, const nlohmann::json& s) {
   std::cout << label << ": " << s["status"].get<std::string>();
   if (s["touchdown"].get<bool>()) {

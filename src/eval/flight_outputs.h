@@ -26,6 +26,9 @@ nlohmann::json FlightSummary(const RunResult& result, double t0_s, double initia
 void PrintSummary(const std::string& label, const nlohmann::json& summary);
 /// Fixed-point formatting.
 std::string Fixed(double v, int digits);
+/// Fixed(v, digits), with more digits (up to 9) where fewer would not show which side of
+/// `limit` v lies on (2.9995 against 3 is "2.9995", not "3.000").
+std::string FixedBeside(double v, double limit, int digits);
 
 /// Writes JSON atomically, pretty-printed.
 void WriteJson(const std::string& path, const nlohmann::json& json);

@@ -14,12 +14,10 @@ const EnumTable<Contender> kContenders = {{"policy", Contender::kPolicy},
                                           {"replanning", Contender::kReplanning},
                                           {"baseline", Contender::kBaseline},
                                           {"oracle", Contender::kOracle}};
-const EnumTable<FlightOutcome> kOutcomes = {{"touchdown", FlightOutcome::kTouchdown},
-                                            {"step_limit", FlightOutcome::kStepLimit},
-                                            {"out_of_bounds", FlightOutcome::kOutOfBounds},
-                                            {"time_limit", FlightOutcome::kTimeLimit},
-                                            {"failure", FlightOutcome::kFailure},
-                                            {"ran_dry", FlightOutcome::kRanDry}};
+const EnumTable<FlightOutcome> kOutcomes = {
+    {"touchdown", FlightOutcome::kTouchdown},       {"step_limit", FlightOutcome::kStepLimit},
+    {"out_of_bounds", FlightOutcome::kOutOfBounds}, {"time_limit", FlightOutcome::kTimeLimit},
+    {"failure", FlightOutcome::kFailure},           {"ran_dry", FlightOutcome::kRanDry}};
 }  // namespace
 
 std::string ToString(Contender contender) { return EnumName(contender, kContenders); }
@@ -278,9 +276,9 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
           v.push_back(MetricValue(*f, m.name));
       }
       if (v.empty()) {
-        g["metrics"][m.name] = {{"mean", nullptr}, {"std", nullptr}, {"min", nullptr},
-                                {"p5", nullptr},   {"p50", nullptr}, {"p95", nullptr},
-                                {"max", nullptr},  {"flights", 0}};
+        g["metrics"][m.name] = {{"mean", nullptr},  {"std", nullptr}, {"min", nullptr},
+                                {"p5", nullptr},    {"p50", nullptr}, {"p95", nullptr},
+                                {"p99_7", nullptr}, {"max", nullptr}, {"flights", 0}};
         continue;
       }
       double mean = 0.0;
@@ -295,6 +293,7 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
                               {"p5", Percentile(v, 5)},
                               {"p50", Percentile(v, 50)},
                               {"p95", Percentile(v, 95)},
+                              {"p99_7", Percentile(v, 99.7)},  // the 3-sigma of a normal law
                               {"max", *std::max_element(v.begin(), v.end())},
                               {"flights", v.size()}};
     }

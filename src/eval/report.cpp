@@ -24,6 +24,14 @@ using report::Spread;
 
 namespace {
 
+constexpr const char* kMonteCarloText =
+    "The dispersed cases draw each parameter independently from the distribution below, from "
+    "the evaluation seed. Per contender over those cases: the mean, three standard deviations, "
+    "mean + 3 sigma (the bound a normal law would put on 99.87 % of the flights) and the 99.7th "
+    "percentile of the flights themselves: where the two differ, the distribution is not "
+    "normal and the percentile is the one to trust. Touchdown speeds are over the flights that "
+    "touched down.";
+
 constexpr const char* kOracleText =
     "The oracle solves each case's landing problem with the case's own model (its dispersions "
     "known) from its "
@@ -52,6 +60,12 @@ std::string MarkdownReport(const report::Sections& s, const ReportContext& c) {
     md << "## Against the oracle\n\n"
        << kOracleText << "\n\n"
        << s.against_oracle.Markdown() << "\n";
+  if (!s.monte_carlo.rows.empty()) {
+    md << "## Monte-Carlo statistics\n\n"
+       << kMonteCarloText << "\n\n"
+       << s.dispersions.Markdown() << "\n"
+       << s.monte_carlo.Markdown() << "\n";
+  }
   if (!s.by_dispersion.rows.empty()) {
     md << "## Success by dispersion\n\nSoft landings of the dispersed cases per atmosphere table "
           "and per third of "
@@ -119,6 +133,11 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c,
   if (!s.against_oracle.rows.empty()) {
     html << "<h2>Against the oracle</h2>\n<p>" << Html(kOracleText) << "</p>\n"
          << s.against_oracle.HtmlTable() << "\n";
+  }
+  if (!s.monte_carlo.rows.empty()) {
+    html << "<h2>Monte-Carlo statistics</h2>\n<p>" << Html(kMonteCarloText) << "</p>\n"
+         << s.dispersions.HtmlTable() << "\n"
+         << s.monte_carlo.HtmlTable() << "\n";
   }
   if (!s.by_dispersion.rows.empty()) {
     html << "<h2>Success by dispersion</h2>\n<p>Soft landings of the dispersed cases per "
@@ -269,6 +288,28 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
                  {"seed", c.seed},
                  {"command", c.command_line},
                  {"threads", c.threads}};
+  const DispersionOptions& d = c.dispersions;
+  const FlightCase& n = c.nominal_case;
+  j["inputs"]["dispersions"] = {
+      {"atmosphere_tables", {{"distribution", "uniform choice"}, {"values", d.atmosphere_tables}}},
+      {"density_scale",
+       {{"distribution", "uniform"}, {"low", d.density_scale_min}, {"high", d.density_scale_max}}},
+      {"mass_kg",
+       {{"distribution", "uniform"},
+        {"low", n.mass_kg * (1.0 - d.mass_spread)},
+        {"high", n.mass_kg * (1.0 + d.mass_spread)}}},
+      {"cd0",
+       {{"distribution", "uniform"},
+        {"low", n.cd0 * (1.0 - d.cd0_spread)},
+        {"high", n.cd0 * (1.0 + d.cd0_spread)}}},
+      {"initial_altitude_km",
+       {{"distribution", "uniform"},
+        {"low", n.initial_altitude_km - d.initial_altitude_spread_km},
+        {"high", n.initial_altitude_km + d.initial_altitude_spread_km}}},
+      {"along_track_scale",
+       {{"distribution", "uniform"},
+        {"low", 1.0 - d.along_track_speed_spread},
+        {"high", 1.0 + d.along_track_speed_spread}}}};
   j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
   j["versions"] = {{"titanrl", TITANRL_VERSION},

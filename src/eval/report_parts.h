@@ -147,7 +147,8 @@ struct Sections {
   std::vector<ReportFigure> figures;
   std::vector<std::pair<std::string, Table>> headlines;  ///< per scenario
   Table against_oracle, by_dispersion, worst, glossary, performance;
-  std::string findings;                                ///< "- ..." lines
+  Table dispersions, monte_carlo;  ///< what the cases draw; mean / 3-sigma / p99.7 per contender
+  std::string findings;            ///< "- ..." lines
   std::vector<std::pair<std::string, Table>> details;  ///< per scenario
   std::string intro, limits, inputs;
 };

@@ -24,9 +24,23 @@ std::string ScenarioTitle(const std::string& scenario, long flights) {
          (scenario == "nominal" ? (flights == 1 ? " flight)" : " flights)") : " cases)");
 }
 
+// What heat loads are compared with: the oracle's where it flew the scenario, else the nominal
+// optimum (the plan flown in the nominal case); null when neither was flown.
+struct HeatReference {
+  const nlohmann::json* aggregate = nullptr;
+  std::string label;
+};
+HeatReference HeatReferenceOf(const nlohmann::json& agg, const std::string& scenario) {
+  if (agg[scenario].contains("oracle")) return {&agg[scenario]["oracle"], "oracle"};
+  if (agg.contains("nominal") && agg["nominal"].contains("baseline"))
+    return {&agg["nominal"]["baseline"], "nominal optimum"};
+  return {};
+}
+
 // One table per scenario: a row per quantity, a column per contender (narrow enough for a
 // phone-width page whatever the number of contenders).
-std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& agg) {
+std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& agg,
+                                                          const TouchdownLimits& limits) {
   std::vector<std::pair<std::string, Table>> tables;
   for (const char* scenario : {"nominal", "dispersed"}) {
     if (!agg.contains(scenario)) continue;
@@ -41,27 +55,35 @@ std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& 
       t.rows.push_back(r);
     };
     row("soft landings (95 % CI)", [](const nlohmann::json& g) {
+      // one deterministic flight has no interval
+      if (g["flights"].get<long>() <= 1) return Percent(g["success_rate"].get<double>());
       auto bound = [&](int k) { return Fixed(100.0 * g["success_rate_ci95"][k].get<double>(), 1); };
       return Percent(g["success_rate"].get<double>()) + " (" + bound(0) + "-" + bound(1) + " %)";
     });
     row("how the flights ended", [](const nlohmann::json& g) { return Outcomes(g["outcomes"]); });
     // touchdown speeds: the mean, and the spread where there is one
-    auto speed = [](const char* metric) {
-      return [metric](const nlohmann::json& g) {
+    auto speed = [](const char* metric, double limit) {
+      return [metric, limit](const nlohmann::json& g) {
         const nlohmann::json& m = g["metrics"][metric];
-        if (m["flights"].get<long>() <= 1) return Fixed(Statistic(m, "mean"), 3);
-        return Fixed(Statistic(m, "mean"), 3) + " / " + Fixed(Statistic(m, "p95"), 3) + " / " +
-               Fixed(Statistic(m, "max"), 3);
+        auto shown = [&](const char* statistic) {
+          return FixedBeside(Statistic(m, statistic), limit, 3);
+        };
+        if (m["flights"].get<long>() <= 1) return shown("mean");
+        return shown("mean") + " / " + shown("p95") + " / " + shown("max");
       };
     };
-    row("touchdown vertical speed, m/s (mean / p95 / max)", speed("touchdown_vertical_ms"));
-    row("touchdown horizontal speed, m/s (mean / p95 / max)", speed("touchdown_horizontal_ms"));
-    const bool plan = by_contender.contains("baseline");
+    row("touchdown vertical speed, m/s (mean / p95 / max)",
+        speed("touchdown_vertical_ms", limits.max_vertical_speed_ms));
+    row("touchdown horizontal speed, m/s (mean / p95 / max)",
+        speed("touchdown_horizontal_ms", limits.max_horizontal_speed_ms));
+    const HeatReference reference = HeatReferenceOf(agg, scenario);
     row("heat load, mean", [&](const nlohmann::json& g) {
       const double heat = Statistic(g["metrics"]["heat_load"], "mean");
-      if (!plan || &g == &by_contender["baseline"]) return Num(heat);
-      const double plan_heat = Statistic(by_contender["baseline"]["metrics"]["heat_load"], "mean");
-      return Num(heat) + " (" + Fixed(heat / std::max(1e-300, plan_heat), 2) + " x plan)";
+      if (!reference.aggregate || &g == reference.aggregate) return Num(heat);
+      const double reference_heat =
+          Statistic((*reference.aggregate)["metrics"]["heat_load"], "mean");
+      return Num(heat) + " (" + Fixed(heat / std::max(1e-300, reference_heat), 3) + " x " +
+             reference.label + ")";
     });
     row("mean heating rate, mean", [](const nlohmann::json& g) {
       return Num(Statistic(g["metrics"]["mean_heating_rate"], "mean"));
@@ -75,7 +97,8 @@ std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& 
   return tables;
 }
 
-std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
+std::string Findings(const nlohmann::json& summary, const EvaluationResult& r,
+                     const TouchdownLimits& limits) {
   const nlohmann::json& agg = summary["aggregates"];
   // findings in words, from the same numbers
   std::ostringstream findings;
@@ -84,7 +107,7 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
     auto m = [](const nlohmann::json& g, const char* name) {
       return Statistic(g["metrics"][name], "mean");
     };
-    const bool open_loop = agg[scenario].contains("baseline");
+    const HeatReference reference = HeatReferenceOf(agg, scenario);
     std::string line;
     long cases = 0;
     for (const std::string& contender : ContenderNames()) {
@@ -93,15 +116,14 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r) {
       cases = g["flights"].get<long>();
       line += std::string(line.empty() ? "" : "; ") + "the " + ContenderTitle(contender) +
               " lands softly in " + Percent(g["success_rate"].get<double>()) + " (mean touchdown " +
-              Fixed(m(g, "touchdown_vertical_ms"), 3) + " / " +
-              Fixed(m(g, "touchdown_horizontal_ms"), 3) + " m/s down / along, heat load " +
-              Num(m(g, "heat_load"));
-      if (open_loop && contender != "baseline") {
+              FixedBeside(m(g, "touchdown_vertical_ms"), limits.max_vertical_speed_ms, 3) + " / " +
+              FixedBeside(m(g, "touchdown_horizontal_ms"), limits.max_horizontal_speed_ms, 3) +
+              " m/s down / along, heat load " + Num(m(g, "heat_load"));
+      if (reference.aggregate && &g != reference.aggregate) {
         line +=
             ", " +
-            Fixed(m(g, "heat_load") / std::max(1e-300, m(agg[scenario]["baseline"], "heat_load")),
-                  2) +
-            " x the open-loop plan's";
+            Fixed(m(g, "heat_load") / std::max(1e-300, m(*reference.aggregate, "heat_load")), 3) +
+            " x the " + reference.label + "'s";
       }
       line += ")";
     }
@@ -235,7 +257,59 @@ Table DispersionTable(const nlohmann::json& summary) {
   return by_dispersion;
 }
 
-Table WorstTable(const nlohmann::json& summary) {
+// The dispersions the cases draw from (summary.inputs.dispersions).
+Table DispersionsTable(const nlohmann::json& summary) {
+  Table t;
+  t.header = {"parameter", "distribution", "range"};
+  if (!summary["inputs"].contains("dispersions")) return t;
+  for (const auto& [name, d] : summary["inputs"]["dispersions"].items()) {
+    std::string range;
+    if (d.contains("values")) {
+      for (const auto& v : d["values"]) range += (range.empty() ? "" : ", ") + v.get<std::string>();
+    } else {
+      range = Num(d["low"].get<double>(), 6) + " to " + Num(d["high"].get<double>(), 6);
+    }
+    t.rows.push_back({name, d["distribution"].get<std::string>(), range});
+  }
+  return t;
+}
+
+// The figures a GNC Monte-Carlo table quotes, per contender over the dispersed cases: mean,
+// 3 sigma, mean + 3 sigma and the 99.7th percentile (what mean + 3 sigma would be for a
+// normal law), and the worst.
+Table MonteCarloTable(const nlohmann::json& agg, const TouchdownLimits& limits) {
+  Table t;
+  t.header = {"contender", "quantity", "mean", "3 sigma", "mean + 3 sigma", "p99.7", "max"};
+  if (!agg.contains("dispersed")) return t;
+  struct Quantity {
+    const char* metric;
+    const char* title;
+    double limit;
+  };
+  const Quantity quantities[] = {
+      {"touchdown_vertical_ms", "touchdown vertical speed, m/s", limits.max_vertical_speed_ms},
+      {"touchdown_horizontal_ms", "touchdown horizontal speed, m/s",
+       limits.max_horizontal_speed_ms},
+      {"heat_load", "heat load", NAN},
+      {"propellant_used_kg", "propellant used, kg", NAN}};
+  for (const std::string& contender : FlownContenders(agg["dispersed"])) {
+    const nlohmann::json& metrics = agg["dispersed"][contender]["metrics"];
+    for (const Quantity& q : quantities) {
+      if (!metrics.contains(q.metric) || metrics[q.metric]["flights"].get<long>() < 2) continue;
+      const nlohmann::json& m = metrics[q.metric];
+      const double mean = Statistic(m, "mean"), sigma3 = 3.0 * Statistic(m, "std");
+      auto shown = [&](double v) {
+        return std::isfinite(q.limit) ? FixedBeside(v, q.limit, 3) : Num(v);
+      };
+      t.rows.push_back({ContenderTitle(contender), q.title, shown(mean), shown(sigma3),
+                        shown(mean + sigma3), shown(Statistic(m, "p99_7")),
+                        shown(Statistic(m, "max"))});
+    }
+  }
+  return t;
+}
+
+Table WorstTable(const nlohmann::json& summary, const TouchdownLimits& limits) {
   // the worst failed flights of each contender, with their cases
   Table worst;
   worst.header = {
@@ -247,8 +321,11 @@ Table WorstTable(const nlohmann::json& summary) {
       worst.rows.push_back({ContenderTitle(contender), std::to_string(w["case"].get<long>()),
                             w["outcome"].get<std::string>(),
                             w.contains("touchdown_vertical_ms")
-                                ? Fixed(w["touchdown_vertical_ms"].get<double>(), 3) + " / " +
-                                      Fixed(w["touchdown_horizontal_ms"].get<double>(), 3)
+                                ? FixedBeside(w["touchdown_vertical_ms"].get<double>(),
+                                              limits.max_vertical_speed_ms, 3) +
+                                      " / " +
+                                      FixedBeside(w["touchdown_horizontal_ms"].get<double>(),
+                                                  limits.max_horizontal_speed_ms, 3)
                                 : std::string("-"),
                             w["atmosphere_table"].get<std::string>(),
                             Fixed(w["density_scale"].get<double>(), 4),
@@ -347,14 +424,29 @@ Table OracleTable(const nlohmann::json& summary) {
   return against_oracle;
 }
 
-std::string Intro() {
+// What the policy reads, from its metadata (observation.names).
+std::string PolicyInputs(const EvaluationResult& r) {
+  const nlohmann::json& m = r.policy_metadata;
+  if (!m.contains("observation") || !m["observation"].contains("names") ||
+      !m["observation"]["names"].is_array() || m["observation"]["names"].empty()) {
+    return "the state (radius, radial and along-track speed)";
+  }
+  const nlohmann::json& names = m["observation"]["names"];
+  std::string inputs = std::to_string(names.size()) + " inputs (";
+  for (std::size_t i = 0; i < names.size(); ++i)
+    inputs += (i ? ", " : "") + std::string("`") + names[i].get<std::string>() + "`";
+  return inputs + ")";
+}
+
+std::string Intro(const EvaluationResult& r) {
   const std::string intro =
       "A point-mass vehicle starts in a circular orbit around Titan and must reach the ground as "
       "slowly as "
       "possible while collecting little aerodynamic heating. Up to three controllers fly it here. "
       "The **learned "
-      "policy** is a neural network that reads the state (radius, radial and along-track speed) "
-      "every "
+      "policy** is a neural network that reads " +
+      PolicyInputs(r) +
+      " every "
       "control interval and sets the angle of attack alpha and the thrust (closed loop). **Optimal "
       "guidance "
       "(re-planning)** re-solves the optimal landing from the true state at re-plan points (every "
@@ -419,15 +511,17 @@ Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
                        const nlohmann::json& summary) {
   const nlohmann::json& agg = summary["aggregates"];
   Sections s;
-  s.headlines = HeadlineTables(agg);
-  s.findings = Findings(summary, r);
+  s.headlines = HeadlineTables(agg, c.touchdown);
+  s.findings = Findings(summary, r, c.touchdown);
   s.details = DistributionTables(agg);
   s.by_dispersion = DispersionTable(summary);
-  s.worst = WorstTable(summary);
+  s.worst = WorstTable(summary, c.touchdown);
+  s.dispersions = DispersionsTable(summary);
+  s.monte_carlo = MonteCarloTable(agg, c.touchdown);
   s.glossary = GlossaryTable();
   s.performance = PerformanceTable(summary);
   s.against_oracle = OracleTable(summary);
-  s.intro = Intro();
+  s.intro = Intro(r);
   s.limits = Limits(c);
   s.inputs = Inputs(c, summary);
   return s;

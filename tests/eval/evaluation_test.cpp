@@ -7,6 +7,7 @@
 
 #include "eval/cases.h"
 #include "eval/evaluator.h"
+#include "eval/flight_outputs.h"
 #include "eval/metrics.h"
 #include "util/error.h"
 
@@ -165,6 +166,17 @@ TEST(EvaluationMetricsTest, WorstFlightsAreThoseInTheAirThenTheHardestTouchdowns
   EXPECT_EQ(w[1]["case"], 2);
   EXPECT_EQ(w[2]["case"], 5);
   EXPECT_FALSE(w[0].contains("touchdown_vertical_ms"));
+}
+
+// A speed beside its limit shows which side it lies on.
+TEST(EvaluationReportTest, NumbersBesideALimitShowTheirSide) {
+  EXPECT_EQ(FixedBeside(2.99996, 3.0, 3), "2.99996");
+  EXPECT_EQ(FixedBeside(3.0004, 3.0, 3), "3.0004");
+  EXPECT_EQ(FixedBeside(2.99999999, 3.0, 3), "2.99999999");
+  EXPECT_EQ(FixedBeside(3.0, 3.0, 3), "3.000");        // on the limit: as it is
+  EXPECT_EQ(FixedBeside(2.37, 3.0, 3), "2.370");       // far from it: three digits
+  EXPECT_EQ(FixedBeside(1.49996, 1.5, 3), "1.49996");  // 1.500 would hide a soft landing
+  EXPECT_EQ(FixedBeside(NAN, 3.0, 3), "n/a");
 }
 
 TEST(EvaluationSelectionTest, ContendersByNameAndThePolicyNeedsItsFile) {
