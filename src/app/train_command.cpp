@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <csignal>
+#include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <filesystem>
@@ -31,6 +32,7 @@
 #include "eval/report.h"
 #include "rl/policy_file.h"
 #include "rl/trainer.h"
+#include "util/csv.h"
 #include "util/error.h"
 #include "util/files.h"
 #include "util/mpi_world.h"
@@ -141,7 +143,8 @@ std::string PrepareRunDirectory(const TrainFlags& f, long members) {
     throw InputError(FieldMessage("--run", run_dir,
                                   std::string("its lock file .titanrl-train.lock cannot be opened "
                                               "for writing (") +
-                                      std::strerror(errno) + "): a run is trained by a user who "
+                                      std::strerror(errno) +
+                                      "): a run is trained by a user who "
                                       "may write to its directory"));
   }
   if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
@@ -326,7 +329,7 @@ void WriteBestMember(const std::string& run_dir,
   const Trainer& chosen = *trainers[best];
   // its policies, and what a report or a reader of the run looks for beside them
   for (const char* file : {"best_policy.pt", "policy.pt", "metrics.csv", "evaluations.csv",
-                           "trajectory.csv", "training_curve.png"}) {
+                           "trajectory.csv", "trajectory.png", "training_curve.png"}) {
     const std::string from = chosen.run_dir() + "/" + file;
     if (std::filesystem::exists(from)) CopyFileAtomic(from, run_dir + "/" + file);
   }
@@ -370,8 +373,9 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
                       "training.max_episodes)");
   CLI::Option* budget = cmd->add_option(
       "--budget-s", f.budget_s,
-      "stop after this many seconds of training, 0 = no budget (default: the config's "
-      "training.wall_budget_s)");
+      "stop when the run has trained this many seconds, counted from the run's start (a "
+      "--resume goes on from the time already spent; the checkpoint and export after the last "
+      "episode come on top), 0 = no budget (default: the config's training.wall_budget_s)");
   CLI::Option* num_envs =
       cmd->add_option("--num-envs", f.num_envs,
                       "environments stepped together (default: the config's training.num_envs)");
@@ -393,6 +397,50 @@ CLI::App* AddTrainCommand(CLI::App& app, TrainFlags& f) {
   return cmd;
 }
 
+// The last checkpoint's selection flights, for the live line ("" before the first).
+std::string SelectionText(const Trainer& trainer) {
+  const std::optional<SelectionResult>& e = trainer.last_selection();
+  if (!e) return "";
+  return std::string(" | selection: nominal ") + (e->nominal.soft ? "soft" : "not soft") +
+         (e->cases > 0
+              ? ", " + std::to_string(e->successes) + "/" + std::to_string(e->cases) + " soft"
+              : std::string());
+}
+
+// What best_policy.pt did at its selection (its evaluations.csv row): ", nominal touchdown
+// 1.067/2.630 m/s, 16 of 16 selection cases soft"; "" without the row.
+std::string BestSelectionText(const Trainer& trainer) {
+  const std::string path = trainer.run_dir() + "/evaluations.csv";
+  if (!std::filesystem::exists(path)) return "";
+  const std::vector<std::vector<std::string>> rows = ReadCsvRows(path);
+  if (rows.size() < 2) return "";
+  const long episode = CsvColumn(rows[0], "episode"), outcome = CsvColumn(rows[0], "outcome"),
+             vertical = CsvColumn(rows[0], "touchdown_vertical_ms"),
+             horizontal = CsvColumn(rows[0], "touchdown_horizontal_ms"),
+             cases = CsvColumn(rows[0], "selection_cases"),
+             successes = CsvColumn(rows[0], "selection_successes");
+  const long width = std::max({episode, outcome, vertical, horizontal, cases, successes}) + 1;
+  if (std::min({episode, outcome, vertical, horizontal, cases, successes}) < 0) return "";
+  for (auto row = rows.rbegin(); row != rows.rend() - 1; ++row) {
+    if (static_cast<long>(row->size()) < width ||
+        (*row)[episode] != std::to_string(trainer.best_episode())) {
+      continue;
+    }
+    std::string text = ", nominal " + (*row)[outcome];
+    if ((*row)[outcome] == "touchdown") {
+      // the project's own numbers (strtod does not throw on a damaged cell)
+      const auto speed = [](const std::string& cell) {
+        return Fixed(std::strtod(cell.c_str(), nullptr), 3);
+      };
+      text += " at " + speed((*row)[vertical]) + "/" + speed((*row)[horizontal]) + " m/s";
+    }
+    if ((*row)[cases] != "0")
+      text += ", " + (*row)[successes] + " of " + (*row)[cases] + " selection cases soft";
+    return text;
+  }
+  return "";
+}
+
 int RunTrain(const TrainFlags& f, bool* interrupted) {
   Config config = LoadConfig(f.config_path, f.overrides);
   ApplyTrainFlags(f, config).Validate(config);
@@ -408,13 +456,26 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
       member.run_dir = dirs[k - 1];
       member.training.seed = MemberSeed(t.seed, k);
       member.selection_seed = t.seed;
+      member.log_prefix = "member " + std::to_string(k) + " ";
     }
     trainers.push_back(std::make_unique<Trainer>(member));
     if (f.resume) {
+      const Trainer& resumed = *trainers.back();
       trainers.back()->Resume();
       spdlog::info("resumed {} at episode {} ({} environment steps, {} updates)", member.run_dir,
-                   trainers.back()->episodes(), trainers.back()->total_steps(),
-                   trainers.back()->total_updates());
+                   resumed.episodes(), resumed.total_steps(), resumed.total_updates());
+      if (t.wall_budget_s > 0.0 && resumed.wall_s() >= t.wall_budget_s) {
+        spdlog::warn(
+            "{} has trained {} of its {} budget (the budget counts from the run's start): no "
+            "episode will run; a larger --budget-s continues it",
+            member.run_dir, Duration(resumed.wall_s()), Duration(t.wall_budget_s));
+      }
+      if (resumed.episodes() >= t.max_episodes) {
+        spdlog::warn(
+            "{} has trained {} of its {} episodes: no episode will run; a larger "
+            "--episodes continues it",
+            member.run_dir, resumed.episodes(), t.max_episodes);
+      }
     }
   }
   WriteTextAtomic(run_dir + "/config.toml", setup.config_toml);
@@ -433,10 +494,10 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
     if (tty) std::cerr << "\r\033[K";
     spdlog::info(
         "{}episode {} steps {} reward {:.3f} avg {:.3f} Q0 {:.3f} {} v {:.3f}/{:.3f} m/s "
-        "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s",
+        "sigma {:.4f} {:.0f} upd/s {:.0f} steps/s{}",
         t.members > 1 ? "member " + std::to_string(k) + " " : "", m.episode, m.steps, m.reward,
         m.average_reward, m.q0, m.outcome, m.touchdown_vertical_ms, m.touchdown_horizontal_ms,
-        m.noise_sigma, m.updates_per_s, m.env_steps_per_s);
+        m.noise_sigma, m.updates_per_s, m.env_steps_per_s, SelectionText(*trainers[k - 1]));
     if (tty) {
       double left = remaining_s;
       if (t.wall_budget_s > 0.0) left = std::min(left, t.wall_budget_s - m.wall_s);
@@ -466,9 +527,10 @@ int RunTrain(const TrainFlags& f, bool* interrupted) {
     summaries.push_back(WriteFinalRollout(f, config, reasons[k], trainer, t.members == 1));
     std::cout << "  training" << (t.members > 1 ? " member " + std::to_string(k + 1) : "") << ": "
               << ToString(reasons[k]) << " after " << trainer.episodes() << " episodes in "
-              << Duration(trainer.wall_s()) << "; best deterministic return "
+              << Duration(trainer.wall_s()) << "; best selection score "
               << Fixed(trainer.best_return(), 3) << " at episode " << trainer.best_episode()
-              << " (best_policy.pt)\n  wrote " << trainer.run_dir()
+              << " (best_policy.pt" << BestSelectionText(trainer) << ")\n  wrote "
+              << trainer.run_dir()
               << "/{metrics.csv,evaluations.csv,checkpoint.pt,policy.pt,best_policy.pt,"
                  "training_curve.png,trajectory.csv,summary.json"
               << (t.members == 1 ? ",config.toml}\n" : "}\n");

@@ -96,7 +96,8 @@ struct TrainerSetup {
   std::string config_toml;    ///< the full config, stored in checkpoints and compared on resume
   std::string config_source;  ///< where the config came from (for metadata)
   std::string run_dir;
-  bool plots = true;  ///< draw training_curve.png at each checkpoint
+  std::string log_prefix;  ///< before each log line of the trainer ("member 2 " of a run's members)
+  bool plots = true;       ///< draw training_curve.png at each checkpoint
 };
 
 /// One row of metrics.csv.
@@ -195,8 +196,11 @@ class Trainer {
   std::string policy_path() const { return setup_.run_dir + "/policy.pt"; }
   std::string metrics_path() const { return setup_.run_dir + "/metrics.csv"; }
   std::string best_policy_path() const { return setup_.run_dir + "/best_policy.pt"; }
+  /// The selection score of best_policy.pt (SelectionResult::score) and its episode.
   double best_return() const { return best_return_; }
   long best_episode() const { return best_episode_; }
+  /// The last checkpoint's selection flights of this session (none before its first).
+  const std::optional<SelectionResult>& last_selection() const { return last_selection_; }
   /// Checkpoints that put the agent back to the best one (training.revert_margin_flights).
   long reverts() const { return reverts_; }
   /// Attempts made so far, the first included (training.attempt_episodes).
@@ -332,6 +336,7 @@ class Trainer {
   std::vector<EpisodeMetrics> history_;
   double best_return_ = -std::numeric_limits<double>::infinity();
   long best_episode_ = -1;
+  std::optional<SelectionResult> last_selection_;
   long evaluated_updates_ = -1;  ///< the weights last evaluated (by update count)
   std::string best_agent_;       ///< AgentSnapshot of the best checkpoint (revert_margin_flights)
   long reverts_ = 0;

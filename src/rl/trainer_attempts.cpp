@@ -29,9 +29,9 @@ void Trainer::KeepOrRevert(bool best, double score) {
     RestoreAgent(best_agent_);
     ++reverts_;
     spdlog::info(
-        "episode {}: selection score {:.3f} is more than {} below the best ({:.3f}, episode "
+        "{}episode {}: selection score {:.3f} is more than {} below the best ({:.3f}, episode "
         "{}): the agent goes back to that checkpoint's",
-        episodes_, score, margin, best_return_, best_episode_);
+        setup_.log_prefix, episodes_, score, margin, best_return_, best_episode_);
   }
 }
 
@@ -55,9 +55,9 @@ void Trainer::StartAttempt() {
   attempt_first_update_ = total_updates_;
   evaluated_updates_ = -1;  // the next checkpoint judges the new attempt's agent
   spdlog::info(
-      "episode {}: attempt {} starts: a fresh agent (weights seeded {}), the replay buffer as "
+      "{}episode {}: attempt {} starts: a fresh agent (weights seeded {}), the replay buffer as "
       "before the first episode",
-      episodes_, attempts_, agent_seed);
+      setup_.log_prefix, episodes_, attempts_, agent_seed);
 }
 
 void Trainer::WriteSnapshots(torch::serialize::OutputArchive& a) const {

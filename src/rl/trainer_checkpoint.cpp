@@ -118,6 +118,7 @@ void Trainer::SaveCheckpoint(bool periodic) {
     }
     Actor& evaluated = learner_ ? selection_actor_ : agent_->policy();
     const SelectionResult e = EvaluateForSelection(evaluated);
+    last_selection_ = e;
     const RolloutResult& r = e.nominal;
     evaluated_updates_ = updates;
     const std::string path = setup_.run_dir + "/evaluations.csv";

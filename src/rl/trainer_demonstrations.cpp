@@ -85,10 +85,10 @@ bool Trainer::FlyDemonstration(std::size_t d, bool seed_replay, CaseModels& mode
   const StepResult r = FlyPlan(demo, env, o, seed_replay, observations, actions);
   if (seed_replay) {
     spdlog::info(
-        "demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
+        "{}demonstration {}: {} steps, {} at t = {:.1f} s, {:.3f} m/s down, {:.3f} m/s along, "
         "heat load {:.4g}{}",
-        d + 1, env.steps(), ToString(r.end), env.time_s(), r.touchdown_vertical_ms,
-        r.touchdown_horizontal_ms, env.simulator().integrals().heat_load,
+        setup_.log_prefix, d + 1, env.steps(), ToString(r.end), env.time_s(),
+        r.touchdown_vertical_ms, r.touchdown_horizontal_ms, env.simulator().integrals().heat_load,
         demo.replanner ? " (closed loop)" : "");
   }
   return r.soft_landing;
@@ -118,7 +118,9 @@ StepResult Trainer::FlyPlan(const Demonstration& demo, LanderEnv& env, Observati
         ++next_altitude;
       }
       if (due) {
-        if (std::optional<DemonstrationPlan> planned = replan(env.time_s(), x, env.simulator().propellant_left_kg())) current = *planned;
+        if (std::optional<DemonstrationPlan> planned =
+                replan(env.time_s(), x, env.simulator().propellant_left_kg()))
+          current = *planned;
         next_replan_s = env.time_s() + demo.replan_interval_s;
       }
     }
@@ -160,7 +162,8 @@ void Trainer::LearnFromDemonstrations(bool seed_replay, bool clone) {
       // the replay keeps the flight; cloning leaves it out
       demo_obs.resize(first_row * observations_);
       demo_actions.resize(first_row * na);
-      if (seed_replay) spdlog::info("demonstration {}: not soft, not cloned", d + 1);
+      if (seed_replay)
+        spdlog::info("{}demonstration {}: not soft, not cloned", setup_.log_prefix, d + 1);
     }
   }
   eval_env_->SetModel(setup_.model);
@@ -216,9 +219,9 @@ void Trainer::CloneActor(const torch::Tensor& x, const torch::Tensor& y) {
   HardUpdate(*agent_->actor_target, *agent_->actor);
   agent_->ResetPolicyAverage();
   spdlog::info(
-      "behaviour cloning: {} Adam steps on {} demonstration transitions, final mean squared error "
-      "{:.3g}",
-      steps, transitions, loss);
+      "{}behaviour cloning: {} Adam steps on {} demonstration transitions, final mean squared "
+      "error {:.3g}",
+      setup_.log_prefix, steps, transitions, loss);
 }
 
 }  // namespace titanrl

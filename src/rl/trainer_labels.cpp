@@ -42,19 +42,21 @@ void Trainer::FlyExpertLabels() {
         fmt::format("{} x{:.3f}, hand-over at {:.2f} km", flight_case.atmosphere_table,
                     flight_case.density_scale, handover_km);
     if (ended != EpisodeEnd::kNone) {
-      spdlog::info("expert label {} ({}): the policy's flight ended above it ({} at t = {:.1f} s)",
-                   number, what, ToString(ended), env.time_s());
+      spdlog::info(
+          "{}expert label {} ({}): the policy's flight ended above it ({} at t = {:.1f} s)",
+          setup_.log_prefix, number, what, ToString(ended), env.time_s());
       continue;
     }
     const double t_s = env.time_s();
     const State x = env.simulator().state();
     const auto start = std::chrono::steady_clock::now();
-    std::optional<DemonstrationPlan> plan = setup_.expert_planner(model, t_s, x, env.simulator().propellant_left_kg());
+    std::optional<DemonstrationPlan> plan =
+        setup_.expert_planner(model, t_s, x, env.simulator().propellant_left_kg());
     const double solve_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (!plan) {
-      spdlog::info("expert label {} ({}, t = {:.1f} s): no usable solve ({:.1f} s)", number, what,
-                   t_s, solve_s);
+      spdlog::info("{}expert label {} ({}, t = {:.1f} s): no usable solve ({:.1f} s)",
+                   setup_.log_prefix, number, what, t_s, solve_s);
       continue;
     }
     Demonstration label;
@@ -69,10 +71,11 @@ void Trainer::FlyExpertLabels() {
       label_actions_.resize(first_row * na);
     }
     spdlog::info(
-        "expert label {} ({}, t = {:.1f} s): solved in {:.1f} s; its plan flies {} steps, {} at "
-        "{:.3f} m/s down, {:.3f} m/s along{}",
-        number, what, t_s, solve_s, steps, ToString(r.end), r.touchdown_vertical_ms,
-        r.touchdown_horizontal_ms, r.soft_landing ? "" : ": not soft, not cloned");
+        "{}expert label {} ({}, t = {:.1f} s): solved in {:.1f} s; its plan flies {} steps, {} "
+        "at {:.3f} m/s down, {:.3f} m/s along{}",
+        setup_.log_prefix, number, what, t_s, solve_s, steps, ToString(r.end),
+        r.touchdown_vertical_ms, r.touchdown_horizontal_ms,
+        r.soft_landing ? "" : ": not soft, not cloned");
   }
   env.SetModel(setup_.model);
   if (label_observations_.size() > rows_before) HoldToDemonstrations();
