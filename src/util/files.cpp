@@ -1,10 +1,11 @@
 #include "util/files.h"
 
 #include <fcntl.h>
-#include <spdlog/spdlog.h>
 #include <signal.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdio>
@@ -122,7 +123,8 @@ std::optional<StaleTemporary> ParseTemporaryName(const std::string& name) {
   // (Linux's pid_max is at most 2^22), so a longer number is not a PID of ours.
   static const std::regex kTemporary(
       R"(^(.+)\.titanrl-(tmp|partial|old)-([1-9][0-9]{0,8})(-[0-9]{1,9})?$)");
-  static const std::regex kPlot(R"(^\.titanrl-plot-([1-9][0-9]{0,8})-[0-9]{1,9}\.(png|svg|gp|log)$)");
+  static const std::regex kPlot(
+      R"(^\.titanrl-plot-([1-9][0-9]{0,8})-[0-9]{1,9}\.(png|svg|gp|log)$)");
   std::smatch m;
   StaleTemporary t;
   if (std::regex_match(name, m, kTemporary)) {
@@ -130,8 +132,9 @@ std::optional<StaleTemporary> ParseTemporaryName(const std::string& name) {
     // a file temporary has its counter, a staging or set-aside directory none
     if ((kind == "tmp") != m[4].matched) return std::nullopt;
     t.target = m[1].str();
-    t.kind = kind == "tmp" ? StaleTemporary::kFile
-                           : kind == "partial" ? StaleTemporary::kStage : StaleTemporary::kSetAside;
+    t.kind = kind == "tmp"       ? StaleTemporary::kFile
+             : kind == "partial" ? StaleTemporary::kStage
+                                 : StaleTemporary::kSetAside;
     t.pid = std::stol(m[3].str());
     return t;
   }
@@ -196,7 +199,8 @@ void RequireReplaceableFile(const std::string& path, const std::string& flag,
           "is a symbolic link: an output file never replaces a link");
   Require(fs::is_regular_file(status), flag, path,
           "exists and is not a regular file (a directory, device, FIFO or socket): an output "
-          "file replaces only " + what);
+          "file replaces only " +
+              what);
   Require(fs::file_size(path, ec) == 0 || is_own(path), flag, path,
           "holds a file that is not " + what + ": it is never replaced; choose another path");
 }
@@ -326,13 +330,41 @@ std::string ShippedRoot() {
   return root;
 }
 
+namespace {
+
+// Whether this binary lies outside the tree it reads shipped files from: a build folder
+// copied to another checkout, whose binary still reads the tree it was built in.
+bool ReadsAnotherTree() {
+  static const bool outside = [] {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::path exe = fs::weakly_canonical(fs::read_symlink("/proc/self/exe", ec), ec);
+    const fs::path root = fs::weakly_canonical(ShippedRoot(), ec);
+    // an installed binary reads its share/titanrl, beside bin/, by design
+    if (exe.empty() || root.empty() || ShippedRoot() != TITANRL_SOURCE_DIR) return false;
+    const auto [end, _] = std::mismatch(root.begin(), root.end(), exe.begin(), exe.end());
+    return end != root.end();
+  }();
+  return outside;
+}
+
+}  // namespace
+
 std::string ShippedPath(const std::string& path) {
   namespace fs = std::filesystem;
   std::error_code ec;
   if (path.empty() || fs::path(path).is_absolute() || fs::exists(fs::symlink_status(path, ec)))
     return path;
   const fs::path shipped = fs::path(ShippedRoot()) / path;
-  return fs::exists(shipped, ec) ? shipped.string() : path;
+  if (!fs::exists(shipped, ec)) return path;
+  static std::atomic<bool> warned{false};
+  if (ReadsAnotherTree() && !warned.exchange(true)) {
+    spdlog::warn(
+        "{} is read from {}, the tree this binary was built from, not from the working "
+        "directory (rebuild it here with tools/setup)",
+        path, ShippedRoot());
+  }
+  return shipped.string();
 }
 
 void RequirePathText(const std::string& path, const std::string& field) {
