@@ -32,6 +32,9 @@ void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
   r.mean_dynamic_pressure_pa = t > 0.0 ? sim.integrals().dynamic_pressure_pa_s / t : 0.0;
   r.peak_heating_rate = sim.peaks().heating_rate;
   r.peak_dynamic_pressure_pa = sim.peaks().dynamic_pressure_pa;
+  r.peak_deceleration_g = sim.peaks().aero_deceleration_g;
+  r.descent_peak_heating_rate = sim.peaks().descent_heating_rate;
+  r.descent_peak_dynamic_pressure_pa = sim.peaks().descent_dynamic_pressure_pa;
   r.peak_stagnation_temperature_k = sim.peaks().stagnation_temperature_k;
   r.touchdown_vertical_ms = -kMetersPerKm * sim.state()[1];
   r.touchdown_horizontal_ms = kMetersPerKm * sim.state()[2];

@@ -124,9 +124,8 @@ void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySa
   };
   auto speed = [](const TrajectorySample& s) { return kMetersPerKm * std::hypot(s.x[1], s.x[2]); };
   PlotSeries total = series("total", speed, "lines lw 2"),
-             down = series("vertical (down)", sv::DownSpeedMs),
              along = series("horizontal", sv::AlongSpeedMs);
-  for (PlotSeries* s : {&total, &down, &along}) FloorForLogAxis(s);
+  for (PlotSeries* s : {&total, &along}) FloorForLogAxis(s);
   const PlotSeries alpha = series("alpha", sv::AlphaDeg, "steps lw 2"),
                    thrust = OnRightAxis(series("thrust", sv::ThrustN, "steps lw 1 dt 2"));
 
@@ -138,38 +137,46 @@ void WriteTrajectoryPlot(const std::string& path, const std::vector<TrajectorySa
   altitude.y_min = 0.0;
   altitude.key = "off";
   PlotPanel speeds =
-      LinearPanel("Speeds (log scale)", "time (s)", "speed (m/s)", "", {total, down, along});
+      LinearPanel("Speeds (log scale)", "time (s)", "speed (m/s)", "", {total, along});
   speeds.log_y = true;
   speeds.key = "bottom left box opaque";
-  PlotPanel heating =
-      LinearPanel("Heating and dynamic pressure", "time (s)", "heating rate, sqrt(kg/m^3) (m/s)^3",
-                  "dynamic pressure (Pa)",
-                  {series("heating rate", sv::HeatingRate),
-                   OnRightAxis(series("dynamic pressure", sv::DynamicPressurePa, "lines dt 2"))});
-  heating.key = "top left box opaque";
+  // linear: a climb (negative) shows, which a log axis would hide
+  PlotPanel vertical =
+      LinearPanel("Vertical speed (down; below zero a climb)", "time (s)", "vertical speed (m/s)",
+                  "", {series("vertical (down)", sv::DownSpeedMs)});
+  vertical.key = "off";
+  // log axes: the heating of the last hours is orders of magnitude below the entry's
+  PlotSeries heating_rate = series("heating rate", sv::HeatingRate),
+             dynamic_pressure =
+                 OnRightAxis(series("dynamic pressure", sv::DynamicPressurePa, "lines dt 2"));
+  for (PlotSeries* s : {&heating_rate, &dynamic_pressure}) FloorForLogAxis(s);
+  PlotPanel heating = LinearPanel("Heating and dynamic pressure (log scales)", "time (s)",
+                                  "heating rate, sqrt(kg/m^3) (m/s)^3", "dynamic pressure (Pa)",
+                                  {heating_rate, dynamic_pressure});
+  heating.log_y = heating.log_y2 = true;
+  heating.key = "top right box opaque";
   if (Constant(alpha.y) && Constant(thrust.y)) {
     // constant controls: said in the title instead of a panel of flat lines
     if (!alpha.y.empty()) {
       fig.title += " (alpha " + Fixed(alpha.y.front(), 1) + " deg, thrust " +
                    Fixed(thrust.y.front(), 0) + " N throughout)";
     }
-    fig.columns = 3;
-    fig.width_px = 1500;
-    fig.height_px = 500;
-    fig.panels = {altitude, speeds, heating};
+    fig.panels = {altitude, speeds, vertical, heating};
   } else {
     PlotPanel controls =
         LinearPanel("Controls", "time (s)", "alpha (deg)", "thrust (N)", {alpha, thrust});
     std::tie(controls.y_min, controls.y_max) = PaddedRange(alpha.y);
     std::tie(controls.y2_min, controls.y2_max) = PaddedRange(thrust.y);
-    fig.panels = {altitude, speeds, controls, heating};
+    fig.panels = {altitude, speeds, vertical, controls, heating};
+    fig.height_px = 1350;
   }
   const PlotSeries mass = series("mass", sv::MassKg, "lines lw 2");
   if (!Constant(mass.y)) {
-    PlotPanel panel = LinearPanel("Mass (the propellant burnt)", "time (s)", "mass (kg)", "", {mass});
+    PlotPanel panel =
+        LinearPanel("Mass (the propellant burnt)", "time (s)", "mass (kg)", "", {mass});
     panel.key = "off";
     fig.panels.push_back(panel);
-    fig.height_px = fig.columns == 3 ? 1000 : 1500;
+    fig.height_px = 1350;
   }
   WriteFigure(path, fig);
 }
@@ -276,6 +283,13 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   PlotPanel approach_controls =
       LinearPanel("Final two minutes: controls (alpha solid, thrust dashed)",
                   "time to touchdown (s)", "alpha (deg)", "thrust (N)", {});
+  // the last 15 s, where the flare happens (the two-minute panels squeeze it to their edge)
+  constexpr double kFlareWindowS = 15.0;
+  PlotPanel flare_altitude =
+      LinearPanel("Final 15 s: altitude", "time to touchdown (s)", "altitude (m)", "", {});
+  flare_altitude.y_min = 0.0;
+  PlotPanel flare_down =
+      LinearPanel("Final 15 s: vertical speed (down)", "time to touchdown (s)", "m/s", "", {});
   PlotPanel mass = LinearPanel("Mass (the propellant burnt)", "time (s)", "mass (kg)", "", {});
   bool mass_varies = false;
   std::vector<const std::vector<TrajectorySample>*> flown;
@@ -301,6 +315,10 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
     approach_altitude.series.push_back(
         FinalApproachSeries(name, s, sv::AltitudeM, kWindowS, solid));
     approach_down.series.push_back(FinalApproachSeries(name, s, sv::DownSpeedMs, kWindowS, solid));
+    flare_altitude.series.push_back(
+        FinalApproachSeries(name, s, sv::AltitudeM, kFlareWindowS, solid));
+    flare_down.series.push_back(
+        FinalApproachSeries(name, s, sv::DownSpeedMs, kFlareWindowS, solid));
     approach_along.series.push_back(
         FinalApproachSeries(name, s, sv::AlongSpeedMs, kWindowS, solid));
     approach_controls.series.push_back(
@@ -311,19 +329,25 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   // the success limits, over the window
   approach_down.series.push_back(LimitLine(kWindowS, limits.max_vertical_speed_ms));
   approach_along.series.push_back(LimitLine(kWindowS, limits.max_horizontal_speed_ms));
+  flare_down.series.push_back(LimitLine(kFlareWindowS, limits.max_vertical_speed_ms));
   PadAxis(&controls, flown, sv::AlphaDeg, false);
   PadAxis(&controls, flown, sv::ThrustN, true);
   PadAxis(&approach_controls, flown, sv::AlphaDeg, false);
   PadAxis(&approach_controls, flown, sv::ThrustN, true);
-  for (PlotPanel* p : {&approach_altitude, &approach_down, &approach_along, &approach_controls}) {
+  for (PlotPanel* p :
+       {&approach_altitude, &approach_down, &approach_along, &flare_altitude, &flare_down}) {
     p->key = "top left box opaque";
   }
-  fig.panels = {altitude,          speed,         controls,       heating,
-                approach_altitude, approach_down, approach_along, approach_controls};
+  // the controls' lines run along the 45 deg and 400 N bounds: their contenders are named in
+  // the other panels' keys, in the same colours
+  controls.key = approach_controls.key = "off";
+  fig.panels = {altitude,      speed,          controls,          heating,        approach_altitude,
+                approach_down, approach_along, approach_controls, flare_altitude, flare_down};
+  fig.height_px = 2200;
   if (mass_varies) {
     mass.key = "top right box opaque";
     fig.panels.push_back(mass);
-    fig.height_px = 2200;
+    fig.height_px = 2640;
   }
   WriteFigure(path, fig);
 }
@@ -383,6 +407,85 @@ bool WriteWorstFlightsPlot(const std::string& path, const EvaluationResult& r,
   return true;
 }
 
+PlotSeries CovarianceEllipse(const std::vector<double>& x, const std::vector<double>& y,
+                             double sigmas) {
+  const double n = static_cast<double>(x.size());
+  double mx = 0.0, my = 0.0;
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    mx += x[k];
+    my += y[k];
+  }
+  mx /= n;
+  my /= n;
+  double sxx = 0.0, syy = 0.0, sxy = 0.0;
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    sxx += (x[k] - mx) * (x[k] - mx);
+    syy += (y[k] - my) * (y[k] - my);
+    sxy += (x[k] - mx) * (y[k] - my);
+  }
+  sxx /= n - 1.0;
+  syy /= n - 1.0;
+  sxy /= n - 1.0;
+  // the covariance's eigen-decomposition: semi-axes sigmas sqrt(lambda) along the eigenvectors
+  const double mean = 0.5 * (sxx + syy), spread = std::hypot(0.5 * (sxx - syy), sxy);
+  const double l1 = std::max(mean + spread, 0.0), l2 = std::max(mean - spread, 0.0);
+  const double angle = 0.5 * std::atan2(2.0 * sxy, sxx - syy);
+  const double a = sigmas * std::sqrt(l1), b = sigmas * std::sqrt(l2);
+  PlotSeries e;
+  constexpr int kPoints = 120;
+  for (int k = 0; k <= kPoints; ++k) {
+    const double t = 2.0 * M_PI * k / kPoints;
+    e.x.push_back(mx + a * std::cos(t) * std::cos(angle) - b * std::sin(t) * std::sin(angle));
+    e.y.push_back(my + a * std::cos(t) * std::sin(angle) + b * std::sin(t) * std::cos(angle));
+  }
+  return e;
+}
+
+void WriteSuccessConvergencePlot(const std::string& path, const EvaluationResult& r) {
+  PlotPanel panel = LinearPanel(
+      "Soft landings over the first N dispersed cases (the band: the 95 % Wilson interval)",
+      "cases", "soft landings (%)", "", {});
+  panel.y_min = -2.0;
+  panel.y_max = 102.0;
+  panel.key = "bottom right box opaque";
+  for (const std::string& contender : ContenderNames()) {
+    std::vector<const FlightRecord*> flights;
+    for (const FlightRecord& f : r.flights) {
+      if (ToString(f.contender) == contender && f.flight_case.scenario == Scenario::kDispersed)
+        flights.push_back(&f);
+    }
+    if (flights.empty()) continue;
+    std::sort(flights.begin(), flights.end(), [](const FlightRecord* a, const FlightRecord* b) {
+      return a->flight_case.index < b->flight_case.index;
+    });
+    const std::string colour = " lc rgb '" + ContenderColour(contender) + "'";
+    PlotSeries rate{contender, {}, {}, false, "lines lw 2" + colour},
+        low{"", {}, {}, false, "lines lw 1 dt 2" + colour},
+        high{"", {}, {}, false, "lines lw 1 dt 2" + colour};
+    long soft = 0;
+    for (std::size_t k = 0; k < flights.size(); ++k) {
+      soft += flights[k]->success ? 1 : 0;
+      const long n = static_cast<long>(k + 1);
+      const auto [lo, hi] = WilsonInterval(soft, n);
+      rate.x.push_back(static_cast<double>(n));
+      rate.y.push_back(100.0 * static_cast<double>(soft) / static_cast<double>(n));
+      low.x.push_back(static_cast<double>(n));
+      low.y.push_back(100.0 * lo);
+      high.x.push_back(static_cast<double>(n));
+      high.y.push_back(100.0 * hi);
+    }
+    panel.series.push_back(rate);
+    panel.series.push_back(low);
+    panel.series.push_back(high);
+  }
+  Figure fig;
+  fig.columns = 1;
+  fig.width_px = 1100;
+  fig.height_px = 550;
+  fig.panels = {panel};
+  WriteFigure(path, fig);
+}
+
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& r,
                                const TouchdownLimits& limits) {
   const double vz_max = limits.max_vertical_speed_ms, vx_max = limits.max_horizontal_speed_ms;
@@ -410,6 +513,12 @@ void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& 
     }
     for (PlotSeries* s : {&dispersed, &nominal}) {
       if (!s->x.empty()) panel.series.push_back(*s);
+    }
+    if (dispersed.x.size() >= 3) {
+      PlotSeries ellipse = CovarianceEllipse(dispersed.x, dispersed.y, 3.0);
+      ellipse.title = contender + ", 3-sigma ellipse";
+      ellipse.style = std::string("lines lw 1.5 dt 3 lc rgb '") + colour + "'";
+      panel.series.push_back(ellipse);
     }
   }
   panel.series.push_back({"success limits",

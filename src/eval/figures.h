@@ -69,7 +69,14 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& result,
 bool WriteWorstFlightsPlot(const std::string& path, const EvaluationResult& result,
                            const TouchdownLimits& limits);
 
-/// Every touchdown's speeds, vertical against horizontal, with the success box of `limits`.
+/// The `sigmas`-sigma ellipse of the points' sample covariance, as a closed curve.
+PlotSeries CovarianceEllipse(const std::vector<double>& x, const std::vector<double>& y,
+                             double sigmas);
+/// The soft-landing rate over the first N dispersed cases (in case order) with its Wilson
+/// interval, per contender: whether the campaign's estimate has settled.
+void WriteSuccessConvergencePlot(const std::string& path, const EvaluationResult& r);
+/// Every touchdown's speeds, vertical against horizontal, with the success box of `limits` and
+/// each contender's 3-sigma covariance ellipse of its dispersed touchdowns.
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& result,
                                const TouchdownLimits& limits);
 

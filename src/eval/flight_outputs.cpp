@@ -52,6 +52,9 @@ nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_alt
   j["burnout_time_s"] = r.ran_dry() ? nlohmann::json(r.burnout_time_s) : nullptr;
   j["peak_heating_rate"] = r.peaks.heating_rate;
   j["peak_dynamic_pressure_pa"] = r.peaks.dynamic_pressure_pa;
+  j["peak_deceleration_g"] = r.peaks.aero_deceleration_g;
+  j["descent_peak_heating_rate"] = r.peaks.descent_heating_rate;
+  j["descent_peak_dynamic_pressure_pa"] = r.peaks.descent_dynamic_pressure_pa;
   j["peak_stagnation_temperature_k"] = r.peaks.stagnation_temperature_k;
   j["rhs_evaluations"] = r.rhs_evaluations;
   j["integrator_steps"] = r.steps;

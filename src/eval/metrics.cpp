@@ -64,6 +64,17 @@ const std::vector<MetricInfo>& FlightMetrics() {
        &FlightRecord::peak_dynamic_pressure_pa},
       {"peak_stagnation_temperature_k", "K", "largest stagnation temperature",
        &FlightRecord::peak_stagnation_temperature_k},
+      {"peak_deceleration_g", "g0",
+       "largest aerodynamic deceleration (lift plus drag over the "
+       "mass) in units of 9.80665 m/s^2",
+       &FlightRecord::peak_deceleration_g},
+      {"descent_peak_heating_rate", "sqrt(kg/m^3) (m/s)^3",
+       "largest heating-rate indicator from 600 s after the start on (the start, in a low orbit "
+       "inside the atmosphere, is where it peaks for every flight alike)",
+       &FlightRecord::descent_peak_heating_rate},
+      {"descent_peak_dynamic_pressure_pa", "Pa",
+       "largest dynamic pressure from 600 s after the start on",
+       &FlightRecord::descent_peak_dynamic_pressure_pa},
       {"thrust_impulse_ns", "N s", "control effort: thrust integrated over time",
        &FlightRecord::thrust_impulse_ns},
       {"propellant_used_kg", "kg",

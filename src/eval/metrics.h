@@ -41,6 +41,9 @@ struct FlightRecord {
   double flight_time_s = 0.0;
   double heat_load = 0.0, mean_heating_rate = 0.0, peak_heating_rate = 0.0;
   double mean_dynamic_pressure_pa = 0.0, peak_dynamic_pressure_pa = 0.0;
+  double peak_deceleration_g = 0.0;  ///< lift plus drag over the mass, in g0
+  /// peaks from kDescentPeaksAfterS on (the start's are every contender's alike)
+  double descent_peak_heating_rate = 0.0, descent_peak_dynamic_pressure_pa = 0.0;
   double peak_stagnation_temperature_k = 0.0;
   double thrust_impulse_ns = 0.0;    ///< integral of the thrust produced over time, N s
   double propellant_used_kg = 0.0;   ///< mass burnt (0 with constant mass)

@@ -126,9 +126,11 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c,
   }
   html << "</ul>\n";
   for (const auto& p : s.figures) {
-    html << "<figure><img alt=\"" << Html(p.first) << "\" src=\"data:image/png;base64,"
-         << Base64(ReadTextFile(stage + "/" + p.first, "plot")) << "\"><figcaption>"
-         << Html(p.second) << "</figcaption></figure>\n";
+    // each figure links to its full-size image beside the report (plots/)
+    html << "<figure><a href=\"" << Html(p.first) << "\"><img alt=\"" << Html(p.first)
+         << "\" src=\"data:image/png;base64," << Base64(ReadTextFile(stage + "/" + p.first, "plot"))
+         << "\"></a><figcaption>" << Html(p.second) << " (<a href=\"" << Html(p.first)
+         << "\">full size</a>)</figcaption></figure>\n";
   }
   if (!s.against_oracle.rows.empty()) {
     html << "<h2>Against the oracle</h2>\n<p>" << Html(kOracleText) << "</p>\n"

@@ -45,9 +45,15 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
       plots.push_back(
           {"plots/touchdown_scatter.png",
            "Touchdown speeds of every flight that reached the ground, vertical (down) against "
-           "horizontal; each contender in its colour, its nominal flight ringed. A point inside "
-           "the "
-           "dashed box is a successful landing."});
+           "horizontal; each contender in its colour, its nominal flight ringed, its dispersed "
+           "touchdowns' 3-sigma covariance ellipse dotted. A point inside the dashed box is a "
+           "successful landing."});
+      WriteSuccessConvergencePlot(stage + "/plots/success_convergence.png", r);
+      plots.push_back(
+          {"plots/success_convergence.png",
+           "The soft-landing rate over the first N dispersed cases, per contender, with its 95 % "
+           "Wilson interval dashed: where the line has settled inside a narrow band, more cases "
+           "would not change the estimate much."});
     }
     if (!c.training_metrics_csv.empty() &&
         WriteTrainingCurve(
@@ -113,10 +119,10 @@ void WriteReplansCsv(const std::string& path, const EvaluationResult& r) {
       for (const ReplanRecord& p : f.replan_log) {
         out << ToString(c.scenario) << "," << c.index << "," << c.atmosphere_table << "," << p.t_s
             << "," << p.altitude_m << "," << p.density_scale << "," << p.cd0_scale << ","
-            << p.mass_scale << "," << ToString(p.status) << ","
-            << (p.converged ? 1 : 0) << "," << (p.touchdown ? 1 : 0) << "," << (p.adopted ? 1 : 0)
-            << "," << p.iterations << "," << p.wall_time_s << "," << p.violation << ","
-            << p.initial_violation << "," << p.planned_cost << "\n";
+            << p.mass_scale << "," << ToString(p.status) << "," << (p.converged ? 1 : 0) << ","
+            << (p.touchdown ? 1 : 0) << "," << (p.adopted ? 1 : 0) << "," << p.iterations << ","
+            << p.wall_time_s << "," << p.violation << "," << p.initial_violation << ","
+            << p.planned_cost << "\n";
       }
     }
   });

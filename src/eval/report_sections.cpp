@@ -88,6 +88,16 @@ std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& 
     row("mean heating rate, mean", [](const nlohmann::json& g) {
       return Num(Statistic(g["metrics"]["mean_heating_rate"], "mean"));
     });
+    // the start, in a low orbit inside the atmosphere, is every flight's heating peak: these
+    // are the peaks that tell contenders apart
+    row("peak heating rate after the first 10 min, mean", [](const nlohmann::json& g) {
+      return Num(Statistic(g["metrics"]["descent_peak_heating_rate"], "mean"));
+    });
+    row("peak deceleration (g), mean / max", [](const nlohmann::json& g) {
+      const nlohmann::json& m = g["metrics"]["peak_deceleration_g"];
+      if (m["flights"].get<long>() <= 1) return Num(Statistic(m, "mean"), 3);
+      return Num(Statistic(m, "mean"), 3) + " / " + Num(Statistic(m, "max"), 3);
+    });
     row("flight time, mean (s)", [](const nlohmann::json& g) {
       return Grouped(Statistic(g["metrics"]["flight_time_s"], "mean"), 0);
     });

@@ -1,5 +1,6 @@
 #include "rl/training_curve.h"
 
+#include <algorithm>
 #include <vector>
 
 #include "util/csv.h"
@@ -56,6 +57,11 @@ bool WriteTrainingCurve(const std::string& path, const std::string& metrics_csv,
          false,
          "points pt 6 ps 3 lw 2 lc rgb '#a50f15'"}};
     panels = {returns, selection};
+  }
+  // the panels share the episode axis: the first episode to the last trained
+  for (PlotPanel& panel : panels) {
+    panel.x_min = m[0].front();
+    panel.x_max = std::max(m[0].back(), e[0].empty() ? m[0].back() : e[0].back());
   }
   Figure figure;
   figure.columns = 1;

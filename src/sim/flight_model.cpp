@@ -159,6 +159,7 @@ void FlightModel::Forces(const double* x, const Controls& u, double* force_n, Fl
         drag_n = (1.0 - w) * drag_n + w * drag_newton;
       }
     }
+    if (point != nullptr) point->aero_force_n = std::hypot(lift_n, drag_n);
     // drag along -u_hat, lift along (u_hat_t, -u_hat_r)
     fr = -drag_n * ur_hat + lift_n * ut_hat;
     ft = -drag_n * ut_hat - lift_n * ur_hat;

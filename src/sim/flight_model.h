@@ -157,6 +157,7 @@ struct FlightPoint {
   double dynamic_pressure_pa = 0.0;
   double heating_rate = 0.0;  ///< sqrt(rho) v^3, rho kg/m^3, v m/s (equation 15.22)
   double stagnation_temperature_k = 0.0;
+  double aero_force_n = 0.0;  ///< magnitude of lift plus drag (set by Forces; 0 from Point)
 };
 
 /// Recovery factor and ratio of specific heats of the stagnation temperature (equation 15.21).

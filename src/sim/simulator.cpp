@@ -31,8 +31,7 @@ void Validate(const IntegratorOptions& o) {
           "must be in (0, 1)");
   // an absolute tolerance of a kilometre or a km/s would accept any step: the flight would be
   // the integrator's noise
-  Require(std::isfinite(o.atol_altitude_km) && o.atol_altitude_km > 0.0 &&
-              o.atol_altitude_km < 1.0,
+  Require(std::isfinite(o.atol_altitude_km) && o.atol_altitude_km > 0.0 && o.atol_altitude_km < 1.0,
           "integrator.atol_altitude_km", o.atol_altitude_km, "must be in (0, 1) km");
   Require(std::isfinite(o.atol_speed_kms) && o.atol_speed_kms > 0.0 && o.atol_speed_kms < 1.0,
           "integrator.atol_speed_kms", o.atol_speed_kms, "must be in (0, 1) km/s");
@@ -123,7 +122,8 @@ struct SimulatorCallbacks {
     ++sim->rhs_evaluations_;
     double* dx = N_VGetArrayPointer(ydot);
     FlightPoint p;
-    sim->model_->Derivatives(N_VGetArrayPointer(y), sim->MassAt(t), sim->u_, dx, &p, &sim->hint_);
+    const double mass_kg = sim->MassAt(t);
+    sim->model_->Derivatives(N_VGetArrayPointer(y), mass_kg, sim->u_, dx, &p, &sim->hint_);
     dx[3] = p.heating_rate;
     dx[4] = p.dynamic_pressure_pa;
     dx[5] = p.stagnation_temperature_k;
@@ -135,6 +135,13 @@ struct SimulatorCallbacks {
       peaks.dynamic_pressure_pa = std::max(peaks.dynamic_pressure_pa, p.dynamic_pressure_pa);
       peaks.stagnation_temperature_k =
           std::max(peaks.stagnation_temperature_k, p.stagnation_temperature_k);
+      peaks.aero_deceleration_g =
+          std::max(peaks.aero_deceleration_g, p.aero_force_n / (mass_kg * kStandardGravityMs2));
+      if (t >= sim->start_time_s_ + kDescentPeaksAfterS) {
+        peaks.descent_heating_rate = std::max(peaks.descent_heating_rate, p.heating_rate);
+        peaks.descent_dynamic_pressure_pa =
+            std::max(peaks.descent_dynamic_pressure_pa, p.dynamic_pressure_pa);
+      }
     }
     return 0;
   }
@@ -198,7 +205,7 @@ void Simulator::Reset(double t_s, const State& x, double mass_kg) {
   const VehicleParams& v = model_->vehicle();
   Require(std::isfinite(mass_kg) && mass_kg >= v.dry_mass_kg() && mass_kg <= v.mass_kg,
           "initial mass_kg", mass_kg, "must be within the vehicle's dry and full mass");
-  t_s_ = t_s;
+  t_s_ = start_time_s_ = t_s;
   x_ = x;
   mass_kg_ = initial_mass_kg_ = mass_kg;
   segment_t_s_ = t_s;
@@ -265,8 +272,8 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   if (!v.depletes_mass() || !(flown.thrust_n > 0.0)) return AdvanceFlown(flown, t_stop_s, observer);
   const double dry_kg = v.dry_mass_kg();
   const double burnout_s = t_s_ + (mass_kg_ - dry_kg) * v.exhaust_speed_ms() / flown.thrust_n;
-  const double negligible = 64.0 * std::numeric_limits<double>::epsilon() *
-                            std::max(1.0, std::fabs(t_s_));
+  const double negligible =
+      64.0 * std::numeric_limits<double>::epsilon() * std::max(1.0, std::fabs(t_s_));
   if (burnout_s >= t_stop_s) return AdvanceFlown(flown, t_stop_s, observer);
   if (burnout_s - t_s_ > negligible) {
     const SimStatus status = AdvanceFlown(flown, burnout_s, observer);
@@ -480,7 +487,7 @@ RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& la
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
     observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
-                         true);
+                     true);
   }
   const long control_changes = result.control_changes;
   const std::string message = result.message;

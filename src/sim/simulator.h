@@ -84,7 +84,15 @@ struct Peaks {
   double heating_rate = 0.0;
   double dynamic_pressure_pa = 0.0;
   double stagnation_temperature_k = 0.0;
+  /// lift plus drag over the current mass, in units of g0 (what entry designers quote)
+  double aero_deceleration_g = 0.0;
+  /// From kDescentPeaksAfterS after the flight's start on: the start in a low orbit inside the
+  /// atmosphere is where heating and dynamic pressure peak for every contender alike, and these
+  /// tell contenders apart.
+  double descent_heating_rate = 0.0;
+  double descent_dynamic_pressure_pa = 0.0;
 };
+inline constexpr double kDescentPeaksAfterS = 600.0;
 
 /// Receives samples along a trajectory.
 class TrajectoryObserver {
@@ -189,7 +197,9 @@ class Simulator {
   bool FindGrazingContact(double* t_contact);
   SimStatus AdvanceFlown(const Controls& flown, double t_stop_s, TrajectoryObserver* observer);
   /// The mass at time t_s of the current integration (linear at constant thrust).
-  double MassAt(double t_s) const { return segment_mass_kg_ + mass_rate_kgs_ * (t_s - segment_t_s_); }
+  double MassAt(double t_s) const {
+    return segment_mass_kg_ + mass_rate_kgs_ * (t_s - segment_t_s_);
+  }
   void UpdatePeaks();
   SimStatus Fail(SimStatus status, const std::string& message);
 
@@ -205,6 +215,7 @@ class Simulator {
   // the mass is integrated exactly: at constant thrust it falls linearly from the restart
   double segment_t_s_ = 0.0, segment_mass_kg_ = 0.0, mass_rate_kgs_ = 0.0;
   double burnout_time_s_ = std::numeric_limits<double>::quiet_NaN();
+  double start_time_s_ = 0.0;  ///< of the flight (Reset), for the descent peaks
   Integrals integrals_{};
   Peaks peaks_{};
   long steps_ = 0;
@@ -242,8 +253,8 @@ ControlLaw MakeConstantLaw(Controls controls);
 struct RunResult {
   SimStatus status = SimStatus::kRunning;
   std::string message;
-  double t_s = 0.0;  ///< final time (touchdown time at contact)
-  State x{};         ///< final state
+  double t_s = 0.0;                 ///< final time (touchdown time at contact)
+  State x{};                        ///< final state
   double mass_kg = 0.0;             ///< final mass
   double propellant_used_kg = 0.0;  ///< mass at the start minus the final mass
   /// when the propellant ran out (NaN: it did not, or the mass is constant)

@@ -168,8 +168,8 @@ void WriteFigure(const std::string& path, const Figure& fig) {
   gp << "\nset grid\nset key top right box opaque\n";
   block = 0;
   for (const PlotPanel& panel : fig.panels) {
-    gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\nset yrange [*:*]\nset "
-          "y2range [*:*]\nset format x\nset format y\nset format y2\n";
+    gp << "unset logscale\nunset y2tics\nset ytics mirror\nset autoscale\nset xrange [*:*]\n"
+          "set yrange [*:*]\nset y2range [*:*]\nset format x\nset format y\nset format y2\n";
     gp << "set title " << Quote(panel.title) << "\nset xlabel " << Quote(panel.x_label)
        << "\nset ylabel " << Quote(panel.y_label) << "\n";
     bool any_right = false;
@@ -187,6 +187,7 @@ void WriteFigure(const std::string& path, const Figure& fig) {
       if (std::isfinite(high)) gp << high;
       gp << "]\n";
     };
+    range("x", panel.x_min, panel.x_max);
     range("y", panel.y_min, panel.y_max);
     range("y2", panel.y2_min, panel.y2_max);
     gp << "set key default\nset key " << (panel.key.empty() ? "top right box opaque" : panel.key)

@@ -24,7 +24,7 @@ struct PlotPanel {
   bool log_x = false, log_y = false, log_y2 = false;
   std::vector<PlotSeries> series;
   /// Axis limits; NaN: from the data
-  double y_min = kAuto, y_max = kAuto, y2_min = kAuto, y2_max = kAuto;
+  double x_min = kAuto, x_max = kAuto, y_min = kAuto, y_max = kAuto, y2_min = kAuto, y2_max = kAuto;
   /// gnuplot "set key" arguments of this panel ("" = top right, boxed)
   std::string key;
   static constexpr double kAuto = std::numeric_limits<double>::quiet_NaN();

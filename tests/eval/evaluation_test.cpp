@@ -7,6 +7,7 @@
 
 #include "eval/cases.h"
 #include "eval/evaluator.h"
+#include "eval/figures.h"
 #include "eval/flight_outputs.h"
 #include "eval/metrics.h"
 #include "util/error.h"
@@ -177,6 +178,26 @@ TEST(EvaluationReportTest, NumbersBesideALimitShowTheirSide) {
   EXPECT_EQ(FixedBeside(2.37, 3.0, 3), "2.370");       // far from it: three digits
   EXPECT_EQ(FixedBeside(1.49996, 1.5, 3), "1.49996");  // 1.500 would hide a soft landing
   EXPECT_EQ(FixedBeside(NAN, 3.0, 3), "n/a");
+}
+
+// The 3-sigma ellipse of a known covariance: (+-1, 0) and (0, +-2) have variances 2/3 and 8/3
+// (n - 1 = 3) and no correlation, so its semi-axes are 3 sqrt(2/3) along x and 3 sqrt(8/3)
+// along y, about the mean (0, 0).
+TEST(EvaluationReportTest, CovarianceEllipseOfAKnownCovariance) {
+  const PlotSeries e = CovarianceEllipse({1.0, -1.0, 0.0, 0.0}, {0.0, 0.0, 2.0, -2.0}, 3.0);
+  ASSERT_GT(e.x.size(), 8u);
+  double x_max = 0.0, y_max = 0.0;
+  for (std::size_t k = 0; k < e.x.size(); ++k) {
+    x_max = std::max(x_max, std::fabs(e.x[k]));
+    y_max = std::max(y_max, std::fabs(e.y[k]));
+    // every point lies on the ellipse (x / a)^2 + (y / b)^2 = 1
+    const double a = 3.0 * std::sqrt(2.0 / 3.0), b = 3.0 * std::sqrt(8.0 / 3.0);
+    EXPECT_NEAR(std::pow(e.x[k] / a, 2) + std::pow(e.y[k] / b, 2), 1.0, 1e-12);
+  }
+  EXPECT_NEAR(x_max, 3.0 * std::sqrt(2.0 / 3.0), 1e-3);
+  EXPECT_NEAR(y_max, 3.0 * std::sqrt(8.0 / 3.0), 1e-12);
+  EXPECT_NEAR(e.x.front(), e.x.back(), 1e-12);  // closed
+  EXPECT_NEAR(e.y.front(), e.y.back(), 1e-12);
 }
 
 TEST(EvaluationSelectionTest, ContendersByNameAndThePolicyNeedsItsFile) {

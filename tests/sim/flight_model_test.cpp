@@ -55,6 +55,7 @@ TEST(FlightModelTest, LevelFlightLiftIsUpAndDragIsBack) {
   EXPECT_NEAR(f[0], q * cl * v.wetted_area_m2, 1e-9 * std::fabs(f[0]));
   EXPECT_NEAR(f[1], -q * cd * v.wetted_area_m2, 1e-9 * std::fabs(f[1]));
   EXPECT_NEAR(p.dynamic_pressure_pa, q, 1e-12 * q);
+  EXPECT_NEAR(p.aero_force_n, q * v.wetted_area_m2 * std::hypot(cl, cd), 1e-9 * p.aero_force_n);
   EXPECT_NEAR(p.heating_rate, std::sqrt(p.density_kgm3) * 1e6, 1e-9 * p.heating_rate);
   const double mach = 100.0 / p.speed_of_sound_ms;
   EXPECT_NEAR(p.stagnation_temperature_k, p.temperature_k * (1.0 + 0.5 * 0.88 * 0.4 * mach * mach),
@@ -167,8 +168,8 @@ TEST(FlightModelTest, JacobianMatchesCentralDifferences) {
     ASSERT_TRUE(m.Jacobian(k.x, mass_kg, k.u, jac, nullptr));
     // steps well inside the local scales: altitude, speed, alpha, thrust and mass
     const double speed = std::hypot(k.x[1], k.x[2]);
-    const double typical[6] = {1e-3 * std::min(1.0, std::max(k.x[0], 1e-3)), 1e-5 * speed,
-                               1e-5 * speed, 1e-4, 1e-2, 1e-2};
+    const double typical[6] = {
+        1e-3 * std::min(1.0, std::max(k.x[0], 1e-3)), 1e-5 * speed, 1e-5 * speed, 1e-4, 1e-2, 1e-2};
     for (int c = 0; c < 6; ++c) {
       double xp[3] = {k.x[0], k.x[1], k.x[2]}, xm[3] = {k.x[0], k.x[1], k.x[2]};
       Controls up = k.u, um = k.u;

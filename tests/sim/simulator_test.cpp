@@ -253,6 +253,33 @@ TEST_P(SimulatorTest, QuadraturesMatchADenseTrapezoid) {
   EXPECT_NEAR(r.peaks.heating_rate / peak, 1.0, 1e-3);
 }
 
+// The peak deceleration of a ballistic fall (alpha 0: drag alone, q cD0 s / (m g0)) and the
+// descent peaks (from 600 s on) against dense samples of the same flight.
+TEST_P(SimulatorTest, PeakDecelerationAndDescentPeaksMatchDenseSamples) {
+  Simulator sim(Model(), Options());
+  TrajectoryRecorder rec(0.01);
+  const RunResult r =
+      Fly(sim, 0.0, CircularOrbit(sim.model(), 100.0), MakeConstantLaw({}), 1e5, &rec);
+  ASSERT_EQ(r.status, SimStatus::kTouchdown);
+  ASSERT_GT(r.t_s, 1.5 * kDescentPeaksAfterS);  // 954 s: a third of it after 600 s
+  const VehicleParams& v = sim.model().vehicle();
+  double deceleration = 0.0, heating = 0.0, q = 0.0;
+  for (const auto& s : rec.samples()) {
+    deceleration = std::max(deceleration, s.point.dynamic_pressure_pa * v.cd0 * v.wetted_area_m2 /
+                                              (v.mass_kg * kStandardGravityMs2));
+    if (s.t_s < kDescentPeaksAfterS) continue;
+    heating = std::max(heating, s.point.heating_rate);
+    q = std::max(q, s.point.dynamic_pressure_pa);
+  }
+  EXPECT_GT(deceleration, 0.1);  // tenths of a g: drag alone from 100 km
+  // peaks are taken at the integrator's evaluation points: Dormand-Prince's long steps sample
+  // the descent's heating peak within 1.5e-3 of the dense samples
+  EXPECT_NEAR(r.peaks.aero_deceleration_g / deceleration, 1.0, 3e-3);
+  EXPECT_NEAR(r.peaks.descent_heating_rate / heating, 1.0, 3e-3);
+  EXPECT_NEAR(r.peaks.descent_dynamic_pressure_pa / q, 1.0, 3e-3);
+  EXPECT_LE(r.peaks.descent_heating_rate, r.peaks.heating_rate);
+}
+
 TEST_P(SimulatorTest, ReusedSimulatorRepeatsExactly) {
   Simulator sim(Model(), Options());
   const State x0 = CircularOrbit(sim.model(), 100.0);
