@@ -50,12 +50,7 @@ py::dict CaseDict(const EvaluationCase& c) {
   py::dict d;
   d["scenario"] = ToString(c.scenario);
   d["index"] = c.index;
-  d["atmosphere_table"] = c.atmosphere_table;
-  d["density_scale"] = c.density_scale;
-  d["mass_kg"] = c.mass_kg;
-  d["cd0"] = c.cd0;
-  d["initial_altitude_km"] = c.initial_altitude_km;
-  d["along_track_scale"] = c.along_track_scale;
+  for (const auto& [key, value] : FlightCaseDict(c)) d[key] = value;
   return d;
 }
 

@@ -713,7 +713,7 @@ TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
             std::string::npos)
       << config.text;
   ExpectRejected("--baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
-                     " --scenarios nominal --set guidance.estimate_mass=true",
+                     " --scenarios nominal --set guidance.estimate_drag=false",
                  dir.path() + "/e",
                  "guidance.estimate_mass = true: needs guidance.estimate_drag = true");
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/e"));
@@ -723,6 +723,21 @@ TEST(EvaluateCliTest, ContenderSelectionIsChecked) {
   ASSERT_EQ(quick.exit_code, 0) << quick.text;
   const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
   EXPECT_EQ(summary["contenders"]["not_run"], nlohmann::json({"policy", "replanning", "oracle"}));
+}
+
+// flights.csv's rows of one contender by case number (its third column).
+std::map<std::string, std::string> RowsByCase(const std::string& path,
+                                              const std::string& contender) {
+  std::map<std::string, std::string> by_case;
+  std::istringstream csv(ReadFile(path));
+  std::string line;
+  std::getline(csv, line);
+  while (std::getline(csv, line)) {
+    if (line.rfind(contender + ",", 0) != 0) continue;
+    const std::size_t a = line.find(',', line.find(',') + 1), b = line.find(',', a + 1);
+    by_case[line.substr(a + 1, b - a - 1)] = line;
+  }
+  return by_case;
 }
 
 // --only-cases flies the named cases of those drawn, as the whole campaign flies them.
@@ -737,20 +752,8 @@ TEST(EvaluateCliTest, OnlyCasesFlyTheCampaignsOwnCasesAlone) {
   ASSERT_EQ(all.exit_code, 0) << all.text;
   const auto some = RunCommand(Titanrl(common + dir.path() + "/some --only-cases 7,3"));
   ASSERT_EQ(some.exit_code, 0) << some.text;
-  // the rows by case number (flights.csv's third column)
-  const auto rows = [](const std::string& path) {
-    std::map<std::string, std::string> by_case;
-    std::istringstream csv(ReadFile(path));
-    std::string line;
-    std::getline(csv, line);
-    while (std::getline(csv, line)) {
-      const std::size_t a = line.find(',', line.find(',') + 1), b = line.find(',', a + 1);
-      by_case[line.substr(a + 1, b - a - 1)] = line;
-    }
-    return by_case;
-  };
-  const auto whole = rows(dir.path() + "/all/flights.csv");
-  const auto alone = rows(dir.path() + "/some/flights.csv");
+  const auto whole = RowsByCase(dir.path() + "/all/flights.csv", "baseline");
+  const auto alone = RowsByCase(dir.path() + "/some/flights.csv", "baseline");
   ASSERT_EQ(whole.size(), 10u);
   ASSERT_EQ(alone.size(), 2u);
   EXPECT_EQ(alone.at("3"), whole.at("3"));
@@ -790,20 +793,8 @@ TEST(EvaluateCliTest, PolicyFlightsDoNotDependOnTheCasesBesideThem) {
   const auto some =
       RunCommand(Titanrl(common + dir.path() + "/some --threads 1 --only-cases 11,5"));
   ASSERT_EQ(some.exit_code, 0) << some.text;
-  const auto policy_rows = [](const std::string& path) {
-    std::map<std::string, std::string> by_case;  // policy rows by case number (third column)
-    std::istringstream csv(ReadFile(path));
-    std::string line;
-    std::getline(csv, line);
-    while (std::getline(csv, line)) {
-      if (line.rfind("policy,", 0) != 0) continue;
-      const std::size_t a = line.find(',', line.find(',') + 1), b = line.find(',', a + 1);
-      by_case[line.substr(a + 1, b - a - 1)] = line;
-    }
-    return by_case;
-  };
-  const auto whole = policy_rows(dir.path() + "/all/flights.csv");
-  const auto alone = policy_rows(dir.path() + "/some/flights.csv");
+  const auto whole = RowsByCase(dir.path() + "/all/flights.csv", "policy");
+  const auto alone = RowsByCase(dir.path() + "/some/flights.csv", "policy");
   ASSERT_EQ(whole.size(), 12u);
   ASSERT_EQ(alone.size(), 2u);
   EXPECT_EQ(alone.at("5"), whole.at("5"));
