@@ -114,23 +114,25 @@ struct GuidanceOptions {
   /// re-plans when the altitude falls through each of these (m, descending)
   std::vector<double> replan_altitudes_m = {20000, 10000, 5000, 2000, 1000, 500, 200, 100, 50, 20};
   /// estimate the density scale from the measured aerodynamic acceleration before each re-plan
-  bool estimate_density = false;
+  /// (the defaults of the estimate are the setting that measured best over dispersed cases:
+  /// BENCHMARKS.md; without it the guidance re-plans on the nominal atmosphere)
+  bool estimate_density = true;
   /// with estimate_density: compare the measured lift and drag apart, the density factor from
   /// the lift and a factor on the zero-lift drag coefficient from the drag the lift leaves
   /// unexplained (otherwise: the density factor from the acceleration's magnitude)
-  bool estimate_drag = false;
+  bool estimate_drag = true;
   /// with estimate_drag: read the accelerometer whole, the thrust's acceleration included (its
   /// force is the commanded one). While the engine thrusts, the reading's two components give
   /// the air's factor and the vehicle's mass together (cD0's factor held); without thrust the
   /// mass estimate is held and the thrust it implies is removed from the reading
-  bool estimate_mass = false;
+  bool estimate_mass = true;
   /// with estimate_density: 0, the density factor measured at the current altitude holds at
   /// every altitude below it; else it fades back to the nominal density over this scale below
   /// (the ratio of the Yelle tables to the nominal one at 200 km says little about it at 20 km)
-  double density_fade_km = 0.0;
+  double density_fade_km = 100.0;
   /// time constant of the estimate's first-order filter: over dt it moves by
   /// (1 - exp(-dt / this)) of the way to the measured / predicted acceleration ratio
-  double density_filter_time_s = 100.0;
+  double density_filter_time_s = 20.0;
   /// aerodynamic accelerations below this (m/s^2) are not measured (thin air high up)
   double min_measured_acceleration_ms2 = 1e-3;
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan

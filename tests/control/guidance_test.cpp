@@ -511,6 +511,8 @@ TEST(GuidanceTest, ValidateNamesTheField) {
   o.touchdown_margin_ms = -0.1;
   EXPECT_THROW(Validate(o), InputError);
   o = GuidanceOptions{};
+  Validate(o);  // the defaults: the estimate of density, cD0 and mass
+  o.estimate_density = o.estimate_mass = false;
   o.estimate_drag = true;  // without estimate_density
   try {
     Validate(o);
