@@ -58,10 +58,15 @@ bool WriteTrainingCurve(const std::string& path, const std::string& metrics_csv,
          "points pt 6 ps 3 lw 2 lc rgb '#a50f15'"}};
     panels = {returns, selection};
   }
-  // the panels share the episode axis: the first episode to the last trained
-  for (PlotPanel& panel : panels) {
-    panel.x_min = m[0].front();
-    panel.x_max = std::max(m[0].back(), e[0].empty() ? m[0].back() : e[0].back());
+  // the panels share the episode axis: the first episode to the last trained (gnuplot's own
+  // range for a run of one episode, which has no span)
+  const double first = m[0].front(),
+               last = std::max(m[0].back(), e[0].empty() ? m[0].back() : e[0].back());
+  if (last > first) {
+    for (PlotPanel& panel : panels) {
+      panel.x_min = first;
+      panel.x_max = last;
+    }
   }
   Figure figure;
   figure.columns = 1;
