@@ -122,7 +122,7 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c,
   {
     std::istringstream lines(s.findings);
     for (std::string line; std::getline(lines, line);)
-      html << "<li>" << Html(line.substr(2)) << "</li>";
+      html << "<li>" << md_inline(line.substr(2)) << "</li>";
   }
   html << "</ul>\n";
   for (const auto& p : s.figures) {
