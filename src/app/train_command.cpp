@@ -206,7 +206,7 @@ nlohmann::json WriteFinalRollout(const TrainFlags& f, const Config& config, Stop
       {"policy", trainer.policy_path()},
       {"best_policy", trainer.best_policy_path()},
       {"best_policy_episode", trainer.best_episode()},
-      {"best_policy_return", trainer.best_return()},
+      {"best_policy_score", trainer.best_return()},
       {"reverts", trainer.reverts()},
       {"attempts", trainer.attempts()},
       {"expert_label_flights", trainer.expert_label_flights()},
@@ -321,7 +321,7 @@ void WriteBestMember(const std::string& run_dir,
                        {"episodes", t.episodes()},
                        {"wall_time_s", t.wall_s()},
                        {"best_policy_episode", t.best_episode()},
-                       {"best_policy_return", t.best_return()}});
+                       {"best_policy_score", t.best_return()}});
     std::cout << "  member " << k + 1 << " (seed " << t.seed() << "): " << ToString(reasons[k])
               << " after " << t.episodes() << " episodes; best score " << Fixed(t.best_return(), 3)
               << " at episode " << t.best_episode() << "\n";

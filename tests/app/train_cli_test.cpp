@@ -445,8 +445,8 @@ TEST(TrainCliTest, MembersTrainOnTheirOwnThreadsAndTheRunKeepsTheBestMembersPoli
   EXPECT_NE(members[1]["seed"], 5);
   const long best = summary["training"]["best_member"].get<long>();
   ASSERT_TRUE(best == 1 || best == 2) << summary.dump();
-  EXPECT_GE(members[best - 1]["best_policy_return"].get<double>(),
-            members[2 - best]["best_policy_return"].get<double>());
+  EXPECT_GE(members[best - 1]["best_policy_score"].get<double>(),
+            members[2 - best]["best_policy_score"].get<double>());
   const Observation o{2600.0, -0.01, 1.0};
   const std::string chosen = whole + "/member" + std::to_string(best);
   EXPECT_EQ(ReadFile(whole + "/metrics.csv"), ReadFile(chosen + "/metrics.csv"));
