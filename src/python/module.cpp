@@ -155,6 +155,7 @@ class Env {
   Env(const std::string& config_path, const std::vector<std::string>& overrides)
       : config_(LoadConfigOrDefaults(config_path, overrides)),
         nominal_model_(BuildFlightModel(config_.planet, config_.atmosphere, config_.vehicle)),
+        nominal_case_(NominalCase(EvaluatorSetupOf(config_))),
         models_(config_.planet, config_.atmosphere.density_interpolation, config_.vehicle),
         env_(nominal_model_, config_.integrator, config_.environment),
         seeder_(std::random_device{}()),
@@ -175,13 +176,12 @@ class Env {
     const std::uint64_t draw = seed ? *seed : seeder_();
     done_ = false;
     episode_case_.reset();
-    const FlightCase nominal = NominalCase(EvaluatorSetupOf(config_));
     if (flight_case) {
-      episode_case_ = CaseFromDict(*flight_case, nominal);
+      episode_case_ = CaseFromDict(*flight_case, nominal_case_);
     } else if (config_.training.dispersed_fraction > 0.0) {
       std::uniform_real_distribution<double> zero_one(0.0, 1.0);
       if (zero_one(case_rng_) < config_.training.dispersed_fraction)
-        episode_case_ = DrawCase(config_.evaluation.dispersions, nominal, case_rng_);
+        episode_case_ = DrawCase(config_.evaluation.dispersions, nominal_case_, case_rng_);
     }
     if (episode_case_) {
       env_.SetModel(models_.For(*episode_case_));
@@ -208,6 +208,7 @@ class Env {
  private:
   Config config_;
   std::shared_ptr<const FlightModel> nominal_model_;
+  FlightCase nominal_case_;  ///< what cases are drawn around and given cases default to
   CaseModels models_;
   LanderEnv env_;
   std::mt19937_64 seeder_;
