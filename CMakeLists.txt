@@ -41,7 +41,7 @@ target_compile_definitions(titanrl_util PRIVATE TITANRL_SOURCE_DIR="${PROJECT_SO
 
 # sim: atmosphere, flight model, integrator
 titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp
-                src/sim/sundials_stepper.cpp src/sim/dispersions.cpp)
+                src/sim/sundials_stepper.cpp src/sim/dispersions.cpp src/sim/stress.cpp)
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes SUNDIALS::arkode)
 
 # control: level-flight trim, optimal control and re-planning guidance
@@ -145,6 +145,7 @@ if(TITANRL_BUILD_TESTS)
   titanrl_test(flight_model_test tests/sim/flight_model_test.cpp titanrl_sim)
   titanrl_test(simulator_test tests/sim/simulator_test.cpp titanrl_sim)
   titanrl_test(dispersions_test tests/sim/dispersions_test.cpp titanrl_sim)
+  titanrl_test(stress_test tests/sim/stress_test.cpp titanrl_sim)
   titanrl_test(trim_test tests/control/trim_test.cpp titanrl_control)
   titanrl_test(optimal_control_test tests/control/optimal_control_test.cpp titanrl_control)
   titanrl_test(guidance_test tests/control/guidance_test.cpp titanrl_control)

@@ -57,7 +57,9 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
       "config for the model, environment and [evaluation] (default: the one stored in the policy, "
       "else the built-in defaults)");
   AddSetOption(cmd, &f.overrides);
-  cmd->add_option("--scenarios", f.scenarios, "comma-separated: nominal, dispersed")
+  cmd->add_option("--scenarios", f.scenarios,
+                  "comma-separated: nominal, dispersed, and the stress families wide, profile, "
+                  "winds, sensing, actuation, all (--cases each; levels in [evaluation.FAMILY])")
       ->capture_default_str();
   cmd->add_option(
       "--cases,--episodes", f.episodes,
@@ -108,7 +110,8 @@ Config EvaluationConfig(const EvaluateFlags& f) {
 std::vector<long> OnlyCases(const std::string& text, long dispersed) {
   std::vector<long> cases;
   if (text.empty()) return cases;
-  Require(dispersed > 0, "--only-cases", text, "needs the dispersed scenario and --cases > 0");
+  Require(dispersed > 0, "--only-cases", text,
+          "needs a Monte-Carlo scenario (dispersed or a stress family) and --cases > 0");
   const std::string rule = "must list case numbers 1 to " + std::to_string(dispersed) +
                            " (--cases), comma-separated, each once";
   std::istringstream in(text);
@@ -196,8 +199,13 @@ int RunEvaluate(const EvaluateFlags& f) {
   {
     std::istringstream in(f.scenarios);
     for (std::string s; std::getline(in, s, ',');) {
-      Require(s == "nominal" || s == "dispersed", "--scenarios", f.scenarios,
-              "must list nominal and/or dispersed, comma-separated");
+      try {
+        ParseScenario(s, "--scenarios");
+      } catch (const InputError&) {
+        throw InputError(FieldMessage("--scenarios", f.scenarios,
+                                      "must list nominal, dispersed, wide, profile, winds, "
+                                      "sensing, actuation and/or all, comma-separated"));
+      }
       if (std::find(scenarios.begin(), scenarios.end(), s) == scenarios.end())
         scenarios.push_back(s);
     }
@@ -248,7 +256,13 @@ int RunEvaluate(const EvaluateFlags& f) {
   const bool dispersed =
       std::find(scenarios.begin(), scenarios.end(), "dispersed") != scenarios.end();
   request.dispersed = dispersed ? config.evaluation.episodes : 0;
-  request.only_cases = OnlyCases(f.only_cases, request.dispersed);
+  for (const std::string& s : scenarios) {
+    const Scenario scenario = ParseScenario(s, "--scenarios");
+    if (IsStressFamily(scenario)) request.families.push_back(scenario);
+  }
+  request.family_cases = config.evaluation.episodes;
+  request.only_cases = OnlyCases(
+      f.only_cases, dispersed || !request.families.empty() ? config.evaluation.episodes : 0);
   request.seed = config.evaluation.seed;
   request.keep_trajectories = f.trajectories;
   request.threads = config.evaluation.threads;
@@ -268,6 +282,8 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.touchdown = config.evaluation.touchdown;
   context.dispersions = config.evaluation.dispersions;
   context.nominal_case = NominalCase(request.setup);
+  for (Scenario family : request.families)
+    context.stress_families.emplace_back(ToString(family), config.evaluation.Family(family));
   if (!f.policy_path.empty()) {
     const std::string metrics =
         (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();

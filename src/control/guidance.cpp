@@ -189,7 +189,8 @@ bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& 
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
   if (model->vehicle().depletes_mass()) {
     const VehicleParams& v = model->vehicle();
-    o.initial_mass_kg = std::clamp(v.dry_mass_kg() + propellant_left_kg, v.dry_mass_kg(), v.mass_kg);
+    o.initial_mass_kg =
+        std::clamp(v.dry_mass_kg() + propellant_left_kg, v.dry_mass_kg(), v.mass_kg);
   }
   double factor = 1.0;
   if (fit_grid) {
@@ -432,17 +433,25 @@ class WorldEstimate {
     return WithDensityProfile(*model, profile);
   }
 
-  // One measurement after a step of dt_s flown with u: the accelerometer at the simulator's
-  // (true) state against the nominal model's forces there.
-  void Measure(const Simulator& sim, Controls u, double dt_s) {
+  // One measurement after a step of dt_s commanded with u: the accelerometer at the true
+  // state `true_x` (the simulator's, or its latency ago) under the controls flown, against the
+  // nominal model's forces at the measured state `x` under the commanded ones.
+  void Measure(const Simulator& sim, Controls u, double dt_s, const State& true_x, const State& x,
+               Sensor* sensor) {
     if (!options_.estimate_density) return;
     // the accelerometer reads the forces over the true mass; the guidance knows what it burnt
     const double burnt_kg = sim.initial_mass_kg() - sim.mass_kg();
-    Controls flown = u;
-    flown.thrust_n = sim.controls().thrust_n;  // none once the propellant is gone
-    UpdateEstimate(options_, *nominal_, half_cd0_.get(),
-                   SpecificForcesOf(sim.model(), sim.state(), flown, burnt_kg), sim.state(), flown,
-                   dt_s, &estimate_, burnt_kg);
+    Controls commanded = u;
+    if (!std::isnan(sim.burnout_time_s())) commanded.thrust_n = 0.0;  // the tank gauge reads empty
+    SpecificForces measured = SpecificForcesOf(sim.model(), true_x, sim.controls(), burnt_kg);
+    if (sensor != nullptr && sensor->active()) {
+      for (SpecificForce* f : {&measured.aero, &measured.thrust}) {
+        f->drag_ms2 = sensor->Measure(Sensor::kAcceleration, f->drag_ms2);
+        f->lift_ms2 = sensor->Measure(Sensor::kAcceleration, f->lift_ms2);
+      }
+    }
+    UpdateEstimate(options_, *nominal_, half_cd0_.get(), measured, x, commanded, dt_s, &estimate_,
+                   burnt_kg);
   }
 
   const ModelEstimate& estimate() const { return estimate_; }
@@ -458,8 +467,8 @@ class WorldEstimate {
 
 GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
                        const GuidanceModel& guidance_model, const LandingPlan& reference,
-                       const GuidanceOptions& options, double t_end_s,
-                       TrajectoryObserver* observer) {
+                       const GuidanceOptions& options, double t_end_s, TrajectoryObserver* observer,
+                       Sensor* sensor) {
   using Clock = std::chrono::steady_clock;
   const auto flight_start = Clock::now();
   GuidedFlight flight;
@@ -511,15 +520,36 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     flight.replans.push_back(record);
   };
 
+  const bool sensing = sensor != nullptr && sensor->active();
+  const double lead_s = options.actuator_lead ? sim.actuators().alpha_time_constant_s : 0.0;
+  const double rate_rad_s = sim.actuators().alpha_rate_limit_rad_s;
+  StateHistory history;
+  // the true state the sensors see now (their latency ago) and what they measure of it
+  State seen = sim.state();
+  auto measure = [&]() {
+    seen = sim.state();
+    if (!sensing) return seen;
+    if (sensor->latency_s() > 0.0) {
+      history.Push(sim.time_s(), sim.state(), sim.mass_kg(), sensor->latency_s());
+      seen = history.At(sim.time_s() - sensor->latency_s()).x;
+    }
+    State measured{sensor->Measure(Sensor::kAltitude, seen[0]),
+                   sensor->Measure(Sensor::kRadialSpeed, seen[1]),
+                   sensor->Measure(Sensor::kAlongTrackSpeed, seen[2])};
+    // the latency is a design value: the altitude is carried forward over it at the measured
+    // sink rate
+    measured[0] += measured[1] * sensor->latency_s();
+    return measured;
+  };
+  State x = measure();
   SimStatus status = SimStatus::kRunning;
   while (status == SimStatus::kRunning) {
     const double t = sim.time_s();
-    const State x = sim.state();
     const double h_m = kMetersPerKm * x[0];
     if (t >= t_end_s) {
       status = SimStatus::kTimeLimit;
       if (observer != nullptr)
-        observer->Sample(t, x, sim.mass_kg(), sim.controls(), sim.PointNow(), true);
+        observer->Sample(t, sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(), true);
       break;
     }
     // re-plan points: every interval above the highest listed altitude, then each altitude
@@ -535,13 +565,29 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     }
     double until_s = std::numeric_limits<double>::infinity();
     double target_m = -std::numeric_limits<double>::infinity();  // the next altitude event
-    const Controls u = PlanControls(plan, t, h_m, &in_flare, &until_s, &target_m);
+    const double sink_ms = -kMetersPerKm * x[1];
+    // the plan as it will be once the lagging actuators have followed (lead_s = 0: as it is);
+    // the flare is entered earlier still by half the rate-limited ramp between its alpha and the
+    // approach's
+    double flare_lead_s = lead_s;
+    const std::vector<SolutionSegment>& segs = plan.result.segments;
+    if (lead_s > 0.0 && plan.options.flare && segs.size() >= 2 && rate_rad_s > 0.0) {
+      flare_lead_s +=
+          0.5 *
+          std::fabs(segs.back().controls.alpha_rad - segs[segs.size() - 2].controls.alpha_rad) /
+          rate_rad_s;
+    }
+    const double lead_m = std::max(sink_ms, 0.0) * flare_lead_s;
+    const Controls u = PlanControls(plan, t + lead_s, h_m - lead_m, &in_flare, &until_s, &target_m);
+    if (lead_s > 0.0) {
+      until_s = std::max(until_s - lead_s, t + 1e-6);
+      target_m += lead_m;
+    }
     if (!in_flare && next_altitude < altitudes.size())
       target_m = std::max(target_m, altitudes[next_altitude]);
     // the guidance cycle: up to 10 s, closing on the next altitude event a quarter of the
     // remaining time at a time (a millimetre at the event)
     double step_s = 10.0;
-    const double sink_ms = -kMetersPerKm * x[1];
     if (std::isfinite(target_m) && sink_ms > 0.0) {
       step_s = std::clamp((h_m - target_m) / (4.0 * sink_ms), 1e-5, 10.0);
     }
@@ -552,9 +598,19 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     if (!(u.alpha_rad == last_alpha && u.thrust_n == sim.controls().thrust_n))
       ++flight.control_changes;
     last_alpha = u.alpha_rad;
-    status = sim.Advance(u, stop_s, observer);
+    if (sensing && sensor->latency_s() > 0.0 && stop_s - sensor->latency_s() > t) {
+      ProbeObserver probe(observer, stop_s - sensor->latency_s());
+      status = sim.Advance(u, stop_s, &probe);
+      if (probe.caught())
+        history.Push(probe.probe_time_s(), probe.state(), probe.mass_kg(), sensor->latency_s());
+    } else {
+      status = sim.Advance(u, stop_s, observer);
+    }
     flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);
-    if (status == SimStatus::kRunning) world.Measure(sim, u, sim.time_s() - t);
+    if (status == SimStatus::kRunning) {
+      x = measure();
+      world.Measure(sim, u, sim.time_s() - t, seen, x, sensor);
+    }
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
     observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),

@@ -126,6 +126,11 @@ struct GuidanceOptions {
   /// the air's factor and the vehicle's mass together (cD0's factor held); without thrust the
   /// mass estimate is held and the thrust it implies is removed from the reading
   bool estimate_mass = true;
+  /// Lead the plan by the actuators' lag: with an alpha time constant tau (a design value the
+  /// guidance knows; the per-flight thrust error it does not), fly the plan's controls of
+  /// t + tau and enter the flare tau early (at the altitude the sink rate reaches tau later).
+  /// Without lags nothing changes.
+  bool actuator_lead = true;
   /// with estimate_density: 0, the density factor measured at the current altitude holds at
   /// every altitude below it; else it fades back to the nominal density over this scale below
   /// (the ratio of the Yelle tables to the nominal one at 200 km says little about it at 20 km)
@@ -165,6 +170,7 @@ struct GuidanceOptions {
     a("estimate_density", &estimate_density);
     a("estimate_drag", &estimate_drag);
     a("estimate_mass", &estimate_mass);
+    a("actuator_lead", &actuator_lead);
     a("density_fade_km", &density_fade_km);
     a("density_filter_time_s", &density_filter_time_s);
     a("min_measured_acceleration_ms2", &min_measured_acceleration_ms2);
@@ -266,12 +272,14 @@ struct DensityProfile {
 std::shared_ptr<const FlightModel> WithDensityProfile(const FlightModel& model,
                                                       const DensityProfile& profile);
 
-/// Flies from (t0_s, x0) on the simulator's (true) model under re-planning guidance, starting
-/// with a re-plan of `reference` (the baseline plan) from the true start. Stops at touchdown,
-/// t_end_s or an integrator failure.
+/// Flies from (t0_s, x0) on the simulator's (true) model and actuators under re-planning
+/// guidance, starting with a re-plan of `reference` (the baseline plan). Stops at touchdown,
+/// t_end_s or an integrator failure. With a `sensor` the guidance reads what it measures (the
+/// state its latency ago with noise and bias, the accelerometer likewise) instead of the
+/// true state, and knows the thrust it commands, not the thrust produced.
 GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
                        const GuidanceModel& guidance_model, const LandingPlan& reference,
                        const GuidanceOptions& options, double t_end_s,
-                       TrajectoryObserver* observer = nullptr);
+                       TrajectoryObserver* observer = nullptr, Sensor* sensor = nullptr);
 
 }  // namespace titanrl

@@ -25,6 +25,8 @@ SpecificForces SpecificForcesOf(const FlightModel& model, const State& x, Contro
 
 namespace {
 
+constexpr double kLeastAirFactor = 0.2, kMostAirFactor = 5.0;
+
 double Norm(const SpecificForce& f) { return std::hypot(f.drag_ms2, f.lift_ms2); }
 
 // The air's factor and the inverse mass factor (sigma, mu) that explain the accelerometer's
@@ -43,8 +45,7 @@ bool SolveAeroAndMass(const SpecificForce& total, const SpecificForce& aero,
 
 void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
                     const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
-                    Controls u, double dt_s, ModelEstimate* estimate,
-                    double propellant_burnt_kg) {
+                    Controls u, double dt_s, ModelEstimate* estimate, double propellant_burnt_kg) {
   const double gain = 1.0 - std::exp(-dt_s / options.density_filter_time_s);
   const double least = options.min_measured_acceleration_ms2;
   const SpecificForces predicted = SpecificForcesOf(nominal, x, u, propellant_burnt_kg);
@@ -60,7 +61,8 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
   // twice what halving takes
   double sigma = estimate->density_factor / estimate->mass_factor;
   const double per_factor_ms2 =
-      2.0 * (predicted.aero.drag_ms2 - SpecificForcesOf(*half_cd0, x, u, propellant_burnt_kg).aero.drag_ms2);
+      2.0 * (predicted.aero.drag_ms2 -
+             SpecificForcesOf(*half_cd0, x, u, propellant_burnt_kg).aero.drag_ms2);
   SpecificForce air = measured.aero;
   if (options.estimate_mass) {
     const SpecificForce total{measured.aero.drag_ms2 + measured.thrust.drag_ms2,
@@ -69,7 +71,8 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
     aero.drag_ms2 += (estimate->cd0_factor - 1.0) * per_factor_ms2;
     double sigma_now = 0.0, mu_now = 0.0;
     if (Norm(predicted.thrust) >= least && Norm(aero) >= least &&
-        SolveAeroAndMass(total, aero, predicted.thrust, &sigma_now, &mu_now)) {
+        SolveAeroAndMass(total, aero, predicted.thrust, &sigma_now, &mu_now) &&
+        sigma_now >= kLeastAirFactor && sigma_now <= kMostAirFactor) {
       sigma += gain * (sigma_now - sigma);
       estimate->mass_factor += gain * (std::clamp(1.0 / mu_now, 0.5, 2.0) - estimate->mass_factor);
       estimate->density_factor = sigma * estimate->mass_factor;
@@ -82,7 +85,10 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
   }
   // every aerodynamic force scales with the density; the lift alone does not depend on cD0
   if (std::fabs(predicted.aero.lift_ms2) < least || predicted.aero.lift_ms2 == 0.0) return;
+  // a reading that no atmosphere explains (noise on a small lift; within 0.2-5 of the nominal
+  // air every table and scale lies) is not a measurement
   const double sigma_now = air.lift_ms2 / predicted.aero.lift_ms2;
+  if (!(sigma_now >= kLeastAirFactor && sigma_now <= kMostAirFactor)) return;
   sigma += gain * (sigma_now - sigma);
   estimate->density_factor = sigma * estimate->mass_factor;
   // cD0 is read only where it makes at least a tenth of the drag: at high alpha it makes a

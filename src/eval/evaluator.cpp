@@ -76,7 +76,10 @@ FlightOutcome OutcomeOf(EpisodeEnd end) {
 // Lockstep groups: the nominal case alone, the dispersed ones in groups of consecutive
 // indices, each on the same ranks and threads.
 long GroupOf(const EvaluationCase& c) {
-  return c.scenario == Scenario::kNominal ? -1L : (c.index - 1) / kLockstepGroup;
+  if (c.scenario == Scenario::kNominal) return -1L;
+  // a scenario's groups are numbered apart from every other scenario's
+  constexpr long kGroupsPerScenario = 1000000000L / kLockstepGroup;
+  return static_cast<long>(c.scenario) * kGroupsPerScenario + (c.index - 1) / kLockstepGroup;
 }
 
 // A group's batched forward has a fixed shape, one row per case of the group (a batch of one
@@ -105,8 +108,8 @@ struct CaseSet {
   std::size_t size() const { return cases.size(); }
   const EvaluatorSetup& setup() const { return request->setup; }
   State InitialState(std::size_t k) const {
-    return DispersedStart(*case_models[k], cases[k].initial_altitude_km,
-                          cases[k].along_track_scale);
+    return DispersedStart(*case_models[k], cases[k].initial_altitude_km, cases[k].along_track_scale,
+                          cases[k].stress.initial_vertical_speed_ms);
   }
   // a recorder for a flight whose trajectory is kept (nominal flights, or all on request)
   std::unique_ptr<TrajectoryRecorder> Recorder(std::size_t k) const {
@@ -180,8 +183,9 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
   for (std::size_t k = 0; k < set.size(); ++k) {
     PolicyFlight& f = flights[k];
     f.env = std::make_unique<LanderEnv>(set.case_models[k], setup.integrator, env_options);
-    f.observation =
-        f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale);
+    f.env->SetStress(set.cases[k].stress);
+    f.observation = f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale,
+                                   set.cases[k].stress.initial_vertical_speed_ms);
     f.recorder = set.Recorder(k);
     f.record = set.Record(Contender::kPolicy, k);
   }
@@ -259,9 +263,13 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
   };
   ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     Simulator sim(set.case_models[k], setup.integrator);
+    sim.SetActuators(set.cases[k].stress.actuators);
+    const StressCase& stress = set.cases[k].stress;
+    Sensor sensor =
+        stress.sensing.active() ? Sensor(stress.sensing, stress.sensing_seed) : Sensor();
     std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
     const GuidedFlight g = FlyGuided(sim, 0.0, set.InitialState(k), guidance_model, reference,
-                                     setup.guidance, set.t_end_s, recorder.get());
+                                     setup.guidance, set.t_end_s, recorder.get(), &sensor);
     FlightRecord& r = records[k];
     r = set.Record(Contender::kReplanning, k);
     r.outcome = OutcomeOf(g.run.status);
@@ -340,6 +348,7 @@ std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
   std::vector<FlightRecord> records(set.size());
   ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     Simulator sim(set.case_models[k], setup.integrator);
+    sim.SetActuators(set.cases[k].stress.actuators);  // the plan's commands through the actuators
     std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
     const RunResult run =
         Fly(sim, 0.0, set.InitialState(k), MakeScheduleLaw(schedule), set.t_end_s, recorder.get());
@@ -445,6 +454,28 @@ void Validate(const EvaluationOptions& v) {
               v.final_approach_sample_interval_s <= 1e4,
           "evaluation.final_approach_sample_interval_s", v.final_approach_sample_interval_s,
           "must be in [0.01, 1e4] s");
+  for (Scenario family : AllScenarios()) {
+    if (IsStressFamily(family)) Validate(v.Family(family), "evaluation." + ToString(family));
+  }
+}
+
+const StressFamily& EvaluationOptions::Family(Scenario family) const {
+  switch (family) {
+    case Scenario::kWide:
+      return wide;
+    case Scenario::kProfile:
+      return profile;
+    case Scenario::kWinds:
+      return winds;
+    case Scenario::kSensing:
+      return sensing;
+    case Scenario::kActuation:
+      return actuation;
+    case Scenario::kAll:
+      return all;
+    default:
+      throw std::logic_error("EvaluationOptions::Family: not a stress family");
+  }
 }
 
 FlightCase NominalCase(const EvaluatorSetup& setup) {
@@ -506,11 +537,21 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
   {
     std::string names;
     for (const std::string& c : result.contenders_run) names += (names.empty() ? "" : ", ") + c;
-    spdlog::info("evaluate {} ({}) against {}: {}{} dispersed flights each, {} thread(s)",
+    std::string families;
+    for (Scenario f : request.families) families += (families.empty() ? "" : ", ") + ToString(f);
+    const long family_cases = request.family_cases > 0 ? request.family_cases : request.dispersed;
+    spdlog::info("evaluate {} ({}) against {}: {}{} dispersed flights each{}, {} thread(s)",
                  run.policy ? request.policy_path : "no policy", names, baseline.path,
                  request.nominal ? "1 nominal + " : "",
                  request.only_cases.empty() ? request.dispersed
                                             : static_cast<long>(request.only_cases.size()),
+                 families.empty()
+                     ? std::string()
+                     : " + " +
+                           std::to_string(request.only_cases.empty()
+                                              ? family_cases
+                                              : static_cast<long>(request.only_cases.size())) +
+                           " in each stress family (" + families + ")",
                  request.threads);
   }
   // The cases are dealt to the MPI ranks (rank 0 flies the nominal case): the policy's in
@@ -522,10 +563,18 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
             rank = request.across_ranks ? world.rank() : 0;
   CaseModels models(setup.planet, setup.atmosphere.density_interpolation, setup.vehicle);
   CaseSet set, per_case;
-  for (const EvaluationCase& c : MakeCases(NominalCase(setup), setup.evaluation.dispersions,
-                                           request.nominal, request.dispersed, request.seed)) {
+  std::vector<EvaluationCase> all_cases =
+      MakeCases(NominalCase(setup), setup.evaluation.dispersions, request.nominal,
+                request.dispersed, request.seed);
+  for (Scenario family : request.families) {
+    const long count = request.family_cases > 0 ? request.family_cases : request.dispersed;
+    for (EvaluationCase& c : MakeFamilyCases(NominalCase(setup), family,
+                                             setup.evaluation.Family(family), count, request.seed))
+      all_cases.push_back(std::move(c));
+  }
+  for (const EvaluationCase& c : all_cases) {
     const std::vector<long>& only = request.only_cases;
-    if (c.scenario == Scenario::kDispersed && !only.empty() &&
+    if (c.scenario != Scenario::kNominal && !only.empty() &&
         std::find(only.begin(), only.end(), c.index) == only.end())
       continue;
     const long g = GroupOf(c);

@@ -42,6 +42,15 @@ struct EvaluationOptions {
   /// final_approach_sample_interval_s below final_approach_below_km
   double final_approach_below_km = 1.0;
   double final_approach_sample_interval_s = 0.5;
+  /// the stress families' dispersions and levels ([evaluation.wide], ...; DefaultFamily)
+  StressFamily wide = DefaultFamily(Scenario::kWide);
+  StressFamily profile = DefaultFamily(Scenario::kProfile);
+  StressFamily winds = DefaultFamily(Scenario::kWinds);
+  StressFamily sensing = DefaultFamily(Scenario::kSensing);
+  StressFamily actuation = DefaultFamily(Scenario::kActuation);
+  StressFamily all = DefaultFamily(Scenario::kAll);
+  /// The options of a stress family.
+  const StressFamily& Family(Scenario family) const;
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -64,6 +73,12 @@ struct EvaluationOptions {
     a("oracle_max_solve_s", &oracle_max_solve_s);
     a("final_approach_below_km", &final_approach_below_km);
     a("final_approach_sample_interval_s", &final_approach_sample_interval_s);
+    a.Table("wide", &wide);
+    a.Table("profile", &profile);
+    a.Table("winds", &winds);
+    a.Table("sensing", &sensing);
+    a.Table("actuation", &actuation);
+    a.Table("all", &all);
   }
 };
 void Validate(const EvaluationOptions& options);
@@ -115,6 +130,9 @@ struct EvaluationRequest {
   Baseline baseline;        ///< its plan needed when contenders.replanning or .oracle
   bool nominal = true;
   long dispersed = 0;  ///< Monte-Carlo cases (0 = none)
+  /// the stress families flown, `dispersed` cases each (or `family_cases` when > 0)
+  std::vector<Scenario> families;
+  long family_cases = 0;
   /// the numbers (1..dispersed) of the dispersed cases to fly, of the `dispersed` drawn; empty:
   /// all of them
   std::vector<long> only_cases;

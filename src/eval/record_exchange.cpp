@@ -63,6 +63,7 @@ void Pack(const FlightRecord& f, Packer& p) {
   p.PutString(c.atmosphere_table);
   for (double v : {c.density_scale, c.mass_kg, c.cd0, c.initial_altitude_km, c.along_track_scale})
     p.Put(v);
+  p.Put(c.stress);
   p.Put(f.outcome);
   p.Put(f.success);
   for (const MetricInfo& m : FlightMetrics()) p.Put(f.*m.field);
@@ -94,6 +95,7 @@ FlightRecord Unpack(Unpacker& u) {
        {&c.density_scale, &c.mass_kg, &c.cd0, &c.initial_altitude_km, &c.along_track_scale}) {
     *v = u.Get<double>();
   }
+  c.stress = u.Get<StressCase>();
   f.outcome = u.Get<FlightOutcome>();
   f.success = u.Get<bool>();
   for (const MetricInfo& m : FlightMetrics()) f.*m.field = u.Get<double>();

@@ -221,7 +221,7 @@ nlohmann::json ComputeSummary(const EvaluationResult& r) {
 // success over those and heat-load regret (contender / oracle - 1) where both landed softly.
 nlohmann::json OracleSummary(const EvaluationResult& r) {
   nlohmann::json oracle = nlohmann::json::object();
-  for (const char* scenario : {"nominal", "dispersed"}) {
+  for (const std::string& scenario : ScenarioNames()) {
     std::map<long, const FlightRecord*> truth;
     for (const auto& f : r.flights) {
       if (f.contender == Contender::kOracle && ToString(f.flight_case.scenario) == scenario)
@@ -277,6 +277,17 @@ nlohmann::json OracleSummary(const EvaluationResult& r) {
 
 }  // namespace
 
+namespace {
+// A section's keys as its Serialize list names them, into a JSON object.
+struct JsonKeys {
+  nlohmann::json* out;
+  template <typename T>
+  void operator()(const char* key, T* value) {
+    (*out)[key] = *value;
+  }
+};
+}  // namespace
+
 nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult& r) {
   nlohmann::json j;
   nlohmann::json metadata = r.policy_metadata;
@@ -312,6 +323,15 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
        {{"distribution", "uniform"},
         {"low", 1.0 - d.along_track_speed_spread},
         {"high", 1.0 + d.along_track_speed_spread}}}};
+  nlohmann::json families = nlohmann::json::object();
+  for (const auto& [name, family] : c.stress_families) {
+    nlohmann::json keys = nlohmann::json::object();
+    JsonKeys writer{&keys};
+    StressFamily copy = family;
+    copy.Serialize(writer);
+    families[name] = keys;
+  }
+  j["inputs"]["stress_families"] = families;
   j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
   j["versions"] = {{"titanrl", TITANRL_VERSION},

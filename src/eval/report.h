@@ -20,9 +20,11 @@ struct ReportContext {
   long dispersed = 0;
   std::vector<long> only_cases;  ///< the dispersed cases flown, when not all of them
   std::uint64_t seed = 0;
-  TouchdownLimits touchdown;         ///< the success limits
-  DispersionOptions dispersions;     ///< the ranges the dispersed cases are drawn from
-  FlightCase nominal_case;           ///< what they are drawn around
+  TouchdownLimits touchdown;      ///< the success limits
+  DispersionOptions dispersions;  ///< the ranges the dispersed cases are drawn from
+  FlightCase nominal_case;        ///< what they are drawn around
+  /// the stress families flown, each with its dispersions and levels
+  std::vector<std::pair<std::string, StressFamily>> stress_families;
   std::string training_metrics_csv;  ///< the policy's run metrics.csv, "" when absent
   bool write_trajectories = false;
   std::string command_line;

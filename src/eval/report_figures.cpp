@@ -81,7 +81,10 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
            "along_track_scale,outcome,success";
     for (const MetricInfo& m : FlightMetrics()) out << "," << m.name;
     out << ",episode_return,control_steps,replans,failed_replans,unconverged_replans,"
-           "replan_wall_max_s,density_estimate,cd0_estimate,mass_estimate,solver_status\n"
+           "replan_wall_max_s,density_estimate,cd0_estimate,mass_estimate,solver_status,"
+           "wind_scale,density_profile_sigma,density_profile_correlation_km,density_profile_seed,"
+           "initial_vertical_speed_ms,alpha_time_constant_s,alpha_rate_limit_deg_s,"
+           "thrust_time_constant_s,thrust_scale,sensor_latency_s,sensing_seed\n"
         << std::setprecision(10);
     for (const auto& f : r.flights) {
       const EvaluationCase& c = f.flight_case;
@@ -101,7 +104,14 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
           << (guided ? std::to_string(f.unconverged_replans) : "") << ","
           << (guided ? slowest : NAN) << "," << (guided ? f.density_estimate : NAN) << ","
           << (guided ? f.cd0_estimate : NAN) << "," << (guided ? f.mass_estimate : NAN) << ","
-          << f.solver_status << "\n";
+          << f.solver_status;
+      const StressCase& st = c.stress;
+      out << "," << st.wind_scale << "," << st.density_profile_sigma << ","
+          << st.density_profile_correlation_km << "," << st.density_profile_seed << ","
+          << st.initial_vertical_speed_ms << "," << st.actuators.alpha_time_constant_s << ","
+          << st.actuators.alpha_rate_limit_rad_s * kRadToDeg << ","
+          << st.actuators.thrust_time_constant_s << "," << st.actuators.thrust_scale << ","
+          << st.sensing.latency_s << "," << st.sensing_seed << "\n";
     }
   });
 }

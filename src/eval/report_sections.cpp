@@ -21,7 +21,8 @@ std::vector<std::string> FlownContenders(const nlohmann::json& scenario) {
 
 std::string ScenarioTitle(const std::string& scenario, long flights) {
   return scenario + " (" + Grouped(static_cast<double>(flights), 0) +
-         (scenario == "nominal" ? (flights == 1 ? " flight)" : " flights)") : " cases)");
+         (scenario == "nominal" ? (flights == 1 ? " flight)" : " flights)")
+                                : (flights == 1 ? " case)" : " cases)"));
 }
 
 // What heat loads are compared with: the oracle's where it flew the scenario, else the nominal
@@ -42,7 +43,7 @@ HeatReference HeatReferenceOf(const nlohmann::json& agg, const std::string& scen
 std::vector<std::pair<std::string, Table>> HeadlineTables(const nlohmann::json& agg,
                                                           const TouchdownLimits& limits) {
   std::vector<std::pair<std::string, Table>> tables;
-  for (const char* scenario : {"nominal", "dispersed"}) {
+  for (const std::string& scenario : ScenarioNames()) {
     if (!agg.contains(scenario)) continue;
     const nlohmann::json& by_contender = agg[scenario];
     const std::vector<std::string> flown = FlownContenders(by_contender);
@@ -112,7 +113,7 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r,
   const nlohmann::json& agg = summary["aggregates"];
   // findings in words, from the same numbers
   std::ostringstream findings;
-  for (const char* scenario : {"nominal", "dispersed"}) {
+  for (const std::string& scenario : ScenarioNames()) {
     if (!agg.contains(scenario)) continue;
     auto m = [](const nlohmann::json& g, const char* name) {
       return Statistic(g["metrics"][name], "mean");
@@ -187,7 +188,7 @@ std::string Findings(const nlohmann::json& summary, const EvaluationResult& r,
 // contender's difference from the open-loop plan's mean.
 std::vector<std::pair<std::string, Table>> DistributionTables(const nlohmann::json& agg) {
   std::vector<std::pair<std::string, Table>> details;
-  for (const char* scenario : {"nominal", "dispersed"}) {
+  for (const std::string& scenario : ScenarioNames()) {
     if (!agg.contains(scenario)) continue;
     const nlohmann::json& by_contender = agg[scenario];
     const std::vector<std::string> flown = FlownContenders(by_contender);

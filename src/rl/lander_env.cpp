@@ -168,19 +168,44 @@ double LanderEnv::IntervalAt(double altitude_km) const {
   return std::max(dt, o.min_interval_s);
 }
 
-Observation LanderEnv::Observe() const {
-  const State& x = sim_.state();
+Observation LanderEnv::Observe() {
+  const bool measured = sensor_.active();
+  State x = sim_.state();
+  double mass_kg = sim_.mass_kg();
+  if (measured && sensor_.latency_s() > 0.0) {
+    history_.Push(sim_.time_s(), x, mass_kg, sensor_.latency_s());
+    const StateHistory::Point past = history_.At(sim_.time_s() - sensor_.latency_s());
+    x = past.x;
+    mass_kg = past.mass_kg;
+  }
+  const State true_x = x;
+  if (measured) {
+    x[0] = sensor_.Measure(Sensor::kAltitude, x[0]);
+    x[1] = sensor_.Measure(Sensor::kRadialSpeed, x[1]);
+    x[2] = sensor_.Measure(Sensor::kAlongTrackSpeed, x[2]);
+  }
   Observation o{sim_.model().planet().radius_km + x[0], x[1], x[2]};
   if (ObservesAero(options_.observations)) {
     // the controls just held (none before the first step); thrust is known, so it is left out
     Controls aero = steps_ == 0 ? Controls{} : sim_.controls();
     aero.thrust_n = 0.0;
     double force_n[2];
-    sim_.model().Forces(x.data(), aero, force_n, nullptr, nullptr);
-    o.values[o.size++] = std::hypot(force_n[0], force_n[1]) / sim_.mass_kg();
+    sim_.model().Forces(true_x.data(), aero, force_n, nullptr, nullptr);
+    double a_ms2 = std::hypot(force_n[0], force_n[1]) / mass_kg;
+    if (measured) a_ms2 = sensor_.Measure(Sensor::kAcceleration, a_ms2);
+    o.values[o.size++] = a_ms2;
   }
   if (ObservesPropellant(options_.observations)) o.values[o.size++] = PropellantLeftFraction();
+  if (measured) {
+    for (int i = 0; i < o.size; ++i)
+      o.values[i] = std::clamp(o.values[i], observation_spec_.low[i], observation_spec_.high[i]);
+  }
   return o;
+}
+
+void LanderEnv::SetStress(const StressCase& stress) {
+  stress_ = stress;
+  sim_.SetActuators(stress.actuators);
 }
 
 double LanderEnv::PropellantLeftFraction() const {
@@ -199,12 +224,17 @@ Observation LanderEnv::Reset(std::uint64_t seed) {
   return ResetAt(h0, scale);
 }
 
-Observation LanderEnv::ResetAt(double altitude_km, double along_track_scale) {
+Observation LanderEnv::ResetAt(double altitude_km, double along_track_scale,
+                               double radial_speed_ms) {
   Require(std::isfinite(altitude_km) && altitude_km > 0.0 && altitude_km < options_.max_altitude_km,
           "initial altitude_km", altitude_km, "must be in (0, environment.max_altitude_km)");
   Require(std::isfinite(along_track_scale) && along_track_scale > 0.0, "along-track speed scale",
           along_track_scale, "must be finite and > 0");
-  sim_.Reset(0.0, DispersedStart(sim_.model(), altitude_km, along_track_scale));
+  Require(std::isfinite(radial_speed_ms), "initial radial speed_ms", radial_speed_ms,
+          "must be finite");
+  sim_.Reset(0.0, DispersedStart(sim_.model(), altitude_km, along_track_scale, radial_speed_ms));
+  sensor_ = stress_.sensing.active() ? Sensor(stress_.sensing, stress_.sensing_seed) : Sensor();
+  history_.Clear();
   steps_ = 0;
   done_ = false;
   return Observe();
@@ -235,7 +265,18 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   const double t0 = sim_.time_s();
   const double heat0 = sim_.integrals().heat_load;
   const double mass0_kg = sim_.mass_kg();
-  const SimStatus status = sim_.Advance(u, t0 + IntervalAt(sim_.state()[0]), observer);
+  const double t_stop = t0 + IntervalAt(sim_.state()[0]);
+  SimStatus status;
+  const double latency_s = sensor_.active() ? sensor_.latency_s() : 0.0;
+  if (latency_s > 0.0 && t_stop - latency_s > t0) {
+    // the state the sensors will report at the step's end, caught on the way
+    ProbeObserver probe(observer, t_stop - latency_s);
+    status = sim_.Advance(u, t_stop, &probe);
+    if (probe.caught())
+      history_.Push(probe.probe_time_s(), probe.state(), probe.mass_kg(), latency_s);
+  } else {
+    status = sim_.Advance(u, t_stop, observer);
+  }
   ++steps_;
   StepResult r;
   r.action_clipped = clipped;

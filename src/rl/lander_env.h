@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "sim/simulator.h"
+#include "sim/stress.h"
 
 namespace titanrl {
 
@@ -184,11 +185,17 @@ class LanderEnv {
   /// Starts an episode; the seed fixes the randomised start (unused without spreads).
   Observation Reset(std::uint64_t seed);
   /// Starts an episode from the circular orbit at altitude_km with ut scaled by
-  /// along_track_scale (evaluation cases).
-  Observation ResetAt(double altitude_km, double along_track_scale = 1.0);
+  /// along_track_scale and a radial speed in m/s (evaluation cases, entry errors).
+  Observation ResetAt(double altitude_km, double along_track_scale = 1.0,
+                      double radial_speed_ms = 0.0);
   /// Flies `model` from the next reset on (dispersed cases); the bounds stay those of the
   /// model the environment was built with.
   void SetModel(std::shared_ptr<const FlightModel> model) { sim_.SetModel(std::move(model)); }
+  /// The actuators and sensors of the episodes from the next reset on (a case's stress draws;
+  /// its wind and density profile are the model's): the agent observes what the sensors
+  /// measure, the state `sensing.latency_s` ago with the flight's biases and fresh noise,
+  /// clipped into the observation space; rewards and the episode's end use the true state.
+  void SetStress(const StressCase& stress);
   /// Throws InputError unless `action` has the action spec's size and finite entries (a NaN
   /// from a diverged network is an error, never a bound or the previous controls).
   void ValidateAction(const std::vector<double>& action) const;
@@ -208,12 +215,15 @@ class LanderEnv {
   const LanderEnvOptions& options() const { return options_; }
 
  private:
-  Observation Observe() const;
+  Observation Observe();
   /// The propellant left as a fraction of what the vehicle carries (1 with constant mass).
   double PropellantLeftFraction() const;
   LanderEnvOptions options_;
   Simulator sim_;
   BoxSpec observation_spec_, action_spec_;
+  StressCase stress_;
+  Sensor sensor_;
+  StateHistory history_;  ///< the recent true states, for the sensors' latency
   long steps_ = 0;
   bool done_ = true;
 };

@@ -175,8 +175,11 @@ AtmosphereTable LoadAtmosphereTable(const std::string& name_or_path) {
 }
 
 Atmosphere::Atmosphere(std::shared_ptr<const AtmosphereTable> table, DensityInterpolation mode,
-                       double density_scale)
-    : table_(std::move(table)), mode_(mode), density_scale_(density_scale) {
+                       double density_scale, DensityPerturbation perturbation)
+    : table_(std::move(table)),
+      mode_(mode),
+      density_scale_(density_scale),
+      perturbation_(perturbation) {
   Require(std::isfinite(density_scale) && density_scale > 0.0, "atmosphere.density_scale",
           density_scale, "must be finite and > 0");
 }
@@ -218,10 +221,15 @@ AtmosphereSample Atmosphere::At(double altitude_km, std::size_t* hint,
     d.speed_of_sound_ms_per_km = t.sound_slope_[i];
   }
   s.density_kgm3 *= density_scale_;
-  if (slopes != nullptr) {
-    d.density_kgm3_per_km *= density_scale_;
-    *slopes = d;
+  if (slopes != nullptr) d.density_kgm3_per_km *= density_scale_;
+  if (perturbation_.active()) {
+    // d/dh [rho e^delta] = e^delta (rho' + rho delta')
+    double delta_slope = 0.0;
+    const double factor = std::exp(perturbation_.Delta(altitude_km, &delta_slope));
+    d.density_kgm3_per_km = factor * (d.density_kgm3_per_km + s.density_kgm3 * delta_slope);
+    s.density_kgm3 *= factor;
   }
+  if (slopes != nullptr) *slopes = d;
   return s;
 }
 

@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "sim/stress.h"
+
 namespace titanrl {
 
 /// Atmospheric state at one altitude, SI units.
@@ -87,11 +89,12 @@ std::vector<std::string> BuiltinAtmosphereTables();
 /// Directory of the shipped data tables ($TITANRL_DATA_DIR, else the source tree's data/).
 std::string DataDirectory();
 
-/// A table plus the interpolation rule and a density scale factor (for dispersions).
+/// A table plus the interpolation rule, a density scale factor (for dispersions) and an
+/// optional altitude-varying perturbation: density = table x scale x exp(delta(h)).
 class Atmosphere {
  public:
   Atmosphere(std::shared_ptr<const AtmosphereTable> table, DensityInterpolation mode,
-             double density_scale = 1.0);
+             double density_scale = 1.0, DensityPerturbation perturbation = {});
 
   /// Density, temperature and speed of sound at altitude_km. `hint` (may be null) caches the
   /// table interval between calls so that a trajectory does no repeated searches.
@@ -106,11 +109,13 @@ class Atmosphere {
   const AtmosphereTable& table() const { return *table_; }
   DensityInterpolation mode() const { return mode_; }
   double density_scale() const { return density_scale_; }
+  const DensityPerturbation& perturbation() const { return perturbation_; }
 
  private:
   std::shared_ptr<const AtmosphereTable> table_;
   DensityInterpolation mode_;
   double density_scale_;
+  DensityPerturbation perturbation_;
 };
 
 }  // namespace titanrl

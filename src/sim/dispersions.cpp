@@ -71,17 +71,29 @@ std::mt19937_64 CaseRng(std::uint64_t seed, CaseStream stream) {
 }
 
 CaseModels::CaseModels(Planet planet, DensityInterpolation interpolation, VehicleParams vehicle)
-    : planet_(planet), interpolation_(interpolation), vehicle_(std::move(vehicle)) {}
+    : planet_(planet),
+      interpolation_(interpolation),
+      vehicle_(std::move(vehicle)),
+      wind_(std::make_shared<const WindProfile>(WindProfile::HuygensZonal())) {}
 
 std::shared_ptr<const FlightModel> CaseModels::For(const FlightCase& c) {
   auto& table = tables_[c.atmosphere_table];
   if (!table)
     table = std::make_shared<const AtmosphereTable>(LoadAtmosphereTable(c.atmosphere_table));
-  auto atmosphere = std::make_shared<const Atmosphere>(table, interpolation_, c.density_scale);
+  const StressCase& s = c.stress;
+  const DensityPerturbation perturbation =
+      s.density_profile_sigma > 0.0
+          ? DensityPerturbation(s.density_profile_sigma, s.density_profile_correlation_km,
+                                s.density_profile_seed)
+          : DensityPerturbation();
+  auto atmosphere =
+      std::make_shared<const Atmosphere>(table, interpolation_, c.density_scale, perturbation);
   VehicleParams vehicle = vehicle_;
   vehicle.mass_kg = c.mass_kg;
   vehicle.cd0 = c.cd0;
-  return std::make_shared<const FlightModel>(planet_, atmosphere, vehicle);
+  Wind wind;
+  if (s.wind_scale != 0.0) wind = {wind_, s.wind_scale};
+  return std::make_shared<const FlightModel>(planet_, atmosphere, vehicle, wind);
 }
 
 }  // namespace titanrl

@@ -14,6 +14,7 @@
 
 #include "sim/atmosphere.h"
 #include "sim/flight_model.h"
+#include "sim/stress.h"
 
 namespace titanrl {
 
@@ -38,6 +39,9 @@ struct FlightCase {
   double cd0 = 0.0;
   double initial_altitude_km = 0.0;
   double along_track_scale = 1.0;  ///< ut0 = this x the circular speed
+  /// the stress models' draws (winds, density profile, entry error, actuators, sensing): none
+  /// in the nominal and dispersed scenarios
+  StressCase stress;
 };
 
 /// The nominal case of a model: its atmosphere, mass and cD0, and the environment's start.
@@ -57,11 +61,14 @@ enum class CaseStream : std::uint64_t {
   kSelection = 2,
   kDemonstration = 3,  ///< the trainer's solved demonstration cases
   kLabel = 4,          ///< the trainer's expert-label flights
+  /// the evaluator's stress families: this plus the family's number (eval/cases.h)
+  kStressFamily = 16,
 };
 std::mt19937_64 CaseRng(std::uint64_t seed, CaseStream stream);
 
 /// Flight models of cases: the base model's planet, interpolation and vehicle with the case's
-/// table, density scale, mass and cD0; one loaded table per name.
+/// table, density scale, mass and cD0, and its density profile and wind (the Huygens profile
+/// scaled by the case's factor); one loaded table per name.
 class CaseModels {
  public:
   CaseModels(Planet planet, DensityInterpolation interpolation, VehicleParams vehicle);
@@ -71,6 +78,7 @@ class CaseModels {
   Planet planet_;
   DensityInterpolation interpolation_;
   VehicleParams vehicle_;
+  std::shared_ptr<const WindProfile> wind_;
   std::map<std::string, std::shared_ptr<const AtmosphereTable>> tables_;
 };
 

@@ -91,9 +91,20 @@ void Validate(const VehicleParams& v) {
          " m (0 = mean chord)");
 }
 
+double Wind::AtKms(double altitude_km, double* slope_per_s) const {
+  if (!active()) {
+    if (slope_per_s != nullptr) *slope_per_s = 0.0;
+    return 0.0;
+  }
+  double slope_ms_per_km = 0.0;
+  const double w_ms = profile->At(altitude_km, scale, &slope_ms_per_km);
+  if (slope_per_s != nullptr) *slope_per_s = slope_ms_per_km / kMetersPerKm;
+  return w_ms / kMetersPerKm;
+}
+
 FlightModel::FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere,
-                         VehicleParams vehicle)
-    : planet_(planet), atmosphere_(std::move(atmosphere)), vehicle_(vehicle) {
+                         VehicleParams vehicle, Wind wind)
+    : planet_(planet), atmosphere_(std::move(atmosphere)), vehicle_(vehicle), wind_(wind) {
   Validate(planet_);
   Validate(vehicle_);
   if (!atmosphere_) throw InputError("atmosphere: a flight model needs an atmosphere");
@@ -113,6 +124,19 @@ double FlightModel::CircularSpeedKms(double altitude_km) const {
 }
 
 FlightPoint FlightModel::Point(const double* x, std::size_t* hint) const {
+  if (!wind_.active()) return AirPoint(x, hint);
+  const double xa[3] = {x[0], x[1], x[2] - wind_.AtKms(x[0])};
+  return AirPoint(xa, hint);
+}
+
+void FlightModel::Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
+                         std::size_t* hint) const {
+  if (!wind_.active()) return AirForces(x, u, force_n, point, hint);
+  const double xa[3] = {x[0], x[1], x[2] - wind_.AtKms(x[0])};
+  AirForces(xa, u, force_n, point, hint);
+}
+
+FlightPoint FlightModel::AirPoint(const double* x, std::size_t* hint) const {
   FlightPoint p;
   const AtmosphereSample air = atmosphere_->At(x[0], hint);
   p.density_kgm3 = air.density_kgm3;
@@ -128,9 +152,9 @@ FlightPoint FlightModel::Point(const double* x, std::size_t* hint) const {
   return p;
 }
 
-void FlightModel::Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
-                         std::size_t* hint) const {
-  const FlightPoint p = Point(x, hint);
+void FlightModel::AirForces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
+                            std::size_t* hint) const {
+  const FlightPoint p = AirPoint(x, hint);
   if (point != nullptr) *point = p;
   const double v_kms = p.speed_ms / kMetersPerKm;
   const double ca = std::cos(u.alpha_rad), sa = std::sin(u.alpha_rad);
@@ -196,7 +220,11 @@ bool FlightModel::Jacobian(const double* x, double mass_kg, const Controls& u,
   }
   AtmosphereSlopes slope;
   const AtmosphereSample air = atmosphere_->At(x[0], hint, &slope);
-  const double ur = x[1], ut = x[2];
+  // the forces and integrands depend on the air-relative velocity (ur, ut - w(h)); the
+  // kinematics on the ground-relative ut_ground
+  double wind_slope = 0.0;
+  const double ur = x[1], ut_ground = x[2];
+  const double ut = wind_.active() ? ut_ground - wind_.AtKms(x[0], &wind_slope) : ut_ground;
   const double v = std::sqrt(ur * ur + ut * ut);  // km/s
   const double ca = std::cos(u.alpha_rad), sa = std::sin(u.alpha_rad);
   // force derivatives d(F_r, F_t)/d(h, ur, ut, alpha, thrust), N per unit
@@ -271,6 +299,12 @@ bool FlightModel::Jacobian(const double* x, double mass_kg, const Controls& u,
   dft[kAlpha] += u.thrust_n * (-ut_hat * sa - sigma * ur_hat * ca);
   dfr[kThrust] = ur_hat * ca + sigma * ut_hat * sa;
   dft[kThrust] = ut_hat * ca - sigma * ur_hat * sa;
+  if (wind_.active()) {
+    // d/dh at constant ground speed = d/dh at constant airspeed - w'(h) d/d(ut_air)
+    dfr[kH] -= wind_slope * dfr[kUt];
+    dft[kH] -= wind_slope * dft[kUt];
+    for (int i = 3; i < kJacobianRows; ++i) jac[i][kH] -= wind_slope * jac[i][kUt];
+  }
   const double r = planet_.radius_km + x[0];
   const double to_kms2 = 1.0 / (kMetersPerKm * mass_kg);
   jac[0][kUr] = 1.0;
@@ -278,10 +312,10 @@ bool FlightModel::Jacobian(const double* x, double mass_kg, const Controls& u,
     jac[1][c] = dfr[c] * to_kms2;
     jac[2][c] = dft[c] * to_kms2;
   }
-  jac[1][kH] += -ut * ut / (r * r) + 2.0 * planet_.mu_km3_s2 / (r * r * r);
-  jac[1][kUt] += 2.0 * ut / r;
-  jac[2][kH] += ur * ut / (r * r);
-  jac[2][kUr] += -ut / r;
+  jac[1][kH] += -ut_ground * ut_ground / (r * r) + 2.0 * planet_.mu_km3_s2 / (r * r * r);
+  jac[1][kUt] += 2.0 * ut_ground / r;
+  jac[2][kH] += ur * ut_ground / (r * r);
+  jac[2][kUr] += -ut_ground / r;
   jac[2][kUt] += -ur / r;
   // the forces accelerate the current mass: d(F / m)/dm = -F / m^2
   double force_n[2];

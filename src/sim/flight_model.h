@@ -11,6 +11,7 @@
 #include <string>
 
 #include "sim/atmosphere.h"
+#include "sim/stress.h"
 #include "sim/units.h"
 
 namespace titanrl {
@@ -164,10 +165,22 @@ struct FlightPoint {
 inline constexpr double kRecoveryFactor = 0.88;
 inline constexpr double kGamma = 1.4;
 
-/// Everything the right-hand side needs, immutable once built.
+/// The along-track wind a flight meets: a profile times a case's factor (none by default).
+struct Wind {
+  std::shared_ptr<const WindProfile> profile;
+  double scale = 0.0;
+  bool active() const { return profile != nullptr && scale != 0.0; }
+  /// The wind in km/s at altitude_km; `slope` (may be null) its altitude derivative (1/s).
+  double AtKms(double altitude_km, double* slope_per_s = nullptr) const;
+};
+
+/// Everything the right-hand side needs, immutable once built. With a wind, lift, drag, the
+/// body axis and the figures of merit (Mach, q, heating) use the air-relative velocity
+/// (ur, ut - w); gravity, the kinematics and the state stay ground-relative.
 class FlightModel {
  public:
-  FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere, VehicleParams vehicle);
+  FlightModel(Planet planet, std::shared_ptr<const Atmosphere> atmosphere, VehicleParams vehicle,
+              Wind wind = {});
 
   /// State derivative of x = [h km, ur km/s, ut km/s] (altitude rather than radius, so that the
   /// integrator's tolerances hold millimetres near the ground) for a vehicle of mass_kg
@@ -202,7 +215,7 @@ class FlightModel {
   void Forces(const double* x, const Controls& u, double* force_n, FlightPoint* point,
               std::size_t* hint) const;
 
-  /// Figures of merit at state x (no forces).
+  /// Figures of merit at state x (no forces), from the air-relative speed.
   FlightPoint Point(const double* x, std::size_t* hint = nullptr) const;
 
   /// Induced-drag factor k(M) (docs/model.md).
@@ -214,11 +227,18 @@ class FlightModel {
   const Planet& planet() const { return planet_; }
   const Atmosphere& atmosphere() const { return *atmosphere_; }
   const VehicleParams& vehicle() const { return vehicle_; }
+  const Wind& wind() const { return wind_; }
+  std::shared_ptr<const Atmosphere> atmosphere_ptr() const { return atmosphere_; }
 
  private:
+  // Point and Forces of the air-relative state xa = (h, ur, ut - w)
+  FlightPoint AirPoint(const double* xa, std::size_t* hint) const;
+  void AirForces(const double* xa, const Controls& u, double* force_n, FlightPoint* point,
+                 std::size_t* hint) const;
   Planet planet_;
   std::shared_ptr<const Atmosphere> atmosphere_;
   VehicleParams vehicle_;
+  Wind wind_;
   double k0_;                  // 1 / (pi e AR)
   double reference_length_m_;  // for the hypersonic Reynolds number
 };

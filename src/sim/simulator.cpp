@@ -53,9 +53,11 @@ State CircularOrbit(const FlightModel& model, double altitude_km) {
   return {altitude_km, 0.0, model.CircularSpeedKms(altitude_km)};
 }
 
-State DispersedStart(const FlightModel& model, double altitude_km, double along_track_scale) {
+State DispersedStart(const FlightModel& model, double altitude_km, double along_track_scale,
+                     double radial_speed_ms) {
   State x0 = CircularOrbit(model, altitude_km);
   x0[2] *= along_track_scale;
+  if (radial_speed_ms != 0.0) x0[1] = radial_speed_ms / kMetersPerKm;
   return x0;
 }
 
@@ -99,6 +101,23 @@ void TrajectoryRecorder::Sample(double t_s, const State& x, double mass_kg, cons
   }
 }
 
+double ProbeObserver::NextSampleTime() const {
+  const double inner =
+      inner_ != nullptr ? inner_->NextSampleTime() : std::numeric_limits<double>::infinity();
+  return caught_ ? inner : std::min(inner, probe_t_s_);
+}
+
+void ProbeObserver::Sample(double t_s, const State& x, double mass_kg, const Controls& u,
+                           const FlightPoint& point, bool final) {
+  if (!caught_ && t_s >= probe_t_s_) {
+    caught_ = t_s == probe_t_s_;
+    x_ = x;
+    mass_kg_ = mass_kg;
+  }
+  if (inner_ != nullptr && (final || t_s >= inner_->NextSampleTime()))
+    inner_->Sample(t_s, x, mass_kg, u, point, final);
+}
+
 // SUNDIALS objects owned by one simulator, created once; the stepper is CVODES (adams, bdf)
 // or ARKODE's ERKStep (erk).
 struct Simulator::Sundials : SundialsStepper {
@@ -123,7 +142,12 @@ struct SimulatorCallbacks {
     double* dx = N_VGetArrayPointer(ydot);
     FlightPoint p;
     const double mass_kg = sim->MassAt(t);
-    sim->model_->Derivatives(N_VGetArrayPointer(y), mass_kg, sim->u_, dx, &p, &sim->hint_);
+    if (sim->actuators_.active()) {
+      sim->model_->Derivatives(N_VGetArrayPointer(y), mass_kg, sim->ActuatedAt(t), dx, &p,
+                               &sim->hint_);
+    } else {
+      sim->model_->Derivatives(N_VGetArrayPointer(y), mass_kg, sim->u_, dx, &p, &sim->hint_);
+    }
     dx[3] = p.heating_rate;
     dx[4] = p.dynamic_pressure_pa;
     dx[5] = p.stagnation_temperature_k;
@@ -212,6 +236,11 @@ void Simulator::Reset(double t_s, const State& x, double mass_kg) {
   segment_mass_kg_ = mass_kg;
   mass_rate_kgs_ = 0.0;
   burnout_time_s_ = std::numeric_limits<double>::quiet_NaN();
+  actuator_started_ = false;
+  engine_dry_ = false;
+  act_t0_ = t_s;
+  act_alpha0_ = act_thrust0_ = 0.0;
+  act_mass0_ = mass_kg;
   integrals_ = {};
   peaks_ = {};
   steps_ = 0;
@@ -228,6 +257,98 @@ void Simulator::SetModel(std::shared_ptr<const FlightModel> model) {
   model_ = std::move(model);
   hint_ = 0;  // an interval of the previous model's table
   needs_reinit_ = true;
+}
+
+void Simulator::SetActuators(const ActuatorModel& a) {
+  Require(std::isfinite(a.alpha_time_constant_s) && a.alpha_time_constant_s >= 0.0,
+          "actuators.alpha_time_constant_s", a.alpha_time_constant_s, "must be finite and >= 0");
+  Require(std::isfinite(a.alpha_rate_limit_rad_s) && a.alpha_rate_limit_rad_s >= 0.0 &&
+              (a.alpha_rate_limit_rad_s == 0.0 || a.alpha_time_constant_s > 0.0),
+          "actuators.alpha_rate_limit_rad_s", a.alpha_rate_limit_rad_s,
+          "must be finite, >= 0, and 0 unless alpha lags");
+  Require(std::isfinite(a.thrust_time_constant_s) && a.thrust_time_constant_s >= 0.0,
+          "actuators.thrust_time_constant_s", a.thrust_time_constant_s, "must be finite and >= 0");
+  Require(std::isfinite(a.thrust_scale) && a.thrust_scale > 0.0, "actuators.thrust_scale",
+          a.thrust_scale, "must be finite and > 0");
+  actuators_ = a;
+  needs_reinit_ = true;
+}
+
+Controls Simulator::ActuatedAt(double t) const {
+  Controls u;
+  const double dt = std::max(t - act_t0_, 0.0);
+  const double tau = actuators_.alpha_time_constant_s;
+  const double target = u_.alpha_rad;
+  if (!(tau > 0.0)) {
+    u.alpha_rad = target;
+  } else {
+    const double e = target - act_alpha0_;
+    const double rate = actuators_.alpha_rate_limit_rad_s;
+    if (rate > 0.0 && std::fabs(e) > rate * tau) {
+      // at the rate limit until the lag's own rate falls below it, then the lag
+      const double t1 = (std::fabs(e) - rate * tau) / rate;
+      u.alpha_rad = dt <= t1 ? act_alpha0_ + std::copysign(rate * dt, e)
+                             : target - std::copysign(rate * tau, e) * std::exp(-(dt - t1) / tau);
+    } else {
+      u.alpha_rad = target - e * std::exp(-dt / tau);
+    }
+  }
+  u.thrust_n = engine_dry_ ? 0.0 : actuators_.thrust_scale * ThrustStateAt(t);
+  return u;
+}
+
+double Simulator::ThrustStateAt(double t) const {
+  const double tau = actuators_.thrust_time_constant_s;
+  if (!(tau > 0.0)) return u_.thrust_n;
+  return u_.thrust_n + (act_thrust0_ - u_.thrust_n) * std::exp(-std::max(t - act_t0_, 0.0) / tau);
+}
+
+double Simulator::ActuatedMassAt(double t) const {
+  const VehicleParams& v = model_->vehicle();
+  if (!v.depletes_mass()) return act_mass0_;
+  if (engine_dry_) return v.dry_mass_kg();
+  const double dt = std::max(t - act_t0_, 0.0);
+  const double tau = actuators_.thrust_time_constant_s;
+  const double c = u_.thrust_n;
+  // the thrust state's integral since act_t0_
+  const double impulse_ns =
+      tau > 0.0 ? c * dt + (act_thrust0_ - c) * tau * -std::expm1(-dt / tau) : c * dt;
+  return act_mass0_ - actuators_.thrust_scale * impulse_ns / v.exhaust_speed_ms();
+}
+
+SimStatus Simulator::AdvanceActuated(const Controls& command, double t_stop_s,
+                                     TrajectoryObserver* observer) {
+  if (!actuator_started_ || command.alpha_rad != u_.alpha_rad || command.thrust_n != u_.thrust_n) {
+    // a new command: the actuators start from where they are now
+    if (actuator_started_) {
+      act_alpha0_ = ActuatedAt(t_s_).alpha_rad;
+      act_thrust0_ = ThrustStateAt(t_s_);
+    } else {
+      act_alpha0_ = command.alpha_rad;
+      act_thrust0_ = 0.0;
+      actuator_started_ = true;
+    }
+    act_t0_ = t_s_;
+    act_mass0_ = mass_kg_;
+    u_ = command;
+    needs_reinit_ = true;
+  }
+  const VehicleParams& v = model_->vehicle();
+  if (v.depletes_mass() && !engine_dry_ && ActuatedMassAt(t_stop_s) < v.dry_mass_kg()) {
+    // the tank empties inside the interval: bisect the (falling) mass for the time it does
+    double lo = t_s_, hi = t_stop_s;
+    for (int i = 0; i < 200 && hi - lo > 1e-13 * std::max(1.0, std::fabs(hi)); ++i) {
+      const double mid = 0.5 * (lo + hi);
+      (ActuatedMassAt(mid) > v.dry_mass_kg() ? lo : hi) = mid;
+    }
+    const SimStatus status = AdvanceFlown(command, hi, observer);
+    if (status != SimStatus::kRunning) return status;
+    if (std::isnan(burnout_time_s_)) burnout_time_s_ = t_s_;
+    engine_dry_ = true;
+    mass_kg_ = v.dry_mass_kg();
+    needs_reinit_ = true;  // the thrust stops: a jump of the right-hand side
+  }
+  return AdvanceFlown(command, t_stop_s, observer);
 }
 
 void Simulator::UpdatePeaks() {
@@ -267,6 +388,7 @@ SimStatus Simulator::Advance(const Controls& u, double t_stop_s, TrajectoryObser
   if (!std::isfinite(u.alpha_rad) || !std::isfinite(u.thrust_n)) {
     return Fail(SimStatus::kNonFinite, "controls are not finite");
   }
+  if (actuators_.active()) return AdvanceActuated(u, t_stop_s, observer);
   const VehicleParams& v = model_->vehicle();
   Controls flown = u;
   if (!v.depletes_mass() || !(flown.thrust_n > 0.0)) return AdvanceFlown(flown, t_stop_s, observer);
@@ -318,7 +440,7 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
     needs_reinit_ = false;
   }
   if (fresh_ && observer != nullptr) {
-    observer->Sample(t_s_, x_, mass_kg_, u_, model_->Point(x_.data()), false);
+    observer->Sample(t_s_, x_, mass_kg_, ControlsAt(t_s_), model_->Point(x_.data()), false);
   }
   fresh_ = false;
   s.SetStopTime(t_stop_s);
@@ -335,7 +457,7 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
       s.Interpolate(ts, s.scratch);
       const double* v = N_VGetArrayPointer(s.scratch);
       const State xs = {v[0], v[1], v[2]};
-      observer->Sample(ts, xs, MassAt(ts), u_, model_->Point(xs.data()), false);
+      observer->Sample(ts, xs, MassAt(ts), ControlsAt(ts), model_->Point(xs.data()), false);
     }
   };
   while (true) {
@@ -398,7 +520,7 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
   }
   integrals_ = {y[3], y[4], y[5]};
   if (observer != nullptr && status == SimStatus::kTouchdown) {
-    observer->Sample(t_s_, x_, mass_kg_, u_, model_->Point(x_.data()), true);
+    observer->Sample(t_s_, x_, mass_kg_, ControlsAt(t_s_), model_->Point(x_.data()), true);
   }
   return status;
 }

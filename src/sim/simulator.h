@@ -58,8 +58,10 @@ using State = std::array<double, 3>;
 /// Circular orbit at altitude_km: ur = 0, ut = sqrt(mu / r).
 State CircularOrbit(const FlightModel& model, double altitude_km);
 /// A dispersed start: the circular orbit at altitude_km, its along-track speed x
-/// along_track_scale (every flight of a case starts here: training, demonstrations, evaluation).
-State DispersedStart(const FlightModel& model, double altitude_km, double along_track_scale);
+/// along_track_scale, and a radial speed (m/s, positive up: an entry error) (every flight of a
+/// case starts here: training, demonstrations, evaluation).
+State DispersedStart(const FlightModel& model, double altitude_km, double along_track_scale,
+                     double radial_speed_ms = 0.0);
 
 /// How an integration ended.
 enum class SimStatus {
@@ -104,6 +106,29 @@ class TrajectoryObserver {
   /// produced: zero once the propellant is gone); `final` marks the trajectory's last point.
   virtual void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
                       const FlightPoint& point, bool final) = 0;
+};
+
+/// Passes samples on to another observer (may be null) and also catches the state at one
+/// probe time inside an Advance (a sensor's latency: the state a stated delay before the step's
+/// end), interpolated by the integrator like every sample.
+class ProbeObserver : public TrajectoryObserver {
+ public:
+  ProbeObserver(TrajectoryObserver* inner, double probe_t_s)
+      : inner_(inner), probe_t_s_(probe_t_s) {}
+  double NextSampleTime() const override;
+  void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
+              const FlightPoint& point, bool final) override;
+  bool caught() const { return caught_; }
+  const State& state() const { return x_; }
+  double mass_kg() const { return mass_kg_; }
+  double probe_time_s() const { return probe_t_s_; }
+
+ private:
+  TrajectoryObserver* inner_;
+  double probe_t_s_;
+  bool caught_ = false;
+  State x_{};
+  double mass_kg_ = 0.0;
 };
 
 /// One sampled point.
@@ -156,6 +181,12 @@ class Simulator {
   /// Flies another model from the next Reset on (a dispersed case); the integrator's memory
   /// is kept.
   void SetModel(std::shared_ptr<const FlightModel> model);
+  /// How the flown controls follow the commanded ones from the next Reset on (docs/model.md,
+  /// "Actuators"): alpha starts at its first command, the thrust at zero, and both follow their
+  /// commands in closed form inside each interval, so that the flight and its touchdown stay
+  /// exact. The default model flies the commands at once.
+  void SetActuators(const ActuatorModel& actuators);
+  const ActuatorModel& actuators() const { return actuators_; }
 
   /// Integrates with constant commanded controls until t_stop_s or ground contact. Returns
   /// kRunning at t_stop_s, kTouchdown at contact (time and state exactly there), or a failure
@@ -167,8 +198,9 @@ class Simulator {
   const State& state() const { return x_; }
   const Integrals& integrals() const { return integrals_; }
   const Peaks& peaks() const { return peaks_; }
-  /// The controls flown last: the commanded angle and the thrust produced.
-  const Controls& controls() const { return u_; }
+  /// The controls flown now: the angle and the thrust produced (with lagging actuators, where
+  /// they have got to on their way to the command).
+  Controls controls() const { return actuators_.active() ? ActuatedAt(t_s_) : u_; }
   /// The current mass (kg) and the mass at the trajectory's start.
   double mass_kg() const { return mass_kg_; }
   double initial_mass_kg() const { return initial_mass_kg_; }
@@ -196,10 +228,19 @@ class Simulator {
   friend struct SimulatorCallbacks;
   bool FindGrazingContact(double* t_contact);
   SimStatus AdvanceFlown(const Controls& flown, double t_stop_s, TrajectoryObserver* observer);
-  /// The mass at time t_s of the current integration (linear at constant thrust).
+  /// The mass at time t_s of the current integration (linear at constant thrust; in closed
+  /// form with actuators).
   double MassAt(double t_s) const {
+    if (actuators_.active()) return ActuatedMassAt(t_s);
     return segment_mass_kg_ + mass_rate_kgs_ * (t_s - segment_t_s_);
   }
+  /// The flown controls at t_s of the current integration.
+  Controls ControlsAt(double t_s) const { return actuators_.active() ? ActuatedAt(t_s) : u_; }
+  // the actuators' closed form since the last command (act_t0_)
+  Controls ActuatedAt(double t_s) const;
+  double ThrustStateAt(double t_s) const;
+  double ActuatedMassAt(double t_s) const;
+  SimStatus AdvanceActuated(const Controls& command, double t_stop_s, TrajectoryObserver* observer);
   void UpdatePeaks();
   SimStatus Fail(SimStatus status, const std::string& message);
 
@@ -215,6 +256,10 @@ class Simulator {
   // the mass is integrated exactly: at constant thrust it falls linearly from the restart
   double segment_t_s_ = 0.0, segment_mass_kg_ = 0.0, mass_rate_kgs_ = 0.0;
   double burnout_time_s_ = std::numeric_limits<double>::quiet_NaN();
+  ActuatorModel actuators_;
+  bool actuator_started_ = false;  ///< alpha has had its first command
+  bool engine_dry_ = false;        ///< the propellant is gone (with actuators)
+  double act_t0_ = 0.0, act_alpha0_ = 0.0, act_thrust0_ = 0.0, act_mass0_ = 0.0;
   double start_time_s_ = 0.0;  ///< of the flight (Reset), for the descent peaks
   Integrals integrals_{};
   Peaks peaks_{};

@@ -776,7 +776,7 @@ TEST(EvaluateCliTest, OnlyCasesFlyTheCampaignsOwnCasesAlone) {
                  "--only-cases = \"\": value is missing");
   ExpectRejected("--baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
                      " --contenders open_loop --scenarios nominal --only-cases 1",
-                 dir.path() + "/bad", "--only-cases = 1: needs the dispersed scenario");
+                 dir.path() + "/bad", "--only-cases = 1: needs a Monte-Carlo scenario");
 }
 
 // A policy flight is the same flight whatever is flown beside it: case 5 and case 11 of a
@@ -799,6 +799,154 @@ TEST(EvaluateCliTest, PolicyFlightsDoNotDependOnTheCasesBesideThem) {
   ASSERT_EQ(alone.size(), 2u);
   EXPECT_EQ(alone.at("5"), whole.at("5"));
   EXPECT_EQ(alone.at("11"), whole.at("11"));
+}
+
+}  // namespace
+}  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// flights.csv as rows of named cells.
+std::vector<std::map<std::string, std::string>> CsvRows(const std::string& path) {
+  std::istringstream csv(ReadFile(path));
+  std::string line;
+  std::getline(csv, line);
+  std::vector<std::string> names;
+  {
+    std::istringstream header(line);
+    for (std::string cell; std::getline(header, cell, ',');) names.push_back(cell);
+  }
+  std::vector<std::map<std::string, std::string>> rows;
+  while (std::getline(csv, line)) {
+    std::map<std::string, std::string> row;
+    std::istringstream cells(line);
+    std::size_t k = 0;
+    for (std::string cell; std::getline(cells, cell, ',') && k < names.size(); ++k)
+      row[names[k]] = cell;
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// Every stress family flies its own cases, the same for each contender, with its models'
+// draws in flights.csv; a case re-flown alone is the same flight.
+TEST(EvaluateCliTest, StressFamiliesFlyTheirOwnCasesForEveryContender) {
+  TempDir dir;
+  const std::string common =
+      "--log-level warn evaluate --policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+      " --baseline " + testing::SourcePath("models/optimal_landing/solution.json") +
+      " --contenders policy,open_loop --scenarios wide,profile,winds,sensing,actuation,all "
+      "--cases 3 --plot-format none --out ";
+  const auto run = RunCommand(Titanrl(common + dir.path() + "/all"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/all/summary.json"));
+  const std::vector<std::string> families = {"wide",    "profile",   "winds",
+                                             "sensing", "actuation", "all"};
+  for (const std::string& family : families) {
+    ASSERT_TRUE(summary["aggregates"].contains(family)) << family;
+    for (const char* contender : {"policy", "baseline"})
+      EXPECT_EQ(summary["aggregates"][family][contender]["flights"], 3) << family << contender;
+  }
+  EXPECT_FALSE(summary["aggregates"].contains("dispersed"));
+  const auto rows = CsvRows(dir.path() + "/all/flights.csv");
+  ASSERT_EQ(rows.size(), 36u);
+  std::map<std::string, std::map<std::string, std::string>> first;  // scenario/case -> row
+  for (const auto& row : rows) {
+    const std::string key = row.at("scenario") + "/" + row.at("case");
+    const std::string& family = row.at("scenario");
+    const double wind = std::stod(row.at("wind_scale"));
+    const double sigma = std::stod(row.at("density_profile_sigma"));
+    const double latency = std::stod(row.at("sensor_latency_s"));
+    const double tau = std::stod(row.at("alpha_time_constant_s"));
+    const double thrust_scale = std::stod(row.at("thrust_scale"));
+    const double vertical = std::stod(row.at("initial_vertical_speed_ms"));
+    const bool all = family == "all";
+    EXPECT_EQ(wind != 0.0, all || family == "winds") << key;
+    EXPECT_LE(std::fabs(wind), 1.0) << key;
+    EXPECT_EQ(sigma, all || family == "profile" ? 0.1 : 0.0) << key;
+    EXPECT_EQ(latency, all || family == "sensing" ? 0.2 : 0.0) << key;
+    EXPECT_EQ(tau, all || family == "actuation" ? 1.0 : 0.0) << key;
+    EXPECT_EQ(thrust_scale != 1.0, all || family == "actuation") << key;
+    EXPECT_LE(std::fabs(thrust_scale - 1.0), 0.05) << key;
+    EXPECT_EQ(vertical != 0.0, all || family == "wide") << key;
+    EXPECT_LE(std::fabs(vertical), 5.0) << key;
+    if (family == "wide") {
+      const double scale = std::stod(row.at("density_scale"));
+      EXPECT_TRUE(scale >= 0.7 && scale <= 1.3) << key;
+    }
+    // both contenders fly the same case
+    auto [it, fresh] = first.emplace(key, row);
+    if (!fresh) {
+      for (const char* column :
+           {"atmosphere_table", "density_scale", "mass_kg", "cd0", "wind_scale",
+            "density_profile_seed", "thrust_scale", "sensing_seed", "initial_vertical_speed_ms"})
+        EXPECT_EQ(it->second.at(column), row.at(column)) << key << " " << column;
+    }
+  }
+  // the same cases from the same seed: case 2 of every family flown alone
+  const auto again = RunCommand(Titanrl(common + dir.path() + "/again --only-cases 2 --threads 1"));
+  ASSERT_EQ(again.exit_code, 0) << again.text;
+  std::map<std::string, std::string> whole, alone;
+  for (const auto& [rows_of, target] : {std::pair{dir.path() + "/all/flights.csv", &whole},
+                                        {dir.path() + "/again/flights.csv", &alone}}) {
+    std::istringstream csv(ReadFile(rows_of));
+    std::string line;
+    std::getline(csv, line);
+    while (std::getline(csv, line)) {
+      const auto row_end = line.find(',', line.find(',', line.find(',') + 1) + 1);
+      const std::string key = line.substr(0, row_end);  // contender,scenario,case
+      if (key.size() > 2 && key.substr(key.size() - 2) == ",2") (*target)[key] = line;
+    }
+  }
+  ASSERT_EQ(alone.size(), 12u);
+  for (const auto& [key, line] : alone) EXPECT_EQ(line, whole.at(key)) << key;
+}
+
+TEST(EvaluateCliTest, BadStressLevelsAndFamiliesAreOneLineErrors) {
+  TempDir dir;
+  const std::string args = "--baseline " +
+                           testing::SourcePath("models/optimal_landing/solution.json") +
+                           " --contenders open_loop --cases 2 --plot-format none";
+  const std::string out = dir.path() + "/bad";
+  ExpectRejected(args + " --scenarios nominal,stormy", out,
+                 "--scenarios = nominal,stormy: must list nominal, dispersed, wide, profile, "
+                 "winds, sensing, actuation and/or all");
+  ExpectRejected(args + " --scenarios wide --set evaluation.wide.density_profile_sigma=-1", out,
+                 "evaluation.wide.density_profile_sigma = -1: must be in [0, 1]");
+  ExpectRejected(args + " --scenarios sensing --set evaluation.sensing.sensor_latency_s=nan", out,
+                 "evaluation.sensing.sensor_latency_s = nan");
+  ExpectRejected(args + " --scenarios actuation --set evaluation.actuation.alpha_time_constant_s=0",
+                 out, "evaluation.actuation.alpha_time_constant_s = 0: must be > 0 where");
+  ExpectRejected(args + " --scenarios winds --set evaluation.winds.wind_scale_max=\"strong\"", out,
+                 "evaluation.winds.wind_scale_max");
+  ExpectRejected(args + " --scenarios all --set evaluation.all.thrust_error=0.75", out,
+                 "evaluation.all.thrust_error = 0.75: must be in [0, 0.5)");
+  ExpectRejected(args + " --scenarios all --set evaluation.all.gusts=1", out,
+                 "evaluation.all.gusts");
+}
+
+// A CI-sized campaign of the guidance and the oracle in every family: one case each.
+TEST(EvaluateCliTest, GuidanceAndOracleFlyEveryStressFamily) {
+  TempDir dir;
+  const auto run = RunCommand(Titanrl(
+      "--log-level error evaluate --baseline " +
+      testing::SourcePath("models/optimal_landing/solution.json") +
+      " --contenders replanning --oracle --scenarios wide,profile,winds,sensing,actuation,all "
+      "--cases 1 --plot-format none --out " +
+      dir.path() + "/e"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
+  for (const char* family : {"wide", "profile", "winds", "sensing", "actuation", "all"}) {
+    EXPECT_EQ(summary["aggregates"][family]["replanning"]["flights"], 1) << family;
+    EXPECT_EQ(summary["oracle"][family]["cases"], 1) << family;
+    EXPECT_TRUE(summary["oracle"][family]["contenders"].contains("replanning")) << family;
+  }
+  // each family's table, and the levels it was flown at
+  const std::string report = ReadFile(dir.path() + "/e/report.md");
+  EXPECT_NE(report.find("**sensing (1 case)**"), std::string::npos);
+  EXPECT_EQ(summary["inputs"]["stress_families"]["sensing"]["sensor_latency_s"], 0.2);
+  EXPECT_EQ(summary["inputs"]["stress_families"]["all"]["density_scale_min"], 0.7);
 }
 
 }  // namespace
