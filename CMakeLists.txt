@@ -14,6 +14,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 add_compile_options(-fno-semantic-interposition)
 
 find_package(SUNDIALS REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(CLI11 CONFIG QUIET)
 find_package(spdlog REQUIRED)
 find_package(tomlplusplus REQUIRED)
@@ -51,7 +52,7 @@ titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensiti
                 src/control/slsqp_driver.cpp src/control/optimal_control.cpp src/control/guidance.cpp
                 src/control/guidance_estimate.cpp)
 target_link_libraries(titanrl_control PUBLIC titanrl_sim PRIVATE NLopt::nlopt PkgConfig::IPOPT
-                      SUNDIALS::cvodes SUNDIALS::arkode)
+                      SUNDIALS::cvodes SUNDIALS::arkode Eigen3::Eigen)
 
 # rl: the landing environment (the trainer, with libtorch, builds on it)
 titanrl_library(titanrl_rl src/rl/lander_env.cpp src/rl/training_options.cpp src/rl/training_curve.cpp)

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <filesystem>
 #include <iomanip>
@@ -61,6 +62,10 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
                   "comma-separated: nominal, dispersed, and the stress families wide, profile, "
                   "winds, sensing, actuation, all (--cases each; levels in [evaluation.FAMILY])")
       ->capture_default_str();
+  cmd->add_option("--stress-levels", f.stress_levels,
+                  "comma-separated factors on the stress families' levels (for example "
+                  "0,0.5,1,1.5,2): every family of --scenarios flown again at each, the "
+                  "robustness curve (soft landings against the level) in the report");
   cmd->add_option(
       "--cases,--episodes", f.episodes,
       "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
@@ -104,6 +109,25 @@ Config EvaluationConfig(const EvaluateFlags& f) {
     }
   }
   return config;
+}
+
+// --stress-levels: factors in [0, 10], increasing, at most 16.
+std::vector<double> StressLevelsOf(const std::string& text) {
+  std::vector<double> levels;
+  if (text.empty()) return levels;
+  const std::string rule =
+      "must list increasing factors in [0, 10], comma-separated (at most 16), for example "
+      "0,0.5,1,1.5,2";
+  std::istringstream in(text);
+  for (std::string s; std::getline(in, s, ',');) {
+    const double v = ParseNumberCell(s, "--stress-levels");
+    Require(std::isfinite(v) && v >= 0.0 && v <= 10.0 && (levels.empty() || v > levels.back()),
+            "--stress-levels", text, rule);
+    levels.push_back(v);
+  }
+  Require(!levels.empty() && levels.size() <= 16 && text.back() != ',', "--stress-levels", text,
+          rule);
+  return levels;
 }
 
 // --only-cases: case numbers 1..dispersed, each once (empty: all of them).
@@ -266,7 +290,31 @@ int RunEvaluate(const EvaluateFlags& f) {
   request.seed = config.evaluation.seed;
   request.keep_trajectories = f.trajectories;
   request.threads = config.evaluation.threads;
+  const std::vector<double> levels = StressLevelsOf(f.stress_levels);
+  Require(levels.empty() || !request.families.empty(), "--stress-levels", f.stress_levels,
+          "needs a stress family in --scenarios (wide, profile, winds, sensing, actuation, all)");
   const EvaluationResult result = RunEvaluation(request);
+  // the robustness curve: the families alone at each level (level 1 is the run above)
+  std::vector<std::pair<double, EvaluationResult>> curve_runs;
+  for (double level : levels) {
+    EvaluationRequest at = request;
+    at.nominal = false;
+    at.dispersed = 0;
+    at.family_level = level;
+    at.keep_trajectories = false;
+    if (level == 1.0) {
+      EvaluationResult families_only = result;
+      std::vector<FlightRecord> kept;
+      for (FlightRecord& r : families_only.flights) {
+        if (IsStressFamily(r.flight_case.scenario)) kept.push_back(std::move(r));
+      }
+      families_only.flights = std::move(kept);
+      curve_runs.emplace_back(level, std::move(families_only));
+    } else {
+      spdlog::info("robustness curve: the stress families at level {}", level);
+      curve_runs.emplace_back(level, RunEvaluation(at));
+    }
+  }
   if (!world.root()) return 0;
 
   ReportContext context;
@@ -284,6 +332,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.nominal_case = NominalCase(request.setup);
   for (Scenario family : request.families)
     context.stress_families.emplace_back(ToString(family), config.evaluation.Family(family));
+  if (!curve_runs.empty()) context.robustness = RobustnessCurves(curve_runs);
   if (!f.policy_path.empty()) {
     const std::string metrics =
         (std::filesystem::path(ShippedPath(f.policy_path)).parent_path() / "metrics.csv").string();

@@ -49,7 +49,8 @@ struct EvaluateFlags {
   std::string baseline_path = "models/optimal_landing/solution.json";
   std::string config_path;  ///< default: the config stored in the policy's metadata
   std::string scenarios = "nominal,dispersed";
-  std::string contenders;  ///< comma-separated; default evaluation.contenders
+  std::string stress_levels;  ///< --stress-levels: the robustness curve's factors
+  std::string contenders;     ///< comma-separated; default evaluation.contenders
   bool oracle = false, no_oracle = false;
   std::optional<long> episodes, threads;
   std::optional<long> seed;

@@ -347,6 +347,16 @@ void Validate(const GuidanceOptions& o) {
   Require(std::isfinite(o.min_measured_acceleration_ms2) && o.min_measured_acceleration_ms2 >= 0.0,
           p + "min_measured_acceleration_ms2", o.min_measured_acceleration_ms2,
           "must be finite and >= 0");
+  Require(std::isfinite(o.accelerometer_noise_relative) && o.accelerometer_noise_relative >= 0.0 &&
+              o.accelerometer_noise_relative <= 1.0,
+          p + "accelerometer_noise_relative", o.accelerometer_noise_relative, "must be in [0, 1]");
+  Require(std::isfinite(o.accelerometer_noise_ms2) && o.accelerometer_noise_ms2 > 0.0 &&
+              o.accelerometer_noise_ms2 <= 100.0,
+          p + "accelerometer_noise_ms2", o.accelerometer_noise_ms2,
+          "must be in (0, 100] m/s^2 (the ekf divides by it)");
+  Require(std::isfinite(o.density_process_noise_per_s) && o.density_process_noise_per_s >= 0.0 &&
+              o.density_process_noise_per_s <= 1.0,
+          p + "density_process_noise_per_s", o.density_process_noise_per_s, "must be in [0, 1]");
   Require(o.max_iterations > 0, p + "max_iterations", o.max_iterations, "must be > 0");
   Require(std::isfinite(o.max_replan_s) && o.max_replan_s >= 0.0, p + "max_replan_s",
           o.max_replan_s, "must be finite and >= 0 (0: no wall budget)");
@@ -450,8 +460,12 @@ class WorldEstimate {
         f->lift_ms2 = sensor->Measure(Sensor::kAcceleration, f->lift_ms2);
       }
     }
-    UpdateEstimate(options_, *nominal_, half_cd0_.get(), measured, x, commanded, dt_s, &estimate_,
-                   burnt_kg);
+    if (options_.estimator == EstimatorKind::kEkf) {
+      ekf_.Update(*nominal_, half_cd0_.get(), measured, x, commanded, dt_s, burnt_kg, &estimate_);
+    } else {
+      UpdateEstimate(options_, *nominal_, half_cd0_.get(), measured, x, commanded, dt_s, &estimate_,
+                     burnt_kg);
+    }
   }
 
   const ModelEstimate& estimate() const { return estimate_; }
@@ -461,6 +475,7 @@ class WorldEstimate {
   const GuidanceOptions& options_;
   std::shared_ptr<const FlightModel> nominal_, half_cd0_;
   ModelEstimate estimate_;
+  AeroEkf ekf_{options_};
 };
 
 }  // namespace

@@ -5,6 +5,7 @@
 // Optionally the guidance's model carries a density scale estimated from the measured
 // aerodynamic acceleration, as predictor-corrector entry guidance does.
 
+#include <array>
 #include <functional>
 #include <limits>
 #include <memory>
@@ -108,6 +109,14 @@ std::string ToString(ReplanAdoption v);
 /// Whether `rule` accepts the solve `r`; `tolerance` is its problem's constraint tolerance.
 bool Adopts(ReplanAdoption rule, const OptimalControlResult& r, double tolerance);
 
+/// How the guidance turns accelerometer readings into its estimate.
+enum class EstimatorKind {
+  kFilter,  ///< each reading solved for the factors, then a first-order filter (UpdateEstimate)
+  kEkf,     ///< an extended Kalman filter over the factors with a covariance (AeroEkf)
+};
+EstimatorKind ParseEstimatorKind(const std::string& text, const std::string& field);
+std::string ToString(EstimatorKind kind);
+
 /// The [guidance] section: the re-planning contender of `titanrl evaluate`.
 struct GuidanceOptions {
   double replan_interval_s = 1000.0;  ///< time between re-plans above the highest altitude below
@@ -140,6 +149,13 @@ struct GuidanceOptions {
   double density_filter_time_s = 20.0;
   /// aerodynamic accelerations below this (m/s^2) are not measured (thin air high up)
   double min_measured_acceleration_ms2 = 1e-3;
+  /// filter (UpdateEstimate) or ekf (AeroEkf)
+  EstimatorKind estimator = EstimatorKind::kEkf;
+  /// the ekf's accelerometer model: 1-sigma noise relative to the reading plus absolute
+  double accelerometer_noise_relative = 0.02;
+  double accelerometer_noise_ms2 = 1e-3;
+  /// the ekf's random walk of the air's factor: its variance grows by this per second
+  double density_process_noise_per_s = 1e-4;
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
   /// wall-clock budget of a re-plan (s): the guidance's compute budget; 0: none (max_iterations
   /// alone, so that guided flights repeat exactly)
@@ -174,6 +190,10 @@ struct GuidanceOptions {
     a("density_fade_km", &density_fade_km);
     a("density_filter_time_s", &density_filter_time_s);
     a("min_measured_acceleration_ms2", &min_measured_acceleration_ms2);
+    a("estimator", &estimator, ParseEstimatorKind);
+    a("accelerometer_noise_relative", &accelerometer_noise_relative);
+    a("accelerometer_noise_ms2", &accelerometer_noise_ms2);
+    a("density_process_noise_per_s", &density_process_noise_per_s);
     a("max_iterations", &max_iterations);
     a("max_replan_s", &max_replan_s);
     a("adopt", &adopt, ParseReplanAdoption);
@@ -256,6 +276,33 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
                     const FlightModel* half_cd0, const SpecificForces& measured, const State& x,
                     Controls u, double dt_s, ModelEstimate* estimate,
                     double propellant_burnt_kg = 0.0);
+
+/// The guidance's estimate as an extended Kalman filter (GuidanceOptions::estimator = "ekf"):
+/// the state is the air's factor s (density over mass, against the nominal model's), cD0's
+/// factor c and the inverse mass factor mu, and the accelerometer reads
+///   z = s (A + (c - 1) D_c e_drag) + mu T
+/// (A the nominal model's aerodynamic specific force, D_c the drag per unit of cD0's factor,
+/// T the commanded thrust's specific force, all at the measured state and the nominal vehicle
+/// less the propellant burnt). The factors follow random walks (density_process_noise per
+/// second on s, whose density varies along the descent; cD0 and the mass are constants), the
+/// reading has the noise of the guidance's accelerometer model (relative plus absolute), and a
+/// reading whose innovation lies beyond 5 sigma is discarded. What estimate_drag and
+/// estimate_mass leave out is held at 1. The linear algebra is Eigen's.
+class AeroEkf {
+ public:
+  explicit AeroEkf(const GuidanceOptions& options);
+  /// One reading after dt_s; updates *estimate (density = s / mu, mass = 1 / mu, cD0 = c).
+  void Update(const FlightModel& nominal, const FlightModel* half_cd0,
+              const SpecificForces& measured, const State& x, Controls u, double dt_s,
+              double propellant_burnt_kg, ModelEstimate* estimate);
+  /// The standard deviations of (s, c, mu).
+  std::array<double, 3> sigmas() const;
+
+ private:
+  const GuidanceOptions& options_;
+  std::array<double, 3> x_{1.0, 1.0, 1.0};
+  std::array<double, 9> p_{};  // row-major covariance (Eigen maps it)
+};
 
 /// How the guidance's model departs below the altitude where its density factor was measured.
 struct DensityProfile {

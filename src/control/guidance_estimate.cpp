@@ -1,8 +1,10 @@
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <memory>
 
 #include "control/guidance.h"
+#include "util/enum_table.h"
 
 namespace titanrl {
 
@@ -101,6 +103,93 @@ void UpdateEstimate(const GuidanceOptions& options, const FlightModel& nominal,
     const double factor = std::clamp(1.0 + unexplained_ms2 / per_factor_ms2, 0.2, 5.0);
     estimate->cd0_factor += gain * (factor - estimate->cd0_factor);
   }
+}
+
+namespace {
+const EnumTable<EstimatorKind> kEstimatorKinds = {{"filter", EstimatorKind::kFilter},
+                                                  {"ekf", EstimatorKind::kEkf}};
+}  // namespace
+
+EstimatorKind ParseEstimatorKind(const std::string& text, const std::string& field) {
+  return ParseEnum(text, field, kEstimatorKinds);
+}
+std::string ToString(EstimatorKind kind) { return EnumName(kind, kEstimatorKinds); }
+
+AeroEkf::AeroEkf(const GuidanceOptions& options) : options_(options) {
+  // prior: the air within about +-30 % (one sigma) of the nominal model's, cD0 within 30 %, the
+  // mass within 15 %; what is not estimated is known
+  Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> p(p_.data());
+  p.setZero();
+  p(0, 0) = 0.3 * 0.3;
+  p(1, 1) = options.estimate_drag ? 0.3 * 0.3 : 0.0;
+  p(2, 2) = options.estimate_drag && options.estimate_mass ? 0.15 * 0.15 : 0.0;
+}
+
+std::array<double, 3> AeroEkf::sigmas() const {
+  return {std::sqrt(p_[0]), std::sqrt(p_[4]), std::sqrt(p_[8])};
+}
+
+void AeroEkf::Update(const FlightModel& nominal, const FlightModel* half_cd0,
+                     const SpecificForces& measured, const State& x, Controls u, double dt_s,
+                     double propellant_burnt_kg, ModelEstimate* estimate) {
+  using Matrix3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+  Eigen::Map<Matrix3> p(p_.data());
+  Eigen::Map<Eigen::Vector3d> state(x_.data());
+  const bool drag = options_.estimate_drag && half_cd0 != nullptr;
+  const bool mass = drag && options_.estimate_mass;
+  // the prediction: random walks
+  p(0, 0) += options_.density_process_noise_per_s * dt_s;
+  const SpecificForces predicted = SpecificForcesOf(nominal, x, u, propellant_burnt_kg);
+  const double least = options_.min_measured_acceleration_ms2;
+  if (Norm(predicted.aero) < least) return;  // thin air: nothing to read
+  const double per_factor_ms2 =
+      drag ? 2.0 * (predicted.aero.drag_ms2 -
+                    SpecificForcesOf(*half_cd0, x, u, propellant_burnt_kg).aero.drag_ms2)
+           : 0.0;
+  const double s = state(0), c = state(1), mu = state(2);
+  const SpecificForce& a = predicted.aero;
+  const SpecificForce& t = predicted.thrust;
+  // the reading: the whole accelerometer with the mass estimated, else the air's part after
+  // the thrust the mass estimate implies
+  Eigen::Vector2d z, h;
+  Eigen::Matrix<double, 2, 3> jac;
+  if (mass) {
+    z << measured.aero.drag_ms2 + measured.thrust.drag_ms2,
+        measured.aero.lift_ms2 + measured.thrust.lift_ms2;
+    h << s * (a.drag_ms2 + (c - 1.0) * per_factor_ms2) + mu * t.drag_ms2,
+        s * a.lift_ms2 + mu * t.lift_ms2;
+    jac << a.drag_ms2 + (c - 1.0) * per_factor_ms2, s * per_factor_ms2, t.drag_ms2, a.lift_ms2, 0.0,
+        t.lift_ms2;
+  } else {
+    z << measured.aero.drag_ms2, measured.aero.lift_ms2;
+    h << s * (a.drag_ms2 + (c - 1.0) * per_factor_ms2), s * a.lift_ms2;
+    jac << a.drag_ms2 + (c - 1.0) * per_factor_ms2, s * per_factor_ms2, 0.0, a.lift_ms2, 0.0, 0.0;
+  }
+  if (!drag) jac.col(1).setZero();
+  if (!mass) jac.col(2).setZero();
+  Eigen::Matrix2d r = Eigen::Matrix2d::Zero();
+  for (int i = 0; i < 2; ++i) {
+    const double sigma =
+        options_.accelerometer_noise_relative * std::fabs(z(i)) + options_.accelerometer_noise_ms2;
+    r(i, i) = sigma * sigma;
+  }
+  const Eigen::Vector2d innovation = z - h;
+  const Eigen::Matrix2d covariance = jac * p * jac.transpose() + r;
+  const Eigen::LDLT<Eigen::Matrix2d> solve(covariance);
+  if (solve.info() != Eigen::Success) return;
+  if (innovation.dot(solve.solve(innovation)) > 25.0) return;  // beyond 5 sigma: an outlier
+  const Eigen::Matrix<double, 3, 2> gain =
+      p * jac.transpose() * solve.solve(Eigen::Matrix2d::Identity());
+  state += gain * innovation;
+  // Joseph form: the covariance stays symmetric and positive
+  const Matrix3 i_kh = Matrix3::Identity() - gain * jac;
+  p = i_kh * p * i_kh.transpose() + gain * r * gain.transpose();
+  state(0) = std::clamp(state(0), kLeastAirFactor, kMostAirFactor);
+  state(1) = std::clamp(state(1), 0.2, 5.0);
+  state(2) = std::clamp(state(2), 0.5, 2.0);
+  estimate->density_factor = state(0) / state(2);
+  estimate->cd0_factor = state(1);
+  estimate->mass_factor = 1.0 / state(2);
 }
 
 std::shared_ptr<const FlightModel> WithDensityProfile(const FlightModel& model,

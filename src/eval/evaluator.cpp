@@ -568,8 +568,9 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
                 request.dispersed, request.seed);
   for (Scenario family : request.families) {
     const long count = request.family_cases > 0 ? request.family_cases : request.dispersed;
-    for (EvaluationCase& c : MakeFamilyCases(NominalCase(setup), family,
-                                             setup.evaluation.Family(family), count, request.seed))
+    for (EvaluationCase& c :
+         MakeFamilyCases(NominalCase(setup), family, setup.evaluation.Family(family), count,
+                         request.seed, request.family_level))
       all_cases.push_back(std::move(c));
   }
   for (const EvaluationCase& c : all_cases) {

@@ -133,6 +133,8 @@ struct EvaluationRequest {
   /// the stress families flown, `dispersed` cases each (or `family_cases` when > 0)
   std::vector<Scenario> families;
   long family_cases = 0;
+  /// the families' levels multiplied by this (a robustness curve's point; 1: as stated)
+  double family_level = 1.0;
   /// the numbers (1..dispersed) of the dispersed cases to fly, of the `dispersed` drawn; empty:
   /// all of them
   std::vector<long> only_cases;

@@ -486,6 +486,43 @@ void WriteSuccessConvergencePlot(const std::string& path, const EvaluationResult
   WriteFigure(path, fig);
 }
 
+void WriteRobustnessPlot(const std::string& path, const nlohmann::json& robustness) {
+  Figure fig;
+  for (const auto& [family, curve] : robustness.items()) {
+    PlotPanel panel =
+        LinearPanel(family + ": soft landings against the stress level",
+                    "level (x the family's stated levels)", "soft landings (%)", "", {});
+    panel.y_min = -2.0;
+    panel.y_max = 102.0;
+    panel.key = "bottom left box opaque";
+    for (const std::string& contender : ContenderNames()) {
+      if (!curve["contenders"].contains(contender)) continue;
+      const std::string colour = " lc rgb '" + ContenderColour(contender) + "'";
+      PlotSeries rate{contender, {}, {}, false, "linespoints lw 2 pt 7" + colour},
+          low{"", {}, {}, false, "lines lw 1 dt 2" + colour},
+          high{"", {}, {}, false, "lines lw 1 dt 2" + colour};
+      for (const auto& point : curve["contenders"][contender]) {
+        const double level = point["level"].get<double>();
+        rate.x.push_back(level);
+        rate.y.push_back(100.0 * point["success_rate"].get<double>());
+        low.x.push_back(level);
+        low.y.push_back(100.0 * point["wilson_low"].get<double>());
+        high.x.push_back(level);
+        high.y.push_back(100.0 * point["wilson_high"].get<double>());
+      }
+      panel.series.push_back(rate);
+      panel.series.push_back(low);
+      panel.series.push_back(high);
+    }
+    fig.panels.push_back(panel);
+  }
+  fig.columns = std::min<int>(2, static_cast<int>(fig.panels.size()));
+  const int rows = (static_cast<int>(fig.panels.size()) + fig.columns - 1) / fig.columns;
+  fig.width_px = 1100;
+  fig.height_px = 450 * rows;
+  WriteFigure(path, fig);
+}
+
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& r,
                                const TouchdownLimits& limits) {
   const double vz_max = limits.max_vertical_speed_ms, vx_max = limits.max_horizontal_speed_ms;

@@ -6,6 +6,7 @@
 // trainer writes it while it runs (rl sits below this layer), and a sweep's figures by
 // app/sweep_report, from the sweep's own records.
 
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -75,6 +76,10 @@ PlotSeries CovarianceEllipse(const std::vector<double>& x, const std::vector<dou
 /// The soft-landing rate over the first N dispersed cases (in case order) with its Wilson
 /// interval, per contender: whether the campaign's estimate has settled.
 void WriteSuccessConvergencePlot(const std::string& path, const EvaluationResult& r);
+/// The robustness curves of summary.json "robustness" (RobustnessCurves): per family a panel of
+/// the soft-landing rate against the stress level, a line per contender with its Wilson
+/// interval dashed.
+void WriteRobustnessPlot(const std::string& path, const nlohmann::json& robustness);
 /// Every touchdown's speeds, vertical against horizontal, with the success box of `limits` and
 /// each contender's 3-sigma covariance ellipse of its dispersed touchdowns.
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& result,

@@ -32,6 +32,13 @@ constexpr const char* kMonteCarloText =
     "normal and the percentile is the one to trust. Touchdown speeds are over the flights that "
     "touched down.";
 
+constexpr const char* kRobustnessText =
+    "Each stress family flown again with every level multiplied by a factor (--stress-levels; "
+    "the dispersions' ranges widened about the nominal case by the same factor, the actuators' "
+    "time constants lengthened and their rate limit divided): the soft-landing rate per level and "
+    "contender with its 95 % Wilson interval, over the same draws scaled (the cases' random "
+    "numbers are the same at every level). For the oracle the rate is the landable share.";
+
 constexpr const char* kOracleText =
     "The oracle solves each case's landing problem with the case's own model (its dispersions "
     "known) from its "
@@ -56,6 +63,11 @@ std::string MarkdownReport(const report::Sections& s, const ReportContext& c) {
   md << s.findings << "\n";
   for (const auto& p : s.figures)
     md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
+  if (!s.robustness.empty()) {
+    md << "## Robustness\n\n" << kRobustnessText << "\n\n";
+    for (const auto& [title, t] : s.robustness)
+      md << "**" << title << "**\n\n" << t.Markdown() << "\n";
+  }
   if (!s.against_oracle.rows.empty())
     md << "## Against the oracle\n\n"
        << kOracleText << "\n\n"
@@ -131,6 +143,11 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c,
          << "\" src=\"data:image/png;base64," << Base64(ReadTextFile(stage + "/" + p.first, "plot"))
          << "\"></a><figcaption>" << Html(p.second) << " (<a href=\"" << Html(p.first)
          << "\">full size</a>)</figcaption></figure>\n";
+  }
+  if (!s.robustness.empty()) {
+    html << "<h2>Robustness</h2>\n<p>" << Html(kRobustnessText) << "</p>\n";
+    for (const auto& [title, t] : s.robustness)
+      html << "<h3>" << Html(title) << "</h3>\n" << t.HtmlTable() << "\n";
   }
   if (!s.against_oracle.rows.empty()) {
     html << "<h2>Against the oracle</h2>\n<p>" << Html(kOracleText) << "</p>\n"
@@ -332,6 +349,7 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
     families[name] = keys;
   }
   j["inputs"]["stress_families"] = families;
+  if (!c.robustness.is_null()) j["robustness"] = c.robustness;
   j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
   j["versions"] = {{"titanrl", TITANRL_VERSION},
@@ -379,6 +397,34 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
 }
 
 // "87 soft, 13 hard, 1 out of bounds": the outcome counts of an aggregate
+nlohmann::json RobustnessCurves(const std::vector<std::pair<double, EvaluationResult>>& runs) {
+  nlohmann::json curves = nlohmann::json::object();
+  for (const auto& [level, result] : runs) {
+    std::map<std::pair<std::string, std::string>, std::pair<long, long>> counts;  // soft, flown
+    for (const FlightRecord& f : result.flights) {
+      if (!IsStressFamily(f.flight_case.scenario)) continue;
+      auto& [soft, flown] = counts[{ToString(f.flight_case.scenario), ToString(f.contender)}];
+      soft += f.success ? 1 : 0;
+      ++flown;
+    }
+    for (const auto& [key, count] : counts) {
+      const auto& [family, contender] = key;
+      nlohmann::json& curve = curves[family];
+      if (!curve.contains("levels") || curve["levels"].back() != level)
+        curve["levels"].push_back(level);
+      const auto [low, high] = WilsonInterval(count.first, count.second);
+      curve["contenders"][contender].push_back(
+          {{"level", level},
+           {"flights", count.second},
+           {"successes", count.first},
+           {"success_rate", static_cast<double>(count.first) / static_cast<double>(count.second)},
+           {"wilson_low", low},
+           {"wilson_high", high}});
+    }
+  }
+  return curves;
+}
+
 std::string Outcomes(const nlohmann::json& outcomes) {
   std::string text;
   for (const auto& [outcome, count] : outcomes.items()) {

@@ -25,6 +25,8 @@ struct ReportContext {
   FlightCase nominal_case;        ///< what they are drawn around
   /// the stress families flown, each with its dispersions and levels
   std::vector<std::pair<std::string, StressFamily>> stress_families;
+  /// the robustness curves (RobustnessCurves), null without --stress-levels
+  nlohmann::json robustness;
   std::string training_metrics_csv;  ///< the policy's run metrics.csv, "" when absent
   bool write_trajectories = false;
   std::string command_line;
@@ -38,6 +40,12 @@ nlohmann::json EvaluationSummary(const ReportContext& context, const EvaluationR
 
 /// "87 soft, 13 hard, 1 out of bounds": an aggregate's outcome counts in words.
 std::string Outcomes(const nlohmann::json& outcomes);
+
+/// Per stress family and contender, the soft-landing rate (with its Wilson interval) of each
+/// run in `runs` (one per stress level, the families' levels multiplied by it), the oracle's
+/// landable share among them: {"FAMILY": {"levels": [...], "contenders": {"policy": [{"level",
+/// "flights", "successes", "success_rate", "wilson_low", "wilson_high"}, ...]}}}.
+nlohmann::json RobustnessCurves(const std::vector<std::pair<double, EvaluationResult>>& runs);
 
 /// Writes the whole report; returns the summary.
 nlohmann::json WriteEvaluationReport(const ReportContext& context, const EvaluationResult& result);

@@ -55,6 +55,16 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
            "Wilson interval dashed: where the line has settled inside a narrow band, more cases "
            "would not change the estimate much."});
     }
+    if (!c.robustness.is_null() && !c.robustness.empty()) {
+      WriteRobustnessPlot(stage + "/plots/robustness.png", c.robustness);
+      plots.push_back(
+          {"plots/robustness.png",
+           "Robustness curves: per stress family, the soft-landing rate against the level "
+           "(1 = the family's stated levels; 0 = the stress models off and the ranges "
+           "collapsed onto the nominal values, the atmosphere tables still drawn), a line per "
+           "contender with its 95 % Wilson "
+           "interval dashed; the oracle's line is the landable share."});
+    }
     if (!c.training_metrics_csv.empty() &&
         WriteTrainingCurve(
             stage + "/plots/training_curve.png", c.training_metrics_csv,

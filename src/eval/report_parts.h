@@ -149,7 +149,8 @@ struct Sections {
   Table against_oracle, by_dispersion, worst, glossary, performance;
   Table dispersions, monte_carlo;  ///< what the cases draw; mean / 3-sigma / p99.7 per contender
   std::string findings;            ///< "- ..." lines
-  std::vector<std::pair<std::string, Table>> details;  ///< per scenario
+  std::vector<std::pair<std::string, Table>> details;     ///< per scenario
+  std::vector<std::pair<std::string, Table>> robustness;  ///< per stress family
   std::string intro, limits, inputs;
 };
 Sections BuildSections(const ReportContext& c, const EvaluationResult& r,

@@ -519,6 +519,39 @@ std::string Inputs(const ReportContext& c, const nlohmann::json& summary) {
 
 }  // namespace
 
+// Per stress family: a row per level, a column per contender, "rate [low, high]".
+std::vector<std::pair<std::string, Table>> RobustnessTables(const nlohmann::json& summary) {
+  std::vector<std::pair<std::string, Table>> tables;
+  if (!summary.contains("robustness")) return tables;
+  for (const auto& [family, curve] : summary["robustness"].items()) {
+    Table t;
+    t.header = {"level"};
+    std::vector<std::string> flown;
+    for (const std::string& contender : ContenderNames()) {
+      if (!curve["contenders"].contains(contender)) continue;
+      flown.push_back(contender);
+      t.header.push_back(ContenderTitle(contender) + ": soft (95 % interval)");
+    }
+    for (const auto& level : curve["levels"]) {
+      std::vector<std::string> row = {Num(level.get<double>(), 3)};
+      for (const std::string& contender : flown) {
+        std::string cell = "-";
+        for (const auto& point : curve["contenders"][contender]) {
+          if (point["level"] != level) continue;
+          cell = Percent(point["success_rate"].get<double>()) + " [" +
+                 Percent(point["wilson_low"].get<double>()) + ", " +
+                 Percent(point["wilson_high"].get<double>()) + "] of " +
+                 std::to_string(point["flights"].get<long>());
+        }
+        row.push_back(cell);
+      }
+      t.rows.push_back(row);
+    }
+    tables.push_back({family, t});
+  }
+  return tables;
+}
+
 Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
                        const nlohmann::json& summary) {
   const nlohmann::json& agg = summary["aggregates"];
@@ -533,6 +566,7 @@ Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
   s.glossary = GlossaryTable();
   s.performance = PerformanceTable(summary);
   s.against_oracle = OracleTable(summary);
+  s.robustness = RobustnessTables(summary);
   s.intro = Intro(r);
   s.limits = Limits(c);
   s.inputs = Inputs(c, summary);

@@ -926,6 +926,49 @@ TEST(EvaluateCliTest, BadStressLevelsAndFamiliesAreOneLineErrors) {
                  "evaluation.all.gusts");
 }
 
+// --stress-levels flies the families again at each level: the curve's points in summary.json,
+// its table in the report and its figure.
+TEST(EvaluateCliTest, StressLevelsGiveARobustnessCurve) {
+  TempDir dir;
+  const std::string args = "--policy " + testing::SourcePath("models/ddpg_landing/policy.pt") +
+                           " --baseline " +
+                           testing::SourcePath("models/optimal_landing/solution.json") +
+                           " --contenders policy,open_loop --cases 4";
+  const auto run = RunCommand(Titanrl("--log-level warn evaluate " + args +
+                                      " --scenarios nominal,actuation,sensing --stress-levels "
+                                      "0,1,2 --out " +
+                                      dir.path() + "/e"));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/e/summary.json"));
+  for (const char* family : {"actuation", "sensing"}) {
+    const nlohmann::json& curve = summary["robustness"][family];
+    EXPECT_EQ(curve["levels"], nlohmann::json({0.0, 1.0, 2.0})) << family;
+    for (const char* contender : {"policy", "baseline"}) {
+      const nlohmann::json& points = curve["contenders"][contender];
+      ASSERT_EQ(points.size(), 3u) << family << contender;
+      for (const auto& p : points) {
+        EXPECT_EQ(p["flights"], 4);
+        EXPECT_LE(p["wilson_low"].get<double>(), p["success_rate"].get<double>());
+        EXPECT_GE(p["wilson_high"].get<double>(), p["success_rate"].get<double>());
+      }
+      // level 1 is the run's own family table
+      EXPECT_DOUBLE_EQ(points[1]["success_rate"].get<double>(),
+                       summary["aggregates"][family][contender]["success_rate"].get<double>())
+          << family << contender;
+    }
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/e/plots/robustness.png"));
+  EXPECT_NE(ReadFile(dir.path() + "/e/report.md").find("## Robustness"), std::string::npos);
+  const std::string out = dir.path() + "/bad";
+  const std::string rule = "must list increasing factors in [0, 10]";
+  for (const char* bad : {"1,0", "-1", "0,11", "0,,1", "1,"}) {
+    ExpectRejected(args + " --scenarios sensing --stress-levels '" + bad + "'", out,
+                   "--stress-levels");
+  }
+  ExpectRejected(args + " --scenarios dispersed --stress-levels 0,1", out,
+                 "--stress-levels = 0,1: needs a stress family in --scenarios");
+}
+
 // A CI-sized campaign of the guidance and the oracle in every family: one case each.
 TEST(EvaluateCliTest, GuidanceAndOracleFlyEveryStressFamily) {
   TempDir dir;

@@ -144,7 +144,8 @@ TEST(GuidanceTest, GuidanceOnTheNominalModelLandsWhereTheOptimumLands) {
   Simulator truth(Model(), plan.integrator);
   GuidanceOptions options;
   options.touchdown_margin_ms = 0.0;
-  options.max_replan_s = 0.0;  // no wall budget: every re-plan is adopted however loaded the machine
+  options.max_replan_s =
+      0.0;  // no wall budget: every re-plan is adopted however loaded the machine
   const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
   ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
   int adopted = 0;
@@ -313,29 +314,88 @@ TEST(GuidanceTest, DensityFadeReturnsTowardsTheNominalBelow) {
 TEST(GuidanceTest, DensityAndMassEstimatesConvergeToTheTruth) {
   const LandingPlan& plan = Optimum();
   ASSERT_TRUE(plan.result.success) << plan.result.message;
-  for (bool mass : {false, true}) {
-    Simulator truth(Model(1.05, 1.1, mass ? 1.03 : 1.0), plan.integrator);
-    const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
-    GuidanceOptions options;
-    options.estimate_density = true;
-    options.estimate_drag = true;
-    options.estimate_mass = mass;
-    options.max_replan_s = 0.0;  // no wall budget: the same flight however loaded the machine
-    const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
-    ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
-    ASSERT_FALSE(guided.replans.empty());
-    const ReplanRecord& last = guided.replans.back();
-    std::printf(
-        "last re-plan at %.0f m: density factor %.5f, cD0 %.5f, mass %.5f; touchdown %.3f m/s\n",
-        last.altitude_m, last.density_scale, last.cd0_scale, last.mass_scale,
-        guided.run.vertical_speed_ms());
-    // within 0.2 %: the filter lags where the reading's split between air and mass moves
-    EXPECT_NEAR(last.density_scale, 1.05, 2e-3);
-    EXPECT_EQ(last.cd0_scale, 1.0);
-    EXPECT_NEAR(last.mass_scale, mass ? 1.03 : 1.0, 2e-3);
-    EXPECT_NEAR(guided.mass_scale, last.mass_scale, 1e-3);
-    EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
+  for (EstimatorKind kind : {EstimatorKind::kFilter, EstimatorKind::kEkf})
+    for (bool mass : {false, true}) {
+      Simulator truth(Model(1.05, 1.1, mass ? 1.03 : 1.0), plan.integrator);
+      const State x0 = CircularOrbit(truth.model(), plan.options.initial_altitude_km);
+      GuidanceOptions options;
+      options.estimator = kind;
+      options.estimate_density = true;
+      options.estimate_drag = true;
+      options.estimate_mass = mass;
+      options.max_replan_s = 0.0;  // no wall budget: the same flight however loaded the machine
+      const GuidedFlight guided = FlyGuided(truth, 0.0, x0, EstimateModel, plan, options, 1e5);
+      ASSERT_EQ(guided.run.status, SimStatus::kTouchdown) << guided.run.message;
+      ASSERT_FALSE(guided.replans.empty());
+      const ReplanRecord& last = guided.replans.back();
+      std::printf(
+          "last re-plan at %.0f m: density factor %.5f, cD0 %.5f, mass %.5f; touchdown %.3f m/s\n",
+          last.altitude_m, last.density_scale, last.cd0_scale, last.mass_scale,
+          guided.run.vertical_speed_ms());
+      // within 0.2 %: the filter lags where the reading's split between air and mass moves
+      EXPECT_NEAR(last.density_scale, 1.05, 2e-3);
+      if (kind == EstimatorKind::kFilter) {
+        // the filter reads cD0 only where it makes a tenth of the drag: never on this flight
+        EXPECT_EQ(last.cd0_scale, 1.0);
+      } else {
+        // the EKF reads what little the drag says of it, on its way from 1 to the true 1.1
+        EXPECT_GE(last.cd0_scale, 1.0);
+        EXPECT_LE(last.cd0_scale, 1.12);
+      }
+      EXPECT_NEAR(last.mass_scale, mass ? 1.03 : 1.0, 2e-3);
+      EXPECT_NEAR(guided.mass_scale, last.mass_scale, 1e-3);
+      EXPECT_LE(guided.run.vertical_speed_ms(), plan.options.touchdown.max_vertical_speed_ms);
+    }
+}
+
+// The extended Kalman filter reads the air's factor, cD0 and the mass from noisy readings of
+// the accelerometer at a few states (thrust on and off, low and high alpha), and its sigmas
+// cover its errors.
+TEST(GuidanceTest, EkfEstimatesConvergeFromNoisyReadings) {
+  const auto truth = Model(1.2, 1.15, 1.06);
+  const auto nominal = Model(), half = Model(1.0, 0.5, 1.0);
+  GuidanceOptions options;
+  options.estimator = EstimatorKind::kEkf;
+  options.density_process_noise_per_s = 0.0;  // a constant truth
+  AeroEkf ekf(options);
+  SensingLevels levels;
+  levels.acceleration_relative = 0.02;
+  levels.acceleration_absolute_ms2 = 1e-3;
+  Sensor sensor(levels, 17);
+  ModelEstimate estimate;
+  // the final approach, where the thrust is a good part of the reading
+  const State states[] = {{1.0, -0.003, 0.01}, {0.5, -0.002, 0.006}, {0.1, -0.0015, 0.004}};
+  const Controls controls[] = {{0.1, 0.0}, {0.5, 300.0}, {0.25, 150.0}, {0.7, 0.0}};
+  for (int k = 0; k < 600; ++k) {
+    const State& x = states[k % 3];
+    const Controls& u = controls[(k / 3) % 4];
+    SpecificForces z = SpecificForcesOf(*truth, x, u);
+    for (SpecificForce* f : {&z.aero, &z.thrust}) {
+      f->drag_ms2 = sensor.Measure(Sensor::kAcceleration, f->drag_ms2);
+      f->lift_ms2 = sensor.Measure(Sensor::kAcceleration, f->lift_ms2);
+    }
+    ekf.Update(*nominal, half.get(), z, x, u, 1.0, 0.0, &estimate);
   }
+  const auto sigmas = ekf.sigmas();
+  std::printf("ekf: density %.4f, cD0 %.4f, mass %.4f; sigmas %.2e %.2e %.2e\n",
+              estimate.density_factor, estimate.cd0_factor, estimate.mass_factor, sigmas[0],
+              sigmas[1], sigmas[2]);
+  // the bias of the accelerometer (none here) aside, within a few percent and its own 4 sigma
+  EXPECT_NEAR(estimate.density_factor, 1.2, 0.03);
+  EXPECT_NEAR(estimate.cd0_factor, 1.15, 0.05);
+  EXPECT_NEAR(estimate.mass_factor, 1.06, 0.02);
+  EXPECT_LT(sigmas[0], 0.3);
+  EXPECT_LT(sigmas[2], 0.15);
+  // without estimate_mass the mass's factor is held at 1
+  GuidanceOptions held = options;
+  held.estimate_mass = false;
+  AeroEkf no_mass(held);
+  ModelEstimate e2;
+  for (int k = 0; k < 50; ++k) {
+    no_mass.Update(*nominal, half.get(), SpecificForcesOf(*truth, states[0], controls[1]),
+                   states[0], controls[1], 1.0, 0.0, &e2);
+  }
+  EXPECT_EQ(e2.mass_factor, 1.0);
 }
 
 // The remaining grid is kept where the plan's controls stay aloft through it (the true model is
