@@ -310,6 +310,13 @@ void Validate(const Config& c) {
           "evaluation.initial_altitude_spread_km",
           c.evaluation.dispersions.initial_altitude_spread_km,
           "must be below environment.initial_altitude_km");
+  for (Scenario family : AllScenarios()) {
+    if (!IsStressFamily(family)) continue;
+    const double spread_km = c.evaluation.Family(family).dispersions.initial_altitude_spread_km;
+    Require(c.environment.initial_altitude_km > spread_km,
+            "evaluation." + ToString(family) + ".initial_altitude_spread_km", spread_km,
+            "must be below environment.initial_altitude_km");
+  }
   Validate(c.planet);
   Validate(c.vehicle);
   Validate(c.integrator);
