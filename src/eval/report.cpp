@@ -46,7 +46,10 @@ constexpr const char* kOracleText =
     "landable, and its "
     "heat load is the floor for the case. The regret is a contender's heat load over the oracle's, "
     "minus one, "
-    "on the cases both landed softly.";
+    "on the cases both landed softly. In the stress families the oracle's model is the case's "
+    "true one (its density profile, wind and entry error) and it flies its commands exactly from "
+    "the true state: sensing and actuation are left out, so it is an upper bound on what a "
+    "contender that measures and actuates imperfectly can reach.";
 
 std::string Timestamp() {
   const std::time_t now = std::time(nullptr);
