@@ -28,13 +28,7 @@ struct StressFamily {
   /// The table's keys: the dispersions' keys of [evaluation], then the levels'.
   template <class Archive>
   void Serialize(Archive& a) {
-    a("atmosphere_tables", &dispersions.atmosphere_tables);
-    a("density_scale_min", &dispersions.density_scale_min);
-    a("density_scale_max", &dispersions.density_scale_max);
-    a("mass_spread", &dispersions.mass_spread);
-    a("cd0_spread", &dispersions.cd0_spread);
-    a("initial_altitude_spread_km", &dispersions.initial_altitude_spread_km);
-    a("along_track_speed_spread", &dispersions.along_track_speed_spread);
+    dispersions.Serialize(a);
     levels.Serialize(a);
   }
 };

@@ -59,13 +59,7 @@ struct EvaluationOptions {
     a("seed", &seed);
     a("max_vertical_speed_ms", &touchdown.max_vertical_speed_ms);
     a("max_horizontal_speed_ms", &touchdown.max_horizontal_speed_ms);
-    a("atmosphere_tables", &dispersions.atmosphere_tables);
-    a("density_scale_min", &dispersions.density_scale_min);
-    a("density_scale_max", &dispersions.density_scale_max);
-    a("mass_spread", &dispersions.mass_spread);
-    a("cd0_spread", &dispersions.cd0_spread);
-    a("initial_altitude_spread_km", &dispersions.initial_altitude_spread_km);
-    a("along_track_speed_spread", &dispersions.along_track_speed_spread);
+    dispersions.Serialize(a);
     a("threads", &threads);
     a("contenders", &contenders);
     a("oracle", &oracle);

@@ -27,6 +27,18 @@ struct DispersionOptions {
   double cd0_spread = 0.1;                                  ///< cD0 scaled by 1 + U(-x, x)
   double initial_altitude_spread_km = 5.0;                  ///< start altitude + U(-x, x)
   double along_track_speed_spread = 0.001;                  ///< start ut scaled by 1 + U(-x, x)
+
+  /// The keys, one list for reading and writing them ([evaluation] and each stress family).
+  template <class Archive>
+  void Serialize(Archive& a) {
+    a("atmosphere_tables", &atmosphere_tables);
+    a("density_scale_min", &density_scale_min);
+    a("density_scale_max", &density_scale_max);
+    a("mass_spread", &mass_spread);
+    a("cd0_spread", &cd0_spread);
+    a("initial_altitude_spread_km", &initial_altitude_spread_km);
+    a("along_track_speed_spread", &along_track_speed_spread);
+  }
 };
 /// Throws InputError naming `section`.KEY.
 void Validate(const DispersionOptions& options, const std::string& section);
