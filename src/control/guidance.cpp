@@ -538,16 +538,13 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   const bool sensing = sensor != nullptr && sensor->active();
   const double lead_s = options.actuator_lead ? sim.actuators().alpha_time_constant_s : 0.0;
   const double rate_rad_s = sim.actuators().alpha_rate_limit_rad_s;
-  StateHistory history;
+  DelayedView delayed(sensing ? sensor->latency_s() : 0.0);
   // the true state the sensors see now (their latency ago) and what they measure of it
   State seen = sim.state();
   auto measure = [&]() {
     seen = sim.state();
     if (!sensing) return seen;
-    if (sensor->latency_s() > 0.0) {
-      history.Push(sim.time_s(), sim.state(), sim.mass_kg(), sensor->latency_s());
-      seen = history.At(sim.time_s() - sensor->latency_s()).x;
-    }
+    seen = delayed.Seen(sim).x;
     State measured{sensor->Measure(Sensor::kAltitude, seen[0]),
                    sensor->Measure(Sensor::kRadialSpeed, seen[1]),
                    sensor->Measure(Sensor::kAlongTrackSpeed, seen[2])};
@@ -613,14 +610,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     if (!(u.alpha_rad == last_alpha && u.thrust_n == sim.controls().thrust_n))
       ++flight.control_changes;
     last_alpha = u.alpha_rad;
-    if (sensing && sensor->latency_s() > 0.0 && stop_s - sensor->latency_s() > t) {
-      ProbeObserver probe(observer, stop_s - sensor->latency_s());
-      status = sim.Advance(u, stop_s, &probe);
-      if (probe.caught())
-        history.Push(probe.probe_time_s(), probe.state(), probe.mass_kg(), sensor->latency_s());
-    } else {
-      status = sim.Advance(u, stop_s, observer);
-    }
+    status = delayed.Advance(sim, u, stop_s, observer);
     flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);
     if (status == SimStatus::kRunning) {
       x = measure();

@@ -172,11 +172,10 @@ Observation LanderEnv::Observe() {
   const bool measured = sensor_.active();
   State x = sim_.state();
   double mass_kg = sim_.mass_kg();
-  if (measured && sensor_.latency_s() > 0.0) {
-    history_.Push(sim_.time_s(), x, mass_kg, sensor_.latency_s());
-    const StateHistory::Point past = history_.At(sim_.time_s() - sensor_.latency_s());
-    x = past.x;
-    mass_kg = past.mass_kg;
+  if (measured) {
+    const StateHistory::Point seen = delayed_.Seen(sim_);
+    x = seen.x;
+    mass_kg = seen.mass_kg;
   }
   const State true_x = x;
   if (measured) {
@@ -234,7 +233,7 @@ Observation LanderEnv::ResetAt(double altitude_km, double along_track_scale,
           "must be finite");
   sim_.Reset(0.0, DispersedStart(sim_.model(), altitude_km, along_track_scale, radial_speed_ms));
   sensor_ = stress_.sensing.active() ? Sensor(stress_.sensing, stress_.sensing_seed) : Sensor();
-  history_.Clear();
+  delayed_ = DelayedView(sensor_.active() ? sensor_.latency_s() : 0.0);
   steps_ = 0;
   done_ = false;
   return Observe();
@@ -266,17 +265,8 @@ StepResult LanderEnv::Step(const std::vector<double>& action, TrajectoryObserver
   const double heat0 = sim_.integrals().heat_load;
   const double mass0_kg = sim_.mass_kg();
   const double t_stop = t0 + IntervalAt(sim_.state()[0]);
-  SimStatus status;
-  const double latency_s = sensor_.active() ? sensor_.latency_s() : 0.0;
-  if (latency_s > 0.0 && t_stop - latency_s > t0) {
-    // the state the sensors will report at the step's end, caught on the way
-    ProbeObserver probe(observer, t_stop - latency_s);
-    status = sim_.Advance(u, t_stop, &probe);
-    if (probe.caught())
-      history_.Push(probe.probe_time_s(), probe.state(), probe.mass_kg(), latency_s);
-  } else {
-    status = sim_.Advance(u, t_stop, observer);
-  }
+  // the state the sensors will report at the step's end is caught on the way
+  const SimStatus status = delayed_.Advance(sim_, u, t_stop, observer);
   ++steps_;
   StepResult r;
   r.action_clipped = clipped;

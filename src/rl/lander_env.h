@@ -223,7 +223,7 @@ class LanderEnv {
   BoxSpec observation_spec_, action_spec_;
   StressCase stress_;
   Sensor sensor_;
-  StateHistory history_;  ///< the recent true states, for the sensors' latency
+  DelayedView delayed_;  ///< what the sensors see of the flight, their latency ago
   long steps_ = 0;
   bool done_ = true;
 };

@@ -118,6 +118,23 @@ void ProbeObserver::Sample(double t_s, const State& x, double mass_kg, const Con
     inner_->Sample(t_s, x, mass_kg, u, point, final);
 }
 
+SimStatus DelayedView::Advance(Simulator& sim, const Controls& u, double t_stop_s,
+                               TrajectoryObserver* observer) {
+  if (!(latency_s_ > 0.0 && t_stop_s - latency_s_ > sim.time_s()))
+    return sim.Advance(u, t_stop_s, observer);
+  ProbeObserver probe(observer, t_stop_s - latency_s_);
+  const SimStatus status = sim.Advance(u, t_stop_s, &probe);
+  if (probe.caught())
+    history_.Push(probe.probe_time_s(), probe.state(), probe.mass_kg(), latency_s_);
+  return status;
+}
+
+StateHistory::Point DelayedView::Seen(const Simulator& sim) {
+  if (!(latency_s_ > 0.0)) return {sim.time_s(), sim.state(), sim.mass_kg()};
+  history_.Push(sim.time_s(), sim.state(), sim.mass_kg(), latency_s_);
+  return history_.At(sim.time_s() - latency_s_);
+}
+
 // SUNDIALS objects owned by one simulator, created once; the stepper is CVODES (adams, bdf)
 // or ARKODE's ERKStep (erk).
 struct Simulator::Sundials : SundialsStepper {

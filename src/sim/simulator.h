@@ -131,6 +131,25 @@ class ProbeObserver : public TrajectoryObserver {
   double mass_kg_ = 0.0;
 };
 
+class Simulator;
+
+/// What a sensor with a latency sees of a flight: Advance flies an interval and catches on the
+/// way the state `latency_s` before its end (the state a measurement at its end reads), and
+/// Seen reads the recorded history `latency_s` back from the simulator's time. With no latency
+/// both are the simulator's own.
+class DelayedView {
+ public:
+  explicit DelayedView(double latency_s = 0.0) : latency_s_(latency_s) {}
+  SimStatus Advance(Simulator& sim, const Controls& u, double t_stop_s,
+                    TrajectoryObserver* observer);
+  /// The true state and mass `latency_s` ago (records the simulator's present first).
+  StateHistory::Point Seen(const Simulator& sim);
+
+ private:
+  double latency_s_;
+  StateHistory history_;
+};
+
 /// One sampled point.
 struct TrajectorySample {
   double t_s;
