@@ -42,11 +42,12 @@ target_compile_definitions(titanrl_util PRIVATE TITANRL_SOURCE_DIR="${PROJECT_SO
 
 # sim: atmosphere, flight model, integrator
 titanrl_library(titanrl_sim src/sim/atmosphere.cpp src/sim/flight_model.cpp src/sim/simulator.cpp
-                src/sim/sundials_stepper.cpp src/sim/dispersions.cpp src/sim/stress.cpp)
+                src/sim/sundials_stepper.cpp src/sim/dispersions.cpp src/sim/stress.cpp
+                src/sim/landing_site.cpp)
 target_link_libraries(titanrl_sim PUBLIC titanrl_util PRIVATE SUNDIALS::cvodes SUNDIALS::arkode)
 
 # control: level-flight trim, optimal control and re-planning guidance
-titanrl_library(titanrl_control src/control/trim.cpp src/control/segment_sensitivity.cpp
+titanrl_library(titanrl_control src/control/trim.cpp src/control/footprint.cpp src/control/segment_sensitivity.cpp
                 src/control/optimal_control_options.cpp src/control/landing_problem.cpp
                 src/control/landing_problem_evaluation.cpp src/control/ipopt_driver.cpp
                 src/control/slsqp_driver.cpp src/control/optimal_control.cpp src/control/guidance.cpp
@@ -86,7 +87,7 @@ target_link_libraries(titanrl_eval PUBLIC titanrl_control titanrl_rl_torch nlohm
 # app: config files, commands, CLI
 titanrl_library(titanrl_app src/app/config.cpp src/app/solution_file.cpp src/app/demonstration_library.cpp src/app/commands.cpp
                 src/app/atmosphere_command.cpp src/app/flight_commands.cpp src/app/trim_command.cpp
-                src/app/optimize_command.cpp src/app/budget_sweep.cpp src/app/train_command.cpp
+                src/app/optimize_command.cpp src/app/budget_sweep.cpp src/app/footprint.cpp src/app/train_command.cpp
                 src/app/train_setup.cpp
                 src/app/evaluate_command.cpp
                 src/app/learning_commands.cpp src/app/sweep.cpp src/app/sweep_spec.cpp src/app/sweep_report.cpp)

@@ -231,6 +231,7 @@ void ForEachSection(Config& c, const Visit& visit) {
   visit("training", &c.training);
   visit("evaluation", &c.evaluation);
   visit("guidance", &c.guidance);
+  visit("target", &c.target);
 }
 
 // [optimal_control.ipopt]: IPOPT's own options, passed through by type
@@ -322,6 +323,10 @@ void Validate(const Config& c) {
   Validate(c.integrator);
   Validate(c.simulation);
   Validate(c.optimal_control);
+  Validate(c.target);
+  Require(!c.target.enabled || c.optimal_control.terminal == TerminalCondition::kTouchdown,
+          "target.enabled", "true",
+          "needs optimal_control.terminal = \"touchdown\" (a site is where the flight lands)");
   Require(std::isfinite(c.atmosphere.density_scale) && c.atmosphere.density_scale > 0.0 &&
               c.atmosphere.density_scale <= 100.0,
           "atmosphere.density_scale", c.atmosphere.density_scale, "must be in (0, 100]");
@@ -539,6 +544,7 @@ EvaluatorSetup EvaluatorSetupOf(const Config& config) {
   setup.environment = config.environment;
   setup.guidance = config.guidance;
   setup.evaluation = config.evaluation;
+  setup.evaluation.target = config.target;
   setup.sample_interval_s = config.simulation.sample_interval_s;
   setup.t_end_s = config.simulation.t_end_s;
   return setup;

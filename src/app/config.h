@@ -57,6 +57,7 @@ struct Config {
   TrainingOptions training;
   EvaluationOptions evaluation;
   GuidanceOptions guidance;
+  LandingSite target;
 };
 
 /// Parses a TOML config file, then applies `overrides` ("SECTION.KEY=VALUE", VALUE in TOML;

@@ -70,6 +70,11 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
       "--cases,--episodes", f.episodes,
       "dispersed Monte-Carlo cases (default evaluation.episodes = 100; --episodes is an alias)");
   cmd->add_option("--seed", f.seed, "seed of the dispersed cases (default evaluation.seed = 7)");
+  cmd->add_option("--target-km", f.target_km,
+                  "judge every flight by its miss of this site, km along the ground track from "
+                  "the start ([target] enabled, target.downrange_km): the guidance re-plans to "
+                  "it, the oracle solves each case to it, and a flight is on target when soft "
+                  "and within target.tolerance_m");
   cmd->add_option("--only-cases", f.only_cases,
                   "comma-separated dispersed case numbers (1 to --cases) to fly, of the cases "
                   "drawn: a report's failures re-flown alone, the same cases (default: all)");
@@ -257,6 +262,11 @@ int RunEvaluate(const EvaluateFlags& f) {
   }
   if (f.oracle) config.evaluation.oracle = true;
   if (f.no_oracle) config.evaluation.oracle = false;
+  if (f.target_km) {
+    config.target.enabled = true;
+    config.target.downrange_km = *f.target_km;
+    flags.Set("target.downrange_km", "--target-km");
+  }
   flags.Validate(config);
   Require(!f.out_dir.empty(), "--out", "\"\"", "must name a directory");
   StagedDirectory::RequireReplaceable(f.out_dir, "evaluate", "--out");
@@ -328,6 +338,7 @@ int RunEvaluate(const EvaluateFlags& f) {
   context.only_cases = request.only_cases;
   context.seed = request.seed;
   context.touchdown = config.evaluation.touchdown;
+  context.target = config.target;
   context.dispersions = config.evaluation.dispersions;
   context.nominal_case = NominalCase(request.setup);
   for (Scenario family : request.families)

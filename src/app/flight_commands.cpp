@@ -62,8 +62,8 @@ void AddFlightFlags(CLI::App* cmd, FlightFlags& f, const std::string& altitude_d
                   "trajectory.csv sample spacing, s (config simulation.sample_interval_s)");
   cmd->add_option("--rtol", f.rtol, "integrator relative tolerance (config integrator.rtol)");
   cmd->add_option("--method", f.method,
-                  "integrator: adams (CVODES, default), bdf (CVODES) or erk (ARKODE explicit "
-                  "Runge-Kutta, Dormand-Prince 5(4): fastest with frequent control changes)");
+                  "integrator: erk (ARKODE explicit Runge-Kutta, Dormand-Prince 5(4), default: "
+                  "fastest with frequent control changes), adams or bdf (CVODES)");
   cmd->add_option("--table", f.table, "atmosphere table name or CSV path");
   cmd->add_option("--out", f.out_dir, "output directory (created)")->required();
   AddPlotFormatOption(cmd, &f.plot_format, "the trajectory figure");

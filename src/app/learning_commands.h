@@ -54,8 +54,9 @@ struct EvaluateFlags {
   bool oracle = false, no_oracle = false;
   std::optional<long> episodes, threads;
   std::optional<long> seed;
-  std::string only_cases;  ///< comma-separated dispersed case numbers to fly (empty: all)
-  std::string method;      ///< integrator of the flights (default: the config's integrator.method)
+  std::optional<double> target_km;  ///< --target-km: [target] enabled at this downrange
+  std::string only_cases;           ///< comma-separated dispersed case numbers to fly (empty: all)
+  std::string method;  ///< integrator of the flights (default: the config's integrator.method)
   std::string out_dir = "runs/evaluation";
   bool trajectories = false;
   std::string plot_format = "png";

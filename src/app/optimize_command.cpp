@@ -13,7 +13,9 @@
 #include "app/budget_sweep.h"
 #include "app/cli_options.h"
 #include "app/config.h"
+#include "app/footprint.h"
 #include "app/solution_file.h"
+#include "control/footprint.h"
 #include "control/guidance.h"
 #include "eval/figures.h"
 #include "eval/flight_outputs.h"
@@ -153,19 +155,31 @@ CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
       ->expected(3);
   cmd->add_option("--start-time", flags.start_time_s,
                   "time of the start, s (optimal_control.start_time_s)");
+  cmd->add_option("--target-km", flags.target_km,
+                  "land at this site, km along the ground track from the start ([target] "
+                  "enabled, target.downrange_km): the touchdown within target.plan_tolerance_m "
+                  "of it, and what the site costs in heat against the free landing");
   cmd->add_option("--replan-from", flags.replan_from,
                   "solve what remains of this solution.json from --start-time (its remaining grid, "
                   "the approach "
                   "and the flare), from --initial-state or else the plan's own state then, "
                   "warm-started from it");
-  cmd->add_option("--budget-sweep", flags.budget_sweep_kg,
-                  "solve for each of these propellant budgets (kg, ascending; part of vehicle.mass_kg) "
-                  "and bracket the smallest that lands softly: budget_sweep.{csv,json} and a "
-                  "figure in --out")
+  cmd->add_option(
+         "--budget-sweep", flags.budget_sweep_kg,
+         "solve for each of these propellant budgets (kg, ascending; part of vehicle.mass_kg) "
+         "and bracket the smallest that lands softly: budget_sweep.{csv,json} and a "
+         "figure in --out")
       ->delimiter(',');
   cmd->add_option("--budget-resolution", flags.budget_resolution_kg,
                   "how finely --budget-sweep brackets the smallest soft-landing budget (kg, "
                   "0.01-1e4, default 5)");
+  cmd->add_option("--footprint", flags.footprint_sites,
+                  "the landing footprint instead of one solve: the nearest and farthest soft "
+                  "touchdown within the propellant budget and the heat-optimal landing to this "
+                  "many sites between them (2-200): footprint.{json,csv} and a figure in --out");
+  cmd->add_option("--footprint-cases", flags.footprint_cases,
+                  "with --footprint: also the reachable interval of this many dispersed cases "
+                  "(evaluation dispersions and seed; two solves each)");
   AddPlotFormatOption(cmd, &flags.plot_format, "the optimum figure");
   return cmd;
 }
@@ -190,6 +204,12 @@ int RunOptimize(const OptimizeFlags& f) {
     o.initial_state = f.initial_state;
   }
   if (!f.initial_state.empty()) flags.Set("optimal_control.initial_state", "--initial-state");
+  if (f.target_km) {
+    config.target.enabled = true;
+    config.target.downrange_km = *f.target_km;
+    flags.Set("target.downrange_km", "--target-km");
+  }
+  o.target = config.target;
   flags.Validate(config);
   if (f.plot_format != "none") ValidatePlotPath("x." + f.plot_format, "--plot-format");
   if (f.budget_resolution_kg) {
@@ -198,6 +218,15 @@ int RunOptimize(const OptimizeFlags& f) {
     Require(std::isfinite(*f.budget_resolution_kg) && *f.budget_resolution_kg >= 0.01 &&
                 *f.budget_resolution_kg <= 1e4,
             "--budget-resolution", *f.budget_resolution_kg, "must be in [0.01, 1e4] kg");
+  }
+  Require(!f.footprint_cases || f.footprint_sites, "--footprint-cases", *f.footprint_cases,
+          "needs --footprint");
+  if (f.footprint_sites) {
+    Require(!f.replan_from, "--footprint", "with --replan-from", "solves from the start only");
+    Require(f.budget_sweep_kg.empty(), "--footprint", "with --budget-sweep",
+            "is a mode of its own");
+    return RunFootprint(
+        config, {*f.footprint_sites, f.footprint_cases.value_or(0), f.out_dir, f.plot_format});
   }
   if (!f.budget_sweep_kg.empty()) {
     Require(!f.replan_from, "--budget-sweep", "with --replan-from", "solves from the start only");
@@ -212,15 +241,34 @@ int RunOptimize(const OptimizeFlags& f) {
     previous = std::move(plan);
     dropped = passed;
   }
-  OptimalLandingProblem problem(model, config.integrator, o);
-  if (previous) {
-    if (WarmStartFromPlan(problem, previous->result, dropped)) {
+  // the warm starts of the command line: the plan re-solved, or a solution file
+  const auto warm_start = [&](OptimalLandingProblem& p) {
+    if (previous && WarmStartFromPlan(p, previous->result, dropped)) {
       spdlog::info(
           "warm start: the plan's point shifted to the new start{}",
           previous->result.final_point.has_multipliers() ? ", with its IPOPT multipliers" : "");
     }
+    if (!o.warm_start.empty()) WarmStartFromFile(o, p);
+  };
+  const bool user_warm_start = previous.has_value() || !o.warm_start.empty();
+  // with a site, the free landing first: what the site costs against it, and the site's solve
+  // starts from its controls (unless the command line gives a warm start)
+  OptimalControlResult free_result;
+  if (o.target.enabled) {
+    OptimalControlOptions free = o;
+    free.target.enabled = false;
+    OptimalLandingProblem free_problem(model, config.integrator, free);
+    warm_start(free_problem);
+    free_result = SolveOptimalLanding(free_problem, {});
+    spdlog::info("free landing: {} at {:.3f} km, {} {:.6e}", ToString(free_result.status),
+                 free_result.downrange_km, ToString(o.cost), free_result.cost);
   }
-  if (!o.warm_start.empty()) WarmStartFromFile(o, problem);
+  OptimalLandingProblem problem(model, config.integrator, o);
+  if (user_warm_start) {
+    warm_start(problem);
+  } else if (o.target.enabled && free_result.success) {
+    WarmStartFromControls(problem, free_result);
+  }
   StagedDirectory out(f.out_dir, "optimize", "--out");
   const std::string headline =
       fmt::format("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
@@ -234,18 +282,69 @@ int RunOptimize(const OptimizeFlags& f) {
     solver_log += line + "\n";
   };
   log_line(fmt::format("{:>5} {:>16} {:>12} {:>12}", "iter", "objective", "violation", "step"));
-  const OptimalControlResult r = SolveOptimalLanding(problem, [&](const IterationRecord& it) {
+  const auto log_iteration = [&](const IterationRecord& it) {
     log_line(fmt::format("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective,
                          it.violation, it.step));
-  });
+  };
+  OptimalControlResult r = SolveOptimalLanding(problem, log_iteration);
+  if (o.target.enabled && !r.success && !user_warm_start && free_result.success) {
+    // from the constant guess instead of the free landing's controls
+    log_line("from the constant guess:");
+    OptimalLandingProblem cold(model, config.integrator, o);
+    OptimalControlResult second = SolveOptimalLanding(cold, log_iteration);
+    if (second.success) r = std::move(second);
+  }
   solver_log += BriefReport(r, o);
+  // with a site: what it costs against the free landing, or why there is no landing there
+  nlohmann::json site_json;
+  if (o.target.enabled) {
+    if (!r.success && free_result.success) {
+      // bracket the reachable end on the site's side: a site beyond it is unreachable
+      const double direction = o.target.downrange_km < free_result.downrange_km ? -1.0 : 1.0;
+      // stepping out from the free landing, the step doubling, until a site is not reached (no
+      // halving of the gap: the verdict needs a failure short of the site, not the end itself)
+      BracketOptions probes;
+      probes.resolution_km = INFINITY;
+      probes.probe_iterations = o.max_iterations;
+      const ReachableEnd end =
+          BracketReachableEnd(model, config.integrator, o, free_result, direction, probes);
+      const bool beyond = std::isfinite(end.failed_km) &&
+                          direction * (o.target.downrange_km - end.failed_km) >= 0.0;
+      if (beyond) {
+        std::cerr << "titanrl: unreachable: target.downrange_km = " << o.target.downrange_km
+                  << ": from this start a soft touchdown within the propellant budget reaches "
+                  << (direction < 0.0 ? "down to " : "up to ") << Fixed(end.reached_km, 1)
+                  << " km, and none lands at " << Fixed(end.failed_km, 1)
+                  << " km (nothing written)\n";
+        return 1;
+      }
+    }
+    site_json = {{"downrange_km", o.target.downrange_km},
+                 {"tolerance_m", o.target.tolerance_m},
+                 {"plan_tolerance_m", o.target.plan_tolerance_m},
+                 {"touchdown_downrange_km", r.downrange_km},
+                 {"miss_m", o.target.MissM(r.downrange_km)},
+                 {"free_status", ToString(free_result.status)},
+                 {"free_cost", free_result.cost},
+                 {"free_touchdown_downrange_km", free_result.downrange_km},
+                 {"cost_ratio_to_free", free_result.success && free_result.cost != 0.0
+                                            ? nlohmann::json(r.cost / free_result.cost)
+                                            : nlohmann::json(nullptr)}};
+    solver_log += fmt::format(
+        "  site {:.3f} km: touchdown at {:.3f} km (miss {:.1f} m); {} {:.6g} against {:.6g} for "
+        "the free landing at {:.3f} km ({}): x{:.4f}\n",
+        o.target.downrange_km, r.downrange_km, o.target.MissM(r.downrange_km), ToString(o.cost),
+        r.cost, free_result.cost, free_result.downrange_km, ToString(free_result.status),
+        free_result.cost != 0.0 ? r.cost / free_result.cost : NAN);
+  }
   // replay the optimum and the guess with the ordinary simulator (what evaluate will do)
   TrajectoryRecorder best(10.0), guess(10.0);
   const State x0 = problem.initial_state();
   const RunResult replay = Replay(model, config.integrator, o.start_time_s, x0, r.segments, &best);
   Replay(model, config.integrator, o.start_time_s, x0, r.initial_segments, &guess);
 
-  const nlohmann::json j = SolutionJson(problem, r, config, replay);
+  nlohmann::json j = SolutionJson(problem, r, config, replay);
+  if (!site_json.is_null()) j["target"] = site_json;
   WriteTrajectoryCsv(out.File("trajectory.csv"), best.samples());
   if (f.plot_format != "none") {
     TrajectoryRecorder best_dense(0.1), guess_dense(0.1);
@@ -259,6 +358,15 @@ int RunOptimize(const OptimizeFlags& f) {
   WriteFileAtomic(out.File("solver.log"), [&](std::ostream& os) { os << solver_log; });
   out.Commit();
   PrintOptimizeResult(f, o, r);
+  if (!site_json.is_null()) {
+    std::cout << fmt::format(
+        "  site {:.3f} km: touchdown {:.1f} m from it; {} x{:.4f} of the free landing's (at "
+        "{:.3f} km)\n",
+        o.target.downrange_km, site_json["miss_m"].get<double>(), ToString(o.cost),
+        site_json["cost_ratio_to_free"].is_null() ? NAN
+                                                  : site_json["cost_ratio_to_free"].get<double>(),
+        site_json["free_touchdown_downrange_km"].get<double>());
+  }
   if (!r.success) {  // the solution files are written either way
     std::cerr << "titanrl: failure: the solve ended in " << ToString(r.status)
               << ", not a solution (its files are written in " << f.out_dir << ")\n";

@@ -182,11 +182,13 @@ double StartMassKg(const FlightModel& model, const OptimalControlOptions& option
 }
 
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
-            const State& x, double propellant_left_kg, LandingPlan* replanned, bool fit_grid) {
+            const State& x, double propellant_left_kg, LandingPlan* replanned, bool fit_grid,
+            double downrange_km) {
   const auto start = std::chrono::steady_clock::now();
   OptimalControlOptions o;
   int dropped = 0;
   if (!RemainingProblem(plan, t_s, x, model->planet().radius_km, &o, &dropped)) return false;
+  o.initial_downrange_km = std::max(0.0, downrange_km);
   if (model->vehicle().depletes_mass()) {
     const VehicleParams& v = model->vehicle();
     o.initial_mass_kg =
@@ -506,6 +508,9 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
   bool in_flare = false;
   double last_alpha = std::numeric_limits<double>::quiet_NaN();
 
+  // the ground distance flown as the guidance knows it: the true one plus what dead reckoning
+  // on the measured speeds has added to it (zero without sensor errors)
+  double navigation_error_km = 0.0;
   auto replan = [&](double t_s, const State& x) {
     ReplanRecord record;
     record.t_s = t_s;
@@ -518,7 +523,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     plan.options.max_flare_s = cap_s;
     try {
       attempted = Replan(world.ModelAt(x[0], &record), plan, t_s, x, sim.propellant_left_kg(),
-                         &next, options.fit_grid);
+                         &next, options.fit_grid, sim.downrange_km() + navigation_error_km);
     } catch (const std::exception& e) {
       spdlog::warn("re-plan at {:.1f} s, {:.1f} m: {}", t_s, record.altitude_m, e.what());
       next.result.success = false;
@@ -560,8 +565,7 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     const double h_m = kMetersPerKm * x[0];
     if (t >= t_end_s) {
       status = SimStatus::kTimeLimit;
-      if (observer != nullptr)
-        observer->Sample(t, sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(), true);
+      if (observer != nullptr) observer->Sample(sim.SampleNow(), true);
       break;
     }
     // re-plan points: every interval above the highest listed altitude, then each altitude
@@ -610,16 +614,21 @@ GuidedFlight FlyGuided(Simulator& sim, double t0_s, const State& x0,
     if (!(u.alpha_rad == last_alpha && u.thrust_n == sim.controls().thrust_n))
       ++flight.control_changes;
     last_alpha = u.alpha_rad;
+    const State seen_at_start = seen;
     status = delayed.Advance(sim, u, stop_s, observer);
     flight.thrust_impulse_ns += u.thrust_n * (sim.time_s() - t);
+    if (sensing) {
+      navigation_error_km += (sim.model().DownrangeRateKms(x.data()) -
+                              sim.model().DownrangeRateKms(seen_at_start.data())) *
+                             (sim.time_s() - t);
+    }
     if (status == SimStatus::kRunning) {
       x = measure();
       world.Measure(sim, u, sim.time_s() - t, seen, x, sensor);
     }
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
-    observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
-                     true);
+    observer->Sample(sim.SampleNow(), true);
   }
   flight.run = ResultOf(sim, status);
   flight.run.control_changes = flight.control_changes;

@@ -60,10 +60,12 @@ double FittedGridFactor(const std::shared_ptr<const FlightModel>& model, const L
 /// in the result's wall time. The new plan's grid_end_altitude_m is its own where it lands
 /// within its limits on `model`, else the previous plan's.
 /// The plan burns at most propellant_left_kg (what the vehicle has left: the re-plan starts
-/// from `model`'s dry mass plus it; ignored with constant mass).
+/// from `model`'s dry mass plus it; ignored with constant mass). With a site (the plan's
+/// options.target) the re-plan lands there from `downrange_km`, the ground distance flown so
+/// far.
 bool Replan(const std::shared_ptr<const FlightModel>& model, const LandingPlan& plan, double t_s,
             const State& x, double propellant_left_kg, LandingPlan* replanned,
-            bool fit_grid = false);
+            bool fit_grid = false, double downrange_km = 0.0);
 /// The mass at the start of `options`' problem on `model` (optimal_control.initial_mass_kg, 0:
 /// the full mass).
 double StartMassKg(const FlightModel& model, const OptimalControlOptions& options);

@@ -149,6 +149,8 @@ void OptimalLandingProblem::LayOutConstraints() {
     add("touchdown_horizontal_speed_ms", -o.touchdown.max_horizontal_speed_ms,
         o.touchdown.max_horizontal_speed_ms);
     if (model_->vehicle().depletes_mass()) add("propellant_left_kg", o.propellant_reserve_kg, kInf);
+    if (o.target.enabled)
+      add("touchdown_miss_m", -o.target.plan_tolerance_m, o.target.plan_tolerance_m);
   }
   block = &layout_.peak;
   if (index_peak_ >= 0) {

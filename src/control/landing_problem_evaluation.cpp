@@ -42,16 +42,19 @@ struct OptimalLandingProblem::Chain {
     for (Row& r : d_integrals) r.assign(n, 0.0);
     for (Row& r : d_end) r.assign(n, 0.0);
     d_duration.assign(n, 0.0);
+    d_downrange.assign(n, 0.0);
     d_grid_end_altitude.assign(n, 0.0);
   }
-  State start{};                          ///< the current segment's start
-  double start_mass_kg = 0.0;             ///< and its mass
-  std::array<Row, 4> d_start;             ///< d (start, start mass) / dx
-  std::array<Row, 7> d_end;               ///< d end z / dx of the segment just flown
+  State start{};                                 ///< the current segment's start
+  double start_mass_kg = 0.0;                    ///< and its mass
+  std::array<Row, 4> d_start;                    ///< d (start, start mass) / dx
+  std::array<Row, SegmentState{}.size()> d_end;  ///< d end z / dx of the segment just flown
   double integrals[3] = {0.0, 0.0, 0.0};  ///< heat load, dynamic pressure and temperature integrals
   std::array<Row, 3> d_integrals;
   double duration_s = 0.0;  ///< flight time so far
   Row d_duration;
+  double downrange_km = 0.0;  ///< ground distance flown so far (from the problem's start)
+  Row d_downrange;
   State grid_end{};  ///< end of the last gridded segment (the start when none)
   Row d_grid_end_altitude;
   SegmentResult last;  ///< the last segment flown
@@ -78,8 +81,8 @@ std::vector<SegmentResult> OptimalLandingProblem::RunSegmentsInParallel(
     SegmentIntegrator& integrator = worker == 0 ? integrator_ : *helpers_[worker - 1];
     for (int k = worker; k < N; k += workers) {
       const SegmentArgs& a = args[k];
-      results[k] = integrator.Run(starts[k], start_masses_kg[k], a.u, a.end, a.duration_s,
-                                  flare_km, a.cap_s, true);
+      results[k] = integrator.Run(starts[k], start_masses_kg[k], a.u, a.end, a.duration_s, flare_km,
+                                  a.cap_s, true);
     }
   });
   // segments of a flight that has ended (no right-hand side evaluated) are no simulations
@@ -206,6 +209,16 @@ void OptimalLandingProblem::AppendTerminalRows(const std::vector<double>& x, boo
   final_row(1, -kMetersPerKm);  // vertical speed, m/s down
   final_row(2, kMetersPerKm);   // horizontal speed, m/s
   AppendPropellantRow(derivatives, c, rows);
+  if (options_.target.enabled) {
+    // the touchdown's distance from the site along the ground track, m (positive beyond it)
+    ConstraintRow row;
+    row.value = options_.target.MissM(options_.initial_downrange_km + c.downrange_km);
+    if (derivatives) {
+      row.grad = c.d_downrange;
+      for (double& v : row.grad) v *= kMetersPerKm;
+    }
+    rows->terminal.push_back(std::move(row));
+  }
 }
 
 void OptimalLandingProblem::AppendPropellantRow(bool derivatives, const Chain& c,
@@ -320,10 +333,10 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     const SegmentArgs& a = args[k];
     e->segment_starts.push_back(c.start);
     e->segment_start_masses_kg.push_back(c.start_mass_kg);
-    const SegmentResult r =
-        parallel.empty() ? integrator_.Run(c.start, c.start_mass_kg, a.u, a.end, a.duration_s,
-                                           flare_km, a.cap_s, derivatives)
-                         : std::move(parallel[k]);
+    const SegmentResult r = parallel.empty()
+                                ? integrator_.Run(c.start, c.start_mass_kg, a.u, a.end,
+                                                  a.duration_s, flare_km, a.cap_s, derivatives)
+                                : std::move(parallel[k]);
     if (parallel.empty() && r.rhs_evaluations > 0) ++simulations_;
     if (!r.ok) {
       e->message = "segment " + std::to_string(k) + ": " + r.message;
@@ -342,10 +355,12 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     e->segments.push_back(seg);
     c.duration_s += r.duration_s;
     for (int i = 0; i < 3; ++i) c.integrals[i] += r.z[3 + i];
+    c.downrange_km += r.z[kSegmentDownrange];
     if (derivatives) {
       for (int i = 0; i < 3; ++i) {
         for (int j = 0; j < n; ++j) c.d_integrals[i][j] += c.d_end[3 + i][j];
       }
+      for (int j = 0; j < n; ++j) c.d_downrange[j] += c.d_end[kSegmentDownrange][j];
       for (int j = 0; j < n; ++j) c.d_duration[j] += d_duration[j];
     }
     AppendSegmentRows(k, x, r, derivatives, &c, &rows);
@@ -360,6 +375,7 @@ void OptimalLandingProblem::EvaluateExact(const std::vector<double>& x, bool der
     }
   }
   e->final_mass_kg = c.start_mass_kg;
+  e->downrange_km = options_.initial_downrange_km + c.downrange_km;
   AppendTerminalRows(x, derivatives, c, &rows);
   for (ConstraintRow& row : rows.peak) row.value -= x[index_peak_];
   EvaluateCost(x, derivatives, c, e);

@@ -61,6 +61,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   result.segments = e.segments;
   result.touchdown = e.touchdown;
   result.touchdown_time_s = e.touchdown_time_s;
+  result.downrange_km = e.downrange_km;
   result.vertical_speed_ms = e.vertical_speed_ms;
   result.horizontal_speed_ms = e.horizontal_speed_ms;
   if (problem.depletes_mass()) {

@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "control/segment_sensitivity.h"
+#include "sim/landing_site.h"
 #include "sim/simulator.h"
 
 namespace titanrl {
@@ -112,6 +113,12 @@ struct OptimalControlOptions {
   /// after which another one as long would end past it
   double max_wall_s = 0.0;
   double lbfgs_initial_hessian = 1000.0;  ///< IPOPT limited_memory_init_val
+  /// The landing site ([target]; not one of this section's keys): when enabled, the touchdown
+  /// must lie within target.plan_tolerance_m of it (a terminal constraint)
+  LandingSite target;
+  /// The ground distance already flown at the start (km): a re-plan's site is measured from
+  /// the flight's start, not from the re-plan's
+  double initial_downrange_km = 0.0;
   /// Further IPOPT options ([optimal_control.ipopt] table): name -> value as text; integers,
   /// reals and strings are passed as such. Unknown names are rejected by IPOPT at start.
   struct SolverOption {
@@ -140,6 +147,7 @@ struct OptimalControlOptions {
     a("controls", &controls, ParseControlSet);
     a("initial_state", &initial_state);
     a("start_time_s", &start_time_s);
+    a("initial_downrange_km", &initial_downrange_km);
     a("initial_mass_kg", &initial_mass_kg);
     a("propellant_reserve_kg", &propellant_reserve_kg);
     a("grid_durations_s", &grid_durations_s);
@@ -277,6 +285,8 @@ struct OptimalControlResult {
   double vertical_speed_ms = 0.0;
   double horizontal_speed_ms = 0.0;
   bool touchdown = false;
+  /// the ground distance at the end of the solution's flight (km from the flight's start)
+  double downrange_km = 0.0;
   /// The propellant of the solution's flight (kg): burnt and left (both 0 with constant mass).
   double propellant_used_kg = 0.0, propellant_left_kg = 0.0;
   bool depletes_mass = false;  ///< the vehicle burns propellant (not the chapter's constant mass)
@@ -354,9 +364,11 @@ class OptimalLandingProblem {
     std::vector<SolutionSegment> segments;
     bool touchdown = false;
     double touchdown_time_s = 0.0, vertical_speed_ms = 0.0, horizontal_speed_ms = 0.0;
-    std::vector<State> segment_starts;  ///< the state each segment started from
+    std::vector<State> segment_starts;            ///< the state each segment started from
     std::vector<double> segment_start_masses_kg;  ///< and its mass
     double final_mass_kg = 0.0;                   ///< the mass at the end of the flight
+    /// the ground distance at the end of the flight (km, initial_downrange_km included)
+    double downrange_km = 0.0;
   };
   /// Values (and, with derivatives, gradient and Jacobian: exact or by forward differences
   /// as configured). Cached on x.

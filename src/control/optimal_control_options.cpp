@@ -94,6 +94,13 @@ std::string ToString(GradientMethod v) { return EnumName(v, kGradients); }
 
 void Validate(const OptimalControlOptions& o) {
   const std::string p = "optimal_control.";
+  if (o.target.enabled) {
+    Validate(o.target);
+    Require(o.terminal == TerminalCondition::kTouchdown, "target.enabled", "true",
+            "needs optimal_control.terminal = \"touchdown\" (a site is where the flight lands)");
+  }
+  Require(std::isfinite(o.initial_downrange_km) && o.initial_downrange_km >= 0.0,
+          p + "initial_downrange_km", o.initial_downrange_km, "must be finite and >= 0");
   // IPOPT options that name a file to write or read, or a library to load, would let a config
   // overwrite any file or run any code: a config may not set them (the iteration log is in
   // the output directory's solver.log)
@@ -154,7 +161,8 @@ void Validate(const OptimalControlOptions& o) {
           "must be finite and in [0, 1e7] kg (0: the vehicle's full mass)");
   Require(std::isfinite(o.propellant_reserve_kg) && o.propellant_reserve_kg >= 0.0 &&
               o.propellant_reserve_kg <= 1e6,
-          p + "propellant_reserve_kg", o.propellant_reserve_kg, "must be finite and in [0, 1e6] kg");
+          p + "propellant_reserve_kg", o.propellant_reserve_kg,
+          "must be finite and in [0, 1e6] kg");
   {
     const int gridded = o.terminal == TerminalCondition::kBook
                             ? o.segments

@@ -29,13 +29,18 @@ SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, 
   dz[4] = p.dynamic_pressure_pa;
   dz[5] = p.stagnation_temperature_k;
   dz[kSegmentMass] = model.MassRateKgS(u.thrust_n);
+  dz[kSegmentDownrange] = model.DownrangeRateKms(z.data());
   return dz;
 }
 
 namespace {
-// The integrated values: the flight states and the integrands. The mass is not among them: at
-// constant thrust it falls linearly, m(t) = m0 + mdot t, and is evaluated exactly.
-constexpr int kValues = 6;
+// The integrated values: the flight states, the integrands and the downrange (the Simulator's
+// components; y[6] is z's kSegmentDownrange). The mass is not among them: at constant thrust it
+// falls linearly, m(t) = m0 + mdot t, and is evaluated exactly.
+constexpr int kValues = kIntegratedComponents;
+static_assert(kValues == 7, "y = [h, ur, ut, heat, q, T0, downrange]");
+// z's index of each integrated value
+constexpr int kZIndex[kValues] = {0, 1, 2, 3, 4, 5, kSegmentDownrange};
 // scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1
 // km/s, mass ~ 100 kg
 constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1, 100.0};
@@ -75,10 +80,10 @@ struct SegmentIntegrator::Sundials {
 };
 
 struct SegmentCallbacks {
-  static void DifferenceJacobian(const FlightModel& model, const double* z, double mass_kg,
-                                 const Controls& u,
-                                 double jac[FlightModel::kJacobianRows][FlightModel::kJacobianColumns],
-                                 SegmentIntegrator* self) {
+  static void DifferenceJacobian(
+      const FlightModel& model, const double* z, double mass_kg, const Controls& u,
+      double jac[FlightModel::kJacobianRows][FlightModel::kJacobianColumns],
+      SegmentIntegrator* self) {
     // h, ur, ut, alpha, thrust, mass
     constexpr double kTypical[6] = {1.0, 0.01, 0.01, 1.0, 100.0, 100.0};
     auto f = [&](const double* x, double m, const Controls& c, double* out) {
@@ -92,8 +97,7 @@ struct SegmentCallbacks {
       double zp[3] = {z[0], z[1], z[2]}, zm[3] = {z[0], z[1], z[2]};
       double mp = mass_kg, mm = mass_kg;
       Controls up = u, um = u;
-      const double base =
-          c < 3 ? z[c] : (c == 3 ? u.alpha_rad : (c == 4 ? u.thrust_n : mass_kg));
+      const double base = c < 3 ? z[c] : (c == 3 ? u.alpha_rad : (c == 4 ? u.thrust_n : mass_kg));
       const double step = 1e-5 * std::max(std::fabs(base), kTypical[c]);
       if (c < 3) {
         zp[c] += step;
@@ -136,11 +140,20 @@ struct SegmentCallbacks {
     dz[3] = p.heating_rate;
     dz[4] = p.dynamic_pressure_pa;
     dz[5] = p.stagnation_temperature_k;
+    dz[6] = self->model_->DownrangeRateKms(z);
     if (N_VGetLength(y) == kValues) return 0;
-    // d(z_dot) / d(h, ur, ut, alpha, thrust, mass)
-    double jac[FlightModel::kJacobianRows][FlightModel::kJacobianColumns];
+    // d(z_dot) / d(h, ur, ut, alpha, thrust, mass); the downrange's row R ut / (R + h) by hand
+    double jac[kValues][FlightModel::kJacobianColumns];
+    static_assert(FlightModel::kJacobianRows == kValues - 1, "the model's rows, then downrange");
     if (!self->model_->Jacobian(z, force_mass_kg, u, jac, &self->hint_))
       DifferenceJacobian(*self->model_, z, force_mass_kg, u, jac, self);
+    {
+      const double radius_km = self->model_->planet().radius_km, r_km = radius_km + z[0];
+      double* row = jac[kValues - 1];
+      std::fill(row, row + FlightModel::kJacobianColumns, 0.0);
+      row[0] = -radius_km * z[2] / (r_km * r_km);
+      row[2] = radius_km / r_km;
+    }
     const bool mass_acts = vehicle.depletes_mass() && mass_kg >= vehicle.dry_mass_kg();
     const int columns = static_cast<int>(N_VGetLength(y) / kValues) - 1;
     for (int c = 0; c < columns; ++c) {
@@ -324,7 +337,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
   }
   r.ok = true;
   r.duration_s = t;
-  for (int i = 0; i < kValues; ++i) r.z[i] = y[i];
+  for (int i = 0; i < kValues; ++i) r.z[kZIndex[i]] = y[i];
   r.z[kSegmentMass] = mass0_kg_ + mass_rate_kgs_ * t;
   // the flight ends on the ground: exactly there (the root is found to ~1e-12 km), so that the
   // next segment sees a flight that has ended
@@ -332,7 +345,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
   r.rhs_evaluations = rhs_evaluations_;
   if (!sensitivities) return r;
   for (int c = 0; c < columns; ++c) {
-    for (int i = 0; i < kValues; ++i) r.dz[c][i] = y[kValues * (1 + c) + i];
+    for (int i = 0; i < kValues; ++i) r.dz[c][kZIndex[i]] = y[kValues * (1 + c) + i];
   }
   if (vehicle.depletes_mass()) {  // m = m0 - T t / (Isp g0) at the segment's (fixed) end
     r.dz[1][kSegmentMass] = -t / vehicle.exhaust_speed_ms();
@@ -352,7 +365,8 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
     }
     if (r.end == SegmentEnd::kAltitude) {
       r.dduration_dtarget = 1.0 / h_dot;
-      for (int i = 0; i < static_cast<int>(SegmentState{}.size()); ++i) r.dz_dtarget[i] = f[i] / h_dot;
+      for (int i = 0; i < static_cast<int>(SegmentState{}.size()); ++i)
+        r.dz_dtarget[i] = f[i] / h_dot;
     }
   }
   return r;

@@ -16,11 +16,13 @@
 
 namespace titanrl {
 
-/// z = [h km, ur km/s, ut km/s, heat load, q integral Pa s, T0 integral K s, mass kg] of the
-/// segment (the integrals start at zero with each segment).
-using SegmentState = std::array<double, 7>;
-/// The index of the mass in z.
+/// z = [h km, ur km/s, ut km/s, heat load, q integral Pa s, T0 integral K s, mass kg,
+/// downrange km] of the segment (the integrals and the downrange start at zero with each
+/// segment).
+using SegmentState = std::array<double, 8>;
+/// The indices of the mass and of the downrange in z.
 inline constexpr int kSegmentMass = 6;
+inline constexpr int kSegmentDownrange = 7;
 
 /// Derivative columns: 0 alpha (rad), 1 thrust (N), 2..4 initial h, ur, ut, 5 initial mass (kg).
 inline constexpr int kSensitivityColumns = 6;
@@ -74,8 +76,7 @@ class SegmentIntegrator {
   /// or the dry mass once it is below that (a trial point that burns more than the vehicle
   /// carries flies on, and the optimizer's propellant constraint sees the deficit).
   SegmentResult Run(const State& x0, double mass0_kg, const Controls& u, SegmentEnd end,
-                    double duration_s, double target_km, double max_duration_s,
-                    bool sensitivities);
+                    double duration_s, double target_km, double max_duration_s, bool sensitivities);
   /// The same from the vehicle's full mass.
   SegmentResult Run(const State& x0, const Controls& u, SegmentEnd end, double duration_s,
                     double target_km, double max_duration_s, bool sensitivities) {

@@ -27,6 +27,7 @@ double Seconds(Clock::time_point since) {
 void FillFromSimulator(const Simulator& sim, FlightRecord& r) {
   const double t = sim.time_s();
   r.flight_time_s = t;
+  r.downrange_km = sim.downrange_km();
   r.heat_load = sim.integrals().heat_load;
   r.mean_heating_rate = t > 0.0 ? r.heat_load / t : 0.0;
   r.mean_dynamic_pressure_pa = t > 0.0 ? sim.integrals().dynamic_pressure_pa_s / t : 0.0;
@@ -51,6 +52,10 @@ void Judge(const EvaluationOptions& o, FlightRecord& r) {
   if (!std::isnan(r.burnout_time_s)) r.outcome = FlightOutcome::kRanDry;
   r.success = r.outcome == FlightOutcome::kTouchdown &&
               o.touchdown.Soft(r.touchdown_vertical_ms, r.touchdown_horizontal_ms);
+  if (o.target.enabled && r.outcome == FlightOutcome::kTouchdown) {
+    r.miss_m = o.target.MissM(r.downrange_km);
+    r.on_target = r.success && o.target.OnTarget(r.downrange_km);
+  }
 }
 
 FlightOutcome OutcomeOf(SimStatus status) {
@@ -171,8 +176,29 @@ struct PolicyFlight {
   bool done = false;
 };
 
-// The learned policy closed loop: every group flies in lockstep with one batched forward per
-// group and tick (the groups' flights step together on the worker threads).
+// Steps one flight by one action (the group's batched forward gave it).
+void StepPolicyFlight(const EvaluatorSetup& setup, PolicyFlight& f, const double* action,
+                      std::size_t n) {
+  const StepResult r = f.env->Step(std::vector<double>(action, action + n), f.recorder.get());
+  f.observation = r.observation;
+  f.record.episode_return += r.reward;
+  f.record.thrust_impulse_ns += r.controls.thrust_n * r.dt_s;  // depleting: from the mass
+  if (std::isfinite(f.last_alpha))
+    f.record.alpha_variation_rad += std::fabs(r.controls.alpha_rad - f.last_alpha);
+  f.last_alpha = r.controls.alpha_rad;
+  ++f.record.control_steps;
+  if (r.done()) {
+    f.done = true;
+    f.record.outcome = OutcomeOf(r.end);
+    FillFromSimulator(f.env->simulator(), f.record);
+    Judge(setup.evaluation, f.record);
+    if (f.recorder) f.record.trajectory = f.recorder->samples();
+  }
+}
+
+// The learned policy closed loop: each lockstep group's flights step together with one
+// batched forward per tick, a group at a time on each worker thread (taken in turn as the
+// threads come free), so that the threads never wait for each other between ticks.
 std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* actions_taken) {
   const EvaluatorSetup& setup = set.setup();
   std::vector<PolicyFlight> flights(set.size());
@@ -180,66 +206,50 @@ std::vector<FlightRecord> FlyPolicy(Policy& policy, const CaseSet& set, long* ac
   env_options.observations = policy.observation_set;
   env_options.initial_altitude_spread_km = 0.0;
   env_options.along_track_speed_spread = 0.0;
-  for (std::size_t k = 0; k < set.size(); ++k) {
-    PolicyFlight& f = flights[k];
-    f.env = std::make_unique<LanderEnv>(set.case_models[k], setup.integrator, env_options);
-    f.env->SetStress(set.cases[k].stress);
-    f.observation = f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale,
-                                   set.cases[k].stress.initial_vertical_speed_ms);
-    f.recorder = set.Recorder(k);
-    f.record = set.Record(Contender::kPolicy, k);
+  // the groups: runs of consecutive cases of one lockstep group
+  std::vector<std::pair<std::size_t, std::size_t>> groups;
+  for (std::size_t k = 0; k < set.size();) {
+    const std::size_t first = k;
+    const long group = GroupOf(set.cases[k]);
+    while (k < set.size() && GroupOf(set.cases[k]) == group) ++k;
+    groups.emplace_back(first, k);
   }
-  std::vector<std::size_t> active;
-  std::vector<Observation> batch;
-  std::vector<long> rows;
-  std::vector<double> actions, group_actions;
   const std::size_t n = policy.action_names.size();
-  while (true) {
-    active.clear();
-    actions.clear();
-    for (std::size_t k = 0; k < flights.size();) {
-      const long group = GroupOf(set.cases[k]);
-      rows.clear();
-      const std::size_t first = active.size();
-      for (; k < flights.size() && GroupOf(set.cases[k]) == group; ++k) {
+  std::vector<long> group_actions(groups.size(), 0);
+  ParallelForDynamic(static_cast<long>(groups.size()), set.request->threads, [&](long g) {
+    Policy::SetThreads(1);  // this worker's own BLAS: one thread, the same sums on any worker
+    const auto [begin, end] = groups[g];
+    for (std::size_t k = begin; k < end; ++k) {
+      PolicyFlight& f = flights[k];
+      f.env = std::make_unique<LanderEnv>(set.case_models[k], setup.integrator, env_options);
+      f.env->SetStress(set.cases[k].stress);
+      f.observation =
+          f.env->ResetAt(set.cases[k].initial_altitude_km, set.cases[k].along_track_scale,
+                         set.cases[k].stress.initial_vertical_speed_ms);
+      f.recorder = set.Recorder(k);
+      f.record = set.Record(Contender::kPolicy, k);
+    }
+    std::vector<Observation> batch;
+    std::vector<double> actions;
+    while (true) {
+      std::size_t live = 0;
+      // rows without a flight repeat a live flight's observation (any valid input)
+      for (std::size_t k = begin; k < end; ++k) {
         if (flights[k].done) continue;
-        active.push_back(k);
-        rows.push_back(BatchRowOf(set.cases[k]));
+        if (live++ == 0) batch.assign(BatchRowsOf(set.cases[k]), flights[k].observation);
+        batch[BatchRowOf(set.cases[k])] = flights[k].observation;
       }
-      if (rows.empty()) continue;
-      // rows without a flight repeat the first flight's observation (any valid input)
-      batch.assign(static_cast<std::size_t>(BatchRowsOf(set.cases[active[first]])),
-                   flights[active[first]].observation);
-      for (std::size_t i = 0; i < rows.size(); ++i)
-        batch[rows[i]] = flights[active[first + i]].observation;
-      policy.ActBatch(batch, group_actions);
-      for (const long row : rows) {
-        actions.insert(actions.end(), group_actions.begin() + row * n,
-                       group_actions.begin() + (row + 1) * n);
+      if (live == 0) break;
+      policy.ActBatch(batch, actions);
+      group_actions[g] += static_cast<long>(live);
+      for (std::size_t k = begin; k < end; ++k) {
+        if (flights[k].done) continue;
+        StepPolicyFlight(setup, flights[k], actions.data() + BatchRowOf(set.cases[k]) * n, n);
       }
     }
-    if (active.empty()) break;
-    *actions_taken += static_cast<long>(active.size());
-    ParallelFor(static_cast<long>(active.size()), set.request->threads, [&](long i) {
-      PolicyFlight& f = flights[active[i]];
-      const std::vector<double> action(actions.begin() + i * n, actions.begin() + (i + 1) * n);
-      const StepResult r = f.env->Step(action, f.recorder.get());
-      f.observation = r.observation;
-      f.record.episode_return += r.reward;
-      f.record.thrust_impulse_ns += r.controls.thrust_n * r.dt_s;  // depleting: from the mass
-      if (std::isfinite(f.last_alpha))
-        f.record.alpha_variation_rad += std::fabs(r.controls.alpha_rad - f.last_alpha);
-      f.last_alpha = r.controls.alpha_rad;
-      ++f.record.control_steps;
-      if (r.done()) {
-        f.done = true;
-        f.record.outcome = OutcomeOf(r.end);
-        FillFromSimulator(f.env->simulator(), f.record);
-        Judge(setup.evaluation, f.record);
-        if (f.recorder) f.record.trajectory = f.recorder->samples();
-      }
-    });
-  }
+    for (std::size_t k = begin; k < end; ++k) flights[k].env.reset();
+  });
+  for (const long a : group_actions) *actions_taken += a;
   std::vector<FlightRecord> records;
   for (PolicyFlight& f : flights) records.push_back(std::move(f.record));
   return records;
@@ -261,7 +271,7 @@ std::vector<FlightRecord> FlyReplanning(const CaseSet& set, const LandingPlan& r
     std::lock_guard<std::mutex> lock(models_mutex);
     return set.models->For(c);
   };
-  ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
+  ParallelForDynamic(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     Simulator sim(set.case_models[k], setup.integrator);
     sim.SetActuators(set.cases[k].stress.actuators);
     const StressCase& stress = set.cases[k].stress;
@@ -305,7 +315,7 @@ OptimalControlResult SolveOracleCase(const CaseSet& set, std::size_t k,
 std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& reference) {
   const EvaluatorSetup& setup = set.setup();
   std::vector<FlightRecord> records(set.size());
-  ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
+  ParallelForDynamic(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     const OptimalControlResult solved = SolveOracleCase(set, k, reference);
     FlightRecord& r = records[k];
     r = set.Record(Contender::kOracle, k);
@@ -346,7 +356,7 @@ std::vector<FlightRecord> FlyOpenLoop(const CaseSet& set) {
   const EvaluatorSetup& setup = set.setup();
   const ControlSchedule& schedule = set.request->baseline.schedule;
   std::vector<FlightRecord> records(set.size());
-  ParallelFor(static_cast<long>(set.size()), set.request->threads, [&](long k) {
+  ParallelForDynamic(static_cast<long>(set.size()), set.request->threads, [&](long k) {
     Simulator sim(set.case_models[k], setup.integrator);
     sim.SetActuators(set.cases[k].stress.actuators);  // the plan's commands through the actuators
     std::unique_ptr<TrajectoryRecorder> recorder = set.Recorder(k);
@@ -601,14 +611,20 @@ EvaluationResult RunEvaluation(const EvaluationRequest& request) {
     policy = FlyPolicy(*loaded, set, &result.policy_actions);
     result.policy_wall_s = Seconds(start);
   }
+  // with a site, the guidance re-plans to it and the oracle solves each case to it
+  std::optional<LandingPlan> reference;
+  if (baseline.plan) {
+    reference = *baseline.plan;
+    reference->options.target = setup.evaluation.target;
+  }
   if (run.replanning) {
     const auto start = Clock::now();
-    replanning = FlyReplanning(per_case, *baseline.plan);
+    replanning = FlyReplanning(per_case, *reference);
     result.replanning_wall_s = Seconds(start);
   }
   if (run.oracle) {
     const auto start = Clock::now();
-    oracle = FlyOracle(per_case, *baseline.plan);
+    oracle = FlyOracle(per_case, *reference);
     result.oracle_wall_s = Seconds(start);
   }
   if (run.open_loop) {

@@ -30,6 +30,9 @@ struct EvaluationOptions {
   /// the dispersed cases of `evaluate`, and of `train` when training.dispersed_fraction > 0
   DispersionOptions dispersions;
   long threads = 2;  ///< worker threads for the flights
+  /// The landing site ([target]; not one of this section's keys): with it enabled every flight
+  /// is judged by its miss too, the guidance re-plans to it and the oracle solves to it
+  LandingSite target;
   /// who flies: "policy" (needs --policy), "replanning" (optimal guidance re-planning closed
   /// loop: about 7 s per case and core here, so not by default), "open_loop" (the baseline's plan
   /// replayed)

@@ -22,6 +22,7 @@ double SpeedMs(const TrajectorySample& s) { return s.point.speed_ms; }
 double AlphaDeg(const TrajectorySample& s) { return s.u.alpha_rad * kRadToDeg; }
 double ThrustN(const TrajectorySample& s) { return s.u.thrust_n; }
 double MassKg(const TrajectorySample& s) { return s.mass_kg; }
+double DownrangeKm(const TrajectorySample& s) { return s.downrange_km; }
 double HeatingRate(const TrajectorySample& s) { return s.point.heating_rate; }
 double DynamicPressurePa(const TrajectorySample& s) { return s.point.dynamic_pressure_pa; }
 }  // namespace sample_value
@@ -241,8 +242,15 @@ void WriteOptimumPlot(const std::string& path, const std::vector<TrajectorySampl
   Figure fig;
   fig.title = title;
   fig.columns = 2;
-  fig.height_px = 1500;
+  fig.height_px = 1875;
+  PlotPanel ground_track =
+      LinearPanel("Ground track: altitude against downrange", "downrange (km)", "altitude (km)", "",
+                  {SampleSeries("optimum", best, sv::DownrangeKm, sv::AltitudeKm, opt),
+                   SampleSeries("initial guess", guess, sv::DownrangeKm, sv::AltitudeKm, ini)});
+  ground_track.y_min = 0.0;
   fig.panels = {
+      ground_track,
+      LinearPanel("Mass", "time (s)", "mass (kg)", "", both(sv::MassKg, opt, ini)),
       altitude,
       approach_altitude,
       LinearPanel("Vertical speed (down)", "time (s)", "m/s", "", both(sv::DownSpeedMs, opt, ini)),
@@ -264,6 +272,9 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   fig.height_px = 1800;
   PlotPanel altitude = LinearPanel("Altitude", "time (s)", "altitude (km)", "", {});
   altitude.y_min = 0.0;
+  PlotPanel ground_track = LinearPanel("Ground track: altitude against downrange", "downrange (km)",
+                                       "altitude (km)", "", {});
+  ground_track.y_min = 0.0;
   PlotPanel speed =
       LinearPanel("Speed vs altitude", "altitude (km, log)", "speed (m/s, log)", "", {});
   speed.log_x = speed.log_y = true;
@@ -302,6 +313,7 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
     const std::string solid = "lines lw 2" + colour, dashed = "lines lw 2 dt 2" + colour;
     const std::string steps = "steps lw 2" + colour, dashed_steps = "steps lw 2 dt 2" + colour;
     altitude.series.push_back(SampleSeries(name, s, sv::TimeS, sv::AltitudeKm, solid));
+    ground_track.series.push_back(SampleSeries(name, s, sv::DownrangeKm, sv::AltitudeKm, solid));
     speed.series.push_back(SpeedVsAltitude(name, s, solid));
     controls.series.push_back(SampleSeries(name + " alpha", s, sv::TimeS, sv::AlphaDeg, steps));
     controls.series.push_back(
@@ -341,13 +353,13 @@ void WriteNominalPlot(const std::string& path, const EvaluationResult& r,
   // the controls' lines run along the 45 deg and 400 N bounds: their contenders are named in
   // the other panels' keys, in the same colours
   controls.key = approach_controls.key = "off";
-  fig.panels = {altitude,      speed,          controls,          heating,        approach_altitude,
-                approach_down, approach_along, approach_controls, flare_altitude, flare_down};
-  fig.height_px = 2200;
+  fig.panels = {altitude,          ground_track,      speed,         controls,
+                heating,           approach_altitude, approach_down, approach_along,
+                approach_controls, flare_altitude,    flare_down};
+  fig.height_px = 2640;
   if (mass_varies) {
     mass.key = "top right box opaque";
     fig.panels.push_back(mass);
-    fig.height_px = 2640;
   }
   WriteFigure(path, fig);
 }
@@ -484,6 +496,60 @@ void WriteSuccessConvergencePlot(const std::string& path, const EvaluationResult
   fig.height_px = 550;
   fig.panels = {panel};
   WriteFigure(path, fig);
+}
+
+bool WriteMissPlot(const std::string& path, const EvaluationResult& r, double tolerance_m) {
+  std::vector<Scenario> scenarios;
+  for (const FlightRecord& f : r.flights) {
+    const Scenario s = f.flight_case.scenario;
+    if (s != Scenario::kNominal && std::isfinite(f.miss_m) &&
+        std::find(scenarios.begin(), scenarios.end(), s) == scenarios.end())
+      scenarios.push_back(s);
+  }
+  if (scenarios.empty()) return false;
+  Figure fig;
+  fig.columns = scenarios.size() > 1 ? 2 : 1;
+  fig.width_px = 1100;
+  fig.height_px = 500 * static_cast<int>((scenarios.size() + 1) / 2);
+  for (const Scenario s : scenarios) {
+    PlotPanel panel = LinearPanel(ToString(s) + ": the share of touchdowns within a miss",
+                                  "miss distance from the site (m, log scale)",
+                                  "touchdowns within it (%)", "", {});
+    panel.log_x = true;
+    panel.y_min = -2.0;
+    panel.y_max = 102.0;
+    panel.key = "bottom right box opaque";
+    double low = INFINITY, high = 0.0;
+    for (const std::string& contender : ContenderNames()) {
+      std::vector<double> miss;
+      for (const FlightRecord& f : r.flights) {
+        if (ToString(f.contender) == contender && f.flight_case.scenario == s &&
+            std::isfinite(f.miss_m))
+          miss.push_back(std::max(std::fabs(f.miss_m), 0.01));  // a centimetre on the log axis
+      }
+      if (miss.empty()) continue;
+      std::sort(miss.begin(), miss.end());
+      PlotSeries cdf{
+          contender, {}, {}, false, "steps lw 2 lc rgb '" + ContenderColour(contender) + "'"};
+      for (std::size_t k = 0; k < miss.size(); ++k) {
+        cdf.x.push_back(miss[k]);
+        cdf.y.push_back(100.0 * static_cast<double>(k + 1) / static_cast<double>(miss.size()));
+      }
+      low = std::min(low, miss.front());
+      high = std::max(high, miss.back());
+      panel.series.push_back(cdf);
+    }
+    panel.x_min = std::min(low, tolerance_m) / 2.0;
+    panel.x_max = std::max(high, tolerance_m) * 2.0;
+    panel.series.push_back(PlotSeries{"site tolerance",
+                                      {tolerance_m, tolerance_m},
+                                      {0.0, 100.0},
+                                      false,
+                                      "lines dt 2 lw 2 lc rgb 'black'"});
+    fig.panels.push_back(panel);
+  }
+  WriteFigure(path, fig);
+  return true;
 }
 
 void WriteRobustnessPlot(const std::string& path, const nlohmann::json& robustness) {

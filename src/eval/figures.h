@@ -32,6 +32,7 @@ double SpeedMs(const TrajectorySample& s);       ///< airspeed
 double AlphaDeg(const TrajectorySample& s);
 double ThrustN(const TrajectorySample& s);
 double MassKg(const TrajectorySample& s);
+double DownrangeKm(const TrajectorySample& s);  ///< ground distance flown
 double HeatingRate(const TrajectorySample& s);  ///< sqrt(rho) v^3, sqrt(kg/m^3) (m/s)^3
 double DynamicPressurePa(const TrajectorySample& s);
 }  // namespace sample_value
@@ -80,6 +81,10 @@ void WriteSuccessConvergencePlot(const std::string& path, const EvaluationResult
 /// the soft-landing rate against the stress level, a line per contender with its Wilson
 /// interval dashed.
 void WriteRobustnessPlot(const std::string& path, const nlohmann::json& robustness);
+/// With a site: per Monte-Carlo scenario a panel of the distribution of the touchdowns' misses
+/// (the share of touchdowns within a distance, against the distance on a log axis), a line per
+/// contender, the site's tolerance marked. False (nothing written) when no flight has a miss.
+bool WriteMissPlot(const std::string& path, const EvaluationResult& r, double tolerance_m);
 /// Every touchdown's speeds, vertical against horizontal, with the success box of `limits` and
 /// each contender's 3-sigma covariance ellipse of its dispersed touchdowns.
 void WriteTouchdownScatterPlot(const std::string& path, const EvaluationResult& result,

@@ -21,7 +21,7 @@ void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySam
       out << s.t_s << "," << s.x[0] << "," << s.x[1] << "," << s.x[2] << "," << p.speed_ms << ","
           << p.mach << "," << p.dynamic_pressure_pa << "," << p.heating_rate << ","
           << p.stagnation_temperature_k << "," << s.u.alpha_rad << "," << s.u.thrust_n << ","
-          << s.mass_kg << "\n";
+          << s.mass_kg << "," << s.downrange_km << "\n";
     }
   });
 }
@@ -39,6 +39,7 @@ nlohmann::json FlightSummary(const RunResult& r, double t0_s, double initial_alt
   j["final_time_s"] = r.t_s;
   j["flight_time_s"] = flight_s;
   j["final_altitude_km"] = r.x[0];
+  j["downrange_km"] = r.integrals.downrange_km;
   j["vertical_speed_ms"] = r.vertical_speed_ms();
   j["horizontal_speed_ms"] = r.horizontal_speed_ms();
   j["speed_ms"] = r.speed_ms();

@@ -14,7 +14,7 @@ namespace titanrl {
 /// thrust produced (zero once the propellant is gone), mass_kg the mass then.
 inline constexpr const char* kTrajectoryCsvHeader =
     "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
-    "stagnation_temperature_k,alpha_rad,thrust_n,mass_kg";
+    "stagnation_temperature_k,alpha_rad,thrust_n,mass_kg,downrange_km";
 
 /// Writes samples to `path` atomically.
 void WriteTrajectoryCsv(const std::string& path, const std::vector<TrajectorySample>& samples);

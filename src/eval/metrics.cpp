@@ -50,6 +50,10 @@ const std::vector<MetricInfo>& FlightMetrics() {
       {"touchdown_speed_ms", "m/s", "total speed at touchdown", &FlightRecord::touchdown_speed_ms},
       {"flight_time_s", "s", "time from the start to touchdown (or the end of the flight)",
        &FlightRecord::flight_time_s},
+      {"downrange_km", "km",
+       "ground distance flown: the ground track from the start to touchdown (or the end of the "
+       "flight)",
+       &FlightRecord::downrange_km},
       {"heat_load", "sqrt(kg/m^3) (m/s)^3 s",
        "time integral of the heating-rate indicator sqrt(rho) v^3: what the optimal control "
        "minimises",
@@ -307,6 +311,38 @@ nlohmann::json Aggregate(const std::vector<FlightRecord>& flights) {
                               {"p99_7", Percentile(v, 99.7)},  // the 3-sigma of a normal law
                               {"max", *std::max_element(v.begin(), v.end())},
                               {"flights", v.size()}};
+    }
+    // with a site: the miss distances of the flights that touched down, and the share on target
+    std::vector<double> miss;
+    long on_target = 0;
+    for (const FlightRecord* f : group) {
+      on_target += f->on_target;
+      if (std::isfinite(f->miss_m)) miss.push_back(std::fabs(f->miss_m));
+    }
+    if (!miss.empty()) {
+      double mean = 0.0;
+      for (double x : miss) mean += x / static_cast<double>(miss.size());
+      nlohmann::json within = nlohmann::json::object();
+      for (const auto& [name, radius_m] :
+           {std::pair{"100m", 100.0}, std::pair{"1km", 1000.0}, std::pair{"10km", 10000.0}}) {
+        const long n = static_cast<long>(
+            std::count_if(miss.begin(), miss.end(), [r = radius_m](double x) { return x <= r; }));
+        within[name] = static_cast<double>(n) / group.size();
+      }
+      g["miss_m"] = {{"mean", mean},
+                     {"p50", Percentile(miss, 50)},
+                     {"p95", Percentile(miss, 95)},
+                     {"p99", Percentile(miss, 99)},
+                     {"max", *std::max_element(miss.begin(), miss.end())},
+                     {"touchdowns", miss.size()},
+                     {"share_within", within}};
+    }
+    if (std::any_of(group.begin(), group.end(),
+                    [](const FlightRecord* f) { return std::isfinite(f->miss_m); })) {
+      g["on_target"] = on_target;
+      g["on_target_rate"] = static_cast<double>(on_target) / group.size();
+      const auto [lo, hi] = WilsonInterval(on_target, static_cast<long>(group.size()));
+      g["on_target_rate_ci95"] = {lo, hi};
     }
     if (key.second == "policy") {
       double mean_return = 0.0;

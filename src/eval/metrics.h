@@ -39,6 +39,11 @@ struct FlightRecord {
   bool success = false;  ///< touchdown within the speed limits
   double touchdown_vertical_ms = 0.0, touchdown_horizontal_ms = 0.0, touchdown_speed_ms = 0.0;
   double flight_time_s = 0.0;
+  double downrange_km = 0.0;  ///< ground distance flown to the end of the flight
+  /// with a site: the signed miss of the touchdown (m, positive beyond the site; NaN without a
+  /// site or a touchdown), and whether it was soft and within target.tolerance_m
+  double miss_m = NAN;
+  bool on_target = false;
   double heat_load = 0.0, mean_heating_rate = 0.0, peak_heating_rate = 0.0;
   double mean_dynamic_pressure_pa = 0.0, peak_dynamic_pressure_pa = 0.0;
   double peak_deceleration_g = 0.0;  ///< lift plus drag over the mass, in g0

@@ -32,6 +32,15 @@ constexpr const char* kMonteCarloText =
     "normal and the percentile is the one to trust. Touchdown speeds are over the flights that "
     "touched down.";
 
+constexpr const char* kPrecisionText =
+    "Every flight judged by where it touched down: its miss is the ground distance between its "
+    "touchdown and the site along the ground track (the flight is two-dimensional, so the "
+    "landing ellipse is a downrange interval). On target: soft and within the site's tolerance. "
+    "The miss statistics are over the flights that touched down; the shares within 100 m, 1 km "
+    "and 10 km are of all flights. The re-planning guidance re-plans to the site and the oracle "
+    "solves each case to it (its landable share is the share that can land softly at the "
+    "site); the policy and the open-loop plan fly as they would without a site.";
+
 constexpr const char* kRobustnessText =
     "Each stress family flown again with every level multiplied by a factor (--stress-levels; "
     "the dispersions' ranges widened about the nominal case by the same factor, the actuators' "
@@ -66,6 +75,9 @@ std::string MarkdownReport(const report::Sections& s, const ReportContext& c) {
   md << s.findings << "\n";
   for (const auto& p : s.figures)
     md << "![" << p.first << "](" << p.first << ")\n\n*" << p.second << "*\n\n";
+  if (!s.precision.rows.empty()) {
+    md << "## Precision landing\n\n" << kPrecisionText << "\n\n" << s.precision.Markdown() << "\n";
+  }
   if (!s.robustness.empty()) {
     md << "## Robustness\n\n" << kRobustnessText << "\n\n";
     for (const auto& [title, t] : s.robustness)
@@ -146,6 +158,10 @@ std::string HtmlReport(const report::Sections& s, const ReportContext& c,
          << "\" src=\"data:image/png;base64," << Base64(ReadTextFile(stage + "/" + p.first, "plot"))
          << "\"></a><figcaption>" << Html(p.second) << " (<a href=\"" << Html(p.first)
          << "\">full size</a>)</figcaption></figure>\n";
+  }
+  if (!s.precision.rows.empty()) {
+    html << "<h2>Precision landing</h2>\n<p>" << Html(kPrecisionText) << "</p>\n"
+         << s.precision.HtmlTable() << "\n";
   }
   if (!s.robustness.empty()) {
     html << "<h2>Robustness</h2>\n<p>" << Html(kRobustnessText) << "</p>\n";
@@ -353,6 +369,11 @@ nlohmann::json EvaluationSummary(const ReportContext& c, const EvaluationResult&
   }
   j["inputs"]["stress_families"] = families;
   if (!c.robustness.is_null()) j["robustness"] = c.robustness;
+  j["inputs"]["target"] = c.target.enabled
+                              ? nlohmann::json{{"downrange_km", c.target.downrange_km},
+                                               {"tolerance_m", c.target.tolerance_m},
+                                               {"plan_tolerance_m", c.target.plan_tolerance_m}}
+                              : nlohmann::json(nullptr);
   j["success_limits"] = {{"max_vertical_speed_ms", c.touchdown.max_vertical_speed_ms},
                          {"max_horizontal_speed_ms", c.touchdown.max_horizontal_speed_ms}};
   j["versions"] = {{"titanrl", TITANRL_VERSION},

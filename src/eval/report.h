@@ -21,6 +21,7 @@ struct ReportContext {
   std::vector<long> only_cases;  ///< the dispersed cases flown, when not all of them
   std::uint64_t seed = 0;
   TouchdownLimits touchdown;      ///< the success limits
+  LandingSite target;             ///< the site flights are judged by (when enabled)
   DispersionOptions dispersions;  ///< the ranges the dispersed cases are drawn from
   FlightCase nominal_case;        ///< what they are drawn around
   /// the stress families flown, each with its dispersions and levels

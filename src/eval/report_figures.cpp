@@ -55,6 +55,14 @@ std::vector<ReportFigure> WriteReportFigures(const std::string& stage, const Rep
            "Wilson interval dashed: where the line has settled inside a narrow band, more cases "
            "would not change the estimate much."});
     }
+    if (c.target.enabled && WriteMissPlot(stage + "/plots/miss.png", r, c.target.tolerance_m)) {
+      plots.push_back(
+          {"plots/miss.png",
+           "Precision landing: per Monte-Carlo scenario, the share of each contender's "
+           "touchdowns within a distance of the site (a cumulative distribution, the distance "
+           "on a log axis), the site's tolerance dashed: the further left and higher a line, "
+           "the closer its landings."});
+    }
     if (!c.robustness.is_null() && !c.robustness.empty()) {
       WriteRobustnessPlot(stage + "/plots/robustness.png", c.robustness);
       plots.push_back(
@@ -94,7 +102,7 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
            "replan_wall_max_s,density_estimate,cd0_estimate,mass_estimate,solver_status,"
            "wind_scale,density_profile_sigma,density_profile_correlation_km,density_profile_seed,"
            "initial_vertical_speed_ms,alpha_time_constant_s,alpha_rate_limit_deg_s,"
-           "thrust_time_constant_s,thrust_scale,sensor_latency_s,sensing_seed\n"
+           "thrust_time_constant_s,thrust_scale,sensor_latency_s,sensing_seed,miss_m,on_target\n"
         << std::setprecision(10);
     for (const auto& f : r.flights) {
       const EvaluationCase& c = f.flight_case;
@@ -121,7 +129,8 @@ void WriteFlightsCsv(const std::string& path, const EvaluationResult& r) {
           << st.initial_vertical_speed_ms << "," << st.actuators.alpha_time_constant_s << ","
           << st.actuators.alpha_rate_limit_rad_s * kRadToDeg << ","
           << st.actuators.thrust_time_constant_s << "," << st.actuators.thrust_scale << ","
-          << st.sensing.latency_s << "," << st.sensing_seed << "\n";
+          << st.sensing.latency_s << "," << st.sensing_seed << "," << f.miss_m << ","
+          << (f.on_target ? 1 : 0) << "\n";
     }
   });
 }

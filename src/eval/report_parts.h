@@ -148,6 +148,7 @@ struct Sections {
   std::vector<std::pair<std::string, Table>> headlines;  ///< per scenario
   Table against_oracle, by_dispersion, worst, glossary, performance;
   Table dispersions, monte_carlo;  ///< what the cases draw; mean / 3-sigma / p99.7 per contender
+  Table precision;                 ///< with a site: on target and the misses per contender
   std::string findings;            ///< "- ..." lines
   std::vector<std::pair<std::string, Table>> details;     ///< per scenario
   std::vector<std::pair<std::string, Table>> robustness;  ///< per stress family

@@ -552,6 +552,51 @@ std::vector<std::pair<std::string, Table>> RobustnessTables(const nlohmann::json
   return tables;
 }
 
+// With a site: per scenario and contender, on target, soft, the misses and the shares within
+// the stated radii.
+Table PrecisionTable(const nlohmann::json& summary) {
+  Table t;
+  if (!summary["inputs"].contains("target") || summary["inputs"]["target"].is_null()) return t;
+  const nlohmann::json& site = summary["inputs"]["target"];
+  t.header = {"scenario",    "contender",   "on target (95 % interval)",
+              "soft",        "miss mean",   "miss p95",
+              "miss p99",    "miss max",    "within 100 m",
+              "within 1 km", "within 10 km"};
+  const std::string tolerance = Num(site["tolerance_m"].get<double>(), 4) + " m";
+  t.header[2] = "on target: soft, within " + tolerance + " (95 % interval)";
+  auto metres = [](const nlohmann::json& v) {
+    if (!v.is_number()) return std::string("-");
+    const double m = v.get<double>();
+    return m >= 1000.0 ? Num(m / 1000.0, 4) + " km" : Num(m, 3) + " m";
+  };
+  for (const auto& [scenario, contenders] : summary["aggregates"].items()) {
+    for (const std::string& contender : ContenderNames()) {
+      if (!contenders.contains(contender)) continue;
+      const nlohmann::json& g = contenders[contender];
+      std::vector<std::string> row = {scenario, ContenderTitle(contender)};
+      if (g.contains("on_target")) {
+        row.push_back(Percent(g["on_target_rate"].get<double>()) + " [" +
+                      Percent(g["on_target_rate_ci95"][0].get<double>()) + ", " +
+                      Percent(g["on_target_rate_ci95"][1].get<double>()) + "] of " +
+                      std::to_string(g["flights"].get<long>()));
+      } else {
+        row.push_back("-");
+      }
+      row.push_back(Percent(g["success_rate"].get<double>()));
+      if (g.contains("miss_m")) {
+        const nlohmann::json& m = g["miss_m"];
+        for (const char* k : {"mean", "p95", "p99", "max"}) row.push_back(metres(m[k]));
+        for (const char* k : {"100m", "1km", "10km"})
+          row.push_back(Percent(m["share_within"][k].get<double>()));
+      } else {
+        for (int i = 0; i < 7; ++i) row.push_back("-");
+      }
+      t.rows.push_back(row);
+    }
+  }
+  return t;
+}
+
 Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
                        const nlohmann::json& summary) {
   const nlohmann::json& agg = summary["aggregates"];
@@ -567,6 +612,7 @@ Sections BuildSections(const ReportContext& c, const EvaluationResult& r,
   s.performance = PerformanceTable(summary);
   s.against_oracle = OracleTable(summary);
   s.robustness = RobustnessTables(summary);
+  s.precision = PrecisionTable(summary);
   s.intro = Intro(r);
   s.limits = Limits(c);
   s.inputs = Inputs(c, summary);

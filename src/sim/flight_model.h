@@ -224,6 +224,12 @@ class FlightModel {
   /// Circular-orbit speed at altitude (km/s).
   double CircularSpeedKms(double altitude_km) const;
 
+  /// The rate of the ground distance flown at x = [h, ur, ut]: R ut / (R + h), km/s along the
+  /// surface (the ground track's speed; ut is ground-relative).
+  double DownrangeRateKms(const double* x) const {
+    return planet_.radius_km * x[2] / (planet_.radius_km + x[0]);
+  }
+
   const Planet& planet() const { return planet_; }
   const Atmosphere& atmosphere() const { return *atmosphere_; }
   const VehicleParams& vehicle() const { return vehicle_; }

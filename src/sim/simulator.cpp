@@ -41,10 +41,11 @@ void Validate(const IntegratorOptions& o) {
 }
 
 void FlightStateErrorWeights(const IntegratorOptions& o, const double* x, double* w) {
-  constexpr double kSqrt2 = 1.4142135623730951;
-  w[0] = kSqrt2 / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
-  w[1] = kSqrt2 / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
-  w[2] = kSqrt2 / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
+  static_assert(kIntegratedComponents == 7, "the factor is sqrt(kIntegratedComponents / 3)");
+  constexpr double kFactor = 1.5275252316519468;  // sqrt(7 / 3)
+  w[0] = kFactor / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
+  w[1] = kFactor / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
+  w[2] = kFactor / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
 }
 
 State CircularOrbit(const FlightModel& model, double altitude_km) {
@@ -85,11 +86,12 @@ double TrajectoryRecorder::NextSampleTime() const {
   return fine_ ? std::min(next, static_cast<double>(next_fine_index_) * fine_interval_s_) : next;
 }
 
-void TrajectoryRecorder::Sample(double t_s, const State& x, double mass_kg, const Controls& u,
-                                const FlightPoint& point, bool final) {
+void TrajectoryRecorder::Sample(const TrajectorySample& sample, bool final) {
+  const double t_s = sample.t_s;
+  const State& x = sample.x;
   // avoid a duplicate when the final point coincides with the last sample
   if (final && !samples_.empty() && samples_.back().t_s == t_s) samples_.pop_back();
-  samples_.push_back({t_s, x, u, point, mass_kg});
+  samples_.push_back(sample);
   if (interval_s_ > 0.0) {
     while (static_cast<double>(next_index_) * interval_s_ <= t_s) ++next_index_;
   }
@@ -107,15 +109,14 @@ double ProbeObserver::NextSampleTime() const {
   return caught_ ? inner : std::min(inner, probe_t_s_);
 }
 
-void ProbeObserver::Sample(double t_s, const State& x, double mass_kg, const Controls& u,
-                           const FlightPoint& point, bool final) {
-  if (!caught_ && t_s >= probe_t_s_) {
-    caught_ = t_s == probe_t_s_;
-    x_ = x;
-    mass_kg_ = mass_kg;
+void ProbeObserver::Sample(const TrajectorySample& sample, bool final) {
+  if (!caught_ && sample.t_s >= probe_t_s_) {
+    caught_ = sample.t_s == probe_t_s_;
+    x_ = sample.x;
+    mass_kg_ = sample.mass_kg;
   }
-  if (inner_ != nullptr && (final || t_s >= inner_->NextSampleTime()))
-    inner_->Sample(t_s, x, mass_kg, u, point, final);
+  if (inner_ != nullptr && (final || sample.t_s >= inner_->NextSampleTime()))
+    inner_->Sample(sample, final);
 }
 
 SimStatus DelayedView::Advance(Simulator& sim, const Controls& u, double t_stop_s,
@@ -139,7 +140,7 @@ StateHistory::Point DelayedView::Seen(const Simulator& sim) {
 // or ARKODE's ERKStep (erk).
 struct Simulator::Sundials : SundialsStepper {
   SUNContext ctx = nullptr;
-  // y = [h, ur, ut, heat integral, q integral, T0 integral]
+  // y = [h, ur, ut, heat integral, q integral, T0 integral, downrange km]
   N_Vector y = nullptr, scratch = nullptr;
 
   ~Sundials() {
@@ -168,6 +169,7 @@ struct SimulatorCallbacks {
     dx[3] = p.heating_rate;
     dx[4] = p.dynamic_pressure_pa;
     dx[5] = p.stagnation_temperature_k;
+    dx[6] = sim->model_->DownrangeRateKms(N_VGetArrayPointer(y));
     // peaks over every evaluation point on or above the ground (these lie on the computed
     // trajectory to within the local error tolerance)
     if (N_VGetArrayPointer(y)[0] >= 0.0) {
@@ -194,7 +196,7 @@ struct SimulatorCallbacks {
     auto* sim = static_cast<Simulator*>(user_data);
     double* w = N_VGetArrayPointer(ewt);
     FlightStateErrorWeights(sim->options_, N_VGetArrayPointer(y), w);
-    w[3] = w[4] = w[5] = 0.0;
+    w[3] = w[4] = w[5] = w[6] = 0.0;
     return 0;
   }
   // g[0] = h (falling through zero is contact); g[1] = ur (rising through zero is a minimum)
@@ -222,8 +224,11 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
   Validate(options_);
   Sundials& s = *sun_;
   Check(SUNContext_Create(nullptr, &s.ctx), "SUNContext_Create");
-  s.y = N_VNew_Serial(6, s.ctx);
-  s.scratch = N_VNew_Serial(6, s.ctx);
+  s.y = N_VNew_Serial(kIntegratedComponents, s.ctx);
+  s.scratch = N_VNew_Serial(kIntegratedComponents, s.ctx);
+  // one loop per fused vector operation (the integrators' linear combinations of stages and
+  // history) instead of a chain of generic ones: the same arithmetic in the same order
+  Check(N_VEnableFusedOps_Serial(s.y, SUNTRUE), "N_VEnableFusedOps_Serial");
   N_VConst(0.0, s.y);
   StepperSetup setup;
   setup.method = options_.method;
@@ -449,6 +454,7 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
     y[3] = integrals_.heat_load;
     y[4] = integrals_.dynamic_pressure_pa_s;
     y[5] = integrals_.stagnation_temperature_k_s;
+    y[6] = integrals_.downrange_km;
     segment_t_s_ = t_s_;
     segment_mass_kg_ = mass_kg_;
     mass_rate_kgs_ = model_->MassRateKgS(u_.thrust_n);
@@ -457,7 +463,7 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
     needs_reinit_ = false;
   }
   if (fresh_ && observer != nullptr) {
-    observer->Sample(t_s_, x_, mass_kg_, ControlsAt(t_s_), model_->Point(x_.data()), false);
+    observer->Sample(SampleNow(), false);
   }
   fresh_ = false;
   s.SetStopTime(t_stop_s);
@@ -474,7 +480,7 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
       s.Interpolate(ts, s.scratch);
       const double* v = N_VGetArrayPointer(s.scratch);
       const State xs = {v[0], v[1], v[2]};
-      observer->Sample(ts, xs, MassAt(ts), ControlsAt(ts), model_->Point(xs.data()), false);
+      observer->Sample({ts, xs, ControlsAt(ts), model_->Point(xs.data()), MassAt(ts), v[6]}, false);
     }
   };
   while (true) {
@@ -535,9 +541,9 @@ SimStatus Simulator::AdvanceFlown(const Controls& u, double t_stop_s,
     }
     if (t_ret >= t_stop_s) break;
   }
-  integrals_ = {y[3], y[4], y[5]};
+  integrals_ = {y[3], y[4], y[5], y[6]};
   if (observer != nullptr && status == SimStatus::kTouchdown) {
-    observer->Sample(t_s_, x_, mass_kg_, ControlsAt(t_s_), model_->Point(x_.data()), true);
+    observer->Sample(SampleNow(), true);
   }
   return status;
 }
@@ -609,8 +615,7 @@ RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& la
     if (sim.time_s() >= t_end_s) {
       status = SimStatus::kTimeLimit;
       if (observer != nullptr) {
-        observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
-                         true);
+        observer->Sample(sim.SampleNow(), true);
       }
       break;
     }
@@ -625,8 +630,7 @@ RunResult Fly(Simulator& sim, double t0_s, const State& x0, const ControlLaw& la
     status = sim.Advance(seg.controls, stop, observer);
   }
   if (observer != nullptr && status != SimStatus::kTouchdown && status != SimStatus::kTimeLimit) {
-    observer->Sample(sim.time_s(), sim.state(), sim.mass_kg(), sim.controls(), sim.PointNow(),
-                     true);
+    observer->Sample(sim.SampleNow(), true);
   }
   const long control_changes = result.control_changes;
   const std::string message = result.message;

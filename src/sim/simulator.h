@@ -27,12 +27,12 @@ std::string ToString(IntegratorMethod method);
 
 /// Integrator settings.
 struct IntegratorOptions {
-  IntegratorMethod method = IntegratorMethod::kAdams;  ///< adams (fixed point), bdf, erk
-  double rtol = 1e-8;                                  ///< relative tolerance
-  double atol_altitude_km = 1e-9;                      ///< absolute tolerance on h (1 micrometre)
-  double atol_speed_kms = 1e-8;                        ///< absolute tolerance on ur, ut (1e-5 m/s)
-  long max_steps = 2000000;                            ///< integrator steps per trajectory
-  double max_step_s = 0.0;                             ///< largest step; 0 = unlimited
+  IntegratorMethod method = IntegratorMethod::kErk;  ///< erk, adams (fixed point), bdf
+  double rtol = 1e-8;                                ///< relative tolerance
+  double atol_altitude_km = 1e-9;                    ///< absolute tolerance on h (1 micrometre)
+  double atol_speed_kms = 1e-8;                      ///< absolute tolerance on ur, ut (1e-5 m/s)
+  long max_steps = 2000000;                          ///< integrator steps per trajectory
+  double max_step_s = 0.0;                           ///< largest step; 0 = unlimited
 
   /// The section's config keys, one list for reading and writing them (app/config.cpp).
   template <class Archive>
@@ -48,8 +48,9 @@ struct IntegratorOptions {
 void Validate(const IntegratorOptions& options);
 
 /// CVODE error weights of the three flight states h, ur, ut at x, written to w[0..2]:
-/// sqrt(2) / (rtol |x_i| + atol_i). The integrals appended to the state get zero weight, and
-/// the sqrt(2) keeps the WRMS norm over six components equal to that of the three states.
+/// sqrt(7 / 3) / (rtol |x_i| + atol_i). The integrals appended to the state get zero weight,
+/// and the sqrt(7 / 3) keeps the WRMS norm over the kIntegratedComponents components equal to
+/// that of the three states.
 void FlightStateErrorWeights(const IntegratorOptions& options, const double* x, double* w);
 
 /// State x = [altitude km, ur km/s, ut km/s].
@@ -79,7 +80,14 @@ struct Integrals {
   double heat_load = 0.0;                   ///< integral of sqrt(rho) v^3 dt
   double dynamic_pressure_pa_s = 0.0;       ///< integral of q dt
   double stagnation_temperature_k_s = 0.0;  ///< integral of T0 dt
+  /// the ground distance flown: the integral of R ut / r dt (km along the surface, the ground
+  /// track of the two-dimensional flight; ut is ground-relative)
+  double downrange_km = 0.0;
 };
+
+/// The components the integrators carry: h, ur, ut, then the integrands of the heat load, the
+/// dynamic-pressure and temperature integrals and the downrange.
+inline constexpr int kIntegratedComponents = 7;
 
 /// Largest values at the integrator's evaluation points on or above ground.
 struct Peaks {
@@ -96,16 +104,25 @@ struct Peaks {
 };
 inline constexpr double kDescentPeaksAfterS = 600.0;
 
+/// One sampled point: the time, the state, the flown controls (the thrust produced: zero once
+/// the propellant is gone), the figures of merit, the mass and the ground distance flown.
+struct TrajectorySample {
+  double t_s;
+  State x;
+  Controls u;
+  FlightPoint point;
+  double mass_kg = 0.0;
+  double downrange_km = 0.0;
+};
+
 /// Receives samples along a trajectory.
 class TrajectoryObserver {
  public:
   virtual ~TrajectoryObserver() = default;
   /// Next time at which a sample is wanted (+inf for none).
   virtual double NextSampleTime() const = 0;
-  /// A sample at time t_s of state x and mass mass_kg under the flown controls u (the thrust
-  /// produced: zero once the propellant is gone); `final` marks the trajectory's last point.
-  virtual void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
-                      const FlightPoint& point, bool final) = 0;
+  /// A sample; `final` marks the trajectory's last point.
+  virtual void Sample(const TrajectorySample& sample, bool final) = 0;
 };
 
 /// Passes samples on to another observer (may be null) and also catches the state at one
@@ -116,8 +133,7 @@ class ProbeObserver : public TrajectoryObserver {
   ProbeObserver(TrajectoryObserver* inner, double probe_t_s)
       : inner_(inner), probe_t_s_(probe_t_s) {}
   double NextSampleTime() const override;
-  void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
-              const FlightPoint& point, bool final) override;
+  void Sample(const TrajectorySample& sample, bool final) override;
   bool caught() const { return caught_; }
   const State& state() const { return x_; }
   double mass_kg() const { return mass_kg_; }
@@ -150,15 +166,6 @@ class DelayedView {
   StateHistory history_;
 };
 
-/// One sampled point.
-struct TrajectorySample {
-  double t_s;
-  State x;
-  Controls u;
-  FlightPoint point;
-  double mass_kg = 0.0;
-};
-
 /// Records samples every interval_s (0 = every call of Sample with a final point only).
 class TrajectoryRecorder : public TrajectoryObserver {
  public:
@@ -170,8 +177,7 @@ class TrajectoryRecorder : public TrajectoryObserver {
   TrajectoryRecorder(double interval_s, double fine_interval_s, double fine_below_km)
       : interval_s_(interval_s), fine_interval_s_(fine_interval_s), fine_below_km_(fine_below_km) {}
   double NextSampleTime() const override;
-  void Sample(double t_s, const State& x, double mass_kg, const Controls& u,
-              const FlightPoint& point, bool final) override;
+  void Sample(const TrajectorySample& sample, bool final) override;
   const std::vector<TrajectorySample>& samples() const { return samples_; }
 
  private:
@@ -242,6 +248,12 @@ class Simulator {
 
   /// Figures of merit at the current state.
   FlightPoint PointNow() const { return model_->Point(x_.data()); }
+  /// The ground distance flown since Reset (km).
+  double downrange_km() const { return integrals_.downrange_km; }
+  /// The trajectory's point now, as an observer receives it.
+  TrajectorySample SampleNow() const {
+    return {t_s_, x_, controls(), PointNow(), mass_kg_, integrals_.downrange_km};
+  }
 
  private:
   friend struct SimulatorCallbacks;

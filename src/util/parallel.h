@@ -3,6 +3,7 @@
 // evaluator's flights.
 
 #include <algorithm>
+#include <atomic>
 #include <exception>
 #include <thread>
 #include <vector>
@@ -39,6 +40,18 @@ void ParallelFor(long n, long threads, const Body& body) {
   RunWorkers(static_cast<int>(threads), [&](int t) {
     const long begin = t * chunk, end = std::min(n, begin + chunk);
     for (long k = begin; k < end; ++k) body(k);
+  });
+}
+
+/// Runs body(k) for every k in [0, n) on up to `threads` threads, each thread taking the next
+/// index as it comes free: work of uneven cost keeps every thread busy. What body(k) computes
+/// must not depend on the thread that runs it. Rethrows the first failure once all are done.
+template <typename Body>
+void ParallelForDynamic(long n, long threads, const Body& body) {
+  threads = std::max(1L, std::min(threads, n));
+  std::atomic<long> next{0};
+  RunWorkers(static_cast<int>(threads), [&](int) {
+    for (long k = next++; k < n; k = next++) body(k);
   });
 }
 

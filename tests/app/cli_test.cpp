@@ -5,11 +5,11 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
-#include <cmath>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <vector>
@@ -104,7 +104,7 @@ TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
   std::getline(csv, line);
   EXPECT_EQ(line,
             "t_s,altitude_km,ur_kms,ut_kms,speed_ms,mach,dynamic_pressure_pa,heating_rate,"
-            "stagnation_temperature_k,alpha_rad,thrust_n,mass_kg");
+            "stagnation_temperature_k,alpha_rad,thrust_n,mass_kg,downrange_km");
   while (std::getline(csv, line)) last = line;
   std::istringstream fields(last);
   double t = 0.0, h = 1.0;
@@ -118,8 +118,9 @@ TEST(CliTest, LandWritesOutputsWithTheExactTouchdown) {
 // row with the highest return (the bar a learned policy must clear).
 TEST(CliTest, ConstantGridWritesEveryActionAndTheBestOne) {
   testing::TempDir dir;
-  const Output out = RunTitanrl("constant-grid --config configs/ddpg_book.toml --alpha-step-deg 5 --out " +
-                                dir.path() + "/g");
+  const Output out =
+      RunTitanrl("constant-grid --config configs/ddpg_book.toml --alpha-step-deg 5 --out " +
+                 dir.path() + "/g");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   std::ifstream csv(dir.path() + "/g/grid.csv");
   std::string line;
@@ -159,9 +160,10 @@ TEST(CliTest, ConstantGridWritesEveryActionAndTheBestOne) {
 // chapter's constant mass.
 TEST(CliTest, TrimWritesConvergedTrimsThatHoldTheirAltitude) {
   testing::TempDir dir;
-  const Output out =
-      RunTitanrl("trim --set vehicle.constant_mass=true --altitude-km 50 100 --duration-s 600 "
-                 "--plot-format svg --out " + dir.path() + "/t");
+  const Output out = RunTitanrl(
+      "trim --set vehicle.constant_mass=true --altitude-km 50 100 --duration-s 600 "
+      "--plot-format svg --out " +
+      dir.path() + "/t");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   std::ifstream in(dir.path() + "/t/trim.json");
   const nlohmann::json trims = nlohmann::json::parse(in);

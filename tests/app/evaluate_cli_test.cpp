@@ -994,3 +994,74 @@ TEST(EvaluateCliTest, GuidanceAndOracleFlyEveryStressFamily) {
 
 }  // namespace
 }  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// A site: every flight's miss in flights.csv, per contender its statistics and the share on
+// target in summary.json, the report's section and figure; the guidance re-plans to the site.
+// Without one nothing is said about misses.
+TEST(EvaluateCliTest, ASiteJudgesEveryFlightByItsMiss) {
+  TempDir dir;
+  const std::string common = "--log-level warn evaluate --policy " +
+                             testing::SourcePath("models/ddpg_landing/policy.pt") + " --baseline " +
+                             testing::SourcePath("models/optimal_landing/solution.json") +
+                             " --cases 2 --out ";
+  // without a site: the ground flown, no misses
+  const auto plain = RunCommand(Titanrl(common + dir.path() + "/plain --plot-format none"));
+  ASSERT_EQ(plain.exit_code, 0) << plain.text;
+  const nlohmann::json s2 = nlohmann::json::parse(ReadFile(dir.path() + "/plain/summary.json"));
+  EXPECT_TRUE(s2["inputs"]["target"].is_null());
+  EXPECT_FALSE(s2["aggregates"]["dispersed"]["policy"].contains("miss_m"));
+  double site_km = NAN;  // the site: where the plan's nominal replay touches down
+  for (const auto& row : CsvRows(dir.path() + "/plain/flights.csv")) {
+    EXPECT_EQ(row.at("miss_m"), "nan");
+    EXPECT_EQ(row.at("on_target"), "0");
+    if (row.at("contender") == "baseline" && row.at("scenario") == "nominal")
+      site_km = std::stod(row.at("downrange_km"));
+  }
+  ASSERT_TRUE(std::isfinite(site_km));
+  EXPECT_EQ(ReadFile(dir.path() + "/plain/report.md").find("Precision landing"), std::string::npos);
+
+  const auto run =
+      RunCommand(Titanrl(common + dir.path() + "/site --contenders " +
+                         "policy,open_loop,replanning --target-km " + std::to_string(site_km)));
+  ASSERT_EQ(run.exit_code, 0) << run.text;
+  const nlohmann::json summary = nlohmann::json::parse(ReadFile(dir.path() + "/site/summary.json"));
+  EXPECT_NEAR(summary["inputs"]["target"]["downrange_km"].get<double>(), site_km, 1e-5);
+  const double tolerance_m = summary["inputs"]["target"]["tolerance_m"].get<double>();
+  const auto rows = CsvRows(dir.path() + "/site/flights.csv");
+  ASSERT_EQ(rows.size(), 9u);
+  std::map<std::string, long> on_target;
+  for (const auto& row : rows) {
+    const double downrange_km = std::stod(row.at("downrange_km"));
+    EXPECT_GT(downrange_km, 100.0);
+    if (row.at("outcome") != "touchdown") continue;
+    const double miss_m = std::stod(row.at("miss_m"));
+    EXPECT_NEAR(miss_m, 1000.0 * (downrange_km - site_km), 1e-2);
+    const bool on = row.at("success") == "1" && std::fabs(miss_m) <= tolerance_m;
+    EXPECT_EQ(row.at("on_target"), on ? "1" : "0");
+    if (row.at("scenario") == "dispersed") on_target[row.at("contender")] += on;
+    // the guidance's nominal flight re-plans to the site and lands on it
+    if (row.at("contender") == "replanning" && row.at("scenario") == "nominal") {
+      EXPECT_EQ(row.at("success"), "1");
+      EXPECT_LE(std::fabs(miss_m), 250.0) << miss_m;
+    }
+  }
+  for (const char* contender : {"policy", "baseline", "replanning"}) {
+    const nlohmann::json& g = summary["aggregates"]["dispersed"][contender];
+    EXPECT_EQ(g["on_target"].get<long>(), on_target[contender]) << contender;
+    if (g["touchdowns"].get<long>() > 0) {
+      for (const char* k : {"mean", "p95", "p99", "max"}) EXPECT_TRUE(g["miss_m"][k].is_number());
+      EXPECT_LE(g["miss_m"]["p95"].get<double>(), g["miss_m"]["max"].get<double>());
+      EXPECT_TRUE(g["miss_m"]["share_within"]["1km"].is_number());
+    }
+  }
+  const std::string md = ReadFile(dir.path() + "/site/report.md");
+  EXPECT_NE(md.find("## Precision landing"), std::string::npos);
+  EXPECT_NE(md.find("plots/miss.png"), std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/site/plots/miss.png"));
+}
+
+}  // namespace
+}  // namespace titanrl

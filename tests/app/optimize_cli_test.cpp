@@ -339,3 +339,60 @@ TEST(OptimizeCliTest, BudgetSweepSolvesEachBudgetAndStatesTheSmallestSoftOne) {
 
 }  // namespace
 }  // namespace titanrl
+
+namespace titanrl {
+namespace {
+
+// A site at the free landing's own touchdown costs nothing: the touchdown within 50 m of it
+// and the heat load within 1 % of the free optimum's; the replay covers the same ground.
+TEST(OptimizeCliTest, ASiteAtTheFreeTouchdownIsReachedAtTheFreeCost) {
+  testing::TempDir dir;
+  const Output free = RunTitanrl("optimize --out " + dir.path() + "/free --plot-format none");
+  ASSERT_EQ(free.exit_code, 0) << free.text;
+  const nlohmann::json f = ReadJson(dir.path() + "/free/solution.json");
+  const double free_km = f["replay"]["downrange_km"].get<double>();
+  EXPECT_GT(free_km, 100.0);
+  EXPECT_FALSE(f.contains("target"));  // no site: nothing about one
+  const Output out = RunTitanrl("optimize --out " + dir.path() + "/site --plot-format none " +
+                                "--target-km " + std::to_string(free_km));
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  EXPECT_NE(out.text.find("of the free landing"), std::string::npos) << out.text;
+  const nlohmann::json s = ReadJson(dir.path() + "/site/solution.json");
+  const nlohmann::json& t = s["target"];
+  EXPECT_LE(std::fabs(t["miss_m"].get<double>()), 50.0) << t;
+  EXPECT_LE(std::fabs(1000.0 * (s["replay"]["downrange_km"].get<double>() - free_km)), 50.0);
+  EXPECT_NEAR(t["cost_ratio_to_free"].get<double>(), 1.0, 0.01) << t;
+  EXPECT_NEAR(t["free_cost"].get<double>() / f["cost"].get<double>(), 1.0, 1e-6);
+  // the effective config says where it was aimed
+  EXPECT_NE(s["config_toml"].get<std::string>().find("[target]\nenabled = true"),
+            std::string::npos);
+}
+
+TEST(OptimizeCliTest, BadSitesAreExitTwoAndAnUnreachableOneSaysSo) {
+  testing::TempDir dir;
+  for (const auto& [args, fragment] :
+       {std::pair{"--target-km nan", "--target-km = nan: must be in [0, 1e5] km"},
+        std::pair{"--target-km -5", "--target-km = -5: must be in [0, 1e5] km"},
+        std::pair{"--target-km 700 --set target.tolerance_m=-1",
+                  "target.tolerance_m = -1: must be in (0, 1e7] m"},
+        std::pair{"--target-km 700 --set target.plan_tolerance_m=500",
+                  "target.plan_tolerance_m = 500: must be > 0 m and at most"}}) {
+    const Output out = RunTitanrl(std::string("optimize --out ") + dir.path() + "/o " + args);
+    EXPECT_EQ(out.exit_code, 2) << args << "\n" << out.text;
+    EXPECT_NE(out.text.find(fragment), std::string::npos) << out.text;
+    EXPECT_FALSE(std::filesystem::exists(dir.path() + "/o"));
+  }
+  // a site far short of where any soft landing can come down from the start (the flight
+  // decelerates through hundreds of kilometres in its first minutes): one line, exit 1, and
+  // nothing written (fewer iterations: the test is of the verdict's form, not of the solver)
+  const Output out = RunTitanrl("optimize --out " + dir.path() + "/o --target-km 50 " +
+                                "--max-iterations 150 --plot-format none");
+  EXPECT_EQ(out.exit_code, 1) << out.text;
+  EXPECT_NE(out.text.find("titanrl: unreachable: target.downrange_km = 50: from this start"),
+            std::string::npos)
+      << out.text;
+  EXPECT_FALSE(std::filesystem::exists(dir.path() + "/o"));
+}
+
+}  // namespace
+}  // namespace titanrl

@@ -38,7 +38,7 @@ BENCHMARK(BM_DdpgUpdate)
 // Environment steps per second of N landing environments stepped together the way the
 // trainer does it: one batched actor forward for all of them, then one Step each, episodes
 // restarting as they end (default landing task: 10 s intervals shrinking below 1 km).
-// Arguments: N, and the integrator (0 = adams, the default; 1 = erk).
+// Arguments: N, and the integrator (0 = adams; 1 = erk, the default).
 void BM_EnvironmentSteps(benchmark::State& state) {
   torch::set_num_threads(1);
   torch::manual_seed(0);

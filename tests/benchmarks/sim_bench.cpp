@@ -162,7 +162,7 @@ BENCHMARK(BM_BaselinePlainCvodeGlide10s)->Unit(benchmark::kMillisecond);
 namespace titanrl {
 namespace {
 
-// with the integrator `method` (erk is the default problem's; adams the Simulator's default)
+// with the integrator `method` (erk is the default; adams the book's ode113)
 void OptimalLanding(benchmark::State& state, bool derivatives, IntegratorMethod method) {
   IntegratorOptions integrator;
   integrator.method = method;

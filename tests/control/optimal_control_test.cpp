@@ -38,6 +38,7 @@ void CheckGradients(OptimalControlOptions options,
   sens.atol_altitude_km = 1e-12;
   sens.atol_speed_kms = 1e-12;
   IntegratorOptions fine;
+  fine.method = IntegratorMethod::kAdams;
   fine.rtol = 1e-13;
   fine.atol_altitude_km = 1e-14;
   fine.atol_speed_kms = 1e-14;
@@ -126,6 +127,50 @@ OptimalControlOptions Small() {
 }
 
 TEST(OptimalControlTest, GradientsSingleShootingAlphaThrust) { CheckGradients(Small()); }
+
+// A site: the touchdown's miss row (the downrange integrated with its sensitivities) against
+// differences, in both transcriptions.
+TEST(OptimalControlTest, GradientsWithASite) {
+  OptimalControlOptions o = Small();
+  o.target.enabled = true;
+  o.target.downrange_km = 900.0;
+  CheckGradients(o);
+  o.transcription = Transcription::kMultipleShooting;
+  CheckGradients(o);
+}
+
+TEST(OptimalControlTest, TheSiteIsATerminalConstraintOnTheDownrange) {
+  OptimalControlOptions o = Small();
+  // constant mass: the guess burns more than a budget would hold, and the problem flies on
+  // past a burnout that the simulator would stop the engine at
+  OptimalLandingProblem free(Model(true), IntegratorOptions{}, o);
+  const auto e = free.Evaluate(free.InitialPoint(), false);
+  ASSERT_TRUE(e.ok) << e.message;
+  o.target.enabled = true;
+  o.target.downrange_km = 123.0;
+  o.initial_downrange_km = 7.0;  // a re-plan's start: the ground flown before it counts
+  OptimalLandingProblem sited(Model(true), IntegratorOptions{}, o);
+  const auto s = sited.Evaluate(sited.InitialPoint(), false);
+  ASSERT_TRUE(s.ok) << s.message;
+  ASSERT_EQ(sited.num_constraints(), free.num_constraints() + 1);
+  int row = -1;
+  for (int i = 0; i < sited.num_constraints(); ++i)
+    if (sited.constraint_names()[i] == "touchdown_miss_m") row = i;
+  ASSERT_GE(row, 0);
+  EXPECT_EQ(sited.constraint_lower()[row], -o.target.plan_tolerance_m);
+  EXPECT_EQ(sited.constraint_upper()[row], o.target.plan_tolerance_m);
+  // the same flight: the miss is its downrange (plus the start's) less the site, in metres
+  EXPECT_NEAR(s.downrange_km, e.downrange_km + 7.0, 1e-9);
+  EXPECT_NEAR(s.g[row], 1000.0 * (e.downrange_km + 7.0 - 123.0), 1e-6);
+  // a simulation of the same controls covers the same ground
+  Simulator sim(Model(true), IntegratorOptions{});
+  const RunResult run =
+      Fly(sim, 0.0, free.initial_state(), MakeScheduleLaw(ScheduleOf(e.segments)), 1e6);
+  ASSERT_EQ(run.status, SimStatus::kTouchdown);
+  EXPECT_TRUE(e.touchdown);
+  EXPECT_NEAR(run.t_s, e.touchdown_time_s, 1e-3);
+  EXPECT_NEAR(run.integrals.downrange_km, e.downrange_km, 1e-3);  // a metre
+}
 
 // optimal_control.gradients = "finite-difference": forward differences of relative step
 // finite_difference_step agree with the exact sensitivities to their own first-order error;
@@ -475,6 +520,24 @@ TEST(OptimalControlTest, BadOptionsNameTheField) {
   o = {};
   o.threads = 0;
   EXPECT_EQ(error(o), "optimal_control.threads = 0: must be in [1, 64]");
+  o = {};
+  o.target.enabled = true;
+  o.target.downrange_km = NAN;
+  EXPECT_EQ(error(o), "target.downrange_km = nan: must be in [0, 1e5] km");
+  o.target.downrange_km = 500.0;
+  o.target.tolerance_m = -1.0;
+  EXPECT_EQ(error(o), "target.tolerance_m = -1: must be in (0, 1e7] m");
+  o.target.tolerance_m = 5.0;
+  EXPECT_EQ(error(o).rfind("target.plan_tolerance_m = 10: must be > 0 m and at most", 0), 0u)
+      << error(o);
+  o.target.tolerance_m = 250.0;
+  o.terminal = TerminalCondition::kBook;
+  EXPECT_NE(error(o).find("target.enabled = true: needs optimal_control.terminal"),
+            std::string::npos)
+      << error(o);
+  o = {};
+  o.initial_downrange_km = -1.0;
+  EXPECT_EQ(error(o), "optimal_control.initial_downrange_km = -1: must be finite and >= 0");
   EXPECT_THROW(ParseCostKind("fuel", "optimal_control.cost"), InputError);
   try {
     ParseCostKind("fuel", "optimal_control.cost");

@@ -22,8 +22,8 @@ std::shared_ptr<const FlightModel> Model(double density_scale = 1.0) {
 // a vacuum: density scaled to nothing
 std::shared_ptr<const FlightModel> Vacuum() { return Model(1e-300); }
 
-// Every test runs with each integrator: CVODES Adams (the default) and ARKODE's explicit
-// Runge-Kutta method; BDF is compared with Adams at the end.
+// Every test runs with each integrator: ARKODE's explicit Runge-Kutta method (the default) and
+// CVODES Adams; BDF is compared with Adams at the end.
 class SimulatorTest : public ::testing::TestWithParam<IntegratorMethod> {
  protected:
   IntegratorOptions Options() const {
@@ -104,6 +104,49 @@ TEST_P(SimulatorTest, FifteenDegreeGlideFrom300kmLandsUnder10ms) {
   EXPECT_LT(r.speed_ms(), 10.0);
   EXPECT_GT(r.t_s, 15000.0);
   EXPECT_LT(r.t_s, 18000.0);
+}
+
+TEST_P(SimulatorTest, OneCircularOrbitCoversTheCircumferenceOfTheGround) {
+  // the ground track of one period of a circular orbit is 2 pi R, whatever its altitude
+  IntegratorOptions options = Tight();
+  Simulator sim(Vacuum(), options);
+  for (const double altitude_km : {300.0, 1500.0}) {
+    const State x0 = CircularOrbit(sim.model(), altitude_km);
+    const double r0 = kRadius + altitude_km;
+    const double period_s = 2.0 * kPi * std::sqrt(r0 * r0 * r0 / kMu);
+    sim.Reset(0.0, x0);
+    TrajectoryRecorder rec(period_s / 8.0);
+    ASSERT_EQ(sim.Advance(Controls{}, period_s, &rec), SimStatus::kRunning);
+    EXPECT_NEAR(sim.downrange_km() / (2.0 * kPi * kRadius), 1.0, 1e-9) << altitude_km;
+    // the samples carry the ground distance so far: an eighth of the circumference each
+    for (const TrajectorySample& sample : rec.samples()) {
+      EXPECT_NEAR(sample.downrange_km, kRadius * 2.0 * kPi * sample.t_s / period_s, 1e-5)
+          << sample.t_s;
+    }
+  }
+}
+
+TEST_P(SimulatorTest, AStraightFallCoversNoGroundAndAGlideSome) {
+  // from rest in a vacuum the fall is radial: no ground is covered, exactly
+  Simulator vacuum(Vacuum(), Options());
+  const RunResult fall = Fly(vacuum, 0.0, State{100.0, 0.0, 0.0}, MakeConstantLaw({}), 1e5);
+  ASSERT_EQ(fall.status, SimStatus::kTouchdown);
+  EXPECT_EQ(fall.integrals.downrange_km, 0.0);
+  // a glide covers ground at under its speed: between R / (R + h0) times the integral of ut
+  // and that integral, which the trapezoid of dense samples approximates
+  Simulator sim(Model(), Options());
+  TrajectoryRecorder rec(1.0);
+  const RunResult glide = Fly(sim, 0.0, CircularOrbit(sim.model(), 300.0),
+                              MakeConstantLaw({15.0 * kPi / 180.0, 0.0}), 1.2e5, &rec);
+  ASSERT_EQ(glide.status, SimStatus::kTouchdown);
+  double ground_km = 0.0;
+  const auto& v = rec.samples();
+  for (std::size_t k = 1; k < v.size(); ++k) {
+    auto rate = [](const TrajectorySample& s) { return kRadius * s.x[2] / (kRadius + s.x[0]); };
+    ground_km += 0.5 * (rate(v[k]) + rate(v[k - 1])) * (v[k].t_s - v[k - 1].t_s);
+  }
+  EXPECT_NEAR(glide.integrals.downrange_km / ground_km, 1.0, 1e-4);
+  EXPECT_EQ(v.back().downrange_km, glide.integrals.downrange_km);
 }
 
 TEST_P(SimulatorTest, TouchdownTimeAgreesWithBisectionOnSeparateRuns) {
