@@ -41,11 +41,10 @@ void Validate(const IntegratorOptions& o) {
 }
 
 void FlightStateErrorWeights(const IntegratorOptions& o, const double* x, double* w) {
-  static_assert(kIntegratedComponents == 7, "the factor is sqrt(kIntegratedComponents / 3)");
-  constexpr double kFactor = 1.5275252316519468;  // sqrt(7 / 3)
-  w[0] = kFactor / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
-  w[1] = kFactor / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
-  w[2] = kFactor / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
+  constexpr double kSqrt2 = 1.4142135623730951;
+  w[0] = kSqrt2 / (o.rtol * std::fabs(x[0]) + o.atol_altitude_km);
+  w[1] = kSqrt2 / (o.rtol * std::fabs(x[1]) + o.atol_speed_kms);
+  w[2] = kSqrt2 / (o.rtol * std::fabs(x[2]) + o.atol_speed_kms);
 }
 
 State CircularOrbit(const FlightModel& model, double altitude_km) {
@@ -229,6 +228,7 @@ Simulator::Simulator(std::shared_ptr<const FlightModel> model, IntegratorOptions
   // one loop per fused vector operation (the integrators' linear combinations of stages and
   // history) instead of a chain of generic ones: the same arithmetic in the same order
   Check(N_VEnableFusedOps_Serial(s.y, SUNTRUE), "N_VEnableFusedOps_Serial");
+  UseNormWithoutDownrange(s.y);
   N_VConst(0.0, s.y);
   StepperSetup setup;
   setup.method = options_.method;

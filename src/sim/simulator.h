@@ -47,10 +47,14 @@ struct IntegratorOptions {
 };
 void Validate(const IntegratorOptions& options);
 
+/// The components the integrators carry: h, ur, ut, then the integrands of the heat load, the
+/// dynamic-pressure and temperature integrals and the downrange.
+inline constexpr int kIntegratedComponents = 7;
+
 /// CVODE error weights of the three flight states h, ur, ut at x, written to w[0..2]:
-/// sqrt(7 / 3) / (rtol |x_i| + atol_i). The integrals appended to the state get zero weight,
-/// and the sqrt(7 / 3) keeps the WRMS norm over the kIntegratedComponents components equal to
-/// that of the three states.
+/// sqrt(2) / (rtol |x_i| + atol_i). The integrals appended to the state get zero weight; the
+/// norm leaves the downrange out (UseNormWithoutDownrange) and takes the other six, and the
+/// sqrt(2) keeps the WRMS norm over six components equal to that of the three states.
 void FlightStateErrorWeights(const IntegratorOptions& options, const double* x, double* w);
 
 /// State x = [altitude km, ur km/s, ut km/s].
@@ -84,10 +88,6 @@ struct Integrals {
   /// track of the two-dimensional flight; ut is ground-relative)
   double downrange_km = 0.0;
 };
-
-/// The components the integrators carry: h, ur, ut, then the integrands of the heat load, the
-/// dynamic-pressure and temperature integrals and the downrange.
-inline constexpr int kIntegratedComponents = 7;
 
 /// Largest values at the integrator's evaluation points on or above ground.
 struct Peaks {

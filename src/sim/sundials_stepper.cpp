@@ -5,6 +5,7 @@
 #include <sunmatrix/sunmatrix_dense.h>
 #include <sunnonlinsol/sunnonlinsol_fixedpoint.h>
 
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -13,7 +14,26 @@ namespace {
 void Check(int flag, const char* what) {
   if (flag < 0) throw std::runtime_error(std::string("SUNDIALS setup failed in ") + what);
 }
+// N_VWrmsNorm_Serial's arithmetic over the components that are not a downrange
+realtype WrmsNormWithoutDownrange(N_Vector x, N_Vector w) {
+  const sunindextype n = N_VGetLength_Serial(x);
+  const realtype* xd = N_VGetArrayPointer_Serial(x);
+  const realtype* wd = N_VGetArrayPointer_Serial(w);
+  realtype sum = 0.0;
+  for (sunindextype i = 0; i < n; ++i) {
+    if (i % kIntegratedComponents == kIntegratedComponents - 1) continue;
+    const realtype product = xd[i] * wd[i];
+    sum += product * product;
+  }
+  const sunindextype counted = n / kIntegratedComponents * (kIntegratedComponents - 1);
+  return sum <= 0.0 ? 0.0 : std::sqrt(sum / static_cast<realtype>(counted));
+}
 }  // namespace
+
+void UseNormWithoutDownrange(N_Vector v) {
+  v->ops->nvwrmsnorm = WrmsNormWithoutDownrange;
+  v->ops->nvwrmsnormvectorarray = nullptr;  // the fused form falls back to the norm above
+}
 
 void SundialsStepper::Create(const StepperSetup& setup, SUNContext ctx, N_Vector y) {
   Free();

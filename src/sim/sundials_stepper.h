@@ -25,6 +25,13 @@ struct StepperSetup {
   double max_step_s = 0.0;  ///< largest step; 0: unlimited
 };
 
+/// Gives `v` (and the vectors the integrators clone from it) a WRMS norm that leaves out the
+/// downrange, the last of every block of kIntegratedComponents values: the norm of the other
+/// six of each block, divided by their count. The downrange is a quadrature that follows the
+/// flight without steering the step size, and with it left out of the norm the steps and the
+/// flight are those of the six components alone, bit for bit.
+void UseNormWithoutDownrange(N_Vector v);
+
 struct SundialsStepper {
   void* cvode = nullptr;
   void* erk = nullptr;

@@ -362,7 +362,7 @@ TEST(OptimizeCliTest, ASiteAtTheFreeTouchdownIsReachedAtTheFreeCost) {
   EXPECT_LE(std::fabs(t["miss_m"].get<double>()), 50.0) << t;
   EXPECT_LE(std::fabs(1000.0 * (s["replay"]["downrange_km"].get<double>() - free_km)), 50.0);
   EXPECT_NEAR(t["cost_ratio_to_free"].get<double>(), 1.0, 0.01) << t;
-  EXPECT_NEAR(t["free_cost"].get<double>() / f["cost"].get<double>(), 1.0, 1e-6);
+  EXPECT_EQ(t["free_cost"].get<double>(), f["cost"].get<double>());  // the same solve
   // the effective config says where it was aimed
   EXPECT_NE(s["config_toml"].get<std::string>().find("[target]\nenabled = true"),
             std::string::npos);
