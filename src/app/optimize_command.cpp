@@ -312,10 +312,11 @@ int RunOptimize(const OptimizeFlags& f) {
                           direction * (o.target.downrange_km - end.failed_km) >= 0.0;
       if (beyond) {
         std::cerr << "titanrl: unreachable: target.downrange_km = " << o.target.downrange_km
-                  << ": from this start a soft touchdown within the propellant budget reaches "
+                  << ": from this start soft landings within the propellant budget were solved "
                   << (direction < 0.0 ? "down to " : "up to ") << Fixed(end.reached_km, 1)
-                  << " km, and none lands at " << Fixed(end.failed_km, 1)
-                  << " km (nothing written)\n";
+                  << " km and none at " << Fixed(end.failed_km, 1)
+                  << " km (a solve that fails is no proof that no landing exists there; "
+                     "nothing written)\n";
         return 1;
       }
     }

@@ -345,6 +345,11 @@ std::vector<FlightRecord> FlyOracle(const CaseSet& set, const LandingPlan& refer
     // integration; the replay's speeds are reported as flown (they can differ from the
     // solver's by fractions of a mm/s, and an optimum sits on the limits)
     r.success = solved.success && solved.touchdown;
+    const LandingSite& site = setup.evaluation.target;
+    if (site.enabled && r.outcome == FlightOutcome::kTouchdown) {
+      r.miss_m = site.MissM(r.downrange_km);
+      r.on_target = r.success && site.OnTarget(r.downrange_km);
+    }
     if (recorder) r.trajectory = recorder->samples();
   });
   return records;

@@ -388,7 +388,8 @@ TEST(OptimizeCliTest, BadSitesAreExitTwoAndAnUnreachableOneSaysSo) {
   const Output out = RunTitanrl("optimize --out " + dir.path() + "/o --target-km 50 " +
                                 "--max-iterations 150 --plot-format none");
   EXPECT_EQ(out.exit_code, 1) << out.text;
-  EXPECT_NE(out.text.find("titanrl: unreachable: target.downrange_km = 50: from this start"),
+  EXPECT_NE(out.text.find("titanrl: unreachable: target.downrange_km = 50: from this start soft "
+                          "landings within the propellant budget were solved down to"),
             std::string::npos)
       << out.text;
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/o"));
