@@ -81,8 +81,9 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
   cmd->add_option("--threads", f.threads, "worker threads (default evaluation.threads = 2)");
   cmd->add_option(
       "--method", f.method,
-      "integrator of every flight: adams, bdf or erk (default: the config's integrator.method; "
-      "erk is about twice as fast here, see BENCHMARKS.md for its effect on outcomes)");
+      "integrator of every flight: erk, adams or bdf (default: the config's integrator.method, "
+      "erk in the built-in defaults; the shipped policy's stored config names adams; erk is "
+      "about twice as fast here and the closer to a tighter reference, BENCHMARKS.md)");
   cmd->add_option("--out", f.out_dir, "report directory (replaced when the new report is complete)")
       ->capture_default_str();
   cmd->add_flag("--trajectories", f.trajectories, "also write every flight's trajectory CSV");
