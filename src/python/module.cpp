@@ -378,6 +378,7 @@ py::dict Simulate(const std::string& config_path, const std::vector<std::string>
       {"alpha_rad", [](const TrajectorySample& s) { return s.u.alpha_rad; }},
       {"thrust_n", [](const TrajectorySample& s) { return s.u.thrust_n; }},
       {"mass_kg", [](const TrajectorySample& s) { return s.mass_kg; }},
+      {"downrange_km", [](const TrajectorySample& s) { return s.downrange_km; }},
       {"density_kgm3", [](const TrajectorySample& s) { return s.point.density_kgm3; }},
       {"speed_ms", [](const TrajectorySample& s) { return s.point.speed_ms; }},
       {"mach", [](const TrajectorySample& s) { return s.point.mach; }},

@@ -318,6 +318,10 @@ class SimulatorAndToolsTest(unittest.TestCase):
         t = py["trajectory"]
         self.assertAlmostEqual(t["altitude_km"][0], 300.0)
         self.assertEqual(len(t["t_s"]), len(t["speed_ms"]))
+        # the ground flown grows along the glide and ends where the summary says
+        self.assertEqual(t["downrange_km"][0], 0.0)
+        self.assertTrue(all(b >= a for a, b in zip(t["downrange_km"], t["downrange_km"][1:])))
+        self.assertEqual(t["downrange_km"][-1], py["summary"]["downrange_km"])
 
     def test_simulate_with_controls_and_bad_controls(self):
         out = titanrl.simulate(None, {"simulation.initial_altitude_km": 100.0}, controls=[[0.0, 0.0, 0.0]])
