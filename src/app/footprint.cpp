@@ -174,7 +174,7 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
                                                 ? nlohmann::json(p.result.cost / free_result.cost)
                                                 : nlohmann::json(nullptr)},
                      {"touchdown_downrange_km", p.result.downrange_km},
-                     {"miss_m", 1000.0 * (p.result.downrange_km - p.site_km)},
+                     {"miss_m", p.miss_m()},
                      {"vertical_speed_ms", p.result.vertical_speed_ms},
                      {"horizontal_speed_ms", p.result.horizontal_speed_ms},
                      {"propellant_used_kg", p.result.propellant_used_kg},
@@ -194,9 +194,8 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
     for (const FootprintPoint& p : curve) {
       os << p.site_km << "," << ToString(p.result.status) << "," << p.result.cost << ",";
       if (free_result.success) os << p.result.cost / free_result.cost;
-      os << "," << p.result.downrange_km << "," << 1000.0 * (p.result.downrange_km - p.site_km)
-         << "," << p.result.vertical_speed_ms << "," << p.result.horizontal_speed_ms << ","
-         << p.result.propellant_used_kg << "\n";
+      os << "," << p.result.downrange_km << "," << p.miss_m() << "," << p.result.vertical_speed_ms
+         << "," << p.result.horizontal_speed_ms << "," << p.result.propellant_used_kg << "\n";
     }
   });
   if (request.plot_format != "none" && free_result.success) {
@@ -263,7 +262,7 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
     std::cout << "  site " << Fixed(p.site_km, 3) << " km: " << ToString(p.result.status)
               << ", heat x"
               << (free_result.success ? Fixed(p.result.cost / free_result.cost, 4) : "n/a")
-              << ", miss " << Fixed(1000.0 * (p.result.downrange_km - p.site_km), 2) << " m\n";
+              << ", miss " << Fixed(p.miss_m(), 2) << " m\n";
   }
   if (!near_shift.empty()) {
     const nlohmann::json near = stats(near_shift), far = stats(far_shift);

@@ -61,6 +61,8 @@ ReachableSites BracketReachableSites(const std::shared_ptr<const FlightModel>& m
 struct FootprintPoint {
   double site_km = 0.0;
   OptimalControlResult result;
+  /// the solution's touchdown miss of the site (m, positive beyond it)
+  double miss_m() const { return kMetersPerKm * (result.downrange_km - site_km); }
 };
 
 /// The heat-optimal landing (options' own cost) to each site, each warm-started from the

@@ -35,13 +35,13 @@ SegmentState SegmentDerivative(const FlightModel& model, const SegmentState& z, 
 }
 
 namespace {
-// The integrated values: the flight states, the integrands and, when asked, the downrange (then
-// the Simulator's components; y[6] is z's kSegmentDownrange). The mass is not among them: at
-// constant thrust it falls linearly, m(t) = m0 + mdot t, and is evaluated exactly.
-constexpr int kMaxValues = kIntegratedComponents;
-static_assert(kMaxValues == 7, "y = [h, ur, ut, heat, q, T0, downrange]");
+// The integrated values: the flight states, the integrands and the downrange (the Simulator's
+// components; y[6] is z's kSegmentDownrange). The mass is not among them: at constant thrust it
+// falls linearly, m(t) = m0 + mdot t, and is evaluated exactly.
+constexpr int kValues = kIntegratedComponents;
+static_assert(kValues == 7, "y = [h, ur, ut, heat, q, T0, downrange]");
 // z's index of each integrated value
-constexpr int kZIndex[kMaxValues] = {0, 1, 2, 3, 4, 5, kSegmentDownrange};
+constexpr int kZIndex[kValues] = {0, 1, 2, 3, 4, 5, kSegmentDownrange};
 // scales of the columns for error control: alpha ~ 1 rad, thrust ~ 100 N, h ~ 1 km, speeds ~ 0.1
 // km/s, mass ~ 100 kg
 constexpr double kColumnScale[kSensitivityColumns] = {1.0, 100.0, 1.0, 0.1, 0.1, 100.0};
@@ -141,35 +141,34 @@ struct SegmentCallbacks {
     dz[3] = p.heating_rate;
     dz[4] = p.dynamic_pressure_pa;
     dz[5] = p.stagnation_temperature_k;
-    const int value_count = self->values_;
     dz[6] = self->model_->DownrangeRateKms(z);
-    if (N_VGetLength(y) == value_count) return 0;
+    if (N_VGetLength(y) == kValues) return 0;
     // d(z_dot) / d(h, ur, ut, alpha, thrust, mass); the downrange's row R ut / (R + h) by hand
-    double jac[kMaxValues][FlightModel::kJacobianColumns];
-    static_assert(FlightModel::kJacobianRows == kMaxValues - 1, "the model's rows, then downrange");
+    double jac[kValues][FlightModel::kJacobianColumns];
+    static_assert(FlightModel::kJacobianRows == kValues - 1, "the model's rows, then downrange");
     if (!self->model_->Jacobian(z, force_mass_kg, u, jac, &self->hint_))
       DifferenceJacobian(*self->model_, z, force_mass_kg, u, jac, self);
-    {
+    {  // the downrange's row
       const double radius_km = self->model_->planet().radius_km, r_km = radius_km + z[0];
-      double* row = jac[value_count - 1];
+      double* row = jac[kValues - 1];
       std::fill(row, row + FlightModel::kJacobianColumns, 0.0);
       row[0] = -radius_km * z[2] / (r_km * r_km);
       row[2] = radius_km / r_km;
     }
     const bool mass_acts = vehicle.depletes_mass() && mass_kg >= vehicle.dry_mass_kg();
-    const int columns = static_cast<int>(N_VGetLength(y) / value_count) - 1;
+    const int columns = static_cast<int>(N_VGetLength(y) / kValues) - 1;
     for (int c = 0; c < columns; ++c) {
-      const double* v = z + value_count * (1 + c);
-      double* out = dz + value_count * (1 + c);
-      for (int i = 0; i < value_count; ++i) {
+      const double* v = z + kValues * (1 + c);
+      double* out = dz + kValues * (1 + c);
+      for (int i = 0; i < kValues; ++i) {
         out[i] = jac[i][0] * v[0] + jac[i][1] * v[1] + jac[i][2] * v[2];
       }
       if (c < 2) {  // columns 0 and 1: alpha and thrust
-        for (int i = 0; i < value_count; ++i) out[i] += jac[i][3 + c];
+        for (int i = 0; i < kValues; ++i) out[i] += jac[i][3 + c];
       }
       if (mass_acts && (c == 1 || c == 5)) {
         const double dmass = c == 1 ? -t / vehicle.exhaust_speed_ms() : 1.0;
-        for (int i = 0; i < value_count; ++i) out[i] += jac[i][5] * dmass;
+        for (int i = 0; i < kValues; ++i) out[i] += jac[i][5] * dmass;
       }
     }
     return 0;
@@ -182,16 +181,15 @@ struct SegmentCallbacks {
     const double* x = N_VGetArrayPointer(y);
     double* w = N_VGetArrayPointer(ewt);
     const sunindextype n = N_VGetLength(y);
-    const int value_count = self->values_;
     for (sunindextype i = 0; i < n; ++i) w[i] = 0.0;
     FlightStateErrorWeights(self->options_, x, w);
-    if (n > value_count && self->sensitivity_error_control_) {
-      for (int c = 0; c < n / value_count - 1; ++c) {
+    if (n > kValues && self->sensitivity_error_control_) {
+      for (int c = 0; c < n / kValues - 1; ++c) {
         // CVODES's estimated sensitivity weights: scale * w(scale * s)
         const double scale = kColumnScale[c];
-        const double* column = x + value_count * (1 + c);
+        const double* column = x + kValues * (1 + c);
         const double scaled[3] = {scale * column[0], scale * column[1], scale * column[2]};
-        double* wc = w + value_count * (1 + c);
+        double* wc = w + kValues * (1 + c);
         FlightStateErrorWeights(self->options_, scaled, wc);
         for (int i = 0; i < 3; ++i) wc[i] *= scale;
       }
@@ -215,13 +213,11 @@ struct SegmentCallbacks {
 SegmentIntegrator::SegmentIntegrator(std::shared_ptr<const FlightModel> model,
                                      IntegratorOptions options)
     : model_(std::move(model)), options_(options), sun_(std::make_unique<Sundials>()) {
-  const int value_count = values_;
   Validate(options_);
   Sundials& s = *sun_;
   Check(SUNContext_Create(nullptr, &s.ctx), "SUNContext_Create");
-  const int augmented = value_count * (1 + ColumnsOf(*model_));  // z and dz/d(column)
-  for (auto [system, size] :
-       {std::pair{&s.values, value_count}, std::pair{&s.augmented, augmented}}) {
+  const int augmented = kValues * (1 + ColumnsOf(*model_));  // z and dz/d(column)
+  for (auto [system, size] : {std::pair{&s.values, kValues}, std::pair{&s.augmented, augmented}}) {
     system->y = N_VNew_Serial(size, s.ctx);
     N_VConst(0.0, system->y);
     UseNormWithoutDownrange(system->y);
@@ -252,7 +248,6 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
                                      SegmentEnd end, double duration_s, double target_km,
                                      double max_duration_s, bool sensitivities) {
   Sundials::System& system = sensitivities ? sun_->augmented : sun_->values;
-  const int value_count = values_;
   const VehicleParams& vehicle = model_->vehicle();
   const int columns = ColumnsOf(*model_);
   SegmentResult r;
@@ -292,7 +287,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
   y[1] = x0[1];
   y[2] = x0[2];
   if (sensitivities) {
-    for (int c = 2; c < 5; ++c) y[value_count * (1 + c) + (c - 2)] = 1.0;
+    for (int c = 2; c < 5; ++c) y[kValues * (1 + c) + (c - 2)] = 1.0;
   }
   // every segment starts afresh (also the step-size estimate), so a segment's numbers do not
   // depend on which segments the same integrator ran before (threads = any count)
@@ -334,7 +329,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
         r.minimum_altitude_km = y[0];
         if (sensitivities) {
           // at a minimum ur = 0, so the time shift of the minimum drops out: dh_min = S_h
-          for (int c = 0; c < columns; ++c) r.dminimum[c] = y[value_count * (1 + c)];
+          for (int c = 0; c < columns; ++c) r.dminimum[c] = y[kValues * (1 + c)];
         }
       }
       continue;
@@ -344,7 +339,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
   }
   r.ok = true;
   r.duration_s = t;
-  for (int i = 0; i < value_count; ++i) r.z[kZIndex[i]] = y[i];
+  for (int i = 0; i < kValues; ++i) r.z[kZIndex[i]] = y[i];
   r.z[kSegmentMass] = mass0_kg_ + mass_rate_kgs_ * t;
   // the flight ends on the ground: exactly there (the root is found to ~1e-12 km), so that the
   // next segment sees a flight that has ended
@@ -352,7 +347,7 @@ SegmentResult SegmentIntegrator::Run(const State& x0, double mass0_kg, const Con
   r.rhs_evaluations = rhs_evaluations_;
   if (!sensitivities) return r;
   for (int c = 0; c < columns; ++c) {
-    for (int i = 0; i < value_count; ++i) r.dz[c][kZIndex[i]] = y[value_count * (1 + c) + i];
+    for (int i = 0; i < kValues; ++i) r.dz[c][kZIndex[i]] = y[kValues * (1 + c) + i];
   }
   if (vehicle.depletes_mass()) {  // m = m0 - T t / (Isp g0) at the segment's (fixed) end
     r.dz[1][kSegmentMass] = -t / vehicle.exhaust_speed_ms();

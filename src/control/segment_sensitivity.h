@@ -94,8 +94,6 @@ class SegmentIntegrator {
   friend struct SegmentCallbacks;
   std::shared_ptr<const FlightModel> model_;
   IntegratorOptions options_;
-  /// the integrated values: the flight states, the integrands and the downrange
-  static constexpr int values_ = kIntegratedComponents;
   struct Sundials;
   std::unique_ptr<Sundials> sun_;
   Controls controls_;

@@ -7,6 +7,8 @@
 #include <cmath>
 #include <string>
 
+#include "sim/units.h"
+
 namespace titanrl {
 
 /// The [target] section.
@@ -21,7 +23,7 @@ struct LandingSite {
 
   /// The signed miss (m) of a touchdown at `downrange_km`: positive beyond the site.
   double MissM(double touchdown_downrange_km) const {
-    return 1000.0 * (touchdown_downrange_km - downrange_km);
+    return kMetersPerKm * (touchdown_downrange_km - downrange_km);
   }
   bool OnTarget(double touchdown_downrange_km) const {
     return std::fabs(MissM(touchdown_downrange_km)) <= tolerance_m;
