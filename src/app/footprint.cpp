@@ -28,15 +28,15 @@ double SecondsSince(std::chrono::steady_clock::time_point start) {
 nlohmann::json EndJson(const ReachableEnd& end) {
   const OptimalControlResult& r = end.at_end;
   return {{"reached_km", end.reached_km},
-          {"first_failed_km",
-           std::isfinite(end.failed_km) ? nlohmann::json(end.failed_km) : nlohmann::json(nullptr)},
+          {"optimal", end.optimal},
           {"solves", end.solves},
-          {"heat_load", r.cost},
+          {"status", ToString(r.status)},
+          {"iterations", r.iterations},
+          {"heat_load", r.heat_load},
           {"touchdown_time_s", r.touchdown_time_s},
           {"vertical_speed_ms", r.vertical_speed_ms},
           {"horizontal_speed_ms", r.horizontal_speed_ms},
-          {"propellant_used_kg", r.propellant_used_kg},
-          {"status", ToString(r.status)}};
+          {"propellant_used_kg", r.propellant_used_kg}};
 }
 
 }  // namespace
@@ -65,25 +65,27 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
   site_options.target = config.target;
   ReachableSites reach;
   if (free_result.success) {
-    reach = BracketReachableSites(model, config.integrator, site_options, free_result);
+    reach = SolveReachableSites(model, config.integrator, site_options, free_result);
     spdlog::info(
-        "footprint: nearest site reached {:.3f} km (none at {:.3f} km), farthest {:.3f} "
-        "km (none at {:.3f} km), {} solves",
-        reach.near.reached_km, reach.near.failed_km, reach.far.reached_km, reach.far.failed_km,
-        reach.near.solves + reach.far.solves);
+        "footprint: nearest soft landing {:.3f} km ({}), farthest {:.3f} km ({}), {} solves",
+        reach.near.reached_km, ToString(reach.near.at_end.status), reach.far.reached_km,
+        ToString(reach.far.at_end.status), reach.near.solves + reach.far.solves);
   }
   std::vector<FootprintPoint> curve;
   if (free_result.success) {
-    // the sites from the near end to the far end
-    const double lo = reach.near.reached_km, hi = reach.far.reached_km;
+    // the sites from the near end to the far end, the ends moved inside by half the plan
+    // tolerance (at an extreme of the downrange the site's constraint leaves a single point)
+    const double inset_km = 0.5 * site_options.target.plan_tolerance_m / kMetersPerKm;
+    const double lo = reach.near.reached_km + inset_km, hi = reach.far.reached_km - inset_km;
     std::vector<double> sites;
     for (int i = 0; i < request.sites; ++i)
       sites.push_back(lo + (hi - lo) * i / (request.sites - 1));
-    curve = SolveFootprintCurve(model, config.integrator, site_options, sites, guess);
+    curve = SolveFootprintCurve(model, config.integrator, site_options, sites,
+                                {guess, &reach.near.at_end, &reach.far.at_end});
     for (const FootprintPoint& p : curve) {
       spdlog::info("footprint: site {:.3f} km: {} heat load {:.6e} (x{:.4f} of free)", p.site_km,
-                   ToString(p.result.status), p.result.cost,
-                   free_result.success ? p.result.cost / free_result.cost : NAN);
+                   ToString(p.result.status), p.result.heat_load,
+                   free_result.success ? p.result.heat_load / free_result.cost : NAN);
     }
   }
   const double nominal_s = SecondsSince(start);
@@ -109,7 +111,7 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
       WarmStartFromControls(case_problem, free_result);
       const OptimalControlResult case_free = SolveOptimalLanding(case_problem, {});
       const ReachableSites r =
-          case_free.success ? BracketReachableSites(case_model, config.integrator, co, case_free)
+          case_free.success ? SolveReachableSites(case_model, config.integrator, co, case_free)
                             : ReachableSites{};
       nlohmann::json row = {{"case", c.index},
                             {"density_scale", c.density_scale},
@@ -169,16 +171,17 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
     sites.push_back({{"site_km", p.site_km},
                      {"status", ToString(p.result.status)},
                      {"success", p.result.success},
-                     {"heat_load", p.result.cost},
-                     {"heat_ratio_to_free", free_result.success
-                                                ? nlohmann::json(p.result.cost / free_result.cost)
-                                                : nlohmann::json(nullptr)},
+                     {"heat_load", p.result.heat_load},
+                     {"heat_ratio_to_free",
+                      free_result.success ? nlohmann::json(p.result.heat_load / free_result.cost)
+                                          : nlohmann::json(nullptr)},
                      {"touchdown_downrange_km", p.result.downrange_km},
                      {"miss_m", p.miss_m()},
                      {"vertical_speed_ms", p.result.vertical_speed_ms},
                      {"horizontal_speed_ms", p.result.horizontal_speed_ms},
                      {"propellant_used_kg", p.result.propellant_used_kg},
                      {"iterations", p.result.iterations},
+                     {"solves", p.solves},
                      {"wall_time_s", p.result.wall_time_s}});
   }
   j["sites"] = sites;
@@ -192,8 +195,8 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
           "vertical_speed_ms,horizontal_speed_ms,propellant_used_kg\n"
        << std::setprecision(12);
     for (const FootprintPoint& p : curve) {
-      os << p.site_km << "," << ToString(p.result.status) << "," << p.result.cost << ",";
-      if (free_result.success) os << p.result.cost / free_result.cost;
+      os << p.site_km << "," << ToString(p.result.status) << "," << p.result.heat_load << ",";
+      if (free_result.success) os << p.result.heat_load / free_result.cost;
       os << "," << p.result.downrange_km << "," << p.miss_m() << "," << p.result.vertical_speed_ms
          << "," << p.result.horizontal_speed_ms << "," << p.result.propellant_used_kg << "\n";
     }
@@ -205,9 +208,9 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
     for (const FootprintPoint& p : curve) {
       if (p.result.success) {
         solved.x.push_back(p.site_km);
-        solved.y.push_back(p.result.cost);
-        low = std::min(low, p.result.cost);
-        high = std::max(high, p.result.cost);
+        solved.y.push_back(p.result.heat_load);
+        low = std::min(low, p.result.heat_load);
+        high = std::max(high, p.result.heat_load);
       }
     }
     if (!std::isfinite(low)) low = high = free_result.cost;
@@ -223,8 +226,8 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
     panel.y_label = "heat load, sqrt(kg/m^3) (m/s)^3 s";
     panel.series = {solved};
     if (!failed.x.empty()) panel.series.push_back(failed);
-    for (const auto& [name, km] : {std::pair{"nearest site reached", reach.near.reached_km},
-                                   std::pair{"farthest site reached", reach.far.reached_km}}) {
+    for (const auto& [name, km] : {std::pair{"nearest soft landing", reach.near.reached_km},
+                                   std::pair{"farthest soft landing", reach.far.reached_km}}) {
       panel.series.push_back(
           PlotSeries{name, {km, km}, {low, high}, false, "lines dt 2 lw 2 lc rgb 'black'"});
     }
@@ -251,8 +254,8 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
   }
   auto bracket = [](const ReachableEnd& e) {
     return Fixed(e.reached_km, 1) + " km" +
-           (std::isfinite(e.failed_km) ? " (none at " + Fixed(e.failed_km, 1) + " km)"
-                                       : " (the probes stopped there)");
+           (e.optimal ? " (a converged extreme)"
+                      : " (at least: the solve ended with " + ToString(e.at_end.status) + ")");
   };
   std::cout << "  reachable with a soft touchdown: " << bracket(reach.near) << " to "
             << bracket(reach.far) << "; " << reach.near.solves + reach.far.solves
@@ -261,7 +264,7 @@ int RunFootprint(const Config& config, const FootprintRequest& request) {
   for (const FootprintPoint& p : curve) {
     std::cout << "  site " << Fixed(p.site_km, 3) << " km: " << ToString(p.result.status)
               << ", heat x"
-              << (free_result.success ? Fixed(p.result.cost / free_result.cost, 4) : "n/a")
+              << (free_result.success ? Fixed(p.result.heat_load / free_result.cost, 4) : "n/a")
               << ", miss " << Fixed(p.miss_m(), 2) << " m\n";
   }
   if (!near_shift.empty()) {

@@ -264,11 +264,7 @@ int RunOptimize(const OptimizeFlags& f) {
                  free_result.downrange_km, ToString(o.cost), free_result.cost);
   }
   OptimalLandingProblem problem(model, config.integrator, o);
-  if (user_warm_start) {
-    warm_start(problem);
-  } else if (o.target.enabled && free_result.success) {
-    WarmStartFromControls(problem, free_result);
-  }
+  if (user_warm_start) warm_start(problem);
   StagedDirectory out(f.out_dir, "optimize", "--out");
   const std::string headline =
       fmt::format("optimize: {} variables, {} constraints, {} / {} / {} gradients, cost {}",
@@ -286,39 +282,46 @@ int RunOptimize(const OptimizeFlags& f) {
     log_line(fmt::format("{:>5} {:>16.9f} {:>12.3e} {:>12.3e}", it.iteration, it.objective,
                          it.violation, it.step));
   };
-  OptimalControlResult r = SolveOptimalLanding(problem, log_iteration);
-  if (o.target.enabled && !r.success && !user_warm_start && free_result.success) {
-    // from the constant guess instead of the free landing's controls
-    log_line("from the constant guess:");
-    OptimalLandingProblem cold(model, config.integrator, o);
-    OptimalControlResult second = SolveOptimalLanding(cold, log_iteration);
-    if (second.success) r = std::move(second);
+  OptimalControlResult r;
+  ReachableEnd end;  // with a site the free landing's solves do not reach: that side's end
+  bool end_solved = false;
+  if (o.target.enabled && !user_warm_start && free_result.success) {
+    // from the free landing, the constant guess, then stepping the site out from the free
+    // landing; then from the soft landing nearest or farthest from the start
+    log_line("from the free landing:");
+    r = SolveSite(model, config.integrator, o, {&free_result}, 4, log_iteration).result;
+    if (!r.success && !IsFeasibleLanding(r, o)) {
+      const double direction = o.target.downrange_km < free_result.downrange_km ? -1.0 : 1.0;
+      end = SolveReachableEnd(model, config.integrator, o, free_result, direction);
+      end_solved = true;
+      spdlog::info("the {} soft landing: {:.3f} km ({})", direction < 0.0 ? "nearest" : "farthest",
+                   end.reached_km, ToString(end.at_end.status));
+      if (direction * (o.target.downrange_km - end.reached_km) <= 0.0) {
+        log_line(fmt::format("from the {} soft landing at {:.3f} km:",
+                             direction < 0.0 ? "nearest" : "farthest", end.reached_km));
+        OptimalControlResult second =
+            SolveSite(model, config.integrator, o, {&end.at_end}, 4, log_iteration).result;
+        if (second.success || IsFeasibleLanding(second, o)) r = std::move(second);
+      }
+    }
+  } else {
+    r = SolveOptimalLanding(problem, log_iteration);
   }
   solver_log += BriefReport(r, o);
   // with a site: what it costs against the free landing, or why there is no landing there
   nlohmann::json site_json;
   if (o.target.enabled) {
-    if (!r.success && free_result.success) {
-      // bracket the reachable end on the site's side: a site beyond it is unreachable
-      const double direction = o.target.downrange_km < free_result.downrange_km ? -1.0 : 1.0;
-      // stepping out from the free landing, the step doubling, until a site is not reached (no
-      // halving of the gap: the verdict needs a failure short of the site, not the end itself)
-      BracketOptions probes;
-      probes.resolution_km = INFINITY;
-      probes.probe_iterations = o.max_iterations;
-      const ReachableEnd end =
-          BracketReachableEnd(model, config.integrator, o, free_result, direction, probes);
-      const bool beyond = std::isfinite(end.failed_km) &&
-                          direction * (o.target.downrange_km - end.failed_km) >= 0.0;
-      if (beyond) {
-        std::cerr << "titanrl: unreachable: target.downrange_km = " << o.target.downrange_km
-                  << ": from this start soft landings within the propellant budget were solved "
-                  << (direction < 0.0 ? "down to " : "up to ") << Fixed(end.reached_km, 1)
-                  << " km and none at " << Fixed(end.failed_km, 1)
-                  << " km (a solve that fails is no proof that no landing exists there; "
-                     "nothing written)\n";
-        return 1;
-      }
+    if (!r.success && end_solved && end.optimal &&
+        (o.target.downrange_km - end.reached_km) * (end.reached_km - free_result.downrange_km) >
+            0.0) {
+      const bool near = end.reached_km < free_result.downrange_km;
+      std::cerr << "titanrl: unreachable: target.downrange_km = " << o.target.downrange_km
+                << ": from this start the " << (near ? "nearest" : "farthest")
+                << " soft touchdown within the propellant budget that the solver finds lands at "
+                << Fixed(end.reached_km, 1)
+                << " km (a converged optimum of the downrange, a local one: no proof that no "
+                   "landing exists beyond it; nothing written)\n";
+      return 1;
     }
     site_json = {{"downrange_km", o.target.downrange_km},
                  {"tolerance_m", o.target.tolerance_m},
@@ -368,7 +371,12 @@ int RunOptimize(const OptimizeFlags& f) {
                                                   : site_json["cost_ratio_to_free"].get<double>(),
         site_json["free_touchdown_downrange_km"].get<double>());
   }
-  if (!r.success) {  // the solution files are written either way
+  if (!r.success && o.target.enabled && IsFeasibleLanding(r, o)) {
+    std::cerr << "titanrl: not converged: the solve ended in " << ToString(r.status)
+              << " at a landing that meets every constraint, the site's included (its heat "
+                 "load bounds the site's optimum from above; its files are written in "
+              << f.out_dir << ")\n";
+  } else if (!r.success) {  // the solution files are written either way
     std::cerr << "titanrl: failure: the solve ended in " << ToString(r.status)
               << ", not a solution (its files are written in " << f.out_dir << ")\n";
   }

@@ -6,6 +6,7 @@
 // grid's end, not at a physical limit.
 
 #include <cmath>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -13,65 +14,76 @@
 
 namespace titanrl {
 
-/// One end of the reachable interval, bracketed: the farthest site from the free landing on
-/// that side that a heat-optimal solve lands at (soft, within the budget, within the site's
-/// plan tolerance), and the nearest one beyond it that no solve could (NaN when the probes
-/// stopped first).
+/// Whether a solve's reported point is a soft landing that meets every constraint: a converged
+/// optimum, or the best feasible point of a solve stopped at its iteration limit.
+bool IsFeasibleLanding(const OptimalControlResult& r, const OptimalControlOptions& options);
+
+/// One end of the reachable interval: the soft touchdown nearest to the start (direction -1)
+/// or farthest from it (+1) within the budget, solved as the optimal control with the
+/// downrange as its cost (from the free heat optimum's controls, then from the constant guess).
+/// `reached_km` is the downrange of the furthest feasible soft landing the solves found, so
+/// the interval reaches at least that far; `optimal` says that a solve converged within 1 km
+/// of it, a local extreme of the downrange (no proof that no landing lies beyond it). Without
+/// a feasible point it is the free landing.
 struct ReachableEnd {
   double reached_km = 0.0;
-  double failed_km = NAN;
+  bool optimal = false;
   int solves = 0;
-  OptimalControlResult at_end;  ///< the solve at reached_km
+  OptimalControlResult at_end;  ///< the feasible landing at reached_km
 };
+ReachableEnd SolveReachableEnd(const std::shared_ptr<const FlightModel>& model,
+                               const IntegratorOptions& integrator,
+                               const OptimalControlOptions& options,
+                               const OptimalControlResult& free, double direction);
 
-/// The reachable interval of one start: each end found by solving the heat-optimal landing at
-/// sites stepping away from the free landing (`free`, a solved heat optimum), the step doubling
-/// while the solves succeed, then halving the gap between the last success and the first
-/// failure until it is below `resolution_km` (each solve warm-started from the nearest success).
-/// At most `max_solves` solves an end; a failing probe stops at `probe_iterations`.
 struct ReachableSites {
   ReachableEnd near, far;
   bool Reaches(double site_km) const {
     return site_km >= near.reached_km && site_km <= far.reached_km;
   }
-  /// Outside the bracket of an end: a site beyond a failed probe
+  /// Beyond an end the solver converged to: no solve found a soft landing there
   bool Unreachable(double site_km) const {
-    return (std::isfinite(near.failed_km) && site_km <= near.failed_km) ||
-           (std::isfinite(far.failed_km) && site_km >= far.failed_km);
+    return (near.optimal && site_km < near.reached_km) || (far.optimal && site_km > far.reached_km);
   }
 };
-struct BracketOptions {
-  double first_step_km = 25.0;
-  double resolution_km = 5.0;
-  int max_solves = 10;
-  int probe_iterations = 200;
+ReachableSites SolveReachableSites(const std::shared_ptr<const FlightModel>& model,
+                                   const IntegratorOptions& integrator,
+                                   const OptimalControlOptions& options,
+                                   const OptimalControlResult& free);
+
+/// The heat-optimal landing (options' own cost) at the site options.target names: from the
+/// solved landing among `seeds` whose touchdown is nearest the site, then by continuation
+/// (sites stepping from that landing towards the site in `steps` equal steps, each
+/// warm-started from the last, those short of the site at most 150 iterations), then from the
+/// constant guess. It stops at the first converged solve or the
+/// first landing at the site that meets every constraint (a solve stopped at its iteration
+/// limit: its heat load bounds the site's optimum from above). Each solve's iterations go to
+/// `log` when it is set.
+struct SiteSolve {
+  OptimalControlResult result;
+  int solves = 0;
 };
-ReachableEnd BracketReachableEnd(const std::shared_ptr<const FlightModel>& model,
-                                 const IntegratorOptions& integrator,
-                                 const OptimalControlOptions& options,
-                                 const OptimalControlResult& free, double direction,
-                                 const BracketOptions& bracket);
-ReachableSites BracketReachableSites(const std::shared_ptr<const FlightModel>& model,
-                                     const IntegratorOptions& integrator,
-                                     const OptimalControlOptions& options,
-                                     const OptimalControlResult& free,
-                                     const BracketOptions& bracket = {});
+SiteSolve SolveSite(const std::shared_ptr<const FlightModel>& model,
+                    const IntegratorOptions& integrator, const OptimalControlOptions& options,
+                    const std::vector<const OptimalControlResult*>& seeds, int steps = 4,
+                    const std::function<void(const IterationRecord&)>& log = {});
 
 /// One site of the footprint curve: the heat-optimal landing within plan_tolerance_m of it.
 struct FootprintPoint {
   double site_km = 0.0;
   OptimalControlResult result;
+  int solves = 0;
   /// the solution's touchdown miss of the site (m, positive beyond it)
   double miss_m() const { return kMetersPerKm * (result.downrange_km - site_km); }
 };
 
-/// The heat-optimal landing (options' own cost) to each site, each warm-started from the
-/// solved neighbour nearest to it (the first from `guess`).
-std::vector<FootprintPoint> SolveFootprintCurve(const std::shared_ptr<const FlightModel>& model,
-                                                const IntegratorOptions& integrator,
-                                                const OptimalControlOptions& options,
-                                                const std::vector<double>& sites_km,
-                                                const OptimalControlResult* guess = nullptr);
+/// The heat-optimal landing (options' own cost) to each site, solved outwards from the first
+/// seed's touchdown, each from the solved landing nearest to it (seeds included; one attempt
+/// and the constant guess, no continuation). Returned in the order of `sites_km`.
+std::vector<FootprintPoint> SolveFootprintCurve(
+    const std::shared_ptr<const FlightModel>& model, const IntegratorOptions& integrator,
+    const OptimalControlOptions& options, const std::vector<double>& sites_km,
+    const std::vector<const OptimalControlResult*>& seeds);
 
 /// Warm-starts `problem` from a solution's controls, horizon scale and flare altitude (the
 /// same segment count), leaving the solver's point to the problem's own scales.

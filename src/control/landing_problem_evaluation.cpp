@@ -241,6 +241,7 @@ void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool deri
   e->touchdown_time_s = o.start_time_s + T;
   e->vertical_speed_ms = -kMetersPerKm * c.last.z[1];
   e->horizontal_speed_ms = kMetersPerKm * c.last.z[2];
+  e->heat_load = Q[0];
   Row grad(derivatives ? n : 0, 0.0);
   switch (o.cost) {
     case CostKind::kHeatLoad:
@@ -264,6 +265,15 @@ void OptimalLandingProblem::EvaluateCost(const std::vector<double>& x, bool deri
       e->cost = x[index_peak_] * peak_reference_;
       if (derivatives) grad[index_peak_] = peak_reference_;
       break;
+    case CostKind::kMinDownrange:
+    case CostKind::kMaxDownrange: {
+      const double sign = o.cost == CostKind::kMinDownrange ? 1.0 : -1.0;
+      e->cost = sign * (o.initial_downrange_km + c.downrange_km);
+      if (derivatives) {
+        for (int j = 0; j < n; ++j) grad[j] = sign * c.d_downrange[j];
+      }
+      break;
+    }
   }
   e->objective = e->cost / cost_reference_;
   if (derivatives) {

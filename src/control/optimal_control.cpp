@@ -62,6 +62,7 @@ OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
   result.touchdown = e.touchdown;
   result.touchdown_time_s = e.touchdown_time_s;
   result.downrange_km = e.downrange_km;
+  result.heat_load = e.heat_load;
   result.vertical_speed_ms = e.vertical_speed_ms;
   result.horizontal_speed_ms = e.horizontal_speed_ms;
   if (problem.depletes_mass()) {

@@ -32,6 +32,8 @@ enum class CostKind {
   kMeanDynamicPressure,
   kMeanStagnationTemperature,
   kPeakHeatingRate,
+  kMinDownrange,  ///< the touchdown's downrange (km): the footprint's near end
+  kMaxDownrange,  ///< minus the touchdown's downrange (km): the footprint's far end
 };
 enum class TerminalCondition { kTouchdown, kBook };
 enum class Transcription { kSingleShooting, kMultipleShooting };
@@ -287,6 +289,7 @@ struct OptimalControlResult {
   bool touchdown = false;
   /// the ground distance at the end of the solution's flight (km from the flight's start)
   double downrange_km = 0.0;
+  double heat_load = 0.0;  ///< the solution's heat load, whatever its cost
   /// The propellant of the solution's flight (kg): burnt and left (both 0 with constant mass).
   double propellant_used_kg = 0.0, propellant_left_kg = 0.0;
   bool depletes_mass = false;  ///< the vehicle burns propellant (not the chapter's constant mass)
@@ -369,6 +372,7 @@ class OptimalLandingProblem {
     double final_mass_kg = 0.0;                   ///< the mass at the end of the flight
     /// the ground distance at the end of the flight (km, initial_downrange_km included)
     double downrange_km = 0.0;
+    double heat_load = 0.0;  ///< the flight's heat load, whatever the cost
   };
   /// Values (and, with derivatives, gradient and Jacobian: exact or by forward differences
   /// as configured). Cached on x.

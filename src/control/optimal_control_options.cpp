@@ -19,7 +19,9 @@ const std::vector<std::pair<const char*, CostKind>> kCosts = {
     {"mean_heating_rate", CostKind::kMeanHeatingRate},
     {"mean_dynamic_pressure", CostKind::kMeanDynamicPressure},
     {"mean_stagnation_temperature", CostKind::kMeanStagnationTemperature},
-    {"peak_heating_rate", CostKind::kPeakHeatingRate}};
+    {"peak_heating_rate", CostKind::kPeakHeatingRate},
+    {"min_downrange", CostKind::kMinDownrange},
+    {"max_downrange", CostKind::kMaxDownrange}};
 const std::vector<std::pair<const char*, TerminalCondition>> kTerminals = {
     {"touchdown", TerminalCondition::kTouchdown}, {"book", TerminalCondition::kBook}};
 const std::vector<std::pair<const char*, Transcription>> kTranscriptions = {
@@ -98,7 +100,13 @@ void Validate(const OptimalControlOptions& o) {
     Validate(o.target);
     Require(o.terminal == TerminalCondition::kTouchdown, "target.enabled", "true",
             "needs optimal_control.terminal = \"touchdown\" (a site is where the flight lands)");
+    Require(o.cost != CostKind::kMinDownrange && o.cost != CostKind::kMaxDownrange, p + "cost",
+            ToString(o.cost),
+            "must not be a downrange cost with a site (the site fixes the downrange)");
   }
+  Require((o.cost != CostKind::kMinDownrange && o.cost != CostKind::kMaxDownrange) ||
+              o.terminal == TerminalCondition::kTouchdown,
+          p + "cost", ToString(o.cost), "needs optimal_control.terminal = \"touchdown\"");
   Require(std::isfinite(o.initial_downrange_km) && o.initial_downrange_km >= 0.0,
           p + "initial_downrange_km", o.initial_downrange_km, "must be finite and >= 0");
   // IPOPT options that name a file to write or read, or a library to load, would let a config

@@ -37,6 +37,13 @@ nlohmann::json ReadJson(const std::string& path) {
   return nlohmann::json::parse(in);
 }
 
+std::vector<std::string> ReadLines(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
 TEST(OptimizeCliTest, DefaultProblemConvergesMatchesGoldenAndReplays) {
   testing::TempDir dir;
   const Output out = RunTitanrl("optimize --out " + dir.path() + " --plot-format none");
@@ -388,11 +395,52 @@ TEST(OptimizeCliTest, BadSitesAreExitTwoAndAnUnreachableOneSaysSo) {
   const Output out = RunTitanrl("optimize --out " + dir.path() + "/o --target-km 50 " +
                                 "--max-iterations 150 --plot-format none");
   EXPECT_EQ(out.exit_code, 1) << out.text;
-  EXPECT_NE(out.text.find("titanrl: unreachable: target.downrange_km = 50: from this start soft "
-                          "landings within the propellant budget were solved down to"),
+  EXPECT_NE(out.text.find("titanrl: unreachable: target.downrange_km = 50: from this start the "
+                          "nearest soft touchdown within the propellant budget that the solver "
+                          "finds lands at"),
             std::string::npos)
       << out.text;
   EXPECT_FALSE(std::filesystem::exists(dir.path() + "/o"));
+}
+
+// The footprint: its ends are soft landings the downrange solves found on either side of the
+// free landing, each site's landing lies within the plan tolerance of it where it converged,
+// and the files say so (few iterations: the test is of the command's form, not of the solver)
+TEST(OptimizeCliTest, TheFootprintBracketsTheFreeLandingAndSolvesItsSites) {
+  testing::TempDir dir;
+  const Output out = RunTitanrl("optimize --footprint 2 --max-iterations 100 --out " + dir.path() +
+                                "/fp --plot-format png");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  EXPECT_NE(out.text.find("reachable with a soft touchdown"), std::string::npos) << out.text;
+  const nlohmann::json j = ReadJson(dir.path() + "/fp/footprint.json");
+  const double free_km = j["free_landing"]["downrange_km"].get<double>();
+  const double near_km = j["nearest"]["reached_km"].get<double>();
+  const double far_km = j["farthest"]["reached_km"].get<double>();
+  EXPECT_LE(near_km, free_km);
+  EXPECT_GE(far_km, free_km);
+  EXPECT_GT(far_km - near_km, 1.0) << j["nearest"] << j["farthest"];
+  // each end is a soft landing within the limits
+  for (const char* end : {"nearest", "farthest"}) {
+    EXPECT_LE(j[end]["vertical_speed_ms"].get<double>(), 1.5 + 1e-6) << end;
+    EXPECT_LE(j[end]["horizontal_speed_ms"].get<double>(), 3.0 + 1e-6) << end;
+  }
+  ASSERT_EQ(j["sites"].size(), 2u);
+  for (const auto& site : j["sites"]) {
+    EXPECT_GE(site["site_km"].get<double>(), near_km);
+    EXPECT_LE(site["site_km"].get<double>(), far_km);
+    if (site["success"].get<bool>())
+      EXPECT_LE(std::fabs(site["miss_m"].get<double>()), 10.0 + 1e-6);
+  }
+  EXPECT_EQ(ReadLines(dir.path() + "/fp/footprint.csv").size(), 3u);
+  EXPECT_TRUE(std::filesystem::exists(dir.path() + "/fp/footprint.png"));
+  for (const auto& [args, fragment] :
+       {std::pair{"--footprint 1", "--footprint = 1: must be in [2, 200] sites"},
+        std::pair{"--footprint 3 --footprint-cases -1", "--footprint-cases = -1: must be in"}}) {
+    const Output bad = RunTitanrl(std::string("optimize --out ") + dir.path() + "/bad " + args);
+    EXPECT_EQ(bad.exit_code, 2) << args << "\n" << bad.text;
+    EXPECT_NE(bad.text.find(fragment), std::string::npos) << bad.text;
+    EXPECT_FALSE(std::filesystem::exists(dir.path() + "/bad"));
+  }
 }
 
 }  // namespace

@@ -139,6 +139,33 @@ TEST(OptimalControlTest, GradientsWithASite) {
   CheckGradients(o);
 }
 
+// The footprint's costs: the touchdown's downrange, or minus it, with the heat load reported
+// beside it; their gradients against finite differences (one transcription each).
+TEST(OptimalControlTest, DownrangeCostsAreTheTouchdownsDownrangeWithExactGradients) {
+  OptimalControlOptions o = Small();
+  OptimalLandingProblem heat(Model(true), IntegratorOptions{}, o);
+  const auto h = heat.Evaluate(heat.InitialPoint(), false);
+  ASSERT_TRUE(h.ok) << h.message;
+  for (const CostKind cost : {CostKind::kMinDownrange, CostKind::kMaxDownrange}) {
+    o.cost = cost;
+    o.initial_downrange_km = 3.0;
+    o.transcription = Transcription::kSingleShooting;
+    OptimalLandingProblem p(Model(true), IntegratorOptions{}, o);
+    const auto e = p.Evaluate(p.InitialPoint(), false);
+    ASSERT_TRUE(e.ok) << e.message;
+    const double sign = cost == CostKind::kMinDownrange ? 1.0 : -1.0;
+    EXPECT_NEAR(e.cost, sign * (h.downrange_km + 3.0), 1e-9);
+    EXPECT_EQ(e.heat_load, h.heat_load);  // the same flight
+    EXPECT_EQ(e.heat_load, h.cost);
+    if (cost == CostKind::kMaxDownrange) o.transcription = Transcription::kMultipleShooting;
+    CheckGradients(o);
+  }
+  // a downrange cost with a site is refused: the site fixes the downrange
+  o.target.enabled = true;
+  o.target.downrange_km = 900.0;
+  EXPECT_THROW(Validate(o), InputError);
+}
+
 TEST(OptimalControlTest, TheSiteIsATerminalConstraintOnTheDownrange) {
   OptimalControlOptions o = Small();
   // constant mass: the guess burns more than a budget would hold, and the problem flies on
