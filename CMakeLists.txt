@@ -8,6 +8,13 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
 endif()
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# with ccache (tools/setup installs it) a copied checkout compiles from the original's cache:
+# paths below the source tree are hashed relative to it
+find_program(TITANRL_CCACHE ccache)
+if(TITANRL_CCACHE AND NOT CMAKE_CXX_COMPILER_LAUNCHER)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CMAKE_COMMAND} -E env CCACHE_BASEDIR=${PROJECT_SOURCE_DIR}
+                                  CCACHE_NOHASHDIR=1 ${TITANRL_CCACHE})
+endif()
 # the libraries also go into the Python extension (a shared object); without semantic
 # interposition, -fPIC keeps the inlining of a non-PIC build
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)

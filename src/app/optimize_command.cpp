@@ -179,7 +179,8 @@ CLI::App* AddOptimizeCommand(CLI::App& app, OptimizeFlags& flags) {
                   "many sites between them (2-200): footprint.{json,csv} and a figure in --out");
   cmd->add_option("--footprint-cases", flags.footprint_cases,
                   "with --footprint: also the reachable interval of this many dispersed cases "
-                  "(evaluation dispersions and seed; two solves each)");
+                  "(evaluation dispersions and seed; a free solve and two to four downrange solves "
+                  "each)");
   AddPlotFormatOption(cmd, &flags.plot_format, "the optimum figure");
   return cmd;
 }
