@@ -47,7 +47,7 @@ CLI::App* AddEvaluateCommand(CLI::App& app, EvaluateFlags& f) {
       "--contenders", f.contenders,
       "comma-separated: policy, replanning, open_loop (default evaluation.contenders: "
       "policy,open_loop; the "
-      "re-planning guidance takes about 15 s per case on one core, the oracle as long)");
+      "re-planning guidance takes about 2.5 s per case on one core, the oracle about 14 s)");
   cmd->add_flag(
       "--oracle", f.oracle,
       "also solve every case with its own true model: which cases can land softly at all, and each "

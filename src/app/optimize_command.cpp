@@ -287,8 +287,8 @@ int RunOptimize(const OptimizeFlags& f) {
   ReachableEnd end;  // with a site the free landing's solves do not reach: that side's end
   bool end_solved = false;
   if (o.target.enabled && !user_warm_start && free_result.success) {
-    // from the free landing, the constant guess, then stepping the site out from the free
-    // landing; then from the soft landing nearest or farthest from the start
+    // from the free landing, by continuation from it, from the constant guess; where none
+    // lands at the site, from the soft landing nearest to or farthest from the start
     log_line("from the free landing:");
     r = SolveSite(model, config.integrator, o, {&free_result}, 4, log_iteration).result;
     if (!r.success && !IsFeasibleLanding(r, o)) {

@@ -161,7 +161,7 @@ struct GuidanceOptions {
   int max_iterations = 200;  ///< IPOPT iterations of a re-plan
   /// wall-clock budget of a re-plan (s): the guidance's compute budget; 0: none (max_iterations
   /// alone, so that guided flights repeat exactly)
-  double max_replan_s = 0.45;
+  double max_replan_s = 0.14;
   ReplanAdoption adopt = ReplanAdoption::kImproved;
   /// The guidance plans to touchdown limits this much inside the success limits (m/s, both
   /// speeds), so that its model's errors over the last re-planned stretch leave room
