@@ -74,7 +74,6 @@ ReachableEnd SolveReachableEnd(const std::shared_ptr<const FlightModel>& model,
   end.at_end = free;
   // the furthest feasible landing is the end; it is optimal where a converged solve landed
   // within kEndToleranceKm of it
-  bool found = false;
   double converged_km = NAN;
   auto consider = [&](OptimalControlResult r) {
     ++end.solves;
@@ -84,7 +83,6 @@ ReachableEnd SolveReachableEnd(const std::shared_ptr<const FlightModel>& model,
       converged_km = r.downrange_km;
     }
     if (direction * (r.downrange_km - end.reached_km) >= 0.0) {
-      found = true;
       end.reached_km = r.downrange_km;
       end.at_end = std::move(r);
     }
@@ -93,7 +91,7 @@ ReachableEnd SolveReachableEnd(const std::shared_ptr<const FlightModel>& model,
   consider(SolveOnce(model, integrator, o, free.segments.empty() ? nullptr : &free, {}));
   // not converged from the free landing's controls (the heat optimum can hold the solve in
   // its neighbourhood): from the constant guess too, the further of the two kept
-  if (!found || !end.optimal) consider(SolveOnce(model, integrator, o, nullptr, {}));
+  if (!end.optimal) consider(SolveOnce(model, integrator, o, nullptr, {}));
   return end;
 }
 
