@@ -57,9 +57,7 @@ BudgetPoint SolveBudget(const Config& config, double budget_kg,
     }
     return SolveOptimalLanding(problem, nullptr);
   };
-  auto soft = [&](const OptimalControlResult& r) {
-    return r.touchdown && r.max_violation <= o.constraint_tolerance;
-  };
+  auto soft = [&](const OptimalControlResult& r) { return IsFeasibleLanding(r, o); };
   const bool warm_usable = warm && !warm->segments.empty();
   if (cold || !warm_usable) p.result = solve(false);
   // also from the neighbouring budget's optimum, the better of the two kept
@@ -87,14 +85,13 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
     Require(std::isfinite(b) && b >= 0.0 && b < config.vehicle.mass_kg,
             "--budget-sweep[" + std::to_string(i) + "]", b,
             "must be >= 0 and below vehicle.mass_kg (the budget is part of the vehicle's mass)");
-    Require(i == 0 || b > request.budgets_kg[i - 1], "--budget-sweep[" + std::to_string(i) + "]",
-            b, "budgets must increase");
+    Require(i == 0 || b > request.budgets_kg[i - 1], "--budget-sweep[" + std::to_string(i) + "]", b,
+            "budgets must increase");
   }
   Require(std::isfinite(request.resolution_kg) && request.resolution_kg >= 0.01 &&
               request.resolution_kg <= 1e4,
           "--budget-resolution", request.resolution_kg, "must be in [0.01, 1e4] kg");
-  if (request.plot_format != "none")
-    ValidatePlotPath("x." + request.plot_format, "--plot-format");
+  if (request.plot_format != "none") ValidatePlotPath("x." + request.plot_format, "--plot-format");
   StagedDirectory out(request.out_dir, "optimize", "--out");
 
   // from the largest budget down, each solve also started from the optimum above it (its
@@ -116,7 +113,8 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
   }
   // the smallest budget that lands softly, bracketed between the largest budget below it that
   // does not and itself
-  auto first_soft = std::find_if(points.begin(), points.end(), [](const auto& p) { return p.soft; });
+  auto first_soft =
+      std::find_if(points.begin(), points.end(), [](const auto& p) { return p.soft; });
   std::optional<double> minimum_kg;
   double bracket_low_kg = std::numeric_limits<double>::quiet_NaN();
   if (first_soft != points.end()) {
@@ -150,11 +148,11 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
        << std::setprecision(10);
     for (const BudgetPoint& p : points) {
       const OptimalControlResult& r = p.result;
-      os << p.budget_kg << "," << config.vehicle.mass_kg - p.budget_kg << ","
-         << ToString(r.status) << "," << (p.soft ? 1 : 0) << "," << r.cost << ","
-         << r.propellant_used_kg << "," << r.propellant_left_kg << "," << r.touchdown_time_s << ","
-         << r.vertical_speed_ms << "," << r.horizontal_speed_ms << "," << r.max_violation << ","
-         << r.iterations << "," << r.wall_time_s << "\n";
+      os << p.budget_kg << "," << config.vehicle.mass_kg - p.budget_kg << "," << ToString(r.status)
+         << "," << (p.soft ? 1 : 0) << "," << r.cost << "," << r.propellant_used_kg << ","
+         << r.propellant_left_kg << "," << r.touchdown_time_s << "," << r.vertical_speed_ms << ","
+         << r.horizontal_speed_ms << "," << r.max_violation << "," << r.iterations << ","
+         << r.wall_time_s << "\n";
     }
   });
   nlohmann::json summary;
@@ -176,7 +174,8 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
   if (request.plot_format != "none") {
     PlotSeries soft{"lands softly (heat-optimal)", {}, {}, false, "linespoints lw 2 pt 7"};
     PlotSeries budget{"budget (the most it may burn)", {}, {}, false, "points pt 6 ps 1.5"};
-    PlotSeries hard{"does not land softly (infeasible)", {}, {}, false, "points pt 2 ps 2 lc rgb 'red'"};
+    PlotSeries hard{
+        "does not land softly (infeasible)", {}, {}, false, "points pt 2 ps 2 lc rgb 'red'"};
     double low_heat = std::numeric_limits<double>::infinity(), high_heat = 0.0;
     for (const BudgetPoint& p : points) {
       if (p.soft) {
@@ -213,8 +212,11 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
     if (minimum_kg) {
       const double top = std::isfinite(high_heat) ? high_heat : 1.0;
       const double bottom = std::isfinite(low_heat) ? low_heat : 0.0;
-      panel.series.push_back(PlotSeries{"smallest soft-landing budget", {*minimum_kg, *minimum_kg},
-                                        {bottom, top}, false, "lines dt 2 lc rgb 'black'"});
+      panel.series.push_back(PlotSeries{"smallest soft-landing budget",
+                                        {*minimum_kg, *minimum_kg},
+                                        {bottom, top},
+                                        false,
+                                        "lines dt 2 lc rgb 'black'"});
     }
     panel.key = "top right box opaque";
     Figure fig;
@@ -247,7 +249,8 @@ int RunBudgetSweep(const Config& config, const BudgetSweepRequest& request) {
                  "written in "
               << request.out_dir << ")\n";
   }
-  std::cout << std::defaultfloat << std::setprecision(6) << "  wrote " << request.out_dir << "/{budget_sweep.csv,budget_sweep.json"
+  std::cout << std::defaultfloat << std::setprecision(6) << "  wrote " << request.out_dir
+            << "/{budget_sweep.csv,budget_sweep.json"
             << (request.plot_format != "none" ? ",budget_sweep." + request.plot_format : "")
             << "}\n";
   return minimum_kg ? 0 : 1;

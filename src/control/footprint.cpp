@@ -13,11 +13,6 @@ void WarmStartFromControls(OptimalLandingProblem& problem, const OptimalControlR
   problem.SetWarmStart(controls, solution.horizon_scale, solution.flare_altitude_m);
 }
 
-bool IsFeasibleLanding(const OptimalControlResult& r, const OptimalControlOptions& options) {
-  return r.touchdown && !r.segments.empty() && std::isfinite(r.max_violation) &&
-         r.max_violation <= options.constraint_tolerance;
-}
-
 namespace {
 
 // iterations of a continuation step short of the site

@@ -14,10 +14,6 @@
 
 namespace titanrl {
 
-/// Whether a solve's reported point is a soft landing that meets every constraint: a converged
-/// optimum, or the best feasible point of a solve stopped at its iteration limit.
-bool IsFeasibleLanding(const OptimalControlResult& r, const OptimalControlOptions& options);
-
 /// One end of the reachable interval: the soft touchdown nearest to the start (direction -1)
 /// or farthest from it (+1) within the budget, solved as the optimal control with the
 /// downrange as its cost (from the free heat optimum's controls, then from the constant guess).

@@ -133,4 +133,8 @@ std::string BriefReport(const OptimalControlResult& r, const OptimalControlOptio
   return out.str();
 }
 
+bool IsFeasibleLanding(const OptimalControlResult& r, const OptimalControlOptions& options) {
+  return r.touchdown && r.max_violation <= options.constraint_tolerance;
+}
+
 }  // namespace titanrl

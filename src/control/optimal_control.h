@@ -466,6 +466,10 @@ class OptimalLandingProblem {
 /// violation, the touchdown (or the end of the horizon) and the work done.
 std::string BriefReport(const OptimalControlResult& result, const OptimalControlOptions& options);
 
+/// Whether a solve's reported point is a touchdown that meets every constraint: a converged
+/// optimum, or the best feasible point of a solve stopped at its iteration limit.
+bool IsFeasibleLanding(const OptimalControlResult& r, const OptimalControlOptions& options);
+
 /// Solves the problem; `log` receives one line per iteration (may be empty).
 OptimalControlResult SolveOptimalLanding(OptimalLandingProblem& problem,
                                          const std::function<void(const IterationRecord&)>& log);
